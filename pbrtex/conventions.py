@@ -1,0 +1,229 @@
+"""Geometric conventions of pbrtex, stated once.
+
+Everything else in the package imports these functions instead of re-deriving
+them.  The conventions (DESIGN §1):
+
+* Images are arrays ``(row, col[, channel])`` with the origin at the top-left.
+* World frame: the surface lies in the x–y plane, **x = +col, y = −row (up),
+  z toward the camera**.  A height map ``h[row, col]`` sampled with spacing
+  ``s`` world units therefore has ``p = ∂h/∂x = (∂h/∂col)/s`` and
+  ``q = ∂h/∂y = −(∂h/∂row)/s``.
+* Gradient ``(p, q)`` ↔ unit normal ``n = (−p, −q, 1)/sqrt(1 + p² + q²)``.
+* A light vector ``L`` is a unit vector pointing from the surface *to* the
+  light.  Tilt ``τ`` is its azimuth measured from +x counter-clockwise (toward
+  +y); elevation ``ε`` is its angle above the surface plane; slant
+  ``σ = π/2 − ε``.  ``L = (cos ε cos τ, cos ε sin τ, sin ε)``.
+* Angles are radians everywhere inside the library.  Degrees exist only at the
+  configuration / command-line boundary, in names ending in ``_deg``.
+* Mitsuba's ``directional`` emitter takes the direction in which light
+  *travels*, i.e. ``−L``: :func:`mitsuba_direction` is the one place where this
+  conversion happens.
+* AASR (average absolute surface roughness, thesis §6.2) is
+  ``mean(|p| + |q|) / 2`` over the known pixels.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "light_vector",
+    "light_angles",
+    "slant",
+    "normal_from_gradient",
+    "gradient_from_normal",
+    "gradient_from_height",
+    "aasr",
+    "mitsuba_direction",
+    "pixel_centres",
+    "tilt_difference",
+    "image_key",
+]
+
+
+def light_vector(tilt: ArrayLike, elevation: ArrayLike) -> NDArray[np.float64]:
+    """Unit light vector(s) ``L`` (surface → light) from tilt and elevation.
+
+    Parameters
+    ----------
+    tilt : array_like
+        Azimuth τ in radians, counter-clockwise from +x (any real value).
+    elevation : array_like
+        Elevation ε above the surface plane in radians, in ``(0, π/2]`` for a
+        light above the surface (not checked here; see the callers).
+
+    Returns
+    -------
+    ndarray, shape ``broadcast(tilt, elevation).shape + (3,)``
+        ``(cos ε cos τ, cos ε sin τ, sin ε)``.
+    """
+    t = np.asarray(tilt, dtype=np.float64)
+    e = np.asarray(elevation, dtype=np.float64)
+    ce = np.cos(e)
+    return np.stack(np.broadcast_arrays(ce * np.cos(t), ce * np.sin(t), np.sin(e)), axis=-1)
+
+
+def light_angles(light: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Tilt and elevation (radians) of light vector(s).
+
+    Parameters
+    ----------
+    light : array_like, shape ``(..., 3)``
+        Light vectors (need not be unit length; they are normalised).
+
+    Returns
+    -------
+    tilt : ndarray, shape ``(...)``
+        In ``[0, 2π)``.
+    elevation : ndarray, shape ``(...)``
+        In ``[−π/2, π/2]``.
+    """
+    v = np.asarray(light, dtype=np.float64)
+    if v.shape[-1] != 3:
+        raise ValueError(f"light: expected shape (..., 3), got {v.shape}")
+    n = np.linalg.norm(v, axis=-1)
+    tilt = np.mod(np.arctan2(v[..., 1], v[..., 0]), 2 * np.pi)
+    elev = np.arcsin(np.clip(v[..., 2] / n, -1.0, 1.0))
+    return tilt, elev
+
+
+def slant(elevation: ArrayLike) -> NDArray[np.float64]:
+    """Slant ``σ = π/2 − ε`` (radians) of a light of elevation ``ε``."""
+    return np.pi / 2 - np.asarray(elevation, dtype=np.float64)
+
+
+def normal_from_gradient(p: ArrayLike, q: ArrayLike) -> NDArray[np.float64]:
+    """Unit surface normal(s) ``(−p, −q, 1)/sqrt(1 + p² + q²)``.
+
+    Parameters
+    ----------
+    p, q : array_like
+        Surface gradient ``∂h/∂x`` and ``∂h/∂y`` (dimensionless slopes).
+
+    Returns
+    -------
+    ndarray, shape ``broadcast(p, q).shape + (3,)``
+    """
+    p, q = np.broadcast_arrays(np.asarray(p, np.float64), np.asarray(q, np.float64))
+    n = np.stack([-p, -q, np.ones_like(p)], axis=-1)
+    return n / np.sqrt(1.0 + p * p + q * q)[..., None]
+
+
+def gradient_from_normal(normal: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Gradient ``(p, q) = (−n_x/n_z, −n_y/n_z)`` of normal(s).
+
+    Parameters
+    ----------
+    normal : array_like, shape ``(..., 3)``
+        Normals (any length) with ``n_z > 0``; where ``n_z <= 0`` the gradient
+        is undefined and NaN is returned.
+
+    Returns
+    -------
+    p, q : ndarray, shape ``(...)``
+    """
+    n = np.asarray(normal, dtype=np.float64)
+    if n.shape[-1] != 3:
+        raise ValueError(f"normal: expected shape (..., 3), got {n.shape}")
+    nz = np.where(n[..., 2] > 0, n[..., 2], np.nan)
+    return -n[..., 0] / nz, -n[..., 1] / nz
+
+
+def gradient_from_height(height: ArrayLike, spacing: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Gradient of a *periodic* height map by central differences.
+
+    Parameters
+    ----------
+    height : array_like, shape ``(H, W)``
+        Heights in world units, sampled on a grid of ``spacing`` world units,
+        periodic in both axes.
+    spacing : float
+        Sample spacing in world units (> 0).
+
+    Returns
+    -------
+    p, q : ndarray, shape ``(H, W)``
+        ``p = ∂h/∂x`` (x = +col), ``q = ∂h/∂y`` (y = −row).
+    """
+    h = np.asarray(height, dtype=np.float64)
+    if spacing <= 0:
+        raise ValueError(f"spacing must be > 0, got {spacing}")
+    dcol = (np.roll(h, -1, axis=1) - np.roll(h, 1, axis=1)) / (2 * spacing)
+    drow = (np.roll(h, -1, axis=0) - np.roll(h, 1, axis=0)) / (2 * spacing)
+    return dcol, -drow
+
+
+def aasr(p: ArrayLike, q: ArrayLike, valid: ArrayLike | None = None) -> float:
+    """Average absolute surface roughness ``mean(|p| + |q|)/2`` (thesis §6.2).
+
+    Parameters
+    ----------
+    p, q : array_like, shape ``(H, W)``
+        Surface gradient.
+    valid : array_like of bool, optional
+        Pixels to include; NaN pixels are always excluded.
+
+    Returns
+    -------
+    float
+        NaN if no pixel is usable.
+    """
+    p = np.asarray(p, np.float64)
+    q = np.asarray(q, np.float64)
+    m = np.isfinite(p) & np.isfinite(q)
+    if valid is not None:
+        m &= np.asarray(valid, bool)
+    if not m.any():
+        return float("nan")
+    return float(np.mean(np.abs(p[m]) + np.abs(q[m])) / 2.0)
+
+
+def mitsuba_direction(light: ArrayLike) -> NDArray[np.float64]:
+    """Direction of travel for Mitsuba's ``directional`` emitter: ``−L``.
+
+    Parameters
+    ----------
+    light : array_like, shape ``(3,)``
+        Light vector ``L`` (surface → light), in pbrtex world coordinates,
+        which are also the Mitsuba scene coordinates.
+    """
+    v = np.asarray(light, dtype=np.float64)
+    return -v / np.linalg.norm(v)
+
+
+def pixel_centres(shape: tuple[int, int], footprint: float,
+                  centre: tuple[float, float] = (0.0, 0.0)) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """World x, y of pixel centres for a camera looking straight down.
+
+    The image of ``shape = (H, W)`` pixels, each covering ``footprint`` world
+    units on the surface plane, is centred on the world point ``centre``.
+
+    Returns
+    -------
+    x, y : ndarray, shape ``(H, W)``
+        ``x = cx + (col + ½ − W/2)·s``, ``y = cy − (row + ½ − H/2)·s``.
+    """
+    h, w = shape
+    col = np.arange(w) + 0.5 - w / 2.0
+    row = np.arange(h) + 0.5 - h / 2.0
+    x = centre[0] + col[None, :] * footprint
+    y = centre[1] - row[:, None] * footprint
+    return np.broadcast_to(x, (h, w)).copy(), np.broadcast_to(y, (h, w)).copy()
+
+
+def tilt_difference(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
+    """Absolute angular difference of two tilts, in ``[0, π]`` (radians)."""
+    d = np.mod(np.asarray(a, np.float64) - np.asarray(b, np.float64), 2 * np.pi)
+    return np.minimum(d, 2 * np.pi - d)
+
+
+def image_key(elevation: float, tilt: float) -> str:
+    """File stem of the image lit from (elevation, tilt) given in radians.
+
+    ``image_key(radians(55), radians(30)) == 'e055_t030'`` (integer degrees,
+    zero-padded, tilt wrapped into ``[0, 360)``).
+    """
+    e = int(round(np.degrees(elevation)))
+    t = int(round(np.degrees(tilt))) % 360
+    return f"e{e:03d}_t{t:03d}"
