@@ -1,0 +1,378 @@
+"""Error measures of the thesis' chapter 6 (DESIGN §6).
+
+Image error
+    Per pixel, the Euclidean colour difference ΔE in CIE 1976 L*u*v*
+    (:func:`colour_difference`).  Linear RGB radiance (sRGB primaries, D65
+    white) is converted to XYZ with colour-science, scaled so that ``Y = 1`` at
+    the radiance ``white_radiance`` — the radiance of a white Lambertian facet
+    facing the light, ``E/π`` (with pbrtex's default irradiance ``E = π`` that
+    is ``1.0``) — and then to L*u*v* relative to the D65 white.  An image's
+    error (:func:`image_error`) is the mean of the squared ΔE over the pixels
+    usable in both images — what the thesis calls the "MSE" — together with
+    the mean ΔE.
+
+Shape error
+    256-bin probability distributions of ``p`` and ``q`` on ``[−1, 1]``
+    (:func:`gradient_pdf`), the mean squared difference between two of them
+    (:func:`pdf_mse`), the per-pixel mean squared difference of ``p`` and ``q``
+    (:func:`shape_errors`), the AASR difference (:func:`aasr_difference`) and,
+    with ground truth, the angle between normals (:func:`angular_error`, in
+    radians; :func:`mean_angular_error_deg` for reports).
+
+NaN policy
+    Every measure takes an optional ``valid`` mask.  A pixel counts only where
+    ``valid`` is True *and* every input value at that pixel is finite, so NaN
+    (pbrtex's marker of an unpredictable or unreconstructed pixel) is always
+    excluded and never propagates.  A measure with no usable pixel returns NaN
+    (and ``n = 0`` where a count is reported); it does not raise.
+
+Bad input (arrays of different shapes, wrong channel count, a mask of the
+wrong shape, a non-positive ``white_radiance``) raises :class:`ValueError`
+naming the argument.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .conventions import aasr
+
+__all__ = [
+    "D65",
+    "ImageError",
+    "linear_rgb_to_xyz",
+    "linear_rgb_to_luv",
+    "colour_difference",
+    "image_error",
+    "gradient_pdf",
+    "pdf_mse",
+    "shape_errors",
+    "aasr_difference",
+    "angular_error",
+    "mean_angular_error",
+    "mean_angular_error_deg",
+]
+
+#: CIE 1931 2° chromaticity of illuminant D65, the white of sRGB and of L*u*v*.
+D65: NDArray[np.float64] = np.array([0.3127, 0.3290])
+
+
+@dataclass(frozen=True)
+class ImageError:
+    """Error between two colour images.
+
+    Attributes
+    ----------
+    mse : float
+        Mean of the squared per-pixel ΔE (L*u*v* units²) — the thesis' "MSE".
+    mean : float
+        Mean per-pixel ΔE (L*u*v* units).
+    n : int
+        Number of pixels used (valid and finite in both images).
+    """
+
+    mse: float
+    mean: float
+    n: int
+
+
+# ----------------------------------------------------------------- colour
+
+def _rgb(a: ArrayLike, name: str) -> NDArray[np.float64]:
+    arr = np.asarray(a, dtype=np.float64)
+    if arr.ndim < 1 or arr.shape[-1] != 3:
+        raise ValueError(f"{name}: expected linear RGB of shape (..., 3), got shape {arr.shape}")
+    return arr
+
+
+def linear_rgb_to_xyz(rgb: ArrayLike, white_radiance: float = 1.0) -> NDArray[np.float64]:
+    """CIE XYZ of linear RGB radiance (sRGB primaries, D65), with ``Y = 1`` at ``white_radiance``.
+
+    Parameters
+    ----------
+    rgb : array_like, shape ``(..., 3)``
+        Linear (not gamma-encoded) RGB radiance.  Any real values; NaN passes
+        through as NaN.
+    white_radiance : float
+        Radiance of the reference white, ``E/π`` (> 0).  ``(w, w, w)`` maps to
+        the D65 white with ``Y = 1``.
+
+    Returns
+    -------
+    ndarray, shape ``(..., 3)``
+    """
+    import colour
+
+    arr = _rgb(rgb, "rgb")
+    if not np.isfinite(white_radiance) or white_radiance <= 0:
+        raise ValueError(f"white_radiance must be a finite number > 0, got {white_radiance!r}")
+    return colour.RGB_to_XYZ(arr / white_radiance, colour.RGB_COLOURSPACES["sRGB"],
+                             illuminant=None, apply_cctf_decoding=False)
+
+
+def linear_rgb_to_luv(rgb: ArrayLike, white_radiance: float = 1.0) -> NDArray[np.float64]:
+    """CIE 1976 L*u*v* of linear RGB radiance.
+
+    Parameters
+    ----------
+    rgb : array_like, shape ``(..., 3)``
+        Linear RGB radiance (sRGB primaries, D65 white).
+    white_radiance : float
+        Radiance that maps to ``L* = 100`` for a grey (``E/π``; default 1.0).
+
+    Returns
+    -------
+    ndarray, shape ``(..., 3)``
+        ``L*`` in ``[0, 100]`` for radiances in ``[0, white_radiance]`` (it
+        exceeds 100 above the white and is negative below 0), ``u*``, ``v*``
+        unbounded.  Black maps to ``(0, 0, 0)``.
+    """
+    import colour
+
+    xyz = linear_rgb_to_xyz(rgb, white_radiance)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return colour.XYZ_to_Luv(xyz, D65)
+
+
+def _mask(shape: tuple[int, ...], valid: ArrayLike | None, name: str = "valid") -> NDArray[np.bool_]:
+    if valid is None:
+        return np.ones(shape, bool)
+    v = np.asarray(valid)
+    if v.shape != shape:
+        raise ValueError(f"{name}: shape {v.shape} does not match the data's {shape}")
+    return v.astype(bool)
+
+
+def colour_difference(a: ArrayLike, b: ArrayLike, valid: ArrayLike | None = None,
+                      white_radiance: float = 1.0) -> NDArray[np.float64]:
+    """Per-pixel Euclidean colour difference ΔE*uv (CIE 1976) of two linear RGB images.
+
+    Parameters
+    ----------
+    a, b : array_like, shape ``(H, W, 3)`` (any ``(..., 3)``)
+        Linear RGB radiance, same shape.
+    valid : array_like of bool, shape ``(H, W)``, optional
+        Pixels to compare.
+    white_radiance : float
+        See :func:`linear_rgb_to_luv`.
+
+    Returns
+    -------
+    ndarray, shape ``(H, W)``
+        ΔE ≥ 0; NaN where ``valid`` is False or either pixel has a non-finite
+        channel.
+    """
+    a = _rgb(a, "a")
+    b = _rgb(b, "b")
+    if a.shape != b.shape:
+        raise ValueError(f"a and b: shapes differ, {a.shape} vs {b.shape}")
+    m = _mask(a.shape[:-1], valid) & np.isfinite(a).all(-1) & np.isfinite(b).all(-1)
+    out = np.full(a.shape[:-1], np.nan)
+    if m.any():
+        la = linear_rgb_to_luv(a[m], white_radiance)
+        lb = linear_rgb_to_luv(b[m], white_radiance)
+        out[m] = np.sqrt(np.sum((la - lb) ** 2, axis=-1))
+    return out
+
+
+def image_error(a: ArrayLike, b: ArrayLike, valid: ArrayLike | None = None,
+                white_radiance: float = 1.0) -> ImageError:
+    """Image error of the thesis: mean squared ΔE*uv (and mean ΔE) over usable pixels.
+
+    Parameters
+    ----------
+    a, b : array_like, shape ``(H, W, 3)``
+        Linear RGB radiance images, pixel-aligned (register first).
+    valid : array_like of bool, shape ``(H, W)``, optional
+        Pixels to compare; pixels with a NaN in either image are excluded too.
+    white_radiance : float
+        See :func:`linear_rgb_to_luv`.
+
+    Returns
+    -------
+    ImageError
+        ``mse`` and ``mean`` are NaN and ``n = 0`` if no pixel is usable.
+    """
+    d = colour_difference(a, b, valid, white_radiance)
+    m = np.isfinite(d)
+    n = int(m.sum())
+    if n == 0:
+        return ImageError(float("nan"), float("nan"), 0)
+    return ImageError(float(np.mean(d[m] ** 2)), float(np.mean(d[m])), n)
+
+
+# ------------------------------------------------------------------ shape
+
+def _maps(arrays: dict[str, ArrayLike]) -> dict[str, NDArray[np.float64]]:
+    out = {k: np.asarray(v, dtype=np.float64) for k, v in arrays.items()}
+    shapes = {k: v.shape for k, v in out.items()}
+    first = next(iter(shapes.values()))
+    bad = {k: s for k, s in shapes.items() if s != first}
+    if bad:
+        raise ValueError(f"shape mismatch: {shapes}")
+    return out
+
+
+def gradient_pdf(g: ArrayLike, valid: ArrayLike | None = None, bins: int = 256,
+                 range: tuple[float, float] = (-1.0, 1.0), density: bool = False) -> NDArray[np.float64]:
+    """Discrete PDF (normalised histogram) of a gradient component.
+
+    Parameters
+    ----------
+    g : array_like
+        Gradient values ``p`` or ``q`` (any shape).
+    valid : array_like of bool, same shape, optional
+        Pixels to include; non-finite values are always excluded.
+    bins : int
+        Number of equal bins (thesis: 256).
+    range : (float, float)
+        Histogram range (thesis: ``[−1, 1]``).
+    density : bool
+        False (default): probability per bin, normalised by the number of
+        usable pixels — so the bins sum to the fraction of pixels inside
+        ``range`` (1 if none falls outside; the mass outside is *not* folded
+        into the end bins).  True: divide further by the bin width.
+
+    Returns
+    -------
+    ndarray, shape ``(bins,)``
+        All NaN if no pixel is usable.
+    """
+    a = np.asarray(g, dtype=np.float64)
+    m = _mask(a.shape, valid) & np.isfinite(a)
+    if bins < 1:
+        raise ValueError(f"bins must be >= 1, got {bins}")
+    lo, hi = float(range[0]), float(range[1])
+    if not hi > lo:
+        raise ValueError(f"range must be increasing, got {range}")
+    n = int(m.sum())
+    if n == 0:
+        return np.full(bins, np.nan)
+    h, _ = np.histogram(a[m], bins=bins, range=(lo, hi))
+    pdf = h / n
+    if density:
+        pdf = pdf / ((hi - lo) / bins)
+    return pdf
+
+
+def pdf_mse(pdf_a: ArrayLike, pdf_b: ArrayLike) -> float:
+    """Mean over bins of the squared difference of two PDFs of the same binning."""
+    a = np.asarray(pdf_a, np.float64)
+    b = np.asarray(pdf_b, np.float64)
+    if a.shape != b.shape or a.ndim != 1:
+        raise ValueError(f"pdf_a and pdf_b: need equal 1-D shapes, got {a.shape} and {b.shape}")
+    return float(np.mean((a - b) ** 2))
+
+
+def _common(valid: ArrayLike | None, *maps: NDArray[np.float64]) -> NDArray[np.bool_]:
+    m = _mask(maps[0].shape, valid)
+    for x in maps:
+        m &= np.isfinite(x)
+    return m
+
+
+def shape_errors(p_a: ArrayLike, q_a: ArrayLike, p_b: ArrayLike, q_b: ArrayLike,
+                 valid: ArrayLike | None = None, bins: int = 256,
+                 range: tuple[float, float] = (-1.0, 1.0)) -> dict[str, float]:
+    """Shape errors of the thesis' Table 6.2 between two registered gradient maps.
+
+    Parameters
+    ----------
+    p_a, q_a, p_b, q_b : array_like, shape ``(H, W)``
+        Gradients of the prediction (a) and the reference (b), pixel-aligned.
+    valid : array_like of bool, shape ``(H, W)``, optional
+        Pixels known in both (usually ``valid_a & valid_b``); pixels with a
+        non-finite gradient in either map are excluded as well.  Both PDFs are
+        computed over the same pixels.
+    bins, range
+        PDF binning (see :func:`gradient_pdf`).
+
+    Returns
+    -------
+    dict
+        ``pdf_mse_p``, ``pdf_mse_q`` (MSE between the PDFs), ``pixel_mse_p``,
+        ``pixel_mse_q`` (mean of the squared per-pixel differences) and ``n``
+        (pixels used).  NaN (and ``n = 0``) if no pixel is usable.
+    """
+    m = _maps({"p_a": p_a, "q_a": q_a, "p_b": p_b, "q_b": q_b})
+    use = _common(valid, *m.values())
+    n = int(use.sum())
+    out: dict[str, float] = {"n": n}
+    for c in ("p", "q"):
+        a, b = m[f"{c}_a"], m[f"{c}_b"]
+        if n == 0:
+            out[f"pdf_mse_{c}"] = out[f"pixel_mse_{c}"] = float("nan")
+            continue
+        out[f"pdf_mse_{c}"] = pdf_mse(gradient_pdf(a, use, bins, range), gradient_pdf(b, use, bins, range))
+        out[f"pixel_mse_{c}"] = float(np.mean((a[use] - b[use]) ** 2))
+    return out
+
+
+def aasr_difference(p_a: ArrayLike, q_a: ArrayLike, p_b: ArrayLike, q_b: ArrayLike,
+                    valid: ArrayLike | None = None) -> float:
+    """Signed AASR difference ``AASR(a) − AASR(b)`` over the pixels usable in both.
+
+    AASR is :func:`pbrtex.conventions.aasr`, ``mean(|p| + |q|)/2``.
+
+    Parameters
+    ----------
+    p_a, q_a, p_b, q_b : array_like, shape ``(H, W)``
+        Registered gradient maps.
+    valid : array_like of bool, shape ``(H, W)``, optional
+        Common mask; non-finite pixels of either map are excluded.
+
+    Returns
+    -------
+    float
+        NaN if no pixel is usable.
+    """
+    m = _maps({"p_a": p_a, "q_a": q_a, "p_b": p_b, "q_b": q_b})
+    use = _common(valid, *m.values())
+    if not use.any():
+        return float("nan")
+    return aasr(m["p_a"], m["q_a"], use) - aasr(m["p_b"], m["q_b"], use)
+
+
+def angular_error(n_a: ArrayLike, n_b: ArrayLike, valid: ArrayLike | None = None) -> NDArray[np.float64]:
+    """Per-pixel angle (radians) between two normal maps.
+
+    Parameters
+    ----------
+    n_a, n_b : array_like, shape ``(H, W, 3)``
+        Normals (need not be unit length: both are normalised).
+    valid : array_like of bool, shape ``(H, W)``, optional
+
+    Returns
+    -------
+    ndarray, shape ``(H, W)``
+        Angle in ``[0, π]`` (computed as ``atan2(|a × b|, a · b)``, accurate
+        for small angles); NaN where invalid, non-finite or a normal is zero.
+    """
+    a = np.asarray(n_a, np.float64)
+    b = np.asarray(n_b, np.float64)
+    if a.shape != b.shape or a.ndim < 1 or a.shape[-1] != 3:
+        raise ValueError(f"n_a and n_b: need equal shapes (..., 3), got {a.shape} and {b.shape}")
+    m = _mask(a.shape[:-1], valid) & np.isfinite(a).all(-1) & np.isfinite(b).all(-1)
+    na = np.linalg.norm(np.where(m[..., None], a, 0.0), axis=-1)
+    nb = np.linalg.norm(np.where(m[..., None], b, 0.0), axis=-1)
+    m &= (na > 0) & (nb > 0)
+    out = np.full(a.shape[:-1], np.nan)
+    if m.any():
+        ua, ub = a[m] / na[m][:, None], b[m] / nb[m][:, None]
+        out[m] = np.arctan2(np.linalg.norm(np.cross(ua, ub), axis=-1), np.sum(ua * ub, axis=-1))
+    return out
+
+
+def mean_angular_error(n_a: ArrayLike, n_b: ArrayLike, valid: ArrayLike | None = None) -> float:
+    """Mean of :func:`angular_error` over usable pixels, radians (NaN if none)."""
+    e = angular_error(n_a, n_b, valid)
+    m = np.isfinite(e)
+    return float(np.mean(e[m])) if m.any() else float("nan")
+
+
+def mean_angular_error_deg(n_a: ArrayLike, n_b: ArrayLike, valid: ArrayLike | None = None) -> float:
+    """:func:`mean_angular_error` in degrees, for reports and tables."""
+    return float(np.degrees(mean_angular_error(n_a, n_b, valid)))
