@@ -1,0 +1,507 @@
+"""Masked grey-level co-occurrence matrices and their features (thesis ch. 5, app. A).
+
+Conventions (DESIGN §1, §7)
+---------------------------
+* An *offset* is an integer pair ``(Δrow, Δcol)`` in image (row, col)
+  coordinates.  Directions are given as **world-frame angles**: counter-clockwise
+  from +x (= +col) with y up (= −row), so 0° is the pixel to the right
+  ``(0, +d)``, 90° the pixel *above* ``(−d, 0)``, 45° the upper-right pixel
+  ``(−d, +d)`` and 135° the upper-left one ``(−d, −d)``.
+* Distances are **chessboard** distances (Haralick et al. 1973): the 45°
+  neighbour at distance ``d`` is ``(−d, +d)``, not the Euclidean-rounded
+  pixel.  Only multiples of 45° are defined.
+* ``P(i, j)`` (shape ``(levels, levels)``) is the probability that level ``j``
+  is found at the offset *from* a pixel of level ``i``: the origin pixel gives
+  the row index, its neighbour the column index.  Matrices are
+  **non-symmetric** and normalised per offset to sum to 1.
+* A pixel pair counts only when both pixels lie inside the image and both are
+  valid (pixels flagged by photometric stereo are excluded).
+* Features are thesis Table 5.1: contrast ``Σ (i−j)² P``, homogeneity
+  ``Σ P / (1 + |i−j|)`` and energy ``Σ P²`` (scikit-image's ``homogeneity``
+  uses ``(i−j)²`` and its ``energy`` is ``sqrt(Σ P²)``: different numbers).
+
+Orderings
+---------
+* :func:`offsets` is **angle-major**: for angles ``a_0 … a_{A−1}`` and
+  distances ``d_0 … d_{D−1}`` row ``k = ia · D + id`` holds angle ``a_ia`` at
+  distance ``d_id`` (distances vary fastest).
+* :func:`cooccurrence_features` returns **blocks** ``[contrast(N),
+  homogeneity(N), energy(N)]``, each block in offset order; :func:`feature_names`
+  gives the matching names, e.g. ``"contrast_d1_a0"``.  The thesis set
+  (:data:`THESIS_ANGLES_DEG` × :data:`THESIS_DISTANCES`) gives 240 features.
+
+Levels images
+-------------
+Co-occurrence functions take a *levels image*: a 2-D integer array with
+values in ``[0, levels)`` on its valid pixels, plus a boolean mask ``valid``
+of the same shape (``None`` = every pixel valid).  Values of invalid pixels
+are never read (:func:`to_levels` sets them to 0), so the caller must pass the
+mask.  :func:`to_levels` is the explicit, documented conversion of a linear
+radiance image to such a levels image.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "THESIS_DISTANCES",
+    "THESIS_ANGLES_DEG",
+    "DIRECTIONS_8_DEG",
+    "FEATURE_KINDS",
+    "GREY_METHODS",
+    "offsets",
+    "feature_names",
+    "glcm",
+    "cooccurrence_features",
+    "features_from_glcm",
+    "directional_contrast",
+    "to_levels",
+]
+
+#: Thesis GLCM distances d = 1, 4, …, 58 (20 values, step 3; thesis §6.4.1).
+THESIS_DISTANCES: tuple[int, ...] = tuple(range(1, 59, 3))
+#: Thesis GLCM directions in degrees (world frame).
+THESIS_ANGLES_DEG: tuple[int, ...] = (0, 45, 90, 135)
+#: The 8 directions of appendix A (degrees, world frame).
+DIRECTIONS_8_DEG: tuple[int, ...] = (0, 45, 90, 135, 180, 225, 270, 315)
+#: Feature blocks of :func:`cooccurrence_features`, in output order.
+FEATURE_KINDS: tuple[str, ...] = ("contrast", "homogeneity", "energy")
+
+# (Δrow, Δcol) unit steps for angle index k = angle / 45° (mod 8).
+_UNIT_STEPS = np.array(
+    [(0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1), (1, 0), (1, 1)], dtype=np.int64
+)
+# Above this many bins, energy uses a sort instead of a bincount.
+_MAX_BINCOUNT_BINS = 1 << 22
+
+
+# --------------------------------------------------------------------------- offsets
+
+def _angle_indices(angles_deg: ArrayLike) -> NDArray[np.int64]:
+    a = np.asarray(angles_deg, dtype=np.float64)
+    if a.ndim == 0:
+        a = a[None]
+    if a.ndim != 1 or a.size == 0:
+        raise ValueError(f"angles_deg: expected a non-empty 1-D sequence, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"angles_deg: non-finite angle in {a.tolist()}")
+    k = np.round(a / 45.0)
+    bad = np.abs(a / 45.0 - k) > 1e-9
+    if bad.any():
+        raise ValueError(
+            f"angles_deg: chessboard offsets exist only for multiples of 45°, got {a[bad].tolist()}"
+        )
+    return np.mod(k.astype(np.int64), 8)
+
+
+def _distances(distances: ArrayLike) -> NDArray[np.int64]:
+    d = np.asarray(distances)
+    if d.ndim == 0:
+        d = d[None]
+    if d.ndim != 1 or d.size == 0:
+        raise ValueError(f"distances: expected a non-empty 1-D sequence, got shape {d.shape}")
+    if not (np.issubdtype(d.dtype, np.integer) or np.issubdtype(d.dtype, np.floating)):
+        raise ValueError(f"distances: expected integers, got dtype {d.dtype}")
+    if np.issubdtype(d.dtype, np.floating):
+        if not np.all(np.isfinite(d)) or np.any(d != np.round(d)):
+            raise ValueError(f"distances: expected integer values, got {d.tolist()}")
+    di = d.astype(np.int64)
+    if np.any(di < 1):
+        raise ValueError(f"distances: must be >= 1, got {di.tolist()}")
+    return di
+
+
+def offsets(distances: ArrayLike, angles_deg: ArrayLike) -> NDArray[np.int64]:
+    """Pixel offsets ``(Δrow, Δcol)`` for world-frame angles and chessboard distances.
+
+    Parameters
+    ----------
+    distances : array_like of int, shape ``(D,)``
+        Chessboard distances ``d >= 1`` in pixels.
+    angles_deg : array_like of float, shape ``(A,)``
+        Directions in degrees, counter-clockwise from +x with y up; multiples
+        of 45° only (any multiple, e.g. −45 ≡ 315).
+
+    Returns
+    -------
+    ndarray of int64, shape ``(A · D, 2)``
+        Angle-major: row ``ia · D + id`` is the offset for ``angles_deg[ia]``
+        at ``distances[id]``.  0° → ``(0, d)``, 45° → ``(−d, d)``,
+        90° → ``(−d, 0)``, 135° → ``(−d, −d)``, 180° → ``(0, −d)``,
+        225° → ``(d, −d)``, 270° → ``(d, 0)``, 315° → ``(d, d)``.
+
+    Raises
+    ------
+    ValueError
+        Empty inputs, non-integer or non-positive distances, angles that are
+        not multiples of 45°.
+    """
+    d = _distances(distances)
+    k = _angle_indices(angles_deg)
+    out = _UNIT_STEPS[k][:, None, :] * d[None, :, None]
+    return out.reshape(-1, 2)
+
+
+def feature_names(distances: ArrayLike, angles_deg: ArrayLike) -> list[str]:
+    """Names of the :func:`cooccurrence_features` output, in its order.
+
+    ``"<kind>_d<d>_a<angle>"`` with kind in :data:`FEATURE_KINDS` (blocks of
+    ``A · D`` names each), offsets in :func:`offsets` (angle-major) order and
+    the angle as integer degrees in ``[0, 360)``: ``"contrast_d1_a0"``,
+    ``"contrast_d4_a0"``, …, ``"energy_d58_a135"``.
+    """
+    d = _distances(distances)
+    k = _angle_indices(angles_deg)
+    pairs = [(int(45 * ka), int(dd)) for ka in k for dd in d]
+    return [f"{kind}_d{dd}_a{aa}" for kind in FEATURE_KINDS for aa, dd in pairs]
+
+
+# --------------------------------------------------------------------- validation
+
+def _check_levels(levels: int) -> int:
+    if isinstance(levels, (bool, np.bool_)) or not isinstance(levels, (int, np.integer)):
+        raise ValueError(f"levels: expected an int, got {levels!r}")
+    if levels < 1:
+        raise ValueError(f"levels: must be >= 1, got {levels}")
+    return int(levels)
+
+
+def _check_image(levels_image: ArrayLike, valid: ArrayLike | None,
+                 levels: int) -> tuple[NDArray[np.intp], NDArray[np.bool_] | None]:
+    """Validate a levels image and mask; return (image as intp, mask or None if all valid)."""
+    levels = _check_levels(levels)
+    img = np.asarray(levels_image)
+    if img.ndim != 2:
+        raise ValueError(f"levels_image: expected a 2-D (H, W) array, got shape {img.shape}")
+    if not np.issubdtype(img.dtype, np.integer):
+        raise ValueError(f"levels_image: expected an integer dtype, got {img.dtype}")
+    if img.size == 0:
+        raise ValueError(f"levels_image: empty image of shape {img.shape}")
+    if valid is None:
+        m = None
+    else:
+        m = np.asarray(valid)
+        if m.dtype != np.bool_:
+            raise ValueError(f"valid: expected a bool array, got dtype {m.dtype}")
+        if m.shape != img.shape:
+            raise ValueError(f"valid: shape {m.shape} differs from levels_image shape {img.shape}")
+        if not m.any():
+            raise ValueError("valid: the mask is empty (no valid pixel)")
+        if m.all():
+            m = None
+    vals = img if m is None else img[m]
+    lo, hi = int(vals.min()), int(vals.max())
+    if lo < 0 or hi >= levels:
+        raise ValueError(
+            f"levels_image: valid pixel values span [{lo}, {hi}], outside [0, levels) = [0, {levels})"
+        )
+    return img.astype(np.intp, copy=False), m
+
+
+def _check_offsets(offs: ArrayLike, shape: tuple[int, int]) -> NDArray[np.int64]:
+    o = np.asarray(offs)
+    if o.ndim == 1 and o.shape == (2,):
+        o = o[None]
+    if o.ndim != 2 or o.shape[1] != 2 or o.shape[0] == 0:
+        raise ValueError(f"offsets: expected a non-empty (N, 2) array of (Δrow, Δcol), got shape {o.shape}")
+    if not np.issubdtype(o.dtype, np.integer):
+        raise ValueError(f"offsets: expected integers, got dtype {o.dtype}")
+    o = o.astype(np.int64)
+    h, w = shape
+    too_big = (np.abs(o[:, 0]) >= h) | (np.abs(o[:, 1]) >= w)
+    if too_big.any():
+        k = int(np.flatnonzero(too_big)[0])
+        raise ValueError(
+            f"levels_image of size {h}x{w} is too small for offset (Δrow, Δcol) = "
+            f"({o[k, 0]}, {o[k, 1]}): no pixel pair fits in the image"
+        )
+    return o
+
+
+def _pairs(img: NDArray[np.intp], mask: NDArray[np.bool_] | None,
+           dr: int, dc: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Levels (a, b) of origin pixels and their neighbours at (dr, dc), both valid, inside."""
+    h, w = img.shape
+    r0, r1 = max(0, -dr), min(h, h - dr)
+    c0, c1 = max(0, -dc), min(w, w - dc)
+    sa = (slice(r0, r1), slice(c0, c1))
+    sb = (slice(r0 + dr, r1 + dr), slice(c0 + dc, c1 + dc))
+    if mask is None:
+        return img[sa].ravel(), img[sb].ravel()
+    m = mask[sa] & mask[sb]
+    return img[sa][m], img[sb][m]
+
+
+def _no_pair_error(dr: int, dc: int, shape: tuple[int, int]) -> ValueError:
+    return ValueError(
+        f"offset (Δrow, Δcol) = ({dr}, {dc}): no pair of valid pixels in the "
+        f"{shape[0]}x{shape[1]} image (empty co-occurrence matrix)"
+    )
+
+
+# ---------------------------------------------------------------------- matrices
+
+def glcm(levels_image: ArrayLike, valid: ArrayLike | None, offsets: ArrayLike,
+         levels: int) -> NDArray[np.float64]:
+    """Normalised, non-symmetric, masked grey-level co-occurrence matrices.
+
+    Parameters
+    ----------
+    levels_image : array_like of int, shape ``(H, W)``
+        Grey levels in ``[0, levels)`` on valid pixels (others are ignored).
+    valid : array_like of bool, shape ``(H, W)``, or None
+        Pixels that may take part in a pair; ``None`` means all.
+    offsets : array_like of int, shape ``(N, 2)``
+        ``(Δrow, Δcol)`` per matrix, e.g. from :func:`offsets`.
+    levels : int
+        Number of grey levels (matrix size).
+
+    Returns
+    -------
+    ndarray of float64, shape ``(levels, levels, N)``
+        ``P[i, j, k]`` = fraction of valid pairs (pixel, pixel + offset_k)
+        whose origin has level ``i`` and whose neighbour has level ``j``; each
+        ``P[:, :, k]`` sums to 1.  On a fully valid image this equals
+        ``skimage.feature.graycomatrix(img, [d], [θ], levels, symmetric=False,
+        normed=True)`` for scikit-image's offset ``(round(d sin θ), round(d cos θ))``
+        equal to ``offsets[k]``.
+
+    Raises
+    ------
+    ValueError
+        Bad shapes or dtypes, values outside ``[0, levels)``, an empty mask,
+        an offset that does not fit in the image, an offset with no valid pair.
+    """
+    img, m = _check_image(levels_image, valid, levels)
+    offs = _check_offsets(offsets, img.shape)
+    out = np.zeros((levels, levels, len(offs)), dtype=np.float64)
+    for k, (dr, dc) in enumerate(offs):
+        a, b = _pairs(img, m, int(dr), int(dc))
+        if a.size == 0:
+            raise _no_pair_error(int(dr), int(dc), img.shape)
+        counts = np.bincount(a * levels + b, minlength=levels * levels)
+        out[:, :, k] = counts.reshape(levels, levels) / a.size
+    return out
+
+
+def features_from_glcm(P: ArrayLike) -> NDArray[np.float64]:
+    """Thesis Table 5.1 features of normalised matrices.
+
+    Parameters
+    ----------
+    P : array_like, shape ``(levels, levels)`` or ``(levels, levels, N)``
+        Normalised co-occurrence matrices (each sums to 1).
+
+    Returns
+    -------
+    ndarray, shape ``(3 · N,)``
+        ``[contrast(N), homogeneity(N), energy(N)]`` with contrast
+        ``Σ (i−j)² P``, homogeneity ``Σ P/(1+|i−j|)``, energy ``Σ P²``.
+    """
+    p = np.asarray(P, dtype=np.float64)
+    if p.ndim == 2:
+        p = p[:, :, None]
+    if p.ndim != 3 or p.shape[0] != p.shape[1]:
+        raise ValueError(f"P: expected shape (levels, levels[, N]), got {p.shape}")
+    i, j = np.ogrid[: p.shape[0], : p.shape[1]]
+    diff = (i - j).astype(np.float64)
+    con = np.einsum("ij,ijk->k", diff**2, p)
+    hom = np.einsum("ij,ijk->k", 1.0 / (1.0 + np.abs(diff)), p)
+    ene = np.einsum("ijk,ijk->k", p, p)
+    return np.concatenate([con, hom, ene])
+
+
+def _sum_sq_counts(codes: NDArray[np.intp], nbins: int) -> float:
+    """Σ_c count(c)² over the distinct values of ``codes`` (all in [0, nbins))."""
+    if nbins <= _MAX_BINCOUNT_BINS:
+        c = np.bincount(codes)
+        return float(np.dot(c, c))
+    s = np.sort(codes)
+    edges = np.flatnonzero(np.diff(s)) + 1
+    runs = np.diff(np.concatenate([[0], edges, [s.size]]))
+    return float(np.dot(runs, runs))
+
+
+def cooccurrence_features(levels_image: ArrayLike, valid: ArrayLike | None, offsets: ArrayLike,
+                          levels: int) -> NDArray[np.float64]:
+    """Contrast, homogeneity and energy (thesis Table 5.1) of masked GLCMs.
+
+    Same inputs, conventions and errors as :func:`glcm`; the result equals
+    ``features_from_glcm(glcm(levels_image, valid, offsets, levels))`` (up to
+    rounding) but the matrices are never formed: contrast and homogeneity
+    come from the histogram of ``i − j`` over the valid pairs, energy from the
+    sum of squared pair counts ``Σ n(i, j)² / n²`` (a ``bincount`` of the
+    codes ``i · levels + j``).
+
+    Returns
+    -------
+    ndarray of float64, shape ``(3 · N,)``
+        ``[contrast(N), homogeneity(N), energy(N)]`` in offset order, named by
+        :func:`feature_names` when the offsets come from :func:`offsets`.
+        Ranges: contrast in ``[0, (levels−1)²]``, homogeneity in ``(0, 1]``,
+        energy in ``(0, 1]``.
+    """
+    img, m = _check_image(levels_image, valid, levels)
+    offs = _check_offsets(offsets, img.shape)
+    n_off = len(offs)
+    diff = np.arange(-(levels - 1), levels, dtype=np.float64)
+    w = np.stack([diff**2, 1.0 / (1.0 + np.abs(diff))])  # (2, 2·levels − 1)
+    dh = np.empty((n_off, 2 * levels - 1), dtype=np.float64)
+    energy = np.empty(n_off, dtype=np.float64)
+    nbins = levels * levels
+    for k, (dr, dc) in enumerate(offs):
+        a, b = _pairs(img, m, int(dr), int(dc))
+        n = a.size
+        if n == 0:
+            raise _no_pair_error(int(dr), int(dc), img.shape)
+        code = a * levels + b
+        dh[k] = np.bincount(a - b + (levels - 1), minlength=2 * levels - 1) / n
+        energy[k] = _sum_sq_counts(code, nbins) / (float(n) * n)
+    ch = dh @ w.T  # (N, 2): contrast, homogeneity
+    return np.concatenate([ch[:, 0], ch[:, 1], energy])
+
+
+def directional_contrast(levels_image: ArrayLike, valid: ArrayLike | None, levels: int,
+                         d: int = 1) -> NDArray[np.float64]:
+    """Appendix A features: upper-triangle contrast in the 8 directions.
+
+    For each direction θ in :data:`DIRECTIONS_8_DEG` (0°, 45°, …, 315°,
+    world frame) at chessboard distance ``d``, the masked normalised GLCM
+    ``P`` of :func:`glcm` gives ``Σ_{j > i} (i − j)² P(i, j)``: only pairs in
+    which the intensity *rises* from the origin pixel (level ``i``) to its
+    neighbour (level ``j``) along θ contribute (thesis §A.2.1).  Unlike the
+    full contrast, the values for θ and θ + 180° differ.
+
+    Returns
+    -------
+    ndarray of float64, shape ``(8,)``
+        In :data:`DIRECTIONS_8_DEG` order; each in ``[0, (levels−1)²]``.
+    """
+    img, m = _check_image(levels_image, valid, levels)
+    offs = _check_offsets(offsets([d], DIRECTIONS_8_DEG), img.shape)
+    out = np.empty(len(offs), dtype=np.float64)
+    for k, (dr, dc) in enumerate(offs):
+        a, b = _pairs(img, m, int(dr), int(dc))
+        if a.size == 0:
+            raise _no_pair_error(int(dr), int(dc), img.shape)
+        rise = np.maximum(b - a, 0).astype(np.float64)
+        out[k] = np.dot(rise, rise) / a.size
+    return out
+
+
+# ------------------------------------------------------- grey conversion, levels
+
+def _grey_luminance(rgb: NDArray[np.float64]) -> NDArray[np.float64]:
+    # Relative luminance Y of linear sRGB / Rec. 709 primaries (Mitsuba's RGB).
+    return rgb @ np.array([0.2126, 0.7152, 0.0722])
+
+
+def _channel(c: int) -> Callable[[NDArray[np.float64]], NDArray[np.float64]]:
+    return lambda rgb: rgb[..., c]
+
+
+#: Registry of grey conversions of linear RGB ``(..., 3)`` → ``(...)``.
+GREY_METHODS: dict[str, Callable[[NDArray[np.float64]], NDArray[np.float64]]] = {
+    "luminance": _grey_luminance,
+    "mean": lambda rgb: rgb.mean(axis=-1),
+    "red": _channel(0),
+    "green": _channel(1),
+    "blue": _channel(2),
+}
+
+_ENCODINGS = ("linear", "srgb", "gamma")
+
+
+def _srgb_encode(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """IEC 61966-2-1 sRGB encoding (inverse EOTF) of values in [0, 1]."""
+    return np.where(v <= 0.0031308, 12.92 * v, 1.055 * np.power(v, 1 / 2.4) - 0.055)
+
+
+def to_levels(image: ArrayLike, levels: int = 256, *, grey: str = "luminance", white: float = 1.0,
+              encoding: str = "linear", gamma: float = 2.2,
+              valid: ArrayLike | None = None) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+    """Quantise a linear radiance image to grey levels, with its validity mask.
+
+    Steps: (1) grey value ``g`` = ``GREY_METHODS[grey]`` of the RGB channels
+    (an ``(H, W)`` image is used as it is); (2) ``v = clip(g / white, 0, 1)``;
+    (3) encoding: ``"linear"`` keeps ``v``, ``"srgb"`` applies the sRGB
+    transfer function, ``"gamma"`` gives ``v ** (1/gamma)``; (4) level
+    ``min(floor(v · levels), levels − 1)``.
+
+    Parameters
+    ----------
+    image : array_like, shape ``(H, W)`` or ``(H, W, 3)``
+        Linear radiance (float), NaN where unknown (e.g. :mod:`pbrtex.relight`
+        output on invalid pixels).
+    levels : int
+        Number of grey levels, ``2 <= levels <= 65536`` (thesis: 256).
+    grey : str
+        Key of :data:`GREY_METHODS`: ``"luminance"`` (Y = 0.2126 R + 0.7152 G
+        + 0.0722 B, linear sRGB primaries), ``"mean"``, ``"red"``, ``"green"``,
+        ``"blue"``.
+    white : float
+        Grey radiance mapped to the top of the range (> 0); brighter values
+        are clipped.  Default 1: in pbrtex images radiance 1 is a white
+        (ρ = 1) facet facing the light (DESIGN §6), so a flat white surface at
+        elevation 55° maps to level ``floor(0.819 · levels)``.
+    encoding : {"linear", "srgb", "gamma"}
+        Transfer function applied after normalisation.
+    gamma : float
+        Exponent for ``encoding="gamma"`` (> 0), ignored otherwise.
+    valid : array_like of bool, shape ``(H, W)``, optional
+        Pixels known to be valid; the returned mask also excludes pixels with
+        any non-finite channel.
+
+    Returns
+    -------
+    levels_image : ndarray of int64, shape ``(H, W)``
+        Values in ``[0, levels)``; **invalid pixels are 0** and must be
+        excluded through the returned mask.
+    valid : ndarray of bool, shape ``(H, W)``
+
+    Raises
+    ------
+    ValueError
+        Bad shapes, ``levels`` outside ``[2, 65536]``, unknown ``grey`` or
+        ``encoding``, ``white`` or ``gamma`` not > 0, no valid pixel.
+    """
+    levels = _check_levels(levels)
+    if not 2 <= levels <= 65536:
+        raise ValueError(f"levels: must be in [2, 65536], got {levels}")
+    if grey not in GREY_METHODS:
+        raise ValueError(f"grey: unknown method {grey!r}; choose one of {sorted(GREY_METHODS)}")
+    if encoding not in _ENCODINGS:
+        raise ValueError(f"encoding: unknown {encoding!r}; choose one of {_ENCODINGS}")
+    if not (np.isfinite(white) and white > 0):
+        raise ValueError(f"white: must be a finite radiance > 0, got {white}")
+    if encoding == "gamma" and not (np.isfinite(gamma) and gamma > 0):
+        raise ValueError(f"gamma: must be > 0, got {gamma}")
+    im = np.asarray(image, dtype=np.float64)
+    if im.ndim == 3 and im.shape[2] == 3:
+        finite = np.all(np.isfinite(im), axis=2)
+        g = GREY_METHODS[grey](np.where(finite[..., None], im, 0.0))
+    elif im.ndim == 2:
+        finite = np.isfinite(im)
+        g = np.where(finite, im, 0.0)
+    else:
+        raise ValueError(f"image: expected shape (H, W) or (H, W, 3), got {im.shape}")
+    ok = finite
+    if valid is not None:
+        vm = np.asarray(valid)
+        if vm.dtype != np.bool_ or vm.shape != ok.shape:
+            raise ValueError(f"valid: expected a bool array of shape {ok.shape}, got {vm.dtype} {vm.shape}")
+        ok = ok & vm
+    if not ok.any():
+        raise ValueError("image: no valid pixel (all masked or non-finite)")
+    v = np.clip(g / white, 0.0, 1.0)
+    if encoding == "srgb":
+        v = _srgb_encode(v)
+    elif encoding == "gamma":
+        v = np.power(v, 1.0 / gamma)
+    lev = np.minimum(np.floor(v * levels), levels - 1).astype(np.int64)
+    lev[~ok] = 0
+    return lev, ok

@@ -1,0 +1,298 @@
+import numpy as np
+import pytest
+from skimage.feature import graycomatrix
+
+from pbrtex import features as F
+
+# The 4x4 image of thesis Fig. 5.7 (Haralick et al. 1973's example): the thesis
+# text says the symmetric count at P_{0°,1}(2, 2) is 6, which this image gives.
+HARALICK = np.array([[0, 0, 1, 1],
+                     [0, 0, 1, 1],
+                     [0, 2, 2, 2],
+                     [2, 2, 3, 3]])
+
+
+def counts(P, n):
+    """Normalised matrix back to integer counts of n pairs."""
+    c = P * n
+    np.testing.assert_allclose(c, np.round(c), atol=1e-12)
+    return np.round(c).astype(int)
+
+
+# ------------------------------------------------------------------ offsets
+
+def test_offsets_thesis_angles_and_chessboard_diagonal():
+    o = F.offsets([1], [0, 45, 90, 135])
+    np.testing.assert_array_equal(o, [[0, 1], [-1, 1], [-1, 0], [-1, -1]])
+    # chessboard: the 45° neighbour at d is (−d, +d), not Euclidean-rounded
+    np.testing.assert_array_equal(F.offsets([7], [45]), [[-7, 7]])
+    np.testing.assert_array_equal(
+        F.offsets([2], F.DIRECTIONS_8_DEG),
+        [[0, 2], [-2, 2], [-2, 0], [-2, -2], [0, -2], [2, -2], [2, 0], [2, 2]])
+    np.testing.assert_array_equal(F.offsets([3], [-45, 360, 405]), [[3, 3], [0, 3], [-3, 3]])
+
+
+def test_offsets_angle_major_order_and_names():
+    o = F.offsets([1, 4], [0, 90])
+    np.testing.assert_array_equal(o, [[0, 1], [0, 4], [-1, 0], [-4, 0]])
+    names = F.feature_names([1, 4], [0, 90])
+    assert names[:4] == ["contrast_d1_a0", "contrast_d4_a0", "contrast_d1_a90", "contrast_d4_a90"]
+    assert names[4] == "homogeneity_d1_a0" and names[-1] == "energy_d4_a90"
+
+
+def test_thesis_feature_set():
+    assert F.THESIS_DISTANCES == tuple(1 + 3 * k for k in range(20))
+    assert F.THESIS_DISTANCES[-1] == 58 and F.THESIS_ANGLES_DEG == (0, 45, 90, 135)
+    o = F.offsets(F.THESIS_DISTANCES, F.THESIS_ANGLES_DEG)
+    assert o.shape == (80, 2)
+    names = F.feature_names(F.THESIS_DISTANCES, F.THESIS_ANGLES_DEG)
+    assert len(names) == 240 and len(set(names)) == 240
+    assert names[0] == "contrast_d1_a0" and names[79] == "contrast_d58_a135"
+    assert names[80] == "homogeneity_d1_a0" and names[-1] == "energy_d58_a135"
+
+
+@pytest.mark.parametrize("kw", [dict(distances=[0], angles_deg=[0]),
+                                dict(distances=[1.5], angles_deg=[0]),
+                                dict(distances=[], angles_deg=[0]),
+                                dict(distances=[1], angles_deg=[30]),
+                                dict(distances=[1], angles_deg=[])])
+def test_offsets_bad_input(kw):
+    with pytest.raises(ValueError):
+        F.offsets(**kw)
+
+
+# ------------------------------------------------------------------- matrices
+
+def test_glcm_fig_5_7_hand_worked():
+    P = F.glcm(HARALICK, None, F.offsets([1], [0, 135]), 4)
+    assert P.shape == (4, 4, 2)
+    np.testing.assert_allclose(P.sum(axis=(0, 1)), 1.0)
+    # 0°: 12 horizontal pairs (pixel, right neighbour)
+    c0 = counts(P[:, :, 0], 12)
+    np.testing.assert_array_equal(c0, [[2, 2, 1, 0],
+                                       [0, 2, 0, 0],
+                                       [0, 0, 3, 1],
+                                       [0, 0, 0, 1]])
+    # 135°: 9 pairs (pixel, upper-left neighbour)
+    c135 = counts(P[:, :, 1], 9)
+    np.testing.assert_array_equal(c135, [[1, 0, 0, 0],
+                                         [1, 1, 0, 0],
+                                         [3, 1, 0, 0],
+                                         [0, 0, 2, 0]])
+    # symmetrised counts are the figure's / Haralick's matrices, 6 at (2, 2)
+    s0 = c0 + c0.T
+    assert s0[2, 2] == 6
+    np.testing.assert_array_equal(s0, [[4, 2, 1, 0], [2, 4, 0, 0], [1, 0, 6, 1], [0, 0, 1, 2]])
+    np.testing.assert_array_equal(c135 + c135.T,
+                                  [[2, 1, 3, 0], [1, 2, 1, 0], [3, 1, 0, 2], [0, 0, 2, 0]])
+
+
+def _skimage_equivalent(img, dr, dc, levels):
+    # scikit-image uses (round(d sin θ), round(d cos θ)); choose d, θ to hit (dr, dc) exactly
+    d, theta = np.hypot(dr, dc), np.arctan2(dr, dc)
+    return graycomatrix(img, [d], [theta], levels=levels, symmetric=False, normed=True)[:, :, 0, 0]
+
+
+def test_glcm_equals_skimage_axis_aligned():
+    rng = np.random.default_rng(5)
+    img = rng.integers(0, 6, size=(17, 21)).astype(np.uint8)
+    for d in (1, 2, 5):
+        P = F.glcm(img, None, F.offsets([d], [0, 90, 180, 270]), 6)
+        np.testing.assert_allclose(P[:, :, 0], graycomatrix(img, [d], [0], 6, normed=True)[:, :, 0, 0])
+        # scikit-image's π/2 is the pixel *below*: our 270°; our 90° is its 3π/2
+        np.testing.assert_allclose(P[:, :, 3], graycomatrix(img, [d], [np.pi / 2], 6, normed=True)[:, :, 0, 0])
+        np.testing.assert_allclose(P[:, :, 1], graycomatrix(img, [d], [3 * np.pi / 2], 6, normed=True)[:, :, 0, 0])
+        np.testing.assert_allclose(P[:, :, 2], graycomatrix(img, [d], [np.pi], 6, normed=True)[:, :, 0, 0])
+
+
+def test_glcm_equals_skimage_all_directions_and_distances():
+    rng = np.random.default_rng(6)
+    img = rng.integers(0, 8, size=(23, 19)).astype(np.uint8)
+    offs = F.offsets([1, 2, 4, 7], F.DIRECTIONS_8_DEG)
+    P = F.glcm(img, np.ones(img.shape, bool), offs, 8)
+    for k, (dr, dc) in enumerate(offs):
+        np.testing.assert_allclose(P[:, :, k], _skimage_equivalent(img, dr, dc, 8), atol=1e-15)
+
+
+def test_glcm_masked_pairs_excluded_hand_worked():
+    img = HARALICK.copy()
+    img[2, 1] = 99  # invalid pixel: its value must never be read
+    valid = np.ones((4, 4), bool)
+    valid[2, 1] = False
+    P = F.glcm(img, valid, F.offsets([1], [0]), 4)[:, :, 0]
+    # row 2 loses the pairs (2,0)-(2,1) and (2,1)-(2,2): 10 pairs left
+    np.testing.assert_array_equal(counts(P, 10), [[2, 2, 0, 0],
+                                                  [0, 2, 0, 0],
+                                                  [0, 0, 2, 1],
+                                                  [0, 0, 0, 1]])
+    # 90° (pixel above): pairs through (2,1) are (3,1)->(2,1) and (2,1)->(1,1)
+    P90 = F.glcm(img, valid, F.offsets([1], [90]), 4)[:, :, 0]
+    # full 90° counts minus (2->2) from (3,1)->(2,1) and (2->0) from (2,1)->(1,1)
+    full = counts(F.glcm(HARALICK, None, F.offsets([1], [90]), 4)[:, :, 0], 12)
+    expect = full.copy()
+    expect[2, 2] -= 1
+    expect[2, 0] -= 1
+    np.testing.assert_array_equal(counts(P90, 10), expect)
+
+
+def test_masked_equals_unmasked_on_subimage():
+    # masking everything outside a window = computing on the window itself
+    rng = np.random.default_rng(2)
+    img = rng.integers(0, 16, size=(30, 30))
+    valid = np.zeros(img.shape, bool)
+    valid[5:25, 8:22] = True
+    offs = F.offsets([1, 3, 6], F.THESIS_ANGLES_DEG)
+    np.testing.assert_allclose(F.glcm(img, valid, offs, 16), F.glcm(img[5:25, 8:22], None, offs, 16))
+
+
+# ------------------------------------------------------------------- features
+
+def test_features_on_known_matrices():
+    L = 5
+    diag = np.eye(L)[:, :, None] / L
+    con, hom, ene = F.features_from_glcm(diag)
+    assert con == 0 and np.isclose(hom, 1) and np.isclose(ene, 1 / L)
+    uni = np.full((L, L), 1 / L**2)
+    con, hom, ene = F.features_from_glcm(uni)
+    assert np.isclose(con, (L**2 - 1) / 6)  # E(i−j)² of two independent uniform levels
+    k = np.arange(-(L - 1), L)
+    assert np.isclose(hom, np.sum((L - np.abs(k)) / (1 + np.abs(k))) / L**2)
+    assert np.isclose(ene, 1 / L**2)
+    # a 2-level matrix where thesis homogeneity differs from scikit-image's
+    P = np.array([[0.0, 0.5, 0.0], [0.0, 0.0, 0.0], [0.5, 0.0, 0.0]])
+    con, hom, ene = F.features_from_glcm(P)
+    assert np.isclose(con, 0.5 * 1 + 0.5 * 4)
+    assert np.isclose(hom, 0.5 / 2 + 0.5 / 3)  # skimage: 0.5/2 + 0.5/5
+    assert np.isclose(ene, 0.5)  # skimage "energy" would be sqrt(0.5)
+
+
+def test_features_of_constant_and_checkerboard_images():
+    f = F.cooccurrence_features(np.full((6, 6), 3), None, F.offsets([1, 2], [0, 45]), 4)
+    np.testing.assert_allclose(f, [0] * 4 + [1] * 4 + [1] * 4)
+    cb = (np.indices((6, 6)).sum(axis=0) % 2)
+    f = F.cooccurrence_features(cb, None, F.offsets([1], [0, 45]), 2)
+    # 0°: every pair differs, 15 are 0->1 and 15 are 1->0; 45°: every pair equal,
+    # 13 of the 25 pairs are 0->0 and 12 are 1->1
+    np.testing.assert_allclose(f, [1, 0, 0.5, 1, 0.5, (13**2 + 12**2) / 25**2])
+
+
+def test_fast_features_equal_matrix_features():
+    rng = np.random.default_rng(3)
+    img = rng.integers(0, 32, size=(40, 37))
+    valid = rng.random(img.shape) > 0.2
+    offs = F.offsets([1, 4, 7, 10], F.THESIS_ANGLES_DEG)
+    fast = F.cooccurrence_features(img, valid, offs, 32)
+    slow = F.features_from_glcm(F.glcm(img, valid, offs, 32))
+    np.testing.assert_allclose(fast, slow, rtol=1e-12)
+    assert fast.shape == (48,)
+
+
+def test_energy_sort_path_matches_bincount(monkeypatch):
+    rng = np.random.default_rng(4)
+    img = rng.integers(0, 10, size=(20, 20))
+    offs = F.offsets([1, 2], [0, 90])
+    ref = F.cooccurrence_features(img, None, offs, 10)
+    monkeypatch.setattr(F, "_MAX_BINCOUNT_BINS", 1)
+    np.testing.assert_allclose(F.cooccurrence_features(img, None, offs, 10), ref, rtol=1e-14)
+
+
+def test_directional_contrast_upper_triangle_hand_worked():
+    img = np.array([[0, 1],
+                    [2, 4]])
+    dc = F.directional_contrast(img, None, 5)
+    # 0°: 0->1, 2->4 rise: (1 + 4)/2; 180°: none; 90° (above): 2->0, 4->1 none;
+    # 270° (below): 0->2, 1->4: (4 + 9)/2; 45°: 2->1 none; 225°: 1->2: 1;
+    # 135°: 4->0 none; 315°: 0->4: 16
+    np.testing.assert_allclose(dc, [2.5, 0, 0, 0, 0, 1, 6.5, 16])
+
+
+def test_directional_contrast_halves_sum_to_full_contrast():
+    rng = np.random.default_rng(7)
+    img = rng.integers(0, 20, size=(25, 25))
+    valid = rng.random(img.shape) > 0.1
+    dc = F.directional_contrast(img, valid, 20)
+    full = F.cooccurrence_features(img, valid, F.offsets([1], F.DIRECTIONS_8_DEG[:4]), 20)[:4]
+    np.testing.assert_allclose(dc[:4] + dc[4:], full)
+    # equals the upper triangle of the masked matrix
+    P = F.glcm(img, valid, F.offsets([1], F.DIRECTIONS_8_DEG), 20)
+    i, j = np.indices((20, 20))
+    np.testing.assert_allclose(dc, np.einsum("ij,ijk->k", np.where(j > i, (i - j) ** 2, 0), P))
+
+
+# --------------------------------------------------------------- bad input
+
+def test_glcm_bad_input():
+    img = np.zeros((10, 12), int)
+    off = F.offsets([1], [0])
+    with pytest.raises(ValueError, match=r"10x12.*\(-10, 10\)"):
+        F.glcm(img, None, F.offsets([10], [45]), 4)
+    with pytest.raises(ValueError, match=r"10x12.*\(0, 12\)"):
+        F.cooccurrence_features(img, None, F.offsets([12], [0]), 4)
+    with pytest.raises(ValueError, match="empty"):
+        F.glcm(img, np.zeros((10, 12), bool), off, 4)
+    with pytest.raises(ValueError, match="dtype"):
+        F.glcm(img.astype(float), None, off, 4)
+    with pytest.raises(ValueError, match="2-D"):
+        F.glcm(np.zeros((4, 4, 3), int), None, off, 4)
+    with pytest.raises(ValueError, match="bool"):
+        F.glcm(img, np.ones((10, 12), int), off, 4)
+    with pytest.raises(ValueError, match="shape"):
+        F.glcm(img, np.ones((10, 11), bool), off, 4)
+    with pytest.raises(ValueError, match=r"outside \[0, levels\)"):
+        F.glcm(img + 4, None, off, 4)
+    with pytest.raises(ValueError, match=r"outside \[0, levels\)"):
+        F.cooccurrence_features(img - 1, None, off, 4)
+    with pytest.raises(ValueError, match="levels"):
+        F.glcm(img, None, off, 0)
+    with pytest.raises(ValueError, match="offsets"):
+        F.glcm(img, None, np.array([[0.5, 1.0]]), 4)
+    # valid pixels exist but no valid pair at this offset
+    v = np.zeros((10, 12), bool)
+    v[:, ::2] = True
+    with pytest.raises(ValueError, match=r"offset \(Δrow, Δcol\) = \(0, 1\)"):
+        F.cooccurrence_features(img, v, off, 4)
+    with pytest.raises(ValueError, match="too small"):
+        F.directional_contrast(np.zeros((1, 5), int), None, 2)
+
+
+# --------------------------------------------------------------- to_levels
+
+def test_to_levels_hand_values_and_mask():
+    im = np.array([[[0.5, 0.5, 0.5], [1.0, 1.0, 1.0]],
+                   [[2.0, 2.0, 2.0], [np.nan, 0.2, 0.2]],
+                   [[-0.1, 0.0, 0.0], [0.0, 1.0, 0.0]]])
+    lev, ok = F.to_levels(im, 256, grey="mean")
+    np.testing.assert_array_equal(lev, [[128, 255], [255, 0], [0, 85]])
+    np.testing.assert_array_equal(ok, [[1, 1], [1, 0], [1, 1]])
+    lev, _ = F.to_levels(im, 256, grey="luminance")
+    assert lev[2, 1] == int(0.7152 * 256)
+    lev, _ = F.to_levels(im, 4, grey="green", white=2.0)
+    np.testing.assert_array_equal(lev, [[1, 2], [3, 0], [0, 2]])
+    given = np.ones((3, 2), bool)
+    given[0, 0] = False
+    lev, ok = F.to_levels(im, 256, grey="mean", valid=given)
+    assert not ok[0, 0] and lev[0, 0] == 0 and not ok[1, 1]
+
+
+def test_to_levels_encodings():
+    import colour
+
+    v = np.linspace(0, 1, 101)[None, :]
+    lev, _ = F.to_levels(v, 256, encoding="srgb")
+    expect = np.minimum(np.floor(colour.models.eotf_inverse_sRGB(v) * 256), 255)
+    np.testing.assert_array_equal(lev, expect)
+    lev, _ = F.to_levels(v, 256, encoding="gamma", gamma=2.0)
+    np.testing.assert_array_equal(lev, np.minimum(np.floor(np.sqrt(v) * 256), 255))
+
+
+def test_to_levels_bad_input():
+    im = np.ones((4, 4, 3))
+    for kw in (dict(levels=1), dict(levels=70000), dict(grey="hue"), dict(encoding="log"),
+               dict(white=0.0), dict(encoding="gamma", gamma=-1.0),
+               dict(valid=np.ones((4, 3), bool)), dict(valid=np.zeros((4, 4), bool))):
+        with pytest.raises(ValueError):
+            F.to_levels(im, **kw)
+    with pytest.raises(ValueError, match="shape"):
+        F.to_levels(np.ones((4, 4, 2)))
+    with pytest.raises(ValueError, match="no valid pixel"):
+        F.to_levels(np.full((3, 3), np.nan))
