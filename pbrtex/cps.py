@@ -1,0 +1,579 @@
+"""Colour photometric stereo (DESIGN §4): least squares for any K ≥ 3 lights and
+the 4-source Barsky–Petrou scheme with shadow / highlight rejection.
+
+Image model (DESIGN §2): an unshadowed Lambertian pixel has, per colour channel
+``c``, ``I_c = L · b_c`` with ``b_c = ρ_c (E/π) n̂`` (footprint mean of it for a
+real camera pixel).  Stacking the K photometric images gives ``I_c = S b_c``
+with the ``(K, 3)`` light matrix ``S`` whose rows are the light vectors ``L_k``
+(surface → light, :func:`pbrtex.conventions.light_vector`).
+
+Estimates returned (:class:`CPSResult`):
+
+* ``b_c = S⁺ I_c`` per channel (``S⁺`` the pseudo-inverse; with 3 images the
+  inverse), computed from the images used at that pixel;
+* the **normal** from the grey vector ``b̄ = mean_c b_c`` (equivalently
+  ``S⁺`` applied to the grey image ``g = mean_c I_c``): ``n̂ = b̄/|b̄|``;
+* the **albedo** per channel as the projection ``ρ_c = b_c · n̂`` on that common
+  normal.  For a noiseless Lambertian pixel ``b_c ∥ n̂`` and this is ``|b_c|``;
+  with noise the projection does not pick up the noise components orthogonal
+  to the normal (so it is not biased upward like ``|b_c|``) and it can be
+  slightly negative in a channel whose albedo is ≈ 0.  Albedo is in *image
+  units* (``ρ·E/π``) so :func:`pbrtex.relight.render` reproduces intensities;
+* ``p, q`` from the normal (:func:`pbrtex.conventions.gradient_from_normal`).
+
+Methods (``method=``):
+
+``"least_squares"``
+    Every image at every pixel; no rejection.  Any K ≥ 3.
+``"barsky_petrou"``
+    Exactly 4 lights (the symmetric rig, tilts 0/90/180/270, or any 4 lights of
+    which every 3 are linearly independent).  Per pixel:
+
+    1. flag image k **dark** if its grey value ``g_k < dark · max_j g_j`` or
+       ``g_k ≤ min_signal · G`` (``G``: the 99th percentile over the pixels of
+       ``max_j g_j``, the set's white level), and **saturated** if any channel
+       ``≥ saturated``;
+    2. two or more flagged → un-reconstructable (:attr:`Reason.MULTIPLE`);
+       one flagged → solve from the other three (:attr:`Reason.DARK` /
+       :attr:`Reason.SATURATED`);
+    3. none flagged: the consistency residual.  ``w`` is the null vector of
+       ``Sᵀ`` (``Σ_k w_k L_k = 0``) scaled so that ``max |w_k| = 1`` and
+       ``w_0 > 0``; for the symmetric rig ``w = (1, −1, 1, −1)``.  A Lambertian
+       unshadowed pixel has ``r = Σ_k w_k g_k = 0``; the *relative residual*
+       is ``|r| / Σ_k g_k`` (stored in :attr:`CPSResult.residual`).  If it is
+       ``≤ residual`` all four images are used (:attr:`Reason.OK`);
+    4. otherwise the culprit is chosen among the four 3-light solutions
+       (solution without image k: normal ``n⁽ᵏ⁾``, prediction ``ĝ_k = L_k·b̄⁽ᵏ⁾``
+       of the left-out image, excess colour ``e = I_k − L_k·b⁽ᵏ⁾_c``):
+
+       * *shadow* of image k is plausible if the 3-light solution is physical
+         (``n_z > 0``) and either the observation is darker than predicted
+         (``g_k < ĝ_k``, cast shadow) or light k is behind the facet
+         (``ĝ_k ≤ 0``, attached shadow), and the colour cue does not
+         contradict it (the excess is albedo-coloured rather than
+         light-coloured).  Direction cue for the ranking: the facet that
+         faces away from light k the most (smallest ``n⁽ᵏ⁾·L_k``) wins;
+       * *highlight* in image k is plausible if the observation is brighter
+         than predicted (``g_k > ĝ_k > 0``), ``n⁽ᵏ⁾`` lies within
+         ``highlight_angle`` of the half-vector of ``L_k`` and the view
+         ``(0, 0, 1)``, and the colour cue does not contradict it (the excess
+         is light-coloured rather than albedo-coloured); ranked by the angle
+         to the half-vector;
+       * the colour cue decomposes ``e = α ρ̂ + β l̂`` (``ρ̂``: albedo colour
+         of the 3-light solution, ``l̂``: ``light_colour``), albedo-coloured
+         meaning ``|α| > |β|``, light-coloured ``β > |α|``.  It is
+         *informative* only where the albedo colour differs from the light
+         colour by more than ``colour_angle``; elsewhere it contradicts
+         nothing;
+       * a highlight is preferred to a shadow only when the colour cue was
+         informative (the rig is Lambertian: without colour evidence the
+         common failure is a cast shadow); no plausible candidate →
+         :attr:`Reason.IMPLAUSIBLE`.
+
+    Any solution whose normal has ``n_z ≤ 0`` (or ``b̄ = 0``) is
+    un-reconstructable (:attr:`Reason.IMPLAUSIBLE`).
+
+Per-pixel codes: ``code = 10 · reason + k`` where ``k`` is the rejected image
+(its index in ``images``) for reasons 1–4 and 0 otherwise; see :class:`Reason`,
+:func:`encode_code` and :func:`decode_code`.
+
+Threshold defaults (:data:`DEFAULT_DARK`, :data:`DEFAULT_RESIDUAL`) were chosen
+by ``experiments/cps_thresholds.py``; see the notes next to them.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .conventions import gradient_from_normal
+
+__all__ = [
+    "Reason",
+    "CPSResult",
+    "solve",
+    "encode_code",
+    "decode_code",
+    "null_vector",
+    "symmetric_gradient",
+    "validate_lights",
+    "METHODS",
+    "DEFAULT_DARK",
+    "DEFAULT_MIN_SIGNAL",
+    "DEFAULT_SATURATED",
+    "DEFAULT_RESIDUAL",
+    "DEFAULT_HIGHLIGHT_ANGLE",
+    "DEFAULT_COLOUR_ANGLE",
+]
+
+#: Relative dark threshold: image k is flagged as shadowed where
+#: ``g_k < dark · max_j g_j``.  Measured by experiments/cps_thresholds.py.
+DEFAULT_DARK = 0.1
+#: Absolute floor relative to the set's white level (99th percentile over the
+#: pixels of the brightest image's grey value): ``g_k ≤ min_signal · G`` is dark.
+DEFAULT_MIN_SIGNAL = 0.02
+#: Saturation level (any channel ``≥ saturated``); 1.0 is the sensor clip level
+#: of display-normalised data.  ``np.inf`` disables the flag.
+DEFAULT_SATURATED = 1.0
+#: Relative consistency residual ``|Σ w_k g_k| / Σ g_k`` above which the cues
+#: look for a culprit.  Measured by experiments/cps_thresholds.py.
+DEFAULT_RESIDUAL = 0.05
+#: Highlight window: angle (radians) between the normal and the half-vector.
+DEFAULT_HIGHLIGHT_ANGLE = float(np.radians(20.0))
+#: The colour cue is used where albedo and light colours differ by more than
+#: this angle (radians, angle between the RGB vectors).
+DEFAULT_COLOUR_ANGLE = float(np.radians(5.0))
+
+_UNIT_TOL = 1e-6
+_VIEW = np.array([0.0, 0.0, 1.0])
+
+
+class Reason(enum.IntEnum):
+    """Why a pixel was solved the way it was (the tens digit of the code)."""
+
+    #: all images used
+    OK = 0
+    #: image k rejected: flagged dark (shadow); solved from the others
+    DARK = 1
+    #: image k rejected: flagged saturated (highlight); solved from the others
+    SATURATED = 2
+    #: image k rejected by the residual + cues as a shadow
+    RESIDUAL_SHADOW = 3
+    #: image k rejected by the residual + cues as a highlight
+    RESIDUAL_HIGHLIGHT = 4
+    #: un-reconstructable: two or more images flagged dark / saturated
+    MULTIPLE = 5
+    #: un-reconstructable: no plausible explanation / non-physical solution
+    IMPLAUSIBLE = 6
+
+
+_WITH_IMAGE = (Reason.DARK, Reason.SATURATED, Reason.RESIDUAL_SHADOW, Reason.RESIDUAL_HIGHLIGHT)
+_VALID_REASONS = (Reason.OK,) + _WITH_IMAGE
+
+
+def encode_code(reason: ArrayLike, image: ArrayLike = -1) -> NDArray[np.int16]:
+    """Per-pixel code ``10 · reason + k`` (``k`` = rejected image, or 0).
+
+    Parameters
+    ----------
+    reason : array_like of int
+        :class:`Reason` values.
+    image : array_like of int
+        Index of the rejected image (0–9) for reasons 1–4; ignored (use −1)
+        for the others.
+    """
+    r = np.asarray(reason, dtype=np.int16)
+    k = np.asarray(image, dtype=np.int16)
+    has = np.isin(r, np.array(_WITH_IMAGE, dtype=np.int16))
+    if np.any(has & ((k < 0) | (k > 9))):
+        raise ValueError("image: a rejected image index must be in 0..9 for reasons 1-4")
+    return (10 * r + np.where(has, k, 0)).astype(np.int16)
+
+
+def decode_code(code: ArrayLike) -> tuple[Any, Any]:
+    """Rejected image and reason of code(s).
+
+    Parameters
+    ----------
+    code : int or array_like of int
+        Codes as in :attr:`CPSResult.code`.
+
+    Returns
+    -------
+    image : int or ndarray of int
+        Index of the rejected image, −1 where no single image was rejected.
+    reason : Reason or ndarray of int
+        The :class:`Reason` (an array of its integer values for array input).
+
+    Examples
+    --------
+    >>> decode_code(12)
+    (2, <Reason.DARK: 1>)
+    >>> decode_code(50)
+    (-1, <Reason.MULTIPLE: 5>)
+    """
+    c = np.asarray(code)
+    if not np.issubdtype(c.dtype, np.integer):
+        raise ValueError(f"code: expected integers, got dtype {c.dtype}")
+    reason = c // 10
+    k = c % 10
+    if np.any((reason < 0) | (reason > max(Reason))):
+        raise ValueError("code: contains values that are not CPS codes")
+    has = np.isin(reason, np.array(_WITH_IMAGE))
+    image = np.where(has, k, -1)
+    if c.ndim == 0:
+        return int(image), Reason(int(reason))
+    return image.astype(np.int16), reason.astype(np.int16)
+
+
+@dataclass(frozen=True)
+class CPSResult:
+    """Output of :func:`solve`.  Invalid pixels are NaN in the float fields.
+
+    Attributes
+    ----------
+    albedo : ndarray, shape (H, W, 3)
+        Per-channel albedo in image units (``ρ_c E/π``).
+    normal : ndarray, shape (H, W, 3)
+        Unit normals (world frame, ``n_z > 0``).
+    p, q : ndarray, shape (H, W)
+        Gradient ``∂h/∂x``, ``∂h/∂y`` of the normal.
+    valid : ndarray of bool, shape (H, W)
+        Pixels with a reconstruction.
+    code : ndarray of int16, shape (H, W)
+        ``10 · reason + rejected image`` (:func:`decode_code`).
+    residual : ndarray, shape (H, W)
+        Relative residual of the grey images before any rejection: for K = 4
+        ``|Σ_k w_k g_k| / Σ_k g_k`` (module docstring), otherwise
+        ``‖g − S b̄‖₂ / Σ_k g_k``; 0 for K = 3, NaN where ``Σ g ≤ 0``.
+    lights : ndarray, shape (K, 3)
+        The light vectors used.
+    method : str
+        The method that produced the result.
+    """
+
+    albedo: NDArray[np.float64]
+    normal: NDArray[np.float64]
+    p: NDArray[np.float64]
+    q: NDArray[np.float64]
+    valid: NDArray[np.bool_]
+    code: NDArray[np.int16]
+    residual: NDArray[np.float64]
+    lights: NDArray[np.float64]
+    method: str
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(H, W)``."""
+        return self.valid.shape  # type: ignore[return-value]
+
+    def rejected(self) -> tuple[NDArray[np.int16], NDArray[np.int16]]:
+        """``decode_code(self.code)``: (rejected image or −1, reason) per pixel."""
+        return decode_code(self.code)
+
+
+# ----------------------------------------------------------------------------
+# input checks
+
+
+def validate_lights(lights: ArrayLike, name: str = "lights", *, min_count: int = 1) -> NDArray[np.float64]:
+    """Check light vectors: shape ``(K, 3)``, finite, unit, above the horizon.
+
+    Returns
+    -------
+    ndarray, shape (K, 3), float64
+    """
+    S = np.asarray(lights, dtype=np.float64)
+    if S.ndim != 2 or S.shape[1] != 3:
+        raise ValueError(f"{name}: expected shape (K, 3), got {S.shape}")
+    if S.shape[0] < min_count:
+        raise ValueError(f"{name}: need at least {min_count} lights, got {S.shape[0]}")
+    if not np.all(np.isfinite(S)):
+        raise ValueError(f"{name}: contains NaN or inf")
+    norms = np.linalg.norm(S, axis=1)
+    if np.any(np.abs(norms - 1.0) > _UNIT_TOL):
+        raise ValueError(f"{name}: light vectors must be unit length, got norms {norms}")
+    if np.any(S[:, 2] <= 0):
+        raise ValueError(f"{name}: every light must be above the horizon (L_z > 0), got L_z = {S[:, 2]}")
+    return S
+
+
+def _validate_images(images: ArrayLike, k: int) -> NDArray[np.float64]:
+    I = np.asarray(images)
+    if I.ndim != 4 or I.shape[-1] != 3:
+        raise ValueError(f"images: expected shape (K, H, W, 3), got {I.shape}")
+    if I.shape[0] != k:
+        raise ValueError(f"images: {I.shape[0]} images but {k} lights")
+    if I.shape[1] == 0 or I.shape[2] == 0:
+        raise ValueError(f"images: empty image shape {I.shape}")
+    if not np.issubdtype(I.dtype, np.number) or np.issubdtype(I.dtype, np.complexfloating):
+        raise ValueError(f"images: expected real numbers, got dtype {I.dtype}")
+    I = I.astype(np.float64, copy=False)
+    if not np.all(np.isfinite(I)):
+        raise ValueError("images: contains NaN or inf pixels (mask them before photometric stereo)")
+    return I
+
+
+# ----------------------------------------------------------------------------
+# helpers
+
+
+def null_vector(lights: ArrayLike) -> NDArray[np.float64]:
+    """Null vector ``w`` of ``Sᵀ`` for 4 lights: ``Σ_k w_k L_k = 0``.
+
+    Scaled so that ``max |w_k| = 1`` and ``w_0 ≥ 0``; the symmetric rig
+    (tilts 0/90/180/270, one elevation) gives ``(1, −1, 1, −1)``.
+    """
+    S = np.asarray(lights, dtype=np.float64)
+    if S.shape != (4, 3):
+        raise ValueError(f"lights: expected shape (4, 3), got {S.shape}")
+    _, sv, vt = np.linalg.svd(S.T)
+    w = vt[-1]
+    w = w / np.max(np.abs(w))
+    if w[0] < 0 or (w[0] == 0 and w[np.argmax(np.abs(w))] < 0):
+        w = -w
+    return w
+
+
+def symmetric_gradient(images: ArrayLike, elevation: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Closed-form gradient for the symmetric 4-light rig (DESIGN §4 oracle).
+
+    With lights at tilts 0, 90, 180, 270° (in this order) and one elevation
+    ``ε`` (``a = cos ε``, ``c = sin ε``), grey images ``g_k = ρ n̂·L_k`` give
+    ``g1 − g3 = −2aρp/N``, ``g2 − g4 = −2aρq/N`` and ``Σg = 4cρ/N``
+    (``N = sqrt(1+p²+q²)``), hence::
+
+        p = −(2c/a)(g1 − g3)/Σg,   q = −(2c/a)(g2 − g4)/Σg
+
+    which is the form of DESIGN §4 (consistent with pbrtex.conventions).
+
+    Parameters
+    ----------
+    images : array_like, shape (4, H, W) grey or (4, H, W, 3) RGB
+        RGB images are averaged over the channels.
+    elevation : float
+        Elevation ε in radians, in (0, π/2).
+    """
+    g = np.asarray(images, dtype=np.float64)
+    if g.ndim == 4:
+        g = g.mean(axis=-1)
+    if g.ndim != 3 or g.shape[0] != 4:
+        raise ValueError(f"images: expected shape (4, H, W[, 3]), got {np.shape(images)}")
+    if not 0 < elevation < np.pi / 2:
+        raise ValueError(f"elevation: expected radians in (0, pi/2), got {elevation}")
+    a, c = np.cos(elevation), np.sin(elevation)
+    s = g.sum(axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        p = -(2 * c / a) * (g[0] - g[2]) / s
+        q = -(2 * c / a) * (g[1] - g[3]) / s
+    return p, q
+
+
+def _lstsq_b(pinv: NDArray[np.float64], I: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``b_c = pinv · I_c``: pinv (3, K), I (K, H, W, C) → (H, W, C, 3)."""
+    return np.einsum("xk,khwc->hwcx", pinv, I, optimize=True)
+
+
+def _normal_albedo(b: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    """Normal from the grey vector, albedo by projection, physical mask."""
+    bg = b.mean(axis=2)  # (H, W, 3)
+    norm = np.linalg.norm(bg, axis=-1)
+    ok = (norm > 0) & np.isfinite(norm)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        n = bg / np.where(ok, norm, 1.0)[..., None]
+    ok &= n[..., 2] > 0
+    albedo = np.einsum("hwcx,hwx->hwc", b, n)
+    return n, albedo, ok
+
+
+def _relative_residual(g: NDArray[np.float64], S: NDArray[np.float64]) -> NDArray[np.float64]:
+    K = S.shape[0]
+    sumg = g.sum(axis=0)
+    if K == 4:
+        w = null_vector(S)
+        r = np.abs(np.tensordot(w, g, axes=1))
+    else:
+        fit = np.tensordot(S @ np.linalg.pinv(S), g, axes=1)
+        r = np.linalg.norm(g - fit, axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(sumg > 0, r / np.where(sumg > 0, sumg, 1.0), np.nan)
+
+
+def _result(b: NDArray[np.float64], reason: NDArray[np.int16], image: NDArray[np.int16],
+            residual: NDArray[np.float64], S: NDArray[np.float64], method: str) -> CPSResult:
+    n, albedo, phys = _normal_albedo(b)
+    reason = reason.copy()
+    valid = np.isin(reason, np.array(_VALID_REASONS)) & phys
+    reason[~valid & np.isin(reason, np.array(_VALID_REASONS))] = Reason.IMPLAUSIBLE
+    code = encode_code(reason, np.where(valid, image, -1))
+    n = np.where(valid[..., None], n, np.nan)
+    albedo = np.where(valid[..., None], albedo, np.nan)
+    p, q = gradient_from_normal(n)
+    return CPSResult(albedo=albedo, normal=n, p=p, q=q, valid=valid, code=code,
+                     residual=residual, lights=S.copy(), method=method)
+
+
+# ----------------------------------------------------------------------------
+# methods
+
+
+def _solve_least_squares(I: NDArray[np.float64], S: NDArray[np.float64], **_: Any) -> CPSResult:
+    if np.linalg.matrix_rank(S, tol=1e-8) < 3:
+        raise ValueError("lights: the light vectors are coplanar (rank < 3); photometric stereo is undetermined")
+    b = _lstsq_b(np.linalg.pinv(S), I)
+    shape = I.shape[1:3]
+    reason = np.zeros(shape, np.int16)
+    image = np.full(shape, -1, np.int16)
+    return _result(b, reason, image, _relative_residual(I.mean(axis=-1), S), S, "least_squares")
+
+
+def _unit(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(n > 0, v / np.where(n > 0, n, 1.0), 0.0)
+
+
+def _solve_barsky_petrou(I: NDArray[np.float64], S: NDArray[np.float64], *,
+                         dark: float = DEFAULT_DARK,
+                         min_signal: float = DEFAULT_MIN_SIGNAL,
+                         saturated: float = DEFAULT_SATURATED,
+                         residual: float = DEFAULT_RESIDUAL,
+                         highlight_angle: float = DEFAULT_HIGHLIGHT_ANGLE,
+                         light_colour: ArrayLike = (1.0, 1.0, 1.0),
+                         colour_angle: float = DEFAULT_COLOUR_ANGLE) -> CPSResult:
+    K, H, W, C = I.shape
+    if K != 4:
+        raise ValueError(f"lights: method 'barsky_petrou' needs exactly 4 lights, got {K} (use 'least_squares')")
+    for name, val, lo, hi in (("dark", dark, 0.0, 1.0), ("min_signal", min_signal, 0.0, 1.0),
+                              ("residual", residual, 0.0, np.inf),
+                              ("highlight_angle", highlight_angle, 0.0, np.pi / 2),
+                              ("colour_angle", colour_angle, 0.0, np.pi / 2)):
+        if not lo <= val <= hi:  # also rejects NaN
+            raise ValueError(f"{name}: expected a value in [{lo}, {hi}], got {val}")
+    if np.isnan(saturated):
+        raise ValueError("saturated: must be a number (np.inf disables the flag)")
+    lc = np.asarray(light_colour, dtype=np.float64)
+    if lc.shape != (3,) or not np.all(np.isfinite(lc)) or np.any(lc < 0) or not np.any(lc > 0):
+        raise ValueError(f"light_colour: expected 3 non-negative RGB values, not all 0, got {light_colour}")
+    lc = lc / np.linalg.norm(lc)
+
+    subsets = [[j for j in range(4) if j != k] for k in range(4)]
+    for k, idx in enumerate(subsets):
+        if np.linalg.cond(S[idx]) > 1e8:
+            raise ValueError(f"lights: lights {idx} are linearly dependent; barsky_petrou needs every 3 of 4 independent")
+
+    g = I.mean(axis=-1)  # (K, H, W)
+    gmax = g.max(axis=0)
+    white = float(np.percentile(gmax, 99))
+    dark_flag = (g < dark * gmax[None]) | (g <= min_signal * max(white, 0.0))
+    sat_flag = np.any(I >= saturated, axis=-1)
+    flag = dark_flag | sat_flag
+    nflag = flag.sum(axis=0)
+    rel = _relative_residual(g, S)
+
+    b_all = _lstsq_b(np.linalg.pinv(S), I)
+    b3 = [_lstsq_b(np.linalg.inv(S[idx]), I[idx]) for idx in subsets]
+
+    reason = np.full((H, W), Reason.OK, np.int16)
+    image = np.full((H, W), -1, np.int16)
+
+    many = nflag >= 2
+    reason[many] = Reason.MULTIPLE
+    one = nflag == 1
+    k_one = np.argmax(flag, axis=0).astype(np.int16)
+    sat_one = np.take_along_axis(sat_flag, k_one[None].astype(np.intp), axis=0)[0]
+    reason[one] = np.where(sat_one[one], Reason.SATURATED, Reason.DARK)
+    image[one] = k_one[one]
+
+    cue = (nflag == 0) & ~(rel <= residual)  # NaN residual (Σg ≤ 0) goes to the cues
+    if np.any(cue):
+        cos_h = np.cos(highlight_angle)
+        cos_c = np.cos(colour_angle)
+        best_s = np.full((H, W), np.inf)   # score of the best shadow (n·L_k, lower better)
+        best_h = np.full((H, W), np.inf)   # score of the best highlight (−n·H_k, lower better)
+        k_s = np.full((H, W), -1, np.int16)
+        k_h = np.full((H, W), -1, np.int16)
+        colour_h = np.zeros((H, W), bool)  # a highlight confirmed by an informative colour cue
+        for k in range(4):
+            bk = b3[k]
+            n, alb, phys = _normal_albedo(bk)
+            Lk = S[k]
+            pred_c = bk @ Lk                      # (H, W, C)
+            pred = pred_c.mean(axis=-1)
+            obs = g[k]
+            e = I[k] - pred_c                     # excess colour
+            cos_l = n @ Lk
+            half = _unit(Lk + _VIEW)
+            cos_half = n @ half
+            # colour cue: e = α ρ̂ + β l̂
+            rho_hat = _unit(np.where(np.isfinite(alb), np.maximum(alb, 0.0), 0.0))
+            informative = (rho_hat @ lc) < cos_c
+            m12 = rho_hat @ lc
+            det = 1.0 - m12 ** 2
+            er = np.einsum("hwc,hwc->hw", e, rho_hat)
+            el = e @ lc
+            with np.errstate(divide="ignore", invalid="ignore"):
+                alpha = np.where(informative, (er - m12 * el) / np.where(informative, det, 1.0), 0.0)
+                beta = np.where(informative, (el - m12 * er) / np.where(informative, det, 1.0), 0.0)
+            albedo_col = ~informative | (np.abs(alpha) > np.abs(beta))
+            light_col = ~informative | (beta > np.abs(alpha))
+            shadow_ok = cue & phys & ((obs < pred) | (pred <= 0)) & albedo_col
+            high_ok = cue & phys & (obs > pred) & (pred > 0) & (cos_half >= cos_h) & light_col
+            s_score = np.where(shadow_ok, cos_l, np.inf)
+            h_score = np.where(high_ok, -cos_half, np.inf)
+            upd = s_score < best_s
+            best_s = np.where(upd, s_score, best_s)
+            k_s = np.where(upd, k, k_s).astype(np.int16)
+            upd = h_score < best_h
+            best_h = np.where(upd, h_score, best_h)
+            k_h = np.where(upd, k, k_h).astype(np.int16)
+            colour_h = np.where(upd, informative, colour_h)
+        has_s = k_s >= 0
+        has_h = k_h >= 0
+        take_h = has_h & (colour_h | ~has_s)
+        take_s = has_s & ~take_h
+        reason[cue & take_h] = Reason.RESIDUAL_HIGHLIGHT
+        image[cue & take_h] = k_h[cue & take_h]
+        reason[cue & take_s] = Reason.RESIDUAL_SHADOW
+        image[cue & take_s] = k_s[cue & take_s]
+        reason[cue & ~take_h & ~take_s] = Reason.IMPLAUSIBLE
+
+    # assemble b from the chosen image subsets
+    b = b_all.copy()
+    for k in range(4):
+        sel = image == k
+        b[sel] = b3[k][sel]
+    invalid = ~np.isin(reason, np.array(_VALID_REASONS))
+    b[invalid] = np.nan
+    return _result(b, reason, image, rel, S, "barsky_petrou")
+
+
+#: Registry of photometric-stereo methods.
+METHODS: dict[str, Callable[..., CPSResult]] = {
+    "least_squares": _solve_least_squares,
+    "barsky_petrou": _solve_barsky_petrou,
+}
+
+
+def solve(images: ArrayLike, lights: ArrayLike, *, method: str = "auto", **options: Any) -> CPSResult:
+    """Colour photometric stereo.
+
+    Parameters
+    ----------
+    images : array_like, shape (K, H, W, 3)
+        Linear RGB intensities (any real values; noise may make some slightly
+        negative), image k lit by ``lights[k]``.  NaN / inf → ValueError.
+    lights : array_like, shape (K, 3)
+        Unit light vectors (surface → light) with ``L_z > 0``; K ≥ 3, rank 3.
+    method : {"auto", "barsky_petrou", "least_squares"}
+        ``"auto"`` (default): ``"barsky_petrou"`` for K = 4, otherwise
+        ``"least_squares"``.  See the module docstring.
+    **options
+        ``barsky_petrou`` only: ``dark`` (default :data:`DEFAULT_DARK`),
+        ``min_signal`` (:data:`DEFAULT_MIN_SIGNAL`), ``saturated``
+        (:data:`DEFAULT_SATURATED`), ``residual`` (:data:`DEFAULT_RESIDUAL`),
+        ``highlight_angle`` (radians, :data:`DEFAULT_HIGHLIGHT_ANGLE`),
+        ``light_colour`` (RGB, default white), ``colour_angle`` (radians,
+        :data:`DEFAULT_COLOUR_ANGLE`).
+
+    Returns
+    -------
+    CPSResult
+    """
+    S = validate_lights(lights, "lights", min_count=3)
+    I = _validate_images(images, S.shape[0])
+    if method == "auto":
+        method = "barsky_petrou" if S.shape[0] == 4 else "least_squares"
+    if method not in METHODS:
+        raise ValueError(f"method: unknown {method!r}; choose from {sorted(METHODS)} or 'auto'")
+    if method == "least_squares" and options:
+        raise ValueError(f"options: method 'least_squares' takes no options, got {sorted(options)}")
+    known = {"dark", "min_signal", "saturated", "residual", "highlight_angle", "light_colour", "colour_angle"}
+    unknown = set(options) - known
+    if unknown:
+        raise ValueError(f"options: unknown {sorted(unknown)}; known: {sorted(known)}")
+    return METHODS[method](I, S, **options)

@@ -1,0 +1,80 @@
+"""Lambertian rendering of a photometric-stereo result (DESIGN §5).
+
+``I_c(L') = ρ_c · max(0, n̂ · L')`` per valid pixel — the local model: no cast
+shadows, no inter-reflections.  Because the albedo of a
+:class:`pbrtex.cps.CPSResult` is in image units (``ρ E/π``), rendering with the
+photometric lights gives back the (unshadowed) input images.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .cps import validate_lights
+
+__all__ = ["render", "render_maps"]
+
+
+def render_maps(normal: ArrayLike, albedo: ArrayLike, light: ArrayLike,
+                valid: ArrayLike | None = None) -> NDArray[np.float64]:
+    """Lambertian image from normal and albedo maps.
+
+    Parameters
+    ----------
+    normal : array_like, shape (H, W, 3)
+        Unit normals (NaN allowed: those pixels render NaN).
+    albedo : array_like, shape (H, W, C)
+        Albedo in image units.
+    light : array_like, shape (3,)
+        Unit light vector (surface → light), ``L_z > 0``.
+    valid : array_like of bool, shape (H, W), optional
+        Pixels to render; the others are NaN.
+
+    Returns
+    -------
+    ndarray, shape (H, W, C), float64
+    """
+    if np.shape(light) != (3,):
+        raise ValueError(f"light: expected shape (3,), got {np.shape(light)}")
+    L = validate_lights(np.asarray(light, dtype=np.float64)[None], "light")
+    n = np.asarray(normal, dtype=np.float64)
+    a = np.asarray(albedo, dtype=np.float64)
+    if n.ndim != 3 or n.shape[-1] != 3:
+        raise ValueError(f"normal: expected shape (H, W, 3), got {n.shape}")
+    if a.ndim != 3 or a.shape[:2] != n.shape[:2]:
+        raise ValueError(f"albedo: expected shape {n.shape[:2] + ('C',)}, got {a.shape}")
+    shade = np.maximum(0.0, n @ L[0])
+    out = a * shade[..., None]
+    bad = ~np.isfinite(shade)
+    if valid is not None:
+        v = np.asarray(valid, dtype=bool)
+        if v.shape != n.shape[:2]:
+            raise ValueError(f"valid: expected shape {n.shape[:2]}, got {v.shape}")
+        bad |= ~v
+    out[bad] = np.nan
+    return out
+
+
+def render(result: Any, light: ArrayLike) -> NDArray[np.float64]:
+    """Render a CPS result (or any object with ``normal``, ``albedo``, ``valid``).
+
+    Parameters
+    ----------
+    result : CPSResult or SurfacePrediction
+        Needs attributes ``normal`` (H, W, 3), ``albedo`` (H, W, C) and
+        ``valid`` (H, W).
+    light : array_like, shape (3,)
+        Unit light vector above the horizon.
+
+    Returns
+    -------
+    ndarray, shape (H, W, C)
+        ``albedo · max(0, n·L)`` on valid pixels, NaN elsewhere.
+    """
+    for attr in ("normal", "albedo", "valid"):
+        if not hasattr(result, attr):
+            raise ValueError(f"result: has no attribute {attr!r} (expected a CPSResult or SurfacePrediction)")
+    return render_maps(result.normal, result.albedo, light, result.valid)
