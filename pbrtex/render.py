@@ -1,0 +1,662 @@
+"""Mitsuba 3 rendering of Lambertian height fields, and exact ground truth.
+
+This is the only pbrtex module that imports :mod:`mitsuba` / :mod:`drjit`
+(lazily: importing :mod:`pbrtex.render` itself does not load them).
+
+Scene model (DESIGN §2)
+-----------------------
+* The surface is a periodic height tile ``h[i, j]`` (world units) sampled with
+  spacing ``s``; sample ``(i, j)`` (any integers, taken modulo the tile) sits at
+  world ``x = j·s, y = −i·s`` (x = +col, y = −row).  The tile is repeated to
+  cover a rectangular *region*, so every view (distance) sees the **same world
+  surface**; only the crop differs.
+* The mesh has one vertex per height sample and two triangles per grid cell,
+  without vertex normals, so Mitsuba shades with the geometric (face) normal:
+  the render is a true piecewise-planar Lambertian surface.
+* The albedo is a float32 ``bitmap`` texture (``raw=True``: never sRGB
+  decoded), ``wrap_mode=repeat``, ``filter_type=bilinear``, with texcoords such
+  that texel ``(i, j)`` is centred on height sample ``(i, j)``.  Ground-truth
+  albedo is the same texture evaluated by Mitsuba at the hit points, so truth
+  and render use identical albedo values.
+* The light is a ``directional`` emitter of irradiance ``E`` whose direction is
+  :func:`pbrtex.conventions.mitsuba_direction` of the light vector ``L``.
+* The camera looks straight down −z at the view centre: ``perspective`` (the
+  field of view is derived from the pixel footprint at ``z = 0`` and the camera
+  distance) or ``orthographic`` (same footprint).  The film is an ``hdrfilm``
+  (linear RGB float32) with a **box** pixel filter.
+
+Ground truth (:meth:`LoadedScene.truth`) is computed by casting
+``truth_samples²`` stratified primary rays per pixel through the same Mitsuba
+sensor, so it is consistent with the camera, perspective included.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import subprocess
+import sys
+import warnings
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .conventions import mitsuba_direction
+
+__all__ = [
+    "VARIANTS",
+    "LLVMUnavailableError",
+    "llvm_status",
+    "select_variant",
+    "View",
+    "RenderSettings",
+    "HeightTile",
+    "mesh_region",
+    "heightfield_arrays",
+    "scene_dict",
+    "LoadedScene",
+    "load_scene",
+]
+
+log = logging.getLogger(__name__)
+
+#: Variants pbrtex can render with ("auto" picks the first usable one).
+VARIANTS = ("llvm_ad_rgb", "scalar_rgb")
+
+#: Oldest LLVM the Dr.Jit LLVM backend can compile Mitsuba's kernels with
+#: (LLVM 14 is refused by Dr.Jit; LLVM 15 aborts with ``Cannot select ... fmaximum``).
+MIN_LLVM = 16
+
+
+class LLVMUnavailableError(RuntimeError):
+    """The LLVM backend (``llvm_ad_rgb``) was requested but cannot run here."""
+
+
+# --------------------------------------------------------------------- variant
+def llvm_status() -> tuple[bool, str]:
+    """Whether Dr.Jit's LLVM backend is usable in this environment.
+
+    The check runs in a subprocess (once per process, cached) because a bad
+    LLVM can make Dr.Jit abort the whole process.  ``DRJIT_LIBLLVM_PATH``
+    selects the library, as for Dr.Jit itself.
+
+    Returns
+    -------
+    ok : bool
+    message : str
+        The detected LLVM version, or why the backend is unusable.
+    """
+    global _LLVM_STATUS
+    if _LLVM_STATUS is None:
+        code = ("import drjit as dr\n"
+                "print('VERSION', '.'.join(map(str, dr.detail.llvm_version())))\n")
+        try:
+            r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                               timeout=120, env=os.environ.copy())
+            out = r.stdout + r.stderr
+        except (OSError, subprocess.SubprocessError) as exc:  # pragma: no cover
+            _LLVM_STATUS = (False, f"cannot probe Dr.Jit's LLVM backend: {exc}")
+            return _LLVM_STATUS
+        ver = None
+        for line in r.stdout.splitlines():
+            if line.startswith("VERSION "):
+                try:
+                    ver = tuple(int(v) for v in line.split()[1].split("."))
+                except ValueError:
+                    ver = None
+        lib = os.environ.get("DRJIT_LIBLLVM_PATH")
+        where = f" (DRJIT_LIBLLVM_PATH={lib})" if lib else ""
+        if r.returncode != 0 or ver is None:
+            last = out.strip().splitlines()[-1] if out.strip() else f"exit status {r.returncode}"
+            _LLVM_STATUS = (False, f"Dr.Jit's LLVM backend failed to start{where}: {last}")
+        elif ver[0] < 0:
+            _LLVM_STATUS = (False, f"Dr.Jit found no usable LLVM library{where}; install LLVM >= {MIN_LLVM} "
+                                   "(e.g. the Debian package libllvm19) or set DRJIT_LIBLLVM_PATH")
+        elif ver[0] < MIN_LLVM:
+            _LLVM_STATUS = (False, f"Dr.Jit loaded LLVM {'.'.join(map(str, ver))}{where}, but Mitsuba's kernels "
+                                   f"need LLVM >= {MIN_LLVM}; install libllvm19 or set DRJIT_LIBLLVM_PATH")
+        else:
+            _LLVM_STATUS = (True, f"LLVM {'.'.join(map(str, ver))}{where}")
+    return _LLVM_STATUS
+
+
+_LLVM_STATUS: tuple[bool, str] | None = None
+
+
+def select_variant(requested: str = "auto") -> str:
+    """Choose and activate a Mitsuba variant.
+
+    Parameters
+    ----------
+    requested : {"auto", "llvm_ad_rgb", "scalar_rgb"}
+        ``"auto"`` uses ``llvm_ad_rgb`` when Dr.Jit's LLVM backend is usable
+        (LLVM >= 16) and otherwise falls back to ``scalar_rgb`` with a warning.
+
+    Returns
+    -------
+    str
+        The active variant.
+
+    Raises
+    ------
+    ValueError
+        Unknown variant name.
+    LLVMUnavailableError
+        ``llvm_ad_rgb`` requested explicitly but unusable (message says why).
+    """
+    variant = resolve_variant(requested)
+    import mitsuba as mi
+
+    if mi.variant() != variant:
+        mi.set_variant(variant)
+    return variant
+
+
+def resolve_variant(requested: str = "auto") -> str:
+    """The variant :func:`select_variant` would activate, without importing Mitsuba."""
+    if requested not in ("auto",) + VARIANTS:
+        raise ValueError(f"variant: unknown Mitsuba variant {requested!r}; choose auto, " + ", ".join(VARIANTS))
+    if requested == "scalar_rgb":
+        return requested
+    ok, msg = llvm_status()
+    if ok:
+        return "llvm_ad_rgb"
+    if requested == "llvm_ad_rgb":
+        raise LLVMUnavailableError(f"variant llvm_ad_rgb is not usable: {msg}")
+    warnings.warn(f"{msg}; falling back to the (slow) scalar_rgb variant", RuntimeWarning, stacklevel=2)
+    return "scalar_rgb"
+
+
+def set_thread_count(n: int | None) -> None:
+    """Limit Dr.Jit's worker threads (``None``: leave the default, all cores)."""
+    if n is None:
+        return
+    import drjit as dr
+
+    dr.set_thread_count(max(1, int(n)))
+
+
+# --------------------------------------------------------------------- specs
+@dataclass(frozen=True)
+class View:
+    """A camera looking straight down −z at ``centre``.
+
+    Attributes
+    ----------
+    image_size : (int, int)
+        ``(H, W)`` pixels.
+    footprint : float
+        World units per pixel on the plane ``z = 0`` (> 0).
+    camera : {"perspective", "orthographic"}
+    camera_distance : float
+        Height of the camera's centre of projection above ``z = 0`` (world
+        units, > 0); for the orthographic camera only the ray origin.
+    centre : (float, float)
+        World ``(x, y)`` of the view centre.
+    """
+
+    image_size: tuple[int, int]
+    footprint: float
+    camera: str = "perspective"
+    camera_distance: float = 1.0
+    centre: tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        h, w = self.image_size
+        if int(h) <= 0 or int(w) <= 0:
+            raise ValueError(f"image_size must be positive, got {self.image_size}")
+        if not self.footprint > 0:
+            raise ValueError(f"footprint must be > 0, got {self.footprint}")
+        if self.camera not in ("perspective", "orthographic"):
+            raise ValueError(f"camera: must be 'perspective' or 'orthographic', got {self.camera!r}")
+        if not self.camera_distance > 0:
+            raise ValueError(f"camera_distance must be > 0, got {self.camera_distance}")
+
+    @property
+    def extent(self) -> tuple[float, float]:
+        """``(width, height)`` of the view on ``z = 0`` in world units."""
+        return self.image_size[1] * self.footprint, self.image_size[0] * self.footprint
+
+    @property
+    def fov_x_deg(self) -> float:
+        """Horizontal field of view (degrees) of the perspective camera."""
+        return float(np.degrees(2 * np.arctan(0.5 * self.extent[0] / self.camera_distance)))
+
+
+@dataclass(frozen=True)
+class RenderSettings:
+    """Rendering parameters that do not depend on the view.
+
+    Attributes
+    ----------
+    spp : int
+        Samples per pixel (> 0).
+    sampler : str
+        Mitsuba sampler plugin (``multijitter``, ``stratified``, ``independent``, ...).
+    integrator : {"direct", "path"}
+    max_depth : int
+        Path length limit for ``path`` (``-1``: unlimited).
+    irradiance : float
+        ``E``, irradiance of the directional light across its beam (> 0).
+    """
+
+    spp: int = 16
+    sampler: str = "multijitter"
+    integrator: str = "direct"
+    max_depth: int = 8
+    irradiance: float = float(np.pi)
+
+    def __post_init__(self) -> None:
+        if int(self.spp) <= 0:
+            raise ValueError(f"spp must be > 0, got {self.spp}")
+        if self.integrator not in ("direct", "path"):
+            raise ValueError(f"integrator: must be 'direct' or 'path', got {self.integrator!r}")
+        if not self.irradiance > 0:
+            raise ValueError(f"irradiance must be > 0, got {self.irradiance}")
+
+
+@dataclass(frozen=True)
+class HeightTile:
+    """A periodic height/albedo tile placed in the world (see the module notes).
+
+    Attributes
+    ----------
+    height : ndarray, shape (N, M)
+        Heights in world units.
+    albedo : ndarray, shape (N, M, 3)
+        Linear RGB albedo in [0, 1] at the height samples.
+    spacing : float
+        World units between samples.
+    """
+
+    height: NDArray[np.float32]
+    albedo: NDArray[np.float32]
+    spacing: float
+
+    @classmethod
+    def from_surface(cls, surface: Any) -> "HeightTile":
+        """From any object with ``height``, ``albedo`` and ``spacing`` (e.g. ``textures.Surface``)."""
+        return cls(np.asarray(surface.height, np.float32), np.asarray(surface.albedo, np.float32),
+                   float(surface.spacing))
+
+    def __post_init__(self) -> None:
+        h = np.asarray(self.height)
+        a = np.asarray(self.albedo)
+        if h.ndim != 2 or min(h.shape) < 2:
+            raise ValueError(f"height: expected shape (N, M) with N, M >= 2, got {h.shape}")
+        if a.shape != h.shape + (3,):
+            raise ValueError(f"albedo: expected shape {h.shape + (3,)}, got {a.shape}")
+        if not np.all(np.isfinite(h)):
+            raise ValueError("height: contains non-finite values")
+        if not (np.all(np.isfinite(a)) and a.min() >= 0 and a.max() <= 1):
+            raise ValueError("albedo: values must be finite and in [0, 1]")
+        if not self.spacing > 0:
+            raise ValueError(f"spacing must be > 0, got {self.spacing}")
+
+
+def mesh_region(view: View, tile: HeightTile, margin: float) -> tuple[int, int, int, int]:
+    """Sample index range ``(i0, i1, j0, j1)`` (inclusive) of the mesh for a view.
+
+    The region covers the camera's view at the lowest height of the tile (a
+    perspective view widens below ``z = 0``), plus ``margin`` world units on
+    every side (for shadows cast from outside the view), plus one sample.
+    """
+    if margin < 0:
+        raise ValueError(f"margin must be >= 0, got {margin}")
+    wx, wy = view.extent
+    grow = 1.0
+    if view.camera == "perspective":
+        zmin = float(np.min(tile.height))
+        zmax = float(np.max(tile.height))
+        if zmax >= view.camera_distance:
+            raise ValueError(f"camera_distance {view.camera_distance} is inside the surface (max height {zmax})")
+        grow = max(1.0, (view.camera_distance - zmin) / view.camera_distance)
+    hx = 0.5 * wx * grow + margin
+    hy = 0.5 * wy * grow + margin
+    s = tile.spacing
+    cx, cy = view.centre
+    j0 = int(np.floor((cx - hx) / s)) - 1
+    j1 = int(np.ceil((cx + hx) / s)) + 1
+    # y = -i*s  ->  i = -y/s
+    i0 = int(np.floor(-(cy + hy) / s)) - 1
+    i1 = int(np.ceil(-(cy - hy) / s)) + 1
+    return i0, i1, j0, j1
+
+
+def heightfield_arrays(tile: HeightTile, region: tuple[int, int, int, int]
+                       ) -> tuple[NDArray[np.float32], NDArray[np.uint32], NDArray[np.float32]]:
+    """Vertex, face and texcoord arrays of the height-field mesh over a region.
+
+    Parameters
+    ----------
+    tile : HeightTile
+    region : (i0, i1, j0, j1)
+        Inclusive sample index range (any integers; the tile repeats).
+
+    Returns
+    -------
+    vertices : ndarray, shape (V, 3), float32
+        ``(j·s, −i·s, h[i mod N, j mod M])``, row-major over ``(i, j)``.
+    faces : ndarray, shape (F, 3), uint32
+        Two counter-clockwise (seen from +z, so normals point up) triangles
+        per cell, split along the ``(i, j)``–``(i+1, j+1)`` diagonal.
+    texcoords : ndarray, shape (V, 2), float32
+        ``((j + ½)/M, (i + ½)/N)``: texel ``(i mod N, j mod M)`` of the albedo
+        bitmap is centred on vertex ``(i, j)`` (the bitmap repeats).
+    """
+    i0, i1, j0, j1 = region
+    if i1 <= i0 or j1 <= j0:
+        raise ValueError(f"region: empty sample range {region}")
+    n, m = tile.height.shape
+    s = tile.spacing
+    ii = np.arange(i0, i1 + 1)
+    jj = np.arange(j0, j1 + 1)
+    nr, nc = ii.size, jj.size
+    z = np.asarray(tile.height, np.float32)[np.ix_(ii % n, jj % m)]
+    x = np.broadcast_to((jj * s)[None, :], (nr, nc))
+    y = np.broadcast_to((-ii * s)[:, None], (nr, nc))
+    vertices = np.stack([x, y, z], axis=-1).reshape(-1, 3).astype(np.float32)
+    u = np.broadcast_to(((jj + 0.5) / m)[None, :], (nr, nc))
+    v = np.broadcast_to(((ii + 0.5) / n)[:, None], (nr, nc))
+    texcoords = np.stack([u, v], axis=-1).reshape(-1, 2).astype(np.float32)
+    idx = np.arange(nr * nc, dtype=np.uint32).reshape(nr, nc)
+    a = idx[:-1, :-1]
+    b = idx[:-1, 1:]
+    c = idx[1:, 1:]
+    d = idx[1:, :-1]
+    faces = np.concatenate([np.stack([a, d, c], -1).reshape(-1, 3),
+                            np.stack([a, c, b], -1).reshape(-1, 3)], axis=0).astype(np.uint32)
+    return vertices, faces, texcoords
+
+
+# --------------------------------------------------------------------- scene
+def _sensor_dict(view: View, settings: RenderSettings) -> dict[str, Any]:
+    import mitsuba as mi
+
+    h, w = view.image_size
+    cx, cy = view.centre
+    d = view.camera_distance
+    look = mi.ScalarTransform4f().look_at(origin=[cx, cy, d], target=[cx, cy, 0.0], up=[0.0, 1.0, 0.0])
+    film = {"type": "hdrfilm", "width": int(w), "height": int(h), "rfilter": {"type": "box"},
+            "pixel_format": "rgb", "component_format": "float32", "sample_border": False}
+    sampler = {"type": settings.sampler, "sample_count": int(settings.spp)}
+    if view.camera == "perspective":
+        return {"type": "perspective", "fov": view.fov_x_deg, "fov_axis": "x", "to_world": look,
+                "near_clip": 1e-3 * d, "far_clip": 10.0 * d + 10.0, "film": film, "sampler": sampler}
+    half = 0.5 * view.extent[0]
+    return {"type": "orthographic", "to_world": look @ mi.ScalarTransform4f().scale([half, half, 1.0]),
+            "near_clip": 1e-4, "far_clip": 10.0 * d + 10.0, "film": film, "sampler": sampler}
+
+
+def _light_transform(light: Sequence[float]) -> Any:
+    import mitsuba as mi
+
+    d = mitsuba_direction(np.asarray(light, np.float64))
+    up = [0.0, 0.0, 1.0] if abs(d[2]) < 0.9 else [1.0, 0.0, 0.0]
+    return mi.ScalarTransform4f().look_at(origin=[0.0, 0.0, 0.0], target=[float(v) for v in d], up=up)
+
+
+def _integrator_dict(settings: RenderSettings) -> dict[str, Any]:
+    if settings.integrator == "direct":
+        # A delta light cannot be hit by BSDF samples: emitter sampling only.
+        return {"type": "direct", "emitter_samples": 1, "bsdf_samples": 0}
+    return {"type": "path", "max_depth": int(settings.max_depth)}
+
+
+def _build_mesh(tile: HeightTile, region: tuple[int, int, int, int]) -> Any:
+    import mitsuba as mi
+
+    vertices, faces, texcoords = heightfield_arrays(tile, region)
+    albedo = np.ascontiguousarray(tile.albedo, dtype=np.float32)
+    bsdf = mi.load_dict({"type": "diffuse", "reflectance": {
+        "type": "bitmap", "bitmap": mi.Bitmap(albedo), "raw": True,
+        "filter_type": "bilinear", "wrap_mode": "repeat"}})
+    props = mi.Properties()
+    props["bsdf"] = bsdf
+    mesh = mi.Mesh("heightfield", vertices.shape[0], faces.shape[0], props,
+                   has_vertex_normals=False, has_vertex_texcoords=True)
+    p = mi.traverse(mesh)
+    # type(...)(array) works in both JIT and scalar variants (mi.Float(ndarray) fails in scalar).
+    p["vertex_positions"] = type(p["vertex_positions"])(vertices.ravel())
+    p["faces"] = type(p["faces"])(faces.ravel())
+    p["vertex_texcoords"] = type(p["vertex_texcoords"])(texcoords.ravel())
+    p.update()
+    return mesh
+
+
+def scene_dict(tile: HeightTile, view: View, settings: RenderSettings, light: Sequence[float] = (0.0, 0.0, 1.0),
+               margin: float = 0.0) -> dict[str, Any]:
+    """Mitsuba scene dictionary (for :func:`mitsuba.load_dict`) of a height field.
+
+    Parameters
+    ----------
+    tile : HeightTile
+    view : View
+    settings : RenderSettings
+    light : (3,) array_like
+        Light vector ``L`` (surface → light).
+    margin : float
+        Extra mesh in world units around the view (for shadows cast from outside).
+
+    Returns
+    -------
+    dict
+        ``{"type": "scene", "integrator", "sensor", "light", "surface"}``; the
+        surface is an already built :class:`mitsuba.Mesh`.  Needs an active
+        variant (:func:`select_variant`).
+    """
+    return {
+        "type": "scene",
+        "integrator": _integrator_dict(settings),
+        "sensor": _sensor_dict(view, settings),
+        "light": {"type": "directional", "irradiance": float(settings.irradiance),
+                  "to_world": _light_transform(light)},
+        "surface": _build_mesh(tile, mesh_region(view, tile, margin)),
+    }
+
+
+class LoadedScene:
+    """A loaded height-field scene whose light can be changed between renders.
+
+    Use :func:`load_scene`.
+    """
+
+    def __init__(self, scene: Any, view: View, settings: RenderSettings, variant: str) -> None:
+        import mitsuba as mi
+
+        self.scene = scene
+        self.view = view
+        self.settings = settings
+        self.variant = variant
+        self.params = mi.traverse(scene)
+        self._light_key = "light.to_world"
+        if self._light_key not in self.params:  # pragma: no cover - Mitsuba API drift
+            raise RuntimeError(f"Mitsuba scene has no parameter {self._light_key!r}")
+
+    # ---------------------------------------------------------------- render
+    def set_light(self, light: Sequence[float]) -> None:
+        """Point the directional light along ``L`` (surface → light)."""
+        self.params[self._light_key] = _light_transform(light)
+        self.params.update()
+
+    def render(self, seed: int, spp: int | None = None) -> NDArray[np.float32]:
+        """Render the current light.
+
+        Parameters
+        ----------
+        seed : int
+            Sampler seed, in ``[0, 2³²)``.
+        spp : int, optional
+            Samples per pixel (default: the settings').
+
+        Returns
+        -------
+        ndarray, shape (H, W, 3), float32
+            Linear RGB radiance.
+        """
+        import mitsuba as mi
+
+        img = mi.render(self.scene, seed=int(seed) & 0xFFFFFFFF, spp=int(spp or self.settings.spp))
+        return np.array(img, dtype=np.float32).reshape(self.view.image_size + (3,))
+
+    # ----------------------------------------------------------------- truth
+    def truth(self, lights: Sequence[Sequence[float]], samples: int = 4, chunk: int = 1 << 22
+              ) -> dict[str, NDArray[np.float32]]:
+        """Exact ground-truth maps by stratified ray casting through the camera.
+
+        Per pixel, ``samples²`` primary rays at stratum centres of the pixel's
+        film footprint are cast; the maps are footprint means over the hits.
+
+        Parameters
+        ----------
+        lights : sequence of (3,) array_like
+            Light vectors ``L`` for the lit-fraction maps.
+        samples : int
+            Rays per pixel per axis (>= 1).
+        chunk : int
+            Maximum rays per batch (JIT variants).
+
+        Returns
+        -------
+        dict
+            ``height`` (H, W): mean hit z; ``p``, ``q`` (H, W): means of
+            ``−n_x/n_z``, ``−n_y/n_z`` of the face normal; ``normal``
+            (H, W, 3): normalised mean of n̂; ``albedo`` (H, W, 3): mean of
+            the albedo texture at the hits; ``lit`` (K, H, W): fraction of
+            the rays whose hit point sees light ``k`` (unoccluded shadow ray
+            and ``n̂·L > 0``); ``hit`` (H, W): fraction of rays that hit the
+            surface (1 unless the mesh does not cover the view).
+        """
+        samples = int(samples)
+        if samples < 1:
+            raise ValueError(f"truth samples must be >= 1, got {samples}")
+        lights_a = np.asarray(lights, np.float64).reshape(-1, 3)
+        lights_a = lights_a / np.linalg.norm(lights_a, axis=1, keepdims=True)
+        h, w = self.view.image_size
+        t = samples
+        # ray k -> (row, col, b, a), row-major
+        sub = (np.arange(t) + 0.5) / t
+        px = (np.arange(w)[None, :, None, None] + sub[None, None, None, :]) / w
+        py = (np.arange(h)[:, None, None, None] + sub[None, None, :, None]) / h
+        px, py = np.broadcast_arrays(px, py, np.empty((h, w, t, t)))[:2]
+        pos = np.stack([px.ravel(), py.ravel()], axis=1)
+        n_rays = pos.shape[0]
+        acc = {"hit": np.zeros(n_rays, np.float64), "z": np.zeros(n_rays), "n": np.zeros((n_rays, 3)),
+               "alb": np.zeros((n_rays, 3)), "lit": np.zeros((len(lights_a), n_rays))}
+        step = n_rays if self.variant == "scalar_rgb" else max(1, int(chunk))
+        for k0 in range(0, n_rays, step):
+            sl = slice(k0, min(n_rays, k0 + step))
+            out = self._cast(pos[sl], lights_a)
+            # A ray exactly on a triangle edge can slip through the mesh (the
+            # intersector is not watertight, and stratum centres can fall on
+            # cell diagonals): retry such rays nudged by 1e-3 pixel.
+            miss = np.flatnonzero(out["hit"] == 0)
+            if miss.size:
+                nudge = np.array([0.61e-3 / w, 0.37e-3 / h])
+                again = self._cast(pos[sl][miss] + nudge, lights_a)
+                for key, val in again.items():
+                    if key == "lit":
+                        out[key][:, miss] = val
+                    else:
+                        out[key][miss] = val
+            for key, val in out.items():
+                if key == "lit":
+                    acc[key][:, sl] = val
+                else:
+                    acc[key][sl] = val
+        hit = acc["hit"].reshape(h, w, t * t)
+        nh = np.maximum(hit.sum(-1), 1.0)
+        n = acc["n"].reshape(h, w, t * t, 3)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            pg = np.where(hit > 0, -n[..., 0] / n[..., 2], 0.0)
+            qg = np.where(hit > 0, -n[..., 1] / n[..., 2], 0.0)
+        nsum = (n * hit[..., None]).sum(2)
+        nmean = nsum / np.maximum(np.linalg.norm(nsum, axis=-1, keepdims=True), 1e-300)
+        res = {
+            "height": (acc["z"].reshape(h, w, -1) * hit).sum(-1) / nh,
+            "p": pg.sum(-1) / nh,
+            "q": qg.sum(-1) / nh,
+            "normal": nmean,
+            "albedo": (acc["alb"].reshape(h, w, t * t, 3) * hit[..., None]).sum(2) / nh[..., None],
+            "lit": acc["lit"].reshape(len(lights_a), h, w, t * t).mean(-1),
+            "hit": hit.mean(-1),
+        }
+        return {k: np.asarray(v, np.float32) for k, v in res.items()}
+
+    def _cast(self, pos: NDArray[np.float64], lights: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
+        import drjit as dr
+        import mitsuba as mi
+
+        scene = self.scene
+        sensor = scene.sensors()[0]
+        shape = scene.shapes()[0]
+        bsdf = shape.bsdf()
+        if self.variant == "scalar_rgb":
+            return _cast_scalar(scene, sensor, bsdf, pos, lights)
+        p2 = mi.Point2f(mi.Float(pos[:, 0].astype(np.float32)), mi.Float(pos[:, 1].astype(np.float32)))
+        ray, _ = sensor.sample_ray(0.0, 0.5, p2, mi.Point2f(0.5, 0.5))
+        si = scene.ray_intersect(ray)
+        valid = si.is_valid()
+        alb = bsdf.eval_diffuse_reflectance(si, valid)
+        out = {"hit": np.array(valid, np.float64),
+               "z": np.array(dr.select(valid, si.p.z, 0.0), np.float64),
+               "n": np.array(dr.select(valid, si.n, mi.Vector3f(0, 0, 1)), np.float64).T.reshape(-1, 3),
+               "alb": np.array(alb, np.float64).T.reshape(-1, 3)}
+        lit = []
+        for L in lights:
+            lv = mi.Vector3f(*[float(c) for c in L])
+            facing = valid & (dr.dot(si.n, lv) > 0)
+            occ = scene.ray_test(si.spawn_ray(lv), facing)
+            lit.append(np.array(facing & ~occ, np.float64))
+        out["lit"] = np.stack(lit) if lit else np.zeros((0, pos.shape[0]))
+        return out
+
+
+def _cast_scalar(scene: Any, sensor: Any, bsdf: Any, pos: NDArray[np.float64],
+                 lights: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
+    """One ray at a time (scalar variants); slow, meant for small images."""
+    import drjit as dr
+    import mitsuba as mi
+
+    n_rays = pos.shape[0]
+    out = {"hit": np.zeros(n_rays), "z": np.zeros(n_rays), "n": np.tile([0.0, 0.0, 1.0], (n_rays, 1)),
+           "alb": np.zeros((n_rays, 3)), "lit": np.zeros((len(lights), n_rays))}
+    lv = [mi.Vector3f(*[float(c) for c in L]) for L in lights]
+    for k in range(n_rays):
+        ray, _ = sensor.sample_ray(0.0, 0.5, mi.Point2f(float(pos[k, 0]), float(pos[k, 1])), mi.Point2f(0.5, 0.5))
+        si = scene.ray_intersect(ray)
+        if not si.is_valid():
+            continue
+        out["hit"][k] = 1.0
+        out["z"][k] = si.p.z
+        out["n"][k] = [si.n.x, si.n.y, si.n.z]
+        a = bsdf.eval_diffuse_reflectance(si)
+        out["alb"][k] = [a[0], a[1], a[2]]
+        for li, L in enumerate(lv):
+            if dr.dot(si.n, L) > 0 and not scene.ray_test(si.spawn_ray(L)):
+                out["lit"][li, k] = 1.0
+    return out
+
+
+def load_scene(tile: HeightTile, view: View, settings: RenderSettings, margin: float = 0.0,
+               variant: str = "auto") -> LoadedScene:
+    """Select the variant, build and load a height-field scene.
+
+    Parameters
+    ----------
+    tile, view, settings, margin
+        See :func:`scene_dict`.
+    variant : str
+        See :func:`select_variant`.
+
+    Returns
+    -------
+    LoadedScene
+    """
+    import mitsuba as mi
+
+    active = select_variant(variant)
+    scene = mi.load_dict(scene_dict(tile, view, settings, margin=margin))
+    return LoadedScene(scene, view, settings, active)
