@@ -1,0 +1,457 @@
+"""The synthetic capture rig: a validated, frozen description loaded from TOML.
+
+A rig file (``scenes/default.toml``, ``scenes/thesis.toml``) says which
+textures to render, with which cameras, lights and Mitsuba settings.
+Degrees exist only here, at the configuration boundary (``*_deg`` fields);
+:meth:`Rig.light_vector` converts to the library's radians-based light vectors.
+
+Geometry (DESIGN §3): the cameras look straight down at the surface plane.
+The nearest camera (relative distance 1) has a pixel footprint of
+``footprint`` world units; a camera at relative distance k has the same optics
+(same image size and field of view), so its footprint is ``k·footprint``.
+For the perspective camera the absolute distance of the near camera is
+``d_near = H·footprint / 2 / tan(fov/2)``; the orthographic option emulates the
+same footprints (a telecentric camera whose view grows with k) without
+perspective parallax.
+
+Every value is checked on loading; unknown keys are rejected.  Errors are
+:class:`RigError` (a ``ValueError``) with a one-line message naming the file
+and the key.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .conventions import image_key, light_vector
+
+__all__ = [
+    "RigError",
+    "SensorModel",
+    "Rig",
+    "load_rig",
+    "default_rig_path",
+    "CAMERAS",
+    "INTEGRATORS",
+    "VARIANTS",
+    "SAMPLERS",
+    "GAMMAS",
+]
+
+CAMERAS = ("perspective", "orthographic")
+INTEGRATORS = ("direct", "path")
+VARIANTS = ("llvm_ad_rgb", "scalar_rgb", "auto")
+SAMPLERS = ("multijitter", "stratified", "independent")
+GAMMAS = ("linear", "srgb")
+ROLES = ("photometric", "test", "reference")
+
+
+class RigError(ValueError):
+    """A rig file or override has a bad, missing or unknown value."""
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """Optional camera sensor applied to rendered radiance.
+
+    The renderer computes ``electrons ~ Poisson(gain · exposure · radiance)``
+    (no shot noise when ``gain`` is None), adds Gaussian read noise of
+    ``read_noise`` electrons, converts back (÷ gain), clips to ``[0, 1]``,
+    applies ``gamma`` and quantises to ``bits`` bits (None = float).
+
+    Attributes
+    ----------
+    exposure : float
+        Multiplier on radiance (> 0); radiance 1 = white facet facing the light.
+    gain : float or None
+        Electrons per unit exposed radiance (> 0), i.e. the full-well count at 1.
+    read_noise : float
+        Read-noise standard deviation in electrons (>= 0; needs ``gain``).
+    bits : int or None
+        Quantisation bits, 1–32, or None for no quantisation.
+    gamma : "linear", "srgb" or float
+        Output encoding: linear, the sRGB curve, or ``v ** (1/gamma)``.
+    """
+
+    exposure: float = 1.0
+    gain: float | None = None
+    read_noise: float = 0.0
+    bits: int | None = None
+    gamma: str | float = "linear"
+
+
+@dataclass(frozen=True)
+class Rig:
+    """A validated capture rig (see ``scenes/default.toml`` for every key)."""
+
+    name: str
+    textures: tuple[str, ...]
+    image_size: tuple[int, int]
+    footprint: float
+    distances: dict[str, float]
+    camera: str
+    fov_deg: float
+    elevation_deg: float
+    photometric_tilts_deg: tuple[float, ...]
+    test_tilts_deg: tuple[float, ...]
+    reference_tilts_deg: tuple[float, ...]
+    spp: int
+    sampler: str
+    mesh_oversampling: int
+    integrator: str
+    max_depth: int
+    variant: str
+    seed: int
+    truth_samples: int
+    irradiance: float
+    margin: float
+    sensor: SensorModel | None = None
+
+    # ------------------------------------------------------------------ geometry
+    def _ratio(self, label: str) -> float:
+        try:
+            return self.distances[label]
+        except KeyError:
+            raise RigError(f"unknown distance label {label!r}; valid: {list(self.distances)}") from None
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        """Distance labels, nearest first."""
+        return tuple(self.distances)
+
+    @property
+    def spacing(self) -> float:
+        """Mesh / surface sample spacing: ``footprint / mesh_oversampling`` world units."""
+        return self.footprint / self.mesh_oversampling
+
+    def ratio(self, label: str) -> float:
+        """Distance of ``label`` relative to the nearest camera (``d/d_near``)."""
+        return self._ratio(label) / next(iter(self.distances.values()))
+
+    def footprint_at(self, label: str) -> float:
+        """Pixel footprint (world units) of the camera at ``label``."""
+        return self.footprint * self.ratio(label)
+
+    def camera_distance(self, label: str) -> float:
+        """Absolute camera height above the surface plane (world units).
+
+        ``d = H·footprint / 2 / tan(fov/2) · ratio(label)``; for the
+        orthographic camera the same value is used to place the camera.
+        """
+        h = self.image_size[0]
+        d_near = h * self.footprint / 2.0 / math.tan(math.radians(self.fov_deg) / 2.0)
+        return d_near * self.ratio(label)
+
+    def view_size(self, label: str) -> tuple[float, float]:
+        """``(height, width)`` in world units of the surface seen at ``label``."""
+        f = self.footprint_at(label)
+        return (self.image_size[0] * f, self.image_size[1] * f)
+
+    def surface_size(self) -> tuple[float, float]:
+        """``(height, width)`` world units of surface to build: farthest view + 2·margin."""
+        vh, vw = self.view_size(self.labels[-1])
+        return (vh + 2 * self.margin, vw + 2 * self.margin)
+
+    # -------------------------------------------------------------------- lights
+    def lights(self) -> list[tuple[float, tuple[str, ...]]]:
+        """Unique tilts (degrees, in [0, 360)) with their roles, sorted by tilt.
+
+        Returns
+        -------
+        list of (tilt_deg, roles)
+            ``roles`` is a tuple drawn from ``("photometric", "test",
+            "reference")`` in that order.
+        """
+        roles: dict[float, list[str]] = {}
+        for role, tilts in zip(ROLES, (self.photometric_tilts_deg, self.test_tilts_deg,
+                                       self.reference_tilts_deg)):
+            for t in tilts:
+                key = _wrap_deg(t)
+                roles.setdefault(key, [])
+                if role not in roles[key]:
+                    roles[key].append(role)
+        return [(t, tuple(r for r in ROLES if r in roles[t])) for t in sorted(roles)]
+
+    def light_vector(self, tilt_deg: float) -> NDArray[np.float64]:
+        """Unit light vector L (surface → light) for a tilt at the rig's elevation."""
+        return light_vector(np.radians(tilt_deg), np.radians(self.elevation_deg))
+
+    def image_key(self, tilt_deg: float) -> str:
+        """File stem ``eEEE_tTTT`` of the image lit from ``tilt_deg``."""
+        return image_key(np.radians(self.elevation_deg), np.radians(tilt_deg))
+
+    # ---------------------------------------------------------------- manifests
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able dict of every field (tuples become lists)."""
+        d = asdict(self)
+        for k, v in list(d.items()):
+            if isinstance(v, tuple):
+                d[k] = list(v)
+        d["distances"] = dict(self.distances)
+        return d
+
+
+# --------------------------------------------------------------------------
+# Loading and validation
+# --------------------------------------------------------------------------
+
+def default_rig_path() -> Path:
+    """``scenes/default.toml`` next to the package."""
+    return Path(__file__).resolve().parents[1] / "scenes" / "default.toml"
+
+
+#: Defaults for keys a rig file may omit (DESIGN §3).  ``name`` defaults to the file stem.
+DEFAULTS: dict[str, Any] = {
+    "textures": "all",
+    "image_size": [96, 96],
+    "footprint": 0.01,
+    "distances": {"A": 1.0, "B": 1.5, "C": 2.0},
+    "camera": "perspective",
+    "fov_deg": 30.0,
+    "elevation_deg": 55.0,
+    "photometric_tilts_deg": [0.0, 90.0, 180.0, 270.0],
+    "test_tilts_deg": [float(t) for t in range(0, 360, 30)],
+    "reference_tilts_deg": [10.0, 100.0, 190.0, 280.0],
+    "spp": 32,
+    "sampler": "multijitter",
+    "mesh_oversampling": 2,
+    "integrator": "direct",
+    "max_depth": 2,
+    "variant": "auto",
+    "seed": 0,
+    "truth_samples": 4,
+    "irradiance": math.pi,
+    "margin": 0.25,
+    "sensor": None,
+}
+
+_SENSOR_KEYS = {f.name for f in fields(SensorModel)}
+_RIG_KEYS = {f.name for f in fields(Rig)}
+
+
+def _wrap_deg(t: float) -> float:
+    w = float(t) % 360.0
+    return 0.0 if w == 360.0 else w
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+class _Checker:
+    """Builds error messages naming the source (file or overrides) and the key."""
+
+    def __init__(self, sources: Mapping[str, str]):
+        self.sources = sources
+
+    def fail(self, key: str, msg: str) -> RigError:
+        return RigError(f"{self.sources.get(key.split('.')[0], 'rig')}: {key}: {msg}")
+
+    def number(self, key: str, v: Any, *, lo: float | None = None, hi: float | None = None,
+               lo_open: bool = False, hi_open: bool = False) -> float:
+        if not _is_number(v) or not math.isfinite(v):
+            raise self.fail(key, f"expected a finite number, got {v!r}")
+        v = float(v)
+        if lo is not None and (v < lo or (lo_open and v == lo)):
+            raise self.fail(key, f"must be {'>' if lo_open else '>='} {lo:g}, got {v:g}")
+        if hi is not None and (v > hi or (hi_open and v == hi)):
+            raise self.fail(key, f"must be {'<' if hi_open else '<='} {hi:g}, got {v:g}")
+        return v
+
+    def integer(self, key: str, v: Any, *, lo: int | None = None) -> int:
+        if isinstance(v, bool) or not isinstance(v, int):
+            if isinstance(v, float) and v.is_integer():
+                v = int(v)
+            else:
+                raise self.fail(key, f"expected an integer, got {v!r}")
+        if lo is not None and v < lo:
+            raise self.fail(key, f"must be >= {lo}, got {v}")
+        return int(v)
+
+    def choice(self, key: str, v: Any, valid: tuple[str, ...]) -> str:
+        if v not in valid:
+            raise self.fail(key, f"{v!r} is not one of {list(valid)}")
+        return v
+
+    def tilts(self, key: str, v: Any, *, min_count: int = 1) -> tuple[float, ...]:
+        if not isinstance(v, (list, tuple)):
+            raise self.fail(key, f"expected a list of tilts in degrees, got {v!r}")
+        out = tuple(self.number(f"{key}[{i}]", t) for i, t in enumerate(v))
+        if len(out) < min_count:
+            raise self.fail(key, f"needs at least {min_count} tilts, got {len(out)}")
+        wrapped = [_wrap_deg(t) for t in out]
+        if len(set(wrapped)) != len(wrapped):
+            raise self.fail(key, f"duplicate tilts in {list(out)}")
+        return out
+
+
+def _validate(raw: Mapping[str, Any], sources: Mapping[str, str]) -> Rig:
+    ck = _Checker(sources)
+    unknown = sorted(set(raw) - _RIG_KEYS)
+    if unknown:
+        k = unknown[0]
+        raise ck.fail(k, f"unknown key; valid keys: {', '.join(sorted(_RIG_KEYS))}")
+    d = dict(DEFAULTS)
+    d.update(raw)
+
+    name = d.get("name")
+    if not isinstance(name, str) or not name.strip():
+        raise ck.fail("name", f"expected a non-empty string, got {name!r}")
+
+    # textures: "all", a list, or a comma-separated string; checked against the catalogue
+    from .textures import catalogue  # local: textures imports nothing from here
+
+    valid_ids = list(catalogue())
+    tex = d["textures"]
+    if isinstance(tex, str):
+        tex = valid_ids if tex.strip().lower() == "all" else [t.strip() for t in tex.split(",") if t.strip()]
+    if not isinstance(tex, (list, tuple)) or not tex or not all(isinstance(t, str) for t in tex):
+        raise ck.fail("textures", f"expected \"all\" or a non-empty list of texture ids, got {d['textures']!r}")
+    bad = [t for t in tex if t not in valid_ids]
+    if bad:
+        raise ck.fail("textures", f"unknown texture id(s) {bad}; valid ids: {', '.join(valid_ids)}")
+    if len(set(tex)) != len(tex):
+        raise ck.fail("textures", f"duplicate texture ids in {list(tex)}")
+
+    size = d["image_size"]
+    if isinstance(size, int) and not isinstance(size, bool):
+        size = [size, size]
+    if not isinstance(size, (list, tuple)) or len(size) != 2:
+        raise ck.fail("image_size", f"expected [height, width] in pixels, got {d['image_size']!r}")
+    size = tuple(ck.integer(f"image_size[{i}]", v, lo=1) for i, v in enumerate(size))
+
+    footprint = ck.number("footprint", d["footprint"], lo=0.0, lo_open=True)
+
+    dist = d["distances"]
+    if not isinstance(dist, Mapping) or not dist:
+        raise ck.fail("distances", f"expected a table label -> relative distance, got {dist!r}")
+    distances: dict[str, float] = {}
+    prev = 0.0
+    for label, v in dist.items():
+        if not isinstance(label, str) or not label or not label.replace("_", "").isalnum():
+            raise ck.fail("distances", f"label {label!r} must be a non-empty alphanumeric name")
+        x = ck.number(f"distances.{label}", v, lo=0.0, lo_open=True)
+        if x <= prev:
+            raise ck.fail(f"distances.{label}", f"distances must be strictly increasing, got {x:g} after {prev:g}")
+        distances[label] = x
+        prev = x
+
+    camera = ck.choice("camera", d["camera"], CAMERAS)
+    fov = ck.number("fov_deg", d["fov_deg"], lo=0.0, hi=180.0, lo_open=True, hi_open=True)
+    elevation = ck.number("elevation_deg", d["elevation_deg"], lo=0.0, hi=90.0, lo_open=True)
+    photometric = ck.tilts("photometric_tilts_deg", d["photometric_tilts_deg"], min_count=3)
+    test = ck.tilts("test_tilts_deg", d["test_tilts_deg"])
+    reference = ck.tilts("reference_tilts_deg", d["reference_tilts_deg"])
+
+    spp = ck.integer("spp", d["spp"], lo=1)
+    sampler = ck.choice("sampler", d["sampler"], SAMPLERS)
+    overs = ck.integer("mesh_oversampling", d["mesh_oversampling"], lo=2)
+    integrator = ck.choice("integrator", d["integrator"], INTEGRATORS)
+    max_depth = ck.integer("max_depth", d["max_depth"], lo=1)
+    if integrator == "path" and max_depth < 2:
+        raise ck.fail("max_depth", f"the path integrator needs max_depth >= 2, got {max_depth}")
+    variant = ck.choice("variant", d["variant"], VARIANTS)
+    seed = ck.integer("seed", d["seed"], lo=0)
+    truth = ck.integer("truth_samples", d["truth_samples"], lo=1)
+    irradiance = ck.number("irradiance", d["irradiance"], lo=0.0, lo_open=True)
+    margin = ck.number("margin", d["margin"], lo=0.0)
+    sensor = _validate_sensor(d["sensor"], ck)
+
+    rig = Rig(name=name.strip(), textures=tuple(tex), image_size=size, footprint=footprint,
+              distances=distances, camera=camera, fov_deg=fov, elevation_deg=elevation,
+              photometric_tilts_deg=photometric, test_tilts_deg=test, reference_tilts_deg=reference,
+              spp=spp, sampler=sampler, mesh_oversampling=overs, integrator=integrator,
+              max_depth=max_depth, variant=variant, seed=seed, truth_samples=truth,
+              irradiance=irradiance, margin=margin, sensor=sensor)
+    # distinct lights must have distinct file names (integer degrees)
+    keys: dict[str, float] = {}
+    for t, _ in rig.lights():
+        k = rig.image_key(t)
+        if k in keys:
+            raise ck.fail("test_tilts_deg", f"tilts {keys[k]:g} and {t:g} give the same image name {k} "
+                                            "(file names use integer degrees)")
+        keys[k] = t
+    return rig
+
+
+def _validate_sensor(v: Any, ck: _Checker) -> SensorModel | None:
+    if v is None or v is False:
+        return None
+    if not isinstance(v, Mapping):
+        raise ck.fail("sensor", f"expected a table of sensor settings, got {v!r}")
+    unknown = sorted(set(v) - _SENSOR_KEYS)
+    if unknown:
+        raise ck.fail(f"sensor.{unknown[0]}", f"unknown key; valid keys: {', '.join(sorted(_SENSOR_KEYS))}")
+    s = {**asdict(SensorModel()), **v}
+    exposure = ck.number("sensor.exposure", s["exposure"], lo=0.0, lo_open=True)
+    gain = s["gain"]
+    if gain is not None:
+        gain = ck.number("sensor.gain", gain, lo=0.0, lo_open=True)
+    read_noise = ck.number("sensor.read_noise", s["read_noise"], lo=0.0)
+    if read_noise > 0 and gain is None:
+        raise ck.fail("sensor.read_noise", "read noise is in electrons and needs sensor.gain")
+    bits = s["bits"]
+    if bits is not None:
+        bits = ck.integer("sensor.bits", bits, lo=1)
+        if bits > 32:
+            raise ck.fail("sensor.bits", f"must be <= 32, got {bits}")
+    gamma = s["gamma"]
+    if isinstance(gamma, str):
+        gamma = gamma.lower()
+        ck.choice("sensor.gamma", gamma, GAMMAS)
+    else:
+        gamma = ck.number("sensor.gamma", gamma, lo=0.0, lo_open=True)
+    return SensorModel(exposure=exposure, gain=gain, read_noise=read_noise, bits=bits, gamma=gamma)
+
+
+def load_rig(path: str | Path | None = None, overrides: Mapping[str, Any] | None = None) -> Rig:
+    """Load and validate a rig description.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        TOML rig file; default :func:`default_rig_path` (``scenes/default.toml``).
+    overrides : mapping, optional
+        Field → value applied over the file (e.g. from the command line:
+        ``{"textures": "T1,T5", "variant": "scalar_rgb", "seed": 3}``).  Values
+        that are None are ignored.  A ``sensor`` mapping is merged into the
+        file's sensor table; other values replace the file's.
+
+    Returns
+    -------
+    Rig
+
+    Raises
+    ------
+    RigError
+        Missing or unparsable file, unknown key, or a bad value; the one-line
+        message names the file (or "overrides") and the key.
+    """
+    p = Path(path) if path is not None else default_rig_path()
+    try:
+        with open(p, "rb") as fh:
+            raw = tomllib.load(fh)
+    except FileNotFoundError:
+        raise RigError(f"{p}: rig file does not exist") from None
+    except IsADirectoryError:
+        raise RigError(f"{p}: is a folder, expected a rig TOML file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise RigError(f"{p}: invalid TOML: {exc}") from None
+    sources = {k: str(p) for k in set(raw) | _RIG_KEYS}
+    raw.setdefault("name", p.stem)
+    for k, v in (overrides or {}).items():
+        if v is None:
+            continue
+        sources[k] = "overrides"
+        if k == "sensor" and isinstance(v, Mapping) and isinstance(raw.get("sensor"), Mapping):
+            raw[k] = {**raw["sensor"], **v}
+        else:
+            raw[k] = v
+    return _validate(raw, sources)
