@@ -232,7 +232,9 @@ def sequential_forward_selection(ref_X: ArrayLike, ref_y: ArrayLike, train_X: Ar
     ``cv=[(ref_idx, train_idx)]`` on the stacked sets with a 1-NN estimator;
     the tests use it as a cross-check) but it returns no error curve, needs
     ``tol > 0`` and refits a ``KNeighborsClassifier`` per candidate and step
-    (~100× slower here); mlxtend is not a dependency.  This implementation is
+    (about 20× slower at thesis scale: 100 references, 600 training vectors,
+    240 features, measured with 3 features selected); mlxtend is not a
+    dependency.  This implementation is
     vectorised: the squared distances ``D`` (n_train × n_ref) of the selected
     features are kept, and each candidate ``f`` is scored on
     ``D + (x_f − r_f)²`` for all candidates at once (in chunks of about
