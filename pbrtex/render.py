@@ -58,6 +58,9 @@ __all__ = [
     "scene_dict",
     "LoadedScene",
     "load_scene",
+    "effective_spp",
+    "resolve_variant",
+    "set_thread_count",
 ]
 
 log = logging.getLogger(__name__)
@@ -167,6 +170,24 @@ def resolve_variant(requested: str = "auto") -> str:
         raise LLVMUnavailableError(f"variant llvm_ad_rgb is not usable: {msg}")
     warnings.warn(f"{msg}; falling back to the (slow) scalar_rgb variant", RuntimeWarning, stacklevel=2)
     return "scalar_rgb"
+
+
+def effective_spp(sampler: str, spp: int) -> int:
+    """Samples per pixel Mitsuba actually takes for a requested count.
+
+    ``multijitter`` and ``stratified`` round the count up to a grid (e.g.
+    multijitter 32 → 35, stratified 32 → 36); pbrtex passes the rounded count
+    to Mitsuba itself so that Mitsuba does not warn at every image, and records
+    it.  Needs an active variant.
+    """
+    import mitsuba as mi
+
+    level = mi.log_level()
+    mi.set_log_level(mi.LogLevel.Error)
+    try:
+        return int(mi.load_dict({"type": sampler, "sample_count": int(spp)}).sample_count())
+    finally:
+        mi.set_log_level(level)
 
 
 def set_thread_count(n: int | None) -> None:
@@ -381,7 +402,7 @@ def _sensor_dict(view: View, settings: RenderSettings) -> dict[str, Any]:
     look = mi.ScalarTransform4f().look_at(origin=[cx, cy, d], target=[cx, cy, 0.0], up=[0.0, 1.0, 0.0])
     film = {"type": "hdrfilm", "width": int(w), "height": int(h), "rfilter": {"type": "box"},
             "pixel_format": "rgb", "component_format": "float32", "sample_border": False}
-    sampler = {"type": settings.sampler, "sample_count": int(settings.spp)}
+    sampler = {"type": settings.sampler, "sample_count": effective_spp(settings.sampler, settings.spp)}
     if view.camera == "perspective":
         return {"type": "perspective", "fov": view.fov_x_deg, "fov_axis": "x", "to_world": look,
                 "near_clip": 1e-3 * d, "far_clip": 10.0 * d + 10.0, "film": film, "sampler": sampler}
@@ -409,7 +430,7 @@ def _build_mesh(tile: HeightTile, region: tuple[int, int, int, int]) -> Any:
     import mitsuba as mi
 
     vertices, faces, texcoords = heightfield_arrays(tile, region)
-    albedo = np.ascontiguousarray(tile.albedo, dtype=np.float32)
+    albedo = np.array(tile.albedo, dtype=np.float32, order="C", copy=True)  # Bitmap needs a writable array
     bsdf = mi.load_dict({"type": "diffuse", "reflectance": {
         "type": "bitmap", "bitmap": mi.Bitmap(albedo), "raw": True,
         "filter_type": "bilinear", "wrap_mode": "repeat"}})
@@ -471,6 +492,8 @@ class LoadedScene:
         self.settings = settings
         self.variant = variant
         self.params = mi.traverse(scene)
+        #: Samples per pixel actually rendered (the sampler's rounded count).
+        self.spp = int(scene.sensors()[0].sampler().sample_count())
         self._light_key = "light.to_world"
         if self._light_key not in self.params:  # pragma: no cover - Mitsuba API drift
             raise RuntimeError(f"Mitsuba scene has no parameter {self._light_key!r}")
@@ -489,7 +512,7 @@ class LoadedScene:
         seed : int
             Sampler seed, in ``[0, 2³²)``.
         spp : int, optional
-            Samples per pixel (default: the settings').
+            Samples per pixel (default: the sampler's, :attr:`spp`).
 
         Returns
         -------
@@ -498,7 +521,7 @@ class LoadedScene:
         """
         import mitsuba as mi
 
-        img = mi.render(self.scene, seed=int(seed) & 0xFFFFFFFF, spp=int(spp or self.settings.spp))
+        img = mi.render(self.scene, seed=int(seed) & 0xFFFFFFFF, spp=int(spp or self.spp))
         return np.array(img, dtype=np.float32).reshape(self.view.image_size + (3,))
 
     # ----------------------------------------------------------------- truth

@@ -82,7 +82,8 @@ def test_apply_model_from_mapping_and_object():
 
 @pytest.mark.parametrize("kw, word", [({"exposure": 0}, "exposure"), ({"gain": -1.0}, "gain"),
                                       ({"read_noise": -1}, "read_noise"), ({"bits": 0}, "bits"),
-                                      ({"bits": 2.5}, "bits"), ({"gamma": 0}, "gamma")])
+                                      ({"bits": 2.5}, "bits"), ({"gamma": 0}, "gamma"),
+                                      ({"gamma": "log"}, "gamma")])
 def test_bad_parameters(kw, word):
     with pytest.raises(ValueError, match=word):
         sensor.apply(np.ones(3), rng(), **kw)
@@ -91,3 +92,24 @@ def test_bad_parameters(kw, word):
 def test_negative_image_rejected():
     with pytest.raises(ValueError, match="image"):
         sensor.apply(-np.ones(3), rng())
+
+
+def test_srgb_curve_matches_colour_science():
+    import colour
+
+    img = np.linspace(0, 1, 2001)
+    out = sensor.apply(img, rng(), bits=8, gamma="srgb").astype(np.float64)
+    code = colour.models.eotf_inverse_sRGB(out) * 255
+    np.testing.assert_allclose(code, np.round(code), atol=2e-3)
+    # half a code step at the steepest point of the decoding curve (slope 2.4/1.055 at 1)
+    assert np.max(np.abs(out - img)) <= 0.5 * 2.4 / 1.055 / 255 + 1e-6
+    np.testing.assert_array_equal(sensor.apply(img, rng(), bits=8, gamma="linear"), sensor.apply(img, rng(), bits=8))
+
+
+def test_rig_sensor_model_is_accepted():
+    from pbrtex.rig import SensorModel
+
+    m = SensorModel(exposure=1.0, gain=1000.0, read_noise=2.0, bits=12, gamma="srgb")
+    a = sensor.apply_model(np.full((8, 8, 3), 0.4), m, rng(3))
+    b = sensor.apply(np.full((8, 8, 3), 0.4), rng(3), gain=1000.0, read_noise=2.0, bits=12, gamma="srgb")
+    np.testing.assert_array_equal(a, b)

@@ -1,0 +1,48 @@
+"""``pbrtex render``: render a rig into a dataset folder (DESIGN §3 layout)."""
+
+from __future__ import annotations
+
+import sys
+import time
+import warnings
+
+import click
+
+
+@click.command("render")
+@click.argument("rig", required=False, type=click.Path(dir_okay=False))
+@click.option("--out", "out", required=True, type=click.Path(file_okay=False),
+              help="Dataset folder to write (created; an interrupted render of the same rig resumes).")
+@click.option("--textures", default=None, metavar="T1,T5",
+              help="Comma-separated texture ids (default: the rig's).")
+@click.option("--variant", type=click.Choice(["auto", "llvm_ad_rgb", "scalar_rgb"]), default=None,
+              help="Mitsuba variant (default: the rig's; auto = llvm, falling back to scalar).")
+@click.option("--seed", type=int, default=None, help="Master seed (default: the rig's).")
+@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Local worker processes (each renders whole (texture, distance) jobs).")
+@click.option("--force", is_flag=True,
+              help="Render into a folder that holds another rig's render (re-rendering every file).")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def render(rig: str | None, out: str, textures: str | None, variant: str | None, seed: int | None,
+           workers: int, force: bool, quiet: bool) -> None:
+    """Render RIG (a TOML file; default: the small built-in scenes/default.toml) into --out."""
+    from .render import resolve_variant
+    from .renderjobs import render_dataset
+    from .rig import load_rig
+
+    overrides = {"textures": textures, "variant": variant, "seed": seed}
+    r = load_rig(rig, overrides)
+    t0 = time.perf_counter()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RuntimeWarning)
+        active = resolve_variant(r.variant)
+    for w in caught:
+        click.echo(f"pbrtex: warning: {w.message}", err=True)
+    manifest, results = render_dataset(r, out, variant=active, workers=workers, force=force,
+                                       progress=not quiet and sys.stderr.isatty())
+    n_img = sum(x.rendered for x in results)
+    n_truth = sum(x.truth for x in results)
+    skipped = sum(1 for x in results if x.rendered == 0 and x.truth == 0)
+    click.echo(f"pbrtex render: {n_img} images and {n_truth} truth maps written "
+               f"({skipped} of {len(results)} jobs already complete) in {time.perf_counter() - t0:.1f} s; "
+               f"manifest {manifest}")

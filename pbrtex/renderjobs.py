@@ -1,0 +1,563 @@
+"""Rendering a rig as a list of independent jobs, their executor, and the manifest.
+
+A :class:`RenderJob` is one (texture, distance): it loads the scene once,
+renders every unique light tilt of the rig (photometric, test and reference
+roles), computes the ground-truth maps and writes the DESIGN §3 layout.  Jobs
+are plain picklable dataclasses holding no Mitsuba objects (this module does
+not import Mitsuba at module level), so a distributed engine can run the very
+same jobs; :func:`run_jobs` runs them in local processes.
+
+Reproducibility: every file is written atomically, so an existing file is a
+complete one and a rerun skips it.  Each image's Mitsuba seed, and the seed of
+its sensor-noise generator, is a stable hash (SHA-256) of the rig seed, the
+texture, the distance label and the light angles: the same rig and seed give
+byte-identical files whatever the job order, the number of workers, or how
+often the run was interrupted and resumed.  (Mitsuba 3.9's ``llvm_ad_rgb``
+rendering with a box filter was measured to be bitwise reproducible for a
+fixed seed across runs, processes and thread counts; see
+``experiments/bench_render.py`` and ``tests/test_renderjobs.py``.)
+
+The surface is the same world surface at every distance: one periodic tile per
+texture (``textures.make_surface`` with the rig seed, the mesh spacing
+``footprint / mesh_oversampling`` and a shape covering the farthest view),
+placed with its mean height at ``z = 0``; each distance only crops a larger
+or smaller part of it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import shutil
+import time
+from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable, Sequence
+
+import numpy as np
+
+from . import io
+from .datasets import FORMAT, MANIFEST, image_relpath, truth_relpath
+
+__all__ = [
+    "MARKER",
+    "RenderJob",
+    "JobResult",
+    "stable_seed",
+    "tile_shape",
+    "make_jobs",
+    "run_jobs",
+    "render_dataset",
+    "write_manifest",
+    "RenderFolderError",
+]
+
+#: Small file recording which rig/seed/variant a folder is being rendered with.
+MARKER = ".pbrtex-render.json"
+
+TRUTH_NAMES = ("height", "gradient", "albedo", "normal")
+
+
+class RenderFolderError(ValueError):
+    """The output folder holds something else than a render of this rig."""
+
+
+# ----------------------------------------------------------------- seeds
+def stable_seed(*parts: Any, bits: int = 32) -> int:
+    """Deterministic integer seed from its parts (SHA-256 of their text).
+
+    Unlike Python's ``hash`` it does not change between processes.
+
+    Parameters
+    ----------
+    *parts
+        Values whose ``str`` identifies the stream (e.g. rig seed, texture,
+        distance, elevation, tilt, purpose).
+    bits : int
+        Width of the result (32 for Mitsuba's sampler seed, up to 256).
+    """
+    text = "\x1f".join(str(p) for p in parts).encode("utf-8")
+    return int.from_bytes(hashlib.sha256(text).digest(), "big") >> (256 - bits)
+
+
+# ----------------------------------------------------------------- geometry
+def mesh_spacing(rig: Any) -> float:
+    """World units between mesh vertices: the near footprint / mesh oversampling."""
+    return float(rig.footprint) / float(rig.mesh_oversampling)
+
+
+def tile_shape(rig: Any) -> tuple[int, int]:
+    """Samples ``(N, M)`` of the surface tile: the farthest view plus the margins.
+
+    So no view (and no shadow cast into it from the margin) sees the tile
+    repeat.  Rounded up to even counts.
+    """
+    s = mesh_spacing(rig)
+    far = list(rig.distances)[-1]
+    vh, vw = rig.view_size(far)
+    m2 = 2.0 * float(rig.margin)
+    n = int(math.ceil((vh + m2) / s - 1e-9))
+    m = int(math.ceil((vw + m2) / s - 1e-9))
+    return n + n % 2, m + m % 2
+
+
+# ----------------------------------------------------------------- jobs
+@dataclass(frozen=True)
+class ImageSpec:
+    """One image of a job (angles in degrees, as in the manifest)."""
+
+    tilt_deg: float
+    roles: tuple[str, ...]
+    relpath: str
+    seed: int
+    sensor_seed: int
+
+
+@dataclass
+class JobResult:
+    """What a job did: ``rendered`` images, ``truth`` maps written, seconds spent."""
+
+    texture: str
+    distance: str
+    rendered: int = 0
+    truth: int = 0
+    seconds: float = 0.0
+    max_missed: float = 0.0
+
+
+@dataclass(frozen=True)
+class RenderJob:
+    """Render one (texture, distance) of a rig into ``out``.
+
+    Attributes
+    ----------
+    rig : Rig
+        The rig (picklable dataclass from :mod:`pbrtex.rig`).
+    texture : str
+        Texture id.
+    distance : str
+        Distance label.
+    out : str
+        Dataset folder.
+    variant : str
+        Resolved Mitsuba variant (``llvm_ad_rgb`` or ``scalar_rgb``).
+    force : bool
+        Re-render files that already exist.
+    threads : int or None
+        Dr.Jit worker threads (None: all cores).
+    """
+
+    rig: Any
+    texture: str
+    distance: str
+    out: str
+    variant: str
+    force: bool = False
+    threads: int | None = None
+
+    # ------------------------------------------------------------- plan
+    @property
+    def elevation_deg(self) -> float:
+        return float(self.rig.elevation_deg)
+
+    def images(self) -> list[ImageSpec]:
+        """The job's images, one per unique tilt of the rig, in rig order."""
+        rig, e = self.rig, self.elevation_deg
+        out = []
+        for tilt_deg, roles in rig.lights():
+            t = float(tilt_deg)
+            rel = image_relpath(self.texture, self.distance, math.radians(e), math.radians(t))
+            key = (rig.seed, self.texture, self.distance, int(round(e)), int(round(t)) % 360)
+            out.append(ImageSpec(t, tuple(roles), rel, stable_seed(*key, "mitsuba"),
+                                 stable_seed(*key, "sensor", bits=128)))
+        return out
+
+    def truth_files(self) -> list[tuple[str, str, float | None]]:
+        """``(name, relpath, tilt_deg or None)`` of the job's ground-truth maps."""
+        e = math.radians(self.elevation_deg)
+        out: list[tuple[str, str, float | None]] = [
+            (n, truth_relpath(self.texture, self.distance, n), None) for n in TRUTH_NAMES]
+        for img in self.images():
+            out.append(("lit", truth_relpath(self.texture, self.distance, "lit", e, math.radians(img.tilt_deg)),
+                        img.tilt_deg))
+        return out
+
+    def records(self, group: str | None = None) -> list[dict[str, Any]]:
+        """Manifest records of the job's files (without ``sha256``)."""
+        rig = self.rig
+        base = {"texture": self.texture, "group": group, "distance": self.distance,
+                "camera_distance": float(rig.camera_distance(self.distance)),
+                "footprint": float(rig.footprint_at(self.distance)),
+                "camera": rig.camera, "image_size": list(rig.image_size)}
+        recs = []
+        for img in self.images():
+            recs.append({**base, "path": img.relpath, "kind": "image", "elevation_deg": self.elevation_deg,
+                         "tilt_deg": img.tilt_deg, "roles": list(img.roles), "seed": img.seed,
+                         "light": [float(v) for v in rig.light_vector(img.tilt_deg)]})
+        for name, rel, tilt in self.truth_files():
+            r = {**base, "path": rel, "kind": "truth", "name": name}
+            if tilt is not None:
+                r.update(elevation_deg=self.elevation_deg, tilt_deg=tilt,
+                         light=[float(v) for v in rig.light_vector(tilt)])
+            recs.append(r)
+        return recs
+
+    def pending(self) -> tuple[list[ImageSpec], list[str]]:
+        """Images and truth files not yet on disk (all of them with ``force``)."""
+        root = Path(self.out)
+        imgs = [i for i in self.images() if self.force or not (root / i.relpath).is_file()]
+        truth = [rel for _, rel, _ in self.truth_files() if self.force or not (root / rel).is_file()]
+        return imgs, truth
+
+    def work_units(self) -> int:
+        """Progress units still to do: one per pending image, one for the truth maps."""
+        imgs, truth = self.pending()
+        return len(imgs) + (1 if truth else 0)
+
+    # ------------------------------------------------------------- run
+    def run(self, progress: Callable[[int], None] | Any | None = None) -> JobResult:
+        """Render what is missing and write it (atomically, file by file).
+
+        Parameters
+        ----------
+        progress : callable or queue, optional
+            Called (or ``put``) with 1 after each image and after the truth maps.
+        """
+        t0 = time.perf_counter()
+        res = JobResult(self.texture, self.distance)
+        imgs, truth = self.pending()
+        if not imgs and not truth:
+            return res
+        tick = _ticker(progress)
+
+        from . import render, sensor, textures
+
+        render.set_thread_count(self.threads)
+        render.select_variant(self.variant)
+        rig = self.rig
+        tile = surface_tile(rig, self.texture)
+        view = render.View(tuple(rig.image_size), float(rig.footprint_at(self.distance)), rig.camera,
+                           float(rig.camera_distance(self.distance)))
+        settings = render.RenderSettings(spp=int(rig.spp), sampler=rig.sampler, integrator=rig.integrator,
+                                         max_depth=int(rig.max_depth), irradiance=float(rig.irradiance))
+        scene = render.load_scene(tile, view, settings, margin=float(rig.margin), variant=self.variant)
+        root = Path(self.out)
+        model = getattr(rig, "sensor", None)
+        for img in imgs:
+            scene.set_light(rig.light_vector(img.tilt_deg))
+            rgb = scene.render(img.seed)
+            if model is not None:
+                rgb = sensor.apply_model(rgb, model, np.random.default_rng(img.sensor_seed))
+            io.write_exr(root / img.relpath, {"RGB": rgb})
+            res.rendered += 1
+            tick(1)
+        if truth:
+            files = self.truth_files()
+            lit_tilts = [t for n, _, t in files if n == "lit"]
+            tr = scene.truth([rig.light_vector(t) for t in lit_tilts], samples=int(rig.truth_samples))
+            res.max_missed = float(1.0 - tr["hit"].min())
+            maps = {"height": {"Z": tr["height"]},
+                    "gradient": {"p": tr["p"], "q": tr["q"]},
+                    "albedo": {"RGB": tr["albedo"]},
+                    "normal": {"X": tr["normal"][..., 0], "Y": tr["normal"][..., 1], "Z": tr["normal"][..., 2]}}
+            want = set(truth)
+            k = 0
+            for name, rel, _ in files:
+                if name == "lit":
+                    chans = {"Y": tr["lit"][k]}
+                    k += 1
+                else:
+                    chans = maps[name]
+                if rel in want:
+                    io.write_exr(root / rel, chans)
+                    res.truth += 1
+            tick(1)
+        del scene
+        res.seconds = time.perf_counter() - t0
+        return res
+
+
+def _ticker(progress: Any) -> Callable[[int], None]:
+    if progress is None:
+        return lambda n: None
+    if hasattr(progress, "put"):
+        return progress.put
+    return progress
+
+
+def surface_tile(rig: Any, texture: str) -> Any:
+    """The render tile of a texture: the rig's surface with its mean height moved to ``z = 0``."""
+    from . import render, textures
+
+    surf = textures.make_surface(texture, tile_shape(rig), mesh_spacing(rig), int(rig.seed))
+    h = np.asarray(surf.height, np.float64)
+    return render.HeightTile((h - h.mean()).astype(np.float32), np.asarray(surf.albedo, np.float32),
+                             float(surf.spacing))
+
+
+def make_jobs(rig: Any, out: str | os.PathLike[str], variant: str, textures: Sequence[str] | None = None,
+              force: bool = False, threads: int | None = None) -> list[RenderJob]:
+    """One job per (texture, distance), textures in order, nearest distance first."""
+    tex = list(rig.textures if textures is None else textures)
+    return [RenderJob(rig, t, d, str(out), variant, force, threads) for t in tex for d in rig.distances]
+
+
+def _run_one(job: RenderJob, queue: Any = None) -> JobResult:
+    return job.run(queue)
+
+
+def run_jobs(jobs: Sequence[RenderJob], workers: int = 1, progress: bool = True) -> list[JobResult]:
+    """Run jobs, in this process (``workers=1``) or in a pool of local processes.
+
+    A failing job stops the run (the others are cancelled); every file already
+    written is complete and kept, so a rerun resumes.
+
+    Parameters
+    ----------
+    jobs : sequence of RenderJob
+    workers : int
+        Processes (>= 1).  With several, each job gets ``cpu_count // workers``
+        Dr.Jit threads.
+    progress : bool
+        Show a tqdm progress bar over images.
+    """
+    if int(workers) < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    total = sum(j.work_units() for j in jobs)
+    bar = _bar(total, progress)
+    results: list[JobResult] = []
+    try:
+        if workers == 1 or len(jobs) <= 1:
+            for j in jobs:
+                results.append(j.run(bar.update))
+            return results
+        import multiprocessing as mp
+        import queue as queue_mod
+
+        threads = max(1, (os.cpu_count() or 1) // int(workers))
+        jobs = [RenderJob(j.rig, j.texture, j.distance, j.out, j.variant, j.force, j.threads or threads)
+                for j in jobs]
+        ctx = mp.get_context("spawn")
+        with ctx.Manager() as manager:
+            q = manager.Queue()
+            with ProcessPoolExecutor(max_workers=int(workers), mp_context=ctx) as pool:
+                futs = [pool.submit(_run_one, j, q) for j in jobs]
+                pending = set(futs)
+                while pending:
+                    done, pending = wait(pending, timeout=0.2, return_when=FIRST_EXCEPTION)
+                    while True:
+                        try:
+                            bar.update(q.get_nowait())
+                        except queue_mod.Empty:
+                            break
+                    for f in done:
+                        if f.exception() is not None:
+                            for p in pending:
+                                p.cancel()
+                            raise f.exception()  # type: ignore[misc]
+                results = [f.result() for f in futs]
+        return results
+    finally:
+        bar.close()
+
+
+def _bar(total: int, show: bool) -> Any:
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="img", desc="pbrtex render", disable=not show or total == 0,
+                dynamic_ncols=True, leave=False)
+
+
+# ----------------------------------------------------------------- folder & manifest
+def _fingerprint(rig: Any, variant: str) -> dict[str, Any]:
+    cfg = dict(rig.to_dict())
+    cfg.pop("textures", None)
+    return {"config": cfg, "variant": variant}
+
+
+def _diff_keys(a: dict[str, Any], b: dict[str, Any], prefix: str = "") -> list[str]:
+    keys = []
+    for k in sorted(set(a) | set(b)):
+        va, vb = a.get(k), b.get(k)
+        if isinstance(va, dict) and isinstance(vb, dict):
+            keys += _diff_keys(va, vb, f"{prefix}{k}.")
+        elif va != vb:
+            keys.append(prefix + k)
+    return keys
+
+
+def _prepare_folder(out: Path, fp: dict[str, Any], force: bool) -> tuple[bool, list[str]]:
+    """Check/create the output folder; return (created, textures of an earlier manifest to keep)."""
+    if out.exists() and not out.is_dir():
+        raise RenderFolderError(f"output {out} exists and is not a folder")
+    keep: list[str] = []
+    created = False
+    if out.is_dir() and any(out.iterdir()):
+        marker = out / MARKER
+        if not marker.is_file():
+            if not force:
+                what = "a dataset not rendered by pbrtex render" if (out / MANIFEST).is_file() else \
+                    "files that are not a pbrtex render"
+                raise RenderFolderError(f"output folder {out} holds {what}; choose another folder or use --force")
+        else:
+            try:
+                old = io.read_json(marker)
+            except io.PbrtexIOError:
+                old = None
+            old = _normalise_json(old)
+            new = _normalise_json(fp)
+            if old != new and not force:
+                diff = _diff_keys(old, new) if isinstance(old, dict) else ["(unreadable marker)"]
+                raise RenderFolderError(
+                    f"output folder {out} holds a render of a different rig (differs in: {', '.join(diff[:6])}); "
+                    "choose another folder or use --force to re-render into it")
+            if old == new and (out / MANIFEST).is_file():
+                try:
+                    keep = list(io.read_json(out / MANIFEST).get("textures", {}))
+                except (io.PbrtexIOError, AttributeError):
+                    keep = []
+    else:
+        created = not out.exists()
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise io.PbrtexIOError(f"cannot create output folder {out}: {exc.strerror or exc}") from exc
+    if not os.access(out, os.W_OK | os.X_OK):
+        if created:
+            shutil.rmtree(out, ignore_errors=True)
+        raise io.PbrtexIOError(f"output folder {out} is not writable")
+    try:
+        io.write_json(out / MARKER, fp)
+    except (OSError, io.PbrtexIOError) as exc:
+        if created:
+            shutil.rmtree(out, ignore_errors=True)
+        raise io.PbrtexIOError(f"output folder {out} is not writable: {exc}") from exc
+    return created, keep
+
+
+def _normalise_json(obj: Any) -> Any:
+    """Round-trip through JSON so tuples/lists and numpy scalars compare equal."""
+    import json
+
+    return json.loads(json.dumps(obj, sort_keys=True, default=io._json_default))
+
+
+def write_manifest(rig: Any, out: str | os.PathLike[str], variant: str, textures: Sequence[str]) -> Path:
+    """Write ``OUT/manifest.json`` from the files on disk (atomically).
+
+    Every file of the given textures' jobs must exist; its SHA-256 is recorded.
+    Per texture the manifest also gives its group, name and the AASR of the
+    ground-truth gradient at each distance (``aasr`` = nearest distance).
+    """
+    from . import textures as tex_mod
+
+    root = Path(out)
+    cat = tex_mod.catalogue()
+    files = []
+    tex_meta: dict[str, Any] = {}
+    for t in textures:
+        spec = cat.get(t)
+        group = spec.group if spec is not None else None
+        aasr_d = {}
+        for d in rig.distances:
+            job = RenderJob(rig, t, d, str(root), variant)
+            for r in job.records(group):
+                p = root / r["path"]
+                if not p.is_file():
+                    raise io.PbrtexIOError(f"{p}: missing; rerun pbrtex render to finish the dataset")
+                r["sha256"] = io.sha256_file(p)
+                files.append(r)
+            g = io.read_exr(root / truth_relpath(t, d, "gradient"), ("p", "q"))
+            from .conventions import aasr
+
+            aasr_d[d] = aasr(g[..., 0], g[..., 1])
+        tex_meta[t] = {"group": group, "name": spec.name if spec is not None else None,
+                       "aasr": aasr_d[list(rig.distances)[0]], "aasr_by_distance": aasr_d,
+                       "tile_shape": list(tile_shape(rig)), "mesh_spacing": mesh_spacing(rig),
+                       "surface_seed": int(rig.seed)}
+    cfg = dict(rig.to_dict())
+    cfg["textures"] = list(textures)
+    manifest = {
+        "format": FORMAT,
+        "source": "render",
+        "config": cfg,
+        "seeds": {"rig": int(rig.seed), "surface": int(rig.seed),
+                  "image": "stable_seed(rig seed, texture, distance, elevation_deg, tilt_deg, 'mitsuba') "
+                           "-> uint32 (SHA-256); per-file value in files[].seed",
+                  "sensor": "numpy default_rng(stable_seed(..., 'sensor', bits=128))"},
+        "versions": io.versions(),
+        "variant": variant,
+        "textures": tex_meta,
+        "files": files,
+    }
+    path = root / MANIFEST
+    io.write_json(path, manifest)
+    return path
+
+
+def render_dataset(rig: Any, out: str | os.PathLike[str], textures: Sequence[str] | None = None,
+                   variant: str | None = None, workers: int = 1, force: bool = False,
+                   progress: bool = True) -> tuple[Path, list[JobResult]]:
+    """Render a rig into a dataset folder (resuming if it was started before).
+
+    Parameters
+    ----------
+    rig : Rig
+    out : path-like
+        Dataset folder (created if needed).
+    textures : sequence of str, optional
+        Texture ids (default: the rig's).
+    variant : str, optional
+        ``auto``, ``llvm_ad_rgb`` or ``scalar_rgb`` (default: the rig's).
+    workers : int
+        Local worker processes.
+    force : bool
+        Render into a folder holding another rig's render (or other files),
+        re-rendering every file.
+    progress : bool
+        Show a progress bar.
+
+    Returns
+    -------
+    manifest : Path
+    results : list of JobResult
+
+    Raises
+    ------
+    ValueError
+        Unknown texture ids, bad variant, a folder holding another render.
+    LLVMUnavailableError
+        ``llvm_ad_rgb`` requested but unusable.
+    pbrtex.io.PbrtexIOError
+        The folder cannot be created or written.
+    """
+    from . import render
+    from . import textures as tex_mod
+
+    cat = tex_mod.catalogue()
+    tex = list(rig.textures if textures is None else textures)
+    if not tex:
+        raise ValueError("textures: empty list")
+    bad = [t for t in tex if t not in cat]
+    if bad:
+        raise ValueError(f"unknown texture id {bad[0]!r}; valid ids: {', '.join(cat)}")
+    if len(set(tex)) != len(tex):
+        raise ValueError(f"textures: duplicate ids in {tex}")
+    if int(workers) < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    active = render.resolve_variant(variant or rig.variant)
+    root = Path(out)
+    fp = _fingerprint(rig, active)
+    _, keep = _prepare_folder(root, fp, force)
+    jobs = make_jobs(rig, root, active, tex, force=force)
+    results = run_jobs(jobs, workers=workers, progress=progress)
+    all_tex = tex + [t for t in keep if t not in tex and t in cat]
+    # keep earlier textures only if their files are still complete
+    final = []
+    for t in all_tex:
+        if t in tex or all((root / r["path"]).is_file() for d in rig.distances
+                           for r in RenderJob(rig, t, d, str(root), active).records()):
+            final.append(t)
+    return write_manifest(rig, root, active, final), results
