@@ -42,14 +42,12 @@ __all__ = [
     "INTEGRATORS",
     "VARIANTS",
     "SAMPLERS",
-    "GAMMAS",
 ]
 
 CAMERAS = ("perspective", "orthographic")
 INTEGRATORS = ("direct", "path")
 VARIANTS = ("llvm_ad_rgb", "scalar_rgb", "auto")
 SAMPLERS = ("multijitter", "stratified", "independent")
-GAMMAS = ("linear", "srgb")
 ROLES = ("photometric", "test", "reference")
 
 
@@ -59,32 +57,34 @@ class RigError(ValueError):
 
 @dataclass(frozen=True)
 class SensorModel:
-    """Optional camera sensor applied to rendered radiance.
+    """Optional camera sensor applied to rendered radiance (see :mod:`pbrtex.sensor`).
 
-    The renderer computes ``electrons ~ Poisson(gain · exposure · radiance)``
-    (no shot noise when ``gain`` is None), adds Gaussian read noise of
-    ``read_noise`` electrons, converts back (÷ gain), clips to ``[0, 1]``,
-    applies ``gamma`` and quantises to ``bits`` bits (None = float).
+    Signal ``s = exposure · radiance`` as a fraction of full scale; shot noise
+    ``Poisson(gain · s)/gain`` (none when ``gain`` is None); Gaussian read
+    noise of ``read_noise`` electrons (full-scale units without ``gain``);
+    clipping to ``[0, 1]``; power-law gamma encoding and quantisation to
+    ``bits`` bits (None = float); decoded back to linear radiance.
 
     Attributes
     ----------
     exposure : float
-        Multiplier on radiance (> 0); radiance 1 = white facet facing the light.
+        Radiance → full-scale factor (> 0); radiance 1 = white facet facing the light.
     gain : float or None
-        Electrons per unit exposed radiance (> 0), i.e. the full-well count at 1.
+        Photo-electrons at full scale (> 0).
     read_noise : float
-        Read-noise standard deviation in electrons (>= 0; needs ``gain``).
+        Read-noise standard deviation in electrons (>= 0).
     bits : int or None
         Quantisation bits, 1–32, or None for no quantisation.
-    gamma : "linear", "srgb" or float
-        Output encoding: linear, the sRGB curve, or ``v ** (1/gamma)``.
+    gamma : float
+        Encoding exponent g (> 0), ``y = s ** (1/g)``; the rig file also
+        accepts ``"linear"`` (= 1).
     """
 
     exposure: float = 1.0
     gain: float | None = None
     read_noise: float = 0.0
     bits: int | None = None
-    gamma: str | float = "linear"
+    gamma: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -395,8 +395,6 @@ def _validate_sensor(v: Any, ck: _Checker) -> SensorModel | None:
     if gain is not None:
         gain = ck.number("sensor.gain", gain, lo=0.0, lo_open=True)
     read_noise = ck.number("sensor.read_noise", s["read_noise"], lo=0.0)
-    if read_noise > 0 and gain is None:
-        raise ck.fail("sensor.read_noise", "read noise is in electrons and needs sensor.gain")
     bits = s["bits"]
     if bits is not None:
         bits = ck.integer("sensor.bits", bits, lo=1)
@@ -404,10 +402,11 @@ def _validate_sensor(v: Any, ck: _Checker) -> SensorModel | None:
             raise ck.fail("sensor.bits", f"must be <= 32, got {bits}")
     gamma = s["gamma"]
     if isinstance(gamma, str):
-        gamma = gamma.lower()
-        ck.choice("sensor.gamma", gamma, GAMMAS)
-    else:
-        gamma = ck.number("sensor.gamma", gamma, lo=0.0, lo_open=True)
+        if gamma.strip().lower() != "linear":
+            raise ck.fail("sensor.gamma", f"{gamma!r}: expected \"linear\" or a number > 0 "
+                                          "(power-law encoding exponent, e.g. 2.2)")
+        gamma = 1.0
+    gamma = ck.number("sensor.gamma", gamma, lo=0.0, lo_open=True)
     return SensorModel(exposure=exposure, gain=gain, read_noise=read_noise, bits=bits, gamma=gamma)
 
 
