@@ -108,6 +108,7 @@ __all__ = [
     "DEFAULT_RESIDUAL",
     "DEFAULT_HIGHLIGHT_ANGLE",
     "DEFAULT_COLOUR_ANGLE",
+    "DEFAULT_SHADOW_RANK",
 ]
 
 #: Relative dark threshold: image k is flagged as shadowed where
@@ -127,6 +128,12 @@ DEFAULT_HIGHLIGHT_ANGLE = float(np.radians(20.0))
 #: The colour cue is used where albedo and light colours differ by more than
 #: this angle (radians, angle between the RGB vectors).
 DEFAULT_COLOUR_ANGLE = float(np.radians(5.0))
+
+#: How the residual cue ranks competing cast-shadow explanations: ``"facing"``
+#: (smallest ``n⁽ᵏ⁾·L_k``: the facet faces away from light k the most) or
+#: ``"deficit"`` (smallest ``g_k / ĝ_k``: the image darkest relative to its
+#: 3-light prediction).  Measured by experiments/cps_thresholds.py.
+DEFAULT_SHADOW_RANK = "facing"
 
 _UNIT_TOL = 1e-6
 _VIEW = np.array([0.0, 0.0, 1.0])
@@ -424,8 +431,11 @@ def _solve_barsky_petrou(I: NDArray[np.float64], S: NDArray[np.float64], *,
                          residual: float = DEFAULT_RESIDUAL,
                          highlight_angle: float = DEFAULT_HIGHLIGHT_ANGLE,
                          light_colour: ArrayLike = (1.0, 1.0, 1.0),
-                         colour_angle: float = DEFAULT_COLOUR_ANGLE) -> CPSResult:
+                         colour_angle: float = DEFAULT_COLOUR_ANGLE,
+                         shadow_rank: str = DEFAULT_SHADOW_RANK) -> CPSResult:
     K, H, W, C = I.shape
+    if shadow_rank not in ("facing", "deficit"):
+        raise ValueError(f"shadow_rank: expected 'facing' or 'deficit', got {shadow_rank!r}")
     if K != 4:
         raise ValueError(f"lights: method 'barsky_petrou' needs exactly 4 lights, got {K} (use 'least_squares')")
     for name, val, lo, hi in (("dark", dark, 0.0, 1.0), ("min_signal", min_signal, 0.0, 1.0),
@@ -501,9 +511,13 @@ def _solve_barsky_petrou(I: NDArray[np.float64], S: NDArray[np.float64], *,
                 beta = np.where(informative, (el - m12 * er) / np.where(informative, det, 1.0), 0.0)
             albedo_col = ~informative | (np.abs(alpha) > np.abs(beta))
             light_col = ~informative | (beta > np.abs(alpha))
-            shadow_ok = cue & phys & ((obs < pred) | (pred <= 0)) & albedo_col
+            cast = cue & phys & (obs < pred) & (pred > 0) & albedo_col
+            attached = cue & phys & (pred <= 0) & albedo_col
             high_ok = cue & phys & (obs > pred) & (pred > 0) & (cos_half >= cos_h) & light_col
-            s_score = np.where(shadow_ok, cos_l, np.inf)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                cast_score = cos_l if shadow_rank == "facing" else obs / pred
+            # attached-shadow explanations rank after every cast-shadow one
+            s_score = np.where(cast, cast_score, np.where(attached, 10.0 + cos_l, np.inf))
             h_score = np.where(high_ok, -cos_half, np.inf)
             upd = s_score < best_s
             best_s = np.where(upd, s_score, best_s)
@@ -558,7 +572,8 @@ def solve(images: ArrayLike, lights: ArrayLike, *, method: str = "auto", **optio
         (:data:`DEFAULT_SATURATED`), ``residual`` (:data:`DEFAULT_RESIDUAL`),
         ``highlight_angle`` (radians, :data:`DEFAULT_HIGHLIGHT_ANGLE`),
         ``light_colour`` (RGB, default white), ``colour_angle`` (radians,
-        :data:`DEFAULT_COLOUR_ANGLE`).
+        :data:`DEFAULT_COLOUR_ANGLE`), ``shadow_rank`` (``"facing"`` or
+        ``"deficit"``, :data:`DEFAULT_SHADOW_RANK`).
 
     Returns
     -------
@@ -572,7 +587,8 @@ def solve(images: ArrayLike, lights: ArrayLike, *, method: str = "auto", **optio
         raise ValueError(f"method: unknown {method!r}; choose from {sorted(METHODS)} or 'auto'")
     if method == "least_squares" and options:
         raise ValueError(f"options: method 'least_squares' takes no options, got {sorted(options)}")
-    known = {"dark", "min_signal", "saturated", "residual", "highlight_angle", "light_colour", "colour_angle"}
+    known = {"dark", "min_signal", "saturated", "residual", "highlight_angle", "light_colour", "colour_angle",
+             "shadow_rank"}
     unknown = set(options) - known
     if unknown:
         raise ValueError(f"options: unknown {sorted(unknown)}; known: {sorted(known)}")

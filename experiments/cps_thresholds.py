@@ -1,0 +1,219 @@
+"""Measure the Barsky–Petrou thresholds of pbrtex.cps (dark, residual, shadow_rank).
+
+Pure numpy: no Mitsuba.  For catalogue textures (pbrtex.textures.make_surface)
+the four photometric images (elevation 55°, tilts 0/90/180/270) are rendered
+as Lambertian height fields with exact cast + attached shadows from
+pbrtex.textures.cast_shadow_mask, at ``oversample`` samples per camera pixel
+(box filter, so partial shadows occur), with irradiance E = π (a white facet
+facing the light has radiance 1), then passed through the sensor model
+(pbrtex.sensor: Poisson shot noise at ``gain`` electrons full scale + read
+noise, clip at 1).
+
+Ground truth per camera pixel and light: the lit fraction of the footprint
+(``shadowed`` = lit fraction < 1 − 1e-9) and the normalised footprint mean of
+n̂ (DESIGN §2).
+
+For every (dark, residual) pair of a grid, and both shadow rankings, it reports
+
+* shadow detection per (pixel, image) pair: *detected* = the image was
+  rejected as dark / residual-shadow, or flagged dark at a pixel declared
+  MULTIPLE; precision, recall, F1 against ``shadowed``, and the recall of the
+  pairs lit at most 50 % (``rec½``; a slightly shadowed footprint barely
+  changes the intensity and cannot be detected);
+* the angular error (degrees) of the normal against the truth over the valid
+  pixels (mean, median, 95th percentile) and the valid fraction, next to the
+  fraction of pixels that truly have at most one shadowed image;
+* the culprit accuracy of the residual cue (pixels solved as RESIDUAL_SHADOW
+  whose rejected image really is the only shadowed one).
+
+Selection rule (printed with the numbers): the (dark, residual) pair that
+minimises the mean angular error over *all* pixels that are truly
+reconstructable (at most one shadowed image), where such a pixel wrongly
+declared invalid is charged the error the 4-light least-squares solution would
+have had there.  This prices a lost pixel at what keeping it would have cost,
+so the rule favours neither flagging everything nor nothing.  Pooled over the
+textures and noise levels.
+
+Usage::
+
+    .venv/bin/python experiments/cps_thresholds.py            # full (a few minutes on 1 core)
+    .venv/bin/python experiments/cps_thresholds.py --quick    # small, for a smoke test
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import time
+
+import numpy as np
+
+from pbrtex import conventions as cv
+from pbrtex import cps, sensor
+from pbrtex import textures as tx
+from pbrtex.resample import area_average
+
+ELEVATION = np.radians(55.0)
+TILTS = np.radians([0.0, 90.0, 180.0, 270.0])
+
+
+def render_set(texture: str, pixels: int, oversample: int, footprint: float, seed: int):
+    """Noiseless photometric images, lit fractions and truth normals of one texture."""
+    spacing = footprint / oversample
+    n = pixels * oversample
+    surf = tx.make_surface(texture, (n, n), spacing, seed)
+    p, q = cv.gradient_from_height(surf.height, spacing)
+    nrm = cv.normal_from_gradient(p, q)
+    lights = cv.light_vector(TILTS, ELEVATION)
+    albedo = surf.albedo.astype(np.float64)
+    images, lit = [], []
+    for L in lights:
+        shadow = tx.cast_shadow_mask(surf.height, spacing, L, attached=True)
+        radiance = albedo * (np.maximum(0.0, nrm @ L) * ~shadow)[..., None]  # E = π: ρ·E/π·cos = ρ·cos
+        images.append(area_average(radiance, oversample)[0])
+        lit.append(area_average((~shadow).astype(np.float64), oversample)[0])
+    truth_n, _ = area_average(nrm, oversample)
+    truth_n /= np.linalg.norm(truth_n, axis=-1, keepdims=True)
+    return np.stack(images), np.stack(lit), truth_n, lights, surf.group
+
+
+def angular_error_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    c = np.clip(np.sum(a * b, axis=-1), -1.0, 1.0)
+    return np.degrees(np.arccos(c))
+
+
+def evaluate(res: cps.CPSResult, dark_flag: np.ndarray, shadowed: np.ndarray, deep: np.ndarray,
+             truth_n: np.ndarray, ls_err: np.ndarray) -> dict:
+    img, reason = res.rejected()
+    K = shadowed.shape[0]
+    det = np.zeros_like(shadowed)
+    for k in range(K):
+        det[k] = ((img == k) & np.isin(reason, [cps.Reason.DARK, cps.Reason.RESIDUAL_SHADOW])) | \
+                 ((reason == cps.Reason.MULTIPLE) & dark_flag[k])
+    tp = np.sum(det & shadowed)
+    fp = np.sum(det & ~shadowed)
+    fn = np.sum(~det & shadowed)
+    prec = tp / max(tp + fp, 1)
+    rec = tp / max(tp + fn, 1)
+    f1 = 2 * prec * rec / max(prec + rec, 1e-12)
+    err = angular_error_deg(res.normal, truth_n)
+    v = res.valid
+    nshadow = shadowed.sum(axis=0)
+    recon = nshadow <= 1
+    charged = np.where(v, err, ls_err)[recon]
+    single = (nshadow == 1)
+    rs = (reason == cps.Reason.RESIDUAL_SHADOW) & single
+    culprit = np.argmax(shadowed, axis=0)
+    return dict(tp=tp, fp=fp, fn=fn, prec=prec, rec=rec, f1=f1,
+                deep_tp=int(np.sum(det & deep)), deep_n=int(deep.sum()),
+                err_sum=float(np.sum(err[v])), err_n=int(v.sum()), err_all=err[v],
+                charged_sum=float(charged.sum()), charged_n=int(recon.sum()),
+                valid=int(v.sum()), pixels=int(v.size), recon=int(recon.sum()),
+                rs_n=int(rs.sum()), rs_ok=int(np.sum(rs & (img == culprit))))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--seed", type=int, default=7)
+    args = ap.parse_args()
+    t0 = time.time()
+    if args.quick:
+        textures = ["T1", "T15"]
+        pixels, oversample = 64, 2
+        gains = [None, 1000.0]
+        darks = [0.05, 0.1, 0.2]
+        residuals = [0.02, 0.05, 0.1, np.inf]
+    else:
+        textures = ["T1", "T5", "T8", "T11", "T14", "T15", "T18", "T20", "T22", "T25"]
+        pixels, oversample = 128, 3
+        gains = [None, 4000.0, 1000.0]
+        darks = [0.0, 0.02, 0.05, 0.08, 0.1, 0.15, 0.2, 0.3]
+        residuals = [0.005, 0.01, 0.02, 0.03, 0.05, 0.08, 0.12, 0.2, np.inf]
+    footprint = 0.01
+    rng = np.random.default_rng(args.seed)
+    ranks = ["facing", "deficit"]
+    acc = {}
+    groups = {}
+    print(f"textures {textures}, {pixels}x{pixels} px, {oversample}x{oversample} samples/px, "
+          f"gains {gains} e- full scale (None = noiseless), read noise 2 e-")
+    for tex in textures:
+        clean, lit, truth_n, lights, group = render_set(tex, pixels, oversample, footprint, args.seed)
+        groups[tex] = group
+        shadowed = lit < 1 - 1e-9
+        deep = lit <= 0.5
+        for gain in gains:
+            imgs = clean if gain is None else np.stack(
+                [sensor.apply(im, rng, gain=gain, read_noise=2.0) for im in clean]).astype(np.float64)
+            ls = cps.solve(imgs, lights, method="least_squares")
+            ls_err = np.nan_to_num(angular_error_deg(ls.normal, truth_n), nan=90.0)
+            g = imgs.mean(axis=-1)
+            white = np.percentile(g.max(axis=0), 99)
+            for dark, resid, rank in itertools.product(darks, residuals, ranks):
+                dark_flag = (g < dark * g.max(axis=0)) | (g <= cps.DEFAULT_MIN_SIGNAL * white)
+                res = cps.solve(imgs, lights, dark=dark, residual=resid, shadow_rank=rank)
+                e = evaluate(res, dark_flag, shadowed, deep, truth_n, ls_err)
+                acc.setdefault((dark, resid, rank), []).append((tex, gain, e))
+        print(f"  {tex} ({group}): shadowed pairs {shadowed.mean():.3f}, pixels with >=2 shadowed images "
+              f"{np.mean(shadowed.sum(0) >= 2):.3f}   [{time.time() - t0:.0f} s]")
+
+    def pooled(key, sel=lambda tex, gain: True):
+        rows = [e for tex, gain, e in acc[key] if sel(tex, gain)]
+        tp = sum(r["tp"] for r in rows); fp = sum(r["fp"] for r in rows); fn = sum(r["fn"] for r in rows)
+        prec = tp / max(tp + fp, 1); rec = tp / max(tp + fn, 1)
+        errs = np.concatenate([r["err_all"] for r in rows])
+        rec_deep = sum(r["deep_tp"] for r in rows) / max(sum(r["deep_n"] for r in rows), 1)
+        return dict(prec=prec, rec=rec, f1=2 * prec * rec / max(prec + rec, 1e-12), rec_deep=rec_deep,
+                    mean=float(errs.mean()), median=float(np.median(errs)), p95=float(np.percentile(errs, 95)),
+                    charged=sum(r["charged_sum"] for r in rows) / sum(r["charged_n"] for r in rows),
+                    valid=sum(r["valid"] for r in rows) / sum(r["pixels"] for r in rows),
+                    recon=sum(r["recon"] for r in rows) / sum(r["pixels"] for r in rows),
+                    culprit=sum(r["rs_ok"] for r in rows) / max(sum(r["rs_n"] for r in rows), 1),
+                    rs_n=sum(r["rs_n"] for r in rows))
+
+    hdr = f"{'dark':>5} {'resid':>6} {'rank':>8} | {'prec':>5} {'rec':>5} {'F1':>5} {'rec½':>5} | " \
+          f"{'mean°':>6} {'med°':>5} {'p95°':>6} | {'charged°':>8} | {'valid':>5} {'recon':>5} | {'culprit':>7} {'n_rs':>6}"
+    print("\nPooled over textures and noise levels (angular errors over valid pixels):")
+    print(hdr)
+    table = {}
+    for key in acc:
+        table[key] = pooled(key)
+    for key in sorted(table, key=lambda k: (k[2], k[0], k[1])):
+        s = table[key]
+        print(f"{key[0]:5.2f} {key[1]:6.3f} {key[2]:>8} | {s['prec']:5.3f} {s['rec']:5.3f} {s['f1']:5.3f} {s['rec_deep']:5.3f} | "
+              f"{s['mean']:6.2f} {s['median']:5.2f} {s['p95']:6.2f} | {s['charged']:8.3f} | "
+              f"{s['valid']:5.3f} {s['recon']:5.3f} | {s['culprit']:7.3f} {s['rs_n']:6d}")
+
+    best = min(table, key=lambda k: table[k]["charged"])
+    s = table[best]
+    print(f"\nSelected (minimum mean angular error over truly reconstructable pixels, a lost one charged "
+          f"its least-squares error): dark = {best[0]}, residual = {best[1]}, shadow_rank = {best[2]!r}")
+    print(f"  charged error {s['charged']:.3f}°, valid-pixel error mean {s['mean']:.2f}° median {s['median']:.2f}°, "
+          f"shadow detection precision {s['prec']:.3f} recall {s['rec']:.3f} (recall of pairs lit <= 50 %: {s['rec_deep']:.3f}), valid {s['valid']:.3f} "
+          f"(truly reconstructable {s['recon']:.3f}), residual-cue culprit accuracy {s['culprit']:.3f}")
+    for rank in ranks:
+        kr = min((k for k in table if k[2] == rank), key=lambda k: table[k]["charged"])
+        print(f"  best with shadow_rank={rank!r}: dark {kr[0]}, residual {kr[1]}: charged {table[kr]['charged']:.3f}°, "
+              f"culprit accuracy {table[kr]['culprit']:.3f}")
+    noflag = (best[0], np.inf, best[2])
+    if noflag in table:
+        print(f"  same dark without the residual cue (residual = inf): charged {table[noflag]['charged']:.3f}°, "
+              f"recall {table[noflag]['rec']:.3f}")
+    cur = (cps.DEFAULT_DARK, cps.DEFAULT_RESIDUAL, cps.DEFAULT_SHADOW_RANK)
+    if cur in table:
+        print(f"  current library defaults {cur}: charged {table[cur]['charged']:.3f}°")
+
+    print("\nAt the selected thresholds, per group and noise level:")
+    print(f"{'group':>12} {'gain':>6} | {'prec':>5} {'rec':>5} {'rec½':>5} | {'mean°':>6} {'med°':>5} | {'valid':>5} {'recon':>5}")
+    for grp in tx.GROUPS:
+        for gain in gains:
+            if not any(groups[t] == grp for t in textures):
+                continue
+            s = pooled(best, lambda t, gn: groups[t] == grp and gn == gain)
+            print(f"{grp:>12} {str(gain):>6} | {s['prec']:5.3f} {s['rec']:5.3f} {s['rec_deep']:5.3f} | {s['mean']:6.2f} {s['median']:5.2f} | "
+                  f"{s['valid']:5.3f} {s['recon']:5.3f}")
+    print(f"\n[{time.time() - t0:.0f} s]")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,130 @@
+import numpy as np
+import pytest
+
+from pbrtex import conventions as cv
+from pbrtex import cps, predict, relight
+from pbrtex.resample import area_average
+
+RIG = cv.light_vector(np.radians([0.0, 90.0, 180.0, 270.0]), np.radians(55.0))
+NEW = cv.light_vector(np.radians(30.0), np.radians(55.0))
+
+
+def result_of(n, albedo):
+    images = np.stack([albedo * np.maximum(0, n @ L)[..., None] for L in RIG])
+    return cps.solve(images, RIG, dark=0.0)
+
+
+def rough(shape=(24, 30), seed=0, slope=0.4):
+    rng = np.random.default_rng(seed)
+    n = cv.normal_from_gradient(rng.uniform(-slope, slope, shape), rng.uniform(-slope, slope, shape))
+    return n, rng.uniform(0.1, 0.9, shape + (3,))
+
+
+def test_ratio_one_is_identity():
+    n, albedo = rough()
+    res = result_of(n, albedo)
+    near = relight.render(res, NEW)
+    np.testing.assert_allclose(predict.direct(res, NEW, 1.0), near, atol=1e-12)
+    np.testing.assert_allclose(predict.via_surface(res, NEW, 1.0), near, atol=1e-12)
+    s = predict.surface(res, 1)
+    np.testing.assert_allclose(s.p, res.p, atol=1e-12)
+    np.testing.assert_allclose(s.albedo, res.albedo, atol=1e-12)
+    assert s.valid.all() and s.ratio == 1.0
+
+
+@pytest.mark.parametrize("ratio", [1.5, 4 / 3, 2.0, 2.5, 3.0])
+def test_constant_surface_stays_constant(ratio):
+    shape = (20, 23)
+    n = np.broadcast_to(cv.normal_from_gradient(0.2, -0.1), shape + (3,))
+    albedo = np.broadcast_to([0.3, 0.5, 0.7], shape + (3,))
+    res = result_of(n, albedo)
+    expect = np.array([0.3, 0.5, 0.7]) * (n[0, 0] @ NEW)
+    for out in (predict.direct(res, NEW, ratio), predict.via_surface(res, NEW, ratio)):
+        assert out.shape == (int(np.floor(20 / ratio + 1e-9)), int(np.floor(23 / ratio + 1e-9)), 3)
+        np.testing.assert_allclose(out, np.broadcast_to(expect, out.shape), atol=1e-12)
+    s = predict.surface(res, ratio)
+    np.testing.assert_allclose(s.p, 0.2, atol=1e-12)
+    np.testing.assert_allclose(s.q, -0.1, atol=1e-12)
+
+
+@pytest.mark.parametrize("ratio", [1.5, 2.0, 3.0])
+def test_direct_prediction_exact_without_shadows(ratio):
+    # a far box-filter pixel is the area mean of the near radiance (DESIGN §2)
+    n, albedo = rough(shape=(36, 36), seed=4, slope=0.3)
+    res = result_of(n, albedo)
+    truth_far, _ = area_average(albedo * (n @ NEW)[..., None], ratio)
+    np.testing.assert_allclose(predict.direct(res, NEW, ratio), truth_far, atol=1e-12)
+
+
+def test_surface_prediction_footprint_means():
+    n, albedo = rough(seed=2)
+    res = result_of(n, albedo)
+    s = predict.surface(res, 2)
+    np.testing.assert_allclose(s.p[1, 2], res.p[2:4, 4:6].mean(), atol=1e-12)
+    np.testing.assert_allclose(s.q[1, 2], res.q[2:4, 4:6].mean(), atol=1e-12)
+    np.testing.assert_allclose(s.albedo[1, 2], res.albedo[2:4, 4:6].mean(axis=(0, 1)), atol=1e-12)
+    np.testing.assert_allclose(s.normal, cv.normal_from_gradient(s.p, s.q))
+    np.testing.assert_allclose(predict.via_surface(res, NEW, 2),
+                               s.albedo * np.maximum(0, s.normal @ NEW)[..., None], atol=1e-12)
+
+
+def test_invalid_near_pixels_masked():
+    n, albedo = rough(seed=3)
+    images = np.stack([albedo * np.maximum(0, n @ L)[..., None] for L in RIG])
+    images[:2, 0:2, 0:2] = 0.0          # far pixel (0, 0) of ratio 2: all four near pixels invalid
+    images[:2, 2, 2] = 0.0              # far pixel (1, 1): one of four invalid
+    res = cps.solve(images, RIG, dark=0.0)
+    assert res.valid.sum() == res.valid.size - 5
+    d = predict.direct(res, NEW, 2)
+    v = predict.via_surface(res, NEW, 2)
+    s = predict.surface(res, 2)
+    assert np.all(np.isnan(d[0, 0])) and np.all(np.isnan(v[0, 0])) and not s.valid[0, 0]
+    near = relight.render(res, NEW)
+    np.testing.assert_allclose(d[1, 1], np.nanmean(near[2:4, 2:4].reshape(-1, 3), axis=0), atol=1e-12)
+    assert s.coverage[1, 1] == pytest.approx(0.75) and s.valid[1, 1]
+    assert np.isnan(predict.direct(res, NEW, 2, min_coverage=0.8)[1, 1]).all()
+    assert np.isfinite(d[1:, 1:]).all()
+
+
+def test_psf():
+    x = np.full((12, 13, 3), 0.4)
+    x[5, 6] = np.nan
+    for psf in (1.2, np.ones((3, 5))):
+        y = predict.apply_psf(x, psf)
+        assert np.isnan(y[5, 6]).all()
+        np.testing.assert_allclose(y[np.isfinite(y)], 0.4, atol=1e-12)   # NaN-aware, borders too
+    z = np.random.default_rng(0).uniform(size=(8, 8))
+    np.testing.assert_allclose(predict.apply_psf(z, np.array([[0, 0, 0], [0, 2.0, 0], [0, 0, 0]])), z)
+    np.testing.assert_allclose(predict.apply_psf(z, 0.0), z)
+    np.testing.assert_allclose(predict.apply_psf(z, None), z)
+    # a blur preserves the mean of a periodic-free interior impulse
+    imp = np.zeros((21, 21))
+    imp[10, 10] = 1
+    assert predict.apply_psf(imp, 1.5).sum() == pytest.approx(1.0, abs=1e-6)
+    # through the predictors
+    n, albedo = rough(seed=5)
+    res = result_of(n, albedo)
+    np.testing.assert_allclose(predict.direct(res, NEW, 2, psf=1.0),
+                               predict.apply_psf(predict.direct(res, NEW, 2), 1.0))
+
+
+def test_bad_input():
+    n, albedo = rough()
+    res = result_of(n, albedo)
+    for f in (predict.direct, predict.via_surface):
+        with pytest.raises(ValueError, match="ratio"):
+            f(res, NEW, 0.5)
+        with pytest.raises(ValueError, match="light"):
+            f(res, -NEW, 2)
+        with pytest.raises(ValueError, match="result"):
+            f(object(), NEW, 2)
+        with pytest.raises(ValueError, match="psf"):
+            f(res, NEW, 2, psf=-1.0)
+        with pytest.raises(ValueError, match="psf"):
+            f(res, NEW, 2, psf=np.ones(3))
+        with pytest.raises(ValueError, match="min_coverage"):
+            f(res, NEW, 2, min_coverage=2.0)
+    with pytest.raises(ValueError, match="ratio"):
+        predict.surface(res, 0.99)
+    with pytest.raises(ValueError, match="ratio"):
+        predict.surface(res, np.inf)
