@@ -42,12 +42,14 @@ __all__ = [
     "INTEGRATORS",
     "VARIANTS",
     "SAMPLERS",
+    "GAMMAS",
 ]
 
 CAMERAS = ("perspective", "orthographic")
 INTEGRATORS = ("direct", "path")
 VARIANTS = ("llvm_ad_rgb", "scalar_rgb", "auto")
 SAMPLERS = ("multijitter", "stratified", "independent")
+GAMMAS = ("linear", "srgb")
 ROLES = ("photometric", "test", "reference")
 
 
@@ -62,7 +64,7 @@ class SensorModel:
     Signal ``s = exposure · radiance`` as a fraction of full scale; shot noise
     ``Poisson(gain · s)/gain`` (none when ``gain`` is None); Gaussian read
     noise of ``read_noise`` electrons (full-scale units without ``gain``);
-    clipping to ``[0, 1]``; power-law gamma encoding and quantisation to
+    clipping to ``[0, 1]``; gamma encoding and quantisation to
     ``bits`` bits (None = float); decoded back to linear radiance.
 
     Attributes
@@ -75,16 +77,16 @@ class SensorModel:
         Read-noise standard deviation in electrons (>= 0).
     bits : int or None
         Quantisation bits, 1–32, or None for no quantisation.
-    gamma : float
-        Encoding exponent g (> 0), ``y = s ** (1/g)``; the rig file also
-        accepts ``"linear"`` (= 1).
+    gamma : "linear", "srgb" or float
+        Encoding around the quantisation: linear, the sRGB curve
+        (IEC 61966-2-1), or a power law ``y = s ** (1/g)`` with g > 0.
     """
 
     exposure: float = 1.0
     gain: float | None = None
     read_noise: float = 0.0
     bits: int | None = None
-    gamma: float = 1.0
+    gamma: str | float = "linear"
 
 
 @dataclass(frozen=True)
@@ -252,7 +254,8 @@ class _Checker:
         self.sources = sources
 
     def fail(self, key: str, msg: str) -> RigError:
-        return RigError(f"{self.sources.get(key.split('.')[0], 'rig')}: {key}: {msg}")
+        top = key.split(".")[0].split("[")[0]
+        return RigError(f"{self.sources.get(top, 'rig')}: {key}: {msg}")
 
     def number(self, key: str, v: Any, *, lo: float | None = None, hi: float | None = None,
                lo_open: bool = False, hi_open: bool = False) -> float:
@@ -402,11 +405,11 @@ def _validate_sensor(v: Any, ck: _Checker) -> SensorModel | None:
             raise ck.fail("sensor.bits", f"must be <= 32, got {bits}")
     gamma = s["gamma"]
     if isinstance(gamma, str):
-        if gamma.strip().lower() != "linear":
-            raise ck.fail("sensor.gamma", f"{gamma!r}: expected \"linear\" or a number > 0 "
-                                          "(power-law encoding exponent, e.g. 2.2)")
-        gamma = 1.0
-    gamma = ck.number("sensor.gamma", gamma, lo=0.0, lo_open=True)
+        gamma = gamma.strip().lower()
+        if gamma not in GAMMAS:
+            raise ck.fail("sensor.gamma", f"{s['gamma']!r}: expected \"linear\", \"srgb\" or a number > 0")
+    else:
+        gamma = ck.number("sensor.gamma", gamma, lo=0.0, lo_open=True)
     return SensorModel(exposure=exposure, gain=gain, read_noise=read_noise, bits=bits, gamma=gamma)
 
 

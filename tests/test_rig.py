@@ -1,0 +1,228 @@
+"""Tests of the rig description (pbrtex.rig)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pbrtex import rig as rigmod
+from pbrtex.rig import Rig, RigError, SensorModel, load_rig
+
+SCENES = Path(__file__).resolve().parents[1] / "scenes"
+
+
+def test_default_rig_loads():
+    r = load_rig()
+    assert isinstance(r, Rig)
+    assert r.name == "default"
+    assert r.textures == ("T1", "T5", "T11", "T14", "T15", "T20")
+    assert r.image_size == (96, 96)
+    assert r.footprint == 0.01
+    assert r.distances == {"A": 1.0, "B": 1.5, "C": 2.0}
+    assert r.elevation_deg == 55.0
+    assert r.photometric_tilts_deg == (0.0, 90.0, 180.0, 270.0)
+    assert r.test_tilts_deg == tuple(float(t) for t in range(0, 360, 30))
+    assert r.reference_tilts_deg == (10.0, 100.0, 190.0, 280.0)
+    assert r.irradiance == pytest.approx(math.pi)
+    assert r.camera == "perspective" and r.integrator == "direct"
+    assert r.mesh_oversampling >= 2 and r.sensor is None
+    assert load_rig(None) == r
+
+
+def test_thesis_rig_loads():
+    r = load_rig(SCENES / "thesis.toml")
+    assert r.name == "thesis"
+    assert r.textures == tuple(f"T{i}" for i in range(1, 26))
+    assert r.image_size == (400, 400)
+    assert r.test_tilts_deg == tuple(float(t) for t in range(0, 360, 15))
+    assert r.spp == 64
+    assert list(r.distances) == ["A", "B", "C"]
+
+
+def test_both_rig_files_list_every_field():
+    """The shipped files document every key explicitly (sensor as a commented example)."""
+    import tomllib
+
+    fields = set(Rig.__dataclass_fields__) - {"sensor"}
+    for name in ("default.toml", "thesis.toml"):
+        with open(SCENES / name, "rb") as fh:
+            assert set(tomllib.load(fh)) == fields, name
+
+
+def test_derived_geometry_hand_computed():
+    r = load_rig()
+    d_near = 96 * 0.01 / 2 / math.tan(math.radians(15.0))      # 1.791384...
+    assert r.camera_distance("A") == pytest.approx(1.7913843, rel=1e-6)
+    assert r.camera_distance("A") == pytest.approx(d_near)
+    assert r.camera_distance("B") == pytest.approx(1.5 * d_near)
+    assert r.camera_distance("C") == pytest.approx(3.5827687, rel=1e-6)
+    assert r.footprint_at("A") == pytest.approx(0.01)
+    assert r.footprint_at("B") == pytest.approx(0.015)
+    assert r.footprint_at("C") == pytest.approx(0.02)
+    assert r.view_size("C") == pytest.approx((1.92, 1.92))
+    assert r.spacing == pytest.approx(0.005)
+    assert r.surface_size() == pytest.approx((1.92 + 0.5, 1.92 + 0.5))
+    with pytest.raises(RigError, match="'D'"):
+        r.footprint_at("D")
+    # non-unit first distance: footprint refers to the first (nearest) label
+    r2 = load_rig(overrides={"distances": {"near": 2.0, "far": 3.0}, "image_size": [40, 60], "fov_deg": 90.0})
+    assert r2.footprint_at("far") == pytest.approx(0.015)
+    assert r2.camera_distance("near") == pytest.approx(40 * 0.01 / 2 / 1.0)
+    assert r2.camera_distance("far") == pytest.approx(0.3)
+    assert r2.view_size("far") == pytest.approx((0.6, 0.9))
+
+
+def test_lights_and_vectors():
+    r = load_rig()
+    lights = r.lights()
+    tilts = [t for t, _ in lights]
+    assert tilts == sorted(tilts) and len(tilts) == 16
+    roles = dict(lights)
+    assert roles[0.0] == ("photometric", "test")
+    assert roles[30.0] == ("test",)
+    assert roles[10.0] == ("reference",)
+    e = math.radians(55)
+    np.testing.assert_allclose(r.light_vector(90.0), [0.0, math.cos(e), math.sin(e)], atol=1e-15)
+    np.testing.assert_allclose(r.light_vector(0.0), [math.cos(e), 0.0, math.sin(e)])
+    assert r.image_key(30.0) == "e055_t030"
+    # negative / >360 tilts are wrapped; a tilt in two roles appears once
+    r2 = load_rig(overrides={"test_tilts_deg": [-90.0, 45.0], "reference_tilts_deg": [370.0, 100, 190, 280]})
+    t2 = dict(r2.lights())
+    assert t2[270.0] == ("photometric", "test")
+    assert t2[10.0] == ("reference",)
+    assert 45.0 in t2
+
+
+def test_to_dict_is_json_and_complete():
+    r = load_rig(overrides={"sensor": {"gain": 1000.0, "bits": 12, "gamma": "srgb"}})
+    d = r.to_dict()
+    s = json.dumps(d)
+    back = json.loads(s)
+    assert back["distances"] == {"A": 1.0, "B": 1.5, "C": 2.0}
+    assert back["image_size"] == [96, 96]
+    assert back["sensor"] == {"exposure": 1.0, "gain": 1000.0, "read_noise": 0.0, "bits": 12, "gamma": "srgb"}
+    assert set(back) == set(Rig.__dataclass_fields__)
+    # a dict written back (with tuples as lists) validates to the same rig
+    d2 = dict(back)
+    assert load_rig(overrides=d2) == r
+
+
+def test_overrides():
+    r = load_rig(overrides={"textures": "T1, T15", "variant": "scalar_rgb", "seed": 3, "spp": None})
+    assert r.textures == ("T1", "T15")
+    assert r.variant == "scalar_rgb" and r.seed == 3
+    assert r.spp == load_rig().spp          # None is ignored
+    assert load_rig(overrides={"textures": "all"}).textures == tuple(f"T{i}" for i in range(1, 26))
+    assert load_rig(overrides={"textures": ["T2"]}).textures == ("T2",)
+    assert load_rig(overrides={"image_size": 64}).image_size == (64, 64)
+
+
+def test_sensor_table_and_merge(tmp_path):
+    p = tmp_path / "r.toml"
+    p.write_text('textures = ["T1"]\n[sensor]\ngain = 500.0\nread_noise = 3.0\n')
+    r = load_rig(p)
+    assert r.name == "r"                               # defaults to the file stem
+    assert r.sensor == SensorModel(gain=500.0, read_noise=3.0)
+    r2 = load_rig(p, overrides={"sensor": {"bits": 8}})
+    assert r2.sensor == SensorModel(gain=500.0, read_noise=3.0, bits=8)
+    assert r.elevation_deg == 55.0                     # omitted keys take the defaults
+
+
+BAD = [
+    ({"elevation_deg": 0.0}, "elevation_deg", "> 0"),
+    ({"elevation_deg": 90.5}, "elevation_deg", "<= 90"),
+    ({"elevation_deg": -10}, "elevation_deg", "> 0"),
+    ({"elevation_deg": "high"}, "elevation_deg", "number"),
+    ({"photometric_tilts_deg": [0.0, 120.0]}, "photometric_tilts_deg", "at least 3"),
+    ({"photometric_tilts_deg": [0.0, 120.0, float("nan")]}, r"photometric_tilts_deg\[2\]", "finite"),
+    ({"test_tilts_deg": [0.0, float("inf")]}, r"test_tilts_deg\[1\]", "finite"),
+    ({"test_tilts_deg": [0.0, 360.0]}, "test_tilts_deg", "duplicate"),
+    ({"test_tilts_deg": [10.2, 10.4]}, "test_tilts_deg", "same image name"),
+    ({"reference_tilts_deg": 10}, "reference_tilts_deg", "list"),
+    ({"distances": {"A": 1.0, "B": 1.0}}, "distances.B", "strictly increasing"),
+    ({"distances": {"A": 2.0, "B": 1.5}}, "distances.B", "strictly increasing"),
+    ({"distances": {"A": -1.0, "B": 1.5}}, "distances.A", "> 0"),
+    ({"distances": {}}, "distances", "table"),
+    ({"distances": {"A B": 1.0}}, "distances", "alphanumeric"),
+    ({"image_size": [0, 96]}, r"image_size\[0\]", ">= 1"),
+    ({"image_size": [96, 96, 3]}, "image_size", "height, width"),
+    ({"image_size": [96.5, 96]}, r"image_size\[0\]", "integer"),
+    ({"footprint": 0.0}, "footprint", "> 0"),
+    ({"fov_deg": 180.0}, "fov_deg", "< 180"),
+    ({"spp": 0}, "spp", ">= 1"),
+    ({"spp": True}, "spp", "integer"),
+    ({"mesh_oversampling": 1}, "mesh_oversampling", ">= 2"),
+    ({"truth_samples": 0}, "truth_samples", ">= 1"),
+    ({"max_depth": 0}, "max_depth", ">= 1"),
+    ({"integrator": "path", "max_depth": 1}, "max_depth", "path"),
+    ({"integrator": "volpath"}, "integrator", "volpath"),
+    ({"camera": "fisheye"}, "camera", "fisheye"),
+    ({"variant": "cuda_ad_rgb"}, "variant", "cuda_ad_rgb"),
+    ({"sampler": "sobol"}, "sampler", "sobol"),
+    ({"seed": -1}, "seed", ">= 0"),
+    ({"irradiance": 0.0}, "irradiance", "> 0"),
+    ({"margin": -0.1}, "margin", ">= 0"),
+    ({"textures": ["T1", "T99"]}, "textures", "T99"),
+    ({"textures": []}, "textures", "non-empty"),
+    ({"textures": ["T1", "T1"]}, "textures", "duplicate"),
+    ({"name": ""}, "name", "non-empty"),
+    ({"sensor": {"gain": -1.0}}, "sensor.gain", "> 0"),
+    ({"sensor": {"bits": 0}}, "sensor.bits", ">= 1"),
+    ({"sensor": {"bits": 40}}, "sensor.bits", "<= 32"),
+    ({"sensor": {"gamma": "log"}}, "sensor.gamma", "srgb"),
+    ({"sensor": {"gamma": -2.0}}, "sensor.gamma", "> 0"),
+    ({"sensor": {"exposure": 0.0}}, "sensor.exposure", "> 0"),
+    ({"sensor": {"noise": 1.0}}, "sensor.noise", "unknown key"),
+    ({"sensor": 3}, "sensor", "table"),
+    ({"elevation": 55.0}, "elevation", "unknown key"),
+]
+
+
+@pytest.mark.parametrize("override, key, what", BAD)
+def test_bad_values_in_overrides(override, key, what):
+    with pytest.raises(RigError, match=what) as ei:
+        load_rig(overrides=override)
+    msg = str(ei.value)
+    assert "\n" not in msg
+    assert msg.startswith("overrides: ")
+    assert pytest.importorskip("re").search(rf"\b{key}", msg), msg
+    assert isinstance(ei.value, ValueError)
+
+
+def test_bad_values_in_file_name_the_file(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text('elevation_deg = 95.0\n')
+    with pytest.raises(RigError, match=r"bad\.toml: elevation_deg: must be <= 90"):
+        load_rig(p)
+    p.write_text('spp = 16\ncolour = "red"\n')
+    with pytest.raises(RigError, match=r"bad\.toml: colour: unknown key") as ei:
+        load_rig(p)
+    assert "\n" not in str(ei.value)
+    p.write_text('[distances]\nA = 1.0\nB = 0.5\n')
+    with pytest.raises(RigError, match=r"bad\.toml: distances\.B"):
+        load_rig(p)
+    p.write_text('[sensor]\nbitz = 8\n')
+    with pytest.raises(RigError, match=r"bad\.toml: sensor\.bitz: unknown key"):
+        load_rig(p)
+
+
+def test_unreadable_files(tmp_path):
+    with pytest.raises(RigError, match="does not exist"):
+        load_rig(tmp_path / "nope.toml")
+    with pytest.raises(RigError, match="folder"):
+        load_rig(tmp_path)
+    p = tmp_path / "broken.toml"
+    p.write_text("spp = \n")
+    with pytest.raises(RigError, match=r"broken\.toml: invalid TOML"):
+        load_rig(p)
+
+
+def test_rig_is_frozen():
+    r = load_rig()
+    with pytest.raises(Exception):
+        r.spp = 3  # type: ignore[misc]
+    assert rigmod.default_rig_path() == SCENES / "default.toml"
