@@ -1,0 +1,436 @@
+"""The evaluation engine: an experiment registry, a shared context and :func:`run`.
+
+An :class:`Experiment` is a function of a :class:`Context` returning a
+:class:`Result` (tables, figures and messages about what was skipped).  The
+registry :data:`EXPERIMENTS` maps an id (``"6.3.1"``) to it; prediction
+experiments live in :mod:`pbrtex.evaluation.prediction`, recognition ones are
+added by their own module with :func:`register`.
+
+The context caches what several experiments share, above all the
+photometric-stereo result of each texture and distance (:meth:`Context.cps`),
+computed once from the images whose role is ``photometric`` and reused by
+every experiment, prediction and recognition alike.
+
+Requirements
+    ``Experiment.requires`` is a set of tokens a texture must satisfy to take
+    part: a distance label (``"A"``, ``"B"``, ``"C"``: the texture has
+    photometric and test images at that label), ``"truth"`` (ground-truth
+    normal, gradient and albedo maps at every required label) or an image
+    role (``"reference"``: images of that role at every required label).
+    Textures that do not qualify are left out with a message; an experiment
+    no texture qualifies for is skipped with a message saying why.
+
+Configuration (:data:`DEFAULT_CONFIG`; ``run(config=...)`` overrides keys)
+    ``cps``: options for :func:`pbrtex.cps.solve` (``method`` and thresholds).
+    ``predict``: options for :mod:`pbrtex.predict` (``min_coverage``, ``psf``).
+    ``register``: options for :func:`pbrtex.register.find_shift` (``max_shift``,
+    ``min_overlap``).  ``registration``: ``"correlate"`` (thesis: masked
+    correlation of p and q) or ``"geometry"`` (the offset implied by
+    cameras on a common axis and the distance ratio).
+    ``registration_window``: search the correlation only within this many
+    far pixels of that common-axis offset (default 3; ``None``: every shift,
+    as in the thesis — periodic textures can then lock onto a wrong period).  ``white_radiance``: the
+    radiance of the L*u*v* reference white (``E/π``); ``None`` takes
+    ``irradiance/π`` from the dataset manifest's config, else 1.0.
+    ``pdf_bins``, ``pdf_range``: the gradient PDFs.  ``naive_tilt_deg``: the
+    fixed reference of the naive comparison.  ``figure_textures``: textures
+    to draw per-texture figures for (``None``: all; ``[]``: none).
+    ``figure_tilt_deg``: tilt of the contact sheet of predictions
+    (``None``: the first reference tilt, else the first test tilt).
+    ``elevation_deg``: only test images of this elevation (``None``: all).
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterable, Mapping
+
+import numpy as np
+
+from .. import cps as _cps
+from ..datasets import Dataset, DatasetError
+from .tables import Table, merge_tables
+
+__all__ = [
+    "EvaluationError",
+    "Table",
+    "Figure",
+    "Result",
+    "Experiment",
+    "Context",
+    "EXPERIMENTS",
+    "DEFAULT_CONFIG",
+    "register",
+    "run",
+    "collect_tables",
+    "resolve_ids",
+]
+
+
+class EvaluationError(ValueError):
+    """Bad request to the evaluation (unknown experiment id, bad config)."""
+
+
+@dataclass
+class Figure:
+    """A figure produced by an experiment; saved by the caller (``<name>.png``)."""
+
+    name: str
+    figure: Any  # matplotlib.figure.Figure
+
+
+@dataclass
+class Result:
+    """What one experiment produced.
+
+    ``status`` is ``"ran"`` or ``"skipped"``; ``skipped`` holds one message per
+    texture (or the whole experiment) that was left out, and why.
+    """
+
+    experiment_id: str = ""
+    tables: list[Table] = field(default_factory=list)
+    figures: list[Figure] = field(default_factory=list)
+    skipped: list[str] = field(default_factory=list)
+    status: str = "ran"
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A registered experiment: ``run(ctx) -> Result``."""
+
+    id: str
+    title: str
+    requires: frozenset[str]
+    run: Callable[["Context"], Result]
+    description: str = ""
+
+
+#: Registry id -> experiment, in registration order (the order :func:`run` uses).
+EXPERIMENTS: dict[str, Experiment] = {}
+
+DEFAULT_CONFIG: dict[str, Any] = {
+    "cps": {},
+    "predict": {},
+    "register": {},
+    "registration": "correlate",
+    "registration_window": 3,
+    "white_radiance": None,
+    "pdf_bins": 256,
+    "pdf_range": [-1.0, 1.0],
+    "naive_tilt_deg": 0.0,
+    "figure_textures": None,
+    "figure_tilt_deg": None,
+    "elevation_deg": None,
+}
+
+_REGISTRATION_METHODS = ("correlate", "geometry")
+_TRUTH_MAPS = ("normal", "gradient", "albedo")
+_ROLES = ("photometric", "test", "reference")
+
+
+def register(experiment: Experiment) -> Experiment:
+    """Add an experiment to :data:`EXPERIMENTS` (an id may be registered once)."""
+    if experiment.id in EXPERIMENTS and EXPERIMENTS[experiment.id] is not experiment:
+        raise EvaluationError(f"experiment id {experiment.id!r} is already registered")
+    EXPERIMENTS[experiment.id] = experiment
+    return experiment
+
+
+def _identity_progress(iterable: Iterable[Any], **_: Any) -> Iterable[Any]:
+    return iterable
+
+
+def make_config(config: Mapping[str, Any] | None) -> dict[str, Any]:
+    """:data:`DEFAULT_CONFIG` updated by ``config`` (unknown keys → EvaluationError)."""
+    out = copy.deepcopy(DEFAULT_CONFIG)
+    for k, v in (config or {}).items():
+        if k not in DEFAULT_CONFIG and not k.startswith("x_"):
+            raise EvaluationError(f"config: unknown key {k!r}; known: {sorted(DEFAULT_CONFIG)} "
+                                  "(keys starting with 'x_' are passed through for extensions)")
+        out[k] = copy.deepcopy(v)
+    for k in ("cps", "predict", "register"):
+        if not isinstance(out[k], Mapping):
+            raise EvaluationError(f"config[{k!r}]: expected a mapping of options, got {out[k]!r}")
+    if out["registration"] not in _REGISTRATION_METHODS:
+        raise EvaluationError(f"config['registration']: expected one of {_REGISTRATION_METHODS}, "
+                              f"got {out['registration']!r}")
+    win = out["registration_window"]
+    if win is not None and not (isinstance(win, int) and not isinstance(win, bool) and win >= 0):
+        raise EvaluationError(f"config['registration_window']: expected an integer >= 0 or null, got {win!r}")
+    if win is not None and "max_shift" in out["register"]:
+        raise EvaluationError("config: give either registration_window or register.max_shift, not both "
+                              "(set registration_window to null to use max_shift)")
+    wr = out["white_radiance"]
+    if wr is not None and not (isinstance(wr, (int, float)) and np.isfinite(wr) and wr > 0):
+        raise EvaluationError(f"config['white_radiance']: expected a number > 0 or null, got {wr!r}")
+    if int(out["pdf_bins"]) < 1 or len(out["pdf_range"]) != 2 or not out["pdf_range"][1] > out["pdf_range"][0]:
+        raise EvaluationError(f"config: bad PDF binning {out['pdf_bins']!r} on {out['pdf_range']!r}")
+    return out
+
+
+def _find_key(obj: Any, key: str) -> Any:
+    if isinstance(obj, Mapping):
+        if key in obj:
+            return obj[key]
+        for v in obj.values():
+            r = _find_key(v, key)
+            if r is not None:
+                return r
+    return None
+
+
+@dataclass
+class Context:
+    """Shared state of one evaluation run.
+
+    Attributes
+    ----------
+    dataset : Dataset
+    config : dict
+        :func:`make_config` output.
+    progress : callable
+        ``progress(iterable, desc=..., total=...)`` returns an iterable
+        (a tqdm factory, or the identity).
+    textures : list of str
+        Textures selected for this run (default: all of the dataset).
+    messages : list of str
+        Everything passed to :meth:`log`.
+    """
+
+    dataset: Dataset
+    config: dict[str, Any] = field(default_factory=lambda: make_config(None))
+    progress: Callable[..., Iterable[Any]] = _identity_progress
+    textures: list[str] = field(default_factory=list)
+    messages: list[str] = field(default_factory=list)
+    logger: Callable[[str], None] | None = None
+    _cache: dict[Any, Any] = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        if not self.textures:
+            self.textures = list(self.dataset.textures)
+
+    # ------------------------------------------------------------ messages
+    def log(self, msg: str) -> None:
+        """Record a message (and pass it to ``logger`` if one is set)."""
+        self.messages.append(msg)
+        if self.logger is not None:
+            self.logger(msg)
+
+    # -------------------------------------------------------------- caching
+    def memo(self, key: Any, compute: Callable[[], Any]) -> Any:
+        """``compute()`` once per ``key`` for this run."""
+        if key not in self._cache:
+            self._cache[key] = compute()
+        return self._cache[key]
+
+    def clear_cache(self) -> None:
+        self._cache.clear()
+
+    # ------------------------------------------------------------- dataset
+    def labels(self, texture: str) -> list[str]:
+        """Distance labels of a texture, nearest first."""
+        return self.dataset.distances(texture)
+
+    def group(self, texture: str) -> str:
+        """The texture's group, ``"unknown"`` if the dataset gives none."""
+        return self.dataset.group(texture) or "unknown"
+
+    def ratio(self, texture: str, near: str, far: str) -> float:
+        """``d_far / d_near``."""
+        return self.dataset.ratio(texture, near, far)
+
+    def images(self, texture: str, distance: str, role: str) -> list[tuple[float, float]]:
+        """(elevation_deg, tilt_deg) of the images of a role, honouring ``elevation_deg``."""
+        out = self.dataset.images(texture, distance, role)
+        e = self.config.get("elevation_deg")
+        if e is not None and role != "photometric":
+            out = [x for x in out if round(x[0]) == round(float(e))]
+        return out
+
+    def image(self, texture: str, distance: str, elevation_deg: float, tilt_deg: float) -> np.ndarray:
+        """Linear RGB image ``(H, W, 3)`` float64."""
+        return np.asarray(self.dataset.image(texture, distance, tilt_deg, elevation_deg), np.float64)
+
+    def light(self, texture: str, distance: str, elevation_deg: float, tilt_deg: float) -> np.ndarray:
+        """Unit light vector of an image."""
+        return self.dataset.light(texture, distance, tilt_deg, elevation_deg)
+
+    def photometric_lights(self, texture: str, distance: str) -> np.ndarray:
+        """``(K, 3)`` lights of the photometric set."""
+        return np.stack([self.light(texture, distance, e, t)
+                         for e, t in self.images(texture, distance, "photometric")])
+
+    def cps(self, texture: str, distance: str) -> _cps.CPSResult:
+        """Photometric stereo of a texture at a distance, computed once per run.
+
+        From the images of role ``photometric`` and their recorded lights,
+        with the options ``config["cps"]``.
+        """
+        def compute() -> _cps.CPSResult:
+            ph = self.images(texture, distance, "photometric")
+            if len(ph) < 3:
+                raise DatasetError(f"{texture}/{distance}: {len(ph)} photometric image(s), need >= 3")
+            imgs = np.stack([self.image(texture, distance, e, t) for e, t in ph])
+            lights = self.photometric_lights(texture, distance)
+            return _cps.solve(imgs, lights, **self.config["cps"])
+
+        return self.memo(("cps", texture, distance), compute)
+
+    def has_truth(self, texture: str, distance: str) -> bool:
+        """Whether normal, gradient and albedo truth maps exist at a distance."""
+        recs = self.dataset.manifest.get("files", [])
+        names = {r.get("name") for r in recs if r.get("kind") == "truth"
+                 and r.get("texture") == texture and r.get("distance") == distance}
+        return all(n in names for n in _TRUTH_MAPS)
+
+    def truth(self, texture: str, distance: str, name: str) -> np.ndarray:
+        """A ground-truth map as float64 (cached)."""
+        return self.memo(("truth", texture, distance, name),
+                         lambda: np.asarray(self.dataset.truth(texture, distance, name), np.float64))
+
+    @property
+    def white_radiance(self) -> float:
+        """Radiance of the L*u*v* white: config, else manifest ``irradiance``/π, else 1."""
+        wr = self.config.get("white_radiance")
+        if wr is not None:
+            return float(wr)
+        e = _find_key(self.dataset.manifest.get("config", {}), "irradiance")
+        if isinstance(e, (int, float)) and e > 0:
+            return float(e) / np.pi
+        return 1.0
+
+    # --------------------------------------------------------- requirements
+    def missing(self, texture: str, requires: Iterable[str]) -> list[str]:
+        """Why a texture does not meet ``requires`` (empty list: it does)."""
+        req = set(requires)
+        have = self.labels(texture)
+        labels = sorted(r for r in req if r not in ("truth", *_ROLES))
+        why = []
+        for d in labels:
+            if d not in have:
+                why.append(f"no distance {d} (has {', '.join(have) or 'none'})")
+                continue
+            if len(self.images(texture, d, "photometric")) < 3:
+                why.append(f"fewer than 3 photometric images at {d}")
+            if not self.images(texture, d, "test"):
+                why.append(f"no test images at {d}")
+        for role in sorted(req & set(_ROLES)):
+            for d in labels or have:
+                if d in have and not self.images(texture, d, role):
+                    why.append(f"no {role} images at {d}")
+        if "truth" in req:
+            for d in labels or have:
+                if d in have and not self.has_truth(texture, d):
+                    why.append(f"no ground truth at {d}")
+        return why
+
+    def textures_for(self, requires: Iterable[str]) -> list[str]:
+        """Selected textures meeting ``requires``, in dataset order."""
+        req = list(requires)
+        return [t for t in self.textures if not self.missing(t, req)]
+
+    def figure_textures(self, textures: Iterable[str]) -> list[str]:
+        """The textures to draw per-texture figures for."""
+        sel = self.config.get("figure_textures")
+        return [t for t in textures if sel is None or t in sel]
+
+
+def resolve_ids(ids: Iterable[str] | None) -> list[str]:
+    """Experiment ids in registry order; unknown ids → EvaluationError listing the valid ones."""
+    if ids is None:
+        return list(EXPERIMENTS)
+    ids = [i.strip() for i in ids if i and i.strip()]
+    unknown = [i for i in ids if i not in EXPERIMENTS]
+    if unknown:
+        raise EvaluationError(f"unknown experiment id(s) {unknown}; valid: {', '.join(EXPERIMENTS)}")
+    if not ids:
+        raise EvaluationError(f"no experiment ids given; valid: {', '.join(EXPERIMENTS)}")
+    return [i for i in EXPERIMENTS if i in ids]
+
+
+def run(dataset: Dataset, ids: Iterable[str] | None = None, config: Mapping[str, Any] | None = None,
+        progress: Callable[..., Iterable[Any]] | None = None, textures: Iterable[str] | None = None,
+        logger: Callable[[str], None] | None = None) -> dict[str, Result]:
+    """Run experiments on a dataset.
+
+    Parameters
+    ----------
+    dataset : Dataset
+        From :func:`pbrtex.datasets.load` (verify it first if wanted).
+    ids : iterable of str, optional
+        Experiment ids (default: all registered), run in registry order.
+    config : mapping, optional
+        Overrides of :data:`DEFAULT_CONFIG`.
+    progress : callable, optional
+        ``progress(iterable, desc=..., total=...)``, e.g. ``tqdm.tqdm``.
+    textures : iterable of str, optional
+        Restrict to these textures (unknown ones → DatasetError).
+    logger : callable, optional
+        Receives every message of :meth:`Context.log`.
+
+    Returns
+    -------
+    dict of id -> Result
+        Skipped experiments have ``status == "skipped"`` and the reasons in
+        ``skipped``.
+    """
+    order = resolve_ids(ids)
+    cfg = make_config(config)
+    sel: list[str] = []
+    if textures is not None:
+        for t in textures:
+            dataset.group(t)  # raises DatasetError for an unknown texture
+            sel.append(t)
+        if not sel:
+            raise EvaluationError("textures: empty selection")
+    ctx = Context(dataset=dataset, config=cfg, progress=progress or _identity_progress,
+                  textures=sel, logger=logger)
+    results: dict[str, Result] = {}
+    for eid in order:
+        exp = EXPERIMENTS[eid]
+        skipped = []
+        for t in ctx.textures:
+            why = ctx.missing(t, exp.requires)
+            if why:
+                skipped.append(f"{eid}: texture {t} left out: {'; '.join(why)}")
+        if not ctx.textures_for(exp.requires):
+            msg = (f"{eid} skipped: no texture has what it needs "
+                   f"({', '.join(sorted(exp.requires))})")
+            ctx.log(msg)
+            results[eid] = Result(experiment_id=eid, skipped=[msg] + skipped, status="skipped")
+            continue
+        for m in skipped:
+            ctx.log(m)
+        res = exp.run(ctx)
+        res.experiment_id = eid
+        res.skipped = skipped + res.skipped
+        results[eid] = res
+    return results
+
+
+def collect_tables(results: Mapping[str, Result]) -> dict[str, Table]:
+    """All tables of ``results`` by name, merging tables that several experiments contribute to."""
+    out: dict[str, Table] = {}
+    for res in results.values():
+        for t in res.tables:
+            out[t.name] = merge_tables(out[t.name], t) if t.name in out else t
+    return out
+
+
+# Experiments register themselves on import.
+from . import prediction  # noqa: E402,F401
+
+
+def _load_plugins() -> None:
+    import importlib
+
+    for mod in ("pbrtex.evaluation.recognition",):
+        try:
+            importlib.import_module(mod)
+        except ModuleNotFoundError as exc:
+            if exc.name != mod:
+                raise
+
+
+_load_plugins()

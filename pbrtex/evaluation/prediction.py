@@ -1,0 +1,673 @@
+"""The prediction experiments of thesis §6.3 (Tables 6.1–6.6) and their
+ground-truth companions.
+
+Notation (thesis Fig. 6.2): ``tB`` are the test images captured at distance B,
+``BB`` the CPS result at B relit for the test light (:func:`pbrtex.relight.render`),
+``imaAB`` the direct prediction from A's CPS (:func:`pbrtex.predict.direct`,
+ratio ``d_B/d_A``), ``surAB`` the prediction via the surface
+(:func:`pbrtex.predict.via_surface`); likewise with C.  The lights of a
+prediction are those recorded for the far test image (the rig keeps lights
+and object fixed when the camera moves).
+
+Registration
+    A prediction from the near distance covers the near view, the centre of
+    the larger far view.  For every (texture, near, far) one shift is found
+    (:func:`registration`): the surface predicted at the far resolution
+    (:func:`pbrtex.predict.surface`) is correlated with the far CPS ``p`` and
+    ``q`` (:func:`pbrtex.register.find_shift`, flagged pixels left out), and the
+    far test images, far CPS maps and truth maps are cropped to the prediction
+    (:func:`pbrtex.register.crop`).  All predictions of one pair share the
+    far pixel grid, hence the one shift.  ``config["registration"] =
+    "geometry"`` uses the offset implied by the cameras' common axis instead,
+    ``((H_far − H_near/k)/2, (W_far − W_near/k)/2)`` rounded.
+
+Image errors are :func:`pbrtex.metrics.image_error` (mean squared ΔE*uv);
+comparisons at one distance (``tB vs BB``) use the full view, comparisons
+with predictions the registered region.  Statistics over textures × tilts
+(image errors) or over textures (shape errors): mean and population std.
+
+Experiments registered here: ``6.3.1`` … ``6.3.5`` (thesis) and
+``truth.cps``, ``truth.surface`` (ground truth: what the thesis could not
+measure).  The split of the image error into its photometric-stereo and
+distance-change parts is ``table_6_1_split`` / ``table_6_4_split`` (rows with
+the ideal local model appear when the dataset has ground truth).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Iterable
+
+import numpy as np
+import pandas as pd
+
+from .. import cps as _cps
+from .. import metrics, predict, register as _register, relight
+from ..conventions import aasr, light_vector, normal_from_gradient
+from . import Context, Experiment, Figure, Result, register
+from . import figures as _fig
+from .tables import Table, group_summary
+
+__all__ = [
+    "Registration",
+    "registration",
+    "expected_shift",
+    "surface_prediction",
+    "full_view_errors",
+    "prediction_errors",
+    "shape_records",
+    "cps_truth_records",
+    "IMAGE_COLUMNS",
+    "SHAPE_COLUMNS",
+]
+
+#: Columns of the per-image long tables (``table_6_1_detail``, ``table_6_4_detail``).
+IMAGE_COLUMNS = ["texture", "group", "comparison", "region", "near", "far", "elevation_deg", "tilt_deg",
+                 "mse", "mean_delta_e", "n_pixels"]
+#: Columns of the per-texture shape tables (``table_6_2_detail``, ``table_6_5_detail``).
+SHAPE_COLUMNS = ["texture", "group", "prediction", "near", "far", "pdf_mse_p", "pdf_mse_q",
+                 "pixel_mse_p", "pixel_mse_q", "aasr_prediction", "aasr_reference", "aasr_abs_diff",
+                 "n_pixels"]
+
+
+# ---------------------------------------------------------------- shared steps
+
+@dataclass(frozen=True)
+class Registration:
+    """Where a near-distance prediction lies in the far view.
+
+    ``far[r + shift[0], c + shift[1]] ≈ prediction[r, c]``; ``shape`` is the
+    prediction's ``(H', W')``; ``expected`` the common-axis offset (float);
+    ``score`` the mean NCC of p and q (NaN for ``method="geometry"``).
+    """
+
+    shift: tuple[int, int]
+    score: float
+    shape: tuple[int, int]
+    expected: tuple[float, float]
+    method: str
+
+    def crop(self, image: Any) -> np.ndarray:
+        """The far image/map region aligned with the prediction."""
+        return _register.crop(image, self.shift, self.shape)
+
+
+def surface_prediction(ctx: Context, texture: str, near: str, far: str) -> predict.SurfacePrediction:
+    """:func:`pbrtex.predict.surface` of the near CPS at ratio ``d_far/d_near`` (cached)."""
+    opts = {k: v for k, v in ctx.config["predict"].items() if k == "min_coverage"}
+    return ctx.memo(("surface", texture, near, far),
+                    lambda: predict.surface(ctx.cps(texture, near), ctx.ratio(texture, near, far), **opts))
+
+
+def expected_shift(near_shape: tuple[int, int], far_shape: tuple[int, int], ratio: float) -> tuple[float, float]:
+    """Offset of a prediction in the far view when both cameras share the axis."""
+    return ((far_shape[0] - near_shape[0] / ratio) / 2.0, (far_shape[1] - near_shape[1] / ratio) / 2.0)
+
+
+def registration(ctx: Context, texture: str, near: str, far: str) -> Registration:
+    """Register the predictions from ``near`` with the far CPS result (cached; see module doc)."""
+    def compute() -> Registration:
+        surf = surface_prediction(ctx, texture, near, far)
+        far_res = ctx.cps(texture, far)
+        exp = expected_shift(ctx.cps(texture, near).shape, far_res.shape, ctx.ratio(texture, near, far))
+        win = ctx.config["registration_window"]
+        r0, c0 = int(round(exp[0])), int(round(exp[1]))
+        if ctx.config["registration"] == "geometry":
+            reg = Registration((r0, c0), float("nan"), surf.shape, exp, "geometry")
+        elif win is None or r0 < 0 or c0 < 0:
+            dr, dc, score = _register.find_shift(surf.p, surf.q, far_res.p, far_res.q, valid_a=surf.valid,
+                                                 valid_b=far_res.valid, **ctx.config["register"])
+            reg = Registration((int(dr), int(dc)), float(score), surf.shape, exp, "correlate")
+        else:
+            # search only within ±win of the common-axis offset: pad the template by the
+            # offset (NaN, left out of the correlation) and bound the residual shift
+            h, w = surf.shape
+            pad = lambda a: _register.crop(a, (-r0, -c0), (h + r0, w + c0))  # noqa: E731
+            opts = {**ctx.config["register"], "max_shift": int(win)}
+            dr, dc, score = _register.find_shift(pad(surf.p), pad(surf.q), far_res.p, far_res.q,
+                                                 valid_a=pad(surf.valid), valid_b=far_res.valid, **opts)
+            reg = Registration((r0 + int(dr), c0 + int(dc)), float(score), surf.shape, exp, f"correlate±{int(win)}")
+        off = max(abs(reg.shift[0] - exp[0]), abs(reg.shift[1] - exp[1]))
+        if off > 1.0:
+            ctx.log(f"registration {texture} {near}->{far}: shift {reg.shift} is {off:.1f} px from the "
+                    f"common-axis offset ({exp[0]:.2f}, {exp[1]:.2f}); score {reg.score:.3f}")
+        return reg
+
+    return ctx.memo(("registration", texture, near, far), compute)
+
+
+def _registration_frame(ctx: Context, pairs: Iterable[tuple[str, str, str]]) -> pd.DataFrame:
+    rows = []
+    for t, n, f in pairs:
+        r = registration(ctx, t, n, f)
+        rows.append({"texture": t, "near": n, "far": f, "method": r.method, "drow": r.shift[0],
+                     "dcol": r.shift[1], "score": r.score, "expected_drow": r.expected[0],
+                     "expected_dcol": r.expected[1], "height": r.shape[0], "width": r.shape[1]})
+    return pd.DataFrame(rows, columns=["texture", "near", "far", "method", "drow", "dcol", "score",
+                                       "expected_drow", "expected_dcol", "height", "width"])
+
+
+def _registration_table(ctx: Context, pairs: Iterable[tuple[str, str, str]]) -> Table:
+    return Table("registration", _registration_frame(ctx, pairs),
+                 caption=("Shift of each prediction in the far view: far[r + drow, c + dcol] ≈ prediction[r, c]; "
+                          "score = mean masked NCC of p and q; expected = offset for cameras on a common axis."),
+                 key=("texture", "near", "far"))
+
+
+def _err_row(ctx: Context, a: np.ndarray, b: np.ndarray, valid: np.ndarray | None = None) -> dict[str, float]:
+    e = metrics.image_error(a, b, valid, white_radiance=ctx.white_radiance)
+    return {"mse": e.mse, "mean_delta_e": e.mean, "n_pixels": e.n}
+
+
+def _naive_image(ctx: Context, texture: str, d: str, elevation_deg: float) -> np.ndarray | None:
+    tilt = float(ctx.config["naive_tilt_deg"])
+    try:
+        return ctx.memo(("naive", texture, d, elevation_deg, tilt),
+                        lambda: ctx.image(texture, d, elevation_deg, tilt))
+    except ValueError:
+        return None
+
+
+def full_view_errors(ctx: Context, texture: str, d: str) -> list[dict[str, Any]]:
+    """``t{d} vs {d}{d}`` and the naive ``t{d} vs t{d}(τ0)`` over the full view, per test image (cached)."""
+    def compute() -> list[dict[str, Any]]:
+        res = ctx.cps(texture, d)
+        rows = []
+        base = {"texture": texture, "group": ctx.group(texture), "region": "full", "near": d, "far": d}
+        naive_tilt = float(ctx.config["naive_tilt_deg"])
+        for e, t in ctx.images(texture, d, "test"):
+            img = ctx.image(texture, d, e, t)
+            rendered = relight.render(res, ctx.light(texture, d, e, t))
+            rows.append({**base, "comparison": f"t{d} vs {d}{d}", "elevation_deg": e, "tilt_deg": t,
+                         **_err_row(ctx, img, rendered)})
+            naive = _naive_image(ctx, texture, d, e)
+            if naive is not None:
+                rows.append({**base, "comparison": f"t{d} vs t{d}({naive_tilt:g}°)", "elevation_deg": e,
+                             "tilt_deg": t, **_err_row(ctx, img, naive)})
+        return rows
+
+    return ctx.memo(("full", texture, d), compute)
+
+
+def _ideal(ctx: Context, texture: str, d: str, light: np.ndarray) -> np.ndarray:
+    """The ideal local model at ``d``: true albedo (× E/π) and true normal, relit (no cast shadows)."""
+    return relight.render_maps(ctx.truth(texture, d, "normal"),
+                               ctx.truth(texture, d, "albedo") * ctx.white_radiance, light)
+
+
+def prediction_errors(ctx: Context, texture: str, near: str, far: str) -> list[dict[str, Any]]:
+    """Image errors of the predictions from ``near`` at ``far``, per far test image, on the
+    registered region (cached).
+
+    Comparisons: ``t{F} vs ima{N}{F}``, ``t{F} vs sur{N}{F}``, ``t{F} vs {F}{F}``
+    (same region), ``{F}{F} vs ima{N}{F}``, ``{F}{F} vs sur{N}{F}`` and, with
+    ground truth at ``far``, ``t{F} vs ideal{F}``, ``ideal{F} vs {F}{F}``.
+    """
+    def compute() -> list[dict[str, Any]]:
+        reg = registration(ctx, texture, near, far)
+        res_n, res_f = ctx.cps(texture, near), ctx.cps(texture, far)
+        k = ctx.ratio(texture, near, far)
+        popts = ctx.config["predict"]
+        truth = ctx.has_truth(texture, far)
+        base = {"texture": texture, "group": ctx.group(texture), "region": f"{near} view", "near": near, "far": far}
+        F, N = far, near
+        rows = []
+        for e, t in ctx.images(texture, far, "test"):
+            L = ctx.light(texture, far, e, t)
+            tf = reg.crop(ctx.image(texture, far, e, t))
+            ff = reg.crop(relight.render(res_f, L))
+            ima = predict.direct(res_n, L, k, **popts)
+            sur = predict.via_surface(res_n, L, k, **popts)
+            pairs = [(f"t{F} vs ima{N}{F}", tf, ima), (f"t{F} vs sur{N}{F}", tf, sur), (f"t{F} vs {F}{F}", tf, ff),
+                     (f"{F}{F} vs ima{N}{F}", ff, ima), (f"{F}{F} vs sur{N}{F}", ff, sur)]
+            if truth:
+                ideal = reg.crop(_ideal(ctx, texture, far, L))
+                pairs += [(f"t{F} vs ideal{F}", tf, ideal), (f"ideal{F} vs {F}{F}", ideal, ff)]
+            for name, a, b in pairs:
+                rows.append({**base, "comparison": name, "elevation_deg": e, "tilt_deg": t, **_err_row(ctx, a, b)})
+        return rows
+
+    return ctx.memo(("pred", texture, near, far), compute)
+
+
+def _predicted_cps(ctx: Context, texture: str, near: str, far: str) -> _cps.CPSResult:
+    """CPS applied to the direct predictions at the far photometric lights ("imaAB" shape; cached)."""
+    def compute() -> _cps.CPSResult:
+        res_n = ctx.cps(texture, near)
+        k = ctx.ratio(texture, near, far)
+        lights = ctx.photometric_lights(texture, far)
+        imgs = np.stack([predict.direct(res_n, L, k, **ctx.config["predict"]) for L in lights])
+        bad = ~np.isfinite(imgs).all(axis=(0, 3))
+        out = _cps.solve(np.where(bad[None, ..., None], 0.0, imgs), lights, **ctx.config["cps"])
+        if bad.any():
+            valid = out.valid & ~bad
+            nan = np.where(valid, 1.0, np.nan)
+            out = _cps.CPSResult(albedo=out.albedo * nan[..., None], normal=out.normal * nan[..., None],
+                                 p=out.p * nan, q=out.q * nan, valid=valid, code=out.code,
+                                 residual=out.residual, lights=out.lights, method=out.method)
+        return out
+
+    return ctx.memo(("ima_cps", texture, near, far), compute)
+
+
+def _shape_of(ctx: Context, texture: str, near: str, far: str, method: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    if method == "ima":
+        r = _predicted_cps(ctx, texture, near, far)
+        return r.p, r.q, r.valid
+    s = surface_prediction(ctx, texture, near, far)
+    return s.p, s.q, s.valid
+
+
+def shape_records(ctx: Context, texture: str, near: str, far: str, method: str, name: str) -> dict[str, Any]:
+    """Shape errors of one prediction (``method`` ``"ima"``: CPS of the direct
+    predictions; ``"sur"``: the surface prediction) against the far CPS on the
+    registered region, over the pixels valid in both."""
+    reg = registration(ctx, texture, near, far)
+    far_res = ctx.cps(texture, far)
+    fp, fq, fv = reg.crop(far_res.p), reg.crop(far_res.q), reg.crop(far_res.valid)
+    p, q, v = _shape_of(ctx, texture, near, far, method)
+    use = v & fv
+    bins, rng = int(ctx.config["pdf_bins"]), tuple(ctx.config["pdf_range"])
+    se = metrics.shape_errors(p, q, fp, fq, use, bins=bins, range=rng)
+    a_pred, a_ref = aasr(p, q, use), aasr(fp, fq, use)
+    return {"texture": texture, "group": ctx.group(texture), "prediction": name, "near": near, "far": far,
+            "pdf_mse_p": se["pdf_mse_p"], "pdf_mse_q": se["pdf_mse_q"], "pixel_mse_p": se["pixel_mse_p"],
+            "pixel_mse_q": se["pixel_mse_q"], "aasr_prediction": a_pred, "aasr_reference": a_ref,
+            "aasr_abs_diff": abs(a_pred - a_ref), "n_pixels": se["n"]}
+
+
+def cps_truth_records(ctx: Context, texture: str, d: str) -> dict[str, Any]:
+    """CPS at ``d`` against the ground truth at ``d`` (normals, gradient, albedo)."""
+    res = ctx.cps(texture, d)
+    n_true = ctx.truth(texture, d, "normal")
+    g_true = ctx.truth(texture, d, "gradient")
+    a_true = ctx.truth(texture, d, "albedo")
+    v = res.valid
+    ang = metrics.mean_angular_error_deg(res.normal, n_true, v)
+    pe = res.p - g_true[..., 0]
+    qe = res.q - g_true[..., 1]
+    m = v & np.isfinite(pe) & np.isfinite(qe)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.abs(res.albedo / ctx.white_radiance - a_true) / a_true
+    rm = m[..., None] & np.isfinite(rel)
+    return {"texture": texture, "group": ctx.group(texture), "distance": d,
+            "angular_error_deg": ang,
+            "p_mse": float(np.mean(pe[m] ** 2)) if m.any() else np.nan,
+            "q_mse": float(np.mean(qe[m] ** 2)) if m.any() else np.nan,
+            "albedo_rel_error": float(np.mean(rel[rm])) if rm.any() else np.nan,
+            "valid_fraction": float(v.mean())}
+
+
+# ---------------------------------------------------------------- table builders
+
+_IMAGE_CAPTION = ("Mean squared colour difference ΔE*uv (CIE 1976 L*u*v*, white = radiance {w:g}) per image, "
+                  "then mean and population std over textures × test tilts, by texture group.")
+
+
+def _image_table(name: str, rows: list[dict[str, Any]], approaches: list[str], caption: str) -> Table:
+    long = pd.DataFrame(rows, columns=IMAGE_COLUMNS)
+    long = long.loc[long["comparison"].isin(approaches)].rename(columns={"comparison": "approach"})
+    frame = group_summary(long, "mse", ["approach"], order=[(a,) for a in approaches])
+    return Table(name, frame, caption=caption, key=("approach",))
+
+
+def _detail_table(name: str, rows: list[dict[str, Any]], caption: str) -> Table:
+    return Table(name, pd.DataFrame(rows, columns=IMAGE_COLUMNS), caption=caption,
+                 key=("comparison", "region", "texture", "elevation_deg", "tilt_deg"))
+
+
+def _split_table(name: str, rows: list[dict[str, Any]], order: list[tuple[str, str]], caption: str) -> Table:
+    long = pd.DataFrame(rows, columns=IMAGE_COLUMNS).rename(columns={"comparison": "approach"})
+    keys = set(order)
+    sel = [(a, r) in keys for a, r in zip(long["approach"], long["region"])]
+    frame = group_summary(long.loc[sel], "mse", ["approach", "region"], order=order)
+    return Table(name, frame, caption=caption, key=("approach", "region"))
+
+
+_SHAPE_MEASURES = (("PDF error", "pdf_mse"), ("pixel error", "pixel_mse"))
+
+
+def _shape_table(name: str, recs: list[dict[str, Any]], predictions: list[str], caption: str) -> Table:
+    long = pd.DataFrame(recs, columns=SHAPE_COLUMNS)
+    parts = []
+    for label, col in _SHAPE_MEASURES:
+        for c in ("p", "q"):
+            parts.append(pd.DataFrame({"measure": label, "prediction": long["prediction"], "component": c,
+                                       "group": long["group"], "value": long[f"{col}_{c}"]}))
+    melted = pd.concat(parts, ignore_index=True)
+    order = [(label, pr, c) for label, _ in _SHAPE_MEASURES for c in ("p", "q") for pr in predictions]
+    frame = group_summary(melted, "value", ["measure", "prediction", "component"], order=order)
+    return Table(name, frame, caption=caption, key=("measure", "prediction", "component"))
+
+
+def _aasr_table(name: str, recs: list[dict[str, Any]], predictions: list[str], caption: str) -> Table:
+    long = pd.DataFrame(recs, columns=SHAPE_COLUMNS)
+    frame = group_summary(long, "aasr_abs_diff", ["prediction"], order=[(p,) for p in predictions])
+    return Table(name, frame, caption=caption, key=("prediction",))
+
+
+def _pairs_for(ctx: Context, textures: list[str], near_far: list[tuple[str, str]]) -> list[tuple[str, str, str]]:
+    return [(t, n, f) for t in textures for n, f in near_far]
+
+
+def _figure_tilt(ctx: Context, texture: str, d: str) -> tuple[float, float]:
+    want = ctx.config.get("figure_tilt_deg")
+    tests = ctx.images(texture, d, "test")
+    if want is not None:
+        for e, t in tests:
+            if round(t) % 360 == round(float(want)) % 360:
+                return e, t
+    refs = ctx.images(texture, d, "reference")
+    if want is None and refs:
+        return refs[0]
+    if want is not None:
+        return (tests[0][0] if tests else refs[0][0]), float(want)
+    return tests[0]
+
+
+# ---------------------------------------------------------------- experiments
+
+def _run_6_3_1(ctx: Context) -> Result:
+    ts = ctx.textures_for(EXP_6_3_1.requires)
+    rows: list[dict[str, Any]] = []
+    for t in ctx.progress(ts, desc="6.3.1 photometric stereo", total=len(ts)):
+        rows += full_view_errors(ctx, t, "B")
+    cap = (_IMAGE_CAPTION.format(w=ctx.white_radiance) +
+           " tB vs BB: test images at B against B's CPS relit for the test light, full view (thesis 6.3.1).")
+    res = Result(tables=[
+        _image_table("table_6_1", rows, ["tB vs BB"], cap),
+        _detail_table("table_6_1_detail", rows, "Per test image: " + cap +
+                      " The naive row compares each test image with the captured image at the naive tilt."),
+    ])
+    naive = next((r["comparison"] for r in rows if r["comparison"].startswith("tB vs tB(")), None)
+    df = pd.DataFrame(rows, columns=IMAGE_COLUMNS)
+    for t in ctx.figure_textures(ts):
+        part = df.loc[df["texture"] == t]
+        res.figures.append(Figure(f"fig_6_6_{t}", _fig.tilt_figure(
+            f"{t}: photometric stereo vs naive reference at B", part,
+            order=["tB vs BB"] + ([naive] if naive else []))))
+    return res
+
+
+def _run_6_3_2(ctx: Context) -> Result:
+    ts = ctx.textures_for(EXP_6_3_2.requires)
+    full: list[dict[str, Any]] = []
+    region: list[dict[str, Any]] = []
+    for t in ctx.progress(ts, desc="6.3.2 image prediction A->B", total=len(ts)):
+        full += full_view_errors(ctx, t, "B")
+        region += prediction_errors(ctx, t, "A", "B")
+    w = ctx.white_radiance
+    cap = (_IMAGE_CAPTION.format(w=w) + " tB vs BB over the full B view; predictions imaAB (direct) and surAB "
+           "(via the surface) from A's CPS over the registered part of the B view seen from A (thesis 6.3.1–6.3.2).")
+    split_order = [("tB vs imaAB", "A view"), ("tB vs surAB", "A view"), ("tB vs BB", "A view"),
+                   ("BB vs imaAB", "A view"), ("BB vs surAB", "A view"),
+                   ("tB vs idealB", "A view"), ("idealB vs BB", "A view")]
+    split_cap = (_IMAGE_CAPTION.format(w=w) + " All rows over the same registered region (the A view). "
+                 "Total error tB vs imaAB/surAB; photometric-stereo part tB vs BB; distance-change part "
+                 "BB vs imaAB/surAB (prediction against what CPS at B itself gives). With ground truth: "
+                 "tB vs idealB is the error of the local Lambertian model with the true albedo and normal at B "
+                 "(cast shadows, inter-reflections, noise), idealB vs BB the reconstruction error of CPS. "
+                 "Mean squares of ΔE are not additive: the parts bound, not sum to, the total.")
+    tables = [
+        _image_table("table_6_1", full + region, ["tB vs BB", "tB vs imaAB", "tB vs surAB"], cap),
+        _detail_table("table_6_1_detail", full + region, "Per test image and comparison: " + cap),
+        _split_table("table_6_1_split", region, split_order, split_cap),
+        _registration_table(ctx, _pairs_for(ctx, ts, [("A", "B")])),
+    ]
+    res = Result(tables=tables)
+    df = pd.DataFrame(full + region, columns=IMAGE_COLUMNS)
+    naive = next((r["comparison"] for r in full if r["comparison"].startswith("tB vs tB(")), None)
+    figs = ctx.figure_textures(ts)
+    for t in figs:
+        part = df.loc[(df["texture"] == t) & ((df["region"] == "full") |
+                                              df["comparison"].isin(["tB vs imaAB", "tB vs surAB"]))]
+        res.figures.append(Figure(f"fig_6_7_{t}", _fig.tilt_figure(
+            f"{t}: accuracy of image prediction A→B", part,
+            order=["tB vs BB", "tB vs imaAB", "tB vs surAB"] + ([naive] if naive else []))))
+    if figs:
+        sheet = {}
+        tilt_label = ""
+        for t in figs:
+            e, tilt = _figure_tilt(ctx, t, "B")
+            L = ctx.light(t, "B", e, tilt) if _has_image(ctx, t, "B", e, tilt) else _light_from_angles(e, tilt)
+            sheet[t] = predict.direct(ctx.cps(t, "A"), L, ctx.ratio(t, "A", "B"), **ctx.config["predict"])
+            tilt_label = f"tilt {tilt:g}°"
+        res.figures.append(Figure("fig_6_13", _fig.contact_sheet(
+            sheet, f"Predicted images imaAB ({tilt_label}); flagged pixels white", white_radiance=w)))
+    return res
+
+
+def _has_image(ctx: Context, t: str, d: str, e: float, tilt: float) -> bool:
+    return any(round(x[1]) % 360 == round(tilt) % 360 and round(x[0]) == round(e)
+               for x in ctx.dataset.images(t, d))
+
+
+def _light_from_angles(e: float, tilt: float) -> np.ndarray:
+    return light_vector(np.radians(tilt), np.radians(e))
+
+
+_SHAPE_CAPTION = ("Per texture, over the registered region and the pixels valid in both: MSE between the "
+                  "{bins}-bin PDFs of p (q) on [{lo:g}, {hi:g}] (probability per bin) and mean squared per-pixel "
+                  "difference of p (q); then mean and population std over textures by group.")
+_AASR_CAPTION = ("|AASR(prediction) − AASR(reference)| per texture over the pixels valid in both "
+                 "(AASR = mean(|p| + |q|)/2), then mean and population std over textures. The thesis calls this "
+                 "the 'average MSE of the AASR parameter'; its magnitudes match an absolute difference.")
+
+
+def _shape_captions(ctx: Context) -> tuple[str, str]:
+    lo, hi = ctx.config["pdf_range"]
+    return _SHAPE_CAPTION.format(bins=int(ctx.config["pdf_bins"]), lo=lo, hi=hi), _AASR_CAPTION
+
+
+def _run_6_3_3(ctx: Context) -> Result:
+    ts = ctx.textures_for(EXP_6_3_3.requires)
+    recs = []
+    for t in ctx.progress(ts, desc="6.3.3 shape prediction A->B", total=len(ts)):
+        recs.append(shape_records(ctx, t, "A", "B", "ima", "imaAB"))
+        recs.append(shape_records(ctx, t, "A", "B", "sur", "surAB"))
+    shape_cap, aasr_cap = _shape_captions(ctx)
+    preds = ["imaAB", "surAB"]
+    ref = (" Reference: CPS at B. imaAB: CPS applied to the direct predictions at B's photometric lights; "
+           "surAB: the surface prediction (footprint means of A's p, q).")
+    res = Result(tables=[
+        _shape_table("table_6_2", recs, preds, shape_cap + ref),
+        _aasr_table("table_6_3", recs, preds, aasr_cap + ref),
+        Table("table_6_2_detail", pd.DataFrame(recs, columns=SHAPE_COLUMNS), caption="Per texture: " + shape_cap + ref,
+              key=("texture", "prediction")),
+        _registration_table(ctx, _pairs_for(ctx, ts, [("A", "B")])),
+    ])
+    res.figures += _pdf_figures(ctx, ctx.figure_textures(ts), "A", "B",
+                                [("ima", "imaAB"), ("sur", "surAB")], "fig_6_8")
+    return res
+
+
+def _pdf_figures(ctx: Context, textures: list[str], near: str, far: str, methods: list[tuple[str, str]],
+                 stem: str, nears: dict[str, str] | None = None) -> list[Figure]:
+    out = []
+    bins, rng = int(ctx.config["pdf_bins"]), tuple(ctx.config["pdf_range"])
+    for t in textures:
+        pdfs = {}
+        image = None
+        img_title = ""
+        masks = []
+        maps = []
+        for method, label in methods:
+            n = (nears or {}).get(label, near)
+            reg = registration(ctx, t, n, far)
+            far_res = ctx.cps(t, far)
+            p, q, v = _shape_of(ctx, t, n, far, method)
+            fv = reg.crop(far_res.valid)
+            maps.append((label, p, q, v & fv, reg))
+        # the far CPS on the region of the first prediction
+        label0, _, _, use0, reg0 = maps[0]
+        far_res = ctx.cps(t, far)
+        pdfs[f"{far} (CPS)"] = (metrics.gradient_pdf(reg0.crop(far_res.p), use0, bins, rng),
+                                metrics.gradient_pdf(reg0.crop(far_res.q), use0, bins, rng))
+        for label, p, q, use, _ in maps:
+            pdfs[label] = (metrics.gradient_pdf(p, use, bins, rng), metrics.gradient_pdf(q, use, bins, rng))
+            masks.append(use)
+        e, tilt = _figure_tilt(ctx, t, far)
+        L = ctx.light(t, far, e, tilt) if _has_image(ctx, t, far, e, tilt) else _light_from_angles(e, tilt)
+        n0 = (nears or {}).get(label0, near)
+        image = predict.direct(ctx.cps(t, n0), L, ctx.ratio(t, n0, far), **ctx.config["predict"])
+        img_title = f"ima{n0}{far}, tilt {tilt:g}°"
+        out.append(Figure(f"{stem}_{t}", _fig.pdf_figure(f"{t}: gradient PDFs at {far}", image, pdfs, rng,
+                                                         ctx.white_radiance, img_title)))
+    return out
+
+
+def _run_6_3_4(ctx: Context) -> Result:
+    ts = ctx.textures_for(EXP_6_3_4.requires)
+    full: list[dict[str, Any]] = []
+    region: list[dict[str, Any]] = []
+    for t in ctx.progress(ts, desc="6.3.4 image prediction A,B->C", total=len(ts)):
+        full += full_view_errors(ctx, t, "C")
+        for n in ("A", "B"):
+            region += [r for r in prediction_errors(ctx, t, n, "C")]
+    # thesis names: direct predictions AC, BC
+    ren = {"tC vs imaAC": "tC vs AC", "tC vs imaBC": "tC vs BC", "CC vs imaAC": "CC vs AC", "CC vs imaBC": "CC vs BC"}
+    region = [{**r, "comparison": ren.get(r["comparison"], r["comparison"])} for r in region]
+    w = ctx.white_radiance
+    cap = (_IMAGE_CAPTION.format(w=w) + " tC vs CC over the full C view; AC, BC: direct predictions from A's and "
+           "B's CPS, each over the registered part of the C view it covers (thesis 6.3.4).")
+    split_order = []
+    for n in ("A", "B"):
+        split_order += [(f"tC vs {n}C", f"{n} view"), (f"tC vs sur{n}C", f"{n} view"), ("tC vs CC", f"{n} view"),
+                        (f"CC vs {n}C", f"{n} view"), (f"CC vs sur{n}C", f"{n} view"),
+                        ("tC vs idealC", f"{n} view"), ("idealC vs CC", f"{n} view")]
+    split_cap = (_IMAGE_CAPTION.format(w=w) + " Each row over the region its prediction covers (A view or B view). "
+                 "Photometric-stereo part tC vs CC, distance-change part CC vs AC / BC; with ground truth the local "
+                 "model (tC vs idealC) and the CPS reconstruction (idealC vs CC). Not additive.")
+    res = Result(tables=[
+        _image_table("table_6_4", full + region, ["tC vs CC", "tC vs AC", "tC vs BC"], cap),
+        _detail_table("table_6_4_detail", full + region, "Per test image and comparison: " + cap),
+        _split_table("table_6_4_split", region, split_order, split_cap),
+        _registration_table(ctx, _pairs_for(ctx, ts, [("A", "C"), ("B", "C")])),
+    ])
+    df = pd.DataFrame(full + region, columns=IMAGE_COLUMNS)
+    for t in ctx.figure_textures(ts):
+        part = df.loc[(df["texture"] == t) & ((df["region"] == "full") | df["comparison"].isin(["tC vs AC", "tC vs BC"]))]
+        res.figures.append(Figure(f"fig_tilt_C_{t}", _fig.tilt_figure(
+            f"{t}: accuracy of image prediction A→C, B→C", part,
+            order=["tC vs CC", "tC vs AC", "tC vs BC"])))
+    return res
+
+
+def _run_6_3_5(ctx: Context) -> Result:
+    ts = ctx.textures_for(EXP_6_3_5.requires)
+    recs = []
+    for t in ctx.progress(ts, desc="6.3.5 shape prediction A,B->C", total=len(ts)):
+        recs.append(shape_records(ctx, t, "A", "C", "sur", "AC"))
+        recs.append(shape_records(ctx, t, "B", "C", "sur", "BC"))
+    shape_cap, aasr_cap = _shape_captions(ctx)
+    preds = ["AC", "BC"]
+    ref = " Reference: CPS at C. AC, BC: surface predictions from A's and B's CPS (thesis 6.3.5)."
+    res = Result(tables=[
+        _shape_table("table_6_5", recs, preds, shape_cap + ref),
+        _aasr_table("table_6_6", recs, preds, aasr_cap + ref),
+        Table("table_6_5_detail", pd.DataFrame(recs, columns=SHAPE_COLUMNS), caption="Per texture: " + shape_cap + ref,
+              key=("texture", "prediction")),
+        _registration_table(ctx, _pairs_for(ctx, ts, [("A", "C"), ("B", "C")])),
+    ])
+    res.figures += _pdf_figures(ctx, ctx.figure_textures(ts), "A", "C", [("sur", "AC"), ("sur", "BC")],
+                                "fig_pdf_C", nears={"AC": "A", "BC": "B"})
+    return res
+
+
+_TRUTH_CPS_MEASURES = ("angular_error_deg", "p_mse", "q_mse", "albedo_rel_error", "valid_fraction")
+
+
+def _run_truth_cps(ctx: Context) -> Result:
+    ts = ctx.textures_for(EXP_TRUTH_CPS.requires)
+    recs = []
+    skipped = []
+    for t in ctx.progress(ts, desc="truth: CPS vs ground truth", total=len(ts)):
+        for d in ctx.labels(t):
+            if len(ctx.images(t, d, "photometric")) < 3 or not ctx.has_truth(t, d):
+                skipped.append(f"truth.cps: {t}/{d} left out: no photometric set or no truth")
+                continue
+            recs.append(cps_truth_records(ctx, t, d))
+    long = pd.DataFrame(recs, columns=["texture", "group", "distance", *_TRUTH_CPS_MEASURES])
+    melted = long.melt(id_vars=["texture", "group", "distance"], value_vars=list(_TRUTH_CPS_MEASURES),
+                       var_name="measure", value_name="value")
+    labels = list(dict.fromkeys(long["distance"]))
+    order = [(d, m) for d in sorted(labels) for m in _TRUTH_CPS_MEASURES]
+    frame = group_summary(melted, "value", ["distance", "measure"], order=order)
+    cap = ("Photometric stereo against ground truth, per distance: mean angle between CPS and true normals "
+           "(degrees), mean squared error of p and q, mean relative albedo error (CPS albedo / (E/π) vs the true "
+           "footprint-mean albedo), fraction of pixels CPS reconstructed. Over CPS-valid pixels of the full view; "
+           "mean and population std over textures. The true normal is the normalised footprint mean of n̂, so "
+           "even exact data differ slightly where albedo varies inside a pixel.")
+    return Result(tables=[Table("table_truth_cps", frame, caption=cap, key=("distance", "measure")),
+                          Table("table_truth_cps_detail", long, caption="Per texture and distance: " + cap,
+                                key=("texture", "distance"))], skipped=skipped)
+
+
+_TRUTH_SURFACE_MEASURES = ("p_mse", "q_mse", "angular_error_deg", "pdf_mse_p", "pdf_mse_q", "aasr_abs_diff")
+
+
+def _surface_truth_record(ctx: Context, t: str, name: str, far: str, reg: Registration,
+                          p: np.ndarray, q: np.ndarray, v: np.ndarray) -> dict[str, Any]:
+    g = reg.crop(ctx.truth(t, far, "gradient"))
+    n_true = reg.crop(ctx.truth(t, far, "normal"))
+    gp, gq = g[..., 0], g[..., 1]
+    use = v & np.isfinite(gp) & np.isfinite(gq)
+    bins, rng = int(ctx.config["pdf_bins"]), tuple(ctx.config["pdf_range"])
+    se = metrics.shape_errors(p, q, gp, gq, use, bins=bins, range=rng)
+    return {"texture": t, "group": ctx.group(t), "comparison": name, "far": far,
+            "p_mse": se["pixel_mse_p"], "q_mse": se["pixel_mse_q"],
+            "angular_error_deg": metrics.mean_angular_error_deg(normal_from_gradient(p, q), n_true, use),
+            "pdf_mse_p": se["pdf_mse_p"], "pdf_mse_q": se["pdf_mse_q"],
+            "aasr_abs_diff": abs(metrics.aasr_difference(p, q, gp, gq, use)), "n_pixels": se["n"]}
+
+
+def _run_truth_surface(ctx: Context) -> Result:
+    ts = ctx.textures_for(EXP_TRUTH_SURFACE.requires)
+    recs = []
+    skipped = []
+    for t in ctx.progress(ts, desc="truth: predicted surface vs ground truth", total=len(ts)):
+        labels = ctx.labels(t)
+        pairs = [(n, f) for n, f in (("A", "B"), ("A", "C"), ("B", "C")) if n in labels and f in labels]
+        for n, f in pairs:
+            if not ctx.has_truth(t, f):
+                skipped.append(f"truth.surface: {t} {n}->{f} left out: no truth at {f}")
+                continue
+            reg = registration(ctx, t, n, f)
+            s = surface_prediction(ctx, t, n, f)
+            recs.append(_surface_truth_record(ctx, t, f"sur{n}{f} vs true {f}", f, reg, s.p, s.q, s.valid))
+            r = _predicted_cps(ctx, t, n, f)
+            recs.append(_surface_truth_record(ctx, t, f"ima{n}{f} vs true {f}", f, reg, r.p, r.q, r.valid))
+            fr = ctx.cps(t, f)
+            recs.append(_surface_truth_record(ctx, t, f"CPS {f} vs true {f} ({n} view)", f, reg,
+                                              reg.crop(fr.p), reg.crop(fr.q), reg.crop(fr.valid)))
+    cols = ["texture", "group", "comparison", "far", *_TRUTH_SURFACE_MEASURES, "n_pixels"]
+    long = pd.DataFrame(recs, columns=cols)
+    melted = long.melt(id_vars=["texture", "group", "comparison"], value_vars=list(_TRUTH_SURFACE_MEASURES),
+                       var_name="measure", value_name="value")
+    comps = list(dict.fromkeys(long["comparison"]))
+    order = [(c, m) for c in comps for m in _TRUTH_SURFACE_MEASURES]
+    frame = group_summary(melted, "value", ["comparison", "measure"], order=order)
+    cap = ("Predicted far surface against the true far gradient (footprint means of p, q) on the registered region: "
+           "surXY = surface prediction from X's CPS, imaXY = CPS of the direct predictions, 'CPS Y' = photometric "
+           "stereo at Y itself on the same region (what the thesis used as reference). p/q: mean squared "
+           "per-pixel error; angle between normal_from_gradient(p, q) and the true normal (degrees); PDF MSE; "
+           "|AASR difference|. Mean and population std over textures.")
+    return Result(tables=[Table("table_truth_surface", frame, caption=cap, key=("comparison", "measure")),
+                          Table("table_truth_surface_detail", long, caption="Per texture: " + cap,
+                                key=("texture", "comparison"))], skipped=skipped)
+
+
+EXP_6_3_1 = register(Experiment("6.3.1", "Accuracy of photometric stereo (tB vs BB)", frozenset({"B"}), _run_6_3_1,
+                                "Table 6.1 row 1, Fig. 6.6"))
+EXP_6_3_2 = register(Experiment("6.3.2", "Accuracy of image prediction when the distance changes (imaAB, surAB vs tB)",
+                                frozenset({"A", "B"}), _run_6_3_2, "Table 6.1, Fig. 6.7, 6.13, error split"))
+EXP_6_3_3 = register(Experiment("6.3.3", "Accuracy of surface shape prediction (imaAB, surAB vs B)",
+                                frozenset({"A", "B"}), _run_6_3_3, "Tables 6.2, 6.3, Fig. 6.8"))
+EXP_6_3_4 = register(Experiment("6.3.4", "Accuracy of image prediction from different distances (AC, BC vs tC)",
+                                frozenset({"A", "B", "C"}), _run_6_3_4, "Table 6.4"))
+EXP_6_3_5 = register(Experiment("6.3.5", "Accuracy of surface shape prediction from different distances (AC, BC)",
+                                frozenset({"A", "B", "C"}), _run_6_3_5, "Tables 6.5, 6.6"))
+EXP_TRUTH_CPS = register(Experiment("truth.cps", "Photometric stereo against ground truth", frozenset({"truth"}),
+                                    _run_truth_cps, "table_truth_cps"))
+EXP_TRUTH_SURFACE = register(Experiment("truth.surface", "Predicted far surface against ground truth",
+                                        frozenset({"A", "B", "truth"}), _run_truth_surface, "table_truth_surface"))
