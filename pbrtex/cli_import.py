@@ -8,6 +8,7 @@ group prints as one line ``pbrtex: error: ...`` with exit status 2.
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import click
@@ -75,7 +76,7 @@ def import_(src: Path, out: Path | None, mapping: Path | None, gamma: str, bits:
     if dry_run:
         return
     assert out is not None
-    with click.progressbar(length=len(plan.images), label="importing", file=click.get_text_stream("stderr")) as bar:
+    with click.progressbar(length=len(plan.images), label="importing", file=sys.stderr) as bar:
         last = [0]
 
         def progress(done: int, total: int) -> None:
