@@ -30,6 +30,7 @@ distant light and reports which samples are in shadow.
 
 from __future__ import annotations
 
+import copy
 import inspect
 import tomllib
 import zlib
@@ -819,7 +820,8 @@ def catalogue(path: str | Path | None = None) -> dict[str, TextureSpec]:
         mtime = p.stat().st_mtime
     except FileNotFoundError:
         raise ValueError(f"texture catalogue {p} does not exist") from None
-    return dict(_load_catalogue(str(p), mtime))
+    # deep copies: callers may modify their specs without touching the cache
+    return copy.deepcopy(_load_catalogue(str(p), mtime))
 
 
 def _rngs(seed: int | np.random.Generator, texture: str) -> tuple[np.random.Generator, np.random.Generator]:

@@ -332,3 +332,9 @@ def test_rough_group_casts_shadows_smooth_does_not(surfaces_192):
     rough = np.mean([f for t, f in frac.items() if CAT[t].group == "rough"])
     iso = np.mean([f for t, f in frac.items() if CAT[t].group == "isotropic"])
     assert rough > 10 * iso + 0.03
+
+
+def test_catalogue_copies_are_independent():
+    a = tx.catalogue()
+    a["T1"].height["aasr"] = 0.5
+    assert tx.catalogue()["T1"].height["aasr"] == CAT["T1"].height["aasr"]

@@ -1,0 +1,131 @@
+"""Table of the texture catalogue T1–T25 at the thesis scale.
+
+For every texture: group, name, AASR of the sampled surface (spacing 0.005 =
+near footprint 0.01 / mesh oversampling 2), AASR of the near-pixel footprint
+means of (p, q) (what a perfect photometric stereo at camera A would see),
+RMS height, and the fraction of samples in shadow (cast or attached) at
+elevation 55°, mean over the four photometric tilts 0/90/180/270.  Then the
+same per group.
+
+Usage::
+
+    python experiments/texture_catalogue.py [--size 1024] [--seed 0] [--sheet catalogue.png]
+
+``--sheet PATH`` also saves a contact sheet: per texture the height (grey),
+the albedo and a Lambertian shading at tilt 0° with cast shadows.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import click
+import numpy as np
+import pandas as pd
+
+from pbrtex import textures as tx
+from pbrtex.conventions import aasr, gradient_from_height, light_vector
+
+FOOTPRINT = 0.01
+OVERSAMPLING = 2
+ELEVATION_DEG = 55.0
+PHOTOMETRIC_TILTS_DEG = (0.0, 90.0, 180.0, 270.0)
+
+
+def _block_mean(a: np.ndarray, k: int) -> np.ndarray:
+    n, m = a.shape
+    return a[: n - n % k, : m - m % k].reshape(n // k, k, m // k, k).mean(axis=(1, 3))
+
+
+def measure(tid: str, size: int, seed: int) -> tuple[dict, tx.Surface]:
+    spacing = FOOTPRINT / OVERSAMPLING
+    t0 = time.perf_counter()
+    s = tx.make_surface(tid, (size, size), spacing, seed)
+    dt = time.perf_counter() - t0
+    p, q = gradient_from_height(s.height, spacing)
+    pa, qa = _block_mean(p, OVERSAMPLING), _block_mean(q, OVERSAMPLING)
+    e = math.radians(ELEVATION_DEG)
+    shadow = [tx.shadowed_fraction(s, light_vector(math.radians(t), e)) for t in PHOTOMETRIC_TILTS_DEG]
+    spec = tx.catalogue()[tid]
+    row = {
+        "texture": tid,
+        "group": spec.group,
+        "name": spec.name,
+        "generator": f"{spec.height['generator']}/{spec.albedo['generator']}",
+        "AASR": aasr(p, q),
+        "AASR@A": aasr(pa, qa),
+        "rms h": float(s.height.std()),
+        "max h": float(s.height.max()),
+        "shadowed": float(np.mean(shadow)),
+        "mean albedo": float(s.albedo.mean()),
+        "time [s]": dt,
+    }
+    return row, s
+
+
+def contact_sheet(surfaces: list[tx.Surface], path: str, crop: int) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from pbrtex.io import atomic_path
+
+    cols = 5
+    rows = math.ceil(len(surfaces) / cols)
+    fig, axes = plt.subplots(rows, 3 * cols, figsize=(3 * cols * 1.3, rows * 1.5))
+    L = light_vector(0.0, math.radians(ELEVATION_DEG))
+    for ax in axes.ravel():
+        ax.axis("off")
+    for i, s in enumerate(surfaces):
+        r, c = divmod(i, cols)
+        h = s.height[:crop, :crop]
+        alb = s.albedo[:crop, :crop]
+        p, q = gradient_from_height(s.height, s.spacing)
+        n = np.stack([-p, -q, np.ones_like(p)], -1) / np.sqrt(1 + p * p + q * q)[..., None]
+        lit = ~tx.cast_shadow_mask(s.height, s.spacing, L)
+        shade = (np.clip(n @ L, 0, None) * lit)[:crop, :crop, None] * alb
+        for j, (img, title) in enumerate([(h, f"{s.texture} height"), (alb, "albedo"), (shade, "tilt 0°")]):
+            ax = axes[r, 3 * c + j]
+            ax.imshow(img, cmap="gray" if img.ndim == 2 else None,
+                      vmin=0 if img.ndim == 3 else None, vmax=1 if img.ndim == 3 else None,
+                      interpolation="nearest")
+            ax.set_title(title, fontsize=6)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=150, format="png")
+    plt.close(fig)
+
+
+@click.command()
+@click.option("--size", default=1024, show_default=True, help="tile samples per side")
+@click.option("--seed", default=0, show_default=True)
+@click.option("--sheet", type=click.Path(dir_okay=False), default=None, help="save a contact-sheet PNG here")
+@click.option("--crop", default=200, show_default=True, help="samples per side shown on the sheet")
+def main(size: int, seed: int, sheet: str | None, crop: int) -> None:
+    """Print the catalogue table (markdown) and the per-group summary."""
+    rows, surfaces = [], []
+    for tid in tx.catalogue():
+        row, s = measure(tid, size, seed)
+        rows.append(row)
+        if sheet:
+            surfaces.append(s)
+    df = pd.DataFrame(rows)
+    print(f"# Texture catalogue: {size}x{size} samples, spacing {FOOTPRINT / OVERSAMPLING} "
+          f"(tile {size * FOOTPRINT / OVERSAMPLING:g} world units), seed {seed}, elevation {ELEVATION_DEG:g} deg\n")
+    print(df.to_markdown(index=False, floatfmt=".3f"))
+    g = df.groupby("group", sort=False).agg(
+        n=("texture", "size"), AASR_min=("AASR", "min"), AASR_max=("AASR", "max"),
+        AASR_A_mean=("AASR@A", "mean"), shadowed_mean=("shadowed", "mean"),
+        shadowed_min=("shadowed", "min"), shadowed_max=("shadowed", "max"))
+    print("\n## Per group\n")
+    print(g.to_markdown(floatfmt=".3f"))
+    print(f"\nslowest make_surface: {df['time [s]'].max():.2f} s ({df.loc[df['time [s]'].idxmax(), 'texture']})")
+    if sheet:
+        contact_sheet(surfaces, sheet, crop)
+        print(f"contact sheet: {sheet}")
+
+
+if __name__ == "__main__":
+    main()
