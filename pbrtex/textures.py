@@ -915,6 +915,10 @@ def cast_shadow_mask(height: ArrayLike, spacing: float, light: ArrayLike, *,
     one sample along the dominant axis of the tilt direction (exact for tilts
     along the axes), interpolating linearly along the other axis, wrapping
     periodically, up to the distance where the ray clears the highest point.
+    Against the triangulated mesh a renderer sees, this tests the ray at the
+    crossings of one family of grid lines only, so it can miss a grazing
+    occluder between crossings (an estimate, exact for axis-aligned tilts on
+    surfaces constant along the other axis).
 
     Parameters
     ----------
