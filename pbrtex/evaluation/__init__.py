@@ -351,7 +351,8 @@ def resolve_ids(ids: Iterable[str] | None) -> list[str]:
 
 def run(dataset: Dataset, ids: Iterable[str] | None = None, config: Mapping[str, Any] | None = None,
         progress: Callable[..., Iterable[Any]] | None = None, textures: Iterable[str] | None = None,
-        logger: Callable[[str], None] | None = None) -> dict[str, Result]:
+        logger: Callable[[str], None] | None = None,
+        on_result: Callable[[Result], None] | None = None) -> dict[str, Result]:
     """Run experiments on a dataset.
 
     Parameters
@@ -368,6 +369,9 @@ def run(dataset: Dataset, ids: Iterable[str] | None = None, config: Mapping[str,
         Restrict to these textures (unknown ones → DatasetError).
     logger : callable, optional
         Receives every message of :meth:`Context.log`.
+    on_result : callable, optional
+        Called with each experiment's :class:`Result` as soon as it is done
+        (the CLI saves and drops the figures there, to bound memory).
 
     Returns
     -------
@@ -399,6 +403,8 @@ def run(dataset: Dataset, ids: Iterable[str] | None = None, config: Mapping[str,
                    f"({', '.join(sorted(exp.requires))})")
             ctx.log(msg)
             results[eid] = Result(experiment_id=eid, skipped=[msg] + skipped, status="skipped")
+            if on_result is not None:
+                on_result(results[eid])
             continue
         for m in skipped:
             ctx.log(m)
@@ -406,6 +412,8 @@ def run(dataset: Dataset, ids: Iterable[str] | None = None, config: Mapping[str,
         res.experiment_id = eid
         res.skipped = skipped + res.skipped
         results[eid] = res
+        if on_result is not None:
+            on_result(res)
     return results
 
 

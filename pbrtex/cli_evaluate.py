@@ -1,0 +1,177 @@
+"""``pbrtex evaluate DATASET --out RESULTS``: the thesis' experiments on a dataset.
+
+Writes, under RESULTS:
+
+* ``<table>.csv`` (full precision) and ``<table>.md`` (caption, rounded
+  table, notes) for every table, e.g. ``table_6_1``, ``table_6_1_detail``;
+* ``<figure>.png`` for every figure (``fig_6_7_T1``, ``fig_6_13``, …);
+* ``manifest.json`` (written last): the dataset's path and the SHA-256 of its
+  manifest, whether its file hashes were verified, the resolved config,
+  versions, per experiment what ran / was skipped and why, the log messages
+  and the SHA-256 of every file written.
+
+Every file is written atomically (:mod:`pbrtex.io`).  RESULTS must not exist or
+be empty unless ``--force`` (then files are overwritten; others are kept).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import click
+
+from . import datasets, io
+
+__all__ = ["evaluate"]
+
+
+def _split(value: str | None) -> list[str] | None:
+    if value is None:
+        return None
+    return [v.strip() for v in value.split(",") if v.strip()]
+
+
+def _write_text(path: Path, text: str) -> None:
+    with io.atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+
+
+def _write_png(path: Path, figure: Any, dpi: int) -> None:
+    with io.atomic_path(path) as tmp:
+        figure.savefig(tmp, format="png", dpi=dpi)
+
+
+def _list_experiments() -> str:
+    from . import evaluation as ev
+
+    lines = []
+    for e in ev.EXPERIMENTS.values():
+        req = ", ".join(sorted(e.requires))
+        lines.append(f"{e.id:14s} {e.title}  [needs {req}]" + (f" — {e.description}" if e.description else ""))
+    return "\n".join(lines)
+
+
+@click.command("evaluate")
+@click.argument("dataset", type=click.Path(path_type=Path), required=False)
+@click.option("--out", "-o", "out", type=click.Path(path_type=Path), help="Results folder (created).")
+@click.option("--experiments", "-e", "experiments", default=None, metavar="IDS",
+              help="Comma-separated experiment ids (default: all); see --list.")
+@click.option("--textures", "-t", default=None, metavar="IDS", help="Comma-separated textures (default: all).")
+@click.option("--config", "config_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="JSON file overriding evaluation parameters (pbrtex.evaluation.DEFAULT_CONFIG).")
+@click.option("--force", is_flag=True, help="Write into an existing, non-empty results folder.")
+@click.option("--no-verify", is_flag=True, help="Skip checking the dataset's file hashes.")
+@click.option("--no-figures", is_flag=True, help="Tables only.")
+@click.option("--dpi", default=110, show_default=True, help="Resolution of the PNG figures.")
+@click.option("--list", "list_only", is_flag=True, help="List the experiments and exit.")
+@click.option("--quiet", "-q", is_flag=True, help="No progress bars.")
+def evaluate(dataset: Path | None, out: Path | None, experiments: str | None, textures: str | None,
+             config_path: Path | None, force: bool, no_verify: bool, no_figures: bool, dpi: int,
+             list_only: bool, quiet: bool) -> None:
+    """Run the prediction (and recognition) experiments on DATASET and write tables,
+    figures and a manifest to --out."""
+    from tqdm import tqdm
+
+    from . import evaluation as ev
+    from .evaluation import tables as tb
+
+    if list_only:
+        click.echo(_list_experiments())
+        return
+    if dataset is None:
+        raise click.UsageError("missing argument DATASET")
+    if out is None:
+        raise click.UsageError("missing option --out")
+    ids = ev.resolve_ids(_split(experiments))  # unknown ids fail before any work
+    config: dict[str, Any] = {}
+    if config_path is not None:
+        try:
+            config = io.read_json(config_path)
+        except io.PbrtexIOError as exc:
+            raise ev.EvaluationError(f"--config: {exc}") from exc
+        if not isinstance(config, dict):
+            raise ev.EvaluationError(f"--config {config_path}: expected a JSON object")
+    if no_figures:
+        config["figure_textures"] = []
+    cfg = ev.make_config(config)
+
+    out = Path(out)
+    if out.exists():
+        if not out.is_dir():
+            raise ev.EvaluationError(f"--out {out}: exists and is not a folder")
+        if any(out.iterdir()) and not force:
+            raise ev.EvaluationError(f"--out {out}: folder exists and is not empty; use --force to write into it")
+
+    ds = datasets.load(dataset)
+    sel = _split(textures)
+    if sel is not None:
+        for t in sel:
+            ds.group(t)  # DatasetError for an unknown texture
+    if not no_verify:
+        click.echo(f"verifying {dataset} ...", err=True)
+        ds.verify(sel)
+
+    messages: list[str] = []
+
+    def progress(iterable, desc: str = "", total: int | None = None, **kw: Any):
+        if quiet:
+            return iterable
+        return tqdm(iterable, desc=desc, total=total, file=sys.stderr, leave=False, dynamic_ncols=True, **kw)
+
+    def logger(msg: str) -> None:
+        messages.append(msg)
+        if not quiet:
+            tqdm.write(msg, file=sys.stderr)
+
+    out.mkdir(parents=True, exist_ok=True)
+    written: dict[str, str] = {}
+    figures_of: dict[str, list[str]] = {}
+
+    def on_result(res: ev.Result) -> None:
+        names = []
+        for f in res.figures:
+            path = out / f"{f.name}.png"
+            _write_png(path, f.figure, dpi)
+            written[path.name] = io.sha256_file(path)
+            names.append(f.name)
+        figures_of[res.experiment_id] = names
+        res.figures = []  # free the figures; only their names are kept
+
+    results = ev.run(ds, ids, cfg, progress=progress, textures=sel, logger=logger, on_result=on_result)
+    tables = ev.collect_tables(results)
+    for name, table in tables.items():
+        for suffix, text in ((".csv", tb.to_csv(table)), (".md", tb.to_markdown(table))):
+            path = out / f"{name}{suffix}"
+            _write_text(path, text)
+            written[path.name] = io.sha256_file(path)
+
+    manifest = {
+        "format": "pbrtex-results/1",
+        "dataset": {"path": str(Path(dataset).resolve()), "manifest_sha256": io.sha256_file(Path(dataset) / "manifest.json"),
+                    "source": ds.manifest.get("source"), "verified": not no_verify},
+        "config": cfg,
+        "white_radiance": ev.Context(dataset=ds, config=cfg).white_radiance,
+        "textures": sel or ds.textures,
+        "versions": io.versions(),
+        "command": [Path(sys.argv[0]).name, *sys.argv[1:]],
+        "experiments": {
+            eid: {"title": ev.EXPERIMENTS[eid].title, "status": r.status,
+                  "tables": list(dict.fromkeys(t.name for t in r.tables)),
+                  "figures": figures_of.get(eid, []), "skipped": r.skipped}
+            for eid, r in results.items()},
+        "messages": messages,
+        "files": written,
+    }
+    io.write_json(out / "manifest.json", manifest)
+
+    ran = [e for e, r in results.items() if r.status == "ran"]
+    skipped = [e for e, r in results.items() if r.status == "skipped"]
+    click.echo(f"wrote {len(tables)} tables and {sum(map(len, figures_of.values()))} figures to {out}")
+    click.echo(f"ran: {', '.join(ran) or 'none'}" + (f"; skipped: {', '.join(skipped)}" if skipped else ""))
+    for eid in skipped:
+        click.echo(f"  {results[eid].skipped[0]}")
+    if "table_6_1" in tables:
+        click.echo("")
+        click.echo(tables["table_6_1"].frame.to_string(index=False, float_format=lambda v: f"{v:.4g}"))

@@ -1,0 +1,326 @@
+"""The evaluation engine, the prediction experiments and ``pbrtex evaluate`` on the
+exact fixture datasets (tests/conftest.py)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from pbrtex import datasets, io
+from pbrtex import evaluation as ev
+from pbrtex.evaluation import prediction as pr
+from pbrtex.evaluation import tables as tb
+
+GROUP_COLS = ["isotropic_avg", "isotropic_std", "directional_avg", "directional_std",
+              "rough_avg", "rough_std", "overall_avg", "overall_std"]
+N_TEST_TILTS = 12
+
+
+@pytest.fixture(scope="module")
+def exact(exact_dataset):
+    ds = datasets.load(exact_dataset)
+    results = ev.run(ds, config={"figure_textures": ["T1"]})
+    return ds, results, ev.collect_tables(results)
+
+
+@pytest.fixture(scope="module")
+def exact_ab(exact_dataset_ab):
+    ds = datasets.load(exact_dataset_ab)
+    results = ev.run(ds, config={"figure_textures": []})
+    return ds, results, ev.collect_tables(results)
+
+
+def _row(frame, **key):
+    sel = np.ones(len(frame), bool)
+    for k, v in key.items():
+        sel &= (frame[k] == v).to_numpy()
+    assert sel.sum() == 1, f"expected one row for {key}, got {sel.sum()}"
+    return frame.loc[sel].iloc[0]
+
+
+# ------------------------------------------------------------------ tables
+
+def test_table_6_1_schema_and_exact_prediction(exact):
+    _, _, tables = exact
+    t = tables["table_6_1"].frame
+    assert list(t.columns) == ["approach"] + GROUP_COLS
+    assert list(t["approach"]) == ["tB vs BB", "tB vs imaAB", "tB vs surAB"]
+    # direct prediction from A is exact on this data (A pixels are flat facets)
+    assert _row(t, approach="tB vs imaAB")["overall_avg"] < 1e-8
+    # CPS at B and the surface prediction are close but not exact (albedo varies inside a B pixel)
+    bb = _row(t, approach="tB vs BB")["overall_avg"]
+    sur = _row(t, approach="tB vs surAB")["overall_avg"]
+    assert 0 < bb < 1e-2 and 0 < sur < 1e-1
+    assert np.isfinite(t[GROUP_COLS].to_numpy()).all()
+
+
+def test_table_6_1_detail_long_form(exact):
+    _, _, tables = exact
+    d = tables["table_6_1_detail"].frame
+    assert list(d.columns) == pr.IMAGE_COLUMNS
+    # every comparison of 6.3.1/6.3.2 (the split ones too), per texture and test tilt
+    for comp, region in (("tB vs BB", "full"), ("tB vs tB(0°)", "full"), ("tB vs imaAB", "A view"),
+                         ("tB vs surAB", "A view"), ("tB vs BB", "A view"), ("BB vs imaAB", "A view"),
+                         ("tB vs idealB", "A view")):
+        part = d.loc[(d["comparison"] == comp) & (d["region"] == region)]
+        assert len(part) == 3 * N_TEST_TILTS, comp
+        assert sorted(set(part["tilt_deg"])) == [float(x) for x in range(0, 360, 30)]
+    # the naive comparison is exact at its own tilt and large elsewhere
+    naive = d.loc[d["comparison"] == "tB vs tB(0°)"]
+    assert naive.loc[naive["tilt_deg"] == 0.0, "mse"].max() == 0.0
+    assert naive.loc[naive["tilt_deg"] == 180.0, "mse"].min() > 1.0
+    # predictions over the 32 x 32 A view, BB over the full 48 x 48 view
+    assert set(d.loc[d["comparison"] == "tB vs imaAB", "n_pixels"]) == {32 * 32}
+    assert set(d.loc[(d["comparison"] == "tB vs BB") & (d["region"] == "full"), "n_pixels"]) == {48 * 48}
+
+
+def test_split_table_with_truth(exact):
+    _, _, tables = exact
+    s = tables["table_6_1_split"].frame
+    assert list(s.columns) == ["approach", "region"] + GROUP_COLS
+    assert list(s["approach"]) == ["tB vs imaAB", "tB vs surAB", "tB vs BB", "BB vs imaAB", "BB vs surAB",
+                                   "tB vs idealB", "idealB vs BB"]
+    assert set(s["region"]) == {"A view"}
+    # total (≈ 0) vs photometric-stereo part: on exact data the PS error equals BB vs imaAB
+    ps = _row(s, approach="tB vs BB")["overall_avg"]
+    dist = _row(s, approach="BB vs imaAB")["overall_avg"]
+    assert dist == pytest.approx(ps, rel=1e-3)
+
+
+def test_registration_finds_centre_offsets(exact):
+    _, _, tables = exact
+    r = tables["registration"].frame
+    want = {("A", "B"): 8, ("A", "C"): 12, ("B", "C"): 6}
+    assert len(r) == 9
+    for _, row in r.iterrows():
+        w = want[(row["near"], row["far"])]
+        assert (row["drow"], row["dcol"]) == (w, w), row.to_dict()
+        assert (row["expected_drow"], row["expected_dcol"]) == (w, w)
+        assert row["score"] > 0.99
+
+
+def test_registration_full_search(exact_dataset):
+    ctx = ev.Context(dataset=datasets.load(exact_dataset), config=ev.make_config({"registration_window": None}))
+    for t in ("T1", "T3"):
+        reg = pr.registration(ctx, t, "A", "B")
+        assert reg.shift == (8, 8) and reg.shape == (32, 32) and reg.method == "correlate"
+    geo = ev.Context(dataset=ctx.dataset, config=ev.make_config({"registration": "geometry"}))
+    assert pr.registration(geo, "T2", "B", "C").shift == (6, 6)
+
+
+def test_shape_tables(exact):
+    _, _, tables = exact
+    t2 = tables["table_6_2"].frame
+    assert list(t2.columns) == ["measure", "prediction", "component"] + GROUP_COLS
+    keys = list(zip(t2["measure"], t2["prediction"], t2["component"]))
+    assert keys == [(m, p, c) for m in ("PDF error", "pixel error") for c in ("p", "q") for p in ("imaAB", "surAB")]
+    # CPS of the exact direct predictions equals CPS at B
+    ima = t2.loc[(t2["prediction"] == "imaAB") & (t2["measure"] == "pixel error"), "overall_avg"]
+    assert ima.max() < 1e-10
+    t3 = tables["table_6_3"].frame
+    assert list(t3.columns) == ["prediction"] + GROUP_COLS and list(t3["prediction"]) == ["imaAB", "surAB"]
+    assert _row(t3, prediction="imaAB")["overall_avg"] < 1e-6
+    t5 = tables["table_6_5"].frame
+    assert set(t5["prediction"]) == {"AC", "BC"} and len(t5) == 8
+    t6 = tables["table_6_6"].frame
+    assert list(t6["prediction"]) == ["AC", "BC"]
+    # A has the higher resolution: AC is exact here, BC is not (non-integer ratio 4/3)
+    assert _row(t6, prediction="AC")["overall_avg"] < _row(t6, prediction="BC")["overall_avg"]
+
+
+def test_table_6_4(exact):
+    _, _, tables = exact
+    t = tables["table_6_4"].frame
+    assert list(t.columns) == ["approach"] + GROUP_COLS
+    assert list(t["approach"]) == ["tC vs CC", "tC vs AC", "tC vs BC"]
+    ac = _row(t, approach="tC vs AC")["overall_avg"]
+    bc = _row(t, approach="tC vs BC")["overall_avg"]
+    assert ac < 1e-8 < bc < 1.0
+
+
+def test_truth_tables(exact):
+    _, _, tables = exact
+    c = tables["table_truth_cps"].frame
+    assert list(c.columns) == ["distance", "measure"] + GROUP_COLS
+    a = _row(c, distance="A", measure="angular_error_deg")
+    assert a["overall_avg"] < 1e-4  # one facet per A pixel: CPS recovers the true normal
+    assert _row(c, distance="B", measure="valid_fraction")["overall_avg"] == 1.0
+    s = tables["table_truth_surface"].frame
+    assert _row(s, comparison="surAB vs true B", measure="p_mse")["overall_avg"] < 1e-12
+
+
+def test_figures(exact):
+    from matplotlib.figure import Figure
+
+    _, results, _ = exact
+    names = {f.name: f.figure for r in results.values() for f in r.figures}
+    for n in ("fig_6_6_T1", "fig_6_7_T1", "fig_6_8_T1", "fig_6_13", "fig_tilt_C_T1", "fig_pdf_C_T1"):
+        assert isinstance(names.get(n), Figure), n
+    assert not any(n.endswith("_T2") for n in names)  # figure_textures = ["T1"]
+
+
+def test_display_image_flags_white():
+    from pbrtex.evaluation.figures import display_image
+
+    img = np.zeros((2, 2, 3))
+    img[0, 0] = np.nan
+    img[1, 1] = 1.0
+    d = display_image(img)
+    np.testing.assert_allclose(d[0, 0], 1.0)
+    np.testing.assert_allclose(d[1, 1], 1.0)
+    np.testing.assert_allclose(d[0, 1], 0.0)
+
+
+# ---------------------------------------------------------------- skipping
+
+def test_missing_c_and_truth_are_skipped(exact_ab):
+    _, results, tables = exact_ab
+    for eid in ("6.3.1", "6.3.2", "6.3.3"):
+        assert results[eid].status == "ran"
+    for eid in ("6.3.4", "6.3.5"):
+        assert results[eid].status == "skipped"
+        assert any("no distance C" in m for m in results[eid].skipped)
+    for eid in ("truth.cps", "truth.surface"):
+        assert results[eid].status == "skipped"
+        assert any("truth" in m for m in results[eid].skipped)
+    assert "table_6_4" not in tables
+    # without truth the split has no ideal-model rows
+    assert "tB vs idealB" not in set(tables["table_6_1_split"].frame["approach"])
+
+
+def test_texture_without_c_left_out(tmp_path):
+    from conftest import make_exact_dataset
+
+    root = make_exact_dataset(tmp_path / "ds", size=24, groups={"T1": "isotropic", "T3": "rough"},
+                              distances={"T1": ("A", "B", "C"), "T3": ("A", "B")}, truth=False)
+    res = ev.run(datasets.load(root), ids=["6.3.4"], config={"figure_textures": []})["6.3.4"]
+    assert res.status == "ran"
+    assert any("T3" in m and "no distance C" in m for m in res.skipped)
+    t = ev.collect_tables({"6.3.4": res})["table_6_4"].frame
+    assert np.isnan(t["rough_avg"]).all() and np.isfinite(t["isotropic_avg"]).all()
+
+
+def test_unknown_ids_and_config():
+    with pytest.raises(ev.EvaluationError, match="valid: 6.3.1"):
+        ev.resolve_ids(["6.3.9"])
+    with pytest.raises(ev.EvaluationError, match="unknown key"):
+        ev.make_config({"no_such_option": 1})
+    with pytest.raises(ev.EvaluationError, match="registration"):
+        ev.make_config({"registration": "magic"})
+
+
+def test_group_summary_and_merge():
+    import pandas as pd
+
+    long = pd.DataFrame({"approach": ["x", "x", "x", "y"], "group": ["isotropic", "isotropic", "rough", "rough"],
+                         "v": [1.0, 3.0, 5.0, np.nan]})
+    s = tb.group_summary(long, "v", ["approach"], order=[("y",), ("x",)])
+    assert list(s["approach"]) == ["y", "x"]
+    x = s.iloc[1]
+    assert x["isotropic_avg"] == 2.0 and x["isotropic_std"] == 1.0
+    assert x["rough_avg"] == 5.0 and x["rough_std"] == 0.0
+    assert np.isnan(x["directional_avg"]) and x["overall_avg"] == 3.0
+    assert np.isnan(s.iloc[0]["overall_avg"])  # only a NaN sample
+    a = tb.Table("t", s.iloc[:1].reset_index(drop=True), "cap", key=("approach",))
+    b = tb.Table("t", s.reset_index(drop=True), "cap", key=("approach",))
+    m = tb.merge_tables(a, b)
+    assert list(m.frame["approach"]) == ["y", "x"]
+    assert "| approach" in tb.to_markdown(m) and tb.to_csv(m).startswith("approach,")
+
+
+# --------------------------------------------------------- non-exact data
+
+def test_noisy_dataset_runs(tmp_path, exact_dataset_ab):
+    """Noise, clipped and missing-looking pixels: nothing may assume exact data."""
+    root = tmp_path / "noisy"
+    shutil.copytree(exact_dataset_ab, root)
+    man = io.read_json(root / "manifest.json")
+    rng = np.random.default_rng(1)
+    for r in man["files"]:
+        if r["kind"] != "image":
+            continue
+        img = io.read_exr(root / r["path"])
+        img = img + rng.normal(0, 0.01, img.shape)
+        img[:3, :3] = 0.0  # a dark corner: CPS flags these pixels
+        io.write_exr(root / r["path"], {"RGB": img})
+        r["sha256"] = io.sha256_file(root / r["path"])
+    io.write_json(root / "manifest.json", man)
+    res = ev.run(datasets.load(root), ids=["6.3.1", "6.3.2", "6.3.3"], config={"figure_textures": ["T2"]})
+    tables = ev.collect_tables(res)
+    t = tables["table_6_1"].frame
+    assert np.isfinite(t["overall_avg"]).all()
+    bb = _row(t, approach="tB vs BB")["overall_avg"]
+    ima = _row(t, approach="tB vs imaAB")["overall_avg"]
+    assert bb > 1e-3 and ima > 1e-3
+    assert np.isfinite(tables["table_6_2"].frame["overall_avg"]).all()
+    r = tables["registration"].frame
+    assert set(zip(r["drow"], r["dcol"])) == {(8, 8)}
+
+
+# --------------------------------------------------------------------- CLI
+
+def _cli(args):
+    from pbrtex.cli import main
+
+    res = CliRunner().invoke(main, args)
+    text = res.output + (res.stderr if res.stderr_bytes is not None and res.stderr not in res.output else "")
+    return res.exit_code, text
+
+
+def test_cli_writes_tables_and_manifest(tmp_path, exact_dataset_ab):
+    out = tmp_path / "res"
+    code, text = _cli(["evaluate", str(exact_dataset_ab), "--out", str(out), "--experiments", "6.3.1,6.3.4",
+                       "--textures", "T1", "--quiet"])
+    assert code == 0, text
+    assert (out / "table_6_1.csv").is_file() and (out / "table_6_1.md").is_file()
+    assert (out / "table_6_1_detail.csv").is_file()
+    assert (out / "fig_6_6_T1.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["dataset"]["manifest_sha256"] == io.sha256_file(Path(exact_dataset_ab) / "manifest.json")
+    assert man["experiments"]["6.3.1"]["status"] == "ran"
+    assert man["experiments"]["6.3.4"]["status"] == "skipped"
+    assert "no distance C" in " ".join(man["experiments"]["6.3.4"]["skipped"])
+    assert man["files"]["table_6_1.csv"] == io.sha256_file(out / "table_6_1.csv")
+    assert man["textures"] == ["T1"] and man["dataset"]["verified"] is True
+    md = (out / "table_6_1.md").read_text()
+    assert "tB vs BB" in md and "overall_avg" in md
+    assert not [p for p in out.iterdir() if ".part" in p.name]  # atomic writes leave no temporaries
+    # an existing, non-empty results folder is refused without --force
+    code, text = _cli(["evaluate", str(exact_dataset_ab), "--out", str(out), "-e", "6.3.1", "-t", "T1", "-q",
+                       "--no-figures"])
+    assert code == 2 and "--force" in text
+    code, text = _cli(["evaluate", str(exact_dataset_ab), "--out", str(out), "-e", "6.3.1", "-t", "T1", "-q",
+                       "--no-figures", "--force"])
+    assert code == 0, text
+
+
+def test_cli_not_a_dataset(tmp_path):
+    (tmp_path / "empty").mkdir()
+    code, text = _cli(["evaluate", str(tmp_path / "empty"), "--out", str(tmp_path / "r")])
+    assert code == 2 and "not a pbrtex dataset" in text
+    assert not (tmp_path / "r").exists()
+
+
+def test_cli_hash_mismatch(tmp_path, exact_dataset_ab):
+    root = tmp_path / "ds"
+    shutil.copytree(exact_dataset_ab, root)
+    p = root / "T1" / "B" / "images" / "e055_t030.exr"
+    io.write_exr(p, {"RGB": io.read_exr(p) * 1.01})
+    code, text = _cli(["evaluate", str(root), "--out", str(tmp_path / "r"), "-e", "6.3.1", "-q"])
+    assert code == 2 and "SHA-256" in text and "e055_t030" in text
+    code, text = _cli(["evaluate", str(root), "--out", str(tmp_path / "r2"), "-e", "6.3.1", "-q",
+                       "--no-verify", "--no-figures", "-t", "T1"])
+    assert code == 0, text
+    assert json.loads((tmp_path / "r2" / "manifest.json").read_text())["dataset"]["verified"] is False
+
+
+def test_cli_unknown_experiment_and_list(tmp_path, exact_dataset_ab):
+    code, text = _cli(["evaluate", str(exact_dataset_ab), "--out", str(tmp_path / "r"), "-e", "6.3.1,9.9"])
+    assert code == 2 and "9.9" in text and "6.3.5" in text
+    code, text = _cli(["evaluate", "--list"])
+    assert code == 0 and "6.3.3" in text and "truth.cps" in text
