@@ -110,7 +110,8 @@ def evaluate(dataset: Path | None, out: Path | None, experiments: str | None, te
         for t in sel:
             ds.group(t)  # DatasetError for an unknown texture
     if not no_verify:
-        click.echo(f"verifying {dataset} ...", err=True)
+        if not quiet:
+            click.echo(f"verifying {dataset} ...", err=True)
         ds.verify(sel)
 
     messages: list[str] = []
@@ -172,6 +173,8 @@ def evaluate(dataset: Path | None, out: Path | None, experiments: str | None, te
     click.echo(f"ran: {', '.join(ran) or 'none'}" + (f"; skipped: {', '.join(skipped)}" if skipped else ""))
     for eid in skipped:
         click.echo(f"  {results[eid].skipped[0]}")
-    if "table_6_1" in tables:
-        click.echo("")
-        click.echo(tables["table_6_1"].frame.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    for name, table in tables.items():
+        if name.endswith("_detail") or name == "registration":
+            continue
+        click.echo(f"\n{name}")
+        click.echo(table.frame.to_string(index=False, float_format=lambda v: f"{v:.4g}"))

@@ -324,3 +324,17 @@ def test_cli_unknown_experiment_and_list(tmp_path, exact_dataset_ab):
     assert code == 2 and "9.9" in text and "6.3.5" in text
     code, text = _cli(["evaluate", "--list"])
     assert code == 0 and "6.3.3" in text and "truth.cps" in text
+
+
+def test_experiment_script_runs_one_experiment(tmp_path, exact_dataset_ab):
+    import subprocess
+    import sys
+
+    script = Path(__file__).resolve().parents[1] / "experiments" / "exp_6_3_1.py"
+    out = tmp_path / "r"
+    proc = subprocess.run([sys.executable, str(script), str(exact_dataset_ab), "--out", str(out), "-q",
+                           "--no-figures", "-t", "T2"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "table_6_1" in proc.stdout and "tB vs BB" in proc.stdout
+    man = json.loads((out / "manifest.json").read_text())
+    assert list(man["experiments"]) == ["6.3.1"]
