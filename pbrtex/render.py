@@ -60,6 +60,7 @@ __all__ = [
     "load_scene",
     "effective_spp",
     "resolve_variant",
+    "truth_pattern",
     "set_thread_count",
 ]
 
@@ -529,8 +530,9 @@ class LoadedScene:
               ) -> dict[str, NDArray[np.float32]]:
         """Exact ground-truth maps by stratified ray casting through the camera.
 
-        Per pixel, ``samples²`` primary rays at stratum centres of the pixel's
-        film footprint are cast; the maps are footprint means over the hits.
+        Per pixel, ``samples²`` primary rays at the positions of
+        :func:`truth_pattern` in the pixel's film footprint are cast; the maps
+        are means over the hits.
 
         Parameters
         ----------
@@ -559,11 +561,12 @@ class LoadedScene:
         lights_a = lights_a / np.linalg.norm(lights_a, axis=1, keepdims=True)
         h, w = self.view.image_size
         t = samples
-        # ray k -> (row, col, b, a), row-major
-        sub = (np.arange(t) + 0.5) / t
-        px = (np.arange(w)[None, :, None, None] + sub[None, None, None, :]) / w
-        py = (np.arange(h)[:, None, None, None] + sub[None, None, :, None]) / h
-        px, py = np.broadcast_arrays(px, py, np.empty((h, w, t, t)))[:2]
+        # ray k -> (row, col, b, a), row-major; offsets within the pixel from
+        # truth_pattern (stratified, centroid at the pixel centre)
+        off = truth_pattern(t)                                    # (t, t, 2) in [0, 1)
+        px = (np.arange(w)[None, :, None, None] + off[None, None, :, :, 0]) / w
+        py = (np.arange(h)[:, None, None, None] + off[None, None, :, :, 1]) / h
+        px, py = np.broadcast_arrays(px, py)
         pos = np.stack([px.ravel(), py.ravel()], axis=1)
         n_rays = pos.shape[0]
         acc = {"hit": np.zeros(n_rays, np.float64), "z": np.zeros(n_rays), "n": np.zeros((n_rays, 3)),
@@ -635,6 +638,30 @@ class LoadedScene:
             lit.append(np.array(facing & ~occ, np.float64))
         out["lit"] = np.stack(lit) if lit else np.zeros((0, pos.shape[0]))
         return out
+
+
+#: Rotation (radians) of the truth sample grid about the pixel centre.
+TRUTH_ROTATION = 0.1234
+
+
+def truth_pattern(samples: int) -> NDArray[np.float64]:
+    """Sub-pixel ray positions of the ground truth, shape ``(T, T, 2)`` as (x, y) in [0, 1).
+
+    A ``T × T`` grid of stratum centres rotated by :data:`TRUTH_ROTATION`
+    about the pixel centre: one ray per stratum, the centroid exactly at the
+    pixel centre (so footprint means of functions linear over the pixel are
+    exact), and no ray on a mesh grid line or cell diagonal.  (Unrotated
+    centres fall exactly on the lattice when the mesh is aligned with the
+    pixels, and an axis-aligned shadow ray running along a mesh edge can slip
+    through the non-watertight intersector.)
+    """
+    t = int(samples)
+    c = (np.arange(t) + 0.5) / t - 0.5
+    gy, gx = np.meshgrid(c, c, indexing="ij")
+    co, si = np.cos(TRUTH_ROTATION), np.sin(TRUTH_ROTATION)
+    x = co * gx - si * gy + 0.5
+    y = si * gx + co * gy + 0.5
+    return np.stack([x, y], axis=-1)
 
 
 def _cast_scalar(scene: Any, sensor: Any, bsdf: Any, pos: NDArray[np.float64],
