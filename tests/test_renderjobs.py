@@ -1,0 +1,273 @@
+"""Render jobs, resume, reproducibility, manifest and the ``pbrtex render`` CLI (tiny rigs)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from pbrtex import datasets, io
+from pbrtex import render as R
+from pbrtex import renderjobs as RJ
+from pbrtex.cli import main
+from pbrtex.rig import load_rig
+
+pytestmark = pytest.mark.render
+
+TINY = """
+name = "tiny"
+textures = ["T1", "T15"]
+image_size = [12, 16]
+footprint = 0.01
+distances = { A = 1.0, B = 1.5 }
+camera = "perspective"
+fov_deg = 30.0
+elevation_deg = 55.0
+photometric_tilts_deg = [0.0, 90.0, 180.0, 270.0]
+test_tilts_deg = [0.0, 45.0]
+reference_tilts_deg = [10.0]
+spp = 4
+truth_samples = 2
+margin = 0.06
+seed = 3
+"""
+
+
+@pytest.fixture(scope="module", autouse=True)
+def llvm():
+    ok, msg = R.llvm_status()
+    if not ok:
+        pytest.skip(f"llvm_ad_rgb unusable here: {msg}")
+
+
+@pytest.fixture(scope="module")
+def rig_path(tmp_path_factory) -> Path:
+    p = tmp_path_factory.mktemp("rig") / "tiny.toml"
+    p.write_text(TINY)
+    return p
+
+
+@pytest.fixture(scope="module")
+def rig(rig_path):
+    return load_rig(rig_path)
+
+
+@pytest.fixture(scope="module")
+def rendered(tmp_path_factory, rig) -> Path:
+    out = tmp_path_factory.mktemp("ds") / "a"
+    RJ.render_dataset(rig, out, progress=False)
+    return out
+
+
+def hashes(root: Path) -> dict[str, str]:
+    return {str(p.relative_to(root)): io.sha256_file(p) for p in sorted(root.rglob("*.exr"))}
+
+
+# --------------------------------------------------------------------------- seeds & plan
+def test_stable_seed_is_a_fixed_function():
+    # SHA-256 based: the same in every process and Python version
+    assert RJ.stable_seed(0, "T1", "A", 55, 0, "mitsuba") == RJ.stable_seed(0, "T1", "A", 55, 0, "mitsuba")
+    assert RJ.stable_seed("x") == int.from_bytes(__import__("hashlib").sha256(b"x").digest()[:4], "big")
+    assert RJ.stable_seed(0, "T1") != RJ.stable_seed(0, "T2")
+    assert 0 <= RJ.stable_seed(1, 2) < 2 ** 32
+    assert RJ.stable_seed(1, 2, bits=128) >> 96 == RJ.stable_seed(1, 2)
+
+
+def test_jobs_cover_every_tilt_and_truth(rig, tmp_path):
+    jobs = RJ.make_jobs(rig, tmp_path, "llvm_ad_rgb")
+    assert [(j.texture, j.distance) for j in jobs] == [("T1", "A"), ("T1", "B"), ("T15", "A"), ("T15", "B")]
+    tilts = [i.tilt_deg for i in jobs[0].images()]
+    assert tilts == [0.0, 10.0, 45.0, 90.0, 180.0, 270.0]
+    roles = {i.tilt_deg: i.roles for i in jobs[0].images()}
+    assert roles[0.0] == ("photometric", "test") and roles[10.0] == ("reference",)
+    assert len(jobs[0].truth_files()) == 4 + 6
+    assert len({i.seed for j in jobs for i in j.images()}) == 4 * 6   # every image its own seed
+    # a tile covering the farthest view + margins: (12*1.5*0.01 + 0.12) / 0.005 rows
+    assert RJ.tile_shape(rig) == (60, 72)
+
+
+# --------------------------------------------------------------------------- dataset
+def test_rendered_dataset_layout_and_manifest(rendered, rig):
+    ds = datasets.load(rendered)
+    ds.verify()
+    m = ds.manifest
+    assert m["source"] == "render" and m["variant"] == "llvm_ad_rgb"
+    assert m["config"]["seed"] == 3 and m["config"]["textures"] == ["T1", "T15"]
+    assert m["versions"]["mitsuba"] != "absent"
+    assert ds.textures == ["T1", "T15"]
+    assert ds.group("T15") == "rough"
+    assert 0.0 < m["textures"]["T1"]["aasr"] < m["textures"]["T15"]["aasr"]
+    assert ds.distances("T1") == ["A", "B"]
+    assert ds.ratio("T1", "A", "B") == pytest.approx(1.5)
+    assert ds.footprint("T1", "B") == pytest.approx(0.015)
+    assert [t for _, t in ds.images("T1", "A", "photometric")] == [0.0, 90.0, 180.0, 270.0]
+    img = ds.image("T1", "A", 90)
+    assert img.shape == (12, 16, 3) and img.dtype == np.float32 and np.isfinite(img).all() and img.mean() > 0.05
+    assert ds.truth("T1", "A", "gradient").shape == (12, 16, 2)
+    n = ds.truth("T15", "B", "normal")
+    np.testing.assert_allclose(np.linalg.norm(n, axis=-1), 1, atol=1e-5)
+    lit = ds.truth("T15", "A", "lit", tilt_deg=45)
+    assert lit.min() >= 0 and lit.max() == 1
+    np.testing.assert_allclose(ds.light("T1", "A", 0), rig.light_vector(0.0))
+    # no temporary files left behind
+    assert not list(rendered.rglob("*.part*"))
+    n_files = 2 * 2 * (6 + 4 + 6)
+    assert len(m["files"]) == n_files and len(hashes(rendered)) == n_files
+
+
+def test_unlit_pixels_are_dark_and_fully_lit_follow_lambert(rendered, rig):
+    """On fully lit pixels I = (E/pi) L . B, with B ~ albedo * normal (DESIGN §2)."""
+    ds = datasets.load(rendered)
+    alb = ds.truth("T1", "A", "albedo")
+    nrm = ds.truth("T1", "A", "normal")
+    for t in (0, 90, 45):
+        L = rig.light_vector(t)
+        lit = ds.truth("T1", "A", "lit", tilt_deg=t)
+        img = ds.image("T1", "A", t)
+        pred = alb * np.clip(nrm @ L, 0, None)[..., None]
+        full = lit == 1
+        rel = np.abs(img - pred)[full] / pred[full]
+        assert np.median(rel) < 0.02
+
+
+def test_same_seed_byte_identical_with_workers_and_resume(rendered, rig, tmp_path):
+    want = hashes(rendered)
+    out = tmp_path / "b"
+    _, res = RJ.render_dataset(rig, out, workers=2, progress=False)
+    assert hashes(out) == want
+    assert sum(r.rendered for r in res) == 24
+    # resume: delete an image, a truth map and the manifest; the rerun renders exactly those
+    (out / "T15/B/images/e055_t045.exr").unlink()
+    (out / "T1/A/truth/lit_e055_t010.exr").unlink()
+    (out / "manifest.json").unlink()
+    _, res = RJ.render_dataset(rig, out, progress=False)
+    assert sum(r.rendered for r in res) == 1 and sum(r.truth for r in res) == 1
+    assert hashes(out) == want
+    a = json.loads((rendered / "manifest.json").read_text())["files"]
+    b = json.loads((out / "manifest.json").read_text())["files"]
+    assert a == b
+
+
+def test_other_seed_differs_and_is_refused_in_the_same_folder(rendered, rig_path, tmp_path):
+    rig1 = load_rig(rig_path, {"seed": 4, "textures": ["T1"]})
+    with pytest.raises(RJ.RenderFolderError, match="seed"):
+        RJ.render_dataset(rig1, rendered, progress=False)
+    out = tmp_path / "c"
+    RJ.render_dataset(rig1, out, progress=False)
+    a, b = hashes(rendered), hashes(out)
+    common = set(a) & set(b)
+    assert common and all(a[k] != b[k] for k in common if "/images/" in k)
+
+
+def test_textures_added_later_extend_the_manifest(rig, tmp_path):
+    out = tmp_path / "d"
+    RJ.render_dataset(rig, out, textures=["T15"], progress=False)
+    RJ.render_dataset(rig, out, textures=["T1"], progress=False)
+    ds = datasets.load(out)
+    assert sorted(ds.textures) == ["T1", "T15"]
+    ds.verify()
+
+
+def test_foreign_folder_refused_and_force(rig, tmp_path):
+    out = tmp_path / "e"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    with pytest.raises(RJ.RenderFolderError, match="not a pbrtex render"):
+        RJ.render_dataset(rig, out, textures=["T1"], progress=False)
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+    RJ.render_dataset(rig, out, textures=["T1"], force=True, progress=False)
+    datasets.load(out).verify()
+    assert (out / "notes.txt").read_text() == "mine"
+
+
+def test_sensor_model_applied_reproducibly(rig_path, tmp_path):
+    rig = load_rig(rig_path, {"textures": ["T1"], "distances": {"A": 1.0},
+                              "sensor": {"gain": 200.0, "read_noise": 2.0, "bits": 8, "gamma": "srgb"}})
+    o1, o2 = tmp_path / "s1", tmp_path / "s2"
+    RJ.render_dataset(rig, o1, progress=False)
+    RJ.render_dataset(rig, o2, progress=False)
+    assert hashes(o1) == hashes(o2)
+    img = datasets.load(o1).image("T1", "A", 0).astype(np.float64)
+    code = np.where(img <= 0.0031308, 12.92 * img, 1.055 * np.maximum(img, 0.0031308) ** (1 / 2.4) - 0.055) * 255
+    np.testing.assert_allclose(code, np.round(code), atol=0.02)
+
+
+def test_bad_arguments(rig, tmp_path):
+    with pytest.raises(ValueError, match="T99"):
+        RJ.render_dataset(rig, tmp_path / "x", textures=["T99"], progress=False)
+    with pytest.raises(ValueError, match="workers"):
+        RJ.render_dataset(rig, tmp_path / "x", workers=0, progress=False)
+    with pytest.raises(ValueError, match="variant"):
+        RJ.render_dataset(rig, tmp_path / "x", variant="gpu", progress=False)
+    assert not (tmp_path / "x").exists()
+    f = tmp_path / "file"
+    f.write_text("")
+    with pytest.raises(RJ.RenderFolderError, match="not a folder"):
+        RJ.render_dataset(rig, f, progress=False)
+    with pytest.raises(io.PbrtexIOError, match="cannot create"):
+        RJ.render_dataset(rig, f / "sub", progress=False)
+
+
+# --------------------------------------------------------------------------- CLI
+def run_cli(args, **kw):
+    return CliRunner().invoke(main, ["render", *map(str, args)], **kw)
+
+
+def test_cli_renders_and_resumes(rig_path, tmp_path):
+    out = tmp_path / "cli"
+    r = run_cli([rig_path, "--out", out, "--textures", "T1", "--quiet"])
+    assert r.exit_code == 0, r.output
+    assert "images" in r.output and (out / "manifest.json").is_file()
+    first = hashes(out)
+    r = run_cli([rig_path, "--out", out, "--textures", "T1", "--quiet"])
+    assert r.exit_code == 0 and "2 of 2 jobs already complete" in r.output
+    assert hashes(out) == first
+
+
+@pytest.mark.parametrize("args, word", [
+    (["--textures", "T1,T99"], "T99"),
+    (["--seed", "-1"], "seed"),
+    (["--variant", "cuda"], "variant"),
+])
+def test_cli_bad_input_one_line_error_nothing_written(rig_path, tmp_path, args, word):
+    out = tmp_path / "bad"
+    r = run_cli([rig_path, "--out", out, *args])
+    assert r.exit_code == 2
+    assert word in r.output
+    assert not out.exists()
+
+
+def test_cli_bad_rig_value(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text(TINY.replace("elevation_deg = 55.0", "elevation_deg = 95.0"))
+    r = run_cli([p, "--out", tmp_path / "o"])
+    assert r.exit_code == 2 and "elevation_deg" in r.output and len(r.output.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()
+
+
+def test_cli_unwritable_output(rig_path, tmp_path):
+    f = tmp_path / "afile"
+    f.write_text("")
+    r = run_cli([rig_path, "--out", f / "sub", "--textures", "T1"])
+    assert r.exit_code == 2 and "cannot create output folder" in r.output
+
+
+def test_cli_no_usable_llvm(rig_path, tmp_path, monkeypatch):
+    monkeypatch.setattr(R, "_LLVM_STATUS", None)
+    monkeypatch.setenv("DRJIT_LIBLLVM_PATH", "/nonexistent/libLLVM.so")
+    out = tmp_path / "nollvm"
+    r = run_cli([rig_path, "--out", out, "--variant", "llvm_ad_rgb"])
+    assert r.exit_code == 2 and "llvm_ad_rgb is not usable" in r.output
+    assert len(r.output.strip().splitlines()) == 1
+    assert not out.exists()
+    monkeypatch.setattr(R, "_LLVM_STATUS", None)
+
+
+def test_cli_different_rig_refused(rig_path, tmp_path):
+    out = tmp_path / "twice"
+    assert run_cli([rig_path, "--out", out, "--textures", "T1", "--quiet"]).exit_code == 0
+    r = run_cli([rig_path, "--out", out, "--textures", "T1", "--seed", "9", "--quiet"])
+    assert r.exit_code == 2 and "different rig" in r.output and "seed" in r.output
