@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import csv
 import fnmatch
+import functools
 import math
 import os
 import re
@@ -197,9 +198,16 @@ def decode_values(samples: ArrayLike, bits: int | None, gamma: str | float = "sr
     top = (1 << bits) - 1
     if a.size and (a.min() < 0 or a.max() > top):
         raise ValueError(f"samples: codes outside [0, {top}] for {bits}-bit data")
-    g = parse_gamma(gamma)
-    lut = _decode_unit(np.arange(top + 1, dtype=np.float64) / top, g).astype(np.float32)
-    return lut[a.astype(np.int64)]
+    return _lut(bits, parse_gamma(gamma))[a.astype(np.intp)]
+
+
+@functools.lru_cache(maxsize=8)
+def _lut(bits: int, gamma: str | float) -> NDArray[np.float32]:
+    """Linear value of every code of a bit depth (read-only)."""
+    top = (1 << bits) - 1
+    lut = _decode_unit(np.arange(top + 1, dtype=np.float64) / top, gamma).astype(np.float32)
+    lut.flags.writeable = False
+    return lut
 
 
 def encode_values(linear: ArrayLike, bits: int = 8, gamma: str | float = "srgb") -> NDArray[np.unsignedinteger]:
@@ -1113,7 +1121,8 @@ def make_index(src: str | os.PathLike[str], mapping: str | os.PathLike[str] | Ma
     Returns
     -------
     list of dict
-        Rows with the :data:`INDEX_COLUMNS` as strings, sorted by path; row
+        Rows with the :data:`INDEX_COLUMNS` as strings, sorted by texture,
+        distance, elevation and tilt (numerically), then path; row
         ``i`` is line ``i + 2`` of the file :func:`write_index` writes.
 
     Raises
@@ -1159,6 +1168,14 @@ def make_index(src: str | os.PathLike[str], mapping: str | os.PathLike[str] | Ma
                             f"{unmatched[:5]}{more} (add a pattern or an 'ignore' glob)")
     if not rows:
         raise DatabaseError(f"{m['_where']}: no image file under {root} matches a pattern")
+
+    def num(v: str) -> tuple[int, float, str]:
+        try:
+            return (0, float(v), "")
+        except ValueError:
+            return (1, 0.0, v)
+
+    rows.sort(key=lambda r: (r["texture"], r["distance"], num(r["elevation_deg"]), num(r["tilt_deg"]), r["path"]))
     return rows
 
 
