@@ -41,7 +41,7 @@ import tomllib
 import uuid
 import warnings
 import zlib
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
@@ -1519,9 +1519,20 @@ def _staged_folder(out: Path, force: bool, what: str) -> Iterator[Path]:
     On any exception (including KeyboardInterrupt) the temporary folder is
     removed and ``out`` is untouched.
     """
+    created = []  # parent folders made here, removed again on failure
+    p = out.parent
+    while not p.exists():
+        created.append(p)
+        p = p.parent
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.parent / f".{out.name}.{what}-{uuid.uuid4().hex[:8]}"
-    tmp.mkdir()
+    try:
+        tmp.mkdir()
+    except BaseException:
+        for c in created:
+            with suppress(OSError):
+                c.rmdir()
+        raise
     try:
         yield tmp
         if out.exists():
@@ -1535,6 +1546,9 @@ def _staged_folder(out: Path, force: bool, what: str) -> Iterator[Path]:
             os.replace(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
+        for c in created:  # innermost first; only if still empty
+            with suppress(OSError):
+                c.rmdir()
         raise
 
 

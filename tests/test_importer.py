@@ -722,3 +722,20 @@ def test_cli_import(tmp_path):
     assert res.exit_code == 2 and "--out" in res.output
     res = runner.invoke(main, ["import", str(src), "--dry-run", "--gamma", "banana"])
     assert res.exit_code == 2 and "gamma" in res.stderr
+
+
+def test_failure_while_decoding_leaves_no_folders(tmp_path):
+    """A corrupt image found after validation: the staging folder and new parent folders are removed."""
+    src = tmp_path / "db"
+    make_db(src, textures=("T1",), distances=("A",), tilts=(0, 90, 180, 270))
+    _mutate_truncated_at(src / "T1/A/img_180.png")
+    out = tmp_path / "new" / "deeper" / "ds"
+    with pytest.raises(DatabaseError, match=r"index.csv line 4 \(T1/A/img_180.png\): .* does not decode"):
+        importer.import_database(src, out)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["db"]
+
+
+def _mutate_truncated_at(p: Path):
+    data = bytearray(p.read_bytes())
+    data[45:55] = b"\x00" * 10
+    p.write_bytes(bytes(data))
