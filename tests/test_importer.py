@@ -291,11 +291,13 @@ def test_flatfield_png_shared_by_textures_and_errors(tmp_path):
         importer.write_png(src / f"ff_{t}.png", np.full((6, 7, 3), 200, np.uint8))
         frows.append({"tilt_deg": t, "path": f"ff_{t}.png"})
     importer._write_csv(src / "flatfield.csv", ["tilt_deg", "path"], frows)
-    plain = importer.import_database(src, tmp_path / "plain", options=ImportOptions()) if False else None
     ds = importer.import_database(src, out)
-    # a uniform flat field changes nothing (common normaliser = its own value)
+    # a uniform flat field, equal for all lights, changes nothing (common normaliser = its own gain)
     for r in ds.manifest["files"]:
-        assert r["flatfield"]["path"].startswith("ff_")
+        assert r["flatfield"]["path"] == f"ff_{int(r['tilt_deg'])}.png"
+        codes, _ = importer.read_image(src / r["source"]["path"])
+        np.testing.assert_allclose(ds.image(r["texture"], "A", r["tilt_deg"]), importer.decode_values(codes, 8),
+                                   rtol=1e-6)
     # a flat field of another size
     importer.write_png(src / "ff_90.png", np.full((6, 8, 3), 200, np.uint8))
     with pytest.raises(DatabaseError, match=r"flatfield.csv line 3 \(ff_90.png\): flat field is 6×8"):
