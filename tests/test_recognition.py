@@ -1,0 +1,361 @@
+"""Tests of the recognition experiments (pbrtex.evaluation.recognition).
+
+Fixture: :func:`write_rec_dataset` writes a small dataset in the DESIGN §3
+layout whose images are exact Lambertian renderings of height fields without
+shadows (slopes < tan 55°, local shading only), so CPS and direct prediction
+reproduce the captured images: the model-based case then sees the same
+features as the best case.  The textures differ in geometry only (one common
+albedo): ridges at 0°, 60° and 120° and isotropic bumps.  Ridges change their
+appearance strongly with the light's tilt (high contrast lit across them, low
+lit along them), so one image at tilt 0° is a poor model of the others
+(naive case).  Distance A sees the central half of the surface at one facet
+per pixel; B (ratio 2) the whole surface, each pixel the exact mean of 2 × 2
+facets.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import ndimage
+
+from pbrtex import datasets, io
+from pbrtex.conventions import light_vector, normal_from_gradient
+from pbrtex.datasets import FORMAT, image_relpath
+from pbrtex.evaluation import EvaluationError, collect_tables, run
+from pbrtex.evaluation import recognition as R
+
+ELEV = 55.0
+COLOUR = np.array([1.0, 0.85, 0.7])
+SIZE = 96  # pixels at A and at B
+CFG = {"x_recognition": {"subimage_size": 24}}  # B: 3x3 cells; A->B prediction (48 px): 2x2
+
+
+def _surface(spec: dict, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gradient (p, q) on an n x n facet grid (facet = 1 length unit; y up).
+
+    ``spec``: ``bumps = (sigma, largest slope)`` — sparse *positive* Gaussian bumps
+    (a skewed height field, so that light from τ and τ + 180° look different)
+    — and optionally ``ridges = (angle_deg, period, slope)``, a sinusoid across
+    the direction ``angle``.
+    """
+    rng = np.random.default_rng(seed)
+    sigma, top = spec["bumps"]
+    imp = (rng.random((n, n)) < 0.03) * rng.exponential(1.0, (n, n))
+    h = ndimage.gaussian_filter(imp, sigma, mode="wrap")
+    dh_row, dh_col = np.gradient(h)
+    p, q = dh_col, -dh_row
+    s = top / np.hypot(p, q).max()
+    p, q = p * s, q * s
+    if "ridges" in spec:
+        ang_deg, period, slope = spec["ridges"]
+        ang = np.radians(ang_deg)
+        j, i = np.meshgrid(np.arange(n) + 0.5, np.arange(n) + 0.5)
+        u = j * np.cos(ang) - i * np.sin(ang)
+        g = slope * np.cos(2 * np.pi * u / period + rng.uniform(0, 2 * np.pi))
+        p, q = p + g * np.cos(ang), q + g * np.sin(ang)
+    assert np.hypot(p, q).max() < np.tan(np.radians(ELEV)), "fixture surface would self-shadow"
+    return p, q
+
+
+TEXTURES = {
+    "T1": ("directional", {"bumps": (1.5, 0.4), "ridges": (0, 8, 0.5), "albedo": 0.6}),
+    "T2": ("directional", {"bumps": (1.5, 0.4), "ridges": (90, 12, 0.5), "albedo": 0.45}),
+    "T3": ("isotropic", {"bumps": (1.2, 0.9), "albedo": 0.7}),
+    "T4": ("isotropic", {"bumps": (3.0, 0.9), "albedo": 0.35}),
+}
+
+
+def write_rec_dataset(root: Path, *, textures: dict[str, tuple[str, str]] | None = None, size: int = SIZE,
+                      test_tilts=tuple(range(0, 360, 30)), reference_tilts=(10, 100, 190, 280),
+                      photometric_tilts=(0, 90, 180, 270), distances=("A", "B"),
+                      drop: tuple[tuple[str, str, int], ...] = (), nan_cell: tuple[str, str, int] | None = None) -> Path:
+    """Write the dataset described in the module docstring; returns ``root``.
+
+    ``textures``: id -> (group, spec of :func:`_surface` plus ``albedo``); ``drop``: (texture, distance, tilt) images
+    left out; ``nan_cell``: (texture, distance, tilt) whose top-left quarter is NaN.
+    """
+    root = Path(root)
+    textures = textures or TEXTURES
+    n = 2 * size
+    tilts = sorted(set(test_tilts) | set(reference_tilts) | set(photometric_tilts))
+    records, meta = [], {}
+    for ti, (tex, (group, spec)) in enumerate(textures.items()):
+        meta[tex] = {"group": group}
+        p, q = _surface(spec, n, seed=10 + ti)
+        albedo = spec["albedo"] * COLOUR
+        b = albedo[None, None, :, None] * normal_from_gradient(p, q)[:, :, None, :]  # (n, n, 3, 3)
+        views = {"A": b[size // 2: size // 2 + size, size // 2: size // 2 + size],
+                 "B": b.reshape(size, 2, size, 2, 3, 3).mean(axis=(1, 3))}
+        for d in distances:
+            k = {"A": 1.0, "B": 2.0}[d]
+            for t in tilts:
+                if (tex, d, t) in drop:
+                    continue
+                img = np.einsum("hwcx,x->hwc", views[d], light_vector(np.radians(t), np.radians(ELEV)))
+                if nan_cell == (tex, d, t):
+                    img[: size // 2, : size // 2] = np.nan
+                rel = image_relpath(tex, d, np.radians(ELEV), np.radians(t))
+                io.write_exr(root / rel, {"RGB": img})
+                roles = [r for r, s in (("photometric", photometric_tilts), ("test", test_tilts),
+                                        ("reference", reference_tilts)) if t in s]
+                records.append({"path": rel, "kind": "image", "texture": tex, "group": group, "distance": d,
+                                "camera_distance": k, "footprint": k, "elevation_deg": ELEV,
+                                "tilt_deg": float(t), "roles": roles})
+    manifest = {"format": FORMAT, "source": "test-fixture", "config": {"irradiance": float(np.pi)},
+                "seeds": {}, "versions": {}, "variant": None, "textures": meta, "files": records}
+    io.write_json(root / "manifest.json", manifest)
+    return root
+
+
+IDS = ["6.4.1", "6.4.2", "6.4.3", "6.4.4", "A.4.1", "A.4.2"]
+
+
+@pytest.fixture(scope="module")
+def rec_dataset(tmp_path_factory) -> Path:
+    return write_rec_dataset(tmp_path_factory.mktemp("rec") / "ds")
+
+
+@pytest.fixture(scope="module")
+def rec_results(rec_dataset):
+    res = run(datasets.load(rec_dataset), IDS, config=CFG)
+    return res, collect_tables(res)
+
+
+# ------------------------------------------------------------------ pure helpers
+
+def test_subimage_grid_thesis_and_small_rigs():
+    cells = R.subimage_grid((400, 400), 133)
+    assert len(cells) == 9 and cells[0] == (0, 0) and cells[-1] == (266, 266)
+    assert R.subimage_grid((96, 96), 32) == [(r, c) for r in (0, 32, 64) for c in (0, 32, 64)]
+    # A->B prediction of a 400-px image at ratio 1.5: 266 px, 2x2 cells, centred
+    assert R.subimage_grid((266, 266), 133) == [(0, 0), (0, 133), (133, 0), (133, 133)]
+    assert R.subimage_grid((70, 50), 20) == [(5, 5), (5, 25), (25, 5), (25, 25), (45, 5), (45, 25)]
+    with pytest.raises(ValueError, match="smaller than one 32x32"):
+        R.subimage_grid((20, 40), 32)
+
+
+def test_default_size_and_distances():
+    assert R.default_subimage_size((400, 400)) == 133
+    assert R.default_subimage_size((96, 96)) == 32
+    assert R.glcm_distances(133) == tuple(range(1, 59, 3))  # all 20 thesis distances
+    assert R.glcm_distances(32) == tuple(range(1, 32, 3))   # 1 .. 31
+    with pytest.raises(ValueError, match=r"\[40\] do not fit in the 32-px"):
+        R.glcm_distances(32, [1, 40])
+    with pytest.raises(ValueError, match="too small"):
+        R.glcm_distances(1)
+
+
+def test_confusion_counts():
+    m = R.confusion(["a", "a", "b", "c"], ["a", "b", "b", "a"], ["a", "b", "c"])
+    np.testing.assert_array_equal(m, [[1, 1, 0], [0, 1, 0], [1, 0, 0]])
+    with pytest.raises(ValueError, match="'d' is not one of the classes"):
+        R.confusion(["a"], ["d"], ["a", "b"])
+
+
+def test_tilt_error_table_sample_std_reproduces_thesis_overall():
+    # Thesis Table A.1: 10 isotropic textures 5.96 ± 1.85, 5 anisotropic 59.61 ± 22.57 (sample std)
+    # give overall 23.84 ± 28.86 only with ddof = 1: build per-texture errors with those moments.
+    def vals(mean, sd, n):
+        z = np.linspace(-1, 1, n)
+        z = (z - z.mean()) / z.std(ddof=1)
+        return mean + sd * z
+    iso, ani = vals(5.96, 1.85, 10), vals(59.61, 22.57, 5)
+    per = pd.DataFrame({"appendix_group": ["isotropic"] * 10 + ["anisotropic"] * 5,
+                        "mean_abs_error_deg": np.r_[iso, ani], "rms_error_deg": np.r_[iso, ani]})
+    row = R.tilt_error_table(per).iloc[0]
+    assert row["measure"] == "mean_abs_error_deg"
+    np.testing.assert_allclose([row["isotropic_avg"], row["isotropic_std"], row["anisotropic_avg"],
+                                row["anisotropic_std"]], [5.96, 1.85, 59.61, 22.57])
+    np.testing.assert_allclose([row["overall_avg"], row["overall_std"]], [23.84, 28.86], atol=0.01)
+
+
+def test_cell_features_mask_and_errors():
+    cfg = R.recognition_config({})
+    offs = R.features.offsets([1, 4], [0, 90])
+    rng = np.random.default_rng(0)
+    img = rng.uniform(0.1, 0.9, (40, 40, 3))
+    F = R.cell_features(img, [(0, 0), (20, 20)], 20, offs, cfg, 1.0)
+    assert F.shape == (2, 12)
+    lev, ok = R.features.to_levels(img, 256, encoding="srgb")
+    np.testing.assert_allclose(F[1], R.features.cooccurrence_features(lev[20:, 20:], None, offs, 256))
+    # NaN pixels take no part: same features as with the explicit mask
+    bad = img.copy()
+    bad[3:6, 3:9] = np.nan
+    valid = np.isfinite(bad).all(-1)
+    lev2, _ = R.features.to_levels(bad, 256, encoding="srgb")
+    np.testing.assert_allclose(R.cell_features(bad, [(0, 0)], 20, offs, cfg, 1.0)[0],
+                               R.features.cooccurrence_features(lev2[:20, :20], valid[:20, :20], offs, 256))
+    bad[:20, :20] = np.nan
+    with pytest.raises(ValueError, match=r"T9/B at tilt 30.*sub-image 0 at \(row 0, col 0\).*mask is empty"):
+        R.cell_features(bad, [(0, 0)], 20, offs, cfg, 1.0, where="T9/B at tilt 30°")
+    with pytest.raises(ValueError, match="no valid pixel"):
+        R.cell_features(np.full((8, 8, 3), np.nan), None, 8, offs[:1], cfg, 1.0, where="T9")
+
+
+def test_config_validation():
+    assert R.recognition_config({}).levels == 256
+    for bad, match in (({"levels": 1}, "levels"), ({"levels": 70000}, "levels"), ({"grid": [0, 3]}, "grid"),
+                       ({"nope": 1}, "unknown key"), ({"reference_features": "max"}, "reference_features"),
+                       ({"training_tilts_deg": [0, 360]}, "duplicate"), ({"angles_deg": [30]}, "angles_deg"),
+                       ({"appendix": {"patches": [1, 1]}}, "patches"), ({"appendix": {"x": 1}}, "unknown key")):
+        with pytest.raises(EvaluationError, match=match):
+            R.recognition_config({"x_recognition": bad})
+
+
+# ------------------------------------------------------------------ experiments
+
+def test_registered_ids():
+    from pbrtex.evaluation import EXPERIMENTS
+    for i in IDS:
+        assert i in EXPERIMENTS
+
+
+def test_tables_columns_and_rows_exact(rec_results):
+    res, tables = rec_results
+    assert all(res[i].status == "ran" for i in IDS)
+    for name in ("table_6_7", "table_6_8"):
+        f = tables[name].frame
+        assert list(f.columns) == ["texture", "group", "best_texture", "best_illuminant", "model_texture",
+                                   "model_illuminant", "naive_texture"]
+        assert list(f["texture"]) == ["T1", "T2", "T3", "T4", "Overall"]
+        assert list(f["group"]) == ["directional"] * 3 + ["isotropic", "all"]
+        vals = f.drop(columns=["texture", "group"]).to_numpy(float)
+        assert np.all(np.isfinite(vals)) and np.all((vals >= 0) & (vals <= 100))
+    assert list(tables["table_A_1"].frame.columns) == ["measure", "isotropic_avg", "isotropic_std",
+                                                       "anisotropic_avg", "anisotropic_std", "overall_avg",
+                                                       "overall_std"]
+    assert list(tables["table_A_2"].frame["set"]) == ["Isotropic textures", "All textures"]
+    names = {f.name for r in res.values() for f in r.figures}
+    assert {"fig_6_7_confusion", "fig_6_8_confusion", "fig_6_7_tilt_confusion", "fig_6_11",
+            "fig_A_5", "fig_A_2"} <= names
+
+
+def test_protocol_counts_and_notes(rec_results):
+    _, tables = rec_results
+    d = tables["table_6_7_detail"].frame
+    # test tilts: 0..330 step 30 minus the training tilts (multiples of 45) and references: 8 tilts
+    assert sorted(d["tilt_deg"].unique()) == [30, 60, 120, 150, 210, 240, 300, 330]
+    m = d.loc[d["case"] == "model"]
+    assert len(m) == 4 * 8 * 9  # 4 textures x 8 tilts x 9 sub-images
+    assert set(d["case"]) == {"best", "model", "naive"}
+    notes = " ".join(tables["table_6_7"].notes)
+    assert "sub-images 24x24 px" in notes and "seed 0" in notes and "distances [1, 4, 7, 10, 13, 16, 19, 22]" in notes
+    # model: 4 references x 4 textures; training 3 sub-images x 8 tilts x 4 textures
+    assert "model: 16 references, 96 training sub-images" in notes
+    # A->B: the 48-px prediction holds 2x2 cells, 3 drawn per training tilt
+    assert "model: 16 references, 96 training sub-images" in " ".join(tables["table_6_8"].notes)
+    assert "naive reference at tilt 0 deg at A" in " ".join(tables["table_6_8"].notes)
+
+
+def test_best_and_model_perfect_naive_worse(rec_results):
+    _, tables = rec_results
+    for name in ("table_6_7", "table_6_8"):
+        o = tables[name].frame.set_index("texture").loc["Overall"]
+        assert o["best_texture"] == 100.0 and o["model_texture"] == 100.0, name
+        # lighting changes the ridges' appearance strongly: one image at tilt 0 is a poor model
+        assert o["naive_texture"] <= o["model_texture"] - 20.0, name
+        # tilt estimation well above chance (25 % with 4 reference tilts)
+        assert o["best_illuminant"] >= 75.0 and o["model_illuminant"] >= 75.0, name
+
+
+def test_same_best_case_in_both_tables(rec_results):
+    _, tables = rec_results
+    a, b = tables["table_6_7"].frame, tables["table_6_8"].frame
+    pd.testing.assert_series_equal(a["best_texture"], b["best_texture"])
+    pd.testing.assert_series_equal(a["best_illuminant"], b["best_illuminant"])
+
+
+def test_illuminant_counted_against_nearest_reference(rec_results):
+    _, tables = rec_results
+    d = tables["table_6_7_detail"].frame
+    want = {30: 10, 60: 100, 120: 100, 150: 190, 210: 190, 240: 280, 300: 280, 330: 10}
+    assert all(want[int(t)] == int(b) for t, b in zip(d["tilt_deg"], d["true_bin_deg"]))
+    m = d.loc[d["case"] == "model"]
+    assert np.array_equal(m["illuminant_correct"].to_numpy(),
+                          (m["predicted_tilt_deg"] == m["true_bin_deg"]).to_numpy())
+
+
+def test_appendix_a(rec_results):
+    _, tables = rec_results
+    det = tables["table_A_1_detail"].frame.set_index("texture")
+    assert set(det["appendix_group"]) == {"isotropic", "anisotropic"}
+    assert det.loc["T4", "appendix_group"] == "isotropic"
+    # 12 test tilts x 3 test patches (the default rig's test tilts are all model tilts: virtual model
+    # at the model tilts shifted by 15 deg)
+    assert (det["n_test"] == 36).all()
+    assert "shifted by 15 deg" in " ".join(tables["table_A_1"].notes)
+    # isotropic bumps: the tilt follows from the directional contrasts (chance: 90 deg)
+    assert det.loc["T4", "mean_abs_error_deg"] < 20.0
+    a2 = tables["table_A_2"].frame.set_index("set")
+    assert a2.loc["All textures", "texture_classification"] > 50.0  # chance 25 %
+    assert a2.loc["Isotropic textures", "n_textures"] == 1
+
+
+def test_appendix_a_captured_model_with_24_tilts(tmp_path):
+    root = write_rec_dataset(tmp_path / "ds24", textures={"T4": TEXTURES["T4"],
+                                                          "T1": TEXTURES["T1"]},
+                             test_tilts=tuple(range(0, 360, 15)), distances=("A",))
+    res = run(datasets.load(root), ["A.4.1"], config=CFG)
+    tab = collect_tables(res)
+    det = tab["table_A_1_detail"].frame.set_index("texture")
+    assert "model captured at tilts ['0', '30'" in " ".join(tab["table_A_1"].notes)
+    assert (det["n_test"] == 12 * 3).all()  # thesis: 36 test images per texture
+    t = tab["table_A_1_tests"].frame
+    assert sorted(t["tilt_deg"].unique()) == list(range(15, 360, 30))
+    assert det.loc["T4", "mean_abs_error_deg"] < 15.0
+
+
+def test_seed_recorded_and_reproducible(rec_dataset):
+    ds = datasets.load(rec_dataset)
+    cfg = {"x_recognition": {"subimage_size": 24, "seed": 7}}
+    a = collect_tables(run(ds, ["6.4.1"], config=cfg))
+    b = collect_tables(run(ds, ["6.4.1"], config=cfg))
+    pd.testing.assert_frame_equal(a["table_6_7_detail"].frame, b["table_6_7_detail"].frame)
+    assert "seed 7" in " ".join(a["table_6_7"].notes)
+
+
+# ------------------------------------------------------------------ bad input
+
+def test_distance_larger_than_subimage(rec_dataset):
+    with pytest.raises(ValueError, match=r"distance B: GLCM distance\(s\) \[30\] do not fit in the 24-px"):
+        run(datasets.load(rec_dataset), ["6.4.1"],
+            config={"x_recognition": {"subimage_size": 24, "distances": [1, 30]}})
+
+
+def test_images_too_small(tmp_path):
+    root = write_rec_dataset(tmp_path / "tiny", size=4, textures={"T1": TEXTURES["T3"]})
+    with pytest.raises(ValueError, match=r"T1/B are 4x4 px: too small"):
+        run(datasets.load(root), ["6.4.1"])
+    with pytest.raises(ValueError, match=r"T1/B are 4x4 px, smaller than the 24-px"):
+        run(datasets.load(root), ["6.4.1"], config=CFG)
+
+
+def test_missing_reference_image_names_class_and_tilt(tmp_path):
+    root = write_rec_dataset(tmp_path / "noref", drop=(("T2", "B", 100),))
+    with pytest.raises(ValueError, match=r"class T2 has no captured reference image at B for tilt\(s\) \['100°'\]"):
+        run(datasets.load(root), ["6.4.1"], config=CFG)
+
+
+def test_empty_sub_image_names_texture_distance_tilt(tmp_path):
+    root = write_rec_dataset(tmp_path / "nan", nan_cell=("T3", "B", 60))
+    with pytest.raises(ValueError, match=r"captured image T3/B at tilt 60°, sub-image 0 .*mask is empty"):
+        run(datasets.load(root), ["6.4.1"], config=CFG)
+
+
+def test_black_texture_virtual_image_has_no_valid_pixel(tmp_path):
+    root = write_rec_dataset(tmp_path / "black", textures={"T1": TEXTURES["T3"]})
+    ds = datasets.load(root)
+    for r in ds.manifest["files"]:  # make T1 black at B: CPS flags every pixel
+        io.write_exr(root / r["path"], {"RGB": np.zeros((SIZE, SIZE, 3))}) if r["distance"] == "B" else None
+    with pytest.raises(ValueError, match=r"virtual image T1/BB at tilt 10°.*no valid pixel"):
+        run(datasets.load(root), ["6.4.1"], config=CFG)
+
+
+def test_no_test_tilt_left(tmp_path):
+    root = write_rec_dataset(tmp_path / "notest", test_tilts=(0, 90, 180, 270), textures={"T1": TEXTURES["T3"]})
+    with pytest.raises(ValueError, match=r"T1/B: no test tilt left"):
+        run(datasets.load(root), ["6.4.1"], config=CFG)
