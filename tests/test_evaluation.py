@@ -338,3 +338,23 @@ def test_experiment_script_runs_one_experiment(tmp_path, exact_dataset_ab):
     assert "table_6_1" in proc.stdout and "tB vs BB" in proc.stdout
     man = json.loads((out / "manifest.json").read_text())
     assert list(man["experiments"]) == ["6.3.1"]
+
+
+def test_unusable_texture_is_left_out_not_fatal(tmp_path, exact_dataset_ab):
+    """A texture whose B photometric set is black: CPS reconstructs nothing, registration
+    cannot work, and the experiments leave the texture out with the reason."""
+    root = tmp_path / "dark"
+    shutil.copytree(exact_dataset_ab, root)
+    man = io.read_json(root / "manifest.json")
+    for r in man["files"]:
+        if r["texture"] == "T2" and r["distance"] == "B" and "photometric" in r["roles"]:
+            io.write_exr(root / r["path"], {"RGB": np.zeros((48, 48, 3))})
+            r["sha256"] = io.sha256_file(root / r["path"])
+    io.write_json(root / "manifest.json", man)
+    res = ev.run(datasets.load(root), ids=["6.3.2", "6.3.3"], config={"figure_textures": []})
+    for eid in ("6.3.2", "6.3.3"):
+        assert res[eid].status == "ran"
+        assert any("texture T2 left out" in m for m in res[eid].skipped), res[eid].skipped
+    t = ev.collect_tables(res)["table_6_1"].frame
+    assert np.isnan(_row(t, approach="tB vs imaAB")["directional_avg"])
+    assert np.isfinite(_row(t, approach="tB vs imaAB")["isotropic_avg"])

@@ -36,13 +36,13 @@ the ideal local model appear when the dataset has ground truth).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Iterable
+from typing import Any, Callable, Iterable
 
 import numpy as np
 import pandas as pd
 
 from .. import cps as _cps
-from .. import metrics, predict, register as _register, relight
+from .. import io, metrics, predict, register as _register, relight
 from ..conventions import aasr, light_vector, normal_from_gradient
 from . import Context, Experiment, Figure, Result, register
 from . import figures as _fig
@@ -367,14 +367,30 @@ def _figure_tilt(ctx: Context, texture: str, d: str) -> tuple[float, float]:
 
 # ---------------------------------------------------------------- experiments
 
+def _over_textures(ctx: Context, eid: str, textures: list[str], desc: str,
+                   fn: Callable[[str], Any]) -> tuple[list[str], list[Any], list[str]]:
+    """``fn(t)`` for each texture with progress; a texture whose data make a stage
+    fail (ValueError, e.g. too few reconstructed pixels to register, or an
+    unreadable file) is left out with a message instead of ending the run."""
+    done, values, skipped = [], [], []
+    for t in ctx.progress(textures, desc=desc, total=len(textures)):
+        try:
+            values.append(fn(t))
+        except (ValueError, io.PbrtexIOError) as exc:
+            msg = f"{eid}: texture {t} left out: {str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__}"
+            ctx.log(msg)
+            skipped.append(msg)
+            continue
+        done.append(t)
+    return done, values, skipped
+
 def _run_6_3_1(ctx: Context) -> Result:
-    ts = ctx.textures_for(EXP_6_3_1.requires)
-    rows: list[dict[str, Any]] = []
-    for t in ctx.progress(ts, desc="6.3.1 photometric stereo", total=len(ts)):
-        rows += full_view_errors(ctx, t, "B")
+    ts, vals, skipped = _over_textures(ctx, "6.3.1", ctx.textures_for(EXP_6_3_1.requires),
+                                       "6.3.1 photometric stereo", lambda t: full_view_errors(ctx, t, "B"))
+    rows: list[dict[str, Any]] = [r for v in vals for r in v]
     cap = (_IMAGE_CAPTION.format(w=ctx.white_radiance) +
            " tB vs BB: test images at B against B's CPS relit for the test light, full view (thesis 6.3.1).")
-    res = Result(tables=[
+    res = Result(skipped=skipped, tables=[
         _image_table("table_6_1", rows, ["tB vs BB"], cap),
         _detail_table("table_6_1_detail", rows, "Per test image: " + cap +
                       " The naive row compares each test image with the captured image at the naive tilt."),
@@ -390,12 +406,11 @@ def _run_6_3_1(ctx: Context) -> Result:
 
 
 def _run_6_3_2(ctx: Context) -> Result:
-    ts = ctx.textures_for(EXP_6_3_2.requires)
-    full: list[dict[str, Any]] = []
-    region: list[dict[str, Any]] = []
-    for t in ctx.progress(ts, desc="6.3.2 image prediction A->B", total=len(ts)):
-        full += full_view_errors(ctx, t, "B")
-        region += prediction_errors(ctx, t, "A", "B")
+    ts, vals, skipped = _over_textures(
+        ctx, "6.3.2", ctx.textures_for(EXP_6_3_2.requires), "6.3.2 image prediction A->B",
+        lambda t: (full_view_errors(ctx, t, "B"), prediction_errors(ctx, t, "A", "B")))
+    full = [r for v in vals for r in v[0]]
+    region = [r for v in vals for r in v[1]]
     w = ctx.white_radiance
     cap = (_IMAGE_CAPTION.format(w=w) + " tB vs BB over the full B view; predictions imaAB (direct) and surAB "
            "(via the surface) from A's CPS over the registered part of the B view seen from A (thesis 6.3.1–6.3.2).")
@@ -414,7 +429,7 @@ def _run_6_3_2(ctx: Context) -> Result:
         _split_table("table_6_1_split", region, split_order, split_cap),
         _registration_table(ctx, _pairs_for(ctx, ts, [("A", "B")])),
     ]
-    res = Result(tables=tables)
+    res = Result(tables=tables, skipped=skipped)
     df = pd.DataFrame(full + region, columns=IMAGE_COLUMNS)
     naive = next((r["comparison"] for r in full if r["comparison"].startswith("tB vs tB(")), None)
     figs = ctx.figure_textures(ts)
@@ -460,16 +475,15 @@ def _shape_captions(ctx: Context) -> tuple[str, str]:
 
 
 def _run_6_3_3(ctx: Context) -> Result:
-    ts = ctx.textures_for(EXP_6_3_3.requires)
-    recs = []
-    for t in ctx.progress(ts, desc="6.3.3 shape prediction A->B", total=len(ts)):
-        recs.append(shape_records(ctx, t, "A", "B", "ima", "imaAB"))
-        recs.append(shape_records(ctx, t, "A", "B", "sur", "surAB"))
+    ts, vals, skipped = _over_textures(
+        ctx, "6.3.3", ctx.textures_for(EXP_6_3_3.requires), "6.3.3 shape prediction A->B",
+        lambda t: [shape_records(ctx, t, "A", "B", "ima", "imaAB"), shape_records(ctx, t, "A", "B", "sur", "surAB")])
+    recs = [r for v in vals for r in v]
     shape_cap, aasr_cap = _shape_captions(ctx)
     preds = ["imaAB", "surAB"]
     ref = (" Reference: CPS at B. imaAB: CPS applied to the direct predictions at B's photometric lights; "
            "surAB: the surface prediction (footprint means of A's p, q).")
-    res = Result(tables=[
+    res = Result(skipped=skipped, tables=[
         _shape_table("table_6_2", recs, preds, shape_cap + ref),
         _aasr_table("table_6_3", recs, preds, aasr_cap + ref),
         Table("table_6_2_detail", pd.DataFrame(recs, columns=SHAPE_COLUMNS), caption="Per texture: " + shape_cap + ref,
@@ -517,13 +531,11 @@ def _pdf_figures(ctx: Context, textures: list[str], near: str, far: str, methods
 
 
 def _run_6_3_4(ctx: Context) -> Result:
-    ts = ctx.textures_for(EXP_6_3_4.requires)
-    full: list[dict[str, Any]] = []
-    region: list[dict[str, Any]] = []
-    for t in ctx.progress(ts, desc="6.3.4 image prediction A,B->C", total=len(ts)):
-        full += full_view_errors(ctx, t, "C")
-        for n in ("A", "B"):
-            region += [r for r in prediction_errors(ctx, t, n, "C")]
+    ts, vals, skipped = _over_textures(
+        ctx, "6.3.4", ctx.textures_for(EXP_6_3_4.requires), "6.3.4 image prediction A,B->C",
+        lambda t: (full_view_errors(ctx, t, "C"), prediction_errors(ctx, t, "A", "C") + prediction_errors(ctx, t, "B", "C")))
+    full = [r for v in vals for r in v[0]]
+    region = [r for v in vals for r in v[1]]
     # thesis names: direct predictions AC, BC
     ren = {"tC vs imaAC": "tC vs AC", "tC vs imaBC": "tC vs BC", "CC vs imaAC": "CC vs AC", "CC vs imaBC": "CC vs BC"}
     region = [{**r, "comparison": ren.get(r["comparison"], r["comparison"])} for r in region]
@@ -538,7 +550,7 @@ def _run_6_3_4(ctx: Context) -> Result:
     split_cap = (_IMAGE_CAPTION.format(w=w) + " Each row over the region its prediction covers (A view or B view). "
                  "Photometric-stereo part tC vs CC, distance-change part CC vs AC / BC; with ground truth the local "
                  "model (tC vs idealC) and the CPS reconstruction (idealC vs CC). Not additive.")
-    res = Result(tables=[
+    res = Result(skipped=skipped, tables=[
         _image_table("table_6_4", full + region, ["tC vs CC", "tC vs AC", "tC vs BC"], cap),
         _detail_table("table_6_4_detail", full + region, "Per test image and comparison: " + cap),
         _split_table("table_6_4_split", region, split_order, split_cap),
@@ -554,15 +566,14 @@ def _run_6_3_4(ctx: Context) -> Result:
 
 
 def _run_6_3_5(ctx: Context) -> Result:
-    ts = ctx.textures_for(EXP_6_3_5.requires)
-    recs = []
-    for t in ctx.progress(ts, desc="6.3.5 shape prediction A,B->C", total=len(ts)):
-        recs.append(shape_records(ctx, t, "A", "C", "sur", "AC"))
-        recs.append(shape_records(ctx, t, "B", "C", "sur", "BC"))
+    ts, vals, skipped = _over_textures(
+        ctx, "6.3.5", ctx.textures_for(EXP_6_3_5.requires), "6.3.5 shape prediction A,B->C",
+        lambda t: [shape_records(ctx, t, "A", "C", "sur", "AC"), shape_records(ctx, t, "B", "C", "sur", "BC")])
+    recs = [r for v in vals for r in v]
     shape_cap, aasr_cap = _shape_captions(ctx)
     preds = ["AC", "BC"]
     ref = " Reference: CPS at C. AC, BC: surface predictions from A's and B's CPS (thesis 6.3.5)."
-    res = Result(tables=[
+    res = Result(skipped=skipped, tables=[
         _shape_table("table_6_5", recs, preds, shape_cap + ref),
         _aasr_table("table_6_6", recs, preds, aasr_cap + ref),
         Table("table_6_5_detail", pd.DataFrame(recs, columns=SHAPE_COLUMNS), caption="Per texture: " + shape_cap + ref,
@@ -578,15 +589,21 @@ _TRUTH_CPS_MEASURES = ("angular_error_deg", "p_mse", "q_mse", "albedo_rel_error"
 
 
 def _run_truth_cps(ctx: Context) -> Result:
-    ts = ctx.textures_for(EXP_TRUTH_CPS.requires)
-    recs = []
-    skipped = []
-    for t in ctx.progress(ts, desc="truth: CPS vs ground truth", total=len(ts)):
+    skipped: list[str] = []
+
+    def one(t: str) -> list[dict[str, Any]]:
+        out = []
         for d in ctx.labels(t):
             if len(ctx.images(t, d, "photometric")) < 3 or not ctx.has_truth(t, d):
                 skipped.append(f"truth.cps: {t}/{d} left out: no photometric set or no truth")
                 continue
-            recs.append(cps_truth_records(ctx, t, d))
+            out.append(cps_truth_records(ctx, t, d))
+        return out
+
+    _, vals, failed = _over_textures(ctx, "truth.cps", ctx.textures_for(EXP_TRUTH_CPS.requires),
+                                     "truth: CPS vs ground truth", one)
+    skipped += failed
+    recs = [r for v in vals for r in v]
     long = pd.DataFrame(recs, columns=["texture", "group", "distance", *_TRUTH_CPS_MEASURES])
     melted = long.melt(id_vars=["texture", "group", "distance"], value_vars=list(_TRUTH_CPS_MEASURES),
                        var_name="measure", value_name="value")
@@ -622,10 +639,10 @@ def _surface_truth_record(ctx: Context, t: str, name: str, far: str, reg: Regist
 
 
 def _run_truth_surface(ctx: Context) -> Result:
-    ts = ctx.textures_for(EXP_TRUTH_SURFACE.requires)
-    recs = []
-    skipped = []
-    for t in ctx.progress(ts, desc="truth: predicted surface vs ground truth", total=len(ts)):
+    skipped: list[str] = []
+
+    def one(t: str) -> list[dict[str, Any]]:
+        recs = []
         labels = ctx.labels(t)
         pairs = [(n, f) for n, f in (("A", "B"), ("A", "C"), ("B", "C")) if n in labels and f in labels]
         for n, f in pairs:
@@ -640,6 +657,12 @@ def _run_truth_surface(ctx: Context) -> Result:
             fr = ctx.cps(t, f)
             recs.append(_surface_truth_record(ctx, t, f"CPS {f} vs true {f} ({n} view)", f, reg,
                                               reg.crop(fr.p), reg.crop(fr.q), reg.crop(fr.valid)))
+        return recs
+
+    _, vals, failed = _over_textures(ctx, "truth.surface", ctx.textures_for(EXP_TRUTH_SURFACE.requires),
+                                     "truth: predicted surface vs ground truth", one)
+    skipped += failed
+    recs = [r for v in vals for r in v]
     cols = ["texture", "group", "comparison", "far", *_TRUTH_SURFACE_MEASURES, "n_pixels"]
     long = pd.DataFrame(recs, columns=cols)
     melted = long.melt(id_vars=["texture", "group", "comparison"], value_vars=list(_TRUTH_SURFACE_MEASURES),
