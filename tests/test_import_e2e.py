@@ -36,6 +36,7 @@ pytestmark = pytest.mark.render
 
 TEXTURES = ["T1", "T11", "T15"]
 KEEP_ALL, ONLY_12, NO_C = "T1", "T11", "T15"
+PREDICTION = ("6.3.", "truth.")  # experiments compared within bounds; recognition: see the last test
 
 
 def keep(rec) -> bool:
@@ -83,8 +84,9 @@ def tables(worlds):
     from pbrtex import evaluation as ev
 
     cfg = {"figure_textures": []}
-    a = ev.run(worlds["direct"], config=cfg)
-    b = ev.run(worlds["imported"], config=cfg)
+    ids = [i for i in ev.EXPERIMENTS if i.startswith(PREDICTION)]
+    a = ev.run(worlds["direct"], ids, config=cfg)
+    b = ev.run(worlds["imported"], ids, config=cfg)
     return a, b, ev.collect_tables(a), ev.collect_tables(b)
 
 
@@ -208,3 +210,20 @@ def test_cli_evaluate_on_imported(worlds):
     assert man["experiments"]["truth.cps"]["status"] == "skipped"
     assert man["experiments"]["6.3.4"]["status"] == "ran"
     assert (out / "table_6_1.csv").is_file()
+
+
+def test_recognition_runs_alike_on_imported(worlds):
+    """Recognition (6.4.x, A.4.x) on the imported data: the same experiments run or skip, same tables."""
+    from pbrtex import evaluation as ev
+
+    ids = [i for i in ev.EXPERIMENTS if not i.startswith(PREDICTION)]
+    if not ids:
+        pytest.skip("no recognition experiments registered")
+    cfg = {"figure_textures": []}
+    a = ev.run(worlds["direct"], ids, config=cfg)
+    b = ev.run(worlds["imported"], ids, config=cfg)
+    assert {k: r.status for k, r in a.items()} == {k: r.status for k, r in b.items()}
+    ta, tb = ev.collect_tables(a), ev.collect_tables(b)
+    assert sorted(ta) == sorted(tb)
+    for name in ta:
+        assert ta[name].frame.shape == tb[name].frame.shape, name
