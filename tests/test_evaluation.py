@@ -19,19 +19,21 @@ from pbrtex.evaluation import tables as tb
 GROUP_COLS = ["isotropic_avg", "isotropic_std", "directional_avg", "directional_std",
               "rough_avg", "rough_std", "overall_avg", "overall_std"]
 N_TEST_TILTS = 12
+#: The experiments of pbrtex.evaluation.prediction (recognition has its own tests).
+PRED_IDS = ["6.3.1", "6.3.2", "6.3.3", "6.3.4", "6.3.5", "truth.cps", "truth.surface"]
 
 
 @pytest.fixture(scope="module")
 def exact(exact_dataset):
     ds = datasets.load(exact_dataset)
-    results = ev.run(ds, config={"figure_textures": ["T1"]})
+    results = ev.run(ds, PRED_IDS, config={"figure_textures": ["T1"]})
     return ds, results, ev.collect_tables(results)
 
 
 @pytest.fixture(scope="module")
 def exact_ab(exact_dataset_ab):
     ds = datasets.load(exact_dataset_ab)
-    results = ev.run(ds, config={"figure_textures": []})
+    results = ev.run(ds, PRED_IDS, config={"figure_textures": []})
     return ds, results, ev.collect_tables(results)
 
 
