@@ -85,3 +85,28 @@ def import_(src: Path, out: Path | None, mapping: Path | None, gamma: str, bits:
 
         ds = importer.write_plan(plan, out, force=force, progress=progress)
     click.echo(f"wrote {out}: {len(ds.manifest['files'])} images of {len(ds.textures)} textures")
+
+
+@click.command(name="export")
+@click.argument("dataset", type=click.Path(path_type=Path))
+@click.option("--out", "out", type=click.Path(path_type=Path), required=True,
+              help="Database folder to create (index.csv, distances.csv, lights.csv, images).")
+@click.option("--bits", type=click.Choice(["8", "16"]), default="8", show_default=True, help="Bit depth of the files.")
+@click.option("--gamma", default="srgb", show_default=True, help="Encoding: srgb, linear or a number g (V = linear**(1/g)).")
+@click.option("--format", "fmt", type=click.Choice(["png", "tiff"]), default="png", show_default=True)
+@click.option("--force", is_flag=True, help="Replace an existing real-format database at --out.")
+def export(dataset: Path, out: Path, bits: str, gamma: str, fmt: str, force: bool) -> None:
+    """Write the pbrtex DATASET as a real-format database (the inverse of ``pbrtex import``).
+
+    Not registered in the command group yet: ``pbrtex.cli`` needs
+    ``("pbrtex.cli_import", "export")`` in its list.
+    """
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", UserWarning)
+        dst = importer.export_database(dataset, out, bits=int(bits), gamma=importer.parse_gamma(gamma), fmt=fmt,
+                                       force=force)
+    for w in caught:
+        click.echo(f"pbrtex: warning: {w.message}", err=True)
+    click.echo(f"wrote {dst}")

@@ -741,3 +741,18 @@ def _mutate_truncated_at(p: Path):
     data = bytearray(p.read_bytes())
     data[45:55] = b"\x00" * 10
     p.write_bytes(bytes(data))
+
+
+def test_cli_export_command(tmp_path):
+    from click.testing import CliRunner
+
+    from pbrtex.cli_import import export
+
+    src = tmp_path / "db"
+    make_db(src, textures=("T1",), distances=("A",), tilts=(0, 90, 180, 270))
+    importer.import_database(src, tmp_path / "ds")
+    res = CliRunner().invoke(export, [str(tmp_path / "ds"), "--out", str(tmp_path / "db2"), "--bits", "16",
+                                      "--format", "tiff"])
+    assert res.exit_code == 0, res.output
+    ds2 = importer.import_database(tmp_path / "db2", tmp_path / "ds2", options=ImportOptions(bits=16))
+    assert len(ds2.images("T1", "A", "photometric")) == 4
