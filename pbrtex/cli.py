@@ -1,4 +1,4 @@
-"""Command-line interface: ``pbrtex render | evaluate | import``.
+"""Command-line interface: ``pbrtex render | evaluate | import | export``.
 
 Errors raised for bad input (``ValueError`` and its subclasses, pbrtex's I/O
 errors, ``OSError``) are printed as one line ``pbrtex: error: ...`` and the
@@ -45,7 +45,7 @@ def _register() -> None:
     import importlib
 
     for mod, name in (("pbrtex.cli_render", "render"), ("pbrtex.cli_evaluate", "evaluate"),
-                      ("pbrtex.cli_import", "import_")):
+                      ("pbrtex.cli_import", "import_"), ("pbrtex.cli_import", "export")):
         try:
             m = importlib.import_module(mod)
         except ModuleNotFoundError as exc:
