@@ -86,7 +86,7 @@ def test_split_table_with_truth(exact):
     s = tables["table_6_1_split"].frame
     assert list(s.columns) == ["approach", "region"] + GROUP_COLS
     assert list(s["approach"]) == ["tB vs imaAB", "tB vs surAB", "tB vs BB", "BB vs imaAB", "BB vs surAB",
-                                   "tB vs idealB", "idealB vs BB"]
+                                   "tB vs idealB", "tB vs idealB×lit", "idealB vs BB"]
     assert set(s["region"]) == {"A view"}
     # total (≈ 0) vs photometric-stereo part: on exact data the PS error equals BB vs imaAB
     ps = _row(s, approach="tB vs BB")["overall_avg"]

@@ -190,9 +190,24 @@ def full_view_errors(ctx: Context, texture: str, d: str) -> list[dict[str, Any]]
 
 
 def _ideal(ctx: Context, texture: str, d: str, light: np.ndarray) -> np.ndarray:
-    """The ideal local model at ``d``: true albedo (× E/π) and true normal, relit (no cast shadows)."""
+    """The ideal local model at ``d``: true albedo (× E/π) and true normal, relit (no cast shadows).
+
+    The truth is the footprint-mean albedo ρ̄ and the *normalised* footprint-mean normal n̄, so this is
+    ``ρ̄ (E/π) max(0, n̄·L)`` whereas an unshadowed pixel is ``(E/π) L·mean(ρ n̂)``: the two differ by the
+    foreshortening ``|mean n̂| < 1`` and by albedo–slope correlation inside the pixel.  It is the image of
+    an exact per-pixel (albedo, normal) description, not a lower bound of the error.
+    """
     return relight.render_maps(ctx.truth(texture, d, "normal"),
                                ctx.truth(texture, d, "albedo") * ctx.white_radiance, light)
+
+
+def _lit(ctx: Context, texture: str, d: str, elevation_deg: float, tilt_deg: float) -> np.ndarray | None:
+    """True lit fraction of each pixel for a light, or None if the dataset has no such map."""
+    try:
+        return np.asarray(ctx.dataset.truth(texture, d, "lit", tilt_deg=tilt_deg, elevation_deg=elevation_deg),
+                          np.float64)
+    except ValueError:
+        return None
 
 
 def prediction_errors(ctx: Context, texture: str, near: str, far: str) -> list[dict[str, Any]]:
@@ -201,7 +216,8 @@ def prediction_errors(ctx: Context, texture: str, near: str, far: str) -> list[d
 
     Comparisons: ``t{F} vs ima{N}{F}``, ``t{F} vs sur{N}{F}``, ``t{F} vs {F}{F}``
     (same region), ``{F}{F} vs ima{N}{F}``, ``{F}{F} vs sur{N}{F}`` and, with
-    ground truth at ``far``, ``t{F} vs ideal{F}``, ``ideal{F} vs {F}{F}``.
+    ground truth at ``far``, ``t{F} vs ideal{F}``, ``ideal{F} vs {F}{F}`` and (with lit-fraction maps)
+    ``t{F} vs ideal{F}×lit`` — the ideal model times the true lit fraction (cast shadows put back).
     """
     def compute() -> list[dict[str, Any]]:
         reg = registration(ctx, texture, near, far)
@@ -221,8 +237,12 @@ def prediction_errors(ctx: Context, texture: str, near: str, far: str) -> list[d
             pairs = [(f"t{F} vs ima{N}{F}", tf, ima), (f"t{F} vs sur{N}{F}", tf, sur), (f"t{F} vs {F}{F}", tf, ff),
                      (f"{F}{F} vs ima{N}{F}", ff, ima), (f"{F}{F} vs sur{N}{F}", ff, sur)]
             if truth:
-                ideal = reg.crop(_ideal(ctx, texture, far, L))
+                ideal_full = _ideal(ctx, texture, far, L)
+                ideal = reg.crop(ideal_full)
                 pairs += [(f"t{F} vs ideal{F}", tf, ideal), (f"ideal{F} vs {F}{F}", ideal, ff)]
+                lit = _lit(ctx, texture, far, e, t)
+                if lit is not None:
+                    pairs.append((f"t{F} vs ideal{F}×lit", tf, reg.crop(ideal_full * lit[..., None])))
             for name, a, b in pairs:
                 rows.append({**base, "comparison": name, "elevation_deg": e, "tilt_deg": t, **_err_row(ctx, a, b)})
         return rows
@@ -416,12 +436,16 @@ def _run_6_3_2(ctx: Context) -> Result:
            "(via the surface) from A's CPS over the registered part of the B view seen from A (thesis 6.3.1–6.3.2).")
     split_order = [("tB vs imaAB", "A view"), ("tB vs surAB", "A view"), ("tB vs BB", "A view"),
                    ("BB vs imaAB", "A view"), ("BB vs surAB", "A view"),
-                   ("tB vs idealB", "A view"), ("idealB vs BB", "A view")]
+                   ("tB vs idealB", "A view"), ("tB vs idealB×lit", "A view"), ("idealB vs BB", "A view")]
     split_cap = (_IMAGE_CAPTION.format(w=w) + " All rows over the same registered region (the A view). "
                  "Total error tB vs imaAB/surAB; photometric-stereo part tB vs BB; distance-change part "
                  "BB vs imaAB/surAB (prediction against what CPS at B itself gives). With ground truth: "
-                 "tB vs idealB is the error of the local Lambertian model with the true albedo and normal at B "
-                 "(cast shadows, inter-reflections, noise), idealB vs BB the reconstruction error of CPS. "
+                 "idealB renders the true footprint-mean albedo and normalised mean normal at B with the local "
+                 "model (no cast shadows); tB vs idealB is what an exact per-pixel (albedo, normal) description "
+                 "misses — cast shadows, inter-reflections, noise, and the pixel aggregation (|mean n̂| < 1, "
+                 "albedo-slope correlation), so CPS, which fits the pixel's own b = mean(ρn̂), can beat it; "
+                 "tB vs idealB×lit multiplies idealB by the true lit fraction (cast shadows put back); "
+                 "idealB vs BB compares the CPS rendering with the ideal one. "
                  "Mean squares of ΔE are not additive: the parts bound, not sum to, the total.")
     tables = [
         _image_table("table_6_1", full + region, ["tB vs BB", "tB vs imaAB", "tB vs surAB"], cap),
@@ -546,10 +570,11 @@ def _run_6_3_4(ctx: Context) -> Result:
     for n in ("A", "B"):
         split_order += [(f"tC vs {n}C", f"{n} view"), (f"tC vs sur{n}C", f"{n} view"), ("tC vs CC", f"{n} view"),
                         (f"CC vs {n}C", f"{n} view"), (f"CC vs sur{n}C", f"{n} view"),
-                        ("tC vs idealC", f"{n} view"), ("idealC vs CC", f"{n} view")]
+                        ("tC vs idealC", f"{n} view"), ("tC vs idealC×lit", f"{n} view"), ("idealC vs CC", f"{n} view")]
     split_cap = (_IMAGE_CAPTION.format(w=w) + " Each row over the region its prediction covers (A view or B view). "
                  "Photometric-stereo part tC vs CC, distance-change part CC vs AC / BC; with ground truth the local "
-                 "model (tC vs idealC) and the CPS reconstruction (idealC vs CC). Not additive.")
+                 "model (tC vs idealC, with cast shadows put back: tC vs idealC×lit) and the CPS rendering against the ideal one "
+                 "(idealC vs CC); see table_6_1_split for what the ideal model is. Not additive.")
     res = Result(skipped=skipped, tables=[
         _image_table("table_6_4", full + region, ["tC vs CC", "tC vs AC", "tC vs BC"], cap),
         _detail_table("table_6_4_detail", full + region, "Per test image and comparison: " + cap),
