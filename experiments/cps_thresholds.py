@@ -109,7 +109,10 @@ def evaluate(res: cps.CPSResult, dark_flag: np.ndarray, shadowed: np.ndarray, de
                 err_sum=float(np.sum(err[v])), err_n=int(v.sum()), err_all=err[v],
                 charged_sum=float(charged.sum()), charged_n=int(recon.sum()),
                 valid=int(v.sum()), pixels=int(v.size), recon=int(recon.sum()),
-                rs_n=int(rs.sum()), rs_ok=int(np.sum(rs & (img == culprit))))
+                rs_n=int(rs.sum()), rs_ok=int(np.sum(rs & (img == culprit))),
+                n_high=int(np.sum(reason == cps.Reason.RESIDUAL_HIGHLIGHT)),
+                n_impl=int(np.sum(reason == cps.Reason.IMPLAUSIBLE)),
+                n_multi=int(np.sum(reason == cps.Reason.MULTIPLE)))
 
 
 def main() -> None:
@@ -128,8 +131,8 @@ def main() -> None:
         textures = ["T1", "T5", "T8", "T11", "T14", "T15", "T18", "T20", "T22", "T25"]
         pixels, oversample = 128, 3
         gains = [None, 4000.0, 1000.0]
-        darks = [0.0, 0.02, 0.05, 0.08, 0.1, 0.15, 0.2, 0.3]
-        residuals = [0.005, 0.01, 0.02, 0.03, 0.05, 0.08, 0.12, 0.2, np.inf]
+        darks = [0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.5, 0.6]
+        residuals = [0.01, 0.02, 0.03, 0.05, 0.065, 0.08, 0.1, 0.12, 0.2, np.inf]
     footprint = 0.01
     rng = np.random.default_rng(args.seed)
     ranks = ["facing", "deficit"]
@@ -148,9 +151,9 @@ def main() -> None:
             ls = cps.solve(imgs, lights, method="least_squares")
             ls_err = np.nan_to_num(angular_error_deg(ls.normal, truth_n), nan=90.0)
             g = imgs.mean(axis=-1)
-            white = np.percentile(g.max(axis=0), 99)
+            white = cps.white_level(imgs)
             for dark, resid, rank in itertools.product(darks, residuals, ranks):
-                dark_flag = (g < dark * g.max(axis=0)) | (g <= cps.DEFAULT_MIN_SIGNAL * white)
+                dark_flag = cps.dark_flags(g, dark, cps.DEFAULT_MIN_SIGNAL, white)
                 res = cps.solve(imgs, lights, dark=dark, residual=resid, shadow_rank=rank)
                 e = evaluate(res, dark_flag, shadowed, deep, truth_n, ls_err)
                 acc.setdefault((dark, resid, rank), []).append((tex, gain, e))
@@ -169,7 +172,9 @@ def main() -> None:
                     valid=sum(r["valid"] for r in rows) / sum(r["pixels"] for r in rows),
                     recon=sum(r["recon"] for r in rows) / sum(r["pixels"] for r in rows),
                     culprit=sum(r["rs_ok"] for r in rows) / max(sum(r["rs_n"] for r in rows), 1),
-                    rs_n=sum(r["rs_n"] for r in rows))
+                    rs_n=sum(r["rs_n"] for r in rows),
+                    **{k: sum(r[k] for r in rows) / sum(r["pixels"] for r in rows)
+                       for k in ("n_high", "n_impl", "n_multi")})
 
     hdr = f"{'dark':>5} {'resid':>6} {'rank':>8} | {'prec':>5} {'rec':>5} {'F1':>5} {'rec½':>5} | " \
           f"{'mean°':>6} {'med°':>5} {'p95°':>6} | {'charged°':>8} | {'valid':>5} {'recon':>5} | {'culprit':>7} {'n_rs':>6}"
@@ -191,6 +196,8 @@ def main() -> None:
     print(f"  charged error {s['charged']:.3f}°, valid-pixel error mean {s['mean']:.2f}° median {s['median']:.2f}°, "
           f"shadow detection precision {s['prec']:.3f} recall {s['rec']:.3f} (recall of pairs lit <= 50 %: {s['rec_deep']:.3f}), valid {s['valid']:.3f} "
           f"(truly reconstructable {s['recon']:.3f}), residual-cue culprit accuracy {s['culprit']:.3f}")
+    print(f"  pixel fractions: multiple {s['n_multi']:.4f}, implausible {s['n_impl']:.4f}, "
+          f"residual-highlight {s['n_high']:.4f} (no highlights exist in these Lambertian images)")
     for rank in ranks:
         kr = min((k for k in table if k[2] == rank), key=lambda k: table[k]["charged"])
         print(f"  best with shadow_rank={rank!r}: dark {kr[0]}, residual {kr[1]}: charged {table[kr]['charged']:.3f}°, "
@@ -202,6 +209,12 @@ def main() -> None:
     cur = (cps.DEFAULT_DARK, cps.DEFAULT_RESIDUAL, cps.DEFAULT_SHADOW_RANK)
     if cur in table:
         print(f"  current library defaults {cur}: charged {table[cur]['charged']:.3f}°")
+
+    for gain in gains:
+        per = {k: pooled(k, lambda t, gn, gain=gain: gn == gain) for k in acc}
+        kg = min(per, key=lambda k: per[k]["charged"])
+        print(f"  best for gain {gain} alone: dark {kg[0]}, residual {kg[1]}, {kg[2]!r}: charged {per[kg]['charged']:.3f}° "
+              f"(selected: {per[best]['charged']:.3f}°)")
 
     print("\nAt the selected thresholds, per group and noise level:")
     print(f"{'group':>12} {'gain':>6} | {'prec':>5} {'rec':>5} {'rec½':>5} | {'mean°':>6} {'med°':>5} | {'valid':>5} {'recon':>5}")

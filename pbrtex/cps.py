@@ -29,10 +29,11 @@ Methods (``method=``):
     Exactly 4 lights (the symmetric rig, tilts 0/90/180/270, or any 4 lights of
     which every 3 are linearly independent).  Per pixel:
 
-    1. flag image k **dark** if its grey value ``g_k < dark · max_j g_j`` or
-       ``g_k ≤ min_signal · G`` (``G``: the 99th percentile over the pixels of
-       ``max_j g_j``, the set's white level), and **saturated** if any channel
-       ``≥ saturated``;
+    1. flag image k **dark** if its grey value ``g_k < dark · median_j g_j``
+       (the median over the 4 images is the pixel's typical brightness, robust
+       to one shadowed or highlighted image) or ``g_k ≤ min_signal · G``
+       (``G``: the 99th percentile over the pixels of ``max_j g_j``, the set's
+       white level), and **saturated** if any channel ``≥ saturated``;
     2. two or more flagged → un-reconstructable (:attr:`Reason.MULTIPLE`);
        one flagged → solve from the other three (:attr:`Reason.DARK` /
        :attr:`Reason.SATURATED`);
@@ -48,11 +49,15 @@ Methods (``method=``):
 
        * *shadow* of image k is plausible if the 3-light solution is physical
          (``n_z > 0``) and either the observation is darker than predicted
-         (``g_k < ĝ_k``, cast shadow) or light k is behind the facet
-         (``ĝ_k ≤ 0``, attached shadow), and the colour cue does not
+         (``0 < ĝ_k``, ``g_k < ĝ_k``: cast shadow) or light k is behind the
+         facet (``ĝ_k ≤ 0``: attached shadow), and the colour cue does not
          contradict it (the excess is albedo-coloured rather than
-         light-coloured).  Direction cue for the ranking: the facet that
-         faces away from light k the most (smallest ``n⁽ᵏ⁾·L_k``) wins;
+         light-coloured).  Ranking (``shadow_rank``): with ``"facing"`` (the
+         direction cue, default) the cast shadow on the facet that faces
+         away from its light the most (smallest ``n⁽ᵏ⁾·L_k``) wins, with
+         ``"deficit"`` the one with the smallest ``g_k / ĝ_k``; attached-shadow
+         explanations rank after every cast-shadow one (an attached shadow
+         that is not dark is rare: the dark flag catches the usual ones);
        * *highlight* in image k is plausible if the observation is brighter
          than predicted (``g_k > ĝ_k > 0``), ``n⁽ᵏ⁾`` lies within
          ``highlight_angle`` of the half-vector of ``L_k`` and the view
@@ -74,7 +79,10 @@ Methods (``method=``):
     un-reconstructable (:attr:`Reason.IMPLAUSIBLE`).
 
 Per-pixel codes: ``code = 10 · reason + k`` where ``k`` is the rejected image
-(its index in ``images``) for reasons 1–4 and 0 otherwise; see :class:`Reason`,
+(its index in ``images``) for reasons 1–4 and 0 otherwise (so 0 = all images
+used, 12 = image 2 dark, 23 = image 3 saturated, 31 = image 1 residual-shadow,
+40 = image 0 residual-highlight, 50 = two or more flagged, 60 = implausible,
+70 = masked); see :class:`Reason`,
 :func:`encode_code` and :func:`decode_code`.
 
 Threshold defaults (:data:`DEFAULT_DARK`, :data:`DEFAULT_RESIDUAL`) were chosen
@@ -101,6 +109,8 @@ __all__ = [
     "null_vector",
     "symmetric_gradient",
     "validate_lights",
+    "dark_flags",
+    "white_level",
     "METHODS",
     "DEFAULT_DARK",
     "DEFAULT_MIN_SIGNAL",
@@ -112,17 +122,28 @@ __all__ = [
 ]
 
 #: Relative dark threshold: image k is flagged as shadowed where
-#: ``g_k < dark · max_j g_j``.  Measured by experiments/cps_thresholds.py.
-DEFAULT_DARK = 0.1
+#: ``g_k < dark · median_j g_j``.  Measured by experiments/cps_thresholds.py (10
+#: catalogue textures of all groups, 128² px with 3×3 samples each, exact cast
+#: shadows, noiseless and Poisson noise at 4000 / 1000 e⁻ full scale): the
+#: mean angular error over the truly reconstructable pixels (a lost one charged
+#: its least-squares error) is 1.78° at (dark 0.3, residual 0.08), flat within
+#: 0.01° for dark 0.25–0.4, vs 1.84° at (0.1, 0.05) and 1.86° without the
+#: residual cue; shadow-detection precision 0.94, recall 0.51 over all shadowed
+#: (pixel, image) pairs and 0.86 over those lit ≤ 50 %.
+DEFAULT_DARK = 0.3
 #: Absolute floor relative to the set's white level (99th percentile over the
 #: pixels of the brightest image's grey value): ``g_k ≤ min_signal · G`` is dark.
 DEFAULT_MIN_SIGNAL = 0.02
-#: Saturation level (any channel ``≥ saturated``); 1.0 is the sensor clip level
-#: of display-normalised data.  ``np.inf`` disables the flag.
+#: Saturation level (any channel ``≥ saturated``): 1.0 is the clip level of
+#: pbrtex.sensor and of decoded 8-bit data, and the radiance of a white facet
+#: facing the light at pbrtex.render's default irradiance E = π (so Lambertian
+#: renders stay below it).  ``np.inf`` disables the flag.
 DEFAULT_SATURATED = 1.0
 #: Relative consistency residual ``|Σ w_k g_k| / Σ g_k`` above which the cues
-#: look for a culprit.  Measured by experiments/cps_thresholds.py.
-DEFAULT_RESIDUAL = 0.05
+#: look for a culprit.  Measured with :data:`DEFAULT_DARK` (see there): best
+#: 0.08 (0.065–0.1 within 0.01°); the culprit is right for 88 % of the pixels
+#: solved as residual shadows that have exactly one shadowed image.
+DEFAULT_RESIDUAL = 0.08
 #: Highlight window: angle (radians) between the normal and the half-vector.
 DEFAULT_HIGHLIGHT_ANGLE = float(np.radians(20.0))
 #: The colour cue is used where albedo and light colours differ by more than
@@ -132,7 +153,9 @@ DEFAULT_COLOUR_ANGLE = float(np.radians(5.0))
 #: How the residual cue ranks competing cast-shadow explanations: ``"facing"``
 #: (smallest ``n⁽ᵏ⁾·L_k``: the facet faces away from light k the most) or
 #: ``"deficit"`` (smallest ``g_k / ĝ_k``: the image darkest relative to its
-#: 3-light prediction).  Measured by experiments/cps_thresholds.py.
+#: 3-light prediction).  experiments/cps_thresholds.py finds them equal to
+#: 0.001° (culprit accuracy 0.877 both at the selected thresholds); "facing"
+#: is the direction cue of Barsky & Petrou.
 DEFAULT_SHADOW_RANK = "facing"
 
 _UNIT_TOL = 1e-6
@@ -156,6 +179,8 @@ class Reason(enum.IntEnum):
     MULTIPLE = 5
     #: un-reconstructable: no plausible explanation / non-physical solution
     IMPLAUSIBLE = 6
+    #: not solved: outside the ``mask`` given to :func:`solve`
+    MASKED = 7
 
 
 _WITH_IMAGE = (Reason.DARK, Reason.SATURATED, Reason.RESIDUAL_SHADOW, Reason.RESIDUAL_HIGHLIGHT)
@@ -289,7 +314,7 @@ def validate_lights(lights: ArrayLike, name: str = "lights", *, min_count: int =
     return S
 
 
-def _validate_images(images: ArrayLike, k: int) -> NDArray[np.float64]:
+def _validate_images(images: ArrayLike, k: int, mask: NDArray[np.bool_] | None = None) -> NDArray[np.float64]:
     I = np.asarray(images)
     if I.ndim != 4 or I.shape[-1] != 3:
         raise ValueError(f"images: expected shape (K, H, W, 3), got {I.shape}")
@@ -300,9 +325,13 @@ def _validate_images(images: ArrayLike, k: int) -> NDArray[np.float64]:
     if not np.issubdtype(I.dtype, np.number) or np.issubdtype(I.dtype, np.complexfloating):
         raise ValueError(f"images: expected real numbers, got dtype {I.dtype}")
     I = I.astype(np.float64, copy=False)
-    if not np.all(np.isfinite(I)):
-        raise ValueError("images: contains NaN or inf pixels (mask them before photometric stereo)")
-    return I
+    if mask is None:
+        if not np.all(np.isfinite(I)):
+            raise ValueError("images: contains NaN or inf pixels (pass mask= to leave pixels out)")
+        return I
+    if not np.all(np.isfinite(I[:, mask])):
+        raise ValueError("images: contains NaN or inf pixels inside mask")
+    return np.where(mask[None, ..., None], I, 0.0)
 
 
 # ----------------------------------------------------------------------------
@@ -358,6 +387,48 @@ def symmetric_gradient(images: ArrayLike, elevation: float) -> tuple[NDArray[np.
         p = -(2 * c / a) * (g[0] - g[2]) / s
         q = -(2 * c / a) * (g[1] - g[3]) / s
     return p, q
+
+
+def white_level(images: ArrayLike, mask: ArrayLike | None = None) -> float:
+    """White level ``G`` of a photometric set: the 99th percentile over the
+    pixels (inside ``mask``) of the brightest image's grey value; 0 if empty.
+
+    Parameters
+    ----------
+    images : array_like, shape (K, H, W, 3)
+    mask : array_like of bool, shape (H, W), optional
+    """
+    gmax = np.asarray(images, dtype=np.float64).mean(axis=-1).max(axis=0)
+    if mask is not None:
+        gmax = gmax[np.asarray(mask, bool)]
+    return float(np.percentile(gmax, 99)) if gmax.size else 0.0
+
+
+def dark_flags(grey: ArrayLike, dark: float = DEFAULT_DARK, min_signal: float = DEFAULT_MIN_SIGNAL,
+               white: float = 0.0) -> NDArray[np.bool_]:
+    """The dark flags of the Barsky–Petrou method.
+
+    Parameters
+    ----------
+    grey : array_like, shape (K, H, W)
+        Grey images ``g_k`` (channel means).
+    dark : float
+        Relative threshold: ``g_k < dark · median_j g_j`` is dark.  The median
+        over the K images is the pixel's typical brightness, robust to one
+        shadowed or highlighted image (the maximum is not: a highlight would
+        make the other images look dark).
+    min_signal : float
+        ``g_k ≤ min_signal · white`` is dark too (all-dark pixels).
+    white : float
+        White level (:func:`white_level`).
+
+    Returns
+    -------
+    ndarray of bool, shape (K, H, W)
+    """
+    g = np.asarray(grey, dtype=np.float64)
+    ref = np.median(g, axis=0)
+    return (g < dark * ref[None]) | (g <= min_signal * max(float(white), 0.0))
 
 
 def _lstsq_b(pinv: NDArray[np.float64], I: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -432,7 +503,8 @@ def _solve_barsky_petrou(I: NDArray[np.float64], S: NDArray[np.float64], *,
                          highlight_angle: float = DEFAULT_HIGHLIGHT_ANGLE,
                          light_colour: ArrayLike = (1.0, 1.0, 1.0),
                          colour_angle: float = DEFAULT_COLOUR_ANGLE,
-                         shadow_rank: str = DEFAULT_SHADOW_RANK) -> CPSResult:
+                         shadow_rank: str = DEFAULT_SHADOW_RANK,
+                         white: float | None = None) -> CPSResult:
     K, H, W, C = I.shape
     if shadow_rank not in ("facing", "deficit"):
         raise ValueError(f"shadow_rank: expected 'facing' or 'deficit', got {shadow_rank!r}")
@@ -457,9 +529,9 @@ def _solve_barsky_petrou(I: NDArray[np.float64], S: NDArray[np.float64], *,
             raise ValueError(f"lights: lights {idx} are linearly dependent; barsky_petrou needs every 3 of 4 independent")
 
     g = I.mean(axis=-1)  # (K, H, W)
-    gmax = g.max(axis=0)
-    white = float(np.percentile(gmax, 99))
-    dark_flag = (g < dark * gmax[None]) | (g <= min_signal * max(white, 0.0))
+    if white is None:
+        white = white_level(I)
+    dark_flag = dark_flags(g, dark, min_signal, white)
     sat_flag = np.any(I >= saturated, axis=-1)
     flag = dark_flag | sat_flag
     nflag = flag.sum(axis=0)
@@ -553,19 +625,25 @@ METHODS: dict[str, Callable[..., CPSResult]] = {
 }
 
 
-def solve(images: ArrayLike, lights: ArrayLike, *, method: str = "auto", **options: Any) -> CPSResult:
+def solve(images: ArrayLike, lights: ArrayLike, *, method: str = "auto", mask: ArrayLike | None = None,
+          **options: Any) -> CPSResult:
     """Colour photometric stereo.
 
     Parameters
     ----------
     images : array_like, shape (K, H, W, 3)
         Linear RGB intensities (any real values; noise may make some slightly
-        negative), image k lit by ``lights[k]``.  NaN / inf → ValueError.
+        negative), image k lit by ``lights[k]``.  NaN / inf → ValueError
+        (unless outside ``mask``).
     lights : array_like, shape (K, 3)
         Unit light vectors (surface → light) with ``L_z > 0``; K ≥ 3, rank 3.
     method : {"auto", "barsky_petrou", "least_squares"}
         ``"auto"`` (default): ``"barsky_petrou"`` for K = 4, otherwise
         ``"least_squares"``.  See the module docstring.
+    mask : array_like of bool, shape (H, W), optional
+        Pixels to solve; the others are invalid with :attr:`Reason.MASKED`
+        (their image values, NaN included, are ignored, also for the white
+        level of ``min_signal``).
     **options
         ``barsky_petrou`` only: ``dark`` (default :data:`DEFAULT_DARK`),
         ``min_signal`` (:data:`DEFAULT_MIN_SIGNAL`), ``saturated``
@@ -580,7 +658,14 @@ def solve(images: ArrayLike, lights: ArrayLike, *, method: str = "auto", **optio
     CPSResult
     """
     S = validate_lights(lights, "lights", min_count=3)
-    I = _validate_images(images, S.shape[0])
+    m = None
+    if mask is not None:
+        m = np.asarray(mask)
+        if m.dtype != bool:
+            raise ValueError(f"mask: expected a boolean array, got dtype {m.dtype}")
+        if m.shape != np.shape(images)[1:3]:
+            raise ValueError(f"mask: expected shape {np.shape(images)[1:3]} (H, W), got {m.shape}")
+    I = _validate_images(images, S.shape[0], m)
     if method == "auto":
         method = "barsky_petrou" if S.shape[0] == 4 else "least_squares"
     if method not in METHODS:
@@ -592,4 +677,30 @@ def solve(images: ArrayLike, lights: ArrayLike, *, method: str = "auto", **optio
     unknown = set(options) - known
     if unknown:
         raise ValueError(f"options: unknown {sorted(unknown)}; known: {sorted(known)}")
-    return METHODS[method](I, S, **options)
+    solver = METHODS[method]
+    if method == "barsky_petrou":
+        # the white level is global (over the solved pixels), also when solving in blocks
+        options = dict(options, white=white_level(I, m))
+    H = I.shape[1]
+    rows = max(1, _BLOCK_PIXELS // max(I.shape[2], 1))
+    if H <= rows:
+        res = solver(I, S, **options)
+    else:  # large images: solve in row blocks (bounded memory)
+        parts = [solver(I[:, r0:r0 + rows], S, **options) for r0 in range(0, H, rows)]
+        cat = {f: np.concatenate([getattr(r, f) for r in parts], axis=0) for f in _FIELDS}
+        res = CPSResult(**cat, lights=S.copy(), method=method)
+    if m is None or m.all():
+        return res
+    out = {f: getattr(res, f).copy() for f in _FIELDS}
+    for f in ("albedo", "normal", "p", "q", "residual"):
+        out[f][~m] = np.nan
+    out["valid"][~m] = False
+    out["code"][~m] = encode_code(Reason.MASKED)
+    return CPSResult(**out, lights=S.copy(), method=method)
+
+
+_FIELDS = ("albedo", "normal", "p", "q", "valid", "code", "residual")
+
+
+#: Pixels per block when solving large images (bounds the memory to ~1 GB).
+_BLOCK_PIXELS = 1 << 16

@@ -152,11 +152,11 @@ def test_black_pixel_is_unreconstructable():
     assert not res.valid[0, 0] and res.rejected()[1][0, 0] == Reason.MULTIPLE
 
 
-def shadow_case(k, frac, colour):
+def shadow_case(k, frac, colour, max_slope=0.6):
     """Pixels facing away from light k (where cast shadows fall), image k reduced to ``frac``."""
     rng = np.random.default_rng(20 + k)
     tilt = np.radians([0.0, 90.0, 180.0, 270.0])[k] + np.pi + rng.uniform(-0.6, 0.6, (8, 8))
-    slope = rng.uniform(0.05, 0.6, (8, 8))
+    slope = rng.uniform(0.05, max_slope, (8, 8))
     p, q = -slope * np.cos(tilt), -slope * np.sin(tilt)   # normal tilted toward tilt
     n = cv.normal_from_gradient(p, q)
     albedo = np.broadcast_to(np.asarray(colour, float), (8, 8, 3)).copy()
@@ -169,16 +169,28 @@ def shadow_case(k, frac, colour):
 @pytest.mark.parametrize("colour", [(0.5, 0.5, 0.5), (0.8, 0.35, 0.1)])
 def test_cast_shadow_found_by_residual_cue(k, colour):
     n, albedo, images = shadow_case(k, 0.5, colour)
-    res = cps.solve(images, RIG)
+    res = cps.solve(images, RIG, dark=0.1, residual=0.05)
     # no flag threshold is crossed: the darkened value is above dark * max
     g = images.mean(-1)
-    assert np.all(g[k] >= cps.DEFAULT_DARK * g.max(0))
-    assert np.all(res.residual > cps.DEFAULT_RESIDUAL)
+    assert np.all(g[k] >= 0.1 * g.max(0))
+    assert np.all(res.residual > 0.05)
     img, reason = res.rejected()
     assert np.all(reason == Reason.RESIDUAL_SHADOW)
     assert np.all(img == k)
     np.testing.assert_allclose(res.normal, n, atol=1e-12)
     np.testing.assert_allclose(res.albedo, albedo, atol=1e-12)
+
+
+@pytest.mark.parametrize("k", range(4))
+def test_cast_shadow_found_by_residual_cue_default_thresholds(k):
+    n, albedo, images = shadow_case(k, 0.55, (0.6, 0.5, 0.3), max_slope=0.15)
+    g = images.mean(-1)
+    assert np.all(g[k] >= cps.DEFAULT_DARK * g.max(0))
+    res = cps.solve(images, RIG)
+    assert np.all(res.residual > cps.DEFAULT_RESIDUAL)
+    img, reason = res.rejected()
+    assert np.all(reason == Reason.RESIDUAL_SHADOW) and np.all(img == k)
+    np.testing.assert_allclose(res.normal, n, atol=1e-12)
 
 
 def test_small_residual_is_kept():
@@ -312,3 +324,38 @@ def test_bad_options():
                       ("light_colour", (1, 1)), ("saturated", np.nan)]:
         with pytest.raises(ValueError, match=name):
             cps.solve(images, RIG, **{name: val})
+
+
+def test_row_blocks_give_the_same_result(monkeypatch):
+    rng = np.random.default_rng(5)
+    p, q, n, albedo = smooth_scene(shape=(23, 9), seed=6)
+    images = lambertian(n, albedo, RIG) * rng.uniform(0.3, 1.0, (4, 23, 9, 1))  # many culprits
+    whole = cps.solve(images, RIG)
+    monkeypatch.setattr(cps, "_BLOCK_PIXELS", 20)   # 2 rows per block
+    blocks = cps.solve(images, RIG)
+    np.testing.assert_array_equal(blocks.code, whole.code)
+    np.testing.assert_array_equal(blocks.valid, whole.valid)
+    for f in ("albedo", "normal", "p", "q", "residual"):   # BLAS may round differently per block size
+        np.testing.assert_allclose(getattr(blocks, f), getattr(whole, f), rtol=0, atol=1e-13)
+    assert len(np.unique(whole.code)) > 3
+
+
+@pytest.mark.parametrize("method", ["least_squares", "barsky_petrou"])
+def test_mask_leaves_pixels_out(method):
+    p, q, n, albedo = smooth_scene(seed=8)
+    images = lambertian(n, albedo, RIG)
+    mask = np.ones(images.shape[1:3], bool)
+    mask[2:4, 5] = False
+    images[:, 2:4, 5] = np.nan                      # allowed outside the mask
+    res = cps.solve(images, RIG, method=method, mask=mask)
+    assert not res.valid[~mask].any() and res.valid[mask].all()
+    assert np.all(res.code[~mask] == cps.encode_code(Reason.MASKED))
+    assert np.all(np.isnan(res.normal[~mask])) and np.all(np.isnan(res.residual[~mask]))
+    np.testing.assert_allclose(res.normal[mask], n[mask], atol=1e-12)
+    images[0, 0, 0, 0] = np.inf
+    with pytest.raises(ValueError, match="images.*inside mask"):
+        cps.solve(images, RIG, method=method, mask=mask)
+    with pytest.raises(ValueError, match="mask"):
+        cps.solve(images, RIG, mask=mask[:-1])
+    with pytest.raises(ValueError, match="mask"):
+        cps.solve(images, RIG, mask=mask.astype(int))
