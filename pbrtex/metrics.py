@@ -47,6 +47,8 @@ __all__ = [
     "linear_rgb_to_luv",
     "colour_difference",
     "image_error",
+    "luv_image",
+    "luv_error",
     "gradient_pdf",
     "pdf_mse",
     "shape_errors",
@@ -104,13 +106,24 @@ def linear_rgb_to_xyz(rgb: ArrayLike, white_radiance: float = 1.0) -> NDArray[np
     -------
     ndarray, shape ``(..., 3)``
     """
-    import colour
-
     arr = _rgb(rgb, "rgb")
     if not np.isfinite(white_radiance) or white_radiance <= 0:
         raise ValueError(f"white_radiance must be a finite number > 0, got {white_radiance!r}")
-    return colour.RGB_to_XYZ(arr / white_radiance, colour.RGB_COLOURSPACES["sRGB"],
-                             illuminant=None, apply_cctf_decoding=False)
+    # colour.RGB_to_XYZ(x, RGB_COLOURSPACES["sRGB"], illuminant=None, apply_cctf_decoding=False) is
+    # exactly this product with colour-science's sRGB matrix; the plain matmul is ~5x faster.
+    return (arr / white_radiance) @ _srgb_matrix().T
+
+
+def _srgb_matrix() -> NDArray[np.float64]:
+    global _SRGB_TO_XYZ
+    if _SRGB_TO_XYZ is None:
+        import colour
+
+        _SRGB_TO_XYZ = np.asarray(colour.RGB_COLOURSPACES["sRGB"].matrix_RGB_to_XYZ, np.float64)
+    return _SRGB_TO_XYZ
+
+
+_SRGB_TO_XYZ: NDArray[np.float64] | None = None
 
 
 def linear_rgb_to_luv(rgb: ArrayLike, white_radiance: float = 1.0) -> NDArray[np.float64]:
@@ -176,6 +189,44 @@ def colour_difference(a: ArrayLike, b: ArrayLike, valid: ArrayLike | None = None
         lb = linear_rgb_to_luv(b[m], white_radiance)
         out[m] = np.sqrt(np.sum((la - lb) ** 2, axis=-1))
     return out
+
+
+def luv_image(rgb: ArrayLike, white_radiance: float = 1.0) -> NDArray[np.float64]:
+    """L*u*v* of a linear RGB image with non-finite pixels kept NaN (for :func:`luv_error`).
+
+    Converting an image once and comparing it with several others through
+    :func:`luv_error` gives the same numbers as :func:`image_error` at a
+    fraction of the cost.
+
+    Parameters
+    ----------
+    rgb : array_like, shape (H, W, 3)
+    white_radiance : float
+
+    Returns
+    -------
+    ndarray, shape (H, W, 3); all three values NaN where any channel is non-finite.
+    """
+    a = _rgb(rgb, "rgb")
+    ok = np.isfinite(a).all(-1)
+    out = np.full(a.shape, np.nan)
+    if ok.any():
+        out[ok] = linear_rgb_to_luv(a[ok], white_radiance)
+    return out
+
+
+def luv_error(luv_a: ArrayLike, luv_b: ArrayLike, valid: ArrayLike | None = None) -> ImageError:
+    """:func:`image_error` of two images already converted with :func:`luv_image`."""
+    a = _rgb(luv_a, "luv_a")
+    b = _rgb(luv_b, "luv_b")
+    if a.shape != b.shape:
+        raise ValueError(f"luv_a and luv_b: shapes differ, {a.shape} vs {b.shape}")
+    m = _mask(a.shape[:-1], valid) & np.isfinite(a).all(-1) & np.isfinite(b).all(-1)
+    n = int(m.sum())
+    if n == 0:
+        return ImageError(float("nan"), float("nan"), 0)
+    d2 = np.sum((a[m] - b[m]) ** 2, axis=-1)
+    return ImageError(float(np.mean(d2)), float(np.mean(np.sqrt(d2))), n)
 
 
 def image_error(a: ArrayLike, b: ArrayLike, valid: ArrayLike | None = None,

@@ -360,3 +360,13 @@ def test_unusable_texture_is_left_out_not_fatal(tmp_path, exact_dataset_ab):
     t = ev.collect_tables(res)["table_6_1"].frame
     assert np.isnan(_row(t, approach="tB vs imaAB")["directional_avg"])
     assert np.isfinite(_row(t, approach="tB vs imaAB")["isotropic_avg"])
+
+
+def test_cached_via_surface_equals_predict(exact_dataset):
+    from pbrtex import predict
+
+    ctx = ev.Context(dataset=datasets.load(exact_dataset), config=ev.make_config({"predict": {"psf": 0.7}}))
+    L = ctx.light("T3", "B", 55.0, 60.0)
+    want = predict.via_surface(ctx.cps("T3", "A"), L, 1.5, psf=0.7)
+    got = pr._via_surface(pr.surface_prediction(ctx, "T3", "A", "B"), L, ctx.config["predict"])
+    np.testing.assert_array_equal(got, want)

@@ -163,3 +163,26 @@ def test_angular_error_known_normals():
     assert np.isnan(metrics.mean_angular_error(n1, n2, valid))
     with pytest.raises(ValueError):
         metrics.angular_error(n1, n2[:2])
+
+
+def test_luv_error_equals_image_error():
+    rng = np.random.default_rng(3)
+    a = rng.uniform(0, 1.2, (6, 5, 3))
+    b = a + rng.normal(0, 0.05, a.shape)
+    b[0, 0, 1] = np.nan
+    valid = rng.uniform(size=(6, 5)) > 0.2
+    want = metrics.image_error(a, b, valid, white_radiance=0.8)
+    got = metrics.luv_error(metrics.luv_image(a, 0.8), metrics.luv_image(b, 0.8), valid)
+    assert got.n == want.n
+    assert got.mse == pytest.approx(want.mse, rel=1e-12)
+    assert got.mean == pytest.approx(want.mean, rel=1e-12)
+    assert np.isnan(metrics.luv_image(b)[0, 0]).all()
+
+
+def test_xyz_matches_colour_rgb_to_xyz():
+    import colour
+
+    rgb = np.random.default_rng(4).uniform(-0.1, 1.5, (20, 3))
+    want = colour.RGB_to_XYZ(rgb / 2.0, colour.RGB_COLOURSPACES["sRGB"], illuminant=None,
+                             apply_cctf_decoding=False)
+    np.testing.assert_allclose(metrics.linear_rgb_to_xyz(rgb, 2.0), want, rtol=1e-12, atol=1e-15)

@@ -92,6 +92,16 @@ class Registration:
         return _register.crop(image, self.shift, self.shape)
 
 
+def _via_surface(surf: predict.SurfacePrediction, light: np.ndarray, options: dict[str, Any]) -> np.ndarray:
+    """``predict.via_surface`` from an already computed (cached) surface prediction.
+
+    ``predict.via_surface(result, L, k, psf=…, min_coverage=…)`` is
+    ``apply_psf(relight.render(surface(result, k, min_coverage), L), psf)``; reusing the
+    surface avoids recomputing it for every light (tests check the two agree).
+    """
+    return predict.apply_psf(relight.render(surf, light), options.get("psf"))
+
+
 def surface_prediction(ctx: Context, texture: str, near: str, far: str) -> predict.SurfacePrediction:
     """:func:`pbrtex.predict.surface` of the near CPS at ratio ``d_far/d_near`` (cached)."""
     opts = {k: v for k, v in ctx.config["predict"].items() if k == "min_coverage"}
@@ -154,16 +164,22 @@ def _registration_table(ctx: Context, pairs: Iterable[tuple[str, str, str]]) -> 
                  key=("texture", "near", "far"))
 
 
-def _err_row(ctx: Context, a: np.ndarray, b: np.ndarray, valid: np.ndarray | None = None) -> dict[str, float]:
-    e = metrics.image_error(a, b, valid, white_radiance=ctx.white_radiance)
+def _luv(ctx: Context, image: np.ndarray) -> np.ndarray:
+    return metrics.luv_image(image, ctx.white_radiance)
+
+
+def _err_row(a_luv: np.ndarray, b_luv: np.ndarray) -> dict[str, float]:
+    """Image error (:func:`pbrtex.metrics.image_error`) of two images given in L*u*v* (:func:`_luv`)."""
+    e = metrics.luv_error(a_luv, b_luv)
     return {"mse": e.mse, "mean_delta_e": e.mean, "n_pixels": e.n}
 
 
 def _naive_image(ctx: Context, texture: str, d: str, elevation_deg: float) -> np.ndarray | None:
+    """L*u*v* of the captured image at the naive tilt (None if there is none)."""
     tilt = float(ctx.config["naive_tilt_deg"])
     try:
         return ctx.memo(("naive", texture, d, elevation_deg, tilt),
-                        lambda: ctx.image(texture, d, elevation_deg, tilt))
+                        lambda: _luv(ctx, ctx.image(texture, d, elevation_deg, tilt)))
     except ValueError:
         return None
 
@@ -176,14 +192,14 @@ def full_view_errors(ctx: Context, texture: str, d: str) -> list[dict[str, Any]]
         base = {"texture": texture, "group": ctx.group(texture), "region": "full", "near": d, "far": d}
         naive_tilt = float(ctx.config["naive_tilt_deg"])
         for e, t in ctx.images(texture, d, "test"):
-            img = ctx.image(texture, d, e, t)
-            rendered = relight.render(res, ctx.light(texture, d, e, t))
+            img = _luv(ctx, ctx.image(texture, d, e, t))
+            rendered = _luv(ctx, relight.render(res, ctx.light(texture, d, e, t)))
             rows.append({**base, "comparison": f"t{d} vs {d}{d}", "elevation_deg": e, "tilt_deg": t,
-                         **_err_row(ctx, img, rendered)})
+                         **_err_row(img, rendered)})
             naive = _naive_image(ctx, texture, d, e)
             if naive is not None:
                 rows.append({**base, "comparison": f"t{d} vs t{d}({naive_tilt:g}°)", "elevation_deg": e,
-                             "tilt_deg": t, **_err_row(ctx, img, naive)})
+                             "tilt_deg": t, **_err_row(img, naive)})
         return rows
 
     return ctx.memo(("full", texture, d), compute)
@@ -227,24 +243,25 @@ def prediction_errors(ctx: Context, texture: str, near: str, far: str) -> list[d
         truth = ctx.has_truth(texture, far)
         base = {"texture": texture, "group": ctx.group(texture), "region": f"{near} view", "near": near, "far": far}
         F, N = far, near
+        surf = surface_prediction(ctx, texture, near, far)
         rows = []
         for e, t in ctx.images(texture, far, "test"):
             L = ctx.light(texture, far, e, t)
-            tf = reg.crop(ctx.image(texture, far, e, t))
-            ff = reg.crop(relight.render(res_f, L))
-            ima = predict.direct(res_n, L, k, **popts)
-            sur = predict.via_surface(res_n, L, k, **popts)
+            tf = _luv(ctx, reg.crop(ctx.image(texture, far, e, t)))
+            ff = _luv(ctx, reg.crop(relight.render(res_f, L)))
+            ima = _luv(ctx, predict.direct(res_n, L, k, **popts))
+            sur = _luv(ctx, _via_surface(surf, L, popts))
             pairs = [(f"t{F} vs ima{N}{F}", tf, ima), (f"t{F} vs sur{N}{F}", tf, sur), (f"t{F} vs {F}{F}", tf, ff),
                      (f"{F}{F} vs ima{N}{F}", ff, ima), (f"{F}{F} vs sur{N}{F}", ff, sur)]
             if truth:
                 ideal_full = _ideal(ctx, texture, far, L)
-                ideal = reg.crop(ideal_full)
+                ideal = _luv(ctx, reg.crop(ideal_full))
                 pairs += [(f"t{F} vs ideal{F}", tf, ideal), (f"ideal{F} vs {F}{F}", ideal, ff)]
                 lit = _lit(ctx, texture, far, e, t)
                 if lit is not None:
-                    pairs.append((f"t{F} vs ideal{F}×lit", tf, reg.crop(ideal_full * lit[..., None])))
+                    pairs.append((f"t{F} vs ideal{F}×lit", tf, _luv(ctx, reg.crop(ideal_full * lit[..., None]))))
             for name, a, b in pairs:
-                rows.append({**base, "comparison": name, "elevation_deg": e, "tilt_deg": t, **_err_row(ctx, a, b)})
+                rows.append({**base, "comparison": name, "elevation_deg": e, "tilt_deg": t, **_err_row(a, b)})
         return rows
 
     return ctx.memo(("pred", texture, near, far), compute)
