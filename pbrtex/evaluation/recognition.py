@@ -624,16 +624,12 @@ def _shape(ctx: Context, texture: str, d: str) -> tuple[int, int]:
 
 
 def _reference_tilts(ctx: Context, cfg: RecognitionConfig, textures: Sequence[str], far: str) -> tuple[float, ...]:
+    """Configured reference tilts, else every tilt of a ``reference`` image at ``far`` (any
+    texture), else the thesis' 10/100/190/280."""
     if cfg.reference_tilts_deg is not None:
         return cfg.reference_tilts_deg
-    found = {tuple(sorted(_tkey(t) for _, t in ctx.images(x, far, "reference"))) for x in textures}
-    found.discard(())
-    if len(found) == 1:
-        return tuple(float(t) for t in next(iter(found)))
-    if len(found) > 1:
-        raise ValueError(f"textures have different reference tilts at {far} ({sorted(found)}); set "
-                         "config['x_recognition']['reference_tilts_deg']")
-    return THESIS_REFERENCE_TILTS_DEG
+    found = sorted({_tkey(t) for x in textures for _, t in ctx.images(x, far, "reference")})
+    return tuple(float(t) for t in found) if found else THESIS_REFERENCE_TILTS_DEG
 
 
 def _setup(ctx: Context, cfg: RecognitionConfig, textures: Sequence[str], far: str, near: str | None) -> _Setup:
