@@ -526,7 +526,7 @@ class LoadedScene:
         return np.array(img, dtype=np.float32).reshape(self.view.image_size + (3,))
 
     # ----------------------------------------------------------------- truth
-    def truth(self, lights: Sequence[Sequence[float]], samples: int = 4, chunk: int = 1 << 22
+    def truth(self, lights: Sequence[Sequence[float]], samples: int = 4, chunk: int = 1 << 20
               ) -> dict[str, NDArray[np.float32]]:
         """Exact ground-truth maps by stratified ray casting through the camera.
 
@@ -541,7 +541,7 @@ class LoadedScene:
         samples : int
             Rays per pixel per axis (>= 1).
         chunk : int
-            Maximum rays per batch (JIT variants).
+            Maximum rays per batch (whole image rows; JIT variants).
 
         Returns
         -------
@@ -560,84 +560,81 @@ class LoadedScene:
         lights_a = np.asarray(lights, np.float64).reshape(-1, 3)
         lights_a = lights_a / np.linalg.norm(lights_a, axis=1, keepdims=True)
         h, w = self.view.image_size
-        t = samples
-        # ray k -> (row, col, b, a), row-major; offsets within the pixel from
-        # truth_pattern (stratified, centroid at the pixel centre)
-        off = truth_pattern(t)                                    # (t, t, 2) in [0, 1)
-        px = (np.arange(w)[None, :, None, None] + off[None, None, :, :, 0]) / w
-        py = (np.arange(h)[:, None, None, None] + off[None, None, :, :, 1]) / h
-        px, py = np.broadcast_arrays(px, py)
-        pos = np.stack([px.ravel(), py.ravel()], axis=1)
-        n_rays = pos.shape[0]
-        acc = {"hit": np.zeros(n_rays, np.float64), "z": np.zeros(n_rays), "n": np.zeros((n_rays, 3)),
-               "alb": np.zeros((n_rays, 3)), "lit": np.zeros((len(lights_a), n_rays))}
-        step = n_rays if self.variant == "scalar_rgb" else max(1, int(chunk))
-        for k0 in range(0, n_rays, step):
-            sl = slice(k0, min(n_rays, k0 + step))
-            out = self._cast(pos[sl], lights_a)
-            # A ray exactly on a triangle edge can slip through the mesh (the
-            # intersector is not watertight, and stratum centres can fall on
-            # cell diagonals): retry such rays nudged by 1e-3 pixel.
-            miss = np.flatnonzero(out["hit"] == 0)
-            if miss.size:
-                nudge = np.array([0.61e-3 / w, 0.37e-3 / h])
-                again = self._cast(pos[sl][miss] + nudge, lights_a)
-                for key, val in again.items():
-                    if key == "lit":
-                        out[key][:, miss] = val
-                    else:
-                        out[key][miss] = val
-            for key, val in out.items():
-                if key == "lit":
-                    acc[key][:, sl] = val
-                else:
-                    acc[key][sl] = val
-        hit = acc["hit"].reshape(h, w, t * t)
-        nh = np.maximum(hit.sum(-1), 1.0)
-        n = acc["n"].reshape(h, w, t * t, 3)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            pg = np.where(hit > 0, -n[..., 0] / n[..., 2], 0.0)
-            qg = np.where(hit > 0, -n[..., 1] / n[..., 2], 0.0)
-        nsum = (n * hit[..., None]).sum(2)
-        nmean = nsum / np.maximum(np.linalg.norm(nsum, axis=-1, keepdims=True), 1e-300)
+        tt = samples * samples
+        off = truth_pattern(samples).reshape(tt, 2)               # (x, y) within the pixel
+        rows_per_chunk = max(1, int(chunk) // (w * tt))
+        sums: dict[str, NDArray[np.float64]] = {}
+        for r0 in range(0, h, rows_per_chunk):
+            r1 = min(h, r0 + rows_per_chunk)
+            # ray k -> (row, col, sample), row-major, so a pixel's rays are consecutive
+            px = (np.arange(w)[None, :, None] + off[None, None, :, 0]) / w
+            py = (np.arange(r0, r1)[:, None, None] + off[None, None, :, 1]) / h
+            px, py = np.broadcast_arrays(px, py)
+            part = self._cast_sums(np.stack([px.ravel(), py.ravel()], axis=1), lights_a, tt)
+            for key, val in part.items():
+                sums.setdefault(key, []).append(val)  # type: ignore[attr-defined]
+        s = {k: np.concatenate(v, axis=-1) for k, v in sums.items()}  # type: ignore[arg-type]
+        nh = np.maximum(s["hit"], 1.0)
+        nsum = s["n"]                                                  # (3, P)
+        nmean = nsum / np.maximum(np.linalg.norm(nsum, axis=0, keepdims=True), 1e-300)
         res = {
-            "height": (acc["z"].reshape(h, w, -1) * hit).sum(-1) / nh,
-            "p": pg.sum(-1) / nh,
-            "q": qg.sum(-1) / nh,
-            "normal": nmean,
-            "albedo": (acc["alb"].reshape(h, w, t * t, 3) * hit[..., None]).sum(2) / nh[..., None],
-            "lit": acc["lit"].reshape(len(lights_a), h, w, t * t).mean(-1),
-            "hit": hit.mean(-1),
+            "height": s["z"] / nh,
+            "p": s["p"] / nh,
+            "q": s["q"] / nh,
+            "normal": np.moveaxis(nmean, 0, -1),
+            "albedo": np.moveaxis(s["alb"] / nh, 0, -1),
+            "lit": s["lit"] / tt,
+            "hit": s["hit"] / tt,
         }
-        return {k: np.asarray(v, np.float32) for k, v in res.items()}
+        shapes = {"normal": (h, w, 3), "albedo": (h, w, 3), "lit": (len(lights_a), h, w)}
+        return {k: np.asarray(v, np.float32).reshape(shapes.get(k, (h, w))) for k, v in res.items()}
 
-    def _cast(self, pos: NDArray[np.float64], lights: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
+    def _cast_sums(self, pos: NDArray[np.float64], lights: NDArray[np.float64], tt: int
+                   ) -> dict[str, NDArray[np.float64]]:
+        """Per-pixel sums over ``tt`` consecutive rays at film positions ``pos`` (R, 2).
+
+        Returns ``hit`` (P,), ``z``, ``p``, ``q`` (P,) and ``n``, ``alb`` (3, P)
+        summed over the rays that hit, ``lit`` (K, P) summed over all rays.
+        """
+        scene = self.scene
+        sensor = scene.sensors()[0]
+        bsdf = scene.shapes()[0].bsdf()
+        if self.variant == "scalar_rgb":
+            per_ray = _cast_scalar(scene, sensor, bsdf, pos, lights)
+            return {k: v.reshape(v.shape[:-1] + (-1, tt)).sum(-1) for k, v in per_ray.items()}
         import drjit as dr
         import mitsuba as mi
 
-        scene = self.scene
-        sensor = scene.sensors()[0]
-        shape = scene.shapes()[0]
-        bsdf = shape.bsdf()
-        if self.variant == "scalar_rgb":
-            return _cast_scalar(scene, sensor, bsdf, pos, lights)
+        h, w = self.view.image_size
         p2 = mi.Point2f(mi.Float(pos[:, 0].astype(np.float32)), mi.Float(pos[:, 1].astype(np.float32)))
         ray, _ = sensor.sample_ray(0.0, 0.5, p2, mi.Point2f(0.5, 0.5))
         si = scene.ray_intersect(ray)
         valid = si.is_valid()
+        # A ray exactly on a triangle edge can slip through the mesh (the
+        # intersector is not watertight): retry such rays nudged by 1e-3 pixel.
+        ray2, _ = sensor.sample_ray(0.0, 0.5, p2 + mi.Vector2f(0.61e-3 / w, 0.37e-3 / h), mi.Point2f(0.5, 0.5))
+        si2 = scene.ray_intersect(ray2, ~valid)
+        si = dr.select(valid, si, si2)
+        valid = si.is_valid()
+        one = dr.select(valid, mi.Float(1.0), mi.Float(0.0))
+        n = si.n
+        nz = dr.select(valid, n.z, 1.0)
         alb = bsdf.eval_diffuse_reflectance(si, valid)
-        out = {"hit": np.array(valid, np.float64),
-               "z": np.array(dr.select(valid, si.p.z, 0.0), np.float64),
-               "n": np.array(dr.select(valid, si.n, mi.Vector3f(0, 0, 1)), np.float64).T.reshape(-1, 3),
-               "alb": np.array(alb, np.float64).T.reshape(-1, 3)}
-        lit = []
+        vals = {"hit": [one], "z": [si.p.z * one], "p": [-n.x / nz * one], "q": [-n.y / nz * one],
+                "n": [n.x * one, n.y * one, n.z * one], "alb": [alb[0] * one, alb[1] * one, alb[2] * one],
+                "lit": []}
         for L in lights:
             lv = mi.Vector3f(*[float(c) for c in L])
-            facing = valid & (dr.dot(si.n, lv) > 0)
+            facing = valid & (dr.dot(n, lv) > 0)
             occ = scene.ray_test(si.spawn_ray(lv), facing)
-            lit.append(np.array(facing & ~occ, np.float64))
-        out["lit"] = np.stack(lit) if lit else np.zeros((0, pos.shape[0]))
-        return out
+            vals["lit"].append(dr.select(facing & ~occ, mi.Float(1.0), mi.Float(0.0)))
+        out = {k: [dr.block_sum(x, tt) for x in v] for k, v in vals.items()}
+        dr.eval(out)
+        res = {k: np.stack([np.array(x, np.float64) for x in v]) if v else np.zeros((0, pos.shape[0] // tt))
+               for k, v in out.items()}
+        for k in ("hit", "z", "p", "q"):
+            res[k] = res[k][0]
+        return res
 
 
 #: Rotation (radians) of the truth sample grid about the pixel centre.
@@ -665,25 +662,38 @@ def truth_pattern(samples: int) -> NDArray[np.float64]:
 
 
 def _cast_scalar(scene: Any, sensor: Any, bsdf: Any, pos: NDArray[np.float64],
-                 lights: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
-    """One ray at a time (scalar variants); slow, meant for small images."""
+                 lights: NDArray[np.float64], nudge: tuple[float, float] = (0.0, 0.0)
+                 ) -> dict[str, NDArray[np.float64]]:
+    """Per-ray values, one ray at a time (scalar variants; slow, for small images).
+
+    Same fields as :meth:`LoadedScene._cast_sums` before the per-pixel sums,
+    with the ray index last.
+    """
     import drjit as dr
     import mitsuba as mi
 
     n_rays = pos.shape[0]
-    out = {"hit": np.zeros(n_rays), "z": np.zeros(n_rays), "n": np.tile([0.0, 0.0, 1.0], (n_rays, 1)),
-           "alb": np.zeros((n_rays, 3)), "lit": np.zeros((len(lights), n_rays))}
+    out = {"hit": np.zeros(n_rays), "z": np.zeros(n_rays), "p": np.zeros(n_rays), "q": np.zeros(n_rays),
+           "n": np.zeros((3, n_rays)), "alb": np.zeros((3, n_rays)), "lit": np.zeros((len(lights), n_rays))}
     lv = [mi.Vector3f(*[float(c) for c in L]) for L in lights]
+    film = sensor.film().crop_size()
     for k in range(n_rays):
-        ray, _ = sensor.sample_ray(0.0, 0.5, mi.Point2f(float(pos[k, 0]), float(pos[k, 1])), mi.Point2f(0.5, 0.5))
-        si = scene.ray_intersect(ray)
+        for dx, dy in ((0.0, 0.0), (0.61e-3 / film[0], 0.37e-3 / film[1])):   # retry as in the JIT path
+            ray, _ = sensor.sample_ray(0.0, 0.5, mi.Point2f(float(pos[k, 0] + dx), float(pos[k, 1] + dy)),
+                                       mi.Point2f(0.5, 0.5))
+            si = scene.ray_intersect(ray)
+            if si.is_valid():
+                break
         if not si.is_valid():
             continue
+        n = np.array([si.n.x, si.n.y, si.n.z], np.float64)
         out["hit"][k] = 1.0
         out["z"][k] = si.p.z
-        out["n"][k] = [si.n.x, si.n.y, si.n.z]
+        out["p"][k] = -n[0] / n[2]
+        out["q"][k] = -n[1] / n[2]
+        out["n"][:, k] = n
         a = bsdf.eval_diffuse_reflectance(si)
-        out["alb"][k] = [a[0], a[1], a[2]]
+        out["alb"][:, k] = [a[0], a[1], a[2]]
         for li, L in enumerate(lv):
             if dr.dot(si.n, L) > 0 and not scene.ray_test(si.spawn_ray(L)):
                 out["lit"][li, k] = 1.0

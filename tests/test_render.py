@@ -353,3 +353,23 @@ def test_truth_pattern_is_stratified_and_centred():
             for k in (0, 1):
                 v = np.sort(pat[..., k].ravel())
                 assert np.diff(v).min() > 1e-3
+
+
+def test_truth_is_deterministic_across_thread_counts():
+    import drjit as dr
+
+    tile = waves(n=128, slope=0.6, speckle=0.5)
+    view = R.View((24, 40), 0.01, "perspective", 1.5)
+    scene = R.load_scene(tile, view, R.RenderSettings(spp=1), margin=0.1)
+    lights = light_vector(np.radians([0, 45, 200]), np.radians(20))
+    before = dr.thread_count()
+    try:
+        outs = []
+        for threads in (before, 1, 4):
+            dr.set_thread_count(threads)
+            t = scene.truth(lights, samples=3, chunk=24 * 40 * 9 // 5)   # several chunks
+            outs.append(b"".join(t[k].tobytes() for k in sorted(t)))
+    finally:
+        dr.set_thread_count(before)
+    assert outs[0] == outs[1] == outs[2]
+    assert 0 < t["lit"].mean() < 1   # low light: some shadows
