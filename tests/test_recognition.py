@@ -345,7 +345,7 @@ def test_appendix_a_captured_model_with_24_tilts(tmp_path):
     det = tab["table_A_1_detail"].frame.set_index("texture")
     assert "model captured at tilts ['0', '30'" in " ".join(tab["table_A_1"].notes)
     assert (det["n_test"] == 12 * 3).all()  # thesis: 36 test images per texture
-    t = tab["table_A_1_tests"].frame
+    t = tab["table_A_1_tests_detail"].frame
     assert sorted(t["tilt_deg"].unique()) == list(range(15, 360, 30))
     assert det.loc["T3", "mean_abs_error_deg"] < 15.0 < det.loc["T1", "mean_abs_error_deg"]
 

@@ -79,8 +79,9 @@ Tables
     ``table_6_7`` (6.4.1, 6.4.2), ``table_6_8`` (6.4.3, 6.4.4): columns
     :data:`TABLE_COLUMNS`, percent, one row per texture and a last row
     ``Overall`` (group ``all``) pooled over all test sub-images.  Also
-    ``*_detail`` (one row per test sub-image and case), ``*_confusion``
-    (long form) and ``*_tilt`` (illuminant accuracy per test tilt);
+    ``*_detail`` (one row per test sub-image and case), ``*_confusion_detail``
+    and ``*_tilt_confusion_detail`` (long form) and ``*_tilt`` (illuminant
+    accuracy per test tilt);
     figures ``fig_6_7_confusion`` … (texture confusion of best / model /
     naive), ``fig_6_7_tilt_confusion`` …, ``fig_6_11`` (the tilts).
 
@@ -796,8 +797,9 @@ def _case(ctx: Context, cfg: RecognitionConfig, st: _Setup, case: str) -> CaseRe
     if cfg.sfs_criterion == "texture+tilt" and case != "naive":
         # a training sub-image is right only if its nearest reference has its texture and the
         # reference tilt nearest to its own tilt
-        rbin = np.round(np.degrees(classify.nearest_reference_tilt(np.radians(ref_t), np.radians(refs))) % 360, 6)
-        tbin = np.round(np.degrees(classify.nearest_reference_tilt(np.radians(tr_t), np.radians(refs))) % 360, 6)
+        bins = np.radians(st.reference_tilts_deg)
+        rbin = np.round(np.degrees(classify.nearest_reference_tilt(np.radians(ref_t), bins)) % 360, 6)
+        tbin = np.round(np.degrees(classify.nearest_reference_tilt(np.radians(tr_t), bins)) % 360, 6)
         ref_lab = np.array([f"{a}|{b:g}" for a, b in zip(ref_y, rbin)], dtype=object)
         tr_lab = np.array([f"{a}|{b:g}" for a, b in zip(tr_y, tbin)], dtype=object)
     rec = classify.recognise(R, ref_lab, np.radians(ref_t), T, tr_lab, test_X,
@@ -1018,29 +1020,32 @@ def _classification_result(ctx: Context, exp: Experiment, name: str, near: str |
     notes = _run_notes(run, cfg)
     table = Table(name, classification_table(run, groups), caption=_CAPTION[name], notes=notes, key=("texture",))
     tables = [table]
-    figures = []
+    figures: list[Figure] = []
     fig_stem = name.replace("table", "fig")
+    draw = bool(ctx.figure_textures(run.setup.textures))  # config figure_textures = []: no figures
     if part == "texture":
         detail = pd.concat([run.cases[c].samples for c in CASES], ignore_index=True)
         tables.append(Table(f"{name}_detail", detail, caption="One row per case and test sub-image. " + table.caption,
                             notes=notes, key=("case", "texture", "tilt_deg", "cell")))
-        tables.append(Table(f"{name}_confusion", _confusion_long(run, CASES, "texture"),
+        tables.append(Table(f"{name}_confusion_detail", _confusion_long(run, CASES, "texture"),
                             caption="Texture confusion counts (rows: true texture).", key=("case", "kind", "true", "predicted")))
-        figures.append(Figure(f"{fig_stem}_confusion", confusion_figure(
-            f"Texture confusion ({'same distance B' if near is None else 'A predicted to B'})",
-            _confusion_panels(run, CASES, "texture"))))
+        if draw:
+            figures.append(Figure(f"{fig_stem}_confusion", confusion_figure(
+                f"Texture confusion ({'same distance B' if near is None else 'A predicted to B'})",
+                _confusion_panels(run, CASES, "texture"))))
     else:
         tables.append(Table(f"{name}_tilt", _tilt_table(run),
                             caption="Illuminant (and texture) classification rate (%) per true test tilt; "
                                     "true_bin_deg is the reference tilt nearest to it.",
                             notes=notes, key=("case", "tilt_deg")))
-        tables.append(Table(f"{name}_tilt_confusion", _confusion_long(run, ("best", "model"), "tilt"),
+        tables.append(Table(f"{name}_tilt_confusion_detail", _confusion_long(run, ("best", "model"), "tilt"),
                             caption="Illuminant confusion counts (rows: reference tilt nearest to the true tilt).",
                             key=("case", "kind", "true", "predicted")))
-        figures.append(Figure(f"{fig_stem}_tilt_confusion", confusion_figure(
-            f"Illuminant tilt confusion ({'same distance B' if near is None else 'A predicted to B'})",
-            _confusion_panels(run, ("best", "model"), "tilt"), label="tilt bin")))
-        if near is None:
+        if draw:
+            figures.append(Figure(f"{fig_stem}_tilt_confusion", confusion_figure(
+                f"Illuminant tilt confusion ({'same distance B' if near is None else 'A predicted to B'})",
+                _confusion_panels(run, ("best", "model"), "tilt"), label="tilt bin")))
+        if draw and near is None:
             figures.append(Figure("fig_6_11", _tilts_figure(run.setup)))
     return Result(tables=tables, figures=figures, skipped=list(run.skipped))
 
@@ -1112,6 +1117,8 @@ def appendix_run(ctx: Context, textures: Sequence[str]) -> AppendixRun:
                              f"{sorted(mk)} and test images at other tilts; {bad[0]} has tilts {sorted(have[bad[0]])}")
         if mode == "auto":
             mode = "captured" if captured_ok else "virtual"
+        if mode == "virtual":
+            notes.append("model virtual: A's CPS relit on the model patch (the thesis captures it)")
         if mode == "virtual" and any(all(_tkey(x) in mk for x in test_avail[t]) for t in textures):
             steps = np.diff(np.sort(np.asarray(model_tilts) % 360.0))
             half = float(np.min(steps)) / 2.0 if steps.size else 15.0
@@ -1135,34 +1142,34 @@ def appendix_run(ctx: Context, textures: Sequence[str]) -> AppendixRun:
             mp = int(app["model_patch"])
             src = ("captured", t, d) if mode == "captured" else ("relit", t, d)
 
-            def patch_feats(image: Any, valid: Any, cell: tuple[int, int], where: str) -> NDArray[np.float64]:
+            def patch_feats(image: Any, valid: Any, cells_: Sequence[tuple[int, int]], where: str) -> list:
                 lev, ok = _levels(image, cfg, white, valid, where)
-                r, c = cell
-                try:
-                    return features.directional_contrast(lev[r:r + size_p, c:c + size_p],
-                                                         ok[r:r + size_p, c:c + size_p], cfg.levels, d=int(app["d"]))
-                except ValueError as exc:
-                    raise ValueError(f"{where}, patch at (row {r}, col {c}) of {size_p} px: {exc}") from None
+                out = []
+                for r, c in cells_:
+                    try:
+                        out.append(features.directional_contrast(lev[r:r + size_p, c:c + size_p],
+                                                                 ok[r:r + size_p, c:c + size_p], cfg.levels,
+                                                                 d=int(app["d"])))
+                    except ValueError as exc:
+                        raise ValueError(f"{where}, patch at (row {r}, col {c}) of {size_p} px: {exc}") from None
+                return out
 
             mt, mf = [], []
             for tilt in model_tilts:
                 img, valid, where = _load(ctx, src, e, tilt)
                 mt.append(float(tilt))
-                mf.append(patch_feats(img, valid, cells[mp], where))
+                mf += patch_feats(img, valid, [cells[mp]], where)
             models[t] = (np.asarray(mt), np.stack(mf))
             tests = [x for x in test_avail[t] if _tkey(x) not in mk]
             if not tests:
                 raise ValueError(f"appendix A: {t}/{d} has no test tilt apart from the model tilts {sorted(mk)}")
+            others = [k for k in range(len(cells)) if k != mp]
             for tilt in tests:
                 img, valid, where = _load(ctx, ("captured", t, d), e, tilt)
-                lev_img = img
-                for k, cell in enumerate(cells):
-                    if k == mp:
-                        continue
-                    F.append(patch_feats(lev_img, valid, cell, where))
-                    rows.append({"texture": t, "group": ctx.group(t),
-                                 "appendix_group": "anisotropic" if t in aniso else "isotropic",
-                                 "tilt_deg": float(tilt), "patch": k})
+                F += patch_feats(img, valid, [cells[k] for k in others], where)
+                rows += [{"texture": t, "group": ctx.group(t),
+                          "appendix_group": "anisotropic" if t in aniso else "isotropic",
+                          "tilt_deg": float(tilt), "patch": k} for k in others]
         notes.insert(0, f"distance {d}, elevation {e:g} deg; {pr}x{pc} disjoint patches of {size_p} px per image, "
                         f"patch {int(app['model_patch'])} (row-major) is the model; model {mode} at tilts "
                         f"{[f'{x:g}' for x in model_tilts]} deg; 8 upper-triangle contrasts at d = {app['d']}, "
@@ -1284,7 +1291,7 @@ def _run_a_4_1(ctx: Context) -> Result:
            "over the textures of each group.")
     tables = [Table("table_A_1", tilt_error_table(per_tex), caption=cap, notes=list(ar.notes), key=("measure",)),
               Table("table_A_1_detail", per_tex, caption="Per texture: " + cap, notes=list(ar.notes), key=("texture",)),
-              Table("table_A_1_tests", per_test, caption="Per test patch: true and predicted tilt (degrees).",
+              Table("table_A_1_tests_detail", per_test, caption="Per test patch: true and predicted tilt (degrees).",
                     key=("texture", "tilt_deg", "patch"))]
     figs = []
     sel = ctx.figure_textures(ts)
@@ -1326,7 +1333,9 @@ def _run_a_4_2(ctx: Context) -> Result:
     tables = [Table("table_A_2", appendix_classification_table(sets), caption=cap, notes=notes, key=("set",)),
               Table("table_A_2_detail", pd.concat(list(sets.values()), ignore_index=True),
                     caption="Per test patch: " + cap, notes=notes, key=("set", "texture", "tilt_deg", "patch"))]
-    figs = [Figure("fig_A_2_confusion", confusion_figure("Texture confusion, appendix A", panels))] if panels else []
+    figs = []
+    if panels and ctx.figure_textures(ts):
+        figs = [Figure("fig_A_2_confusion", confusion_figure("Texture confusion, appendix A", panels))]
     return Result(tables=tables, figures=figs)
 
 

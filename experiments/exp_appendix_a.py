@@ -1,0 +1,29 @@
+"""Thesis appendix A (Tables A.1, A.2): illuminant tilt prediction from the 8
+directional upper-triangle contrasts (A.4.1) and texture classification with
+tilt prediction (A.4.2).
+
+A thin wrapper around ``pbrtex evaluate`` (all logic is in
+:mod:`pbrtex.evaluation.recognition`); writes tables, figures and a results
+manifest to --out and prints the tables.
+
+Usage::
+
+    .venv/bin/python experiments/exp_appendix_a.py DATASET --out DIR [pbrtex evaluate options]
+
+Options of the appendix: ``{"x_recognition": {"appendix": {...}}}`` in a
+``--config`` JSON file (:data:`pbrtex.evaluation.recognition.APPENDIX_DEFAULTS`).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from exp_6_4 import main  # noqa: E402
+
+IDS = ("A.4.1", "A.4.2")
+
+if __name__ == "__main__":
+    main(IDS)
