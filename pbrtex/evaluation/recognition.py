@@ -194,6 +194,7 @@ RECOGNITION_DEFAULTS: dict[str, Any] = {
     "training_tilts_deg": list(THESIS_TRAINING_TILTS_DEG),
     "training_subimages": 3,       # per texture and training tilt
     "reference_features": "mean",  # "mean" | "whole" | "centre"
+    "best_training": "captured",   # SFS training set of the best case: "captured" | "virtual"
     "seed": 0,                     # sub-image draws of the training sets
     "sfs_criterion": "texture",    # "texture" (thesis) | "texture+tilt": 1-NN error of the training set
     "max_features": None,          # SFS limit (None: until the training error stops falling)
@@ -238,6 +239,7 @@ class RecognitionConfig:
     training_tilts_deg: tuple[float, ...]
     training_subimages: int
     reference_features: str
+    best_training: str
     sfs_criterion: str
     seed: int
     max_features: int | None
@@ -314,6 +316,9 @@ def recognition_config(config: Mapping[str, Any]) -> RecognitionConfig:
     if c["reference_features"] not in _REFERENCE_MODES:
         raise EvaluationError(f"config['x_recognition']['reference_features']: {c['reference_features']!r} "
                               f"is not one of {_REFERENCE_MODES}")
+    if c["best_training"] not in ("captured", "virtual"):
+        raise EvaluationError(f"config['x_recognition']['best_training']: {c['best_training']!r} is not one of "
+                              "captured, virtual")
     if c["sfs_criterion"] not in ("texture", "texture+tilt"):
         raise EvaluationError(f"config['x_recognition']['sfs_criterion']: {c['sfs_criterion']!r} is not one of "
                               "texture, texture+tilt")
@@ -354,7 +359,7 @@ def recognition_config(config: Mapping[str, Any]) -> RecognitionConfig:
         white=None if white is None else float(white), subimage_size=size, grid=grid,  # type: ignore[arg-type]
         distances=dists, angles_deg=tuple(float(a) for a in c["angles_deg"]), reference_tilts_deg=ref,
         training_tilts_deg=train, training_subimages=_int(c["training_subimages"], "training_subimages", 1),
-        reference_features=c["reference_features"], sfs_criterion=c["sfs_criterion"], seed=_int(c["seed"], "seed", 0), max_features=mf,
+        reference_features=c["reference_features"], best_training=c["best_training"], sfs_criterion=c["sfs_criterion"], seed=_int(c["seed"], "seed", 0), max_features=mf,
         tol=float(tol), appendix=app)
 
 
@@ -755,6 +760,7 @@ def _case(ctx: Context, cfg: RecognitionConfig, st: _Setup, case: str) -> CaseRe
     n_draw = cfg.training_subimages
     far, near = st.far, st.near
     fallback: list[str] = []
+    partial: list[str] = []
     for t in st.textures:
         if case == "model":
             src = ("relit", t, far) if near is None else ("direct", t, near, far)
@@ -766,9 +772,13 @@ def _case(ctx: Context, cfg: RecognitionConfig, st: _Setup, case: str) -> CaseRe
             have = _available_tilts(ctx, t, far, st.elevation_deg)
             trains = tuple(x for x in st.training_tilts_deg if _tkey(x) in have)
             tr_src = ref_src
-            if not trains:
+            if cfg.best_training == "virtual":
+                tr_src, trains = ("relit", t, far), st.training_tilts_deg
+            elif not trains:
                 tr_src, trains = ("relit", t, far), st.training_tilts_deg
                 fallback.append(t)
+            elif len(trains) < len(st.training_tilts_deg):
+                partial.append(t)
             missing = [x for x in refs if _tkey(x) not in have]
             if missing:
                 raise ValueError(f"best case: class {t} has no captured reference image at {far} for tilt(s) "
@@ -788,6 +798,11 @@ def _case(ctx: Context, cfg: RecognitionConfig, st: _Setup, case: str) -> CaseRe
             tr_X.append(F)
             tr_y += [t] * len(F)
             tr_t += [float(tilt)] * len(F)
+    if case == "best":
+        notes.append(f"best: SFS training sub-images {'virtual (relit CPS at ' + far + ')' if cfg.best_training == 'virtual' else 'captured at ' + far}")
+    if partial:
+        notes.append(f"best case: only some training tilts are captured for {', '.join(partial)}; their SFS "
+                     "training set uses those")
     if fallback:
         notes.append(f"best case: no captured image at the training tilts for {', '.join(fallback)}; their SFS "
                      "training sub-images are virtual (relit CPS)")
@@ -973,10 +988,13 @@ def _tilt_table(run: ClassificationRun) -> pd.DataFrame:
     for c in ("best", "model"):
         s = run.cases[c].samples
         for tilt, part in s.groupby("tilt_deg", sort=True):
+            diff = np.degrees(tilt_difference(np.radians(part["predicted_tilt_deg"].to_numpy(float)),
+                                              np.radians(part["true_bin_deg"].to_numpy(float))))
             rows.append({"case": c, "tilt_deg": float(tilt), "true_bin_deg": float(part["true_bin_deg"].iloc[0]),
                          "n": len(part), "illuminant": _pct(part["illuminant_correct"]),
+                         "opposite": _pct(np.abs(diff - 180.0) < 1e-6),
                          "texture": _pct(part["texture_correct"])})
-    return pd.DataFrame(rows, columns=["case", "tilt_deg", "true_bin_deg", "n", "illuminant", "texture"])
+    return pd.DataFrame(rows, columns=["case", "tilt_deg", "true_bin_deg", "n", "illuminant", "opposite", "texture"])
 
 
 def _tilts_figure(st: _Setup) -> MplFigure:
@@ -1036,7 +1054,11 @@ def _classification_result(ctx: Context, exp: Experiment, name: str, near: str |
     else:
         tables.append(Table(f"{name}_tilt", _tilt_table(run),
                             caption="Illuminant (and texture) classification rate (%) per true test tilt; "
-                                    "true_bin_deg is the reference tilt nearest to it.",
+                                    "true_bin_deg is the reference tilt nearest to it; opposite: % of estimates "
+                                    "180 deg from it (contrast, homogeneity and energy do not change when an image "
+                                    "is negated or turned by 180 deg, so light from τ and τ + 180° is told apart "
+                                    "only through what breaks that symmetry: shadows, asymmetric relief, albedo "
+                                    "correlated with slope, the grey encoding).",
                             notes=notes, key=("case", "tilt_deg")))
         tables.append(Table(f"{name}_tilt_confusion_detail", _confusion_long(run, ("best", "model"), "tilt"),
                             caption="Illuminant confusion counts (rows: reference tilt nearest to the true tilt).",
