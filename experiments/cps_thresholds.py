@@ -26,13 +26,15 @@ For every (dark, residual) pair of a grid, and both shadow rankings, it reports
 * the culprit accuracy of the residual cue (pixels solved as RESIDUAL_SHADOW
   whose rejected image really is the only shadowed one).
 
-Selection rule (printed with the numbers): the (dark, residual) pair that
-minimises the mean angular error over *all* pixels that are truly
-reconstructable (at most one shadowed image), where such a pixel wrongly
-declared invalid is charged the error the 4-light least-squares solution would
-have had there.  This prices a lost pixel at what keeping it would have cost,
-so the rule favours neither flagging everything nor nothing.  Pooled over the
-textures and noise levels.
+Selection rule (printed with the numbers): the objective is the mean angular
+error over *all* pixels that are truly reconstructable (at most one shadowed
+image), where such a pixel wrongly declared invalid is charged the error the
+4-light least-squares solution would have had there.  This prices a lost pixel
+at what keeping it would have cost, so the rule favours neither flagging
+everything nor nothing.  Pooled over the textures and noise levels.  The
+objective turns out flat in ``dark``, so the smallest ``dark`` within 0.5 % of
+the minimum is taken (fewest images flagged: a pixel keeps its budget of one
+bad image for a saturated one), with its best ``residual``.
 
 Usage::
 
@@ -189,10 +191,19 @@ def main() -> None:
               f"{s['mean']:6.2f} {s['median']:5.2f} {s['p95']:6.2f} | {s['charged']:8.3f} | "
               f"{s['valid']:5.3f} {s['recon']:5.3f} | {s['culprit']:7.3f} {s['rs_n']:6d}")
 
-    best = min(table, key=lambda k: table[k]["charged"])
+    argmin = min(table, key=lambda k: table[k]["charged"])
+    print(f"\nMinimum of the mean angular error over truly reconstructable pixels (a lost one charged its "
+          f"least-squares error): {table[argmin]['charged']:.3f}° at dark = {argmin[0]}, residual = {argmin[1]}, "
+          f"shadow_rank = {argmin[2]!r}")
+    # tie-break: the objective is flat in dark; prefer the smallest dark (fewest images flagged, so
+    # more pixels keep their one-bad-image budget for a saturated one) within TOL of the minimum
+    tol = 0.005 * table[argmin]["charged"]
+    near_best = [k for k in table if table[k]["charged"] <= table[argmin]["charged"] + tol]
+    d_sel = min(k[0] for k in near_best)
+    best = min((k for k in near_best if k[0] == d_sel), key=lambda k: (table[k]["charged"], k[2] != "facing"))
     s = table[best]
-    print(f"\nSelected (minimum mean angular error over truly reconstructable pixels, a lost one charged "
-          f"its least-squares error): dark = {best[0]}, residual = {best[1]}, shadow_rank = {best[2]!r}")
+    print(f"Selected (smallest dark within 0.5 % of that minimum, then the best residual): dark = {best[0]}, "
+          f"residual = {best[1]}, shadow_rank = {best[2]!r}")
     print(f"  charged error {s['charged']:.3f}°, valid-pixel error mean {s['mean']:.2f}° median {s['median']:.2f}°, "
           f"shadow detection precision {s['prec']:.3f} recall {s['rec']:.3f} (recall of pairs lit <= 50 %: {s['rec_deep']:.3f}), valid {s['valid']:.3f} "
           f"(truly reconstructable {s['recon']:.3f}), residual-cue culprit accuracy {s['culprit']:.3f}")

@@ -124,13 +124,15 @@ __all__ = [
 #: Relative dark threshold: image k is flagged as shadowed where
 #: ``g_k < dark · median_j g_j``.  Measured by experiments/cps_thresholds.py (10
 #: catalogue textures of all groups, 128² px with 3×3 samples each, exact cast
-#: shadows, noiseless and Poisson noise at 4000 / 1000 e⁻ full scale): the
+#: shadows, noiseless and Poisson noise at 4000 / 1000 e⁻ full scale).  The
 #: mean angular error over the truly reconstructable pixels (a lost one charged
-#: its least-squares error) is 1.78° at (dark 0.3, residual 0.08), flat within
-#: 0.01° for dark 0.25–0.4, vs 1.84° at (0.1, 0.05) and 1.86° without the
-#: residual cue; shadow-detection precision 0.94, recall 0.51 over all shadowed
-#: (pixel, image) pairs and 0.86 over those lit ≤ 50 %.
-DEFAULT_DARK = 0.3
+#: its least-squares error) is flat in ``dark``: 1.781° at the minimum (0.5,
+#: 0.08), 1.788° at (0.35, 0.08), 1.792° at (0.3, 0.08), 1.849° at (0.1, 0.05)
+#: and 1.922° for least squares with no rejection.  The smallest ``dark``
+#: within 0.5 % of the minimum is taken: 0.35 (shadow-detection precision 0.97,
+#: recall 0.39 over all shadowed (pixel, image) pairs and 0.74 over those lit
+#: ≤ 50 %; at 0.5: 0.92, 0.50, 0.84).
+DEFAULT_DARK = 0.35
 #: Absolute floor relative to the set's white level (99th percentile over the
 #: pixels of the brightest image's grey value): ``g_k ≤ min_signal · G`` is dark.
 DEFAULT_MIN_SIGNAL = 0.02
@@ -141,8 +143,9 @@ DEFAULT_MIN_SIGNAL = 0.02
 DEFAULT_SATURATED = 1.0
 #: Relative consistency residual ``|Σ w_k g_k| / Σ g_k`` above which the cues
 #: look for a culprit.  Measured with :data:`DEFAULT_DARK` (see there): best
-#: 0.08 (0.065–0.1 within 0.01°); the culprit is right for 88 % of the pixels
-#: solved as residual shadows that have exactly one shadowed image.
+#: 0.08 (1.788°; 0.065 → 1.803°, 0.1 → 1.798°, no residual cue → 1.852°); the
+#: culprit is right for 83 % of the pixels solved as residual shadows that
+#: have exactly one shadowed image.
 DEFAULT_RESIDUAL = 0.08
 #: Highlight window: angle (radians) between the normal and the half-vector.
 DEFAULT_HIGHLIGHT_ANGLE = float(np.radians(20.0))
@@ -153,9 +156,9 @@ DEFAULT_COLOUR_ANGLE = float(np.radians(5.0))
 #: How the residual cue ranks competing cast-shadow explanations: ``"facing"``
 #: (smallest ``n⁽ᵏ⁾·L_k``: the facet faces away from light k the most) or
 #: ``"deficit"`` (smallest ``g_k / ĝ_k``: the image darkest relative to its
-#: 3-light prediction).  experiments/cps_thresholds.py finds them equal to
-#: 0.001° (culprit accuracy 0.877 both at the selected thresholds); "facing"
-#: is the direction cue of Barsky & Petrou.
+#: 3-light prediction).  experiments/cps_thresholds.py finds them equal within
+#: 0.002° of mean angular error at every threshold pair; "facing" is the
+#: direction cue of Barsky & Petrou.
 DEFAULT_SHADOW_RANK = "facing"
 
 _UNIT_TOL = 1e-6
