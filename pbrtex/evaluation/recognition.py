@@ -54,16 +54,38 @@ Recognition (thesis §5.3.2, :func:`pbrtex.classify.recognise`)
     references; the texture need not be right).
 "Best" case (thesis §6.4.1, Fig. 6.12)
     The references are the *captured* images (role ``reference``) at the
-    reference tilts at B; its SFS training set: the captured images at B at
-    the training tilts that exist (any role), 3 sub-images each (the virtual
-    training set if none exists, noted).  6.4.3 uses the same best case as
-    6.4.1 (thesis footnote to §6.4.4).
+    reference tilts at B; its SFS training set (the thesis does not say):
+    ``best_training = "captured"`` (default) the captured images at B at
+    the training tilts that exist (any role), 3 sub-images each — all 8 on
+    the thesis-scale rig (24 test tilts), only 0/90/180/270° on the default
+    rig (noted); the virtual training set where none exists (noted);
+    ``"virtual"``: the model's virtual training set.  6.4.3 uses the same
+    best case as 6.4.1 (thesis footnote to §6.4.4).
 "Naive" case
     One captured image per texture at ``naive_tilt_deg`` (thesis: 0°) is the
     only reference, at B (6.4.1) or at the near distance A (6.4.3, "one
     captured from a different distance from that of the test image"); its
     SFS training set: 3 sub-images of that same image (the classifier knows
     one lighting only).  No illuminant estimate.
+Feature selection criterion
+    ``sfs_criterion = "texture"`` (thesis: the features "which can
+    distinguish best between the different classes"): a training sub-image
+    counts as an error when its nearest reference is of another texture.
+    ``"texture+tilt"``: also when the nearest reference's tilt is not the
+    reference tilt nearest to the training tilt.  With few textures the
+    texture criterion reaches zero training error with one or two features
+    and the tilt estimate is then close to chance.
+The ±180° symmetry
+    Contrast, homogeneity and energy (thesis Table 5.1) are unchanged when an
+    image is negated (``i → L − 1 − i``) or turned by 180° (``P → Pᵀ``).  A
+    shadow-free Lambertian surface lit from τ + 180° gives (to first order
+    in the slopes) the negated image of light from τ, and a surface whose
+    statistics do not change under a 180° turn gives the statistics of the
+    turned image; so these features tell τ from τ + 180° only through what
+    breaks both symmetries — cast shadows of asymmetric relief, albedo
+    correlated with slope, the non-linear grey encoding.  The ``*_tilt``
+    table counts how often the estimate is the opposite reference tilt.
+    Appendix A's upper-triangle contrasts are built to break this (A.2.1).
 Grey levels
     :func:`pbrtex.features.to_levels`: grey ``luminance``, divided by the
     white radiance (config ``white_radiance``: ``E/π``, the radiance of a
