@@ -522,8 +522,65 @@ class LoadedScene:
         """
         import mitsuba as mi
 
-        img = mi.render(self.scene, seed=int(seed) & 0xFFFFFFFF, spp=int(spp or self.spp))
-        return np.array(img, dtype=np.float32).reshape(self.view.image_size + (3,))
+        spp = int(spp or self.spp)
+        seed = int(seed) & 0xFFFFFFFF
+        if self.variant == "scalar_rgb":
+            # CPU blocks are disjoint image tiles, each rendered by one thread: deterministic.
+            img = mi.render(self.scene, seed=seed, spp=spp)
+            return np.array(img, dtype=np.float32).reshape(self.view.image_size + (3,))
+        return self._render_jit(seed, spp)
+
+    #: Most Monte Carlo samples per wavefront of :meth:`_render_jit` (rows of pixels per pass).
+    MAX_WAVEFRONT = 1 << 24
+
+    def _render_jit(self, seed: int, spp: int) -> NDArray[np.float32]:
+        """Render like ``mi.render`` but accumulate pixels deterministically.
+
+        ``mi.render`` in the LLVM variants adds each sample into the film with
+        an atomic scatter-add; when the thread pool's work blocks split the
+        samples of a pixel (e.g. spp = 35, the multijitter rounding of 32),
+        the order of the additions varies from run to run and the float32
+        result differs in the last bit.  Here the same wavefront is built as
+        in Mitsuba's ``SamplingIntegrator::render`` (pixel-major sample index,
+        the sensor's sampler seeded with ``seed``, box filter → the sample's
+        integer pixel), the integrator's ``sample`` gives each sample's
+        radiance, and ``dr.block_sum`` over the ``spp`` consecutive samples of
+        each pixel (one thread per pixel, fixed order) gives the pixel sums.
+        Same speed as ``mi.render`` (``experiments/bench_render.py``), bitwise
+        reproducible for any thread count.
+        """
+        import drjit as dr
+        import mitsuba as mi
+
+        scene = self.scene
+        sensor = scene.sensors()[0]
+        integrator = scene.integrator()
+        sampler = sensor.sampler()
+        w, h = (int(v) for v in sensor.film().crop_size())
+        rows = max(1, min(h, self.MAX_WAVEFRONT // (w * spp)))
+        out = np.empty((h, w, 3), np.float32)
+        for c, r0 in enumerate(range(0, h, rows)):
+            r1 = min(h, r0 + rows)
+            n = (r1 - r0) * w * spp
+            sampler.set_sample_count(spp)
+            sampler.set_samples_per_wavefront(spp)
+            # passes after the first get their own, fixed seed
+            sampler.seed((seed + c * 0x9E3779B9) & 0xFFFFFFFF, n)
+            idx = dr.arange(mi.UInt32, n) // spp
+            py = idx // w
+            px = idx - py * w
+            pos = mi.Vector2f(mi.Float(px), mi.Float(py + r0)) + sampler.next_2d()
+            ray, weight = sensor.sample_ray_differential(0.0, 0.0, pos * mi.Vector2f(1.0 / w, 1.0 / h),
+                                                          mi.Point2f(0.5, 0.5))
+            ray.scale_differential(1.0 / float(np.sqrt(spp)))
+            spec, _, _ = integrator.sample(scene, sampler, ray, None, True)
+            spec = weight * spec
+            dr.eval(spec)                     # one kernel for the three channels
+            sums = [dr.block_sum(ch, spp) for ch in (spec.x, spec.y, spec.z)]
+            dr.eval(sums)
+            block = np.stack([np.array(ch, np.float32) for ch in sums], axis=-1)
+            out[r0:r1] = (block / np.float32(spp)).reshape(r1 - r0, w, 3)
+        return out
 
     # ----------------------------------------------------------------- truth
     def truth(self, lights: Sequence[Sequence[float]], samples: int = 4, chunk: int = 1 << 20

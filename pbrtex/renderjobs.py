@@ -52,6 +52,7 @@ __all__ = [
     "render_dataset",
     "write_manifest",
     "RenderFolderError",
+    "JobInterrupted",
 ]
 
 #: Small file recording which rig/seed/variant a folder is being rendered with.
@@ -217,13 +218,17 @@ class RenderJob:
         return len(imgs) + (1 if truth else 0)
 
     # ------------------------------------------------------------- run
-    def run(self, progress: Callable[[int], None] | Any | None = None) -> JobResult:
+    def run(self, progress: Callable[[int], None] | Any | None = None, stop: Any = None) -> JobResult:
         """Render what is missing and write it (atomically, file by file).
 
         Parameters
         ----------
         progress : callable or queue, optional
             Called (or ``put``) with 1 after each image and after the truth maps.
+        stop : event, optional
+            Anything with ``is_set()``; checked before each image and the
+            truth maps: when set, the job stops with :class:`JobInterrupted`
+            (the files written so far are complete).
         """
         t0 = time.perf_counter()
         res = JobResult(self.texture, self.distance)
@@ -231,6 +236,10 @@ class RenderJob:
         if not imgs and not truth:
             return res
         tick = _ticker(progress)
+
+        def check() -> None:
+            if stop is not None and stop.is_set():
+                raise JobInterrupted(f"job {self.texture}/{self.distance} interrupted")
 
         from . import render, sensor, textures
 
@@ -246,6 +255,7 @@ class RenderJob:
         root = Path(self.out)
         model = getattr(rig, "sensor", None)
         for img in imgs:
+            check()
             scene.set_light(rig.light_vector(img.tilt_deg))
             rgb = scene.render(img.seed)
             if model is not None:
@@ -254,6 +264,7 @@ class RenderJob:
             res.rendered += 1
             tick(1)
         if truth:
+            check()
             files = self.truth_files()
             lit_tilts = [t for n, _, t in files if n == "lit"]
             tr = scene.truth([rig.light_vector(t) for t in lit_tilts], samples=int(rig.truth_samples))
@@ -304,8 +315,18 @@ def make_jobs(rig: Any, out: str | os.PathLike[str], variant: str, textures: Seq
     return [RenderJob(rig, t, d, str(out), variant, force, threads) for t in tex for d in rig.distances]
 
 
-def _run_one(job: RenderJob, queue: Any = None) -> JobResult:
-    return job.run(queue)
+class JobInterrupted(Exception):
+    """A job stopped early because the run was interrupted."""
+
+
+def _ignore_sigint() -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _run_one(job: RenderJob, queue: Any = None, stop: Any = None) -> JobResult:
+    return job.run(queue, stop)
 
 
 def run_jobs(jobs: Sequence[RenderJob], workers: int = 1, progress: bool = True) -> list[JobResult]:
@@ -339,25 +360,46 @@ def run_jobs(jobs: Sequence[RenderJob], workers: int = 1, progress: bool = True)
         threads = max(1, (os.cpu_count() or 1) // int(workers))
         jobs = [RenderJob(j.rig, j.texture, j.distance, j.out, j.variant, j.force, j.threads or threads)
                 for j in jobs]
+        from multiprocessing.managers import SyncManager
+
         ctx = mp.get_context("spawn")
-        with ctx.Manager() as manager:
+        # Workers and the manager ignore Ctrl-C: this process handles it, asks the
+        # running jobs to stop after their current image, and waits for them, so
+        # no worker is killed in the middle of writing a file.
+        manager = SyncManager(ctx=ctx)
+        manager.start(_ignore_sigint)
+        pool = ProcessPoolExecutor(max_workers=int(workers), mp_context=ctx, initializer=_ignore_sigint)
+        try:
             q = manager.Queue()
-            with ProcessPoolExecutor(max_workers=int(workers), mp_context=ctx) as pool:
-                futs = [pool.submit(_run_one, j, q) for j in jobs]
-                pending = set(futs)
+            stop = manager.Event()
+            futs = [pool.submit(_run_one, j, q, stop) for j in jobs]
+            pending = set(futs)
+
+            def drain() -> None:
+                while True:
+                    try:
+                        bar.update(q.get_nowait())
+                    except queue_mod.Empty:
+                        break
+
+            try:
                 while pending:
                     done, pending = wait(pending, timeout=0.2, return_when=FIRST_EXCEPTION)
-                    while True:
-                        try:
-                            bar.update(q.get_nowait())
-                        except queue_mod.Empty:
-                            break
+                    drain()
                     for f in done:
                         if f.exception() is not None:
-                            for p in pending:
-                                p.cancel()
+                            stop.set()
                             raise f.exception()  # type: ignore[misc]
-                results = [f.result() for f in futs]
+            except BaseException:
+                stop.set()
+                for f in pending:
+                    f.cancel()
+                pool.shutdown(wait=True, cancel_futures=True)
+                raise
+            results = [f.result() for f in futs]
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+            manager.shutdown()
         return results
     finally:
         bar.close()
@@ -435,6 +477,16 @@ def _prepare_folder(out: Path, fp: dict[str, Any], force: bool) -> tuple[bool, l
             shutil.rmtree(out, ignore_errors=True)
         raise io.PbrtexIOError(f"output folder {out} is not writable: {exc}") from exc
     return created, keep
+
+
+def _remove_stale_temporaries(root: Path, textures: Iterable[str]) -> None:
+    """Delete temporary files (``.<name>.<random>.part<ext>``) left by a killed run."""
+    for t in textures:
+        d = root / t
+        if d.is_dir():
+            for p in d.rglob(".*.part*"):
+                if p.is_file():
+                    p.unlink(missing_ok=True)
 
 
 def _normalise_json(obj: Any) -> Any:
@@ -551,6 +603,7 @@ def render_dataset(rig: Any, out: str | os.PathLike[str], textures: Sequence[str
     root = Path(out)
     fp = _fingerprint(rig, active)
     _, keep = _prepare_folder(root, fp, force)
+    _remove_stale_temporaries(root, tex)
     jobs = make_jobs(rig, root, active, tex, force=force)
     results = run_jobs(jobs, workers=workers, progress=progress)
     all_tex = tex + [t for t in keep if t not in tex and t in cat]

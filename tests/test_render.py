@@ -261,16 +261,24 @@ def test_truth_height_and_gradient_consistent_with_mesh_perspective():
 
 # --------------------------------------------------------------------------- determinism
 def test_same_seed_byte_identical_across_thread_counts():
+    """pbrtex's render is bitwise reproducible for any Dr.Jit thread count.
+
+    (Measured: ``mi.render`` itself is not in this configuration -- 96x96,
+    multijitter 32 -> 35 spp, so the thread pool's 16K-sample work blocks
+    split pixels and the film's atomic adds happen in varying order; its
+    results differ in the last bit from run to run.)
+    """
     import drjit as dr
 
-    tile = waves(n=128, speckle=0.5)
-    view = R.View((32, 32), 0.01, "perspective", 1.5)
-    scene = R.load_scene(tile, view, R.RenderSettings(spp=16), margin=0.1)
+    tile = waves(n=256, speckle=0.5)
+    view = R.View((96, 96), 0.005, "perspective", 1.5)
+    scene = R.load_scene(tile, view, R.RenderSettings(spp=32), margin=0.05)
+    assert scene.spp == 35
     scene.set_light(light_vector(0.3, ELEV))
     before = dr.thread_count()
     try:
         hashes = set()
-        for threads in (before, 1, 4):
+        for threads in (1, 2, 3, 4, 3):
             dr.set_thread_count(threads)
             hashes.add(hashlib.sha256(scene.render(seed=42).tobytes()).hexdigest())
         assert len(hashes) == 1
@@ -278,6 +286,28 @@ def test_same_seed_byte_identical_across_thread_counts():
         dr.set_thread_count(before)
     other = scene.render(seed=43)
     assert hashlib.sha256(other.tobytes()).hexdigest() not in hashes
+
+
+def test_render_matches_mitsuba_render():
+    import mitsuba as mi
+
+    tile = waves(n=128, speckle=0.5)
+    view = R.View((40, 56), 0.005, "perspective", 1.5)
+    scene = R.load_scene(tile, view, R.RenderSettings(spp=16), margin=0.05)
+    scene.set_light(light_vector(2.0, ELEV))
+    ours = scene.render(seed=7)
+    ref = np.array(mi.render(scene.scene, seed=7, spp=16))
+    # same samples, same pixels: equal up to float32 summation order
+    np.testing.assert_allclose(ours, ref, rtol=0, atol=1e-6)
+    # several wavefront passes (rows) give an equally good image
+    old = R.LoadedScene.MAX_WAVEFRONT
+    try:
+        R.LoadedScene.MAX_WAVEFRONT = 56 * 16 * 7
+        split = scene.render(seed=7)
+    finally:
+        R.LoadedScene.MAX_WAVEFRONT = old
+    assert not np.array_equal(split, ours)
+    assert abs(float(np.mean(split - ours))) < 4 * np.std(split - ours) / np.sqrt(ours.size) + 1e-7
 
 
 def test_light_update_equals_fresh_scene():
