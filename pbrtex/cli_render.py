@@ -18,16 +18,17 @@ import click
 @click.option("--variant", type=click.Choice(["auto", "llvm_ad_rgb", "scalar_rgb"]), default=None,
               help="Mitsuba variant (default: the rig's; auto = llvm, falling back to scalar).")
 @click.option("--seed", type=int, default=None, help="Master seed (default: the rig's).")
-@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
-              help="Local worker processes (each renders whole (texture, distance) jobs).")
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Local worker processes, each rendering whole (texture, distance) jobs with "
+                   "CPUs/N Dr.Jit threads; 1 renders in this process.  [default: CPUs, at most 4]")
 @click.option("--force", is_flag=True,
               help="Render into a folder that holds another rig's render (re-rendering every file).")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def render(rig: str | None, out: str, textures: str | None, variant: str | None, seed: int | None,
-           workers: int, force: bool, quiet: bool) -> None:
+           workers: int | None, force: bool, quiet: bool) -> None:
     """Render RIG (a TOML file; default: the small built-in scenes/default.toml) into --out."""
     from .render import resolve_variant
-    from .renderjobs import render_dataset
+    from .renderjobs import default_workers, render_dataset
     from .rig import load_rig
 
     overrides = {"textures": textures, "variant": variant, "seed": seed}
@@ -38,11 +39,15 @@ def render(rig: str | None, out: str, textures: str | None, variant: str | None,
         active = resolve_variant(r.variant)
     for w in caught:
         click.echo(f"pbrtex: warning: {w.message}", err=True)
-    manifest, results = render_dataset(r, out, variant=active, workers=workers, force=force,
+    manifest, results = render_dataset(r, out, variant=active, workers=workers or default_workers(), force=force,
                                        progress=not quiet and sys.stderr.isatty())
     n_img = sum(x.rendered for x in results)
     n_truth = sum(x.truth for x in results)
     skipped = sum(1 for x in results if x.rendered == 0 and x.truth == 0)
+    missed = max((x.max_missed for x in results), default=0.0)
+    if missed > 0:
+        click.echo(f"pbrtex: warning: up to {missed:.1%} of a pixel's truth rays missed the surface "
+                   "(mesh smaller than the view?)", err=True)
     click.echo(f"pbrtex render: {n_img} images and {n_truth} truth maps written "
                f"({skipped} of {len(results)} jobs already complete) in {time.perf_counter() - t0:.1f} s; "
                f"manifest {manifest}")

@@ -53,6 +53,7 @@ __all__ = [
     "write_manifest",
     "RenderFolderError",
     "JobInterrupted",
+    "default_workers",
 ]
 
 #: Small file recording which rig/seed/variant a folder is being rendered with.
@@ -327,6 +328,17 @@ def _ignore_sigint() -> None:
 
 def _run_one(job: RenderJob, queue: Any = None, stop: Any = None) -> JobResult:
     return job.run(queue, stop)
+
+
+def default_workers() -> int:
+    """Worker processes used by default: the CPU count, at most 4.
+
+    Separate single-threaded processes render small images faster than one
+    process with several Dr.Jit threads (measured on the default rig with 2
+    CPUs: 16 s with 2 workers vs 25 s with 1 for two textures), and the
+    results are the same bytes.
+    """
+    return max(1, min(os.cpu_count() or 1, 4))
 
 
 def run_jobs(jobs: Sequence[RenderJob], workers: int = 1, progress: bool = True) -> list[JobResult]:

@@ -218,11 +218,11 @@ def run_cli(args, **kw):
 
 def test_cli_renders_and_resumes(rig_path, tmp_path):
     out = tmp_path / "cli"
-    r = run_cli([rig_path, "--out", out, "--textures", "T1", "--quiet"])
+    r = run_cli([rig_path, "--out", out, "--textures", "T1", "--quiet"])   # default workers
     assert r.exit_code == 0, r.output
     assert "images" in r.output and (out / "manifest.json").is_file()
     first = hashes(out)
-    r = run_cli([rig_path, "--out", out, "--textures", "T1", "--quiet"])
+    r = run_cli([rig_path, "--out", out, "--textures", "T1", "--quiet", "--workers", "1"])
     assert r.exit_code == 0 and "2 of 2 jobs already complete" in r.output
     assert hashes(out) == first
 
@@ -268,6 +268,6 @@ def test_cli_no_usable_llvm(rig_path, tmp_path, monkeypatch):
 
 def test_cli_different_rig_refused(rig_path, tmp_path):
     out = tmp_path / "twice"
-    assert run_cli([rig_path, "--out", out, "--textures", "T1", "--quiet"]).exit_code == 0
+    assert run_cli([rig_path, "--out", out, "--textures", "T1", "--quiet", "--workers", "1"]).exit_code == 0
     r = run_cli([rig_path, "--out", out, "--textures", "T1", "--seed", "9", "--quiet"])
     assert r.exit_code == 2 and "different rig" in r.output and "seed" in r.output
