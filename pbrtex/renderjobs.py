@@ -12,16 +12,18 @@ complete one and a rerun skips it.  Each image's Mitsuba seed, and the seed of
 its sensor-noise generator, is a stable hash (SHA-256) of the rig seed, the
 texture, the distance label and the light angles: the same rig and seed give
 byte-identical files whatever the job order, the number of workers, or how
-often the run was interrupted and resumed.  (Mitsuba 3.9's ``llvm_ad_rgb``
-rendering with a box filter was measured to be bitwise reproducible for a
-fixed seed across runs, processes and thread counts; see
-``experiments/bench_render.py`` and ``tests/test_renderjobs.py``.)
+often the run was interrupted and resumed.  (``mi.render`` itself is *not*
+bitwise reproducible in ``llvm_ad_rgb`` across thread counts -- the film's
+atomic adds run in varying order when the thread pool's work blocks split a
+pixel's samples -- so :meth:`pbrtex.render.LoadedScene.render` accumulates
+pixels with a deterministic per-pixel reduction; see its docstring and
+``tests/test_render.py``.  The ground truth is deterministic too.)
 
 The surface is the same world surface at every distance: one periodic tile per
 texture (``textures.make_surface`` with the rig seed, the mesh spacing
-``footprint / mesh_oversampling`` and a shape covering the farthest view),
-placed with its mean height at ``z = 0``; each distance only crops a larger
-or smaller part of it.
+``footprint / mesh_oversampling`` and a shape covering the farthest view plus
+the margins), placed with its mean height at ``z = 0``; each distance only
+crops a larger or smaller part of it.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ import os
 import shutil
 import time
 from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
@@ -539,10 +541,12 @@ def write_manifest(rig: Any, out: str | os.PathLike[str], variant: str, textures
             aasr_d[d] = aasr(g[..., 0], g[..., 1])
         tex_meta[t] = {"group": group, "name": spec.name if spec is not None else None,
                        "aasr": aasr_d[list(rig.distances)[0]], "aasr_by_distance": aasr_d,
-                       "tile_shape": list(tile_shape(rig)), "mesh_spacing": mesh_spacing(rig),
                        "surface_seed": int(rig.seed)}
     cfg = dict(rig.to_dict())
     cfg["textures"] = list(textures)
+    from . import render
+
+    render.select_variant(variant)
     manifest = {
         "format": FORMAT,
         "source": "render",
@@ -553,6 +557,13 @@ def write_manifest(rig: Any, out: str | os.PathLike[str], variant: str, textures
                   "sensor": "numpy default_rng(stable_seed(..., 'sensor', bits=128))"},
         "versions": io.versions(),
         "variant": variant,
+        "render": {"spp": render.effective_spp(rig.sampler, int(rig.spp)),
+                   "pixel_filter": "box", "film": "hdrfilm rgb float32",
+                   "mesh_spacing": mesh_spacing(rig), "tile_shape": list(tile_shape(rig)),
+                   "height_origin": "tile mean height at z = 0",
+                   "truth_rays_per_pixel": int(rig.truth_samples) ** 2,
+                   "truth_pattern": f"{rig.truth_samples}x{rig.truth_samples} stratum centres rotated by "
+                                    f"{render.TRUTH_ROTATION} rad about the pixel centre"},
         "textures": tex_meta,
         "files": files,
     }

@@ -94,7 +94,7 @@ def test_rendered_dataset_layout_and_manifest(rendered, rig):
     ds = datasets.load(rendered)
     ds.verify()
     m = ds.manifest
-    assert m["source"] == "render" and m["variant"] == "llvm_ad_rgb"
+    assert m["source"] == "render" and m["variant"] == "llvm_ad_rgb" and m["render"]["spp"] == 4
     assert m["config"]["seed"] == 3 and m["config"]["textures"] == ["T1", "T15"]
     assert m["versions"]["mitsuba"] != "absent"
     assert ds.textures == ["T1", "T15"]
