@@ -13,7 +13,7 @@
 Usage::
 
     .venv/bin/python experiments/bench_render.py [--rig scenes/thesis.toml] [--texture T15]
-        [--distances A,B,C] [--repeats 8] [--skip-jobs]
+        [--distances A,B,C] [--repeats 8] [--skip-jobs] [--spp N] [--truth-samples N]
 """
 
 from __future__ import annotations
@@ -106,9 +106,11 @@ def main() -> None:
     ap.add_argument("--distances", default=None, help="labels for the job timing (default: all of the rig's)")
     ap.add_argument("--repeats", type=int, default=8)
     ap.add_argument("--skip-jobs", action="store_true")
+    ap.add_argument("--spp", type=int, default=None, help="override the rig's spp")
+    ap.add_argument("--truth-samples", type=int, default=None, help="override the rig's truth_samples")
     args = ap.parse_args()
 
-    rig = load_rig(args.rig)
+    rig = load_rig(args.rig, {"spp": args.spp, "truth_samples": args.truth_samples})
     variant = R.select_variant(rig.variant)
     print(f"pbrtex render benchmark: rig {rig.name}, variant {variant}, {os.cpu_count()} CPUs, "
           f"load average {os.getloadavg()[0]:.2f} (other users' work slows wall times)")
