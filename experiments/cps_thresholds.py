@@ -200,7 +200,11 @@ def main() -> None:
     tol = 0.005 * table[argmin]["charged"]
     near_best = [k for k in table if table[k]["charged"] <= table[argmin]["charged"] + tol]
     d_sel = min(k[0] for k in near_best)
-    best = min((k for k in near_best if k[0] == d_sel), key=lambda k: (table[k]["charged"], k[2] != "facing"))
+    # the two shadow rankings tie (see their rows); report the direction cue ("facing") unless only
+    # "deficit" is near the minimum
+    cands = [k for k in near_best if k[0] == d_sel]
+    cands = [k for k in cands if k[2] == "facing"] or cands
+    best = min(cands, key=lambda k: table[k]["charged"])
     s = table[best]
     print(f"Selected (smallest dark within 0.5 % of that minimum, then the best residual): dark = {best[0]}, "
           f"residual = {best[1]}, shadow_rank = {best[2]!r}")
