@@ -28,11 +28,21 @@ Scene model (DESIGN §2)
 Ground truth (:meth:`LoadedScene.truth`) is computed by casting
 ``truth_samples²`` stratified primary rays per pixel through the same Mitsuba
 sensor, so it is consistent with the camera, perspective included.
+
+Reproducibility: :meth:`LoadedScene.render` gives bitwise identical images for
+a seed whatever the thread count (``mi.render`` does not in the LLVM variants;
+see :meth:`LoadedScene._render_jit`), and the truth is deterministic.
+
+Variants: ``llvm_ad_rgb`` needs Dr.Jit's LLVM backend with LLVM >= 16 (the
+Debian/Ubuntu default LLVM 14 is refused by Dr.Jit and LLVM 15 makes it abort
+the process with ``LLVM ERROR: Cannot select ... fmaximum``), so the check runs
+in a subprocess; ``DRJIT_LIBLLVM_PATH`` picks the library.  ``scalar_rgb``
+renders with Mitsuba's CPU tiles and casts the truth one ray at a time (slow:
+meant for small images on machines without a usable LLVM).
 """
 
 from __future__ import annotations
 
-import logging
 import os
 import subprocess
 import sys
@@ -64,7 +74,6 @@ __all__ = [
     "set_thread_count",
 ]
 
-log = logging.getLogger(__name__)
 
 #: Variants pbrtex can render with ("auto" picks the first usable one).
 VARIANTS = ("llvm_ad_rgb", "scalar_rgb")
@@ -421,10 +430,13 @@ def _light_transform(light: Sequence[float]) -> Any:
 
 
 def _integrator_dict(settings: RenderSettings) -> dict[str, Any]:
+    # block_size: the scalar variants seed each pixel's sampler from its image
+    # tile, and by default pick the tile size from the thread count; a fixed
+    # size keeps scalar renders identical for any thread count (JIT ignores it).
     if settings.integrator == "direct":
         # A delta light cannot be hit by BSDF samples: emitter sampling only.
-        return {"type": "direct", "emitter_samples": 1, "bsdf_samples": 0}
-    return {"type": "path", "max_depth": int(settings.max_depth)}
+        return {"type": "direct", "emitter_samples": 1, "bsdf_samples": 0, "block_size": 32}
+    return {"type": "path", "max_depth": int(settings.max_depth), "block_size": 32}
 
 
 def _build_mesh(tile: HeightTile, region: tuple[int, int, int, int]) -> Any:
@@ -518,14 +530,16 @@ class LoadedScene:
         Returns
         -------
         ndarray, shape (H, W, 3), float32
-            Linear RGB radiance.
+            Linear RGB radiance (box-filtered pixel means), bitwise
+            reproducible for a given seed and spp.
         """
         import mitsuba as mi
 
         spp = int(spp or self.spp)
         seed = int(seed) & 0xFFFFFFFF
         if self.variant == "scalar_rgb":
-            # CPU blocks are disjoint image tiles, each rendered by one thread: deterministic.
+            # Disjoint fixed-size image tiles, each rendered by one thread and
+            # seeded from its position: deterministic.
             img = mi.render(self.scene, seed=seed, spp=spp)
             return np.array(img, dtype=np.float32).reshape(self.view.image_size + (3,))
         return self._render_jit(seed, spp)

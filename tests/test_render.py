@@ -358,6 +358,17 @@ def test_scalar_variant_renders_and_casts_truth_like_llvm():
         s.set_light(L)
         img = s.render(seed=1)
         t = s.truth([L], samples=2)
+        import drjit as dr
+
+        before = dr.thread_count()
+        try:
+            imgs = []
+            for threads in (1, 3):
+                dr.set_thread_count(threads)
+                imgs.append(s.render(seed=9, spp=5).tobytes())
+        finally:
+            dr.set_thread_count(before)
+        assert imgs[0] == imgs[1]
     finally:
         R.select_variant("llvm_ad_rgb")
     np.testing.assert_allclose(img[:, :3], np.broadcast_to(lambert(-a, L), (4, 3, 3)), rtol=2e-5)

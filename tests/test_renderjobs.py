@@ -41,6 +41,9 @@ def llvm():
     ok, msg = R.llvm_status()
     if not ok:
         pytest.skip(f"llvm_ad_rgb unusable here: {msg}")
+    # initialise Dr.Jit's LLVM backend in this process before any test points
+    # DRJIT_LIBLLVM_PATH elsewhere (it is read once, on first use)
+    R.select_variant("llvm_ad_rgb")
 
 
 @pytest.fixture(scope="module")
@@ -271,3 +274,20 @@ def test_cli_different_rig_refused(rig_path, tmp_path):
     assert run_cli([rig_path, "--out", out, "--textures", "T1", "--quiet", "--workers", "1"]).exit_code == 0
     r = run_cli([rig_path, "--out", out, "--textures", "T1", "--seed", "9", "--quiet"])
     assert r.exit_code == 2 and "different rig" in r.output and "seed" in r.output
+
+
+def test_cli_auto_falls_back_to_scalar_with_a_warning(rig_path, tmp_path, monkeypatch):
+    monkeypatch.setattr(R, "_LLVM_STATUS", None)
+    monkeypatch.setenv("DRJIT_LIBLLVM_PATH", "/nonexistent/libLLVM.so")
+    out = tmp_path / "scalar"
+    try:
+        r = run_cli([rig_path, "--out", out, "--textures", "T1", "--variant", "auto", "--workers", "1", "--quiet"])
+    finally:
+        monkeypatch.undo()          # environment and the probe's cache as they were
+        R.select_variant("llvm_ad_rgb")
+    assert r.exit_code == 0, r.output
+    assert "warning" in r.output and "scalar_rgb" in r.output
+    ds = datasets.load(out)
+    assert ds.manifest["variant"] == "scalar_rgb"
+    ds.verify()
+    assert np.isfinite(ds.image("T1", "B", 90)).all()
