@@ -414,3 +414,20 @@ def test_truth_is_deterministic_across_thread_counts():
         dr.set_thread_count(before)
     assert outs[0] == outs[1] == outs[2]
     assert 0 < t["lit"].mean() < 1   # low light: some shadows
+
+
+def test_path_integrator_depth2_is_direct_and_depth3_adds_interreflection():
+    a = 0.6
+    view = R.View((4, 16), 0.02, "orthographic", 2.0)
+    L = light_vector(0.0, ELEV)
+    imgs = {}
+    for name, settings in {"direct": R.RenderSettings(spp=16),
+                           "path2": R.RenderSettings(spp=16, integrator="path", max_depth=2),
+                           "path3": R.RenderSettings(spp=32, integrator="path", max_depth=3)}.items():
+        s = R.load_scene(valley(a, rho=(0.8, 0.8, 0.8)), view, settings, margin=0.3)
+        s.set_light(L)
+        imgs[name] = s.render(seed=2).astype(np.float64)
+    np.testing.assert_allclose(imgs["path2"][:, :7], imgs["direct"][:, :7], rtol=2e-5)
+    # the two sides of the valley light each other: one more bounce adds radiance
+    gain = imgs["path3"][:, :7].mean() / imgs["direct"][:, :7].mean()
+    assert 1.01 < gain < 1.5
