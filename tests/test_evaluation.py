@@ -370,3 +370,77 @@ def test_cached_via_surface_equals_predict(exact_dataset):
     want = predict.via_surface(ctx.cps("T3", "A"), L, 1.5, psf=0.7)
     got = pr._via_surface(pr.surface_prediction(ctx, "T3", "A", "B"), L, ctx.config["predict"])
     np.testing.assert_array_equal(got, want)
+
+
+# ------------------------------------------------------ shadow detection (truth.cps)
+
+def test_truth_cps_shadow_rows_on_exact_fixture(exact):
+    """No shadows in the exact fixture: nothing shadowed, nothing rejected, ratios over no pixel NaN."""
+    _, _, tables = exact
+    c = tables["table_truth_cps"].frame
+    for d in ("A", "B", "C"):
+        for m in ("shadowed_fraction", "multi_shadowed_fraction", "rejected_fraction", "invalid_fraction"):
+            assert _row(c, distance=d, measure=m)["overall_avg"] == 0.0, (d, m)
+        for m in ("shadow_recall", "shadow_recall_strong", "shadow_precision", "culprit_accuracy"):
+            assert np.isnan(_row(c, distance=d, measure=m)["overall_avg"]), (d, m)
+    detail = tables["table_truth_cps_detail"].frame
+    assert set(pr.SHADOW_DETECTION_MEASURES) <= set(detail.columns)
+
+
+def test_shadow_detection_hand_worked():
+    K, H, W = 4, 2, 3
+    lit = np.ones((K, H, W))
+    lit[1, 0, 0] = 0.0                       # fully shadowed for light 1
+    lit[2, 0, 1], lit[3, 0, 1] = 0.5, 0.8    # two lights, light 2 the darker
+    lit[0, 0, 2] = 0.9                       # weakly shadowed
+    code = np.array([[11, 33, 0],            # dark image 1 (right), residual-shadow image 3 (wrong), missed
+                     [50, 0, 0]])            # a false alarm (two images flagged)
+    valid = code < 50
+    got = pr.shadow_detection(code, valid, lit)
+    want = {"shadowed_fraction": 3 / 6, "multi_shadowed_fraction": 1 / 6, "rejected_fraction": 3 / 6,
+            "invalid_fraction": 1 / 6, "shadow_recall": 2 / 3, "shadow_recall_strong": 1.0,
+            "shadow_precision": 2 / 3, "culprit_accuracy": 1 / 2}
+    assert list(got) == list(pr.SHADOW_DETECTION_MEASURES)
+    for k, v in want.items():
+        assert got[k] == pytest.approx(v), k
+    # without lit maps only the CPS-side fractions are known
+    none = pr.shadow_detection(code, valid, None)
+    assert none["rejected_fraction"] == 0.5 and none["invalid_fraction"] == pytest.approx(1 / 6)
+    assert np.isnan(none["shadowed_fraction"]) and np.isnan(none["shadow_recall"])
+    # ties: two lights equally dark, either rejected image is a right culprit
+    lit2 = np.ones((K, 1, 2))
+    lit2[0], lit2[2] = 0.0, 0.0
+    assert pr.shadow_detection(np.array([[10, 12]]), np.ones((1, 2), bool), lit2)["culprit_accuracy"] == 1.0
+    with pytest.raises(ValueError, match="lit"):
+        pr.shadow_detection(code, valid, np.ones((K, 3, 2)))
+
+
+def test_truth_cps_finds_a_painted_shadow(tmp_path, exact_dataset):
+    """A square made black in one photometric image and marked unlit in its lit map is found
+    exactly: CPS rejects that image there (dark flag), so recall, precision and culprit are 1."""
+    root = tmp_path / "shadow"
+    shutil.copytree(exact_dataset, root)
+    man = io.read_json(root / "manifest.json")
+    sq = (slice(10, 20), slice(5, 17))
+    for r in man["files"]:
+        if r["texture"] != "T1" or r["distance"] != "A" or r.get("tilt_deg") != 90.0:
+            continue
+        if r["kind"] == "image":
+            img = io.read_exr(root / r["path"])
+            img[sq] = 0.0
+            io.write_exr(root / r["path"], {"RGB": img})
+        elif r.get("name") == "lit":
+            lit = io.read_exr(root / r["path"], "Y")
+            lit[sq] = 0.0
+            io.write_exr(root / r["path"], {"Y": lit})
+        r["sha256"] = io.sha256_file(root / r["path"])
+    io.write_json(root / "manifest.json", man)
+    res = ev.run(datasets.load(root), ids=["truth.cps"], textures=["T1"])
+    d = ev.collect_tables(res)["table_truth_cps_detail"].frame
+    a = _row(d, texture="T1", distance="A")
+    assert a["shadowed_fraction"] == pytest.approx(120 / 48 ** 2)
+    assert a["rejected_fraction"] == pytest.approx(120 / 48 ** 2)
+    assert a["multi_shadowed_fraction"] == 0.0 and a["invalid_fraction"] == 0.0
+    for m in ("shadow_recall", "shadow_recall_strong", "shadow_precision", "culprit_accuracy"):
+        assert a[m] == 1.0, m
+    assert _row(d, texture="T1", distance="B")["shadowed_fraction"] == 0.0

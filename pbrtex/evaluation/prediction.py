@@ -57,6 +57,8 @@ __all__ = [
     "prediction_errors",
     "shape_records",
     "cps_truth_records",
+    "shadow_detection",
+    "SHADOW_DETECTION_MEASURES",
     "IMAGE_COLUMNS",
     "SHAPE_COLUMNS",
 ]
@@ -313,8 +315,93 @@ def shape_records(ctx: Context, texture: str, near: str, far: str, method: str, 
             "aasr_abs_diff": abs(a_pred - a_ref), "n_pixels": se["n"]}
 
 
+#: Measures of :func:`shadow_detection`, in table order.
+SHADOW_DETECTION_MEASURES = ("shadowed_fraction", "multi_shadowed_fraction", "rejected_fraction",
+                             "invalid_fraction", "shadow_recall", "shadow_recall_strong",
+                             "shadow_precision", "culprit_accuracy")
+
+
+def shadow_detection(code: np.ndarray, valid: np.ndarray, lit: np.ndarray | None, *,
+                     tol: float = 1e-6, strong: float = 0.5) -> dict[str, float]:
+    """How well the CPS rejection codes find the truly shadowed pixels.
+
+    Parameters
+    ----------
+    code : ndarray of int, shape (H, W)
+        :attr:`pbrtex.cps.CPSResult.code`: 0 = all images used; anything else
+        = an image was rejected (reasons 1–4, rejected image ``code % 10``) or
+        the pixel was flagged un-reconstructable (50, 60) or masked (70).
+    valid : ndarray of bool, shape (H, W)
+        :attr:`pbrtex.cps.CPSResult.valid`.
+    lit : ndarray, shape (K, H, W), or None
+        True lit fraction in [0, 1] of each pixel's footprint for each
+        photometric light, in the order of the CPS images (cast and attached
+        shadows: 1 = fully lit).  None: the dataset has no lit maps; the
+        shadow measures are NaN.
+    tol : float
+        A pixel is *shadowed* for light k where ``lit[k] < 1 − tol``.
+    strong : float
+        ``shadow_recall_strong`` counts the pixels whose smallest lit fraction
+        is ``≤ strong`` (at least half of the footprint dark for 0.5).
+
+    Returns
+    -------
+    dict of str -> float
+        ``shadowed_fraction``: pixels shadowed for at least one light;
+        ``multi_shadowed_fraction``: for two or more (not exactly solvable by
+        a 3-light subset); ``rejected_fraction``: ``code != 0``;
+        ``invalid_fraction``: ``~valid``; ``shadow_recall``: of the shadowed
+        pixels, the fraction with ``code != 0``; ``shadow_recall_strong``: the
+        same over the pixels with ``min_k lit ≤ strong``; ``shadow_precision``:
+        of the ``code != 0`` pixels, the fraction truly shadowed;
+        ``culprit_accuracy``: of the shadowed pixels solved without one image
+        (reasons 1–4), the fraction whose rejected image is a least-lit one
+        (``lit[k] ≤ min_j lit[j] + tol``).  A ratio over no pixel is NaN.
+    """
+    code = np.asarray(code)
+    valid = np.asarray(valid, bool)
+    if code.ndim != 2 or valid.shape != code.shape:
+        raise ValueError(f"code, valid: expected two (H, W) arrays of one shape, got {code.shape} and {valid.shape}")
+    rejected = code != 0
+    out = {"rejected_fraction": float(rejected.mean()), "invalid_fraction": float((~valid).mean())}
+    nan = float("nan")
+    if lit is None:
+        return {m: out.get(m, nan) for m in SHADOW_DETECTION_MEASURES}
+    lit = np.asarray(lit, np.float64)
+    if lit.ndim != 3 or lit.shape[1:] != code.shape:
+        raise ValueError(f"lit: expected shape (K, {code.shape[0]}, {code.shape[1]}), got {lit.shape}")
+    dark = lit < 1.0 - tol                      # (K, H, W)
+    n_dark = dark.sum(axis=0)
+    shadowed = n_dark >= 1
+    lmin = lit.min(axis=0)
+    strong_px = lmin <= strong
+
+    def frac(num: np.ndarray, of: np.ndarray) -> float:
+        n = int(of.sum())
+        return float((num & of).sum() / n) if n else nan
+
+    k_rej, _ = _cps.decode_code(code.astype(np.int64))
+    single = k_rej >= 0
+    k_safe = np.clip(k_rej, 0, lit.shape[0] - 1).astype(np.intp)
+    lit_rej = np.take_along_axis(lit, k_safe[None], axis=0)[0]
+    culprit = single & (lit_rej <= lmin + tol)
+    out.update(shadowed_fraction=float(shadowed.mean()), multi_shadowed_fraction=float((n_dark >= 2).mean()),
+               shadow_recall=frac(rejected, shadowed), shadow_recall_strong=frac(rejected, strong_px),
+               shadow_precision=frac(shadowed, rejected), culprit_accuracy=frac(culprit, single & shadowed))
+    return {m: out[m] for m in SHADOW_DETECTION_MEASURES}
+
+
+def _photometric_lit(ctx: Context, texture: str, d: str) -> np.ndarray | None:
+    """``(K, H, W)`` true lit fractions at the photometric lights, in CPS image order (None if any is missing)."""
+    maps = [_lit(ctx, texture, d, e, t) for e, t in ctx.images(texture, d, "photometric")]
+    if not maps or any(m is None for m in maps):
+        return None
+    return np.stack(maps)
+
+
 def cps_truth_records(ctx: Context, texture: str, d: str) -> dict[str, Any]:
-    """CPS at ``d`` against the ground truth at ``d`` (normals, gradient, albedo)."""
+    """CPS at ``d`` against the ground truth at ``d`` (normals, gradient, albedo) and
+    its shadow detection against the true lit fractions (:func:`shadow_detection`)."""
     res = ctx.cps(texture, d)
     n_true = ctx.truth(texture, d, "normal")
     g_true = ctx.truth(texture, d, "gradient")
@@ -332,7 +419,8 @@ def cps_truth_records(ctx: Context, texture: str, d: str) -> dict[str, Any]:
             "p_mse": float(np.mean(pe[m] ** 2)) if m.any() else np.nan,
             "q_mse": float(np.mean(qe[m] ** 2)) if m.any() else np.nan,
             "albedo_rel_error": float(np.mean(rel[rm])) if rm.any() else np.nan,
-            "valid_fraction": float(v.mean())}
+            "valid_fraction": float(v.mean()),
+            **shadow_detection(res.code, res.valid, _photometric_lit(ctx, texture, d))}
 
 
 # ---------------------------------------------------------------- table builders
@@ -627,7 +715,8 @@ def _run_6_3_5(ctx: Context) -> Result:
     return res
 
 
-_TRUTH_CPS_MEASURES = ("angular_error_deg", "p_mse", "q_mse", "albedo_rel_error", "valid_fraction")
+_TRUTH_CPS_MEASURES = ("angular_error_deg", "p_mse", "q_mse", "albedo_rel_error", "valid_fraction",
+                       *SHADOW_DETECTION_MEASURES)
 
 
 def _run_truth_cps(ctx: Context) -> Result:
@@ -656,7 +745,13 @@ def _run_truth_cps(ctx: Context) -> Result:
            "(degrees), mean squared error of p and q, mean relative albedo error (CPS albedo / (E/π) vs the true "
            "footprint-mean albedo), fraction of pixels CPS reconstructed. Over CPS-valid pixels of the full view; "
            "mean and population std over textures. The true normal is the normalised footprint mean of n̂, so "
-           "even exact data differ slightly where albedo varies inside a pixel.")
+           "even exact data differ slightly where albedo varies inside a pixel. Shadow detection (over the full "
+           "view, from the true lit-fraction maps at the photometric lights; NaN without them): shadowed = lit "
+           "fraction < 1 for at least one light (multi: for two or more), rejected = CPS code != 0 (an image "
+           "rejected or the pixel flagged), invalid = not reconstructed; recall = rejected among shadowed "
+           "(strong: among pixels at most half lit for some light), precision = shadowed among rejected, "
+           "culprit accuracy = among shadowed pixels solved without one image, the rejected image is a "
+           "least-lit one.")
     return Result(tables=[Table("table_truth_cps", frame, caption=cap, key=("distance", "measure")),
                           Table("table_truth_cps_detail", long, caption="Per texture and distance: " + cap,
                                 key=("texture", "distance"))], skipped=skipped)
