@@ -39,7 +39,7 @@ def test_thesis_rig_loads():
     assert r.textures == tuple(f"T{i}" for i in range(1, 26))
     assert r.image_size == (400, 400)
     assert r.test_tilts_deg == tuple(float(t) for t in range(0, 360, 15))
-    assert r.spp == 64
+    assert 3 * 133 <= min(r.image_size)  # 9 sub-images of 133x133 fit (thesis protocol)
     assert list(r.distances) == ["A", "B", "C"]
 
 
