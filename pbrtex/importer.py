@@ -10,10 +10,10 @@ tables (the format is specified in ``docs/IMPORT.md``)::
     SRC/distances.csv    optional: camera distance (and pixel footprint) per label
 
 :func:`import_database` validates all of it first (headers of every image
-included), then decodes each image to linear float32 RGB (sRGB or a stated
-gamma, integer codes scaled by the declared bit depth), divides by the
-normalised flat field of its light, and writes the DESIGN §3 layout with a
-``pbrtex-dataset/1`` manifest into a temporary folder next to the destination,
+included; PNG and EXR images are decoded for that), then decodes each image
+to linear float32 RGB (sRGB or a stated gamma, integer codes scaled by the
+declared bit depth), divides by the normalised flat field of its light, and
+writes the DESIGN §3 layout with a ``pbrtex-dataset/1`` manifest into a temporary folder next to the destination,
 which is renamed into place only when everything succeeded.  Ground-truth maps
 are simply absent.
 
@@ -36,11 +36,9 @@ import math
 import os
 import re
 import shutil
-import struct
 import tomllib
 import uuid
 import warnings
-import zlib
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -306,116 +304,43 @@ class ImageInfo:
     kind: str
 
 
-_PNG_SIG = b"\x89PNG\r\n\x1a\n"
-_PNG_CHANNELS = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}
+def _decode_png(path: Path) -> NDArray[np.unsignedinteger]:
+    """All samples of a PNG file, as stored: ``(H, W)`` or ``(H, W, C)``, uint8 or uint16.
 
-
-def _png_chunks(data: bytes) -> Iterator[tuple[bytes, bytes]]:
-    if data[:8] != _PNG_SIG:
-        raise ValueError("not a PNG file (bad signature)")
-    pos = 8
-    while pos < len(data):
-        if pos + 8 > len(data):
-            raise ValueError("truncated PNG (chunk header)")
-        (length,) = struct.unpack(">I", data[pos:pos + 4])
-        ctype = data[pos + 4:pos + 8]
-        body = data[pos + 8:pos + 8 + length]
-        crc = data[pos + 8 + length:pos + 12 + length]
-        if len(body) != length or len(crc) != 4:
-            raise ValueError(f"truncated PNG (chunk {ctype!r})")
-        if struct.unpack(">I", crc)[0] != (zlib.crc32(ctype + body) & 0xFFFFFFFF):
-            raise ValueError(f"corrupt PNG (CRC error in chunk {ctype!r})")
-        yield ctype, body
-        if ctype == b"IEND":
-            return
-        pos += 12 + length
-    raise ValueError("truncated PNG (no IEND chunk)")
-
-
-def _png_ihdr(path: Path) -> tuple[int, int, int, int, int]:
-    """(width, height, bit depth, colour type, interlace) from a PNG's IHDR."""
-    with open(path, "rb") as f:
-        head = f.read(33)
-    if head[:8] != _PNG_SIG:
-        raise ValueError("not a PNG file (bad signature)")
-    if len(head) < 33 or head[12:16] != b"IHDR":
-        raise ValueError("truncated PNG (no IHDR)")
-    w, h, depth, ctype, _comp, _filt, interlace = struct.unpack(">IIBBBBB", head[16:29])
-    if ctype not in _PNG_CHANNELS or w == 0 or h == 0:
-        raise ValueError(f"invalid PNG header (colour type {ctype}, size {w}×{h})")
-    return w, h, depth, ctype, interlace
-
-
-def _png_unfilter(raw: NDArray[np.uint8], h: int, w: int, bpp: int) -> NDArray[np.uint8]:
-    """Undo PNG row filters for a non-interlaced image of whole-byte pixels.
-
-    Every filter's predictor uses only the left, upper and upper-left bytes,
-    all on earlier anti-diagonals, so the image is reconstructed one
-    anti-diagonal of pixels at a time (``H + W − 1`` vectorised steps).
+    Decoded by libpng (``imagecodecs.png_decode``; Pillow reduces 16-bit
+    colour PNGs to 8 bits).  Grey of 1, 2 or 4 bits is expanded to 8-bit codes
+    ``0..255``, palette images to RGB (RGBA with a transparency chunk), and a
+    transparency chunk on grey or RGB becomes an alpha channel.
     """
-    rows = raw.reshape(h, 1 + w * bpp)
-    ftype = rows[:, 0].astype(np.int16)
-    if ftype.max(initial=0) > 4:
-        raise ValueError(f"corrupt PNG (filter type {int(ftype.max())})")
-    filt = rows[:, 1:].reshape(h, w, bpp).astype(np.int16)
-    out = np.zeros((h + 1, w + 1, bpp), np.int16)   # zero row/column = PNG's out-of-image bytes
-    if not ftype.any():
-        return rows[:, 1:].copy()
-    for d in range(h + w - 1):
-        r = np.arange(max(0, d - w + 1), min(h - 1, d) + 1)
-        x = d - r
-        a = out[r + 1, x]
-        b = out[r, x + 1]
-        c = out[r, x]
-        p = a + b - c
-        pa, pb, pc = np.abs(p - a), np.abs(p - b), np.abs(p - c)
-        paeth = np.where((pa <= pb) & (pa <= pc), a, np.where(pb <= pc, b, c))
-        t = ftype[r][:, None]
-        pred = np.select([t == 1, t == 2, t == 3, t == 4], [a, b, (a + b) >> 1, paeth], 0)
-        out[r + 1, x + 1] = (filt[r, x] + pred) & 255
-    return out[1:, 1:].astype(np.uint8).reshape(h, w * bpp)
+    import imagecodecs
 
-
-def _read_png16(path: Path) -> NDArray[np.uint16]:
-    """Decode a 16-bit PNG (grey, grey+alpha, RGB, RGBA; not interlaced).
-
-    Pillow reduces 16-bit colour PNGs to 8 bits, so they are decoded here.
-    """
     data = path.read_bytes()
-    ihdr = None
-    idat = []
-    for ctype, body in _png_chunks(data):
-        if ctype == b"IHDR":
-            ihdr = struct.unpack(">IIBBBBB", body[:13])
-        elif ctype == b"IDAT":
-            idat.append(body)
-    if ihdr is None:
-        raise ValueError("PNG without IHDR")
-    w, h, depth, ctype, _comp, _filt, interlace = ihdr
-    if depth != 16 or ctype == 3:
-        raise ValueError(f"not a 16-bit grey/RGB PNG (bit depth {depth}, colour type {ctype})")
-    if interlace:
-        raise ValueError("interlaced 16-bit PNG is not supported; save it non-interlaced or as TIFF")
-    c = _PNG_CHANNELS[ctype]
+    if not imagecodecs.png_check(data):
+        raise ValueError("not a PNG file (bad signature)")
     try:
-        raw = zlib.decompress(b"".join(idat))
-    except zlib.error as exc:
-        raise ValueError(f"corrupt PNG image data ({exc})") from None
-    if len(raw) != h * (1 + w * 2 * c):
-        raise ValueError(f"corrupt PNG image data ({len(raw)} bytes, expected {h * (1 + w * 2 * c)})")
-    px = _png_unfilter(np.frombuffer(raw, np.uint8), h, w, 2 * c)
-    return px.view(">u2").reshape(h, w, c).astype(np.uint16)
+        a = imagecodecs.png_decode(data)
+    except Exception as exc:  # imagecodecs.PngError (a RuntimeError) and others
+        raise ValueError(f"corrupt PNG ({exc})") from None
+    if a.dtype not in (np.uint8, np.uint16) or a.ndim not in (2, 3) or 0 in a.shape:
+        raise ValueError(f"PNG decoded to an unsupported array ({a.dtype}, shape {a.shape})")
+    return a
+
+
+def _png_info(a: NDArray[np.unsignedinteger]) -> ImageInfo:
+    return ImageInfo(a.shape[:2], 1 if a.ndim == 2 else a.shape[2], 8 if a.dtype == np.uint8 else 16, "png")
 
 
 def write_png(path: str | os.PathLike[str], codes: ArrayLike) -> None:
-    """Write an 8- or 16-bit grey or RGB(A) PNG (no filtering, zlib level 6), atomically.
+    """Write an 8- or 16-bit grey or RGB(A) PNG (libpng, zlib level 6), atomically.
 
     Parameters
     ----------
     path : path-like
     codes : array_like of uint8 or uint16, shape ``(H, W)`` or ``(H, W, C)``, C in 1..4
-        The bit depth follows the dtype.
+        The bit depth follows the dtype; C = 2 is grey + alpha.
     """
+    import imagecodecs
+
     a = np.asarray(codes)
     if a.dtype not in (np.uint8, np.uint16):
         raise ValueError(f"codes: expected uint8 or uint16, got {a.dtype}")
@@ -423,17 +348,7 @@ def write_png(path: str | os.PathLike[str], codes: ArrayLike) -> None:
         a = a[:, :, None]
     if a.ndim != 3 or a.shape[2] not in (1, 2, 3, 4) or 0 in a.shape[:2]:
         raise ValueError(f"codes: expected (H, W[, 1..4]), got shape {np.shape(codes)}")
-    h, w, c = a.shape
-    depth = 8 if a.dtype == np.uint8 else 16
-    ctype = {1: 0, 2: 4, 3: 2, 4: 6}[c]
-    body = a.astype(">u2") if depth == 16 else a
-    raw = np.concatenate([np.zeros((h, 1), np.uint8), np.ascontiguousarray(body).view(np.uint8).reshape(h, -1)], axis=1)
-
-    def chunk(t: bytes, d: bytes) -> bytes:
-        return struct.pack(">I", len(d)) + t + d + struct.pack(">I", zlib.crc32(t + d) & 0xFFFFFFFF)
-
-    data = (_PNG_SIG + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, depth, ctype, 0, 0, 0))
-            + chunk(b"IDAT", zlib.compress(raw.tobytes(), 6)) + chunk(b"IEND", b""))
+    data = imagecodecs.png_encode(np.ascontiguousarray(a[:, :, 0] if a.shape[2] == 1 else a), level=6)
     with io.atomic_path(path) as tmp:
         tmp.write_bytes(data)
 
@@ -451,6 +366,11 @@ _PIL_MODES = {"L": 1, "LA": 2, "RGB": 3, "RGBA": 4, "P": 3, "PA": 4}
 def probe_image(path: str | os.PathLike[str]) -> ImageInfo:
     """Read an image file's header: size, channels, bit depth.
 
+    TIFF, JPEG and BMP files are read only as far as their headers; PNG and EXR
+    files are decoded whole (their libraries read no header alone; a PNG's
+    channels and bit depth are those of the decoded samples, see
+    :func:`read_image`).
+
     Parameters
     ----------
     path : path-like
@@ -463,11 +383,8 @@ def probe_image(path: str | os.PathLike[str]) -> ImageInfo:
     """
     path = Path(path)
     kind = _kind(path)
-    if kind == "png":
-        w, h, depth, ctype, _ = _png_ihdr(path)
-        if depth not in (8, 16):
-            raise ValueError(f"PNG bit depth {depth} is not supported (use 8 or 16)")
-        return ImageInfo((h, w), 3 if ctype == 3 else _PNG_CHANNELS[ctype], depth if ctype != 3 else 8, kind)
+    if kind == "png":  # no header-only reader in the library: decode
+        return _png_info(_decode_png(path))
     if kind == "tiff":
         import tifffile
 
@@ -522,26 +439,9 @@ def _exr_rgb(ch: Mapping[str, NDArray[np.float32]]) -> NDArray[np.float32]:
     raise ValueError(f"EXR has no R, G, B or Y channels (has {sorted(ch)})")
 
 
-def read_image(path: str | os.PathLike[str]) -> tuple[NDArray[Any], ImageInfo]:
-    """Read an image's samples as ``(H, W, 3)``: grey replicated, alpha dropped.
-
-    Returns
-    -------
-    samples : ndarray, shape ``(H, W, 3)``
-        uint8 / uint16 codes, or float32 linear values (EXR, float TIFF).
-    info : ImageInfo
-        As :func:`probe_image`.
-
-    Raises
-    ------
-    ValueError
-        If the file does not decode.
-    """
-    path = Path(path)
-    info = probe_image(path)
-    if info.kind == "png" and info.bits == 16:
-        a = _read_png16(path)
-    elif info.kind == "tiff":
+def _decode_other(path: Path, info: ImageInfo) -> NDArray[Any]:
+    """Samples of a TIFF, EXR or Pillow-read file: ``(H, W)`` or ``(H, W, C)``."""
+    if info.kind == "tiff":
         import tifffile
 
         try:
@@ -568,6 +468,35 @@ def read_image(path: str | os.PathLike[str]) -> tuple[NDArray[Any], ImageInfo]:
             raise ValueError(f"image does not decode ({exc})") from None
         if a.dtype != np.uint8:
             raise ValueError(f"expected 8-bit samples, decoder gave {a.dtype}")
+    return a
+
+
+def read_image(path: str | os.PathLike[str]) -> tuple[NDArray[Any], ImageInfo]:
+    """Read an image's samples as ``(H, W, 3)``: grey replicated, alpha dropped.
+
+    PNGs are decoded by libpng (``imagecodecs``): 8- and 16-bit grey, grey +
+    alpha, RGB and RGBA exactly, interlaced or not; 1/2/4-bit grey as 8-bit
+    codes ``0..255``; palette images as 8-bit RGB.
+
+    Returns
+    -------
+    samples : ndarray, shape ``(H, W, 3)``
+        uint8 / uint16 codes, or float32 linear values (EXR, float TIFF).
+    info : ImageInfo
+        As :func:`probe_image`.
+
+    Raises
+    ------
+    ValueError
+        If the file does not decode.
+    """
+    path = Path(path)
+    if _kind(path) == "png":  # decoded once (the probe of a PNG decodes it too)
+        a = _decode_png(path)
+        info = _png_info(a)
+    else:
+        info = probe_image(path)
+        a = _decode_other(path, info)
     if a.ndim == 2:
         a = a[:, :, None]
     if a.shape[:2] != info.shape:
@@ -1320,10 +1249,11 @@ def plan_import(src: str | os.PathLike[str], options: ImportOptions | None = Non
     """Validate a database completely without writing anything.
 
     Reads the index (or takes ``rows``, e.g. from a mapping), the optional
-    side tables, and every image's and flat field's header; checks that every
-    file exists and opens, bit depths match the declaration, sizes agree
-    within each texture and distance, each texture and distance has the full
-    photometric set, and measured lights agree with their nominal angles.
+    side tables, and every image's and flat field's header (PNG and EXR files
+    are decoded for it); checks that every file exists and opens, bit depths
+    match the declaration, sizes agree within each texture and distance, each
+    texture and distance has the full photometric set, and measured lights
+    agree with their nominal angles.
 
     Parameters
     ----------

@@ -156,7 +156,7 @@ def _filtered_png16(a: np.ndarray, ftypes) -> bytes:
             + chunk(b"IDAT", zlib.compress(b"".join(out))) + chunk(b"IEND", b""))
 
 
-@pytest.mark.parametrize("channels", [1, 3, 4])
+@pytest.mark.parametrize("channels", [1, 2, 3, 4])
 def test_png16_decoder_all_filters(tmp_path, channels):
     rng = np.random.default_rng(3)
     a = rng.integers(0, 65536, size=(9, 11, channels), dtype=np.uint16)
@@ -166,7 +166,7 @@ def test_png16_decoder_all_filters(tmp_path, channels):
     info = importer.probe_image(p)
     assert info == importer.ImageInfo((9, 11), channels, 16, "png")
     got, _ = importer.read_image(p)
-    want = np.repeat(a[:, :, :1], 3, axis=2) if channels == 1 else a[:, :, :3]
+    want = np.repeat(a[:, :, :1], 3, axis=2) if channels <= 2 else a[:, :, :3]
     assert got.dtype == np.uint16 and np.array_equal(got, want)
 
 
@@ -178,7 +178,7 @@ def test_png_writer_round_trip_8_and_16(tmp_path):
         got, info = importer.read_image(tmp_path / "x.png")
         assert info.bits == (8 if dtype == np.uint8 else 16)
         assert np.array_equal(got, a)
-    # 8-bit through Pillow agrees with our writer; grey is replicated
+    # grey is replicated
     g = rng.integers(0, 256, size=(4, 3), dtype=np.uint8)
     importer.write_png(tmp_path / "g.png", g)
     got, info = importer.read_image(tmp_path / "g.png")
@@ -476,7 +476,7 @@ def _mutate_empty_file(src):
 
 
 def _mutate_truncated(src):
-    """Header fine, image data corrupt: found while decoding, after validation."""
+    """Header fine, image data corrupt: found when the PNG is decoded (which validation does)."""
     p = src / "T2/B/img_090.png"
     data = bytearray(p.read_bytes())
     data[45:55] = b"\x00" * 10
@@ -730,10 +730,11 @@ def test_failure_while_decoding_leaves_no_folders(tmp_path):
     """A corrupt image found after validation: the staging folder and new parent folders are removed."""
     src = tmp_path / "db"
     make_db(src, textures=("T1",), distances=("A",), tilts=(0, 90, 180, 270))
+    plan = importer.plan_import(src)  # validation decodes PNGs: corrupt the file after it
     _mutate_truncated_at(src / "T1/A/img_180.png")
     out = tmp_path / "new" / "deeper" / "ds"
     with pytest.raises(DatabaseError, match=r"index.csv line 4 \(T1/A/img_180.png\): .* does not decode"):
-        importer.import_database(src, out)
+        importer.write_plan(plan, out)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["db"]
 
 
