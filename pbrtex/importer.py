@@ -13,9 +13,9 @@ tables (the format is specified in ``docs/IMPORT.md``)::
 included; PNG and EXR images are decoded for that), then decodes each image
 to linear float32 RGB (sRGB or a stated gamma, integer codes scaled by the
 declared bit depth), divides by the normalised flat field of its light, and
-writes the DESIGN §3 layout with a ``pbrtex-dataset/1`` manifest into a temporary folder next to the destination,
-which is renamed into place only when everything succeeded.  Ground-truth maps
-are simply absent.
+writes the DESIGN §3 layout with a ``pbrtex-dataset/1`` manifest into a
+temporary folder next to the destination, which is renamed into place only
+when everything succeeded.  Ground-truth maps are simply absent.
 
 :func:`make_index` builds the index from a *mapping* (TOML) that describes a
 database's own file naming, and :func:`export_database` writes a real-format
