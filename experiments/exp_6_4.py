@@ -10,7 +10,7 @@ Usage::
 
     .venv/bin/python experiments/exp_6_4.py DATASET --out DIR [pbrtex evaluate options]
 
-e.g. ``--config cfg.json`` with ``{"x_recognition": {"subimage_size": 32}}``
+e.g. ``--config cfg.json`` with ``{"recognition": {"subimage_size": 32}}``
 (options: :data:`pbrtex.evaluation.recognition.RECOGNITION_DEFAULTS`),
 ``--textures T1,T5``, ``--no-figures``, ``--force``.
 """

@@ -10,7 +10,7 @@ Usage::
 
     .venv/bin/python experiments/exp_appendix_a.py DATASET --out DIR [pbrtex evaluate options]
 
-Options of the appendix: ``{"x_recognition": {"appendix": {...}}}`` in a
+Options of the appendix: ``{"appendix": {...}}`` in a
 ``--config`` JSON file (:data:`pbrtex.evaluation.recognition.APPENDIX_DEFAULTS`).
 """
 

@@ -25,13 +25,13 @@ from scipy import ndimage
 from pbrtex import datasets, io
 from pbrtex.conventions import light_vector, normal_from_gradient
 from pbrtex.datasets import FORMAT, image_relpath
-from pbrtex.evaluation import EvaluationError, collect_tables, run
+from pbrtex.evaluation import EvaluationError, collect_tables, make_config, run
 from pbrtex.evaluation import recognition as R
 
 ELEV = 55.0
 COLOUR = np.array([1.0, 0.85, 0.7])
 SIZE = 96  # pixels at A and at B
-CFG = {"x_recognition": {"subimage_size": 24}}  # B: 3x3 cells; A->B prediction (48 px): 2x2
+CFG = {"recognition": {"subimage_size": 24}}  # B: 3x3 cells; A->B prediction (48 px): 2x2
 
 
 def _surface(spec: dict, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -212,12 +212,29 @@ def test_cell_features_mask_and_errors():
 
 def test_config_validation():
     assert R.recognition_config({}).levels == 256
-    for bad, match in (({"levels": 1}, "levels"), ({"levels": 70000}, "levels"), ({"grid": [0, 3]}, "grid"),
-                       ({"nope": 1}, "unknown key"), ({"reference_features": "max"}, "reference_features"),
-                       ({"training_tilts_deg": [0, 360]}, "duplicate"), ({"angles_deg": [30]}, "angles_deg"),
-                       ({"appendix": {"patches": [1, 1]}}, "patches"), ({"appendix": {"x": 1}}, "unknown key")):
-        with pytest.raises(EvaluationError, match=match):
-            R.recognition_config({"x_recognition": bad})
+    for section, bad, match in (
+            ("recognition", {"levels": 1}, "levels"), ("recognition", {"levels": 70000}, "levels"),
+            ("recognition", {"grid": [0, 3]}, "grid"), ("recognition", {"nope": 1}, r"unknown key.*'nope'"),
+            ("recognition", {"reference_features": "max"}, "reference_features"),
+            ("recognition", {"training_tilts_deg": [0, 360]}, "duplicate"),
+            ("recognition", {"angles_deg": [30]}, "angles_deg"),
+            ("appendix", {"patches": [1, 1]}, "patches"), ("appendix", {"x": 1}, r"unknown key.*'x'")):
+        with pytest.raises(EvaluationError, match=rf"config\['{section}'\].*{match}"):
+            R.recognition_config({section: bad})
+        with pytest.raises(EvaluationError, match=rf"config\['{section}'\].*{match}"):
+            make_config({section: bad})  # the evaluation config validates both sections
+
+
+def test_config_sections_in_evaluation_config():
+    """``recognition`` and ``appendix`` are evaluation config keys whose defaults are the module's."""
+    cfg = make_config({"recognition": {"subimage_size": 24}, "appendix": {"d": 2}})
+    assert cfg["recognition"] == {**R.RECOGNITION_DEFAULTS, "subimage_size": 24}
+    assert cfg["appendix"] == {**R.APPENDIX_DEFAULTS, "d": 2}
+    assert make_config(None)["recognition"] == R.RECOGNITION_DEFAULTS
+    rc = R.recognition_config(cfg)
+    assert rc.subimage_size == 24 and rc.levels == 256 and rc.appendix["d"] == 2
+    with pytest.raises(EvaluationError, match=r"'x_recognition' is now the key 'recognition'"):
+        make_config({"x_recognition": {"subimage_size": 24}})
 
 
 # ------------------------------------------------------------------ experiments
@@ -282,7 +299,7 @@ def test_best_and_model_perfect_on_separable_textures(tmp_path_factory, seed):
     if not (root / "manifest.json").exists():
         write_rec_dataset(root, textures=SEPARABLE)
     tables = collect_tables(run(datasets.load(root), ["6.4.1", "6.4.3"],
-                                config={"x_recognition": {"subimage_size": 24, "seed": seed}}))
+                                config={"recognition": {"subimage_size": 24, "seed": seed}}))
     for name in ("table_6_7", "table_6_8"):
         f = tables[name].frame
         assert (f["best_texture"] == 100.0).all() and (f["model_texture"] == 100.0).all(), name
@@ -352,7 +369,7 @@ def test_appendix_a_captured_model_with_24_tilts(tmp_path):
 
 def test_seed_recorded_and_reproducible(rec_dataset):
     ds = datasets.load(rec_dataset)
-    cfg = {"x_recognition": {"subimage_size": 24, "seed": 7}}
+    cfg = {"recognition": {"subimage_size": 24, "seed": 7}}
     a = collect_tables(run(ds, ["6.4.1"], config=cfg))
     b = collect_tables(run(ds, ["6.4.1"], config=cfg))
     pd.testing.assert_frame_equal(a["table_6_7_detail"].frame, b["table_6_7_detail"].frame)
@@ -364,7 +381,7 @@ def test_seed_recorded_and_reproducible(rec_dataset):
 def test_distance_larger_than_subimage(rec_dataset):
     with pytest.raises(ValueError, match=r"distance B: GLCM distance\(s\) \[30\] do not fit in the 24-px"):
         run(datasets.load(rec_dataset), ["6.4.1"],
-            config={"x_recognition": {"subimage_size": 24, "distances": [1, 30]}})
+            config={"recognition": {"subimage_size": 24, "distances": [1, 30]}})
 
 
 def test_images_too_small(tmp_path):

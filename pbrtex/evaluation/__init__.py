@@ -38,6 +38,12 @@ Configuration (:data:`DEFAULT_CONFIG`; ``run(config=...)`` overrides keys)
     ``figure_tilt_deg``: tilt of the contact sheet of predictions
     (``None``: the first reference tilt, else the first test tilt).
     ``elevation_deg``: only test images of this elevation (``None``: all).
+    ``recognition``, ``appendix``: options of the recognition experiments
+    (§6.4) and of appendix A, defaults
+    :data:`pbrtex.evaluation.recognition.RECOGNITION_DEFAULTS` and
+    :data:`~pbrtex.evaluation.recognition.APPENDIX_DEFAULTS`; a given mapping
+    overrides single keys, unknown keys are errors.  Keys starting with
+    ``x_`` are passed through unchecked, for extensions.
 """
 
 from __future__ import annotations
@@ -122,6 +128,9 @@ DEFAULT_CONFIG: dict[str, Any] = {
     "figure_textures": None,
     "figure_tilt_deg": None,
     "elevation_deg": None,
+    # "recognition", "appendix": added at the end of this module from
+    # pbrtex.evaluation.recognition (which imports this module), so that
+    # their defaults are defined there only.
 }
 
 _REGISTRATION_METHODS = ("correlate", "geometry")
@@ -142,9 +151,18 @@ def _identity_progress(iterable: Iterable[Any], **_: Any) -> Iterable[Any]:
 
 
 def make_config(config: Mapping[str, Any] | None) -> dict[str, Any]:
-    """:data:`DEFAULT_CONFIG` updated by ``config`` (unknown keys → EvaluationError)."""
+    """:data:`DEFAULT_CONFIG` updated by ``config`` (unknown keys → EvaluationError).
+
+    ``recognition`` and ``appendix`` are merged key by key over their
+    defaults (and checked by
+    :func:`pbrtex.evaluation.recognition.recognition_config`); every other key
+    is replaced whole.
+    """
     out = copy.deepcopy(DEFAULT_CONFIG)
     for k, v in (config or {}).items():
+        if k == "x_recognition":
+            raise EvaluationError("config: 'x_recognition' is now the key 'recognition' (its 'appendix' "
+                                  "options the top-level key 'appendix')")
         if k not in DEFAULT_CONFIG and not k.startswith("x_"):
             raise EvaluationError(f"config: unknown key {k!r}; known: {sorted(DEFAULT_CONFIG)} "
                                   "(keys starting with 'x_' are passed through for extensions)")
@@ -166,6 +184,9 @@ def make_config(config: Mapping[str, Any] | None) -> dict[str, Any]:
         raise EvaluationError(f"config['white_radiance']: expected a number > 0 or null, got {wr!r}")
     if int(out["pdf_bins"]) < 1 or len(out["pdf_range"]) != 2 or not out["pdf_range"][1] > out["pdf_range"][0]:
         raise EvaluationError(f"config: bad PDF binning {out['pdf_bins']!r} on {out['pdf_range']!r}")
+    recognition_config(out)
+    for k, defaults in (("recognition", RECOGNITION_DEFAULTS), ("appendix", APPENDIX_DEFAULTS)):
+        out[k] = {**copy.deepcopy(defaults), **(out[k] or {})}
     return out
 
 
@@ -428,17 +449,7 @@ def collect_tables(results: Mapping[str, Result]) -> dict[str, Table]:
 
 # Experiments register themselves on import.
 from . import prediction  # noqa: E402,F401
+from .recognition import APPENDIX_DEFAULTS, RECOGNITION_DEFAULTS, recognition_config  # noqa: E402
 
-
-def _load_plugins() -> None:
-    import importlib
-
-    for mod in ("pbrtex.evaluation.recognition",):
-        try:
-            importlib.import_module(mod)
-        except ModuleNotFoundError as exc:
-            if exc.name != mod:
-                raise
-
-
-_load_plugins()
+DEFAULT_CONFIG["recognition"] = RECOGNITION_DEFAULTS
+DEFAULT_CONFIG["appendix"] = APPENDIX_DEFAULTS

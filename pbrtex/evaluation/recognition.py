@@ -91,7 +91,7 @@ Grey levels
     white radiance (config ``white_radiance``: ``E/π``, the radiance of a
     white facet facing the light), encoded with the sRGB transfer function
     and quantised to 256 levels — what an 8-bit camera such as the thesis'
-    records.  All explicit in ``x_recognition``.
+    records.  All explicit in config ``recognition``.
 Small rigs
     Sub-image size default ``min(133, H // 3, W // 3)`` of the B test images
     (96 px → 32), GLCM distances the thesis' 1, 4, …, 58 that are smaller
@@ -143,9 +143,12 @@ ddof = 1.  Table A.2 (``table_A_2``): texture classification in percent;
 tilt error mean and sample std over all test patches (misclassified ones
 included, tilt from the model of the predicted texture).
 
-Configuration: ``config["x_recognition"]`` (a mapping, keys of
-:data:`RECOGNITION_DEFAULTS`; ``appendix`` a mapping of
-:data:`APPENDIX_DEFAULTS`).  ``naive_tilt_deg``, ``elevation_deg``,
+Configuration: ``config["recognition"]`` (a mapping, keys of
+:data:`RECOGNITION_DEFAULTS`) and, for appendix A, ``config["appendix"]`` (a
+mapping, keys of :data:`APPENDIX_DEFAULTS`): keys of
+:data:`pbrtex.evaluation.DEFAULT_CONFIG` whose defaults are these two, validated
+by :func:`pbrtex.evaluation.make_config` with :func:`recognition_config`.
+``naive_tilt_deg``, ``elevation_deg``,
 ``predict``, ``white_radiance`` and ``figure_textures`` are the shared keys
 of :data:`pbrtex.evaluation.DEFAULT_CONFIG`.
 """
@@ -201,7 +204,7 @@ THESIS_REFERENCE_TILTS_DEG = (10.0, 100.0, 190.0, 280.0)
 #: Training tilts (8, see the module docstring for why these).
 THESIS_TRAINING_TILTS_DEG = tuple(float(t) for t in range(0, 360, 45))
 
-#: Options of ``config["x_recognition"]`` and their defaults.
+#: Options of ``config["recognition"]`` and their defaults (the one definition of them).
 RECOGNITION_DEFAULTS: dict[str, Any] = {
     "levels": 256,                 # grey levels of the GLCMs (thesis: 8-bit images)
     "grey": "luminance",           # pbrtex.features.GREY_METHODS key
@@ -221,10 +224,9 @@ RECOGNITION_DEFAULTS: dict[str, Any] = {
     "sfs_criterion": "texture",    # "texture" (thesis) | "texture+tilt": 1-NN error of the training set
     "max_features": None,          # SFS limit (None: until the training error stops falling)
     "tol": 0.0,                    # SFS least error decrease
-    "appendix": {},
 }
 
-#: Options of ``config["x_recognition"]["appendix"]``.
+#: Options of ``config["appendix"]`` (appendix A) and their defaults.
 APPENDIX_DEFAULTS: dict[str, Any] = {
     "distance": "A",
     "model": "auto",               # "auto" | "captured" | "virtual"
@@ -246,7 +248,8 @@ _NEAR, _FAR = "A", "B"
 
 @dataclass(frozen=True)
 class RecognitionConfig:
-    """Validated ``x_recognition`` options (see :data:`RECOGNITION_DEFAULTS`)."""
+    """Validated ``recognition`` options (see :data:`RECOGNITION_DEFAULTS`) and, in
+    ``appendix``, the validated ``appendix`` options (:data:`APPENDIX_DEFAULTS`)."""
 
     levels: int
     grey: str
@@ -269,113 +272,120 @@ class RecognitionConfig:
     appendix: dict[str, Any]
 
 
-def _int(v: Any, name: str, lo: int) -> int:
+def _int(v: Any, name: str, lo: int, section: str = "recognition") -> int:
     if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or int(v) < lo:
-        raise EvaluationError(f"config['x_recognition'][{name!r}]: expected an int >= {lo}, got {v!r}")
+        raise EvaluationError(f"config[{section!r}][{name!r}]: expected an int >= {lo}, got {v!r}")
     return int(v)
 
 
-def _tilts(v: Any, name: str) -> tuple[float, ...]:
+def _tilts(v: Any, name: str, section: str = "recognition") -> tuple[float, ...]:
     try:
         t = tuple(float(x) % 360.0 for x in v)
     except (TypeError, ValueError):
-        raise EvaluationError(f"config['x_recognition'][{name!r}]: expected a list of tilts in degrees, "
+        raise EvaluationError(f"config[{section!r}][{name!r}]: expected a list of tilts in degrees, "
                               f"got {v!r}") from None
     if not t or not all(np.isfinite(t)):
-        raise EvaluationError(f"config['x_recognition'][{name!r}]: expected finite tilts, got {v!r}")
+        raise EvaluationError(f"config[{section!r}][{name!r}]: expected finite tilts, got {v!r}")
     if len({_tkey(x) for x in t}) != len(t):
-        raise EvaluationError(f"config['x_recognition'][{name!r}]: duplicate tilts in {v!r}")
+        raise EvaluationError(f"config[{section!r}][{name!r}]: duplicate tilts in {v!r}")
     return t
 
 
+def _options(config: Mapping[str, Any], section: str, defaults: Mapping[str, Any]) -> dict[str, Any]:
+    """``config[section]`` over ``defaults``; not a mapping or unknown keys → EvaluationError."""
+    raw = config.get(section)
+    raw = {} if raw is None else raw
+    if not isinstance(raw, Mapping):
+        raise EvaluationError(f"config[{section!r}]: expected a mapping, got {raw!r}")
+    unknown = sorted(set(raw) - set(defaults))
+    if unknown:
+        raise EvaluationError(f"config[{section!r}]: unknown key(s) {unknown}; known: {sorted(defaults)}")
+    return {**defaults, **raw}
+
+
 def recognition_config(config: Mapping[str, Any]) -> RecognitionConfig:
-    """Validate ``config["x_recognition"]`` (missing keys take :data:`RECOGNITION_DEFAULTS`).
+    """Validate ``config["recognition"]`` and ``config["appendix"]``.
+
+    Missing keys (or a missing or null section) take :data:`RECOGNITION_DEFAULTS`
+    and :data:`APPENDIX_DEFAULTS`.
+
+    Parameters
+    ----------
+    config : mapping
+        An evaluation config (:func:`pbrtex.evaluation.make_config` output, or
+        just the two sections).
 
     Raises
     ------
     EvaluationError
         Unknown keys or bad values, naming the key.
     """
-    raw = config.get("x_recognition") or {}
-    if not isinstance(raw, Mapping):
-        raise EvaluationError(f"config['x_recognition']: expected a mapping, got {raw!r}")
-    unknown = sorted(set(raw) - set(RECOGNITION_DEFAULTS))
-    if unknown:
-        raise EvaluationError(f"config['x_recognition']: unknown key(s) {unknown}; known: "
-                              f"{sorted(RECOGNITION_DEFAULTS)}")
-    c = {**RECOGNITION_DEFAULTS, **raw}
+    c = _options(config, "recognition", RECOGNITION_DEFAULTS)
     levels = _int(c["levels"], "levels", 2)
     if levels > 65536:
-        raise EvaluationError(f"config['x_recognition']['levels']: at most 65536, got {levels}")
+        raise EvaluationError(f"config['recognition']['levels']: at most 65536, got {levels}")
     if c["grey"] not in features.GREY_METHODS:
-        raise EvaluationError(f"config['x_recognition']['grey']: {c['grey']!r} is not one of "
+        raise EvaluationError(f"config['recognition']['grey']: {c['grey']!r} is not one of "
                               f"{sorted(features.GREY_METHODS)}")
     if c["encoding"] not in ("linear", "srgb", "gamma"):
-        raise EvaluationError(f"config['x_recognition']['encoding']: {c['encoding']!r} is not one of "
+        raise EvaluationError(f"config['recognition']['encoding']: {c['encoding']!r} is not one of "
                               "linear, srgb, gamma")
     white = c["white"]
     if white is not None and not (isinstance(white, (int, float)) and np.isfinite(white) and white > 0):
-        raise EvaluationError(f"config['x_recognition']['white']: expected a radiance > 0 or null, got {white!r}")
+        raise EvaluationError(f"config['recognition']['white']: expected a radiance > 0 or null, got {white!r}")
     size = None if c["subimage_size"] is None else _int(c["subimage_size"], "subimage_size", 2)
     try:
         grid = tuple(int(x) for x in c["grid"])
     except (TypeError, ValueError):
         grid = ()
     if len(grid) != 2 or min(grid) < 1:
-        raise EvaluationError(f"config['x_recognition']['grid']: expected [rows, cols] >= 1, got {c['grid']!r}")
+        raise EvaluationError(f"config['recognition']['grid']: expected [rows, cols] >= 1, got {c['grid']!r}")
     dists = None
     if c["distances"] is not None:
         try:
             dists = tuple(int(d) for d in features.offsets(c["distances"], [0])[:, 1])
         except (TypeError, ValueError) as exc:
-            raise EvaluationError(f"config['x_recognition']['distances']: {exc}") from None
+            raise EvaluationError(f"config['recognition']['distances']: {exc}") from None
     try:
         features.offsets([1], c["angles_deg"])
     except (TypeError, ValueError) as exc:
-        raise EvaluationError(f"config['x_recognition']['angles_deg']: {exc}") from None
+        raise EvaluationError(f"config['recognition']['angles_deg']: {exc}") from None
     ref = None if c["reference_tilts_deg"] is None else _tilts(c["reference_tilts_deg"], "reference_tilts_deg")
     train = _tilts(c["training_tilts_deg"], "training_tilts_deg")
     if c["reference_features"] not in _REFERENCE_MODES:
-        raise EvaluationError(f"config['x_recognition']['reference_features']: {c['reference_features']!r} "
+        raise EvaluationError(f"config['recognition']['reference_features']: {c['reference_features']!r} "
                               f"is not one of {_REFERENCE_MODES}")
     if c["best_training"] not in ("captured", "virtual"):
-        raise EvaluationError(f"config['x_recognition']['best_training']: {c['best_training']!r} is not one of "
+        raise EvaluationError(f"config['recognition']['best_training']: {c['best_training']!r} is not one of "
                               "captured, virtual")
     if c["sfs_criterion"] not in ("texture", "texture+tilt"):
-        raise EvaluationError(f"config['x_recognition']['sfs_criterion']: {c['sfs_criterion']!r} is not one of "
+        raise EvaluationError(f"config['recognition']['sfs_criterion']: {c['sfs_criterion']!r} is not one of "
                               "texture, texture+tilt")
     mf = None if c["max_features"] is None else _int(c["max_features"], "max_features", 1)
     tol = c["tol"]
     if not isinstance(tol, (int, float)) or np.isnan(tol):
-        raise EvaluationError(f"config['x_recognition']['tol']: expected a number, got {tol!r}")
-    app = c["appendix"] or {}
-    if not isinstance(app, Mapping):
-        raise EvaluationError(f"config['x_recognition']['appendix']: expected a mapping, got {app!r}")
-    bad = sorted(set(app) - set(APPENDIX_DEFAULTS))
-    if bad:
-        raise EvaluationError(f"config['x_recognition']['appendix']: unknown key(s) {bad}; known: "
-                              f"{sorted(APPENDIX_DEFAULTS)}")
-    app = {**APPENDIX_DEFAULTS, **app}
+        raise EvaluationError(f"config['recognition']['tol']: expected a number, got {tol!r}")
+    app = _options(config, "appendix", APPENDIX_DEFAULTS)
     if app["model"] not in _APPENDIX_MODELS:
-        raise EvaluationError(f"config['x_recognition']['appendix']['model']: {app['model']!r} is not one of "
+        raise EvaluationError(f"config['appendix']['model']: {app['model']!r} is not one of "
                               f"{_APPENDIX_MODELS}")
-    app["model_tilts_deg"] = _tilts(app["model_tilts_deg"], "appendix.model_tilts_deg")
+    app["model_tilts_deg"] = _tilts(app["model_tilts_deg"], "model_tilts_deg", "appendix")
     if len(app["model_tilts_deg"]) < 3:
-        raise EvaluationError("config['x_recognition']['appendix']['model_tilts_deg']: need >= 3 tilts")
+        raise EvaluationError("config['appendix']['model_tilts_deg']: need >= 3 tilts")
     try:
         app["patches"] = tuple(int(x) for x in app["patches"])
     except (TypeError, ValueError):
         app["patches"] = ()
     if len(app["patches"]) != 2 or min(app["patches"]) < 1 or app["patches"][0] * app["patches"][1] < 2:
-        raise EvaluationError("config['x_recognition']['appendix']['patches']: expected [rows, cols] with "
+        raise EvaluationError("config['appendix']['patches']: expected [rows, cols] with "
                               f"at least 2 patches, got {app['patches']!r}")
     n_p = app["patches"][0] * app["patches"][1]
     if not isinstance(app["model_patch"], (int, np.integer)) or not 0 <= int(app["model_patch"]) < n_p:
-        raise EvaluationError(f"config['x_recognition']['appendix']['model_patch']: expected 0..{n_p - 1}, "
+        raise EvaluationError(f"config['appendix']['model_patch']: expected 0..{n_p - 1}, "
                               f"got {app['model_patch']!r}")
-    _int(app["d"], "appendix.d", 1)
+    _int(app["d"], "d", 1, "appendix")
     if not (isinstance(app["flat_tol"], (int, float)) and np.isfinite(app["flat_tol"]) and app["flat_tol"] >= 0):
-        raise EvaluationError(f"config['x_recognition']['appendix']['flat_tol']: expected >= 0, got {app['flat_tol']!r}")
+        raise EvaluationError(f"config['appendix']['flat_tol']: expected >= 0, got {app['flat_tol']!r}")
     return RecognitionConfig(
         levels=levels, grey=c["grey"], encoding=c["encoding"], gamma=float(c["gamma"]),
         white=None if white is None else float(white), subimage_size=size, grid=grid,  # type: ignore[arg-type]
