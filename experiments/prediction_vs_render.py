@@ -17,7 +17,10 @@ on rendered data, separating the parts of the error:
           model.  It is *not* exact even without noise: a pixel's radiance is
           ``(E/π) L·mean(ρ n̂)`` and ``|mean n̂| < 1`` where the slope varies inside
           the pixel (see pbrtex.evaluation.prediction._ideal), and the truth is a
-          ``truth_samples²``-ray quadrature of the footprint means.
+          ``truth_samples²``-ray quadrature of the footprint means;
+``ima_lin (prototype)``  ``ima`` with :func:`linear_moment_weights` instead of the
+          library's uniform-pixel area weights (a proposed fix for non-integer
+          ratios; not part of pbrtex).
 
 Statistics (per texture, camera, ratio and prediction, pooled over the test
 tilts and the far pixels of the registered region; every image is rendered
@@ -50,7 +53,11 @@ noise.  Non-integer ratios (1.5, 4/3): the area-overlap weights assume every
 partly covered near pixel is uniform, which is not exact when the radiance
 varies inside a near pixel; the error should fall for smoother surfaces.  The
 custom ``sine<λ>`` surfaces (plain albedo, one sinusoid of wavelength λ world
-units = λ/footprint near pixels, slope amplitude fixed) measure that trend.
+units = λ/footprint near pixels, slope amplitude fixed) measure that trend; for
+them (orthographic) the script also computes the exact, noise-free area-weight
+error of the *continuous* sine (:func:`oracle_rows`, footprint means by a
+midpoint rule on one world grid nested in every pixel) to check the rendered
+``sys`` against.
 
 Surfaces: catalogue textures checked shadow-free at elevation 55°
 (``textures.shadowed_fraction`` = 0 for T1, T2, T3, T12, T13; the rendered lit
@@ -81,7 +88,7 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from pbrtex import cps, metrics, predict, render as R, renderjobs as RJ  # noqa: E402
+from pbrtex import cps, metrics, predict, relight, render as R, renderjobs as RJ  # noqa: E402
 from pbrtex.resample import area_average  # noqa: E402
 from pbrtex.rig import load_rig  # noqa: E402
 
@@ -241,6 +248,33 @@ def pooled_stats(pred: list[tuple[np.ndarray, np.ndarray]], far: list[tuple[np.n
             "verdict": "noise" if sys_ <= 3 * se else "bias"}
 
 
+def linear_moment_weights(n_near: int, k: float) -> np.ndarray:
+    """PROTOTYPE (not in the library): area weights with a linear sub-pixel model.
+
+    The library's weights (:func:`pbrtex.resample.area_weights`) treat a partly covered
+    near pixel as uniform.  Here near pixel j is modelled as ``N_j + g_j (t − j − ½)``
+    with the central-difference slope ``g_j = (N_{j+1} − N_{j−1})/2``, integrated over
+    its overlap ``[lo, hi)`` with far pixel i: the weight of ``N_j`` stays ``hi − lo``
+    and the first moment ``m = (hi − lo)((lo + hi)/2 − j − ½)`` moves ``±m/2`` onto the
+    neighbours.  Fully covered pixels have ``m = 0``, so integer ratios are unchanged.
+    Border pixels use the missing neighbour as 0: only valid where they are fully
+    covered (image sizes that are multiples of 24 here).  Returns ``(n_far, n_near)``
+    weights divided by k (rows sum to 1).
+    """
+    from pbrtex.resample import area_weights
+
+    w = area_weights(n_near, k)
+    i = np.arange(w.shape[0])[:, None]
+    j = np.arange(n_near)[None, :]
+    lo, hi = np.maximum(i * k, j), np.minimum((i + 1) * k, j + 1)
+    ln = np.clip(hi - lo, 0.0, None)
+    mom = np.where(ln > 0, ln * ((lo + hi) / 2 - j - 0.5), 0.0)
+    out = w.copy()
+    out[:, 1:] += mom[:, :-1] / 2
+    out[:, :-1] -= mom[:, 1:] / 2
+    return out / k
+
+
 def offset(n_near: int, n_far: int, k: float) -> int:
     off = (n_far - n_near / k) / 2.0
     if abs(off - round(off)) > 1e-9:
@@ -255,12 +289,15 @@ def compare(near: Captured, far: Captured, k: float, tilts: list[float], white: 
     o = offset(n_near, n_far, k)
     m = int(math.floor(n_near / k + 1e-9))
     crop = (slice(o, o + m), slice(o, o + m))
-    preds: dict[str, list] = {"ima": [], "avg": [], "truth": []}
+    preds: dict[str, list] = {"ima": [], "avg": [], "truth": [], "ima_lin (prototype)": []}
     fars = []
+    wl = linear_moment_weights(n_near, k)
     for t in tilts:
         L = far.lights[t]
         fars.append((far.test[0][t][crop], far.test[1][t][crop]))
         preds["ima"].append(tuple(predict.direct(res_near[r], L, k) for r in (0, 1)))
+        preds["ima_lin (prototype)"].append(tuple(np.einsum("ih,hwc,jw->ijc", wl, relight.render(res_near[r], L), wl)
+                                                  for r in (0, 1)))
         preds["avg"].append(tuple(area_average(near.test[r][t], k)[0] for r in (0, 1)))
         tp = predict.direct(tres, L, k)
         preds["truth"].append((tp, tp))
@@ -365,24 +402,35 @@ def main(argv: list[str] | None = None) -> None:
     print(lit.groupby(["surface", "camera"]).agg(shadowed_fraction=("shadowed_fraction", "max"),
                                                  min_lit=("min_lit", "min"), hit_min=("hit_min", "min"))
           .reset_index().to_markdown(index=False, floatfmt=".4g"))
-    cols = ["surface", "group", "camera", "pair", "k", "prediction", "n", "mse", "noise_far", "noise_pred",
-            "floor", "mse/floor", "sys", "se", "sys/floor", "verdict"]
-    print("\n## All comparisons (ΔE*uv², pooled over test tilts and far pixels)\n")
-    print(df[cols].to_markdown(index=False, floatfmt=".3g"))
-    main_rows = df[df["prediction"] == "ima"]
-    print("\n## Direct prediction (ima) vs far render: verdict per ratio and camera\n")
-    summ = (main_rows.groupby(["camera", "pair"])
-            .apply(lambda g: pd.Series({"surfaces": len(g), "within_noise": int((g["verdict"] == "noise").sum()),
-                                        "median mse/floor": g["mse/floor"].median(),
-                                        "max sys/floor": g["sys/floor"].max()}), include_groups=False)
-            .reset_index())
-    print(summ.to_markdown(index=False, floatfmt=".3g"))
-    sines = df[(df["group"] == "sine") & df["prediction"].isin(["avg", "ima"])].copy()
+    lin = "ima_lin (prototype)"
+    key = ["camera", "pair", "surface"]
+    ima = df[df["prediction"] == "ima"].set_index(key)
+    comp = pd.DataFrame({
+        "group": ima["group"], "ima mse": ima["mse"], "floor": ima["floor"], "ima sys": ima["sys"],
+        "± se": ima["se"], "sys/floor": ima["sys/floor"], "verdict": ima["verdict"],
+        "avg sys": df[df["prediction"] == "avg"].set_index(key)["sys"],
+        "truth sys": df[df["prediction"] == "truth"].set_index(key)["sys"],
+        "lin sys": df[df["prediction"] == lin].set_index(key)["sys"],
+        "lin verdict": df[df["prediction"] == lin].set_index(key)["verdict"],
+    }).reset_index()
+    print("\n## Direct prediction vs far render (ΔE*uv², pooled over test tilts and far pixels)\n")
+    print("ima = predict.direct of the near CPS; floor = MC noise of that mse; sys = systematic part "
+          "(cross-replica) ± se; verdict noise if sys ≤ 3 se. avg / truth / lin: sys of the area-averaged "
+          "near render, of the ideal model from the near truth, and of the prototype linear-moment weights.\n")
+    print(comp.to_markdown(index=False, floatfmt=".3g"))
+    print("\n## Verdict per ratio and camera\n")
+    rows = []
+    for (cam, pair), g in df.groupby(["camera", "pair"], sort=False):
+        for pred in ("ima", lin):
+            h = g[g["prediction"] == pred]
+            rows.append({"camera": cam, "pair": pair, "prediction": pred, "surfaces": len(h),
+                         "within_noise": int((h["verdict"] == "noise").sum()),
+                         "median mse/floor": h["mse/floor"].median(), "max sys/floor": h["sys/floor"].max(),
+                         "max sys": h["sys"].max()})
+    print(pd.DataFrame(rows).to_markdown(index=False, floatfmt=".3g"))
+    sines = df[(df["group"] == "sine") & df["prediction"].isin(["avg", "ima", lin])].copy()
     if len(sines):
         sines["wavelength_px"] = [float(s[4:]) / 0.01 for s in sines["surface"]]
-        piv = sines.pivot_table(index=["camera", "pair", "prediction"], columns="wavelength_px", values="sys/floor")
-        print("\n## Sines: systematic part / noise floor against wavelength (near pixels)\n")
-        print(piv.reset_index().to_markdown(index=False, floatfmt=".3g"))
         piv = sines.pivot_table(index=["camera", "pair", "prediction"], columns="wavelength_px", values="sys")
         if len(oracle):
             oracle["wavelength_px"] = [float(s[4:]) / 0.01 for s in oracle["surface"]]
@@ -391,8 +439,15 @@ def main(argv: list[str] | None = None) -> None:
                                       values="oracle_mse")
             piv = pd.concat([piv, opiv]).sort_index()
         print("\n## Sines: systematic part (ΔE*uv²) against wavelength (near pixels); oracle = exact "
-              "area-weight error of the continuous sine\n")
+              "area-weight error of the continuous sine (uniform-pixel weights)\n")
         print(piv.reset_index().to_markdown(index=False, floatfmt=".3g"))
+        piv = sines.pivot_table(index=["camera", "pair", "prediction"], columns="wavelength_px", values="sys/floor")
+        print("\n## Sines: systematic part / noise floor against wavelength (near pixels)\n")
+        print(piv.reset_index().to_markdown(index=False, floatfmt=".3g"))
+    cols = ["surface", "group", "camera", "pair", "k", "prediction", "n", "mse", "noise_far", "noise_pred",
+            "floor", "mse/floor", "sys", "se", "sys/floor", "verdict"]
+    print("\n## All comparisons (ΔE*uv², pooled over test tilts and far pixels)\n")
+    print(df[cols].to_markdown(index=False, floatfmt=".3g"))
 
 
 if __name__ == "__main__":
