@@ -67,15 +67,16 @@ overrides, ``pbrtex.renderjobs.surface_tile`` and ``pbrtex.render``.
 Measured (defaults: 120 px, spp 64, 3 test tilts, seed 0; 7 min on 2 loaded cores):
 
 * orthographic A→C (k = 2): all 9 surfaces within noise (|sys| ≤ 3 se, mse/floor
-  0.96–1.02); ``ima`` ≈ ``avg``, so CPS adds no detectable error on shadow-free data;
-* k = 1.5 and 4/3: a systematic error on every surface, 7–180× the noise floor
+  0.96–1.03); ``ima`` ≈ ``avg``, so CPS adds no detectable error on shadow-free data;
+* k = 1.5 and 4/3: a systematic error on every surface, ~7–180× the noise floor
   (ΔE² 0.009–1.0 at A→B, 0.015–2.3 at B→C; largest for T1, T13, whose albedo
   speckles are ~1 near pixel).  For the sines it falls as 1/λ² (0.45, 0.16, 0.041,
   0.0087 at λ = 3, 6, 12, 24 near px, A→B) and matches the noise-free oracle within
   1–8 %: it is the uniform-pixel assumption of the area weights, first order in the
   radiance gradient inside a near pixel.  Because the MC noise of smooth surfaces
   falls too, it stays ~40–180× the noise at every λ.  The prototype linear-moment
-  weights cut it 5× (λ = 3) to 10⁴× (λ = 24);
+  weights cut it 1.5–5× at λ = 3 px and 500–10⁴× at λ = 24 px (not for T1/T13's
+  pixel-size speckles);
 * perspective adds a viewpoint error already at k = 2 (ΔE² 0.003–0.22, rising with
   the relief height: T13 0.22), the same for ``ima`` and ``avg``.
 
