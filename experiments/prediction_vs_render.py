@@ -70,7 +70,7 @@ Measured (defaults: 120 px, spp 64, 3 test tilts, seed 0; 7 min on 2 loaded core
   0.96–1.03); ``ima`` ≈ ``avg``, so CPS adds no detectable error on shadow-free data;
 * k = 1.5 and 4/3: a systematic error on every surface, ~7–180× the noise floor
   (ΔE² 0.009–1.0 at A→B, 0.015–2.3 at B→C; largest for T1, T13, whose albedo
-  speckles are ~1 near pixel).  For the sines it falls as 1/λ² (0.45, 0.16, 0.041,
+  speckles are ~1 near pixel).  For the sines it falls about as 1/λ² (2.8–4.7× per doubling of λ: 0.45, 0.16, 0.041,
   0.0087 at λ = 3, 6, 12, 24 near px, A→B) and matches the noise-free oracle within
   1–8 %: it is the uniform-pixel assumption of the area weights, first order in the
   radiance gradient inside a near pixel.  Because the MC noise of smooth surfaces
