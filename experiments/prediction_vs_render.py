@@ -18,9 +18,10 @@ on rendered data, separating the parts of the error:
           ``(E/π) L·mean(ρ n̂)`` and ``|mean n̂| < 1`` where the slope varies inside
           the pixel (see pbrtex.evaluation.prediction._ideal), and the truth is a
           ``truth_samples²``-ray quadrature of the footprint means;
-``ima_lin (prototype)``  ``ima`` with :func:`linear_moment_weights` instead of the
-          library's uniform-pixel area weights (a proposed fix for non-integer
-          ratios; not part of pbrtex).
+``ima_lin`` ``ima`` with ``method="linear"`` (:func:`pbrtex.predict.direct`,
+          :mod:`pbrtex.resample`): each near pixel reconstructed as linear
+          (neighbour slopes) instead of uniform inside the area average; the
+          same as ``ima`` at integer ratios.
 
 Statistics (per texture, camera, ratio and prediction, pooled over the test
 tilts and the far pixels of the registered region; every image is rendered
@@ -74,9 +75,13 @@ Measured (defaults: 120 px, spp 64, 3 test tilts, seed 0; 7 min on 2 loaded core
   0.0087 at λ = 3, 6, 12, 24 near px, A→B) and matches the noise-free oracle within
   1–8 %: it is the uniform-pixel assumption of the area weights, first order in the
   radiance gradient inside a near pixel.  Because the MC noise of smooth surfaces
-  falls too, it stays ~40–180× the noise at every λ.  The prototype linear-moment
-  weights cut it 1.5–5× at λ = 3 px and 500–10⁴× at λ = 24 px (not for T1/T13's
-  pixel-size speckles);
+  falls too, it stays ~40–180× the noise at every λ.  Linear reconstruction
+  (``ima_lin``) cut it 1.5–5× at λ = 3 px and 500–10⁴× at λ = 24 px (not for
+  T1/T13's pixel-size speckles).  These ``ima_lin`` numbers were measured with this
+  script's former prototype (the same first-moment weights, no mixed term
+  ``S_rc``, no mask), not yet rerun with the library's ``method="linear"``; the two
+  agree except for the mixed term at partly covered corner pixels (a product of
+  two first moments, ≤ 1/64) and next to invalid CPS pixels;
 * perspective adds a viewpoint error already at k = 2 (ΔE² 0.003–0.22, rising with
   the relief height: T13 0.22), the same for ``ima`` and ``avg``.
 
@@ -104,7 +109,7 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from pbrtex import cps, metrics, predict, relight, render as R, renderjobs as RJ  # noqa: E402
+from pbrtex import cps, metrics, predict, render as R, renderjobs as RJ  # noqa: E402
 from pbrtex.resample import area_average  # noqa: E402
 from pbrtex.rig import load_rig  # noqa: E402
 
@@ -113,6 +118,8 @@ PAIRS = (("A", "B"), ("A", "C"), ("B", "C"))
 SINE_SLOPE = 0.35
 SINE_ANGLE_DEG = 30.0
 SINE_ALBEDO = (0.62, 0.45, 0.30)
+#: Label of the direct prediction with linear near-pixel reconstruction.
+LIN = "ima_lin"
 
 
 # ------------------------------------------------------------------ surfaces
@@ -264,33 +271,6 @@ def pooled_stats(pred: list[tuple[np.ndarray, np.ndarray]], far: list[tuple[np.n
             "verdict": "noise" if sys_ <= 3 * se else "bias"}
 
 
-def linear_moment_weights(n_near: int, k: float) -> np.ndarray:
-    """PROTOTYPE (not in the library): area weights with a linear sub-pixel model.
-
-    The library's weights (:func:`pbrtex.resample.area_weights`) treat a partly covered
-    near pixel as uniform.  Here near pixel j is modelled as ``N_j + g_j (t − j − ½)``
-    with the central-difference slope ``g_j = (N_{j+1} − N_{j−1})/2``, integrated over
-    its overlap ``[lo, hi)`` with far pixel i: the weight of ``N_j`` stays ``hi − lo``
-    and the first moment ``m = (hi − lo)((lo + hi)/2 − j − ½)`` moves ``±m/2`` onto the
-    neighbours.  Fully covered pixels have ``m = 0``, so integer ratios are unchanged.
-    Border pixels use the missing neighbour as 0: only valid where they are fully
-    covered (image sizes that are multiples of 24 here).  Returns ``(n_far, n_near)``
-    weights divided by k (rows sum to 1).
-    """
-    from pbrtex.resample import area_weights
-
-    w = area_weights(n_near, k)
-    i = np.arange(w.shape[0])[:, None]
-    j = np.arange(n_near)[None, :]
-    lo, hi = np.maximum(i * k, j), np.minimum((i + 1) * k, j + 1)
-    ln = np.clip(hi - lo, 0.0, None)
-    mom = np.where(ln > 0, ln * ((lo + hi) / 2 - j - 0.5), 0.0)
-    out = w.copy()
-    out[:, 1:] += mom[:, :-1] / 2
-    out[:, :-1] -= mom[:, 1:] / 2
-    return out / k
-
-
 def offset(n_near: int, n_far: int, k: float) -> int:
     off = (n_far - n_near / k) / 2.0
     if abs(off - round(off)) > 1e-9:
@@ -305,15 +285,13 @@ def compare(near: Captured, far: Captured, k: float, tilts: list[float], white: 
     o = offset(n_near, n_far, k)
     m = int(math.floor(n_near / k + 1e-9))
     crop = (slice(o, o + m), slice(o, o + m))
-    preds: dict[str, list] = {"ima": [], "avg": [], "truth": [], "ima_lin (prototype)": []}
+    preds: dict[str, list] = {"ima": [], "avg": [], "truth": [], LIN: []}
     fars = []
-    wl = linear_moment_weights(n_near, k)
     for t in tilts:
         L = far.lights[t]
         fars.append((far.test[0][t][crop], far.test[1][t][crop]))
         preds["ima"].append(tuple(predict.direct(res_near[r], L, k) for r in (0, 1)))
-        preds["ima_lin (prototype)"].append(tuple(np.einsum("ih,hwc,jw->ijc", wl, relight.render(res_near[r], L), wl)
-                                                  for r in (0, 1)))
+        preds[LIN].append(tuple(predict.direct(res_near[r], L, k, method="linear") for r in (0, 1)))
         preds["avg"].append(tuple(area_average(near.test[r][t], k)[0] for r in (0, 1)))
         tp = predict.direct(tres, L, k)
         preds["truth"].append((tp, tp))
@@ -418,7 +396,7 @@ def main(argv: list[str] | None = None) -> None:
     print(lit.groupby(["surface", "camera"]).agg(shadowed_fraction=("shadowed_fraction", "max"),
                                                  min_lit=("min_lit", "min"), hit_min=("hit_min", "min"))
           .reset_index().to_markdown(index=False, floatfmt=".4g"))
-    lin = "ima_lin (prototype)"
+    lin = LIN
     key = ["camera", "pair", "surface"]
     ima = df[df["prediction"] == "ima"].set_index(key)
     comp = pd.DataFrame({
@@ -432,7 +410,7 @@ def main(argv: list[str] | None = None) -> None:
     print("\n## Direct prediction vs far render (ΔE*uv², pooled over test tilts and far pixels)\n")
     print("ima = predict.direct of the near CPS; floor = MC noise of that mse; sys = systematic part "
           "(cross-replica) ± se; verdict noise if sys ≤ 3 se. avg / truth / lin: sys of the area-averaged "
-          "near render, of the ideal model from the near truth, and of the prototype linear-moment weights.\n")
+          "near render, of the ideal model from the near truth, and of predict.direct(method='linear').\n")
     print(comp.to_markdown(index=False, floatfmt=".3g"))
     print("\n## Verdict per ratio and camera\n")
     rows = []

@@ -8,7 +8,11 @@
 * :func:`direct` (thesis "imaAB"): render the near CPS result for the new
   light, then area-average the image (masked: invalid near pixels are left
   out; far pixels with too little valid area are NaN).  Where nothing is
-  shadowed this is exact (DESIGN §2).
+  shadowed this is exact (DESIGN §2) at integer ratios; at non-integer ratios
+  the default ``method="box"`` treats a partly covered near pixel as uniform
+  (first-order error in the radiance gradient inside a near pixel) and
+  ``method="linear"`` reconstructs it linearly (second order; identical at
+  integer ratios) — see :mod:`pbrtex.resample`.
 * :func:`surface`: the surface at the far resolution — footprint means of
   ``p``, ``q`` and of the albedo over the valid near pixels.
 * :func:`via_surface` (thesis "surAB"): render that surface (normal of the
@@ -30,7 +34,7 @@ from scipy import ndimage
 
 from . import relight
 from .conventions import normal_from_gradient
-from .resample import area_average, check_ratio
+from .resample import area_average, check_method, check_ratio
 
 __all__ = ["SurfacePrediction", "surface", "direct", "via_surface", "apply_psf"]
 
@@ -128,7 +132,7 @@ def apply_psf(image: ArrayLike, psf: float | ArrayLike | None) -> NDArray[np.flo
     return out
 
 
-def surface(result: Any, ratio: float, *, min_coverage: float = 0.5) -> SurfacePrediction:
+def surface(result: Any, ratio: float, *, min_coverage: float = 0.5, method: str = "box") -> SurfacePrediction:
     """Surface prediction: footprint means of ``p``, ``q`` and albedo.
 
     Parameters
@@ -139,6 +143,9 @@ def surface(result: Any, ratio: float, *, min_coverage: float = 0.5) -> SurfaceP
         ``d_far / d_near ≥ 1``.
     min_coverage : float in [0, 1]
         Minimum valid-area fraction of a far pixel.
+    method : {"box", "linear"}
+        Near-pixel reconstruction of the area average
+        (:data:`pbrtex.resample.METHODS`).
 
     Returns
     -------
@@ -146,10 +153,12 @@ def surface(result: Any, ratio: float, *, min_coverage: float = 0.5) -> SurfaceP
     """
     _check_result(result)
     k = check_ratio(ratio)
+    check_method(method)
     v = np.asarray(result.valid, bool)
-    p, cov = area_average(result.p, k, valid=v, min_coverage=min_coverage)
-    q, _ = area_average(result.q, k, valid=v, min_coverage=min_coverage)
-    alb, _ = area_average(result.albedo, k, valid=v, min_coverage=min_coverage)
+    opts = {"valid": v, "min_coverage": min_coverage, "method": method}
+    p, cov = area_average(result.p, k, **opts)
+    q, _ = area_average(result.q, k, **opts)
+    alb, _ = area_average(result.albedo, k, **opts)
     valid = np.isfinite(p) & np.isfinite(q) & np.all(np.isfinite(alb), axis=-1)
     p = np.where(valid, p, np.nan)
     q = np.where(valid, q, np.nan)
@@ -159,7 +168,7 @@ def surface(result: Any, ratio: float, *, min_coverage: float = 0.5) -> SurfaceP
 
 
 def direct(result: Any, light: ArrayLike, ratio: float, *, psf: float | ArrayLike | None = None,
-           min_coverage: float = 0.5) -> NDArray[np.float64]:
+           min_coverage: float = 0.5, method: str = "box") -> NDArray[np.float64]:
     """Direct image prediction ("imaAB"): relight at the near resolution, then
     area-average over each far pixel (masked), then the optional PSF.
 
@@ -173,6 +182,9 @@ def direct(result: Any, light: ArrayLike, ratio: float, *, psf: float | ArrayLik
     psf : None, float or 2-D array
         See :func:`apply_psf`.
     min_coverage : float in [0, 1]
+    method : {"box", "linear"}
+        Near-pixel reconstruction of the area average
+        (:data:`pbrtex.resample.METHODS`; "box" = the thesis' area weights).
 
     Returns
     -------
@@ -180,17 +192,20 @@ def direct(result: Any, light: ArrayLike, ratio: float, *, psf: float | ArrayLik
     """
     _check_result(result)
     k = check_ratio(ratio)
+    check_method(method)
     near = relight.render(result, light)
-    far, _ = area_average(near, k, valid=np.asarray(result.valid, bool), min_coverage=min_coverage)
+    far, _ = area_average(near, k, valid=np.asarray(result.valid, bool), min_coverage=min_coverage,
+                          method=method)
     return apply_psf(far, psf)
 
 
 def via_surface(result: Any, light: ArrayLike, ratio: float, *, psf: float | ArrayLike | None = None,
-                min_coverage: float = 0.5) -> NDArray[np.float64]:
+                min_coverage: float = 0.5, method: str = "box") -> NDArray[np.float64]:
     """Prediction via the surface ("surAB"): render :func:`surface` for ``light``.
 
-    Parameters and returns as :func:`direct`.
+    Parameters and returns as :func:`direct` (``method`` is the area average of
+    the surface's ``p``, ``q`` and albedo).
     """
     _check_result(result)
-    surf = surface(result, ratio, min_coverage=min_coverage)
+    surf = surface(result, ratio, min_coverage=min_coverage, method=method)
     return apply_psf(relight.render(surf, light), psf)

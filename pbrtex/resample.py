@@ -2,19 +2,43 @@
 
 A camera at ``ratio = k = d_far / d_near`` times the distance, same optics,
 sees each far pixel cover ``k × k`` near pixels.  In near-pixel coordinates
-(``[j, j+1)`` is near pixel ``j``) far pixel ``i`` covers ``[i k, (i+1) k)``:
-far pixel 0 starts at the near image's top-left corner, and there are
-``floor(n_near / k)`` complete far pixels.  A box-filter camera pixel is the
-area mean over its footprint, so a far pixel's value is the overlap-weighted
-mean of the near pixels it covers.
+(``[j, j+1)`` is near pixel ``j``, centre ``j + ½``) far pixel ``i`` covers
+``[i k, (i+1) k)``: far pixel 0 starts at the near image's top-left corner,
+and there are ``floor(n_near / k)`` complete far pixels.  A box-filter camera
+pixel is the area mean over its footprint, so a far pixel's value is the mean,
+over its footprint, of a reconstruction of the near image inside each near
+pixel.  Reconstructions (``method=``, registry :data:`METHODS`):
+
+``"box"`` (default; the thesis' method)
+    Each near pixel is uniform: the far pixel is the overlap-weighted mean of
+    the near pixels it covers.  Exact at integer ratios (every near pixel then
+    lies wholly inside one far pixel, and its mean is all that matters); at
+    non-integer ratios a partly covered near pixel is treated as uniform, an
+    error of first order in the image gradient inside a near pixel.
+``"linear"``
+    Each near pixel is linear about its centre ``c = (r + ½, s + ½)`` with
+    slopes from its valid neighbours (:func:`pixel_slope`) plus the mixed
+    term: ``X + S_r (u − c_r) + S_c (v − c_c) + S_rc (u − c_r)(v − c_c)``.
+    Its integral over an overlap rectangle is separable: per axis, the
+    overlap length (:func:`area_weights`) and the first moment about the near
+    pixel centre (:func:`moment_weights`).  Exact for bilinear images (where
+    each near pixel holds the function's footprint mean) at every ratio;
+    bit-identical to ``"box"`` at integer ratios, where every first moment is
+    0.  Error of second order in the gradient for smooth images.
+
+Both keep constants exactly, and a masked near pixel contributes nothing (nor
+to any slope); far pixels with too little valid area are NaN.
 """
 
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["area_weights", "area_average", "far_size", "check_ratio"]
+__all__ = ["area_weights", "moment_weights", "pixel_slope", "area_average", "far_size", "check_ratio",
+           "check_method", "METHODS"]
 
 _EPS = 1e-9
 
@@ -39,6 +63,18 @@ def far_size(n_near: int, ratio: float) -> int:
     return int(np.floor(n_near / r + _EPS))
 
 
+def _overlaps(n_near: int, k: float) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """``(lo, hi, length)`` of ``[i k, (i+1) k) ∩ [j, j+1)``, each (n_far, n_near); length 0 where disjoint."""
+    nf = far_size(n_near, k)
+    i = np.arange(nf, dtype=np.float64)[:, None]
+    j = np.arange(n_near, dtype=np.float64)[None, :]
+    lo = np.maximum(i * k, j)
+    hi = np.minimum(np.minimum((i + 1) * k, float(n_near)), j + 1)
+    w = np.clip(hi - lo, 0.0, None)
+    w[w < 1e-12] = 0.0
+    return lo, hi, w
+
+
 def area_weights(n_near: int, ratio: float) -> NDArray[np.float64]:
     """Overlap lengths between far and near pixels along one axis.
 
@@ -55,26 +91,155 @@ def area_weights(n_near: int, ratio: float) -> NDArray[np.float64]:
         ``W[i, j] = |[i k, (i+1) k) ∩ [j, j+1)|``; each row sums to ``k``
         (to rounding), ``n_far = floor(n_near / k)``.
     """
+    return _overlaps(n_near, check_ratio(ratio))[2]
+
+
+def moment_weights(n_near: int, ratio: float) -> NDArray[np.float64]:
+    """First moments of the far/near overlaps about the near pixel centres, along one axis.
+
+    Parameters
+    ----------
+    n_near : int
+        Number of near pixels.
+    ratio : float
+        ``k ≥ 1``.
+
+    Returns
+    -------
+    ndarray, shape (n_far, n_near)
+        ``M[i, j] = ∫ (t − j − ½) dt`` over ``[lo, hi) = [i k, (i+1) k) ∩ [j, j+1)``,
+        i.e. ``(hi − lo)((lo + hi)/2 − j − ½)``, in ``[−⅛, ⅛]`` near px²: the
+        integral of a unit slope inside near pixel ``j`` over far pixel ``i``.
+        Exactly 0 where the near pixel is wholly inside (or outside) the far
+        pixel, so all 0 at integer ratios.
+    """
     k = check_ratio(ratio)
-    nf = far_size(n_near, k)
-    i = np.arange(nf, dtype=np.float64)[:, None]
+    lo, hi, w = _overlaps(n_near, k)
     j = np.arange(n_near, dtype=np.float64)[None, :]
-    lo = np.maximum(i * k, j)
-    hi = np.minimum(np.minimum((i + 1) * k, float(n_near)), j + 1)
-    w = np.clip(hi - lo, 0.0, None)
-    w[w < 1e-12] = 0.0
-    return w
+    return np.where(w > 0, w * ((lo + hi) / 2 - j - 0.5), 0.0)
+
+
+def pixel_slope(image: ArrayLike, axis: int, valid: ArrayLike | None = None) -> NDArray[np.float64]:
+    """Per-pixel slope of an image along one axis, from its valid neighbours.
+
+    Parameters
+    ----------
+    image : array_like, shape (H, W) or (H, W, C)
+        Values at invalid pixels are ignored (may be NaN).
+    axis : {0, 1}
+        0: along rows (``∂/∂r``), 1: along columns.
+    valid : array_like of bool, shape (H, W), optional
+        Pixels to use (default: all pixels whose channels are all finite).
+
+    Returns
+    -------
+    ndarray like ``image``, in value units per pixel
+        Central difference ``(x[j+1] − x[j−1]) / 2`` where both neighbours are
+        valid, one-sided ``x[j+1] − x[j]`` or ``x[j] − x[j−1]`` where only one
+        is (image borders included), 0 where none is and at invalid pixels.
+    """
+    x = np.asarray(image, dtype=np.float64)
+    if x.ndim not in (2, 3):
+        raise ValueError(f"image: expected shape (H, W) or (H, W, C), got {x.shape}")
+    if axis not in (0, 1):
+        raise ValueError(f"axis: expected 0 or 1, got {axis!r}")
+    v = _valid_mask(x, valid)
+    return _slope(np.where(v if x.ndim == 2 else v[..., None], x, 0.0), v, axis)
+
+
+def _slope(xz: NDArray[np.float64], v: NDArray[np.bool_], axis: int) -> NDArray[np.float64]:
+    """:func:`pixel_slope` of ``xz`` (zero at invalid pixels) with mask ``v`` (H, W)."""
+    x = np.moveaxis(xz, axis, 0)
+    m = np.moveaxis(v, axis, 0)
+    n = x.shape[0]
+    prev_ok = np.zeros_like(m)
+    next_ok = np.zeros_like(m)
+    prev_ok[1:] = m[:-1]
+    next_ok[:-1] = m[1:]
+    prev_ok &= m
+    next_ok &= m
+    xp = np.zeros_like(x)
+    xn = np.zeros_like(x)
+    if n > 1:
+        xp[1:] = x[:-1]
+        xn[:-1] = x[1:]
+    if x.ndim == 3:
+        prev_ok, next_ok = prev_ok[..., None], next_ok[..., None]
+    s = np.where(prev_ok & next_ok, (xn - xp) / 2,
+                 np.where(next_ok, xn - x, np.where(prev_ok, x - xp, 0.0)))
+    return np.moveaxis(s, 0, axis)
+
+
+def _valid_mask(x: NDArray[np.float64], valid: ArrayLike | None) -> NDArray[np.bool_]:
+    H, W = x.shape[:2]
+    finite = np.isfinite(x) if x.ndim == 2 else np.all(np.isfinite(x), axis=-1)
+    if valid is None:
+        return finite
+    v = np.asarray(valid, dtype=bool)
+    if v.shape != (H, W):
+        raise ValueError(f"valid: expected shape {(H, W)}, got {v.shape}")
+    return v & finite
+
+
+def _sandwich(wr: NDArray[np.float64], x: NDArray[np.float64], wc: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``wr @ x @ wcᵀ`` per channel: (H', W'[, C])."""
+    if x.ndim == 2:
+        return wr @ x @ wc.T
+    return np.einsum("ih,hwc,jw->ijc", wr, x, wc, optimize=True)
+
+
+def _box_integral(xz: NDArray[np.float64], v: NDArray[np.bool_], k: float) -> NDArray[np.float64]:
+    """Integral of the piecewise-constant image over each far footprint: ``W_r X W_cᵀ``."""
+    return _sandwich(area_weights(xz.shape[0], k), xz, area_weights(xz.shape[1], k))
+
+
+def _linear_integral(xz: NDArray[np.float64], v: NDArray[np.bool_], k: float) -> NDArray[np.float64]:
+    """Integral of the piecewise-linear image (with mixed term) over each far footprint:
+    ``W_r X W_cᵀ + M_r S_r W_cᵀ + W_r S_c M_cᵀ + M_r S_rc M_cᵀ``."""
+    H, W = xz.shape[:2]
+    wr, wc = area_weights(H, k), area_weights(W, k)
+    mr, mc = moment_weights(H, k), moment_weights(W, k)
+    sr = _slope(xz, v, 0)
+    sc = _slope(xz, v, 1)
+    # mixed slope ∂²/∂r∂c: the two orders agree without a mask; their mean keeps transposition symmetry
+    src = (_slope(sr, v, 1) + _slope(sc, v, 0)) / 2
+    out = _sandwich(wr, xz, wc)
+    if mr.any():
+        out = out + _sandwich(mr, sr, wc)
+    if mc.any():
+        out = out + _sandwich(wr, sc, mc)
+    if mr.any() and mc.any():
+        out = out + _sandwich(mr, src, mc)
+    return out
+
+
+#: Near-pixel reconstructions for :func:`area_average`: name -> function
+#: ``(image zeroed at invalid pixels (H, W[, C]), valid (H, W), k) -> integral over
+#: each far footprint (H', W'[, C])`` in value × near px².
+METHODS: dict[str, Callable[[NDArray[np.float64], NDArray[np.bool_], float], NDArray[np.float64]]] = {
+    "box": _box_integral,
+    "linear": _linear_integral,
+}
+
+
+def check_method(method: str, name: str = "method") -> str:
+    """``method`` if it names an entry of :data:`METHODS`, else ValueError listing them."""
+    if not isinstance(method, str) or method not in METHODS:
+        raise ValueError(f"{name}: expected one of {sorted(METHODS)}, got {method!r}")
+    return method
 
 
 def area_average(image: ArrayLike, ratio: float, valid: ArrayLike | None = None,
-                 min_coverage: float = 0.5) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+                 min_coverage: float = 0.5, *, method: str = "box"
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Masked area average of an image over the far pixels' footprints.
 
     Parameters
     ----------
     image : array_like, shape (H, W) or (H, W, C)
-        Near-resolution values.  Non-finite values (in any channel) mark the
-        pixel invalid, like ``valid = False``.
+        Near-resolution values (footprint means of the near pixels).
+        Non-finite values (in any channel) mark the pixel invalid, like
+        ``valid = False``.
     ratio : float
         ``k ≥ 1``.
     valid : array_like of bool, shape (H, W), optional
@@ -82,45 +247,36 @@ def area_average(image: ArrayLike, ratio: float, valid: ArrayLike | None = None,
     min_coverage : float in [0, 1]
         Far pixels whose valid-area fraction (valid near area / k²) is below
         this are NaN.
+    method : {"box", "linear"}
+        Reconstruction inside a near pixel (module doc, :data:`METHODS`):
+        uniform (default) or linear with neighbour slopes.
 
     Returns
     -------
     averaged : ndarray, shape (H', W') or (H', W', C)
-        ``H' = floor(H / k)``, ``W' = floor(W / k)``: the mean over the valid
-        part of each footprint, ``(W_r (v·X) W_cᵀ) / (W_r v W_cᵀ)``.
+        ``H' = floor(H / k)``, ``W' = floor(W / k)``: the mean of the
+        reconstruction over the valid part of each footprint; for ``"box"``
+        ``(W_r (v·X) W_cᵀ) / (W_r v W_cᵀ)``.
     coverage : ndarray, shape (H', W')
         Valid-area fraction in [0, 1].
     """
     k = check_ratio(ratio)
+    check_method(method)
     x = np.asarray(image, dtype=np.float64)
     if x.ndim not in (2, 3):
         raise ValueError(f"image: expected shape (H, W) or (H, W, C), got {x.shape}")
     if not 0.0 <= float(min_coverage) <= 1.0:
         raise ValueError(f"min_coverage: expected a value in [0, 1], got {min_coverage!r}")
     H, W = x.shape[:2]
-    finite = np.isfinite(x) if x.ndim == 2 else np.all(np.isfinite(x), axis=-1)
-    if valid is None:
-        v = finite
-    else:
-        v = np.asarray(valid, dtype=bool)
-        if v.shape != (H, W):
-            raise ValueError(f"valid: expected shape {(H, W)}, got {v.shape}")
-        v = v & finite
+    v = _valid_mask(x, valid)
     wr = area_weights(H, k)
     wc = area_weights(W, k)
-    vf = v.astype(np.float64)
     xz = np.where(v if x.ndim == 2 else v[..., None], x, 0.0)
-    den = wr @ vf @ wc.T
-    if x.ndim == 2:
-        num = wr @ xz @ wc.T
-    else:
-        num = np.einsum("ih,hwc,jw->ijc", wr, xz, wc, optimize=True)
+    den = wr @ v.astype(np.float64) @ wc.T
+    num = METHODS[method](xz, v, k)
     coverage = den / (k * k)
     keep = (coverage >= min_coverage - 1e-12) & (den > 0)
     with np.errstate(divide="ignore", invalid="ignore"):
         out = num / (den if x.ndim == 2 else den[..., None])
-    if x.ndim == 2:
-        out[~keep] = np.nan
-    else:
-        out[~keep] = np.nan
+    out[~keep] = np.nan
     return out, np.clip(coverage, 0.0, 1.0)

@@ -86,6 +86,30 @@ def test_invalid_near_pixels_masked():
     assert np.isfinite(d[1:, 1:]).all()
 
 
+@pytest.mark.parametrize("ratio", [1.5, 4 / 3, 2.0])
+def test_method_passed_through(ratio):
+    n, albedo = rough(shape=(24, 24), seed=6, slope=0.3)
+    images = np.stack([albedo * np.maximum(0, n @ L)[..., None] for L in RIG])
+    images[:2, 5, 7] = 0.0                                            # one invalid near pixel
+    res = cps.solve(images, RIG, dark=0.0)
+    near = relight.render(res, NEW)
+    d = predict.direct(res, NEW, ratio, method="linear")
+    np.testing.assert_allclose(d, area_average(near, ratio, valid=res.valid, method="linear")[0], atol=1e-12)
+    s = predict.surface(res, ratio, method="linear")
+    for attr in ("p", "q", "albedo"):
+        np.testing.assert_allclose(getattr(s, attr),
+                                   area_average(getattr(res, attr), ratio, valid=res.valid, method="linear")[0],
+                                   atol=1e-12)
+    np.testing.assert_allclose(predict.via_surface(res, NEW, ratio, method="linear"),
+                               relight.render(s, NEW), atol=1e-12)
+    box = predict.direct(res, NEW, ratio)
+    if ratio == 2.0:                                                  # identical at integer ratios
+        np.testing.assert_array_equal(d, box)
+        np.testing.assert_array_equal(s.p, predict.surface(res, ratio).p)
+    else:
+        assert np.nanmax(np.abs(d - box)) > 1e-3
+
+
 def test_psf():
     x = np.full((12, 13, 3), 0.4)
     x[5, 6] = np.nan
@@ -124,7 +148,11 @@ def test_bad_input():
             f(res, NEW, 2, psf=np.ones(3))
         with pytest.raises(ValueError, match="min_coverage"):
             f(res, NEW, 2, min_coverage=2.0)
+        with pytest.raises(ValueError, match=r"method: expected one of \['box', 'linear'\]"):
+            f(res, NEW, 2, method="bilinear")
     with pytest.raises(ValueError, match="ratio"):
         predict.surface(res, 0.99)
     with pytest.raises(ValueError, match="ratio"):
         predict.surface(res, np.inf)
+    with pytest.raises(ValueError, match="method"):
+        predict.surface(res, 2, method="Box")
