@@ -106,7 +106,7 @@ def _via_surface(surf: predict.SurfacePrediction, light: np.ndarray, options: di
 
 def surface_prediction(ctx: Context, texture: str, near: str, far: str) -> predict.SurfacePrediction:
     """:func:`pbrtex.predict.surface` of the near CPS at ratio ``d_far/d_near`` (cached)."""
-    opts = {k: v for k, v in ctx.config["predict"].items() if k == "min_coverage"}
+    opts = {k: v for k, v in ctx.config["predict"].items() if k in ("min_coverage", "method")}
     return ctx.memo(("surface", texture, near, far),
                     lambda: predict.surface(ctx.cps(texture, near), ctx.ratio(texture, near, far), **opts))
 
