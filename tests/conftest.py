@@ -164,3 +164,20 @@ def exact_dataset(tmp_path_factory) -> Path:
 def exact_dataset_ab(tmp_path_factory) -> Path:
     """Like ``exact_dataset`` but with distances A and B only and no truth."""
     return make_exact_dataset(tmp_path_factory.mktemp("exact_ab") / "ds", distances=("A", "B"), truth=False)
+
+
+@pytest.fixture(scope="module")
+def llvm():
+    """Select Mitsuba's ``llvm_ad_rgb`` variant, or skip the module if no usable LLVM.
+
+    Rendering test modules use it through ``pytestmark`` or as a fixture argument.
+    Selecting the variant early also initialises Dr.Jit's LLVM backend in this
+    process before any test points ``DRJIT_LIBLLVM_PATH`` elsewhere (it is read
+    once, on first use).
+    """
+    from pbrtex import render as R
+
+    ok, msg = R.llvm_status()
+    if not ok:
+        pytest.skip(f"llvm_ad_rgb unusable here: {msg}")
+    R.select_variant("llvm_ad_rgb")

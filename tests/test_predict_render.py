@@ -62,11 +62,7 @@ def smooth_tile(n: int = 160, s: float = 0.005, seed: int = 4) -> R.HeightTile:
 
 
 @pytest.fixture(scope="module")
-def renders():
-    ok, msg = R.llvm_status()
-    if not ok:
-        pytest.skip(f"llvm_ad_rgb unusable here: {msg}")
-    R.select_variant("llvm_ad_rgb")
+def renders(llvm):
     tile = smooth_tile()
     settings = R.RenderSettings(spp=SPP)
     near = R.load_scene(tile, R.View((N, N), F, "orthographic", 1.0), settings, margin=0.05)

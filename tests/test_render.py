@@ -22,7 +22,7 @@ import pytest
 from pbrtex import render as R
 from pbrtex.conventions import gradient_from_normal, light_vector, mitsuba_direction, normal_from_gradient
 
-pytestmark = pytest.mark.render
+pytestmark = [pytest.mark.render, pytest.mark.usefixtures("llvm")]
 
 E = np.pi
 ELEV = np.radians(55.0)
@@ -52,12 +52,6 @@ def waves(n: int = 96, s: float = 0.005, slope: float = 0.25, speckle: float = 0
     return R.HeightTile(h.astype(np.float32), np.clip(alb, 0, 1).astype(np.float32), s)
 
 
-@pytest.fixture(scope="module", autouse=True)
-def llvm():
-    ok, msg = R.llvm_status()
-    if not ok:
-        pytest.skip(f"llvm_ad_rgb unusable here: {msg}")
-    R.select_variant("llvm_ad_rgb")
 
 
 def lambert(a_p: float, light: np.ndarray) -> np.ndarray:

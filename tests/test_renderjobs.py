@@ -15,7 +15,7 @@ from pbrtex import renderjobs as RJ
 from pbrtex.cli import main
 from pbrtex.rig import load_rig
 
-pytestmark = pytest.mark.render
+pytestmark = [pytest.mark.render, pytest.mark.usefixtures("llvm")]
 
 TINY = """
 name = "tiny"
@@ -36,14 +36,6 @@ seed = 3
 """
 
 
-@pytest.fixture(scope="module", autouse=True)
-def llvm():
-    ok, msg = R.llvm_status()
-    if not ok:
-        pytest.skip(f"llvm_ad_rgb unusable here: {msg}")
-    # initialise Dr.Jit's LLVM backend in this process before any test points
-    # DRJIT_LIBLLVM_PATH elsewhere (it is read once, on first use)
-    R.select_variant("llvm_ad_rgb")
 
 
 @pytest.fixture(scope="module")
