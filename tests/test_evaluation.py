@@ -61,6 +61,22 @@ def test_table_6_1_schema_and_exact_prediction(exact):
     assert np.isfinite(t[GROUP_COLS].to_numpy()).all()
 
 
+def test_thesis_rows_average_their_own_region(exact):
+    """Each row of Tables 6.1/6.4 is the mean of its detail rows over the region the caption names
+    (tB vs BB over the full view, not mixed with the same comparison over the registered A view)."""
+    _, _, tables = exact
+    for name, rows in (("table_6_1", pr.TABLE_6_1_ROWS), ("table_6_4", pr.TABLE_6_4_ROWS)):
+        t = tables[name].frame
+        d = tables[name + "_detail"].frame
+        for approach, region in rows:
+            sel = d.loc[(d["comparison"] == approach) & (d["region"] == region), "mse"]
+            assert len(sel) > 0, (name, approach, region)
+            assert _row(t, approach=approach)["overall_avg"] == pytest.approx(sel.mean(), rel=1e-12)
+        # the same comparison over another region exists and differs, so mixing would show
+        other = d.loc[(d["comparison"] == rows[0][0]) & (d["region"] != "full"), "mse"]
+        assert len(other) > 0 and other.mean() != pytest.approx(_row(t, approach=rows[0][0])["overall_avg"], rel=1e-9)
+
+
 def test_table_6_1_detail_long_form(exact):
     _, _, tables = exact
     d = tables["table_6_1_detail"].frame

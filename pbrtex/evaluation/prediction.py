@@ -425,14 +425,29 @@ def cps_truth_records(ctx: Context, texture: str, d: str) -> dict[str, Any]:
 
 # ---------------------------------------------------------------- table builders
 
+#: (approach, region) of each thesis-table row: the same-distance row over the full far view, each
+#: prediction over the registered region of the far view that its near view covers.
+TABLE_6_1_ROWS = [("tB vs BB", "full"), ("tB vs imaAB", "A view"), ("tB vs surAB", "A view")]
+TABLE_6_4_ROWS = [("tC vs CC", "full"), ("tC vs AC", "A view"), ("tC vs BC", "B view")]
+
 _IMAGE_CAPTION = ("Mean squared colour difference ΔE*uv (CIE 1976 L*u*v*, white = radiance {w:g}) per image, "
                   "then mean and population std over textures × test tilts, by texture group.")
 
 
-def _image_table(name: str, rows: list[dict[str, Any]], approaches: list[str], caption: str) -> Table:
-    long = pd.DataFrame(rows, columns=IMAGE_COLUMNS)
-    long = long.loc[long["comparison"].isin(approaches)].rename(columns={"comparison": "approach"})
-    frame = group_summary(long, "mse", ["approach"], order=[(a,) for a in approaches])
+def _select(rows: list[dict[str, Any]], order: list[tuple[str, str]]) -> pd.DataFrame:
+    """Long-form rows whose (comparison, region) is in ``order``; comparison renamed ``approach``."""
+    long = pd.DataFrame(rows, columns=IMAGE_COLUMNS).rename(columns={"comparison": "approach"})
+    keys = set(order)
+    return long.loc[[(a, r) in keys for a, r in zip(long["approach"], long["region"])]]
+
+
+def _image_table(name: str, rows: list[dict[str, Any]], order: list[tuple[str, str]], caption: str) -> Table:
+    """Thesis-form table, one row per approach, each over its own region (``(approach, region)`` pairs).
+
+    The same comparison name can occur for several regions (``tB vs BB`` over the full view and over
+    the registered A view); selecting on the pair keeps each row over the region its caption names.
+    """
+    frame = group_summary(_select(rows, order), "mse", ["approach"], order=[(a,) for a, _ in order])
     return Table(name, frame, caption=caption, key=("approach",))
 
 
@@ -442,10 +457,7 @@ def _detail_table(name: str, rows: list[dict[str, Any]], caption: str) -> Table:
 
 
 def _split_table(name: str, rows: list[dict[str, Any]], order: list[tuple[str, str]], caption: str) -> Table:
-    long = pd.DataFrame(rows, columns=IMAGE_COLUMNS).rename(columns={"comparison": "approach"})
-    keys = set(order)
-    sel = [(a, r) in keys for a, r in zip(long["approach"], long["region"])]
-    frame = group_summary(long.loc[sel], "mse", ["approach", "region"], order=order)
+    frame = group_summary(_select(rows, order), "mse", ["approach", "region"], order=order)
     return Table(name, frame, caption=caption, key=("approach", "region"))
 
 
@@ -516,7 +528,7 @@ def _run_6_3_1(ctx: Context) -> Result:
     cap = (_IMAGE_CAPTION.format(w=ctx.white_radiance) +
            " tB vs BB: test images at B against B's CPS relit for the test light, full view (thesis 6.3.1).")
     res = Result(skipped=skipped, tables=[
-        _image_table("table_6_1", rows, ["tB vs BB"], cap),
+        _image_table("table_6_1", rows, TABLE_6_1_ROWS[:1], cap),
         _detail_table("table_6_1_detail", rows, "Per test image: " + cap +
                       " The naive row compares each test image with the captured image at the naive tilt."),
     ])
@@ -553,7 +565,7 @@ def _run_6_3_2(ctx: Context) -> Result:
                  "idealB vs BB compares the CPS rendering with the ideal one. "
                  "Mean squares of ΔE are not additive: the parts bound, not sum to, the total.")
     tables = [
-        _image_table("table_6_1", full + region, ["tB vs BB", "tB vs imaAB", "tB vs surAB"], cap),
+        _image_table("table_6_1", full + region, TABLE_6_1_ROWS, cap),
         _detail_table("table_6_1_detail", full + region, "Per test image and comparison: " + cap),
         _split_table("table_6_1_split", region, split_order, split_cap),
         _registration_table(ctx, _pairs_for(ctx, ts, [("A", "B")])),
@@ -681,7 +693,7 @@ def _run_6_3_4(ctx: Context) -> Result:
                  "model (tC vs idealC, with cast shadows put back: tC vs idealC×lit) and the CPS rendering against the ideal one "
                  "(idealC vs CC); see table_6_1_split for what the ideal model is. Not additive.")
     res = Result(skipped=skipped, tables=[
-        _image_table("table_6_4", full + region, ["tC vs CC", "tC vs AC", "tC vs BC"], cap),
+        _image_table("table_6_4", full + region, TABLE_6_4_ROWS, cap),
         _detail_table("table_6_4_detail", full + region, "Per test image and comparison: " + cap),
         _split_table("table_6_4_split", region, split_order, split_cap),
         _registration_table(ctx, _pairs_for(ctx, ts, [("A", "C"), ("B", "C")])),
