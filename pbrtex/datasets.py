@@ -37,6 +37,7 @@ Roles of an image: ``photometric`` (the CPS set), ``test``, ``reference``
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
@@ -83,6 +84,11 @@ def truth_relpath(texture: str, distance: str, name: str,
     return f"{texture}/{distance}/truth/{name}.exr"
 
 
+def _natural_key(name: str) -> list[tuple[int, int | str]]:
+    """Sort key comparing digit runs as numbers: ``T2 < T10``."""
+    return [(0, int(part)) if part.isdigit() else (1, part) for part in re.findall(r"\d+|\D+", name)]
+
+
 def _tkey(elevation_deg: float, tilt_deg: float) -> tuple[int, int]:
     return int(round(elevation_deg)), int(round(tilt_deg)) % 360
 
@@ -102,8 +108,8 @@ class Dataset:
     # ------------------------------------------------------------- queries
     @property
     def textures(self) -> list[str]:
-        """Texture ids in manifest order."""
-        return list(self.manifest.get("textures", {}))
+        """Texture ids in natural order (``T2`` before ``T10``; manifests store keys sorted as text)."""
+        return sorted(self.manifest.get("textures", {}), key=_natural_key)
 
     def group(self, texture: str) -> str | None:
         """Group (``isotropic``, ``directional``, ``rough``) or None if unknown."""
@@ -253,8 +259,18 @@ def load(path: str | os.PathLike[str]) -> Dataset:
     records = manifest.get("files")
     if not isinstance(records, list) or not records:
         raise DatasetError(f"{mpath}: lists no files")
+    if not isinstance(manifest.get("textures", {}), dict):
+        raise DatasetError(f"{mpath}: 'textures' must be a mapping of texture id to its description")
     for i, r in enumerate(records):
+        if not isinstance(r, dict):
+            raise DatasetError(f"{mpath}: file record {i} is not a JSON object")
         for k in ("path", "kind", "texture", "distance"):
             if k not in r:
                 raise DatasetError(f"{mpath}: file record {i} lacks {k!r}")
+        needs = (("elevation_deg", "tilt_deg", "camera_distance") if r["kind"] == "image" else
+                 ("elevation_deg", "tilt_deg") if r.get("name") == "lit" else ())
+        for k in needs:
+            v = r.get(k)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or v != v:
+                raise DatasetError(f"{mpath}: file record {i} ({r['path']}): {k!r} must be a number, got {v!r}")
     return Dataset(root=root, manifest=manifest, _records=records)
