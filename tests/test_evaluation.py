@@ -232,6 +232,24 @@ def test_unknown_ids_and_config():
         ev.make_config({"registration": "magic"})
 
 
+@pytest.mark.parametrize("config, words", [
+    ({"pdf_bins": None}, "pdf_bins=None"),
+    ({"pdf_range": 3}, "pdf_range=3"),
+    ({"predict": {"foo": 1}}, r"config\['predict'\]: unknown option\(s\) \['foo'\]"),
+    ({"register": {"bar": 1}}, r"config\['register'\]: unknown option\(s\) \['bar'\]"),
+    ({"naive_tilt_deg": None}, "naive_tilt_deg"),
+    ({"elevation_deg": "55"}, "elevation_deg"),
+    ({"figure_textures": "T1"}, "figure_textures"),
+])
+def test_bad_config_values_are_evaluation_errors(config, words):
+    """Wrong types in --config stop with an EvaluationError naming the key, not a TypeError later."""
+    with pytest.raises(ev.EvaluationError, match=words):
+        ev.make_config(config)
+    # the options the library functions take are accepted
+    ev.make_config({"predict": {"method": "linear", "min_coverage": 0.3}, "registration_window": None,
+                    "register": {"max_shift": 4}})
+
+
 def test_group_summary_and_merge():
     import pandas as pd
 

@@ -55,6 +55,8 @@ from typing import Any, Callable, Iterable, Mapping
 import numpy as np
 
 from .. import cps as _cps
+from .. import predict as _predict
+from .. import register as _register
 from ..datasets import Dataset, DatasetError
 from .tables import Table, merge_tables
 
@@ -170,6 +172,21 @@ def make_config(config: Mapping[str, Any] | None) -> dict[str, Any]:
     for k in ("cps", "predict", "register"):
         if not isinstance(out[k], Mapping):
             raise EvaluationError(f"config[{k!r}]: expected a mapping of options, got {out[k]!r}")
+    for k, known in (("predict", _keyword_options(_predict.direct)),
+                     ("register", _keyword_options(_register.find_shift) - {"valid_a", "valid_b"})):
+        unknown = sorted(set(out[k]) - known)
+        if unknown:
+            raise EvaluationError(f"config[{k!r}]: unknown option(s) {unknown}; known: {sorted(known)}")
+    for k in ("naive_tilt_deg", "figure_tilt_deg", "elevation_deg"):
+        v = out[k]
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v)):
+            raise EvaluationError(f"config[{k!r}]: expected a number{'' if k == 'naive_tilt_deg' else ' or null'}, "
+                                  f"got {v!r}")
+    if out["naive_tilt_deg"] is None:
+        raise EvaluationError("config['naive_tilt_deg']: expected a number, got None")
+    ft = out["figure_textures"]
+    if ft is not None and (isinstance(ft, str) or not all(isinstance(t, str) for t in ft)):
+        raise EvaluationError(f"config['figure_textures']: expected a list of texture ids or null, got {ft!r}")
     if out["registration"] not in _REGISTRATION_METHODS:
         raise EvaluationError(f"config['registration']: expected one of {_REGISTRATION_METHODS}, "
                               f"got {out['registration']!r}")
@@ -182,12 +199,25 @@ def make_config(config: Mapping[str, Any] | None) -> dict[str, Any]:
     wr = out["white_radiance"]
     if wr is not None and not (isinstance(wr, (int, float)) and np.isfinite(wr) and wr > 0):
         raise EvaluationError(f"config['white_radiance']: expected a number > 0 or null, got {wr!r}")
-    if int(out["pdf_bins"]) < 1 or len(out["pdf_range"]) != 2 or not out["pdf_range"][1] > out["pdf_range"][0]:
-        raise EvaluationError(f"config: bad PDF binning {out['pdf_bins']!r} on {out['pdf_range']!r}")
+    bins, rng = out["pdf_bins"], out["pdf_range"]
+    ok_bins = isinstance(bins, int) and not isinstance(bins, bool) and bins >= 1
+    ok_rng = (isinstance(rng, (list, tuple)) and len(rng) == 2
+              and all(isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x) for x in rng)
+              and rng[1] > rng[0])
+    if not (ok_bins and ok_rng):
+        raise EvaluationError(f"config: bad PDF binning pdf_bins={bins!r} (an integer >= 1) on "
+                              f"pdf_range={rng!r} (two increasing numbers)")
     recognition_config(out)
     for k, defaults in (("recognition", RECOGNITION_DEFAULTS), ("appendix", APPENDIX_DEFAULTS)):
         out[k] = {**copy.deepcopy(defaults), **(out[k] or {})}
     return out
+
+
+def _keyword_options(func: Callable[..., Any]) -> set[str]:
+    """Names of a function's keyword-only parameters (the options a config section may set)."""
+    import inspect
+
+    return {n for n, p in inspect.signature(func).parameters.items() if p.kind is p.KEYWORD_ONLY}
 
 
 def _find_key(obj: Any, key: str) -> Any:
