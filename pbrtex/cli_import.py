@@ -96,11 +96,7 @@ def import_(src: Path, out: Path | None, mapping: Path | None, gamma: str, bits:
 @click.option("--format", "fmt", type=click.Choice(["png", "tiff"]), default="png", show_default=True)
 @click.option("--force", is_flag=True, help="Replace an existing real-format database at --out.")
 def export(dataset: Path, out: Path, bits: str, gamma: str, fmt: str, force: bool) -> None:
-    """Write the pbrtex DATASET as a real-format database (the inverse of ``pbrtex import``).
-
-    Not registered in the command group yet: ``pbrtex.cli`` needs
-    ``("pbrtex.cli_import", "export")`` in its list.
-    """
+    """Write the pbrtex DATASET as a real-format database (the inverse of ``pbrtex import``)."""
     import warnings
 
     with warnings.catch_warnings(record=True) as caught:

@@ -1020,8 +1020,8 @@ def load_mapping(path: str | os.PathLike[str] | Mapping[str, Any]) -> dict[str, 
                 raise DatabaseError(f"{where}: texture {t!r} is in groups {tex_group[str(t)]!r} and {g!r}")
             tex_group[str(t)] = str(g)
     ignore = m.get("ignore", [])
-    if not isinstance(ignore, list):
-        raise DatabaseError(f"{where}: ignore must be a list of glob patterns")
+    if not isinstance(ignore, list) or not all(isinstance(g, str) for g in ignore):
+        raise DatabaseError(f"{where}: ignore must be a list of glob patterns (strings), got {ignore!r}")
     out = dict(m)
     out["_compiled"] = compiled
     out["_tex_group"] = tex_group

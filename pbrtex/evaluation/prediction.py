@@ -276,15 +276,9 @@ def _predicted_cps(ctx: Context, texture: str, near: str, far: str) -> _cps.CPSR
         k = ctx.ratio(texture, near, far)
         lights = ctx.photometric_lights(texture, far)
         imgs = np.stack([predict.direct(res_n, L, k, **ctx.config["predict"]) for L in lights])
-        bad = ~np.isfinite(imgs).all(axis=(0, 3))
-        out = _cps.solve(np.where(bad[None, ..., None], 0.0, imgs), lights, **ctx.config["cps"])
-        if bad.any():
-            valid = out.valid & ~bad
-            nan = np.where(valid, 1.0, np.nan)
-            out = _cps.CPSResult(albedo=out.albedo * nan[..., None], normal=out.normal * nan[..., None],
-                                 p=out.p * nan, q=out.q * nan, valid=valid, code=out.code,
-                                 residual=out.residual, lights=out.lights, method=out.method)
-        return out
+        good = np.isfinite(imgs).all(axis=(0, 3))
+        # far pixels that could not be predicted are masked out (not fed to CPS as black pixels)
+        return _cps.solve(np.where(good[None, ..., None], imgs, 0.0), lights, mask=good, **ctx.config["cps"])
 
     return ctx.memo(("ima_cps", texture, near, far), compute)
 
