@@ -37,7 +37,10 @@ def test_thesis_rig_loads():
     r = load_rig(SCENES / "thesis.toml")
     assert r.name == "thesis"
     assert r.textures == tuple(f"T{i}" for i in range(1, 26))
-    assert r.image_size == (400, 400)
+    assert r.image_size == (408, 408)
+    for k in (1.5, 2.0, 4 / 3):  # near views sit on whole far pixels (integral offsets)
+        off = (r.image_size[0] - r.image_size[0] / k) / 2
+        assert abs(off - round(off)) < 1e-9, k
     assert r.test_tilts_deg == tuple(float(t) for t in range(0, 360, 15))
     assert 3 * 133 <= min(r.image_size)  # 9 sub-images of 133x133 fit (thesis protocol)
     assert list(r.distances) == ["A", "B", "C"]
