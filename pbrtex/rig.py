@@ -137,6 +137,35 @@ class Rig:
         """Distance of ``label`` relative to the nearest camera (``d/d_near``)."""
         return self._ratio(label) / next(iter(self.distances.values()))
 
+    def view_offsets(self) -> dict[tuple[str, str], tuple[float, float]]:
+        """Where each nearer view starts inside each farther image, in far pixels.
+
+        Cameras share the optical axis, so the near view (``H/k`` far pixels,
+        ``k = d_far/d_near``) sits centred in the far image, starting at
+        ``((H − H/k)/2, (W − W/k)/2)``.  Only integral offsets put the near
+        view's far-pixel grid (:mod:`pbrtex.resample`) on the far camera's
+        pixels; a fractional one leaves a sub-pixel misalignment that an integer
+        registration cannot remove.
+
+        Returns
+        -------
+        dict of (near, far) label pairs -> (row, col) offsets
+        """
+        h, w = self.image_size
+        out = {}
+        labels = self.labels
+        for i, near in enumerate(labels):
+            for far in labels[i + 1:]:
+                k = self.ratio(far) / self.ratio(near)
+                out[(near, far)] = ((h - h / k) / 2.0, (w - w / k) / 2.0)
+        return out
+
+    def misaligned_views(self, tol: float = 1e-6) -> list[str]:
+        """Human-readable list of the view offsets that are not whole far pixels."""
+        return [f"{n}->{f} starts at ({r:g}, {c:g}) far pixels"
+                for (n, f), (r, c) in self.view_offsets().items()
+                if abs(r - round(r)) > tol or abs(c - round(c)) > tol]
+
     def footprint_at(self, label: str) -> float:
         """Pixel footprint (world units) of the camera at ``label``."""
         return self.footprint * self.ratio(label)

@@ -229,3 +229,13 @@ def test_rig_is_frozen():
     with pytest.raises(Exception):
         r.spp = 3  # type: ignore[misc]
     assert rigmod.default_rig_path() == SCENES / "default.toml"
+
+
+def test_view_offsets_hand_worked():
+    r = load_rig(overrides={"image_size": [400, 400]})
+    off = r.view_offsets()
+    assert off[("A", "C")] == (100.0, 100.0)               # (400 - 200) / 2
+    assert off[("A", "B")][0] == pytest.approx(200 / 3)    # (400 - 266.67) / 2
+    assert off[("B", "C")] == (50.0, 50.0)                 # (400 - 300) / 2
+    assert [m.split(" ")[0] for m in r.misaligned_views()] == ["A->B"]
+    assert load_rig(overrides={"image_size": [96, 96]}).misaligned_views() == []
