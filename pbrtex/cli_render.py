@@ -33,17 +33,17 @@ def render(rig: str | None, out: str, textures: str | None, variant: str | None,
 
     overrides = {"textures": textures, "variant": variant, "seed": seed}
     r = load_rig(rig, overrides)
-    bad = r.misaligned_views()
-    if bad:
-        click.echo(f"pbrtex: warning: image_size {list(r.image_size)}: the near views do not sit on whole far "
-                   f"pixels ({'; '.join(bad)}); predictions compared with the far images will be misaligned by "
-                   "a fraction of a pixel (a multiple of 24 px suits ratios 1.5, 2 and 4/3)", err=True)
     t0 = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RuntimeWarning)
         active = resolve_variant(r.variant)
     for w in caught:
         click.echo(f"pbrtex: warning: {w.message}", err=True)
+    bad = r.misaligned_views()
+    if bad:
+        click.echo(f"pbrtex: warning: image_size {list(r.image_size)}: the near views do not sit on whole far "
+                   f"pixels ({'; '.join(bad)}); predictions compared with the far images will be misaligned by "
+                   "a fraction of a pixel (a multiple of 24 px suits ratios 1.5, 2 and 4/3)", err=True)
     manifest, results = render_dataset(r, out, variant=active, workers=workers or default_workers(), force=force,
                                        progress=not quiet and sys.stderr.isatty())
     n_img = sum(x.rendered for x in results)
