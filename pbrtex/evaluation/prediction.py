@@ -609,25 +609,39 @@ def _shape_captions(ctx: Context) -> tuple[str, str]:
     return _SHAPE_CAPTION.format(bins=int(ctx.config["pdf_bins"]), lo=lo, hi=hi), _AASR_CAPTION
 
 
-def _run_6_3_3(ctx: Context) -> Result:
+def _shape_experiment(ctx: Context, exp: Experiment, desc: str, specs: list[tuple[str, str, str, str]],
+                      tables: tuple[str, str], ref: str, figure_stem: str) -> Result:
+    """Shape experiment (6.3.3 / 6.3.5): PDF, per-pixel and AASR errors of predictions against the far CPS.
+
+    ``specs`` lists ``(near, far, method, label)`` per prediction; ``tables`` names the shape and AASR
+    tables (the shape table's ``_detail`` companion is added).
+    """
     ts, vals, skipped = _over_textures(
-        ctx, "6.3.3", ctx.textures_for(EXP_6_3_3.requires), "6.3.3 shape prediction A->B",
-        lambda t: [shape_records(ctx, t, "A", "B", "ima", "imaAB"), shape_records(ctx, t, "A", "B", "sur", "surAB")])
+        ctx, exp.id, ctx.textures_for(exp.requires), desc,
+        lambda t: [shape_records(ctx, t, n, f, m, label) for n, f, m, label in specs])
     recs = [r for v in vals for r in v]
     shape_cap, aasr_cap = _shape_captions(ctx)
-    preds = ["imaAB", "surAB"]
+    preds = [label for *_, label in specs]
+    shape_name, aasr_name = tables
+    res = Result(skipped=skipped, tables=[
+        _shape_table(shape_name, recs, preds, shape_cap + ref),
+        _aasr_table(aasr_name, recs, preds, aasr_cap + ref),
+        Table(f"{shape_name}_detail", pd.DataFrame(recs, columns=SHAPE_COLUMNS), caption="Per texture: " + shape_cap + ref,
+              key=("texture", "prediction")),
+        _registration_table(ctx, _pairs_for(ctx, ts, sorted({(n, f) for n, f, _, _ in specs}))),
+    ])
+    far = specs[0][1]
+    res.figures += _pdf_figures(ctx, ctx.figure_textures(ts), specs[0][0], far, [(m, label) for _, _, m, label in specs],
+                                figure_stem, nears={label: n for n, _, _, label in specs})
+    return res
+
+
+def _run_6_3_3(ctx: Context) -> Result:
     ref = (" Reference: CPS at B. imaAB: CPS applied to the direct predictions at B's photometric lights; "
            "surAB: the surface prediction (footprint means of A's p, q).")
-    res = Result(skipped=skipped, tables=[
-        _shape_table("table_6_2", recs, preds, shape_cap + ref),
-        _aasr_table("table_6_3", recs, preds, aasr_cap + ref),
-        Table("table_6_2_detail", pd.DataFrame(recs, columns=SHAPE_COLUMNS), caption="Per texture: " + shape_cap + ref,
-              key=("texture", "prediction")),
-        _registration_table(ctx, _pairs_for(ctx, ts, [("A", "B")])),
-    ])
-    res.figures += _pdf_figures(ctx, ctx.figure_textures(ts), "A", "B",
-                                [("ima", "imaAB"), ("sur", "surAB")], "fig_6_8")
-    return res
+    return _shape_experiment(ctx, EXP_6_3_3, "6.3.3 shape prediction A->B",
+                             [("A", "B", "ima", "imaAB"), ("A", "B", "sur", "surAB")],
+                             ("table_6_2", "table_6_3"), ref, "fig_6_8")
 
 
 def _pdf_figures(ctx: Context, textures: list[str], near: str, far: str, methods: list[tuple[str, str]],
@@ -702,23 +716,10 @@ def _run_6_3_4(ctx: Context) -> Result:
 
 
 def _run_6_3_5(ctx: Context) -> Result:
-    ts, vals, skipped = _over_textures(
-        ctx, "6.3.5", ctx.textures_for(EXP_6_3_5.requires), "6.3.5 shape prediction A,B->C",
-        lambda t: [shape_records(ctx, t, "A", "C", "sur", "AC"), shape_records(ctx, t, "B", "C", "sur", "BC")])
-    recs = [r for v in vals for r in v]
-    shape_cap, aasr_cap = _shape_captions(ctx)
-    preds = ["AC", "BC"]
     ref = " Reference: CPS at C. AC, BC: surface predictions from A's and B's CPS (thesis 6.3.5)."
-    res = Result(skipped=skipped, tables=[
-        _shape_table("table_6_5", recs, preds, shape_cap + ref),
-        _aasr_table("table_6_6", recs, preds, aasr_cap + ref),
-        Table("table_6_5_detail", pd.DataFrame(recs, columns=SHAPE_COLUMNS), caption="Per texture: " + shape_cap + ref,
-              key=("texture", "prediction")),
-        _registration_table(ctx, _pairs_for(ctx, ts, [("A", "C"), ("B", "C")])),
-    ])
-    res.figures += _pdf_figures(ctx, ctx.figure_textures(ts), "A", "C", [("sur", "AC"), ("sur", "BC")],
-                                "fig_pdf_C", nears={"AC": "A", "BC": "B"})
-    return res
+    return _shape_experiment(ctx, EXP_6_3_5, "6.3.5 shape prediction A,B->C",
+                             [("A", "C", "sur", "AC"), ("B", "C", "sur", "BC")],
+                             ("table_6_5", "table_6_6"), ref, "fig_pdf_C")
 
 
 _TRUTH_CPS_MEASURES = ("angular_error_deg", "p_mse", "q_mse", "albedo_rel_error", "valid_fraction",
