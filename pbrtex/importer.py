@@ -1325,13 +1325,7 @@ def plan_import(src: str | os.PathLike[str], options: ImportOptions | None = Non
         planned = []
         for r in rs:
             p = _resolve(src, r.path)
-            if not p.is_file():
-                raise DatabaseError(f"{r.at}: file not found: {p}")
-            try:
-                info = probe_image(p)
-            except (ValueError, OSError, io.PbrtexIOError) as exc:
-                raise DatabaseError(f"{r.at}: {p} does not decode: {exc}") from None
-            _check_bits(info, opts.bits, f"{r.at}: {p}")
+            info = _probe_checked(p, opts.bits, r.at)
             dr = _match_side(dist_rows, r, dist_where)
             if dr is None:
                 raise DatabaseError(f"{r.at}: no camera distance for distance label {r.distance!r} in {dist_where} "
@@ -1361,13 +1355,7 @@ def plan_import(src: str | os.PathLike[str], options: ImportOptions | None = Non
                 used_flats.add(id(fr))
                 fp = _resolve(src, fr.values["path"])
                 fw = f"{_where(src / 'flatfield.csv', fr.line)} ({fr.values['path']})"
-                if not fp.is_file():
-                    raise DatabaseError(f"{fw}: file not found: {fp}")
-                try:
-                    finfo = probe_image(fp)
-                except (ValueError, OSError, io.PbrtexIOError) as exc:
-                    raise DatabaseError(f"{fw}: {fp} does not decode: {exc}") from None
-                _check_bits(finfo, opts.bits, f"{fw}: {fp}")
+                finfo = _probe_checked(fp, opts.bits, fw)
                 if finfo.shape != info.shape:
                     raise DatabaseError(f"{fw}: flat field is {finfo.shape[0]}×{finfo.shape[1]} but {r.at} is "
                                         f"{info.shape[0]}×{info.shape[1]}")
@@ -1433,6 +1421,18 @@ def plan_import(src: str | os.PathLike[str], options: ImportOptions | None = Non
         if (src / name).is_file():
             config.setdefault("source_sha256", {})[name] = io.sha256_file(src / name)
     return ImportPlan(src, opts, textures, groups, config)
+
+
+def _probe_checked(path: Path, bits: int, where: str) -> ImageInfo:
+    """:func:`probe_image` of a file that must exist, decode and match the declared bit depth."""
+    if not path.is_file():
+        raise DatabaseError(f"{where}: file not found: {path}")
+    try:
+        info = probe_image(path)
+    except (ValueError, OSError, io.PbrtexIOError) as exc:
+        raise DatabaseError(f"{where}: {path} does not decode: {exc}") from None
+    _check_bits(info, bits, f"{where}: {path}")
+    return info
 
 
 def _check_bits(info: ImageInfo, bits: int, where: str) -> None:
