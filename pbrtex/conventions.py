@@ -39,6 +39,8 @@ __all__ = [
     "pixel_centres",
     "tilt_difference",
     "image_key",
+    "tilt_key_deg",
+    "elevation_key_deg",
 ]
 
 
@@ -218,12 +220,31 @@ def tilt_difference(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
     return np.minimum(d, 2 * np.pi - d)
 
 
+def tilt_key_deg(tilt_deg: float) -> int:
+    """Integer-degree key of a tilt given in degrees, in ``[0, 360)``.
+
+    The tilt part of an image's file name (:func:`image_key`): two tilts are
+    the same light direction for the dataset when their keys are equal.
+    ``round`` is Python's (halves to even).
+
+    >>> tilt_key_deg(-90.0), tilt_key_deg(359.6), tilt_key_deg(30.2)
+    (270, 0, 30)
+    """
+    return int(round(float(tilt_deg))) % 360
+
+
+def elevation_key_deg(elevation_deg: float) -> int:
+    """Integer-degree key of an elevation given in degrees (the ``eNNN`` of :func:`image_key`)."""
+    return int(round(float(elevation_deg)))
+
+
 def image_key(elevation: float, tilt: float) -> str:
     """File stem of the image lit from (elevation, tilt) given in radians.
 
     ``image_key(radians(55), radians(30)) == 'e055_t030'`` (integer degrees,
-    zero-padded, tilt wrapped into ``[0, 360)``).
+    zero-padded, tilt wrapped into ``[0, 360)``: :func:`elevation_key_deg`,
+    :func:`tilt_key_deg`).
     """
-    e = int(round(np.degrees(elevation)))
-    t = int(round(np.degrees(tilt))) % 360
+    e = elevation_key_deg(np.degrees(elevation))
+    t = tilt_key_deg(np.degrees(tilt))
     return f"e{e:03d}_t{t:03d}"

@@ -46,7 +46,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import io
-from .conventions import image_key
+from .conventions import elevation_key_deg, image_key, tilt_key_deg
 
 __all__ = ["FORMAT", "DatasetError", "Dataset", "load", "image_relpath", "truth_relpath", "TRUTH_CHANNELS"]
 
@@ -90,7 +90,7 @@ def _natural_key(name: str) -> list[tuple[int, int | str]]:
 
 
 def _tkey(elevation_deg: float, tilt_deg: float) -> tuple[int, int]:
-    return int(round(elevation_deg)), int(round(tilt_deg)) % 360
+    return elevation_key_deg(elevation_deg), tilt_key_deg(tilt_deg)
 
 
 @dataclass
@@ -181,8 +181,9 @@ class Dataset:
         if name == "lit":
             if tilt_deg is None:
                 raise DatasetError("truth 'lit' needs tilt_deg")
-            cands = [r for r in cands if _tkey(r["elevation_deg"], r["tilt_deg"])[1] == _tkey(0, tilt_deg)[1]
-                     and (elevation_deg is None or _tkey(r["elevation_deg"], 0)[0] == _tkey(elevation_deg, 0)[0])]
+            cands = [r for r in cands if tilt_key_deg(r["tilt_deg"]) == tilt_key_deg(tilt_deg)
+                     and (elevation_deg is None
+                          or elevation_key_deg(r["elevation_deg"]) == elevation_key_deg(elevation_deg))]
         if not cands:
             raise DatasetError(f"{self.root}: no truth map {name!r} for {texture}/{distance}"
                                + (f" at tilt {tilt_deg}°" if tilt_deg is not None else ""))
@@ -222,11 +223,12 @@ class Dataset:
 
     def _image_record(self, texture: str, distance: str, tilt_deg: float, elevation_deg: float | None) -> dict[str, Any]:
         self._first(texture, distance)
-        t = _tkey(0, tilt_deg)[1]
+        t = tilt_key_deg(tilt_deg)
         for r in self._records:
             if (r["kind"] == "image" and r["texture"] == texture and r["distance"] == distance
-                    and _tkey(r["elevation_deg"], r["tilt_deg"])[1] == t
-                    and (elevation_deg is None or _tkey(r["elevation_deg"], 0)[0] == _tkey(elevation_deg, 0)[0])):
+                    and tilt_key_deg(r["tilt_deg"]) == t
+                    and (elevation_deg is None
+                         or elevation_key_deg(r["elevation_deg"]) == elevation_key_deg(elevation_deg))):
                 return r
         raise DatasetError(f"{self.root}: no image of {texture}/{distance} at tilt {tilt_deg}°")
 

@@ -47,12 +47,15 @@ from typing import Callable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import colourspace
+
 __all__ = [
     "THESIS_DISTANCES",
     "THESIS_ANGLES_DEG",
     "DIRECTIONS_8_DEG",
     "FEATURE_KINDS",
     "GREY_METHODS",
+    "ENCODINGS",
     "offsets",
     "feature_names",
     "glcm",
@@ -413,12 +416,8 @@ GREY_METHODS: dict[str, Callable[[NDArray[np.float64]], NDArray[np.float64]]] = 
     "blue": _channel(2),
 }
 
-_ENCODINGS = ("linear", "srgb", "gamma")
-
-
-def _srgb_encode(v: NDArray[np.float64]) -> NDArray[np.float64]:
-    """IEC 61966-2-1 sRGB encoding (inverse EOTF) of values in [0, 1]."""
-    return np.where(v <= 0.0031308, 12.92 * v, 1.055 * np.power(v, 1 / 2.4) - 0.055)
+#: Encodings of :func:`to_levels` (``"gamma"``: the power law of its ``gamma``).
+ENCODINGS: tuple[str, ...] = ("linear", "srgb", "gamma")
 
 
 def to_levels(image: ArrayLike, levels: int = 256, *, grey: str = "luminance", white: float = 1.0,
@@ -474,8 +473,8 @@ def to_levels(image: ArrayLike, levels: int = 256, *, grey: str = "luminance", w
         raise ValueError(f"levels: must be in [2, 65536], got {levels}")
     if grey not in GREY_METHODS:
         raise ValueError(f"grey: unknown method {grey!r}; choose one of {sorted(GREY_METHODS)}")
-    if encoding not in _ENCODINGS:
-        raise ValueError(f"encoding: unknown {encoding!r}; choose one of {_ENCODINGS}")
+    if encoding not in ENCODINGS:
+        raise ValueError(f"encoding: unknown {encoding!r}; choose one of {ENCODINGS}")
     if not (np.isfinite(white) and white > 0):
         raise ValueError(f"white: must be a finite radiance > 0, got {white}")
     if encoding == "gamma" and not (np.isfinite(gamma) and gamma > 0):
@@ -498,10 +497,8 @@ def to_levels(image: ArrayLike, levels: int = 256, *, grey: str = "luminance", w
     if not ok.any():
         raise ValueError("image: no valid pixel (all masked or non-finite)")
     v = np.clip(g / white, 0.0, 1.0)
-    if encoding == "srgb":
-        v = _srgb_encode(v)
-    elif encoding == "gamma":
-        v = np.power(v, 1.0 / gamma)
+    if encoding != "linear":
+        v = colourspace.encode(v, "srgb" if encoding == "srgb" else gamma)
     lev = np.minimum(np.floor(v * levels), levels - 1).astype(np.int64)
     lev[~ok] = 0
     return lev, ok

@@ -30,6 +30,7 @@ from typing import Any, Mapping
 import numpy as np
 from numpy.typing import NDArray
 
+from . import colourspace, render
 from .conventions import image_key, light_vector
 
 __all__ = [
@@ -47,9 +48,9 @@ __all__ = [
 
 CAMERAS = ("perspective", "orthographic")
 INTEGRATORS = ("direct", "path")
-VARIANTS = ("llvm_ad_rgb", "scalar_rgb", "auto")
+VARIANTS = (*render.VARIANTS, "auto")
 SAMPLERS = ("multijitter", "stratified", "independent")
-GAMMAS = ("linear", "srgb")
+GAMMAS = colourspace.CURVES
 ROLES = ("photometric", "test", "reference")
 
 
@@ -432,13 +433,12 @@ def _validate_sensor(v: Any, ck: _Checker) -> SensorModel | None:
         bits = ck.integer("sensor.bits", bits, lo=1)
         if bits > 32:
             raise ck.fail("sensor.bits", f"must be <= 32, got {bits}")
-    gamma = s["gamma"]
-    if isinstance(gamma, str):
-        gamma = gamma.strip().lower()
-        if gamma not in GAMMAS:
-            raise ck.fail("sensor.gamma", f"{s['gamma']!r}: expected \"linear\", \"srgb\" or a number > 0")
-    else:
-        gamma = ck.number("sensor.gamma", gamma, lo=0.0, lo_open=True)
+    try:
+        gamma = colourspace.parse_gamma(s["gamma"], "gamma")
+    except ValueError as exc:
+        raise ck.fail("sensor.gamma", str(exc).removeprefix("gamma: ")) from None
+    if not isinstance(s["gamma"], str):
+        gamma = float(s["gamma"])  # a number stays a number (1.0 is recorded as 1.0, not "linear")
     return SensorModel(exposure=exposure, gain=gain, read_noise=read_noise, bits=bits, gamma=gamma)
 
 

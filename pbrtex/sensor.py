@@ -12,8 +12,9 @@ every downstream stage (CPS, prediction, errors) reads it like a clean render:
    (in full-scale units when ``gain`` is None);
 4. saturation: clip to ``[0, 1]``;
 5. encoding (``gamma``: ``"linear"``, ``"srgb"`` — the IEC 61966-2-1
-   curve — or a number g for ``y^(1/g)``), quantisation to ``bits`` bits
-   (``None``: none), and decoding with the inverse curve;
+   curve — or a number g for ``y^(1/g)``; :mod:`pbrtex.colourspace`),
+   quantisation to ``bits`` bits (``None``: none), and decoding with the
+   inverse curve;
 6. back to radiance units: divide by ``exposure``.
 
 The result stays *linear* radiance (DESIGN §1: display-referred values exist
@@ -28,10 +29,12 @@ results.
 
 from __future__ import annotations
 
-from typing import Any, Callable, Mapping
+from typing import Any, Mapping
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from . import colourspace
 
 __all__ = ["apply", "apply_model", "FIELDS"]
 
@@ -77,7 +80,7 @@ def apply(image: ArrayLike, rng: np.random.Generator, *, exposure: float = 1.0, 
         raise ValueError(f"sensor read_noise must be >= 0, got {read_noise}")
     if bits is not None and not (isinstance(bits, (int, np.integer)) and 1 <= bits <= 32):
         raise ValueError(f"sensor bits must be an integer in 1..32 or None, got {bits!r}")
-    encode, decode = _curves(gamma)
+    g = colourspace.parse_gamma(gamma, "sensor gamma")
     img = np.asarray(image, np.float64)
     if np.nanmin(img, initial=0.0) < 0:
         raise ValueError("image: linear radiance must be >= 0")
@@ -91,38 +94,10 @@ def apply(image: ArrayLike, rng: np.random.Generator, *, exposure: float = 1.0, 
     s = np.clip(s, 0.0, 1.0)
     if bits is not None:
         levels = float(2 ** int(bits) - 1)
-        s = decode(np.round(encode(s) * levels) / levels)
+        s = colourspace.decode(np.round(colourspace.encode(s, g) * levels) / levels, g)
     out = s / exposure
     out[nan] = np.nan
     return out.astype(np.float32)
-
-
-def _curves(gamma: float | str) -> tuple[Callable[[NDArray], NDArray], Callable[[NDArray], NDArray]]:
-    """(encode, decode) functions on [0, 1] for a gamma setting."""
-    if isinstance(gamma, str):
-        g = gamma.lower()
-        if g == "linear":
-            return (lambda v: v), (lambda v: v)
-        if g == "srgb":
-            return _srgb_encode, _srgb_decode
-        raise ValueError(f"sensor gamma must be 'linear', 'srgb' or a number > 0, got {gamma!r}")
-    if isinstance(gamma, bool) or not (isinstance(gamma, (int, float, np.floating)) and gamma > 0
-                                       and np.isfinite(gamma)):
-        raise ValueError(f"sensor gamma must be 'linear', 'srgb' or a number > 0, got {gamma!r}")
-    if gamma == 1.0:
-        return (lambda v: v), (lambda v: v)
-    g = float(gamma)
-    return (lambda v: v ** (1.0 / g)), (lambda v: v ** g)
-
-
-def _srgb_encode(v: NDArray) -> NDArray:
-    """IEC 61966-2-1 sRGB encoding of linear values in [0, 1]."""
-    return np.where(v <= 0.0031308, 12.92 * v, 1.055 * np.power(np.maximum(v, 0.0031308), 1 / 2.4) - 0.055)
-
-
-def _srgb_decode(v: NDArray) -> NDArray:
-    """Inverse of :func:`_srgb_encode`."""
-    return np.where(v <= 0.04045, v / 12.92, np.power((np.maximum(v, 0.04045) + 0.055) / 1.055, 2.4))
 
 
 def apply_model(image: ArrayLike, model: Any, rng: np.random.Generator) -> NDArray[np.float32]:

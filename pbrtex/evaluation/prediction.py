@@ -43,7 +43,7 @@ import pandas as pd
 
 from .. import cps as _cps
 from .. import io, metrics, predict, register as _register, relight
-from ..conventions import aasr, light_vector, normal_from_gradient
+from ..conventions import aasr, elevation_key_deg, light_vector, normal_from_gradient, tilt_key_deg
 from . import Context, Experiment, Figure, Result, register
 from . import figures as _fig
 from .tables import Table, group_summary
@@ -486,7 +486,7 @@ def _figure_tilt(ctx: Context, texture: str, d: str) -> tuple[float, float]:
     tests = ctx.images(texture, d, "test")
     if want is not None:
         for e, t in tests:
-            if round(t) % 360 == round(float(want)) % 360:
+            if tilt_key_deg(t) == tilt_key_deg(want):
                 return e, t
     refs = ctx.images(texture, d, "reference")
     if want is None and refs:
@@ -588,7 +588,7 @@ def _run_6_3_2(ctx: Context) -> Result:
 
 
 def _has_image(ctx: Context, t: str, d: str, e: float, tilt: float) -> bool:
-    return any(round(x[1]) % 360 == round(tilt) % 360 and round(x[0]) == round(e)
+    return any(tilt_key_deg(x[1]) == tilt_key_deg(tilt) and elevation_key_deg(x[0]) == elevation_key_deg(e)
                for x in ctx.dataset.images(t, d))
 
 

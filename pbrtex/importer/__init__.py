@@ -1,0 +1,84 @@
+"""Import real photometric image databases into the pbrtex dataset layout.
+
+A *real-format database* is a folder of ordinary image files plus a few CSV
+tables (the format is specified in ``docs/IMPORT.md``)::
+
+    SRC/index.csv        one row per image: texture, group, distance,
+                         elevation_deg, tilt_deg, path [, roles]
+    SRC/lights.csv       optional: measured light vectors
+    SRC/flatfield.csv    optional: flat-field (white reference) image per light
+    SRC/distances.csv    optional: camera distance (and pixel footprint) per label
+
+:func:`import_database` validates all of it first (headers of every image
+included; PNG and EXR images are decoded for that), then decodes each image
+to linear float32 RGB (sRGB or a stated gamma, integer codes scaled by the
+declared bit depth), divides by the normalised flat field of its light, and
+writes the DESIGN §3 layout with a ``pbrtex-dataset/1`` manifest into a
+temporary folder next to the destination, which is renamed into place only
+when everything succeeded.  Ground-truth maps are simply absent.
+
+:func:`make_index` builds the index from a *mapping* (TOML) that describes a
+database's own file naming, and :func:`export_database` writes a real-format
+database from any pbrtex dataset (for tests and for sharing data).
+
+Value conventions: integer sample codes ``v`` of a ``b``-bit image are scaled
+to ``v / (2**b − 1)`` in ``[0, 1]`` and then decoded (``"srgb"``: the IEC
+61966-2-1 decoding of colour-science; a number ``γ``: ``V**γ``; ``"linear"``:
+unchanged).  EXR and floating-point TIFF files are taken as linear already.
+
+The work is split by topic: :mod:`~pbrtex.importer.values` (sample codes,
+transfer functions, flat fields), :mod:`~pbrtex.importer.images` (image files),
+:mod:`~pbrtex.importer.tables` (``index.csv`` and the side tables),
+:mod:`~pbrtex.importer.mapping` (own file naming), :mod:`~pbrtex.importer.plan`
+(validation), :mod:`~pbrtex.importer.write` (staged writing) and
+:mod:`~pbrtex.importer.export`.  Every public name is importable from
+``pbrtex.importer`` itself.
+"""
+
+from __future__ import annotations
+
+from .export import export_database
+from .images import ImageInfo, probe_image, read_image, write_png
+from .mapping import load_mapping, make_index
+from .plan import ImportOptions, ImportPlan, PlannedImage, load_rows, plan_import
+from .tables import (  # noqa: F401 (_write_csv: tests write side tables with it)
+    DEFAULT_DISTANCES, DEFAULT_PHOTOMETRIC_TILTS_DEG, DEFAULT_REFERENCE_TILTS_DEG, INDEX_COLUMNS, ROLES,
+    DatabaseError, IndexRow, _write_csv, parse_distances, parse_index_rows, parse_tilts, read_index, write_index)
+from .values import apply_flatfield, decode_values, encode_values, flatfield_gain, parse_gamma
+from .write import check_destination, import_database, write_plan
+
+__all__ = [
+    "DatabaseError",
+    "INDEX_COLUMNS",
+    "DEFAULT_DISTANCES",
+    "DEFAULT_PHOTOMETRIC_TILTS_DEG",
+    "DEFAULT_REFERENCE_TILTS_DEG",
+    "ROLES",
+    "ImportOptions",
+    "IndexRow",
+    "ImageInfo",
+    "ImportPlan",
+    "parse_gamma",
+    "parse_distances",
+    "parse_tilts",
+    "decode_values",
+    "encode_values",
+    "flatfield_gain",
+    "apply_flatfield",
+    "probe_image",
+    "read_image",
+    "write_png",
+    "read_index",
+    "parse_index_rows",
+    "write_index",
+    "load_mapping",
+    "make_index",
+    "plan_import",
+    "check_destination",
+    "load_rows",
+    "import_database",
+    "write_plan",
+    "export_database",
+]
+
+

@@ -1,0 +1,111 @@
+"""Export: a real-format database (index.csv + PNG/TIFF) from any pbrtex dataset."""
+
+from __future__ import annotations
+
+import os
+import warnings
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from .. import io
+from ..datasets import Dataset, load
+from .images import write_png
+from .tables import _fmt_num, _key, _write_csv, write_index
+from .values import encode_values, parse_gamma
+from .write import _staged_folder, check_destination
+
+__all__ = ["export_database"]
+
+
+def export_database(dataset: Dataset | str | os.PathLike[str], dst: str | os.PathLike[str], *,
+                    bits: int = 8, gamma: str | float = "srgb", fmt: str = "png",
+                    keep: Callable[[Mapping[str, Any]], bool] | None = None,
+                    force: bool = False) -> Path:
+    """Write a real-format database (index.csv + image files) from a pbrtex dataset.
+
+    The inverse of :func:`import_database` up to quantisation: each image is
+    clipped to ``[0, 1]``, encoded with ``gamma`` and quantised to ``bits``.
+    ``index.csv`` carries the roles, ``distances.csv`` the camera distances
+    and footprints, ``lights.csv`` the measured lights if any.  Ground-truth
+    maps are not exported.
+
+    Parameters
+    ----------
+    dataset : Dataset or path-like
+    dst : path-like
+        Folder to create (must not exist or be empty, unless ``force``).
+    bits : {8, 16}
+    gamma : {"srgb", "linear"} or float
+    fmt : {"png", "tiff"}
+    keep : callable, optional
+        ``keep(record) -> bool`` on the manifest's image records (keys
+        ``texture``, ``distance``, ``tilt_deg``, ``roles``, ...): only kept
+        images are exported.
+    force : bool
+
+    Returns
+    -------
+    Path
+        ``dst``.
+
+    Warns
+    -----
+    UserWarning
+        If some pixel values were outside ``[0, 1]`` and had to be clipped.
+    """
+    ds = dataset if isinstance(dataset, Dataset) else load(dataset)
+    if bits not in (8, 16):
+        raise ValueError(f"bits must be 8 or 16, got {bits!r}")
+    if fmt not in ("png", "tiff"):
+        raise ValueError(f"fmt must be 'png' or 'tiff', got {fmt!r}")
+    g = parse_gamma(gamma)
+    dst = Path(dst)
+    check_destination(dst, force, protect=[ds.root], marker="index.csv")
+    recs = [r for r in ds.manifest["files"] if r["kind"] == "image" and (keep is None or keep(r))]
+    if not recs:
+        raise ValueError("export_database: no image selected")
+    groups = {t: ds.manifest["textures"][t].get("group") for t in ds.textures}
+    index_rows, dist_rows, light_rows = [], {}, []
+    clipped = n_px = 0
+    ext = ".png" if fmt == "png" else ".tif"
+    with _staged_folder(dst, force, "exporting") as tmp:
+        for r in recs:
+            img = io.read_exr(ds.root / r["path"], ("R", "G", "B"))
+            clipped += int(np.sum((img < 0) | (img > 1) | ~np.isfinite(img)))
+            n_px += img.size
+            codes = encode_values(img, bits, g)
+            key = _key(float(r["elevation_deg"]), float(r["tilt_deg"]))
+            rel = f"{r['texture']}/{r['distance']}/{key}{ext}"
+            if fmt == "png":
+                write_png(tmp / rel, codes)
+            else:
+                import tifffile
+
+                with io.atomic_path(tmp / rel) as t:
+                    tifffile.imwrite(t, codes, photometric="rgb")
+            index_rows.append({"texture": r["texture"], "group": groups.get(r["texture"]) or "",
+                               "distance": r["distance"], "elevation_deg": _fmt_num(r["elevation_deg"]),
+                               "tilt_deg": _fmt_num(r["tilt_deg"]), "path": rel,
+                               "roles": " ".join(r.get("roles", []))})
+            dist_rows[(r["texture"], r["distance"])] = {
+                "texture": r["texture"], "distance": r["distance"],
+                "camera_distance": repr(float(r["camera_distance"])),
+                "footprint": "" if r.get("footprint") is None else repr(float(r["footprint"]))}
+            if r.get("light") is not None:
+                lx, ly, lz = (repr(float(v)) for v in r["light"])
+                light_rows.append({"texture": r["texture"], "distance": r["distance"],
+                                   "elevation_deg": _fmt_num(r["elevation_deg"]), "tilt_deg": _fmt_num(r["tilt_deg"]),
+                                   "x": lx, "y": ly, "z": lz})
+        write_index(index_rows, tmp / "index.csv")
+        cols = ["texture", "distance", "camera_distance"] + (
+            ["footprint"] if any(d["footprint"] for d in dist_rows.values()) else [])
+        _write_csv(tmp / "distances.csv", cols, dist_rows.values())
+        if light_rows:
+            _write_csv(tmp / "lights.csv", ["texture", "distance", "elevation_deg", "tilt_deg", "x", "y", "z"],
+                       light_rows)
+    if clipped:
+        warnings.warn(f"export_database: {clipped} of {n_px} sample values ({100 * clipped / n_px:.3g}%) were "
+                      "outside [0, 1] and were clipped", UserWarning, stacklevel=2)
+    return dst

@@ -1,0 +1,135 @@
+"""Sample values of a real-format database: integer codes <-> linear values, flat fields.
+
+Integer sample codes ``v`` of a ``b``-bit image are scaled to ``v / (2**b − 1)``
+in ``[0, 1]`` and then decoded with the transfer function ``gamma``
+(:func:`pbrtex.colourspace.parse_gamma`, re-exported here as
+:func:`parse_gamma`); float data is linear already.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .. import colourspace
+from ..colourspace import parse_gamma
+
+__all__ = ["parse_gamma", "decode_values", "encode_values", "flatfield_gain", "apply_flatfield"]
+
+
+def decode_values(samples: ArrayLike, bits: int | None, gamma: str | float = "srgb") -> NDArray[np.float32]:
+    """Image samples -> linear float32.
+
+    Parameters
+    ----------
+    samples : array_like
+        Integer codes in ``[0, 2**bits − 1]`` (any shape), or, with
+        ``bits=None``, floating-point values that are already linear.
+    bits : {8, 16} or None
+        Bit depth that scales integer codes to ``[0, 1]``; None for float data.
+    gamma : {"srgb", "linear"} or float
+        Transfer function of the integer codes (see :func:`parse_gamma`).
+        Ignored for float data.
+
+    Returns
+    -------
+    ndarray of float32, same shape
+        Linear values; integer input maps into ``[0, 1]``.
+    """
+    a = np.asarray(samples)
+    if bits is None:
+        if not np.issubdtype(a.dtype, np.floating):
+            raise ValueError(f"samples: bits=None needs floating-point data, got {a.dtype}")
+        return a.astype(np.float32)
+    if bits not in (8, 16):
+        raise ValueError(f"bits must be 8 or 16, got {bits!r}")
+    if not np.issubdtype(a.dtype, np.integer):
+        raise ValueError(f"samples: {bits}-bit decoding needs integer codes, got {a.dtype}")
+    top = (1 << bits) - 1
+    if a.size and (a.min() < 0 or a.max() > top):
+        raise ValueError(f"samples: codes outside [0, {top}] for {bits}-bit data")
+    return _lut(bits, colourspace.parse_gamma(gamma))[a.astype(np.intp)]
+
+
+@functools.lru_cache(maxsize=8)
+def _lut(bits: int, gamma: str | float) -> NDArray[np.float32]:
+    """Linear value of every code of a bit depth (read-only)."""
+    top = (1 << bits) - 1
+    lut = colourspace.decode(np.arange(top + 1, dtype=np.float64) / top, gamma).astype(np.float32)
+    lut.flags.writeable = False
+    return lut
+
+
+def encode_values(linear: ArrayLike, bits: int = 8, gamma: str | float = "srgb") -> NDArray[np.unsignedinteger]:
+    """Linear values -> integer codes (the inverse of :func:`decode_values`).
+
+    Parameters
+    ----------
+    linear : array_like
+        Linear values; clipped to ``[0, 1]`` (NaN becomes 0).
+    bits : {8, 16}
+    gamma : {"srgb", "linear"} or float
+
+    Returns
+    -------
+    ndarray of uint8 (bits=8) or uint16 (bits=16), same shape
+        ``round(encode(clip(linear)) · (2**bits − 1))``.
+    """
+    if bits not in (8, 16):
+        raise ValueError(f"bits must be 8 or 16, got {bits!r}")
+    v = np.nan_to_num(np.asarray(linear, np.float64), nan=0.0)
+    v = colourspace.encode(np.clip(v, 0.0, 1.0), gamma)
+    top = (1 << bits) - 1
+    return np.rint(np.clip(v, 0.0, 1.0) * top).astype(np.uint8 if bits == 8 else np.uint16)
+
+
+def flatfield_gain(flat: ArrayLike, sin_elevation: float) -> NDArray[np.float64]:
+    """Relative irradiance gain of one light from its flat-field image.
+
+    A flat white (or grey) target lit by a light of elevation ε has linear
+    radiance ``∝ E(x) · c(x) · sin ε`` (irradiance pattern E, camera gain c):
+    the gain is the flat field divided by ``sin ε``, so that the ``sin ε``
+    factor, which the Lambertian model itself predicts, stays in the images.
+
+    Parameters
+    ----------
+    flat : array_like, shape ``(H, W, 3)``
+        Linear flat-field image, > 0 everywhere.
+    sin_elevation : float
+        ``sin ε`` of the light (``L_z`` of the unit light vector), in (0, 1].
+
+    Returns
+    -------
+    ndarray, shape ``(H, W, 3)``
+    """
+    f = np.asarray(flat, np.float64)
+    if not (0 < sin_elevation <= 1.0 + 1e-12):
+        raise ValueError(f"sin_elevation must be in (0, 1], got {sin_elevation}")
+    if not np.all(np.isfinite(f)) or np.any(f <= 0):
+        raise ValueError("flat field must be finite and > 0 everywhere")
+    return f / sin_elevation
+
+
+def apply_flatfield(image: ArrayLike, gain: ArrayLike, normaliser: ArrayLike) -> NDArray[np.float32]:
+    """Flat-field correction ``image · normaliser / gain``.
+
+    Parameters
+    ----------
+    image : array_like, shape ``(H, W, 3)``
+        Linear image.
+    gain : array_like, shape ``(H, W, 3)``
+        :func:`flatfield_gain` of the image's light.
+    normaliser : array_like, shape ``(3,)``
+        Per-channel level the gain is normalised to (for ``"common"``
+        normalisation the mean gain of the photometric lights of the same
+        texture and distance, so that all lights are equalised; for
+        ``"per-light"`` the image's own mean gain).
+
+    Returns
+    -------
+    ndarray of float32, shape ``(H, W, 3)``
+    """
+    return (np.asarray(image, np.float64) * np.asarray(normaliser, np.float64) / np.asarray(gain, np.float64)).astype(np.float32)
+
