@@ -1,0 +1,202 @@
+"""Image sources, sub-image grids and GLCM features shared by §6.4 and appendix A.
+
+An image *source* is a tuple: ``("captured", texture, d)`` (the dataset's
+image), ``("relit", texture, d)`` (the CPS result at ``d`` relit,
+:func:`pbrtex.relight.render`) or ``("direct", texture, near, far)`` (the
+direct image prediction from ``near``'s CPS, :func:`pbrtex.predict.direct`).
+Grey levels: :func:`pbrtex.features.to_levels` with the options of
+``config["recognition"]``.
+"""
+
+from __future__ import annotations
+
+import zlib
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ... import features, predict, relight
+from ...conventions import elevation_key_deg, light_vector, tilt_key_deg
+from .. import Context
+from .config import RecognitionConfig
+
+__all__ = ["default_subimage_size", "glcm_distances", "subimage_grid", "cell_features"]
+
+
+def default_subimage_size(shape: tuple[int, int], thesis_size: int = 133, per_side: int = 3) -> int:
+    """``min(thesis_size, H // per_side, W // per_side)``: 400 px → 133, 96 px → 32."""
+    h, w = int(shape[0]), int(shape[1])
+    return min(int(thesis_size), h // per_side, w // per_side)
+
+
+def glcm_distances(size: int, distances: Sequence[int] | None = None) -> tuple[int, ...]:
+    """GLCM distances usable in a ``size``-pixel sub-image.
+
+    ``distances=None``: the thesis' 1, 4, …, 58 smaller than ``size``.
+    Explicit distances must all be smaller than ``size``.
+
+    Raises
+    ------
+    ValueError
+        No distance fits, or an explicit distance is ``>= size``.
+    """
+    if distances is None:
+        out = tuple(d for d in features.THESIS_DISTANCES if d < size)
+        if not out:
+            raise ValueError(f"sub-image size {size} px is too small for any GLCM distance (need >= 2 px)")
+        return out
+    d = tuple(int(x) for x in distances)
+    big = [x for x in d if x >= size]
+    if big:
+        raise ValueError(f"GLCM distance(s) {big} do not fit in the {size}-px sub-images "
+                         f"(largest usable distance {size - 1})")
+    return d
+
+
+def subimage_grid(shape: tuple[int, int], size: int, max_grid: tuple[int, int] = (3, 3)
+                  ) -> list[tuple[int, int]]:
+    """Top-left corners of a centred grid of disjoint ``size × size`` sub-images.
+
+    Parameters
+    ----------
+    shape : (H, W)
+    size : int
+        Sub-image side in pixels.
+    max_grid : (rows, cols)
+        Most cells per column / row (thesis: 3 × 3 = 9 of a 400-px image).
+
+    Returns
+    -------
+    list of (row, col), row-major; ``min(rows, H // size) · min(cols, W // size)``
+    cells, the block centred (offset ``(H − n·size) // 2``).
+
+    Raises
+    ------
+    ValueError
+        ``size < 1`` or the image is smaller than one sub-image.
+    """
+    h, w = int(shape[0]), int(shape[1])
+    if size < 1:
+        raise ValueError(f"size: must be >= 1, got {size}")
+    if h < size or w < size:
+        raise ValueError(f"image of {h}x{w} px is smaller than one {size}x{size} sub-image")
+    nr, nc = min(int(max_grid[0]), h // size), min(int(max_grid[1]), w // size)
+    r0, c0 = (h - nr * size) // 2, (w - nc * size) // 2
+    return [(r0 + i * size, c0 + j * size) for i in range(nr) for j in range(nc)]
+
+
+def _levels(image: ArrayLike, cfg: RecognitionConfig, white: float, valid: ArrayLike | None,
+            where: str) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+    try:
+        return features.to_levels(image, cfg.levels, grey=cfg.grey, white=white, encoding=cfg.encoding,
+                                  gamma=cfg.gamma, valid=valid)
+    except ValueError as exc:
+        raise ValueError(f"{where}: {exc}") from None
+
+
+def cell_features(image: ArrayLike, cells: Sequence[tuple[int, int]] | None, size: int,
+                  offsets: ArrayLike, cfg: RecognitionConfig, white: float, *,
+                  valid: ArrayLike | None = None, where: str = "image") -> NDArray[np.float64]:
+    """Thesis GLCM features of sub-images of a linear radiance image.
+
+    Parameters
+    ----------
+    image : array_like, shape (H, W, 3) or (H, W)
+        Linear radiance; NaN pixels are invalid.
+    cells : sequence of (row, col) or None
+        Top-left corners of ``size × size`` sub-images; ``None``: one window
+        over the whole image.
+    size : int
+    offsets : array_like, shape (N, 2)
+        :func:`pbrtex.features.offsets` output.
+    cfg : RecognitionConfig
+        Grey conversion and quantisation.
+    white : float
+        Radiance of the top level.
+    valid : array_like of bool, shape (H, W), optional
+        Further invalid pixels (e.g. flagged by CPS).
+    where : str
+        Names the image in error messages.
+
+    Returns
+    -------
+    ndarray, shape (n_cells, 3 · N)
+        :func:`pbrtex.features.cooccurrence_features` per cell (pairs only
+        between valid pixels).
+
+    Raises
+    ------
+    ValueError
+        Naming ``where`` and the cell: no valid pixel, an empty mask in a
+        cell, a cell outside the image, an offset with no valid pair.
+    """
+    lev, ok = _levels(image, cfg, white, valid, where)
+    if cells is None:
+        try:
+            return features.cooccurrence_features(lev, ok, offsets, cfg.levels)[None]
+        except ValueError as exc:
+            raise ValueError(f"{where} (whole image): {exc}") from None
+    out = []
+    h, w = lev.shape
+    for k, (r, c) in enumerate(cells):
+        tag = f"{where}, sub-image {k} at (row {r}, col {c}) of {size}x{size} px"
+        if r < 0 or c < 0 or r + size > h or c + size > w:
+            raise ValueError(f"{tag}: outside the {h}x{w} image")
+        try:
+            out.append(features.cooccurrence_features(lev[r:r + size, c:c + size], ok[r:r + size, c:c + size],
+                                                      offsets, cfg.levels))
+        except ValueError as exc:
+            raise ValueError(f"{tag}: {exc}") from None
+    return np.stack(out)
+
+
+def _seed(*parts: Any) -> list[int]:
+    """A stable integer seed sequence from strings and numbers."""
+    return [zlib.crc32(str(p).encode()) for p in parts]
+
+
+def _elevation(ctx: Context, textures: Iterable[str], d: str) -> float:
+    el = sorted({round(e, 6) for t in textures for e, _ in ctx.images(t, d, "test")})
+    if not el:
+        raise ValueError(f"no test images at distance {d}")
+    if len(el) > 1:
+        raise ValueError(f"test images at distance {d} have several elevations {el} deg; set config "
+                         "'elevation_deg' to choose one (the virtual database is rendered at that elevation)")
+    return float(el[0])
+
+
+def _shape(ctx: Context, texture: str, d: str) -> tuple[int, int]:
+    def compute() -> tuple[int, int]:
+        e, t = ctx.images(texture, d, "test")[0]
+        return tuple(ctx.image(texture, d, e, t).shape[:2])  # type: ignore[return-value]
+    return ctx.memo(("rec_shape", texture, d), compute)
+
+
+def _load(ctx: Context, src: tuple, e: float, tilt: float) -> tuple[NDArray[np.float64], NDArray[np.bool_] | None, str]:
+    """An image of a source: ``("captured", t, d)``, ``("relit", t, d)`` or ``("direct", t, near, far)``."""
+    kind, t = src[0], src[1]
+    if kind == "captured":
+        d = src[2]
+        where = f"captured image {t}/{d} at tilt {tilt:g}°"
+        have = {tilt_key_deg(x) for el, x in ctx.dataset.images(t, d) if elevation_key_deg(el) == elevation_key_deg(e)}
+        if tilt_key_deg(tilt) not in have:
+            raise ValueError(f"{where}: no such image (the dataset has tilts {sorted(have)} at "
+                             f"elevation {e:g}°)")
+        return ctx.image(t, d, e, tilt), None, where
+    L = light_vector(np.radians(tilt), np.radians(e))
+    if kind == "relit":
+        d = src[2]
+        res = ctx.cps(t, d)
+        return relight.render(res, L), np.asarray(res.valid, bool), f"virtual image {t}/{d}{d} at tilt {tilt:g}°"
+    if kind == "direct":
+        near, far = src[2], src[3]
+        img = predict.direct(ctx.cps(t, near), L, ctx.ratio(t, near, far), **ctx.config["predict"])
+        return img, None, f"predicted image {t}/ima{near}{far} at tilt {tilt:g}°"
+    raise ValueError(f"unknown image source {src!r}")
+
+
+def _available_tilts(ctx: Context, t: str, d: str, e: float) -> set[int]:
+    return {tilt_key_deg(x) for el, x in ctx.dataset.images(t, d) if elevation_key_deg(el) == elevation_key_deg(e)}
+
+

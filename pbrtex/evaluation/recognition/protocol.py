@@ -1,0 +1,513 @@
+"""The recognition experiments of thesis §6.4 (Tables 6.7, 6.8), registered as
+``6.4.1`` … ``6.4.4``: the protocol (sets, cases, runs) and the experiments.
+
+The options are :data:`~pbrtex.evaluation.recognition.config.RECOGNITION_DEFAULTS`
+(config key ``recognition``); the tables and figures are built in
+:mod:`~pbrtex.evaluation.recognition.tables` and
+:mod:`~pbrtex.evaluation.recognition.figures`.
+
+Protocol (thesis §5.3, §6.4.1–6.4.4; DESIGN §7–§8)
+--------------------------------------------------
+Distances: the test images are captured at the far distance **B**; the
+"different distance" experiments (6.4.3, 6.4.4) build the model from the
+photometric set at the near distance **A**.
+
+Virtual database ("model-based" case, thesis Fig. 5.4, §6.4.1)
+    4 images per texture at the *reference tilts* (default 10°, 100°, 190°,
+    280°, thesis Fig. 5.5 / 6.11b), at the elevation of the test images.
+    Same distance: the CPS result at B relit (:func:`pbrtex.relight.render`,
+    "BB"); different distance: the direct image prediction from A's CPS
+    (:func:`pbrtex.predict.direct` with ratio ``d_B/d_A``, "imaAB"; thesis
+    §6.4.3 uses the direct method because it predicts images best, §6.3.2),
+    which is ``H/ratio`` pixels wide: its sub-images are taken inside it.
+    Pixels flagged by CPS, or that cannot be predicted (NaN), take no part in
+    any co-occurrence pair (DESIGN §7, thesis §6.4.1).
+Training set (sequential forward selection, thesis §6.4.1)
+    "3 virtual images for each surface texture and each illuminant tilt
+    angle … 600 rendered images = 25 textures × 8 illuminations × 3": 3
+    sub-images per texture at each of 8 *training tilts*, drawn without
+    replacement from the sub-image grid of the virtual image at that tilt
+    (seeded, see ``seed``).  The thesis does not list the 8 tilts; we use
+    0°, 45°, …, 315°, the only choice consistent with its test counts:
+    2664 = 13 textures × 8 tilts × 9 + 12 × 16 × 9 — 12 captured tilts
+    (30° steps) minus the 4 multiples of 45° leave 8, 24 tilts (15° steps)
+    minus 8 leave 16 ("different tilt angles are used for training and
+    testing").
+Test set
+    Every test image at B whose tilt is neither a reference nor a training
+    tilt (nor the naive tilt): "test tilts never used for references".
+    From each, the sub-images of a centred, non-overlapping grid of at most
+    3 × 3 cells of ``subimage_size`` pixels (thesis: 9 sub-images of
+    133 × 133 of a 400 × 400 image).
+References
+    One feature vector per (texture, reference tilt).  The thesis' reference
+    "texture images" are whole images while its tests are 133 × 133
+    sub-images; GLCM energy ``Σ P²`` of a window is biased upward by about
+    ``1/n_pairs``, so whole-image references would sit systematically apart
+    from sub-image tests.  Default ``reference_features = "mean"``: the mean
+    of the feature vectors of the image's sub-image grid (the whole image
+    used, the same window size as the tests).  ``"whole"`` (one window over
+    the whole image) and ``"centre"`` (the grid cell nearest the centre) are
+    the alternatives.
+Recognition (thesis §5.3.2, :func:`pbrtex.classify.recognise`)
+    240 features (contrast, homogeneity, energy × 4 directions × 20
+    distances), standardised with the reference statistics; SFS with the
+    1-NN training error as the criterion; 1-NN; the tilt of the nearest
+    reference is the tilt estimate, counted correct when it equals the
+    reference tilt nearest to the true tilt
+    (:func:`pbrtex.classify.nearest_reference_tilt`: ±45° bins with 4
+    references; the texture need not be right).
+"Best" case (thesis §6.4.1, Fig. 6.12)
+    The references are the *captured* images (role ``reference``) at the
+    reference tilts at B; its SFS training set (the thesis does not say):
+    ``best_training = "captured"`` (default) the captured images at B at
+    the training tilts that exist (any role), 3 sub-images each — all 8 on
+    the thesis-scale rig (24 test tilts), only 0/90/180/270° on the default
+    rig (noted); the virtual training set where none exists (noted);
+    ``"virtual"``: the model's virtual training set.  6.4.3 uses the same
+    best case as 6.4.1 (thesis footnote to §6.4.4).
+"Naive" case
+    One captured image per texture at ``naive_tilt_deg`` (thesis: 0°) is the
+    only reference, at B (6.4.1) or at the near distance A (6.4.3, "one
+    captured from a different distance from that of the test image"); its
+    SFS training set: 3 sub-images of that same image (the classifier knows
+    one lighting only).  No illuminant estimate.
+Feature selection criterion
+    ``sfs_criterion = "texture"`` (thesis: the features "which can
+    distinguish best between the different classes"): a training sub-image
+    counts as an error when its nearest reference is of another texture.
+    ``"texture+tilt"``: also when the nearest reference's tilt is not the
+    reference tilt nearest to the training tilt.  With few textures the
+    texture criterion reaches zero training error with one or two features
+    and the tilt estimate is then close to chance.
+The ±180° symmetry
+    Contrast, homogeneity and energy (thesis Table 5.1) are unchanged when an
+    image is negated (``i → L − 1 − i``) or turned by 180° (``P → Pᵀ``).  A
+    shadow-free Lambertian surface lit from τ + 180° gives (to first order
+    in the slopes) the negated image of light from τ, and a surface whose
+    statistics do not change under a 180° turn gives the statistics of the
+    turned image; so these features tell τ from τ + 180° only through what
+    breaks both symmetries — cast shadows of asymmetric relief, albedo
+    correlated with slope, the non-linear grey encoding.  The ``*_tilt``
+    table counts how often the estimate is the opposite reference tilt.
+    Appendix A's upper-triangle contrasts are built to break this (A.2.1).
+Grey levels
+    :func:`pbrtex.features.to_levels`: grey ``luminance``, divided by the
+    white radiance (config ``white_radiance``: ``E/π``, the radiance of a
+    white facet facing the light), encoded with the sRGB transfer function
+    and quantised to 256 levels — what an 8-bit camera such as the thesis'
+    records.  All explicit in config ``recognition``.
+Small rigs
+    Sub-image size default ``min(133, H // 3, W // 3)`` of the B test images
+    (96 px → 32), GLCM distances the thesis' 1, 4, …, 58 that are smaller
+    than the sub-image size (32 px → 1 … 31, 11 distances, 132 features).
+    Every table's notes record what was used.
+Tables
+    ``table_6_7`` (6.4.1, 6.4.2), ``table_6_8`` (6.4.3, 6.4.4): columns
+    :data:`~pbrtex.evaluation.recognition.tables.TABLE_COLUMNS`, percent, one row per texture and a last row
+    ``Overall`` (group ``all``) pooled over all test sub-images.  Also
+    ``*_detail`` (one row per test sub-image and case), ``*_confusion_detail``
+    and ``*_tilt_confusion_detail`` (long form) and ``*_tilt`` (illuminant
+    accuracy per test tilt);
+    figures ``fig_6_7_confusion`` … (texture confusion of best / model /
+    naive), ``fig_6_7_tilt_confusion`` …, ``fig_6_11`` (the tilts).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from ... import classify, features
+from ...conventions import tilt_difference, tilt_key_deg
+from .. import Context, Experiment, Figure, Result, register
+from ..tables import Table
+from .config import THESIS_REFERENCE_TILTS_DEG, RecognitionConfig, recognition_config
+from .figures import _confusion_panels, _tilts_figure, confusion_figure
+from .images import (_available_tilts, _elevation, _load, _seed, _shape, cell_features, default_subimage_size,
+                     glcm_distances, subimage_grid)
+from .tables import CASES, _confusion_long, _run_notes, _tilt_table, classification_table
+
+__all__ = ["CaseResult", "ClassificationRun", "classification_run"]
+
+_NEAR, _FAR = "A", "B"
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """What one classification run (same or different distance) uses."""
+
+    textures: tuple[str, ...]
+    far: str
+    near: str | None
+    elevation_deg: float
+    size: int
+    distances: tuple[int, ...]
+    offsets: NDArray[np.int64]
+    names: tuple[str, ...]
+    reference_tilts_deg: tuple[float, ...]
+    training_tilts_deg: tuple[float, ...]
+    naive_tilt_deg: float
+    test_tilts: dict[str, tuple[float, ...]]
+    white: float
+
+    @property
+    def key(self) -> tuple:
+        """What the features of an image depend on (for caching)."""
+        return (self.size, self.distances, tuple(map(tuple, self.offsets.tolist())), self.white,
+                self.elevation_deg)
+
+    @property
+    def run_key(self) -> tuple:
+        """Everything a case result depends on besides the config."""
+        return (self.key, self.textures, self.far, self.near, self.reference_tilts_deg,
+                self.training_tilts_deg, self.naive_tilt_deg, tuple(sorted(self.test_tilts.items())))
+
+
+@dataclass
+class CaseResult:
+    """One case (best / model / naive) of a classification run.
+
+    ``samples`` has one row per test sub-image: ``texture, group, tilt_deg,
+    cell, predicted_texture, predicted_tilt_deg, true_bin_deg,
+    texture_correct, illuminant_correct`` (``predicted_tilt_deg`` and
+    ``illuminant_correct`` are NaN / False for the naive case, which has no
+    tilt estimate).
+    """
+
+    case: str
+    samples: pd.DataFrame
+    selected: tuple[str, ...]
+    training_error: float
+    n_references: int
+    n_training: int
+    notes: list[str]
+
+
+@dataclass
+class ClassificationRun:
+    """The three cases of one experiment pair (6.4.1/6.4.2 or 6.4.3/6.4.4)."""
+
+    setup: _Setup
+    cases: dict[str, CaseResult]
+    skipped: list[str]
+
+
+def _reference_tilts(ctx: Context, cfg: RecognitionConfig, textures: Sequence[str], far: str) -> tuple[float, ...]:
+    """Configured reference tilts, else every tilt of a ``reference`` image at ``far`` (any
+    texture), else the thesis' 10/100/190/280."""
+    if cfg.reference_tilts_deg is not None:
+        return cfg.reference_tilts_deg
+    found = sorted({tilt_key_deg(t) for x in textures for _, t in ctx.images(x, far, "reference")})
+    return tuple(float(t) for t in found) if found else THESIS_REFERENCE_TILTS_DEG
+
+
+def _setup(ctx: Context, cfg: RecognitionConfig, textures: Sequence[str], far: str, near: str | None) -> _Setup:
+    e = _elevation(ctx, textures, far)
+    shapes = {t: _shape(ctx, t, far) for t in textures}
+    if cfg.subimage_size is not None:
+        size = cfg.subimage_size
+    else:
+        size = min(default_subimage_size(s) for s in shapes.values())
+        if size < 2:
+            t = min(shapes, key=lambda x: min(shapes[x]))
+            raise ValueError(f"test images of {t}/{far} are {shapes[t][0]}x{shapes[t][1]} px: too small "
+                             "for sub-images (need >= 6 px, 3 sub-images of >= 2 px a side)")
+    for t, s in shapes.items():
+        if s[0] < size or s[1] < size:
+            raise ValueError(f"test images of {t}/{far} are {s[0]}x{s[1]} px, smaller than the "
+                             f"{size}-px sub-images")
+    try:
+        dists = glcm_distances(size, cfg.distances)
+    except ValueError as exc:
+        raise ValueError(f"distance {far}: {exc}") from None
+    offs = features.offsets(dists, cfg.angles_deg)
+    names = tuple(features.feature_names(dists, cfg.angles_deg))
+    ref = _reference_tilts(ctx, cfg, textures, far)
+    naive = float(ctx.config["naive_tilt_deg"]) % 360.0
+    excluded = {tilt_key_deg(t) for t in (*ref, *cfg.training_tilts_deg, naive)}
+    test_tilts = {}
+    for t in textures:
+        tt = tuple(tilt for el, tilt in ctx.images(t, far, "test")
+                   if round(el, 6) == round(e, 6) and tilt_key_deg(tilt) not in excluded)
+        if not tt:
+            have = sorted(tilt_key_deg(x) for _, x in ctx.images(t, far, "test"))
+            raise ValueError(f"{t}/{far}: no test tilt left after excluding the reference, training and "
+                             f"naive tilts {sorted(excluded)} (test tilts: {have})")
+        test_tilts[t] = tt
+    white = cfg.white if cfg.white is not None else ctx.white_radiance
+    return _Setup(textures=tuple(textures), far=far, near=near, elevation_deg=e, size=size, distances=dists,
+                  offsets=offs, names=names, reference_tilts_deg=ref, training_tilts_deg=cfg.training_tilts_deg,
+                  naive_tilt_deg=naive, test_tilts=test_tilts, white=white)
+
+
+def _features(ctx: Context, cfg: RecognitionConfig, st: _Setup, src: tuple, tilt: float,
+              which: Any) -> NDArray[np.float64]:
+    """Feature vectors of an image: ``which`` = "cells" (all grid cells), "whole",
+    "centre", or ("draw", n, salt) (n cells drawn without replacement, seeded)."""
+    def compute() -> NDArray[np.float64]:
+        img, valid, where = _load(ctx, src, st.elevation_deg, tilt)
+        if which == "whole":
+            return cell_features(img, None, st.size, st.offsets, cfg, st.white, valid=valid, where=where)
+        try:
+            cells = subimage_grid(img.shape[:2], st.size, cfg.grid)
+        except ValueError as exc:
+            raise ValueError(f"{where}: {exc}") from None
+        if which == "centre":
+            h, w = img.shape[:2]
+            k = int(np.argmin([(r + st.size / 2 - h / 2) ** 2 + (c + st.size / 2 - w / 2) ** 2 for r, c in cells]))
+            cells = [cells[k]]
+        elif isinstance(which, tuple) and which[0] == "draw":
+            n = min(int(which[1]), len(cells))
+            rng = np.random.default_rng(_seed(cfg.seed, *which[2:], *src, tilt_key_deg(tilt)))
+            pick = np.sort(rng.choice(len(cells), size=n, replace=False))
+            cells = [cells[i] for i in pick]
+        elif which != "cells":
+            raise ValueError(f"unknown sub-image selection {which!r}")
+        return cell_features(img, cells, st.size, st.offsets, cfg, st.white, valid=valid, where=where)
+
+    return ctx.memo(("rec_features", st.key, cfg.levels, cfg.grey, cfg.encoding, cfg.gamma, cfg.grid,
+                     cfg.seed, src, tilt_key_deg(tilt), which), compute)
+
+
+def _reference_vector(ctx: Context, cfg: RecognitionConfig, st: _Setup, src: tuple, tilt: float) -> NDArray[np.float64]:
+    mode = cfg.reference_features
+    X = _features(ctx, cfg, st, src, tilt, "cells" if mode == "mean" else mode)
+    return X.mean(axis=0)
+
+
+def _test_set(ctx: Context, cfg: RecognitionConfig, st: _Setup) -> tuple[NDArray[np.float64], pd.DataFrame]:
+    def compute() -> tuple[NDArray[np.float64], pd.DataFrame]:
+        X, rows = [], []
+        for t in ctx.progress(st.textures, desc=f"recognition: test features at {st.far}", total=len(st.textures)):
+            for tilt in st.test_tilts[t]:
+                F = _features(ctx, cfg, st, ("captured", t, st.far), tilt, "cells")
+                X.append(F)
+                rows += [{"texture": t, "group": ctx.group(t), "tilt_deg": float(tilt), "cell": k}
+                         for k in range(len(F))]
+        return np.concatenate(X), pd.DataFrame(rows)
+    return ctx.memo(("rec_test", st.key, st.textures, st.far, tuple(sorted(st.test_tilts.items())),
+                     cfg.levels, cfg.grey, cfg.encoding, cfg.grid), compute)
+
+
+def _case(ctx: Context, cfg: RecognitionConfig, st: _Setup, case: str) -> CaseResult:
+    """Reference and training sets of a case, then standardise, SFS, 1-NN."""
+    ref_X, ref_y, ref_t, tr_X, tr_y, tr_t = [], [], [], [], [], []
+    notes: list[str] = []
+    n_draw = cfg.training_subimages
+    far, near = st.far, st.near
+    fallback: list[str] = []
+    partial: list[str] = []
+    for t in st.textures:
+        if case == "model":
+            src = ("relit", t, far) if near is None else ("direct", t, near, far)
+            ref_src = tr_src = src
+            refs, trains = st.reference_tilts_deg, st.training_tilts_deg
+        elif case == "best":
+            ref_src = ("captured", t, far)
+            refs = st.reference_tilts_deg
+            have = _available_tilts(ctx, t, far, st.elevation_deg)
+            trains = tuple(x for x in st.training_tilts_deg if tilt_key_deg(x) in have)
+            tr_src = ref_src
+            if cfg.best_training == "virtual":
+                tr_src, trains = ("relit", t, far), st.training_tilts_deg
+            elif not trains:
+                tr_src, trains = ("relit", t, far), st.training_tilts_deg
+                fallback.append(t)
+            elif len(trains) < len(st.training_tilts_deg):
+                partial.append(t)
+            missing = [x for x in refs if tilt_key_deg(x) not in have]
+            if missing:
+                raise ValueError(f"best case: class {t} has no captured reference image at {far} for tilt(s) "
+                                 f"{[f'{x:g}°' for x in missing]} (elevation {st.elevation_deg:g}°)")
+        elif case == "naive":
+            d = far if near is None else near
+            ref_src = tr_src = ("captured", t, d)
+            refs = trains = (st.naive_tilt_deg,)
+        else:
+            raise ValueError(f"unknown case {case!r}")
+        for tilt in refs:
+            ref_X.append(_reference_vector(ctx, cfg, st, ref_src, tilt))
+            ref_y.append(t)
+            ref_t.append(float(tilt))
+        for tilt in trains:
+            F = _features(ctx, cfg, st, tr_src, tilt, ("draw", n_draw, case))
+            tr_X.append(F)
+            tr_y += [t] * len(F)
+            tr_t += [float(tilt)] * len(F)
+    if case == "best":
+        notes.append(f"best: SFS training sub-images {'virtual (relit CPS at ' + far + ')' if cfg.best_training == 'virtual' else 'captured at ' + far}")
+    if partial:
+        notes.append(f"best case: only some training tilts are captured for {', '.join(partial)}; their SFS "
+                     "training set uses those")
+    if fallback:
+        notes.append(f"best case: no captured image at the training tilts for {', '.join(fallback)}; their SFS "
+                     "training sub-images are virtual (relit CPS)")
+    test_X, samples = _test_set(ctx, cfg, st)
+    R, T = np.stack(ref_X), np.concatenate(tr_X)
+    ref_lab, tr_lab = np.array(ref_y, dtype=object), np.array(tr_y, dtype=object)
+    if cfg.sfs_criterion == "texture+tilt" and case != "naive":
+        # a training sub-image is right only if its nearest reference has its texture and the
+        # reference tilt nearest to its own tilt
+        bins = np.radians(st.reference_tilts_deg)
+        rbin = np.round(np.degrees(classify.nearest_reference_tilt(np.radians(ref_t), bins)) % 360, 6)
+        tbin = np.round(np.degrees(classify.nearest_reference_tilt(np.radians(tr_t), bins)) % 360, 6)
+        ref_lab = np.array([f"{a}|{b:g}" for a, b in zip(ref_y, rbin)], dtype=object)
+        tr_lab = np.array([f"{a}|{b:g}" for a, b in zip(tr_y, tbin)], dtype=object)
+    rec = classify.recognise(R, ref_lab, np.radians(ref_t), T, tr_lab, test_X,
+                             max_features=cfg.max_features, tol=cfg.tol)
+    out = samples.copy()
+    out.insert(0, "case", case)
+    out["predicted_texture"] = [str(x).split("|")[0] for x in rec.labels]
+    truth_bin = np.degrees(classify.nearest_reference_tilt(np.radians(out["tilt_deg"].to_numpy()),
+                                                           np.radians(st.reference_tilts_deg))) % 360.0
+    out["true_bin_deg"] = np.round(truth_bin, 6)
+    out["texture_correct"] = out["predicted_texture"].to_numpy() == out["texture"].to_numpy()
+    if case == "naive":
+        out["predicted_tilt_deg"] = np.nan
+        out["illuminant_correct"] = False
+    else:
+        pt = np.degrees(np.asarray(rec.tilts)) % 360.0
+        out["predicted_tilt_deg"] = np.round(pt, 6)
+        out["illuminant_correct"] = np.degrees(tilt_difference(np.radians(pt), np.radians(truth_bin))) < 1e-6
+    sel = tuple(st.names[i] for i in rec.selection.selected)
+    return CaseResult(case=case, samples=out, selected=sel, training_error=rec.selection.error,
+                      n_references=len(R), n_training=len(T), notes=notes)
+
+
+def _qualifying(ctx: Context, textures: Sequence[str], far: str) -> tuple[list[str], list[str]]:
+    keep, skipped = [], []
+    for t in textures:
+        if ctx.images(t, far, "reference"):
+            keep.append(t)
+        else:
+            skipped.append(f"texture {t} left out of the classification: no captured reference images at {far} "
+                           "(the best case needs them, and the three cases share one set of classes)")
+    return keep, skipped
+
+
+def classification_run(ctx: Context, textures: Sequence[str], far: str = _FAR,
+                       near: str | None = None) -> ClassificationRun:
+    """Run the best, model-based and naive cases (cached per context).
+
+    Parameters
+    ----------
+    ctx : Context
+    textures : sequence of str
+        Candidate classes (textures without captured references at ``far``
+        are left out, with a message in ``skipped``).
+    far : str
+        Distance label of the test images (thesis: B).
+    near : str or None
+        None: same distance (6.4.1/6.4.2, model from ``far``'s CPS); else the
+        label of the photometric set the model is predicted from (6.4.3/6.4.4).
+
+    Raises
+    ------
+    ValueError
+        Bad images or sets, naming texture, distance and tilt (see module doc).
+    """
+    cfg = recognition_config(ctx.config)
+
+    def compute() -> ClassificationRun:
+        keep, skipped = _qualifying(ctx, textures, far)
+        if not keep:
+            raise ValueError(f"no texture has captured reference images at {far}: the best case has no "
+                             "classes")
+        st = _setup(ctx, cfg, keep, far, near)
+        cases = {}
+        for case in CASES:
+            if case == "best":
+                st_b = _setup(ctx, cfg, keep, far, None)
+                cases[case] = ctx.memo(("rec_case", "best", st_b.run_key, repr(cfg)),
+                                       lambda: _case(ctx, cfg, st_b, "best"))
+            else:
+                cases[case] = _case(ctx, cfg, st, case)
+        return ClassificationRun(setup=st, cases=cases, skipped=skipped)
+
+    return ctx.memo(("rec_run", tuple(textures), far, near, repr(cfg), float(ctx.config["naive_tilt_deg"]),
+                     ctx.config.get("elevation_deg")), compute)
+
+
+_CAPTION = {
+    "table_6_7": ("Texture and illuminant classification rates (%) for the best, model-based and naive cases when "
+                  "the photometric sets from distance B create the references for distance B (thesis Table 6.7, "
+                  "experiments 6.4.1 and 6.4.2). Per texture over its test sub-images; Overall pools all. "
+                  "Illuminant: the nearest reference's tilt equals the reference tilt nearest to the true tilt."),
+    "table_6_8": ("Texture and illuminant classification rates (%) for the best, model-based and naive cases when "
+                  "the direct image prediction creates the references for distance B from the photometric sets "
+                  "from distance A (thesis Table 6.8, experiments 6.4.3 and 6.4.4); the naive reference is "
+                  "captured at A. Per texture over its test sub-images; Overall pools all."),
+}
+
+
+def _classification_result(ctx: Context, exp: Experiment, name: str, near: str | None, part: str) -> Result:
+    cfg = recognition_config(ctx.config)
+    ts = ctx.textures_for(exp.requires)
+    run = classification_run(ctx, ts, _FAR, near)
+    groups = {t: ctx.group(t) for t in run.setup.textures}
+    notes = _run_notes(run, cfg)
+    table = Table(name, classification_table(run, groups), caption=_CAPTION[name], notes=notes, key=("texture",))
+    tables = [table]
+    figures: list[Figure] = []
+    fig_stem = name.replace("table", "fig")
+    draw = bool(ctx.figure_textures(run.setup.textures))  # config figure_textures = []: no figures
+    if part == "texture":
+        detail = pd.concat([run.cases[c].samples for c in CASES], ignore_index=True)
+        tables.append(Table(f"{name}_detail", detail, caption="One row per case and test sub-image. " + table.caption,
+                            notes=notes, key=("case", "texture", "tilt_deg", "cell")))
+        tables.append(Table(f"{name}_confusion_detail", _confusion_long(run, CASES, "texture"),
+                            caption="Texture confusion counts (rows: true texture).", key=("case", "kind", "true", "predicted")))
+        if draw:
+            figures.append(Figure(f"{fig_stem}_confusion", confusion_figure(
+                f"Texture confusion ({'same distance B' if near is None else 'A predicted to B'})",
+                _confusion_panels(run, CASES, "texture"))))
+    else:
+        tables.append(Table(f"{name}_tilt", _tilt_table(run),
+                            caption="Illuminant (and texture) classification rate (%) per true test tilt; "
+                                    "true_bin_deg is the reference tilt nearest to it; opposite: % of estimates "
+                                    "180 deg from it (contrast, homogeneity and energy do not change when an image "
+                                    "is negated or turned by 180 deg, so light from τ and τ + 180° is told apart "
+                                    "only through what breaks that symmetry: shadows, asymmetric relief, albedo "
+                                    "correlated with slope, the grey encoding).",
+                            notes=notes, key=("case", "tilt_deg")))
+        tables.append(Table(f"{name}_tilt_confusion_detail", _confusion_long(run, ("best", "model"), "tilt"),
+                            caption="Illuminant confusion counts (rows: reference tilt nearest to the true tilt).",
+                            key=("case", "kind", "true", "predicted")))
+        if draw:
+            figures.append(Figure(f"{fig_stem}_tilt_confusion", confusion_figure(
+                f"Illuminant tilt confusion ({'same distance B' if near is None else 'A predicted to B'})",
+                _confusion_panels(run, ("best", "model"), "tilt"), label="tilt bin")))
+        if draw and near is None:
+            figures.append(Figure("fig_6_11", _tilts_figure(run.setup)))
+    return Result(tables=tables, figures=figures, skipped=list(run.skipped))
+
+
+def _run_6_4_1(ctx: Context) -> Result:
+    return _classification_result(ctx, EXP_6_4_1, "table_6_7", None, "texture")
+
+
+def _run_6_4_2(ctx: Context) -> Result:
+    return _classification_result(ctx, EXP_6_4_2, "table_6_7", None, "illuminant")
+
+
+def _run_6_4_3(ctx: Context) -> Result:
+    return _classification_result(ctx, EXP_6_4_3, "table_6_8", _NEAR, "texture")
+
+
+def _run_6_4_4(ctx: Context) -> Result:
+    return _classification_result(ctx, EXP_6_4_4, "table_6_8", _NEAR, "illuminant")
+
+
+EXP_6_4_1 = register(Experiment("6.4.1", "Texture classification, photometric and test images at the same distance",
+                                frozenset({"B"}), _run_6_4_1, "Table 6.7 (texture), confusion matrices"))
+EXP_6_4_2 = register(Experiment("6.4.2", "Illuminant estimation, photometric and test images at the same distance",
+                                frozenset({"B"}), _run_6_4_2, "Table 6.7 (illuminant), Fig. 6.11"))
+EXP_6_4_3 = register(Experiment("6.4.3", "Texture classification, photometric set at A, test images at B",
+                                frozenset({"A", "B"}), _run_6_4_3, "Table 6.8 (texture), confusion matrices"))
+EXP_6_4_4 = register(Experiment("6.4.4", "Illuminant estimation, photometric set at A, test images at B",
+                                frozenset({"A", "B"}), _run_6_4_4, "Table 6.8 (illuminant)"))

@@ -1,0 +1,170 @@
+"""Tables of the recognition experiments (Tables 6.7, 6.8) and of appendix A (A.1, A.2)."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+from numpy.typing import ArrayLike, NDArray
+
+from ...conventions import tilt_difference, tilt_key_deg
+from .config import RecognitionConfig
+
+if TYPE_CHECKING:
+    from .protocol import ClassificationRun
+
+__all__ = ["TABLE_COLUMNS", "CASES", "confusion", "classification_table", "tilt_error_table",
+           "appendix_classification_table"]
+
+#: Columns of ``table_6_7`` and ``table_6_8`` (percent).
+TABLE_COLUMNS = ["texture", "group", "best_texture", "best_illuminant", "model_texture",
+                 "model_illuminant", "naive_texture"]
+#: The three reference sets compared (thesis Fig. 6.12).
+CASES = ("best", "model", "naive")
+
+
+def _pct(x: ArrayLike) -> float:
+    a = np.asarray(x, dtype=bool)
+    return float(100.0 * a.mean()) if a.size else float("nan")
+
+
+def _std(x: NDArray[np.float64]) -> float:
+    return float(np.std(x, ddof=1)) if x.size > 1 else (0.0 if x.size else float("nan"))
+
+
+def confusion(true: ArrayLike, pred: ArrayLike, classes: Sequence[Any]) -> NDArray[np.int64]:
+    """Counts ``M[i, j]`` of samples of class ``classes[i]`` predicted as ``classes[j]``.
+
+    Raises
+    ------
+    ValueError
+        A label not in ``classes`` or lengths that differ.
+    """
+    t, p = list(true), list(pred)
+    if len(t) != len(p):
+        raise ValueError(f"true and pred differ in length ({len(t)} vs {len(p)})")
+    index = {c: i for i, c in enumerate(classes)}
+    m = np.zeros((len(classes), len(classes)), dtype=np.int64)
+    for a, b in zip(t, p):
+        if a not in index or b not in index:
+            raise ValueError(f"label {a if a not in index else b!r} is not one of the classes {list(classes)}")
+        m[index[a], index[b]] += 1
+    return m
+
+
+def classification_table(run: ClassificationRun, groups: Mapping[str, str]) -> pd.DataFrame:
+    """Table 6.7 / 6.8: :data:`TABLE_COLUMNS`, one row per texture then ``Overall``.
+
+    Percentages of the test sub-images of each texture; ``Overall`` (group
+    ``all``) pools every test sub-image.
+    """
+    rows = []
+    s = {c: r.samples for c, r in run.cases.items()}
+    for t in run.setup.textures:
+        row = {"texture": t, "group": groups[t]}
+        for c, col in (("best", "best"), ("model", "model"), ("naive", "naive")):
+            part = s[c].loc[s[c]["texture"] == t]
+            row[f"{col}_texture"] = _pct(part["texture_correct"])
+            if c != "naive":
+                row[f"{col}_illuminant"] = _pct(part["illuminant_correct"])
+        rows.append(row)
+    overall = {"texture": "Overall", "group": "all"}
+    for c in CASES:
+        overall[f"{c}_texture"] = _pct(s[c]["texture_correct"])
+        if c != "naive":
+            overall[f"{c}_illuminant"] = _pct(s[c]["illuminant_correct"])
+    rows.append(overall)
+    return pd.DataFrame(rows, columns=TABLE_COLUMNS)
+
+
+def _run_notes(run: ClassificationRun, cfg: RecognitionConfig) -> list[str]:
+    st = run.setup
+    n_test = len(run.cases["model"].samples)
+    tilts = sorted({tilt_key_deg(x) for v in st.test_tilts.values() for x in v})
+    notes = [
+        f"sub-images {st.size}x{st.size} px, grid at most {cfg.grid[0]}x{cfg.grid[1]} per image "
+        f"(centred, disjoint); {n_test} test sub-images of {len(st.textures)} textures at test tilts "
+        f"{tilts} deg, elevation {st.elevation_deg:g} deg",
+        f"GLCM: {len(st.names)} features = contrast, homogeneity, energy x angles "
+        f"{[int(a) for a in cfg.angles_deg]} deg x distances {list(st.distances)} px (thesis 1..58 limited "
+        f"to < sub-image size); {cfg.levels} levels of {cfg.grey} grey / {st.white:g} (white radiance), "
+        f"{cfg.encoding} encoding; pixels flagged by CPS or NaN excluded from the pairs",
+        f"references at tilts {[f'{x:g}' for x in st.reference_tilts_deg]} deg "
+        f"(reference_features={cfg.reference_features}); SFS training sets: "
+        f"{cfg.training_subimages} sub-images per texture and training tilt "
+        f"{[f'{x:g}' for x in st.training_tilts_deg]} deg, drawn with seed {cfg.seed}; naive reference at "
+        f"tilt {st.naive_tilt_deg:g} deg at {st.far if st.near is None else st.near}",
+        ("model: CPS at " + (f"{st.far} relit ({st.far}{st.far})" if st.near is None else
+                              f"{st.near} predicted to {st.far} by direct image prediction (ima{st.near}{st.far})")),
+    ]
+    for c, r in run.cases.items():
+        notes.append(f"{c}: {r.n_references} references, {r.n_training} training sub-images; SFS selected "
+                     f"{len(r.selected)} feature(s) {list(r.selected)} (training error "
+                     f"{100 * r.training_error:.2f}%)")
+        notes += r.notes
+    notes += run.skipped
+    return notes
+
+
+def _confusion_long(run: ClassificationRun, cases: Sequence[str], kind: str) -> pd.DataFrame:
+    rows = []
+    for c in cases:
+        s = run.cases[c].samples
+        if kind == "texture":
+            true, pred, classes = s["texture"], s["predicted_texture"], list(run.setup.textures)
+        else:
+            true, pred = s["true_bin_deg"], s["predicted_tilt_deg"]
+            classes = [round(float(x) % 360.0, 6) for x in run.setup.reference_tilts_deg]
+        m = confusion(true, pred, classes)
+        for i, a in enumerate(classes):
+            for j, b in enumerate(classes):
+                rows.append({"case": c, "kind": kind, "true": a, "predicted": b, "count": int(m[i, j])})
+    return pd.DataFrame(rows, columns=["case", "kind", "true", "predicted", "count"])
+
+
+def _tilt_table(run: ClassificationRun) -> pd.DataFrame:
+    rows = []
+    for c in ("best", "model"):
+        s = run.cases[c].samples
+        for tilt, part in s.groupby("tilt_deg", sort=True):
+            diff = np.degrees(tilt_difference(np.radians(part["predicted_tilt_deg"].to_numpy(float)),
+                                              np.radians(part["true_bin_deg"].to_numpy(float))))
+            rows.append({"case": c, "tilt_deg": float(tilt), "true_bin_deg": float(part["true_bin_deg"].iloc[0]),
+                         "n": len(part), "illuminant": _pct(part["illuminant_correct"]),
+                         "opposite": _pct(np.abs(diff - 180.0) < 1e-6),
+                         "texture": _pct(part["texture_correct"])})
+    return pd.DataFrame(rows, columns=["case", "tilt_deg", "true_bin_deg", "n", "illuminant", "opposite", "texture"])
+
+
+def tilt_error_table(per_texture: pd.DataFrame) -> pd.DataFrame:
+    """Table A.1 from per-texture errors (columns ``appendix_group``,
+    ``mean_abs_error_deg``, ``rms_error_deg``): rows ``mean_abs_error_deg``
+    (the thesis' numbers) and ``rms_error_deg``; columns mean and sample std
+    over the textures of each group (NaN for an empty group)."""
+    rows = []
+    for measure in ("mean_abs_error_deg", "rms_error_deg"):
+        row = {"measure": measure}
+        for g in ("isotropic", "anisotropic", "overall"):
+            v = per_texture[measure].to_numpy(float) if g == "overall" else \
+                per_texture.loc[per_texture["appendix_group"] == g, measure].to_numpy(float)
+            row[f"{g}_avg"] = float(np.mean(v)) if v.size else float("nan")
+            row[f"{g}_std"] = _std(v)
+        rows.append(row)
+    return pd.DataFrame(rows, columns=["measure", "isotropic_avg", "isotropic_std", "anisotropic_avg",
+                                       "anisotropic_std", "overall_avg", "overall_std"])
+
+
+def appendix_classification_table(samples: Mapping[str, pd.DataFrame]) -> pd.DataFrame:
+    """Table A.2 from the per-test results of each set (``isotropic``, ``all``)."""
+    rows = []
+    label = {"isotropic": "Isotropic textures", "all": "All textures"}
+    for name, s in samples.items():
+        err = s["abs_error_deg"].to_numpy(float)
+        rows.append({"set": label.get(name, name), "texture_classification": _pct(s["texture_correct"]),
+                     "tilt_error_avg": float(np.mean(err)) if err.size else float("nan"),
+                     "tilt_error_std": _std(err), "n_textures": int(s["texture"].nunique()), "n_test": len(s)})
+    return pd.DataFrame(rows, columns=["set", "texture_classification", "tilt_error_avg", "tilt_error_std",
+                                       "n_textures", "n_test"])
+
+
