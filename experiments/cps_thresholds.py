@@ -1,17 +1,23 @@
 """Measure the Barsky–Petrou thresholds of pbrtex.cps (dark, residual, shadow_rank).
 
-Pure numpy: no Mitsuba.  For catalogue textures (pbrtex.textures.make_surface)
-the four photometric images (elevation 55°, tilts 0/90/180/270) are rendered
-as Lambertian height fields with exact cast + attached shadows from
-pbrtex.textures.cast_shadow_mask, at ``oversample`` samples per camera pixel
-(box filter, so partial shadows occur), with irradiance E = π (a white facet
-facing the light has radiance 1), then passed through the sensor model
+For catalogue textures (pbrtex.textures.make_surface, sampled as the default
+rig does: footprint 0.01, ``mesh_oversampling`` 2 mesh vertices per pixel) the
+four photometric images (elevation 55°, tilts 0/90/180/270) are computed on
+the rendered mesh itself: pbrtex.render.probe_surface casts ``samples²``
+stratified rays per camera pixel (the positions of the ground truth,
+pbrtex.render.truth_pattern) straight down onto the mesh and, at each hit,
+gives the exact face normal n̂ of the facet, the albedo texture and whether
+each light reaches the point (n̂·L > 0 and Mitsuba's ``ray_test`` of the shadow
+ray finds no occluder).  A pixel's radiance is the mean over its rays of
+``ρ · max(0, n̂·L) · lit`` (irradiance E = π: a white facet facing the light
+has radiance 1; box filter, so partial shadows occur), then the sensor model
 (pbrtex.sensor: Poisson shot noise at ``gain`` electrons full scale + read
-noise, clip at 1).
+noise, clip at 1) is applied.
 
-Ground truth per camera pixel and light: the lit fraction of the footprint
-(``shadowed`` = lit fraction < 1 − 1e-9) and the normalised footprint mean of
-n̂ (DESIGN §2).
+Ground truth per camera pixel and light: the lit fraction of the rays
+(``shadowed`` = lit fraction < 1 − 1e-9) and the normalised mean of the face
+normals over the rays (DESIGN §2): the same estimators, on the same rays, as
+the datasets' truth maps.  Angular errors: pbrtex.metrics.angular_error.
 
 For every (dark, residual) pair of a grid, and both shadow rankings, it reports
 
@@ -38,8 +44,10 @@ bad image for a saturated one), with its best ``residual``.
 
 Usage::
 
-    .venv/bin/python experiments/cps_thresholds.py            # full (a few minutes on 1 core)
+    .venv/bin/python experiments/cps_thresholds.py            # full (about 10 minutes on 1 core)
     .venv/bin/python experiments/cps_thresholds.py --quick    # small, for a smoke test
+
+Needs Mitsuba (the llvm_ad_rgb variant; scalar_rgb works but is very slow).
 """
 
 from __future__ import annotations
@@ -51,37 +59,39 @@ import time
 import numpy as np
 
 from pbrtex import conventions as cv
-from pbrtex import cps, sensor
+from pbrtex import cps, metrics, render, sensor
 from pbrtex import textures as tx
-from pbrtex.resample import area_average
 
 ELEVATION = np.radians(55.0)
 TILTS = np.radians([0.0, 90.0, 180.0, 270.0])
 
 
-def render_set(texture: str, pixels: int, oversample: int, footprint: float, seed: int):
-    """Noiseless photometric images, lit fractions and truth normals of one texture."""
-    spacing = footprint / oversample
-    n = pixels * oversample
+def render_set(texture: str, pixels: int, footprint: float, oversampling: int, samples: int, seed: int):
+    """Noiseless photometric images, lit fractions and truth normals of one texture (ray-cast on the mesh)."""
+    spacing = footprint / oversampling
+    n = pixels * oversampling
     surf = tx.make_surface(texture, (n, n), spacing, seed)
-    p, q = cv.gradient_from_height(surf.height, spacing)
-    nrm = cv.normal_from_gradient(p, q)
     lights = cv.light_vector(TILTS, ELEVATION)
-    albedo = surf.albedo.astype(np.float64)
-    images, lit = [], []
-    for L in lights:
-        shadow = tx.cast_shadow_mask(surf.height, spacing, L, attached=True)
-        radiance = albedo * (np.maximum(0.0, nrm @ L) * ~shadow)[..., None]  # E = π: ρ·E/π·cos = ρ·cos
-        images.append(area_average(radiance, oversample)[0])
-        lit.append(area_average((~shadow).astype(np.float64), oversample)[0])
-    truth_n, _ = area_average(nrm, oversample)
+    # world (x, y) of samples² rays per pixel: pixel (r, c) covers x in [c, c+1)·f, y in (-(r+1), -r]·f
+    off = render.truth_pattern(samples).reshape(-1, 2)                       # (T, 2) (x, y down) in [0, 1)
+    c = np.arange(pixels)[None, :, None] + off[None, None, :, 0]
+    r = np.arange(pixels)[:, None, None] + off[None, None, :, 1]
+    c, r = np.broadcast_arrays(c, r)
+    pts = np.stack([c * footprint, -r * footprint], axis=-1)                 # (P, P, T, 2)
+    probe = render.probe_surface(render.HeightTile.from_surface(surf), pts, lights)
+    if not probe["hit"].all():
+        raise RuntimeError(f"{texture}: {int((~probe['hit']).sum())} rays missed the mesh")
+    nrm, albedo, lit = probe["normal"], probe["albedo"], probe["lit"].astype(np.float64)
+    images = np.stack([np.mean(albedo * (np.maximum(0.0, nrm @ L) * lit[k])[..., None], axis=2)
+                       for k, L in enumerate(lights)])                       # E = π: ρ·E/π·cos = ρ·cos
+    truth_n = nrm.mean(axis=2)
     truth_n /= np.linalg.norm(truth_n, axis=-1, keepdims=True)
-    return np.stack(images), np.stack(lit), truth_n, lights, surf.group
+    return images, lit.mean(axis=3), truth_n, lights, surf.group
 
 
 def angular_error_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    c = np.clip(np.sum(a * b, axis=-1), -1.0, 1.0)
-    return np.degrees(np.arccos(c))
+    """Per-pixel angle in degrees (pbrtex.metrics.angular_error; NaN where a normal is invalid)."""
+    return np.degrees(metrics.angular_error(a, b))
 
 
 def evaluate(res: cps.CPSResult, dark_flag: np.ndarray, shadowed: np.ndarray, deep: np.ndarray,
@@ -125,25 +135,26 @@ def main() -> None:
     t0 = time.time()
     if args.quick:
         textures = ["T1", "T15"]
-        pixels, oversample = 64, 2
+        pixels, samples = 64, 2
         gains = [None, 1000.0]
         darks = [0.05, 0.1, 0.2]
         residuals = [0.02, 0.05, 0.1, np.inf]
     else:
         textures = ["T1", "T5", "T8", "T11", "T14", "T15", "T18", "T20", "T22", "T25"]
-        pixels, oversample = 128, 3
+        pixels, samples = 128, 4
         gains = [None, 4000.0, 1000.0]
         darks = [0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.5, 0.6]
         residuals = [0.01, 0.02, 0.03, 0.05, 0.065, 0.08, 0.1, 0.12, 0.2, np.inf]
-    footprint = 0.01
+    footprint, oversampling = 0.01, 2
     rng = np.random.default_rng(args.seed)
     ranks = ["facing", "deficit"]
     acc = {}
     groups = {}
-    print(f"textures {textures}, {pixels}x{pixels} px, {oversample}x{oversample} samples/px, "
+    print(f"textures {textures}, {pixels}x{pixels} px, mesh {oversampling}x{oversampling} vertices/px, "
+          f"{samples}x{samples} rays/px, "
           f"gains {gains} e- full scale (None = noiseless), read noise 2 e-")
     for tex in textures:
-        clean, lit, truth_n, lights, group = render_set(tex, pixels, oversample, footprint, args.seed)
+        clean, lit, truth_n, lights, group = render_set(tex, pixels, footprint, oversampling, samples, args.seed)
         groups[tex] = group
         shadowed = lit < 1 - 1e-9
         deep = lit <= 0.5

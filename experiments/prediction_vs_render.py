@@ -61,7 +61,7 @@ midpoint rule on one world grid nested in every pixel) to check the rendered
 ``sys`` against.
 
 Surfaces: catalogue textures checked shadow-free at elevation 55°
-(``textures.shadowed_fraction`` = 0 for T1, T2, T3, T12, T13; the rendered lit
+(no shadowed point in ``render.probe_surface`` for T1, T2, T3, T12, T13; the rendered lit
 fractions are reported) and the custom sines, via ``pbrtex.rig.load_rig``
 overrides, ``pbrtex.renderjobs.surface_tile`` and ``pbrtex.render``.
 

@@ -3,16 +3,19 @@
 For every texture: group, name, AASR of the sampled surface (spacing 0.005 =
 near footprint 0.01 / mesh oversampling 2), AASR of the near-pixel footprint
 means of (p, q) (what a perfect photometric stereo at camera A would see),
-RMS height, and the fraction of samples in shadow (cast or attached) at
-elevation 55°, mean over the four photometric tilts 0/90/180/270.  Then the
-same per group.
+RMS height, and the fraction of the surface in shadow (cast or attached) at
+elevation 55°, mean over the four photometric tilts 0/90/180/270: ray-cast on
+the rendered mesh by pbrtex.render.probe_surface at 2 × 2 stratified points
+per mesh cell (pbrtex.render.truth_pattern positions).  Then the same per
+group.  Needs Mitsuba.
 
 Usage::
 
     python experiments/texture_catalogue.py [--size 1024] [--seed 0] [--sheet catalogue.png]
 
 ``--sheet PATH`` also saves a contact sheet: per texture the height (grey),
-the albedo and a Lambertian shading at tilt 0° with cast shadows.
+the albedo and a Lambertian shading at tilt 0° with cast shadows (face
+normals and shadows of the mesh at one point per cell).
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ import click
 import numpy as np
 import pandas as pd
 
+from pbrtex import render
 from pbrtex import textures as tx
 from pbrtex.conventions import aasr, gradient_from_height, light_vector
 
@@ -38,6 +42,19 @@ def _block_mean(a: np.ndarray, k: int) -> np.ndarray:
     return a[: n - n % k, : m - m % k].reshape(n // k, k, m // k, k).mean(axis=(1, 3))
 
 
+def cell_points(shape: tuple[int, int], spacing: float, per_axis: int) -> np.ndarray:
+    """World (x, y) of ``per_axis²`` stratified points in every mesh cell: shape (N, M, per_axis², 2)."""
+    off = render.truth_pattern(per_axis).reshape(-1, 2)               # (x, y down) in [0, 1) of the cell
+    jj, ii = np.meshgrid(np.arange(shape[1]), np.arange(shape[0]))
+    x = (jj[..., None] + off[:, 0]) * spacing                           # sample (i, j) is at (j·s, −i·s)
+    y = -(ii[..., None] + off[:, 1]) * spacing
+    return np.stack([x, y], axis=-1)
+
+
+def probe(s: tx.Surface, lights, per_axis: int) -> dict:
+    return render.probe_surface(render.HeightTile.from_surface(s), cell_points(s.shape, s.spacing, per_axis), lights)
+
+
 def measure(tid: str, size: int, seed: int) -> tuple[dict, tx.Surface]:
     spacing = FOOTPRINT / OVERSAMPLING
     t0 = time.perf_counter()
@@ -46,7 +63,8 @@ def measure(tid: str, size: int, seed: int) -> tuple[dict, tx.Surface]:
     p, q = gradient_from_height(s.height, spacing)
     pa, qa = _block_mean(p, OVERSAMPLING), _block_mean(q, OVERSAMPLING)
     e = math.radians(ELEVATION_DEG)
-    shadow = [tx.shadowed_fraction(s, light_vector(math.radians(t), e)) for t in PHOTOMETRIC_TILTS_DEG]
+    lit = probe(s, [light_vector(math.radians(t), e) for t in PHOTOMETRIC_TILTS_DEG], 2)["lit"]
+    shadow = 1.0 - lit.mean(axis=(1, 2, 3))
     spec = tx.catalogue()[tid]
     row = {
         "texture": tid,
@@ -82,10 +100,8 @@ def contact_sheet(surfaces: list[tx.Surface], path: str, crop: int) -> None:
         r, c = divmod(i, cols)
         h = s.height[:crop, :crop]
         alb = s.albedo[:crop, :crop]
-        p, q = gradient_from_height(s.height, s.spacing)
-        n = np.stack([-p, -q, np.ones_like(p)], -1) / np.sqrt(1 + p * p + q * q)[..., None]
-        lit = ~tx.cast_shadow_mask(s.height, s.spacing, L)
-        shade = (np.clip(n @ L, 0, None) * lit)[:crop, :crop, None] * alb
+        pr = probe(s, L, 1)
+        shade = (np.clip(pr["normal"][:, :, 0] @ L, 0, None) * pr["lit"][0, :, :, 0])[:crop, :crop, None] * alb
         for j, (img, title) in enumerate([(h, f"{s.texture} height"), (alb, "albedo"), (shade, "tilt 0°")]):
             ax = axes[r, 3 * c + j]
             ax.imshow(img, cmap="gray" if img.ndim == 2 else None,

@@ -51,7 +51,7 @@ from dataclasses import dataclass
 from typing import Any, Sequence
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from .conventions import mitsuba_direction
 
@@ -72,6 +72,7 @@ __all__ = [
     "resolve_variant",
     "truth_pattern",
     "set_thread_count",
+    "probe_surface",
 ]
 
 
@@ -791,3 +792,145 @@ def load_scene(tile: HeightTile, view: View, settings: RenderSettings, margin: f
     active = select_variant(variant)
     scene = mi.load_dict(scene_dict(tile, view, settings, margin=margin))
     return LoadedScene(scene, view, settings, active)
+
+
+# ----------------------------------------------------------------- probes
+def probe_surface(tile: HeightTile, xy: ArrayLike, lights: ArrayLike, *, variant: str = "auto",
+                  chunk: int = 1 << 20) -> dict[str, NDArray[Any]]:
+    """The mesh surface over world points ``(x, y)``: face normal, albedo, and which lights reach it.
+
+    A vertical ray cast down onto the height-field mesh (the one that is
+    rendered: the tile repeated, two triangles per cell, :func:`heightfield_arrays`)
+    finds the surface point above each ``(x, y)``; there, ``lit[k]`` is true
+    when light ``k`` is in front of the facet (``n̂·L > 0``) and Mitsuba's
+    ``ray_test`` of the shadow ray toward ``L`` finds no occluder.  These are
+    the quantities behind :meth:`LoadedScene.truth`, at points the caller
+    chooses instead of through a camera; they are exact for the mesh (up to
+    the intersector's float32 precision), so a point exactly on a mesh edge or
+    a shadow boundary may go either way: choose points off the sample lattice
+    (e.g. :func:`truth_pattern` positions within the cells).
+
+    Parameters
+    ----------
+    tile : HeightTile
+        The periodic tile (e.g. ``HeightTile.from_surface(textures.make_surface(...))``).
+    xy : array_like, shape (..., 2)
+        World ``(x, y)`` of the points (``x = col·s``, ``y = −row·s`` at the
+        samples; any values, the tile repeats).
+    lights : array_like, shape (K, 3) or (3,)
+        Light vectors ``L`` (surface → light, any length), elevation > 0.
+    variant : str
+        See :func:`select_variant`.
+    chunk : int
+        Most points per batch (JIT variants).
+
+    Returns
+    -------
+    dict
+        ``normal`` (..., 3) float64 unit face normal (``n_z > 0``);
+        ``height`` (...) the surface z; ``albedo`` (..., 3) the albedo
+        texture there (bilinear, as rendered); ``lit`` (K, ...) bool;
+        ``hit`` (...) bool (false only if the cast missed the mesh, then the
+        other values are NaN / False).
+
+    Raises
+    ------
+    ValueError
+        ``xy`` not of shape (..., 2) or not finite, a light not a finite
+        3-vector with ``L_z > 0``.
+    """
+    pts = np.asarray(xy, np.float64)
+    if pts.ndim < 1 or pts.shape[-1] != 2 or not np.all(np.isfinite(pts)):
+        raise ValueError(f"xy: expected finite world points of shape (..., 2), got shape {pts.shape}")
+    shape = pts.shape[:-1]
+    pts = pts.reshape(-1, 2)
+    L = np.asarray(lights, np.float64)
+    L = L[None] if L.ndim == 1 else L
+    if L.ndim != 2 or L.shape[1] != 3 or not np.all(np.isfinite(L)) or np.any(np.linalg.norm(L, axis=1) == 0):
+        raise ValueError(f"lights: expected finite non-zero 3-vectors of shape (K, 3), got {np.shape(lights)}")
+    L = L / np.linalg.norm(L, axis=1, keepdims=True)
+    if np.any(L[:, 2] <= 0):
+        raise ValueError(f"lights: every light needs elevation > 0 (L_z > 0), got L_z = {L[:, 2].tolist()}")
+    active = select_variant(variant)
+    import mitsuba as mi
+
+    s = tile.spacing
+    zmin, zmax = float(np.min(tile.height)), float(np.max(tile.height))
+    tan_e = float(np.min(L[:, 2] / np.sqrt(np.maximum(1.0 - L[:, 2] ** 2, 1e-300))))
+    margin = (zmax - zmin) / tan_e + 2 * s       # every occluder of a shadow ray lies within this
+    region = (int(np.floor(-(pts[:, 1].max() + margin) / s)) - 1, int(np.ceil(-(pts[:, 1].min() - margin) / s)) + 1,
+              int(np.floor((pts[:, 0].min() - margin) / s)) - 1, int(np.ceil((pts[:, 0].max() + margin) / s)) + 1)
+    scene = mi.load_dict({"type": "scene", "surface": _build_mesh(tile, region)})
+    top = zmax + 1.0 + abs(zmax)
+    out = {"normal": np.full((pts.shape[0], 3), np.nan), "height": np.full(pts.shape[0], np.nan),
+           "albedo": np.full((pts.shape[0], 3), np.nan), "lit": np.zeros((len(L), pts.shape[0]), bool),
+           "hit": np.zeros(pts.shape[0], bool)}
+    cast = _probe_scalar if active == "scalar_rgb" else _probe_jit
+    for p0 in range(0, pts.shape[0], max(1, int(chunk))):
+        sl = slice(p0, min(pts.shape[0], p0 + max(1, int(chunk))))
+        part = cast(scene, pts[sl], L, top, 1e-4 * s)
+        for k, v in part.items():
+            if k == "lit":
+                out[k][:, sl] = v
+            else:
+                out[k][sl] = v
+    return {k: v.reshape((len(L),) + shape if k == "lit" else shape + v.shape[1:]) for k, v in out.items()}
+
+
+def _probe_jit(scene: Any, pts: NDArray[np.float64], lights: NDArray[np.float64], top: float,
+               nudge: float) -> dict[str, NDArray[Any]]:
+    import drjit as dr
+    import mitsuba as mi
+
+    down = mi.Vector3f(0.0, 0.0, -1.0)
+    x, y = mi.Float(pts[:, 0].astype(np.float32)), mi.Float(pts[:, 1].astype(np.float32))
+    si = scene.ray_intersect(mi.Ray3f(mi.Point3f(x, y, top), down))
+    valid = si.is_valid()
+    # a ray exactly on a triangle edge can slip through the mesh (not watertight): retry it nudged
+    si2 = scene.ray_intersect(mi.Ray3f(mi.Point3f(x + 0.61 * nudge, y + 0.37 * nudge, top), down), ~valid)
+    si = dr.select(valid, si, si2)
+    valid = si.is_valid()
+    alb = scene.shapes()[0].bsdf().eval_diffuse_reflectance(si, valid)
+    lit = []
+    for L in lights:
+        lv = mi.Vector3f(*[float(c) for c in L])
+        facing = valid & (dr.dot(si.n, lv) > 0)
+        lit.append(facing & ~scene.ray_test(si.spawn_ray(lv), facing))
+    dr.eval(si, alb, lit)
+    hit = np.array(valid, bool)
+    n = np.stack([np.array(si.n.x), np.array(si.n.y), np.array(si.n.z)], axis=1).astype(np.float64)
+    a = np.stack([np.array(alb[0]), np.array(alb[1]), np.array(alb[2])], axis=1).astype(np.float64)
+    n[~hit] = np.nan
+    a[~hit] = np.nan
+    z = np.where(hit, np.array(si.p.z, np.float64), np.nan)
+    return {"normal": n, "height": z, "albedo": a, "lit": np.stack([np.array(m, bool) for m in lit]) & hit,
+            "hit": hit}
+
+
+def _probe_scalar(scene: Any, pts: NDArray[np.float64], lights: NDArray[np.float64], top: float,
+                  nudge: float) -> dict[str, NDArray[Any]]:
+    """One point at a time (scalar variants; slow, for small probes)."""
+    import drjit as dr
+    import mitsuba as mi
+
+    P = pts.shape[0]
+    out = {"normal": np.full((P, 3), np.nan), "height": np.full(P, np.nan), "albedo": np.full((P, 3), np.nan),
+           "lit": np.zeros((len(lights), P), bool), "hit": np.zeros(P, bool)}
+    bsdf = scene.shapes()[0].bsdf()
+    lv = [mi.Vector3f(*[float(c) for c in L]) for L in lights]
+    for k in range(P):
+        for dx, dy in ((0.0, 0.0), (0.61 * nudge, 0.37 * nudge)):
+            si = scene.ray_intersect(mi.Ray3f(mi.Point3f(float(pts[k, 0] + dx), float(pts[k, 1] + dy), top),
+                                              mi.Vector3f(0.0, 0.0, -1.0)))
+            if si.is_valid():
+                break
+        if not si.is_valid():
+            continue
+        out["hit"][k] = True
+        out["normal"][k] = [si.n.x, si.n.y, si.n.z]
+        out["height"][k] = si.p.z
+        a = bsdf.eval_diffuse_reflectance(si)
+        out["albedo"][k] = [a[0], a[1], a[2]]
+        for li, v in enumerate(lv):
+            out["lit"][li, k] = bool(dr.dot(si.n, v) > 0) and not bool(scene.ray_test(si.spawn_ray(v)))
+    return out

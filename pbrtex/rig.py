@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import tomllib
+from importlib import resources
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any, Mapping
@@ -235,8 +236,11 @@ class Rig:
 # --------------------------------------------------------------------------
 
 def default_rig_path() -> Path:
-    """``scenes/default.toml`` next to the package."""
-    return Path(__file__).resolve().parents[1] / "scenes" / "default.toml"
+    """The packaged default rig, ``pbrtex/data/default.toml`` (wherever pbrtex is installed).
+
+    ``scenes/default.toml`` of the source tree is a byte-identical copy, for reading.
+    """
+    return Path(str(resources.files("pbrtex") / "data" / "default.toml"))
 
 
 #: Defaults for keys a rig file may omit (DESIGN §3).  ``name`` defaults to the file stem.
@@ -448,7 +452,7 @@ def load_rig(path: str | Path | None = None, overrides: Mapping[str, Any] | None
     Parameters
     ----------
     path : str or Path, optional
-        TOML rig file; default :func:`default_rig_path` (``scenes/default.toml``).
+        TOML rig file; default :func:`default_rig_path` (the packaged ``default.toml``).
     overrides : mapping, optional
         Field → value applied over the file (e.g. from the command line:
         ``{"textures": "T1,T5", "variant": "scalar_rgb", "seed": 3}``).  Values

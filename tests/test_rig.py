@@ -228,7 +228,7 @@ def test_rig_is_frozen():
     r = load_rig()
     with pytest.raises(Exception):
         r.spp = 3  # type: ignore[misc]
-    assert rigmod.default_rig_path() == SCENES / "default.toml"
+    assert rigmod.default_rig_path().read_bytes() == (SCENES / "default.toml").read_bytes()
 
 
 def test_view_offsets_hand_worked():

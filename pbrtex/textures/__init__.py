@@ -1,0 +1,61 @@
+"""Procedural surface catalogue T1–T25: periodic, seeded height and albedo maps.
+
+The catalogue itself is data (``pbrtex/data/textures.toml``, copied to
+``scenes/textures.toml`` for reading); this package holds the generators it
+names (:mod:`~pbrtex.textures.heights`, :mod:`~pbrtex.textures.albedo`,
+:mod:`~pbrtex.textures.colours`) and the function that turns a catalogue entry
+into a sampled :class:`Surface` (:mod:`~pbrtex.textures.catalogue`).
+
+Conventions (DESIGN §1, :mod:`pbrtex.conventions`): a height map
+``h[row, col]`` sampled every ``spacing`` world units has ``x = +col`` and
+``y = −row``.  Heights are in world units.  Every map is **periodic** in both
+axes with the tile period ``(N·spacing, M·spacing)``: frequencies are snapped to
+tile harmonics and placed objects wrap around the tile edges, so a tile can be
+repeated seamlessly.
+
+Each catalogue entry names
+
+* a **height generator** (:data:`HEIGHT_GENERATORS`) with feature sizes in world
+  units, and a target ``aasr``: after generation the height is scaled so that
+  ``conventions.aasr(*conventions.gradient_from_height(h, spacing))`` equals
+  the target exactly (the AASR is linear in the amplitude).  Feature sizes and
+  AASR therefore depend only on the spec and the sample spacing, not on the
+  tile size or the seed;
+* an **albedo generator** (:data:`ALBEDO_GENERATORS`) giving linear-RGB
+  reflectance in ``[0, 1]``.  Colours are ``[r, g, b]`` lists or the name of an
+  X-Rite ColorChecker patch (``"orange"``, ``"neutral 8 (.23 D)"``, …), converted
+  from colour-science's xyY data to linear sRGB (Bradford adaptation to D65).
+
+Shadows are not computed here: :func:`pbrtex.render.probe_surface` ray-casts
+them on the rendered mesh.
+"""
+
+from __future__ import annotations
+
+from .albedo import ALBEDO_GENERATORS, albedo_objects, albedo_patterned, albedo_plain, albedo_speckled
+from .catalogue import GROUPS, Surface, TextureSpec, catalogue, default_catalogue_path, make_surface
+from .colours import resolve_colour
+from .heights import (HEIGHT_GENERATORS, OBJECT_GENERATORS, HeightField, height_fbm, height_packing, height_rods,
+                      height_ridges)
+
+__all__ = [
+    "GROUPS",
+    "TextureSpec",
+    "Surface",
+    "HeightField",
+    "HEIGHT_GENERATORS",
+    "OBJECT_GENERATORS",
+    "ALBEDO_GENERATORS",
+    "catalogue",
+    "make_surface",
+    "resolve_colour",
+    "default_catalogue_path",
+    "height_fbm",
+    "height_ridges",
+    "height_packing",
+    "height_rods",
+    "albedo_plain",
+    "albedo_speckled",
+    "albedo_patterned",
+    "albedo_objects",
+]
