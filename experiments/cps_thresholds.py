@@ -72,12 +72,11 @@ def render_set(texture: str, pixels: int, footprint: float, oversampling: int, s
     n = pixels * oversampling
     surf = tx.make_surface(texture, (n, n), spacing, seed)
     lights = cv.light_vector(TILTS, ELEVATION)
-    # world (x, y) of samples² rays per pixel: pixel (r, c) covers x in [c, c+1)·f, y in (-(r+1), -r]·f
-    off = render.truth_pattern(samples).reshape(-1, 2)                       # (T, 2) (x, y down) in [0, 1)
-    c = np.arange(pixels)[None, :, None] + off[None, None, :, 0]
-    r = np.arange(pixels)[:, None, None] + off[None, None, :, 1]
-    c, r = np.broadcast_arrays(c, r)
-    pts = np.stack([c * footprint, -r * footprint], axis=-1)                 # (P, P, T, 2)
+    # world (x, y) of samples² rays per pixel of a camera looking straight down whose top-left pixel
+    # corner is the world origin (so the pixels sit on whole mesh cells)
+    xc, yc = cv.pixel_centres((pixels, pixels), footprint, (pixels * footprint / 2, -pixels * footprint / 2))
+    off = (render.truth_pattern(samples).reshape(-1, 2) - 0.5) * footprint   # (T, 2): (x, y down) from the centre
+    pts = np.stack([xc[..., None] + off[:, 0], yc[..., None] - off[:, 1]], axis=-1)   # (P, P, T, 2)
     probe = render.probe_surface(render.HeightTile.from_surface(surf), pts, lights)
     if not probe["hit"].all():
         raise RuntimeError(f"{texture}: {int((~probe['hit']).sum())} rays missed the mesh")

@@ -9,12 +9,10 @@ Usage::
     python experiments/exp_6_3_2.py DATASET --out DIR [--textures T1,T2] [--force] [--no-verify]
 
 A thin wrapper around ``pbrtex evaluate DATASET --out DIR --experiments 6.3.2`` (any option of that
-command is accepted): it writes table_6_1, table_6_1_detail, table_6_1_split, registration, fig_6_7_<texture>, fig_6_13 and a manifest to DIR, and prints the tables.
+command but ``--experiments`` is accepted, see ``evaluate_ids.py``): it writes table_6_1, table_6_1_detail, table_6_1_split, registration, fig_6_7_<texture>, fig_6_13 and a manifest to DIR, and prints the tables.
 """
 
-import sys
-
-from pbrtex.cli import main
+from evaluate_ids import main  # the script's folder is on sys.path
 
 if __name__ == "__main__":
-    main(["evaluate", *sys.argv[1:], "--experiments", "6.3.2"], prog_name="exp_6_3_2.py")
+    main(("6.3.2",))

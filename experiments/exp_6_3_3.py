@@ -8,12 +8,10 @@ Usage::
     python experiments/exp_6_3_3.py DATASET --out DIR [--textures T1,T2] [--force] [--no-verify]
 
 A thin wrapper around ``pbrtex evaluate DATASET --out DIR --experiments 6.3.3`` (any option of that
-command is accepted): it writes table_6_2, table_6_2_detail, table_6_3, registration, fig_6_8_<texture> and a manifest to DIR, and prints the tables.
+command but ``--experiments`` is accepted, see ``evaluate_ids.py``): it writes table_6_2, table_6_2_detail, table_6_3, registration, fig_6_8_<texture> and a manifest to DIR, and prints the tables.
 """
 
-import sys
-
-from pbrtex.cli import main
+from evaluate_ids import main  # the script's folder is on sys.path
 
 if __name__ == "__main__":
-    main(["evaluate", *sys.argv[1:], "--experiments", "6.3.3"], prog_name="exp_6_3_3.py")
+    main(("6.3.3",))

@@ -15,23 +15,9 @@ e.g. ``--config cfg.json`` with ``{"recognition": {"subimage_size": 32}}``
 ``--textures T1,T5``, ``--no-figures``, ``--force``.
 """
 
-from __future__ import annotations
-
-import sys
-from typing import Sequence
+from evaluate_ids import main  # the script's folder is on sys.path
 
 IDS = ("6.4.1", "6.4.2", "6.4.3", "6.4.4")
-
-
-def main(ids: Sequence[str], argv: Sequence[str] | None = None) -> None:
-    """Run ``pbrtex evaluate ARGV --experiments IDS`` (exits with its status)."""
-    from pbrtex.cli import main as cli
-
-    args = list(sys.argv[1:] if argv is None else argv)
-    if any(a in ("-e", "--experiments") or a.startswith("--experiments=") for a in args):
-        sys.exit("exp: --experiments is fixed by this script")
-    cli(["evaluate", *args, "--experiments", ",".join(ids)], prog_name=sys.argv[0])
-
 
 if __name__ == "__main__":
     main(IDS)

@@ -14,14 +14,7 @@ Options of the appendix: ``{"appendix": {...}}`` in a
 ``--config`` JSON file (:data:`pbrtex.evaluation.recognition.APPENDIX_DEFAULTS`).
 """
 
-from __future__ import annotations
-
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from exp_6_4 import main  # noqa: E402
+from evaluate_ids import main  # the script's folder is on sys.path
 
 IDS = ("A.4.1", "A.4.2")
 

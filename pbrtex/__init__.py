@@ -5,12 +5,14 @@ Pipeline stages, one module each (pure functions on numpy arrays):
 
 =========================  ==================================================
 :mod:`pbrtex.conventions`  axes, angles, light vectors, gradient ↔ normal, AASR
-:mod:`pbrtex.textures`     procedural surface catalogue T1–T25 (height, albedo)
+:mod:`pbrtex.textures`     procedural surface catalogue T1–T25 (height, albedo);
+                           its data, and the default rigs, in ``pbrtex/data``
 :mod:`pbrtex.rig`          the synthetic capture rig description (validated)
 :mod:`pbrtex.render`       Mitsuba 3 scenes, rendering, ray-cast ground truth
                            (the only module importing mitsuba)
 :mod:`pbrtex.renderjobs`   the render as independent jobs, executor, resume, manifest
 :mod:`pbrtex.sensor`       optional sensor model (noise, quantisation, gamma)
+:mod:`pbrtex.colourspace`  transfer functions (sRGB, gamma): the one place
 :mod:`pbrtex.cps`          4-source colour photometric stereo
 :mod:`pbrtex.relight`      Lambertian rendering of a CPS result
 :mod:`pbrtex.resample`     area-overlap downsampling to a longer distance

@@ -26,7 +26,7 @@ import click
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def render(rig: str | None, out: str, textures: str | None, variant: str | None, seed: int | None,
            workers: int | None, force: bool, quiet: bool) -> None:
-    """Render RIG (a TOML file; default: the small built-in scenes/default.toml) into --out."""
+    """Render RIG (a TOML file; default: the small packaged default rig, a copy of scenes/default.toml) into --out."""
     from .render import resolve_variant
     from .renderjobs import default_workers, render_dataset
     from .rig import load_rig

@@ -23,7 +23,7 @@ a number ``γ > 0``
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -99,15 +99,7 @@ def encode(linear: ArrayLike, gamma: str | float) -> NDArray[np.float64]:
     >>> encode([0.25], 2.0).tolist()
     [0.5]
     """
-    g = parse_gamma(gamma)
-    v = np.asarray(linear, np.float64)
-    if g == "linear":
-        return v
-    if g == "srgb":
-        import colour  # lazy: importing colour-science takes about a second
-
-        return np.asarray(colour.models.eotf_inverse_sRGB(v), np.float64)
-    return np.power(v, 1.0 / float(g))
+    return _curve(linear, gamma, "eotf_inverse_sRGB", lambda g: 1.0 / g)
 
 
 def decode(encoded: ArrayLike, gamma: str | float) -> NDArray[np.float64]:
@@ -120,12 +112,18 @@ def decode(encoded: ArrayLike, gamma: str | float) -> NDArray[np.float64]:
     >>> decode([0.5], 2.0).tolist()
     [0.25]
     """
+    return _curve(encoded, gamma, "eotf_sRGB", lambda g: g)
+
+
+def _curve(values: ArrayLike, gamma: str | float, srgb: str,
+           exponent: Callable[[float], float]) -> NDArray[np.float64]:
+    """``values`` through the identity, colour-science's sRGB function ``srgb`` or ``v ** exponent(γ)``."""
     g = parse_gamma(gamma)
-    v = np.asarray(encoded, np.float64)
+    v = np.asarray(values, np.float64)
     if g == "linear":
         return v
     if g == "srgb":
-        import colour
+        import colour  # lazy: importing colour-science takes about a second
 
-        return np.asarray(colour.models.eotf_sRGB(v), np.float64)
-    return np.power(v, float(g))
+        return np.asarray(getattr(colour.models, srgb)(v), np.float64)
+    return np.power(v, exponent(float(g)))

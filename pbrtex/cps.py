@@ -87,11 +87,26 @@ used, 12 = image 2 dark, 23 = image 3 saturated, 31 = image 1 residual-shadow,
 
 Threshold defaults (:data:`DEFAULT_DARK`, :data:`DEFAULT_RESIDUAL`) were chosen
 by ``experiments/cps_thresholds.py``; see the notes next to them.
+
+References
+----------
+* R. J. Woodham, "Photometric method for determining surface orientation from
+  multiple images", *Optical Engineering* 19(1):139–144, 1980,
+  doi:10.1117/12.7972479 (photometric stereo, the least-squares method).
+* S. Barsky and M. Petrou, "The 4-source photometric stereo technique for
+  three-dimensional surfaces in the presence of highlights and shadows",
+  *IEEE Trans. Pattern Analysis and Machine Intelligence* 25(10):1239–1252,
+  2003, doi:10.1109/TPAMI.2003.1233898 (the 4-source colour method, its
+  shadow and highlight cues).
+* X. Lladó, *Texture recognition by surface rendering*, PhD thesis,
+  Universitat de Girona, 2004, ch. 3 (photometric stereo) and ch. 4–5 (its
+  use for texture prediction and recognition).
 """
 
 from __future__ import annotations
 
 import enum
+import inspect
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -112,6 +127,7 @@ __all__ = [
     "dark_flags",
     "white_level",
     "METHODS",
+    "OPTIONS",
     "DEFAULT_DARK",
     "DEFAULT_MIN_SIGNAL",
     "DEFAULT_SATURATED",
@@ -627,6 +643,12 @@ METHODS: dict[str, Callable[..., CPSResult]] = {
     "barsky_petrou": _solve_barsky_petrou,
 }
 
+#: Options each method takes (its keyword-only parameters, less the internal ``white``).
+OPTIONS: dict[str, tuple[str, ...]] = {
+    name: tuple(n for n, p in inspect.signature(f).parameters.items() if p.kind is p.KEYWORD_ONLY and n != "white")
+    for name, f in METHODS.items()
+}
+
 
 def solve(images: ArrayLike, lights: ArrayLike, *, method: str = "auto", mask: ArrayLike | None = None,
           **options: Any) -> CPSResult:
@@ -659,6 +681,28 @@ def solve(images: ArrayLike, lights: ArrayLike, *, method: str = "auto", mask: A
     Returns
     -------
     CPSResult
+
+    References
+    ----------
+    Woodham (1980) for least squares, Barsky & Petrou (2003) for the
+    4-source method (full references in the module docstring).
+
+    Examples
+    --------
+    Four images of one tilted facet (``p = 0.2``, ``q = −0.1``, grey albedo
+    0.5 in image units) under the symmetric rig:
+
+    >>> import numpy as np
+    >>> from pbrtex import cps
+    >>> from pbrtex.conventions import light_vector, normal_from_gradient
+    >>> lights = light_vector(np.radians([0, 90, 180, 270]), np.radians(55))
+    >>> n = normal_from_gradient(np.full((2, 2), 0.2), np.full((2, 2), -0.1))
+    >>> images = np.stack([np.repeat(0.5 * (n @ L)[..., None], 3, axis=-1) for L in lights])
+    >>> res = cps.solve(images, lights)
+    >>> res.method, bool(res.valid.all())
+    ('barsky_petrou', True)
+    >>> np.round([res.p[0, 0], res.q[0, 0], res.albedo[0, 0, 0]], 6).tolist()
+    [0.2, -0.1, 0.5]
     """
     S = validate_lights(lights, "lights", min_count=3)
     m = None
@@ -673,13 +717,11 @@ def solve(images: ArrayLike, lights: ArrayLike, *, method: str = "auto", mask: A
         method = "barsky_petrou" if S.shape[0] == 4 else "least_squares"
     if method not in METHODS:
         raise ValueError(f"method: unknown {method!r}; choose from {sorted(METHODS)} or 'auto'")
-    if method == "least_squares" and options:
-        raise ValueError(f"options: method 'least_squares' takes no options, got {sorted(options)}")
-    known = {"dark", "min_signal", "saturated", "residual", "highlight_angle", "light_colour", "colour_angle",
-             "shadow_rank"}
-    unknown = set(options) - known
+    if not OPTIONS[method] and options:
+        raise ValueError(f"options: method {method!r} takes no options, got {sorted(options)}")
+    unknown = set(options) - set(OPTIONS[method])
     if unknown:
-        raise ValueError(f"options: unknown {sorted(unknown)}; known: {sorted(known)}")
+        raise ValueError(f"options: unknown {sorted(unknown)}; known: {sorted(OPTIONS[method])}")
     solver = METHODS[method]
     if method == "barsky_petrou":
         # the white level is global (over the solved pixels), also when solving in blocks

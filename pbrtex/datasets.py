@@ -245,6 +245,31 @@ def load(path: str | os.PathLike[str]) -> Dataset:
     ------
     DatasetError
         If the folder or manifest is missing or not a pbrtex dataset.
+
+    Examples
+    --------
+    A tiny dataset imported from four 8-bit PNGs (sRGB code 188 is linear
+    0.5029), then opened:
+
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import numpy as np
+    >>> from pbrtex import datasets, importer
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> src, out = Path(tmp.name) / "db", Path(tmp.name) / "ds"
+    >>> rows = [{"texture": "T1", "distance": "A", "elevation_deg": 55, "tilt_deg": t, "path": f"t{t}.png"}
+    ...         for t in (0, 90, 180, 270)]
+    >>> for r in rows:
+    ...     importer.write_png(src / r["path"], np.full((4, 6, 3), 188, np.uint8))
+    >>> importer.write_index(rows, src / "index.csv")
+    >>> _ = importer.import_database(src, out)
+    >>> ds = datasets.load(out)
+    >>> ds.textures, ds.distances("T1"), ds.images("T1", "A", role="photometric")[:2]
+    (['T1'], ['A'], [(55.0, 0.0), (55.0, 90.0)])
+    >>> img = ds.image("T1", "A", 90)
+    >>> img.shape, round(float(img[0, 0, 0]), 4)
+    ((4, 6, 3), 0.5029)
+    >>> tmp.cleanup()
     """
     root = Path(path)
     if not root.is_dir():

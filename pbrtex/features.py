@@ -38,6 +38,15 @@ of the same shape (``None`` = every pixel valid).  Values of invalid pixels
 are never read (:func:`to_levels` sets them to 0), so the caller must pass the
 mask.  :func:`to_levels` is the explicit, documented conversion of a linear
 radiance image to such a levels image.
+
+References
+----------
+* R. M. Haralick, K. Shanmugam and I. Dinstein, "Textural features for image
+  classification", *IEEE Trans. Systems, Man, and Cybernetics* SMC-3(6):610–621,
+  1973, doi:10.1109/TSMC.1973.4309314 (co-occurrence matrices and features).
+* X. Lladó, *Texture recognition by surface rendering*, PhD thesis,
+  Universitat de Girona, 2004, §5.3.2 and appendix A (the features,
+  distances and directions used).
 """
 
 from __future__ import annotations
@@ -278,6 +287,24 @@ def glcm(levels_image: ArrayLike, valid: ArrayLike | None, offsets: ArrayLike,
     ValueError
         Bad shapes or dtypes, values outside ``[0, levels)``, an empty mask,
         an offset that does not fit in the image, an offset with no valid pair.
+
+    References
+    ----------
+    Haralick, Shanmugam & Dinstein (1973), doi:10.1109/TSMC.1973.4309314.
+
+    Examples
+    --------
+    The 4 × 4 image of Haralick et al.'s Fig. 2 (thesis Fig. 5.7), pairs to
+    the right (0°, d = 1): 12 pairs, counted origin level → neighbour level:
+
+    >>> import numpy as np
+    >>> from pbrtex import features
+    >>> img = np.array([[0, 0, 1, 1], [0, 0, 1, 1], [0, 2, 2, 2], [2, 2, 3, 3]])
+    >>> P = features.glcm(img, None, features.offsets([1], [0]), 4)
+    >>> P.shape
+    (4, 4, 1)
+    >>> (12 * P[:, :, 0]).round().astype(int).tolist()
+    [[2, 2, 1, 0], [0, 2, 0, 0], [0, 0, 3, 1], [0, 0, 0, 1]]
     """
     img, m = _check_image(levels_image, valid, levels)
     offs = _check_offsets(offsets, img.shape)

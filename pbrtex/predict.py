@@ -21,6 +21,10 @@
 Optional PSF (applied after averaging, at the far resolution, NaN-aware:
 normalised convolution over the finite pixels, NaN pixels stay NaN): a
 Gaussian ``sigma`` in far pixels (float) or an explicit 2-D kernel.
+
+Reference: X. Lladó, *Texture recognition by surface rendering*, PhD thesis,
+Universitat de Girona, 2004, ch. 4 and §6.3 (image and surface prediction,
+"imaAB" and "surAB").
 """
 
 from __future__ import annotations
@@ -189,6 +193,21 @@ def direct(result: Any, light: ArrayLike, ratio: float, *, psf: float | ArrayLik
     Returns
     -------
     ndarray, shape (H', W', 3); NaN where it cannot be predicted.
+
+    Examples
+    --------
+    A uniform facet seen from twice the distance: the 2 × 2 CPS result
+    becomes one far pixel with the radiance the facet has under the light:
+
+    >>> import numpy as np
+    >>> from pbrtex import cps, predict
+    >>> from pbrtex.conventions import light_vector, normal_from_gradient
+    >>> lights = light_vector(np.radians([0, 90, 180, 270]), np.radians(55))
+    >>> n = normal_from_gradient(np.full((2, 2), 0.2), np.full((2, 2), -0.1))
+    >>> images = np.stack([np.repeat(0.5 * (n @ L)[..., None], 3, axis=-1) for L in lights])
+    >>> far = predict.direct(cps.solve(images, lights), lights[0], 2.0)
+    >>> far.shape, bool(np.allclose(far[0, 0], images[0, 0, 0]))
+    ((1, 1, 3), True)
     """
     _check_result(result)
     k = check_ratio(ratio)

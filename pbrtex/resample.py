@@ -28,6 +28,10 @@ pixel.  Reconstructions (``method=``, registry :data:`METHODS`):
 
 Both keep constants exactly, and a masked near pixel contributes nothing (nor
 to any slope); far pixels with too little valid area are NaN.
+
+Reference: X. Lladó, *Texture recognition by surface rendering*, PhD thesis,
+Universitat de Girona, 2004, ch. 4 (the area-overlap weights of image
+prediction to a longer distance).
 """
 
 from __future__ import annotations
@@ -259,6 +263,21 @@ def area_average(image: ArrayLike, ratio: float, valid: ArrayLike | None = None,
         ``(W_r (v·X) W_cᵀ) / (W_r v W_cᵀ)``.
     coverage : ndarray, shape (H', W')
         Valid-area fraction in [0, 1].
+
+    Examples
+    --------
+    At ratio 2 each far pixel is the mean of 2 × 2 near pixels; at 1.5 the
+    near pixels are weighted by their overlap (far pixel 0 covers near
+    ``[0, 1.5)``: weights 1 and ½ per axis):
+
+    >>> import numpy as np
+    >>> from pbrtex import resample
+    >>> avg, coverage = resample.area_average(np.arange(16.0).reshape(4, 4), 2)
+    >>> avg.tolist(), coverage.tolist()
+    ([[2.5, 4.5], [10.5, 12.5]], [[1.0, 1.0], [1.0, 1.0]])
+    >>> avg, _ = resample.area_average(np.arange(9.0).reshape(3, 3), 1.5)
+    >>> avg.round(6).tolist()
+    [[1.333333, 2.666667], [5.333333, 6.666667]]
     """
     k = check_ratio(ratio)
     check_method(method)

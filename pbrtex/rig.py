@@ -44,14 +44,12 @@ __all__ = [
     "INTEGRATORS",
     "VARIANTS",
     "SAMPLERS",
-    "GAMMAS",
 ]
 
 CAMERAS = ("perspective", "orthographic")
 INTEGRATORS = ("direct", "path")
 VARIANTS = (*render.VARIANTS, "auto")
 SAMPLERS = ("multijitter", "stratified", "independent")
-GAMMAS = colourspace.CURVES
 ROLES = ("photometric", "test", "reference")
 
 

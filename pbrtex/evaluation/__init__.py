@@ -69,6 +69,7 @@ __all__ = [
     "Context",
     "EXPERIMENTS",
     "DEFAULT_CONFIG",
+    "make_config",
     "register",
     "run",
     "collect_tables",
@@ -172,7 +173,8 @@ def make_config(config: Mapping[str, Any] | None) -> dict[str, Any]:
     for k in ("cps", "predict", "register"):
         if not isinstance(out[k], Mapping):
             raise EvaluationError(f"config[{k!r}]: expected a mapping of options, got {out[k]!r}")
-    for k, known in (("predict", _keyword_options(_predict.direct)),
+    cps_known = (_keyword_options(_cps.solve) - {"mask"}) | {o for opts in _cps.OPTIONS.values() for o in opts}
+    for k, known in (("cps", cps_known), ("predict", _keyword_options(_predict.direct)),
                      ("register", _keyword_options(_register.find_shift) - {"valid_a", "valid_b"})):
         unknown = sorted(set(out[k]) - known)
         if unknown:

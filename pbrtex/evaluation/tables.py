@@ -11,6 +11,8 @@ from typing import Iterable, Sequence
 import numpy as np
 import pandas as pd
 
+from .. import textures as _textures
+
 __all__ = [
     "GROUPS",
     "Table",
@@ -23,7 +25,7 @@ __all__ = [
 
 #: Texture groups of the thesis, in table order.  A texture of another (or no)
 #: group counts only in the ``overall`` columns.
-GROUPS: tuple[str, ...] = ("isotropic", "directional", "rough")
+GROUPS: tuple[str, ...] = _textures.GROUPS
 
 
 @dataclass

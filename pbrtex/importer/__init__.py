@@ -37,8 +37,9 @@ transfer functions, flat fields), :mod:`~pbrtex.importer.images` (image files),
 
 from __future__ import annotations
 
+from . import export, images, mapping, plan, tables, values, write
 from .export import export_database
-from .images import ImageInfo, probe_image, read_image, write_png
+from .images import IMAGE_EXTENSIONS, ImageInfo, probe_image, read_image, write_png
 from .mapping import load_mapping, make_index
 from .plan import ImportOptions, ImportPlan, PlannedImage, load_rows, plan_import
 from .tables import (  # noqa: F401 (_write_csv: tests write side tables with it)
@@ -47,38 +48,6 @@ from .tables import (  # noqa: F401 (_write_csv: tests write side tables with it
 from .values import apply_flatfield, decode_values, encode_values, flatfield_gain, parse_gamma
 from .write import check_destination, import_database, write_plan
 
-__all__ = [
-    "DatabaseError",
-    "INDEX_COLUMNS",
-    "DEFAULT_DISTANCES",
-    "DEFAULT_PHOTOMETRIC_TILTS_DEG",
-    "DEFAULT_REFERENCE_TILTS_DEG",
-    "ROLES",
-    "ImportOptions",
-    "IndexRow",
-    "ImageInfo",
-    "ImportPlan",
-    "parse_gamma",
-    "parse_distances",
-    "parse_tilts",
-    "decode_values",
-    "encode_values",
-    "flatfield_gain",
-    "apply_flatfield",
-    "probe_image",
-    "read_image",
-    "write_png",
-    "read_index",
-    "parse_index_rows",
-    "write_index",
-    "load_mapping",
-    "make_index",
-    "plan_import",
-    "check_destination",
-    "load_rows",
-    "import_database",
-    "write_plan",
-    "export_database",
-]
-
-
+#: Every public name of the topics, importable from here.
+__all__ = [*tables.__all__, *values.__all__, *images.__all__, *mapping.__all__, *plan.__all__, *write.__all__,
+           *export.__all__]
