@@ -40,11 +40,13 @@ at what keeping it would have cost, so the rule favours neither flagging
 everything nor nothing.  Pooled over the textures and noise levels.  The
 objective turns out flat in ``dark``, so the smallest ``dark`` within 0.5 % of
 the minimum is taken (fewest images flagged: a pixel keeps its budget of one
-bad image for a saturated one), with its best ``residual``.
+bad image for a saturated one), with its best ``residual``.  The last run's
+numbers, and why the library defaults were kept although this rule now picks
+(0.3, 0.1), are in the notes of ``pbrtex.cps.DEFAULT_DARK``.
 
 Usage::
 
-    .venv/bin/python experiments/cps_thresholds.py            # full (about 10 minutes on 1 core)
+    .venv/bin/python experiments/cps_thresholds.py            # full (6 min on 2 shared cores)
     .venv/bin/python experiments/cps_thresholds.py --quick    # small, for a smoke test
 
 Needs Mitsuba (the llvm_ad_rgb variant; scalar_rgb works but is very slow).

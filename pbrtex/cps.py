@@ -139,15 +139,21 @@ __all__ = [
 
 #: Relative dark threshold: image k is flagged as shadowed where
 #: ``g_k < dark · median_j g_j``.  Measured by experiments/cps_thresholds.py (10
-#: catalogue textures of all groups, 128² px with 3×3 samples each, exact cast
-#: shadows, noiseless and Poisson noise at 4000 / 1000 e⁻ full scale).  The
-#: mean angular error over the truly reconstructable pixels (a lost one charged
-#: its least-squares error) is flat in ``dark``: 1.781° at the minimum (0.5,
-#: 0.08), 1.788° at (0.35, 0.08), 1.792° at (0.3, 0.08), 1.849° at (0.1, 0.05)
-#: and 1.922° for least squares with no rejection.  The smallest ``dark``
-#: within 0.5 % of the minimum is taken: 0.35 (shadow-detection precision 0.97,
-#: recall 0.39 over all shadowed (pixel, image) pairs and 0.74 over those lit
-#: ≤ 50 %; at 0.5: 0.92, 0.50, 0.84).
+#: catalogue textures of all groups, 128² px; the rendered mesh, 2 × 2 vertices
+#: per pixel, ray-cast at 4 × 4 points per pixel by pbrtex.render.probe_surface:
+#: exact face normals and cast / attached shadows; noiseless and Poisson noise
+#: at 4000 / 1000 e⁻ full scale).  The mean angular error over the truly
+#: reconstructable pixels (a lost one charged its least-squares error) is flat
+#: in ``dark`` and ``residual``: 1.797° at the minimum (0.4, 0.1, "deficit"),
+#: 1.798° at (0.5, 0.1), 1.801° at (0.35, 0.1), 1.805° at these defaults
+#: (0.35, 0.08), 1.806° at (0.3, 0.1), 1.866° at (0.1, 0.05) and 1.928° with no
+#: rejection at all.  The experiment's rule (smallest ``dark`` within 0.5 % of
+#: the minimum, then its best ``residual``) picks (0.3, 0.1), 0.001° worse than
+#: the defaults, which were chosen by the same rule on the earlier estimated
+#: shadows (a numpy ray-marcher) and central-difference normals; the
+#: differences are below 0.5 % of the objective, so the defaults are kept.  At
+#: the defaults: shadow-detection precision 0.95, recall 0.40 over all
+#: shadowed (pixel, image) pairs and 0.69 over those lit ≤ 50 %.
 DEFAULT_DARK = 0.35
 #: Absolute floor relative to the set's white level (99th percentile over the
 #: pixels of the brightest image's grey value): ``g_k ≤ min_signal · G`` is dark.
@@ -158,9 +164,9 @@ DEFAULT_MIN_SIGNAL = 0.02
 #: renders stay below it).  ``np.inf`` disables the flag.
 DEFAULT_SATURATED = 1.0
 #: Relative consistency residual ``|Σ w_k g_k| / Σ g_k`` above which the cues
-#: look for a culprit.  Measured with :data:`DEFAULT_DARK` (see there): best
-#: 0.08 (1.788°; 0.065 → 1.803°, 0.1 → 1.798°, no residual cue → 1.852°); the
-#: culprit is right for 83 % of the pixels solved as residual shadows that
+#: look for a culprit.  Measured with :data:`DEFAULT_DARK` (see there): 0.08
+#: gives 1.805° (0.065 → 1.814°, 0.1 → 1.801°, no residual cue → 1.863°); the
+#: culprit is right for 82 % of the pixels solved as residual shadows that
 #: have exactly one shadowed image.
 DEFAULT_RESIDUAL = 0.08
 #: Highlight window: angle (radians) between the normal and the half-vector.
@@ -173,7 +179,7 @@ DEFAULT_COLOUR_ANGLE = float(np.radians(5.0))
 #: (smallest ``n⁽ᵏ⁾·L_k``: the facet faces away from light k the most) or
 #: ``"deficit"`` (smallest ``g_k / ĝ_k``: the image darkest relative to its
 #: 3-light prediction).  experiments/cps_thresholds.py finds them equal within
-#: 0.002° of mean angular error at every threshold pair; "facing" is the
+#: 0.003° of mean angular error at every threshold pair; "facing" is the
 #: direction cue of Barsky & Petrou.
 DEFAULT_SHADOW_RANK = "facing"
 
