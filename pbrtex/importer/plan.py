@@ -14,7 +14,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .. import io
+from .. import io, metrics
 from ..conventions import elevation_key_deg, light_vector, tilt_key_deg
 from ..datasets import image_relpath
 from .images import ImageInfo, probe_image
@@ -259,7 +259,7 @@ def plan_import(src: str | os.PathLike[str], options: ImportOptions | None = Non
                     used_lights.add(id(lr))
                     v = np.asarray(lr.values["light"])
                     nominal = light_vector(math.radians(r.tilt_deg), math.radians(r.elevation_deg))
-                    dev = math.degrees(math.acos(float(np.clip(v @ nominal, -1, 1))))
+                    dev = float(np.degrees(metrics.angular_error(v, nominal)))
                     if dev > opts.max_light_deviation_deg:
                         raise DatabaseError(
                             f"{_where(src / 'lights.csv', lr.line)}: measured light {np.round(v, 4).tolist()} is "
