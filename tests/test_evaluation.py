@@ -1,5 +1,11 @@
 """The evaluation engine, the prediction experiments and ``pbrtex evaluate`` on the
-exact fixture datasets (tests/conftest.py)."""
+exact fixture datasets (tests/conftest.py).
+
+The fixture's images are exact footprint means of a surface 4 × finer than an A pixel, so
+the oracles here do not share the prediction's model: the direct prediction is exact at the
+integer ratio A→C (to float32 storage) and has the first-order error of
+:func:`conftest.box_error_1_5` at ratio 1.5 (A→B), derived from the analytic surface.
+"""
 
 from __future__ import annotations
 
@@ -11,7 +17,8 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from pbrtex import datasets, io
+from conftest import box_error_1_5, exact_surfaces
+from pbrtex import datasets, io, metrics
 from pbrtex import evaluation as ev
 from pbrtex.evaluation import prediction as pr
 from pbrtex.evaluation import tables as tb
@@ -21,6 +28,18 @@ GROUP_COLS = ["isotropic_avg", "isotropic_std", "directional_avg", "directional_
 N_TEST_TILTS = 12
 #: The experiments of pbrtex.evaluation.prediction (recognition has its own tests).
 PRED_IDS = ["6.3.1", "6.3.2", "6.3.3", "6.3.4", "6.3.5", "truth.cps", "truth.surface"]
+SURF = exact_surfaces()
+#: The A view in B: 32 x 32 B pixels at (8, 8); it starts at A pixel 24 of the fixture's surface.
+AB = {"size": 32, "offset": 8, "off_a": 24}
+#: Relative tolerance on an MSE predicted from the first-order error: the neglected terms are of
+#: relative size (ω a)²/48 (conftest), ω a ≤ 0.52 rad per A pixel for the surface's waves and up to
+#: twice that for the second harmonic of n̂·L (which dominates T2 lit along its ridges): ≤ 2.3 % of
+#: the error's RMS, so ≤ 4.7 % of its MSE.  (Observed: 0.4 %–3.9 %.)
+FIRST_ORDER_RTOL = 0.05
+#: Float32 storage bound on a ΔE*uv MSE of two renderings of the same radiance: relative rounding
+#: 2⁻²⁴ ≈ 6e-8 per stored value, ΔE per unit radiance ≤ ~300 at the darkest fixture pixels
+#: (Y ≳ 0.05), a few roundings per value: ΔE ≲ 1e-4, MSE ≲ 1e-8.
+FLOAT32_MSE = 1e-8
 
 
 @pytest.fixture(scope="module")
@@ -47,17 +66,35 @@ def _row(frame, **key):
 
 # ------------------------------------------------------------------ tables
 
-def test_table_6_1_schema_and_exact_prediction(exact):
-    _, _, tables = exact
+def _ima_ab_error(ds, texture: str, tilt: float) -> np.ndarray:
+    """First-order error of imaAB over the A view in B for one test light (conftest)."""
+    L = ds.light(texture, "B", tilt)
+    return box_error_1_5(lambda x, y: SURF[texture].radiance(x, y, L), AB["size"], AB["off_a"])
+
+
+def _a_view(a: np.ndarray) -> np.ndarray:
+    o, n = AB["offset"], AB["size"]
+    return a[o:o + n, o:o + n]
+
+
+def test_table_6_1_schema_and_known_prediction_error(exact):
+    ds, _, tables = exact
     t = tables["table_6_1"].frame
     assert list(t.columns) == ["approach"] + GROUP_COLS
     assert list(t["approach"]) == ["tB vs BB", "tB vs imaAB", "tB vs surAB"]
-    # direct prediction from A is exact on this data (A pixels are flat facets)
-    assert _row(t, approach="tB vs imaAB")["overall_avg"] < 1e-8
-    # CPS at B and the surface prediction are close but not exact (albedo varies inside a B pixel)
-    bb = _row(t, approach="tB vs BB")["overall_avg"]
-    sur = _row(t, approach="tB vs surAB")["overall_avg"]
-    assert 0 < bb < 1e-2 and 0 < sur < 1e-1
+    # imaAB at ratio 1.5 is not exact: every test image's error is that of the first-order box error
+    d = tables["table_6_1_detail"].frame
+    ima = d.loc[(d["comparison"] == "tB vs imaAB") & (d["region"] == "A view")]
+    assert len(ima) == 3 * N_TEST_TILTS
+    for _, row in ima.iterrows():
+        tB = _a_view(ds.image(row["texture"], "B", row["tilt_deg"]).astype(np.float64))
+        want = metrics.image_error(tB + _ima_ab_error(ds, row["texture"], row["tilt_deg"]), tB).mse
+        assert want > 1e3 * FLOAT32_MSE                      # a real error, far above float precision
+        assert row["mse"] == pytest.approx(want, rel=FIRST_ORDER_RTOL), (row["texture"], row["tilt_deg"])
+    # CPS at B: the albedo of the 1.5 A pixels a B pixel covers differs in colour, so one normal for the
+    # three channels cannot reproduce them exactly (with one colour it would be float-exact)
+    assert _row(t, approach="tB vs BB")["overall_avg"] > 100 * FLOAT32_MSE
+    assert _row(t, approach="tB vs surAB")["overall_avg"] > 1e3 * FLOAT32_MSE
     assert np.isfinite(t[GROUP_COLS].to_numpy()).all()
 
 
@@ -104,10 +141,17 @@ def test_split_table_with_truth(exact):
     assert list(s["approach"]) == ["tB vs imaAB", "tB vs surAB", "tB vs BB", "BB vs imaAB", "BB vs surAB",
                                    "tB vs idealB", "tB vs idealB×lit", "idealB vs BB"]
     assert set(s["region"]) == {"A view"}
-    # total (≈ 0) vs photometric-stereo part: on exact data the PS error equals BB vs imaAB
-    ps = _row(s, approach="tB vs BB")["overall_avg"]
-    dist = _row(s, approach="BB vs imaAB")["overall_avg"]
-    assert dist == pytest.approx(ps, rel=1e-3)
+    # nothing is shadowed (lit ≡ 1): putting the cast shadows back changes nothing
+    for c in GROUP_COLS:
+        assert _row(s, approach="tB vs idealB×lit")[c] == _row(s, approach="tB vs idealB")[c]
+    # ΔE*uv is a Euclidean distance, so per image (same pixels) the RMS errors obey the triangle
+    # inequality (Minkowski): |√mse(x, z) − √mse(y, z)| ≤ √mse(x, y)
+    d = tables["table_6_1_detail"].frame
+    a = d.loc[d["region"] == "A view"].pivot_table(index=["texture", "tilt_deg"], columns="comparison", values="mse")
+    r = np.sqrt(a)
+    for x, y, z in (("tB", "BB", "imaAB"), ("tB", "BB", "surAB"), ("tB", "idealB", "BB")):
+        xz, yz, xy = (r[f"{u} vs {v}"] if f"{u} vs {v}" in r else r[f"{v} vs {u}"] for u, v in ((x, z), (y, z), (x, y)))
+        assert (np.abs(xz - yz) <= xy * (1 + 1e-9) + 1e-12).all(), (x, y, z)
 
 
 def test_registration_finds_centre_offsets(exact):
@@ -132,22 +176,38 @@ def test_registration_full_search(exact_dataset):
 
 
 def test_shape_tables(exact):
-    _, _, tables = exact
+    ds, _, tables = exact
     t2 = tables["table_6_2"].frame
     assert list(t2.columns) == ["measure", "prediction", "component"] + GROUP_COLS
     keys = list(zip(t2["measure"], t2["prediction"], t2["component"]))
-    assert keys == [(m, p, c) for m in ("PDF error", "pixel error") for c in ("p", "q") for p in ("imaAB", "surAB")]
-    # CPS of the exact direct predictions equals CPS at B
-    ima = t2.loc[(t2["prediction"] == "imaAB") & (t2["measure"] == "pixel error"), "overall_avg"]
-    assert ima.max() < 1e-10
+    assert keys[:8] == [(m, p, c) for m in ("PDF error", "pixel error") for c in ("p", "q") for p in ("imaAB", "surAB")]
+    # CPS of the direct predictions at B's 4 lights recovers the box average of A's grey vector
+    # g = mean_c ρ_c n̂ exactly (the predictions are linear in L), CPS at B its B-footprint mean: the
+    # difference δg is the first-order box error of g, and p = −g_x/g_z moves by δp = −(δg_x + p δg_z)/g_z
+    det = tables["table_6_2_detail"].frame
+    ctx = ev.Context(dataset=ds, config=ev.make_config({}))
+    for tex, surf in SURF.items():
+        dg = np.stack([box_error_1_5(lambda x, y, e=e: surf.radiance(x, y, e), AB["size"], AB["off_a"]).mean(-1)
+                       for e in np.eye(3)], axis=-1)
+        res = ctx.cps(tex, "B")
+        g = _a_view(res.albedo.mean(-1))[..., None] * _a_view(res.normal)
+        p, q = _a_view(res.p), _a_view(res.q)
+        want_p = np.mean(((dg[..., 0] + p * dg[..., 2]) / g[..., 2]) ** 2)
+        want_q = np.mean(((dg[..., 1] + q * dg[..., 2]) / g[..., 2]) ** 2)
+        row = _row(det, texture=tex, prediction="imaAB")
+        assert row["n_pixels"] == AB["size"] ** 2
+        assert row["pixel_mse_p"] == pytest.approx(want_p, rel=FIRST_ORDER_RTOL), tex
+        assert row["pixel_mse_q"] == pytest.approx(want_q, rel=FIRST_ORDER_RTOL), tex
     t3 = tables["table_6_3"].frame
     assert list(t3.columns) == ["prediction"] + GROUP_COLS and list(t3["prediction"]) == ["imaAB", "surAB"]
-    assert _row(t3, prediction="imaAB")["overall_avg"] < 1e-6
     t5 = tables["table_6_5"].frame
-    assert set(t5["prediction"]) == {"AC", "BC"} and len(t5) == 8
+    assert set(t5["prediction"]) == {"AC", "BC"}
     t6 = tables["table_6_6"].frame
     assert list(t6["prediction"]) == ["AC", "BC"]
-    # A has the higher resolution: AC is exact here, BC is not (non-integer ratio 4/3)
+    # AC (ratio 2) differs from CPS at C only at second order (mean of p vs p of the mean normal), BC
+    # (ratio 4/3) at first order
+    pix = t5.loc[t5["measure"] == "pixel error"].set_index(["prediction", "component"])["overall_avg"]
+    assert pix["AC", "p"] < pix["BC", "p"] / 100 and pix["AC", "q"] < pix["BC", "q"] / 100
     assert _row(t6, prediction="AC")["overall_avg"] < _row(t6, prediction="BC")["overall_avg"]
 
 
@@ -156,9 +216,11 @@ def test_table_6_4(exact):
     t = tables["table_6_4"].frame
     assert list(t.columns) == ["approach"] + GROUP_COLS
     assert list(t["approach"]) == ["tC vs CC", "tC vs AC", "tC vs BC"]
-    ac = _row(t, approach="tC vs AC")["overall_avg"]
-    bc = _row(t, approach="tC vs BC")["overall_avg"]
-    assert ac < 1e-8 < bc < 1.0
+    # integer ratio 2: a C pixel is exactly the mean of 2 x 2 A pixels, CPS at A is exact (the albedo is
+    # constant in an A pixel): exact up to float32 storage.  Ratio 4/3: first-order error
+    for c in GROUP_COLS[::2]:
+        assert _row(t, approach="tC vs AC")[c] < FLOAT32_MSE, c
+        assert _row(t, approach="tC vs BC")[c] > 1e3 * FLOAT32_MSE, c
 
 
 def test_truth_tables(exact):
@@ -166,10 +228,21 @@ def test_truth_tables(exact):
     c = tables["table_truth_cps"].frame
     assert list(c.columns) == ["distance", "measure"] + GROUP_COLS
     a = _row(c, distance="A", measure="angular_error_deg")
-    assert a["overall_avg"] < 1e-4  # one facet per A pixel: CPS recovers the true normal
-    assert _row(c, distance="B", measure="valid_fraction")["overall_avg"] == 1.0
-    s = tables["table_truth_surface"].frame
-    assert _row(s, comparison="surAB vs true B", measure="p_mse")["overall_avg"] < 1e-12
+    # the albedo is constant in an A pixel, so CPS's normal (the grey vector ∝ mean n̂) is the true
+    # normalised mean of n̂ up to float32 storage (~1e-7 rad ≈ 1e-5 degrees)
+    assert a["overall_avg"] < 1e-4
+    for d in "ABC":
+        assert _row(c, distance=d, measure="valid_fraction")["overall_avg"] == 1.0
+    # at B and C the albedo varies inside a pixel: CPS's normal is albedo-weighted, not the plain mean
+    assert _row(c, distance="B", measure="angular_error_deg")["overall_avg"] > 10 * a["overall_avg"]
+    # surAB's p is the box average of A's p: its error is the first-order box error of the p field
+    # (plus p(mean n̂) − mean p inside an A pixel, second order: ≪ 1 % here)
+    s = tables["table_truth_surface_detail"].frame
+    for tex, surf in SURF.items():
+        for comp, k in (("p", 0), ("q", 1)):
+            eps = box_error_1_5(lambda x, y: surf.gradient(x, y)[k][..., None], AB["size"], AB["off_a"])
+            got = _row(s, texture=tex, comparison="surAB vs true B")[f"{comp}_mse"]
+            assert got == pytest.approx(np.mean(eps ** 2), rel=FIRST_ORDER_RTOL), (tex, comp)
 
 
 def test_figures(exact):
