@@ -150,7 +150,7 @@ def facet_centres(n: int) -> tuple[np.ndarray, np.ndarray]:
     return j * s, -i * s
 
 
-def _block_mean(a: np.ndarray, b: int) -> np.ndarray:
+def block_mean(a: np.ndarray, b: int) -> np.ndarray:
     """Mean over non-overlapping b × b blocks of the first two axes."""
     n = a.shape[0] // b
     return a.reshape(n, b, n, b, *a.shape[2:]).mean(axis=(1, 3))
@@ -238,7 +238,7 @@ def make_exact_dataset(root: Path, *, size: int = 48,
             assert (n - size * b) % 2 == 0
 
             def fmean(a: np.ndarray) -> np.ndarray:
-                return _block_mean(a[off:off + size * b, off:off + size * b], b)
+                return block_mean(a[off:off + size * b, off:off + size * b], b)
 
             bvec = fmean(rho_n)                                                  # (H, W, 3ch, 3xyz)
             meta = {"texture": tex, "group": group, "distance": d, "camera_distance": k,

@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from conftest import FixtureSurface, block_mean, box_error_1_5, facet_centres, fixture_surface
 from pbrtex import conventions as cv
 from pbrtex import cps, predict, relight
 from pbrtex.resample import area_average
@@ -47,13 +48,73 @@ def test_constant_surface_stays_constant(ratio):
     np.testing.assert_allclose(s.q, -0.1, atol=1e-12)
 
 
-@pytest.mark.parametrize("ratio", [1.5, 2.0, 3.0])
-def test_direct_prediction_exact_without_shadows(ratio):
-    # a far box-filter pixel is the area mean of the near radiance (DESIGN §2)
+@pytest.mark.parametrize("ratio", [2, 3])
+def test_direct_prediction_exact_without_shadows_at_integer_ratios(ratio):
+    # a far box-filter pixel is the mean of the k x k near pixels it covers (DESIGN §2): the oracle is a
+    # plain block mean, not the area weights predict.direct uses
     n, albedo = rough(shape=(36, 36), seed=4, slope=0.3)
     res = result_of(n, albedo)
-    truth_far, _ = area_average(albedo * (n @ NEW)[..., None], ratio)
+    near = albedo * (n @ NEW)[..., None]
+    truth_far = near.reshape(36 // ratio, ratio, 36 // ratio, ratio, 3).mean(axis=(1, 3))
     np.testing.assert_allclose(predict.direct(res, NEW, ratio), truth_far, atol=1e-12)
+
+
+def test_direct_prediction_ratio_1_5_hand_worked():
+    # far pixel (0, 0) covers near rows/cols [0, 1.5): weights 1, 1/2 per axis, area 2.25
+    n = np.broadcast_to([0.0, 0.0, 1.0], (3, 3, 3))
+    albedo = np.arange(27.0).reshape(3, 3, 3) / 27 + 0.1
+    res = result_of(n, albedo)
+    near = albedo * NEW[2]
+    w = np.array([1.0, 0.5, 0.0])
+    want00 = np.einsum("i,j,ijc->c", w, w, near) / 2.25
+    want11 = np.einsum("i,j,ijc->c", w[::-1], w[::-1], near) / 2.25
+    out = predict.direct(res, NEW, 1.5)
+    assert out.shape == (2, 2, 3)
+    np.testing.assert_allclose(out[0, 0], want00, atol=1e-12)
+    np.testing.assert_allclose(out[1, 1], want11, atol=1e-12)
+
+
+def _fine_images(surf: FixtureSurface, n_a: int, lights):
+    """Near (A: 4 x 4 facets per pixel) images for ``lights`` and the exact far truth at ratio 1.5
+    (6 x 6 facets) for NEW, from a surface finer than the near pixels (tests/conftest.py)."""
+    x, y = facet_centres(4 * n_a)
+    near = np.stack([block_mean(surf.radiance(x, y, L), 4) for L in lights])
+    far = block_mean(surf.radiance(x, y, NEW), 6)
+    return near, far
+
+
+@pytest.mark.parametrize("group, seed", [("isotropic", 1), ("directional", 0), ("rough", 2)])
+def test_direct_prediction_at_ratio_1_5_has_the_known_first_order_error(group, seed):
+    """Near pixels that are true footprint means of a finer surface: at ratio 1.5 the box weights treat
+    a half-covered near pixel as uniform, and the prediction differs from the exact far image by the
+    first-order error of conftest.box_error_1_5 (derived from the analytic surface).  The neglected
+    terms are of relative size (ω a)²/48 with ω a ≤ 1.04 for the second harmonic of n̂·L: ≤ 2.3 %."""
+    surf = fixture_surface(group, seed)
+    near, truth = _fine_images(surf, 48, RIG)
+    res = cps.solve(near, RIG, dark=0.0)
+    assert res.valid.all()
+    err = predict.direct(res, NEW, 1.5) - truth
+    est = box_error_1_5(lambda x, y: surf.radiance(x, y, NEW), 32)
+    rms = lambda a: float(np.sqrt(np.mean(a ** 2)))  # noqa: E731
+    assert rms(err) > 3e-4                                  # not exact: ~1e-3 of a radiance ~0.5
+    assert rms(err - est) < 0.023 * rms(err), (rms(err), rms(err - est))
+    # but a 2 x 2 block of far pixels covers exactly 3 x 3 whole near pixels: its mean is exact (the
+    # error alternates in sign: far pixels 2m and 2m + 1 cover the two halves of near pixel 3m + 1)
+    np.testing.assert_allclose(err.reshape(16, 2, 16, 2, 3).mean(axis=(1, 3)), 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("group, seed", [("isotropic", 1), ("directional", 0), ("rough", 2)])
+def test_linear_reconstruction_removes_the_first_order_error(group, seed):
+    """On a surface with smooth albedo, ``method="linear"`` reconstructs the radiance slope inside a near
+    pixel from central differences of its neighbours; what is left is the slope's error,
+    (1/6 + 1/24)(ω a)² ≤ 0.23 of the first-order error (ω a ≤ 1.04, second harmonic)."""
+    s = fixture_surface(group, seed)
+    smooth = FixtureSurface(s.waves, (0.5, 0.4, 0.3), (0.0, 0.0, 0.0), (1, 1))   # one albedo everywhere
+    near, truth = _fine_images(smooth, 48, RIG)
+    res = cps.solve(near, RIG, dark=0.0)
+    box = predict.direct(res, NEW, 1.5) - truth
+    lin = predict.direct(res, NEW, 1.5, method="linear") - truth
+    assert np.sqrt(np.mean(lin ** 2)) < 0.23 * np.sqrt(np.mean(box ** 2))
 
 
 def test_surface_prediction_footprint_means():
