@@ -50,6 +50,7 @@ __all__ = [
     "luv_image",
     "luv_error",
     "gradient_pdf",
+    "outside_fraction",
     "pdf_mse",
     "shape_errors",
     "aasr_difference",
@@ -309,6 +310,39 @@ def gradient_pdf(g: ArrayLike, valid: ArrayLike | None = None, bins: int = 256,
     return pdf
 
 
+def outside_fraction(g: ArrayLike, valid: ArrayLike | None = None,
+                     range: tuple[float, float] = (-1.0, 1.0)) -> float:
+    """Fraction of the usable values of a gradient component outside ``range``.
+
+    The mass that :func:`gradient_pdf` leaves out (its bins sum to one minus
+    this): values ``< lo`` or ``> hi`` (``hi`` itself falls in the last bin).
+
+    Parameters
+    ----------
+    g : array_like
+        Gradient values ``p`` or ``q`` (any shape).
+    valid : array_like of bool, same shape, optional
+        Pixels to include; non-finite values are always excluded.
+    range : (float, float)
+        The PDF's range (thesis: ``[−1, 1]``).
+
+    Returns
+    -------
+    float in [0, 1]
+        NaN if no pixel is usable.
+    """
+    a = np.asarray(g, dtype=np.float64)
+    m = _mask(a.shape, valid) & np.isfinite(a)
+    lo, hi = float(range[0]), float(range[1])
+    if not hi > lo:
+        raise ValueError(f"range must be increasing, got {range}")
+    n = int(m.sum())
+    if n == 0:
+        return float("nan")
+    v = a[m]
+    return float(np.count_nonzero((v < lo) | (v > hi)) / n)
+
+
 def pdf_mse(pdf_a: ArrayLike, pdf_b: ArrayLike) -> float:
     """Mean over bins of the squared difference of two PDFs of the same binning."""
     a = np.asarray(pdf_a, np.float64)
@@ -345,8 +379,11 @@ def shape_errors(p_a: ArrayLike, q_a: ArrayLike, p_b: ArrayLike, q_b: ArrayLike,
     -------
     dict
         ``pdf_mse_p``, ``pdf_mse_q`` (MSE between the PDFs), ``pixel_mse_p``,
-        ``pixel_mse_q`` (mean of the squared per-pixel differences) and ``n``
-        (pixels used).  NaN (and ``n = 0``) if no pixel is usable.
+        ``pixel_mse_q`` (mean of the squared per-pixel differences), ``n``
+        (pixels used) and ``outside_p_a``, ``outside_p_b``, ``outside_q_a``,
+        ``outside_q_b``: the fraction of the used pixels of each map outside
+        ``range``, which the PDFs leave out (:func:`outside_fraction`).  NaN
+        (and ``n = 0``) if no pixel is usable.
     """
     m = _maps({"p_a": p_a, "q_a": q_a, "p_b": p_b, "q_b": q_b})
     use = _common(valid, *m.values())
@@ -356,9 +393,11 @@ def shape_errors(p_a: ArrayLike, q_a: ArrayLike, p_b: ArrayLike, q_b: ArrayLike,
         a, b = m[f"{c}_a"], m[f"{c}_b"]
         if n == 0:
             out[f"pdf_mse_{c}"] = out[f"pixel_mse_{c}"] = float("nan")
-            continue
-        out[f"pdf_mse_{c}"] = pdf_mse(gradient_pdf(a, use, bins, range), gradient_pdf(b, use, bins, range))
-        out[f"pixel_mse_{c}"] = float(np.mean((a[use] - b[use]) ** 2))
+        else:
+            out[f"pdf_mse_{c}"] = pdf_mse(gradient_pdf(a, use, bins, range), gradient_pdf(b, use, bins, range))
+            out[f"pixel_mse_{c}"] = float(np.mean((a[use] - b[use]) ** 2))
+        out[f"outside_{c}_a"] = outside_fraction(a, use, range)
+        out[f"outside_{c}_b"] = outside_fraction(b, use, range)
     return out
 
 

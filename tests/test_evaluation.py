@@ -211,6 +211,49 @@ def test_shape_tables(exact):
     assert _row(t6, prediction="AC")["overall_avg"] < _row(t6, prediction="BC")["overall_avg"]
 
 
+def test_pdf_tables_report_the_mass_outside_the_range(exact, exact_dataset):
+    """Every PDF table reports the fraction of pixels outside the PDF range (rows appended to the
+    summaries, columns appended to the details; the existing rows and columns unchanged)."""
+    _, _, tables = exact
+    for name, preds in (("table_6_2", ("imaAB", "surAB")), ("table_6_5", ("AC", "BC"))):
+        keys = list(zip(*(tables[name].frame[k] for k in ("measure", "prediction", "component"))))
+        assert keys == [(m, p, c) for m in ("PDF error", "pixel error", "PDF outside range, prediction",
+                                            "PDF outside range, reference") for c in ("p", "q") for p in preds]
+        assert list(tables[f"{name}_detail"].frame.columns) == pr.SHAPE_COLUMNS
+    assert pr.SHAPE_COLUMNS[-4:] == ["pdf_outside_p_prediction", "pdf_outside_q_prediction",
+                                     "pdf_outside_p_reference", "pdf_outside_q_reference"]
+    # the fixture's slopes are sums of waves of slope ≤ 0.16 (rough: 5 of them) or 0.3 + 0.03: |p|, |q| ≤ 0.8
+    for name in ("table_6_2_detail", "table_6_5_detail", "table_truth_surface_detail"):
+        d = tables[name].frame
+        out = [c for c in d.columns if c.startswith("pdf_outside")]
+        assert len(out) == 4 and (d[out].to_numpy() == 0.0).all(), name
+    ts = tables["table_truth_surface"].frame
+    assert list(ts["measure"])[-4:] == ["pdf_outside_p", "pdf_outside_q", "pdf_outside_p_truth", "pdf_outside_q_truth"]
+    # a narrow range: the reference's (CPS at B) fraction outside [-0.1, 0.1] lies between the true
+    # gradient's fractions outside [-(0.1 - δ), 0.1 - δ] and [-(0.1 + δ), 0.1 + δ], δ = max |CPS − truth|
+    ds = datasets.load(exact_dataset)
+    cfg = {"figure_textures": [], "pdf_range": [-0.1, 0.1]}
+    narrow = ev.collect_tables(ev.run(ds, ["6.3.3", "truth.surface"], config=cfg))
+    det, tsd = narrow["table_6_2_detail"].frame, narrow["table_truth_surface_detail"].frame
+    ctx = ev.Context(dataset=ds, config=ev.make_config(cfg))
+    for tex in SURF:
+        true = _a_view(ds.truth(tex, "B", "gradient").astype(np.float64))
+        sur = pr.surface_prediction(ctx, tex, "A", "B")
+        cps_b = ctx.cps(tex, "B")
+        for k, c in enumerate("pq"):
+            t_abs = np.abs(true[..., k])
+            for got, est in ((_row(det, texture=tex, prediction="imaAB")[f"pdf_outside_{c}_reference"], _a_view(getattr(cps_b, c))),
+                             (_row(det, texture=tex, prediction="surAB")[f"pdf_outside_{c}_prediction"], getattr(sur, c)),
+                             (_row(tsd, texture=tex, comparison="surAB vs true B")[f"pdf_outside_{c}"], getattr(sur, c))):
+                delta = np.abs(est - true[..., k]).max()
+                lo, hi = np.mean(t_abs > 0.1 + delta), np.mean(t_abs >= 0.1 - delta)
+                assert lo <= got <= hi, (tex, c, lo, got, hi)
+            if not (tex == "T2" and c == "q"):            # T2's q stays within ±0.1 (ridges along y)
+                assert np.mean(t_abs > 0.15) > 0.05            # the narrow range really loses mass
+            truth_out = _row(tsd, texture=tex, comparison="surAB vs true B")[f"pdf_outside_{c}_truth"]
+            assert truth_out == pytest.approx(np.mean(t_abs > 0.1))
+
+
 def test_table_6_4(exact):
     _, _, tables = exact
     t = tables["table_6_4"].frame

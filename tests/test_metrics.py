@@ -109,6 +109,25 @@ def test_gradient_pdf_known_histogram():
     assert np.isnan(metrics.gradient_pdf(np.array([np.nan]), bins=3)).all()
 
 
+def test_outside_fraction_is_the_mass_the_pdf_leaves_out():
+    g = np.array([-1.0, -0.999, 0.0, 0.5, 0.999, 2.0, np.nan, -1.5, 1.0])
+    # 8 finite values; 2.0 and -1.5 outside [-1, 1] (both ends belong to the range)
+    assert metrics.outside_fraction(g) == pytest.approx(2 / 8)
+    assert metrics.outside_fraction(g, range=(-0.5, 0.5)) == pytest.approx(6 / 8)
+    valid = np.ones(g.shape, bool)
+    valid[5] = False
+    assert metrics.outside_fraction(g, valid) == pytest.approx(1 / 7)
+    assert np.isnan(metrics.outside_fraction(np.array([np.nan])))
+    # what the histogram misses is exactly this fraction, for any data and binning
+    x = np.random.default_rng(0).normal(0, 0.8, 5000)
+    for bins, rng in ((256, (-1.0, 1.0)), (7, (-0.3, 2.0))):
+        pdf = metrics.gradient_pdf(x, bins=bins, range=rng)
+        assert 1 - pdf.sum() == pytest.approx(metrics.outside_fraction(x, range=rng), abs=1e-12)
+    assert metrics.outside_fraction(x) > 0.2        # N(0, 0.8): P(|x| > 1) = 2(1 − Φ(1.25)) = 0.211
+    with pytest.raises(ValueError, match="range"):
+        metrics.outside_fraction(x, range=(1.0, -1.0))
+
+
 def test_pdf_mse_known():
     a = np.array([1.0, 0.0, 0.0, 0.0])
     b = np.array([0.0, 0.0, 0.5, 0.5])
@@ -131,6 +150,11 @@ def test_shape_errors_hand_worked():
     assert e["pdf_mse_q"] == pytest.approx(2 / 256)
     # p: values 0.2 and 0.0 fall in different bins, 0.1 and 0.3 shared
     assert e["pdf_mse_p"] == pytest.approx(2 * (1 / 3) ** 2 / 256)
+    # everything inside [-1, 1] (the 9.0 is at the NaN pixel, not used)
+    assert e["outside_p_a"] == e["outside_p_b"] == e["outside_q_a"] == e["outside_q_b"] == 0.0
+    wide = metrics.shape_errors(p_a, q_a, p_b, q_b, range=(0.05, 0.25))
+    assert (wide["outside_p_a"], wide["outside_p_b"]) == pytest.approx((1 / 3, 2 / 3))   # 0.3 | 0.0, 0.3
+    assert (wide["outside_q_a"], wide["outside_q_b"]) == pytest.approx((1.0, 1.0))       # 0 and 0.5
     with pytest.raises(ValueError, match="shape mismatch"):
         metrics.shape_errors(p_a, q_a, p_b[:1], q_b)
 

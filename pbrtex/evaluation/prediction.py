@@ -69,7 +69,8 @@ IMAGE_COLUMNS = ["texture", "group", "comparison", "region", "near", "far", "ele
 #: Columns of the per-texture shape tables (``table_6_2_detail``, ``table_6_5_detail``).
 SHAPE_COLUMNS = ["texture", "group", "prediction", "near", "far", "pdf_mse_p", "pdf_mse_q",
                  "pixel_mse_p", "pixel_mse_q", "aasr_prediction", "aasr_reference", "aasr_abs_diff",
-                 "n_pixels"]
+                 "n_pixels", "pdf_outside_p_prediction", "pdf_outside_q_prediction",
+                 "pdf_outside_p_reference", "pdf_outside_q_reference"]
 
 
 # ---------------------------------------------------------------- shared steps
@@ -306,7 +307,9 @@ def shape_records(ctx: Context, texture: str, near: str, far: str, method: str, 
     return {"texture": texture, "group": ctx.group(texture), "prediction": name, "near": near, "far": far,
             "pdf_mse_p": se["pdf_mse_p"], "pdf_mse_q": se["pdf_mse_q"], "pixel_mse_p": se["pixel_mse_p"],
             "pixel_mse_q": se["pixel_mse_q"], "aasr_prediction": a_pred, "aasr_reference": a_ref,
-            "aasr_abs_diff": abs(a_pred - a_ref), "n_pixels": se["n"]}
+            "aasr_abs_diff": abs(a_pred - a_ref), "n_pixels": se["n"],
+            **{f"pdf_outside_{c}_{who}": se[f"outside_{c}_{ab}"] for who, ab in (("prediction", "a"), ("reference", "b"))
+               for c in ("p", "q")}}
 
 
 #: Measures of :func:`shadow_detection`, in table order.
@@ -455,18 +458,22 @@ def _split_table(name: str, rows: list[dict[str, Any]], order: list[tuple[str, s
     return Table(name, frame, caption=caption, key=("approach", "region"))
 
 
-_SHAPE_MEASURES = (("PDF error", "pdf_mse"), ("pixel error", "pixel_mse"))
+#: Rows of the shape tables: (measure label, record column without the ``_p``/``_q`` part, suffix).
+#: The last two: the fraction of pixels outside the PDF range, which the PDFs leave out.
+_SHAPE_MEASURES = (("PDF error", "pdf_mse", ""), ("pixel error", "pixel_mse", ""),
+                   ("PDF outside range, prediction", "pdf_outside", "_prediction"),
+                   ("PDF outside range, reference", "pdf_outside", "_reference"))
 
 
 def _shape_table(name: str, recs: list[dict[str, Any]], predictions: list[str], caption: str) -> Table:
     long = pd.DataFrame(recs, columns=SHAPE_COLUMNS)
     parts = []
-    for label, col in _SHAPE_MEASURES:
+    for label, col, suffix in _SHAPE_MEASURES:
         for c in ("p", "q"):
             parts.append(pd.DataFrame({"measure": label, "prediction": long["prediction"], "component": c,
-                                       "group": long["group"], "value": long[f"{col}_{c}"]}))
+                                       "group": long["group"], "value": long[f"{col}_{c}{suffix}"]}))
     melted = pd.concat(parts, ignore_index=True)
-    order = [(label, pr, c) for label, _ in _SHAPE_MEASURES for c in ("p", "q") for pr in predictions]
+    order = [(label, pr, c) for label, *_ in _SHAPE_MEASURES for c in ("p", "q") for pr in predictions]
     frame = group_summary(melted, "value", ["measure", "prediction", "component"], order=order)
     return Table(name, frame, caption=caption, key=("measure", "prediction", "component"))
 
@@ -598,7 +605,9 @@ def _light_from_angles(e: float, tilt: float) -> np.ndarray:
 
 _SHAPE_CAPTION = ("Per texture, over the registered region and the pixels valid in both: MSE between the "
                   "{bins}-bin PDFs of p (q) on [{lo:g}, {hi:g}] (probability per bin) and mean squared per-pixel "
-                  "difference of p (q); then mean and population std over textures by group.")
+                  "difference of p (q); then mean and population std over textures by group. 'PDF outside "
+                  "range': the fraction of those pixels whose p (q) lies outside [{lo:g}, {hi:g}] in the "
+                  "prediction (reference), the mass the PDFs leave out.")
 _AASR_CAPTION = ("|AASR(prediction) − AASR(reference)| per texture over the pixels valid in both "
                  "(AASR = mean(|p| + |q|)/2), then mean and population std over textures. The thesis calls this "
                  "the 'average MSE of the AASR parameter'; its magnitudes match an absolute difference.")
@@ -765,6 +774,8 @@ def _run_truth_cps(ctx: Context) -> Result:
 
 
 _TRUTH_SURFACE_MEASURES = ("p_mse", "q_mse", "angular_error_deg", "pdf_mse_p", "pdf_mse_q", "aasr_abs_diff")
+#: Fraction of the pixels outside the PDF range (left out of the PDFs), of the prediction and of the truth.
+_TRUTH_SURFACE_OUTSIDE = ("pdf_outside_p", "pdf_outside_q", "pdf_outside_p_truth", "pdf_outside_q_truth")
 
 
 def _surface_truth_record(ctx: Context, t: str, name: str, far: str, reg: Registration,
@@ -779,7 +790,9 @@ def _surface_truth_record(ctx: Context, t: str, name: str, far: str, reg: Regist
             "p_mse": se["pixel_mse_p"], "q_mse": se["pixel_mse_q"],
             "angular_error_deg": metrics.mean_angular_error_deg(normal_from_gradient(p, q), n_true, use),
             "pdf_mse_p": se["pdf_mse_p"], "pdf_mse_q": se["pdf_mse_q"],
-            "aasr_abs_diff": abs(metrics.aasr_difference(p, q, gp, gq, use)), "n_pixels": se["n"]}
+            "aasr_abs_diff": abs(metrics.aasr_difference(p, q, gp, gq, use)), "n_pixels": se["n"],
+            "pdf_outside_p": se["outside_p_a"], "pdf_outside_q": se["outside_q_a"],
+            "pdf_outside_p_truth": se["outside_p_b"], "pdf_outside_q_truth": se["outside_q_b"]}
 
 
 def _run_truth_surface(ctx: Context) -> Result:
@@ -807,18 +820,22 @@ def _run_truth_surface(ctx: Context) -> Result:
                                      "truth: predicted surface vs ground truth", one)
     skipped += failed
     recs = [r for v in vals for r in v]
-    cols = ["texture", "group", "comparison", "far", *_TRUTH_SURFACE_MEASURES, "n_pixels"]
+    cols = ["texture", "group", "comparison", "far", *_TRUTH_SURFACE_MEASURES, "n_pixels", *_TRUTH_SURFACE_OUTSIDE]
     long = pd.DataFrame(recs, columns=cols)
-    melted = long.melt(id_vars=["texture", "group", "comparison"], value_vars=list(_TRUTH_SURFACE_MEASURES),
+    measures = [*_TRUTH_SURFACE_MEASURES, *_TRUTH_SURFACE_OUTSIDE]
+    melted = long.melt(id_vars=["texture", "group", "comparison"], value_vars=measures,
                        var_name="measure", value_name="value")
     comps = list(dict.fromkeys(long["comparison"]))
-    order = [(c, m) for c in comps for m in _TRUTH_SURFACE_MEASURES]
+    # the outside-range rows after all the others
+    order = [(c, m) for ms in (_TRUTH_SURFACE_MEASURES, _TRUTH_SURFACE_OUTSIDE) for c in comps for m in ms]
     frame = group_summary(melted, "value", ["comparison", "measure"], order=order)
     cap = ("Predicted far surface against the true far gradient (footprint means of p, q) on the registered region: "
            "surXY = surface prediction from X's CPS, imaXY = CPS of the direct predictions, 'CPS Y' = photometric "
            "stereo at Y itself on the same region (what the thesis used as reference). p/q: mean squared "
            "per-pixel error; angle between normal_from_gradient(p, q) and the true normal (degrees); PDF MSE; "
-           "|AASR difference|. Mean and population std over textures.")
+           "|AASR difference|; pdf_outside_p/q (…_truth): the fraction of the pixels whose p (q) of the "
+           "prediction (of the truth) lies outside the PDF range, which the PDFs leave out. Mean and population "
+           "std over textures.")
     return Result(tables=[Table("table_truth_surface", frame, caption=cap, key=("comparison", "measure")),
                           Table("table_truth_surface_detail", long, caption="Per texture: " + cap,
                                 key=("texture", "comparison"))], skipped=skipped)
