@@ -672,7 +672,8 @@ class LoadedScene:
         bsdf = scene.shapes()[0].bsdf()
         if self.variant == "scalar_rgb":
             per_ray = _cast_scalar(scene, sensor, bsdf, pos, lights)
-            return {k: v.reshape(v.shape[:-1] + (-1, tt)).sum(-1) for k, v in per_ray.items()}
+            # explicit pixel count: -1 cannot be inferred for the (0, R) lit array of no lights
+            return {k: v.reshape(v.shape[:-1] + (v.shape[-1] // tt, tt)).sum(-1) for k, v in per_ray.items()}
         import drjit as dr
         import mitsuba as mi
 

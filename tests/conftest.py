@@ -292,11 +292,12 @@ def exact_dataset_ab(tmp_path_factory) -> Path:
     return make_exact_dataset(tmp_path_factory.mktemp("exact_ab") / "ds", distances=("A", "B"), truth=False)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def llvm():
-    """Select Mitsuba's ``llvm_ad_rgb`` variant, or skip the module if no usable LLVM.
+    """Select Mitsuba's ``llvm_ad_rgb`` variant for the test, or skip it if no usable LLVM.
 
-    Rendering test modules use it through ``pytestmark`` or as a fixture argument.
+    Rendering test modules use it through ``pytestmark`` or as a fixture argument
+    (per test, so that a module mixing it with ``variant`` gets the variant it asks for).
     Selecting the variant early also initialises Dr.Jit's LLVM backend in this
     process before any test points ``DRJIT_LIBLLVM_PATH`` elsewhere (it is read
     once, on first use).

@@ -62,11 +62,13 @@ def smooth_tile(n: int = 160, s: float = 0.005, seed: int = 4) -> R.HeightTile:
 
 
 @pytest.fixture(scope="module")
-def renders(llvm):
+def renders(variant):
+    """Every image twice (independent seeds), under each Mitsuba variant (tests/conftest.py)."""
     tile = smooth_tile()
     settings = R.RenderSettings(spp=SPP)
-    near = R.load_scene(tile, R.View((N, N), F, "orthographic", 1.0), settings, margin=0.05)
-    far = R.load_scene(tile, R.View((N, N), K * F, "orthographic", 2.0), settings, margin=0.05)
+    near = R.load_scene(tile, R.View((N, N), F, "orthographic", 1.0), settings, margin=0.05, variant=variant)
+    far = R.load_scene(tile, R.View((N, N), K * F, "orthographic", 2.0), settings, margin=0.05, variant=variant)
+    assert near.variant == far.variant == variant
     S = light_vector(np.radians([0.0, 90.0, 180.0, 270.0]), ELEV)
     tests = light_vector(np.radians([30.0, 210.0]), ELEV)
     out = {"S": S, "tests": tests, "ph": [], "far": []}

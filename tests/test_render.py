@@ -22,7 +22,9 @@ import pytest
 from pbrtex import render as R
 from pbrtex.conventions import gradient_from_normal, light_vector, mitsuba_direction, normal_from_gradient
 
-pytestmark = [pytest.mark.render, pytest.mark.usefixtures("llvm")]
+#: Physics tests take the ``variant`` fixture (tests/conftest.py) and run under ``llvm_ad_rgb`` and
+#: ``scalar_rgb`` (what users without LLVM >= 16 get); tests of the LLVM (JIT) code paths use ``llvm``.
+pytestmark = [pytest.mark.render]
 
 E = np.pi
 ELEV = np.radians(55.0)
@@ -108,10 +110,11 @@ def test_bad_specs():
 
 # --------------------------------------------------------------------------- radiance
 @pytest.mark.parametrize("camera", ["orthographic", "perspective"])
-def test_tilted_facets_render_lambert_radiance(camera):
+def test_tilted_facets_render_lambert_radiance(camera, variant):
     a = 0.3
     view = R.View((8, 16), 0.02, camera, 2.0)
-    scene = R.load_scene(valley(a), view, R.RenderSettings(spp=16), margin=0.2)
+    scene = R.load_scene(valley(a), view, R.RenderSettings(spp=16), margin=0.2, variant=variant)
+    assert scene.variant == variant
     for tilt in (0.0, np.pi / 2, 2.5):
         L = light_vector(tilt, ELEV)
         scene.set_light(L)
@@ -122,10 +125,10 @@ def test_tilted_facets_render_lambert_radiance(camera):
         np.testing.assert_allclose(img[:, 9:], np.broadcast_to(lambert(+a, L), (8, 7, 3)), rtol=2e-5)
 
 
-def test_mitsuba_direction_sign_light_at_tilt0_brightens_facets_facing_plus_x():
+def test_mitsuba_direction_sign_light_at_tilt0_brightens_facets_facing_plus_x(variant):
     assert np.allclose(mitsuba_direction([0.6, 0, 0.8]), [-0.6, 0, -0.8])
     view = R.View((4, 8), 0.02, "orthographic", 2.0)
-    scene = R.load_scene(valley(0.3), view, R.RenderSettings(spp=4), margin=0.1)
+    scene = R.load_scene(valley(0.3), view, R.RenderSettings(spp=4), margin=0.1, variant=variant)
     scene.set_light(light_vector(0.0, ELEV))
     img = scene.render(seed=1)
     # x < 0 (left columns): h = -a x, normal (a, 0, 1)/|.| faces +x
@@ -135,12 +138,12 @@ def test_mitsuba_direction_sign_light_at_tilt0_brightens_facets_facing_plus_x():
     assert img2[:, 4:].mean() > 1.2 * img2[:, :4].mean()
 
 
-def test_straddling_pixel_is_the_footprint_mean_within_statistical_bound():
+def test_straddling_pixel_is_the_footprint_mean_within_statistical_bound(variant):
     a = 0.3
     # 7 columns: the middle one is centred on x = 0 and sees half of each facet
     view = R.View((16, 7), 0.02, "orthographic", 2.0)
     spp = 16
-    scene = R.load_scene(valley(a), view, R.RenderSettings(spp=spp, sampler="independent"), margin=0.1)
+    scene = R.load_scene(valley(a), view, R.RenderSettings(spp=spp, sampler="independent"), margin=0.1, variant=variant)
     L = light_vector(0.0, ELEV)
     scene.set_light(L)
     img = scene.render(seed=11).astype(np.float64)
@@ -153,13 +156,13 @@ def test_straddling_pixel_is_the_footprint_mean_within_statistical_bound():
     assert np.all(img[:, 3].std(axis=0) < 2 * sigma)
 
 
-def test_far_image_is_area_average_of_near_image_where_unshadowed():
+def test_far_image_is_area_average_of_near_image_where_unshadowed(variant):
     tile = waves(speckle=0.5)
     n = 32
     f = 0.005
     settings = R.RenderSettings(spp=64)
-    near = R.load_scene(tile, R.View((n, n), f, "orthographic", 2.0), settings, margin=0.05)
-    far = R.load_scene(tile, R.View((n, n), 2 * f, "orthographic", 4.0), settings, margin=0.05)
+    near = R.load_scene(tile, R.View((n, n), f, "orthographic", 2.0), settings, margin=0.05, variant=variant)
+    far = R.load_scene(tile, R.View((n, n), 2 * f, "orthographic", 4.0), settings, margin=0.05, variant=variant)
     L = light_vector(np.radians(30), ELEV)
     near.set_light(L)
     far.set_light(L)
@@ -180,13 +183,13 @@ def test_far_image_is_area_average_of_near_image_where_unshadowed():
 
 
 # --------------------------------------------------------------------------- truth
-def test_truth_valley_exact_values_and_cast_shadow_from_margin():
+def test_truth_valley_exact_values_and_cast_shadow_from_margin(variant):
     a = 0.3
     view = R.View((6, 16), 0.02, "orthographic", 2.0)
     tile = valley(a)
     low = light_vector(0.0, np.radians(10.0))
     high = light_vector(0.0, ELEV)
-    t = R.load_scene(tile, view, R.RenderSettings(spp=4), margin=1.0).truth([high, low], samples=3)
+    t = R.load_scene(tile, view, R.RenderSettings(spp=4), margin=1.0, variant=variant).truth([high, low], samples=3)
     assert t["hit"].min() == 1.0
     np.testing.assert_allclose(t["p"][:, :8], -a, rtol=1e-5)
     np.testing.assert_allclose(t["p"][:, 8:], a, rtol=1e-5)
@@ -202,17 +205,17 @@ def test_truth_valley_exact_values_and_cast_shadow_from_margin():
     # elevation 10 deg from +x: the x > 0 facets face away (attached shadow), and the
     # x < 0 facets are shadowed by the slope rising beyond the view (needs the margin)
     assert t["lit"][1].max() == 0.0
-    t0 = R.load_scene(tile, view, R.RenderSettings(spp=4), margin=0.0).truth([low], samples=3)
+    t0 = R.load_scene(tile, view, R.RenderSettings(spp=4), margin=0.0, variant=variant).truth([low], samples=3)
     # without the margin only the slope inside the view (x < 0.17) casts shadows:
     # the points x0 < 0 with 3.8|x0| > 0.17 (columns 0-4) are wrongly lit
     assert t0["lit"][0][:, :5].min() == 1.0 and t0["lit"][0][:, 8:].max() == 0.0
 
 
 @pytest.mark.parametrize("camera", ["orthographic", "perspective"])
-def test_photometric_stereo_on_render_matches_truth(camera):
+def test_photometric_stereo_on_render_matches_truth(camera, variant):
     tile = waves(n=128, slope=0.6)   # mean |p| ~ 0.14, max slope < tan 55: no shadows
     view = R.View((24, 24), 0.01, camera, 1.5)
-    scene = R.load_scene(tile, view, R.RenderSettings(spp=64), margin=0.1)
+    scene = R.load_scene(tile, view, R.RenderSettings(spp=64), margin=0.1, variant=variant)
     tilts = np.radians([0, 90, 180, 270])
     S = light_vector(tilts, ELEV)
     imgs = []
@@ -240,10 +243,10 @@ def test_photometric_stereo_on_render_matches_truth(camera):
     np.testing.assert_allclose(rho[full], truth["albedo"][full], rtol=5e-3)
 
 
-def test_truth_height_and_gradient_consistent_with_mesh_perspective():
+def test_truth_height_and_gradient_consistent_with_mesh_perspective(variant):
     tile = waves(n=96)
     view = R.View((12, 12), 0.01, "perspective", 1.0)
-    t = R.load_scene(tile, view, R.RenderSettings(spp=1), margin=0.05).truth([], samples=4)
+    t = R.load_scene(tile, view, R.RenderSettings(spp=1), margin=0.05, variant=variant).truth([], samples=4)
     assert t["hit"].min() == 1.0 and t["lit"].shape == (0, 12, 12)
     # normal is the normalised mean of unit normals: unit length, z > 0, close to the gradient's normal
     np.testing.assert_allclose(np.linalg.norm(t["normal"], axis=-1), 1.0, atol=1e-5)
@@ -254,7 +257,7 @@ def test_truth_height_and_gradient_consistent_with_mesh_perspective():
 
 
 # --------------------------------------------------------------------------- determinism
-def test_same_seed_byte_identical_across_thread_counts():
+def test_same_seed_byte_identical_across_thread_counts(llvm):
     """pbrtex's render is bitwise reproducible for any Dr.Jit thread count.
 
     (Measured: ``mi.render`` itself is not in this configuration -- 96x96,
@@ -266,7 +269,7 @@ def test_same_seed_byte_identical_across_thread_counts():
 
     tile = waves(n=256, speckle=0.5)
     view = R.View((96, 96), 0.005, "perspective", 1.5)
-    scene = R.load_scene(tile, view, R.RenderSettings(spp=32), margin=0.05)
+    scene = R.load_scene(tile, view, R.RenderSettings(spp=32), margin=0.05, variant="llvm_ad_rgb")
     assert scene.spp == 35
     scene.set_light(light_vector(0.3, ELEV))
     before = dr.thread_count()
@@ -282,12 +285,12 @@ def test_same_seed_byte_identical_across_thread_counts():
     assert hashlib.sha256(other.tobytes()).hexdigest() not in hashes
 
 
-def test_render_matches_mitsuba_render():
+def test_render_matches_mitsuba_render(llvm):
     import mitsuba as mi
 
     tile = waves(n=128, speckle=0.5)
     view = R.View((40, 56), 0.005, "perspective", 1.5)
-    scene = R.load_scene(tile, view, R.RenderSettings(spp=16), margin=0.05)
+    scene = R.load_scene(tile, view, R.RenderSettings(spp=16), margin=0.05, variant="llvm_ad_rgb")
     scene.set_light(light_vector(2.0, ELEV))
     ours = scene.render(seed=7)
     ref = np.array(mi.render(scene.scene, seed=7, spp=16))
@@ -304,18 +307,18 @@ def test_render_matches_mitsuba_render():
     assert abs(float(np.mean(split - ours))) < 4 * np.std(split - ours) / np.sqrt(ours.size) + 1e-7
 
 
-def test_light_update_equals_fresh_scene():
+def test_light_update_equals_fresh_scene(variant):
     tile = waves(n=64)
     view = R.View((16, 16), 0.01, "orthographic", 1.0)
     L = light_vector(1.0, ELEV)
-    a = R.load_scene(tile, view, R.RenderSettings(spp=8), margin=0.05)
+    a = R.load_scene(tile, view, R.RenderSettings(spp=8), margin=0.05, variant=variant)
     a.set_light(light_vector(4.0, ELEV))
     a.render(seed=0)
     a.set_light(L)
     import mitsuba as mi
 
     b = R.LoadedScene(mi.load_dict(R.scene_dict(tile, view, R.RenderSettings(spp=8), light=L, margin=0.05)),
-                      view, R.RenderSettings(spp=8), "llvm_ad_rgb")
+                      view, R.RenderSettings(spp=8), variant)
     np.testing.assert_array_equal(a.render(seed=9), b.render(seed=9))
 
 
@@ -371,7 +374,7 @@ def test_scalar_variant_renders_and_casts_truth_like_llvm():
     assert t["lit"].min() == 1.0 and t["hit"].min() == 1.0
 
 
-def test_effective_spp_rounding():
+def test_effective_spp_rounding(llvm):
     assert R.effective_spp("multijitter", 32) == 35
     assert R.effective_spp("stratified", 32) == 36
     assert R.effective_spp("independent", 32) == 32
@@ -390,12 +393,12 @@ def test_truth_pattern_is_stratified_and_centred():
                 assert np.diff(v).min() > 1e-3
 
 
-def test_truth_is_deterministic_across_thread_counts():
+def test_truth_is_deterministic_across_thread_counts(llvm):
     import drjit as dr
 
     tile = waves(n=128, slope=0.6, speckle=0.5)
     view = R.View((24, 40), 0.01, "perspective", 1.5)
-    scene = R.load_scene(tile, view, R.RenderSettings(spp=1), margin=0.1)
+    scene = R.load_scene(tile, view, R.RenderSettings(spp=1), margin=0.1, variant="llvm_ad_rgb")
     lights = light_vector(np.radians([0, 45, 200]), np.radians(20))
     before = dr.thread_count()
     try:
@@ -410,7 +413,7 @@ def test_truth_is_deterministic_across_thread_counts():
     assert 0 < t["lit"].mean() < 1   # low light: some shadows
 
 
-def test_path_integrator_depth2_is_direct_and_depth3_adds_interreflection():
+def test_path_integrator_depth2_is_direct_and_depth3_adds_interreflection(variant):
     a = 0.6
     view = R.View((4, 16), 0.02, "orthographic", 2.0)
     L = light_vector(0.0, ELEV)
@@ -418,7 +421,7 @@ def test_path_integrator_depth2_is_direct_and_depth3_adds_interreflection():
     for name, settings in {"direct": R.RenderSettings(spp=16),
                            "path2": R.RenderSettings(spp=16, integrator="path", max_depth=2),
                            "path3": R.RenderSettings(spp=32, integrator="path", max_depth=3)}.items():
-        s = R.load_scene(valley(a, rho=(0.8, 0.8, 0.8)), view, settings, margin=0.3)
+        s = R.load_scene(valley(a, rho=(0.8, 0.8, 0.8)), view, settings, margin=0.3, variant=variant)
         s.set_light(L)
         imgs[name] = s.render(seed=2).astype(np.float64)
     np.testing.assert_allclose(imgs["path2"][:, :7], imgs["direct"][:, :7], rtol=2e-5)
