@@ -70,7 +70,8 @@ class RenderFolderError(ValueError):
 
 # ----------------------------------------------------------------- seeds
 def stable_seed(*parts: Any, bits: int = 32) -> int:
-    """Deterministic integer seed from its parts (SHA-256 of their text).
+    """Deterministic integer seed from its parts: the leading ``bits`` of the SHA-256 of
+    their ``str`` joined by U+001F (so ``("a", "bc")`` and ``("ab", "c")`` differ).
 
     Unlike Python's ``hash`` it does not change between processes.
 

@@ -63,12 +63,32 @@ def hashes(root: Path) -> dict[str, str]:
 
 # --------------------------------------------------------------------------- seeds & plan
 def test_stable_seed_is_a_fixed_function():
-    # SHA-256 based: the same in every process and Python version
-    assert RJ.stable_seed(0, "T1", "A", 55, 0, "mitsuba") == RJ.stable_seed(0, "T1", "A", 55, 0, "mitsuba")
-    assert RJ.stable_seed("x") == int.from_bytes(__import__("hashlib").sha256(b"x").digest()[:4], "big")
+    # FIPS 180-2 test vector: SHA-256("abc") = ba7816bf 8f01cfea 414140de 5dae2223 b00361a3 ...; the seed is
+    # its leading bits, so it can never change without changing every rendered dataset
+    assert RJ.stable_seed("abc") == 0xBA7816BF
+    assert RJ.stable_seed("abc", bits=64) == 0xBA7816BF8F01CFEA
+    # parts are the str of each value joined by the unit separator U+001F: ("a", "bc") is not ("ab", "c")
+    assert RJ.stable_seed("a", "bc") == RJ.stable_seed("a\x1fbc") != RJ.stable_seed("ab", "c")
+    assert RJ.stable_seed(1, 2.5) == RJ.stable_seed("1", "2.5")
     assert RJ.stable_seed(0, "T1") != RJ.stable_seed(0, "T2")
     assert 0 <= RJ.stable_seed(1, 2) < 2 ** 32
     assert RJ.stable_seed(1, 2, bits=128) >> 96 == RJ.stable_seed(1, 2)
+
+
+def test_stable_seed_is_the_same_in_another_process():
+    """Unlike hash(), which Python salts per process (PYTHONHASHSEED)."""
+    import os
+    import subprocess
+    import sys
+
+    parts = (3, "T15", "B", 55.0, 45.0, "image")
+    code = "import sys; from pbrtex.renderjobs import stable_seed; print(stable_seed(3, 'T15', 'B', 55.0, 45.0, 'image'))"
+    for salt in ("0", "12345"):
+        env = {**os.environ, "PYTHONHASHSEED": salt}
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                             cwd=Path(__file__).resolve().parents[1], timeout=120)
+        assert out.returncode == 0, out.stderr
+        assert int(out.stdout) == RJ.stable_seed(*parts)
 
 
 def test_jobs_cover_every_tilt_and_truth(rig, tmp_path):
@@ -113,7 +133,7 @@ def test_rendered_dataset_layout_and_manifest(rendered, rig):
     assert len(m["files"]) == n_files and len(hashes(rendered)) == n_files
 
 
-def test_unlit_pixels_are_dark_and_fully_lit_follow_lambert(rendered, rig):
+def test_fully_lit_pixels_follow_lambert(rendered, rig):
     """On fully lit pixels I = (E/pi) L . B, with B ~ albedo * normal (DESIGN §2)."""
     ds = datasets.load(rendered)
     alb = ds.truth("T1", "A", "albedo")
@@ -124,8 +144,29 @@ def test_unlit_pixels_are_dark_and_fully_lit_follow_lambert(rendered, rig):
         img = ds.image("T1", "A", t)
         pred = alb * np.clip(nrm @ L, 0, None)[..., None]
         full = lit == 1
+        assert full.mean() > 0.9
         rel = np.abs(img - pred)[full] / pred[full]
         assert np.median(rel) < 0.02
+
+
+def test_unlit_pixels_are_black(rig_path, tmp_path):
+    """Where no ray of the footprint reaches the light (lit fraction 0) the direct integrator's radiance
+    is exactly 0.  The lit map is estimated from truth_samples² rays per pixel: with the tiny rig's 2²
+    a footprint with a lit sliver can read 0 (measured: such pixels have a lit fraction up to 0.2 with
+    8² rays), so this rig takes 8² rays."""
+    rig = load_rig(rig_path, {"textures": ["T15"], "truth_samples": 8})
+    out = tmp_path / "unlit"
+    RJ.render_dataset(rig, out, progress=False)
+    ds = datasets.load(out)
+    n_unlit = 0
+    for d in ("A", "B"):
+        for t in (45.0, 90.0, 180.0, 270.0):
+            lit = ds.truth("T15", d, "lit", tilt_deg=t)
+            img = ds.image("T15", d, t)
+            unlit = lit == 0
+            assert (img[unlit] == 0.0).all(), (d, t, img[unlit].max())
+            n_unlit += int(unlit.sum())
+    assert n_unlit >= 5                                               # the rough texture casts deep shadows
 
 
 def test_same_seed_byte_identical_with_workers_and_resume(rendered, rig, tmp_path):
