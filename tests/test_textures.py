@@ -173,23 +173,29 @@ def test_textures_get_independent_streams():
     assert abs(np.corrcoef(a.ravel(), b.ravel())[0, 1]) < 0.5
 
 
+def _seam_like_interior(h: np.ndarray) -> bool:
+    """Whether the first and second differences across the tile's wrap (last line → first line, both
+    axes) are distributed like those between interior lines: each seam line's mean |difference| lies
+    within the 0.5 %–99.5 % range of the interior lines' means (widened by 0.8 / 1.25)."""
+    for axis in (0, 1):
+        for order in (1, 2):
+            wrapped = np.concatenate([h, np.take(h, range(order), axis=axis)], axis=axis)
+            per_line = np.abs(np.diff(wrapped, n=order, axis=axis)).mean(axis=1 - axis)
+            seam = [h.shape[axis] - 1 - k for k in range(order)]        # the lines straddling the wrap
+            lo, hi = np.quantile(np.delete(per_line, seam), [0.005, 0.995])
+            if not all(0.8 * lo <= per_line[i] <= 1.25 * hi for i in seam):
+                return False
+    return True
+
+
 @pytest.mark.parametrize("tid", REPRESENTATIVE)
 def test_periodic_wrap_is_seamless(tid):
-    """Differences across the tile edge are distributed like interior ones."""
+    """Differences (values and slopes) across the tile edge are distributed like interior ones."""
     h = tx.make_surface(tid, (256, 256), SPACING, 3).height.astype(np.float64)
-    for axis in (0, 1):
-        d = np.abs(np.diff(h, axis=axis))
-        wrap = np.abs(np.take(h, 0, axis=axis) - np.take(h, -1, axis=axis))
-        interior = d.mean()
-        # the wrap is one line of 256 samples; interior lines vary by about this much
-        per_line = d.mean(axis=1 - axis)
-        lo, hi = np.quantile(per_line, [0.005, 0.995])
-        assert lo * 0.8 <= wrap.mean() <= hi * 1.25, (tid, axis, wrap.mean(), interior)
-        # and the gradient computed across the wrap equals that of the rolled tile
-        rolled = np.roll(h, 100, axis=axis)
-        p0, q0 = gradient_from_height(h, SPACING)
-        p1, q1 = gradient_from_height(rolled, SPACING)
-        np.testing.assert_allclose(np.roll(p0, 100, axis=axis), p1, atol=1e-9)
+    assert _seam_like_interior(h)
+    # power: a tile that is not periodic — the same surface with its last 16 rows and columns cut off,
+    # whose wrap joins samples 17 apart — is rejected by the same statistics
+    assert not _seam_like_interior(h[:-16, :-16])
 
 
 def _corr_length(h: np.ndarray, spacing: float) -> float:
