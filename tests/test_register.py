@@ -5,7 +5,6 @@ from scipy import ndimage
 from pbrtex import conventions as cv
 from pbrtex import cps, predict
 from pbrtex import register as rg
-from pbrtex.resample import area_average
 
 
 def field(shape, seed, sigma=2.0):
@@ -108,7 +107,7 @@ def test_register_prediction_end_to_end():
     albedo = np.broadcast_to([0.5, 0.4, 0.3], big + (3,))
     lights = cv.light_vector(np.radians([0.0, 90.0, 180.0, 270.0]), np.radians(55.0))
     imgs = np.stack([albedo * np.maximum(0, n @ L)[..., None] for L in lights])
-    far_imgs = np.stack([area_average(im, 2)[0] for im in imgs])
+    far_imgs = imgs.reshape(4, 48, 2, 48, 2, 3).mean(axis=(2, 4))     # ratio 2: a far pixel is a 2 x 2 mean
     far = cps.solve(far_imgs + rng.normal(0, 0.002, far_imgs.shape), lights)
     near = cps.solve(imgs[:, 10:70, 16:76], lights)
     pred = predict.surface(near, 2)

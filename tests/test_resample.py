@@ -250,13 +250,21 @@ def test_smooth_sine_against_continuous_oracle(ratio):
     if ratio == 2.0:                                                  # exact at integer ratios (and the oracle too)
         assert max(errs.values()) < 1e-12
         return
-    # measured (max |error|, amplitude 1): k = 1.5: box 0.0297 / 0.0149, linear 2.2e-4 / 2.7e-5
-    # at λ = 24 / 48 near px; k = 4/3: box 0.0297 / 0.0149, linear 6.7e-4 / 1.6e-4
-    assert 0.02 < errs["box", 24.0] < 0.04
-    assert errs["linear", 24.0] < errs["box", 24.0] / 40
-    assert errs["linear", 48.0] < errs["box", 48.0] / 80
-    assert 1.8 < errs["box", 24.0] / errs["box", 48.0] < 2.2          # first order
-    assert errs["linear", 24.0] / errs["linear", 48.0] > 3.5          # second order or better
+    # Box, first order: a far pixel's error is (σ_r ∂f/∂r + σ_c ∂f/∂c)/12 (σ = ±1 by far index; 0 for
+    # the middle pixel of three at 4/3) — a half (third) covered near pixel has first moment ∓1/8
+    # (∓1/9) — so its largest value is (|α| + |β|)/12 for the unit sine, up to (ω/2)²/6 ≈ 0.3 % (the
+    # pixel-mean attenuation) and the grid's sampling of the phase.  (Measured: 0.0297 at λ = 24.)
+    for lam in (24.0, 48.0):
+        w = 2 * np.pi / lam
+        first_order = w * (np.cos(np.radians(30)) + np.sin(np.radians(30))) / 12
+        assert errs["box", lam] == pytest.approx(first_order, rel=0.03), lam
+    # Linear: the slope from central differences of pixel means errs by (1/6 + 1/24) ω² ≈ 1.4 % at
+    # λ = 24, and at k = 4/3 (a third of a pixel does not hold a third of its second moment) a curvature
+    # term ≈ 0.056 ω ≈ 1.5 % of the first-order error remains: < 5 % at λ = 24, < 2.5 % at λ = 48
+    assert errs["linear", 24.0] < 0.05 * errs["box", 24.0]
+    assert errs["linear", 48.0] < 0.025 * errs["box", 48.0]
+    assert 1.8 < errs["box", 24.0] / errs["box", 48.0] < 2.2          # first order: 2
+    assert errs["linear", 24.0] / errs["linear", 48.0] > 3.5          # second order or better: ≥ 4
 
 
 def test_linear_masked_hand_values():
