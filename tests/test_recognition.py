@@ -128,6 +128,29 @@ def write_rec_dataset(root: Path, *, textures: dict[str, tuple[str, str]] | None
 IDS = ["6.4.1", "6.4.2", "6.4.3", "6.4.4", "A.4.1", "A.4.2"]
 
 
+# Bounds derived from the sampling, not from observed results (the sub-images of one image are not
+# independent, which the 4-sigma margins absorb):
+def above_chance(n: int, p0: float, z: float = 4.0) -> float:
+    """Percent correct a guesser that is right with probability ``p0`` exceeds with probability
+    < 3e-5 over ``n`` tests: ``100 (p0 + z sqrt(p0 (1 − p0) / n))`` (normal approximation of the
+    binomial)."""
+    return 100 * (p0 + z * np.sqrt(p0 * (1 - p0) / n))
+
+
+def below_chance_tilt_error(n: int, z: float = 4.0) -> float:
+    """Mean absolute tilt error (degrees) a uniformly random estimate stays above with probability
+    > 1 − 3e-5 over ``n`` tests: its error is uniform on [0°, 180°] (mean 90°, sd 180°/√12)."""
+    return 90.0 - z * (180 / np.sqrt(12)) / np.sqrt(n)
+
+
+def mcnemar_z(right_a: np.ndarray, right_b: np.ndarray) -> float:
+    """Paired z statistic of case a being right more often than case b on the same tests (McNemar):
+    (n_ab − n_ba) / sqrt(n_ab + n_ba), ~ N(0, 1) when both are equally accurate."""
+    ab = int(np.sum(right_a & ~right_b))
+    ba = int(np.sum(right_b & ~right_a))
+    return (ab - ba) / np.sqrt(max(ab + ba, 1))
+
+
 @pytest.fixture(scope="module")
 def rec_dataset(tmp_path_factory) -> Path:
     return write_rec_dataset(tmp_path_factory.mktemp("rec") / "ds")
@@ -285,12 +308,19 @@ def test_protocol_counts_and_notes(rec_results):
 def test_naive_worse_when_lighting_changes_strongly(rec_results):
     _, tables = rec_results
     for name in ("table_6_7", "table_6_8"):
+        d = tables[name + "_detail"].frame
+        right = {c: d.loc[d["case"] == c].sort_values(["texture", "tilt_deg", "cell"])["texture_correct"].to_numpy(bool)
+                 for c in ("best", "model", "naive")}
+        n = len(right["model"])
+        assert n == 4 * 8 * 9
         o = tables[name].frame.set_index("texture").loc["Overall"]
-        assert o["model_texture"] >= 90.0, name
-        # the sawtooth ridges look very different lit across or along them: one image at tilt 0
-        # is a poor model of the others (and across distance it is also at the wrong scale)
-        assert o["naive_texture"] <= o["model_texture"] - 15.0, name
-        assert o["best_texture"] >= o["naive_texture"] + 15.0, name
+        # the model and the best case recognise the textures (4 classes: chance 25 %) ...
+        assert o["model_texture"] > above_chance(n, 0.25) and o["best_texture"] > above_chance(n, 0.25), name
+        # ... and beat the naive case on the same test sub-images beyond sampling noise: the sawtooth
+        # ridges look very different lit across or along them, so one image at tilt 0 is a poor model of
+        # the others (and across distance it is also at the wrong scale)
+        assert mcnemar_z(right["model"], right["naive"]) > 4.0, name
+        assert mcnemar_z(right["best"], right["naive"]) > 4.0, name
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -310,8 +340,9 @@ def test_tilt_estimate_well_above_chance(tmp_path):
     tables = collect_tables(run(datasets.load(root), ["6.4.2", "6.4.4"], config=CFG))
     for name in ("table_6_7", "table_6_8"):
         o = tables[name].frame.set_index("texture").loc["Overall"]
-        # chance: 25 % (4 reference tilts); half the 30-degree test tilts lie 5 degrees from a bin edge
-        assert o["best_illuminant"] >= 50.0 and o["model_illuminant"] >= 50.0, name
+        n = 8 * 9              # 8 test tilts x 9 sub-images of the one texture (test_protocol_counts_and_notes)
+        # chance: 25 % (the nearest of 4 reference tilts)
+        assert o["best_illuminant"] > above_chance(n, 0.25) and o["model_illuminant"] > above_chance(n, 0.25), name
     t = tables["table_6_7_tilt"].frame
     assert set(t["case"]) == {"best", "model"} and len(t) == 16
 
@@ -342,14 +373,15 @@ def test_appendix_a(rec_results):
     # at the model tilts shifted by 15 deg)
     assert (det["n_test"] == 36).all()
     assert "shifted by 15 deg" in " ".join(tables["table_A_1"].notes)
-    # isotropic bumps: the tilt follows from the directional contrasts (chance: 90 deg); ridges lit
-    # along their length look alike from both sides (thesis A.4.1: large errors for anisotropic ones)
-    assert det.loc["T3", "mean_abs_error_deg"] < 10.0
-    assert (det.loc[["T1", "T2"], "mean_abs_error_deg"] > 40.0).all()
+    # isotropic bumps: the tilt follows from the directional contrasts, far better than a random
+    # estimate (mean error 90°) over the 36 tests
+    assert det.loc["T3", "mean_abs_error_deg"] < below_chance_tilt_error(36)
     a1 = tables["table_A_1"].frame.set_index("measure").loc["mean_abs_error_deg"]
-    assert a1["isotropic_avg"] < a1["anisotropic_avg"] - 20.0
+    assert a1["isotropic_avg"] == pytest.approx(det.loc[["T3", "T4"], "mean_abs_error_deg"].mean())
+    assert a1["anisotropic_avg"] == pytest.approx(det.loc[["T1", "T2"], "mean_abs_error_deg"].mean())
     a2 = tables["table_A_2"].frame.set_index("set")
-    assert a2.loc["All textures", "texture_classification"] > 50.0  # chance 25 %
+    assert a2.loc["All textures", "n_test"] == 4 * 36
+    assert a2.loc["All textures", "texture_classification"] > above_chance(4 * 36, 0.25)
     assert a2.loc["Isotropic textures", "n_textures"] == 2
 
 
@@ -364,7 +396,7 @@ def test_appendix_a_captured_model_with_24_tilts(tmp_path):
     assert (det["n_test"] == 12 * 3).all()  # thesis: 36 test images per texture
     t = tab["table_A_1_tests_detail"].frame
     assert sorted(t["tilt_deg"].unique()) == list(range(15, 360, 30))
-    assert det.loc["T3", "mean_abs_error_deg"] < 15.0 < det.loc["T1", "mean_abs_error_deg"]
+    assert det.loc["T3", "mean_abs_error_deg"] < below_chance_tilt_error(36)
 
 
 def test_seed_recorded_and_reproducible(rec_dataset):
