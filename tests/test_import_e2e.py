@@ -188,11 +188,30 @@ def test_shape_tables_within_quantisation(tables, quantisation):
         assert np.abs(m["aasr_abs_diff_a"] - m["aasr_abs_diff_b"]).max() <= 2 * (sp + sq)
         for c in ("pdf_mse_p", "pdf_mse_q"):
             assert np.isfinite(m[f"{c}_b"]).all()
-    for name in ("table_6_2", "table_6_3", "table_6_5", "table_6_6"):
+    s = 2 * max(sp, sq)
+    for name in ("table_6_2", "table_6_5"):
         fa, fb = ta[name].frame, tb[name].frame
         assert fa.shape == fb.shape
+        keys = ["measure", "prediction", "component"]
+        assert fa[keys].equals(fb[keys])
         num = [c for c in fa.columns if pd.api.types.is_float_dtype(fa[c])]
         assert np.array_equal(fa[num].isna().to_numpy(), fb[num].isna().to_numpy()), name
+        # group means of per-texture pixel MSEs: each texture's moves by at most 2 r √m + r² (r = 2 s)
+        # (Jensen, as for the image errors), so their mean by at most 2 r √avg + r²
+        pix = (fa["measure"] == "pixel error").to_numpy()
+        for c in [c for c in fa.columns if c.endswith("_avg")]:
+            va, vb = fa.loc[pix, c].to_numpy(float), fb.loc[pix, c].to_numpy(float)
+            ok = ~np.isnan(va)
+            assert (np.abs(va[ok] - vb[ok]) <= 2 * s * np.sqrt(va[ok]) + s * s + 1e-15).all(), (name, c)
+    for name in ("table_6_3", "table_6_6"):
+        fa, fb = ta[name].frame, tb[name].frame
+        assert fa.shape == fb.shape and fa["prediction"].equals(fb["prediction"])
+        # |AASR difference| per texture moves by at most 2 (s_p + s_q) (see the detail check), so does the mean
+        for c in [c for c in fa.columns if c.endswith("_avg")]:
+            va, vb = fa[c].to_numpy(float), fb[c].to_numpy(float)
+            assert np.array_equal(np.isnan(va), np.isnan(vb)), (name, c)
+            ok = ~np.isnan(va)
+            assert (np.abs(va[ok] - vb[ok]) <= 2 * (sp + sq) + 1e-15).all(), (name, c)
 
 
 def test_cli_evaluate_on_imported(worlds):
@@ -213,17 +232,30 @@ def test_cli_evaluate_on_imported(worlds):
 
 
 def test_recognition_runs_alike_on_imported(worlds):
-    """Recognition (6.4.x, A.4.x) on the imported data: the same experiments run or skip, same tables."""
+    """Recognition (6.4.x, A.4.x) on the imported data: the same experiments run or skip with the same
+    protocol — the same test sub-images, tilts, true tilt bins, appendix patches and counts.  (The
+    accuracies themselves are 1-NN decisions, which quantisation may flip near a tie: no bound follows
+    from the quantisation error, so they are not compared.)"""
     from pbrtex import evaluation as ev
 
     ids = [i for i in ev.EXPERIMENTS if not i.startswith(PREDICTION)]
-    if not ids:
-        pytest.skip("no recognition experiments registered")
+    assert set(ids) >= {"6.4.1", "6.4.2", "6.4.3", "6.4.4", "A.4.1", "A.4.2"}
     cfg = {"figure_textures": []}
     a = ev.run(worlds["direct"], ids, config=cfg)
     b = ev.run(worlds["imported"], ids, config=cfg)
     assert {k: r.status for k, r in a.items()} == {k: r.status for k, r in b.items()}
+    assert all(r.status == "ran" for r in a.values())
     ta, tb = ev.collect_tables(a), ev.collect_tables(b)
     assert sorted(ta) == sorted(tb)
-    for name in ta:
-        assert ta[name].frame.shape == tb[name].frame.shape, name
+    protocol = {"table_6_7_detail": ["case", "texture", "group", "tilt_deg", "cell", "true_bin_deg"],
+                "table_6_8_detail": ["case", "texture", "group", "tilt_deg", "cell", "true_bin_deg"],
+                "table_A_1_tests_detail": ["texture", "group", "appendix_group", "tilt_deg", "patch"],
+                "table_A_1_detail": ["texture", "group", "appendix_group", "n_test"],
+                "table_A_2": ["set", "n_textures", "n_test"]}
+    for name, cols in protocol.items():
+        fa, fb = ta[name].frame, tb[name].frame
+        assert len(fa) > 0 and fa[cols].reset_index(drop=True).equals(fb[cols].reset_index(drop=True)), name
+    for name in ("table_6_7", "table_6_8"):
+        fa, fb = ta[name].frame, tb[name].frame
+        assert fa[["texture", "group"]].equals(fb[["texture", "group"]]), name
+        assert list(fa.columns) == list(fb.columns)
