@@ -40,11 +40,16 @@ def _surface(spec: dict, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     ``spec``: ``bumps = (sigma, largest slope[, density])`` — *positive*
     Gaussian bumps at random facets (default density 0.03: a sparse, skewed
     height field) — plus any ``saw = [(angle_deg, period,
-    slope), ...]``: sawtooth ridges across the direction ``angle``.  Light from
+    slope), ...]``: sawtooth ridges across the direction ``angle``; ``tile = m``: a surface of
+    period m facets (n a multiple of m).  Light from
     τ and τ + 180° gives images of different statistics only for surfaces
     without 180° rotation symmetry (the thesis' symmetric GLCM features cannot
     tell them apart otherwise): hence the sawtooth profiles.
     """
+    if "tile" in spec:   # a periodic surface: one tile of that many facets, repeated
+        m = int(spec["tile"])
+        p, q = _surface({k: v for k, v in spec.items() if k != "tile"}, m, seed)
+        return np.tile(p, (n // m, n // m)), np.tile(q, (n // m, n // m))
     rng = np.random.default_rng(seed)
     sigma, top, density = (*spec["bumps"], 0.03)[:3]
     imp = (rng.random((n, n)) < density) * rng.exponential(1.0, (n, n))
@@ -87,7 +92,8 @@ def write_rec_dataset(root: Path, *, textures: dict[str, tuple[str, str]] | None
                       drop: tuple[tuple[str, str, int], ...] = (), nan_cell: tuple[str, str, int] | None = None) -> Path:
     """Write the dataset described in the module docstring; returns ``root``.
 
-    ``textures``: id -> (group, spec of :func:`_surface` plus ``albedo``); ``drop``: (texture, distance, tilt) images
+    ``textures``: id -> (group, spec of :func:`_surface` plus ``albedo`` and optionally ``seed`` and
+    ``rot90`` (quarter turns)); ``drop``: (texture, distance, tilt) images
     left out; ``nan_cell``: (texture, distance, tilt) whose top-left quarter is NaN.
     """
     root = Path(root)
@@ -97,7 +103,9 @@ def write_rec_dataset(root: Path, *, textures: dict[str, tuple[str, str]] | None
     records, meta = [], {}
     for ti, (tex, (group, spec)) in enumerate(textures.items()):
         meta[tex] = {"group": group}
-        p, q = _surface(spec, n, seed=10 + ti)
+        p, q = _surface(spec, n, seed=spec.get("seed", 10 + ti))
+        for _ in range(spec.get("rot90", 0)):   # turn the surface by 90° counter-clockwise (world and display)
+            p, q = np.rot90(-q), np.rot90(p)    # ∇(h∘R⁻¹) = R ∇h, R (p, q) = (−q, p)
         # albedo, optionally darker on faces sloping toward +x and +y (a painted relief: the one
         # cue the symmetric GLCM features of the thesis can use to tell light from τ and τ + 180°)
         rho = spec["albedo"] * (1.0 - spec.get("albedo_slope", 0.0) * (p + q))
@@ -397,6 +405,33 @@ def test_appendix_a_captured_model_with_24_tilts(tmp_path):
     t = tab["table_A_1_tests_detail"].frame
     assert sorted(t["tilt_deg"].unique()) == list(range(15, 360, 30))
     assert det.loc["T3", "mean_abs_error_deg"] < below_chance_tilt_error(36)
+
+
+def test_appendix_a_tilt_estimate_turns_with_the_surface(tmp_path):
+    """Turning the surface by 90° turns every tilt estimate by 90°: the test images of the turned
+    surface at τ + 90° are the turned images at τ, the (virtual) model tilts 15° + 30° k map onto
+    themselves, and the 8 directional contrasts onto each other.  A surface of period 48 facets makes
+    the 4 quadrants of A (48 px each) identical, so the model patch and the test patches agree too.
+    Fails if the virtual model and the captured tests disagree on the tilt convention."""
+    spec = {"bumps": (1.5, 0.4), "saw": [(0, 12, 0.2)], "albedo": 0.6, "tile": 48, "seed": 7}
+    root = write_rec_dataset(tmp_path / "turn", textures={"T1": ("isotropic", spec),
+                                                           "T2": ("isotropic", {**spec, "rot90": 1})},
+                             distances=("A",))
+    tab = collect_tables(run(datasets.load(root), ["A.4.1"], config=CFG))
+    t = tab["table_A_1_tests_detail"].frame
+    est = {(r.texture, int(r.tilt_deg) % 360, int(r.patch)): r.predicted_tilt_deg for r in t.itertuples()}
+    assert len(est) == 2 * 12 * 3
+    spread = []
+    for (tex, tilt, patch), e in est.items():
+        if tex != "T1":
+            continue
+        turned = est[("T2", (tilt + 90) % 360, patch)]
+        d = (turned - e - 90.0 + 180.0) % 360.0 - 180.0
+        assert abs(d) < 0.5, (tilt, patch, e, turned)
+        spread.append(abs((est[("T1", tilt, 1)] - e + 180.0) % 360.0 - 180.0))
+    assert max(spread) < 0.5          # identical patches give the same estimate
+    # and the estimates are not trivially constant
+    assert len({round(e) for (tex, _, _), e in est.items() if tex == "T1"}) >= 6
 
 
 def test_seed_recorded_and_reproducible(rec_dataset):
