@@ -293,17 +293,13 @@ def gradient_pdf(g: ArrayLike, valid: ArrayLike | None = None, bins: int = 256,
     ndarray, shape ``(bins,)``
         All NaN if no pixel is usable.
     """
-    a = np.asarray(g, dtype=np.float64)
-    m = _mask(a.shape, valid) & np.isfinite(a)
     if bins < 1:
         raise ValueError(f"bins must be >= 1, got {bins}")
-    lo, hi = float(range[0]), float(range[1])
-    if not hi > lo:
-        raise ValueError(f"range must be increasing, got {range}")
-    n = int(m.sum())
+    v, lo, hi = _usable(g, valid, range)
+    n = v.size
     if n == 0:
         return np.full(bins, np.nan)
-    h, _ = np.histogram(a[m], bins=bins, range=(lo, hi))
+    h, _ = np.histogram(v, bins=bins, range=(lo, hi))
     pdf = h / n
     if density:
         pdf = pdf / ((hi - lo) / bins)
@@ -316,31 +312,28 @@ def outside_fraction(g: ArrayLike, valid: ArrayLike | None = None,
 
     The mass that :func:`gradient_pdf` leaves out (its bins sum to one minus
     this): values ``< lo`` or ``> hi`` (``hi`` itself falls in the last bin).
-
-    Parameters
-    ----------
-    g : array_like
-        Gradient values ``p`` or ``q`` (any shape).
-    valid : array_like of bool, same shape, optional
-        Pixels to include; non-finite values are always excluded.
-    range : (float, float)
-        The PDF's range (thesis: ``[−1, 1]``).
+    Parameters as :func:`gradient_pdf`.
 
     Returns
     -------
     float in [0, 1]
         NaN if no pixel is usable.
     """
+    v, lo, hi = _usable(g, valid, range)
+    if v.size == 0:
+        return float("nan")
+    return float(np.count_nonzero((v < lo) | (v > hi)) / v.size)
+
+
+def _usable(g: ArrayLike, valid: ArrayLike | None, range: tuple[float, float]
+            ) -> tuple[NDArray[np.float64], float, float]:
+    """The finite values of ``g`` at ``valid`` pixels (1-D) and the checked ``range``."""
     a = np.asarray(g, dtype=np.float64)
     m = _mask(a.shape, valid) & np.isfinite(a)
     lo, hi = float(range[0]), float(range[1])
     if not hi > lo:
         raise ValueError(f"range must be increasing, got {range}")
-    n = int(m.sum())
-    if n == 0:
-        return float("nan")
-    v = a[m]
-    return float(np.count_nonzero((v < lo) | (v > hi)) / n)
+    return a[m], lo, hi
 
 
 def pdf_mse(pdf_a: ArrayLike, pdf_b: ArrayLike) -> float:
