@@ -32,11 +32,13 @@
       order the error of far pixel ``(I, J)`` is
       ``(σ_I ∂f/∂r + σ_J ∂f/∂c) / 12`` (``σ = +1`` for even, ``−1`` for odd
       indices; ``∂f/∂r, ∂f/∂c`` the radiance derivatives in A pixels on the
-      half-covered A pixel) plus a mixed term ``σ_I σ_J ∂²f/∂r∂c / (64·2.25)``
-      on the quarter-covered corner pixel; the second-order terms in
+      half-covered A pixels, area-weighted: :func:`box_error_1_5` has the
+      exact weights) minus a mixed term ``σ_I σ_J ∂²f/∂r∂c / (64·2.25)`` on
+      the quarter-covered corner pixel; the second-order terms in
       ``∂²f/∂r²`` cancel (half a pixel holds half its second moment), the
-      next are of relative size ``(ω a)²/48`` ≲ 0.6 % (``ω a`` ≤ 0.52 rad
-      per A pixel here).  :func:`box_error_1_5` evaluates it from the
+      next are of relative size ``(ω a)²/48``: ≲ 0.6 % for the surface's
+      waves (``ω a`` ≤ 0.52 rad per A pixel), ≲ 2.3 % for the second
+      harmonic of ``n̂ · L``.  :func:`box_error_1_5` evaluates it from the
       analytic surface;
     * ratio 4/3 (B→C): not exact either.
 

@@ -242,9 +242,11 @@ def test_pdf_tables_report_the_mass_outside_the_range(exact, exact_dataset):
         cps_b = ctx.cps(tex, "B")
         for k, c in enumerate("pq"):
             t_abs = np.abs(true[..., k])
-            for got, est in ((_row(det, texture=tex, prediction="imaAB")[f"pdf_outside_{c}_reference"], _a_view(getattr(cps_b, c))),
-                             (_row(det, texture=tex, prediction="surAB")[f"pdf_outside_{c}_prediction"], getattr(sur, c)),
-                             (_row(tsd, texture=tex, comparison="surAB vs true B")[f"pdf_outside_{c}"], getattr(sur, c))):
+            checks = ((_row(det, texture=tex, prediction="imaAB")[f"pdf_outside_{c}_reference"],
+                       _a_view(getattr(cps_b, c))),
+                      (_row(det, texture=tex, prediction="surAB")[f"pdf_outside_{c}_prediction"], getattr(sur, c)),
+                      (_row(tsd, texture=tex, comparison="surAB vs true B")[f"pdf_outside_{c}"], getattr(sur, c)))
+            for got, est in checks:
                 delta = np.abs(est - true[..., k]).max()
                 lo, hi = np.mean(t_abs > 0.1 + delta), np.mean(t_abs >= 0.1 - delta)
                 assert lo <= got <= hi, (tex, c, lo, got, hi)

@@ -82,7 +82,7 @@ def test_stable_seed_is_the_same_in_another_process():
     import sys
 
     parts = (3, "T15", "B", 55.0, 45.0, "image")
-    code = "import sys; from pbrtex.renderjobs import stable_seed; print(stable_seed(3, 'T15', 'B', 55.0, 45.0, 'image'))"
+    code = "from pbrtex.renderjobs import stable_seed; print(stable_seed(3, 'T15', 'B', 55.0, 45.0, 'image'))"
     for salt in ("0", "12345"):
         env = {**os.environ, "PYTHONHASHSEED": salt}
         out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,

@@ -308,8 +308,8 @@ def shape_records(ctx: Context, texture: str, near: str, far: str, method: str, 
             "pdf_mse_p": se["pdf_mse_p"], "pdf_mse_q": se["pdf_mse_q"], "pixel_mse_p": se["pixel_mse_p"],
             "pixel_mse_q": se["pixel_mse_q"], "aasr_prediction": a_pred, "aasr_reference": a_ref,
             "aasr_abs_diff": abs(a_pred - a_ref), "n_pixels": se["n"],
-            **{f"pdf_outside_{c}_{who}": se[f"outside_{c}_{ab}"] for who, ab in (("prediction", "a"), ("reference", "b"))
-               for c in ("p", "q")}}
+            **{f"pdf_outside_{c}_{who}": se[f"outside_{c}_{ab}"]
+               for who, ab in (("prediction", "a"), ("reference", "b")) for c in ("p", "q")}}
 
 
 #: Measures of :func:`shadow_detection`, in table order.
