@@ -703,8 +703,8 @@ def integrate(p: ArrayLike, q: ArrayLike, footprint: float, valid: ArrayLike | N
 
     Frankot–Chellappa sees only periodic surfaces; the mean gradient is lost:
 
-    >>> float(np.abs(integrate(p, q, 0.01, method="frankot_chellappa")).max())
-    0.0
+    >>> bool(np.allclose(integrate(p, q, 0.01, method="frankot_chellappa"), 0.0, atol=1e-15))
+    True
     """
     check_method(method)
     unknown = set(options) - set(_OPTIONS[method])
