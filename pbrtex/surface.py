@@ -368,27 +368,34 @@ def _grid_inverse(shape: tuple[int, int], periodic: bool) -> Callable[[NDArray[n
     return apply
 
 
+def _dot(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
+    """``a · b`` without BLAS (a multi-threaded BLAS dot of ~10⁵ elements is slower than this
+    on a busy machine, and gains nothing on an idle one)."""
+    return float(np.add.reduce(a * b))
+
+
 def _pcg(A: sp.csr_matrix, b: NDArray[np.float64], prec: Callable[[NDArray[np.float64]], NDArray[np.float64]],
          rtol: float, maxiter: int) -> NDArray[np.float64]:
     """Preconditioned conjugate gradients for a consistent SPSD system; RuntimeError if not converged."""
     x = np.zeros_like(b)
-    nb = float(np.linalg.norm(b))
+    nb = np.sqrt(_dot(b, b))
     if nb == 0.0:
         return x
     r = b.copy()
     z = prec(r)
     d = z.copy()
-    rz = float(r @ z)
+    rz = _dot(r, z)
     for _ in range(maxiter):
         Ad = A @ d
-        alpha = rz / float(d @ Ad)
+        alpha = rz / _dot(d, Ad)
         x += alpha * d
         r -= alpha * Ad
-        if np.linalg.norm(r) <= rtol * nb:
+        if np.sqrt(_dot(r, r)) <= rtol * nb:
             return x
         z = prec(r)
-        rz_new = float(r @ z)
-        d = z + (rz_new / rz) * d
+        rz_new = _dot(r, z)
+        d *= rz_new / rz
+        d += z
         rz = rz_new
     raise RuntimeError(f"poisson: conjugate gradients did not reach rtol={rtol:g} in {maxiter} iterations")
 
