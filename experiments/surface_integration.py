@@ -12,10 +12,15 @@ than 25 % of the pixel's samples are shadowed, and a pixel with two or more
 dark lights is invalid (CPS solves a pixel with one dark light from the other
 three).  Their gradient is withheld (NaN).
 
-Printed per texture and method: the RMS height error over the valid pixels
-and over the invalid (filled) pixels, relative to the RMS of the truth over
-the valid pixels (truth and result both with mean 0 over the valid pixels),
-the number of valid components and the time of ``surface.integrate``.  Then
+Two images per texture: "period", one period of the texture (where
+``periodic=True`` is right), and "crop", the centre of a tile 1.5 times as
+wide, like a rendered view (the renderer crops each view from a larger tile,
+so rendered images are not periodic).  Printed per image and method: the RMS
+height error over the valid pixels, the same after removing the error's
+least-squares plane (a slow drift across the image), and over the invalid
+(filled) pixels, each relative to the RMS of the truth over the valid pixels
+(truth and result both with mean 0 over the valid pixels); the number of
+valid components and the time of ``surface.integrate``.  Then
 the time of ``surface.fill_albedo`` on a 3-channel map with the same mask.
 Timings are the median of ``--repeats`` runs, wall clock and CPU time of this
 process (on a machine shared with other jobs the CPU time is the better
@@ -43,12 +48,16 @@ import scipy.fft as sfft
 
 from pbrtex import conventions, surface, textures
 
+#: (scenario, method, options).  "period": the image is one period of the texture;
+#: "crop": the image is the centre of a tile 1.5 times as wide, like a rendered view.
 CONFIGS = [
-    ("frankot_chellappa", {}),
-    ("poisson", {}),
-    ("poisson", {"stencil": "trapezoid"}),
-    ("poisson", {"periodic": True}),
-    ("poisson", {"fill": "harmonic"}),
+    ("period", "frankot_chellappa", {}),
+    ("period", "poisson", {"periodic": True}),
+    ("period", "poisson", {}),
+    ("crop", "frankot_chellappa", {}),
+    ("crop", "poisson", {}),
+    ("crop", "poisson", {"stencil": "trapezoid"}),
+    ("crop", "poisson", {"fill": "harmonic"}),
 ]
 FOOTPRINT = 0.01
 
@@ -89,29 +98,40 @@ def main() -> None:
     base, base_cpu, _ = median_time(lambda: sfft.idctn(sfft.dctn(x, type=2, norm="ortho"), type=2, norm="ortho"),
                                     max(args.repeats, 5))
     print(f"baseline: one {n}x{n} DCT Poisson solve {base * 1e3:.1f} ms (CPU {base_cpu * 1e3:.1f} ms)\n")
-    print("| texture | invalid | components | method | options | rms valid | rms invalid | wall s | CPU s "
-          "| CPU / baseline CPU |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| texture | image | invalid | components | method | options | rms valid | rms valid − plane "
+          "| rms invalid | wall s | CPU s | CPU / baseline CPU |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    xx, yy = conventions.pixel_centres((n, n), s)
     fills: dict[str, list[tuple[float, float]]] = {k: [] for k in surface.FILL_METHODS}
     for tex in args.textures.split(","):
-        surf = textures.make_surface(tex, (n * m, n * m), s / m, args.seed)
-        hbar, p, q = surface.footprint_means(surf.height, m, s)
-        valid = shadow_mask(surf.height, m, s / m)
-        pn, qn = np.where(valid, p, np.nan), np.where(valid, q, np.nan)
-        truth = hbar - hbar[valid].mean()
-        scale = np.sqrt(np.mean(truth[valid] ** 2))
-        ncomp = surface.components(valid)[0]
-        for method, opts in CONFIGS:
-            t, c, h = median_time(lambda: surface.integrate(pn, qn, s, valid, method, **opts), args.repeats)
+        scenes = {}
+        for scenario, size in (("period", n), ("crop", int(np.ceil(1.5 * n / 2)) * 2)):
+            surf = textures.make_surface(tex, (size * m, size * m), s / m, args.seed)
+            hbar, p, q = surface.footprint_means(surf.height, m, s)
+            valid = shadow_mask(surf.height, m, s / m)
+            o = (size - n) // 2
+            crop = (slice(o, o + n), slice(o, o + n))
+            scenes[scenario] = (hbar[crop], p[crop], q[crop], valid[crop])
+            if scenario == "period":
+                albedo = np.where(valid[..., None], np.asarray(surf.albedo[::m, ::m], np.float64), np.nan)
+        for scenario, method, opts in CONFIGS:
+            hbar, p, q, valid = scenes[scenario]
+            pn, qn = np.where(valid, p, np.nan), np.where(valid, q, np.nan)
+            truth = hbar - hbar[valid].mean()
+            scale = np.sqrt(np.mean(truth[valid] ** 2))
+            wall, cpu, h = median_time(lambda: surface.integrate(pn, qn, s, valid, method, **opts), args.repeats)
             err = h - truth
             ev = np.sqrt(np.mean(err[valid] ** 2)) / scale
+            A = np.stack([xx[valid], yy[valid], np.ones(int(valid.sum()))], axis=1)
+            resid = err[valid] - A @ np.linalg.lstsq(A, err[valid], rcond=None)[0]
+            ep = np.sqrt(np.mean(resid ** 2)) / scale
             ei = np.sqrt(np.mean(err[~valid] ** 2)) / scale if (~valid).any() else float("nan")
-            print(f"| {tex} | {1 - valid.mean():.3f} | {ncomp} | {method} | {opts or ''} | {ev:.4f} | {ei:.4f} "
-                  f"| {t:.3f} | {c:.3f} | {c / base_cpu:.0f} |")
-        albedo = np.where(valid[..., None], np.asarray(surf.albedo[::m, ::m], np.float64), np.nan)
+            print(f"| {tex} | {scenario} | {1 - valid.mean():.3f} | {surface.components(valid)[0]} | {method} "
+                  f"| {opts or ''} | {ev:.4f} | {ep:.4f} | {ei:.4f} | {wall:.3f} | {cpu:.3f} | {cpu / base_cpu:.0f} |")
+        valid = scenes["period"][3]
         for name in fills:
-            t, c, _ = median_time(lambda: surface.fill_albedo(albedo, valid, name), args.repeats)
-            fills[name].append((t, c))
+            wall, cpu, _ = median_time(lambda: surface.fill_albedo(albedo, valid, name), args.repeats)
+            fills[name].append((wall, cpu))
     print()
     for name, tc in fills.items():
         t, c = np.array(tc).T

@@ -26,7 +26,7 @@ periodic sine; ``θ = π/2`` is a 4-pixel wavelength):
     1 (the spectral derivative; exact below Nyquist).
 ``"poisson", stencil="cubic"`` (default)
     ``g₄(θ) = (13 cos(θ/2) − cos(3θ/2))/12 · (θ/2)/sin(θ/2)`` along an axis
-    (0.9944 at 8 px, 0.916 at 4 px, 0.756 at 3 px).
+    (0.9943 at 8 px, 0.916 at 4 px, 0.756 at 3 px).
 ``"poisson", stencil="trapezoid"``
     ``g₂(θ) = (θ/2) cot(θ/2)`` (0.948 at 8 px, 0.785 at 4 px, 0.605 at 3 px).
 
@@ -85,10 +85,32 @@ Methods (``method=``, registry :data:`METHODS`)
     samples, so its gradient content is dropped, and so is the mean gradient
     (the DC term): a tilted plane is not periodic, and FC returns it flat.
     (Adding the mean gradient back as a plane was tried and rejected: over
-    CPS shadow holes the filled gradient is biased, and the plane it implies
-    tilted whole 408-pixel maps by several times their relief.)  The boundary
-    is periodic: a surface that is not periodic in the tile gets errors
-    largest at the image border.
+    CPS shadow holes the filled gradient is biased, and the plane it implied
+    gave RMS height errors of 3.7–5.3 times the RMS relief on 408² maps of
+    T15 and T20.)  The boundary is periodic: a surface that is not periodic
+    in the image gets errors largest at the image border.
+
+Which method (measured, ``experiments/surface_integration.py``)
+--------------------------------------------------------------
+Exact footprint-mean gradients of 408² catalogue maps (footprint 0.01) with
+CPS-like shadow holes (T15, T19, T20: 6–9 % of the pixels), RMS height error
+over the valid pixels relative to the RMS relief:
+
+* rendered views are crops of a larger tile, not periodic: the default
+  ``"poisson"`` gives 0.6 % (T3) to 13 % (T8) without holes and 23–28 % on
+  the rough textures with holes, of which all but 7–12 % is a slow drift (a
+  plane of slope ~2e-3 across the image: the integrated stencil error at the
+  cliffs whose compensating pairs the holes removed); the trapezoid stencil
+  is worse everywhere (2.7 %, 18 %, 27–43 %); Frankot–Chellappa is worse
+  still (12 % on T3 from the non-periodic border, 51–56 % with holes, whose
+  guessed gradient it integrates as data);
+* on one full period (``periodic=True``) the Poisson drift goes (7–12 %
+  with holes); Frankot–Chellappa is as good without holes (0.9 % on T3) and
+  fastest, but still 47–49 % with them.
+
+Time at 408² (CPU seconds, single-threaded, on a shared 2-core x86-64
+machine): Poisson 0.04–0.07 without holes, 0.4–0.8 with them (about 75 CG
+iterations); Frankot–Chellappa 0.006–0.08; :func:`fill_albedo` 0.02–0.03.
 
 References
 ----------
@@ -387,7 +409,10 @@ def _pcg(A: sp.csr_matrix, b: NDArray[np.float64], prec: Callable[[NDArray[np.fl
     rz = _dot(r, z)
     for _ in range(maxiter):
         Ad = A @ d
-        alpha = rz / _dot(d, Ad)
+        dAd = _dot(d, Ad)
+        if dAd <= 0.0:          # d in the null space (per-component constants): nothing left to solve
+            return x
+        alpha = rz / dAd
         x += alpha * d
         r -= alpha * Ad
         if np.sqrt(_dot(r, r)) <= rtol * nb:
@@ -446,7 +471,7 @@ def _bridge(known: NDArray[np.float64], v: NDArray[np.bool_], a: NDArray[np.intp
     if labels is not None:
         n_comp = int(labels.max()) + 1
         ref = int(np.argmax(np.bincount(labels[v], minlength=n_comp)))
-        offsets = np.array([k for k in range(n_comp) if k != ref], dtype=np.intp)
+        offsets = np.delete(np.arange(n_comp, dtype=np.intp), ref)
         comp_col = np.full(n_comp, -1, dtype=np.intp)
         comp_col[offsets] = ncol + np.arange(offsets.size)
         col[v] = comp_col[labels[v]]
@@ -763,13 +788,13 @@ def from_cps(result: Any, footprint: float, method: str = "poisson", *, fill: st
     for attr in ("p", "q", "albedo", "valid"):
         if not hasattr(result, attr):
             raise ValueError(f"result: has no attribute {attr!r} (expected a CPSResult)")
-    valid = np.asarray(result.valid)
+    valid = np.array(result.valid, copy=True)
     height = integrate(result.p, result.q, footprint, valid, method, fill=fill, **options)
     albedo = fill_albedo(result.albedo, valid, fill)
     n, _ = components(valid, periodic=bool(options.get("periodic", False)))
-    for arr in (height, albedo):
+    for arr in (height, albedo, valid):
         arr.setflags(write=False)
-    return RecoveredSurface(height=height, albedo=albedo, valid=valid.copy(), footprint=_check_footprint(footprint),
+    return RecoveredSurface(height=height, albedo=albedo, valid=valid, footprint=_check_footprint(footprint),
                             method=method, n_components=n)
 
 

@@ -448,7 +448,7 @@ def test_from_cps():
     assert np.all(np.isfinite(rs.height)) and np.all(np.isfinite(rs.albedo))
     assert rs.footprint == S and rs.method == "poisson" and rs.shape == shape
     assert rs.n_components == surface.components(valid)[0]
-    assert not rs.height.flags.writeable and not rs.albedo.flags.writeable
+    assert not (rs.height.flags.writeable or rs.albedo.flags.writeable or rs.valid.flags.writeable)
     rs = surface.from_cps(res, S, method="frankot_chellappa", fill="harmonic")
     assert rs.method == "frankot_chellappa"
     np.testing.assert_array_equal(rs.albedo, surface.fill_albedo(res.albedo, valid, "harmonic"))
