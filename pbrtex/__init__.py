@@ -13,6 +13,7 @@ Pipeline stages, one module each (pure functions on numpy arrays):
 :mod:`pbrtex.sensor`       optional sensor model (noise, quantisation, gamma)
 :mod:`pbrtex.cps`          4-source colour photometric stereo
 :mod:`pbrtex.relight`      Lambertian rendering of a CPS result
+:mod:`pbrtex.surface`      height from the CPS gradient, filled albedo
 :mod:`pbrtex.resample`     area-overlap downsampling to a longer distance
 :mod:`pbrtex.predict`      prediction to a longer camera distance
 :mod:`pbrtex.register`     shift between a prediction and a far capture
