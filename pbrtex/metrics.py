@@ -50,6 +50,7 @@ __all__ = [
     "luv_image",
     "luv_error",
     "gradient_pdf",
+    "outside_fraction",
     "pdf_mse",
     "shape_errors",
     "aasr_difference",
@@ -292,21 +293,47 @@ def gradient_pdf(g: ArrayLike, valid: ArrayLike | None = None, bins: int = 256,
     ndarray, shape ``(bins,)``
         All NaN if no pixel is usable.
     """
-    a = np.asarray(g, dtype=np.float64)
-    m = _mask(a.shape, valid) & np.isfinite(a)
     if bins < 1:
         raise ValueError(f"bins must be >= 1, got {bins}")
-    lo, hi = float(range[0]), float(range[1])
-    if not hi > lo:
-        raise ValueError(f"range must be increasing, got {range}")
-    n = int(m.sum())
+    v, lo, hi = _usable(g, valid, range)
+    n = v.size
     if n == 0:
         return np.full(bins, np.nan)
-    h, _ = np.histogram(a[m], bins=bins, range=(lo, hi))
+    h, _ = np.histogram(v, bins=bins, range=(lo, hi))
     pdf = h / n
     if density:
         pdf = pdf / ((hi - lo) / bins)
     return pdf
+
+
+def outside_fraction(g: ArrayLike, valid: ArrayLike | None = None,
+                     range: tuple[float, float] = (-1.0, 1.0)) -> float:
+    """Fraction of the usable values of a gradient component outside ``range``.
+
+    The mass that :func:`gradient_pdf` leaves out (its bins sum to one minus
+    this): values ``< lo`` or ``> hi`` (``hi`` itself falls in the last bin).
+    Parameters as :func:`gradient_pdf`.
+
+    Returns
+    -------
+    float in [0, 1]
+        NaN if no pixel is usable.
+    """
+    v, lo, hi = _usable(g, valid, range)
+    if v.size == 0:
+        return float("nan")
+    return float(np.count_nonzero((v < lo) | (v > hi)) / v.size)
+
+
+def _usable(g: ArrayLike, valid: ArrayLike | None, range: tuple[float, float]
+            ) -> tuple[NDArray[np.float64], float, float]:
+    """The finite values of ``g`` at ``valid`` pixels (1-D) and the checked ``range``."""
+    a = np.asarray(g, dtype=np.float64)
+    m = _mask(a.shape, valid) & np.isfinite(a)
+    lo, hi = float(range[0]), float(range[1])
+    if not hi > lo:
+        raise ValueError(f"range must be increasing, got {range}")
+    return a[m], lo, hi
 
 
 def pdf_mse(pdf_a: ArrayLike, pdf_b: ArrayLike) -> float:
@@ -345,8 +372,11 @@ def shape_errors(p_a: ArrayLike, q_a: ArrayLike, p_b: ArrayLike, q_b: ArrayLike,
     -------
     dict
         ``pdf_mse_p``, ``pdf_mse_q`` (MSE between the PDFs), ``pixel_mse_p``,
-        ``pixel_mse_q`` (mean of the squared per-pixel differences) and ``n``
-        (pixels used).  NaN (and ``n = 0``) if no pixel is usable.
+        ``pixel_mse_q`` (mean of the squared per-pixel differences), ``n``
+        (pixels used) and ``outside_p_a``, ``outside_p_b``, ``outside_q_a``,
+        ``outside_q_b``: the fraction of the used pixels of each map outside
+        ``range``, which the PDFs leave out (:func:`outside_fraction`).  NaN
+        (and ``n = 0``) if no pixel is usable.
     """
     m = _maps({"p_a": p_a, "q_a": q_a, "p_b": p_b, "q_b": q_b})
     use = _common(valid, *m.values())
@@ -356,9 +386,11 @@ def shape_errors(p_a: ArrayLike, q_a: ArrayLike, p_b: ArrayLike, q_b: ArrayLike,
         a, b = m[f"{c}_a"], m[f"{c}_b"]
         if n == 0:
             out[f"pdf_mse_{c}"] = out[f"pixel_mse_{c}"] = float("nan")
-            continue
-        out[f"pdf_mse_{c}"] = pdf_mse(gradient_pdf(a, use, bins, range), gradient_pdf(b, use, bins, range))
-        out[f"pixel_mse_{c}"] = float(np.mean((a[use] - b[use]) ** 2))
+        else:
+            out[f"pdf_mse_{c}"] = pdf_mse(gradient_pdf(a, use, bins, range), gradient_pdf(b, use, bins, range))
+            out[f"pixel_mse_{c}"] = float(np.mean((a[use] - b[use]) ** 2))
+        out[f"outside_{c}_a"] = outside_fraction(a, use, range)
+        out[f"outside_{c}_b"] = outside_fraction(b, use, range)
     return out
 
 
