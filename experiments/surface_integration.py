@@ -5,10 +5,11 @@ finer than the pixel footprint (0.01, the rig's distance A) over one period of
 ``--size``² pixels; :func:`pbrtex.surface.footprint_means` gives the exact
 footprint means of its bilinear interpolant (height, p, q) — the gradient an
 ideal CPS would measure, and the height it should integrate to.  Pixels that
-CPS would reject are emulated from cast and attached shadows
-(:func:`pbrtex.textures.cast_shadow_mask`) for the four photometric lights
-(elevation 55°, tilts 0/90/180/270): a light is "dark" at a pixel where more
-than 25 % of the pixel's samples are shadowed, and a pixel with two or more
+CPS would reject are emulated from cast and attached shadows, ray-cast on the
+rendered mesh (:func:`pbrtex.render.probe_surface`, 2 × 2 points per mesh
+cell), for the four photometric lights (elevation 55°, tilts 0/90/180/270): a
+light is "dark" at a pixel where more than 25 % of the pixel's points are
+shadowed, and a pixel with two or more
 dark lights is invalid (CPS solves a pixel with one dark light from the other
 three).  Their gradient is withheld (NaN).
 
@@ -46,7 +47,7 @@ import time
 import numpy as np
 import scipy.fft as sfft
 
-from pbrtex import conventions, surface, textures
+from pbrtex import conventions, render, surface, textures
 
 #: (scenario, method, options).  "period": the image is one period of the texture;
 #: "crop": the image is the centre of a tile 1.5 times as wide, like a rendered view.
@@ -65,12 +66,11 @@ FOOTPRINT = 0.01
 def shadow_mask(height: np.ndarray, m: int, spacing: float) -> np.ndarray:
     """Valid pixels: fewer than two of the four photometric lights dark (module docstring)."""
     N, M = height.shape[0] // m, height.shape[1] // m
-    dark = np.zeros((N, M), int)
-    for tilt in (0, 90, 180, 270):
-        L = conventions.light_vector(np.radians(tilt), np.radians(55.0))
-        frac = textures.cast_shadow_mask(height, spacing, L).reshape(N, m, M, m).mean(axis=(1, 3))
-        dark += frac > 0.25
-    return dark < 2
+    tile = render.HeightTile(height, np.zeros(height.shape + (3,), np.float32), spacing)
+    lights = [conventions.light_vector(np.radians(t), np.radians(55.0)) for t in (0, 90, 180, 270)]
+    lit = render.probe_surface(tile, render.cell_points(height.shape, spacing, 2), lights)["lit"]
+    frac = 1.0 - lit[:, :N * m, :M * m].reshape(len(lights), N, m, M, m, -1).mean(axis=(2, 4, 5))
+    return (frac > 0.25).sum(axis=0) < 2
 
 
 def median_time(fn, repeats: int) -> tuple[float, float, object]:

@@ -42,17 +42,8 @@ def _block_mean(a: np.ndarray, k: int) -> np.ndarray:
     return a[: n - n % k, : m - m % k].reshape(n // k, k, m // k, k).mean(axis=(1, 3))
 
 
-def cell_points(shape: tuple[int, int], spacing: float, per_axis: int) -> np.ndarray:
-    """World (x, y) of ``per_axis²`` stratified points in every mesh cell: shape (N, M, per_axis², 2)."""
-    off = render.truth_pattern(per_axis).reshape(-1, 2)               # (x, y down) in [0, 1) of the cell
-    jj, ii = np.meshgrid(np.arange(shape[1]), np.arange(shape[0]))
-    x = (jj[..., None] + off[:, 0]) * spacing                           # sample (i, j) is at (j·s, −i·s)
-    y = -(ii[..., None] + off[:, 1]) * spacing
-    return np.stack([x, y], axis=-1)
-
-
 def probe(s: tx.Surface, lights, per_axis: int) -> dict:
-    return render.probe_surface(render.HeightTile.from_surface(s), cell_points(s.shape, s.spacing, per_axis), lights)
+    return render.probe_surface(render.HeightTile.from_surface(s), render.cell_points(s.shape, s.spacing, per_axis), lights)
 
 
 def measure(tid: str, size: int, seed: int) -> tuple[dict, tx.Surface]:

@@ -73,6 +73,7 @@ __all__ = [
     "truth_pattern",
     "set_thread_count",
     "probe_surface",
+    "cell_points",
 ]
 
 
@@ -935,3 +936,23 @@ def _probe_scalar(scene: Any, pts: NDArray[np.float64], lights: NDArray[np.float
         for li, v in enumerate(lv):
             out["lit"][li, k] = bool(dr.dot(si.n, v) > 0) and not bool(scene.ray_test(si.spawn_ray(v)))
     return out
+
+
+def cell_points(shape: tuple[int, int], spacing: float, per_axis: int = 2) -> NDArray[np.float64]:
+    """World ``(x, y)`` of ``per_axis²`` stratified points in every cell of a height tile.
+
+    Cell ``(i, j)`` spans samples ``(i, j)`` to ``(i + 1, j + 1)``; its points
+    are the :func:`truth_pattern` positions within it, so none lies on a mesh
+    edge or cell diagonal: what :func:`probe_surface` needs for area fractions
+    (e.g. the shadowed fraction of a surface).
+
+    Returns
+    -------
+    ndarray, shape (N, M, per_axis², 2)
+        ``x = (j + u)·s``, ``y = −(i + v)·s`` for pattern positions ``(u, v)``.
+    """
+    off = truth_pattern(per_axis).reshape(-1, 2)
+    jj, ii = np.meshgrid(np.arange(int(shape[1])), np.arange(int(shape[0])))
+    x = (jj[..., None] + off[:, 0]) * float(spacing)
+    y = -(ii[..., None] + off[:, 1]) * float(spacing)
+    return np.stack([x, y], axis=-1)

@@ -183,7 +183,7 @@ def catalogue(path: str | Path | None = None) -> dict[str, TextureSpec]:
     ----------
     path : str or Path, optional
         TOML file with one table per texture; default
-        :func:`default_catalogue_path` (``scenes/textures.toml``).
+        :func:`default_catalogue_path` (the packaged ``textures.toml``).
 
     Returns
     -------
