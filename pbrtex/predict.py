@@ -17,6 +17,12 @@
   ``p``, ``q`` and of the albedo over the valid near pixels.
 * :func:`via_surface` (thesis "surAB"): render that surface (normal of the
   mean gradient, mean albedo).
+* :func:`rendered` ("renAB"), :func:`rendered_predictor`: build the surface
+  recovered by CPS (:func:`pbrtex.surface.from_cps`: height, filled albedo)
+  as a Mitsuba mesh and render it with the far camera of the rig
+  (:mod:`pbrtex.render`), so that cast shadows and the perspective parallax
+  come from the renderer — see :func:`rendered_predictor` for the surface
+  model, what it reproduces exactly, and the border.
 
 Optional PSF (applied after averaging, at the far resolution, NaN-aware:
 normalised convolution over the finite pixels, NaN pixels stay NaN): a
@@ -37,10 +43,14 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
 from . import relight
-from .conventions import normal_from_gradient
-from .resample import area_average, check_method, check_ratio
+from . import render as _render
+from . import surface as _surface
+from .conventions import light_angles, normal_from_gradient
+from .cps import validate_lights
+from .resample import area_average, check_method, check_ratio, far_size, pixel_slope
 
-__all__ = ["SurfacePrediction", "surface", "direct", "via_surface", "apply_psf"]
+__all__ = ["SurfacePrediction", "surface", "direct", "via_surface", "apply_psf", "RenderedPredictor",
+           "rendered_predictor", "rendered", "BORDERS", "subfacet_shading", "frame_view"]
 
 
 @dataclass(frozen=True)
@@ -228,3 +238,436 @@ def via_surface(result: Any, light: ArrayLike, ratio: float, *, psf: float | Arr
     _check_result(result)
     surf = surface(result, ratio, min_coverage=min_coverage, method=method)
     return apply_psf(relight.render(surf, light), psf)
+
+
+# ------------------------------------------------------------ rendered prediction
+#: What a rendered prediction leaves out at the border of the near view (:func:`rendered_predictor`).
+BORDERS = ("shadow", "view")
+
+
+def subfacet_shading(albedo: ArrayLike, normal: ArrayLike, valid: ArrayLike, subdivision: int
+                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Shading of ``s × s`` sub-facets per pixel that keeps each pixel's mean exactly.
+
+    A pixel's radiance is linear in ``b_c = albedo_c · n`` (DESIGN §2).  The
+    grey vector ``b̄ = mean_c(albedo_c) · n`` is reconstructed linearly inside
+    each pixel — slopes from the valid neighbours and the mixed term, as
+    :func:`pbrtex.resample.area_average` ``method="linear"`` does for an image
+    — and evaluated at the sub-cell centres ``b̄_j``; sub-facet ``j`` gets the
+    normal ``b̄_j/|b̄_j|`` and the albedo ``albedo_c |b̄_j| / mean_c albedo_c``
+    (the pixel's colour).  Then ``albedo_cj n_j = (albedo_c/ā) b̄_j`` and,
+    the sub-cell offsets being symmetric, ``mean_j albedo_cj n_j = albedo_c n``
+    exactly: at the pixel's own resolution and wherever every sub-facet faces
+    the light, the sub-facets give the pixel's radiance for any light, while a
+    far pixel that covers part of a pixel gets the linear reconstruction.
+
+    Parameters
+    ----------
+    albedo : array_like, shape (H, W, 3)
+        Albedo (any units; filled where not valid).
+    normal : array_like, shape (H, W, 3)
+        Unit normals (filled where not valid).
+    valid : array_like of bool, shape (H, W)
+        Pixels whose values give slopes; the others are not subdivided.
+    subdivision : int
+        ``s >= 1`` (1: the pixels themselves).
+
+    Returns
+    -------
+    normal, albedo : ndarray, shapes (s H, s W, 3)
+        Sub-facet ``(s i + β, s j + α)`` of pixel ``(i, j)``.  A pixel with
+        ``mean_c albedo_c <= 0`` or a sub-facet normal with ``n_z < 0.05`` is
+        not subdivided (its sub-facets repeat the pixel).
+    """
+    a = np.asarray(albedo, np.float64)
+    n = np.asarray(normal, np.float64)
+    v = np.asarray(valid, bool)
+    sub = int(subdivision)
+    if sub != subdivision or sub < 1:
+        raise ValueError(f"subdivision: expected an integer >= 1, got {subdivision!r}")
+    if a.ndim != 3 or a.shape[-1] != 3 or n.shape != a.shape or v.shape != a.shape[:2]:
+        raise ValueError(f"albedo, normal, valid: expected shapes (H, W, 3), (H, W, 3), (H, W), got "
+                         f"{a.shape}, {n.shape}, {v.shape}")
+    H, W = v.shape
+
+    def rep(x: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.repeat(np.repeat(x, sub, axis=0), sub, axis=1)
+
+    if sub == 1:
+        return n.copy(), a.copy()
+    abar = a.mean(axis=-1)
+    b = abar[..., None] * n
+    sr, sc = pixel_slope(b, 0, v), pixel_slope(b, 1, v)
+    src = (pixel_slope(sr, 1, v) + pixel_slope(sc, 0, v)) / 2
+    off = (np.arange(sub) + 0.5) / sub - 0.5
+    # (H, s(β), W, s(α), 3)
+    bj = (b[:, None, :, None] + sr[:, None, :, None] * off[None, :, None, None, None]
+          + sc[:, None, :, None] * off[None, None, None, :, None]
+          + src[:, None, :, None] * (off[:, None] * off[None, :])[None, :, None, :, None])
+    mag = np.linalg.norm(bj, axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        nj = bj / mag[..., None]
+        scale = mag / abar[:, None, :, None]
+    ok = (abar > 0) & v & np.all(np.isfinite(nj), axis=(1, 3, 4)) & (np.nan_to_num(nj[..., 2], nan=-1).min(axis=(1, 3)) >= 0.05)
+    nj = np.where(ok[:, None, :, None, None], nj, n[:, None, :, None])
+    aj = np.where(ok[:, None, :, None, None], a[:, None, :, None] * np.where(ok[:, None, :, None], scale, 1.0)[..., None],
+                  a[:, None, :, None])
+    return nj.reshape(sub * H, sub * W, 3), aj.reshape(sub * H, sub * W, 3)
+
+
+def frame_view(near: _render.View, ratio: float) -> _render.View:
+    """The far camera's window on the direct prediction's frame.
+
+    Far pixel ``(i, j)`` of :func:`direct` covers near pixels
+    ``[i k, (i+1) k) × [j k, (j+1) k)`` (far pixel (0, 0) starts at the near
+    image's top-left corner, ``floor(H/k) × floor(W/k)`` pixels).  The far
+    camera shares the near camera's axis (``near.centre``), has ``k`` times its
+    height and footprint; the returned view is that camera's window of the
+    frame: footprint ``k f``, height ``k d``, its centre the frame's centre at
+    z = 0.  On a rig whose view offset ``(H − H/k)/2`` is whole, its pixels are
+    the far camera's pixels ``[o, o + H')`` exactly.
+    """
+    k = check_ratio(ratio)
+    h, w = near.image_size
+    hf, wf = far_size(h, k), far_size(w, k)
+    if hf < 1 or wf < 1:
+        raise ValueError(f"ratio: {k:g} leaves no far pixel of a {h}x{w} near view")
+    f = near.footprint
+    cx = near.centre[0] - w * f / 2 + wf * k * f / 2
+    cy = near.centre[1] + h * f / 2 - hf * k * f / 2
+    return _render.View((hf, wf), k * f, near.camera, k * near.camera_distance, (cx, cy))
+
+
+class RenderedPredictor:
+    """The recovered surface loaded once as a Mitsuba scene; :meth:`predict` renders it for a light.
+
+    Built by :func:`rendered_predictor`, which documents the model.
+
+    Attributes
+    ----------
+    near : pbrtex.render.View
+        The near camera (the CPS result's pixels).
+    ratio : float
+    frame : pbrtex.render.View
+        The rendered window (:func:`frame_view`).
+    coverage : ndarray, shape (H', W')
+        Valid near area fraction of each far pixel (as for :func:`direct`).
+    support : ndarray of bool, shape (H', W')
+        Far pixels predictable for every light: coverage >= ``min_coverage``
+        and the whole footprint on the recovered surface (perspective border).
+    z_range : (float, float)
+        Lowest and highest height of the mesh (world units).
+    n_clipped : int
+        Pixels whose gradient was scaled down (:func:`pbrtex.render.facet_mesh_arrays`).
+    options : dict
+        The options the predictor was built with.
+    """
+
+    def __init__(self, scene: Any, near: _render.View, ratio: float, frame: _render.View,
+                 coverage: NDArray[np.float64], support: NDArray[np.bool_], z_low: NDArray[np.float64],
+                 z_range: tuple[float, float], n_clipped: int, options: dict[str, Any]) -> None:
+        self.scene = scene
+        self.near = near
+        self.ratio = ratio
+        self.frame = frame
+        self.coverage = coverage
+        self.support = support
+        self._z_low = z_low
+        self.z_range = z_range
+        self.n_clipped = n_clipped
+        self.options = options
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(H', W')``."""
+        return tuple(self.frame.image_size)  # type: ignore[return-value]
+
+    def shadow_border(self, light: ArrayLike) -> NDArray[np.bool_]:
+        """Far pixels that a shadow cast from outside the near view could reach, for ``light``.
+
+        The relief outside the near view is unknown; assuming it is no higher
+        than the highest recovered point ``z_max``, a point at height ``z``
+        can be shadowed only by an occluder within ``(z_max − z)/tan ε``
+        horizontally toward the light (ε the elevation).  A far pixel is
+        flagged when that reach, from any point of its footprint and its
+        lowest recovered height (the pixel planes' corners), leaves the near
+        view (at height ``z_max`` for the perspective camera, where the view
+        is narrowest).
+
+        Returns
+        -------
+        ndarray of bool, shape (H', W')
+        """
+        L = validate_lights(np.asarray(light, np.float64)[None], "light")[0]
+        tilt, elev = light_angles(L)
+        zmax = self.z_range[1]
+        reach = (zmax - self._z_low) / np.tan(float(elev))                       # (H', W') world units
+        dx, dy = np.cos(float(tilt)), np.sin(float(tilt))
+        n = self.near
+        h, w = n.image_size
+        shrink = (n.camera_distance - zmax) / n.camera_distance if n.camera == "perspective" else 1.0
+        half_w, half_h = w * n.footprint / 2 * shrink, h * n.footprint / 2 * shrink
+        fr = self.frame
+        hf, wf = fr.image_size
+        s = fr.footprint
+        x0 = fr.centre[0] - n.centre[0] + (np.arange(wf) - wf / 2) * s            # left edge, from the axis
+        y0 = fr.centre[1] - n.centre[1] - (np.arange(hf) - hf / 2) * s            # top edge
+        xl, xr = x0[None, :], x0[None, :] + s
+        yt, yb = y0[:, None], y0[:, None] - s
+        out = np.zeros((hf, wf), bool)
+        tol = 1e-9 * s
+        if dx > 1e-12:
+            out |= xr + reach * dx > half_w + tol
+        if dx < -1e-12:
+            out |= xl + reach * dx < -half_w - tol
+        if dy > 1e-12:
+            out |= yt + reach * dy > half_h + tol
+        if dy < -1e-12:
+            out |= yb + reach * dy < -half_h - tol
+        return out
+
+    def supported(self, light: ArrayLike) -> NDArray[np.bool_]:
+        """Far pixels predicted for ``light``: :attr:`support`, minus :meth:`shadow_border` with ``border="shadow"``."""
+        if self.options["border"] == "shadow":
+            return self.support & ~self.shadow_border(light)
+        return self.support.copy()
+
+    def predict(self, light: ArrayLike, seed: int) -> NDArray[np.float64]:
+        """The far image for a light.
+
+        Parameters
+        ----------
+        light : array_like, shape (3,)
+            Unit light vector above the horizon.
+        seed : int
+            Monte Carlo seed in ``[0, 2³²)`` (same seed, same image, bitwise).
+
+        Returns
+        -------
+        ndarray, shape (H', W', 3), float64
+            Linear radiance in the CPS result's units; NaN outside
+            :meth:`supported`; then the optional PSF.
+        """
+        if np.shape(light) != (3,):
+            raise ValueError(f"light: expected shape (3,), got {np.shape(light)}")
+        L = validate_lights(np.asarray(light, np.float64)[None], "light")[0]
+        self.scene.set_light(L)
+        img = self.scene.render(int(seed)).astype(np.float64)
+        img[~self.supported(L)] = np.nan
+        return apply_psf(img, self.options["psf"])
+
+
+def rendered_predictor(result: Any, ratio: float, view: _render.View, *, recovered: Any = None,
+                       height_method: str = "poisson", mesh: str = "continuous", subdivision: int = 2,
+                       spp: int = 16, sampler: str = "multijitter", integrator: str = "direct",
+                       max_depth: int = 2, irradiance: float = float(np.pi), min_coverage: float = 0.5,
+                       border: str = "shadow", psf: float | ArrayLike | None = None,
+                       variant: str = "auto") -> RenderedPredictor:
+    """Build the recovered surface as a Mitsuba scene seen by the far camera ("renAB").
+
+    Surface model.  The surface recovered from the near CPS result
+    (:func:`pbrtex.surface.from_cps`: footprint-mean heights at the pixel
+    centres, invalid pixels filled; the gradient filled likewise) becomes one
+    plane per near pixel, through the recovered height on the near camera's
+    ray through the pixel centre, with the CPS gradient; each plane is cut
+    along the near camera's rays through the pixel's corners
+    (:func:`pbrtex.render.facet_mesh_arrays`), so the near camera sees pixel
+    ``(i, j)`` exactly on its own facet, perspective included.  Each pixel is
+    split into ``subdivision²`` sub-facets shaded by :func:`subfacet_shading`
+    (the linear reconstruction of the pixel's ``b = albedo · n`` that keeps
+    its mean).  ``mesh="continuous"`` joins the facets into one height field
+    through averaged corner heights (default: no vertical walls, which on a
+    smooth surface cast spurious thin shadows); ``"facets"`` keeps each plane
+    and closes the steps with walls.  The far camera — ``ratio`` times the
+    height and footprint, same axis — renders it with the rig's Mitsuba code
+    (:func:`pbrtex.render.load_facet_scene`).
+
+    What is exact (up to Monte Carlo noise).  Where nothing is shadowed and
+    every sub-facet faces the light, each near pixel's facets reproduce
+    :func:`pbrtex.relight.render` of that pixel, so at an integer ratio with
+    the orthographic camera the rendered prediction equals :func:`direct`;
+    at non-integer ratios a far pixel that covers part of a near pixel gets
+    the sub-facets' linear reconstruction instead of the uniform pixel
+    (``subdivision = 2`` puts the far-pixel borders of ratio 1.5 on sub-facet
+    borders); the perspective camera sees each facet where it is, with the
+    parallax between the two distances.  Cast shadows come from the
+    recovered heights; how right they are depends on those heights.
+
+    The border.  The far frame is the near view (the frame of :func:`direct`,
+    :func:`frame_view`), and nothing outside it is invented: the mesh ends at
+    the near view's edge.  Far pixels are NaN where the valid near area
+    fraction is below ``min_coverage`` (as for :func:`direct`), where part of
+    the footprint would be seen past the mesh's edge (perspective: a point at
+    height z > 0 near the edge is seen further out from the far camera — a
+    pixel or less on the rigs), and, with ``border="shadow"`` (default),
+    where a shadow cast from outside the near view could fall
+    (:meth:`RenderedPredictor.shadow_border`: within
+    ``(z_max − z)/tan ε`` of the view's edge toward the light).  With
+    ``border="view"`` those pixels are kept and simply lack such shadows.
+
+    Parameters
+    ----------
+    result : CPSResult
+        Near-distance photometric stereo (albedo in image units ``ρE/π``).
+    ratio : float
+        ``d_far / d_near ≥ 1`` (1: render at the near distance).
+    view : pbrtex.render.View
+        The near camera: ``image_size`` = the CPS result's shape, footprint,
+        camera type and distance; its ``centre`` is the common axis.
+    recovered : RecoveredSurface, optional
+        :func:`pbrtex.surface.from_cps` of ``result`` (default: computed with
+        ``height_method``).
+    height_method : str
+        :data:`pbrtex.surface.METHODS` key.
+    mesh : {"continuous", "facets"}
+    subdivision : int
+        Sub-facets per pixel and axis (1: uniform pixels, as :func:`direct`
+        with ``method="box"``).
+    spp, sampler, integrator, max_depth
+        :class:`pbrtex.render.RenderSettings`.
+    irradiance : float
+        ``E`` of the data (the CPS albedo is ``ρE/π``); the reflectance given
+        to Mitsuba is ``albedo · π/E``.  Only the ``path`` integrator cares
+        (it is clipped to [0, 1] there, with a warning); ``direct`` is linear
+        in it and renders ``albedo · n̂·L`` in the CPS units whatever E is.
+    min_coverage : float in [0, 1]
+    border : {"shadow", "view"}
+    psf : None, float or 2-D array
+        :func:`apply_psf` after rendering.
+    variant : str
+        :func:`pbrtex.render.select_variant`.
+
+    Returns
+    -------
+    RenderedPredictor
+        Change the light and render with :meth:`RenderedPredictor.predict`.
+
+    Raises
+    ------
+    ValueError
+        Bad arguments (named), a view that does not match the result.
+    """
+    _check_result(result)
+    k = check_ratio(ratio)
+    if not isinstance(view, _render.View):
+        raise ValueError(f"view: expected a pbrtex.render.View of the near camera, got {type(view).__name__}")
+    v = np.asarray(result.valid, bool)
+    if tuple(view.image_size) != v.shape:
+        raise ValueError(f"view: image_size {tuple(view.image_size)} does not match the CPS result's {v.shape}")
+    if mesh not in _render.FACET_MESHES:
+        raise ValueError(f"mesh: expected one of {_render.FACET_MESHES}, got {mesh!r}")
+    if border not in BORDERS:
+        raise ValueError(f"border: expected one of {BORDERS}, got {border!r}")
+    if not 0.0 <= float(min_coverage) <= 1.0:
+        raise ValueError(f"min_coverage: expected a value in [0, 1], got {min_coverage!r}")
+    if not (np.isfinite(irradiance) and irradiance > 0):
+        raise ValueError(f"irradiance: expected a number > 0, got {irradiance!r}")
+    if psf is not None:
+        apply_psf(np.zeros((1, 1)), psf)          # validates psf
+    settings = _render.RenderSettings(spp=int(spp), sampler=sampler, integrator=integrator,
+                                      max_depth=int(max_depth), irradiance=float(irradiance))
+    if not v.any():
+        raise ValueError("result: no valid pixel to build a surface from")
+    rs = recovered if recovered is not None else _surface.from_cps(result, view.footprint, height_method)
+    if tuple(rs.height.shape) != v.shape:
+        raise ValueError(f"recovered: height shape {rs.height.shape} does not match the CPS result's {v.shape}")
+    pq = _surface.fill_invalid(np.stack([np.asarray(result.p, np.float64), np.asarray(result.q, np.float64)], -1), v)
+    p, q = pq[..., 0], pq[..., 1]
+    normal = normal_from_gradient(p, q)
+    n_sub, a_sub = subfacet_shading(rs.albedo, normal, v, subdivision)
+    refl = a_sub * (np.pi / float(irradiance))
+    if integrator == "path":
+        out = (refl < 0) | (refl > 1)
+        if out.any():
+            import warnings
+
+            warnings.warn(f"rendered prediction: {int(out.any(-1).sum())} sub-facet albedo value(s) outside [0, 1] "
+                          "clipped for the path integrator", RuntimeWarning, stacklevel=2)
+            refl = np.clip(refl, 0.0, 1.0)
+    arrays = _render.facet_mesh_arrays(rs.height, p, q, n_sub, view, subdivision=subdivision, mesh=mesh)
+    frame = frame_view(view, k)
+    scene = _render.load_facet_scene(arrays, refl, frame, settings, axis=tuple(view.centre), variant=variant)
+    # pixels predictable for every light
+    ones = np.ones(v.shape)
+    covered, coverage = area_average(ones, k, valid=v, min_coverage=min_coverage)
+    cover_ok = np.isfinite(covered)
+    # lowest and highest corner of each near pixel's plane
+    z_low_near = rs.height - (np.abs(p) + np.abs(q)) * view.footprint / 2
+    z_high_near = rs.height + (np.abs(p) + np.abs(q)) * view.footprint / 2
+    support = cover_ok & _on_surface(view, frame, z_low_near, z_high_near)
+    z_low = _block_min(z_low_near, k, frame.image_size)
+    opts = {"height_method": rs.method, "mesh": mesh, "subdivision": int(subdivision), "spp": scene.spp,
+            "sampler": sampler, "integrator": integrator, "max_depth": int(max_depth),
+            "irradiance": float(irradiance), "min_coverage": float(min_coverage), "border": border, "psf": psf,
+            "variant": scene.variant}
+    return RenderedPredictor(scene, view, k, frame, coverage, support, z_low, arrays.z_range, arrays.n_clipped, opts)
+
+
+def _on_surface(near: _render.View, frame: _render.View, z_low: NDArray[np.float64], z_high: NDArray[np.float64]
+                ) -> NDArray[np.bool_]:
+    """Far pixels whose rays meet the mesh inside the near view.
+
+    Perspective: a far ray through ``x`` (from the axis, at z = 0) is at
+    ``x (D − z)/D`` at height z (``D = k d``), the near view's edge at
+    ``X (d − z)/d``; the ray stays inside at every height in
+    ``[z_lo, z_hi]`` (the condition is monotonic in z) where those bound the
+    surface within ``2k + 1`` near pixels of that side of the view (``z_low``,
+    ``z_high``: per near pixel, the lowest and highest corner of its plane).
+    Orthographic: every frame pixel.
+    """
+    hf, wf = frame.image_size
+    if near.camera != "perspective":
+        return np.ones((hf, wf), bool)
+    h, w = near.image_size
+    d, D = near.camera_distance, frame.camera_distance
+    s = frame.footprint
+    band = int(np.ceil(2 * frame.footprint / near.footprint)) + 1
+    sides = {"left": (slice(None), slice(0, band)), "right": (slice(None), slice(w - band, w)),
+             "top": (slice(0, band), slice(None)), "bottom": (slice(h - band, h), slice(None))}
+    x0 = frame.centre[0] - near.centre[0] + (np.arange(wf + 1) - wf / 2) * s   # column edges from the axis
+    y0 = frame.centre[1] - near.centre[1] - (np.arange(hf + 1) - hf / 2) * s   # row edges
+    ok = {}
+    for side, (edges, half) in {"left": (-x0, w), "right": (x0, w), "top": (y0, h), "bottom": (-y0, h)}.items():
+        good = np.ones(edges.shape, bool)
+        for z in (float(z_low[sides[side]].min()), float(z_high[sides[side]].max())):
+            lim = half * near.footprint / 2 * (d - z) / d * (1 + 1e-9)
+            good &= edges * (D - z) / D <= lim
+        ok[side] = good[:-1] & good[1:]
+    return (ok["top"] & ok["bottom"])[:, None] & (ok["left"] & ok["right"])[None, :]
+
+
+def _block_min(x: NDArray[np.float64], k: float, shape: tuple[int, int]) -> NDArray[np.float64]:
+    """Minimum of ``x`` over the near pixels each far pixel (ratio ``k``) overlaps."""
+    out = x
+    for axis, nf in ((0, shape[0]), (1, shape[1])):
+        i = np.arange(nf)
+        lo = np.floor(i * k + 1e-9).astype(int)
+        hi = np.minimum(np.ceil((i + 1) * k - 1e-9).astype(int), out.shape[axis])
+        span = int((hi - lo).max())
+        parts = [np.take(out, np.minimum(lo + o, hi - 1), axis=axis) for o in range(span)]
+        out = np.minimum.reduce(parts)
+    return out
+
+
+def rendered(result: Any, light: ArrayLike, ratio: float, view: _render.View, *, seed: int = 0,
+             **options: Any) -> NDArray[np.float64]:
+    """Rendered prediction ("renAB") for one light: :func:`rendered_predictor` then
+    :meth:`RenderedPredictor.predict`.
+
+    Parameters
+    ----------
+    result, ratio, view, **options
+        See :func:`rendered_predictor`.
+    light : array_like, shape (3,)
+        Unit light vector above the horizon.
+    seed : int
+        Monte Carlo seed.
+
+    Returns
+    -------
+    ndarray, shape (floor(H / ratio), floor(W / ratio), 3)
+        In the frame of :func:`direct`; NaN where not supported.
+
+    For several lights build the predictor once (the scene is reused).
+    """
+    return rendered_predictor(result, ratio, view, **options).predict(light, seed)

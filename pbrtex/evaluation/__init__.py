@@ -38,6 +38,9 @@ Configuration (:data:`DEFAULT_CONFIG`; ``run(config=...)`` overrides keys)
     ``figure_tilt_deg``: tilt of the contact sheet of predictions
     (``None``: the first reference tilt, else the first test tilt).
     ``elevation_deg``: only test images of this elevation (``None``: all).
+    ``render_prediction``: options of the rendered predictions ("renAB",
+    :data:`pbrtex.evaluation.rendered.RENDER_DEFAULTS`; ``true`` / ``false``
+    stand for ``{"enabled": ...}``).
     ``recognition``, ``appendix``: options of the recognition experiments
     (§6.4) and of appendix A, defaults
     :data:`pbrtex.evaluation.recognition.RECOGNITION_DEFAULTS` and
@@ -131,7 +134,7 @@ DEFAULT_CONFIG: dict[str, Any] = {
     "figure_textures": None,
     "figure_tilt_deg": None,
     "elevation_deg": None,
-    # "recognition", "appendix": added at the end of this module from
+    # "render_prediction", "recognition", "appendix": added at the end of this module from
     # pbrtex.evaluation.recognition (which imports this module), so that
     # their defaults are defined there only.
 }
@@ -156,8 +159,9 @@ def _identity_progress(iterable: Iterable[Any], **_: Any) -> Iterable[Any]:
 def make_config(config: Mapping[str, Any] | None) -> dict[str, Any]:
     """:data:`DEFAULT_CONFIG` updated by ``config`` (unknown keys → EvaluationError).
 
-    ``recognition`` and ``appendix`` are merged key by key over their
-    defaults (and checked by
+    ``recognition``, ``appendix`` and ``render_prediction`` are merged key by
+    key over their defaults (the last checked by
+    :func:`pbrtex.evaluation.rendered.render_options`, the others by
     :func:`pbrtex.evaluation.recognition.recognition_config`); every other key
     is replaced whole.
     """
@@ -212,6 +216,7 @@ def make_config(config: Mapping[str, Any] | None) -> dict[str, Any]:
     recognition_config(out)
     for k, defaults in (("recognition", RECOGNITION_DEFAULTS), ("appendix", APPENDIX_DEFAULTS)):
         out[k] = {**copy.deepcopy(defaults), **(out[k] or {})}
+    out["render_prediction"] = render_options(out)
     return out
 
 
@@ -482,6 +487,8 @@ def collect_tables(results: Mapping[str, Result]) -> dict[str, Table]:
 # Experiments register themselves on import.
 from . import prediction  # noqa: E402,F401
 from .recognition import APPENDIX_DEFAULTS, RECOGNITION_DEFAULTS, recognition_config  # noqa: E402
+from .rendered import RENDER_DEFAULTS, render_options  # noqa: E402
 
+DEFAULT_CONFIG["render_prediction"] = RENDER_DEFAULTS
 DEFAULT_CONFIG["recognition"] = RECOGNITION_DEFAULTS
 DEFAULT_CONFIG["appendix"] = APPENDIX_DEFAULTS

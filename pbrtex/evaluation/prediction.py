@@ -46,6 +46,7 @@ from .. import io, metrics, predict, register as _register, relight
 from ..conventions import aasr, elevation_key_deg, light_vector, normal_from_gradient, tilt_key_deg
 from . import Context, Experiment, Figure, Result, register
 from . import figures as _fig
+from . import rendered as _ren
 from .tables import Table, group_summary
 
 __all__ = [
@@ -234,7 +235,10 @@ def prediction_errors(ctx: Context, texture: str, near: str, far: str) -> list[d
     registered region (cached).
 
     Comparisons: ``t{F} vs ima{N}{F}``, ``t{F} vs sur{N}{F}``, ``t{F} vs {F}{F}``
-    (same region), ``{F}{F} vs ima{N}{F}``, ``{F}{F} vs sur{N}{F}`` and, with
+    (same region), ``{F}{F} vs ima{N}{F}``, ``{F}{F} vs sur{N}{F}``; where the
+    rendered prediction runs (:mod:`pbrtex.evaluation.rendered`)
+    ``t{F} vs ren{N}{F}`` and ``{F}{F} vs ren{N}{F}`` (the rendered image is NaN
+    outside its support, so these rows cover the pixels it predicts); and, with
     ground truth at ``far``, ``t{F} vs ideal{F}``, ``ideal{F} vs {F}{F}`` and (with lit-fraction maps)
     ``t{F} vs ideal{F}×lit`` — the ideal model times the true lit fraction (cast shadows put back).
     """
@@ -247,6 +251,7 @@ def prediction_errors(ctx: Context, texture: str, near: str, far: str) -> list[d
         base = {"texture": texture, "group": ctx.group(texture), "region": f"{near} view", "near": near, "far": far}
         F, N = far, near
         surf = surface_prediction(ctx, texture, near, far)
+        use_ren = _ren.log_unavailable(ctx, [texture])
         rows = []
         for e, t in ctx.images(texture, far, "test"):
             L = ctx.light(texture, far, e, t)
@@ -256,6 +261,9 @@ def prediction_errors(ctx: Context, texture: str, near: str, far: str) -> list[d
             sur = _luv(ctx, _via_surface(surf, L, popts))
             pairs = [(f"t{F} vs ima{N}{F}", tf, ima), (f"t{F} vs sur{N}{F}", tf, sur), (f"t{F} vs {F}{F}", tf, ff),
                      (f"{F}{F} vs ima{N}{F}", ff, ima), (f"{F}{F} vs sur{N}{F}", ff, sur)]
+            if use_ren:
+                ren = _luv(ctx, _ren.rendered_image(ctx, texture, near, far, L))
+                pairs += [(f"t{F} vs ren{N}{F}", tf, ren), (f"{F}{F} vs ren{N}{F}", ff, ren)]
             if truth:
                 ideal_full = _ideal(ctx, texture, far, L)
                 ideal = _luv(ctx, reg.crop(ideal_full))
@@ -265,6 +273,8 @@ def prediction_errors(ctx: Context, texture: str, near: str, far: str) -> list[d
                     pairs.append((f"t{F} vs ideal{F}×lit", tf, _luv(ctx, reg.crop(ideal_full * lit[..., None]))))
             for name, a, b in pairs:
                 rows.append({**base, "comparison": name, "elevation_deg": e, "tilt_deg": t, **_err_row(a, b)})
+        if use_ren:
+            _ren.rendered_cps(ctx, texture, near, far)   # the shape experiments' images, while the scene is loaded
         return rows
 
     return ctx.memo(("pred", texture, near, far), compute)
@@ -285,8 +295,8 @@ def _predicted_cps(ctx: Context, texture: str, near: str, far: str) -> _cps.CPSR
 
 
 def _shape_of(ctx: Context, texture: str, near: str, far: str, method: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    if method == "ima":
-        r = _predicted_cps(ctx, texture, near, far)
+    if method in ("ima", "ren"):
+        r = _predicted_cps(ctx, texture, near, far) if method == "ima" else _ren.rendered_cps(ctx, texture, near, far)
         return r.p, r.q, r.valid
     s = surface_prediction(ctx, texture, near, far)
     return s.p, s.q, s.valid
@@ -294,7 +304,8 @@ def _shape_of(ctx: Context, texture: str, near: str, far: str, method: str) -> t
 
 def shape_records(ctx: Context, texture: str, near: str, far: str, method: str, name: str) -> dict[str, Any]:
     """Shape errors of one prediction (``method`` ``"ima"``: CPS of the direct
-    predictions; ``"sur"``: the surface prediction) against the far CPS on the
+    predictions; ``"ren"``: CPS of the rendered predictions; ``"sur"``: the
+    surface prediction) against the far CPS on the
     registered region, over the pixels valid in both."""
     reg = registration(ctx, texture, near, far)
     far_res = ctx.cps(texture, far)
@@ -424,8 +435,10 @@ def cps_truth_records(ctx: Context, texture: str, d: str) -> dict[str, Any]:
 
 #: (approach, region) of each thesis-table row: the same-distance row over the full far view, each
 #: prediction over the registered region of the far view that its near view covers.
-TABLE_6_1_ROWS = [("tB vs BB", "full"), ("tB vs imaAB", "A view"), ("tB vs surAB", "A view")]
-TABLE_6_4_ROWS = [("tC vs CC", "full"), ("tC vs AC", "A view"), ("tC vs BC", "B view")]
+TABLE_6_1_ROWS = [("tB vs BB", "full"), ("tB vs imaAB", "A view"), ("tB vs surAB", "A view"),
+                  ("tB vs renAB", "A view")]
+TABLE_6_4_ROWS = [("tC vs CC", "full"), ("tC vs AC", "A view"), ("tC vs BC", "B view"), ("tC vs renAC", "A view"),
+                  ("tC vs renBC", "B view")]
 
 _IMAGE_CAPTION = ("Mean squared colour difference ΔE*uv (CIE 1976 L*u*v*, white = radiance {w:g}) per image, "
                   "then mean and population std over textures × test tilts, by texture group.")
@@ -551,9 +564,11 @@ def _run_6_3_2(ctx: Context) -> Result:
     region = [r for v in vals for r in v[1]]
     w = ctx.white_radiance
     cap = (_IMAGE_CAPTION.format(w=w) + " tB vs BB over the full B view; predictions imaAB (direct) and surAB "
-           "(via the surface) from A's CPS over the registered part of the B view seen from A (thesis 6.3.1–6.3.2).")
-    split_order = [("tB vs imaAB", "A view"), ("tB vs surAB", "A view"), ("tB vs BB", "A view"),
-                   ("BB vs imaAB", "A view"), ("BB vs surAB", "A view"),
+           "(via the surface) from A's CPS over the registered part of the B view seen from A (thesis 6.3.1–6.3.2)"
+           + _ren_caption(ctx))
+    split_order = [("tB vs imaAB", "A view"), ("tB vs surAB", "A view"), ("tB vs renAB", "A view"),
+                   ("tB vs BB", "A view"), ("BB vs imaAB", "A view"), ("BB vs surAB", "A view"),
+                   ("BB vs renAB", "A view"),
                    ("tB vs idealB", "A view"), ("tB vs idealB×lit", "A view"), ("idealB vs BB", "A view")]
     split_cap = (_IMAGE_CAPTION.format(w=w) + " All rows over the same registered region (the A view). "
                  "Total error tB vs imaAB/surAB; photometric-stereo part tB vs BB; distance-change part "
@@ -592,6 +607,15 @@ def _run_6_3_2(ctx: Context) -> Result:
         res.figures.append(Figure("fig_6_13", _fig.contact_sheet(
             sheet, f"Predicted images imaAB ({tilt_label}); flagged pixels white", white_radiance=w)))
     return res
+
+
+def _ren_caption(ctx: Context) -> str:
+    """End of an image-table caption: what the ren rows are (or why they are missing)."""
+    why = _ren.unavailable(ctx)
+    if why is not None:
+        return f". No ren rows: {why}."
+    return (f". {_ren.describe(ctx)}; over the far pixels it predicts (NaN where the near view gives no support, "
+            "pbrtex.predict.rendered_predictor).")
 
 
 def _has_image(ctx: Context, t: str, d: str, e: float, tilt: float) -> bool:
@@ -647,10 +671,18 @@ def _shape_experiment(ctx: Context, exp: Experiment, desc: str, specs: list[tupl
 
 def _run_6_3_3(ctx: Context) -> Result:
     ref = (" Reference: CPS at B. imaAB: CPS applied to the direct predictions at B's photometric lights; "
-           "surAB: the surface prediction (footprint means of A's p, q).")
-    return _shape_experiment(ctx, EXP_6_3_3, "6.3.3 shape prediction A->B",
-                             [("A", "B", "ima", "imaAB"), ("A", "B", "sur", "surAB")],
+           "surAB: the surface prediction (footprint means of A's p, q); renAB: CPS applied to the rendered "
+           "predictions at B's photometric lights.")
+    specs = [("A", "B", "ima", "imaAB"), ("A", "B", "sur", "surAB")] + _ren_specs(ctx, [("A", "B")])
+    return _shape_experiment(ctx, EXP_6_3_3, "6.3.3 shape prediction A->B", specs,
                              ("table_6_2", "table_6_3"), ref, "fig_6_8")
+
+
+def _ren_specs(ctx: Context, pairs: list[tuple[str, str]]) -> list[tuple[str, str, str, str]]:
+    """Shape-table entries of the rendered predictions, if they run (else none, with a message)."""
+    if not _ren.log_unavailable(ctx, ctx.textures):
+        return []
+    return [(n, f, "ren", f"ren{n}{f}") for n, f in pairs]
 
 
 def _pdf_figures(ctx: Context, textures: list[str], near: str, far: str, methods: list[tuple[str, str]],
@@ -699,11 +731,12 @@ def _run_6_3_4(ctx: Context) -> Result:
     region = [{**r, "comparison": ren.get(r["comparison"], r["comparison"])} for r in region]
     w = ctx.white_radiance
     cap = (_IMAGE_CAPTION.format(w=w) + " tC vs CC over the full C view; AC, BC: direct predictions from A's and "
-           "B's CPS, each over the registered part of the C view it covers (thesis 6.3.4).")
+           "B's CPS, each over the registered part of the C view it covers (thesis 6.3.4)" + _ren_caption(ctx))
     split_order = []
     for n in ("A", "B"):
-        split_order += [(f"tC vs {n}C", f"{n} view"), (f"tC vs sur{n}C", f"{n} view"), ("tC vs CC", f"{n} view"),
-                        (f"CC vs {n}C", f"{n} view"), (f"CC vs sur{n}C", f"{n} view"),
+        split_order += [(f"tC vs {n}C", f"{n} view"), (f"tC vs sur{n}C", f"{n} view"), (f"tC vs ren{n}C", f"{n} view"),
+                        ("tC vs CC", f"{n} view"), (f"CC vs {n}C", f"{n} view"), (f"CC vs sur{n}C", f"{n} view"),
+                        (f"CC vs ren{n}C", f"{n} view"),
                         ("tC vs idealC", f"{n} view"), ("tC vs idealC×lit", f"{n} view"), ("idealC vs CC", f"{n} view")]
     split_cap = (_IMAGE_CAPTION.format(w=w) + " Each row over the region its prediction covers (A view or B view). "
                  "Photometric-stereo part tC vs CC, distance-change part CC vs AC / BC; with ground truth the local "
@@ -725,9 +758,10 @@ def _run_6_3_4(ctx: Context) -> Result:
 
 
 def _run_6_3_5(ctx: Context) -> Result:
-    ref = " Reference: CPS at C. AC, BC: surface predictions from A's and B's CPS (thesis 6.3.5)."
-    return _shape_experiment(ctx, EXP_6_3_5, "6.3.5 shape prediction A,B->C",
-                             [("A", "C", "sur", "AC"), ("B", "C", "sur", "BC")],
+    ref = (" Reference: CPS at C. AC, BC: surface predictions from A's and B's CPS (thesis 6.3.5); renAC, renBC: CPS "
+           "applied to the rendered predictions at C's photometric lights.")
+    specs = [("A", "C", "sur", "AC"), ("B", "C", "sur", "BC")] + _ren_specs(ctx, [("A", "C"), ("B", "C")])
+    return _shape_experiment(ctx, EXP_6_3_5, "6.3.5 shape prediction A,B->C", specs,
                              ("table_6_5", "table_6_6"), ref, "fig_pdf_C")
 
 
@@ -811,6 +845,9 @@ def _run_truth_surface(ctx: Context) -> Result:
             recs.append(_surface_truth_record(ctx, t, f"sur{n}{f} vs true {f}", f, reg, s.p, s.q, s.valid))
             r = _predicted_cps(ctx, t, n, f)
             recs.append(_surface_truth_record(ctx, t, f"ima{n}{f} vs true {f}", f, reg, r.p, r.q, r.valid))
+            if _ren.log_unavailable(ctx, [t]):
+                r = _ren.rendered_cps(ctx, t, n, f)
+                recs.append(_surface_truth_record(ctx, t, f"ren{n}{f} vs true {f}", f, reg, r.p, r.q, r.valid))
             fr = ctx.cps(t, f)
             recs.append(_surface_truth_record(ctx, t, f"CPS {f} vs true {f} ({n} view)", f, reg,
                                               reg.crop(fr.p), reg.crop(fr.q), reg.crop(fr.valid)))
@@ -830,7 +867,8 @@ def _run_truth_surface(ctx: Context) -> Result:
     order = [(c, m) for ms in (_TRUTH_SURFACE_MEASURES, _TRUTH_SURFACE_OUTSIDE) for c in comps for m in ms]
     frame = group_summary(melted, "value", ["comparison", "measure"], order=order)
     cap = ("Predicted far surface against the true far gradient (footprint means of p, q) on the registered region: "
-           "surXY = surface prediction from X's CPS, imaXY = CPS of the direct predictions, 'CPS Y' = photometric "
+           "surXY = surface prediction from X's CPS, imaXY = CPS of the direct predictions, renXY = CPS of the "
+           "rendered predictions, 'CPS Y' = photometric "
            "stereo at Y itself on the same region (what the thesis used as reference). p/q: mean squared "
            "per-pixel error; angle between normal_from_gradient(p, q) and the true normal (degrees); PDF MSE; "
            "|AASR difference|; pdf_outside_p/q (…_truth): the fraction of the pixels whose p (q) of the "

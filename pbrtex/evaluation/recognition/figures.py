@@ -48,6 +48,10 @@ def confusion_figure(title: str, panels: Mapping[str, tuple[NDArray[np.int64], S
     return fig
 
 
+#: Panel titles of the cases.
+CASE_TITLES = {"best": "best case", "model": "model-based", "render": "rendered model", "naive": "naive case"}
+
+
 def _confusion_panels(run: ClassificationRun, cases: Sequence[str], kind: str) -> dict:
     panels = {}
     for c in cases:
@@ -58,7 +62,7 @@ def _confusion_panels(run: ClassificationRun, cases: Sequence[str], kind: str) -
         else:
             classes = [round(float(x) % 360.0, 6) for x in run.setup.reference_tilts_deg]
             m = confusion(s["true_bin_deg"], s["predicted_tilt_deg"], classes)
-        panels[{"best": "best case", "model": "model-based", "naive": "naive case"}[c]] = (m, classes)
+        panels[CASE_TITLES[c]] = (m, classes)
     return panels
 
 

@@ -2,8 +2,11 @@
 
 An image *source* is a tuple: ``("captured", texture, d)`` (the dataset's
 image), ``("relit", texture, d)`` (the CPS result at ``d`` relit,
-:func:`pbrtex.relight.render`) or ``("direct", texture, near, far)`` (the
-direct image prediction from ``near``'s CPS, :func:`pbrtex.predict.direct`).
+:func:`pbrtex.relight.render`), ``("direct", texture, near, far)`` (the
+direct image prediction from ``near``'s CPS, :func:`pbrtex.predict.direct`)
+or ``("rendered", texture, near, far)`` (the surface recovered from
+``near``'s CPS rendered with ``far``'s camera, ``near == far`` allowed:
+:func:`pbrtex.evaluation.rendered.rendered_image`).
 Grey levels: :func:`pbrtex.features.to_levels` with the options of
 ``config["recognition"]``.
 """
@@ -174,7 +177,8 @@ def _shape(ctx: Context, texture: str, d: str) -> tuple[int, int]:
 
 
 def _load(ctx: Context, src: tuple, e: float, tilt: float) -> tuple[NDArray[np.float64], NDArray[np.bool_] | None, str]:
-    """An image of a source: ``("captured", t, d)``, ``("relit", t, d)`` or ``("direct", t, near, far)``."""
+    """An image of a source (module doc): ``("captured", t, d)``, ``("relit", t, d)``,
+    ``("direct", t, near, far)`` or ``("rendered", t, near, far)``."""
     kind, t = src[0], src[1]
     if kind == "captured":
         d = src[2]
@@ -193,6 +197,11 @@ def _load(ctx: Context, src: tuple, e: float, tilt: float) -> tuple[NDArray[np.f
         near, far = src[2], src[3]
         img = predict.direct(ctx.cps(t, near), L, ctx.ratio(t, near, far), **ctx.config["predict"])
         return img, None, f"predicted image {t}/ima{near}{far} at tilt {tilt:g}°"
+    if kind == "rendered":
+        from .. import rendered
+
+        near, far = src[2], src[3]
+        return rendered.reference_image(ctx, t, near, far, L), None, f"rendered image {t}/ren{near}{far} at tilt {tilt:g}°"
     raise ValueError(f"unknown image source {src!r}")
 
 

@@ -130,7 +130,8 @@ from .config import THESIS_REFERENCE_TILTS_DEG, RecognitionConfig, recognition_c
 from .figures import _confusion_panels, _tilts_figure, confusion_figure
 from .images import (_available_tilts, _elevation, _load, _seed, _shape, cell_features, default_subimage_size,
                      glcm_distances, subimage_grid)
-from .tables import CASES, _confusion_long, _run_notes, _tilt_table, classification_table
+from .tables import (CASES, RENDER_CASE, _confusion_long, _run_notes, _tilt_table, classification_table, run_cases,
+                     tilt_cases)
 
 __all__ = ["CaseResult", "ClassificationRun", "classification_run"]
 
@@ -303,8 +304,11 @@ def _case(ctx: Context, cfg: RecognitionConfig, st: _Setup, case: str) -> CaseRe
     fallback: list[str] = []
     partial: list[str] = []
     for t in st.textures:
-        if case == "model":
-            src = ("relit", t, far) if near is None else ("direct", t, near, far)
+        if case in ("model", RENDER_CASE):
+            if case == "model":
+                src = ("relit", t, far) if near is None else ("direct", t, near, far)
+            else:
+                src = ("rendered", t, far if near is None else near, far)
             ref_src = tr_src = src
             refs, trains = st.reference_tilts_deg, st.training_tilts_deg
         elif case == "best":
@@ -392,7 +396,9 @@ def _qualifying(ctx: Context, textures: Sequence[str], far: str) -> tuple[list[s
 
 def classification_run(ctx: Context, textures: Sequence[str], far: str = _FAR,
                        near: str | None = None) -> ClassificationRun:
-    """Run the best, model-based and naive cases (cached per context).
+    """Run the best, model-based and naive cases, and the model-based case with
+    rendered references (``render``) where the rendered predictions are
+    available (:mod:`pbrtex.evaluation.rendered`); cached per context.
 
     Parameters
     ----------
@@ -420,7 +426,10 @@ def classification_run(ctx: Context, textures: Sequence[str], far: str = _FAR,
                              "classes")
         st = _setup(ctx, cfg, keep, far, near)
         cases = {}
-        for case in CASES:
+        from .. import rendered
+
+        extra = (RENDER_CASE,) if rendered.log_unavailable(ctx, keep) else ()
+        for case in CASES + extra:
             if case == "best":
                 st_b = _setup(ctx, cfg, keep, far, None)
                 cases[case] = ctx.memo(("rec_case", "best", st_b.run_key, repr(cfg)),
@@ -451,21 +460,28 @@ def _classification_result(ctx: Context, exp: Experiment, name: str, near: str |
     run = classification_run(ctx, ts, _FAR, near)
     groups = {t: ctx.group(t) for t in run.setup.textures}
     notes = _run_notes(run, cfg)
-    table = Table(name, classification_table(run, groups), caption=_CAPTION[name], notes=notes, key=("texture",))
+    cap = _CAPTION[name]
+    if RENDER_CASE in run.cases:
+        from .. import rendered
+
+        cap += (" render_texture, render_illuminant: the model-based case with its references and training images "
+                "rendered instead of " + ("relit" if near is None else "predicted") + " (" + rendered.describe(ctx)
+                + ").")
+    table = Table(name, classification_table(run, groups), caption=cap, notes=notes, key=("texture",))
     tables = [table]
     figures: list[Figure] = []
     fig_stem = name.replace("table", "fig")
     draw = bool(ctx.figure_textures(run.setup.textures))  # config figure_textures = []: no figures
     if part == "texture":
-        detail = pd.concat([run.cases[c].samples for c in CASES], ignore_index=True)
+        detail = pd.concat([run.cases[c].samples for c in run_cases(run)], ignore_index=True)
         tables.append(Table(f"{name}_detail", detail, caption="One row per case and test sub-image. " + table.caption,
                             notes=notes, key=("case", "texture", "tilt_deg", "cell")))
-        tables.append(Table(f"{name}_confusion_detail", _confusion_long(run, CASES, "texture"),
+        tables.append(Table(f"{name}_confusion_detail", _confusion_long(run, run_cases(run), "texture"),
                             caption="Texture confusion counts (rows: true texture).", key=("case", "kind", "true", "predicted")))
         if draw:
             figures.append(Figure(f"{fig_stem}_confusion", confusion_figure(
                 f"Texture confusion ({'same distance B' if near is None else 'A predicted to B'})",
-                _confusion_panels(run, CASES, "texture"))))
+                _confusion_panels(run, run_cases(run), "texture"))))
     else:
         tables.append(Table(f"{name}_tilt", _tilt_table(run),
                             caption="Illuminant (and texture) classification rate (%) per true test tilt; "
@@ -475,13 +491,13 @@ def _classification_result(ctx: Context, exp: Experiment, name: str, near: str |
                                     "only through what breaks that symmetry: shadows, asymmetric relief, albedo "
                                     "correlated with slope, the grey encoding).",
                             notes=notes, key=("case", "tilt_deg")))
-        tables.append(Table(f"{name}_tilt_confusion_detail", _confusion_long(run, ("best", "model"), "tilt"),
+        tables.append(Table(f"{name}_tilt_confusion_detail", _confusion_long(run, tilt_cases(run), "tilt"),
                             caption="Illuminant confusion counts (rows: reference tilt nearest to the true tilt).",
                             key=("case", "kind", "true", "predicted")))
         if draw:
             figures.append(Figure(f"{fig_stem}_tilt_confusion", confusion_figure(
                 f"Illuminant tilt confusion ({'same distance B' if near is None else 'A predicted to B'})",
-                _confusion_panels(run, ("best", "model"), "tilt"), label="tilt bin")))
+                _confusion_panels(run, tilt_cases(run), "tilt"), label="tilt bin")))
         if draw and near is None:
             figures.append(Figure("fig_6_11", _tilts_figure(run.setup)))
     return Result(tables=tables, figures=figures, skipped=list(run.skipped))

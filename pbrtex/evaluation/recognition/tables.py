@@ -14,14 +14,29 @@ from .config import RecognitionConfig
 if TYPE_CHECKING:
     from .protocol import ClassificationRun
 
-__all__ = ["TABLE_COLUMNS", "CASES", "confusion", "classification_table", "tilt_error_table",
-           "appendix_classification_table"]
+__all__ = ["TABLE_COLUMNS", "RENDER_COLUMNS", "CASES", "RENDER_CASE", "run_cases", "tilt_cases", "confusion",
+           "classification_table", "tilt_error_table", "appendix_classification_table"]
 
 #: Columns of ``table_6_7`` and ``table_6_8`` (percent).
 TABLE_COLUMNS = ["texture", "group", "best_texture", "best_illuminant", "model_texture",
                  "model_illuminant", "naive_texture"]
+#: Columns added when the rendered-reference case ran (:data:`RENDER_CASE`).
+RENDER_COLUMNS = ["render_texture", "render_illuminant"]
 #: The three reference sets compared (thesis Fig. 6.12).
 CASES = ("best", "model", "naive")
+#: The model-based case with rendered references (:mod:`pbrtex.evaluation.rendered`), run after
+#: :data:`CASES` where the rendered predictions are available.
+RENDER_CASE = "render"
+
+
+def run_cases(run: ClassificationRun) -> tuple[str, ...]:
+    """The cases of a run, in table order (:data:`CASES`, then :data:`RENDER_CASE` if it ran)."""
+    return tuple(c for c in (*CASES, RENDER_CASE) if c in run.cases)
+
+
+def tilt_cases(run: ClassificationRun) -> tuple[str, ...]:
+    """The cases of a run that estimate the tilt (all but ``naive``)."""
+    return tuple(c for c in run_cases(run) if c != "naive")
 
 
 def _pct(x: ArrayLike) -> float:
@@ -54,28 +69,30 @@ def confusion(true: ArrayLike, pred: ArrayLike, classes: Sequence[Any]) -> NDArr
 
 
 def classification_table(run: ClassificationRun, groups: Mapping[str, str]) -> pd.DataFrame:
-    """Table 6.7 / 6.8: :data:`TABLE_COLUMNS`, one row per texture then ``Overall``.
+    """Table 6.7 / 6.8: :data:`TABLE_COLUMNS` (and :data:`RENDER_COLUMNS` when the
+    rendered case ran), one row per texture then ``Overall``.
 
     Percentages of the test sub-images of each texture; ``Overall`` (group
     ``all``) pools every test sub-image.
     """
     rows = []
     s = {c: r.samples for c, r in run.cases.items()}
+    cases = run_cases(run)
     for t in run.setup.textures:
         row = {"texture": t, "group": groups[t]}
-        for c, col in (("best", "best"), ("model", "model"), ("naive", "naive")):
+        for c in cases:
             part = s[c].loc[s[c]["texture"] == t]
-            row[f"{col}_texture"] = _pct(part["texture_correct"])
+            row[f"{c}_texture"] = _pct(part["texture_correct"])
             if c != "naive":
-                row[f"{col}_illuminant"] = _pct(part["illuminant_correct"])
+                row[f"{c}_illuminant"] = _pct(part["illuminant_correct"])
         rows.append(row)
     overall = {"texture": "Overall", "group": "all"}
-    for c in CASES:
+    for c in cases:
         overall[f"{c}_texture"] = _pct(s[c]["texture_correct"])
         if c != "naive":
             overall[f"{c}_illuminant"] = _pct(s[c]["illuminant_correct"])
     rows.append(overall)
-    return pd.DataFrame(rows, columns=TABLE_COLUMNS)
+    return pd.DataFrame(rows, columns=TABLE_COLUMNS + (RENDER_COLUMNS if RENDER_CASE in cases else []))
 
 
 def _run_notes(run: ClassificationRun, cfg: RecognitionConfig) -> list[str]:
@@ -98,6 +115,10 @@ def _run_notes(run: ClassificationRun, cfg: RecognitionConfig) -> list[str]:
         ("model: CPS at " + (f"{st.far} relit ({st.far}{st.far})" if st.near is None else
                               f"{st.near} predicted to {st.far} by direct image prediction (ima{st.near}{st.far})")),
     ]
+    if RENDER_CASE in run.cases:
+        d = st.far if st.near is None else st.near
+        notes.append(f"render: the same protocol as model, references and training images rendered from {d}'s "
+                     f"recovered surface with the camera at {st.far} (ren{d}{st.far})")
     for c, r in run.cases.items():
         notes.append(f"{c}: {r.n_references} references, {r.n_training} training sub-images; SFS selected "
                      f"{len(r.selected)} feature(s) {list(r.selected)} (training error "
@@ -125,7 +146,7 @@ def _confusion_long(run: ClassificationRun, cases: Sequence[str], kind: str) -> 
 
 def _tilt_table(run: ClassificationRun) -> pd.DataFrame:
     rows = []
-    for c in ("best", "model"):
+    for c in tilt_cases(run):
         s = run.cases[c].samples
         for tilt, part in s.groupby("tilt_deg", sort=True):
             diff = np.degrees(tilt_difference(np.radians(part["predicted_tilt_deg"].to_numpy(float)),

@@ -1,0 +1,214 @@
+"""Rendered predictions in the evaluation: options, the scene cache, seeds.
+
+A *rendered prediction* ("renAB") renders the surface recovered from the near
+CPS result with the far camera (:func:`pbrtex.predict.rendered_predictor`,
+DESIGN §5), so that cast shadows and parallax come from Mitsuba.  The
+prediction experiments add ``t{F} vs ren{N}{F}`` rows and the shape of the
+rendered predictions (``ren{N}{F}``: CPS applied to them at the far
+photometric lights); the recognition experiments add the case ``render``
+(references rendered instead of predicted: columns ``render_texture``,
+``render_illuminant``); appendix A adds tables with a rendered model.
+
+Options (``config["render_prediction"]``; ``true`` / ``false`` stand for
+``{"enabled": ...}``): :data:`RENDER_OPTIONS`.  ``config["predict"]``'s
+``min_coverage`` and ``psf`` apply as for the direct prediction.
+
+Availability.  The rows need Mitsuba (a usable variant,
+:func:`pbrtex.render.resolve_variant`) and the camera geometry of the data:
+per distance the pixel footprint (world units) and the camera distance in
+the same units; the camera model is the records' ``camera`` (an imported
+database records none: orthographic, as its distances need not be absolute).
+When either is missing the rows are left out with one message
+(:func:`unavailable`).
+
+Cost.  Building a scene (heights, mesh, Mitsuba load) takes a few seconds at
+408² pixels and is done once per (texture, near, far) while consecutive
+predictions use it (:func:`predictor` keeps the last one); every image is
+rendered with a seed derived from texture, distances and light
+(:func:`seed`), so a prediction rendered twice is the same bitwise.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from typing import Any
+
+import numpy as np
+
+from .. import cps as _cps
+from .. import predict, render
+from ..renderjobs import stable_seed
+from . import Context
+from . import options as op
+from .options import Option
+
+__all__ = ["RENDER_OPTIONS", "RENDER_DEFAULTS", "render_options", "unavailable", "log_unavailable", "near_view",
+           "predictor", "seed", "rendered_image", "reference_image", "rendered_cps", "describe"]
+
+#: Options of ``config["render_prediction"]``: default, check, meaning.
+RENDER_OPTIONS: dict[str, Option] = {
+    "enabled": Option(True, op.boolean, "add the rendered predictions (skipped with a message without Mitsuba)"),
+    "spp": Option(16, op.integer(1), "samples per pixel (multijitter rounds to a grid)"),
+    "sampler": Option("multijitter", op.choice(("multijitter", "stratified", "independent")), "Mitsuba sampler"),
+    "integrator": Option("direct", op.choice(("direct", "path")), "direct light + cast shadows, or path"),
+    "max_depth": Option(2, op.integer(-1), "path length of the path integrator"),
+    "mesh": Option("continuous", op.choice(render.FACET_MESHES), "pbrtex.render.facet_mesh_arrays mesh"),
+    "subdivision": Option(2, op.integer(1, 8), "sub-facets per pixel and axis (pbrtex.predict.subfacet_shading)"),
+    "height_method": Option("poisson", op.choice(("poisson", "frankot_chellappa")),
+                            "pbrtex.surface.integrate method"),
+    "border": Option("shadow", op.choice(predict.BORDERS),
+                     "shadow: also NaN where a shadow from outside the near view could fall"),
+    "seed": Option(0, op.integer(0), "master seed of the renders (stable_seed with texture, distances, light)"),
+    "variant": Option("auto", op.choice(("auto",) + render.VARIANTS), "Mitsuba variant"),
+    "cache": Option(1, op.integer(1, 16), "scenes kept loaded at once (each holds the mesh of one view)"),
+    "reference_fill": Option("direct", op.choice(("direct", "none")),
+                             "recognition references: far pixels the render does not support taken from the direct "
+                             "prediction (direct) or left NaN (none)"),
+}
+
+#: Defaults of ``config["render_prediction"]``.
+RENDER_DEFAULTS: dict[str, Any] = op.defaults(RENDER_OPTIONS)
+
+
+def render_options(config: dict[str, Any]) -> dict[str, Any]:
+    """Validated ``config["render_prediction"]`` (a bool stands for ``{"enabled": bool}``)."""
+    raw = config.get("render_prediction")
+    if isinstance(raw, (bool, np.bool_)):
+        raw = {"enabled": bool(raw)}
+    return op.validate({"render_prediction": raw}, "render_prediction", RENDER_OPTIONS)
+
+
+def _camera(ctx: Context, texture: str, d: str) -> str:
+    recs = ctx.dataset.manifest.get("files", [])
+    for r in recs:
+        if r.get("texture") == texture and r.get("distance") == d and r.get("kind") == "image":
+            cam = r.get("camera")
+            return cam if cam in ("perspective", "orthographic") else "orthographic"
+    return "orthographic"
+
+
+def unavailable(ctx: Context, textures: list[str] | None = None) -> str | None:
+    """Why the rendered predictions are left out of this run (None: they are not).
+
+    Checked once per run (cached): the option ``enabled``, a usable Mitsuba
+    variant, and a pixel footprint for every distance of the textures.
+    """
+    def compute() -> str | None:
+        opts = render_options(ctx.config)
+        if not opts["enabled"]:
+            return "rendered predictions disabled (config render_prediction.enabled = false)"
+        try:
+            import mitsuba  # noqa: F401
+
+            render.resolve_variant(opts["variant"])
+        except (ImportError, ValueError, RuntimeError) as exc:
+            return f"rendered predictions left out: Mitsuba is not usable ({str(exc).splitlines()[0]})"
+        return None
+
+    why = ctx.memo(("ren_unavailable",), compute)
+    if why is None:
+        for t in textures or []:
+            for d in ctx.labels(t):
+                if ctx.dataset.footprint(t, d) is None:
+                    return (f"rendered predictions left out: {t}/{d} has no pixel footprint (world units) in the "
+                            "dataset, so the recovered heights have no scale")
+    return why
+
+
+def log_unavailable(ctx: Context, textures: list[str] | None = None) -> bool:
+    """True if the rendered predictions run; else logs why (once per run and reason) and returns False."""
+    why = unavailable(ctx, textures)
+    if why is None:
+        return True
+    seen = ctx.memo(("ren_logged",), set)
+    if why not in seen:
+        seen.add(why)
+        ctx.log(why)
+    return False
+
+
+def near_view(ctx: Context, texture: str, d: str) -> render.View:
+    """The camera of a texture at distance ``d`` (the CPS result's pixels; axis at the world origin)."""
+    fp = ctx.dataset.footprint(texture, d)
+    if fp is None:
+        raise ValueError(f"{texture}/{d}: no pixel footprint in the dataset (needed to render the recovered surface)")
+    shape = ctx.cps(texture, d).shape
+    return render.View(tuple(shape), float(fp), _camera(ctx, texture, d), ctx.dataset.camera_distance(texture, d))
+
+
+def predictor(ctx: Context, texture: str, near: str, far: str) -> predict.RenderedPredictor:
+    """The rendered predictor of ``near``'s CPS at ``far`` (cached: the last ``cache`` scenes)."""
+    opts = render_options(ctx.config)
+    lru: OrderedDict = ctx.memo(("ren_lru",), OrderedDict)
+    key = (texture, near, far)
+    if key in lru:
+        lru.move_to_end(key)
+        return lru[key]
+    while len(lru) >= opts["cache"]:
+        lru.popitem(last=False)
+    popts = ctx.config["predict"]
+    res = ctx.cps(texture, near)
+    view = near_view(ctx, texture, near)
+    ratio = ctx.ratio(texture, near, far) if near != far else 1.0
+    from .. import surface as _surface
+
+    recovered = ctx.memo(("recovered", texture, near, opts["height_method"]),
+                         lambda: _surface.from_cps(res, view.footprint, opts["height_method"]))
+    pr = predict.rendered_predictor(
+        res, ratio, view, recovered=recovered, mesh=opts["mesh"], subdivision=opts["subdivision"],
+        spp=opts["spp"], sampler=opts["sampler"], integrator=opts["integrator"], max_depth=opts["max_depth"],
+        irradiance=float(np.pi * ctx.white_radiance), min_coverage=float(popts.get("min_coverage", 0.5)),
+        border=opts["border"], psf=popts.get("psf"), variant=opts["variant"])
+    lru[key] = pr
+    return pr
+
+
+def seed(ctx: Context, texture: str, near: str, far: str, light: np.ndarray) -> int:
+    """Monte Carlo seed of one rendered prediction: stable in texture, distances and light."""
+    base = render_options(ctx.config)["seed"]
+    return stable_seed(base, texture, near, far, *[f"{float(x):.9f}" for x in np.asarray(light, np.float64)],
+                       "rendered prediction")
+
+
+def rendered_image(ctx: Context, texture: str, near: str, far: str, light: np.ndarray) -> np.ndarray:
+    """The rendered prediction of ``near``'s CPS at ``far`` for one light (NaN: not predictable)."""
+    return predictor(ctx, texture, near, far).predict(light, seed(ctx, texture, near, far, light))
+
+
+def reference_image(ctx: Context, texture: str, near: str, far: str, light: np.ndarray) -> np.ndarray:
+    """A rendered recognition reference: :func:`rendered_image`, its unsupported pixels filled from
+    :func:`pbrtex.predict.direct` with ``reference_fill = "direct"`` (default).
+
+    The unsupported pixels are the border of the frame (the shadow strip, the perspective edge); a
+    co-occurrence offset as long as the sub-image (small rigs: distances up to the sub-image size
+    minus 1) has its only pixel pairs there, so leaving them NaN can empty a matrix.  The direct
+    prediction is NaN where it too has too little coverage, so the filled image is as complete as
+    the direct one.
+    """
+    img = rendered_image(ctx, texture, near, far, light)
+    if render_options(ctx.config)["reference_fill"] == "direct":
+        gap = ~np.isfinite(img).all(axis=-1)
+        if gap.any():
+            k = ctx.ratio(texture, near, far) if near != far else 1.0
+            direct = predict.direct(ctx.cps(texture, near), light, k, **ctx.config["predict"])
+            img = np.where(gap[..., None], direct, img)
+    return img
+
+
+def rendered_cps(ctx: Context, texture: str, near: str, far: str) -> _cps.CPSResult:
+    """CPS of the rendered predictions at the far photometric lights ("ren" shape; cached)."""
+    def compute() -> _cps.CPSResult:
+        lights = ctx.photometric_lights(texture, far)
+        imgs = np.stack([rendered_image(ctx, texture, near, far, L) for L in lights])
+        good = np.isfinite(imgs).all(axis=(0, 3))
+        return _cps.solve(np.where(good[None, ..., None], imgs, 0.0), lights, mask=good, **ctx.config["cps"])
+
+    return ctx.memo(("ren_cps", texture, near, far), compute)
+
+
+def describe(ctx: Context) -> str:
+    """One line naming the rendered prediction's options (for table notes and captions)."""
+    o = render_options(ctx.config)
+    return (f"ren: the surface recovered from the near CPS ({o['height_method']} heights) rendered by Mitsuba with "
+            f"the far camera ({o['mesh']} mesh, {o['subdivision']}x{o['subdivision']} sub-facets per pixel, "
+            f"{o['integrator']} integrator, {o['spp']} spp {o['sampler']}, border {o['border']}, seed {o['seed']})")
