@@ -35,6 +35,12 @@ ddof = 1.  Table A.2 (``table_A_2``): texture classification in percent;
 tilt error mean and sample std over all test patches (misclassified ones
 included, tilt from the model of the predicted texture).
 
+With rendered predictions available (:mod:`pbrtex.evaluation.rendered`)
+both experiments are repeated with a *rendered* model — the model patch
+images rendered from the recovered surface at the patch distance, at the
+same model tilts — in ``table_A_1_render`` and ``table_A_2_render`` (and
+their ``_detail`` tables): whether cast shadows in the model help the tilt.
+
 Options: ``config["appendix"]``, keys of
 :data:`~pbrtex.evaluation.recognition.config.APPENDIX_DEFAULTS`; grey levels,
 grey conversion and encoding are those of ``config["recognition"]``.
@@ -87,8 +93,14 @@ def _anisotropic(ctx: Context, cfg: RecognitionConfig, textures: Sequence[str]) 
     return {str(x) for x in a}
 
 
-def appendix_run(ctx: Context, textures: Sequence[str]) -> AppendixRun:
-    """Models and test features of appendix A (cached; see the module doc)."""
+def appendix_run(ctx: Context, textures: Sequence[str], rendered: bool = False) -> AppendixRun:
+    """Models and test features of appendix A (cached; see the module doc).
+
+    ``rendered``: the model patch images are rendered from the recovered
+    surface at the patch distance (``("rendered", t, d, d)``,
+    :mod:`pbrtex.evaluation.rendered`) at the tilts the model would have
+    otherwise (captured, or virtual and shifted); the tests are the same.
+    """
     cfg = recognition_config(ctx.config)
     app = cfg.appendix
 
@@ -133,7 +145,7 @@ def appendix_run(ctx: Context, textures: Sequence[str]) -> AppendixRun:
                                  f"{size_p}-px patches, too small for co-occurrence distance {app['d']}")
             cells = subimage_grid(shape, size_p, (pr, pc))
             mp = int(app["model_patch"])
-            src = ("captured", t, d) if mode == "captured" else ("relit", t, d)
+            src = ("rendered", t, d, d) if rendered else ("captured", t, d) if mode == "captured" else ("relit", t, d)
 
             def patch_feats(image: Any, valid: Any, cells_: Sequence[tuple[int, int]], where: str) -> list:
                 lev, ok = _levels(image, cfg, white, valid, where)
@@ -168,10 +180,16 @@ def appendix_run(ctx: Context, textures: Sequence[str]) -> AppendixRun:
                         f"{[f'{x:g}' for x in model_tilts]} deg; 8 upper-triangle contrasts at d = {app['d']}, "
                         f"{cfg.levels} levels of {cfg.grey} grey / {white:g}, {cfg.encoding} encoding; "
                         f"anisotropic: {sorted(aniso) or 'none'}")
-        return AppendixRun(models=models, tests=pd.DataFrame(rows), test_features=np.stack(F), mode=mode,
-                           distance=d, patch_size=int(size_p or 0), notes=notes)
+        if rendered:
+            from .. import rendered as _ren
 
-    return ctx.memo(("rec_appendix", tuple(textures), repr(cfg)), compute)
+            notes.append(f"model rendered: {d}'s recovered surface rendered with the camera at {d} on the model "
+                         f"patch at the model tilts ({_ren.describe(ctx)}); references from the direct prediction "
+                         "where the render has no support (reference_fill)")
+        return AppendixRun(models=models, tests=pd.DataFrame(rows), test_features=np.stack(F),
+                           mode="rendered" if rendered else mode, distance=d, patch_size=int(size_p or 0), notes=notes)
+
+    return ctx.memo(("rec_appendix", tuple(textures), repr(cfg), bool(rendered)), compute)
 
 
 def _a41(ctx: Context, ar: AppendixRun, app: Mapping[str, Any]) -> pd.DataFrame:
@@ -190,28 +208,44 @@ def _appendix_textures(ctx: Context, exp: Experiment) -> list[str]:
     return ctx.textures_for(exp.requires)
 
 
+def _with_rendered(ctx: Context, ts: Sequence[str]) -> list[tuple[str, AppendixRun]]:
+    """``[("", run), ("_render", rendered-model run)]``, the second where the rendered predictions run."""
+    from .. import rendered as _ren
+
+    out = [("", appendix_run(ctx, ts))]
+    if _ren.log_unavailable(ctx, list(ts)):
+        out.append(("_render", appendix_run(ctx, ts, rendered=True)))
+    return out
+
+
 def _run_a_4_1(ctx: Context) -> Result:
     cfg = recognition_config(ctx.config)
     ts = _appendix_textures(ctx, EXP_A_4_1)
-    ar = appendix_run(ctx, ts)
-    per_test = _a41(ctx, ar, cfg.appendix)
-    per_tex = (per_test.groupby("texture", sort=False)
-               .agg(group=("group", "first"), appendix_group=("appendix_group", "first"), n_test=("abs_error_deg", "size"),
-                    mean_abs_error_deg=("abs_error_deg", "mean"),
-                    rms_error_deg=("abs_error_deg", lambda x: float(np.sqrt(np.mean(np.square(x))))),
-                    max_abs_error_deg=("abs_error_deg", "max"))
-               .reset_index())
-    cap = ("Illuminant tilt prediction of appendix A (thesis Table A.1): absolute tilt error in degrees, per texture "
-           "the mean (and RMS) over its test patches against its own model, then mean and sample std (ddof = 1) "
-           "over the textures of each group.")
-    tables = [Table("table_A_1", tilt_error_table(per_tex), caption=cap, notes=list(ar.notes), key=("measure",)),
-              Table("table_A_1_detail", per_tex, caption="Per texture: " + cap, notes=list(ar.notes), key=("texture",)),
-              Table("table_A_1_tests_detail", per_test, caption="Per test patch: true and predicted tilt (degrees).",
-                    key=("texture", "tilt_deg", "patch"))]
-    figs = []
-    sel = ctx.figure_textures(ts)
-    if sel:
-        figs = [Figure("fig_A_5", _error_figure(per_test, sel)), Figure("fig_A_2", _behaviour_figure(ar, sel))]
+    tables, figs = [], []
+    for suffix, ar in _with_rendered(ctx, ts):
+        per_test = _a41(ctx, ar, cfg.appendix)
+        per_tex = (per_test.groupby("texture", sort=False)
+                   .agg(group=("group", "first"), appendix_group=("appendix_group", "first"),
+                        n_test=("abs_error_deg", "size"), mean_abs_error_deg=("abs_error_deg", "mean"),
+                        rms_error_deg=("abs_error_deg", lambda x: float(np.sqrt(np.mean(np.square(x))))),
+                        max_abs_error_deg=("abs_error_deg", "max"))
+                   .reset_index())
+        cap = ("Illuminant tilt prediction of appendix A (thesis Table A.1): absolute tilt error in degrees, per "
+               "texture the mean (and RMS) over its test patches against its own model, then mean and sample std "
+               "(ddof = 1) over the textures of each group.")
+        if suffix:
+            cap += " Model rendered from the recovered surface (cast shadows) instead of " + \
+                ("captured." if "model captured" in " ".join(appendix_run(ctx, ts).notes) else "relit.")
+        tables += [Table(f"table_A_1{suffix}", tilt_error_table(per_tex), caption=cap, notes=list(ar.notes),
+                         key=("measure",)),
+                   Table(f"table_A_1{suffix}_detail", per_tex, caption="Per texture: " + cap, notes=list(ar.notes),
+                         key=("texture",)),
+                   Table(f"table_A_1{suffix}_tests_detail", per_test,
+                         caption="Per test patch: true and predicted tilt (degrees).",
+                         key=("texture", "tilt_deg", "patch"))]
+        sel = ctx.figure_textures(ts)
+        if sel and not suffix:
+            figs = [Figure("fig_A_5", _error_figure(per_test, sel)), Figure("fig_A_2", _behaviour_figure(ar, sel))]
     return Result(tables=tables, figures=figs)
 
 
@@ -219,38 +253,41 @@ def _run_a_4_2(ctx: Context) -> Result:
     cfg = recognition_config(ctx.config)
     app = cfg.appendix
     ts = _appendix_textures(ctx, EXP_A_4_2)
-    ar = appendix_run(ctx, ts)
-    sets: dict[str, pd.DataFrame] = {}
-    panels = {}
-    notes = list(ar.notes)
-    iso = [t for t in ts if t not in _anisotropic(ctx, cfg, ts)]
-    for name, members in (("isotropic", iso), ("all", list(ts))):
-        if not members:
-            notes.append(f"set {name}: no texture, row left out")
-            continue
-        rX = np.concatenate([ar.models[t][1] for t in members])
-        ry = np.concatenate([[t] * len(ar.models[t][0]) for t in members])
-        rt = np.radians(np.concatenate([ar.models[t][0] for t in members]))
-        rows = ar.tests["texture"].isin(members).to_numpy()
-        s = ar.tests.loc[rows].reset_index(drop=True).copy()
-        lab, tilt, _ = classify.classify_texture_and_tilt(rX, ry, rt, ar.test_features[rows],
-                                                          flat_tol=float(app["flat_tol"]), clip=bool(app["clip"]))
-        s["predicted_texture"] = lab
-        s["texture_correct"] = s["predicted_texture"].to_numpy() == s["texture"].to_numpy()
-        s["predicted_tilt_deg"] = np.degrees(tilt) % 360.0
-        s["abs_error_deg"] = np.degrees(tilt_difference(tilt, np.radians(s["tilt_deg"].to_numpy())))
-        s.insert(0, "set", name)
-        sets[name] = s
-        panels[f"{name} textures"] = (confusion(s["texture"], s["predicted_texture"], members), members)
-    cap = ("Texture classification rate (%) and absolute tilt error (degrees; mean and sample std over all test "
-           "patches, misclassified ones included) when each test patch is classified against the models of every "
-           "texture of the set (thesis Table A.2; the thesis calls the tilt error 'MSE').")
-    tables = [Table("table_A_2", appendix_classification_table(sets), caption=cap, notes=notes, key=("set",)),
-              Table("table_A_2_detail", pd.concat(list(sets.values()), ignore_index=True),
-                    caption="Per test patch: " + cap, notes=notes, key=("set", "texture", "tilt_deg", "patch"))]
-    figs = []
-    if panels and ctx.figure_textures(ts):
-        figs = [Figure("fig_A_2_confusion", confusion_figure("Texture confusion, appendix A", panels))]
+    tables, figs = [], []
+    for suffix, ar in _with_rendered(ctx, ts):
+        sets: dict[str, pd.DataFrame] = {}
+        panels = {}
+        notes = list(ar.notes)
+        iso = [t for t in ts if t not in _anisotropic(ctx, cfg, ts)]
+        for name, members in (("isotropic", iso), ("all", list(ts))):
+            if not members:
+                notes.append(f"set {name}: no texture, row left out")
+                continue
+            rX = np.concatenate([ar.models[t][1] for t in members])
+            ry = np.concatenate([[t] * len(ar.models[t][0]) for t in members])
+            rt = np.radians(np.concatenate([ar.models[t][0] for t in members]))
+            rows = ar.tests["texture"].isin(members).to_numpy()
+            s = ar.tests.loc[rows].reset_index(drop=True).copy()
+            lab, tilt, _ = classify.classify_texture_and_tilt(rX, ry, rt, ar.test_features[rows],
+                                                              flat_tol=float(app["flat_tol"]), clip=bool(app["clip"]))
+            s["predicted_texture"] = lab
+            s["texture_correct"] = s["predicted_texture"].to_numpy() == s["texture"].to_numpy()
+            s["predicted_tilt_deg"] = np.degrees(tilt) % 360.0
+            s["abs_error_deg"] = np.degrees(tilt_difference(tilt, np.radians(s["tilt_deg"].to_numpy())))
+            s.insert(0, "set", name)
+            sets[name] = s
+            panels[f"{name} textures"] = (confusion(s["texture"], s["predicted_texture"], members), members)
+        cap = ("Texture classification rate (%) and absolute tilt error (degrees; mean and sample std over all test "
+               "patches, misclassified ones included) when each test patch is classified against the models of "
+               "every texture of the set (thesis Table A.2; the thesis calls the tilt error 'MSE').")
+        if suffix:
+            cap += " Models rendered from the recovered surface (cast shadows)."
+        tables += [Table(f"table_A_2{suffix}", appendix_classification_table(sets), caption=cap, notes=notes,
+                         key=("set",)),
+                   Table(f"table_A_2{suffix}_detail", pd.concat(list(sets.values()), ignore_index=True),
+                         caption="Per test patch: " + cap, notes=notes, key=("set", "texture", "tilt_deg", "patch"))]
+        if panels and ctx.figure_textures(ts) and not suffix:
+            figs = [Figure("fig_A_2_confusion", confusion_figure("Texture confusion, appendix A", panels))]
     return Result(tables=tables, figures=figs)
 
 
