@@ -81,7 +81,7 @@ def test_table_6_1_schema_and_known_prediction_error(exact):
     ds, _, tables = exact
     t = tables["table_6_1"].frame
     assert list(t.columns) == ["approach"] + GROUP_COLS
-    assert list(t["approach"]) == ["tB vs BB", "tB vs imaAB", "tB vs surAB"]
+    assert list(t["approach"]) == ["tB vs BB", "tB vs imaAB", "tB vs surAB", "tB vs renAB"]
     # imaAB at ratio 1.5 is not exact: every test image's error is that of the first-order box error
     d = tables["table_6_1_detail"].frame
     ima = d.loc[(d["comparison"] == "tB vs imaAB") & (d["region"] == "A view")]
@@ -138,8 +138,8 @@ def test_split_table_with_truth(exact):
     _, _, tables = exact
     s = tables["table_6_1_split"].frame
     assert list(s.columns) == ["approach", "region"] + GROUP_COLS
-    assert list(s["approach"]) == ["tB vs imaAB", "tB vs surAB", "tB vs BB", "BB vs imaAB", "BB vs surAB",
-                                   "tB vs idealB", "tB vs idealB×lit", "idealB vs BB"]
+    assert list(s["approach"]) == ["tB vs imaAB", "tB vs surAB", "tB vs renAB", "tB vs BB", "BB vs imaAB",
+                                   "BB vs surAB", "BB vs renAB", "tB vs idealB", "tB vs idealB×lit", "idealB vs BB"]
     assert set(s["region"]) == {"A view"}
     # nothing is shadowed (lit ≡ 1): putting the cast shadows back changes nothing
     for c in GROUP_COLS:
@@ -180,7 +180,8 @@ def test_shape_tables(exact):
     t2 = tables["table_6_2"].frame
     assert list(t2.columns) == ["measure", "prediction", "component"] + GROUP_COLS
     keys = list(zip(t2["measure"], t2["prediction"], t2["component"]))
-    assert keys[:8] == [(m, p, c) for m in ("PDF error", "pixel error") for c in ("p", "q") for p in ("imaAB", "surAB")]
+    assert keys[:12] == [(m, p, c) for m in ("PDF error", "pixel error") for c in ("p", "q")
+                         for p in ("imaAB", "surAB", "renAB")]
     # CPS of the direct predictions at B's 4 lights recovers the box average of A's grey vector
     # g = mean_c ρ_c n̂ exactly (the predictions are linear in L), CPS at B its B-footprint mean: the
     # difference δg is the first-order box error of g, and p = −g_x/g_z moves by δp = −(δg_x + p δg_z)/g_z
@@ -199,11 +200,11 @@ def test_shape_tables(exact):
         assert row["pixel_mse_p"] == pytest.approx(want_p, rel=FIRST_ORDER_RTOL), tex
         assert row["pixel_mse_q"] == pytest.approx(want_q, rel=FIRST_ORDER_RTOL), tex
     t3 = tables["table_6_3"].frame
-    assert list(t3.columns) == ["prediction"] + GROUP_COLS and list(t3["prediction"]) == ["imaAB", "surAB"]
+    assert list(t3.columns) == ["prediction"] + GROUP_COLS and list(t3["prediction"]) == ["imaAB", "surAB", "renAB"]
     t5 = tables["table_6_5"].frame
-    assert set(t5["prediction"]) == {"AC", "BC"}
+    assert set(t5["prediction"]) == {"AC", "BC", "renAC", "renBC"}
     t6 = tables["table_6_6"].frame
-    assert list(t6["prediction"]) == ["AC", "BC"]
+    assert list(t6["prediction"]) == ["AC", "BC", "renAC", "renBC"]
     # AC (ratio 2) differs from CPS at C only at second order (mean of p vs p of the mean normal), BC
     # (ratio 4/3) at first order
     pix = t5.loc[t5["measure"] == "pixel error"].set_index(["prediction", "component"])["overall_avg"]
@@ -215,7 +216,7 @@ def test_pdf_tables_report_the_mass_outside_the_range(exact, exact_dataset):
     """Every PDF table reports the fraction of pixels outside the PDF range (rows appended to the
     summaries, columns appended to the details; the existing rows and columns unchanged)."""
     _, _, tables = exact
-    for name, preds in (("table_6_2", ("imaAB", "surAB")), ("table_6_5", ("AC", "BC"))):
+    for name, preds in (("table_6_2", ("imaAB", "surAB", "renAB")), ("table_6_5", ("AC", "BC", "renAC", "renBC"))):
         keys = list(zip(*(tables[name].frame[k] for k in ("measure", "prediction", "component"))))
         assert keys == [(m, p, c) for m in ("PDF error", "pixel error", "PDF outside range, prediction",
                                             "PDF outside range, reference") for c in ("p", "q") for p in preds]
@@ -260,12 +261,46 @@ def test_table_6_4(exact):
     _, _, tables = exact
     t = tables["table_6_4"].frame
     assert list(t.columns) == ["approach"] + GROUP_COLS
-    assert list(t["approach"]) == ["tC vs CC", "tC vs AC", "tC vs BC"]
+    assert list(t["approach"]) == ["tC vs CC", "tC vs AC", "tC vs BC", "tC vs renAC", "tC vs renBC"]
     # integer ratio 2: a C pixel is exactly the mean of 2 x 2 A pixels, CPS at A is exact (the albedo is
     # constant in an A pixel): exact up to float32 storage.  Ratio 4/3: first-order error
     for c in GROUP_COLS[::2]:
         assert _row(t, approach="tC vs AC")[c] < FLOAT32_MSE, c
         assert _row(t, approach="tC vs BC")[c] > 1e3 * FLOAT32_MSE, c
+
+
+def test_rendered_rows_on_exact_data(exact):
+    """The rendered predictions on the shadow-free fixture (no camera recorded: orthographic): at the
+    integer ratio A→C each C pixel covers 2 × 2 A pixels of 2 × 2 sub-facets, one multijitter stratum
+    each (16 spp), so renAC is direct's AC up to float32 and the odd sample a mesh edge lets through
+    (bound 1e-4, a tenth of the noise-free tC vs CC); at 1.5 and 4/3 the sub-facets' linear
+    reconstruction removes most of the box weights' first-order error (test_predict_rendered has the
+    Monte Carlo statistics): renAB and renBC beat imaAB and BC.  The ren rows cover the far pixels the
+    rendering supports (the shadow border: fewer than imaAB's, more than half)."""
+    _, _, tables = exact
+    t1, t4 = tables["table_6_1"].frame, tables["table_6_4"].frame
+    for c in GROUP_COLS[::2]:
+        assert _row(t4, approach="tC vs renAC")[c] < 1e-4, c
+        assert _row(t1, approach="tB vs renAB")[c] < _row(t1, approach="tB vs imaAB")[c], c
+        assert _row(t4, approach="tC vs renBC")[c] < _row(t4, approach="tC vs BC")[c], c
+    assert _row(t1, approach="tB vs renAB")["overall_avg"] < 0.5 * _row(t1, approach="tB vs imaAB")["overall_avg"]
+    d = tables["table_6_1_detail"].frame
+    n_ren = d.loc[d["comparison"] == "tB vs renAB", "n_pixels"]
+    assert len(n_ren) == 3 * N_TEST_TILTS and ((n_ren < 32 * 32) & (n_ren > 16 * 32)).all()
+    assert "ren: the surface recovered" in tables["table_6_1"].caption
+
+
+def test_rendered_rows_can_be_switched_off(exact_dataset):
+    ds = datasets.load(exact_dataset)
+    res = ev.run(ds, ["6.3.2"], textures=["T1"], config={"render_prediction": False, "figure_textures": []})
+    t = ev.collect_tables(res)
+    assert "tB vs renAB" not in set(t["table_6_1_detail"].frame["comparison"])
+    assert "No ren rows: rendered predictions disabled" in t["table_6_1"].caption
+    with pytest.raises(ev.EvaluationError, match="render_prediction.*spp"):
+        ev.make_config({"render_prediction": {"spp": 0}})
+    with pytest.raises(ev.EvaluationError, match="unknown key"):
+        ev.make_config({"render_prediction": {"samples": 4}})
+    assert ev.make_config({"render_prediction": False})["render_prediction"]["enabled"] is False
 
 
 def test_truth_tables(exact):

@@ -83,7 +83,10 @@ def worlds(tmp_path_factory):
 def tables(worlds):
     from pbrtex import evaluation as ev
 
-    cfg = {"figure_textures": []}
+    # no rendered predictions: they need the camera model, which an imported database does not record
+    # (pbrtex.evaluation.rendered assumes orthographic; this set was rendered in perspective), so they
+    # would differ by design, not by the quantisation this module bounds
+    cfg = {"figure_textures": [], "render_prediction": False}
     ids = [i for i in ev.EXPERIMENTS if i.startswith(PREDICTION)]
     a = ev.run(worlds["direct"], ids, config=cfg)
     b = ev.run(worlds["imported"], ids, config=cfg)

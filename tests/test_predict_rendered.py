@@ -352,6 +352,19 @@ def test_frame_window_is_the_far_cameras_pixels(variant):
     assert ex2 - extra > 4 * se2
 
 
+def test_same_seed_same_image(variant):
+    """A rendered prediction is a function of its seed: bitwise equal for one seed (also after rendering
+    another light in between), different for another (independent sampler)."""
+    res = flat_result()
+    res.p[:] = np.linspace(-0.2, 0.2, 24)[None, :]
+    pr = predict.rendered_predictor(res, 1.5, view(24, "orthographic"), sampler="independent", variant=variant)
+    L1, L2 = light_vector(np.radians(20.0), ELEV), light_vector(np.radians(200.0), ELEV)
+    a = pr.predict(L1, seed=5)
+    pr.predict(L2, seed=5)
+    np.testing.assert_array_equal(pr.predict(L1, seed=5), a)
+    assert not np.array_equal(pr.predict(L1, seed=6), a, equal_nan=True)
+
+
 # --------------------------------------------------------------------- pure functions
 
 def test_subfacet_shading_keeps_the_pixel_mean_and_a_linear_field():

@@ -31,7 +31,9 @@ from pbrtex.evaluation import recognition as R
 ELEV = 55.0
 COLOUR = np.array([1.0, 0.85, 0.7])
 SIZE = 96  # pixels at A and at B
-CFG = {"recognition": {"subimage_size": 24}}  # B: 3x3 cells; A->B prediction (48 px): 2x2
+# B: 3x3 cells; A->B prediction (48 px): 2x2.  Rendered references only where a test asks for them
+# (rec_results): they triple the run time of these tiny sets (a scene per texture and distance pair)
+CFG = {"recognition": {"subimage_size": 24}, "render_prediction": False}
 
 
 def _surface(spec: dict, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -166,7 +168,7 @@ def rec_dataset(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def rec_results(rec_dataset):
-    res = run(datasets.load(rec_dataset), IDS, config=CFG)
+    res = run(datasets.load(rec_dataset), IDS, config={**CFG, "render_prediction": True})
     return res, collect_tables(res)
 
 
@@ -282,7 +284,7 @@ def test_tables_columns_and_rows_exact(rec_results):
     for name in ("table_6_7", "table_6_8"):
         f = tables[name].frame
         assert list(f.columns) == ["texture", "group", "best_texture", "best_illuminant", "model_texture",
-                                   "model_illuminant", "naive_texture"]
+                                   "model_illuminant", "naive_texture", "render_texture", "render_illuminant"]
         assert list(f["texture"]) == ["T1", "T2", "T3", "T4", "Overall"]
         assert list(f["group"]) == ["directional"] * 2 + ["isotropic"] * 2 + ["all"]
         vals = f.drop(columns=["texture", "group"]).to_numpy(float)
@@ -291,6 +293,12 @@ def test_tables_columns_and_rows_exact(rec_results):
                                                        "anisotropic_avg", "anisotropic_std", "overall_avg",
                                                        "overall_std"]
     assert list(tables["table_A_2"].frame["set"]) == ["Isotropic textures", "All textures"]
+    # the appendix again with a rendered model: same tables, same tests, the model source noted
+    for name in ("table_A_1", "table_A_2"):
+        assert list(tables[name + "_render"].frame.columns) == list(tables[name].frame.columns)
+        assert "model rendered" in " ".join(tables[name + "_render"].notes)
+    a, b = tables["table_A_1_tests_detail"].frame, tables["table_A_1_render_tests_detail"].frame
+    assert a[["texture", "tilt_deg", "patch"]].equals(b[["texture", "tilt_deg", "patch"]])
     names = {f.name for r in res.values() for f in r.figures}
     assert {"fig_6_7_confusion", "fig_6_8_confusion", "fig_6_7_tilt_confusion", "fig_6_11",
             "fig_A_5", "fig_A_2"} <= names
@@ -303,11 +311,16 @@ def test_protocol_counts_and_notes(rec_results):
     assert sorted(d["tilt_deg"].unique()) == [30, 60, 120, 150, 210, 240, 300, 330]
     m = d.loc[d["case"] == "model"]
     assert len(m) == 4 * 8 * 9  # 4 textures x 8 tilts x 9 sub-images
-    assert set(d["case"]) == {"best", "model", "naive"}
+    assert set(d["case"]) == {"best", "model", "naive", "render"}
+    # the rendered case follows the model's protocol: same test sub-images, same reference and training counts
+    r = d.loc[d["case"] == "render"]
+    assert r[["texture", "tilt_deg", "cell"]].reset_index(drop=True).equals(m[["texture", "tilt_deg", "cell"]]
+                                                                            .reset_index(drop=True))
     notes = " ".join(tables["table_6_7"].notes)
     assert "sub-images 24x24 px" in notes and "seed 0" in notes and "distances [1, 4, 7, 10, 13, 16, 19, 22]" in notes
     # model: 4 references x 4 textures; training 3 sub-images x 8 tilts x 4 textures
     assert "model: 16 references, 96 training sub-images" in notes
+    assert "render: 16 references, 96 training sub-images" in notes and "renBB" in notes
     # A->B: the 48-px prediction holds 2x2 cells, 3 drawn per training tilt
     assert "model: 16 references, 96 training sub-images" in " ".join(tables["table_6_8"].notes)
     assert "naive reference at tilt 0 deg at A" in " ".join(tables["table_6_8"].notes)
@@ -337,7 +350,7 @@ def test_best_and_model_perfect_on_separable_textures(tmp_path_factory, seed):
     if not (root / "manifest.json").exists():
         write_rec_dataset(root, textures=SEPARABLE)
     tables = collect_tables(run(datasets.load(root), ["6.4.1", "6.4.3"],
-                                config={"recognition": {"subimage_size": 24, "seed": seed}}))
+                                config={"recognition": {"subimage_size": 24, "seed": seed}, "render_prediction": False}))
     for name in ("table_6_7", "table_6_8"):
         f = tables[name].frame
         assert (f["best_texture"] == 100.0).all() and (f["model_texture"] == 100.0).all(), name
@@ -436,7 +449,7 @@ def test_appendix_a_tilt_estimate_turns_with_the_surface(tmp_path):
 
 def test_seed_recorded_and_reproducible(rec_dataset):
     ds = datasets.load(rec_dataset)
-    cfg = {"recognition": {"subimage_size": 24, "seed": 7}}
+    cfg = {"recognition": {"subimage_size": 24, "seed": 7}, "render_prediction": False}
     a = collect_tables(run(ds, ["6.4.1"], config=cfg))
     b = collect_tables(run(ds, ["6.4.1"], config=cfg))
     pd.testing.assert_frame_equal(a["table_6_7_detail"].frame, b["table_6_7_detail"].frame)
@@ -448,7 +461,7 @@ def test_seed_recorded_and_reproducible(rec_dataset):
 def test_distance_larger_than_subimage(rec_dataset):
     with pytest.raises(ValueError, match=r"distance B: GLCM distance\(s\) \[30\] do not fit in the 24-px"):
         run(datasets.load(rec_dataset), ["6.4.1"],
-            config={"recognition": {"subimage_size": 24, "distances": [1, 30]}})
+            config={"recognition": {"subimage_size": 24, "distances": [1, 30]}, "render_prediction": False})
 
 
 def test_images_too_small(tmp_path):
