@@ -334,3 +334,31 @@ def variant(request) -> str:
     yield request.param
     if request.param != "llvm_ad_rgb" and R.llvm_status()[0]:
         R.select_variant("llvm_ad_rgb")
+
+
+def smooth_tile(n: int = 160, s: float = 0.005, seed: int = 4, speckle: bool = True):
+    """A render tile (:class:`pbrtex.render.HeightTile`): a periodic sum of three sinusoids whose slopes
+    stay below tan 55° (no attached or cast shadow at elevation 55°), with an albedo of one chromaticity
+    (the CPS relighting is exact): a grey speckle per sample (``speckle``) or a smooth grey modulation.
+    Heights have mean 0."""
+    from pbrtex import render as R
+
+    rng = np.random.default_rng(seed)
+    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    x, y = j * s, -i * s
+    per = n * s
+    h, p, q = np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n))
+    for fx, fy in ((2, 1), (-1, 3), (4, 2)):
+        kx, ky = 2 * np.pi * fx / per, 2 * np.pi * fy / per
+        amp = 0.12 / np.hypot(kx, ky)
+        ph = rng.uniform(0, 2 * np.pi)
+        h += amp * np.sin(kx * x + ky * y + ph)
+        p += amp * kx * np.cos(kx * x + ky * y + ph)
+        q += amp * ky * np.cos(kx * x + ky * y + ph)
+    assert np.hypot(p, q).max() < np.tan(np.radians(ELEVATION_DEG)), "fixture surface would self-shadow"
+    if speckle:
+        grey = 1.0 + 0.4 * rng.uniform(-1, 1, (n, n, 1))
+    else:
+        grey = 1.0 + 0.3 * (np.sin(2 * np.pi * 3 * j / n + 1.0) * np.cos(2 * np.pi * 2 * i / n))[..., None]
+    alb = np.clip(np.array([0.55, 0.45, 0.3]) * grey, 0, 1)
+    return R.HeightTile((h - h.mean()).astype(np.float32), alb.astype(np.float32), s)

@@ -24,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from conftest import smooth_tile
 from pbrtex import cps, metrics, predict
 from pbrtex import render as R
 from pbrtex.conventions import light_vector
@@ -36,29 +37,6 @@ F = 0.01         # near footprint
 K = 2            # ratio
 SPP = 16
 OFF = (N - N // K) // 2   # the near view sits centred in the far view (common axis)
-
-
-def smooth_tile(n: int = 160, s: float = 0.005, seed: int = 4) -> R.HeightTile:
-    """Periodic sum of sinusoids (slopes < tan 55°: no attached or cast shadows at 55°)
-    with a grey speckled albedo (same chromaticity everywhere: the CPS relighting is exact)."""
-    rng = np.random.default_rng(seed)
-    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-    x, y = j * s, -i * s
-    per = n * s
-    h = np.zeros((n, n))
-    p = np.zeros((n, n))
-    q = np.zeros((n, n))
-    for fx, fy in ((2, 1), (-1, 3), (4, 2)):
-        kx, ky = 2 * np.pi * fx / per, 2 * np.pi * fy / per
-        amp = 0.12 / np.hypot(kx, ky)
-        ph = rng.uniform(0, 2 * np.pi)
-        h += amp * np.sin(kx * x + ky * y + ph)
-        p += amp * kx * np.cos(kx * x + ky * y + ph)
-        q += amp * ky * np.cos(kx * x + ky * y + ph)
-    assert np.hypot(p, q).max() < np.tan(ELEV)
-    grey = 1.0 + 0.4 * rng.uniform(-1, 1, (n, n, 1))
-    alb = np.clip(np.array([0.55, 0.45, 0.3]) * grey, 0, 1)
-    return R.HeightTile(h.astype(np.float32), alb.astype(np.float32), s)
 
 
 @pytest.fixture(scope="module")

@@ -23,6 +23,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from conftest import smooth_tile
 from pbrtex import cps, metrics, predict, relight, surface
 from pbrtex import render as R
 from pbrtex.conventions import light_vector, normal_from_gradient
@@ -32,30 +33,6 @@ pytestmark = pytest.mark.render
 ELEV = np.radians(55.0)
 F = 0.01                                   # near footprint
 PHOTOMETRIC = light_vector(np.radians([0.0, 90.0, 180.0, 270.0]), ELEV)
-
-
-def smooth_tile(n: int = 160, s: float = 0.005, seed: int = 4, speckle: bool = False) -> R.HeightTile:
-    """Periodic sum of sinusoids, slopes < tan 55° (no attached or cast shadow at elevation 55°), with
-    a smooth albedo (or a grey speckle per sample) of one chromaticity."""
-    rng = np.random.default_rng(seed)
-    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-    x, y = j * s, -i * s
-    per = n * s
-    h, p, q = np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n))
-    for fx, fy in ((2, 1), (-1, 3), (4, 2)):
-        kx, ky = 2 * np.pi * fx / per, 2 * np.pi * fy / per
-        amp = 0.12 / np.hypot(kx, ky)
-        ph = rng.uniform(0, 2 * np.pi)
-        h += amp * np.sin(kx * x + ky * y + ph)
-        p += amp * kx * np.cos(kx * x + ky * y + ph)
-        q += amp * ky * np.cos(kx * x + ky * y + ph)
-    assert np.hypot(p, q).max() < np.tan(ELEV)
-    if speckle:
-        grey = 1.0 + 0.4 * rng.uniform(-1, 1, (n, n, 1))
-    else:
-        grey = 1.0 + 0.3 * np.sin(2 * np.pi * 3 * j / n + 1.0)[..., None] * np.cos(2 * np.pi * 2 * i / n)[..., None]
-    alb = np.clip(np.array([0.55, 0.45, 0.3]) * grey, 0, 1)
-    return R.HeightTile((h - h.mean()).astype(np.float32), alb.astype(np.float32), s)
 
 
 def view(n: int, camera: str, k: float = 1.0) -> R.View:
@@ -107,7 +84,7 @@ def paired(p1: list[np.ndarray], p2: list[np.ndarray], ref: list[np.ndarray]) ->
 
 @pytest.fixture(scope="module")
 def smooth_near(variant):
-    tile = smooth_tile()
+    tile = smooth_tile(speckle=False)
     out = {"variant": variant, "tile": tile}
     for cam in ("orthographic", "perspective"):
         out[cam] = photometric_cps(tile, view(24, cam), variant)
@@ -141,7 +118,7 @@ def ortho48():
     if not ok:
         pytest.skip(f"llvm_ad_rgb unusable here: {msg}")
     R.select_variant("llvm_ad_rgb")
-    tile = smooth_tile()
+    tile = smooth_tile(speckle=False)
     return tile, photometric_cps(tile, view(48, "orthographic"), "llvm_ad_rgb")
 
 
@@ -329,7 +306,7 @@ def test_frame_window_is_the_far_cameras_pixels(variant):
     """The window of frame_view (principal point shifted, camera on the axis) renders the same rays as the
     full far camera's pixels [o, o + H'): a mesh rendered both ways agrees within Monte Carlo noise
     (one-pixel-shifted statistics do not), perspective with relief so that a wrong ray shows."""
-    tile = smooth_tile()
+    tile = smooth_tile(speckle=False)
     res = photometric_cps(tile, view(24, "perspective"), variant)
     v = view(24, "perspective")
     pr = predict.rendered_predictor(res, 2.0, v, border="view", sampler="independent", variant=variant)
