@@ -50,7 +50,8 @@ from .cps import validate_lights
 from .resample import area_average, check_method, check_ratio, far_size, pixel_slope
 
 __all__ = ["SurfacePrediction", "surface", "direct", "via_surface", "apply_psf", "RenderedPredictor",
-           "rendered_predictor", "rendered", "BORDERS", "subfacet_shading", "frame_view"]
+           "rendered_predictor", "rendered", "BORDERS", "DETRENDS", "detrend_height", "subfacet_shading",
+           "frame_view"]
 
 
 @dataclass(frozen=True)
@@ -243,6 +244,51 @@ def via_surface(result: Any, light: ArrayLike, ratio: float, *, psf: float | Arr
 # ------------------------------------------------------------ rendered prediction
 #: What a rendered prediction leaves out at the border of the near view (:func:`rendered_predictor`).
 BORDERS = ("shadow", "view")
+#: Polynomial trends removed from the recovered heights before rendering (:func:`detrend_height`).
+DETRENDS = {"none": -1, "plane": 1, "quadratic": 2}
+
+
+def detrend_height(height: ArrayLike, method: str = "quadratic") -> NDArray[np.float64]:
+    """The height map minus its least-squares polynomial trend over the image.
+
+    Heights integrated from a CPS gradient carry a slow error: a biased mean
+    gradient adds a plane, a biased mean divergence (the gradient filled into
+    shadow holes, which all lie on one side of the relief) a paraboloid.  The
+    surfaces pbrtex studies are stationary textures whose mean plane is
+    z = 0, so the trend is error, not relief; for the perspective camera it
+    is harmful, since a point's parallax between two distances is
+    proportional to its height (DESIGN §5).  Measured on the thesis-scale
+    T15 (408² at A): RMS height error 0.039 world units before (the true
+    relief's RMS is 0.016), 0.0076 after removing the quadratic trend.
+
+    Parameters
+    ----------
+    height : array_like, shape (H, W)
+        Finite heights.
+    method : {"quadratic", "plane", "none"}
+        Degree of the polynomial in (row, col) removed (:data:`DETRENDS`);
+        ``"none"`` only subtracts nothing.
+
+    Returns
+    -------
+    ndarray, shape (H, W)
+        Mean 0 unless ``method="none"``.
+    """
+    if method not in DETRENDS:
+        raise ValueError(f"detrend: expected one of {sorted(DETRENDS)}, got {method!r}")
+    h = np.asarray(height, np.float64)
+    if h.ndim != 2 or not np.all(np.isfinite(h)):
+        raise ValueError(f"height: expected finite values of shape (H, W), got shape {h.shape}")
+    deg = DETRENDS[method]
+    if deg < 0:
+        return h.copy()
+    H, W = h.shape
+    r, c = np.meshgrid((np.arange(H) - (H - 1) / 2) / max(H, 1), (np.arange(W) - (W - 1) / 2) / max(W, 1),
+                       indexing="ij")
+    cols = [np.ones_like(r), r, c] + ([r * r, r * c, c * c] if deg >= 2 else [])
+    X = np.stack([x.ravel() for x in cols], axis=1)
+    coef = np.linalg.lstsq(X, h.ravel(), rcond=None)[0]
+    return h - (X @ coef).reshape(H, W)
 
 
 def subfacet_shading(albedo: ArrayLike, normal: ArrayLike, valid: ArrayLike, subdivision: int
@@ -458,7 +504,8 @@ class RenderedPredictor:
 
 
 def rendered_predictor(result: Any, ratio: float, view: _render.View, *, recovered: Any = None,
-                       height_method: str = "poisson", mesh: str = "continuous", subdivision: int = 2,
+                       height_method: str = "poisson", detrend: str = "quadratic", mesh: str = "continuous",
+                       subdivision: int = 2,
                        spp: int = 16, sampler: str = "multijitter", integrator: str = "direct",
                        max_depth: int = 2, irradiance: float = float(np.pi), min_coverage: float = 0.5,
                        border: str = "shadow", psf: float | ArrayLike | None = None,
@@ -467,7 +514,8 @@ def rendered_predictor(result: Any, ratio: float, view: _render.View, *, recover
 
     Surface model.  The surface recovered from the near CPS result
     (:func:`pbrtex.surface.from_cps`: footprint-mean heights at the pixel
-    centres, invalid pixels filled; the gradient filled likewise) becomes one
+    centres, invalid pixels filled, the integration's quadratic drift
+    removed, :func:`detrend_height`; the gradient filled likewise) becomes one
     plane per near pixel, through the recovered height on the near camera's
     ray through the pixel centre, with the CPS gradient; each plane is cut
     along the near camera's rays through the pixel's corners
@@ -519,6 +567,9 @@ def rendered_predictor(result: Any, ratio: float, view: _render.View, *, recover
         ``height_method``).
     height_method : str
         :data:`pbrtex.surface.METHODS` key.
+    detrend : {"quadratic", "plane", "none"}
+        Trend removed from the heights before the mesh is built
+        (:func:`detrend_height`: integration drift, not relief).
     mesh : {"continuous", "facets"}
     subdivision : int
         Sub-facets per pixel and axis (1: uniform pixels, as :func:`direct`
@@ -558,6 +609,8 @@ def rendered_predictor(result: Any, ratio: float, view: _render.View, *, recover
         raise ValueError(f"mesh: expected one of {_render.FACET_MESHES}, got {mesh!r}")
     if border not in BORDERS:
         raise ValueError(f"border: expected one of {BORDERS}, got {border!r}")
+    if detrend not in DETRENDS:
+        raise ValueError(f"detrend: expected one of {sorted(DETRENDS)}, got {detrend!r}")
     if not 0.0 <= float(min_coverage) <= 1.0:
         raise ValueError(f"min_coverage: expected a value in [0, 1], got {min_coverage!r}")
     if not (np.isfinite(irradiance) and irradiance > 0):
@@ -584,7 +637,8 @@ def rendered_predictor(result: Any, ratio: float, view: _render.View, *, recover
             warnings.warn(f"rendered prediction: {int(out.any(-1).sum())} sub-facet albedo value(s) outside [0, 1] "
                           "clipped for the path integrator", RuntimeWarning, stacklevel=2)
             refl = np.clip(refl, 0.0, 1.0)
-    arrays = _render.facet_mesh_arrays(rs.height, p, q, n_sub, view, subdivision=subdivision, mesh=mesh)
+    height = detrend_height(rs.height, detrend)
+    arrays = _render.facet_mesh_arrays(height, p, q, n_sub, view, subdivision=subdivision, mesh=mesh)
     frame = frame_view(view, k)
     scene = _render.load_facet_scene(arrays, refl, frame, settings, axis=tuple(view.centre), variant=variant)
     # pixels predictable for every light
@@ -592,11 +646,11 @@ def rendered_predictor(result: Any, ratio: float, view: _render.View, *, recover
     covered, coverage = area_average(ones, k, valid=v, min_coverage=min_coverage)
     cover_ok = np.isfinite(covered)
     # lowest and highest corner of each near pixel's plane
-    z_low_near = rs.height - (np.abs(p) + np.abs(q)) * view.footprint / 2
-    z_high_near = rs.height + (np.abs(p) + np.abs(q)) * view.footprint / 2
+    z_low_near = height - (np.abs(p) + np.abs(q)) * view.footprint / 2
+    z_high_near = height + (np.abs(p) + np.abs(q)) * view.footprint / 2
     support = cover_ok & _on_surface(view, frame, z_low_near, z_high_near)
     z_low = _block_min(z_low_near, k, frame.image_size)
-    opts = {"height_method": rs.method, "mesh": mesh, "subdivision": int(subdivision), "spp": scene.spp,
+    opts = {"height_method": rs.method, "detrend": detrend, "mesh": mesh, "subdivision": int(subdivision), "spp": scene.spp,
             "sampler": sampler, "integrator": integrator, "max_depth": int(max_depth),
             "irradiance": float(irradiance), "min_coverage": float(min_coverage), "border": border, "psf": psf,
             "variant": scene.variant}

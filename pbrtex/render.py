@@ -1150,12 +1150,12 @@ def facet_mesh_arrays(height: ArrayLike, p: ArrayLike, q: ArrayLike, normal: Arr
     Uf = np.stack([U[:-1], U[1:]], -1)[None, :, None, :]                  # (1, sM, 1, 2)
     Vf = np.stack([V[:-1], V[1:]], -1)[:, None, :, None]                  # (sN, 1, 2, 1)
     pos = _on_ray(fview, Uf, Vf, zf)                                      # (sN, sM, 2, 2, 3)
-    verts = [pos.reshape(-1, 3)]
-    norms = [np.broadcast_to(nrm[:, :, None, None, :], (N, M, 2, 2, 3)).reshape(-1, 3)]
-    texs = [np.broadcast_to(tex[:, :, None, None, :], (N, M, 2, 2, 2)).reshape(-1, 2)]
-    base = (np.arange(N * M) * 4).reshape(N, M)
-    tl, tr, bl, br = base, base + 1, base + 2, base + 3                   # index 2b + a
-    faces = [np.stack([tl, bl, br], -1).reshape(-1, 3), np.stack([tl, br, tr], -1).reshape(-1, 3)]
+    verts = [pos.reshape(-1, 3).astype(np.float32)]
+    norms = [np.repeat(nrm.reshape(-1, 3).astype(np.float32), 4, axis=0)]
+    texs = [np.repeat(tex.reshape(-1, 2).astype(np.float32), 4, axis=0)]
+    tl = np.arange(0, 4 * N * M, 4, dtype=np.uint32)
+    tr, bl, br = tl + 1, tl + 2, tl + 3                                    # index 2b + a
+    faces = [np.stack([tl, bl, br], -1), np.stack([tl, br, tr], -1)]
     if mesh == "facets":
         n_v = 4 * N * M
         walls = []
@@ -1176,10 +1176,12 @@ def facet_mesh_arrays(height: ArrayLike, p: ArrayLike, q: ArrayLike, normal: Arr
             norms.append(n_w)
             texs.append(t_w)
             n_v += v_w.shape[0]
-    vertices = np.concatenate(verts).astype(np.float32)
-    return FacetMesh(vertices=vertices, faces=np.concatenate(faces).astype(np.uint32),
-                     normals=np.concatenate(norms).astype(np.float32),
-                     texcoords=np.concatenate(texs).astype(np.float32),
+    def cat(parts: list[NDArray[Any]], dtype: Any) -> NDArray[Any]:
+        return parts[0] if len(parts) == 1 else np.concatenate([x.astype(dtype, copy=False) for x in parts])
+
+    vertices = cat(verts, np.float32)
+    return FacetMesh(vertices=vertices, faces=cat(faces, np.uint32), normals=cat(norms, np.float32),
+                     texcoords=cat(texs, np.float32),
                      z_range=(float(vertices[:, 2].min()), float(vertices[:, 2].max())), n_clipped=n_clipped)
 
 

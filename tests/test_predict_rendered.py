@@ -269,7 +269,7 @@ def test_shadow_border_is_the_reach_toward_the_light(variant):
     res = flat_result()
     z = 0.02 * np.tan(ELEV)
     pr = predict.rendered_predictor(res, 2.0, view(24, "orthographic"), recovered=bump_surface(res, z),
-                                    variant=variant)
+                                    detrend="none", variant=variant)
     assert pr.z_range[1] == pytest.approx(z, rel=1e-6)
     b = pr.shadow_border(light_vector(0.0, ELEV))
     want = np.zeros((12, 12), bool)
@@ -291,12 +291,13 @@ def test_perspective_edge_flagged_only_with_relief_at_the_edge(variant):
     top and bottom edges also consult: 2k + 1 = 5 near pixels): the rightmost far column is not."""
     res = flat_result()
     v = view(24, "perspective")
-    pr = predict.rendered_predictor(res, 2.0, v, recovered=bump_surface(res, 0.0), border="view", variant=variant)
+    pr = predict.rendered_predictor(res, 2.0, v, recovered=bump_surface(res, 0.0), border="view", detrend="none",
+                                    variant=variant)
     assert pr.support.all()
     h = np.zeros(res.shape)
     h[6:18, -1] = 0.01                       # the right column raised, outside the corner bands
     rs = dataclasses.replace(bump_surface(res, 0.0), height=h)
-    pr = predict.rendered_predictor(res, 2.0, v, recovered=rs, border="view", variant=variant)
+    pr = predict.rendered_predictor(res, 2.0, v, recovered=rs, border="view", detrend="none", variant=variant)
     want = np.ones((12, 12), bool)
     want[:, -1] = False
     np.testing.assert_array_equal(pr.support, want)
@@ -409,6 +410,30 @@ def test_facet_walls_close_a_step():
     c = R.facet_mesh_arrays(h, np.zeros((1, 2)), np.zeros((1, 2)), up, v, mesh="continuous")
     on_edge = np.isclose(c.vertices[:, 0], 0.0, atol=1e-7)
     np.testing.assert_allclose(c.vertices[on_edge, 2], 0.01, atol=1e-7)
+
+
+def test_detrend_removes_exactly_the_polynomial():
+    """A quadratic in (row, col) plus a relief orthogonal to every polynomial of degree <= 2 on the grid
+    (the discrete orthogonal cubic in the row: Gram-Schmidt of r³ against 1, r, r²): "quadratic"
+    returns the relief exactly; "plane" leaves the curvature; "none" is the input."""
+    H, W = 12, 16
+    r, c = np.meshgrid(np.arange(H, dtype=float), np.arange(W, dtype=float), indexing="ij")
+    trend = 0.3 + 0.01 * r - 0.02 * c + 1e-3 * r * r - 2e-3 * r * c + 5e-4 * c * c
+    x = np.arange(H, dtype=float)
+    basis = [np.ones(H), x, x * x]
+    cubic = x ** 3
+    Q, _ = np.linalg.qr(np.stack(basis, 1))
+    cubic = cubic - Q @ (Q.T @ cubic)
+    relief = 0.05 * np.broadcast_to(cubic[:, None] / np.abs(cubic).max(), (H, W))
+    out = predict.detrend_height(trend + relief, "quadratic")
+    np.testing.assert_allclose(out, relief, atol=1e-12)
+    plane = predict.detrend_height(trend + relief, "plane")
+    assert np.abs(plane - relief).max() > 1e-2
+    np.testing.assert_array_equal(predict.detrend_height(trend, "none"), trend)
+    with pytest.raises(ValueError, match="detrend"):
+        predict.detrend_height(trend, "cubic")
+    with pytest.raises(ValueError, match="height"):
+        predict.detrend_height(np.full((3, 3), np.nan))
 
 
 def test_frame_view_geometry():

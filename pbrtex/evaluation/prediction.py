@@ -611,7 +611,7 @@ def _run_6_3_2(ctx: Context) -> Result:
 
 def _ren_caption(ctx: Context) -> str:
     """End of an image-table caption: what the ren rows are (or why they are missing)."""
-    why = _ren.unavailable(ctx)
+    why = _ren.unavailable(ctx, ctx.textures)
     if why is not None:
         return f". No ren rows: {why}."
     return (f". {_ren.describe(ctx)}; over the far pixels it predicts (NaN where the near view gives no support, "

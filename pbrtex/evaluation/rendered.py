@@ -56,6 +56,8 @@ RENDER_OPTIONS: dict[str, Option] = {
     "subdivision": Option(2, op.integer(1, 8), "sub-facets per pixel and axis (pbrtex.predict.subfacet_shading)"),
     "height_method": Option("poisson", op.choice(("poisson", "frankot_chellappa")),
                             "pbrtex.surface.integrate method"),
+    "detrend": Option("quadratic", op.choice(tuple(predict.DETRENDS)),
+                      "polynomial trend removed from the heights (integration drift)"),
     "border": Option("shadow", op.choice(predict.BORDERS),
                      "shadow: also NaN where a shadow from outside the near view could fall"),
     "seed": Option(0, op.integer(0), "master seed of the renders (stable_seed with texture, distances, light)"),
@@ -155,7 +157,7 @@ def predictor(ctx: Context, texture: str, near: str, far: str) -> predict.Render
     recovered = ctx.memo(("recovered", texture, near, opts["height_method"]),
                          lambda: _surface.from_cps(res, view.footprint, opts["height_method"]))
     pr = predict.rendered_predictor(
-        res, ratio, view, recovered=recovered, mesh=opts["mesh"], subdivision=opts["subdivision"],
+        res, ratio, view, recovered=recovered, detrend=opts["detrend"], mesh=opts["mesh"], subdivision=opts["subdivision"],
         spp=opts["spp"], sampler=opts["sampler"], integrator=opts["integrator"], max_depth=opts["max_depth"],
         irradiance=float(np.pi * ctx.white_radiance), min_coverage=float(popts.get("min_coverage", 0.5)),
         border=opts["border"], psf=popts.get("psf"), variant=opts["variant"])
@@ -209,6 +211,7 @@ def rendered_cps(ctx: Context, texture: str, near: str, far: str) -> _cps.CPSRes
 def describe(ctx: Context) -> str:
     """One line naming the rendered prediction's options (for table notes and captions)."""
     o = render_options(ctx.config)
-    return (f"ren: the surface recovered from the near CPS ({o['height_method']} heights) rendered by Mitsuba with "
+    return (f"ren: the surface recovered from the near CPS ({o['height_method']} heights, {o['detrend']} trend "
+            f"removed) rendered by Mitsuba with "
             f"the far camera ({o['mesh']} mesh, {o['subdivision']}x{o['subdivision']} sub-facets per pixel, "
             f"{o['integrator']} integrator, {o['spp']} spp {o['sampler']}, border {o['border']}, seed {o['seed']})")
