@@ -23,9 +23,10 @@ Usage::
     .venv/bin/python experiments/bench_rendered_prediction.py [--size 408] [--ratio 1.5] [--spp 16]
         [--texture T15] [--lights 12] [--threads 2] [--subdivision 2] [--mesh continuous]
 
-Measured (shared 2-core x86-64 machine, llvm_ad_rgb, --threads 2, T15, ratio 1.5, subdivision 2):
-see the commit message and docs/RESULTS.md; about 0.2 s per rendered prediction against 0.07 s for
-the direct one (ratio ~3), build ~5–7 s.
+Measured (shared 2-core x86-64 machine with a load average of about 5, llvm_ad_rgb, --threads 2,
+defaults: T15, 408², ratio 1.5, 16 spp, subdivision 2, continuous mesh, perspective): 0.23 s per
+rendered prediction against 0.057 s for the direct one (ratio 4.0); build 4.5 s, first render
+0.4 s; with the build spread over 24 lights 0.42 s per light.  Target met.
 """
 
 from __future__ import annotations
