@@ -35,8 +35,12 @@ from . import importer
 @click.option("--distances", default=None,
               help="Camera distance per label, e.g. A=1,B=1.5,C=2 (default: SRC/distances.csv, else A=1,B=1.5,C=2).")
 @click.option("--flatfield-normalise", type=click.Choice(["common", "per-light"]), default="common",
-              show_default=True, help="Normalise flat fields by the photometric lights' mean (equalises the "
-                                      "lights) or each by its own mean (spatial correction only).")
+              show_default=True, help="Normalise flat fields (or lights.csv intensities) by the photometric "
+                                      "lights' mean (equalises the lights) or each by its own mean (spatial "
+                                      "correction only).")
+@click.option("--white-balance/--no-white-balance", default=False, show_default=True,
+              help="Divide each flat-fielded (or intensity-corrected) image by its light colour instead of "
+                   "recording the colour in the manifest (pbrtex evaluate divides by it then).")
 @click.option("--max-light-deviation", "max_light_deviation_deg", type=float, default=20.0, show_default=True,
               help="Largest angle (degrees) between a measured light (lights.csv) and its nominal angles.")
 @click.option("--write-index", type=click.Path(path_type=Path), default=None,
@@ -45,12 +49,12 @@ from . import importer
 @click.option("--force", is_flag=True, help="Replace an existing pbrtex dataset at --out.")
 def import_(src: Path, out: Path | None, mapping: Path | None, gamma: str, bits: str, photometric_tilts: str,
             reference_tilts: str, photometric_elevation: float | None, distances: str | None,
-            flatfield_normalise: str, max_light_deviation_deg: float, write_index: Path | None,
+            flatfield_normalise: str, white_balance: bool, max_light_deviation_deg: float, write_index: Path | None,
             dry_run: bool, force: bool) -> None:
     """Convert the real-format database SRC (index.csv + images) into a pbrtex dataset.
 
-    Images are decoded to linear RGB, flat-fielded if SRC/flatfield.csv exists,
-    and written as EXR in the pbrtex layout with a manifest; nothing is written
+    Images are decoded to linear RGB, flat-fielded if SRC/flatfield.csv exists
+    (or divided by calibrated intensities, lights.csv r, g, b), and written as EXR in the pbrtex layout with a manifest; nothing is written
     unless the whole database validates.  See docs/IMPORT.md.
     """
     if out is None and not dry_run:
@@ -62,6 +66,7 @@ def import_(src: Path, out: Path | None, mapping: Path | None, gamma: str, bits:
         photometric_elevation_deg=photometric_elevation,
         distances=None if distances is None else importer.parse_distances(distances),
         flatfield_normalise=flatfield_normalise, max_light_deviation_deg=max_light_deviation_deg,
+        white_balance=white_balance,
     ).checked()
     if out is not None:
         importer.check_destination(out, force, protect=[src])
@@ -90,7 +95,7 @@ def import_(src: Path, out: Path | None, mapping: Path | None, gamma: str, bits:
 @click.command(name="export")
 @click.argument("dataset", type=click.Path(path_type=Path))
 @click.option("--out", "out", type=click.Path(path_type=Path), required=True,
-              help="Database folder to create (index.csv, distances.csv, lights.csv, images).")
+              help="Database folder to create (index.csv, distances.csv, lights.csv, masks.csv, images).")
 @click.option("--bits", type=click.Choice(["8", "16"]), default="8", show_default=True, help="Bit depth of the files.")
 @click.option("--gamma", default="srgb", show_default=True, help="Encoding: srgb, linear or a number g (V = linear**(1/g)).")
 @click.option("--format", "fmt", type=click.Choice(["png", "tiff"]), default="png", show_default=True)

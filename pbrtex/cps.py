@@ -33,7 +33,8 @@ Methods (``method=``):
        (the median over the 4 images is the pixel's typical brightness, robust
        to one shadowed or highlighted image) or ``g_k ≤ min_signal · G``
        (``G``: the 99th percentile over the pixels of ``max_j g_j``, the set's
-       white level), and **saturated** if any channel ``≥ saturated``;
+       white level), and **saturated** if any channel ``≥ saturated`` or
+       ``saturated_mask`` (an argument of :func:`solve`) marks it;
     2. two or more flagged → un-reconstructable (:attr:`Reason.MULTIPLE`);
        one flagged → solve from the other three (:attr:`Reason.DARK` /
        :attr:`Reason.SATURATED`);
@@ -124,7 +125,9 @@ __all__ = [
     "null_vector",
     "symmetric_gradient",
     "validate_lights",
+    "resolve_method",
     "dark_flags",
+    "saturation_flags",
     "white_level",
     "METHODS",
     "OPTIONS",
@@ -456,6 +459,24 @@ def dark_flags(grey: ArrayLike, dark: float = DEFAULT_DARK, min_signal: float = 
     return (g < dark * ref[None]) | (g <= min_signal * max(float(white), 0.0))
 
 
+def saturation_flags(images: ArrayLike, saturated: float = DEFAULT_SATURATED) -> NDArray[np.bool_]:
+    """The saturation flags of the Barsky–Petrou method: any channel ``≥ saturated``.
+
+    Parameters
+    ----------
+    images : array_like, shape (K, H, W, 3)
+        Linear RGB images as recorded (before any white balance: the clip
+        level applies to the recorded values).
+    saturated : float
+        Saturation level (:data:`DEFAULT_SATURATED`; ``np.inf`` flags nothing).
+
+    Returns
+    -------
+    ndarray of bool, shape (K, H, W)
+    """
+    return np.any(np.asarray(images) >= saturated, axis=-1)
+
+
 def _lstsq_b(pinv: NDArray[np.float64], I: NDArray[np.float64]) -> NDArray[np.float64]:
     """``b_c = pinv · I_c``: pinv (3, K), I (K, H, W, C) → (H, W, C, 3)."""
     return np.einsum("xk,khwc->hwcx", pinv, I, optimize=True)
@@ -529,7 +550,8 @@ def _solve_barsky_petrou(I: NDArray[np.float64], S: NDArray[np.float64], *,
                          light_colour: ArrayLike = (1.0, 1.0, 1.0),
                          colour_angle: float = DEFAULT_COLOUR_ANGLE,
                          shadow_rank: str = DEFAULT_SHADOW_RANK,
-                         white: float | None = None) -> CPSResult:
+                         white: float | None = None,
+                         saturated_mask: NDArray[np.bool_] | None = None) -> CPSResult:
     K, H, W, C = I.shape
     if shadow_rank not in ("facing", "deficit"):
         raise ValueError(f"shadow_rank: expected 'facing' or 'deficit', got {shadow_rank!r}")
@@ -557,7 +579,9 @@ def _solve_barsky_petrou(I: NDArray[np.float64], S: NDArray[np.float64], *,
     if white is None:
         white = white_level(I)
     dark_flag = dark_flags(g, dark, min_signal, white)
-    sat_flag = np.any(I >= saturated, axis=-1)
+    sat_flag = saturation_flags(I, saturated)
+    if saturated_mask is not None:
+        sat_flag |= saturated_mask
     flag = dark_flag | sat_flag
     nflag = flag.sum(axis=0)
     rel = _relative_residual(g, S)
@@ -649,15 +673,32 @@ METHODS: dict[str, Callable[..., CPSResult]] = {
     "barsky_petrou": _solve_barsky_petrou,
 }
 
-#: Options each method takes (its keyword-only parameters, less the internal ``white``).
+#: Keyword arguments :func:`solve` passes to a method itself (not options).
+_INTERNAL = ("white", "saturated_mask")
+
+#: Options each method takes (its keyword-only parameters, less the internal ``white`` and ``saturated_mask``).
 OPTIONS: dict[str, tuple[str, ...]] = {
-    name: tuple(n for n, p in inspect.signature(f).parameters.items() if p.kind is p.KEYWORD_ONLY and n != "white")
+    name: tuple(n for n, p in inspect.signature(f).parameters.items() if p.kind is p.KEYWORD_ONLY
+                and n not in _INTERNAL)
     for name, f in METHODS.items()
 }
 
 
+def resolve_method(method: str, k: int) -> str:
+    """The method :func:`solve` uses for ``method`` and ``k`` lights.
+
+    ``"auto"`` is ``"barsky_petrou"`` for K = 4 and ``"least_squares"``
+    otherwise; any other name must be in :data:`METHODS` (ValueError).
+    """
+    if method == "auto":
+        return "barsky_petrou" if k == 4 else "least_squares"
+    if method not in METHODS:
+        raise ValueError(f"method: unknown {method!r}; choose from {sorted(METHODS)} or 'auto'")
+    return method
+
+
 def solve(images: ArrayLike, lights: ArrayLike, *, method: str = "auto", mask: ArrayLike | None = None,
-          **options: Any) -> CPSResult:
+          saturated_mask: ArrayLike | None = None, **options: Any) -> CPSResult:
     """Colour photometric stereo.
 
     Parameters
@@ -675,6 +716,12 @@ def solve(images: ArrayLike, lights: ArrayLike, *, method: str = "auto", mask: A
         Pixels to solve; the others are invalid with :attr:`Reason.MASKED`
         (their image values, NaN included, are ignored, also for the white
         level of ``min_signal``).
+    saturated_mask : array_like of bool, shape (K, H, W), optional
+        Pixel-images known to be saturated (e.g. recorded at full-scale
+        codes on import, ``pbrtex.datasets.Dataset.saturation_mask``).
+        ``barsky_petrou`` flags them saturated in addition to its own test
+        (any channel ``≥ saturated``: the two are OR-ed); ``least_squares``,
+        which rejects nothing, ignores it.
     **options
         ``barsky_petrou`` only: ``dark`` (default :data:`DEFAULT_DARK`),
         ``min_signal`` (:data:`DEFAULT_MIN_SIGNAL`), ``saturated``
@@ -719,10 +766,14 @@ def solve(images: ArrayLike, lights: ArrayLike, *, method: str = "auto", mask: A
         if m.shape != np.shape(images)[1:3]:
             raise ValueError(f"mask: expected shape {np.shape(images)[1:3]} (H, W), got {m.shape}")
     I = _validate_images(images, S.shape[0], m)
-    if method == "auto":
-        method = "barsky_petrou" if S.shape[0] == 4 else "least_squares"
-    if method not in METHODS:
-        raise ValueError(f"method: unknown {method!r}; choose from {sorted(METHODS)} or 'auto'")
+    sm = None
+    if saturated_mask is not None:
+        sm = np.asarray(saturated_mask)
+        if sm.dtype != bool:
+            raise ValueError(f"saturated_mask: expected a boolean array, got dtype {sm.dtype}")
+        if sm.shape != I.shape[:3]:
+            raise ValueError(f"saturated_mask: expected shape {I.shape[:3]} (K, H, W), got {sm.shape}")
+    method = resolve_method(method, S.shape[0])
     if not OPTIONS[method] and options:
         raise ValueError(f"options: method {method!r} takes no options, got {sorted(options)}")
     unknown = set(options) - set(OPTIONS[method])
@@ -734,10 +785,14 @@ def solve(images: ArrayLike, lights: ArrayLike, *, method: str = "auto", mask: A
         options = dict(options, white=white_level(I, m))
     H = I.shape[1]
     rows = max(1, _BLOCK_PIXELS // max(I.shape[2], 1))
+    def block(r0: int, r1: int) -> CPSResult:
+        extra = {} if sm is None or method != "barsky_petrou" else {"saturated_mask": sm[:, r0:r1]}
+        return solver(I[:, r0:r1], S, **options, **extra)
+
     if H <= rows:
-        res = solver(I, S, **options)
+        res = block(0, H)
     else:  # large images: solve in row blocks (bounded memory)
-        parts = [solver(I[:, r0:r0 + rows], S, **options) for r0 in range(0, H, rows)]
+        parts = [block(r0, r0 + rows) for r0 in range(0, H, rows)]
         cat = {f: np.concatenate([getattr(r, f) for r in parts], axis=0) for f in _FIELDS}
         res = CPSResult(**cat, lights=S.copy(), method=method)
     if m is None or m.all():

@@ -9,6 +9,18 @@ Layout::
     OUT/<texture>/<distance>/truth/albedo.exr          R, G, B
     OUT/<texture>/<distance>/truth/normal.exr          X, Y, Z
     OUT/<texture>/<distance>/truth/lit_e055_t030.exr   channel Y (lit fraction)
+    OUT/<texture>/<distance>/masks/saturated_e055_t030.exr   channel Y: 1 = the image is saturated there
+    OUT/<texture>/<distance>/masks/region.exr          channel Y: 1 = inside the region to evaluate
+
+Masks (optional) are 0/1 float32 EXR maps of the images' size.  A *saturation
+mask* marks the pixels of one image where a channel was recorded at its
+full-scale code, before any flat field.  ``pbrtex import`` checks every
+integer image: its record says ``"saturated_pixels": n`` and, for n > 0, a
+mask file is listed (n = 0: no file, nothing saturated).  Records without the
+key were not checked (renders, float sources); photometric stereo then tests
+the values themselves (:meth:`Dataset.saturation_mask`).  A *region mask*
+marks the object or region of a texture and distance that photometric stereo
+and the error measures use (the rest is left out, CPS code 70).
 
 The manifest (``format: "pbrtex-dataset/1"``) holds::
 
@@ -26,9 +38,28 @@ The manifest (``format: "pbrtex-dataset/1"``) holds::
          "roles": ["test"], "sha256": "..."},
         {"path": "T1/A/truth/gradient.exr", "kind": "truth", "name": "gradient", ...},
         {"path": "T1/A/truth/lit_e055_t030.exr", "kind": "truth", "name": "lit",
-         "elevation_deg": 55.0, "tilt_deg": 30.0, ...}
+         "elevation_deg": 55.0, "tilt_deg": 30.0, ...},
+        {"path": "T1/A/masks/saturated_e055_t030.exr", "kind": "mask", "name": "saturated",
+         "texture": "T1", "distance": "A", "elevation_deg": 55.0, "tilt_deg": 30.0, ...},
+        {"path": "T1/A/masks/region.exr", "kind": "mask", "name": "region", "texture": "T1",
+         "distance": "A", ...}
       ]
     }
+
+Optional keys of an image record: ``"light"``, the measured unit light vector
+``[x, y, z]`` (:meth:`Dataset.light` prefers it to the nominal angles), and
+``"light_colour"``, the light's colour and relative strength ``[r, g, b]``
+(:meth:`Dataset.light_colour`): linear RGB factors, each > 0, by which this
+image's light differs from the dataset's nominal white light, i.e. a white
+Lambertian facet facing the light has radiance ``(E/π)·[r, g, b]`` where the
+nominal light gives ``E/π`` in every channel.  Absent means ``[1, 1, 1]``.  A
+coloured light of the nominal strength has ``mean(r, g, b) = 1`` (the
+convention of ``pbrtex import``, which normalises the recorded colours so
+that the mean over the channels of the photometric lights' mean colour is
+1).  ``pbrtex evaluate`` divides every image by its light colour before using
+it (exact for a Lambertian surface, ``I_c = colour_c · (E/π) ρ_c max(0, n̂·L)``),
+so photometric stereo and the error measures see white light of the nominal
+strength.
 
 Roles of an image: ``photometric`` (the CPS set), ``test``, ``reference``
 (the "best case" captured references at the reference tilts).
@@ -48,7 +79,8 @@ from numpy.typing import NDArray
 from . import io
 from .conventions import elevation_key_deg, image_key, tilt_key_deg
 
-__all__ = ["FORMAT", "DatasetError", "Dataset", "load", "image_relpath", "truth_relpath", "TRUTH_CHANNELS"]
+__all__ = ["FORMAT", "DatasetError", "Dataset", "load", "image_relpath", "truth_relpath", "mask_relpath",
+           "TRUTH_CHANNELS", "MASK_NAMES"]
 
 FORMAT = "pbrtex-dataset/1"
 MANIFEST = "manifest.json"
@@ -61,6 +93,10 @@ TRUTH_CHANNELS: dict[str, tuple[str, ...]] = {
     "normal": ("X", "Y", "Z"),
     "lit": ("Y",),
 }
+
+
+#: Names of the mask maps (channel Y, 1 = marked): ``saturated`` per image, ``region`` per texture and distance.
+MASK_NAMES: tuple[str, ...] = ("saturated", "region")
 
 
 class DatasetError(ValueError):
@@ -82,6 +118,18 @@ def truth_relpath(texture: str, distance: str, name: str,
     if name not in TRUTH_CHANNELS:
         raise ValueError(f"unknown truth map {name!r}; known: {sorted(TRUTH_CHANNELS)}")
     return f"{texture}/{distance}/truth/{name}.exr"
+
+
+def mask_relpath(texture: str, distance: str, name: str,
+                 elevation: float | None = None, tilt: float | None = None) -> str:
+    """Relative path of a mask; ``name='saturated'`` needs the image's light angles (radians)."""
+    if name == "saturated":
+        if elevation is None or tilt is None:
+            raise ValueError("mask 'saturated' needs elevation and tilt")
+        return f"{texture}/{distance}/masks/saturated_{image_key(elevation, tilt)}.exr"
+    if name != "region":
+        raise ValueError(f"unknown mask {name!r}; known: {list(MASK_NAMES)}")
+    return f"{texture}/{distance}/masks/region.exr"
 
 
 def _natural_key(name: str) -> list[tuple[int, int | str]]:
@@ -165,6 +213,49 @@ class Dataset:
             return v / np.linalg.norm(v)
         return light_vector(np.radians(rec["tilt_deg"]), np.radians(rec["elevation_deg"]))
 
+    def light_colour(self, texture: str, distance: str, tilt_deg: float,
+                     elevation_deg: float | None = None) -> NDArray[np.float64]:
+        """Colour and relative strength ``(3,)`` of an image's light (module docstring); white ``(1, 1, 1)`` if not recorded."""
+        rec = self._image_record(texture, distance, tilt_deg, elevation_deg)
+        c = rec.get("light_colour")
+        return np.ones(3) if c is None else np.asarray(c, np.float64)
+
+    def saturation_mask(self, texture: str, distance: str, tilt_deg: float,
+                        elevation_deg: float | None = None) -> NDArray[np.bool_] | None:
+        """Pixels ``(H, W)`` of an image recorded at full scale (True), or None if the dataset did not check.
+
+        An image whose record has ``"saturated_pixels"`` was checked (on
+        import): its mask file, or all False when that count is 0.  Other
+        images (renders, float sources) return None: only a threshold on
+        their values can tell.
+        """
+        rec = self._image_record(texture, distance, tilt_deg, elevation_deg)
+        if rec.get("saturated_pixels") is None:
+            return None
+        for r in self._records:
+            if (r["kind"] == "mask" and r.get("name") == "saturated" and r["texture"] == texture
+                    and r["distance"] == distance and _tkey(r["elevation_deg"], r["tilt_deg"])
+                    == _tkey(rec["elevation_deg"], rec["tilt_deg"])):
+                return self._read_mask(r)
+        if rec["saturated_pixels"]:
+            raise DatasetError(f"{self.root}: {rec['path']} has {rec['saturated_pixels']} saturated pixels but "
+                               "no saturation mask is listed")
+        if "size" not in rec:
+            return np.zeros(self.image(texture, distance, tilt_deg, elevation_deg).shape[:2], bool)
+        return np.zeros(tuple(rec["size"]), bool)
+
+    def region_mask(self, texture: str, distance: str) -> NDArray[np.bool_] | None:
+        """The region ``(H, W)`` to evaluate at a texture and distance (True inside), or None for all pixels."""
+        self._check_texture(texture)
+        for r in self._records:
+            if r["kind"] == "mask" and r.get("name") == "region" and r["texture"] == texture \
+                    and r["distance"] == distance:
+                return self._read_mask(r)
+        return None
+
+    def _read_mask(self, rec: dict[str, Any]) -> NDArray[np.bool_]:
+        return np.asarray(io.read_exr(self.root / rec["path"], "Y") > 0.5)
+
     @property
     def has_truth(self) -> bool:
         """True if any ground-truth map is recorded."""
@@ -215,9 +306,10 @@ class Dataset:
             raise DatasetError(f"unknown texture {texture!r}; dataset has {self.textures}")
 
     def _first(self, texture: str, distance: str) -> dict[str, Any]:
+        """The first image record of a texture and distance (images carry the camera distance)."""
         self._check_texture(texture)
         for r in self._records:
-            if r["texture"] == texture and r["distance"] == distance:
+            if r["kind"] == "image" and r["texture"] == texture and r["distance"] == distance:
                 return r
         raise DatasetError(f"texture {texture!r} has no distance {distance!r}; has {self.distances(texture)}")
 
@@ -294,10 +386,18 @@ def load(path: str | os.PathLike[str]) -> Dataset:
         for k in ("path", "kind", "texture", "distance"):
             if k not in r:
                 raise DatasetError(f"{mpath}: file record {i} lacks {k!r}")
+        if r["kind"] == "mask" and r.get("name") not in MASK_NAMES:
+            raise DatasetError(f"{mpath}: file record {i} ({r['path']}): mask name must be one of "
+                               f"{list(MASK_NAMES)}, got {r.get('name')!r}")
         needs = (("elevation_deg", "tilt_deg", "camera_distance") if r["kind"] == "image" else
-                 ("elevation_deg", "tilt_deg") if r.get("name") == "lit" else ())
+                 ("elevation_deg", "tilt_deg") if r.get("name") in ("lit", "saturated") else ())
         for k in needs:
             v = r.get(k)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or v != v:
                 raise DatasetError(f"{mpath}: file record {i} ({r['path']}): {k!r} must be a number, got {v!r}")
+        c = r.get("light_colour") if r["kind"] == "image" else None
+        if c is not None and not (isinstance(c, list) and len(c) == 3 and all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x) and x > 0 for x in c)):
+            raise DatasetError(f"{mpath}: file record {i} ({r['path']}): 'light_colour' must be 3 finite "
+                               f"numbers > 0 ([r, g, b]), got {c!r}")
     return Dataset(root=root, manifest=manifest, _records=records)

@@ -359,3 +359,58 @@ def test_mask_leaves_pixels_out(method):
         cps.solve(images, RIG, mask=mask[:-1])
     with pytest.raises(ValueError, match="mask"):
         cps.solve(images, RIG, mask=mask.astype(int))
+
+
+# ------------------------------------------------------------------ saturated_mask (issue 10, item 8)
+def test_saturated_mask_flags_pixel_images_or_ed_with_threshold(monkeypatch):
+    """A marked pixel-image is rejected as saturated (code 20 + k) and the pixel solved exactly from the
+    other three; a marked image plus one above the threshold is two flags (50).  Unmarked pixels are as
+    without the mask.  Solving in row blocks slices the mask with the images."""
+    p, q, n, albedo = smooth_scene(shape=(9, 10), slope=0.3, seed=11)
+    albedo = 0.5 * albedo  # every value below the threshold 1.0
+    images = lambertian(n, albedo, RIG)
+    sm = np.zeros(images.shape[:3], bool)
+    sm[2, 1, 3] = True            # image 2 at (1, 3): marked only
+    sm[0, 4, 4] = True            # image 0 at (4, 4): marked, and image 3 there is above the threshold
+    images[3, 4, 4] = 1.5
+    images[2, 1, 3] *= 1.8        # what the recorded mask is about: the value is wrong there,
+    assert images[2, 1, 3].max() < 1.0  # and the threshold does not see it
+    base = cps.solve(images, RIG, dark=0.0)
+    res = cps.solve(images, RIG, dark=0.0, saturated_mask=sm)
+    assert res.code[1, 3] == 22 and res.valid[1, 3]
+    np.testing.assert_allclose(res.normal[1, 3], n[1, 3], atol=1e-12)
+    np.testing.assert_allclose(res.albedo[1, 3], albedo[1, 3], atol=1e-12)
+    assert base.code[1, 3] != 22  # without the mask the cues had to explain it
+    assert res.code[4, 4] == 50 and not res.valid[4, 4]
+    assert base.code[4, 4] == 23
+    other = np.ones(res.shape, bool)
+    other[1, 3] = other[4, 4] = False
+    np.testing.assert_array_equal(res.code[other], base.code[other])
+    np.testing.assert_array_equal(res.normal[other], base.normal[other])
+    monkeypatch.setattr(cps, "_BLOCK_PIXELS", 20)  # 2 rows per block
+    blocked = cps.solve(images, RIG, dark=0.0, saturated_mask=sm)
+    np.testing.assert_array_equal(blocked.code, res.code)
+    # least squares rejects nothing and ignores the mask
+    ls = cps.solve(images, RIG, method="least_squares", saturated_mask=sm)
+    np.testing.assert_array_equal(ls.code, cps.solve(images, RIG, method="least_squares").code)
+
+
+def test_saturated_mask_checked_and_saturation_flags():
+    images = lambertian(*smooth_scene(shape=(3, 4))[2:], RIG)
+    with pytest.raises(ValueError, match=r"saturated_mask: expected shape \(4, 3, 4\)"):
+        cps.solve(images, RIG, saturated_mask=np.zeros((4, 3, 5), bool))
+    with pytest.raises(ValueError, match="saturated_mask: expected a boolean array"):
+        cps.solve(images, RIG, saturated_mask=np.zeros((4, 3, 4)))
+    img = np.zeros((2, 1, 2, 3))
+    img[0, 0, 1, 2] = 1.0
+    img[1, 0, 0, 0] = 0.999
+    assert cps.saturation_flags(img).tolist() == [[[False, True]], [[False, False]]]
+    assert not cps.saturation_flags(img, np.inf).any()
+
+
+def test_resolve_method():
+    assert cps.resolve_method("auto", 4) == "barsky_petrou"
+    assert cps.resolve_method("auto", 3) == "least_squares"
+    assert cps.resolve_method("least_squares", 4) == "least_squares"
+    with pytest.raises(ValueError, match="method: unknown 'nope'"):
+        cps.resolve_method("nope", 4)

@@ -11,6 +11,26 @@ photometric-stereo result of each texture and distance (:meth:`Context.cps`),
 computed once from the images whose role is ``photometric`` and reused by
 every experiment, prediction and recognition alike.
 
+Light colour, saturation and region masks (``pbrtex.datasets``)
+    Every image an experiment sees (:meth:`Context.image`) is divided by its
+    recorded light colour (:meth:`pbrtex.datasets.Dataset.light_colour`;
+    white when none is recorded, then the image is unchanged) and is NaN
+    outside the texture and distance's region mask, if the dataset has one.
+    For a Lambertian surface the division is exact
+    (``I_c = colour_c · (E/π) ρ_c max(0, n̂·L)``): the experiments, and the
+    colour cue of photometric stereo, see white light of the nominal
+    strength whatever the lights' colours, equal or different per light, and
+    relit predictions compare with white-balanced captures.  Photometric
+    stereo (:meth:`Context.cps`) solves only inside the region (outside:
+    code 70, invalid, so every measure built on its validity leaves those
+    pixels out, and the NaN images leave them out of the others) and flags
+    saturated pixel-images: for an image checked on import
+    (:meth:`~pbrtex.datasets.Dataset.saturation_mask`: the pixels at
+    full-scale codes, before any flat field, which moves the clip level
+    away from 1) the recorded mask, for any other image the threshold
+    ``config["cps"]["saturated"]`` on the values as stored, before the white
+    balance, since that is where a sensor clips.
+
 Requirements
     ``Experiment.requires`` is a set of tokens a texture must satisfy to take
     part: a distance label (``"A"``, ``"B"``, ``"C"``: the texture has
@@ -173,7 +193,8 @@ def make_config(config: Mapping[str, Any] | None) -> dict[str, Any]:
     for k in ("cps", "predict", "register"):
         if not isinstance(out[k], Mapping):
             raise EvaluationError(f"config[{k!r}]: expected a mapping of options, got {out[k]!r}")
-    cps_known = (_keyword_options(_cps.solve) - {"mask"}) | {o for opts in _cps.OPTIONS.values() for o in opts}
+    cps_known = (_keyword_options(_cps.solve) - {"mask", "saturated_mask"}) | {
+        o for opts in _cps.OPTIONS.values() for o in opts}
     for k, known in (("cps", cps_known), ("predict", _keyword_options(_predict.direct)),
                      ("register", _keyword_options(_register.find_shift) - {"valid_a", "valid_b"})):
         unknown = sorted(set(out[k]) - known)
@@ -302,8 +323,30 @@ class Context:
         return out
 
     def image(self, texture: str, distance: str, elevation_deg: float, tilt_deg: float) -> np.ndarray:
-        """Linear RGB image ``(H, W, 3)`` float64."""
+        """Linear RGB image ``(H, W, 3)`` float64, divided by its light colour, NaN outside the region mask.
+
+        See the module docstring; without a recorded colour or region mask
+        this is the image as stored.
+        """
+        return self._balanced(texture, distance, self._recorded(texture, distance, elevation_deg, tilt_deg),
+                              self.light_colour(texture, distance, elevation_deg, tilt_deg))
+
+    def _recorded(self, texture: str, distance: str, elevation_deg: float, tilt_deg: float) -> np.ndarray:
         return np.asarray(self.dataset.image(texture, distance, tilt_deg, elevation_deg), np.float64)
+
+    def _balanced(self, texture: str, distance: str, image: np.ndarray, colour: np.ndarray) -> np.ndarray:
+        if np.any(colour != 1.0):
+            image = image / colour
+        region = self.region(texture, distance)
+        return image if region is None else np.where(region[..., None], image, np.nan)
+
+    def light_colour(self, texture: str, distance: str, elevation_deg: float, tilt_deg: float) -> np.ndarray:
+        """``(3,)`` colour and relative strength of an image's light (white if not recorded)."""
+        return self.dataset.light_colour(texture, distance, tilt_deg, elevation_deg)
+
+    def region(self, texture: str, distance: str) -> np.ndarray | None:
+        """The region mask ``(H, W)`` of a texture and distance (True inside), None for the whole view (cached)."""
+        return self.memo(("region", texture, distance), lambda: self.dataset.region_mask(texture, distance))
 
     def light(self, texture: str, distance: str, elevation_deg: float, tilt_deg: float) -> np.ndarray:
         """Unit light vector of an image."""
@@ -317,16 +360,34 @@ class Context:
     def cps(self, texture: str, distance: str) -> _cps.CPSResult:
         """Photometric stereo of a texture at a distance, computed once per run.
 
-        From the images of role ``photometric`` and their recorded lights,
-        with the options ``config["cps"]``.
+        From the images of role ``photometric`` (:meth:`image`: divided by
+        their light colours), their recorded lights, the region mask
+        (``mask``), the recorded saturation masks (``saturated_mask``), with
+        the options ``config["cps"]``; see the module docstring.
         """
         def compute() -> _cps.CPSResult:
             ph = self.images(texture, distance, "photometric")
             if len(ph) < 3:
                 raise DatasetError(f"{texture}/{distance}: {len(ph)} photometric image(s), need >= 3")
-            imgs = np.stack([self.image(texture, distance, e, t) for e, t in ph])
+            raw = np.stack([self._recorded(texture, distance, e, t) for e, t in ph])
+            colours = np.stack([self.light_colour(texture, distance, e, t) for e, t in ph])
+            imgs = np.stack([self._balanced(texture, distance, im, c) for im, c in zip(raw, colours)])
             lights = self.photometric_lights(texture, distance)
-            return _cps.solve(imgs, lights, **self.config["cps"])
+            opts = dict(self.config["cps"])
+            method = _cps.resolve_method(opts.pop("method", "auto"), len(ph))
+            sat = None
+            if method == "barsky_petrou":
+                # per image: the mask recorded on import (full-scale codes), else the threshold on the
+                # recorded values (not on the white-balanced ones: the sensor clips what it records)
+                level = opts.get("saturated", _cps.DEFAULT_SATURATED)
+                if isinstance(level, bool) or not isinstance(level, (int, float)) or np.isnan(level):
+                    raise EvaluationError(f"config['cps']['saturated']: expected a number, got {level!r}")
+                masks = [self.dataset.saturation_mask(texture, distance, t, e) for e, t in ph]
+                sat = np.stack([_cps.saturation_flags(r[None], level)[0] if m is None else m
+                                for r, m in zip(raw, masks)])
+                opts["saturated"] = np.inf
+            return _cps.solve(imgs, lights, method=method, mask=self.region(texture, distance),
+                              saturated_mask=sat, **opts)
 
         return self.memo(("cps", texture, distance), compute)
 

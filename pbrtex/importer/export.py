@@ -28,8 +28,12 @@ def export_database(dataset: Dataset | str | os.PathLike[str], dst: str | os.Pat
     The inverse of :func:`import_database` up to quantisation: each image is
     clipped to ``[0, 1]``, encoded with ``gamma`` and quantised to ``bits``.
     ``index.csv`` carries the roles, ``distances.csv`` the camera distances
-    and footprints, ``lights.csv`` the measured lights if any.  Ground-truth
-    maps are not exported.
+    and footprints, ``lights.csv`` the measured lights (x, y, z) and the
+    light colours (r, g, b: :meth:`pbrtex.datasets.Dataset.light_colour`, for
+    every image when any has one) if any, ``masks.csv`` the region masks
+    (``<texture>/<distance>/mask.png``, 8-bit, 0 / 255) if any.  Ground-truth
+    maps and saturation masks are not exported (values at or above 1 become
+    full-scale codes, which the import marks as saturated again).
 
     Parameters
     ----------
@@ -68,6 +72,7 @@ def export_database(dataset: Dataset | str | os.PathLike[str], dst: str | os.Pat
         raise ValueError("export_database: no image selected")
     groups = {t: ds.manifest["textures"][t].get("group") for t in ds.textures}
     index_rows, dist_rows, light_rows = [], {}, []
+    coloured = any(r.get("light_colour") is not None for r in recs)
     clipped = n_px = 0
     ext = ".png" if fmt == "png" else ".tif"
     with _staged_folder(dst, force, "exporting") as tmp:
@@ -93,18 +98,31 @@ def export_database(dataset: Dataset | str | os.PathLike[str], dst: str | os.Pat
                 "texture": r["texture"], "distance": r["distance"],
                 "camera_distance": repr(float(r["camera_distance"])),
                 "footprint": "" if r.get("footprint") is None else repr(float(r["footprint"]))}
-            if r.get("light") is not None:
-                lx, ly, lz = (repr(float(v)) for v in r["light"])
-                light_rows.append({"texture": r["texture"], "distance": r["distance"],
-                                   "elevation_deg": _fmt_num(r["elevation_deg"]), "tilt_deg": _fmt_num(r["tilt_deg"]),
-                                   "x": lx, "y": ly, "z": lz})
+            if r.get("light") is not None or coloured:
+                row = {"texture": r["texture"], "distance": r["distance"],
+                       "elevation_deg": _fmt_num(r["elevation_deg"]), "tilt_deg": _fmt_num(r["tilt_deg"])}
+                if r.get("light") is not None:
+                    row.update(zip("xyz", (repr(float(v)) for v in r["light"])))
+                if coloured:
+                    row.update(zip("rgb", (repr(float(v)) for v in r.get("light_colour") or (1.0, 1.0, 1.0))))
+                light_rows.append(row)
         write_index(index_rows, tmp / "index.csv")
         cols = ["texture", "distance", "camera_distance"] + (
             ["footprint"] if any(d["footprint"] for d in dist_rows.values()) else [])
         _write_csv(tmp / "distances.csv", cols, dist_rows.values())
         if light_rows:
-            _write_csv(tmp / "lights.csv", ["texture", "distance", "elevation_deg", "tilt_deg", "x", "y", "z"],
-                       light_rows)
+            lcols = ["texture", "distance", "elevation_deg", "tilt_deg"] + (
+                ["x", "y", "z"] if any("x" in row for row in light_rows) else []) + (["r", "g", "b"] if coloured else [])
+            _write_csv(tmp / "lights.csv", lcols, light_rows)
+        mask_rows = []
+        for texture, distance in dist_rows:
+            region = ds.region_mask(texture, distance)
+            if region is not None:
+                rel = f"{texture}/{distance}/mask.png"
+                write_png(tmp / rel, np.where(region, 255, 0).astype(np.uint8))
+                mask_rows.append({"texture": texture, "distance": distance, "path": rel})
+        if mask_rows:
+            _write_csv(tmp / "masks.csv", ["texture", "distance", "path"], mask_rows)
     if clipped:
         warnings.warn(f"export_database: {clipped} of {n_px} sample values ({100 * clipped / n_px:.3g}%) were "
                       "outside [0, 1] and were clipped", UserWarning, stacklevel=2)

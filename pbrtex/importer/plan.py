@@ -1,7 +1,8 @@
 """Validation of a whole import before anything is written: :func:`plan_import`.
 
 The plan holds, per texture and distance, every image with its validated
-header, roles, camera distance, measured light and flat field.
+header, roles, camera distance, measured light, flat field or calibrated
+intensities, and the decoded region mask if one is given.
 """
 
 from __future__ import annotations
@@ -17,14 +18,14 @@ import numpy as np
 from .. import io, metrics
 from ..conventions import elevation_key_deg, light_vector, tilt_key_deg
 from ..datasets import image_relpath
-from .images import ImageInfo, probe_image
+from .images import ImageInfo, probe_image, read_image
 from .mapping import load_mapping, make_index
 from .tables import (DEFAULT_DISTANCES, DEFAULT_PHOTOMETRIC_TILTS_DEG, DEFAULT_REFERENCE_TILTS_DEG, ROLES,
                      DatabaseError, IndexRow, _match_side, _read_distances, _read_flatfields, _read_lights,
-                     _SideRow, _where, parse_distances, parse_index_rows, parse_tilts, read_index)
+                     _read_masks, _SideRow, _where, parse_distances, parse_index_rows, parse_tilts, read_index)
 from .values import parse_gamma
 
-__all__ = ["ImportOptions", "PlannedImage", "ImportPlan", "plan_import", "load_rows"]
+__all__ = ["ImportOptions", "PlannedImage", "PlannedMask", "ImportPlan", "plan_import", "load_rows"]
 
 _FLATFIELD_NORMALISE = ("common", "per-light")
 
@@ -52,6 +53,10 @@ class ImportOptions:
         See :func:`apply_flatfield`.
     max_light_deviation_deg : float
         Largest angle allowed between a measured light and its nominal angles.
+    white_balance : bool
+        Divide each corrected image by its light colour
+        (:func:`~pbrtex.importer.values.light_normalisers`) instead of
+        recording the colour in the manifest.
     """
 
     gamma: str | float = "srgb"
@@ -62,6 +67,7 @@ class ImportOptions:
     distances: Mapping[str, float] | None = None
     flatfield_normalise: str = "common"
     max_light_deviation_deg: float = 20.0
+    white_balance: bool = False
 
     def checked(self) -> "ImportOptions":
         """A copy with every value validated and normalised (ValueError on bad ones)."""
@@ -78,6 +84,8 @@ class ImportOptions:
             raise ValueError(f"flatfield_normalise must be one of {_FLATFIELD_NORMALISE}, got {self.flatfield_normalise!r}")
         if not (0 < float(self.max_light_deviation_deg) <= 180):
             raise ValueError(f"max_light_deviation_deg must be in (0, 180], got {self.max_light_deviation_deg}")
+        if not isinstance(self.white_balance, bool):
+            raise ValueError(f"white_balance must be True or False, got {self.white_balance!r}")
         d = None if self.distances is None else parse_distances(self.distances)
         return replace(self, gamma=parse_gamma(self.gamma), photometric_tilts_deg=ph, reference_tilts_deg=ref,
                        photometric_elevation_deg=None if pe is None else float(pe), distances=d,
@@ -97,11 +105,24 @@ class PlannedImage:
     light: tuple[float, float, float] | None = None
     flatfield: Path | None = None
     flatfield_info: ImageInfo | None = None
+    #: calibrated per-channel intensities (lights.csv r, g, b) and that row's line
+    intensity: tuple[float, float, float] | None = None
+    intensity_line: int | None = None
 
     @property
     def relpath(self) -> str:
         return image_relpath(self.row.texture, self.row.distance,
                              math.radians(self.row.elevation_deg), math.radians(self.row.tilt_deg))
+
+
+@dataclass
+class PlannedMask:
+    """The validated region mask of one texture and distance (masks.csv)."""
+
+    path: Path
+    given: str
+    line: int
+    mask: np.ndarray  # (H, W) bool, True inside
 
 
 @dataclass
@@ -118,6 +139,8 @@ class ImportPlan:
         ``{(texture, distance): [PlannedImage, ...]}`` sorted by tilt.
     config : dict
         What goes into the manifest's ``config``.
+    masks : dict
+        ``{(texture, distance): PlannedMask}`` for the groups with a region mask.
     """
 
     src: Path
@@ -125,6 +148,7 @@ class ImportPlan:
     textures: dict[str, dict[str, Any]]
     groups: dict[tuple[str, str], list[PlannedImage]]
     config: dict[str, Any] = field(default_factory=dict)
+    masks: dict[tuple[str, str], PlannedMask] = field(default_factory=dict)
 
     @property
     def images(self) -> list[PlannedImage]:
@@ -138,10 +162,12 @@ class ImportPlan:
         roles = {r: sum(r in im.roles for im in self.images) for r in ROLES}
         ff = sum(im.flatfield is not None for im in self.images)
         lt = sum(im.light is not None for im in self.images)
+        it = sum(im.intensity is not None for im in self.images)
         return (f"{n} images of {len(self.textures)} textures at distances "
                 + ", ".join(f"{d} ({cd[d]:g})" for d in dists)
                 + f"; roles: {roles['photometric']} photometric, {roles['test']} test, "
-                f"{roles['reference']} reference; {lt} measured lights; {ff} flat-fielded")
+                f"{roles['reference']} reference; {lt} measured lights; {ff} flat-fielded; "
+                f"{it} with calibrated intensities; {len(self.masks)} region masks")
 
 
 def _resolve(src: Path, rel: str) -> Path:
@@ -209,6 +235,13 @@ def plan_import(src: str | os.PathLike[str], options: ImportOptions | None = Non
     # ---- side tables
     lights = _read_lights(src / "lights.csv") if (src / "lights.csv").is_file() else []
     flats = _read_flatfields(src / "flatfield.csv") if (src / "flatfield.csv").is_file() else []
+    mask_rows = _read_masks(src / "masks.csv") if (src / "masks.csv").is_file() else []
+    # direction rows and intensity rows are matched independently (the most specific row of each kind wins)
+    dir_rows = [r for r in lights if r.values["light"] is not None]
+    int_rows = [r for r in lights if r.values["intensity"] is not None]
+    if int_rows and flats:
+        raise DatabaseError(f"{_where(src / 'lights.csv', int_rows[0].line)}: gives intensities (r, g, b) but "
+                            f"{src / 'flatfield.csv'} exists too: they are alternatives, use one of them")
     if opts.distances is not None:
         dist_rows = [_SideRow(0, (("texture", None), ("distance", k)), {"camera_distance": v, "footprint": None})
                      for k, v in opts.distances.items()]
@@ -240,7 +273,9 @@ def plan_import(src: str | os.PathLike[str], options: ImportOptions | None = Non
     used_lights: set[int] = set()
     used_flats: set[int] = set()
     used_dists: set[int] = set()
+    used_masks: set[int] = set()
     groups: dict[tuple[str, str], list[PlannedImage]] = {}
+    masks: dict[tuple[str, str], PlannedMask] = {}
     for g, rs in by_group.items():
         planned = []
         for r in rs:
@@ -253,8 +288,15 @@ def plan_import(src: str | os.PathLike[str], options: ImportOptions | None = Non
             used_dists.add(id(dr))
             im = PlannedImage(r, p, info, _infer_roles(r, opts, ph_elev[g]),
                               float(dr.values["camera_distance"]), dr.values["footprint"])
-            if lights:
-                lr = _match_side(lights, r, src / "lights.csv")
+            if int_rows:
+                ir = _match_side(int_rows, r, src / "lights.csv")
+                if ir is None:
+                    raise DatabaseError(f"{r.at}: no intensities (r, g, b) for this light in {src / 'lights.csv'} "
+                                        "(every image needs them when lights.csv gives any)")
+                used_lights.add(id(ir))
+                im.intensity, im.intensity_line = ir.values["intensity"], ir.line
+            if dir_rows:
+                lr = _match_side(dir_rows, r, src / "lights.csv")
                 if lr is not None:
                     used_lights.add(id(lr))
                     v = np.asarray(lr.values["light"])
@@ -302,8 +344,13 @@ def plan_import(src: str | os.PathLike[str], options: ImportOptions | None = Non
                    if len({elevation_key_deg(im.row.elevation_deg) for im in ph}) > 1 else ""))
         planned.sort(key=lambda im: (tilt_key_deg(im.row.tilt_deg), elevation_key_deg(im.row.elevation_deg)))
         groups[g] = planned
+        mr = _match_side(mask_rows, rs[0], src / "masks.csv") if mask_rows else None
+        if mr is not None:
+            used_masks.add(id(mr))
+            masks[g] = _region_mask(src, mr, first)
 
-    for table, used, name in ((lights, used_lights, "lights.csv"), (flats, used_flats, "flatfield.csv")):
+    for table, used, name in ((lights, used_lights, "lights.csv"), (flats, used_flats, "flatfield.csv"),
+                              (mask_rows, used_masks, "masks.csv")):
         for sr in table:
             if id(sr) not in used:
                 raise DatabaseError(f"{_where(src / name, sr.line)}: applies to no image of the index")
@@ -333,14 +380,44 @@ def plan_import(src: str | os.PathLike[str], options: ImportOptions | None = Non
         "distances": {d: ims[0].camera_distance for (_, d), ims in sorted(groups.items())},
         "distances_source": dist_src,
         "lights_csv": bool(lights),
+        "lights_intensities": bool(int_rows),
         "flatfield_csv": bool(flats),
-        "flatfield_normalise": opts.flatfield_normalise if flats else None,
+        "flatfield_normalise": opts.flatfield_normalise if flats or int_rows else None,
+        "white_balance": opts.white_balance,
+        "masks_csv": bool(mask_rows),
         "max_light_deviation_deg": opts.max_light_deviation_deg,
     }
-    for name in ("index.csv", "lights.csv", "flatfield.csv", "distances.csv"):
+    for name in ("index.csv", "lights.csv", "flatfield.csv", "masks.csv", "distances.csv"):
         if (src / name).is_file():
             config.setdefault("source_sha256", {})[name] = io.sha256_file(src / name)
-    return ImportPlan(src, opts, textures, groups, config)
+    return ImportPlan(src, opts, textures, groups, config, masks)
+
+
+def _region_mask(src: Path, row: _SideRow, first: PlannedImage) -> PlannedMask:
+    """Decode and check a region mask: same size as the images, binary (0 / full scale), not empty."""
+    given = row.values["path"]
+    path = _resolve(src, given)
+    where = f"{_where(src / 'masks.csv', row.line)} ({given})"
+    if not path.is_file():
+        raise DatabaseError(f"{where}: file not found: {path}")
+    try:
+        a, info = read_image(path)
+    except (ValueError, OSError, io.PbrtexIOError) as exc:
+        raise DatabaseError(f"{where}: {path} does not decode: {exc}") from None
+    h, w = first.info.shape
+    if info.shape != (h, w):
+        raise DatabaseError(f"{where}: mask is {info.shape[0]}×{info.shape[1]} but {first.row.at} is {h}×{w} "
+                            "(rows×cols); a mask must have the size of the images it selects from")
+    top = 1.0 if info.bits is None else float((1 << info.bits) - 1)
+    bad = ~((a == 0) | (a == top)) | (a != a[..., :1])
+    if bad.any():
+        r, c = (int(x) for x in np.argwhere(bad.any(axis=-1))[0])
+        raise DatabaseError(f"{where}: mask is not binary: pixel (row {r}, col {c}) is {a[r, c].tolist()} "
+                            f"(use 0 outside the region and {top:g} inside, equal in every channel)")
+    inside = a[..., 0] == top
+    if not inside.any():
+        raise DatabaseError(f"{where}: mask is empty (no pixel is inside the region)")
+    return PlannedMask(path, given, row.line, inside)
 
 
 def _probe_checked(path: Path, bits: int, where: str) -> ImageInfo:
@@ -379,8 +456,8 @@ def load_rows(src: str | os.PathLike[str], mapping: str | os.PathLike[str] | Map
     if (src / "index.csv").is_file():
         raise DatabaseError(f"{src / 'index.csv'}: exists, and a mapping was given too: use one of them")
     m = load_mapping(mapping)
-    exclude = [fr.values["path"] for fr in _read_flatfields(src / "flatfield.csv")] \
-        if (src / "flatfield.csv").is_file() else []
+    exclude = [fr.values["path"] for name, read in (("flatfield.csv", _read_flatfields), ("masks.csv", _read_masks))
+               if (src / name).is_file() for fr in read(src / name)]
     raw = make_index(src, m, exclude=exclude)
     rows = parse_index_rows([(i + 2, r) for i, r in enumerate(raw)], f"<index from {m['_where']}>")
     cfg: dict[str, Any] = {"mapping": {k: v for k, v in m.items() if not k.startswith("_")}}

@@ -1,7 +1,7 @@
 """The CSV tables of a real-format database: ``index.csv`` and the side tables.
 
 ``index.csv`` lists the images (:class:`IndexRow`); ``lights.csv``,
-``flatfield.csv`` and ``distances.csv`` are *side tables* whose rows apply to
+``flatfield.csv``, ``masks.csv`` and ``distances.csv`` are *side tables* whose rows apply to
 the images their key columns match (an empty key matches any value; the most
 specific row wins).  The format is specified in ``docs/IMPORT.md``.
 """
@@ -337,19 +337,58 @@ def _match_side(rows: Sequence[_SideRow], img: IndexRow, where: Path) -> _SideRo
     return top[0]
 
 
+def _optional_triple(r: Mapping[str, str], cols: str, w: str, what: str) -> list[float] | None:
+    """The three numbers of columns ``cols`` (e.g. ``"xyz"``), or None if all three are blank."""
+    given = [c for c in cols if r.get(c)]
+    if not given:
+        return None
+    if len(given) < 3:
+        missing = [c for c in cols if c not in given]
+        raise DatabaseError(f"{w}: give all of {', '.join(cols)} ({what}) or none; {', '.join(missing)} "
+                            f"{'is' if len(missing) == 1 else 'are'} empty")
+    return [_parse_float(r[c], c, w) for c in cols]
+
+
 def _read_lights(path: Path) -> list[_SideRow]:
+    """Rows of lights.csv: values ``light`` (unit vector or None) and ``intensity`` ((r, g, b) or None)."""
     out = []
-    for line, r in _read_csv(path, ("tilt_deg", "x", "y", "z"), ("texture", "distance", "elevation_deg")):
+    for line, r in _read_csv(path, ("tilt_deg",), ("texture", "distance", "elevation_deg", "x", "y", "z",
+                                                   "r", "g", "b")):
         w = _where(path, line)
         keys = _side_keys(r, w, ("texture", "distance", "elevation", "tilt"))
-        v = np.array([_parse_float(r[c], c, w) for c in "xyz"])
-        n = float(np.linalg.norm(v))
-        if n == 0:
-            raise DatabaseError(f"{w}: light vector is zero")
-        if v[2] <= 0:
-            raise DatabaseError(f"{w}: light vector has z = {v[2]} <= 0 (below the surface; "
-                                "L points from the surface to the light, z toward the camera)")
-        out.append(_SideRow(line, keys, {"light": (v / n).tolist()}))
+        light = None
+        xyz = _optional_triple(r, "xyz", w, "the light vector")
+        if xyz is not None:
+            v = np.array(xyz)
+            n = float(np.linalg.norm(v))
+            if n == 0:
+                raise DatabaseError(f"{w}: light vector is zero")
+            if v[2] <= 0:
+                raise DatabaseError(f"{w}: light vector has z = {v[2]} <= 0 (below the surface; "
+                                    "L points from the surface to the light, z toward the camera)")
+            light = (v / n).tolist()
+        rgb = _optional_triple(r, "rgb", w, "the light's relative intensity per channel")
+        if rgb is not None:
+            for c, v in zip("rgb", rgb):
+                if v <= 0:
+                    raise DatabaseError(f"{w}: {c} {r[c]!r} must be > 0 (the light's linear relative "
+                                        "intensity in that channel)")
+        if light is None and rgb is None:
+            raise DatabaseError(f"{w}: gives neither a light vector (x, y, z) nor intensities (r, g, b)")
+        out.append(_SideRow(line, keys, {"light": light, "intensity": None if rgb is None else tuple(rgb)}))
+    _check_side_dups(out, path)
+    return out
+
+
+def _read_masks(path: Path) -> list[_SideRow]:
+    """Rows of masks.csv: a region mask image per texture and distance (blank key = any)."""
+    out = []
+    for line, r in _read_csv(path, ("path",), ("texture", "distance")):
+        w = _where(path, line)
+        keys = _side_keys(r, w, ("texture", "distance"))
+        if not r["path"]:
+            raise DatabaseError(f"{w}: path is empty")
+        out.append(_SideRow(line, keys, {"path": r["path"]}))
     _check_side_dups(out, path)
     return out
 

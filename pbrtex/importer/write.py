@@ -18,11 +18,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import io
-from ..datasets import FORMAT, MANIFEST, Dataset, load
+from ..datasets import FORMAT, MANIFEST, Dataset, load, mask_relpath
 from .images import ImageInfo, read_image
 from .plan import ImportOptions, ImportPlan, load_rows, plan_import
 from .tables import DatabaseError
-from .values import apply_flatfield, decode_values, flatfield_gain
+from .values import apply_flatfield, decode_values, flatfield_gain, light_normalisers, saturated_codes
 
 __all__ = ["check_destination", "import_database", "write_plan"]
 
@@ -85,7 +85,9 @@ def check_destination(out: Path, force: bool, protect: Sequence[Path] = (), mark
                 raise DatabaseError(f"{out}: exists and is not {kind} (no {marker}); not replacing it even with --force")
 
 
-def _decode_file(path: Path, info: ImageInfo, opts: ImportOptions, where: str) -> NDArray[np.float32]:
+def _decode_file(path: Path, info: ImageInfo, opts: ImportOptions, where: str
+                 ) -> tuple[NDArray[np.float32], NDArray[np.bool_] | None]:
+    """Linear values of an image file and its pixels at full scale (None for float data)."""
     try:
         samples, got = read_image(path)
     except (ValueError, OSError, io.PbrtexIOError) as exc:
@@ -95,7 +97,7 @@ def _decode_file(path: Path, info: ImageInfo, opts: ImportOptions, where: str) -
     lin = decode_values(samples, info.bits, opts.gamma)
     if not np.all(np.isfinite(lin)):
         raise DatabaseError(f"{where}: {path} has non-finite values")
-    return lin
+    return lin, saturated_codes(samples, info.bits)
 
 
 def import_database(src: str | os.PathLike[str], out: str | os.PathLike[str], *,
@@ -148,33 +150,36 @@ def write_plan(plan: ImportPlan, out: str | os.PathLike[str], *, force: bool = F
     records: list[dict[str, Any]] = []
     with _staged_folder(out, force, "importing") as tmp:
         for (texture, distance), ims in plan.groups.items():
-            gains: dict[int, NDArray[np.float64]] = {}
-            flat_cache: dict[Path, NDArray[np.float32]] = {}
+            gains = _gains(ims, opts)
+            norms = colours = None
+            if gains:  # every image of the group has one (plan_import checks it)
+                norms, colours = light_normalisers([np.mean(gains[i], axis=(0, 1)) if np.ndim(gains[i]) == 3
+                                                    else gains[i] for i in range(len(ims))],
+                                                   ["photometric" in im.roles for im in ims], opts.flatfield_normalise)
             for i, im in enumerate(ims):
-                if im.flatfield is None:
-                    continue
-                fw = f"flat field of {im.row.at}"
-                if im.flatfield not in flat_cache:
-                    flat_cache[im.flatfield] = _decode_file(im.flatfield, im.flatfield_info, opts, fw)  # type: ignore[arg-type]
-                sin_e = im.light[2] if im.light is not None else math.sin(math.radians(im.row.elevation_deg))
-                try:
-                    gains[i] = flatfield_gain(flat_cache[im.flatfield], sin_e)
-                except ValueError:
-                    f = flat_cache[im.flatfield]
-                    raise DatabaseError(f"{fw}: {im.flatfield} has {int(np.sum(~(f > 0)))} pixel values <= 0; "
-                                        "a flat field must be > 0 everywhere") from None
-            common = None
-            if gains and opts.flatfield_normalise == "common":
-                common = np.mean([gains[i].mean(axis=(0, 1)) for i, im in enumerate(ims) if "photometric" in im.roles],
-                                 axis=0)
-            for i, im in enumerate(ims):
-                img = _decode_file(im.source, im.info, opts, im.row.at)
-                ffrec = None
-                if i in gains:
-                    norm = common if common is not None else gains[i].mean(axis=(0, 1))
-                    img = apply_flatfield(img, gains[i], norm)
-                    ffrec = {"path": _rel_or_abs(im.flatfield, plan.src), "sha256": io.sha256_file(im.flatfield),
-                             "normaliser": [float(x) for x in norm]}
+                img, sat = _decode_file(im.source, im.info, opts, im.row.at)
+                extra: dict[str, Any] = {}
+                if norms is not None and colours is not None:
+                    img = apply_flatfield(img, gains[i], norms[i])
+                    norm = [float(x) for x in norms[i]]
+                    if im.flatfield is not None:
+                        extra["flatfield"] = {"path": _rel_or_abs(im.flatfield, plan.src),
+                                              "sha256": io.sha256_file(im.flatfield), "normaliser": norm}
+                    else:
+                        extra["intensity"] = {"rgb": list(im.intensity or ()), "line": im.intensity_line,
+                                              "normaliser": norm}
+                    colour = [float(x) for x in colours[i]]
+                    if opts.white_balance:
+                        img = (img / colours[i]).astype(np.float32)
+                        extra["white_balance"] = colour
+                    else:
+                        extra["light_colour"] = colour
+                sat_rec = None
+                if sat is not None:
+                    extra["saturated_pixels"] = int(sat.sum())
+                    if sat.any():
+                        sat_rec = _write_mask(tmp, sat, texture, distance, "saturated",
+                                              im.row.elevation_deg, im.row.tilt_deg)
                 rel = im.relpath
                 io.write_exr(tmp / rel, {"RGB": img})
                 rec: dict[str, Any] = {
@@ -188,18 +193,60 @@ def write_plan(plan: ImportPlan, out: str | os.PathLike[str], *, force: bool = F
                 }
                 if im.light is not None:
                     rec["light"] = list(im.light)
-                if ffrec is not None:
-                    rec["flatfield"] = ffrec
+                rec.update(extra)
                 records.append(rec)
+                if sat_rec is not None:
+                    records.append(sat_rec)
                 done += 1
                 if progress is not None:
                     progress(done, total)
+            pm = plan.masks.get((texture, distance))
+            if pm is not None:
+                mrec = _write_mask(tmp, pm.mask, texture, distance, "region")
+                mrec["source"] = {"path": pm.given, "sha256": io.sha256_file(pm.path), "line": pm.line}
+                records.append(mrec)
         manifest = {
             "format": FORMAT, "source": "import", "config": plan.config, "seeds": {},
             "versions": io.versions(), "variant": None, "textures": plan.textures, "files": records,
         }
         io.write_json(tmp / MANIFEST, manifest)
     return load(out)
+
+
+def _gains(ims: Sequence[Any], opts: ImportOptions) -> dict[int, NDArray[np.float64]]:
+    """Gain of each image of a group: flat field / sin ε ``(H, W, 3)``, or the intensities ``(3,)``; {} if none."""
+    gains: dict[int, NDArray[np.float64]] = {}
+    flat_cache: dict[Path, NDArray[np.float32]] = {}
+    for i, im in enumerate(ims):
+        if im.intensity is not None:
+            gains[i] = np.asarray(im.intensity, np.float64)
+        if im.flatfield is None:
+            continue
+        fw = f"flat field of {im.row.at}"
+        if im.flatfield not in flat_cache:
+            flat_cache[im.flatfield] = _decode_file(im.flatfield, im.flatfield_info, opts, fw)[0]
+        sin_e = im.light[2] if im.light is not None else math.sin(math.radians(im.row.elevation_deg))
+        try:
+            gains[i] = flatfield_gain(flat_cache[im.flatfield], sin_e)
+        except ValueError:
+            f = flat_cache[im.flatfield]
+            raise DatabaseError(f"{fw}: {im.flatfield} has {int(np.sum(~(f > 0)))} pixel values <= 0; "
+                                "a flat field must be > 0 everywhere") from None
+    return gains
+
+
+def _write_mask(tmp: Path, mask: NDArray[np.bool_], texture: str, distance: str, name: str,
+                elevation_deg: float | None = None, tilt_deg: float | None = None) -> dict[str, Any]:
+    """Write a 0/1 mask (channel Y) and return its manifest record (``saturated``: with the image's angles)."""
+    ang: dict[str, float] = {}
+    rad: tuple[float, ...] = ()
+    if elevation_deg is not None and tilt_deg is not None:
+        ang = {"elevation_deg": float(elevation_deg), "tilt_deg": float(tilt_deg)}
+        rad = (math.radians(elevation_deg), math.radians(tilt_deg))
+    rel = mask_relpath(texture, distance, name, *rad)
+    io.write_exr(tmp / rel, {"Y": mask.astype(np.float32)})
+    return {"path": rel, "kind": "mask", "name": name, "texture": texture, "distance": distance, **ang,
+            "size": list(mask.shape), "n_pixels": int(mask.sum()), "sha256": io.sha256_file(tmp / rel)}
 
 
 def _rel_or_abs(p: Path, root: Path) -> str:
