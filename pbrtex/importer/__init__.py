@@ -5,15 +5,18 @@ tables (the format is specified in ``docs/IMPORT.md``)::
 
     SRC/index.csv        one row per image: texture, group, distance,
                          elevation_deg, tilt_deg, path [, roles]
-    SRC/lights.csv       optional: measured light vectors
+    SRC/lights.csv       optional: measured light vectors, calibrated intensities (r, g, b)
     SRC/flatfield.csv    optional: flat-field (white reference) image per light
+    SRC/masks.csv        optional: region mask image per texture and distance
     SRC/distances.csv    optional: camera distance (and pixel footprint) per label
 
 :func:`import_database` validates all of it first (headers of every image
 included; PNG and EXR images are decoded for that), then decodes each image
 to linear float32 RGB (sRGB or a stated gamma, integer codes scaled by the
-declared bit depth), divides by the normalised flat field of its light, and
-writes the DESIGN §3 layout with a ``pbrtex-dataset/1`` manifest into a
+declared bit depth), records the pixels at full-scale codes, divides by the
+normalised flat field (or calibrated intensities) of its light, records the
+light's resulting colour (or divides by it, ``white_balance``), and writes
+the DESIGN §3 layout with a ``pbrtex-dataset/1`` manifest into a
 temporary folder next to the destination, which is renamed into place only
 when everything succeeded.  Ground-truth maps are simply absent.
 
