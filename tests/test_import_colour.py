@@ -13,7 +13,6 @@ CPS result as the dataset itself within a bound derived from the 16-bit LSB.
 from __future__ import annotations
 
 import math
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -41,32 +40,27 @@ def assert_nothing_written(out: Path):
     assert [p.name for p in out.parent.iterdir() if p.name.startswith(f".{out.name}.")] == []
 
 
-def write_db(src: Path, images: dict, *, rgb: dict | None = None, flats: dict | None = None, ext="exr",
-             bits=16, extra_rows=()) -> None:
+def write_db(src: Path, images: dict, *, rgb: dict | None = None, flats: dict | None = None, ext="exr") -> None:
     """A one-texture (T1/A) database: ``images`` {tilt: linear (H, W, 3) or integer codes}."""
     src.mkdir(parents=True, exist_ok=True)
-    rows = []
-    for t, img in images.items():
-        rel = f"img_{t:03d}.{ext}"
+
+    def put(stem: str, t: int, img: np.ndarray) -> str:
+        rel = f"{stem}_{t:03d}.{ext}"
         if ext == "exr":
             io.write_exr(src / rel, {"RGB": img})
         else:
             importer.write_png(src / rel, img)
-        rows.append({"texture": "T1", "distance": "A", "elevation_deg": 55, "tilt_deg": t, "path": rel})
-    importer.write_index(list(rows) + list(extra_rows), src / "index.csv")
+        return rel
+
+    rows = [{"texture": "T1", "distance": "A", "elevation_deg": 55, "tilt_deg": t, "path": put("img", t, img)}
+            for t, img in images.items()]
+    importer.write_index(rows, src / "index.csv")
     if rgb is not None:
         importer._write_csv(src / "lights.csv", ["tilt_deg", "r", "g", "b"],
                             [{"tilt_deg": t, "r": c[0], "g": c[1], "b": c[2]} for t, c in rgb.items()])
     if flats is not None:
-        frows = []
-        for t, f in flats.items():
-            rel = f"flat_{t:03d}.{ext}"
-            if ext == "exr":
-                io.write_exr(src / rel, {"RGB": f})
-            else:
-                importer.write_png(src / rel, f)
-            frows.append({"tilt_deg": t, "path": rel})
-        importer._write_csv(src / "flatfield.csv", ["tilt_deg", "path"], frows)
+        importer._write_csv(src / "flatfield.csv", ["tilt_deg", "path"],
+                            [{"tilt_deg": t, "path": put("flat", t, f)} for t, f in flats.items()])
 
 
 def record(ds, tilt):

@@ -281,19 +281,15 @@ def plan_import(src: str | os.PathLike[str], options: ImportOptions | None = Non
         for r in rs:
             p = _resolve(src, r.path)
             info = _probe_checked(p, opts.bits, r.at)
-            dr = _match_side(dist_rows, r, dist_where)
-            if dr is None:
-                raise DatabaseError(f"{r.at}: no camera distance for distance label {r.distance!r} in {dist_where} "
-                                    "(give --distances LABEL=VALUE,... or a distances.csv row)")
-            used_dists.add(id(dr))
+            dr = _required(dist_rows, r, dist_where, used_dists,
+                           f"no camera distance for distance label {r.distance!r} in {dist_where} "
+                           "(give --distances LABEL=VALUE,... or a distances.csv row)")
             im = PlannedImage(r, p, info, _infer_roles(r, opts, ph_elev[g]),
                               float(dr.values["camera_distance"]), dr.values["footprint"])
             if int_rows:
-                ir = _match_side(int_rows, r, src / "lights.csv")
-                if ir is None:
-                    raise DatabaseError(f"{r.at}: no intensities (r, g, b) for this light in {src / 'lights.csv'} "
-                                        "(every image needs them when lights.csv gives any)")
-                used_lights.add(id(ir))
+                ir = _required(int_rows, r, src / "lights.csv", used_lights,
+                               f"no intensities (r, g, b) for this light in {src / 'lights.csv'} "
+                               "(every image needs them when lights.csv gives any)")
                 im.intensity, im.intensity_line = ir.values["intensity"], ir.line
             if dir_rows:
                 lr = _match_side(dir_rows, r, src / "lights.csv")
@@ -310,11 +306,9 @@ def plan_import(src: str | os.PathLike[str], options: ImportOptions | None = Non
                             "z toward the camera)")
                     im.light = tuple(float(x) for x in v)  # type: ignore[assignment]
             if flats:
-                fr = _match_side(flats, r, src / "flatfield.csv")
-                if fr is None:
-                    raise DatabaseError(f"{r.at}: no flat field for this light in {src / 'flatfield.csv'} "
-                                        "(every image needs one when flatfield.csv exists)")
-                used_flats.add(id(fr))
+                fr = _required(flats, r, src / "flatfield.csv", used_flats,
+                               f"no flat field for this light in {src / 'flatfield.csv'} "
+                               "(every image needs one when flatfield.csv exists)")
                 fp = _resolve(src, fr.values["path"])
                 fw = f"{_where(src / 'flatfield.csv', fr.line)} ({fr.values['path']})"
                 finfo = _probe_checked(fp, opts.bits, fw)
@@ -391,6 +385,15 @@ def plan_import(src: str | os.PathLike[str], options: ImportOptions | None = Non
         if (src / name).is_file():
             config.setdefault("source_sha256", {})[name] = io.sha256_file(src / name)
     return ImportPlan(src, opts, textures, groups, config, masks)
+
+
+def _required(rows: Sequence[_SideRow], img: IndexRow, where: Path, used: set[int], missing: str) -> _SideRow:
+    """The side-table row that applies to an image, which must exist (``missing``: the message's reason)."""
+    sr = _match_side(rows, img, where)
+    if sr is None:
+        raise DatabaseError(f"{img.at}: {missing}")
+    used.add(id(sr))
+    return sr
 
 
 def _region_mask(src: Path, row: _SideRow, first: PlannedImage) -> PlannedMask:
