@@ -99,6 +99,16 @@ def test_rgb_intensities_common_per_light_and_white_balance(tmp_path, white_imag
         np.testing.assert_allclose(ds3.image("T1", "A", t), b * S_HAND, rtol=2e-6)
         assert ds3.light_colour("T1", "A", t).tolist() == [1.0, 1.0, 1.0]
         np.testing.assert_allclose(record(ds3, t)["white_balance"], COMMON_HAND, rtol=1e-12)
+    from click.testing import CliRunner
+
+    from pbrtex.cli import main
+
+    res = CliRunner().invoke(main, ["import", str(src), "--out", str(tmp_path / "wb_cli"), "--white-balance"])
+    assert res.exit_code == 0, res.output
+    assert "5 with calibrated intensities" in res.stderr
+    ds4 = datasets.load(tmp_path / "wb_cli")
+    assert ds4.manifest["config"]["white_balance"] is True
+    np.testing.assert_array_equal(ds4.image("T1", "A", 30), ds3.image("T1", "A", 30))
 
 
 def test_flat_fields_record_the_same_colour(tmp_path, white_images):

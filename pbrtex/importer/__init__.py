@@ -44,11 +44,12 @@ from . import export, images, mapping, plan, tables, values, write
 from .export import export_database
 from .images import IMAGE_EXTENSIONS, ImageInfo, probe_image, read_image, write_png
 from .mapping import load_mapping, make_index
-from .plan import ImportOptions, ImportPlan, PlannedImage, load_rows, plan_import
+from .plan import ImportOptions, ImportPlan, PlannedImage, PlannedMask, load_rows, plan_import
 from .tables import (  # noqa: F401 (_write_csv: tests write side tables with it)
     DEFAULT_DISTANCES, DEFAULT_PHOTOMETRIC_TILTS_DEG, DEFAULT_REFERENCE_TILTS_DEG, INDEX_COLUMNS, ROLES,
     DatabaseError, IndexRow, _write_csv, parse_distances, parse_index_rows, parse_tilts, read_index, write_index)
-from .values import apply_flatfield, decode_values, encode_values, flatfield_gain, parse_gamma
+from .values import (apply_flatfield, decode_values, encode_values, flatfield_gain, light_normalisers, parse_gamma,
+                     saturated_codes)
 from .write import check_destination, import_database, write_plan
 
 #: Every public name of the topics, importable from here.

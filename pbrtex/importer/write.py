@@ -153,9 +153,9 @@ def write_plan(plan: ImportPlan, out: str | os.PathLike[str], *, force: bool = F
             gains = _gains(ims, opts)
             norms = colours = None
             if gains:  # every image of the group has one (plan_import checks it)
-                norms, colours = light_normalisers([np.mean(gains[i], axis=(0, 1)) if np.ndim(gains[i]) == 3
-                                                    else gains[i] for i in range(len(ims))],
-                                                   ["photometric" in im.roles for im in ims], opts.flatfield_normalise)
+                means = [gains[i].mean(axis=(0, 1)) if gains[i].ndim == 3 else gains[i] for i in range(len(ims))]
+                norms, colours = light_normalisers(means, ["photometric" in im.roles for im in ims],
+                                                   opts.flatfield_normalise)
             for i, im in enumerate(ims):
                 img, sat = _decode_file(im.source, im.info, opts, im.row.at)
                 extra: dict[str, Any] = {}
