@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import colourspace, render
+from . import sensor as sensor_model
 from .conventions import image_key, light_vector
 
 __all__ = [
@@ -65,7 +66,8 @@ class SensorModel:
     ``Poisson(gain · s)/gain`` (none when ``gain`` is None); Gaussian read
     noise of ``read_noise`` electrons (full-scale units without ``gain``);
     clipping to ``[0, 1]``; gamma encoding and quantisation to
-    ``bits`` bits (None = float); decoded back to linear radiance.
+    ``bits`` bits (None = float); decoded back to linear radiance.  Optional
+    vignetting and per-channel raw sensitivities (white-balanced in the camera).
 
     Attributes
     ----------
@@ -80,6 +82,19 @@ class SensorModel:
     gamma : "linear", "srgb" or float
         Encoding around the quantisation: linear, the sRGB curve
         (IEC 61966-2-1), or a power law ``y = s ** (1/g)`` with g > 0.
+    vignetting : "cos4", "radial" or None
+        Lens falloff applied to the signal before the noise
+        (:func:`pbrtex.sensor.vignetting_gain`); None: none.
+    vignetting_corner : float or None
+        Relative illumination at the image corners, in (0, 1].  For
+        ``"cos4"`` a rig file may omit it: it is then the natural vignetting
+        of the rig's perspective camera, ``cos⁴`` of the corner ray's angle
+        (:func:`pbrtex.sensor.cos4_corner` of ``image_size`` and ``fov_deg``),
+        and the resolved value is what the manifest records.
+    gain_rgb : (float, float, float)
+        Relative raw sensitivities of the R, G, B channels in (0, 1]; the
+        camera white balances them back, so they change the noise per channel,
+        not the mean (:mod:`pbrtex.sensor`).
     """
 
     exposure: float = 1.0
@@ -87,6 +102,9 @@ class SensorModel:
     read_noise: float = 0.0
     bits: int | None = None
     gamma: str | float = "linear"
+    vignetting: str | None = None
+    vignetting_corner: float | None = None
+    gain_rgb: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -397,7 +415,7 @@ def _validate(raw: Mapping[str, Any], sources: Mapping[str, str]) -> Rig:
     truth = ck.integer("truth_samples", d["truth_samples"], lo=1)
     irradiance = ck.number("irradiance", d["irradiance"], lo=0.0, lo_open=True)
     margin = ck.number("margin", d["margin"], lo=0.0)
-    sensor = _validate_sensor(d["sensor"], ck)
+    sensor = _validate_sensor(d["sensor"], ck, camera=camera, image_size=size, fov_deg=fov)
 
     rig = Rig(name=name.strip(), textures=tuple(tex), image_size=size, footprint=footprint,
               distances=distances, camera=camera, fov_deg=fov, elevation_deg=elevation,
@@ -416,7 +434,8 @@ def _validate(raw: Mapping[str, Any], sources: Mapping[str, str]) -> Rig:
     return rig
 
 
-def _validate_sensor(v: Any, ck: _Checker) -> SensorModel | None:
+def _validate_sensor(v: Any, ck: _Checker, *, camera: str, image_size: tuple[int, int],
+                     fov_deg: float) -> SensorModel | None:
     if v is None or v is False:
         return None
     if not isinstance(v, Mapping):
@@ -441,7 +460,30 @@ def _validate_sensor(v: Any, ck: _Checker) -> SensorModel | None:
         raise ck.fail("sensor.gamma", str(exc).removeprefix("gamma: ")) from None
     if not isinstance(s["gamma"], str):
         gamma = float(s["gamma"])  # a number stays a number (1.0 is recorded as 1.0, not "linear")
-    return SensorModel(exposure=exposure, gain=gain, read_noise=read_noise, bits=bits, gamma=gamma)
+    law = s["vignetting"]
+    if law is False or (isinstance(law, str) and law.strip().lower() == "none"):
+        law = None
+    corner = s["vignetting_corner"]
+    if law is None:
+        if corner is not None:
+            raise ck.fail("sensor.vignetting_corner", "given without sensor.vignetting (set vignetting = "
+                                                      f"{' or '.join(repr(k) for k in sensor_model.VIGNETTING)})")
+    else:
+        law = ck.choice("sensor.vignetting", law, tuple(sensor_model.VIGNETTING))
+        if corner is None:
+            if law != "cos4" or camera != "perspective":
+                raise ck.fail("sensor.vignetting_corner", "required (the relative illumination at the image "
+                                                          "corners, in (0, 1]); only \"cos4\" with the perspective "
+                                                          "camera derives it from fov_deg")
+            corner = sensor_model.cos4_corner(image_size, fov_deg)
+        else:
+            corner = ck.number("sensor.vignetting_corner", corner, lo=0.0, hi=1.0, lo_open=True)
+    g = s["gain_rgb"]
+    if not isinstance(g, (list, tuple)) or len(g) != 3:
+        raise ck.fail("sensor.gain_rgb", f"expected three relative channel sensitivities [r, g, b], got {g!r}")
+    gain_rgb = tuple(ck.number(f"sensor.gain_rgb[{i}]", x, lo=0.0, hi=1.0, lo_open=True) for i, x in enumerate(g))
+    return SensorModel(exposure=exposure, gain=gain, read_noise=read_noise, bits=bits, gamma=gamma,
+                       vignetting=law, vignetting_corner=corner, gain_rgb=gain_rgb)
 
 
 def load_rig(path: str | Path | None = None, overrides: Mapping[str, Any] | None = None) -> Rig:

@@ -107,7 +107,8 @@ def test_to_dict_is_json_and_complete():
     back = json.loads(s)
     assert back["distances"] == {"A": 1.0, "B": 1.5, "C": 2.0}
     assert back["image_size"] == [96, 96]
-    assert back["sensor"] == {"exposure": 1.0, "gain": 1000.0, "read_noise": 0.0, "bits": 12, "gamma": "srgb"}
+    assert back["sensor"] == {"exposure": 1.0, "gain": 1000.0, "read_noise": 0.0, "bits": 12, "gamma": "srgb",
+                              "vignetting": None, "vignetting_corner": None, "gain_rgb": [1.0, 1.0, 1.0]}
     assert set(back) == set(Rig.__dataclass_fields__)
     # a dict written back (with tuples as lists) validates to the same rig
     d2 = dict(back)
@@ -133,6 +134,24 @@ def test_sensor_table_and_merge(tmp_path):
     r2 = load_rig(p, overrides={"sensor": {"bits": 8}})
     assert r2.sensor == SensorModel(gain=500.0, read_noise=3.0, bits=8)
     assert r.elevation_deg == 55.0                     # omitted keys take the defaults
+
+
+def test_sensor_vignetting_and_channel_gains():
+    """cos4 without a corner value: the natural vignetting of the rig's camera, resolved on loading
+    (1/(1 + tan²θ_c)² with tan θ_c = tan(fov/2)·√2 for a square image), recorded and round-tripped."""
+    r = load_rig(overrides={"sensor": {"vignetting": "cos4", "gain_rgb": [0.7, 1, 0.4]}})
+    t = math.tan(math.radians(15.0)) * math.sqrt(2.0)
+    assert r.sensor.vignetting == "cos4"
+    assert r.sensor.vignetting_corner == pytest.approx(1 / (1 + t * t) ** 2, rel=1e-12)
+    assert r.sensor.gain_rgb == (0.7, 1.0, 0.4)
+    back = json.loads(json.dumps(r.to_dict()))
+    assert back["sensor"]["vignetting_corner"] == pytest.approx(0.76464, abs=1e-5)
+    assert load_rig(overrides=back) == r
+    wide = load_rig(overrides={"fov_deg": 60.0, "sensor": {"vignetting": "cos4"}})
+    assert wide.sensor.vignetting_corner < r.sensor.vignetting_corner
+    given = load_rig(overrides={"sensor": {"vignetting": "radial", "vignetting_corner": 0.9}})
+    assert given.sensor.vignetting_corner == 0.9
+    assert load_rig(overrides={"sensor": {"vignetting": "none"}}).sensor.vignetting is None
 
 
 BAD = [
@@ -181,6 +200,14 @@ BAD = [
     ({"sensor": {"exposure": 0.0}}, "sensor.exposure", "> 0"),
     ({"sensor": {"noise": 1.0}}, "sensor.noise", "unknown key"),
     ({"sensor": 3}, "sensor", "table"),
+    ({"sensor": {"vignetting": "cos5"}}, "sensor.vignetting", "not one of"),
+    ({"sensor": {"vignetting": "radial"}}, "sensor.vignetting_corner", "required"),
+    ({"camera": "orthographic", "sensor": {"vignetting": "cos4"}}, "sensor.vignetting_corner", "required"),
+    ({"sensor": {"vignetting": "radial", "vignetting_corner": 1.2}}, "sensor.vignetting_corner", "<= 1"),
+    ({"sensor": {"vignetting_corner": 0.8}}, "sensor.vignetting_corner", "without"),
+    ({"sensor": {"gain_rgb": [1.0, 0.5]}}, "sensor.gain_rgb", "three"),
+    ({"sensor": {"gain_rgb": [1.0, 0.5, 0.0]}}, r"sensor.gain_rgb\[2\]", "> 0"),
+    ({"sensor": {"gain_rgb": [1.0, 1.5, 0.5]}}, r"sensor.gain_rgb\[1\]", "<= 1"),
     ({"elevation": 55.0}, "elevation", "unknown key"),
 ]
 

@@ -1,3 +1,5 @@
+import math
+
 import numpy as np
 import pytest
 
@@ -113,3 +115,135 @@ def test_rig_sensor_model_is_accepted():
     a = sensor.apply_model(np.full((8, 8, 3), 0.4), m, rng(3))
     b = sensor.apply(np.full((8, 8, 3), 0.4), rng(3), gain=1000.0, read_noise=2.0, bits=12, gamma="srgb")
     np.testing.assert_array_equal(a, b)
+
+
+# ------------------------------------------------ Poisson–Gaussian statistics, channel gains, vignetting
+
+def _srgb_encode(x):
+    """IEC 61966-2-1 sRGB encoding, written out (independent of pbrtex.colourspace)."""
+    x = np.asarray(x, np.float64)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(np.maximum(x, 0.0031308), 1 / 2.4) - 0.055)
+
+
+def _srgb_slopes(x):
+    """First and second derivatives of the sRGB encoding above the linear toe."""
+    d1 = 1.055 / 2.4 * x ** (1 / 2.4 - 1)
+    d2 = d1 * (1 / 2.4 - 1) / x
+    return d1, d2
+
+
+def test_poisson_gaussian_statistics_per_channel():
+    """A constant input s: channel c has mean s (white balanced) and variance
+    s/(gain g_c) + (read/(gain g_c))², the Poisson–Gaussian closed form with gain·g_c electrons.
+    Bounds: 5 standard errors, σ/√n for the mean and var·√(2/n) for the variance (near-Gaussian
+    counts: the Poisson excess kurtosis 1/(gain g s) >= 1/750 changes the latter by < 0.1 %)."""
+    n, s, gain, read = 400_000, 0.3, 5000.0, 12.0
+    g = np.array([0.7, 1.0, 0.5])
+    out = sensor.apply(np.full((n, 3), s), rng(11), gain=gain, read_noise=read, gain_rgb=g).astype(np.float64)
+    var = s / (gain * g) + (read / (gain * g)) ** 2
+    np.testing.assert_array_less(np.abs(out.mean(axis=0) - s), 5 * np.sqrt(var / n))
+    np.testing.assert_array_less(np.abs(out.var(axis=0) / var - 1), 5 * np.sqrt(2 / n))
+    # the channels really differ: blue (g = 0.5) has twice green's shot variance
+    assert out[:, 2].var() / out[:, 1].var() == pytest.approx(var[2] / var[1], rel=0.03)
+
+
+def test_quantised_srgb_statistics_in_the_encoded_domain():
+    """8-bit sRGB: the recorded values are integer codes of the sRGB curve; in code units their
+    variance is f'(s)² var_lin + 1/12 (uniform rounding, Sheppard; the error of that is below
+    exp(−2π²σ²) with σ ≈ 1 code here, < 1e-8) and their mean f(s) + f''(s) var_lin / 2 (delta method; the
+    next terms are relatively O(σ_lin²/s²) < 3e-4).  Bounds: 5 standard errors as above."""
+    n, s, gain, read = 1_000_000, 0.3, 15000.0, 10.0
+    out = sensor.apply(np.full(n, s), rng(12), gain=gain, read_noise=read, bits=8, gamma="srgb")
+    code = _srgb_encode(out.astype(np.float64)) * 255
+    np.testing.assert_allclose(code, np.round(code), atol=2e-3)      # integer codes
+    code = np.round(code)
+    var_lin = s / gain + (read / gain) ** 2
+    d1, d2 = _srgb_slopes(s)
+    var_code = d1 ** 2 * var_lin * 255 ** 2
+    want_var = var_code + 1 / 12
+    assert 0.5 < var_code < 2                                          # σ ≈ 1 code: the regime stated
+    assert abs(code.var() / want_var - 1) < 5 * np.sqrt(2 / n)
+    want_mean = (_srgb_encode(s) + 0.5 * d2 * var_lin) * 255
+    assert abs(code.mean() - want_mean) < 5 * np.sqrt(want_var / n)
+    # without the 1/12 the variance would be off by far more than the bound: the test has power
+    assert abs(code.var() / var_code - 1) > 10 * np.sqrt(2 / n)
+
+
+def test_quantised_linear_adds_one_twelfth_lsb():
+    n, s, gain = 1_000_000, 0.5, 40000.0          # σ = √(s/gain)·1023 ≈ 3.6 codes at 10 bits
+    out = sensor.apply(np.full(n, s), rng(13), gain=gain, bits=10).astype(np.float64) * 1023
+    np.testing.assert_allclose(out, np.round(out), atol=1e-3)
+    want = s / gain * 1023 ** 2 + 1 / 12
+    assert abs(out.var() / want - 1) < 5 * np.sqrt(2 / n)
+
+
+def test_white_balance_exact_without_noise_and_clips_at_full_scale():
+    img = np.array([[0.1, 0.5, 0.9], [1.2, 0.3, 2.0], [0.0, 1.0, 0.25]])
+    out = sensor.apply(img, rng(), gain_rgb=[0.6, 1.0, 0.3])
+    # mean restored by the white balance; every channel clips at the output full scale 1
+    np.testing.assert_allclose(out, np.minimum(img, 1.0), rtol=1e-6)
+    with pytest.raises(ValueError, match="gain_rgb"):
+        sensor.apply(np.ones((4, 2)), rng(), gain_rgb=[0.5, 1.0, 1.0])  # not RGB
+
+
+@pytest.mark.parametrize("gain_rgb", [[1.0, 1.0], [0.0, 1.0, 1.0], [1.0, 1.5, 1.0], "red", [np.nan, 1, 1]])
+def test_bad_gain_rgb(gain_rgb):
+    with pytest.raises(ValueError, match="gain_rgb"):
+        sensor.apply(np.ones((2, 2, 3)), rng(), gain_rgb=gain_rgb)
+
+
+def test_cos4_corner_hand_computed():
+    # tan 15° √2 = 0.378937; 1/(1 + 0.143593)² = 0.764640
+    assert sensor.cos4_corner((96, 96), 30.0) == pytest.approx(0.764640, abs=2e-6)
+    # a 2:1 wide image: tan θ_c = tan 15° · √5
+    t = math.tan(math.radians(15.0)) * math.sqrt(5.0)
+    assert sensor.cos4_corner((10, 20), 30.0) == pytest.approx(math.cos(math.atan(t)) ** 4, rel=1e-12)
+
+
+def test_vignetting_profile_limits():
+    for law in sensor.VIGNETTING:
+        v = sensor.vignetting_profile([0.0, 0.5, 1.0], law, 0.8)
+        assert v[0] == 1.0 and v[2] == pytest.approx(0.8, rel=1e-12)
+        assert 0.8 < v[1] < 1.0
+    # radial: the quadratic at half radius
+    assert sensor.vignetting_profile(0.5, "radial", 0.8) == pytest.approx(1 - 0.2 * 0.25)
+
+
+def test_cos4_vignetting_is_the_pinhole_law_per_pixel():
+    """Odd image: the centre pixel is on the axis (gain 1); every pixel's gain is cos⁴ of the angle of
+    its centre ray through a pinhole whose half-height is seen at fov/2 (square pixels)."""
+    h, w, fov = 7, 11, 40.0
+    corner = sensor.cos4_corner((h, w), fov)
+    v = sensor.vignetting_gain((h, w), "cos4", corner)
+    assert v[3, 5] == 1.0
+    pitch = 2 * math.tan(math.radians(fov / 2)) / h            # tan-space per pixel
+    r, c = np.mgrid[0:h, 0:w]
+    tan_t = np.hypot(r + 0.5 - h / 2, c + 0.5 - w / 2) * pitch
+    np.testing.assert_allclose(v, np.cos(np.arctan(tan_t)) ** 4, rtol=1e-12)
+    assert v.min() == v[0, 0] > corner                         # the corner pixel's centre is inside
+
+
+def test_vignetting_applied_before_the_noise():
+    """Corner pixel of a 3×3 image: mean V·s and variance V·s/gain + (read/gain)² (shot noise of the
+    dimmed signal); the centre pixel is undimmed.  Bounds: 5 standard errors (see above)."""
+    n, s, gain, read = 200_000, 0.6, 2000.0, 5.0
+    out = sensor.apply(np.full((3, 3, n), s), rng(14), gain=gain, read_noise=read,
+                       vignetting="radial", vignetting_corner=0.5).astype(np.float64)
+    rho = math.hypot(1.0, 1.0) / (0.5 * math.hypot(3, 3))       # corner pixel centre: (−1, −1) px
+    v = 1 - 0.5 * rho ** 2
+    for pix, vv in (((0, 0), v), ((1, 1), 1.0)):
+        x = out[pix]
+        var = vv * s / gain + (read / gain) ** 2
+        assert abs(x.mean() - vv * s) < 5 * np.sqrt(var / n), pix
+        assert abs(x.var() / var - 1) < 5 * np.sqrt(2 / n), pix
+
+
+@pytest.mark.parametrize("kw, word", [({"vignetting": "cos5", "vignetting_corner": 0.8}, "vignetting"),
+                                      ({"vignetting": "cos4"}, "vignetting_corner"),
+                                      ({"vignetting": "radial", "vignetting_corner": 1.5}, "vignetting_corner"),
+                                      ({"vignetting": "radial", "vignetting_corner": 0.0}, "vignetting_corner")])
+def test_bad_vignetting(kw, word):
+    with pytest.raises(ValueError, match=word):
+        sensor.apply(np.ones((4, 4, 3)), rng(), **kw)
+    with pytest.raises(ValueError, match="image"):
+        sensor.apply(np.ones(4), rng(), vignetting="radial", vignetting_corner=0.9)
