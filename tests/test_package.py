@@ -20,7 +20,12 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-DATA_FILES = ("default.toml", "thesis.toml", "textures.toml")
+DATA_FILES = tuple(sorted(p.name for p in (ROOT / "pbrtex" / "data").glob("*.toml")))
+
+
+def test_every_packaged_data_file_has_its_scenes_copy():
+    assert {"default.toml", "thesis.toml", "textures.toml"} <= set(DATA_FILES)
+    assert set(DATA_FILES) <= {p.name for p in (ROOT / "scenes").glob("*.toml")}
 
 
 @pytest.mark.parametrize("name", DATA_FILES)

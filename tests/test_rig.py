@@ -54,6 +54,27 @@ def test_both_rig_files_list_every_field():
     for name in ("default.toml", "thesis.toml"):
         with open(SCENES / name, "rb") as fh:
             assert set(tomllib.load(fh)) == fields, name
+    with open(SCENES / "thesis_camera.toml", "rb") as fh:
+        assert set(tomllib.load(fh)) == fields | {"sensor"}
+
+
+def test_thesis_camera_is_the_thesis_rig_with_a_camera():
+    """Same rig as thesis.toml but for the name and the sensor: 8-bit sRGB, shot and read noise,
+    white-balanced channel gains, exposure 1 (the clip level is CPS's saturation level)."""
+    from pbrtex import cps
+
+    a, b = load_rig(SCENES / "thesis.toml"), load_rig(SCENES / "thesis_camera.toml")
+    assert b.name == "thesis_camera" and a.sensor is None
+    da, db = a.to_dict(), b.to_dict()
+    for d in (da, db):
+        d.pop("name")
+        d.pop("sensor")
+    assert da == db
+    s = b.sensor
+    assert s.bits == 8 and s.gamma == "srgb" and s.gain and 10_000 <= s.gain <= 20_000
+    assert 5 <= s.read_noise <= 20 and max(s.gain_rgb) == 1.0 and s.vignetting is None
+    assert s.exposure == 1.0 == cps.DEFAULT_SATURATED
+    assert a.textures == tuple(f"T{i}" for i in range(1, 26))
 
 
 def test_derived_geometry_hand_computed():
