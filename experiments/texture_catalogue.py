@@ -1,17 +1,19 @@
-"""Table of the texture catalogue T1–T25 at the thesis scale.
+"""Table of the texture catalogue (T1–T29) at the thesis scale.
 
 For every texture: group, name, AASR of the sampled surface (spacing 0.005 =
 near footprint 0.01 / mesh oversampling 2), AASR of the near-pixel footprint
 means of (p, q) (what a perfect photometric stereo at camera A would see),
-RMS height, and the fraction of the surface in shadow (cast or attached) at
-elevation 55°, mean over the four photometric tilts 0/90/180/270: ray-cast on
-the rendered mesh by pbrtex.render.probe_surface at 2 × 2 stratified points
-per mesh cell (pbrtex.render.truth_pattern positions).  Then the same per
-group.  Needs Mitsuba.
+RMS height, the skewness of the height distribution (third standardised
+moment over the samples: > 0 for grains standing on a base, < 0 for pits),
+and the fraction of the surface in shadow (cast or attached) at elevation
+55°, per photometric tilt 0/90/180/270 and their mean: ray-cast on the
+rendered mesh by pbrtex.render.probe_surface at 2 × 2 stratified points per
+mesh cell (pbrtex.render.truth_pattern positions).  Then the same per group.
+``--textures T26,T27`` limits the table to some ids.  Needs Mitsuba.
 
 Usage::
 
-    python experiments/texture_catalogue.py [--size 1024] [--seed 0] [--sheet catalogue.png]
+    python experiments/texture_catalogue.py [--size 1024] [--seed 0] [--textures T1,T26] [--sheet catalogue.png]
 
 ``--sheet PATH`` also saves a contact sheet: per texture the height (grey),
 the albedo and a Lambertian shading at tilt 0° with cast shadows (face
@@ -42,6 +44,13 @@ def _block_mean(a: np.ndarray, k: int) -> np.ndarray:
     return a[: n - n % k, : m - m % k].reshape(n // k, k, m // k, k).mean(axis=(1, 3))
 
 
+def skewness(h: np.ndarray) -> float:
+    """Third standardised moment of the samples (population moments)."""
+    d = np.asarray(h, np.float64).ravel()
+    d = d - d.mean()
+    return float(np.mean(d ** 3) / np.mean(d ** 2) ** 1.5)
+
+
 def probe(s: tx.Surface, lights, per_axis: int) -> dict:
     return render.probe_surface(render.HeightTile.from_surface(s), render.cell_points(s.shape, s.spacing, per_axis), lights)
 
@@ -66,6 +75,8 @@ def measure(tid: str, size: int, seed: int) -> tuple[dict, tx.Surface]:
         "AASR@A": aasr(pa, qa),
         "rms h": float(s.height.std()),
         "max h": float(s.height.max()),
+        "skew h": skewness(s.height),
+        **{f"shadow t{t:03.0f}": float(v) for t, v in zip(PHOTOMETRIC_TILTS_DEG, shadow)},
         "shadowed": float(np.mean(shadow)),
         "mean albedo": float(s.albedo.mean()),
         "time [s]": dt,
@@ -110,10 +121,16 @@ def contact_sheet(surfaces: list[tx.Surface], path: str, crop: int) -> None:
 @click.option("--seed", default=0, show_default=True)
 @click.option("--sheet", type=click.Path(dir_okay=False), default=None, help="save a contact-sheet PNG here")
 @click.option("--crop", default=200, show_default=True, help="samples per side shown on the sheet")
-def main(size: int, seed: int, sheet: str | None, crop: int) -> None:
+@click.option("--textures", default=None, help="comma-separated texture ids (default: the whole catalogue)")
+def main(size: int, seed: int, sheet: str | None, crop: int, textures: str | None) -> None:
     """Print the catalogue table (markdown) and the per-group summary."""
+    cat = tx.catalogue()
+    ids = list(cat) if not textures else [t.strip() for t in textures.split(",") if t.strip()]
+    unknown = [t for t in ids if t not in cat]
+    if unknown:
+        raise click.BadParameter(f"unknown texture id(s) {unknown}; valid: {', '.join(cat)}", param_hint="--textures")
     rows, surfaces = [], []
-    for tid in tx.catalogue():
+    for tid in ids:
         row, s = measure(tid, size, seed)
         rows.append(row)
         if sheet:
@@ -124,7 +141,8 @@ def main(size: int, seed: int, sheet: str | None, crop: int) -> None:
     print(df.to_markdown(index=False, floatfmt=".3f"))
     g = df.groupby("group", sort=False).agg(
         n=("texture", "size"), AASR_min=("AASR", "min"), AASR_max=("AASR", "max"),
-        AASR_A_mean=("AASR@A", "mean"), shadowed_mean=("shadowed", "mean"),
+        AASR_A_mean=("AASR@A", "mean"), skew_min=("skew h", "min"), skew_max=("skew h", "max"),
+        shadowed_mean=("shadowed", "mean"),
         shadowed_min=("shadowed", "min"), shadowed_max=("shadowed", "max"))
     print("\n## Per group\n")
     print(g.to_markdown(floatfmt=".3f"))

@@ -14,6 +14,7 @@ import os
 import shutil
 import site
 import subprocess
+import tomllib
 import sys
 from pathlib import Path
 
@@ -90,7 +91,8 @@ def test_installed_package_finds_its_default_rig_and_catalogue_from_any_folder(t
     lines = out.stdout.splitlines()
     assert Path(lines[0]).resolve().is_relative_to(env_dir.resolve())          # the installed copy ran
     assert Path(lines[1]).read_bytes() == (ROOT / "scenes" / "default.toml").read_bytes()
-    assert lines[2] == "default T1,T5,T11,T14,T15,T20 25"
+    n_source = len(tomllib.loads((ROOT / "pbrtex" / "data" / "textures.toml").read_text()))
+    assert lines[2] == f"default T1,T5,T11,T14,T15,T20 {n_source}"
 
     # `pbrtex render` without RIG loads the packaged default rig (a bad override shows its path)
     bad = subprocess.run([str(env_dir / "bin" / "pbrtex"), "render", "--out", "x", "--textures", "T99"],

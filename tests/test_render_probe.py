@@ -149,3 +149,17 @@ def test_rough_group_casts_shadows_smooth_does_not():
             assert f > 0.03, (tid, f)
         elif cat[tid].group == "isotropic":
             assert f < 0.01, (tid, f)
+
+
+def test_skewed_isotropic_reliefs_cast_a_few_percent_of_shadow():
+    """T26–T29 (grains, pits, flakes on a base) shadow 1–6 % of their area at elevation 55° under
+    each photometric light, like sandpaper, plaster and stucco, while staying isotropic: the
+    fractions of the four tilts agree within a factor 1.5."""
+    spacing = 0.005
+    lights = [light_vector(math.radians(t), ELEV) for t in (0, 90, 180, 270)]
+    for tid in ("T26", "T27", "T28", "T29"):
+        s = tx.make_surface(tid, (192, 192), spacing, 7)
+        lit = R.probe_surface(R.HeightTile.from_surface(s), grid_points(192, spacing, 1), lights)["lit"]
+        frac = 1.0 - lit.mean(axis=(1, 2))
+        assert np.all((frac > 0.01) & (frac < 0.06)), (tid, frac)
+        assert frac.max() < 1.5 * frac.min(), (tid, frac)

@@ -51,11 +51,25 @@ def test_both_rig_files_list_every_field():
     import tomllib
 
     fields = set(Rig.__dataclass_fields__) - {"sensor"}
-    for name in ("default.toml", "thesis.toml"):
+    for name in ("default.toml", "thesis.toml", "relief.toml"):
         with open(SCENES / name, "rb") as fh:
             assert set(tomllib.load(fh)) == fields, name
     with open(SCENES / "thesis_camera.toml", "rb") as fh:
         assert set(tomllib.load(fh)) == fields | {"sensor"}
+
+
+def test_relief_rig_is_the_default_rig_with_the_relief_textures():
+    from pbrtex import textures
+
+    a, b = load_rig(), load_rig(SCENES / "relief.toml")
+    cat = textures.catalogue()
+    assert {"T26", "T27", "T28", "T29"} <= set(b.textures)
+    assert all(cat[t].group == "isotropic" for t in b.textures)
+    da, db = a.to_dict(), b.to_dict()
+    for d in (da, db):
+        d.pop("name")
+        d.pop("textures")
+    assert da == db
 
 
 def test_thesis_camera_is_the_thesis_rig_with_a_camera():
@@ -141,7 +155,10 @@ def test_overrides():
     assert r.textures == ("T1", "T15")
     assert r.variant == "scalar_rgb" and r.seed == 3
     assert r.spp == load_rig().spp          # None is ignored
-    assert load_rig(overrides={"textures": "all"}).textures == tuple(f"T{i}" for i in range(1, 26))
+    from pbrtex import textures
+
+    assert load_rig(overrides={"textures": "all"}).textures == tuple(textures.catalogue())
+    assert load_rig(overrides={"textures": "all"}).textures[:25] == tuple(f"T{i}" for i in range(1, 26))
     assert load_rig(overrides={"textures": ["T2"]}).textures == ("T2",)
     assert load_rig(overrides={"image_size": 64}).image_size == (64, 64)
 

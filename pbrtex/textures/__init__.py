@@ -35,8 +35,8 @@ from __future__ import annotations
 from .albedo import ALBEDO_GENERATORS, albedo_objects, albedo_patterned, albedo_plain, albedo_speckled
 from .catalogue import GROUPS, Surface, TextureSpec, catalogue, default_catalogue_path, make_surface
 from .colours import resolve_colour
-from .heights import (HEIGHT_GENERATORS, OBJECT_GENERATORS, HeightField, height_fbm, height_packing, height_rods,
-                      height_ridges)
+from .heights import (HEIGHT_GENERATORS, OBJECT_GENERATORS, HeightField, height_fbm, height_flakes, height_packing,
+                      height_rods, height_ridges)
 
 __all__ = [
     "GROUPS",
@@ -54,6 +54,7 @@ __all__ = [
     "height_ridges",
     "height_packing",
     "height_rods",
+    "height_flakes",
     "albedo_plain",
     "albedo_speckled",
     "albedo_patterned",

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = ["HeightField", "HEIGHT_GENERATORS", "OBJECT_GENERATORS", "height_fbm", "height_ridges",
-           "height_packing", "height_rods"]
+           "height_packing", "height_rods", "height_flakes"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -286,9 +286,34 @@ def height_packing(shape, spacing, rng, *, semi_axes: list, coverage: float = 2.
     phi = _orientations(rng, k, orientation_deg, spread_deg)
     z0 = rng.uniform(0.0, layer_depth, k) * b
     c = thickness * b
+
+    def value(sl: slice, r2: NDArray, dx: NDArray, dy: NDArray, z0: NDArray, c: NDArray) -> NDArray:
+        return z0[sl, None, None] + c[sl, None, None] * _profile_values(profile, np.minimum(r2, 1.0), exponent)
+
+    hf = _stamp_ellipses(shape, spacing, a, b, cx, cy, phi, value, z0, c)
+    if sign < 0:
+        return HeightField(-hf.height, hf.ids)
+    return hf
+
+
+def _stamp_ellipses(shape: tuple[int, int], spacing: float, a: NDArray, b: NDArray, cx: NDArray, cy: NDArray,
+                    phi: NDArray, value: Callable[..., NDArray], *per_object: NDArray) -> HeightField:
+    """Max-combine elliptic objects on a floor at 0 (periodic), biggest first.
+
+    Object ``i`` has semi-axes ``a[i] >= b[i]`` (world units), centre at the
+    continuous (col, row) ``(cx[i], cy[i])`` and major axis at ``phi[i]``
+    (radians, ccw from +x).  ``value(sl, r2, dx, dy, *per_object)`` gives the
+    heights of the objects ``sl`` (a slice into the sorted arrays) at the
+    samples of their windows, shape ``(objects, rows, cols)``: ``r2`` the
+    normalised radius² (< 1 inside), ``dx, dy`` the world offsets from the
+    centre; ``per_object`` arrays are sorted like the objects and passed on.
+    Samples outside an ellipse get nothing.  Object ids are the sorted indices.
+    """
+    k = a.size
     sp = _Splatter(shape, floor=0.0)
     order = np.argsort(-a, kind="stable")      # big first: windows sized per chunk
-    a, b, c, cx, cy, phi, z0 = (v[order] for v in (a, b, c, cx, cy, phi, z0))
+    a, b, cx, cy, phi = (v[order] for v in (a, b, cx, cy, phi))
+    extra = [v[order] for v in per_object]
     s = 0
     while s < k:
         half = int(np.ceil(a[s] / spacing)) + 1
@@ -304,14 +329,63 @@ def height_packing(shape, spacing, rng, *, semi_axes: list, coverage: float = 2.
         u = (dx * cp + dy * sn) / a[s:e, None, None]
         v = (-dx * sn + dy * cp) / b[s:e, None, None]
         r2 = u * u + v * v
-        val = z0[s:e, None, None] + c[s:e, None, None] * _profile_values(profile, np.minimum(r2, 1.0), exponent)
+        val = value(slice(s, e), r2, dx, dy, *extra)
         val = np.where(r2 < 1.0, val, -np.inf)
         sp.add(rows, cols, val, np.arange(s, e, dtype=np.int32)[:, None, None])
         s = e
-    hf = sp.finish()
-    if sign < 0:
-        return HeightField(-hf.height, hf.ids)
-    return hf
+    return sp.finish()
+
+
+def height_flakes(shape, spacing, rng, *, semi_axes: list, coverage: float = 1.0, size_jitter: float = 0.2,
+                  tilt_deg: float = 10.0, thickness: float = 0.3, layer_depth: float = 0.0) -> HeightField:
+    """Random periodic scatter of flat, tilted plates with sharp edges (flaked stucco, paint chips, mica).
+
+    Each flake is an elliptic plate whose top is a plane: at its centre it
+    stands ``thickness·b`` above its resting height ``U(0, layer_depth)·b``
+    and it is tilted by ``tilt_deg·|N(0, 1)|`` (at most 60°) toward a uniformly random
+    azimuth.  Flakes are max-combined on a flat floor, so every plate edge is
+    a step (a wall one sample wide on the mesh) that casts a shadow on what
+    lies below it; the plates themselves are planar.
+
+    Parameters
+    ----------
+    semi_axes : [a, b]
+        In-plane semi-axes of a flake, world units (a ≥ b), orientation random.
+    coverage : float
+        Mean number of flakes over a point (Σ flake area / tile area).
+    size_jitter : float
+        Relative standard deviation of the flake size (log-normal).
+    tilt_deg : float
+        Scale of the plate tilts (half-normal), degrees, in [0, 60).
+    thickness : float
+        Height of a plate's centre above its resting height, as a multiple of
+        ``b`` (before the catalogue's AASR normalisation fixes the scale).
+    layer_depth : float
+        Resting heights ``U(0, layer_depth)·b`` (0: every flake on the floor).
+    """
+    a0, b0 = (float(v) for v in semi_axes)
+    if not 0 < b0 <= a0:
+        raise ValueError(f"flakes: semi_axes must satisfy 0 < b <= a, got {semi_axes}")
+    if not 0 <= tilt_deg < 60:
+        raise ValueError(f"flakes: tilt_deg must be in [0, 60), got {tilt_deg}")
+    if thickness <= 0 or layer_depth < 0:
+        raise ValueError(f"flakes: need thickness > 0 and layer_depth >= 0, got {thickness}, {layer_depth}")
+    n, m = shape
+    k = _count(coverage, m * spacing * n * spacing, np.pi * a0 * b0, rng)
+    scale = np.exp(size_jitter * rng.standard_normal(k) - 0.5 * size_jitter ** 2)
+    a, b = a0 * scale, b0 * scale
+    cx = rng.uniform(0.0, m, k)
+    cy = rng.uniform(0.0, n, k)
+    phi = _orientations(rng, k, None, 0.0)
+    slope = np.tan(np.minimum(np.radians(tilt_deg) * np.abs(rng.standard_normal(k)), np.radians(60.0)))
+    azimuth = rng.uniform(0.0, 2.0 * np.pi, k)
+    top = (rng.uniform(0.0, layer_depth, k) + thickness) * b
+    sx, sy = slope * np.cos(azimuth), slope * np.sin(azimuth)
+
+    def value(sl: slice, r2: NDArray, dx: NDArray, dy: NDArray, top: NDArray, sx: NDArray, sy: NDArray) -> NDArray:
+        return top[sl, None, None] + sx[sl, None, None] * dx + sy[sl, None, None] * dy
+
+    return _stamp_ellipses(shape, spacing, a, b, cx, cy, phi, value, top, sx, sy)
 
 
 def height_rods(shape, spacing, rng, *, radius: float, length: float, coverage: float = 1.5,
@@ -393,8 +467,9 @@ HEIGHT_GENERATORS: dict[str, Callable[..., HeightField]] = {
     "ridges": height_ridges,
     "packing": height_packing,
     "rods": height_rods,
+    "flakes": height_flakes,
 }
 
 #: Height generators that report object ids (usable with the "objects" albedo).
-OBJECT_GENERATORS = frozenset({"packing", "rods"})
+OBJECT_GENERATORS = frozenset({"packing", "rods", "flakes"})
 
