@@ -1,4 +1,4 @@
-"""Procedural surface catalogue T1–T25: periodic, seeded height and albedo maps.
+"""Procedural surface catalogue (T1–T25 after the thesis, T26–T29 skewed reliefs): periodic, seeded maps.
 
 The catalogue itself is data (``pbrtex/data/textures.toml``, copied to
 ``scenes/textures.toml`` for reading); this package holds the generators it
