@@ -41,15 +41,15 @@ white-balanced linear value of channel c has mean ``s`` and variance
 so a channel with sensitivity ``g_c`` is as noisy as a camera with
 ``gain · g_c`` electrons at full scale: white balance restores the mean, not
 the noise.  Quantisation to ``bits`` bits adds ``Δ²/12`` in the *encoded*
-domain (``Δ = 1/(2^bits − 1)``, the uniform rounding error; accurate to a
-relative error below ``exp(−2π²σ²/Δ²)`` for a noise σ ≳ Δ/2 in that domain),
-where the noise variance is ``f′(s)² var_c`` to first order (``f`` the
-encoding curve).
+domain (``Δ = 1/(2^bits − 1)``, the uniform rounding error; for Gaussian
+noise of standard deviation σ in that domain the error of ``Δ²/12`` is of
+order ``Δ²·exp(−2π²σ²/Δ²)``, negligible once σ ≳ Δ/2), where the noise
+variance is ``f′(s)² var_c`` to first order (``f`` the encoding curve).
 
-**Vignetting and white balance are not undone.**  The model is an
-uncorrected in-camera 8-bit pipeline: white balance happens in the camera (so
-the image is colour-correct but its blue and red channels are noisier), while
-vignetting stays in the image, as in a camera without flat-field correction.
+**What the camera corrects.**  The model is an in-camera 8-bit pipeline: the
+camera white balances (so the image is colour-correct, but its less
+sensitive channels are noisier), and it does not flat-field: vignetting stays
+in the image.
 
 Each channel is noised independently.  All randomness comes from the
 ``numpy.random.Generator`` passed in, so a seeded generator gives identical

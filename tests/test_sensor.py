@@ -149,8 +149,8 @@ def test_poisson_gaussian_statistics_per_channel():
 
 def test_quantised_srgb_statistics_in_the_encoded_domain():
     """8-bit sRGB: the recorded values are integer codes of the sRGB curve; in code units their
-    variance is f'(s)² var_lin + 1/12 (uniform rounding, Sheppard; the error of that is below
-    exp(−2π²σ²) with σ ≈ 1 code here, < 1e-8) and their mean f(s) + f''(s) var_lin / 2 (delta method; the
+    variance is f'(s)² var_lin + 1/12 (uniform rounding, Sheppard; for near-Gaussian noise its
+    error is of order exp(−2π²σ²) codes², < 1e-8 with σ ≈ 1 code here) and their mean f(s) + f''(s) var_lin / 2 (delta method; the
     next terms are relatively O(σ_lin²/s²) < 3e-4).  Bounds: 5 standard errors as above."""
     n, s, gain, read = 1_000_000, 0.3, 15000.0, 10.0
     out = sensor.apply(np.full(n, s), rng(12), gain=gain, read_noise=read, bits=8, gamma="srgb")
