@@ -68,8 +68,10 @@ ELEVATION = np.radians(55.0)
 TILTS = np.radians([0.0, 90.0, 180.0, 270.0])
 
 
-def render_set(texture: str, pixels: int, footprint: float, oversampling: int, samples: int, seed: int):
-    """Noiseless photometric images, lit fractions and truth normals of one texture (ray-cast on the mesh)."""
+def probe_set(texture: str, pixels: int, footprint: float, oversampling: int, samples: int, seed: int):
+    """The mesh under ``samples²`` rays per camera pixel (pbrtex.render.probe_surface): per ray the face normal,
+    albedo and lit flags (``normal`` (P, P, T, 3), ``albedo`` (P, P, T, 3), ``lit`` (4, P, P, T)), the lights
+    and the texture's group."""
     spacing = footprint / oversampling
     n = pixels * oversampling
     surf = tx.make_surface(texture, (n, n), spacing, seed)
@@ -82,12 +84,43 @@ def render_set(texture: str, pixels: int, footprint: float, oversampling: int, s
     probe = render.probe_surface(render.HeightTile.from_surface(surf), pts, lights)
     if not probe["hit"].all():
         raise RuntimeError(f"{texture}: {int((~probe['hit']).sum())} rays missed the mesh")
+    return probe, lights, surf.group
+
+
+def shade(probe: dict, lights: np.ndarray, specular: float = 0.0, shininess: float = 100.0):
+    """Pixel radiance of the probed rays (box filter): the Lambertian term ``ρ · max(0, n̂·L) · lit`` (E = π) plus,
+    if ``specular > 0``, a white Blinn–Phong lobe ``specular · (n̂·ĥ)^shininess · lit`` where ``n̂·L > 0``
+    (``ĥ`` the half-vector of L and the view (0, 0, 1)), per ray, exactly.
+
+    Returns images (4, P, P, 3), lit fraction (4, P, P), the truth normal (normalised mean face normal),
+    the footprint mean of ``ρ̄ n̂`` (``ρ̄`` the grey albedo: the direction CPS recovers, DESIGN §2) and the
+    specular share of each pixel's grey radiance (4, P, P) in [0, 1] (0 where the pixel is black).
+    """
     nrm, albedo, lit = probe["normal"], probe["albedo"], probe["lit"].astype(np.float64)
-    images = np.stack([np.mean(albedo * (np.maximum(0.0, nrm @ L) * lit[k])[..., None], axis=2)
-                       for k, L in enumerate(lights)])                       # E = π: ρ·E/π·cos = ρ·cos
+    cos = np.einsum("...x,kx->k...", nrm, lights)                                  # (4, P, P, T)
+    diffuse = albedo[None] * (np.maximum(0.0, cos) * lit)[..., None]                 # E = π: ρ·E/π·cos = ρ·cos
+    images = diffuse.mean(axis=3)
+    spec = np.zeros(lit.shape[:3])
+    if specular > 0:
+        half = lights + np.array([0.0, 0.0, 1.0])
+        half /= np.linalg.norm(half, axis=1, keepdims=True)
+        lobe = specular * np.maximum(0.0, np.einsum("...x,kx->k...", nrm, half)) ** shininess * (cos > 0) * lit
+        spec = lobe.mean(axis=3)
+        images = images + spec[..., None]
+    grey = images.mean(axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        share = np.where(grey > 0, spec / np.where(grey > 0, grey, 1.0), 0.0)
     truth_n = nrm.mean(axis=2)
     truth_n /= np.linalg.norm(truth_n, axis=-1, keepdims=True)
-    return images, lit.mean(axis=3), truth_n, lights, surf.group
+    b_grey = (albedo.mean(axis=-1)[..., None] * nrm).mean(axis=2)
+    return images, lit.mean(axis=3), truth_n, b_grey, np.clip(share, 0.0, 1.0)
+
+
+def render_set(texture: str, pixels: int, footprint: float, oversampling: int, samples: int, seed: int):
+    """Noiseless photometric images, lit fractions and truth normals of one texture (ray-cast on the mesh)."""
+    probe, lights, group = probe_set(texture, pixels, footprint, oversampling, samples, seed)
+    images, lit, truth_n, _, _ = shade(probe, lights)
+    return images, lit, truth_n, lights, group
 
 
 def angular_error_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:

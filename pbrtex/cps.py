@@ -77,12 +77,53 @@ Methods (``method=``):
 
     Any solution whose normal has ``n_z ≤ 0`` (or ``b̄ = 0``) is
     un-reconstructable (:attr:`Reason.IMPLAUSIBLE`).
+``"robust"``
+    Exactly 4 lights, as ``barsky_petrou``, with decisions that survive
+    partial shadows, sensor noise and highlights (DESIGN §4).  A pixel whose
+    footprint is shadowed in part for light k is inconsistent by a small
+    residual that one pixel cannot attribute: a deficit in image k darkens
+    ``r`` exactly as one in the opposite image does, and a partial *attached*
+    shadow makes image k brighter than the linear model, like a highlight.
+    So ``robust`` rejects the pixel rather than guess, and uses the
+    neighbourhood to find the shadows the residual cannot see:
+
+    1. dark and saturated flags as ``barsky_petrou`` (two or more: MULTIPLE);
+    2. one flag: solved from the other three — unless another image is dark
+       within ``support`` pixels (the flagged pixel sits at a shadow
+       boundary of a second light): :attr:`Reason.SUSPECT`;
+    3. no flag: the residual is significant where ``|r| / Σ g > residual``
+       and either ``|r| > significance · σ_r`` or ``|r| / Σ g >
+       residual_max``, with ``σ_r² = Σ_k w_k² var(g_k)`` from the noise model
+       ``var(I_c) = a·I_c + b`` of each channel (``noise=(a, b)``,
+       :func:`noise_model` for pbrtex.sensor's parameters, ``"estimate"``:
+       :func:`estimate_noise` over the whole image, None: noiseless), so
+       ``var(g_k) = (a g_k + b)/3``;
+    4. significant: the explanations of ``barsky_petrou`` are tried; a
+       highlight (inside ``highlight_angle`` of the half-vector, colour not
+       contradicting) is taken unless one of the shadow explanations has a
+       dark image within ``support`` pixels; otherwise ``ambiguous`` decides:
+       ``"invalid"`` (default, :attr:`Reason.AMBIGUOUS`), ``"support"`` (the
+       one shadow explanation with a dark image nearby, else AMBIGUOUS),
+       ``"cues"`` (Barsky–Petrou's choice) or ``"least_squares"`` (keep all
+       four);
+    5. the crevice test: a pixel still valid whose ``Σ_k g_k`` is below
+       ``crevice`` times the median over its 5 × 5 neighbourhood, and that
+       shows shadow evidence (a dark image within ``support`` pixels, an image
+       below ``2 · dark`` times the median, or a residual above half the
+       significance level and the floor), is :attr:`Reason.SUSPECT`: gaps
+       between objects are shadowed in part for several lights, which no
+       residual of four images can show.
+
+    Masked pixels (``mask``) give no neighbourhood evidence; large images are
+    solved in overlapping row blocks, so the result does not depend on the
+    block size.  The defaults were measured by
+    ``experiments/cps_robustness.py`` (DESIGN §4).
 
 Per-pixel codes: ``code = 10 · reason + k`` where ``k`` is the rejected image
 (its index in ``images``) for reasons 1–4 and 0 otherwise (so 0 = all images
 used, 12 = image 2 dark, 23 = image 3 saturated, 31 = image 1 residual-shadow,
 40 = image 0 residual-highlight, 50 = two or more flagged, 60 = implausible,
-70 = masked); see :class:`Reason`,
+70 = masked, 80 = ambiguous, 90 = suspect); see :class:`Reason`,
 :func:`encode_code` and :func:`decode_code`.
 
 Threshold defaults (:data:`DEFAULT_DARK`, :data:`DEFAULT_RESIDUAL`) were chosen
@@ -107,11 +148,13 @@ from __future__ import annotations
 
 import enum
 import inspect
+import warnings
 from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy import ndimage
 
 from .conventions import gradient_from_normal
 
@@ -126,6 +169,8 @@ __all__ = [
     "validate_lights",
     "dark_flags",
     "white_level",
+    "noise_model",
+    "estimate_noise",
     "METHODS",
     "OPTIONS",
     "DEFAULT_DARK",
@@ -135,6 +180,13 @@ __all__ = [
     "DEFAULT_HIGHLIGHT_ANGLE",
     "DEFAULT_COLOUR_ANGLE",
     "DEFAULT_SHADOW_RANK",
+    "DEFAULT_ROBUST_RESIDUAL",
+    "DEFAULT_NOISE",
+    "DEFAULT_SIGNIFICANCE",
+    "DEFAULT_SUPPORT",
+    "DEFAULT_CREVICE",
+    "DEFAULT_AMBIGUOUS",
+    "AMBIGUOUS_CHOICES",
 ]
 
 #: Relative dark threshold: image k is flagged as shadowed where
@@ -183,6 +235,33 @@ DEFAULT_COLOUR_ANGLE = float(np.radians(5.0))
 #: direction cue of Barsky & Petrou.
 DEFAULT_SHADOW_RANK = "facing"
 
+# The defaults of the ``robust`` method (measured by experiments/cps_robustness.py; see DESIGN §4).
+#: Relative residual floor ``|r| / Σ g`` of ``robust``: below it all four images are used whatever the noise
+#: model says (an undetected deficit of this size moves the normal of a near-level pixel by about
+#: 2 tan ε · floor radians: 0.16° at ε = 55°).  Above ``residual_max`` (default :data:`DEFAULT_RESIDUAL`,
+#: Barsky–Petrou's threshold) the residual is significant whatever the noise model says.
+DEFAULT_ROBUST_RESIDUAL = 1e-3
+#: ``robust``: the noise model ``(a, b)`` of ``var(I_c) = a·I_c + b``, None (noiseless) or ``"estimate"``
+#: (:func:`estimate_noise`).  The estimate equals the sensor's model within 30 % on Lambertian sets and is 0 on
+#: exact data; a specular lobe inflates it (its residuals look like noise), so give the model where it is
+#: known (:func:`noise_model`).
+DEFAULT_NOISE = "estimate"
+#: ``robust``: the residual is significant where ``|r| > significance · σ_r`` (σ_r from the noise model).
+DEFAULT_SIGNIFICANCE = 3.0
+#: ``robust``: radius (pixels) of the neighbourhood searched for dark images.
+DEFAULT_SUPPORT = 1
+#: ``robust``: a pixel whose ``Σ_k g_k`` is below this fraction of its neighbourhood median (5 × 5) and that
+#: shows shadow evidence is rejected (0 disables).
+DEFAULT_CREVICE = 0.8
+#: ``robust``: what to do with a significant residual that no highlight explains: ``"invalid"``
+#: (:attr:`Reason.AMBIGUOUS`), ``"support"`` (the one shadow explanation with a dark image next to the pixel,
+#: else invalid), ``"cues"`` (Barsky–Petrou's choice of the culprit) or ``"least_squares"`` (keep all four
+#: images).
+DEFAULT_AMBIGUOUS = "invalid"
+AMBIGUOUS_CHOICES = ("invalid", "support", "cues", "least_squares")
+#: Half-size of the crevice test's window (5 × 5 pixels).
+_CREVICE_RADIUS = 2
+
 _UNIT_TOL = 1e-6
 _VIEW = np.array([0.0, 0.0, 1.0])
 
@@ -206,6 +285,12 @@ class Reason(enum.IntEnum):
     IMPLAUSIBLE = 6
     #: not solved: outside the ``mask`` given to :func:`solve`
     MASKED = 7
+    #: un-reconstructable (``robust``): the residual shows an inconsistent image and no explanation is
+    #: certain enough (``ambiguous="invalid"``)
+    AMBIGUOUS = 8
+    #: un-reconstructable (``robust``): neighbourhood evidence that a second image is shadowed in part (a
+    #: dark image next to a pixel with one flagged image, or a crevice)
+    SUSPECT = 9
 
 
 _WITH_IMAGE = (Reason.DARK, Reason.SATURATED, Reason.RESIDUAL_SHADOW, Reason.RESIDUAL_HIGHLIGHT)
@@ -261,6 +346,8 @@ def decode_code(code: ArrayLike) -> tuple[Any, Any]:
     if np.any((reason < 0) | (reason > max(Reason))):
         raise ValueError("code: contains values that are not CPS codes")
     has = np.isin(reason, np.array(_WITH_IMAGE))
+    if np.any(~has & (k != 0)):
+        raise ValueError("code: contains values that are not CPS codes (an image index on a reason without one)")
     image = np.where(has, k, -1)
     if c.ndim == 0:
         return int(image), Reason(int(reason))
@@ -520,21 +607,14 @@ def _unit(v: NDArray[np.float64]) -> NDArray[np.float64]:
         return np.where(n > 0, v / np.where(n > 0, n, 1.0), 0.0)
 
 
-def _solve_barsky_petrou(I: NDArray[np.float64], S: NDArray[np.float64], *,
-                         dark: float = DEFAULT_DARK,
-                         min_signal: float = DEFAULT_MIN_SIGNAL,
-                         saturated: float = DEFAULT_SATURATED,
-                         residual: float = DEFAULT_RESIDUAL,
-                         highlight_angle: float = DEFAULT_HIGHLIGHT_ANGLE,
-                         light_colour: ArrayLike = (1.0, 1.0, 1.0),
-                         colour_angle: float = DEFAULT_COLOUR_ANGLE,
-                         shadow_rank: str = DEFAULT_SHADOW_RANK,
-                         white: float | None = None) -> CPSResult:
-    K, H, W, C = I.shape
+def _check_four_source(S: NDArray[np.float64], method: str, *, dark: float, min_signal: float, saturated: float,
+                       residual: float, highlight_angle: float, light_colour: ArrayLike, colour_angle: float,
+                       shadow_rank: str) -> tuple[NDArray[np.float64], list[list[int]]]:
+    """Validate the options the 4-source methods share; returns the unit light colour and the 3-light subsets."""
     if shadow_rank not in ("facing", "deficit"):
         raise ValueError(f"shadow_rank: expected 'facing' or 'deficit', got {shadow_rank!r}")
-    if K != 4:
-        raise ValueError(f"lights: method 'barsky_petrou' needs exactly 4 lights, got {K} (use 'least_squares')")
+    if S.shape[0] != 4:
+        raise ValueError(f"lights: method {method!r} needs exactly 4 lights, got {S.shape[0]} (use 'least_squares')")
     for name, val, lo, hi in (("dark", dark, 0.0, 1.0), ("min_signal", min_signal, 0.0, 1.0),
                               ("residual", residual, 0.0, np.inf),
                               ("highlight_angle", highlight_angle, 0.0, np.pi / 2),
@@ -547,12 +627,105 @@ def _solve_barsky_petrou(I: NDArray[np.float64], S: NDArray[np.float64], *,
     if lc.shape != (3,) or not np.all(np.isfinite(lc)) or np.any(lc < 0) or not np.any(lc > 0):
         raise ValueError(f"light_colour: expected 3 non-negative RGB values, not all 0, got {light_colour}")
     lc = lc / np.linalg.norm(lc)
-
     subsets = [[j for j in range(4) if j != k] for k in range(4)]
-    for k, idx in enumerate(subsets):
+    for idx in subsets:
         if np.linalg.cond(S[idx]) > 1e8:
-            raise ValueError(f"lights: lights {idx} are linearly dependent; barsky_petrou needs every 3 of 4 independent")
+            raise ValueError(f"lights: lights {idx} are linearly dependent; {method} needs every 3 of 4 independent")
+    return lc, subsets
 
+
+@dataclass(frozen=True)
+class _Explanations:
+    """The residual cues' per-candidate tests (module docstring, step 4), each ``(4, H, W)``: leaving out image k."""
+
+    cast: NDArray[np.bool_]        # physical, darker than predicted, colour not contradicting
+    attached: NDArray[np.bool_]    # physical, light k behind the facet
+    highlight: NDArray[np.bool_]   # physical, brighter, inside the highlight window, colour not contradicting
+    cos_l: NDArray[np.float64]     # n⁽ᵏ⁾·L_k
+    cos_half: NDArray[np.float64]  # n⁽ᵏ⁾·H_k
+    ratio: NDArray[np.float64]     # g_k / ĝ_k
+    informative: NDArray[np.bool_]  # the colour cue can tell albedo from light colour
+
+
+def _explanations(I: NDArray[np.float64], g: NDArray[np.float64], S: NDArray[np.float64],
+                  b3: list[NDArray[np.float64]], cue: NDArray[np.bool_], highlight_angle: float,
+                  lc: NDArray[np.float64], colour_angle: float) -> _Explanations:
+    cos_h = np.cos(highlight_angle)
+    cos_c = np.cos(colour_angle)
+    out: dict[str, list[NDArray[Any]]] = {f: [] for f in _Explanations.__dataclass_fields__}
+    for k in range(4):
+        bk = b3[k]
+        n, alb, phys = _normal_albedo(bk)
+        Lk = S[k]
+        pred_c = bk @ Lk                      # (H, W, C)
+        pred = pred_c.mean(axis=-1)
+        obs = g[k]
+        e = I[k] - pred_c                     # excess colour
+        cos_l = n @ Lk
+        half = _unit(Lk + _VIEW)
+        cos_half = n @ half
+        # colour cue: e = α ρ̂ + β l̂
+        rho_hat = _unit(np.where(np.isfinite(alb), np.maximum(alb, 0.0), 0.0))
+        informative = (rho_hat @ lc) < cos_c
+        m12 = rho_hat @ lc
+        det = 1.0 - m12 ** 2
+        er = np.einsum("hwc,hwc->hw", e, rho_hat)
+        el = e @ lc
+        with np.errstate(divide="ignore", invalid="ignore"):
+            alpha = np.where(informative, (er - m12 * el) / np.where(informative, det, 1.0), 0.0)
+            beta = np.where(informative, (el - m12 * er) / np.where(informative, det, 1.0), 0.0)
+            ratio = obs / pred
+        albedo_col = ~informative | (np.abs(alpha) > np.abs(beta))
+        light_col = ~informative | (beta > np.abs(alpha))
+        out["cast"].append(cue & phys & (obs < pred) & (pred > 0) & albedo_col)
+        out["attached"].append(cue & phys & (pred <= 0) & albedo_col)
+        out["highlight"].append(cue & phys & (obs > pred) & (pred > 0) & (cos_half >= cos_h) & light_col)
+        out["cos_l"].append(cos_l)
+        out["cos_half"].append(cos_half)
+        out["ratio"].append(ratio)
+        out["informative"].append(informative)
+    return _Explanations(**{f: np.stack(v) for f, v in out.items()})
+
+
+def _rank_explanations(ex: _Explanations, shadow_rank: str) -> tuple[NDArray[np.int16], NDArray[np.int16],
+                                                                      NDArray[np.bool_]]:
+    """Barsky–Petrou's choice among the explanations: best shadow image, best highlight image (−1: none) and
+    whether that highlight has an informative colour cue."""
+    cast_score = ex.cos_l if shadow_rank == "facing" else ex.ratio
+    # attached-shadow explanations rank after every cast-shadow one
+    s_score = np.where(ex.cast, cast_score, np.where(ex.attached, 10.0 + ex.cos_l, np.inf))
+    h_score = np.where(ex.highlight, -ex.cos_half, np.inf)
+    k_s = np.where(np.isfinite(s_score).any(axis=0), np.argmin(s_score, axis=0), -1).astype(np.int16)
+    k_h = np.where(np.isfinite(h_score).any(axis=0), np.argmin(h_score, axis=0), -1).astype(np.int16)
+    colour_h = np.take_along_axis(ex.informative, np.maximum(k_h, 0)[None].astype(np.intp), axis=0)[0] & (k_h >= 0)
+    return k_s, k_h, colour_h
+
+
+def _assemble(b_all: NDArray[np.float64], b3: list[NDArray[np.float64]], reason: NDArray[np.int16],
+              image: NDArray[np.int16]) -> NDArray[np.float64]:
+    """b from the chosen image subsets; NaN where the pixel is not reconstructed."""
+    b = b_all.copy()
+    for k in range(4):
+        sel = image == k
+        b[sel] = b3[k][sel]
+    b[~np.isin(reason, np.array(_VALID_REASONS))] = np.nan
+    return b
+
+
+def _solve_barsky_petrou(I: NDArray[np.float64], S: NDArray[np.float64], *,
+                         dark: float = DEFAULT_DARK,
+                         min_signal: float = DEFAULT_MIN_SIGNAL,
+                         saturated: float = DEFAULT_SATURATED,
+                         residual: float = DEFAULT_RESIDUAL,
+                         highlight_angle: float = DEFAULT_HIGHLIGHT_ANGLE,
+                         light_colour: ArrayLike = (1.0, 1.0, 1.0),
+                         colour_angle: float = DEFAULT_COLOUR_ANGLE,
+                         shadow_rank: str = DEFAULT_SHADOW_RANK,
+                         white: float | None = None) -> CPSResult:
+    K, H, W, C = I.shape
+    lc, subsets = _check_four_source(S, "barsky_petrou", dark=dark, min_signal=min_signal, saturated=saturated,
+                                     residual=residual, highlight_angle=highlight_angle,
+                                     light_colour=light_colour, colour_angle=colour_angle, shadow_rank=shadow_rank)
     g = I.mean(axis=-1)  # (K, H, W)
     if white is None:
         white = white_level(I)
@@ -578,51 +751,8 @@ def _solve_barsky_petrou(I: NDArray[np.float64], S: NDArray[np.float64], *,
 
     cue = (nflag == 0) & ~(rel <= residual)  # NaN residual (Σg ≤ 0) goes to the cues
     if np.any(cue):
-        cos_h = np.cos(highlight_angle)
-        cos_c = np.cos(colour_angle)
-        best_s = np.full((H, W), np.inf)   # score of the best shadow (n·L_k, lower better)
-        best_h = np.full((H, W), np.inf)   # score of the best highlight (−n·H_k, lower better)
-        k_s = np.full((H, W), -1, np.int16)
-        k_h = np.full((H, W), -1, np.int16)
-        colour_h = np.zeros((H, W), bool)  # a highlight confirmed by an informative colour cue
-        for k in range(4):
-            bk = b3[k]
-            n, alb, phys = _normal_albedo(bk)
-            Lk = S[k]
-            pred_c = bk @ Lk                      # (H, W, C)
-            pred = pred_c.mean(axis=-1)
-            obs = g[k]
-            e = I[k] - pred_c                     # excess colour
-            cos_l = n @ Lk
-            half = _unit(Lk + _VIEW)
-            cos_half = n @ half
-            # colour cue: e = α ρ̂ + β l̂
-            rho_hat = _unit(np.where(np.isfinite(alb), np.maximum(alb, 0.0), 0.0))
-            informative = (rho_hat @ lc) < cos_c
-            m12 = rho_hat @ lc
-            det = 1.0 - m12 ** 2
-            er = np.einsum("hwc,hwc->hw", e, rho_hat)
-            el = e @ lc
-            with np.errstate(divide="ignore", invalid="ignore"):
-                alpha = np.where(informative, (er - m12 * el) / np.where(informative, det, 1.0), 0.0)
-                beta = np.where(informative, (el - m12 * er) / np.where(informative, det, 1.0), 0.0)
-            albedo_col = ~informative | (np.abs(alpha) > np.abs(beta))
-            light_col = ~informative | (beta > np.abs(alpha))
-            cast = cue & phys & (obs < pred) & (pred > 0) & albedo_col
-            attached = cue & phys & (pred <= 0) & albedo_col
-            high_ok = cue & phys & (obs > pred) & (pred > 0) & (cos_half >= cos_h) & light_col
-            with np.errstate(divide="ignore", invalid="ignore"):
-                cast_score = cos_l if shadow_rank == "facing" else obs / pred
-            # attached-shadow explanations rank after every cast-shadow one
-            s_score = np.where(cast, cast_score, np.where(attached, 10.0 + cos_l, np.inf))
-            h_score = np.where(high_ok, -cos_half, np.inf)
-            upd = s_score < best_s
-            best_s = np.where(upd, s_score, best_s)
-            k_s = np.where(upd, k, k_s).astype(np.int16)
-            upd = h_score < best_h
-            best_h = np.where(upd, h_score, best_h)
-            k_h = np.where(upd, k, k_h).astype(np.int16)
-            colour_h = np.where(upd, informative, colour_h)
+        ex = _explanations(I, g, S, b3, cue, highlight_angle, lc, colour_angle)
+        k_s, k_h, colour_h = _rank_explanations(ex, shadow_rank)
         has_s = k_s >= 0
         has_h = k_h >= 0
         take_h = has_h & (colour_h | ~has_s)
@@ -632,26 +762,255 @@ def _solve_barsky_petrou(I: NDArray[np.float64], S: NDArray[np.float64], *,
         reason[cue & take_s] = Reason.RESIDUAL_SHADOW
         image[cue & take_s] = k_s[cue & take_s]
         reason[cue & ~take_h & ~take_s] = Reason.IMPLAUSIBLE
+    return _result(_assemble(b_all, b3, reason, image), reason, image, rel, S, "barsky_petrou")
 
-    # assemble b from the chosen image subsets
-    b = b_all.copy()
-    for k in range(4):
-        sel = image == k
-        b[sel] = b3[k][sel]
-    invalid = ~np.isin(reason, np.array(_VALID_REASONS))
-    b[invalid] = np.nan
-    return _result(b, reason, image, rel, S, "barsky_petrou")
+
+# ------------------------------------------------------------------ the robust 4-source method
+
+
+def noise_model(gain: float | None, read_noise: float = 0.0, exposure: float = 1.0) -> tuple[float, float]:
+    """The Poisson–Gaussian noise of :func:`pbrtex.sensor.apply` as ``var(I_c) = a·I_c + b`` (image units).
+
+    The sensor records ``(Poisson(gain·exposure·I) + N(0, read_noise²)) / (gain·exposure)``, so
+    ``a = 1 / (gain·exposure)`` and ``b = (read_noise / (gain·exposure))²`` exactly (before clipping and
+    quantisation, which the model leaves out).  With ``gain=None`` (no shot noise) ``read_noise`` is in
+    full-scale units: ``a = 0``, ``b = (read_noise / exposure)²``.
+
+    Parameters
+    ----------
+    gain : float or None
+        Photo-electrons at full scale (> 0), as in :func:`pbrtex.sensor.apply`.
+    read_noise : float
+        Read-noise standard deviation in electrons (≥ 0).
+    exposure : float
+        Radiance → full-scale factor (> 0).
+
+    Returns
+    -------
+    (a, b) : tuple of float
+        The ``noise`` option of the ``robust`` method.
+
+    Examples
+    --------
+    >>> noise_model(4000.0, read_noise=2.0)
+    (0.00025, 2.5e-07)
+    """
+    if not (np.isfinite(exposure) and exposure > 0):
+        raise ValueError(f"exposure: expected a finite number > 0, got {exposure}")
+    if not (np.isfinite(read_noise) and read_noise >= 0):
+        raise ValueError(f"read_noise: expected a finite number >= 0, got {read_noise}")
+    if gain is None:
+        return 0.0, float((read_noise / exposure) ** 2)
+    if not (np.isfinite(gain) and gain > 0):
+        raise ValueError(f"gain: expected a finite number > 0 or None, got {gain}")
+    return float(1.0 / (gain * exposure)), float((read_noise / (gain * exposure)) ** 2)
+
+
+def _noise_params(noise: Any) -> tuple[float, float]:
+    """The ``noise`` option as ``(a, b)`` (None → no noise: (0, 0))."""
+    if noise is None:
+        return 0.0, 0.0
+    try:
+        a, b = (float(x) for x in noise)
+    except (TypeError, ValueError):
+        raise ValueError(f"noise: expected None, 'estimate' or two numbers (a, b) with var(I) = a·I + b, "
+                         f"got {noise!r}") from None
+    if not (np.isfinite(a) and np.isfinite(b) and a >= 0 and b >= 0):
+        raise ValueError(f"noise: a and b must be finite and >= 0, got {noise!r}")
+    return a, b
+
+
+def _residual_sigma(g: NDArray[np.float64], w: NDArray[np.float64], a: float, b: float) -> NDArray[np.float64]:
+    """Standard deviation of ``r = Σ_k w_k g_k`` when every channel has ``var(I_c) = a·I_c + b`` independently:
+    ``var(g_k) = (a·g_k + b)/3`` (the mean of three channels), ``σ_r² = Σ_k w_k² var(g_k)``."""
+    var_g = (a * np.maximum(g, 0.0) + b) / 3.0
+    return np.sqrt(np.tensordot(w ** 2, var_g, axes=1))
+
+
+#: Φ⁻¹(0.625): the lower quartile of |Z| for a standard normal Z (P(|Z| ≤ q) = 0.25).
+_Q25_ABS_NORMAL = 0.31863936396437514
+
+
+def estimate_noise(images: ArrayLike, lights: ArrayLike, mask: ArrayLike | None = None, *,
+                   dark: float = DEFAULT_DARK, min_signal: float = DEFAULT_MIN_SIGNAL,
+                   saturated: float = DEFAULT_SATURATED) -> tuple[float, float]:
+    """Shot-noise level ``(a, 0)`` of a 4-light set, estimated from its consistency residuals.
+
+    On an unshadowed Lambertian pixel ``r = Σ_k w_k g_k`` is pure noise, with
+    ``var(r) = a Σ_k w_k² g_k / 3`` under shot noise ``var(I_c) = a·I_c``
+    (:func:`noise_model`).  ``z = r / √(Σ_k w_k² g_k / 3)`` is then ``N(0, a)``
+    and ``a`` is estimated from the lower quartile of ``|z|`` over the pixels
+    with no dark or saturated image: ``a = (q₂₅(|z|) / Φ⁻¹(0.625))²``.  The
+    quartile is robust to shadowed or highlighted pixels up to about half of
+    the pixels (they make ``|z|`` larger, so the estimate errs upward: fewer
+    rejections).  Read noise is not separated (``b = 0``); exact data give
+    ``a = 0``.
+
+    Parameters
+    ----------
+    images : array_like, shape (4, H, W, 3)
+        Linear RGB images.
+    lights : array_like, shape (4, 3)
+        Unit light vectors.
+    mask : array_like of bool, shape (H, W), optional
+        Pixels to use.
+    dark, min_signal, saturated : float
+        The flags of :func:`dark_flags` and the saturation level; flagged pixels are left out.
+
+    Returns
+    -------
+    (a, b) : tuple of float
+        ``b`` is 0.
+    """
+    S = validate_lights(lights, "lights", min_count=3)
+    if S.shape[0] != 4:
+        raise ValueError(f"lights: estimate_noise needs exactly 4 lights, got {S.shape[0]}")
+    m = None if mask is None else np.asarray(mask, bool)
+    I = _validate_images(images, 4, m)
+    g = I.mean(axis=-1)
+    flag = dark_flags(g, dark, min_signal, white_level(I, m)) | np.any(I >= saturated, axis=-1)
+    w = null_vector(S)
+    scale = np.sqrt(np.tensordot(w ** 2, np.maximum(g, 0.0), axes=1) / 3.0)
+    use = ~flag.any(axis=0) & (scale > 0)
+    if m is not None:
+        use &= m
+    if not use.any():
+        return 0.0, 0.0
+    z = np.abs(np.tensordot(w, g, axes=1))[use] / scale[use]
+    return float((np.quantile(z, 0.25) / _Q25_ABS_NORMAL) ** 2), 0.0
+
+
+def _window_median(x: NDArray[np.float64], radius: int) -> NDArray[np.float64]:
+    """Median of the finite values of ``x`` (H, W) in the (2·radius+1)² window around each pixel (NaN: left
+    out, also beyond the image)."""
+    pad = np.pad(x, radius, mode="constant", constant_values=np.nan)
+    win = np.lib.stride_tricks.sliding_window_view(pad, (2 * radius + 1, 2 * radius + 1))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN windows (only around left-out pixels)
+        return np.nanmedian(win.reshape(x.shape + (-1,)), axis=-1)
+
+
+def _solve_robust(I: NDArray[np.float64], S: NDArray[np.float64], *,
+                  dark: float = DEFAULT_DARK,
+                  min_signal: float = DEFAULT_MIN_SIGNAL,
+                  saturated: float = DEFAULT_SATURATED,
+                  residual: float = DEFAULT_ROBUST_RESIDUAL,
+                  residual_max: float = DEFAULT_RESIDUAL,
+                  noise: Any = DEFAULT_NOISE,
+                  significance: float = DEFAULT_SIGNIFICANCE,
+                  support: int = DEFAULT_SUPPORT,
+                  crevice: float = DEFAULT_CREVICE,
+                  ambiguous: str = DEFAULT_AMBIGUOUS,
+                  highlight_angle: float = DEFAULT_HIGHLIGHT_ANGLE,
+                  light_colour: ArrayLike = (1.0, 1.0, 1.0),
+                  colour_angle: float = DEFAULT_COLOUR_ANGLE,
+                  shadow_rank: str = DEFAULT_SHADOW_RANK,
+                  white: float | None = None,
+                  inside: NDArray[np.bool_] | None = None) -> CPSResult:
+    K, H, W, C = I.shape
+    lc, subsets = _check_four_source(S, "robust", dark=dark, min_signal=min_signal, saturated=saturated,
+                                     residual=residual, highlight_angle=highlight_angle,
+                                     light_colour=light_colour, colour_angle=colour_angle, shadow_rank=shadow_rank)
+    a, b = _noise_params(noise)  # solve() has replaced "estimate" by the estimate
+    if not residual <= residual_max:  # also rejects NaN
+        raise ValueError(f"residual_max: expected a value >= residual ({residual}), got {residual_max}")
+    if not (np.isfinite(significance) and significance >= 0):
+        raise ValueError(f"significance: expected a finite number >= 0, got {significance}")
+    if isinstance(support, bool) or not isinstance(support, (int, np.integer)) or not 0 <= support <= 10:
+        raise ValueError(f"support: expected an integer radius in 0..10, got {support!r}")
+    if not 0.0 <= crevice <= 1.0:  # also rejects NaN
+        raise ValueError(f"crevice: expected a value in [0, 1] (0 disables the test), got {crevice}")
+    if ambiguous not in AMBIGUOUS_CHOICES:
+        raise ValueError(f"ambiguous: expected one of {AMBIGUOUS_CHOICES}, got {ambiguous!r}")
+    inside = np.ones((H, W), bool) if inside is None else inside
+
+    g = I.mean(axis=-1)
+    if white is None:
+        white = white_level(I, inside)
+    dark_flag = dark_flags(g, dark, min_signal, white) & inside
+    sat_flag = np.any(I >= saturated, axis=-1)
+    flag = dark_flag | sat_flag
+    nflag = flag.sum(axis=0)
+    rel = _relative_residual(g, S)
+    w = null_vector(S)
+    r = np.abs(np.tensordot(w, g, axes=1))
+    sigma = _residual_sigma(g, w, a, b)
+    # step 3 with the noise model: inconsistent where the residual exceeds the relative floor and either
+    # `significance` σ_r or the relative cap (whatever the noise model says)
+    inconsistent = (nflag == 0) & ~((rel <= residual) | ((r <= significance * sigma) & (rel <= residual_max)))
+    # a dark image within `support` pixels (the pixel itself included)
+    size = 2 * support + 1
+    near = np.stack([ndimage.maximum_filter(dark_flag[k], size=size, mode="constant", cval=False)
+                     for k in range(K)])
+
+    b_all = _lstsq_b(np.linalg.pinv(S), I)
+    b3 = [_lstsq_b(np.linalg.inv(S[idx]), I[idx]) for idx in subsets]
+    reason = np.full((H, W), Reason.OK, np.int16)
+    image = np.full((H, W), -1, np.int16)
+
+    reason[nflag >= 2] = Reason.MULTIPLE
+    one = nflag == 1
+    k_one = np.argmax(flag, axis=0).astype(np.int16)
+    sat_one = np.take_along_axis(sat_flag, k_one[None].astype(np.intp), axis=0)[0]
+    reason[one] = np.where(sat_one[one], Reason.SATURATED, Reason.DARK)
+    image[one] = k_one[one]
+    # one image flagged, but another image is dark next to the pixel: likely shadowed in part here too
+    reason[one & (near & ~flag).any(axis=0)] = Reason.SUSPECT
+
+    cue = inconsistent
+    if np.any(cue):
+        ex = _explanations(I, g, S, b3, cue, highlight_angle, lc, colour_angle)
+        k_s, k_h, colour_h = _rank_explanations(ex, shadow_rank)
+        shadow_support = ((ex.cast | ex.attached) & near).any(axis=0)
+        # a highlight is taken where no shadow explanation has a dark image next to it
+        take_h = cue & (k_h >= 0) & ~shadow_support
+        reason[take_h] = Reason.RESIDUAL_HIGHLIGHT
+        image[take_h] = k_h[take_h]
+        rest = cue & ~take_h
+        if ambiguous == "cues":   # Barsky–Petrou's choice
+            th = (k_h >= 0) & (colour_h | (k_s < 0))
+            ts = (k_s >= 0) & ~th
+            reason[rest & th] = Reason.RESIDUAL_HIGHLIGHT
+            image[rest & th] = k_h[rest & th]
+            reason[rest & ts] = Reason.RESIDUAL_SHADOW
+            image[rest & ts] = k_s[rest & ts]
+            reason[rest & ~th & ~ts] = Reason.IMPLAUSIBLE
+        elif ambiguous == "support":  # the one shadow explanation with a dark image next to it
+            supported = (ex.cast | ex.attached) & near
+            ts = rest & (supported.sum(axis=0) == 1)
+            reason[ts] = Reason.RESIDUAL_SHADOW
+            image[ts] = np.argmax(supported, axis=0)[ts]
+            reason[rest & ~ts] = Reason.AMBIGUOUS
+        elif ambiguous == "invalid":
+            reason[rest] = Reason.AMBIGUOUS
+        # "least_squares": keep all four images (reason OK)
+
+    if crevice > 0:
+        # much darker than the neighbourhood in Σ_k g_k (4 sin ε · B_z where unshadowed) with some shadow
+        # evidence: a gap between objects, shadowed in part in several images
+        sumg = np.where(inside, g.sum(axis=0), np.nan)
+        evidence = (near.any(axis=0) | (g.min(axis=0) < 2 * dark * np.median(g, axis=0))
+                    | ((rel > residual) & (r > 0.5 * significance * sigma)))
+        crev = evidence & (sumg < crevice * _window_median(sumg, _CREVICE_RADIUS))
+        reason[crev & np.isin(reason, np.array(_VALID_REASONS))] = Reason.SUSPECT
+    image[~np.isin(reason, np.array(_WITH_IMAGE))] = -1
+    return _result(_assemble(b_all, b3, reason, image), reason, image, rel, S, "robust")
 
 
 #: Registry of photometric-stereo methods.
 METHODS: dict[str, Callable[..., CPSResult]] = {
     "least_squares": _solve_least_squares,
     "barsky_petrou": _solve_barsky_petrou,
+    "robust": _solve_robust,
 }
 
-#: Options each method takes (its keyword-only parameters, less the internal ``white``).
+#: Keyword parameters :func:`solve` computes itself (over the whole image, before solving in blocks).
+_INTERNAL = ("white", "inside")
+
+#: Options each method takes (its keyword-only parameters, less the internal ones).
 OPTIONS: dict[str, tuple[str, ...]] = {
-    name: tuple(n for n, p in inspect.signature(f).parameters.items() if p.kind is p.KEYWORD_ONLY and n != "white")
+    name: tuple(n for n, p in inspect.signature(f).parameters.items()
+                if p.kind is p.KEYWORD_ONLY and n not in _INTERNAL)
     for name, f in METHODS.items()
 }
 
@@ -668,7 +1027,7 @@ def solve(images: ArrayLike, lights: ArrayLike, *, method: str = "auto", mask: A
         (unless outside ``mask``).
     lights : array_like, shape (K, 3)
         Unit light vectors (surface → light) with ``L_z > 0``; K ≥ 3, rank 3.
-    method : {"auto", "barsky_petrou", "least_squares"}
+    method : {"auto", "barsky_petrou", "robust", "least_squares"}
         ``"auto"`` (default): ``"barsky_petrou"`` for K = 4, otherwise
         ``"least_squares"``.  See the module docstring.
     mask : array_like of bool, shape (H, W), optional
@@ -682,7 +1041,14 @@ def solve(images: ArrayLike, lights: ArrayLike, *, method: str = "auto", mask: A
         ``highlight_angle`` (radians, :data:`DEFAULT_HIGHLIGHT_ANGLE`),
         ``light_colour`` (RGB, default white), ``colour_angle`` (radians,
         :data:`DEFAULT_COLOUR_ANGLE`), ``shadow_rank`` (``"facing"`` or
-        ``"deficit"``, :data:`DEFAULT_SHADOW_RANK`).
+        ``"deficit"``, :data:`DEFAULT_SHADOW_RANK`).  ``robust``: the same
+        (``residual`` is its floor, default :data:`DEFAULT_ROBUST_RESIDUAL`)
+        and ``residual_max`` (:data:`DEFAULT_RESIDUAL`), ``noise`` (None,
+        ``(a, b)`` or ``"estimate"``, :data:`DEFAULT_NOISE`), ``significance``
+        (:data:`DEFAULT_SIGNIFICANCE`), ``support`` (pixels,
+        :data:`DEFAULT_SUPPORT`), ``crevice`` (:data:`DEFAULT_CREVICE`, 0
+        disables), ``ambiguous`` (:data:`AMBIGUOUS_CHOICES`,
+        :data:`DEFAULT_AMBIGUOUS`).
 
     Returns
     -------
@@ -729,15 +1095,39 @@ def solve(images: ArrayLike, lights: ArrayLike, *, method: str = "auto", mask: A
     if unknown:
         raise ValueError(f"options: unknown {sorted(unknown)}; known: {sorted(OPTIONS[method])}")
     solver = METHODS[method]
-    if method == "barsky_petrou":
+    halo = 0
+    inside = np.ones(I.shape[1:3], bool) if m is None else m
+    if method in ("barsky_petrou", "robust"):
         # the white level is global (over the solved pixels), also when solving in blocks
         options = dict(options, white=white_level(I, m))
+    if method == "robust":
+        noise = options.get("noise", DEFAULT_NOISE)
+        if isinstance(noise, str):
+            if noise != "estimate":
+                raise ValueError(f"noise: expected None, 'estimate' or two numbers (a, b), got {noise!r}")
+            flags = {k: options[k] for k in ("dark", "min_signal", "saturated") if k in options}
+            if S.shape[0] == 4:  # (otherwise the solver says what is wrong)
+                options["noise"] = estimate_noise(I, S, m, **flags)
+        # neighbourhood tests: blocks overlap by the largest window radius
+        support = options.get("support", DEFAULT_SUPPORT)
+        halo = max(support if isinstance(support, (int, np.integer)) else 0,
+                   _CREVICE_RADIUS if options.get("crevice", DEFAULT_CREVICE) else 0)
     H = I.shape[1]
     rows = max(1, _BLOCK_PIXELS // max(I.shape[2], 1))
+
+    def block(r0: int, r1: int) -> CPSResult:
+        lo, hi = max(0, r0 - halo), min(H, r1 + halo)
+        extra = {"inside": inside[lo:hi]} if method == "robust" else {}
+        part = solver(I[:, lo:hi], S, **options, **extra)
+        if (lo, hi) == (r0, r1):
+            return part
+        cut = {f: getattr(part, f)[r0 - lo:r1 - lo] for f in _FIELDS}
+        return CPSResult(**cut, lights=S.copy(), method=method)
+
     if H <= rows:
-        res = solver(I, S, **options)
+        res = block(0, H)
     else:  # large images: solve in row blocks (bounded memory)
-        parts = [solver(I[:, r0:r0 + rows], S, **options) for r0 in range(0, H, rows)]
+        parts = [block(r0, min(H, r0 + rows)) for r0 in range(0, H, rows)]
         cat = {f: np.concatenate([getattr(r, f) for r in parts], axis=0) for f in _FIELDS}
         res = CPSResult(**cat, lights=S.copy(), method=method)
     if m is None or m.all():
