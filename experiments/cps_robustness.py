@@ -8,8 +8,8 @@ at three camera footprints (near pixel 0.01 world units and 1.5×, 2× that, as 
 default rig's distances A, B, C; the mesh keeps 0.005 between vertices, so a far
 pixel covers more relief and more partial shadow), Lambertian or with a white
 Blinn–Phong lobe added per ray (``--specular``, ``--shininess``), then noiseless
-or through pbrtex.sensor (Poisson shot noise at ``gain`` electrons full scale,
-read noise 2 e⁻, clip at 1).  Truth per pixel and light, exact for the rays: the
+or through pbrtex.sensor (Poisson shot noise at ``gain`` electrons full scale —
+16 000 and 4 000 by default — read noise 2 e⁻, clip at 1).  Truth per pixel and light, exact for the rays: the
 lit fraction (*shadowed*: < 1), the specular share of the pixel's grey radiance
 (*highlighted*: > pbrtex.evaluation.prediction.HIGHLIGHT_SHARE = 0.1), and the
 normalised mean face normal (the dataset's truth normal, DESIGN §2); also the
@@ -33,6 +33,10 @@ set (the per-pixel arrays side by side):
   not reconstructed; ``s_rec`` / ``s_prec`` are recall and precision of *not used*;
   ``px_rec`` / ``px_prec`` the per-pixel ones of
   pbrtex.evaluation.prediction.shadow_detection (the truth.cps rows);
+* the last row, ``oracle (truth-informed)``, takes its decisions from the truth
+  (a pair is bad where shadowed or highlighted; one bad image: solved without
+  it; two or more: invalid): the error and valid fraction that the noise and
+  the truth-vs-recoverable difference leave to any decision on these images;
 * with highlights (pbrtex.evaluation.prediction.highlight_detection): ``h_rec``
   (highlighted pairs not used), ``h_prec`` (pixels rejected as a highlight whose
   image is highlighted), and over the unshadowed pixels with exactly one
@@ -91,7 +95,35 @@ METHODS = {
     "robust noise=model crevice=0": lambda gain: robust(gain, crevice=0.0),
     "robust noise=model support=0": lambda gain: robust(gain, support=0),
     "robust noise=model support=0 crevice=0": lambda gain: robust(gain, support=0, crevice=0.0),
+    "robust noise=model highlight_angle=10°": lambda gain: robust(gain, highlight_angle=float(np.radians(10.0))),
 }
+
+
+#: The reference row: decisions taken from the truth (module docstring).
+ORACLE = "oracle (truth-informed)"
+
+
+def oracle(images: np.ndarray, lights: np.ndarray, truth: "Truth") -> "Outcome":
+    """The decision an oracle would take: a pair is *bad* where shadowed (lit < 1) or highlighted; no bad
+    image: the 4-light solution; one: the 3-light solution without it (reason 3k, or 4k for a highlight);
+    two or more: not reconstructed (code 50).  The noise and the truth-vs-recoverable difference remain:
+    no decision rule on these images can do better on both the error and the valid fraction."""
+    high = truth.share > pr.HIGHLIGHT_SHARE
+    bad = (truth.lit < 1 - 1e-9) | high
+    n_bad = bad.sum(axis=0)
+    k_bad = np.argmax(bad, axis=0)
+    normal = cps.solve(images, lights, method="least_squares").normal
+    code = np.zeros(n_bad.shape, np.int16)
+    for k in range(4):
+        idx = [j for j in range(4) if j != k]
+        sel = (n_bad == 1) & (k_bad == k)
+        normal[sel] = cps.solve(images[idx], lights[idx], method="least_squares").normal[sel]
+        code[sel] = np.where(high[k][sel], cps.encode_code(cps.Reason.RESIDUAL_HIGHLIGHT, k),
+                             cps.encode_code(cps.Reason.RESIDUAL_SHADOW, k))
+    code[n_bad >= 2] = cps.encode_code(cps.Reason.MULTIPLE)
+    valid = (n_bad <= 1) & np.isfinite(normal).all(axis=-1)
+    normal[~valid] = np.nan
+    return Outcome(code, valid, normal)
 
 
 @dataclass
@@ -169,7 +201,7 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="two textures, 64 px, one footprint: a smoke test")
     ap.add_argument("--sweep", action="store_true", help="the option grid of 'robust' on the TUNE textures")
     ap.add_argument("--pixels", type=int, default=128)
-    ap.add_argument("--gains", default="none,4000", help="sensor gains, comma-separated ('none': noiseless)")
+    ap.add_argument("--gains", default="none,16000,4000", help="sensor gains, comma-separated ('none': noiseless)")
     ap.add_argument("--specular", type=float, default=0.5, help="weight of the Blinn-Phong lobe of the specular runs")
     ap.add_argument("--shininess", type=float, default=200.0)
     ap.add_argument("--seed", type=int, default=7)
@@ -213,6 +245,7 @@ def main() -> None:
                             res = cps.solve(imgs, lights, **opts(gain))
                             timing[name] = timing.get(name, 0.0) + time.perf_counter() - t1
                             outs[key + (name,)] = Outcome(res.code, res.valid, res.normal)
+                        outs[key + (ORACLE,)] = oracle(imgs, lights, truths[key])
                 del probe
             print(f"  {set_name} {tex} done [{time.time() - t0:.0f} s]", flush=True)
 
@@ -220,7 +253,8 @@ def main() -> None:
         for spec in speculars:
             for gain in gains:
                 keys = [k for k in truths if k[0] == set_name and k[3] == spec and k[4] == gain]
-                rows = {name: pooled([truths[k] for k in keys], [outs[k + (name,)] for k in keys]) for name in methods}
+                rows = {name: pooled([truths[k] for k in keys], [outs[k + (name,)] for k in keys])
+                        for name in list(methods) + [ORACLE]}
                 if args.sweep:
                     rows = dict(sorted(rows.items(), key=lambda kv: kv[1]["p95"]))
                 print_table(f"{set_name} ({', '.join(sets[set_name])}), specular {spec}, gain {gain}:", rows, spec > 0)

@@ -712,6 +712,35 @@ def _assemble(b_all: NDArray[np.float64], b3: list[NDArray[np.float64]], reason:
     return b
 
 
+def _flag_step(I: NDArray[np.float64], S: NDArray[np.float64], subsets: list[list[int]], dark: float,
+               min_signal: float, saturated: float, white: float | None, inside: NDArray[np.bool_] | None
+               ) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], NDArray[np.float64],
+                          NDArray[np.float64], list[NDArray[np.float64]], NDArray[np.int16], NDArray[np.int16]]:
+    """Steps 1–2 of the 4-source methods: grey images, dark flags, all flags, relative residual, the
+    4-light and the four 3-light solutions, and the reasons / rejected images they decide
+    (MULTIPLE, DARK, SATURATED; OK elsewhere).  ``inside``: the pixels solved (None: all)."""
+    g = I.mean(axis=-1)  # (K, H, W)
+    if white is None:
+        white = white_level(I, inside)
+    dark_flag = dark_flags(g, dark, min_signal, white)
+    if inside is not None:
+        dark_flag &= inside
+    sat_flag = np.any(I >= saturated, axis=-1)
+    flag = dark_flag | sat_flag
+    nflag = flag.sum(axis=0)
+    b_all = _lstsq_b(np.linalg.pinv(S), I)
+    b3 = [_lstsq_b(np.linalg.inv(S[idx]), I[idx]) for idx in subsets]
+    reason = np.full(g.shape[1:], Reason.OK, np.int16)
+    image = np.full(g.shape[1:], -1, np.int16)
+    reason[nflag >= 2] = Reason.MULTIPLE
+    one = nflag == 1
+    k_one = np.argmax(flag, axis=0).astype(np.int16)
+    sat_one = np.take_along_axis(sat_flag, k_one[None].astype(np.intp), axis=0)[0]
+    reason[one] = np.where(sat_one[one], Reason.SATURATED, Reason.DARK)
+    image[one] = k_one[one]
+    return g, dark_flag, flag, _relative_residual(g, S), b_all, b3, reason, image
+
+
 def _solve_barsky_petrou(I: NDArray[np.float64], S: NDArray[np.float64], *,
                          dark: float = DEFAULT_DARK,
                          min_signal: float = DEFAULT_MIN_SIGNAL,
@@ -726,29 +755,9 @@ def _solve_barsky_petrou(I: NDArray[np.float64], S: NDArray[np.float64], *,
     lc, subsets = _check_four_source(S, "barsky_petrou", dark=dark, min_signal=min_signal, saturated=saturated,
                                      residual=residual, highlight_angle=highlight_angle,
                                      light_colour=light_colour, colour_angle=colour_angle, shadow_rank=shadow_rank)
-    g = I.mean(axis=-1)  # (K, H, W)
-    if white is None:
-        white = white_level(I)
-    dark_flag = dark_flags(g, dark, min_signal, white)
-    sat_flag = np.any(I >= saturated, axis=-1)
-    flag = dark_flag | sat_flag
+    g, dark_flag, flag, rel, b_all, b3, reason, image = _flag_step(I, S, subsets, dark, min_signal, saturated,
+                                                                   white, None)
     nflag = flag.sum(axis=0)
-    rel = _relative_residual(g, S)
-
-    b_all = _lstsq_b(np.linalg.pinv(S), I)
-    b3 = [_lstsq_b(np.linalg.inv(S[idx]), I[idx]) for idx in subsets]
-
-    reason = np.full((H, W), Reason.OK, np.int16)
-    image = np.full((H, W), -1, np.int16)
-
-    many = nflag >= 2
-    reason[many] = Reason.MULTIPLE
-    one = nflag == 1
-    k_one = np.argmax(flag, axis=0).astype(np.int16)
-    sat_one = np.take_along_axis(sat_flag, k_one[None].astype(np.intp), axis=0)[0]
-    reason[one] = np.where(sat_one[one], Reason.SATURATED, Reason.DARK)
-    image[one] = k_one[one]
-
     cue = (nflag == 0) & ~(rel <= residual)  # NaN residual (Σg ≤ 0) goes to the cues
     if np.any(cue):
         ex = _explanations(I, g, S, b3, cue, highlight_angle, lc, colour_angle)
@@ -924,14 +933,9 @@ def _solve_robust(I: NDArray[np.float64], S: NDArray[np.float64], *,
         raise ValueError(f"ambiguous: expected one of {AMBIGUOUS_CHOICES}, got {ambiguous!r}")
     inside = np.ones((H, W), bool) if inside is None else inside
 
-    g = I.mean(axis=-1)
-    if white is None:
-        white = white_level(I, inside)
-    dark_flag = dark_flags(g, dark, min_signal, white) & inside
-    sat_flag = np.any(I >= saturated, axis=-1)
-    flag = dark_flag | sat_flag
+    g, dark_flag, flag, rel, b_all, b3, reason, image = _flag_step(I, S, subsets, dark, min_signal, saturated,
+                                                                   white, inside)
     nflag = flag.sum(axis=0)
-    rel = _relative_residual(g, S)
     w = null_vector(S)
     r = np.abs(np.tensordot(w, g, axes=1))
     sigma = _residual_sigma(g, w, a, b)
@@ -943,17 +947,7 @@ def _solve_robust(I: NDArray[np.float64], S: NDArray[np.float64], *,
     near = np.stack([ndimage.maximum_filter(dark_flag[k], size=size, mode="constant", cval=False)
                      for k in range(K)])
 
-    b_all = _lstsq_b(np.linalg.pinv(S), I)
-    b3 = [_lstsq_b(np.linalg.inv(S[idx]), I[idx]) for idx in subsets]
-    reason = np.full((H, W), Reason.OK, np.int16)
-    image = np.full((H, W), -1, np.int16)
-
-    reason[nflag >= 2] = Reason.MULTIPLE
     one = nflag == 1
-    k_one = np.argmax(flag, axis=0).astype(np.int16)
-    sat_one = np.take_along_axis(sat_flag, k_one[None].astype(np.intp), axis=0)[0]
-    reason[one] = np.where(sat_one[one], Reason.SATURATED, Reason.DARK)
-    image[one] = k_one[one]
     # one image flagged, but another image is dark next to the pixel: likely shadowed in part here too
     reason[one & (near & ~flag).any(axis=0)] = Reason.SUSPECT
 

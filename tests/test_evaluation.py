@@ -567,6 +567,103 @@ def test_shadow_detection_hand_worked():
         pr.shadow_detection(code, valid, np.ones((K, 3, 2)))
 
 
+def test_truth_cps_highlight_rows(tmp_path, exact_dataset, monkeypatch):
+    """A white specular excess painted into one photometric image of the exact fixture where the true
+    normal is within 15° of the half-vector of its light and the view (a highlight), with its specular
+    share served as the ``specular`` truth map (standing in for the renderer's truth/specular_* files):
+    truth.cps reports the highlight rows next to the shadow rows.  robust (noiseless) rejects image 0 as a
+    highlight at every painted pixel and recovers the normals as exactly as on the unpainted fixture;
+    barsky_petrou, which prefers a shadow without colour evidence, does not."""
+    root = tmp_path / "specular"
+    shutil.copytree(exact_dataset, root)
+    man = io.read_json(root / "manifest.json")
+    ds0 = datasets.load(root)
+    light0 = ds0.light("T1", "A", 0.0, 55.0)
+    half = (light0 + [0.0, 0.0, 1.0]) / np.linalg.norm(light0 + [0.0, 0.0, 1.0])
+    sq = np.degrees(np.arccos(np.clip(ds0.truth("T1", "A", "normal") @ half, -1, 1))) < 15.0
+    assert 30 < sq.sum() < 48 ** 2 / 2
+    shares = {}
+    for r in man["files"]:
+        if r["texture"] == "T1" and r["distance"] == "A" and r["kind"] == "image" and r.get("tilt_deg") == 0.0 \
+                and "photometric" in r.get("roles", []):
+            img = io.read_exr(root / r["path"])
+            share = np.zeros(img.shape[:2], np.float32)
+            grey = img[sq].mean(axis=-1)
+            img[sq] += 0.1
+            share[sq] = 0.1 / (grey + 0.1)
+            io.write_exr(root / r["path"], {"RGB": img})
+            r["sha256"] = io.sha256_file(root / r["path"])
+            shares[(r["elevation_deg"], r["tilt_deg"])] = share
+    assert shares
+    io.write_json(root / "manifest.json", man)
+    real = datasets.Dataset.truth
+
+    def truth(self, texture, distance, name, tilt_deg=None, elevation_deg=None):
+        if name != "specular":
+            return real(self, texture, distance, name, tilt_deg=tilt_deg, elevation_deg=elevation_deg)
+        shape = real(self, texture, distance, "height").shape
+        return shares.get((elevation_deg, tilt_deg), np.zeros(shape, np.float32)) \
+            if (texture, distance) == ("T1", "A") else np.zeros(shape, np.float32)
+
+    monkeypatch.setattr(datasets.Dataset, "truth", truth)
+    rows = {}
+    for method in ("barsky_petrou", "robust"):
+        res = ev.run(datasets.load(root), ids=["truth.cps"], textures=["T1"],
+                     config={"cps": {"method": method, **({"noise": None} if method == "robust" else {})}})
+        rows[method] = _row(ev.collect_tables(res)["table_truth_cps_detail"].frame, texture="T1", distance="A")
+    n_sq = int(sq.sum())
+    for method, a in rows.items():
+        assert a["highlighted_fraction"] == pytest.approx(n_sq / 48 ** 2), method
+        assert set(pr.SHADOW_DETECTION_MEASURES) <= set(a.index)
+    rob = rows["robust"]
+    assert rob["highlight_recall"] == 1.0 and rob["highlight_recall_named"] == 1.0 and rob["highlight_precision"] == 1.0
+    assert rob["one_highlight_valid_fraction"] == 1.0
+    # no worse than the unpainted fixture's own CPS-vs-truth error (the truth is the normalised mean n̂)
+    assert rob["one_highlight_angular_error_deg"] < 0.05
+    assert rows["barsky_petrou"]["highlight_recall_named"] < 1.0
+    assert rows["barsky_petrou"]["one_highlight_angular_error_deg"] > rob["one_highlight_angular_error_deg"]
+    # the rows of the summary table
+    assert np.isnan(_row(ev.collect_tables(res)["table_truth_cps"].frame, distance="B",
+                         measure="highlight_recall")["overall_avg"])
+
+
+def test_highlight_detection_hand_worked():
+    K, H, W = 4, 2, 3
+    share = np.zeros((K, H, W))
+    share[0, 0, 0] = 0.3                     # one highlighted image (0)
+    share[1, 0, 1] = 0.5                     # one highlighted image (1)
+    share[2, 0, 2] = 0.05                    # under the threshold: not a highlight
+    share[3, 1, 0], share[0, 1, 0] = 0.2, 0.4  # two highlighted images
+    code = np.array([[40, 42, 22],           # right highlight; wrong image named; a false alarm (saturated)
+                     [50, 0, 0]])            # the two-highlight pixel flagged un-reconstructable
+    valid = code < 50
+    n_true = np.zeros((H, W, 3))
+    n_true[..., 2] = 1.0
+    normal = n_true.copy()
+    normal[0, 1] = [np.sin(np.radians(10.0)), 0.0, np.cos(np.radians(10.0))]   # 10° off, 0° at (0, 0)
+    got = pr.highlight_detection(code, valid, share, normal=normal, normal_true=n_true)
+    assert list(got) == list(pr.HIGHLIGHT_DETECTION_MEASURES)
+    want = {"highlighted_fraction": 3 / 6,
+            # highlighted pairs: (0,0,0) rejected by name, (1,0,1) used (image 2 rejected instead),
+            # (3,1,0) and (0,1,0) not used (pixel invalid)
+            "highlight_recall": 3 / 4, "highlight_recall_named": 1 / 4,
+            # rejected as a highlight: 40 (right), 42 (image 2 is not highlighted), 22 (not highlighted)
+            "highlight_precision": 1 / 3,
+            "one_highlight_valid_fraction": 1.0, "one_highlight_angular_error_deg": 5.0}
+    for k, v in want.items():
+        assert got[k] == pytest.approx(v), k
+    # without normals the angle is unknown; without specular truth everything is
+    assert np.isnan(pr.highlight_detection(code, valid, share)["one_highlight_angular_error_deg"])
+    assert all(np.isnan(v) for v in pr.highlight_detection(code, valid, None).values())
+    # a higher threshold drops the 0.2 pair: the pixel has one highlighted image, and it is invalid
+    hi = pr.highlight_detection(code, valid, share, threshold=0.25)
+    assert hi["highlight_recall"] == pytest.approx(2 / 3) and hi["one_highlight_valid_fraction"] == pytest.approx(2 / 3)
+    with pytest.raises(ValueError, match="share"):
+        pr.highlight_detection(code, valid, np.zeros((K, 3, 2)))
+    with pytest.raises(ValueError, match="threshold"):
+        pr.highlight_detection(code, valid, share, threshold=1.0)
+
+
 def test_truth_cps_finds_a_painted_shadow(tmp_path, exact_dataset):
     """A square made black in one photometric image and marked unlit in its lit map is found
     exactly: CPS rejects that image there (dark flag), so recall, precision and culprit are 1."""
