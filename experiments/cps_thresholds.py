@@ -13,6 +13,8 @@ ray finds no occluder).  A pixel's radiance is the mean over its rays of
 has radiance 1; box filter, so partial shadows occur), then the sensor model
 (pbrtex.sensor: Poisson shot noise at ``gain`` electrons full scale + read
 noise, clip at 1) is applied.
+(``probe_set`` and ``shade``, shared with experiments/cps_robustness.py, which
+adds a specular lobe.)
 
 Ground truth per camera pixel and light: the lit fraction of the rays
 (``shadowed`` = lit fraction < 1 − 1e-9) and the normalised mean of the face
