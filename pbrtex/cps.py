@@ -980,7 +980,7 @@ def _solve_robust(I: NDArray[np.float64], S: NDArray[np.float64], *,
         # "least_squares": keep all four images (reason OK)
 
     if crevice > 0:
-        # much darker than the neighbourhood in Σ_k g_k (4 sin ε · B_z where unshadowed) with some shadow
+        # much darker than the neighbourhood in Σ_k g_k (4 sin ε · B_z where unshadowed, symmetric rig) with shadow
         # evidence: a gap between objects, shadowed in part in several images
         sumg = np.where(inside, g.sum(axis=0), np.nan)
         evidence = (near.any(axis=0) | (g.min(axis=0) < 2 * dark * np.median(g, axis=0))
