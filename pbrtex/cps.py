@@ -33,7 +33,8 @@ Methods (``method=``):
        (the median over the 4 images is the pixel's typical brightness, robust
        to one shadowed or highlighted image) or ``g_k ≤ min_signal · G``
        (``G``: the 99th percentile over the pixels of ``max_j g_j``, the set's
-       white level), and **saturated** if any channel ``≥ saturated``;
+       white level), and **saturated** if any channel ``≥ saturated`` or
+       ``saturated_mask`` (an argument of :func:`solve`) marks it;
     2. two or more flagged → un-reconstructable (:attr:`Reason.MULTIPLE`);
        one flagged → solve from the other three (:attr:`Reason.DARK` /
        :attr:`Reason.SATURATED`);
@@ -167,7 +168,9 @@ __all__ = [
     "null_vector",
     "symmetric_gradient",
     "validate_lights",
+    "resolve_method",
     "dark_flags",
+    "saturation_flags",
     "white_level",
     "noise_model",
     "estimate_noise",
@@ -543,6 +546,24 @@ def dark_flags(grey: ArrayLike, dark: float = DEFAULT_DARK, min_signal: float = 
     return (g < dark * ref[None]) | (g <= min_signal * max(float(white), 0.0))
 
 
+def saturation_flags(images: ArrayLike, saturated: float = DEFAULT_SATURATED) -> NDArray[np.bool_]:
+    """The saturation flags of the Barsky–Petrou method: any channel ``≥ saturated``.
+
+    Parameters
+    ----------
+    images : array_like, shape (K, H, W, 3)
+        Linear RGB images as recorded (before any white balance: the clip
+        level applies to the recorded values).
+    saturated : float
+        Saturation level (:data:`DEFAULT_SATURATED`; ``np.inf`` flags nothing).
+
+    Returns
+    -------
+    ndarray of bool, shape (K, H, W)
+    """
+    return np.any(np.asarray(images) >= saturated, axis=-1)
+
+
 def _lstsq_b(pinv: NDArray[np.float64], I: NDArray[np.float64]) -> NDArray[np.float64]:
     """``b_c = pinv · I_c``: pinv (3, K), I (K, H, W, C) → (H, W, C, 3)."""
     return np.einsum("xk,khwc->hwcx", pinv, I, optimize=True)
@@ -713,19 +734,23 @@ def _assemble(b_all: NDArray[np.float64], b3: list[NDArray[np.float64]], reason:
 
 
 def _flag_step(I: NDArray[np.float64], S: NDArray[np.float64], subsets: list[list[int]], dark: float,
-               min_signal: float, saturated: float, white: float | None, inside: NDArray[np.bool_] | None
+               min_signal: float, saturated: float, white: float | None, inside: NDArray[np.bool_] | None,
+               saturated_mask: NDArray[np.bool_] | None = None
                ) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], NDArray[np.float64],
                           NDArray[np.float64], list[NDArray[np.float64]], NDArray[np.int16], NDArray[np.int16]]:
     """Steps 1–2 of the 4-source methods: grey images, dark flags, all flags, relative residual, the
     4-light and the four 3-light solutions, and the reasons / rejected images they decide
-    (MULTIPLE, DARK, SATURATED; OK elsewhere).  ``inside``: the pixels solved (None: all)."""
+    (MULTIPLE, DARK, SATURATED; OK elsewhere).  ``inside``: the pixels solved (None: all);
+    ``saturated_mask`` (K, H, W): pixel-images known to be saturated, OR-ed with the saturation test."""
     g = I.mean(axis=-1)  # (K, H, W)
     if white is None:
         white = white_level(I, inside)
     dark_flag = dark_flags(g, dark, min_signal, white)
     if inside is not None:
         dark_flag &= inside
-    sat_flag = np.any(I >= saturated, axis=-1)
+    sat_flag = saturation_flags(I, saturated)
+    if saturated_mask is not None:
+        sat_flag |= saturated_mask
     flag = dark_flag | sat_flag
     nflag = flag.sum(axis=0)
     b_all = _lstsq_b(np.linalg.pinv(S), I)
@@ -750,13 +775,14 @@ def _solve_barsky_petrou(I: NDArray[np.float64], S: NDArray[np.float64], *,
                          light_colour: ArrayLike = (1.0, 1.0, 1.0),
                          colour_angle: float = DEFAULT_COLOUR_ANGLE,
                          shadow_rank: str = DEFAULT_SHADOW_RANK,
-                         white: float | None = None) -> CPSResult:
+                         white: float | None = None,
+                         saturated_mask: NDArray[np.bool_] | None = None) -> CPSResult:
     K, H, W, C = I.shape
     lc, subsets = _check_four_source(S, "barsky_petrou", dark=dark, min_signal=min_signal, saturated=saturated,
                                      residual=residual, highlight_angle=highlight_angle,
                                      light_colour=light_colour, colour_angle=colour_angle, shadow_rank=shadow_rank)
     g, dark_flag, flag, rel, b_all, b3, reason, image = _flag_step(I, S, subsets, dark, min_signal, saturated,
-                                                                   white, None)
+                                                                   white, None, saturated_mask)
     nflag = flag.sum(axis=0)
     cue = (nflag == 0) & ~(rel <= residual)  # NaN residual (Σg ≤ 0) goes to the cues
     if np.any(cue):
@@ -842,7 +868,8 @@ _Q25_ABS_NORMAL = 0.31863936396437514
 
 def estimate_noise(images: ArrayLike, lights: ArrayLike, mask: ArrayLike | None = None, *,
                    dark: float = DEFAULT_DARK, min_signal: float = DEFAULT_MIN_SIGNAL,
-                   saturated: float = DEFAULT_SATURATED) -> tuple[float, float]:
+                   saturated: float = DEFAULT_SATURATED,
+                   saturated_mask: ArrayLike | None = None) -> tuple[float, float]:
     """Shot-noise level ``(a, 0)`` of a 4-light set, estimated from its consistency residuals.
 
     On an unshadowed Lambertian pixel ``r = Σ_k w_k g_k`` is pure noise, with
@@ -865,6 +892,8 @@ def estimate_noise(images: ArrayLike, lights: ArrayLike, mask: ArrayLike | None 
         Pixels to use.
     dark, min_signal, saturated : float
         The flags of :func:`dark_flags` and the saturation level; flagged pixels are left out.
+    saturated_mask : array_like of bool, shape (4, H, W), optional
+        Pixel-images known to be saturated (left out too).
 
     Returns
     -------
@@ -877,7 +906,9 @@ def estimate_noise(images: ArrayLike, lights: ArrayLike, mask: ArrayLike | None 
     m = None if mask is None else np.asarray(mask, bool)
     I = _validate_images(images, 4, m)
     g = I.mean(axis=-1)
-    flag = dark_flags(g, dark, min_signal, white_level(I, m)) | np.any(I >= saturated, axis=-1)
+    flag = dark_flags(g, dark, min_signal, white_level(I, m)) | saturation_flags(I, saturated)
+    if saturated_mask is not None:
+        flag |= np.asarray(saturated_mask, bool)
     w = null_vector(S)
     scale = np.sqrt(np.tensordot(w ** 2, np.maximum(g, 0.0), axes=1) / 3.0)
     use = ~flag.any(axis=0) & (scale > 0)
@@ -915,6 +946,7 @@ def _solve_robust(I: NDArray[np.float64], S: NDArray[np.float64], *,
                   colour_angle: float = DEFAULT_COLOUR_ANGLE,
                   shadow_rank: str = DEFAULT_SHADOW_RANK,
                   white: float | None = None,
+                  saturated_mask: NDArray[np.bool_] | None = None,
                   inside: NDArray[np.bool_] | None = None) -> CPSResult:
     K, H, W, C = I.shape
     lc, subsets = _check_four_source(S, "robust", dark=dark, min_signal=min_signal, saturated=saturated,
@@ -934,7 +966,7 @@ def _solve_robust(I: NDArray[np.float64], S: NDArray[np.float64], *,
     inside = np.ones((H, W), bool) if inside is None else inside
 
     g, dark_flag, flag, rel, b_all, b3, reason, image = _flag_step(I, S, subsets, dark, min_signal, saturated,
-                                                                   white, inside)
+                                                                   white, inside, saturated_mask)
     nflag = flag.sum(axis=0)
     w = null_vector(S)
     r = np.abs(np.tensordot(w, g, axes=1))
@@ -998,8 +1030,9 @@ METHODS: dict[str, Callable[..., CPSResult]] = {
     "robust": _solve_robust,
 }
 
-#: Keyword parameters :func:`solve` computes itself (over the whole image, before solving in blocks).
-_INTERNAL = ("white", "inside")
+#: Keyword arguments :func:`solve` computes and passes to a method itself (not options): the white level and
+#: the noise estimate over the whole image, the known saturated pixel-images, the solved pixels.
+_INTERNAL = ("white", "saturated_mask", "inside")
 
 #: Options each method takes (its keyword-only parameters, less the internal ones).
 OPTIONS: dict[str, tuple[str, ...]] = {
@@ -1009,8 +1042,21 @@ OPTIONS: dict[str, tuple[str, ...]] = {
 }
 
 
+def resolve_method(method: str, k: int) -> str:
+    """The method :func:`solve` uses for ``method`` and ``k`` lights.
+
+    ``"auto"`` is ``"barsky_petrou"`` for K = 4 and ``"least_squares"``
+    otherwise; any other name must be in :data:`METHODS` (ValueError).
+    """
+    if method == "auto":
+        return "barsky_petrou" if k == 4 else "least_squares"
+    if method not in METHODS:
+        raise ValueError(f"method: unknown {method!r}; choose from {sorted(METHODS)} or 'auto'")
+    return method
+
+
 def solve(images: ArrayLike, lights: ArrayLike, *, method: str = "auto", mask: ArrayLike | None = None,
-          **options: Any) -> CPSResult:
+          saturated_mask: ArrayLike | None = None, **options: Any) -> CPSResult:
     """Colour photometric stereo.
 
     Parameters
@@ -1028,6 +1074,12 @@ def solve(images: ArrayLike, lights: ArrayLike, *, method: str = "auto", mask: A
         Pixels to solve; the others are invalid with :attr:`Reason.MASKED`
         (their image values, NaN included, are ignored, also for the white
         level of ``min_signal``).
+    saturated_mask : array_like of bool, shape (K, H, W), optional
+        Pixel-images known to be saturated (e.g. recorded at full-scale
+        codes on import, ``pbrtex.datasets.Dataset.saturation_mask``).
+        ``barsky_petrou`` and ``robust`` flag them saturated in addition to
+        their own test (any channel ``≥ saturated``: the two are OR-ed);
+        ``least_squares``, which rejects nothing, ignores it.
     **options
         ``barsky_petrou`` only: ``dark`` (default :data:`DEFAULT_DARK`),
         ``min_signal`` (:data:`DEFAULT_MIN_SIGNAL`), ``saturated``
@@ -1079,10 +1131,14 @@ def solve(images: ArrayLike, lights: ArrayLike, *, method: str = "auto", mask: A
         if m.shape != np.shape(images)[1:3]:
             raise ValueError(f"mask: expected shape {np.shape(images)[1:3]} (H, W), got {m.shape}")
     I = _validate_images(images, S.shape[0], m)
-    if method == "auto":
-        method = "barsky_petrou" if S.shape[0] == 4 else "least_squares"
-    if method not in METHODS:
-        raise ValueError(f"method: unknown {method!r}; choose from {sorted(METHODS)} or 'auto'")
+    sm = None
+    if saturated_mask is not None:
+        sm = np.asarray(saturated_mask)
+        if sm.dtype != bool:
+            raise ValueError(f"saturated_mask: expected a boolean array, got dtype {sm.dtype}")
+        if sm.shape != I.shape[:3]:
+            raise ValueError(f"saturated_mask: expected shape {I.shape[:3]} (K, H, W), got {sm.shape}")
+    method = resolve_method(method, S.shape[0])
     if not OPTIONS[method] and options:
         raise ValueError(f"options: method {method!r} takes no options, got {sorted(options)}")
     unknown = set(options) - set(OPTIONS[method])
@@ -1101,7 +1157,7 @@ def solve(images: ArrayLike, lights: ArrayLike, *, method: str = "auto", mask: A
                 raise ValueError(f"noise: expected None, 'estimate' or two numbers (a, b), got {noise!r}")
             flags = {k: options[k] for k in ("dark", "min_signal", "saturated") if k in options}
             if S.shape[0] == 4:  # (otherwise the solver says what is wrong)
-                options["noise"] = estimate_noise(I, S, m, **flags)
+                options["noise"] = estimate_noise(I, S, m, saturated_mask=sm, **flags)
         # neighbourhood tests: blocks overlap by the largest window radius
         support = options.get("support", DEFAULT_SUPPORT)
         halo = max(support if isinstance(support, (int, np.integer)) else 0,
@@ -1111,7 +1167,9 @@ def solve(images: ArrayLike, lights: ArrayLike, *, method: str = "auto", mask: A
 
     def block(r0: int, r1: int) -> CPSResult:
         lo, hi = max(0, r0 - halo), min(H, r1 + halo)
-        extra = {"inside": inside[lo:hi]} if method == "robust" else {}
+        extra: dict[str, Any] = {"inside": inside[lo:hi]} if method == "robust" else {}
+        if sm is not None and method in ("barsky_petrou", "robust"):
+            extra["saturated_mask"] = sm[:, lo:hi]
         part = solver(I[:, lo:hi], S, **options, **extra)
         if (lo, hi) == (r0, r1):
             return part

@@ -228,7 +228,20 @@ def test_estimate_noise():
     assert 0.001 < np.mean(r3.code != 0) < 0.006
 
 
-@pytest.mark.parametrize("opts", [dict(), dict(support=2), dict(ambiguous="support"), dict(crevice=0.0)])
+def test_saturated_mask_is_honoured():
+    # a pixel-image marked saturated (e.g. full-scale codes on import) is rejected like a clipped one
+    rng = np.random.default_rng(5)
+    n = cv.normal_from_gradient(rng.uniform(-0.2, 0.2, (3, 4)), rng.uniform(-0.2, 0.2, (3, 4)))
+    images = np.stack([0.5 * (n @ L)[..., None] * np.ones(3) for L in RIG])
+    images[2, 1, 1] *= 1.5                 # not clipped, but known to be wrong
+    sm = np.zeros((4, 3, 4), bool)
+    sm[2, 1, 1] = True
+    res = cps.solve(images, RIG, method="robust", noise=None, saturated_mask=sm)
+    assert res.code[1, 1] == cps.encode_code(Reason.SATURATED, 2)
+    np.testing.assert_allclose(res.normal, n, atol=1e-12)
+
+
+@pytest.mark.parametrize("opts", [dict(), dict(support=2), dict(ambiguous="support"), dict(crevice=0.0), "sat"])
 def test_row_blocks_give_the_same_result(monkeypatch, opts):
     # neighbourhood tests see across block boundaries (the blocks overlap by the window radius)
     rng = np.random.default_rng(4)
@@ -240,6 +253,8 @@ def test_row_blocks_give_the_same_result(monkeypatch, opts):
     images[3, 10:30:4] *= 0.5
     images += rng.normal(0, 0.01, images.shape)
     mask = rng.uniform(size=(H, W)) > 0.05
+    if opts == "sat":
+        opts = dict(saturated_mask=rng.uniform(size=(4, H, W)) > 0.97)
     whole = cps.solve(images, RIG, method="robust", mask=mask, **opts)
     monkeypatch.setattr(cps, "_BLOCK_PIXELS", 5 * W)             # 5-row blocks
     blocks = cps.solve(images, RIG, method="robust", mask=mask, **opts)
