@@ -5,6 +5,8 @@ from __future__ import annotations
 import sys
 import time
 import warnings
+from pathlib import Path
+from typing import Any
 
 import click
 
@@ -56,3 +58,28 @@ def render(rig: str | None, out: str, textures: str | None, variant: str | None,
     click.echo(f"pbrtex render: {n_img} images and {n_truth} truth maps written "
                f"({skipped} of {len(results)} jobs already complete) in {time.perf_counter() - t0:.1f} s; "
                f"manifest {manifest}")
+    for line in truth_error_lines(manifest):
+        click.echo(line)
+
+
+def truth_error_lines(manifest: str | Path) -> list[str]:
+    """A short summary of the manifest's ``truth_error`` (empty if it has none)."""
+    from . import io
+
+    te = io.read_json(manifest).get("truth_error")
+    if not isinstance(te, dict) or "lit" not in te:
+        return []
+
+    def num(v: Any) -> str:
+        return "0" if not v else f"{v:.2g}"
+
+    out = ["truth error (estimated standard error, 0 = exact; median / 99th percentile):"]
+    for d, lit in te["lit"].items():
+        part = lit.get("partial", {})
+        nrm = te.get("normal", {}).get(d, {})
+        samp = te.get("sampled_pixels", {}).get(d, 0.0)
+        out.append(f"  {d}: lit {num(lit.get('median'))} / {num(lit.get('p99'))}, over the {part.get('n', 0)} "
+                   f"partially lit pixel-lights {num(part.get('median'))} / {num(part.get('p99'))}; normal "
+                   f"{num(nrm.get('median'))} / {num(nrm.get('p99'))} deg; {samp:.1%} of pixels ray-sampled; "
+                   "other maps exact elsewhere")
+    return out

@@ -8,7 +8,13 @@ Layout::
     OUT/<texture>/<distance>/truth/gradient.exr        channels p, q
     OUT/<texture>/<distance>/truth/albedo.exr          R, G, B
     OUT/<texture>/<distance>/truth/normal.exr          X, Y, Z
+    OUT/<texture>/<distance>/truth/rho_normal.exr      R.X R.Y R.Z G.X … B.Z: (E/π)·mean(ρ_c n̂)
     OUT/<texture>/<distance>/truth/lit_e055_t030.exr   channel Y (lit fraction)
+    OUT/<texture>/<distance>/truth/stderr.exr          estimated standard error of each map (0 = exact)
+
+``rho_normal`` and ``stderr`` exist in renders with exact truth; older
+datasets lack them (and the manifest's ``truth_error``) and still load: their
+truth maps are ray-cast estimates (:attr:`Dataset.truth_error` is None).
 
 The manifest (``format: "pbrtex-dataset/1"``) holds::
 
@@ -18,6 +24,7 @@ The manifest (``format: "pbrtex-dataset/1"``) holds::
       "config": {...},            # rig / import configuration as used
       "seeds": {...}, "versions": {...}, "variant": "llvm_ad_rgb" | null,
       "textures": {"T1": {"group": "isotropic", ...}, ...},
+      "truth_error": {"lit": {"A": {"median": ..., "p99": ..., ...}}, ...},  # renders with exact truth
       "files": [                  # one record per file
         {"path": "T1/A/images/e055_t030.exr", "kind": "image",
          "texture": "T1", "group": "isotropic", "distance": "A",
@@ -48,10 +55,14 @@ from numpy.typing import NDArray
 from . import io
 from .conventions import image_key
 
-__all__ = ["FORMAT", "DatasetError", "Dataset", "load", "image_relpath", "truth_relpath", "TRUTH_CHANNELS"]
+__all__ = ["FORMAT", "DatasetError", "Dataset", "load", "image_relpath", "truth_relpath", "TRUTH_CHANNELS",
+           "RHO_NORMAL_CHANNELS", "STDERR"]
 
 FORMAT = "pbrtex-dataset/1"
 MANIFEST = "manifest.json"
+
+#: Channels of ``rho_normal.exr``: colour channel, then normal component.
+RHO_NORMAL_CHANNELS = tuple(f"{c}.{a}" for c in "RGB" for a in "XYZ")
 
 #: Channels stored in each ground-truth file.
 TRUTH_CHANNELS: dict[str, tuple[str, ...]] = {
@@ -59,8 +70,12 @@ TRUTH_CHANNELS: dict[str, tuple[str, ...]] = {
     "gradient": ("p", "q"),
     "albedo": ("R", "G", "B"),
     "normal": ("X", "Y", "Z"),
+    "rho_normal": RHO_NORMAL_CHANNELS,
     "lit": ("Y",),
 }
+
+#: Per-pixel standard-error file of the exact truth (channels: see :meth:`Dataset.truth_stderr`).
+STDERR = "stderr"
 
 
 class DatasetError(ValueError):
@@ -79,8 +94,8 @@ def truth_relpath(texture: str, distance: str, name: str,
         if elevation is None or tilt is None:
             raise ValueError("truth 'lit' needs elevation and tilt")
         return f"{texture}/{distance}/truth/lit_{image_key(elevation, tilt)}.exr"
-    if name not in TRUTH_CHANNELS:
-        raise ValueError(f"unknown truth map {name!r}; known: {sorted(TRUTH_CHANNELS)}")
+    if name not in TRUTH_CHANNELS and name != STDERR:
+        raise ValueError(f"unknown truth map {name!r}; known: {sorted(TRUTH_CHANNELS) + [STDERR]}")
     return f"{texture}/{distance}/truth/{name}.exr"
 
 
@@ -170,10 +185,48 @@ class Dataset:
         """True if any ground-truth map is recorded."""
         return any(r["kind"] == "truth" for r in self._records)
 
+    @property
+    def truth_error(self) -> dict[str, Any] | None:
+        """The manifest's ``truth_error`` (estimated standard error of the truth maps per kind and
+        distance), or None: the dataset has no truth, or it was rendered before the exact truth
+        (its maps are ray-cast estimates of unknown error)."""
+        te = self.manifest.get("truth_error")
+        return te if isinstance(te, dict) else None
+
+    def truth_note(self) -> str | None:
+        """One line on how exact the truth is, for messages (None without truth maps)."""
+        if not self.has_truth:
+            return None
+        if self.truth_error is None:
+            return (f"{self.root}: the manifest has no truth_error (rendered before the exact truth): its truth "
+                    "maps are ray-cast estimates of unknown error, and it has no rho_normal maps")
+        return None
+
+    def has_truth_map(self, texture: str, distance: str, name: str) -> bool:
+        """Whether a truth file ``name`` (e.g. ``rho_normal``, ``stderr``) is recorded for a texture and distance."""
+        return any(r["kind"] == "truth" and r["texture"] == texture and r["distance"] == distance
+                   and r.get("name") == name for r in self._records)
+
+    def truth_stderr(self, texture: str, distance: str) -> dict[str, NDArray[np.float32]] | None:
+        """Per-pixel standard error of each truth map (``stderr.exr``), or None if the dataset has none.
+
+        Channels: ``height`` (world units), ``p``, ``q``, ``normal`` (degrees),
+        ``albedo`` and ``rho_normal`` (largest over their channels), one
+        ``lit_e055_t030`` per light, and ``sampled`` (1 where the geometric maps
+        were sampled: perspective fold pixels).  0 = exact.
+        """
+        rec = [r for r in self._records if r["kind"] == "truth" and r["texture"] == texture
+               and r["distance"] == distance and r.get("name") == STDERR]
+        if not rec:
+            return None
+        return io.read_exr_channels(self.root / rec[0]["path"])
+
     def truth(self, texture: str, distance: str, name: str, tilt_deg: float | None = None,
               elevation_deg: float | None = None) -> NDArray[np.float32]:
         """Ground-truth map: ``height`` (H, W), ``gradient`` (H, W, 2) as (p, q),
-        ``albedo`` (H, W, 3), ``normal`` (H, W, 3), ``lit`` (H, W) for one light."""
+        ``albedo`` (H, W, 3), ``normal`` (H, W, 3), ``rho_normal`` (H, W, 3, 3)
+        as ``[..., colour, xyz]`` (in image units, ``(E/π)·mean(ρ_c n̂)``), ``lit``
+        (H, W) for one light."""
         if name not in TRUTH_CHANNELS:
             raise DatasetError(f"unknown truth map {name!r}; known: {sorted(TRUTH_CHANNELS)}")
         cands = [r for r in self._records if r["kind"] == "truth" and r["texture"] == texture
@@ -188,6 +241,8 @@ class Dataset:
                                + (f" at tilt {tilt_deg}°" if tilt_deg is not None else ""))
         ch = TRUTH_CHANNELS[name]
         arr = io.read_exr(self.root / cands[0]["path"], ch if len(ch) > 1 else ch[0])
+        if name == "rho_normal":
+            arr = arr.reshape(arr.shape[:2] + (3, 3))
         return arr
 
     def verify(self, textures: Iterable[str] | None = None) -> None:

@@ -15,7 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .cps import validate_lights
 
-__all__ = ["render", "render_maps"]
+__all__ = ["render", "render_maps", "render_b"]
 
 
 def render_maps(normal: ArrayLike, albedo: ArrayLike, light: ArrayLike,
@@ -78,3 +78,30 @@ def render(result: Any, light: ArrayLike) -> NDArray[np.float64]:
         if not hasattr(result, attr):
             raise ValueError(f"result: has no attribute {attr!r} (expected a CPSResult or SurfacePrediction)")
     return render_maps(result.normal, result.albedo, light, result.valid)
+
+
+def render_b(b: ArrayLike, light: ArrayLike) -> NDArray[np.float64]:
+    """Local Lambertian image of per-channel vectors ``b_c``: ``I_c = max(0, b_c · L)``.
+
+    With ``b_c`` the footprint mean of ``ρ_c n̂`` in image units (the truth map
+    ``rho_normal``), this is exactly what an unshadowed pixel records (DESIGN §2),
+    the image of the exact shadow-free local model.
+
+    Parameters
+    ----------
+    b : array_like, shape (H, W, C, 3)
+        Vectors ``b_c`` per pixel and channel (image units).
+    light : array_like, shape (3,)
+        Unit light vector (surface → light), ``L_z > 0``.
+
+    Returns
+    -------
+    ndarray, shape (H, W, C), float64
+    """
+    if np.shape(light) != (3,):
+        raise ValueError(f"light: expected shape (3,), got {np.shape(light)}")
+    L = validate_lights(np.asarray(light, dtype=np.float64)[None], "light")
+    bb = np.asarray(b, dtype=np.float64)
+    if bb.ndim != 4 or bb.shape[-1] != 3:
+        raise ValueError(f"b: expected shape (H, W, C, 3), got {bb.shape}")
+    return np.maximum(0.0, bb @ L[0])

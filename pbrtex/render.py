@@ -15,9 +15,10 @@ Scene model (DESIGN §2)
   the render is a true piecewise-planar Lambertian surface.
 * The albedo is a float32 ``bitmap`` texture (``raw=True``: never sRGB
   decoded), ``wrap_mode=repeat``, ``filter_type=bilinear``, with texcoords such
-  that texel ``(i, j)`` is centred on height sample ``(i, j)``.  Ground-truth
-  albedo is the same texture evaluated by Mitsuba at the hit points, so truth
-  and render use identical albedo values.
+  that texel ``(i, j)`` is centred on height sample ``(i, j)``: inside a mesh
+  cell the albedo is the bilinear interpolation of its four vertex albedos
+  (which the exact truth integrates; the ray-cast truth evaluates the texture
+  at its hit points).
 * The light is a ``directional`` emitter of irradiance ``E`` whose direction is
   :func:`pbrtex.conventions.mitsuba_direction` of the light vector ``L``.
 * The camera looks straight down −z at the view centre: ``perspective`` (the
@@ -25,9 +26,12 @@ Scene model (DESIGN §2)
   distance) or ``orthographic`` (same footprint).  The film is an ``hdrfilm``
   (linear RGB float32) with a **box** pixel filter.
 
-Ground truth (:meth:`LoadedScene.truth`) is computed by casting
-``truth_samples²`` stratified primary rays per pixel through the same Mitsuba
-sensor, so it is consistent with the camera, perspective included.
+Ground truth (:meth:`LoadedScene.truth`): by default exact footprint means
+computed from the same mesh, camera and albedo in numpy (:mod:`pbrtex.truth`:
+triangles clipped to the pixel squares; the lit maps and the rare perspective
+pixels where the projection folds are sampled, with their standard error);
+``method="raycast"`` keeps the earlier estimate, ``samples²`` stratified
+primary rays per pixel through the Mitsuba sensor.
 
 Reproducibility: :meth:`LoadedScene.render` gives bitwise identical images for
 a seed whatever the thread count (``mi.render`` does not in the LLVM variants;
@@ -37,8 +41,9 @@ Variants: ``llvm_ad_rgb`` needs Dr.Jit's LLVM backend with LLVM >= 16 (the
 Debian/Ubuntu default LLVM 14 is refused by Dr.Jit and LLVM 15 makes it abort
 the process with ``LLVM ERROR: Cannot select ... fmaximum``), so the check runs
 in a subprocess; ``DRJIT_LIBLLVM_PATH`` picks the library.  ``scalar_rgb``
-renders with Mitsuba's CPU tiles and casts the truth one ray at a time (slow:
-meant for small images on machines without a usable LLVM).
+renders with Mitsuba's CPU tiles (the exact truth is numpy, the same in every
+variant; the ray-cast truth casts one ray at a time there: slow, meant for
+small images on machines without a usable LLVM).
 """
 
 from __future__ import annotations
@@ -71,6 +76,7 @@ __all__ = [
     "effective_spp",
     "resolve_variant",
     "truth_pattern",
+    "TRUTH_METHODS",
     "set_thread_count",
 ]
 
@@ -497,13 +503,17 @@ class LoadedScene:
     Use :func:`load_scene`.
     """
 
-    def __init__(self, scene: Any, view: View, settings: RenderSettings, variant: str) -> None:
+    def __init__(self, scene: Any, view: View, settings: RenderSettings, variant: str,
+                 tile: HeightTile | None = None, margin: float = 0.0) -> None:
         import mitsuba as mi
 
         self.scene = scene
         self.view = view
         self.settings = settings
         self.variant = variant
+        #: The surface and mesh margin the scene was built from (needed by the exact truth).
+        self.tile = tile
+        self.margin = float(margin)
         self.params = mi.traverse(scene)
         #: Samples per pixel actually rendered (the sampler's rounded count).
         self.spp = int(scene.sensors()[0].sampler().sample_count())
@@ -597,34 +607,52 @@ class LoadedScene:
         return out
 
     # ----------------------------------------------------------------- truth
-    def truth(self, lights: Sequence[Sequence[float]], samples: int = 4, chunk: int = 1 << 20
-              ) -> dict[str, NDArray[np.float32]]:
-        """Exact ground-truth maps by stratified ray casting through the camera.
-
-        Per pixel, ``samples²`` primary rays at the positions of
-        :func:`truth_pattern` in the pixel's film footprint are cast; the maps
-        are means over the hits.
+    def truth(self, lights: Sequence[Sequence[float]], samples: int = 4, chunk: int = 1 << 20,
+              method: str = "exact", seed: int = 0) -> dict[str, Any]:
+        """Ground-truth maps of the view (DESIGN §2): footprint means over each pixel.
 
         Parameters
         ----------
         lights : sequence of (3,) array_like
             Light vectors ``L`` for the lit-fraction maps.
         samples : int
-            Rays per pixel per axis (>= 1).
+            ``"exact"``: chords per pixel width of the sampled lit maps and the
+            least rays per axis of fold pixels (:func:`pbrtex.truth.footprint_truth`);
+            ``"raycast"``: rays per pixel per axis (``samples²`` per pixel).
         chunk : int
-            Maximum rays per batch (whole image rows; JIT variants).
+            ``"raycast"``: maximum rays per batch (whole image rows; JIT variants).
+        method : {"exact", "raycast"}
+            See :data:`TRUTH_METHODS`.
+        seed : int
+            Jitter of the sampled parts (``"exact"``; the ray cast is a fixed pattern).
 
         Returns
         -------
         dict
-            ``height`` (H, W): mean hit z; ``p``, ``q`` (H, W): means of
-            ``−n_x/n_z``, ``−n_y/n_z`` of the face normal; ``normal``
-            (H, W, 3): normalised mean of n̂; ``albedo`` (H, W, 3): mean of
-            the albedo texture at the hits; ``lit`` (K, H, W): fraction of
-            the rays whose hit point sees light ``k`` (unoccluded shadow ray
-            and ``n̂·L > 0``); ``hit`` (H, W): fraction of rays that hit the
-            surface (1 unless the mesh does not cover the view).
+            ``height`` (H, W); ``p``, ``q`` (H, W); ``normal`` (H, W, 3):
+            normalised mean of n̂; ``albedo`` (H, W, 3); ``rho_normal``
+            (H, W, 3, 3): ``(E/π)·mean(ρ_c n̂)`` indexed ``[..., c, xyz]``;
+            ``lit`` (K, H, W): lit fraction of the footprint for light ``k``;
+            ``hit`` (H, W): covered fraction (1 unless the mesh does not cover
+            the view); all float32.  ``stderr``: dict of the estimated standard
+            error of each map (``normal`` as an angle in degrees), or None
+            (``"raycast"`` estimates none); ``fold`` (H, W) bool: pixels that
+            were sampled (``"exact"``); ``info``: dict of what was done.
         """
+        if method not in TRUTH_METHODS:
+            raise ValueError(f"truth method: unknown {method!r}; choose " + ", ".join(TRUTH_METHODS))
+        if method == "raycast":
+            return self._truth_raycast(lights, samples, chunk)
+        if self.tile is None:
+            raise ValueError("truth method 'exact' needs the scene's tile: load it with load_scene")
+        from . import truth as truth_mod
+
+        res = truth_mod.footprint_truth(self.tile, self.view, lights, margin=self.margin, samples=samples,
+                                        irradiance=self.settings.irradiance, seed=seed)
+        return {**res.maps, "stderr": res.stderr, "fold": res.fold, "info": res.info}
+
+    def _truth_raycast(self, lights: Sequence[Sequence[float]], samples: int, chunk: int) -> dict[str, Any]:
+        """The ray-cast estimate: ``samples²`` primary rays per pixel at :func:`truth_pattern`; means over the hits."""
         samples = int(samples)
         if samples < 1:
             raise ValueError(f"truth samples must be >= 1, got {samples}")
@@ -648,23 +676,29 @@ class LoadedScene:
         nh = np.maximum(s["hit"], 1.0)
         nsum = s["n"]                                                  # (3, P)
         nmean = nsum / np.maximum(np.linalg.norm(nsum, axis=0, keepdims=True), 1e-300)
+        e = float(self.settings.irradiance) / np.pi
         res = {
             "height": s["z"] / nh,
             "p": s["p"] / nh,
             "q": s["q"] / nh,
             "normal": np.moveaxis(nmean, 0, -1),
             "albedo": np.moveaxis(s["alb"] / nh, 0, -1),
+            "rho_normal": e * np.moveaxis(s["rn"].reshape(3, 3, -1) / nh, -1, 0),
             "lit": s["lit"] / tt,
             "hit": s["hit"] / tt,
         }
-        shapes = {"normal": (h, w, 3), "albedo": (h, w, 3), "lit": (len(lights_a), h, w)}
-        return {k: np.asarray(v, np.float32).reshape(shapes.get(k, (h, w))) for k, v in res.items()}
+        shapes = {"normal": (h, w, 3), "albedo": (h, w, 3), "rho_normal": (h, w, 3, 3), "lit": (len(lights_a), h, w)}
+        out: dict[str, Any] = {k: np.asarray(v, np.float32).reshape(shapes.get(k, (h, w))) for k, v in res.items()}
+        out.update(stderr=None, fold=np.zeros((h, w), bool),
+                   info={"method": "raycast", "rays_per_pixel": tt})
+        return out
 
     def _cast_sums(self, pos: NDArray[np.float64], lights: NDArray[np.float64], tt: int
                    ) -> dict[str, NDArray[np.float64]]:
         """Per-pixel sums over ``tt`` consecutive rays at film positions ``pos`` (R, 2).
 
-        Returns ``hit`` (P,), ``z``, ``p``, ``q`` (P,) and ``n``, ``alb`` (3, P)
+        Returns ``hit`` (P,), ``z``, ``p``, ``q`` (P,), ``n``, ``alb`` (3, P) and
+        ``rn`` (9, P: albedo channel c times normal component j at ``3c + j``)
         summed over the rays that hit, ``lit`` (K, P) summed over all rays.
         """
         scene = self.scene
@@ -693,7 +727,7 @@ class LoadedScene:
         alb = bsdf.eval_diffuse_reflectance(si, valid)
         vals = {"hit": [one], "z": [si.p.z * one], "p": [-n.x / nz * one], "q": [-n.y / nz * one],
                 "n": [n.x * one, n.y * one, n.z * one], "alb": [alb[0] * one, alb[1] * one, alb[2] * one],
-                "lit": []}
+                "rn": [alb[c] * nj * one for c in range(3) for nj in (n.x, n.y, n.z)], "lit": []}
         for L in lights:
             lv = mi.Vector3f(*[float(c) for c in L])
             facing = valid & (dr.dot(n, lv) > 0)
@@ -708,7 +742,12 @@ class LoadedScene:
         return res
 
 
-#: Rotation (radians) of the truth sample grid about the pixel centre.
+#: Ground-truth methods of :meth:`LoadedScene.truth`: ``"exact"`` (:mod:`pbrtex.truth`: clipping, exact
+#: geometry, sampled lit maps with their standard error) and ``"raycast"`` (the earlier estimate:
+#: ``samples²`` stratified primary rays per pixel through the Mitsuba sensor).
+TRUTH_METHODS = ("exact", "raycast")
+
+#: Rotation (radians) of the ray-cast truth sample grid about the pixel centre.
 TRUTH_ROTATION = 0.1234
 
 
@@ -745,7 +784,8 @@ def _cast_scalar(scene: Any, sensor: Any, bsdf: Any, pos: NDArray[np.float64],
 
     n_rays = pos.shape[0]
     out = {"hit": np.zeros(n_rays), "z": np.zeros(n_rays), "p": np.zeros(n_rays), "q": np.zeros(n_rays),
-           "n": np.zeros((3, n_rays)), "alb": np.zeros((3, n_rays)), "lit": np.zeros((len(lights), n_rays))}
+           "n": np.zeros((3, n_rays)), "alb": np.zeros((3, n_rays)), "rn": np.zeros((9, n_rays)),
+           "lit": np.zeros((len(lights), n_rays))}
     lv = [mi.Vector3f(*[float(c) for c in L]) for L in lights]
     film = sensor.film().crop_size()
     for k in range(n_rays):
@@ -765,6 +805,7 @@ def _cast_scalar(scene: Any, sensor: Any, bsdf: Any, pos: NDArray[np.float64],
         out["n"][:, k] = n
         a = bsdf.eval_diffuse_reflectance(si)
         out["alb"][:, k] = [a[0], a[1], a[2]]
+        out["rn"][:, k] = np.outer(out["alb"][:, k], n).ravel()
         for li, L in enumerate(lv):
             if dr.dot(si.n, L) > 0 and not scene.ray_test(si.spawn_ray(L)):
                 out["lit"][li, k] = 1.0
@@ -790,4 +831,4 @@ def load_scene(tile: HeightTile, view: View, settings: RenderSettings, margin: f
 
     active = select_variant(variant)
     scene = mi.load_dict(scene_dict(tile, view, settings, margin=margin))
-    return LoadedScene(scene, view, settings, active)
+    return LoadedScene(scene, view, settings, active, tile=tile, margin=margin)

@@ -41,7 +41,8 @@ from typing import Any, Callable, Iterable, Sequence
 import numpy as np
 
 from . import io
-from .datasets import FORMAT, MANIFEST, image_relpath, truth_relpath
+from .conventions import image_key
+from .datasets import FORMAT, MANIFEST, RHO_NORMAL_CHANNELS, STDERR, image_relpath, truth_relpath
 
 __all__ = [
     "MARKER",
@@ -61,7 +62,7 @@ __all__ = [
 #: Small file recording which rig/seed/variant a folder is being rendered with.
 MARKER = ".pbrtex-render.json"
 
-TRUTH_NAMES = ("height", "gradient", "albedo", "normal")
+TRUTH_NAMES = ("height", "gradient", "albedo", "normal", "rho_normal", STDERR)
 
 
 class RenderFolderError(ValueError):
@@ -188,8 +189,18 @@ class RenderJob:
                         img.tilt_deg))
         return out
 
+    def fold_rays(self) -> int:
+        """Rays per fold pixel of the exact truth at this distance (both patterns)."""
+        from .truth import fold_rays_per_axis
+
+        n = fold_rays_per_axis(float(self.rig.footprint_at(self.distance)), mesh_spacing(self.rig),
+                               int(self.rig.truth_samples))
+        return 2 * n * n
+
     def records(self, group: str | None = None) -> list[dict[str, Any]]:
         """Manifest records of the job's files (without ``sha256``)."""
+        from .truth import describe
+
         rig = self.rig
         base = {"texture": self.texture, "group": group, "distance": self.distance,
                 "camera_distance": float(rig.camera_distance(self.distance)),
@@ -200,8 +211,10 @@ class RenderJob:
             recs.append({**base, "path": img.relpath, "kind": "image", "elevation_deg": self.elevation_deg,
                          "tilt_deg": img.tilt_deg, "roles": list(img.roles), "seed": img.seed,
                          "light": [float(v) for v in rig.light_vector(img.tilt_deg)]})
+        fold_rays = self.fold_rays()
         for name, rel, tilt in self.truth_files():
-            r = {**base, "path": rel, "kind": "truth", "name": name}
+            r = {**base, "path": rel, "kind": "truth", "name": name,
+                 "truth_method": describe(name, rig.camera, int(rig.truth_samples), fold_rays)}
             if tilt is not None:
                 r.update(elevation_deg=self.elevation_deg, tilt_deg=tilt,
                          light=[float(v) for v in rig.light_vector(tilt)])
@@ -270,12 +283,16 @@ class RenderJob:
             check()
             files = self.truth_files()
             lit_tilts = [t for n, _, t in files if n == "lit"]
-            tr = scene.truth([rig.light_vector(t) for t in lit_tilts], samples=int(rig.truth_samples))
+            tr = scene.truth([rig.light_vector(t) for t in lit_tilts], samples=int(rig.truth_samples),
+                             seed=stable_seed(rig.seed, self.texture, self.distance, "truth"))
             res.max_missed = float(1.0 - tr["hit"].min())
+            rn = tr["rho_normal"].reshape(tr["rho_normal"].shape[:2] + (9,))
             maps = {"height": {"Z": tr["height"]},
                     "gradient": {"p": tr["p"], "q": tr["q"]},
                     "albedo": {"RGB": tr["albedo"]},
-                    "normal": {"X": tr["normal"][..., 0], "Y": tr["normal"][..., 1], "Z": tr["normal"][..., 2]}}
+                    "normal": {"X": tr["normal"][..., 0], "Y": tr["normal"][..., 1], "Z": tr["normal"][..., 2]},
+                    "rho_normal": {c: rn[..., i] for i, c in enumerate(RHO_NORMAL_CHANNELS)},
+                    STDERR: stderr_channels(tr, self.elevation_deg, lit_tilts)}
             want = set(truth)
             k = 0
             for name, rel, _ in files:
@@ -291,6 +308,21 @@ class RenderJob:
         del scene
         res.seconds = time.perf_counter() - t0
         return res
+
+
+def stderr_channels(truth: dict[str, Any], elevation_deg: float, tilts_deg: Sequence[float]
+                    ) -> dict[str, np.ndarray]:
+    """Channels of ``stderr.exr`` from :meth:`pbrtex.render.LoadedScene.truth` output (see
+    :meth:`pbrtex.datasets.Dataset.truth_stderr`)."""
+    se = truth["stderr"]
+    h, w = truth["height"].shape
+    out = {"height": se["height"], "p": se["p"], "q": se["q"], "normal": se["normal"],
+           "albedo": se["albedo"].max(axis=-1), "rho_normal": se["rho_normal"].reshape(h, w, 9).max(axis=-1),
+           "sampled": np.asarray(truth["fold"], np.float32)}
+    e = math.radians(elevation_deg)
+    for k, t in enumerate(tilts_deg):
+        out["lit_" + image_key(e, math.radians(t))] = se["lit"][k]
+    return out
 
 
 def _ticker(progress: Any) -> Callable[[int], None]:
@@ -428,9 +460,11 @@ def _bar(total: int, show: bool) -> Any:
 
 # ----------------------------------------------------------------- folder & manifest
 def _fingerprint(rig: Any, variant: str) -> dict[str, Any]:
+    from .truth import TRUTH_VERSION
+
     cfg = dict(rig.to_dict())
     cfg.pop("textures", None)
-    return {"config": cfg, "variant": variant}
+    return {"config": cfg, "variant": variant, "truth": TRUTH_VERSION}
 
 
 def _diff_keys(a: dict[str, Any], b: dict[str, Any], prefix: str = "") -> list[str]:
@@ -523,6 +557,7 @@ def write_manifest(rig: Any, out: str | os.PathLike[str], variant: str, textures
     cat = tex_mod.catalogue()
     files = []
     tex_meta: dict[str, Any] = {}
+    errs = _TruthErrors()
     for t in textures:
         spec = cat.get(t)
         group = spec.group if spec is not None else None
@@ -535,17 +570,21 @@ def write_manifest(rig: Any, out: str | os.PathLike[str], variant: str, textures
                     raise io.PbrtexIOError(f"{p}: missing; rerun pbrtex render to finish the dataset")
                 r["sha256"] = io.sha256_file(p)
                 files.append(r)
+            errs.add(t, d, root, job)
             g = io.read_exr(root / truth_relpath(t, d, "gradient"), ("p", "q"))
             from .conventions import aasr
 
             aasr_d[d] = aasr(g[..., 0], g[..., 1])
         tex_meta[t] = {"group": group, "name": spec.name if spec is not None else None,
                        "aasr": aasr_d[list(rig.distances)[0]], "aasr_by_distance": aasr_d,
-                       "surface_seed": int(rig.seed)}
+                       "surface_seed": int(rig.seed), "truth_error": {d: _stats_brief(errs.per_job[(t, d)])
+                                                                      for d in rig.distances}}
     cfg = dict(rig.to_dict())
     cfg["textures"] = list(textures)
     from . import render
+    from .truth import TRUTH_VERSION
 
+    truth_error = errs.summary(list(rig.distances))
     render.select_variant(variant)
     manifest = {
         "format": FORMAT,
@@ -561,15 +600,89 @@ def write_manifest(rig: Any, out: str | os.PathLike[str], variant: str, textures
                    "pixel_filter": "box", "film": "hdrfilm rgb float32",
                    "mesh_spacing": mesh_spacing(rig), "tile_shape": list(tile_shape(rig)),
                    "height_origin": "tile mean height at z = 0",
-                   "truth_rays_per_pixel": int(rig.truth_samples) ** 2,
-                   "truth_pattern": f"{rig.truth_samples}x{rig.truth_samples} stratum centres rotated by "
-                                    f"{render.TRUTH_ROTATION} rad about the pixel centre"},
+                   "truth": {"method": "exact", "version": TRUTH_VERSION, "samples": int(rig.truth_samples),
+                             "fold_rays_per_pixel": {d: RenderJob(rig, textures[0], d, str(root), variant).fold_rays()
+                                                     for d in rig.distances} if textures else {}}},
         "textures": tex_meta,
+        "truth_error": truth_error,
         "files": files,
     }
     path = root / MANIFEST
     io.write_json(path, manifest)
     return path
+
+
+#: Kinds of ``truth_error`` and their ``stderr.exr`` channels (units: world, gradient, degrees, albedo, image, fraction).
+TRUTH_ERROR_KINDS = ("height", "gradient", "normal", "albedo", "rho_normal", "lit")
+
+
+def _stats(v: np.ndarray) -> dict[str, Any]:
+    v = np.asarray(v, np.float64).ravel()
+    if v.size == 0:
+        return {"n": 0}
+    return {"median": _g(np.median(v)), "p99": _g(np.percentile(v, 99)), "rms": _g(np.sqrt(np.mean(v * v))),
+            "max": _g(v.max()), "sampled_fraction": _g(np.mean(v > 0)), "n": int(v.size)}
+
+
+def _g(x: Any) -> float:
+    """A float rounded to 6 significant digits (the maps are float32)."""
+    return float(f"{float(x):.6g}")
+
+
+def _stats_brief(d: dict[str, np.ndarray]) -> dict[str, Any]:
+    """Per (texture, distance): share of ray-sampled pixels and the lit-map error over partially lit pixels."""
+    part = d["lit_partial"]
+    return {"sampled_pixels": _g(d["sampled"].mean()) if d["sampled"].size else 0.0,
+            "lit_partial_pixels": int(part.size),
+            "lit_partial_median": _g(np.median(part)) if part.size else 0.0,
+            "lit_partial_p99": _g(np.percentile(part, 99)) if part.size else 0.0,
+            "normal_p99": _g(np.percentile(d["normal"], 99)) if d["normal"].size else 0.0}
+
+
+class _TruthErrors:
+    """Collects the per-pixel standard errors of the truth maps (``stderr.exr``) for the manifest."""
+
+    def __init__(self) -> None:
+        self.per_job: dict[tuple[str, str], dict[str, np.ndarray]] = {}
+
+    def add(self, texture: str, distance: str, root: Path, job: "RenderJob") -> None:
+        ch = io.read_exr_channels(root / truth_relpath(texture, distance, STDERR))
+        e = math.radians(job.elevation_deg)
+        lit, lit_se = [], []
+        for name, rel, tilt in job.truth_files():
+            if name == "lit":
+                lit.append(io.read_exr(root / rel, "Y"))
+                lit_se.append(ch["lit_" + image_key(e, math.radians(float(tilt)))])
+        shape = (0,) + ch["height"].shape
+        lit_a = np.stack(lit) if lit else np.zeros(shape)
+        se_a = np.stack(lit_se) if lit_se else np.zeros(shape)
+        self.per_job[(texture, distance)] = {
+            "height": ch["height"], "gradient": np.maximum(ch["p"], ch["q"]), "normal": ch["normal"],
+            "albedo": ch["albedo"], "rho_normal": ch["rho_normal"], "lit": se_a,
+            "lit_partial": se_a[(lit_a > 0) & (lit_a < 1)], "sampled": ch["sampled"]}
+
+    def summary(self, distances: Sequence[str]) -> dict[str, Any]:
+        """``{kind: {distance: stats}}`` over every pixel of every texture (lit: and light; with ``partial``)."""
+        out: dict[str, Any] = {}
+        for kind in TRUTH_ERROR_KINDS:
+            out[kind] = {}
+            for d in distances:
+                vals = [v[kind].ravel() for (t, dd), v in self.per_job.items() if dd == d]
+                st = _stats(np.concatenate(vals)) if vals else {"n": 0}
+                if kind == "lit":
+                    part = [v["lit_partial"] for (t, dd), v in self.per_job.items() if dd == d]
+                    st["partial"] = _stats(np.concatenate(part)) if part else {"n": 0}
+                out[kind][d] = st
+        sampled = {d: _g(np.mean(np.concatenate([v["sampled"].ravel() for (t, dd), v in self.per_job.items()
+                                                    if dd == d]))) if self.per_job else 0.0 for d in distances}
+        out["sampled_pixels"] = sampled
+        out["note"] = ("estimated standard error of each truth map (0 where exact): median, 99th percentile, rms and "
+                       "max over all pixels of all textures (lit: and lights; 'partial': pixels with 0 < lit < 1); "
+                       "units: height world units, gradient max of p, q, normal degrees, albedo and rho_normal the "
+                       "largest channel (rho_normal in image units), lit fraction of the footprint; sampled_fraction: "
+                       "share of the values that are sampled (> 0); sampled_pixels: share of pixels whose geometric "
+                       "maps were ray sampled (perspective fold pixels)")
+        return out
 
 
 def render_dataset(rig: Any, out: str | os.PathLike[str], textures: Sequence[str] | None = None,

@@ -88,6 +88,8 @@ __all__ = [
     "quadrature_error_bound",
     "line_max_phi",
     "fold_rays_per_axis",
+    "describe",
+    "TRUTH_VERSION",
     "MIN_RAYS_PER_TRIANGLE",
 ]
 
@@ -102,8 +104,10 @@ _RULE5 = (np.array([[1 / 3, 1 / 3, 1 / 3],
           np.array([9 / 40] + [(155 - math.sqrt(15.0)) / 1200] * 3 + [(155 + math.sqrt(15.0)) / 1200] * 3))
 _RULE2 = (np.array([[2 / 3, 1 / 6, 1 / 6], [1 / 6, 2 / 3, 1 / 6], [1 / 6, 1 / 6, 2 / 3]]), np.full(3, 1 / 3))
 
-#: Back-facing pieces smaller than this (pixel² units) do not make a fold pixel (rounding at shared edges).
-_FOLD_AREA = 1e-12
+#: Pieces smaller than this (pixel² units) are rounding slivers where a triangle edge runs along a
+#: pixel edge: dropped (their weight is far below float32 resolution), so they neither make a fold
+#: pixel nor turn an exactly shadowed or lit pixel into 1e-16 or 1 − 1e-16.
+_SLIVER = 1e-12
 #: A chord whose lit fraction is within this of 0 or 1 is snapped (float64 rounding at its ends).
 _SNAP = 1e-9
 #: Triangles and pairs per vectorised batch.
@@ -337,9 +341,12 @@ class TruthResult:
     info: dict[str, Any] = field(default_factory=dict)
 
 
-def fold_rays_per_axis(view: Any, spacing: float, samples: int) -> int:
-    """Rays per axis ``n`` of each of a fold pixel's two patterns (``2n² ≥ 8`` per mesh triangle of the footprint)."""
-    tri = 2.0 * (view.footprint / spacing) ** 2
+def fold_rays_per_axis(footprint: float, spacing: float, samples: int) -> int:
+    """Rays per axis ``n`` of each of a fold pixel's two patterns (``2n² ≥ 8`` per mesh triangle of the footprint).
+
+    ``footprint``: pixel footprint at ``z = 0``; ``spacing``: mesh spacing (world units).
+    """
+    tri = 2.0 * (footprint / spacing) ** 2
     return max(int(samples), int(math.ceil(math.sqrt(MIN_RAYS_PER_TRIANGLE * tri / 2.0) - 1e-9)))
 
 
@@ -393,7 +400,7 @@ def footprint_truth(tile: Any, view: Any, lights: Sequence[Sequence[float]] | ND
     geo = _geometry(mesh, view, vf, keep[vf["faces"]])
     fold = geo["fold"]
     maps, se = _maps_from_pieces(geo, npix, (H, W), irradiance)
-    n_axis = fold_rays_per_axis(view, mesh.spacing, samples)
+    n_axis = fold_rays_per_axis(view.footprint, mesh.spacing, samples)
     fold_lit = None
     if fold.any():
         fmaps, fse, fold_lit = _fold_pixels(mesh, view, geo, lts, n_axis, irradiance, rng)
@@ -528,7 +535,7 @@ def _geometry(mesh: Mesh, view: Any, vf: dict[str, Any], keep: NDArray[np.bool_]
         if back.size:
             f, col, row = _pairs(img, back, (H, W))
             poly, nv = _clip_to_pixels(img[f], col, row)
-            fold[(row * W + col)[_polygon_area(poly, nv) > _FOLD_AREA]] = True
+            fold[(row * W + col)[_polygon_area(poly, nv) > _SLIVER]] = True
     fr = np.flatnonzero(front)
     size = np.prod(np.ceil(img[fr].max(axis=1)) - np.floor(img[fr].min(axis=1)) + 1, axis=1).astype(np.int64)
     rule = _RULE2 if view.camera == "orthographic" else _RULE5
@@ -543,7 +550,7 @@ def _geometry(mesh: Mesh, view: Any, vf: dict[str, Any], keep: NDArray[np.bool_]
         f, col, row, pix = f[~infold], col[~infold], row[~infold], pix[~infold]
         poly, nv = _clip_to_pixels(img[f], col, row)
         area, iz, irho = _integrate(view, vf, f, poly, nv, rule)
-        ok = area > 0
+        ok = area > _SLIVER
         out["fi"].append(f[ok])
         out["pix"].append(pix[ok])
         out["area"].append(area[ok])
@@ -1125,3 +1132,42 @@ def _in_triangle(tri: NDArray[np.float64], u: NDArray[np.float64], v: NDArray[np
     d = np.stack([(tri[:, j, 0] - tri[:, i, 0]) * (v - tri[:, i, 1]) - (tri[:, j, 1] - tri[:, i, 1]) * (u - tri[:, i, 0])
                   for i, j in ((0, 1), (1, 2), (2, 0))], axis=1)
     return np.all(d >= 0, axis=1) | np.all(d <= 0, axis=1)
+
+
+# --------------------------------------------------------------------------- descriptions
+#: Version of the truth computation (part of a render folder's fingerprint: a folder rendered with
+#: another truth is not resumed into).
+TRUTH_VERSION = "exact-1"
+
+_GEOMETRIC = ("height", "gradient", "normal", "albedo", "rho_normal")
+
+
+def describe(name: str, camera: str, samples: int, fold_rays: int) -> str:
+    """How :func:`footprint_truth` computes a truth map (for the manifest's ``truth_method``).
+
+    Parameters
+    ----------
+    name : str
+        ``height``, ``gradient``, ``normal``, ``albedo``, ``rho_normal``, ``lit`` or ``stderr``.
+    camera : {"perspective", "orthographic"}
+    samples : int
+        The rig's ``truth_samples``.
+    fold_rays : int
+        Rays per fold pixel (both patterns; :func:`fold_rays_per_axis`).
+    """
+    fold = (f"; pixels into which a back-facing triangle projects (channel 'sampled' of stderr.exr) from "
+            f"{fold_rays} stratified jittered rays per pixel in two patterns, each hit resolved exactly"
+            if camera == "perspective" else "")
+    if name in _GEOMETRIC:
+        if camera == "orthographic":
+            return ("exact: mesh triangles clipped to each pixel square, degree-2 Gauss rule on the pieces "
+                    "(exact for the linear z and the bilinear albedo)")
+        return ("exact: projected mesh triangles clipped to each pixel square, degree-5 Gauss rule on the pieces "
+                "for z and ρ (relative error ≤ 2δ⁶/(1−δ), δ = relative depth spread of a triangle)" + fold)
+    if name == "lit":
+        return ("attached shadows and triangles proven lit exact; the others sampled by chords along the light "
+                f"({samples} per pixel width, at least 2 per piece, exact along each chord), standard error from "
+                "two interleaved halves of the chords" + fold)
+    if name == "stderr":
+        return "estimated standard error of each truth map per pixel (0 = exact)"
+    raise ValueError(f"unknown truth map {name!r}")

@@ -390,7 +390,8 @@ def test_truth_pattern_is_stratified_and_centred():
                 assert np.diff(v).min() > 1e-3
 
 
-def test_truth_is_deterministic_across_thread_counts():
+@pytest.mark.parametrize("method", ["raycast", "exact"])
+def test_truth_is_deterministic_across_thread_counts(method):
     import drjit as dr
 
     tile = waves(n=128, slope=0.6, speckle=0.5)
@@ -402,8 +403,8 @@ def test_truth_is_deterministic_across_thread_counts():
         outs = []
         for threads in (before, 1, 4):
             dr.set_thread_count(threads)
-            t = scene.truth(lights, samples=3, chunk=24 * 40 * 9 // 5)   # several chunks
-            outs.append(b"".join(t[k].tobytes() for k in sorted(t)))
+            t = scene.truth(lights, samples=3, chunk=24 * 40 * 9 // 5, method=method)   # several chunks
+            outs.append(b"".join(t[k].tobytes() for k in sorted(t) if isinstance(t[k], np.ndarray)))
     finally:
         dr.set_thread_count(before)
     assert outs[0] == outs[1] == outs[2]

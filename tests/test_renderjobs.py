@@ -78,7 +78,7 @@ def test_jobs_cover_every_tilt_and_truth(rig, tmp_path):
     assert tilts == [0.0, 10.0, 45.0, 90.0, 180.0, 270.0]
     roles = {i.tilt_deg: i.roles for i in jobs[0].images()}
     assert roles[0.0] == ("photometric", "test") and roles[10.0] == ("reference",)
-    assert len(jobs[0].truth_files()) == 4 + 6
+    assert len(jobs[0].truth_files()) == 6 + 6   # height gradient albedo normal rho_normal stderr + lit
     assert len({i.seed for j in jobs for i in j.images()}) == 4 * 6   # every image its own seed
     # a tile covering the farthest view + margins: (12*1.5*0.01 + 0.12) / 0.005 rows
     assert RJ.tile_shape(rig) == (60, 72)
@@ -109,7 +109,7 @@ def test_rendered_dataset_layout_and_manifest(rendered, rig):
     np.testing.assert_allclose(ds.light("T1", "A", 0), rig.light_vector(0.0))
     # no temporary files left behind
     assert not list(rendered.rglob("*.part*"))
-    n_files = 2 * 2 * (6 + 4 + 6)
+    n_files = 2 * 2 * (6 + 6 + 6)
     assert len(m["files"]) == n_files and len(hashes(rendered)) == n_files
 
 

@@ -335,6 +335,17 @@ class Context:
                  and r.get("texture") == texture and r.get("distance") == distance}
         return all(n in names for n in _TRUTH_MAPS)
 
+    def has_truth_map(self, texture: str, distance: str, name: str) -> bool:
+        """Whether the dataset records truth map ``name`` (e.g. ``rho_normal``) at a distance."""
+        return self.dataset.has_truth_map(texture, distance, name)
+
+    def note_once(self, key: str, msg: str) -> None:
+        """:meth:`log` a message the first time ``key`` is seen in this run."""
+        seen = self._cache.setdefault(("note_once",), set())
+        if key not in seen:
+            seen.add(key)
+            self.log(msg)
+
     def truth(self, texture: str, distance: str, name: str) -> np.ndarray:
         """A ground-truth map as float64 (cached)."""
         return self.memo(("truth", texture, distance, name),
@@ -441,6 +452,9 @@ def run(dataset: Dataset, ids: Iterable[str] | None = None, config: Mapping[str,
             raise EvaluationError("textures: empty selection")
     ctx = Context(dataset=dataset, config=cfg, progress=progress or _identity_progress,
                   textures=sel, logger=logger)
+    note = dataset.truth_note()
+    if note is not None and any(EXPERIMENTS[e].requires & {"truth"} or e.startswith("6.3") for e in order):
+        ctx.log(note)
     results: dict[str, Result] = {}
     for eid in order:
         exp = EXPERIMENTS[eid]

@@ -208,15 +208,39 @@ def full_view_errors(ctx: Context, texture: str, d: str) -> list[dict[str, Any]]
 
 
 def _ideal(ctx: Context, texture: str, d: str, light: np.ndarray) -> np.ndarray:
-    """The ideal local model at ``d``: true albedo (× E/π) and true normal, relit (no cast shadows).
+    """The ideal local model at ``d``, relit (no cast shadows).
 
-    The truth is the footprint-mean albedo ρ̄ and the *normalised* footprint-mean normal n̄, so this is
-    ``ρ̄ (E/π) max(0, n̄·L)`` whereas an unshadowed pixel is ``(E/π) L·mean(ρ n̂)``: the two differ by the
-    foreshortening ``|mean n̂| < 1`` and by albedo–slope correlation inside the pixel.  It is the image of
-    an exact per-pixel (albedo, normal) description, not a lower bound of the error.
+    With a ``rho_normal`` truth map (exact truth): ``I_c = max(0, L·B_c)``, ``B_c`` the footprint mean of
+    ``ρ_c n̂`` in image units — exactly what an unshadowed pixel records, so ``tX vs idealX`` is the lower
+    bound of any shadow-free local per-pixel model.  Without it (datasets rendered before the exact truth)
+    the old model: footprint-mean albedo ρ̄ (× E/π) and normalised mean normal n̄, ``ρ̄ (E/π) max(0, n̄·L)``,
+    which differs from an unshadowed pixel by the foreshortening ``|mean n̂| < 1`` and albedo–slope
+    correlation inside the pixel (not a lower bound); a message says so once per run.
     """
+    if ctx.has_truth_map(texture, d, "rho_normal"):
+        return relight.render_b(ctx.truth(texture, d, "rho_normal"), light)
+    ctx.note_once("ideal-fallback", f"{texture}/{d}: no rho_normal truth map (dataset rendered before the exact "
+                  "truth): the ideal rows use the footprint-mean albedo and normalised mean normal, which is not "
+                  "a lower bound of the local model's error")
     return relight.render_maps(ctx.truth(texture, d, "normal"),
                                ctx.truth(texture, d, "albedo") * ctx.white_radiance, light)
+
+
+def _ideal_caption(ctx: Context, textures: Iterable[str], d: str) -> str:
+    """What the ideal rows at ``d`` are, for the textures evaluated (see :func:`_ideal`)."""
+    with_b = [t for t in textures if ctx.has_truth(t, d) and ctx.has_truth_map(t, d, "rho_normal")]
+    old = [t for t in textures if ctx.has_truth(t, d) and not ctx.has_truth_map(t, d, "rho_normal")]
+    exact = (f"ideal{d} = max(0, L·B_c) with B_c the true footprint mean of ρ_c n̂ at {d} (truth map rho_normal): "
+             f"exactly what an unshadowed pixel records, so t{d} vs ideal{d} is the exact lower bound of the error "
+             "of a shadow-free local (per-pixel b) model — cast and in-pixel attached shadows, inter-reflections "
+             "and noise.")
+    approx = (f"ideal{d} renders the true footprint-mean albedo and normalised mean normal at {d} (datasets "
+              "without rho_normal): what an exact per-pixel (albedo, normal) description misses, including the "
+              "pixel aggregation (|mean n̂| < 1, albedo-slope correlation), so it is not a lower bound and CPS, "
+              "which fits the pixel's own b = mean(ρn̂), can beat it.")
+    if with_b and old:
+        return f"{exact} For {', '.join(old)}: {approx}"
+    return approx if old else exact
 
 
 def _lit(ctx: Context, texture: str, d: str, elevation_deg: float, tilt_deg: float) -> np.ndarray | None:
@@ -408,11 +432,24 @@ def cps_truth_records(ctx: Context, texture: str, d: str) -> dict[str, Any]:
     with np.errstate(divide="ignore", invalid="ignore"):
         rel = np.abs(res.albedo / ctx.white_radiance - a_true) / a_true
     rm = m[..., None] & np.isfinite(rel)
+    ang_b = b_rel = np.nan
+    if ctx.has_truth_map(texture, d, "rho_normal"):
+        # what CPS estimates: the grey direction of B = mean(ρ n̂) and the projections B_c · n̂
+        B = ctx.truth(texture, d, "rho_normal")
+        g = B.sum(axis=2)
+        n_b = g / np.linalg.norm(g, axis=-1, keepdims=True)
+        ang_b = metrics.mean_angular_error_deg(res.normal, n_b, v)
+        a_b = np.einsum("hwcx,hwx->hwc", B, n_b)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rb = np.abs(res.albedo - a_b) / a_b
+        bm = v[..., None] & np.isfinite(rb)
+        b_rel = float(np.mean(rb[bm])) if bm.any() else np.nan
     return {"texture": texture, "group": ctx.group(texture), "distance": d,
             "angular_error_deg": ang,
             "p_mse": float(np.mean(pe[m] ** 2)) if m.any() else np.nan,
             "q_mse": float(np.mean(qe[m] ** 2)) if m.any() else np.nan,
             "albedo_rel_error": float(np.mean(rel[rm])) if rm.any() else np.nan,
+            "angular_error_rho_deg": ang_b, "b_rel_error": b_rel,
             "valid_fraction": float(v.mean()),
             **shadow_detection(res.code, res.valid, _photometric_lit(ctx, texture, d))}
 
@@ -551,12 +588,8 @@ def _run_6_3_2(ctx: Context) -> Result:
     split_cap = (_IMAGE_CAPTION.format(w=w) + " All rows over the same registered region (the A view). "
                  "Total error tB vs imaAB/surAB; photometric-stereo part tB vs BB; distance-change part "
                  "BB vs imaAB/surAB (prediction against what CPS at B itself gives). With ground truth: "
-                 "idealB renders the true footprint-mean albedo and normalised mean normal at B with the local "
-                 "model (no cast shadows); tB vs idealB is what an exact per-pixel (albedo, normal) description "
-                 "misses — cast shadows, inter-reflections, noise, and the pixel aggregation (|mean n̂| < 1, "
-                 "albedo-slope correlation), so CPS, which fits the pixel's own b = mean(ρn̂), can beat it; "
-                 "tB vs idealB×lit multiplies idealB by the true lit fraction (cast shadows put back); "
-                 "idealB vs BB compares the CPS rendering with the ideal one. "
+                 + _ideal_caption(ctx, ts, "B") + " tB vs idealB×lit multiplies idealB by the true lit fraction "
+                 "(cast shadows put back); idealB vs BB compares the CPS rendering with the ideal one. "
                  "Mean squares of ΔE are not additive: the parts bound, not sum to, the total.")
     tables = [
         _image_table("table_6_1", full + region, TABLE_6_1_ROWS, cap),
@@ -699,7 +732,7 @@ def _run_6_3_4(ctx: Context) -> Result:
     split_cap = (_IMAGE_CAPTION.format(w=w) + " Each row over the region its prediction covers (A view or B view). "
                  "Photometric-stereo part tC vs CC, distance-change part CC vs AC / BC; with ground truth the local "
                  "model (tC vs idealC, with cast shadows put back: tC vs idealC×lit) and the CPS rendering against the ideal one "
-                 "(idealC vs CC); see table_6_1_split for what the ideal model is. Not additive.")
+                 "(idealC vs CC). " + _ideal_caption(ctx, ts, "C") + " Not additive.")
     res = Result(skipped=skipped, tables=[
         _image_table("table_6_4", full + region, TABLE_6_4_ROWS, cap),
         _detail_table("table_6_4_detail", full + region, "Per test image and comparison: " + cap),
@@ -722,8 +755,8 @@ def _run_6_3_5(ctx: Context) -> Result:
                              ("table_6_5", "table_6_6"), ref, "fig_pdf_C")
 
 
-_TRUTH_CPS_MEASURES = ("angular_error_deg", "p_mse", "q_mse", "albedo_rel_error", "valid_fraction",
-                       *SHADOW_DETECTION_MEASURES)
+_TRUTH_CPS_MEASURES = ("angular_error_deg", "p_mse", "q_mse", "albedo_rel_error", "angular_error_rho_deg",
+                       "b_rel_error", "valid_fraction", *SHADOW_DETECTION_MEASURES)
 
 
 def _run_truth_cps(ctx: Context) -> Result:
@@ -752,7 +785,10 @@ def _run_truth_cps(ctx: Context) -> Result:
            "(degrees), mean squared error of p and q, mean relative albedo error (CPS albedo / (E/π) vs the true "
            "footprint-mean albedo), fraction of pixels CPS reconstructed. Over CPS-valid pixels of the full view; "
            "mean and population std over textures. The true normal is the normalised footprint mean of n̂, so "
-           "even exact data differ slightly where albedo varies inside a pixel. Shadow detection (over the full "
+           "even exact data differ slightly where albedo varies inside a pixel; what CPS recovers on an "
+           "unshadowed pixel is B_c = mean(ρ_c n̂) (truth map rho_normal): angular_error_rho_deg is the angle to "
+           "the direction of Σ_c B_c and b_rel_error the mean relative error of the albedo against B_c·n̂ "
+           "(NaN for datasets rendered before the exact truth, which lack rho_normal). Shadow detection (over the full "
            "view, from the true lit-fraction maps at the photometric lights; NaN without them): shadowed = lit "
            "fraction < 1 for at least one light (multi: for two or more), rejected = CPS code != 0 (an image "
            "rejected or the pixel flagged), invalid = not reconstructed; recall = rejected among shadowed "
