@@ -130,6 +130,8 @@ class JobResult:
     truth: int = 0
     seconds: float = 0.0
     max_missed: float = 0.0
+    #: CPU seconds (this process, all threads) spent computing the truth maps.
+    truth_cpu_seconds: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -283,8 +285,10 @@ class RenderJob:
             check()
             files = self.truth_files()
             lit_tilts = [t for n, _, t in files if n == "lit"]
+            c0 = time.process_time()
             tr = scene.truth([rig.light_vector(t) for t in lit_tilts], samples=int(rig.truth_samples),
                              seed=stable_seed(rig.seed, self.texture, self.distance, "truth"))
+            res.truth_cpu_seconds = time.process_time() - c0
             res.max_missed = float(1.0 - tr["hit"].min())
             rn = tr["rho_normal"].reshape(tr["rho_normal"].shape[:2] + (9,))
             maps = {"height": {"Z": tr["height"]},

@@ -240,6 +240,12 @@ def project(view: Any, xyz: NDArray[np.float64]) -> tuple[NDArray[np.float64], N
 def _unproject(view: Any, u: NDArray[np.float64], v: NDArray[np.float64], N: NDArray[np.float64],
                k: NDArray[np.float64]) -> NDArray[np.float64]:
     """World point ``(..., 3)`` of the plane ``N·X = k`` seen at image position ``(u, v)``."""
+    return np.stack(_unproject_parts(view, u, v, N, k), axis=-1)
+
+
+def _unproject_parts(view: Any, u: NDArray[np.float64], v: NDArray[np.float64], N: NDArray[np.float64],
+                     k: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`_unproject` as the three coordinate arrays."""
     H, W = view.image_size
     cx, cy = view.centre
     f = view.footprint
@@ -247,14 +253,20 @@ def _unproject(view: Any, u: NDArray[np.float64], v: NDArray[np.float64], N: NDA
     Y = (0.5 * H - v) * f
     if view.camera == "orthographic":
         x, y = cx + X, cy + Y
-        return np.stack([x, y, (k - N[..., 0] * x - N[..., 1] * y) / N[..., 2]], axis=-1)
+        return x, y, (k - N[..., 0] * x - N[..., 1] * y) / N[..., 2]
     d = view.camera_distance
     dx, dy = X / d, Y / d
     t = (k - N[..., 0] * cx - N[..., 1] * cy - N[..., 2] * d) / (N[..., 0] * dx + N[..., 1] * dy - N[..., 2])
-    return np.stack([cx + t * dx, cy + t * dy, d - t], axis=-1)
+    return cx + t * dx, cy + t * dy, d - t
 
 
 # --------------------------------------------------------------------------- clipping
+def _bbox(tri: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Bounding box ``(lo, hi)``, each ``(n, 2)``, of triangles ``(n, 3, 2)``."""
+    return (np.minimum(np.minimum(tri[:, 0], tri[:, 1]), tri[:, 2]),
+            np.maximum(np.maximum(tri[:, 0], tri[:, 1]), tri[:, 2]))
+
+
 def _clip_halfplane(poly: NDArray[np.float64], cnt: NDArray[np.int64], axis: int, bound: NDArray[np.float64],
                     keep_above: bool) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
     """Sutherland–Hodgman step: keep ``poly[..., axis] ≥ bound`` (or ``≤``) of convex polygons ``(n, K, 2)``."""
@@ -282,7 +294,8 @@ def _clip_halfplane(poly: NDArray[np.float64], cnt: NDArray[np.int64], axis: int
     return out, new_cnt
 
 
-def _clip_to_pixels(tri: NDArray[np.float64], col: NDArray[np.int64], row: NDArray[np.int64]
+def _clip_to_pixels(tri: NDArray[np.float64], col: NDArray[np.int64], row: NDArray[np.int64],
+                    lo: NDArray[np.float64] | None = None, hi: NDArray[np.float64] | None = None
                     ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
     """Clip image triangles ``(n, 3, 2)`` to pixel squares ``[col, col+1] × [row, row+1]``: polygons ``(n, 7, 2)``.
 
@@ -294,7 +307,8 @@ def _clip_to_pixels(tri: NDArray[np.float64], col: NDArray[np.int64], row: NDArr
     poly = np.zeros((n, 7, 2))
     poly[:, :3] = tri
     cnt = np.full(n, 3, np.int64)
-    lo, hi = tri.min(axis=1), tri.max(axis=1)
+    if lo is None or hi is None:
+        lo, hi = _bbox(tri)
     width = 3
     for axis, bound, above in ((0, col, True), (0, col + 1, False), (1, row, True), (1, row + 1, False)):
         bound = bound.astype(np.float64)
@@ -424,7 +438,6 @@ def footprint_truth(tile: Any, view: Any, lights: Sequence[Sequence[float]] | ND
             "chords_per_pixel": samples, "camera": view.camera,
             "quadrature": "degree-2 Gauss (exact)" if view.camera == "orthographic" else "degree-5 Gauss",
             "max_delta": float(vf["delta"].max()) if vf["delta"].size else 0.0, "pieces": int(geo["fi"].size),
-            "uncertain_faces": [i["uncertain_faces"] for i in info_l],
             "uncertain_pieces": [i["uncertain_pieces"] for i in info_l],
             "chords": [i["chords"] for i in info_l]}
     return TruthResult({k: np.asarray(v, np.float32) for k, v in maps.items()},
@@ -457,13 +470,15 @@ def _view_faces(mesh: Mesh, view: Any) -> dict[str, Any]:
     P = mesh.face_vertices(faces)
     uu, vv = project(view, P)
     img = np.stack([uu, vv], axis=-1)
+    blo, bhi = _bbox(img)
     N, k = _face_planes(P)
     # the v axis points down, so a triangle facing the camera is clockwise in the image
     e1, e2 = img[:, 1] - img[:, 0], img[:, 2] - img[:, 0]
     front = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0] < 0
     if view.camera == "perspective":
         w = view.camera_distance - P[..., 2]
-        delta = (w.max(axis=1) - w.min(axis=1)) / w.min(axis=1)
+        wmin = np.minimum(np.minimum(w[:, 0], w[:, 1]), w[:, 2])
+        delta = (np.maximum(np.maximum(w[:, 0], w[:, 1]), w[:, 2]) - wmin) / wmin
     else:
         delta = np.zeros(faces.size)
     # per-face maps from image position (u, v) to the plane: t = d − z = ta/(tb + tc·u + td·v) (perspective)
@@ -487,16 +502,17 @@ def _view_faces(mesh: Mesh, view: Any) -> dict[str, Any]:
     extra["rho_coef"] = np.stack([r00, r01 - r00, r10 - r00, r00 - r01 - r10 + r11], axis=1)   # (F, 4, 3)
     rows, cols = np.nonzero(inview)
     block = (int(rows.min()), int(rows.max()) + 1, int(cols.min()), int(cols.max()) + 1) if cells.size else (0, 1, 0, 1)
-    return {"faces": faces, "P": P, "img": img, "N": N, "k": k, "front": front, "delta": delta, "block": block,
+    return {"faces": faces, "P": P, "img": img, "lo": blo, "hi": bhi, "N": N, "k": k, "front": front,
+            "delta": delta, "block": block,
             "nhat": N / np.linalg.norm(N, axis=1, keepdims=True), **extra}
 
 
-def _pairs(img: NDArray[np.float64], sel: NDArray[np.int64], shape: tuple[int, int]
+def _pairs(vf: dict[str, Any], sel: NDArray[np.int64], shape: tuple[int, int]
            ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
     """(face, col, row) for every pixel of the image each face ``sel`` overlaps by its bounding box."""
     H, W = shape
-    lo = np.floor(img[sel].min(axis=1)).astype(np.int64)
-    hi = np.floor(img[sel].max(axis=1)).astype(np.int64)
+    lo = np.floor(vf["lo"][sel]).astype(np.int64)
+    hi = np.floor(vf["hi"][sel]).astype(np.int64)
     c0, r0 = np.clip(lo[:, 0], 0, W - 1), np.clip(lo[:, 1], 0, H - 1)
     c1, r1 = np.clip(hi[:, 0], 0, W - 1), np.clip(hi[:, 1], 0, H - 1)
     ncol = np.maximum(c1 - c0 + 1, 0)
@@ -533,22 +549,23 @@ def _geometry(mesh: Mesh, view: Any, vf: dict[str, Any], keep: NDArray[np.bool_]
     if view.camera == "perspective":
         back = np.flatnonzero(~front)
         if back.size:
-            f, col, row = _pairs(img, back, (H, W))
-            poly, nv = _clip_to_pixels(img[f], col, row)
+            f, col, row = _pairs(vf, back, (H, W))
+            poly, nv = _clip_to_pixels(img[f], col, row, vf["lo"][f], vf["hi"][f])
             fold[(row * W + col)[_polygon_area(poly, nv) > _SLIVER]] = True
     fr = np.flatnonzero(front)
-    size = np.prod(np.ceil(img[fr].max(axis=1)) - np.floor(img[fr].min(axis=1)) + 1, axis=1).astype(np.int64)
+    ext = np.ceil(vf["hi"][fr]) - np.floor(vf["lo"][fr]) + 1
+    size = (ext[:, 0] * ext[:, 1]).astype(np.int64)
     rule = _RULE2 if view.camera == "orthographic" else _RULE5
     out: dict[str, list[NDArray[Any]]] = {key: [] for key in
                                           ("fi", "pix", "area", "z", "rho", "poly", "nv", "has", "ffi", "fpix")}
     for b in _face_batches(fr.size, size):
-        f, col, row = _pairs(img, fr[b], (H, W))
+        f, col, row = _pairs(vf, fr[b], (H, W))
         pix = row * W + col
         infold = fold[pix]
         out["ffi"].append(f[infold])
         out["fpix"].append(pix[infold])
         f, col, row, pix = f[~infold], col[~infold], row[~infold], pix[~infold]
-        poly, nv = _clip_to_pixels(img[f], col, row)
+        poly, nv = _clip_to_pixels(img[f], col, row, vf["lo"][f], vf["hi"][f])
         area, iz, irho = _integrate(view, vf, f, poly, nv, rule)
         ok = area > _SLIVER
         out["fi"].append(f[ok])
@@ -564,6 +581,7 @@ def _geometry(mesh: Mesh, view: Any, vf: dict[str, Any], keep: NDArray[np.bool_]
     has = cat.pop("has").astype(bool)
     poly_of = np.full(has.size, -1, np.int64)
     poly_of[has] = np.arange(int(has.sum()))
+    cat["den"] = np.bincount(cat["pix"].astype(np.int64), weights=cat["area"], minlength=H * W)
     return {**vf, **cat, "fi": cat["fi"].astype(np.int64), "pix": cat["pix"].astype(np.int64),
             "ffi": cat["ffi"].astype(np.int64), "fpix": cat["fpix"].astype(np.int64), "poly_of": poly_of,
             "fold": fold.reshape(H, W)}
@@ -591,26 +609,31 @@ def _integrate(view: Any, vf: dict[str, Any], f: NDArray[np.int64], poly: NDArra
     fp = view.footprint
     n = poly.shape[0]
     mom = np.zeros((5, n))                                  # ∫1, ∫z, ∫α, ∫β, ∫αβ
-    ox, oy = vf["ox"][f], vf["oy"][f]
     persp = view.camera == "perspective"
+    s = vf["spacing"]
+    # per polygon vertex: X, Y (world offsets at unit depth ratio) and the denominator D (perspective)
+    Xv = (poly[..., 0] - 0.5 * W) * fp
+    Yv = (0.5 * H - poly[..., 1]) * fp
     if persp:
         d = view.camera_distance
         ta, tb, tc, td = (vf["tmap"][f, i] for i in range(4))
+        Dv = tb[:, None] + tc[:, None] * poly[..., 0] + td[:, None] * poly[..., 1]
     else:
         z0, zx, zy = (vf["zmap"][f, i] for i in range(3))
-    s = vf["spacing"]
+    ox, oy = vf["ox"][f], vf["oy"][f]
+    bt = np.ascontiguousarray(bary.T)                       # (3, q)
     for j in range(1, poly.shape[1] - 1):
         sel = np.flatnonzero(nv > j + 1)
         if sel.size == 0:
             break
+        cols = [0, j, j + 1]
         a, b, c = poly[sel, 0], poly[sel, j], poly[sel, j + 1]
         ar = 0.5 * np.abs((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
-        u = a[:, 0, None] * bary[:, 0] + b[:, 0, None] * bary[:, 1] + c[:, 0, None] * bary[:, 2]   # (m, q)
-        v = a[:, 1, None] * bary[:, 0] + b[:, 1, None] * bary[:, 1] + c[:, 1, None] * bary[:, 2]
-        X = (u - 0.5 * W) * fp
-        Y = (0.5 * H - v) * fp
+        # (m, q) values at the rule's points (einsum: OpenBLAS threads make such tiny products slow)
+        X = np.einsum("mk,kq->mq", Xv[sel][:, cols], bt)
+        Y = np.einsum("mk,kq->mq", Yv[sel][:, cols], bt)
         if persp:
-            t = ta[sel, None] / (tb[sel, None] + tc[sel, None] * u + td[sel, None] * v)
+            t = ta[sel, None] / np.einsum("mk,kq->mq", Dv[sel][:, cols], bt)       # d − z
             z = d - t
             al = ox[sel, None] + t * X / (d * s)
             be = oy[sel, None] - t * Y / (d * s)
@@ -619,10 +642,10 @@ def _integrate(view: Any, vf: dict[str, Any], f: NDArray[np.int64], poly: NDArra
             al = ox[sel, None] + X / s
             be = oy[sel, None] - Y / s
         mom[0, sel] += ar
-        mom[1, sel] += ar * (z @ wts)
-        mom[2, sel] += ar * (al @ wts)
-        mom[3, sel] += ar * (be @ wts)
-        mom[4, sel] += ar * ((al * be) @ wts)
+        mom[1, sel] += ar * np.einsum("mq,q->m", z, wts)
+        mom[2, sel] += ar * np.einsum("mq,q->m", al, wts)
+        mom[3, sel] += ar * np.einsum("mq,q->m", be, wts)
+        mom[4, sel] += ar * np.einsum("mq,q->m", al * be, wts)
     rc = vf["rho_coef"][f]                                   # (n, 4, 3)
     irho = (mom[0, :, None] * rc[:, 0] + mom[2, :, None] * rc[:, 1] + mom[3, :, None] * rc[:, 2]
             + mom[4, :, None] * rc[:, 3])
@@ -744,7 +767,7 @@ def _light(mesh: Mesh, L: NDArray[np.float64], block: tuple[int, int, int, int])
     """:func:`certified_lit` and the reach bounds of one light, for the cells of ``block``."""
     L = np.asarray(L, np.float64)
     L = L / np.linalg.norm(L)
-    facing = mesh.normals @ L > 0
+    facing = np.einsum("fk,k->f", mesh.normals, L) > 0
     frame = _light_frame(L)
     if frame is None or facing.all():
         # no triangle faces away: φ decreases along every light ray, nothing casts a shadow
@@ -825,41 +848,43 @@ def line_max_phi(mesh: Mesh, x0: NDArray[np.float64], y0: NDArray[np.float64], e
     i0, j0 = mesh.origin
     nr, nc = mesh.shape
     hf = mesh.height.ravel()
-    # grid coordinates: vertex (r, c) at (X, Y) = (c, r); along the line X, Y change by dX, dY per unit r
+    # grid coordinates: vertex (r, c) at (X, Y) = (c, r); along the line X, Y change by dX, dY per unit r.
+    # Arrays are (crossing k, line) so that the reductions run over contiguous rows.
     X0, Y0 = x0 / s - j0, -y0 / s - i0
     dX, dY = float(ell[0]) / s, -float(ell[1]) / s
     rmax = float(np.max(reach))
-    R = reach[:, None]
-    # family: (coordinate g at the start, its rate, the other coordinate's start and rate, which edge)
     for kind, g0, rate in (("v", X0, dX), ("h", Y0, dY), ("d", X0 - Y0, dX - dY)):
         if abs(rate) < 1e-12:
             continue
         K = int(math.ceil(rmax * abs(rate))) + 1
         first = np.floor(g0) + 1 if rate > 0 else np.ceil(g0) - 1
-        gm = first[:, None] + math.copysign(1.0, rate) * np.arange(K)[None, :]
-        r = (gm - g0[:, None]) / rate
+        gm = first[None, :] + math.copysign(1.0, rate) * np.arange(K)[:, None]
+        r = (gm - g0) / rate
         if kind == "v":                      # X = c: edge (Y, c)–(Y+1, c)
             c = gm
-            Y = Y0[:, None] + r * dY
+            Y = Y0 + r * dY
             row = np.floor(Y)
             t = Y - row
             step, rows_max, cols_max = nc, nr - 1, nc
         elif kind == "h":                    # Y = row: edge (row, X)–(row, X+1)
             row = gm
-            Xc = X0[:, None] + r * dX
+            Xc = X0 + r * dX
             c = np.floor(Xc)
             t = Xc - c
             step, rows_max, cols_max = 1, nr, nc - 1
         else:                                # X − Y = k: edge (c − k, c)–(c − k + 1, c + 1)
-            Xc = X0[:, None] + r * dX
+            Xc = X0 + r * dX
             c = np.floor(Xc)
             t = Xc - c
             row = c - gm
             step, rows_max, cols_max = nc + 1, nr - 1, nc - 1
-        ok = (r > 0) & (r <= R) & (row >= 0) & (row < rows_max) & (c >= 0) & (c < cols_max)
+        ok = (r > 0) & (r <= reach) & (row >= 0) & (row < rows_max) & (c >= 0) & (c < cols_max)
         idx = np.where(ok, row * nc + c, 0).astype(np.int64)
-        val = (1 - t) * hf[idx] + t * hf[idx + step] - r * tan_e
-        out = np.maximum(out, np.where(ok, val, -np.inf).max(axis=1))
+        val = hf[idx]
+        val += t * (hf[idx + step] - val)
+        val -= r * tan_e
+        val[~ok] = -np.inf
+        np.maximum(out, val.max(axis=0), out=out)
     return out - (x0 * ell[0] + y0 * ell[1]) * tan_e
 
 
@@ -898,18 +923,23 @@ def _lit_pieces(mesh: Mesh, view: Any, geo: dict[str, Any], lt: _Light, samples:
     mf = geo["faces"][fi]
     certified = lt.cert[mf]
     unc = np.flatnonzero(lt.facing[mf] & ~certified)
-    val = [np.where(certified, 1.0, 0.0) for _ in range(3)]      # pooled, even chords, odd chords
-    n_chords = 0
-    if unc.size:
-        ratios, n_chords = _chord_ratios(mesh, view, geo, lt, unc, samples, rng)
-        for k in range(3):
-            val[k][unc] = ratios[k]
-    den = np.bincount(pix, weights=area, minlength=npix)
+    den = geo["den"]
     good = den > 0
+    safe = np.where(good, den, 1.0)
+
+    def pixel_mean(val: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.where(good, np.bincount(pix, weights=area * val, minlength=npix) / safe, 0.0)
+
+    base = np.where(certified, 1.0, 0.0)
+    if unc.size == 0:
+        est = pixel_mean(base)
+        return est, np.zeros(npix), {"uncertain_pieces": 0, "chords": 0}
+    ratios, n_chords = _chord_ratios(mesh, view, geo, lt, unc, samples, rng)
     ests = []
-    for k in range(3):
-        num = np.bincount(pix, weights=area * val[k], minlength=npix)
-        ests.append(np.where(good, num / np.where(good, den, 1.0), 0.0))
+    for r in ratios:                       # pooled, even chords, odd chords
+        val = base.copy()
+        val[unc] = r
+        ests.append(pixel_mean(val))
     err = 0.5 * np.abs(ests[1] - ests[2])
     return ests[0], err, {"uncertain_pieces": int(unc.size), "chords": int(n_chords),
                           "uncertain_faces": int(np.unique(fi[unc]).size)}
@@ -939,50 +969,49 @@ def _chord_ratios(mesh: Mesh, view: Any, geo: dict[str, Any], lt: _Light, q: NDA
         N, k = geo["N"][f], geo["k"][f]
         pi = geo["poly_of"][sel]
         poly, nv = geo["poly"][pi], geo["nv"][pi]
-        X = _unproject(view, poly[..., 0], poly[..., 1], N[:, None, :], k[:, None])     # (n, 7, 3)
-        used = np.arange(poly.shape[1])[None, :] < nv[:, None]
-        pa = X[..., 0] * ell[0] + X[..., 1] * ell[1]
-        pb = X[..., 0] * perp[0] + X[..., 1] * perp[1]
-        bmin = np.where(used, pb, np.inf).min(axis=1)
-        bmax = np.where(used, pb, -np.inf).max(axis=1)
+        pt = np.ascontiguousarray(poly.transpose(1, 0, 2))                              # (7, n, 2)
+        x, y, _ = _unproject_parts(view, pt[..., 0], pt[..., 1], N[None, :, :], k[None, :])   # (7, n)
+        used = np.arange(pt.shape[0])[:, None] < nv[None, :]
+        pa = x * ell[0] + y * ell[1]
+        pb = x * perp[0] + y * perp[1]
+        bmin = np.where(used, pb, np.inf).min(axis=0)
+        bmax = np.where(used, pb, -np.inf).max(axis=0)
         m = 2 * np.maximum(1, np.ceil((bmax - bmin) / pitch - 1e-9)).astype(np.int64)
         P = geo["P"][f]
-        ta = P[..., 0] * ell[0] + P[..., 1] * ell[1]
-        tb = P[..., 0] * perp[0] + P[..., 1] * perp[1]
+        ta = (P[..., 0] * ell[0] + P[..., 1] * ell[1]).T
+        tb = (P[..., 0] * perp[0] + P[..., 1] * perp[1]).T
         c = np.repeat(np.arange(sel.size), m)
         kk = np.arange(c.size) - np.repeat(np.cumsum(m) - m, m)
         b = bmin[c] + (kk + rng.random(c.size)) * (bmax - bmin)[c] / m[c]
-        a_in, a_out = _line_span(pa[c], pb[c], nv[c], b)
-        _, a1 = _line_span(ta[c], tb[c], np.full(c.size, 3), b)
+        a_in, a_out = np.empty(c.size), np.empty(c.size)
+        nvc = nv[c]
+        for g in np.unique(nvc):              # polygons of g vertices together: no padding rows
+            w = np.flatnonzero(nvc == g)
+            a_in[w], a_out[w] = _line_span(pa[:g, c[w]], pb[:g, c[w]], None, b[w])
+        _, a1 = _line_span(ta[:, c], tb[:, c], None, b)
         tot, lit = _chord_weights(mesh, view, lt, geo["faces"][f][c], N[c], k[c], b, a_in, a_out, a1)
         count += int(c.size)
         odd = (kk % 2).astype(bool)
-        for slot, use in ((0, np.ones(c.size, bool)), (1, ~odd), (2, odd)):
+        for slot, use in ((0, slice(None)), (1, ~odd), (2, odd)):
             tp = np.bincount(c[use], weights=tot[use], minlength=sel.size)
             lp = np.bincount(c[use], weights=lit[use], minlength=sel.size)
             ratios[slot].append(np.clip(np.where(tp > 0, lp / np.where(tp > 0, tp, 1.0), 1.0), 0.0, 1.0))
     return [np.concatenate(r) for r in ratios], count
 
 
-def _line_span(pa: NDArray[np.float64], pb: NDArray[np.float64], nv: NDArray[np.int64], b: NDArray[np.float64]
+def _line_span(pa: NDArray[np.float64], pb: NDArray[np.float64], nv: None, b: NDArray[np.float64]
                ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """``[a_min, a_max]`` of the line ``b = const`` inside convex polygons with vertex coordinates ``(a, b)`` ``(n, K)``."""
-    n, K = pa.shape
-    rows = np.arange(n)
-    lo = np.full(n, np.inf)
-    hi = np.full(n, -np.inf)
-    for i in range(K):
-        j = np.where(i + 1 < nv, i + 1, 0)
-        bi, bj = pb[:, i], pb[rows, j]
-        ai, aj = pa[:, i], pa[rows, j]
-        db = bj - bi
-        with np.errstate(invalid="ignore", divide="ignore"):
-            t = (b - bi) / db
-        ok = (i < nv) & (db != 0) & (t >= 0) & (t <= 1)
-        a = ai + np.where(ok, t, 0.0) * (aj - ai)
-        lo = np.where(ok, np.minimum(lo, a), lo)
-        hi = np.where(ok, np.maximum(hi, a), hi)
-    return lo, hi
+    """``[a_min, a_max]`` of the line ``b = const`` inside convex polygons with vertex coordinates ``(a, b)``.
+
+    ``pa``, ``pb``: ``(K, n)`` (vertex, polygon), every polygon with all K vertices.
+    """
+    pa1, pb1 = np.roll(pa, -1, axis=0), np.roll(pb, -1, axis=0)
+    db = pb1 - pb
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = (b[None, :] - pb) / db
+    ok = (db != 0) & (t >= 0) & (t <= 1)
+    a = pa + np.where(ok, t, 0.0) * (pa1 - pa)
+    return np.where(ok, a, np.inf).min(axis=0), np.where(ok, a, -np.inf).max(axis=0)
 
 
 def _chord_weights(mesh: Mesh, view: Any, lt: _Light, faces: NDArray[np.int64], N: NDArray[np.float64],
@@ -1058,8 +1087,9 @@ def _fold_pixels(mesh: Mesh, view: Any, geo: dict[str, Any], lts: list[_Light], 
     ffi, fpix = geo["ffi"], geo["fpix"]
     slot = np.searchsorted(fold_idx, fpix)
     pr, pc = fpix // W, fpix % W
-    lo = np.clip(np.floor((img[ffi].min(axis=1) - np.stack([pc, pr], -1)) * B), 0, B - 1).astype(np.int64)
-    hi = np.clip(np.floor((img[ffi].max(axis=1) - np.stack([pc, pr], -1)) * B), 0, B - 1).astype(np.int64)
+    corner = np.stack([pc, pr], -1)
+    lo = np.clip(np.floor((geo["lo"][ffi] - corner) * B), 0, B - 1).astype(np.int64)
+    hi = np.clip(np.floor((geo["hi"][ffi] - corner) * B), 0, B - 1).astype(np.int64)
     nbx, nby = hi[:, 0] - lo[:, 0] + 1, hi[:, 1] - lo[:, 1] + 1
     cnt = nbx * nby
     rep = np.repeat(np.arange(ffi.size), cnt)
