@@ -557,7 +557,8 @@ def _geometry(mesh: Mesh, view: Any, vf: dict[str, Any], keep: NDArray[np.bool_]
     size = (ext[:, 0] * ext[:, 1]).astype(np.int64)
     rule = _RULE2 if view.camera == "orthographic" else _RULE5
     out: dict[str, list[NDArray[Any]]] = {key: [] for key in
-                                          ("fi", "pix", "area", "z", "rho", "poly", "nv", "has", "ffi", "fpix")}
+                                          ("fi", "pix", "area", "z", "rho", "poly", "nv", "whole", "has", "ffi",
+                                           "fpix")}
     for b in _face_batches(fr.size, size):
         f, col, row = _pairs(vf, fr[b], (H, W))
         pix = row * W + col
@@ -565,9 +566,11 @@ def _geometry(mesh: Mesh, view: Any, vf: dict[str, Any], keep: NDArray[np.bool_]
         out["ffi"].append(f[infold])
         out["fpix"].append(pix[infold])
         f, col, row, pix = f[~infold], col[~infold], row[~infold], pix[~infold]
-        poly, nv = _clip_to_pixels(img[f], col, row, vf["lo"][f], vf["hi"][f])
+        lo, hi = vf["lo"][f], vf["hi"][f]
+        poly, nv = _clip_to_pixels(img[f], col, row, lo, hi)
         area, iz, irho = _integrate(view, vf, f, poly, nv, rule)
         ok = area > _SLIVER
+        whole = (lo[:, 0] >= col) & (hi[:, 0] <= col + 1) & (lo[:, 1] >= row) & (hi[:, 1] <= row + 1)
         out["fi"].append(f[ok])
         out["pix"].append(pix[ok])
         out["area"].append(area[ok])
@@ -577,6 +580,7 @@ def _geometry(mesh: Mesh, view: Any, vf: dict[str, Any], keep: NDArray[np.bool_]
         out["has"].append(kp[ok])
         out["poly"].append(poly[kp])
         out["nv"].append(nv[kp])
+        out["whole"].append(whole[kp])
     cat = {key: np.concatenate(v) for key, v in out.items()}
     has = cat.pop("has").astype(bool)
     poly_of = np.full(has.size, -1, np.int64)
@@ -776,24 +780,31 @@ def _light(mesh: Mesh, L: NDArray[np.float64], block: tuple[int, int, int, int])
     s = mesh.spacing
     nr, nc = mesh.shape
     i0, j0 = mesh.origin
-    x = (j0 + np.arange(nc)) * s
-    y = -(i0 + np.arange(nr)) * s
-    phi = mesh.height - (x[None, :] * ell[0] + y[:, None] * ell[1]) * tan_e
+    h = mesh.height
+    reach = (float(h.max()) - float(h.min())) / tan_e + 2 * s * math.sqrt(2)
+    offsets = _strip_offsets(np.array([ell[0], -ell[1]]) / s, 0.0, reach)
+    # only the cells the block's sweeps can reach: rows [R0, R1), columns [C0, C1)
+    r0, r1, c0, c1 = block
+    pr, pc = (int(np.abs(offsets[:, k]).max()) if offsets.size else 0 for k in (0, 1))
+    R0, R1, C0, C1 = max(0, r0 - pr), min(nr - 1, r1 + pr), max(0, c0 - pc), min(nc - 1, c1 + pc)
+    hs = h[R0:R1 + 1, C0:C1 + 1]
+    x = (j0 + np.arange(C0, C1 + 1)) * s
+    y = -(i0 + np.arange(R0, R1 + 1)) * s
+    phi = hs - (x[None, :] * ell[0] + y[:, None] * ell[1]) * tan_e
     ncell = mesh.n_cells
     nc1 = nc - 1
+    fl = facing[:ncell].reshape(-1, nc1)[R0:R1, C0:C1]
+    fu = facing[ncell:].reshape(-1, nc1)[R0:R1, C0:C1]
     p00, p10, p11, p01 = phi[:-1, :-1], phi[1:, :-1], phi[1:, 1:], phi[:-1, 1:]
-    rise = np.maximum(np.where(~facing[:ncell].reshape(-1, nc1), np.maximum.reduce([p00, p10, p11]), -np.inf),
-                      np.where(~facing[ncell:].reshape(-1, nc1), np.maximum.reduce([p00, p11, p01]), -np.inf))
-    h = mesh.height
-    hcell = np.maximum.reduce([h[:-1, :-1], h[1:, :-1], h[1:, 1:], h[:-1, 1:]])
-    reach = (h.max() - h.min()) / tan_e + 2 * s * math.sqrt(2)
-    offsets = _strip_offsets(np.array([ell[0], -ell[1]]) / s, 0.0, reach)
-    ahead = _sweep_max(rise, offsets, block)
-    hahead = _sweep_max(hcell, offsets, block)
-    r0, r1, c0, c1 = block
+    rise = np.maximum(np.where(fl, -np.inf, np.maximum(np.maximum(p00, p10), p11)),
+                      np.where(fu, -np.inf, np.maximum(np.maximum(p00, p11), p01)))
+    hcell = np.maximum(np.maximum(hs[:-1, :-1], hs[1:, :-1]), np.maximum(hs[1:, 1:], hs[:-1, 1:]))
+    sub = (r0 - R0, r1 - R0, c0 - C0, c1 - C0)
+    ahead = _sweep_max(rise, offsets, sub)
+    hahead = _sweep_max(hcell, offsets, sub)
     tol = 1e-12 * (1.0 + float(np.abs(phi).max()))
-    lower = ahead <= np.minimum.reduce([p00, p10, p11])[r0:r1, c0:c1] - tol
-    upper = ahead <= np.minimum.reduce([p00, p11, p01])[r0:r1, c0:c1] - tol
+    lower = ahead <= np.minimum(np.minimum(p00, p10), p11)[sub[0]:sub[1], sub[2]:sub[3]] - tol
+    upper = ahead <= np.minimum(np.minimum(p00, p11), p01)[sub[0]:sub[1], sub[2]:sub[3]] - tol
     cert = np.zeros(2 * ncell, bool)
     cells = (np.arange(r0, r1)[:, None] * nc1 + np.arange(c0, c1)[None, :]).ravel()
     cert[cells] = lower.ravel()
@@ -983,12 +994,12 @@ def _chord_ratios(mesh: Mesh, view: Any, geo: dict[str, Any], lt: _Light, q: NDA
         c = np.repeat(np.arange(sel.size), m)
         kk = np.arange(c.size) - np.repeat(np.cumsum(m) - m, m)
         b = bmin[c] + (kk + rng.random(c.size)) * (bmax - bmin)[c] / m[c]
-        a_in, a_out = np.empty(c.size), np.empty(c.size)
-        nvc = nv[c]
-        for g in np.unique(nvc):              # polygons of g vertices together: no padding rows
+        a0_, a1 = _line_span(ta[:, c], tb[:, c], None, b)
+        a_in, a_out = a0_.copy(), a1.copy()          # a piece that is its whole face: the face's span
+        nvc = np.where(geo["whole"][pi][c], 0, nv[c])
+        for g in np.unique(nvc[nvc > 0]):            # clipped polygons of g vertices together: no padding rows
             w = np.flatnonzero(nvc == g)
             a_in[w], a_out[w] = _line_span(pa[:g, c[w]], pb[:g, c[w]], None, b[w])
-        _, a1 = _line_span(ta[:, c], tb[:, c], None, b)
         tot, lit = _chord_weights(mesh, view, lt, geo["faces"][f][c], N[c], k[c], b, a_in, a_out, a1)
         count += int(c.size)
         odd = (kk % 2).astype(bool)
@@ -1076,7 +1087,9 @@ def _fold_pixels(mesh: Mesh, view: Any, geo: dict[str, Any], lts: list[_Light], 
     Two patterns of ``n_axis²`` stratified jittered rays per pixel; each ray
     is resolved to the nearest front-facing triangle whose projection holds
     it (candidates binned on a sub-pixel grid), and its hit point's values are
-    exact (plane, bilinear albedo, :func:`_points_lit`).
+    exact (plane, bilinear albedo, :func:`_points_lit`).  The lit fractions use
+    the first pattern only, with the standard error from its two checkerboard
+    halves.
     """
     H, W = view.image_size
     fold_idx = np.flatnonzero(geo["fold"].ravel())
@@ -1103,7 +1116,9 @@ def _fold_pixels(mesh: Mesh, view: Any, geo: dict[str, Any], lts: list[_Light], 
     e = irradiance / math.pi
     shapes = {"height": (), "p": (), "q": (), "normal": (3,), "albedo": (3,), "rho_normal": (3, 3), "hit": ()}
     res = {key: np.zeros((2, nf) + sh) for key, sh in shapes.items()}
-    lit = np.zeros((2, len(lts), nf))
+    lit = np.zeros((2, len(lts), nf))         # lit rays of pattern 0, in its two checkerboard halves
+    half = ((np.arange(per) // n_axis + np.arange(per) % n_axis) % 2).astype(np.int64)
+    n_half = np.bincount(half, minlength=2).astype(np.float64)
     chunk = max(1, (_BATCH // 4) // per)
     for pat in range(2):
         jit = rng.random((nf, per, 2))
@@ -1136,9 +1151,15 @@ def _fold_pixels(mesh: Mesh, view: Any, geo: dict[str, Any], lts: list[_Light], 
                 acc = np.zeros((sl.size,) + v.shape[1:])
                 np.add.at(acc, px, v)
                 res[key][pat, sl] = acc
+            if pat:
+                continue
+            # lit fractions from pattern 0 alone (the shadow tests dominate the cost); standard error
+            # from its two interleaved checkerboard halves (collapsed strata: conservative)
+            hx = half[s_id % per]
             for li, lt in enumerate(lts):
-                ok = _points_lit(mesh, lt, mf, Xh)
-                lit[pat, li, sl] = np.bincount(px, weights=ok.astype(float), minlength=sl.size)
+                ok = _points_lit(mesh, lt, mf, Xh).astype(float)
+                for hh in range(2):
+                    lit[hh, li, sl] = np.bincount(px[hx == hh], weights=ok[hx == hh], minlength=sl.size)
     hits = res.pop("hit")                       # (2, nf) ray counts
     den = np.maximum(hits, 1.0)
     est: dict[str, NDArray[np.float64]] = {}
@@ -1153,8 +1174,8 @@ def _fold_pixels(mesh: Mesh, view: Any, geo: dict[str, Any], lts: list[_Light], 
     err["normal"] = 0.5 * np.degrees(np.arccos(np.clip((unit[0] * unit[1]).sum(-1), -1.0, 1.0)))
     est["hit"] = hits.mean(axis=0) / per
     err["hit"] = 0.5 * np.abs(hits[0] - hits[1]) / per
-    lf = lit / per
-    return est, err, (lf.mean(axis=0), 0.5 * np.abs(lf[0] - lf[1]))
+    lf = lit / n_half[:, None, None]
+    return est, err, (lit.sum(axis=0) / per, 0.5 * np.abs(lf[0] - lf[1]))
 
 
 def _in_triangle(tri: NDArray[np.float64], u: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.bool_]:
@@ -1187,6 +1208,7 @@ def describe(name: str, camera: str, samples: int, fold_rays: int) -> str:
     """
     fold = (f"; pixels into which a back-facing triangle projects (channel 'sampled' of stderr.exr) from "
             f"{fold_rays} stratified jittered rays per pixel in two patterns, each hit resolved exactly"
+            + (" (lit: the first pattern, standard error from its two checkerboard halves)" if name == "lit" else "")
             if camera == "perspective" else "")
     if name in _GEOMETRIC:
         if camera == "orthographic":
