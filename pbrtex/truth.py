@@ -979,27 +979,33 @@ def _chord_ratios(mesh: Mesh, view: Any, geo: dict[str, Any], lt: _Light, q: NDA
         f = geo["fi"][sel]
         N, k = geo["N"][f], geo["k"][f]
         pi = geo["poly_of"][sel]
-        poly, nv = geo["poly"][pi], geo["nv"][pi]
-        pt = np.ascontiguousarray(poly.transpose(1, 0, 2))                              # (7, n, 2)
-        x, y, _ = _unproject_parts(view, pt[..., 0], pt[..., 1], N[None, :, :], k[None, :])   # (7, n)
-        used = np.arange(pt.shape[0])[:, None] < nv[None, :]
+        nv = geo["nv"][pi]
+        whole = geo["whole"][pi]
+        P = geo["P"][f]
+        ta = (P[..., 0] * ell[0] + P[..., 1] * ell[1]).T                                  # (3, n) face vertices
+        tb = (P[..., 0] * perp[0] + P[..., 1] * perp[1]).T
+        bmin, bmax = tb.min(axis=0), tb.max(axis=0)
+        # clipped pieces: their polygon lifted onto the face's plane
+        cl = np.flatnonzero(~whole)
+        pt = np.ascontiguousarray(geo["poly"][pi[cl]].transpose(1, 0, 2))                 # (7, n_clipped, 2)
+        x, y, _ = _unproject_parts(view, pt[..., 0], pt[..., 1], N[None, cl, :], k[None, cl])
         pa = x * ell[0] + y * ell[1]
         pb = x * perp[0] + y * perp[1]
-        bmin = np.where(used, pb, np.inf).min(axis=0)
-        bmax = np.where(used, pb, -np.inf).max(axis=0)
+        used = np.arange(pt.shape[0])[:, None] < nv[None, cl]
+        bmin[cl] = np.where(used, pb, np.inf).min(axis=0)
+        bmax[cl] = np.where(used, pb, -np.inf).max(axis=0)
+        slot = np.full(sel.size, -1)
+        slot[cl] = np.arange(cl.size)
         m = 2 * np.maximum(1, np.ceil((bmax - bmin) / pitch - 1e-9)).astype(np.int64)
-        P = geo["P"][f]
-        ta = (P[..., 0] * ell[0] + P[..., 1] * ell[1]).T
-        tb = (P[..., 0] * perp[0] + P[..., 1] * perp[1]).T
         c = np.repeat(np.arange(sel.size), m)
         kk = np.arange(c.size) - np.repeat(np.cumsum(m) - m, m)
         b = bmin[c] + (kk + rng.random(c.size)) * (bmax - bmin)[c] / m[c]
         a0_, a1 = _line_span(ta[:, c], tb[:, c], None, b)
         a_in, a_out = a0_.copy(), a1.copy()          # a piece that is its whole face: the face's span
-        nvc = np.where(geo["whole"][pi][c], 0, nv[c])
+        nvc = np.where(whole[c], 0, nv[c])
         for g in np.unique(nvc[nvc > 0]):            # clipped polygons of g vertices together: no padding rows
             w = np.flatnonzero(nvc == g)
-            a_in[w], a_out[w] = _line_span(pa[:g, c[w]], pb[:g, c[w]], None, b[w])
+            a_in[w], a_out[w] = _line_span(pa[:g, slot[c[w]]], pb[:g, slot[c[w]]], None, b[w])
         tot, lit = _chord_weights(mesh, view, lt, geo["faces"][f][c], N[c], k[c], b, a_in, a_out, a1)
         count += int(c.size)
         odd = (kk % 2).astype(bool)
@@ -1046,10 +1052,12 @@ def _chord_weights(mesh: Mesh, view: Any, lt: _Light, faces: NDArray[np.int64], 
         return tot, lit
     b, a_in, a_out, a1, N, k, faces = b[g], a_in[g], a_out[g], a1[g], N[g], k[g], faces[g]
 
+    # along the chord's line z is linear in a: z = z0 + z1·a
+    zc0 = (k - b * (N[:, 0] * perp[0] + N[:, 1] * perp[1])) / N[:, 2]
+    zc1 = -(N[:, 0] * ell[0] + N[:, 1] * ell[1]) / N[:, 2]
+
     def z_at(a: NDArray[np.float64]) -> NDArray[np.float64]:
-        x = a * ell[0] + b * perp[0]
-        y = a * ell[1] + b * perp[1]
-        return (k - N[:, 0] * x - N[:, 1] * y) / N[:, 2]
+        return zc0 + zc1 * a
 
     z_in, z_out, z1 = z_at(a_in), z_at(a_out), z_at(a1)
     phi_in, phi_out, phi1 = z_in - a_in * tan_e, z_out - a_out * tan_e, z1 - a1 * tan_e
