@@ -16,8 +16,8 @@ on rendered data, separating the parts of the error:
           truth (albedo × E/π, normalised footprint-mean normal): the ideal local
           model.  It is *not* exact even without noise: a pixel's radiance is
           ``(E/π) L·mean(ρ n̂)`` and ``|mean n̂| < 1`` where the slope varies inside
-          the pixel (see pbrtex.evaluation.prediction._ideal), and the truth is a
-          ``truth_samples²``-ray quadrature of the footprint means;
+          the pixel (see pbrtex.evaluation.prediction._ideal; the truth maps
+          themselves are exact footprint means, :mod:`pbrtex.truth`);
 ``ima_lin`` ``ima`` with ``method="linear"`` (:func:`pbrtex.predict.direct`,
           :mod:`pbrtex.resample`): each near pixel reconstructed as linear
           (neighbour slopes) instead of uniform inside the area average; the

@@ -7,8 +7,9 @@ Pipeline stages, one module each (pure functions on numpy arrays):
 :mod:`pbrtex.conventions`  axes, angles, light vectors, gradient ↔ normal, AASR
 :mod:`pbrtex.textures`     procedural surface catalogue T1–T25 (height, albedo)
 :mod:`pbrtex.rig`          the synthetic capture rig description (validated)
-:mod:`pbrtex.render`       Mitsuba 3 scenes, rendering, ray-cast ground truth
+:mod:`pbrtex.render`       Mitsuba 3 scenes, rendering (and the earlier ray-cast truth)
                            (the only module importing mitsuba)
+:mod:`pbrtex.truth`        exact footprint ground truth (clipping; chords for shadows)
 :mod:`pbrtex.renderjobs`   the render as independent jobs, executor, resume, manifest
 :mod:`pbrtex.sensor`       optional sensor model (noise, quantisation, gamma)
 :mod:`pbrtex.cps`          4-source colour photometric stereo

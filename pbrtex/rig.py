@@ -91,7 +91,15 @@ class SensorModel:
 
 @dataclass(frozen=True)
 class Rig:
-    """A validated capture rig (see ``scenes/default.toml`` for every key)."""
+    """A validated capture rig (see ``scenes/default.toml`` for every key).
+
+    ``truth_samples`` sets the sampled parts of the exact ground truth
+    (:func:`pbrtex.truth.footprint_truth`): chords per pixel width of the lit
+    maps and the least rays per axis of perspective fold pixels; the
+    geometric truth maps are exact whatever its value.  (Renders made before
+    the exact truth used it as rays per pixel per axis of a ray-cast estimate;
+    rig files keep loading unchanged.)
+    """
 
     name: str
     textures: tuple[str, ...]

@@ -86,11 +86,14 @@ def _surface(kind: str, n: int, seed: int) -> dict[str, np.ndarray]:
 
 def make_exact_dataset(root: Path, *, size: int = 48,
                        distances: Sequence[str] | Mapping[str, Sequence[str]] = ("A", "B", "C"),
-                       groups: Mapping[str, str] = GROUPS, truth: bool = True) -> Path:
+                       groups: Mapping[str, str] = GROUPS, truth: bool = True, rho_normal: bool = False) -> Path:
     """Write the exact dataset described in the module docstring under ``root``.
 
     ``distances`` is a tuple of labels for every texture or a mapping
-    texture → labels (e.g. to give one texture no distance C).
+    texture → labels (e.g. to give one texture no distance C).  ``rho_normal``
+    adds the ``rho_normal`` truth maps (the exact ``B_c`` the images are made
+    from) and a ``truth_error`` of zeros, as a render with the exact truth has;
+    without it the dataset looks like one rendered before the exact truth.
     """
     root = Path(root)
     kmax = max(RATIOS.values())
@@ -136,6 +139,9 @@ def make_exact_dataset(root: Path, *, size: int = 48,
                 "albedo": {"RGB": fmean(surf["albedo"])},
                 "normal": dict(zip("XYZ", np.moveaxis(mean_n / np.linalg.norm(mean_n, axis=-1, keepdims=True), -1, 0))),
             }
+            if rho_normal:
+                maps["rho_normal"] = {f"{c}.{a}": bvec[..., ci, ai] for ci, c in enumerate("RGB")
+                                      for ai, a in enumerate("XYZ")}
             for name, ch in maps.items():
                 rel = truth_relpath(tex, d, name)
                 io.write_exr(root / rel, ch)
@@ -150,6 +156,10 @@ def make_exact_dataset(root: Path, *, size: int = 48,
     manifest = {"format": FORMAT, "source": "test-fixture",
                 "config": {"irradiance": float(np.pi), "size": size, "ratios": RATIOS, "facet": FACET},
                 "seeds": {}, "versions": {}, "variant": None, "textures": textures, "files": records}
+    if rho_normal and truth:
+        zero = {"median": 0.0, "p99": 0.0, "rms": 0.0, "max": 0.0, "sampled_fraction": 0.0}
+        manifest["truth_error"] = {k: {d: dict(zero) for d in RATIOS} for k in
+                                   ("height", "gradient", "normal", "albedo", "rho_normal", "lit")}
     io.write_json(root / "manifest.json", manifest)
     return root
 

@@ -478,3 +478,35 @@ def test_truth_cps_finds_a_painted_shadow(tmp_path, exact_dataset):
     for m in ("shadow_recall", "shadow_recall_strong", "shadow_precision", "culprit_accuracy"):
         assert a[m] == 1.0, m
     assert _row(d, texture="T1", distance="B")["shadowed_fraction"] == 0.0
+
+
+# ------------------------------------------------------ exact truth (rho_normal) vs older datasets
+def test_ideal_rows_use_rho_normal_and_are_exact(tmp_path):
+    from conftest import make_exact_dataset
+
+    ds = datasets.load(make_exact_dataset(tmp_path / "ds", groups={"T1": "isotropic"}, rho_normal=True))
+    assert ds.truth_error is not None and ds.truth_note() is None
+    assert ds.truth("T1", "B", "rho_normal").shape == (48, 48, 3, 3)
+    res = ev.run(ds, ["6.3.2", "truth.cps"], config={"figure_textures": []})
+    tables = ev.collect_tables(res)
+    s = tables["table_6_1_split"]
+    # the images are L·B exactly (no shadow): the ideal model with the true B is exact
+    assert _row(s.frame, approach="tB vs idealB")["overall_avg"] < 1e-8
+    assert "rho_normal" in s.caption and "lower bound" in s.caption and "not a lower bound" not in s.caption
+    c = tables["table_truth_cps"].frame
+    assert _row(c, distance="B", measure="angular_error_rho_deg")["overall_avg"] < 1e-3
+    assert _row(c, distance="B", measure="b_rel_error")["overall_avg"] < 1e-5
+    assert not any("rho_normal" in m for r in res.values() for m in r.skipped)
+
+
+def test_dataset_without_exact_truth_is_reported_and_still_evaluates(exact):
+    ds, results, tables = exact
+    assert ds.truth_error is None and "truth_error" in ds.truth_note()
+    s = tables["table_6_1_split"]
+    assert "not a lower bound" in s.caption
+    assert _row(s.frame, approach="tB vs idealB")["overall_avg"] > 1e-6   # foreshortening: the old model is not exact
+    c = tables["table_truth_cps"].frame
+    assert np.isnan(_row(c, distance="B", measure="angular_error_rho_deg")["overall_avg"])
+    msgs = []
+    ev.run(ds, ["6.3.2"], config={"figure_textures": []}, logger=msgs.append)
+    assert any("truth_error" in m for m in msgs) and any("no rho_normal" in m for m in msgs)

@@ -113,6 +113,31 @@ def test_rendered_dataset_layout_and_manifest(rendered, rig):
     assert len(m["files"]) == n_files and len(hashes(rendered)) == n_files
 
 
+def test_exact_truth_files_and_truth_error_in_the_manifest(rendered, rig):
+    ds = datasets.load(rendered)
+    m = ds.manifest
+    assert m["render"]["truth"]["method"] == "exact" and ds.truth_note() is None
+    te = ds.truth_error
+    for kind in ("height", "gradient", "normal", "albedo", "rho_normal", "lit"):
+        assert set(te[kind]) == {"A", "B"} and te[kind]["A"]["n"] > 0
+    assert set(te["lit"]["A"]["partial"]) >= {"median", "p99", "n"}
+    # T15 has cast shadows: the lit maps are sampled there, with an estimated error; T1 has none
+    assert m["textures"]["T15"]["truth_error"]["A"]["lit_partial_pixels"] > 0
+    assert m["textures"]["T1"]["truth_error"]["A"]["lit_partial_pixels"] == 0
+    methods = {r["name"]: r["truth_method"] for r in m["files"] if r["kind"] == "truth"}
+    assert methods["normal"].startswith("exact") and "chords" in methods["lit"]
+    B = ds.truth("T1", "A", "rho_normal")
+    alb, n = ds.truth("T1", "A", "albedo"), ds.truth("T1", "A", "normal")
+    assert B.shape == (12, 16, 3, 3)
+    # |mean(ρ n̂)| ≤ mean ρ, and B points (nearly) along the mean normal on this smooth surface
+    assert np.all(np.linalg.norm(B, axis=-1) <= alb * (1 + 1e-6))
+    assert np.degrees(np.arccos(np.clip(np.einsum("hwcx,hwx->hwc", B, n) / np.linalg.norm(B, axis=-1),
+                                        -1, 1))).max() < 2.0
+    se = ds.truth_stderr("T15", "A")
+    assert {"height", "p", "q", "normal", "albedo", "rho_normal", "sampled", "lit_e055_t045"} <= set(se)
+    assert np.all(se["height"][se["sampled"] == 0] == 0)
+
+
 def test_unlit_pixels_are_dark_and_fully_lit_follow_lambert(rendered, rig):
     """On fully lit pixels I = (E/pi) L . B, with B ~ albedo * normal (DESIGN §2)."""
     ds = datasets.load(rendered)
@@ -216,6 +241,7 @@ def test_cli_renders_and_resumes(rig_path, tmp_path):
     r = run_cli([rig_path, "--out", out, "--textures", "T1", "--quiet"])   # default workers
     assert r.exit_code == 0, r.output
     assert "images" in r.output and (out / "manifest.json").is_file()
+    assert "truth error" in r.output and "A: lit" in r.output and "B: lit" in r.output
     first = hashes(out)
     r = run_cli([rig_path, "--out", out, "--textures", "T1", "--quiet", "--workers", "1"])
     assert r.exit_code == 0 and "2 of 2 jobs already complete" in r.output

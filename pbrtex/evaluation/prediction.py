@@ -231,9 +231,11 @@ def _ideal_caption(ctx: Context, textures: Iterable[str], d: str) -> str:
     with_b = [t for t in textures if ctx.has_truth(t, d) and ctx.has_truth_map(t, d, "rho_normal")]
     old = [t for t in textures if ctx.has_truth(t, d) and not ctx.has_truth_map(t, d, "rho_normal")]
     exact = (f"ideal{d} = max(0, L·B_c) with B_c the true footprint mean of ρ_c n̂ at {d} (truth map rho_normal): "
-             f"exactly what an unshadowed pixel records, so t{d} vs ideal{d} is the exact lower bound of the error "
-             "of a shadow-free local (per-pixel b) model — cast and in-pixel attached shadows, inter-reflections "
-             "and noise.")
+             "exactly what an unshadowed pixel records, the exact shadow-free local model; t"
+             f"{d} vs ideal{d} is what it misses — cast and in-pixel attached shadows, inter-reflections and noise "
+             "— the lower bound of a local per-pixel model with the true b (a b fitted to the shadowed "
+             "photometric images, as CPS's, can score lower on shadowed pixels, where it absorbs part of the "
+             "shadowing).")
     approx = (f"ideal{d} renders the true footprint-mean albedo and normalised mean normal at {d} (datasets "
               "without rho_normal): what an exact per-pixel (albedo, normal) description misses, including the "
               "pixel aggregation (|mean n̂| < 1, albedo-slope correlation), so it is not a lower bound and CPS, "
