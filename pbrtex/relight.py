@@ -37,9 +37,7 @@ def render_maps(normal: ArrayLike, albedo: ArrayLike, light: ArrayLike,
     -------
     ndarray, shape (H, W, C), float64
     """
-    if np.shape(light) != (3,):
-        raise ValueError(f"light: expected shape (3,), got {np.shape(light)}")
-    L = validate_lights(np.asarray(light, dtype=np.float64)[None], "light")
+    L = _one_light(light)
     n = np.asarray(normal, dtype=np.float64)
     a = np.asarray(albedo, dtype=np.float64)
     if n.ndim != 3 or n.shape[-1] != 3:
@@ -98,10 +96,15 @@ def render_b(b: ArrayLike, light: ArrayLike) -> NDArray[np.float64]:
     -------
     ndarray, shape (H, W, C), float64
     """
-    if np.shape(light) != (3,):
-        raise ValueError(f"light: expected shape (3,), got {np.shape(light)}")
-    L = validate_lights(np.asarray(light, dtype=np.float64)[None], "light")
+    L = _one_light(light)
     bb = np.asarray(b, dtype=np.float64)
     if bb.ndim != 4 or bb.shape[-1] != 3:
         raise ValueError(f"b: expected shape (H, W, C, 3), got {bb.shape}")
     return np.maximum(0.0, bb @ L[0])
+
+
+def _one_light(light: ArrayLike) -> NDArray[np.float64]:
+    """A single validated light vector as a ``(1, 3)`` array."""
+    if np.shape(light) != (3,):
+        raise ValueError(f"light: expected shape (3,), got {np.shape(light)}")
+    return validate_lights(np.asarray(light, dtype=np.float64)[None], "light")
