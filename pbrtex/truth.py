@@ -110,8 +110,11 @@ _RULE2 = (np.array([[2 / 3, 1 / 6, 1 / 6], [1 / 6, 2 / 3, 1 / 6], [1 / 6, 1 / 6,
 _SLIVER = 1e-12
 #: A chord whose lit fraction is within this of 0 or 1 is snapped (float64 rounding at its ends).
 _SNAP = 1e-9
-#: Triangles and pairs per vectorised batch.
-_BATCH = 1 << 18
+#: Triangles and pairs per vectorised batch (geometry), pieces and line tests per batch (lit maps): moderate
+#: sizes keep the temporaries in cache (measured: line tests 0.26 µs each in batches of 8192, 0.43 in 32768).
+_BATCH = 1 << 17
+_PIECES = 1 << 14
+_LINES = 1 << 13
 
 
 # --------------------------------------------------------------------------- mesh
@@ -889,8 +892,11 @@ def line_max_phi(mesh: Mesh, x0: NDArray[np.float64], y0: NDArray[np.float64], e
             t = Xc - c
             row = c - gm
             step, rows_max, cols_max = nc + 1, nr - 1, nc - 1
-        ok = (r > 0) & (r <= reach) & (row >= 0) & (row < rows_max) & (c >= 0) & (c < cols_max)
-        idx = np.where(ok, row * nc + c, 0).astype(np.int64)
+        ri, ci = row.astype(np.int64), c.astype(np.int64)
+        # unsigned comparisons test 0 ≤ index < bound at once
+        ok = (ri.view(np.uint64) < rows_max) & (ci.view(np.uint64) < cols_max) & (r > 0) & (r <= reach)
+        idx = ri * nc + ci
+        idx[~ok] = 0
         val = hf[idx]
         val += t * (hf[idx + step] - val)
         val -= r * tan_e
@@ -904,7 +910,7 @@ def _max_phi_batched(mesh: Mesh, x: NDArray[np.float64], y: NDArray[np.float64],
     """:func:`line_max_phi` in batches of similar reach (so the crossings arrays stay small)."""
     out = np.empty(x.size)
     order = np.argsort(reach)
-    step = _BATCH // 8
+    step = _LINES
     for a in range(0, x.size, step):
         sel = order[a:a + step]
         out[sel] = line_max_phi(mesh, x[sel], y[sel], ell, tan_e, reach[sel])
@@ -974,8 +980,8 @@ def _chord_ratios(mesh: Mesh, view: Any, geo: dict[str, Any], lt: _Light, q: NDA
     pitch = 2.0 * view.footprint / samples
     ratios: list[list[NDArray[np.float64]]] = [[], [], []]
     count = 0
-    for a0 in range(0, q.size, _BATCH // 4):
-        sel = q[a0:a0 + _BATCH // 4]
+    for a0 in range(0, q.size, _PIECES):
+        sel = q[a0:a0 + _PIECES]
         f = geo["fi"][sel]
         N, k = geo["N"][f], geo["k"][f]
         pi = geo["poly_of"][sel]
