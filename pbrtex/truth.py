@@ -589,6 +589,7 @@ def _geometry(mesh: Mesh, view: Any, vf: dict[str, Any], keep: NDArray[np.bool_]
     poly_of = np.full(has.size, -1, np.int64)
     poly_of[has] = np.arange(int(has.sum()))
     cat["den"] = np.bincount(cat["pix"].astype(np.int64), weights=cat["area"], minlength=H * W)
+    cat["piece_faces"] = vf["faces"][cat["fi"].astype(np.int64)]
     return {**vf, **cat, "fi": cat["fi"].astype(np.int64), "pix": cat["pix"].astype(np.int64),
             "ffi": cat["ffi"].astype(np.int64), "fpix": cat["fpix"].astype(np.int64), "poly_of": poly_of,
             "fold": fold.reshape(H, W)}
@@ -937,7 +938,7 @@ def _lit_pieces(mesh: Mesh, view: Any, geo: dict[str, Any], lt: _Light, samples:
                 npix: int) -> tuple[NDArray[np.float64], NDArray[np.float64], dict[str, int]]:
     """Lit fraction (estimate, standard error), flat (H·W,), of the non-fold pixels for one light."""
     fi, pix, area = geo["fi"], geo["pix"], geo["area"]
-    mf = geo["faces"][fi]
+    mf = geo["piece_faces"]
     certified = lt.cert[mf]
     unc = np.flatnonzero(lt.facing[mf] & ~certified)
     den = geo["den"]
@@ -958,8 +959,7 @@ def _lit_pieces(mesh: Mesh, view: Any, geo: dict[str, Any], lt: _Light, samples:
         val[unc] = r
         ests.append(pixel_mean(val))
     err = 0.5 * np.abs(ests[1] - ests[2])
-    return ests[0], err, {"uncertain_pieces": int(unc.size), "chords": int(n_chords),
-                          "uncertain_faces": int(np.unique(fi[unc]).size)}
+    return ests[0], err, {"uncertain_pieces": int(unc.size), "chords": int(n_chords)}
 
 
 def _chord_ratios(mesh: Mesh, view: Any, geo: dict[str, Any], lt: _Light, q: NDArray[np.int64],
@@ -1009,8 +1009,10 @@ def _chord_ratios(mesh: Mesh, view: Any, geo: dict[str, Any], lt: _Light, q: NDA
         a0_, a1 = _line_span(ta[:, c], tb[:, c], None, b)
         a_in, a_out = a0_.copy(), a1.copy()          # a piece that is its whole face: the face's span
         nvc = np.where(whole[c], 0, nv[c])
-        for g in np.unique(nvc[nvc > 0]):            # clipped polygons of g vertices together: no padding rows
+        for g in range(3, pt.shape[0] + 1):          # clipped polygons of g vertices together: no padding rows
             w = np.flatnonzero(nvc == g)
+            if w.size == 0:
+                continue
             a_in[w], a_out[w] = _line_span(pa[:g, slot[c[w]]], pb[:g, slot[c[w]]], None, b[w])
         tot, lit = _chord_weights(mesh, view, lt, geo["faces"][f][c], N[c], k[c], b, a_in, a_out, a1)
         count += int(c.size)
@@ -1153,8 +1155,8 @@ def _fold_pixels(mesh: Mesh, view: Any, geo: dict[str, Any], lts: list[_Light], 
             best = np.full(sk.size, -np.inf)
             np.maximum.at(best, samp, X[:, 2])
             win = np.flatnonzero(X[:, 2] == best[samp])
-            _, first = np.unique(samp[win], return_index=True)
-            win = win[first]
+            sw = samp[win]                               # sorted: the first winner of each sample
+            win = win[np.concatenate([[True], sw[1:] != sw[:-1]])] if win.size else win
             s_id, f, Xh = samp[win], cand[win], X[win]
             mf = geo["faces"][f]
             rho = mesh.bilinear_albedo(mf, Xh[:, 0], Xh[:, 1])
