@@ -1152,8 +1152,10 @@ def _fold_pixels(mesh: Mesh, view: Any, geo: dict[str, Any], lts: list[_Light], 
             inside = _in_triangle(img[cand], uu, vv)
             samp, cand, uu, vv = samp[inside], cand[inside], uu[inside], vv[inside]
             X = _unproject(view, uu, vv, N[cand], k[cand])
-            best = np.full(sk.size, -np.inf)
-            np.maximum.at(best, samp, X[:, 2])
+            best = np.full(sk.size, -np.inf)                 # nearest hit (highest z) per sample; samp is sorted
+            if samp.size:
+                starts = np.flatnonzero(np.concatenate([[True], samp[1:] != samp[:-1]]))
+                best[samp[starts]] = np.maximum.reduceat(X[:, 2], starts)
             win = np.flatnonzero(X[:, 2] == best[samp])
             sw = samp[win]                               # sorted: the first winner of each sample
             win = win[np.concatenate([[True], sw[1:] != sw[:-1]])] if win.size else win
@@ -1164,9 +1166,10 @@ def _fold_pixels(mesh: Mesh, view: Any, geo: dict[str, Any], lts: list[_Light], 
                     "albedo": rho, "rho_normal": e * rho[:, :, None] * nhat[f][:, None, :], "hit": np.ones(f.size)}
             px = s_id // per
             for key, v in vals.items():
-                acc = np.zeros((sl.size,) + v.shape[1:])
-                np.add.at(acc, px, v)
-                res[key][pat, sl] = acc
+                flat = v.reshape(v.shape[0], -1)
+                acc = np.stack([np.bincount(px, weights=flat[:, j], minlength=sl.size) for j in range(flat.shape[1])],
+                               axis=-1)
+                res[key][pat, sl] = acc.reshape((sl.size,) + v.shape[1:])
             if pat:
                 continue
             # lit fractions from pattern 0 alone (the shadow tests dominate the cost); standard error
