@@ -473,7 +473,6 @@ def _view_faces(mesh: Mesh, view: Any) -> dict[str, Any]:
     P = mesh.face_vertices(faces)
     uu, vv = project(view, P)
     img = np.stack([uu, vv], axis=-1)
-    blo, bhi = _bbox(img)
     N, k = _face_planes(P)
     # the v axis points down, so a triangle facing the camera is clockwise in the image
     e1, e2 = img[:, 1] - img[:, 0], img[:, 2] - img[:, 0]
@@ -484,28 +483,14 @@ def _view_faces(mesh: Mesh, view: Any) -> dict[str, Any]:
         delta = (np.maximum(np.maximum(w[:, 0], w[:, 1]), w[:, 2]) - wmin) / wmin
     else:
         delta = np.zeros(faces.size)
-    # per-face maps from image position (u, v) to the plane: t = d − z = ta/(tb + tc·u + td·v) (perspective)
-    # or z = z0 + zx·X + zy·Y (orthographic), X = (u − W/2)f, Y = (H/2 − v)f; and the in-cell coordinates
     s = mesh.spacing
     cx, cy = view.centre
-    f = view.footprint
     r_f, c_f, _ = mesh.face_cells(faces)
     i0, j0 = mesh.origin
     extra: dict[str, Any] = {"ox": cx / s - j0 - c_f, "oy": -cy / s - i0 - r_f, "spacing": s}
-    if view.camera == "perspective":
-        d = view.camera_distance
-        extra["tmap"] = np.stack([k - (N[:, 0] * cx + N[:, 1] * cy + N[:, 2] * d),
-                                  (-N[:, 0] * W + N[:, 1] * H) * f / (2 * d) - N[:, 2],
-                                  N[:, 0] * f / d, -N[:, 1] * f / d], axis=1)
-    else:
-        extra["zmap"] = np.stack([(k - N[:, 0] * cx - N[:, 1] * cy) / N[:, 2], -N[:, 0] / N[:, 2], -N[:, 1] / N[:, 2]],
-                                 axis=1)
-    al = mesh.albedo
-    r00, r01, r10, r11 = al[r_f, c_f], al[r_f, c_f + 1], al[r_f + 1, c_f], al[r_f + 1, c_f + 1]
-    extra["rho_coef"] = np.stack([r00, r01 - r00, r10 - r00, r00 - r01 - r10 + r11], axis=1)   # (F, 4, 3)
     rows, cols = np.nonzero(inview)
     block = (int(rows.min()), int(rows.max()) + 1, int(cols.min()), int(cols.max()) + 1) if cells.size else (0, 1, 0, 1)
-    return {"faces": faces, "P": P, "img": img, "lo": blo, "hi": bhi, "N": N, "k": k, "front": front,
+    return {"faces": faces, "img": img, "N": N, "k": k, "front": front,
             "delta": delta, "block": block,
             "nhat": N / np.linalg.norm(N, axis=1, keepdims=True), **extra}
 
@@ -514,8 +499,9 @@ def _pairs(vf: dict[str, Any], sel: NDArray[np.int64], shape: tuple[int, int]
            ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
     """(face, col, row) for every pixel of the image each face ``sel`` overlaps by its bounding box."""
     H, W = shape
-    lo = np.floor(vf["lo"][sel]).astype(np.int64)
-    hi = np.floor(vf["hi"][sel]).astype(np.int64)
+    blo, bhi = _bbox(vf["img"][sel])
+    lo = np.floor(blo).astype(np.int64)
+    hi = np.floor(bhi).astype(np.int64)
     c0, r0 = np.clip(lo[:, 0], 0, W - 1), np.clip(lo[:, 1], 0, H - 1)
     c1, r1 = np.clip(hi[:, 0], 0, W - 1), np.clip(hi[:, 1], 0, H - 1)
     ncol = np.maximum(c1 - c0 + 1, 0)
@@ -553,10 +539,11 @@ def _geometry(mesh: Mesh, view: Any, vf: dict[str, Any], keep: NDArray[np.bool_]
         back = np.flatnonzero(~front)
         if back.size:
             f, col, row = _pairs(vf, back, (H, W))
-            poly, nv = _clip_to_pixels(img[f], col, row, vf["lo"][f], vf["hi"][f])
+            poly, nv = _clip_to_pixels(img[f], col, row)
             fold[(row * W + col)[_polygon_area(poly, nv) > _SLIVER]] = True
     fr = np.flatnonzero(front)
-    ext = np.ceil(vf["hi"][fr]) - np.floor(vf["lo"][fr]) + 1
+    blo, bhi = _bbox(img[fr])
+    ext = np.ceil(bhi) - np.floor(blo) + 1
     size = (ext[:, 0] * ext[:, 1]).astype(np.int64)
     rule = _RULE2 if view.camera == "orthographic" else _RULE5
     out: dict[str, list[NDArray[Any]]] = {key: [] for key in
@@ -569,9 +556,9 @@ def _geometry(mesh: Mesh, view: Any, vf: dict[str, Any], keep: NDArray[np.bool_]
         out["ffi"].append(f[infold])
         out["fpix"].append(pix[infold])
         f, col, row, pix = f[~infold], col[~infold], row[~infold], pix[~infold]
-        lo, hi = vf["lo"][f], vf["hi"][f]
+        lo, hi = _bbox(img[f])
         poly, nv = _clip_to_pixels(img[f], col, row, lo, hi)
-        area, iz, irho = _integrate(view, vf, f, poly, nv, rule)
+        area, iz, irho = _integrate(mesh, view, vf, f, poly, nv, rule)
         ok = area > _SLIVER
         whole = (lo[:, 0] >= col) & (hi[:, 0] <= col + 1) & (lo[:, 1] >= row) & (hi[:, 1] <= row + 1)
         out["fi"].append(f[ok])
@@ -604,7 +591,8 @@ def _polygon_area(poly: NDArray[np.float64], nv: NDArray[np.int64]) -> NDArray[n
     return 0.5 * np.abs(np.where(j[None, :] < nv[:, None], cross, 0.0).sum(axis=1))
 
 
-def _integrate(view: Any, vf: dict[str, Any], f: NDArray[np.int64], poly: NDArray[np.float64], nv: NDArray[np.int64],
+def _integrate(mesh: Mesh, view: Any, vf: dict[str, Any], f: NDArray[np.int64], poly: NDArray[np.float64],
+               nv: NDArray[np.int64],
                rule: tuple[NDArray[np.float64], NDArray[np.float64]]
                ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Area, ∫z and ∫ρ (3) over clipped polygons of view faces ``f`` (image-plane measure).
@@ -622,12 +610,18 @@ def _integrate(view: Any, vf: dict[str, Any], f: NDArray[np.int64], poly: NDArra
     # per polygon vertex: X, Y (world offsets at unit depth ratio) and the denominator D (perspective)
     Xv = (poly[..., 0] - 0.5 * W) * fp
     Yv = (0.5 * H - poly[..., 1]) * fp
+    N, k = vf["N"][f], vf["k"][f]
+    cx, cy = view.centre
     if persp:
+        # t = d − z = ta/(tb + tc·u + td·v) on the face's plane
         d = view.camera_distance
-        ta, tb, tc, td = (vf["tmap"][f, i] for i in range(4))
+        ta = k - (N[:, 0] * cx + N[:, 1] * cy + N[:, 2] * d)
+        tb = (-N[:, 0] * W + N[:, 1] * H) * fp / (2 * d) - N[:, 2]
+        tc, td = N[:, 0] * fp / d, -N[:, 1] * fp / d
         Dv = tb[:, None] + tc[:, None] * poly[..., 0] + td[:, None] * poly[..., 1]
     else:
-        z0, zx, zy = (vf["zmap"][f, i] for i in range(3))
+        # z = z0 + zx·X + zy·Y
+        z0, zx, zy = (k - N[:, 0] * cx - N[:, 1] * cy) / N[:, 2], -N[:, 0] / N[:, 2], -N[:, 1] / N[:, 2]
     ox, oy = vf["ox"][f], vf["oy"][f]
     bt = np.ascontiguousarray(bary.T)                       # (3, q)
     for j in range(1, poly.shape[1] - 1):
@@ -654,7 +648,10 @@ def _integrate(view: Any, vf: dict[str, Any], f: NDArray[np.int64], poly: NDArra
         mom[2, sel] += ar * np.einsum("mq,q->m", al, wts)
         mom[3, sel] += ar * np.einsum("mq,q->m", be, wts)
         mom[4, sel] += ar * np.einsum("mq,q->m", al * be, wts)
-    rc = vf["rho_coef"][f]                                   # (n, 4, 3)
+    r_f, c_f, _ = mesh.face_cells(vf["faces"][f])
+    al = mesh.albedo
+    r00, r01, r10, r11 = al[r_f, c_f], al[r_f, c_f + 1], al[r_f + 1, c_f], al[r_f + 1, c_f + 1]
+    rc = np.stack([r00, r01 - r00, r10 - r00, r00 - r01 - r10 + r11], axis=1)   # (n, 4, 3)
     irho = (mom[0, :, None] * rc[:, 0] + mom[2, :, None] * rc[:, 1] + mom[3, :, None] * rc[:, 2]
             + mom[4, :, None] * rc[:, 3])
     return mom[0], mom[1], irho
@@ -754,8 +751,8 @@ class _Light:
     cert: NDArray[np.bool_]
     frame: tuple[NDArray[np.float64], float] | None
     block: tuple[int, int, int, int]
-    hahead: NDArray[np.float64] | None    # max height met by the sweep of each block cell
-    rise: NDArray[np.float64] | None      # max φ of the face-away triangles met by the sweep
+    hahead: NDArray[np.float32] | None    # max height met by the sweep of each block cell (rounded up)
+    rise: NDArray[np.float32] | None      # max φ of the face-away triangles met by the sweep (rounded up)
 
     def _at(self, mesh: Mesh, a: NDArray[np.float64] | None, faces: NDArray[np.int64]) -> NDArray[np.float64]:
         r, c, _ = mesh.face_cells(faces)
@@ -813,7 +810,15 @@ def _light(mesh: Mesh, L: NDArray[np.float64], block: tuple[int, int, int, int])
     cells = (np.arange(r0, r1)[:, None] * nc1 + np.arange(c0, c1)[None, :]).ravel()
     cert[cells] = lower.ravel()
     cert[cells + ncell] = upper.ravel()
-    return _Light(L, facing, facing & cert, frame, block, hahead, ahead)
+    return _Light(L, facing, facing & cert, frame, block, _round_up32(hahead), _round_up32(ahead))
+
+
+def _round_up32(a: NDArray[np.float64]) -> NDArray[np.float32]:
+    """float32 copy no smaller than ``a`` (upper bounds stay upper bounds at half the memory)."""
+    b = a.astype(np.float32)
+    low = b < a
+    b[low] = np.nextafter(b[low], np.float32(np.inf))
+    return b
 
 
 def certified_lit(mesh: Mesh, L: Sequence[float] | NDArray[np.float64]) -> NDArray[np.bool_]:
@@ -987,7 +992,7 @@ def _chord_ratios(mesh: Mesh, view: Any, geo: dict[str, Any], lt: _Light, q: NDA
         pi = geo["poly_of"][sel]
         nv = geo["nv"][pi]
         whole = geo["whole"][pi]
-        P = geo["P"][f]
+        P = mesh.face_vertices(geo["faces"][f])
         ta = (P[..., 0] * ell[0] + P[..., 1] * ell[1]).T                                  # (3, n) face vertices
         tb = (P[..., 0] * perp[0] + P[..., 1] * perp[1]).T
         bmin, bmax = tb.min(axis=0), tb.max(axis=0)
@@ -1117,8 +1122,9 @@ def _fold_pixels(mesh: Mesh, view: Any, geo: dict[str, Any], lts: list[_Light], 
     slot = np.searchsorted(fold_idx, fpix)
     pr, pc = fpix // W, fpix % W
     corner = np.stack([pc, pr], -1)
-    lo = np.clip(np.floor((geo["lo"][ffi] - corner) * B), 0, B - 1).astype(np.int64)
-    hi = np.clip(np.floor((geo["hi"][ffi] - corner) * B), 0, B - 1).astype(np.int64)
+    blo, bhi = _bbox(img[ffi])
+    lo = np.clip(np.floor((blo - corner) * B), 0, B - 1).astype(np.int64)
+    hi = np.clip(np.floor((bhi - corner) * B), 0, B - 1).astype(np.int64)
     nbx, nby = hi[:, 0] - lo[:, 0] + 1, hi[:, 1] - lo[:, 1] + 1
     cnt = nbx * nby
     rep = np.repeat(np.arange(ffi.size), cnt)
