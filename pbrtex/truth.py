@@ -945,24 +945,27 @@ def _lit_pieces(mesh: Mesh, view: Any, geo: dict[str, Any], lt: _Light, samples:
     fi, pix, area = geo["fi"], geo["pix"], geo["area"]
     mf = geo["piece_faces"]
     certified = lt.cert[mf]
-    unc = np.flatnonzero(lt.facing[mf] & ~certified)
     den = geo["den"]
     good = den > 0
     safe = np.where(good, den, 1.0)
+    # 1 − (shadowed area)/(area) summed over the pieces not proven lit only: a pixel with none is
+    # exactly 1, one with only fully shadowed pieces exactly 0 (same pieces, same order as den)
+    dark = np.flatnonzero(~certified)
+    unc_in_dark = lt.facing[mf[dark]]
+    unc = dark[unc_in_dark]
 
-    def pixel_mean(val: NDArray[np.float64]) -> NDArray[np.float64]:
-        return np.where(good, np.bincount(pix, weights=area * val, minlength=npix) / safe, 0.0)
+    def pixel_mean(deficit: NDArray[np.float64]) -> NDArray[np.float64]:
+        d = np.bincount(pix[dark], weights=area[dark] * deficit, minlength=npix)
+        return np.where(good, 1.0 - d / safe, 0.0)
 
-    base = np.where(certified, 1.0, 0.0)
     if unc.size == 0:
-        est = pixel_mean(base)
-        return est, np.zeros(npix), {"uncertain_pieces": 0, "chords": 0}
+        return pixel_mean(np.ones(dark.size)), np.zeros(npix), {"uncertain_pieces": 0, "chords": 0}
     ratios, n_chords = _chord_ratios(mesh, view, geo, lt, unc, samples, rng)
     ests = []
     for r in ratios:                       # pooled, even chords, odd chords
-        val = base.copy()
-        val[unc] = r
-        ests.append(pixel_mean(val))
+        deficit = np.ones(dark.size)
+        deficit[unc_in_dark] = 1.0 - r
+        ests.append(pixel_mean(deficit))
     err = 0.5 * np.abs(ests[1] - ests[2])
     return ests[0], err, {"uncertain_pieces": int(unc.size), "chords": int(n_chords)}
 
