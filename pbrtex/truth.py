@@ -21,10 +21,13 @@ Geometric maps (:func:`footprint_truth`)
       them exactly (up to float64 rounding);
     * perspective: ``1/(d − z)`` is affine in image coordinates over a
       triangle, so ``z`` and ``ρ`` are rational; a 7-point degree-5 rule
-      (Radon) leaves a relative error ``≤ 2δ⁶/(1 − δ)`` with
-      ``δ = max |w/w_c − 1|`` over the fan triangle (``w = d − z``),
-      e.g. ``δ ≤ 0.04`` → ``< 10⁻⁸`` for the steepest triangles of the
-      default rig and ``< 10⁻¹⁵`` for typical ones (``δ ≈ 10⁻³``).
+      (Radon) leaves errors ``≤ 2δ⁶/(1 − δ)`` relative to ``d − z`` for ``z``
+      and ``≤ 2δ⁶/(1 − δ)·(r/s + 1)·Δρ`` for ``ρ`` (``δ = (w_max − w_min)/w_min``
+      of the triangle's depths ``w = d − z``, ``r`` its distance from the
+      optical axis, ``Δρ`` the cell's albedo range); triangles with
+      ``δ > 0.01`` are subdivided until ``δ ≤ 0.01``, so the errors stay
+      below ``2·10⁻¹²·(d − z)`` and ``2·10⁻¹²·(r/s + 1)·Δρ`` (``< 10⁻⁹`` on
+      the default rig) — far below float32 resolution.
 
     That is exact where every image point sees exactly one triangle.  On a
     height field seen from above a view ray crosses the surface more than
@@ -53,16 +56,18 @@ Lit fractions (per light ``L``, elevation ε, horizontal direction ℓ)
       chord toward the light, and every point of the chord has the same
       surface ahead, so the lit part of a chord is exactly the prefix where
       ``φ ≥ S``, ``S`` the maximum of φ on the line beyond the chord (found
-      exactly by visiting every mesh edge the line crosses within reach).  A
-      triangle gets ``m`` chords per pattern, stratified and jittered across
-      the light direction (``samples`` chords per pixel width, at least one),
-      two independent patterns; a piece's lit fraction is the ratio of its
-      chords' lit to total lengths, weighted by the image-plane area element
-      (exact for the perspective camera too: ``∝ (d − z)⁻³`` along a chord).
-      The estimate is the mean of the two patterns, its standard error half
-      their difference.
+      exactly by visiting every mesh edge the line crosses within reach).
+      Each piece (a triangle clipped to a pixel) gets ``m ≥ 2`` chords, one
+      jittered in each of ``m`` equal strata across the light direction
+      (``samples`` chords per pixel width); its lit fraction is the ratio of
+      its chords' lit to total lengths, weighted by the image-plane area
+      element (exact for the perspective camera too: ``∝ (d − z)⁻³`` along a
+      chord).  The standard error is half the difference between the
+      estimates from the even- and from the odd-numbered chords (collapsed
+      strata: conservative).
     * Fold pixels: the lit status of each ray's hit point, exactly, by the
-      same line test.
+      same line test (first ray pattern; standard error from its two
+      checkerboard halves).
 
 The geometry is float64 on the idealised grid ``x = j·s, y = −i·s`` with the
 render's float32 heights (Mitsuba's float32 vertex positions differ by less
@@ -103,6 +108,26 @@ _RULE5 = (np.array([[1 / 3, 1 / 3, 1 / 3],
                     [_B5, _B5, 1 - 2 * _B5], [_B5, 1 - 2 * _B5, _B5], [1 - 2 * _B5, _B5, _B5]]),
           np.array([9 / 40] + [(155 - math.sqrt(15.0)) / 1200] * 3 + [(155 + math.sqrt(15.0)) / 1200] * 3))
 _RULE2 = (np.array([[2 / 3, 1 / 6, 1 / 6], [1 / 6, 2 / 3, 1 / 6], [1 / 6, 1 / 6, 2 / 3]]), np.full(3, 1 / 3))
+
+
+def _composite(rule: tuple[NDArray[np.float64], NDArray[np.float64]], level: int
+               ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``rule`` applied to the ``4^level`` triangles of ``level`` midpoint subdivisions (barycentric)."""
+    tris = [np.eye(3)]                                       # rows: barycentric vertices of a sub-triangle
+    for _ in range(level):
+        nxt = []
+        for t in tris:
+            m01, m12, m20 = (t[0] + t[1]) / 2, (t[1] + t[2]) / 2, (t[2] + t[0]) / 2
+            nxt += [np.array(v) for v in ((t[0], m01, m20), (m01, t[1], m12), (m20, m12, t[2]), (m01, m12, m20))]
+        tris = nxt
+    bary, wts = rule
+    pts = np.concatenate([bary @ t for t in tris])
+    return pts, np.tile(wts, len(tris)) / len(tris)
+
+
+#: Depth spread up to which a fan triangle is integrated with the plain degree-5 rule; steeper ones are
+#: subdivided (the error falls by 2⁶ per level) until their spread is below it.
+_DELTA_MAX = 0.01
 
 #: Pieces smaller than this (pixel² units) are rounding slivers where a triangle edge runs along a
 #: pixel edge: dropped (their weight is far below float32 resolution), so they neither make a fold
@@ -384,8 +409,9 @@ def footprint_truth(tile: Any, view: Any, lights: Sequence[Sequence[float]] | ND
     margin : float
         The render's mesh margin (world units; shadows are cast only by the mesh).
     samples : int
-        Chords per pixel width per pattern for the lit maps (>= 1); fold pixels
-        get ``max(samples, ·)²`` rays per pattern (:func:`fold_rays_per_axis`).
+        Chords per pixel width for the lit maps (>= 1; at least 2 per piece
+        anyway); fold pixels get ``max(samples, ·)²`` rays per pattern
+        (:func:`fold_rays_per_axis`).
     irradiance : float
         ``E`` of the ``rho_normal`` units (``E/π · ρ n̂``).
     seed : int or numpy.random.Generator
@@ -448,8 +474,10 @@ def footprint_truth(tile: Any, view: Any, lights: Sequence[Sequence[float]] | ND
 
 
 def quadrature_error_bound(delta: float) -> float:
-    """Relative error bound ``2δ⁶/(1 − δ)`` of the perspective quadrature for a depth spread δ (see the module notes)."""
-    return 2.0 * delta ** 6 / (1.0 - delta) if delta < 1 else float("inf")
+    """Relative error bound ``2δ⁶/(1 − δ)`` of the perspective quadrature of a triangle of depth spread δ
+    (after subdivision to ``δ ≤ 0.01``; see the module notes)."""
+    delta = min(float(delta), _DELTA_MAX)
+    return 2.0 * delta ** 6 / (1.0 - delta)
 
 
 def _put(dst: NDArray[np.float64], idx: NDArray[np.int64], val: NDArray[np.float64]) -> None:
@@ -600,7 +628,6 @@ def _integrate(mesh: Mesh, view: Any, vf: dict[str, Any], f: NDArray[np.int64], 
     Fan triangles and a Gauss rule integrate ``z`` and the in-cell coordinates
     ``α, β, αβ`` (ρ is bilinear: ``ρ = ρ00 + α(ρ01 − ρ00) + β(ρ10 − ρ00) + αβ(ρ00 − ρ01 − ρ10 + ρ11)``).
     """
-    bary, wts = rule
     H, W = view.image_size
     fp = view.footprint
     n = poly.shape[0]
@@ -623,11 +650,18 @@ def _integrate(mesh: Mesh, view: Any, vf: dict[str, Any], f: NDArray[np.int64], 
         # z = z0 + zx·X + zy·Y
         z0, zx, zy = (k - N[:, 0] * cx - N[:, 1] * cy) / N[:, 2], -N[:, 0] / N[:, 2], -N[:, 1] / N[:, 2]
     ox, oy = vf["ox"][f], vf["oy"][f]
-    bt = np.ascontiguousarray(bary.T)                       # (3, q)
-    for j in range(1, poly.shape[1] - 1):
-        sel = np.flatnonzero(nv > j + 1)
+    # subdivision level of each piece's fan triangles (perspective: from its face's depth spread δ)
+    level = np.zeros(n, np.int64)
+    if persp:
+        dl = vf["delta"][f]
+        level = np.ceil(np.log2(np.maximum(dl, _DELTA_MAX) / _DELTA_MAX) - 1e-12).astype(np.int64)
+    groups = [(j, lv) for j in range(1, poly.shape[1] - 1) for lv in range(int(level.max()) + 1 if n else 1)]
+    for j, lv in groups:
+        sel = np.flatnonzero((nv > j + 1) & (level == lv))
         if sel.size == 0:
-            break
+            continue
+        bary, wts = _composite(rule, lv) if lv else rule
+        bt = np.ascontiguousarray(bary.T)                   # (3, q)
         cols = [0, j, j + 1]
         a, b, c = poly[sel, 0], poly[sel, j], poly[sel, j + 1]
         ar = 0.5 * np.abs((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
@@ -1014,14 +1048,14 @@ def _chord_ratios(mesh: Mesh, view: Any, geo: dict[str, Any], lt: _Light, q: NDA
         c = np.repeat(np.arange(sel.size), m)
         kk = np.arange(c.size) - np.repeat(np.cumsum(m) - m, m)
         b = bmin[c] + (kk + rng.random(c.size)) * (bmax - bmin)[c] / m[c]
-        a0_, a1 = _line_span(ta[:, c], tb[:, c], None, b)
+        a0_, a1 = _line_span(ta[:, c], tb[:, c], b)
         a_in, a_out = a0_.copy(), a1.copy()          # a piece that is its whole face: the face's span
         nvc = np.where(whole[c], 0, nv[c])
         for g in range(3, pt.shape[0] + 1):          # clipped polygons of g vertices together: no padding rows
             w = np.flatnonzero(nvc == g)
             if w.size == 0:
                 continue
-            a_in[w], a_out[w] = _line_span(pa[:g, slot[c[w]]], pb[:g, slot[c[w]]], None, b[w])
+            a_in[w], a_out[w] = _line_span(pa[:g, slot[c[w]]], pb[:g, slot[c[w]]], b[w])
         tot, lit = _chord_weights(mesh, view, lt, geo["faces"][f][c], N[c], k[c], b, a_in, a_out, a1)
         count += int(c.size)
         odd = (kk % 2).astype(bool)
@@ -1032,7 +1066,7 @@ def _chord_ratios(mesh: Mesh, view: Any, geo: dict[str, Any], lt: _Light, q: NDA
     return [np.concatenate(r) for r in ratios], count
 
 
-def _line_span(pa: NDArray[np.float64], pb: NDArray[np.float64], nv: None, b: NDArray[np.float64]
+def _line_span(pa: NDArray[np.float64], pb: NDArray[np.float64], b: NDArray[np.float64]
                ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``[a_min, a_max]`` of the line ``b = const`` inside convex polygons with vertex coordinates ``(a, b)``.
 

@@ -228,9 +228,9 @@ def test_photometric_stereo_on_render_matches_truth(camera):
     g = b.sum(axis=2)                                         # grey: sum over channels
     nrm = g / np.linalg.norm(g, axis=-1, keepdims=True)
     ang = np.degrees(np.arccos(np.clip((nrm * truth["normal"]).sum(-1), -1, 1)))
-    # Measured: orthographic max 0.08 deg (render MC noise); perspective max 0.4 deg, mean 0.08,
-    # dominated by the 4x4-ray quadrature of the truth (the mesh lines do not align with the
-    # pixel footprints at h != 0; 8x8 rays give 0.15 deg).
+    # Measured with the exact truth: max 0.08 deg (orthographic) and 0.14 deg (perspective), means
+    # 0.012 and 0.022: the render's Monte Carlo noise (with the earlier 4x4-ray truth the perspective
+    # case reached 0.4 deg, its quadrature error; tests/test_truth.py bounds b against rho_normal).
     assert ang[full].max() < 1.0 and ang[full].mean() < 0.15
     p, q = gradient_from_normal(nrm)
     # PS recovers the normal of the footprint-mean normal; the mean gradient differs at 2nd order

@@ -194,18 +194,21 @@ def test_perspective_tends_to_orthographic_for_a_tiny_field_of_view():
     assert not far.fold.any()
 
 
-def test_perspective_height_of_a_plane_equals_the_exact_integral():
-    """Footprint mean of z over a perspective pixel for a plane: d − K ∬ du dv/(c0 + c1u + c2v), in 50 digits."""
-    a, b = 0.125, -0.0625
-    tile = make_tile(lambda x, y: a * (x - C0[0]) + b * (y - C0[1]), lambda x, y: np.full(x.shape + (3,), 0.5))
+@pytest.mark.parametrize("a,b", [(0.125, -0.0625), (1.5, 0.5)])
+def test_perspective_height_of_a_plane_equals_the_exact_integral(a, b):
+    """Footprint mean of z over a perspective pixel for a plane: d − K ∬ du dv/(c0 + c1u + c2v), in 50 digits.
+
+    The steep plane's triangles spread in depth by δ ≈ 0.07 (> 0.01): they are subdivided."""
+    z0_ = -(a * C0[0] + b * C0[1])
+    tile = make_tile(lambda x, y: np.clip(a * x + b * y + z0_, -0.625, 0.25),       # a plane over the view
+                     lambda x, y: np.full(x.shape + (3,), 0.5))
     d = 0.3
-    view = R.View((6, 6), 4 * S, "perspective", d, centre=(C0[0] + 0.1, C0[1] - 0.05))
+    view = R.View((6, 6), 4 * S, "perspective", d, centre=(C0[0] + 0.05, C0[1] - 0.03))
     res = T.footprint_truth(tile, view, [])
     getcontext().prec = 50
     H, W = view.image_size
     f, cx, cy = view.footprint, view.centre[0], view.centre[1]
-    z0 = -(a * C0[0] + b * C0[1])
-    K = Decimal(d) - Decimal(z0) - Decimal(a) * Decimal(cx) - Decimal(b) * Decimal(cy)
+    K = Decimal(d) - Decimal(z0_) - Decimal(a) * Decimal(cx) - Decimal(b) * Decimal(cy)
     c1, c2 = Decimal(a) * Decimal(f) / Decimal(d), -Decimal(b) * Decimal(f) / Decimal(d)
     c0 = 1 - c1 * Decimal(W) / 2 - c2 * Decimal(H) / 2
     G = lambda t: t * t.ln() - t  # noqa: E731
@@ -216,11 +219,11 @@ def test_perspective_height_of_a_plane_equals_the_exact_integral():
             integral = (val(Decimal(c + 1), Decimal(r + 1)) - val(Decimal(c), Decimal(r + 1))
                         - val(Decimal(c + 1), Decimal(r)) + val(Decimal(c), Decimal(r))) / (c1 * c2)
             want[r, c] = float(Decimal(d) - K * integral)
-    assert np.ptp(want) > 0.01   # the plane really tilts across the view
+    assert np.ptp(want) > 0.005 and not res.fold.any()
     check(res.maps["height"], want, 0.1)
     check(res.maps["p"], np.full((H, W), a))
     check(res.maps["normal"], np.broadcast_to(normal_from_gradient(a, b), (H, W, 3)))
-    assert res.info["max_delta"] > 1e-3 and T.quadrature_error_bound(res.info["max_delta"]) < 1e-9
+    assert res.info["max_delta"] > (0.05 if a > 1 else 1e-3) and T.quadrature_error_bound(res.info["max_delta"]) < 1e-11
 
 
 def test_rho_normal_of_a_checkerboard_over_a_ridge():
