@@ -8,8 +8,9 @@ Pipeline stages, one module each (pure functions on numpy arrays):
 :mod:`pbrtex.textures`     procedural surface catalogue T1–T29 (height, albedo);
                            its data, and the default rigs, in ``pbrtex/data``
 :mod:`pbrtex.rig`          the synthetic capture rig description (validated)
-:mod:`pbrtex.render`       Mitsuba 3 scenes, rendering, ray-cast ground truth
+:mod:`pbrtex.render`       Mitsuba 3 scenes, rendering (and the earlier ray-cast truth)
                            (the only module importing mitsuba)
+:mod:`pbrtex.truth`        exact footprint ground truth (clipping; chords for shadows)
 :mod:`pbrtex.renderjobs`   the render as independent jobs, executor, resume, manifest
 :mod:`pbrtex.sensor`       optional sensor model (noise, quantisation, gamma)
 :mod:`pbrtex.colourspace`  transfer functions (sRGB, gamma): the one place
