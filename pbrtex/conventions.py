@@ -18,6 +18,10 @@ them.  The conventions (DESIGN §1):
 * Mitsuba's ``directional`` emitter takes the direction in which light
   *travels*, i.e. ``−L``: :func:`mitsuba_direction` is the one place where this
   conversion happens.
+* A lamp at a finite distance R (rig option ``[lamps]``) sits at
+  ``centre + R·L`` (:func:`lamp_position`): ``L`` is then its direction from
+  the view centre, and the light vector of a surface point ``P`` is the unit
+  vector from ``P`` to the lamp (:func:`lamp_vectors`).
 * AASR (average absolute surface roughness, thesis §6.2) is
   ``mean(|p| + |q|) / 2`` over the known pixels.
 """
@@ -36,6 +40,8 @@ __all__ = [
     "gradient_from_height",
     "aasr",
     "mitsuba_direction",
+    "lamp_position",
+    "lamp_vectors",
     "pixel_centres",
     "tilt_difference",
     "image_key",
@@ -192,6 +198,63 @@ def mitsuba_direction(light: ArrayLike) -> NDArray[np.float64]:
     """
     v = np.asarray(light, dtype=np.float64)
     return -v / np.linalg.norm(v)
+
+
+def lamp_position(light: ArrayLike, distance: float,
+                  centre: ArrayLike = (0.0, 0.0, 0.0)) -> NDArray[np.float64]:
+    """World position of a lamp at ``distance`` from ``centre`` in the direction of the light vector.
+
+    Parameters
+    ----------
+    light : array_like, shape (3,)
+        Light vector ``L`` (surface → light; normalised here).
+    distance : float
+        ``R`` in world units (> 0).
+    centre : array_like, shape (3,)
+        The point the lamp is placed from (the view centre on ``z = 0``).
+
+    Returns
+    -------
+    ndarray, shape (3,)
+        ``centre + R·L/|L|``.
+
+    Examples
+    --------
+    >>> lamp_position([0.6, 0.0, 0.8], 5.0).tolist()
+    [3.0, 0.0, 4.0]
+    """
+    L = np.asarray(light, np.float64)
+    if not distance > 0:
+        raise ValueError(f"lamp distance must be > 0, got {distance}")
+    return np.asarray(centre, np.float64) + float(distance) * L / np.linalg.norm(L)
+
+
+def lamp_vectors(points: ArrayLike, position: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Light vectors of surface points lit by a lamp at ``position``.
+
+    Parameters
+    ----------
+    points : array_like, shape (..., 3)
+        World points ``P``.
+    position : array_like, shape (3,)
+        The lamp (:func:`lamp_position`).
+
+    Returns
+    -------
+    light : ndarray, shape (..., 3)
+        Unit vectors from ``P`` to the lamp.
+    distance : ndarray, shape (...)
+        ``|lamp − P|`` (world units).
+
+    Examples
+    --------
+    >>> L, r = lamp_vectors([[3.0, 0.0, 0.0]], [3.0, 0.0, 4.0])
+    >>> L.tolist(), r.tolist()
+    ([[0.0, 0.0, 1.0]], [4.0])
+    """
+    d = np.asarray(position, np.float64) - np.asarray(points, np.float64)
+    r = np.linalg.norm(d, axis=-1)
+    return d / r[..., None], r
 
 
 def pixel_centres(shape: tuple[int, int], footprint: float,

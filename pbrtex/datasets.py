@@ -11,8 +11,25 @@ Layout::
     OUT/<texture>/<distance>/truth/rho_normal.exr      R.X R.Y R.Z G.X … B.Z: (E/π)·mean(ρ_c n̂)
     OUT/<texture>/<distance>/truth/lit_e055_t030.exr   channel Y (lit fraction)
     OUT/<texture>/<distance>/truth/stderr.exr          estimated standard error of each map (0 = exact)
+    OUT/<texture>/<distance>/truth/specular_e055_t030.exr  Y: specular share of the radiance (specular rigs)
+    OUT/<texture>/<distance>/truth/indirect_e055_t030.exr  Y: inter-reflected share of the radiance (path rigs)
+    OUT/<texture>/<distance>/truth/light_e055_t030.exr     X, Y, Z: unit light vector per pixel, E: irradiance
+                                                           across the beam (finite lamps)
+    OUT/<texture>/<distance>/flat/e055_t030.exr        RGB: flat field (white target under that light)
     OUT/<texture>/<distance>/masks/saturated_e055_t030.exr   channel Y: 1 = the image is saturated there
     OUT/<texture>/<distance>/masks/region.exr          channel Y: 1 = inside the region to evaluate
+
+Per-light truth maps (:data:`PER_LIGHT_TRUTH`: ``lit``, ``specular``,
+``indirect``, ``light``) are named like the image they belong to.  The
+capture effects of a rig (``pbrtex.rig``) add some of them: ``specular``
+(the share ``mean_c specular / mean_c image`` of the grey radiance that the
+specular reflection of the lamp carries), ``indirect`` (the share carried by
+inter-reflected light), ``light`` (a finite lamp's per-pixel light vector and
+irradiance).  Records of kind ``flat`` are flat fields: linear images of a
+flat, matte white target under one light, same camera and size, with the
+light's angles (:meth:`Dataset.flat_field`); ``pbrtex evaluate`` corrects
+the images with them as ``pbrtex import`` does (docs/IMPORT.md).  The
+manifest's ``effects`` summarises the capture effects of a render.
 
 Masks (optional) are 0/1 float32 EXR maps of the images' size.  A *saturation
 mask* marks the pixels of one image where a channel was recorded at its
@@ -87,7 +104,7 @@ from . import io
 from .conventions import elevation_key_deg, image_key, tilt_key_deg
 
 __all__ = ["FORMAT", "DatasetError", "Dataset", "load", "image_relpath", "truth_relpath", "mask_relpath",
-           "TRUTH_CHANNELS", "RHO_NORMAL_CHANNELS", "STDERR", "MASK_NAMES"]
+           "flat_relpath", "TRUTH_CHANNELS", "PER_LIGHT_TRUTH", "RHO_NORMAL_CHANNELS", "STDERR", "MASK_NAMES"]
 
 FORMAT = "pbrtex-dataset/1"
 MANIFEST = "manifest.json"
@@ -103,7 +120,13 @@ TRUTH_CHANNELS: dict[str, tuple[str, ...]] = {
     "normal": ("X", "Y", "Z"),
     "rho_normal": RHO_NORMAL_CHANNELS,
     "lit": ("Y",),
+    "specular": ("Y",),
+    "indirect": ("Y",),
+    "light": ("X", "Y", "Z", "E"),
 }
+
+#: Truth maps of which there is one per light (named ``<name>_e055_t030.exr``).
+PER_LIGHT_TRUTH: tuple[str, ...] = ("lit", "specular", "indirect", "light")
 
 #: Per-pixel standard-error file of the exact truth (channels: see :meth:`Dataset.truth_stderr`).
 STDERR = "stderr"
@@ -124,14 +147,19 @@ def image_relpath(texture: str, distance: str, elevation: float, tilt: float) ->
 
 def truth_relpath(texture: str, distance: str, name: str,
                   elevation: float | None = None, tilt: float | None = None) -> str:
-    """Relative path of a ground-truth map; ``name='lit'`` needs the light's angles."""
-    if name == "lit":
+    """Relative path of a ground-truth map; the :data:`PER_LIGHT_TRUTH` maps need the light's angles (radians)."""
+    if name in PER_LIGHT_TRUTH:
         if elevation is None or tilt is None:
-            raise ValueError("truth 'lit' needs elevation and tilt")
-        return f"{texture}/{distance}/truth/lit_{image_key(elevation, tilt)}.exr"
+            raise ValueError(f"truth {name!r} needs elevation and tilt")
+        return f"{texture}/{distance}/truth/{name}_{image_key(elevation, tilt)}.exr"
     if name not in TRUTH_CHANNELS and name != STDERR:
         raise ValueError(f"unknown truth map {name!r}; known: {sorted(TRUTH_CHANNELS) + [STDERR]}")
     return f"{texture}/{distance}/truth/{name}.exr"
+
+
+def flat_relpath(texture: str, distance: str, elevation: float, tilt: float) -> str:
+    """Relative path of the flat field of a light (angles in radians)."""
+    return f"{texture}/{distance}/flat/{image_key(elevation, tilt)}.exr"
 
 
 def mask_relpath(texture: str, distance: str, name: str,
@@ -267,6 +295,22 @@ class Dataset:
                 return self._read_mask(r)
         return None
 
+    def has_flat_fields(self, texture: str, distance: str) -> bool:
+        """Whether flat fields (records of kind ``flat``) are recorded for a texture and distance."""
+        return any(r["kind"] == "flat" and r["texture"] == texture and r["distance"] == distance
+                   for r in self._records)
+
+    def flat_field(self, texture: str, distance: str, tilt_deg: float,
+                   elevation_deg: float | None = None) -> NDArray[np.float32] | None:
+        """The flat field ``(H, W, 3)`` of an image's light (linear), or None if the dataset has none for it."""
+        rec = self._image_record(texture, distance, tilt_deg, elevation_deg)
+        key = _tkey(rec["elevation_deg"], rec["tilt_deg"])
+        for r in self._records:
+            if (r["kind"] == "flat" and r["texture"] == texture and r["distance"] == distance
+                    and _tkey(r["elevation_deg"], r["tilt_deg"]) == key):
+                return io.read_exr(self.root / r["path"], ("R", "G", "B"))
+        return None
+
     def _read_mask(self, rec: dict[str, Any]) -> NDArray[np.bool_]:
         return np.asarray(io.read_exr(self.root / rec["path"], "Y") > 0.5)
 
@@ -315,15 +359,16 @@ class Dataset:
               elevation_deg: float | None = None) -> NDArray[np.float32]:
         """Ground-truth map: ``height`` (H, W), ``gradient`` (H, W, 2) as (p, q),
         ``albedo`` (H, W, 3), ``normal`` (H, W, 3), ``rho_normal`` (H, W, 3, 3)
-        as ``[..., colour, xyz]`` (in image units, ``(E/π)·mean(ρ_c n̂)``), ``lit``
-        (H, W) for one light."""
+        as ``[..., colour, xyz]`` (in image units, ``(E/π)·mean(ρ_c n̂)``), and
+        for one light: ``lit``, ``specular``, ``indirect`` (H, W), ``light``
+        (H, W, 4) as (x, y, z, irradiance)."""
         if name not in TRUTH_CHANNELS:
             raise DatasetError(f"unknown truth map {name!r}; known: {sorted(TRUTH_CHANNELS)}")
         cands = [r for r in self._records if r["kind"] == "truth" and r["texture"] == texture
                  and r["distance"] == distance and r.get("name") == name]
-        if name == "lit":
+        if name in PER_LIGHT_TRUTH:
             if tilt_deg is None:
-                raise DatasetError("truth 'lit' needs tilt_deg")
+                raise DatasetError(f"truth {name!r} needs tilt_deg")
             cands = [r for r in cands if tilt_key_deg(r["tilt_deg"]) == tilt_key_deg(tilt_deg)
                      and (elevation_deg is None
                           or elevation_key_deg(r["elevation_deg"]) == elevation_key_deg(elevation_deg))]
@@ -444,7 +489,8 @@ def load(path: str | os.PathLike[str]) -> Dataset:
             raise DatasetError(f"{mpath}: file record {i} ({r['path']}): mask name must be one of "
                                f"{list(MASK_NAMES)}, got {r.get('name')!r}")
         needs = (("elevation_deg", "tilt_deg", "camera_distance") if r["kind"] == "image" else
-                 ("elevation_deg", "tilt_deg") if r.get("name") in ("lit", "saturated") else ())
+                 ("elevation_deg", "tilt_deg") if r["kind"] == "flat" or r.get("name") in (*PER_LIGHT_TRUTH, "saturated")
+                 else ())
         for k in needs:
             v = r.get(k)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or v != v:

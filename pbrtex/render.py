@@ -53,12 +53,12 @@ import subprocess
 import sys
 import warnings
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .conventions import mitsuba_direction
+from .conventions import lamp_position, lamp_vectors, mitsuba_direction, pixel_centres
 
 __all__ = [
     "VARIANTS",
@@ -66,13 +66,23 @@ __all__ = [
     "llvm_status",
     "select_variant",
     "View",
+    "Specular",
+    "Lamp",
+    "SPECULAR_MODELS",
+    "LAMP_KINDS",
     "RenderSettings",
     "HeightTile",
     "mesh_region",
     "heightfield_arrays",
     "scene_dict",
+    "flat_scene_dict",
+    "spot_falloff",
+    "lamp_field",
+    "radiance_share",
+    "RENDER_PARTS",
     "LoadedScene",
     "load_scene",
+    "load_flat_scene",
     "effective_spp",
     "resolve_variant",
     "truth_pattern",
@@ -264,6 +274,104 @@ class View:
         return float(np.degrees(2 * np.arctan(0.5 * self.extent[0] / self.camera_distance)))
 
 
+#: Specular models of :class:`Specular` (DESIGN §2): ``"dichromatic"`` keeps the Lambertian body exactly and
+#: adds a GGX lobe with the dielectric Fresnel term; ``"roughplastic"`` is Mitsuba's coated dielectric.
+SPECULAR_MODELS = ("dichromatic", "roughplastic")
+
+#: Lamp kinds of :class:`Lamp`: a distant light, or a point or spot lamp at a finite distance.
+LAMP_KINDS = ("directional", "point", "spot")
+
+
+@dataclass(frozen=True)
+class Specular:
+    """A specular (glossy) reflection on the surface, besides its Lambertian albedo (DESIGN §2).
+
+    Attributes
+    ----------
+    model : {"dichromatic", "roughplastic"}
+        ``"dichromatic"``: the Lambertian body of albedo ρ exactly as without
+        the effect, plus an interface reflection
+        ``weight · F(θ_d) · D(h) · G / (4 cos θ_i cos θ_o)`` (GGX ``D``, Smith
+        ``G``, the unpolarised dielectric Fresnel term ``F`` of ``ior``): the
+        dichromatic reflection model that Barsky–Petrou's colour cue assumes.
+        The body ignores the Fresnel transmission, so reflectance can exceed 1
+        by up to ``weight · F`` (4 % at normal incidence for ``ior`` 1.5).
+        Rendered as Mitsuba's ``blendbsdf`` (weight ½) of ``diffuse`` (2ρ) and
+        ``roughconductor`` (``eta = ior``, ``k = 0``: the dielectric Fresnel
+        term; reflectance ``2·weight``), which is exactly body + lobe.
+        ``"roughplastic"``: Mitsuba's ``roughplastic`` (``nonlinear = false``,
+        ``specular_reflectance = weight``): the same lobe over a body whose
+        light has crossed the rough interface twice, so the body is *not* the
+        Lambertian ρ: measured on a plane at GGX α 0.2, ior 1.5, it is
+        0.79·ρ·cos θ_i/π at normal incidence, 0.786 at θ_i = 35°, 0.70 at 70°.
+    weight : float
+        Scale of the interface reflection, in [0, 1] (1: a dielectric
+        interface; 0: no specular reflection).
+    roughness : float
+        GGX α of the microfacet distribution (Mitsuba's ``alpha``), in
+        (0, 1]: 0.01 is nearly a mirror, 0.3 a rough gloss.
+    ior : float
+        Relative index of refraction of the interface (> 1; 1.5 for paints,
+        plastics and glass).
+    """
+
+    model: str = "dichromatic"
+    weight: float = 1.0
+    roughness: float = 0.2
+    ior: float = 1.5
+
+    def __post_init__(self) -> None:
+        if self.model not in SPECULAR_MODELS:
+            raise ValueError(f"specular model: {self.model!r} is not one of {list(SPECULAR_MODELS)}")
+        if not 0.0 <= self.weight <= 1.0:
+            raise ValueError(f"specular weight must be in [0, 1], got {self.weight}")
+        if not 0.0 < self.roughness <= 1.0:
+            raise ValueError(f"specular roughness (GGX alpha) must be in (0, 1], got {self.roughness}")
+        if not self.ior > 1.0:
+            raise ValueError(f"specular ior must be > 1, got {self.ior}")
+
+
+@dataclass(frozen=True)
+class Lamp:
+    """The kind of light source (DESIGN §2).
+
+    Attributes
+    ----------
+    kind : {"directional", "point", "spot"}
+        ``directional``: a distant light of irradiance ``E`` across its beam
+        (the default rig).  ``point``: an isotropic lamp of intensity
+        ``I = E·R²`` at ``R·L`` from the view centre (:func:`pbrtex.conventions.lamp_position`),
+        so that the irradiance across its beam at the view centre is ``E``;
+        ``spot``: the same lamp aimed at the view centre, its intensity
+        falling linearly in angle from 1 at ``beam_width`` to 0 at ``cutoff``
+        (Mitsuba's ``spot``; :func:`spot_falloff`).
+    distance : float or None
+        ``R`` in world units (point and spot lamps, > 0).
+    cutoff, beam_width : float or None
+        Spot half-angles in radians, ``0 < beam_width < cutoff ≤ π/2``.
+    """
+
+    kind: str = "directional"
+    distance: float | None = None
+    cutoff: float | None = None
+    beam_width: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.kind not in LAMP_KINDS:
+            raise ValueError(f"lamp kind: {self.kind!r} is not one of {list(LAMP_KINDS)}")
+        if self.kind != "directional" and not (self.distance is not None and self.distance > 0):
+            raise ValueError(f"lamp distance must be > 0 for a {self.kind} lamp, got {self.distance}")
+        if self.kind == "spot":
+            c, b = self.cutoff, self.beam_width
+            if c is None or b is None or not (0 < b < c <= np.pi / 2):
+                raise ValueError(f"spot lamp: needs 0 < beam_width < cutoff <= 90 deg, got beam_width {b}, cutoff {c}")
+
+    @property
+    def finite(self) -> bool:
+        """Whether the lamp is at a finite distance (point or spot)."""
+        return self.kind != "directional"
+
+
 @dataclass(frozen=True)
 class RenderSettings:
     """Rendering parameters that do not depend on the view.
@@ -278,7 +386,12 @@ class RenderSettings:
     max_depth : int
         Path length limit for ``path`` (``-1``: unlimited).
     irradiance : float
-        ``E``, irradiance of the directional light across its beam (> 0).
+        ``E``, irradiance of the light across its beam (> 0; for a finite
+        lamp at the view centre).
+    specular : Specular or None
+        Specular reflection (None: the Lambertian surface).
+    lamp : Lamp or None
+        The light source (None: a directional light).
     """
 
     spp: int = 16
@@ -286,6 +399,8 @@ class RenderSettings:
     integrator: str = "direct"
     max_depth: int = 8
     irradiance: float = float(np.pi)
+    specular: Specular | None = None
+    lamp: Lamp | None = None
 
     def __post_init__(self) -> None:
         if int(self.spp) <= 0:
@@ -294,6 +409,11 @@ class RenderSettings:
             raise ValueError(f"integrator: must be 'direct' or 'path', got {self.integrator!r}")
         if not self.irradiance > 0:
             raise ValueError(f"irradiance must be > 0, got {self.irradiance}")
+
+    @property
+    def glossy(self) -> bool:
+        """Whether the surface has a specular reflection (a :class:`Specular` of weight > 0)."""
+        return self.specular is not None and self.specular.weight > 0
 
 
 @dataclass(frozen=True)
@@ -437,24 +557,186 @@ def _light_transform(light: Sequence[float]) -> Any:
     return mi.ScalarTransform4f().look_at(origin=[0.0, 0.0, 0.0], target=[float(v) for v in d], up=up)
 
 
-def _integrator_dict(settings: RenderSettings) -> dict[str, Any]:
+def _spot_transform(position: Sequence[float], target: Sequence[float]) -> Any:
+    """A spot lamp at ``position`` aimed at ``target`` (Mitsuba's spot emits along its local +z)."""
+    import mitsuba as mi
+
+    d = np.asarray(target, np.float64) - np.asarray(position, np.float64)
+    up = [0.0, 0.0, 1.0] if abs(d[2]) < 0.9 * np.linalg.norm(d) else [1.0, 0.0, 0.0]
+    return mi.ScalarTransform4f().look_at(origin=[float(v) for v in position], target=[float(v) for v in target],
+                                          up=up)
+
+
+def _integrator_dict(settings: RenderSettings, max_depth: int | None = None) -> dict[str, Any]:
     # block_size: the scalar variants seed each pixel's sampler from its image
     # tile, and by default pick the tile size from the thread count; a fixed
     # size keeps scalar renders identical for any thread count (JIT ignores it).
     if settings.integrator == "direct":
         # A delta light cannot be hit by BSDF samples: emitter sampling only.
         return {"type": "direct", "emitter_samples": 1, "bsdf_samples": 0, "block_size": 32}
-    return {"type": "path", "max_depth": int(settings.max_depth), "block_size": 32}
+    depth = int(settings.max_depth if max_depth is None else max_depth)
+    return {"type": "path", "max_depth": depth, "block_size": 32}
 
 
-def _build_mesh(tile: HeightTile, region: tuple[int, int, int, int]) -> Any:
+def _albedo_texture(albedo: NDArray[np.float32], scale: float = 1.0) -> dict[str, Any]:
+    """The albedo bitmap (raw linear values, repeating, bilinear; texel (i, j) on vertex (i, j))."""
+    import mitsuba as mi
+
+    a = np.asarray(albedo, np.float32)
+    if scale != 1.0:
+        a = a * np.float32(scale)
+    a = np.array(a, dtype=np.float32, order="C", copy=True)  # Bitmap needs a writable array
+    return {"type": "bitmap", "bitmap": mi.Bitmap(a), "raw": True, "filter_type": "bilinear", "wrap_mode": "repeat"}
+
+
+def _constant_texture(value: float) -> dict[str, Any]:
+    """A uniform texture of any value (a raw bitmap: Mitsuba's ``rgb`` reflectances must lie in [0, 1])."""
+    import mitsuba as mi
+
+    return {"type": "bitmap", "bitmap": mi.Bitmap(np.full((2, 2, 3), value, np.float32)), "raw": True,
+            "filter_type": "nearest", "wrap_mode": "repeat"}
+
+
+def _bsdf_dict(albedo: NDArray[np.float32], specular: Specular | None = None) -> dict[str, Any]:
+    """Mitsuba BSDF of the surface: Lambertian ``diffuse`` with the albedo texture, or with a specular
+    reflection (:class:`Specular`; weight 0 is the Lambertian surface).
+
+    Parameters
+    ----------
+    albedo : ndarray, shape (N, M, 3)
+        Linear albedo texture (texel (i, j) centred on vertex (i, j)).
+    specular : Specular, optional
+    """
+    if specular is None or specular.weight == 0:
+        return {"type": "diffuse", "reflectance": _albedo_texture(albedo)}
+    lobe = {"distribution": "ggx", "alpha": float(specular.roughness)}
+    if specular.model == "roughplastic":
+        return {"type": "roughplastic", **lobe, "int_ior": float(specular.ior), "ext_ior": 1.0, "nonlinear": False,
+                "diffuse_reflectance": _albedo_texture(albedo), "specular_reflectance": float(specular.weight)}
+    # dichromatic: ½·diffuse(2ρ) + ½·lobe(2w) is exactly ρ/π + w·lobe (the factors 2 and ½ are exact in binary)
+    return {"type": "blendbsdf", "weight": 0.5,
+            "bsdf_0": {"type": "diffuse", "reflectance": _albedo_texture(albedo, 2.0)},
+            "bsdf_1": {"type": "roughconductor", **lobe, "eta": float(specular.ior), "k": 0.0,
+                       "specular_reflectance": _constant_texture(2.0 * float(specular.weight))}}
+
+
+#: Parameter (under the surface's BSDF) holding the albedo bitmap, per BSDF type of :func:`_bsdf_dict`.
+_ALBEDO_PARAM = {"diffuse": "reflectance.data", "roughplastic": "diffuse_reflectance.data",
+                 "blendbsdf": "bsdf_0.reflectance.data"}
+
+
+def _strength(settings: RenderSettings, colour: Sequence[float] | None = None) -> Any:
+    """Emitter strength: ``E`` (directional) or ``I = E·R²`` (point, spot), times the light colour if given."""
+    lamp = settings.lamp
+    base = float(settings.irradiance)
+    if lamp is not None and lamp.finite:
+        base *= float(lamp.distance) ** 2
+    if colour is None:
+        return base
+    return {"type": "rgb", "value": [base * float(c) for c in colour]}
+
+
+def _emitter_dict(light: Sequence[float], settings: RenderSettings, colour: Sequence[float] | None = None,
+                  centre: tuple[float, float] = (0.0, 0.0)) -> dict[str, Any]:
+    """Mitsuba emitter for the light vector ``L`` (:class:`Lamp`; None = directional).
+
+    Directional: irradiance ``E`` across the beam travelling along ``−L``
+    (:func:`pbrtex.conventions.mitsuba_direction`).  Point and spot: intensity
+    ``E·R²`` at :func:`pbrtex.conventions.lamp_position` ``(L, R, centre)``
+    (the spot aimed at the centre).  ``colour`` multiplies the strength per
+    channel (None: white).
+    """
+    lamp = settings.lamp
+    strength = _strength(settings, colour)
+    if lamp is None or lamp.kind == "directional":
+        return {"type": "directional", "irradiance": strength, "to_world": _light_transform(light)}
+    c3 = (float(centre[0]), float(centre[1]), 0.0)
+    pos = lamp_position(light, float(lamp.distance), c3)
+    if lamp.kind == "point":
+        return {"type": "point", "intensity": strength, "position": [float(v) for v in pos]}
+    return {"type": "spot", "intensity": strength, "cutoff_angle": float(np.degrees(lamp.cutoff)),
+            "beam_width": float(np.degrees(lamp.beam_width)), "to_world": _spot_transform(pos, c3)}
+
+
+def spot_falloff(cos_angle: ArrayLike, cutoff: float, beam_width: float) -> NDArray[np.float64]:
+    """Relative intensity of a spot lamp at an angle θ from its axis (Mitsuba 3's ``spot``).
+
+    1 for ``θ ≤ beam_width``, ``(cutoff − θ)/(cutoff − beam_width)`` between
+    them, 0 beyond ``cutoff`` (checked against renders in
+    ``tests/test_render_effects.py``).
+
+    Parameters
+    ----------
+    cos_angle : array_like
+        ``cos θ``.
+    cutoff, beam_width : float
+        Radians, ``0 < beam_width < cutoff``.
+    """
+    c = np.clip(np.asarray(cos_angle, np.float64), -1.0, 1.0)
+    theta = np.arccos(c)
+    ramp = np.clip((cutoff - theta) / (cutoff - beam_width), 0.0, 1.0)
+    return np.where(theta <= beam_width, 1.0, np.where(theta < cutoff, ramp, 0.0))
+
+
+def lamp_field(view: View, height: ArrayLike, light: Sequence[float], settings: RenderSettings
+               ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per-pixel light vector and irradiance of a finite lamp (closed form, numpy).
+
+    At each pixel's point ``P``: where its centre ray meets the plane
+    ``z = height`` (the footprint-mean height, e.g. the truth's ``height``
+    map; for the orthographic camera straight below the pixel centre).
+
+    Parameters
+    ----------
+    view : View
+    height : array_like, shape (H, W)
+        World z of each pixel's point.
+    light : (3,) array_like
+        The nominal light vector ``L`` (the lamp's direction from the view centre).
+    settings : RenderSettings
+        Its ``lamp`` (point or spot) and ``irradiance`` E.
+
+    Returns
+    -------
+    light : ndarray, shape (H, W, 3)
+        Unit vector from ``P`` to the lamp.
+    irradiance : ndarray, shape (H, W)
+        Irradiance across the beam at ``P``: ``E·R²/|lamp − P|²``, times
+        :func:`spot_falloff` for a spot.  Exact for the lamp as rendered
+        (a point source; Mitsuba's spot profile).
+
+    Raises
+    ------
+    ValueError
+        The settings' lamp is not a finite one, or ``height`` has the wrong shape.
+    """
+    lamp = settings.lamp
+    if lamp is None or not lamp.finite:
+        raise ValueError("lamp_field: the settings have no point or spot lamp")
+    z = np.asarray(height, np.float64)
+    if z.shape != tuple(view.image_size):
+        raise ValueError(f"height: expected shape {tuple(view.image_size)}, got {z.shape}")
+    cx, cy = view.centre
+    x0, y0 = pixel_centres(view.image_size, view.footprint, view.centre)
+    if view.camera == "perspective":
+        k = (view.camera_distance - z) / view.camera_distance
+        x0, y0 = cx + (x0 - cx) * k, cy + (y0 - cy) * k
+    pts = np.stack([x0, y0, z], axis=-1)
+    pos = lamp_position(light, float(lamp.distance), (cx, cy, 0.0))
+    vec, r = lamp_vectors(pts, pos)
+    e = float(settings.irradiance) * (float(lamp.distance) / r) ** 2
+    if lamp.kind == "spot":
+        axis = np.array([cx, cy, 0.0]) - pos
+        axis /= np.linalg.norm(axis)
+        e = e * spot_falloff(-(vec @ axis), float(lamp.cutoff), float(lamp.beam_width))
+    return vec, e
+
+
+def _build_mesh(tile: HeightTile, region: tuple[int, int, int, int], specular: Specular | None = None) -> Any:
     import mitsuba as mi
 
     vertices, faces, texcoords = heightfield_arrays(tile, region)
-    albedo = np.array(tile.albedo, dtype=np.float32, order="C", copy=True)  # Bitmap needs a writable array
-    bsdf = mi.load_dict({"type": "diffuse", "reflectance": {
-        "type": "bitmap", "bitmap": mi.Bitmap(albedo), "raw": True,
-        "filter_type": "bilinear", "wrap_mode": "repeat"}})
+    bsdf = mi.load_dict(_bsdf_dict(tile.albedo, specular))
     props = mi.Properties()
     props["bsdf"] = bsdf
     mesh = mi.Mesh("heightfield", vertices.shape[0], faces.shape[0], props,
@@ -469,7 +751,7 @@ def _build_mesh(tile: HeightTile, region: tuple[int, int, int, int]) -> Any:
 
 
 def scene_dict(tile: HeightTile, view: View, settings: RenderSettings, light: Sequence[float] = (0.0, 0.0, 1.0),
-               margin: float = 0.0) -> dict[str, Any]:
+               margin: float = 0.0, colour: Sequence[float] | None = None) -> dict[str, Any]:
     """Mitsuba scene dictionary (for :func:`mitsuba.load_dict`) of a height field.
 
     Parameters
@@ -481,6 +763,8 @@ def scene_dict(tile: HeightTile, view: View, settings: RenderSettings, light: Se
         Light vector ``L`` (surface → light).
     margin : float
         Extra mesh in world units around the view (for shadows cast from outside).
+    colour : (3,) array_like, optional
+        Light colour (linear factors per channel; None: white).
 
     Returns
     -------
@@ -493,16 +777,63 @@ def scene_dict(tile: HeightTile, view: View, settings: RenderSettings, light: Se
         "type": "scene",
         "integrator": _integrator_dict(settings),
         "sensor": _sensor_dict(view, settings),
-        "light": {"type": "directional", "irradiance": float(settings.irradiance),
-                  "to_world": _light_transform(light)},
-        "surface": _build_mesh(tile, mesh_region(view, tile, margin)),
+        "light": _emitter_dict(light, settings, colour, view.centre),
+        "surface": _build_mesh(tile, mesh_region(view, tile, margin), settings.specular),
     }
+
+
+def flat_scene_dict(view: View, settings: RenderSettings, light: Sequence[float] = (0.0, 0.0, 1.0),
+                    colour: Sequence[float] | None = None, albedo: float = 1.0) -> dict[str, Any]:
+    """Scene of a flat, matte (Lambertian) target of uniform albedo on ``z = 0`` under the same camera and lamp.
+
+    What a flat-field (white reference) capture sees: the direct integrator,
+    ``settings``' lamp, sampler and spp, no specular reflection.
+    """
+    import mitsuba as mi
+
+    if not 0 < albedo <= 1:
+        raise ValueError(f"flat target albedo must be in (0, 1], got {albedo}")
+    half = 0.5 * max(view.extent) + 1.0
+    cx, cy = view.centre
+    plane = mi.ScalarTransform4f().translate([float(cx), float(cy), 0.0]) @ mi.ScalarTransform4f().scale(
+        [half, half, 1.0])
+    flat = RenderSettings(spp=settings.spp, sampler=settings.sampler, integrator="direct",
+                          irradiance=settings.irradiance, lamp=settings.lamp)
+    return {"type": "scene", "integrator": _integrator_dict(flat), "sensor": _sensor_dict(view, flat),
+            "light": _emitter_dict(light, flat, colour, view.centre),
+            "surface": {"type": "rectangle", "to_world": plane,
+                        "bsdf": {"type": "diffuse", "reflectance": float(albedo)}}}
+
+
+#: What :meth:`LoadedScene.render` can render: ``"full"`` (the image), ``"direct"`` (light that reached the
+#: surface straight from the lamp and was reflected once: the ``path`` integrator at ``max_depth`` 2, with the
+#: same random numbers for that first bounce), ``"specular"`` (its specular part: the same with the albedo
+#: texture set to 0).
+RENDER_PARTS = ("full", "direct", "specular")
+
+
+def radiance_share(part: ArrayLike, full: ArrayLike) -> NDArray[np.float32]:
+    """Share of a pixel's grey radiance ``mean_c`` that a render part carries, ``(H, W)`` float32.
+
+    ``mean_c part / mean_c full``, 0 where the pixel is black; clipped to
+    [0, 1] (float32 rounding of a part equal to the whole).
+
+    Parameters
+    ----------
+    part, full : array_like, shape (H, W, 3)
+        Renders of the same samples (:meth:`LoadedScene.render` parts with one seed).
+    """
+    p = np.asarray(part, np.float64).mean(axis=-1)
+    f = np.asarray(full, np.float64).mean(axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(f > 0, p / f, 0.0)
+    return np.clip(r, 0.0, 1.0).astype(np.float32)
 
 
 class LoadedScene:
     """A loaded height-field scene whose light can be changed between renders.
 
-    Use :func:`load_scene`.
+    Use :func:`load_scene` (or :func:`load_flat_scene` for a flat-field target).
     """
 
     def __init__(self, scene: Any, view: View, settings: RenderSettings, variant: str,
@@ -519,17 +850,42 @@ class LoadedScene:
         self.params = mi.traverse(scene)
         #: Samples per pixel actually rendered (the sampler's rounded count).
         self.spp = int(scene.sensors()[0].sampler().sample_count())
-        self._light_key = "light.to_world"
-        if self._light_key not in self.params:  # pragma: no cover - Mitsuba API drift
-            raise RuntimeError(f"Mitsuba scene has no parameter {self._light_key!r}")
+        lamp = settings.lamp
+        self._kind = "directional" if lamp is None else lamp.kind
+        self._light_key = "light.position" if self._kind == "point" else "light.to_world"
+        self._strength_key = "light.intensity.value" if self._kind in ("point", "spot") else "light.irradiance.value"
+        for key in (self._light_key, self._strength_key):
+            if key not in self.params:  # pragma: no cover - Mitsuba API drift
+                raise RuntimeError(f"Mitsuba scene has no parameter {key!r}")
+        self._colour: tuple[float, ...] | None = None
+        self._direct: Any = None
 
     # ---------------------------------------------------------------- render
-    def set_light(self, light: Sequence[float]) -> None:
-        """Point the directional light along ``L`` (surface → light)."""
-        self.params[self._light_key] = _light_transform(light)
+    def set_light(self, light: Sequence[float], colour: Sequence[float] | None = None) -> None:
+        """Point the light along ``L`` (surface → light): a directional light's direction, or a
+        finite lamp's position :func:`pbrtex.conventions.lamp_position` (and a spot's aim).
+
+        ``colour`` (linear factors per channel) multiplies the light's
+        strength; None is white (a scene never given a colour is not touched).
+        """
+        if self._kind == "directional":
+            self.params[self._light_key] = _light_transform(light)
+        else:
+            c3 = (float(self.view.centre[0]), float(self.view.centre[1]), 0.0)
+            pos = lamp_position(light, float(self.settings.lamp.distance), c3)
+            if self._kind == "point":
+                self.params[self._light_key] = type(self.params[self._light_key])(*[float(v) for v in pos])
+            else:
+                self.params[self._light_key] = _spot_transform(pos, c3)
+        want = None if colour is None else tuple(float(c) for c in colour)
+        if want != self._colour:
+            base = _strength(self.settings)
+            rgb = (1.0, 1.0, 1.0) if want is None else want
+            self.params[self._strength_key] = type(self.params[self._strength_key])(*[base * c for c in rgb])
+            self._colour = want
         self.params.update()
 
-    def render(self, seed: int, spp: int | None = None) -> NDArray[np.float32]:
+    def render(self, seed: int, spp: int | None = None, part: str = "full") -> NDArray[np.float32]:
         """Render the current light.
 
         Parameters
@@ -538,6 +894,15 @@ class LoadedScene:
             Sampler seed, in ``[0, 2³²)``.
         spp : int, optional
             Samples per pixel (default: the sampler's, :attr:`spp`).
+        part : {"full", "direct", "specular"}
+            :data:`RENDER_PARTS`.  With one seed every part takes the same
+            camera samples and the same random numbers up to the first bounce
+            (the direct and path integrators draw the emitter and BSDF samples
+            of the first vertex in the same order, and a delta lamp's sample is
+            deterministic), so ``full − direct`` is exactly the inter-reflected
+            light of those samples and ``specular`` exactly the specular part of
+            ``direct`` (``tests/test_render_effects.py``: a plane's ``full`` and
+            ``direct`` are bitwise equal, and the split matches closed forms).
 
         Returns
         -------
@@ -547,19 +912,61 @@ class LoadedScene:
         """
         import mitsuba as mi
 
+        if part not in RENDER_PARTS:
+            raise ValueError(f"part: {part!r} is not one of {list(RENDER_PARTS)}")
         spp = int(spp or self.spp)
         seed = int(seed) & 0xFFFFFFFF
-        if self.variant == "scalar_rgb":
-            # Disjoint fixed-size image tiles, each rendered by one thread and
-            # seeded from its position: deterministic.
-            img = mi.render(self.scene, seed=seed, spp=spp)
-            return np.array(img, dtype=np.float32).reshape(self.view.image_size + (3,))
-        return self._render_jit(seed, spp)
+        integrator = None if part == "full" else self._direct_integrator()
+        restore = None
+        if part == "specular":
+            restore = self._zero_albedo()
+        try:
+            if self.variant == "scalar_rgb":
+                # Disjoint fixed-size image tiles, each rendered by one thread and
+                # seeded from its position: deterministic.
+                img = mi.render(self.scene, seed=seed, spp=spp, integrator=integrator)
+                return np.array(img, dtype=np.float32).reshape(self.view.image_size + (3,))
+            return self._render_jit(seed, spp, integrator)
+        finally:
+            if restore is not None:
+                restore()
+
+    def _direct_integrator(self) -> Any:
+        """The integrator of the ``direct`` part: the scene's own for ``direct``, ``path`` at ``max_depth`` 2."""
+        if self.settings.integrator == "direct":
+            return self.scene.integrator()
+        if self._direct is None:
+            import mitsuba as mi
+
+            self._direct = mi.load_dict(_integrator_dict(self.settings, max_depth=2))
+        return self._direct
+
+    def _zero_albedo(self) -> Callable[[], None]:
+        """Set the surface's albedo texture to 0 (the body reflects nothing); returns the function that restores it."""
+        key = None
+        if self.tile is not None:
+            for name, suffix in _ALBEDO_PARAM.items():
+                k = "surface.bsdf." + suffix
+                if k in self.params:
+                    key = k
+                    break
+        if key is None:
+            raise ValueError("part 'specular': the scene has no albedo texture to switch off")
+        old = self.params[key]
+        keep = type(old)(np.array(old, np.float32))
+        self.params[key] = type(old)(np.zeros(np.array(old).shape, np.float32))
+        self.params.update()
+
+        def restore() -> None:
+            self.params[key] = keep
+            self.params.update()
+
+        return restore
 
     #: Most Monte Carlo samples per wavefront of :meth:`_render_jit` (rows of pixels per pass).
     MAX_WAVEFRONT = 1 << 24
 
-    def _render_jit(self, seed: int, spp: int) -> NDArray[np.float32]:
+    def _render_jit(self, seed: int, spp: int, integrator: Any = None) -> NDArray[np.float32]:
         """Render like ``mi.render`` but accumulate pixels deterministically.
 
         ``mi.render`` in the LLVM variants adds each sample into the film with
@@ -580,7 +987,7 @@ class LoadedScene:
 
         scene = self.scene
         sensor = scene.sensors()[0]
-        integrator = scene.integrator()
+        integrator = scene.integrator() if integrator is None else integrator
         sampler = sensor.sampler()
         w, h = (int(v) for v in sensor.film().crop_size())
         rows = max(1, min(h, self.MAX_WAVEFRONT // (w * spp)))
@@ -835,6 +1242,21 @@ def load_scene(tile: HeightTile, view: View, settings: RenderSettings, margin: f
     active = select_variant(variant)
     scene = mi.load_dict(scene_dict(tile, view, settings, margin=margin))
     return LoadedScene(scene, view, settings, active, tile=tile, margin=margin)
+
+
+def load_flat_scene(view: View, settings: RenderSettings, variant: str = "auto", albedo: float = 1.0) -> LoadedScene:
+    """Select the variant and load the flat-field target of a view (:func:`flat_scene_dict`).
+
+    Its :meth:`LoadedScene.render` is the flat field ``albedo·E(x)·(n̂·L(x))/π``
+    of the lamp: what ``pbrtex import``'s flat-field correction expects (docs/IMPORT.md).
+    """
+    import mitsuba as mi
+
+    active = select_variant(variant)
+    scene = mi.load_dict(flat_scene_dict(view, settings, albedo=albedo))
+    flat = RenderSettings(spp=settings.spp, sampler=settings.sampler, integrator="direct",
+                          irradiance=settings.irradiance, lamp=settings.lamp)
+    return LoadedScene(scene, view, flat, active)
 
 
 # ----------------------------------------------------------------- probes

@@ -41,13 +41,15 @@ from typing import Any, Callable, Iterable, Sequence
 import numpy as np
 
 from . import io
-from .conventions import image_key
-from .datasets import FORMAT, MANIFEST, RHO_NORMAL_CHANNELS, STDERR, image_relpath, truth_relpath
+from .conventions import image_key, lamp_position
+from .datasets import FORMAT, MANIFEST, RHO_NORMAL_CHANNELS, STDERR, flat_relpath, image_relpath, truth_relpath
 
 __all__ = [
     "MARKER",
     "RenderJob",
     "JobResult",
+    "texture_specular",
+    "flat_field",
     "stable_seed",
     "tile_shape",
     "make_jobs",
@@ -119,6 +121,12 @@ class ImageSpec:
     relpath: str
     seed: int
     sensor_seed: int
+    #: Files rendered with the image (same seed): ``(name, relpath)`` of its ``specular`` / ``indirect``
+    #: share maps and its ``flat`` field, as the rig's effects need.
+    products: tuple[tuple[str, str], ...] = ()
+    #: Seed of the flat-field render (the same for every texture: flat fields of one light and distance are
+    #: byte-identical across textures).
+    flat_seed: int = 0
 
 
 @dataclass
@@ -178,18 +186,47 @@ class RenderJob:
             t = float(tilt_deg)
             rel = image_relpath(self.texture, self.distance, math.radians(e), math.radians(t))
             key = (rig.seed, self.texture, self.distance, int(round(e)), int(round(t)) % 360)
+            el, tl = math.radians(e), math.radians(t)
+            prods = [(n, truth_relpath(self.texture, self.distance, n, el, tl)) for n in self.share_maps()]
+            if getattr(rig, "flat_fields", False):
+                prods.append(("flat", flat_relpath(self.texture, self.distance, el, tl)))
             out.append(ImageSpec(t, tuple(roles), rel, stable_seed(*key, "mitsuba"),
-                                 stable_seed(*key, "sensor", bits=128)))
+                                 stable_seed(*key, "sensor", bits=128), tuple(prods),
+                                 stable_seed(rig.seed, self.distance, int(round(e)), int(round(t)) % 360, "flat")))
         return out
+
+    def settings(self) -> Any:
+        """The job's :class:`pbrtex.render.RenderSettings` (the texture's specular reflection, if any)."""
+        import dataclasses
+
+        st = self.rig.render_settings()
+        return dataclasses.replace(st, specular=texture_specular(self.rig, self.texture))
+
+    def share_maps(self) -> list[str]:
+        """Per-image share maps the rig's effects call for: ``specular`` (a glossy texture), ``indirect`` (path)."""
+        out = []
+        if texture_specular(self.rig, self.texture) is not None:
+            out.append("specular")
+        if self.rig.integrator == "path":
+            out.append("indirect")
+        return out
+
+    @property
+    def finite_lamps(self) -> bool:
+        """Whether the rig's lamps are at a finite distance (point or spot)."""
+        lam = getattr(self.rig, "lamps", None)
+        return lam is not None and lam.kind != "directional"
 
     def truth_files(self) -> list[tuple[str, str, float | None]]:
         """``(name, relpath, tilt_deg or None)`` of the job's ground-truth maps."""
         e = math.radians(self.elevation_deg)
         out: list[tuple[str, str, float | None]] = [
             (n, truth_relpath(self.texture, self.distance, n), None) for n in TRUTH_NAMES]
-        for img in self.images():
-            out.append(("lit", truth_relpath(self.texture, self.distance, "lit", e, math.radians(img.tilt_deg)),
-                        img.tilt_deg))
+        names = ["lit"] + (["light"] if self.finite_lamps else [])
+        for name in names:
+            for img in self.images():
+                out.append((name, truth_relpath(self.texture, self.distance, name, e, math.radians(img.tilt_deg)),
+                            img.tilt_deg))
         return out
 
     def fold_rays(self) -> int:
@@ -210,24 +247,77 @@ class RenderJob:
                 "footprint": float(rig.footprint_at(self.distance)),
                 "camera": rig.camera, "image_size": list(rig.image_size)}
         recs = []
+        lam = getattr(rig, "lamps", None)
         for img in self.images():
-            recs.append({**base, "path": img.relpath, "kind": "image", "elevation_deg": self.elevation_deg,
-                         "tilt_deg": img.tilt_deg, "roles": list(img.roles), "seed": img.seed,
-                         "light": [float(v) for v in rig.light_vector(img.tilt_deg)]})
+            light = [float(v) for v in rig.light_vector(img.tilt_deg)]
+            angles = {"elevation_deg": self.elevation_deg, "tilt_deg": img.tilt_deg, "light": light}
+            r = {**base, "path": img.relpath, "kind": "image", **angles, "roles": list(img.roles), "seed": img.seed}
+            colour = rig.light_colour(img.tilt_deg) if lam is not None else None
+            if colour is not None:
+                r["light_colour"] = [float(c) for c in colour]
+            if self.finite_lamps:
+                r["lamp_position"] = [float(v) for v in lamp_position(light, float(lam.distance))]
+            recs.append(r)
+            for name, rel in img.products:
+                if name == "flat":
+                    recs.append({**base, "path": rel, "kind": "flat", **angles, "seed": img.flat_seed,
+                                 "albedo": 1.0, "method": FLAT_METHOD})
+                else:
+                    recs.append({**base, "path": rel, "kind": "truth", "name": name, **angles,
+                                 "truth_method": self.effect_method(name)})
         fold_rays = self.fold_rays()
         for name, rel, tilt in self.truth_files():
-            r = {**base, "path": rel, "kind": "truth", "name": name,
-                 "truth_method": describe(name, rig.camera, int(rig.truth_samples), fold_rays)}
+            method = (self.effect_method(name) if name == "light"
+                      else describe(name, rig.camera, int(rig.truth_samples), fold_rays) + self.effect_note(name))
+            r = {**base, "path": rel, "kind": "truth", "name": name, "truth_method": method}
             if tilt is not None:
                 r.update(elevation_deg=self.elevation_deg, tilt_deg=tilt,
                          light=[float(v) for v in rig.light_vector(tilt)])
             recs.append(r)
         return recs
 
+    def effect_method(self, name: str) -> str:
+        """``truth_method`` of the effect maps ``specular``, ``indirect`` and ``light``."""
+        path = self.rig.integrator == "path"
+        if name == "specular":
+            return ("mean_c(specular)/mean_c(image): specular is the same render (same seed, same samples) with the "
+                    "albedo texture set to 0, " + ("the direct light only (path integrator at max_depth 2), " if path
+                                                  else "") +
+                    "so the share is the exact split of the rendered pixel (float32 rounding); as an estimate of the "
+                    "expected share it has the Monte Carlo error of the pixel (spp samples)")
+        if name == "indirect":
+            return ("(image - direct)/image in grey (mean_c), direct = the path integrator at max_depth 2 with the same "
+                    "seed: the same random numbers up to the first bounce, so image - direct is exactly the "
+                    "inter-reflected light of the rendered samples; Monte Carlo error of the pixel as an estimate")
+        if name == "light":
+            return ("closed form: X, Y, Z the unit vector to the lamp from the point where the pixel's centre ray meets "
+                    "z = the footprint-mean height (truth/height.exr), E the irradiance across the beam there "
+                    "(E*R^2/r^2, times the spot falloff)")
+        raise ValueError(f"unknown effect map {name!r}")
+
+    def effect_note(self, name: str) -> str:
+        """What the rig's effects change about a truth map's meaning (appended to its ``truth_method``)."""
+        spec = texture_specular(self.rig, self.texture)
+        note = ""
+        if spec is not None and name in ("albedo", "rho_normal"):
+            note += ("; of the Lambertian body of albedo rho: the images add the specular reflection "
+                     "(truth/specular_*)" if spec.model == "dichromatic" else
+                     "; of a Lambertian body of albedo rho: the roughplastic body is not Lambertian (Fresnel "
+                     "transmission through the rough interface: about 0.79 rho cos/pi) and the images add its "
+                     "specular reflection (truth/specular_*)")
+        if self.finite_lamps and name in ("lit", "rho_normal"):
+            note += ("; for the lamp's nominal direction L and irradiance E at the view centre: the lamp's "
+                     "direction and irradiance at each pixel are in truth/light_*" +
+                     (" (shadows of the render fall along the per-pixel direction)" if name == "lit" else ""))
+        if self.rig.integrator == "path" and name == "lit":
+            note += "; direct light only (inter-reflected light reaches shadowed points: truth/indirect_*)"
+        return note
+
     def pending(self) -> tuple[list[ImageSpec], list[str]]:
-        """Images and truth files not yet on disk (all of them with ``force``)."""
+        """Images (with their share maps and flat fields) and truth files not yet on disk (all with ``force``)."""
         root = Path(self.out)
-        imgs = [i for i in self.images() if self.force or not (root / i.relpath).is_file()]
+        imgs = [i for i in self.images() if self.force or not (root / i.relpath).is_file()
+                or not all((root / rel).is_file() for _, rel in i.products)]
         truth = [rel for _, rel, _ in self.truth_files() if self.force or not (root / rel).is_file()]
         return imgs, truth
 
@@ -268,15 +358,29 @@ class RenderJob:
         tile = surface_tile(rig, self.texture)
         view = render.View(tuple(rig.image_size), float(rig.footprint_at(self.distance)), rig.camera,
                            float(rig.camera_distance(self.distance)))
-        settings = render.RenderSettings(spp=int(rig.spp), sampler=rig.sampler, integrator=rig.integrator,
-                                         max_depth=int(rig.max_depth), irradiance=float(rig.irradiance))
+        settings = self.settings()
         scene = render.load_scene(tile, view, settings, margin=float(rig.margin), variant=self.variant)
         root = Path(self.out)
         model = getattr(rig, "sensor", None)
+        lam = getattr(rig, "lamps", None)
+        flat_scene = None
         for img in imgs:
             check()
-            scene.set_light(rig.light_vector(img.tilt_deg))
+            L = rig.light_vector(img.tilt_deg)
+            colour = rig.light_colour(img.tilt_deg) if lam is not None else None
+            scene.set_light(L, colour)
             rgb = scene.render(img.seed)
+            for name, rel in img.products:
+                if name == "flat":
+                    if flat_scene is None:
+                        flat_scene = render.load_flat_scene(view, settings, variant=self.variant)
+                    flat_scene.set_light(L, colour)
+                    io.write_exr(root / rel, {"RGB": flat_field(flat_scene.render(img.flat_seed), model)})
+                elif name == "specular":
+                    io.write_exr(root / rel, {"Y": render.radiance_share(scene.render(img.seed, part="specular"), rgb)})
+                else:  # indirect
+                    direct = scene.render(img.seed, part="direct")
+                    io.write_exr(root / rel, {"Y": render.radiance_share(rgb - direct, rgb)})
             if model is not None:
                 rgb = sensor.apply_model(rgb, model, np.random.default_rng(img.sensor_seed))
             io.write_exr(root / img.relpath, {"RGB": rgb})
@@ -292,6 +396,11 @@ class RenderJob:
             res.truth_cpu_seconds = time.process_time() - c0
             res.max_missed = float(1.0 - tr["hit"].min())
             rn = tr["rho_normal"].reshape(tr["rho_normal"].shape[:2] + (9,))
+            light_maps = {}
+            if self.finite_lamps:
+                for t in lit_tilts:
+                    vec, irr = render.lamp_field(view, tr["height"], rig.light_vector(t), settings)
+                    light_maps[t] = {"X": vec[..., 0], "Y": vec[..., 1], "Z": vec[..., 2], "E": irr}
             maps = {"height": {"Z": tr["height"]},
                     "gradient": {"p": tr["p"], "q": tr["q"]},
                     "albedo": {"RGB": tr["albedo"]},
@@ -300,10 +409,12 @@ class RenderJob:
                     STDERR: stderr_channels(tr, self.elevation_deg, lit_tilts)}
             want = set(truth)
             k = 0
-            for name, rel, _ in files:
+            for name, rel, tilt in files:
                 if name == "lit":
                     chans = {"Y": tr["lit"][k]}
                     k += 1
+                elif name == "light":
+                    chans = light_maps[tilt]
                 else:
                     chans = maps[name]
                 if rel in want:
@@ -328,6 +439,44 @@ def stderr_channels(truth: dict[str, Any], elevation_deg: float, tilts_deg: Sequ
     for k, t in enumerate(tilts_deg):
         out["lit_" + image_key(e, math.radians(t))] = se["lit"][k]
     return out
+
+
+#: How a flat field is made (its manifest record's ``method``).
+FLAT_METHOD = ("flat matte (Lambertian) target of albedo 1 on z = 0 under the image's lamp, same camera and spp, "
+               "direct integrator, seeded per light and distance (the same for every texture); times the sensor's "
+               "vignetting if it has one (what an averaged capture of a white target records); no noise, no "
+               "quantisation")
+
+
+def flat_field(radiance: np.ndarray, model: Any = None) -> np.ndarray:
+    """A rendered flat field as recorded: times the sensor's vignetting gain (if any), float32 ``(H, W, 3)``.
+
+    The sensor's noise and quantisation are left out: a flat field is the
+    mean of many captures (docs/IMPORT.md).
+    """
+    from . import sensor
+
+    img = np.asarray(radiance, np.float64)
+    if model is not None and getattr(model, "vignetting", None) is not None:
+        img = img * sensor.vignetting_gain(img.shape[:2], model.vignetting, float(model.vignetting_corner))[..., None]
+    return img.astype(np.float32)
+
+
+def texture_specular(rig: Any, texture: str) -> Any:
+    """The specular reflection of a texture in a rig: the rig's ``[specular]`` table with the texture's
+    catalogue values (``specular = {weight, roughness, ior}``) over it; None without the table or at weight 0."""
+    base = getattr(rig, "specular", None)
+    if base is None:
+        return None
+    from dataclasses import asdict
+
+    from . import textures as tex_mod
+    from .rig import specular_from
+
+    spec = tex_mod.catalogue().get(texture)
+    own = getattr(spec, "specular", None) or {}
+    out = specular_from(own, key=f"textures [{texture}].specular", base=asdict(base)) if own else base
+    return out if out.weight > 0 else None
 
 
 def _ticker(progress: Any) -> Callable[[int], None]:
@@ -608,13 +757,30 @@ def write_manifest(rig: Any, out: str | os.PathLike[str], variant: str, textures
                    "truth": {"method": "exact", "version": TRUTH_VERSION, "samples": int(rig.truth_samples),
                              "fold_rays_per_pixel": {d: RenderJob(rig, textures[0], d, str(root), variant).fold_rays()
                                                      for d in rig.distances} if textures else {}}},
+        "effects": effects_summary(rig, textures),
         "textures": tex_meta,
         "truth_error": truth_error,
         "files": files,
     }
+    if getattr(rig, "flat_fields", False):
+        manifest["seeds"]["flat"] = ("stable_seed(rig seed, distance, elevation_deg, tilt_deg, 'flat') -> uint32 "
+                                     "(the same for every texture); per-file value in files[].seed")
     path = root / MANIFEST
     io.write_json(path, manifest)
     return path
+
+
+def effects_summary(rig: Any, textures: Sequence[str]) -> dict[str, Any]:
+    """The manifest's ``effects``: :meth:`pbrtex.rig.Rig.effects` with each texture's specular reflection
+    (``specular_by_texture``: where the catalogue changes the rig's values, or a weight of 0 switches it off)."""
+    from dataclasses import asdict
+
+    eff = dict(rig.effects()) if hasattr(rig, "effects") else {}
+    base = getattr(rig, "specular", None)
+    if base is not None:
+        own = {t: texture_specular(rig, t) for t in textures}
+        eff["specular_by_texture"] = {t: (None if v is None else asdict(v)) for t, v in own.items() if v != base}
+    return eff
 
 
 #: Kinds of ``truth_error`` and their ``stderr.exr`` channels (units: world, gradient, degrees, albedo, image, fraction).

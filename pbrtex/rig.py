@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 import tomllib
 from importlib import resources
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -33,12 +33,15 @@ from numpy.typing import NDArray
 
 from . import colourspace, render
 from . import sensor as sensor_model
-from .conventions import image_key, light_vector
+from .conventions import image_key, lamp_position, light_vector
 
 __all__ = [
     "RigError",
     "SensorModel",
+    "LampModel",
     "Rig",
+    "specular_from",
+    "SPECULAR_DEFAULTS",
     "load_rig",
     "default_rig_path",
     "CAMERAS",
@@ -108,6 +111,48 @@ class SensorModel:
 
 
 @dataclass(frozen=True)
+class LampModel:
+    """The rig's light sources (the ``[lamps]`` table; DESIGN §2, §3).
+
+    Attributes
+    ----------
+    kind : {"directional", "point", "spot"}
+        See :class:`pbrtex.render.Lamp`.
+    distance : float or None
+        ``R``: world units from the view centre along each light vector
+        (point and spot lamps).
+    cutoff_deg, beam_width_deg : float or None
+        Spot half-angles (``beam_width_deg`` defaults to ¾ of ``cutoff_deg``).
+    colour : (float, float, float) or None
+        Linear colour factors of every lamp (each > 0; channel mean 1 keeps the
+        nominal strength); None: white.
+    colours : dict of str -> (float, float, float)
+        Per-tilt colours overriding ``colour``, keyed by the tilt in degrees as
+        written by ``f"{tilt:g}"``.
+    flat_fields : bool
+        Render a flat white target under every lamp at every distance
+        (``flat/e055_tTTT.exr``); defaults to true for point and spot lamps.
+    """
+
+    kind: str = "directional"
+    distance: float | None = None
+    cutoff_deg: float | None = None
+    beam_width_deg: float | None = None
+    colour: tuple[float, float, float] | None = None
+    colours: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+    flat_fields: bool = False
+
+    def lamp(self) -> render.Lamp:
+        """The lamp as :mod:`pbrtex.render` takes it (radians inside)."""
+        rad = (lambda v: None if v is None else math.radians(v))
+        return render.Lamp(self.kind, self.distance, rad(self.cutoff_deg), rad(self.beam_width_deg))
+
+    def colour_at(self, tilt_deg: float) -> tuple[float, float, float] | None:
+        """Colour of the lamp at a tilt (None: white)."""
+        return self.colours.get(f"{_wrap_deg(tilt_deg):g}", self.colour)
+
+
+@dataclass(frozen=True)
 class Rig:
     """A validated capture rig (see ``scenes/default.toml`` for every key).
 
@@ -117,6 +162,13 @@ class Rig:
     geometric truth maps are exact whatever its value.  (Renders made before
     the exact truth used it as rays per pixel per axis of a ray-cast estimate;
     rig files keep loading unchanged.)
+
+    Capture effects, each off unless its table is given: ``sensor``
+    (:class:`SensorModel`), ``specular`` (:class:`pbrtex.render.Specular`; a
+    texture's catalogue entry may override its weight, roughness and ior),
+    ``lamps`` (:class:`LampModel`: finite lamps, light colours, flat fields)
+    and inter-reflections (``integrator = "path"``).  :meth:`effects`
+    summarises them for the manifest.
     """
 
     name: str
@@ -141,6 +193,8 @@ class Rig:
     irradiance: float
     margin: float
     sensor: SensorModel | None = None
+    specular: render.Specular | None = None
+    lamps: LampModel | None = None
 
     # ------------------------------------------------------------------ geometry
     def _ratio(self, label: str) -> float:
@@ -244,14 +298,60 @@ class Rig:
         """File stem ``eEEE_tTTT`` of the image lit from ``tilt_deg``."""
         return image_key(np.radians(self.elevation_deg), np.radians(tilt_deg))
 
+    def light_colour(self, tilt_deg: float) -> tuple[float, float, float] | None:
+        """Colour of the light at a tilt (linear factors), None for white (no ``[lamps]`` colour)."""
+        return None if self.lamps is None else self.lamps.colour_at(tilt_deg)
+
+    @property
+    def flat_fields(self) -> bool:
+        """Whether the render writes flat fields (``[lamps] flat_fields``)."""
+        return self.lamps is not None and self.lamps.flat_fields
+
+    def render_settings(self) -> render.RenderSettings:
+        """The :class:`pbrtex.render.RenderSettings` of the rig (the rig's specular reflection, not a texture's)."""
+        return render.RenderSettings(spp=int(self.spp), sampler=self.sampler, integrator=self.integrator,
+                                     max_depth=int(self.max_depth), irradiance=float(self.irradiance),
+                                     specular=self.specular,
+                                     lamp=None if self.lamps is None or self.lamps.kind == "directional"
+                                     else self.lamps.lamp())
+
+    def effects(self) -> dict[str, Any]:
+        """Which capture effects are on (for the manifest's ``effects``); every value None/False when off."""
+        lam = self.lamps
+        finite = lam is not None and lam.kind != "directional"
+        coloured = lam is not None and (lam.colour is not None or bool(lam.colours))
+        return {
+            "specular": None if self.specular is None else asdict(self.specular),
+            "interreflection": ({"integrator": "path", "max_depth": int(self.max_depth)}
+                                if self.integrator == "path" else None),
+            "finite_lamps": ({"kind": lam.kind, "distance": lam.distance, "cutoff_deg": lam.cutoff_deg,
+                              "beam_width_deg": lam.beam_width_deg} if finite else None),
+            "light_colours": ({f"{t:g}": list(c) for t, _ in self.lights()
+                               if (c := self.light_colour(t)) is not None} if coloured else None),
+            "flat_fields": self.flat_fields,
+            "sensor": self.sensor is not None,
+        }
+
     # ---------------------------------------------------------------- manifests
     def to_dict(self) -> dict[str, Any]:
-        """JSON-able dict of every field (tuples become lists)."""
+        """JSON-able dict of every field (tuples become lists).
+
+        ``specular`` and ``lamps`` appear only when set, so that rigs without
+        them give the same dict (and the same render-folder fingerprint) as
+        before these effects existed.
+        """
         d = asdict(self)
         for k, v in list(d.items()):
             if isinstance(v, tuple):
                 d[k] = list(v)
         d["distances"] = dict(self.distances)
+        for k in ("specular", "lamps"):
+            if d[k] is None:
+                del d[k]
+        if "lamps" in d:
+            d["lamps"] = {k: (list(v) if isinstance(v, tuple) else
+                              {t: list(c) for t, c in v.items()} if isinstance(v, dict) else v)
+                          for k, v in d["lamps"].items()}
         return d
 
 
@@ -290,7 +390,14 @@ DEFAULTS: dict[str, Any] = {
     "irradiance": math.pi,
     "margin": 0.25,
     "sensor": None,
+    "specular": None,
+    "lamps": None,
 }
+
+#: Defaults of the ``[specular]`` table (:class:`pbrtex.render.Specular`).
+SPECULAR_DEFAULTS: dict[str, Any] = {"model": "dichromatic", "weight": 1.0, "roughness": 0.2, "ior": 1.5}
+_SPECULAR_KEYS = set(SPECULAR_DEFAULTS)
+_LAMP_KEYS = {f.name for f in fields(LampModel)}
 
 _SENSOR_KEYS = {f.name for f in fields(SensorModel)}
 _RIG_KEYS = {f.name for f in fields(Rig)}
@@ -424,13 +531,15 @@ def _validate(raw: Mapping[str, Any], sources: Mapping[str, str]) -> Rig:
     irradiance = ck.number("irradiance", d["irradiance"], lo=0.0, lo_open=True)
     margin = ck.number("margin", d["margin"], lo=0.0)
     sensor = _validate_sensor(d["sensor"], ck, camera=camera, image_size=size, fov_deg=fov)
+    specular = _validate_specular(d["specular"], ck)
+    lamps = _validate_lamps(d["lamps"], ck)
 
     rig = Rig(name=name.strip(), textures=tuple(tex), image_size=size, footprint=footprint,
               distances=distances, camera=camera, fov_deg=fov, elevation_deg=elevation,
               photometric_tilts_deg=photometric, test_tilts_deg=test, reference_tilts_deg=reference,
               spp=spp, sampler=sampler, mesh_oversampling=overs, integrator=integrator,
               max_depth=max_depth, variant=variant, seed=seed, truth_samples=truth,
-              irradiance=irradiance, margin=margin, sensor=sensor)
+              irradiance=irradiance, margin=margin, sensor=sensor, specular=specular, lamps=lamps)
     # distinct lights must have distinct file names (integer degrees)
     keys: dict[str, float] = {}
     for t, _ in rig.lights():
@@ -439,7 +548,114 @@ def _validate(raw: Mapping[str, Any], sources: Mapping[str, str]) -> Rig:
             raise ck.fail("test_tilts_deg", f"tilts {keys[k]:g} and {t:g} give the same image name {k} "
                                             "(file names use integer degrees)")
         keys[k] = t
+    if lamps is not None:
+        _check_lamps(rig, ck)
     return rig
+
+
+def _table(v: Any, ck: _Checker, key: str, known: set[str]) -> Mapping[str, Any] | None:
+    """A rig sub-table, or None when absent / false; unknown keys are errors."""
+    if v is None or v is False:
+        return None
+    if not isinstance(v, Mapping):
+        raise ck.fail(key, f"expected a table, got {v!r}")
+    unknown = sorted(set(v) - known)
+    if unknown:
+        raise ck.fail(f"{key}.{unknown[0]}", f"unknown key; valid keys: {', '.join(sorted(known))}")
+    return v
+
+
+def _rgb(ck: _Checker, key: str, v: Any) -> tuple[float, float, float]:
+    if not isinstance(v, (list, tuple)) or len(v) != 3:
+        raise ck.fail(key, f"expected a linear colour [r, g, b], got {v!r}")
+    return tuple(ck.number(f"{key}[{i}]", x, lo=0.0, lo_open=True) for i, x in enumerate(v))  # type: ignore[return-value]
+
+
+def specular_from(table: Mapping[str, Any], ck: _Checker | None = None, key: str = "specular",
+                  base: Mapping[str, Any] | None = None) -> render.Specular:
+    """A :class:`pbrtex.render.Specular` from a ``[specular]`` table over ``base`` (default :data:`SPECULAR_DEFAULTS`).
+
+    Raises
+    ------
+    RigError
+        A bad value (the message names ``key`` and the field).
+    """
+    ck = ck or _Checker({})
+    s = {**(base or SPECULAR_DEFAULTS), **table}
+    model = ck.choice(f"{key}.model", s["model"], render.SPECULAR_MODELS)
+    weight = ck.number(f"{key}.weight", s["weight"], lo=0.0, hi=1.0)
+    rough = ck.number(f"{key}.roughness", s["roughness"], lo=0.0, hi=1.0, lo_open=True)
+    ior = ck.number(f"{key}.ior", s["ior"], lo=1.0, lo_open=True)
+    return render.Specular(model=model, weight=weight, roughness=rough, ior=ior)
+
+
+def _validate_specular(v: Any, ck: _Checker) -> render.Specular | None:
+    t = _table(v, ck, "specular", _SPECULAR_KEYS)
+    return None if t is None else specular_from(t, ck)
+
+
+def _validate_lamps(v: Any, ck: _Checker) -> LampModel | None:
+    t = _table(v, ck, "lamps", _LAMP_KEYS)
+    if t is None:
+        return None
+    kind = ck.choice("lamps.kind", t.get("kind", "directional"), render.LAMP_KINDS)
+    dist = cut = beam = None
+    if kind == "directional":
+        for k in ("distance", "cutoff_deg", "beam_width_deg"):
+            if t.get(k) is not None:
+                raise ck.fail(f"lamps.{k}", f"given for kind 'directional' (set kind = \"point\" or \"spot\")")
+    else:
+        if t.get("distance") is None:
+            raise ck.fail("lamps.distance", f"required for kind {kind!r} (world units from the view centre)")
+        dist = ck.number("lamps.distance", t["distance"], lo=0.0, lo_open=True)
+    if kind == "spot":
+        if t.get("cutoff_deg") is None:
+            raise ck.fail("lamps.cutoff_deg", "required for kind 'spot' (half-angle of the beam)")
+        cut = ck.number("lamps.cutoff_deg", t["cutoff_deg"], lo=0.0, hi=90.0, lo_open=True)
+        beam = ck.number("lamps.beam_width_deg", t.get("beam_width_deg", 0.75 * cut), lo=0.0, hi=cut,
+                         lo_open=True, hi_open=True)
+    elif kind == "point" and (t.get("cutoff_deg") is not None or t.get("beam_width_deg") is not None):
+        raise ck.fail("lamps.cutoff_deg", "given for kind 'point' (set kind = \"spot\")")
+    colour = None if t.get("colour") is None else _rgb(ck, "lamps.colour", t["colour"])
+    cols = t.get("colours", {})
+    if not isinstance(cols, Mapping):
+        raise ck.fail("lamps.colours", f"expected a table tilt_deg -> [r, g, b], got {cols!r}")
+    colours: dict[str, tuple[float, float, float]] = {}
+    for k, c in cols.items():
+        try:
+            tilt = float(k)
+        except ValueError:
+            raise ck.fail(f"lamps.colours.{k}", "key must be a tilt in degrees") from None
+        colours[f"{_wrap_deg(tilt):g}"] = _rgb(ck, f"lamps.colours.{k}", c)
+    flat = t.get("flat_fields", kind != "directional")
+    if not isinstance(flat, bool):
+        raise ck.fail("lamps.flat_fields", f"expected true or false, got {flat!r}")
+    return LampModel(kind=kind, distance=dist, cutoff_deg=cut, beam_width_deg=beam, colour=colour,
+                     colours=colours, flat_fields=flat)
+
+
+def _check_lamps(rig: Rig, ck: _Checker) -> None:
+    """Per-tilt colours name rig tilts; a lamp lies above the surface; a spot covers every view."""
+    lam = rig.lamps
+    assert lam is not None
+    tilts = {f"{t:g}" for t, _ in rig.lights()}
+    for k in lam.colours:
+        if k not in tilts:
+            raise ck.fail(f"lamps.colours.{k}", f"tilt {k} is not a light of the rig (tilts: {', '.join(sorted(tilts, key=float))})")
+    if lam.kind == "directional":
+        return
+    far = rig.labels[-1]
+    vh, vw = rig.view_size(far)
+    corners = np.array([[sx * vw / 2, sy * vh / 2, 0.0] for sx in (-1, 1) for sy in (-1, 1)])
+    for t, _ in rig.lights():
+        pos = lamp_position(rig.light_vector(t), float(lam.distance))
+        if lam.kind == "spot":
+            axis = -pos / np.linalg.norm(pos)
+            d = corners - pos
+            ang = np.degrees(np.arccos(np.clip(d @ axis / np.linalg.norm(d, axis=1), -1, 1))).max()
+            if ang >= float(lam.cutoff_deg):
+                raise ck.fail("lamps.cutoff_deg", f"the spot at tilt {t:g} does not light the whole view at "
+                                                  f"{far} (its corner is {ang:.3g} deg off the axis)")
 
 
 def _validate_sensor(v: Any, ck: _Checker, *, camera: str, image_size: tuple[int, int],
@@ -504,8 +720,9 @@ def load_rig(path: str | Path | None = None, overrides: Mapping[str, Any] | None
     overrides : mapping, optional
         Field → value applied over the file (e.g. from the command line:
         ``{"textures": "T1,T5", "variant": "scalar_rgb", "seed": 3}``).  Values
-        that are None are ignored.  A ``sensor`` mapping is merged into the
-        file's sensor table; other values replace the file's.
+        that are None are ignored.  A ``sensor``, ``specular`` or ``lamps``
+        mapping is merged into the file's table of that name; other values
+        replace the file's.
 
     Returns
     -------
@@ -533,8 +750,8 @@ def load_rig(path: str | Path | None = None, overrides: Mapping[str, Any] | None
         if v is None:
             continue
         sources[k] = "overrides"
-        if k == "sensor" and isinstance(v, Mapping) and isinstance(raw.get("sensor"), Mapping):
-            raw[k] = {**raw["sensor"], **v}
+        if k in ("sensor", "specular", "lamps") and isinstance(v, Mapping) and isinstance(raw.get(k), Mapping):
+            raw[k] = {**raw[k], **v}
         else:
             raw[k] = v
     return _validate(raw, sources)

@@ -47,10 +47,10 @@ def test_thesis_rig_loads():
 
 
 def test_both_rig_files_list_every_field():
-    """The shipped files document every key explicitly (sensor as a commented example)."""
+    """The shipped files document every key explicitly (the effect tables as commented examples)."""
     import tomllib
 
-    fields = set(Rig.__dataclass_fields__) - {"sensor"}
+    fields = set(Rig.__dataclass_fields__) - {"sensor", "specular", "lamps"}
     for name in ("default.toml", "thesis.toml", "relief.toml"):
         with open(SCENES / name, "rb") as fh:
             assert set(tomllib.load(fh)) == fields, name
@@ -144,7 +144,8 @@ def test_to_dict_is_json_and_complete():
     assert back["image_size"] == [96, 96]
     assert back["sensor"] == {"exposure": 1.0, "gain": 1000.0, "read_noise": 0.0, "bits": 12, "gamma": "srgb",
                               "vignetting": None, "vignetting_corner": None, "gain_rgb": [1.0, 1.0, 1.0]}
-    assert set(back) == set(Rig.__dataclass_fields__)
+    # the effect tables appear only when set (old render folders keep their fingerprint)
+    assert set(back) == set(Rig.__dataclass_fields__) - {"specular", "lamps"}
     # a dict written back (with tuples as lists) validates to the same rig
     d2 = dict(back)
     assert load_rig(overrides=d2) == r

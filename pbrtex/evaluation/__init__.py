@@ -31,6 +31,20 @@ Light colour, saturation and region masks (``pbrtex.datasets``)
     ``config["cps"]["saturated"]`` on the values as stored, before the white
     balance, since that is where a sensor clips.
 
+Flat fields (datasets with records of kind ``flat``, e.g. renders with finite lamps)
+    Every image is first corrected by the flat field of its light exactly as
+    ``pbrtex import`` corrects imported images (the same functions,
+    :mod:`pbrtex.importer.values`): gain ``G = flat / sin ε`` (ε from the
+    image's light vector), ``corrected = image · N / G`` with the normaliser
+    ``N`` of ``config["flatfield"]`` (``"common"``, the default: the mean gain
+    of the photometric lights of that texture and distance; ``"per-light"``:
+    the image's own mean gain; ``"none"``: no correction, the recorded light
+    colours apply), and the light colour is then the correction's, ``N / s``
+    (:func:`~pbrtex.importer.values.light_normalisers`), not the recorded
+    ``light_colour`` (which the flat field already contains).  So an imported
+    database and the rendered dataset it was exported from are evaluated
+    alike.
+
 Requirements
     ``Experiment.requires`` is a set of tokens a texture must satisfy to take
     part: a distance label (``"A"``, ``"B"``, ``"C"``: the texture has
@@ -58,6 +72,7 @@ Configuration (:data:`DEFAULT_CONFIG`; ``run(config=...)`` overrides keys)
     ``figure_tilt_deg``: tilt of the contact sheet of predictions
     (``None``: the first reference tilt, else the first test tilt).
     ``elevation_deg``: only test images of this elevation (``None``: all).
+    ``flatfield``: ``"common"``, ``"per-light"`` or ``"none"`` (above).
     ``recognition``, ``appendix``: options of the recognition experiments
     (§6.4) and of appendix A, defaults
     :data:`pbrtex.evaluation.recognition.RECOGNITION_DEFAULTS` and
@@ -77,7 +92,9 @@ import numpy as np
 from .. import cps as _cps
 from .. import predict as _predict
 from .. import register as _register
+from ..conventions import elevation_key_deg, tilt_key_deg
 from ..datasets import Dataset, DatasetError
+from ..importer.values import apply_flatfield, flatfield_gain, light_normalisers
 from .tables import Table, merge_tables
 
 __all__ = [
@@ -151,12 +168,15 @@ DEFAULT_CONFIG: dict[str, Any] = {
     "figure_textures": None,
     "figure_tilt_deg": None,
     "elevation_deg": None,
+    "flatfield": "common",
     # "recognition", "appendix": added at the end of this module from
     # pbrtex.evaluation.recognition (which imports this module), so that
     # their defaults are defined there only.
 }
 
 _REGISTRATION_METHODS = ("correlate", "geometry")
+#: Values of ``config["flatfield"]``: the normalisation of ``pbrtex import`` (docs/IMPORT.md), or "none".
+FLATFIELD_MODES = ("common", "per-light", "none")
 _TRUTH_MAPS = ("normal", "gradient", "albedo")
 _ROLES = ("photometric", "test", "reference")
 
@@ -167,6 +187,11 @@ def register(experiment: Experiment) -> Experiment:
         raise EvaluationError(f"experiment id {experiment.id!r} is already registered")
     EXPERIMENTS[experiment.id] = experiment
     return experiment
+
+
+def _key(elevation_deg: float, tilt_deg: float) -> tuple[int, int]:
+    """Integer-degree key of a light (as the dataset's file names)."""
+    return elevation_key_deg(elevation_deg), tilt_key_deg(tilt_deg)
 
 
 def _identity_progress(iterable: Iterable[Any], **_: Any) -> Iterable[Any]:
@@ -210,6 +235,8 @@ def make_config(config: Mapping[str, Any] | None) -> dict[str, Any]:
     ft = out["figure_textures"]
     if ft is not None and (isinstance(ft, str) or not all(isinstance(t, str) for t in ft)):
         raise EvaluationError(f"config['figure_textures']: expected a list of texture ids or null, got {ft!r}")
+    if out["flatfield"] not in FLATFIELD_MODES:
+        raise EvaluationError(f"config['flatfield']: expected one of {FLATFIELD_MODES}, got {out['flatfield']!r}")
     if out["registration"] not in _REGISTRATION_METHODS:
         raise EvaluationError(f"config['registration']: expected one of {_REGISTRATION_METHODS}, "
                               f"got {out['registration']!r}")
@@ -323,26 +350,64 @@ class Context:
         return out
 
     def image(self, texture: str, distance: str, elevation_deg: float, tilt_deg: float) -> np.ndarray:
-        """Linear RGB image ``(H, W, 3)`` float64, divided by its light colour, NaN outside the region mask.
+        """Linear RGB image ``(H, W, 3)`` float64, flat-field corrected and divided by its light colour,
+        NaN outside the region mask.
 
-        See the module docstring; without a recorded colour or region mask
-        this is the image as stored.
+        See the module docstring; without flat fields, a recorded colour or a
+        region mask this is the image as stored.
         """
-        return self._balanced(texture, distance, self._recorded(texture, distance, elevation_deg, tilt_deg),
-                              self.light_colour(texture, distance, elevation_deg, tilt_deg))
+        return self._balanced(texture, distance, elevation_deg, tilt_deg,
+                              self._recorded(texture, distance, elevation_deg, tilt_deg))
 
     def _recorded(self, texture: str, distance: str, elevation_deg: float, tilt_deg: float) -> np.ndarray:
         return np.asarray(self.dataset.image(texture, distance, tilt_deg, elevation_deg), np.float64)
 
-    def _balanced(self, texture: str, distance: str, image: np.ndarray, colour: np.ndarray) -> np.ndarray:
+    def _balanced(self, texture: str, distance: str, elevation_deg: float, tilt_deg: float,
+                  image: np.ndarray) -> np.ndarray:
+        ff = self._flatfield(texture, distance)
+        if ff is not None:
+            gain = self._flat_gain(texture, distance, elevation_deg, tilt_deg)
+            image = np.asarray(apply_flatfield(image, gain, ff[_key(elevation_deg, tilt_deg)][0]), np.float64)
+        colour = self.light_colour(texture, distance, elevation_deg, tilt_deg)
         if np.any(colour != 1.0):
             image = image / colour
         region = self.region(texture, distance)
         return image if region is None else np.where(region[..., None], image, np.nan)
 
     def light_colour(self, texture: str, distance: str, elevation_deg: float, tilt_deg: float) -> np.ndarray:
-        """``(3,)`` colour and relative strength of an image's light (white if not recorded)."""
+        """``(3,)`` colour and relative strength of an image's light: after a flat-field correction the
+        correction's (module docstring), else the recorded one (white if none)."""
+        ff = self._flatfield(texture, distance)
+        if ff is not None:
+            return ff[_key(elevation_deg, tilt_deg)][1]
         return self.dataset.light_colour(texture, distance, tilt_deg, elevation_deg)
+
+    def _flat_gain(self, texture: str, distance: str, elevation_deg: float, tilt_deg: float) -> np.ndarray:
+        """``G = flat / sin ε`` of an image's light (:func:`pbrtex.importer.values.flatfield_gain`)."""
+        flat = self.dataset.flat_field(texture, distance, tilt_deg, elevation_deg)
+        if flat is None:
+            raise DatasetError(f"{self.dataset.root}: {texture}/{distance} has flat fields, but none for the "
+                               f"light at tilt {tilt_deg:g}°, elevation {elevation_deg:g}°")
+        sin_e = float(self.light(texture, distance, elevation_deg, tilt_deg)[2])
+        try:
+            return flatfield_gain(flat, sin_e)
+        except ValueError as exc:
+            raise DatasetError(f"{self.dataset.root}: flat field of {texture}/{distance} at tilt {tilt_deg:g}°: "
+                               f"{exc}") from None
+
+    def _flatfield(self, texture: str, distance: str) -> dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] | None:
+        """Per image ``(normaliser N, colour N/s)`` of the flat-field correction, None without one (cached)."""
+        def compute() -> dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] | None:
+            mode = self.config.get("flatfield", "common")
+            if mode == "none" or not self.dataset.has_flat_fields(texture, distance):
+                return None
+            ims = self.dataset.images(texture, distance)
+            photometric = {_key(e, t) for e, t in self.dataset.images(texture, distance, "photometric")}
+            means = [self._flat_gain(texture, distance, e, t).mean(axis=(0, 1)) for e, t in ims]
+            norms, colours = light_normalisers(means, [_key(e, t) in photometric for e, t in ims], mode)
+            return {_key(e, t): (n, c) for (e, t), n, c in zip(ims, norms, colours)}
+
+        return self.memo(("flatfield", texture, distance), compute)
 
     def region(self, texture: str, distance: str) -> np.ndarray | None:
         """The region mask ``(H, W)`` of a texture and distance (True inside), None for the whole view (cached)."""
@@ -360,8 +425,8 @@ class Context:
     def cps(self, texture: str, distance: str) -> _cps.CPSResult:
         """Photometric stereo of a texture at a distance, computed once per run.
 
-        From the images of role ``photometric`` (:meth:`image`: divided by
-        their light colours), their recorded lights, the region mask
+        From the images of role ``photometric`` (:meth:`image`: flat-field
+        corrected and divided by their light colours), their recorded lights, the region mask
         (``mask``), the recorded saturation masks (``saturated_mask``), with
         the options ``config["cps"]``; see the module docstring.
         """
@@ -370,8 +435,7 @@ class Context:
             if len(ph) < 3:
                 raise DatasetError(f"{texture}/{distance}: {len(ph)} photometric image(s), need >= 3")
             raw = np.stack([self._recorded(texture, distance, e, t) for e, t in ph])
-            colours = np.stack([self.light_colour(texture, distance, e, t) for e, t in ph])
-            imgs = np.stack([self._balanced(texture, distance, im, c) for im, c in zip(raw, colours)])
+            imgs = np.stack([self._balanced(texture, distance, e, t, im) for (e, t), im in zip(ph, raw)])
             lights = self.photometric_lights(texture, distance)
             opts = dict(self.config["cps"])
             method = _cps.resolve_method(opts.pop("method", "auto"), len(ph))

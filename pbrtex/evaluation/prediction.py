@@ -59,6 +59,8 @@ __all__ = [
     "cps_truth_records",
     "shadow_detection",
     "SHADOW_DETECTION_MEASURES",
+    "highlight_detection",
+    "HIGHLIGHT_DETECTION_MEASURES",
     "IMAGE_COLUMNS",
     "SHAPE_COLUMNS",
 ]
@@ -414,6 +416,87 @@ def shadow_detection(code: np.ndarray, valid: np.ndarray, lit: np.ndarray | None
     return {m: out[m] for m in SHADOW_DETECTION_MEASURES}
 
 
+# -- highlight detection (minimal; the CPS-robustness branch has a fuller one of the same name and data) --
+
+#: Measures of :func:`highlight_detection`, in table order.
+HIGHLIGHT_DETECTION_MEASURES = ("highlighted_fraction", "highlight_recall", "highlight_recall_named",
+                                "highlight_precision")
+
+#: A (pixel, image) pair is *highlighted* where the specular share of its radiance exceeds this: the highlight
+#: then moves that image by more than a tenth of its value.
+HIGHLIGHT_SHARE = 0.1
+
+
+def highlight_detection(code: np.ndarray, valid: np.ndarray, share: np.ndarray | None, *,
+                        threshold: float = HIGHLIGHT_SHARE) -> dict[str, float]:
+    """How well the CPS rejection codes find the truly highlighted (pixel, image) pairs.
+
+    Parameters
+    ----------
+    code, valid : ndarray, shape (H, W)
+        :attr:`pbrtex.cps.CPSResult.code` and ``valid``.
+    share : ndarray, shape (K, H, W), or None
+        True specular share of each pixel's radiance in [0, 1] for each
+        photometric light, in the order of the CPS images (the render's
+        ``truth/specular_*`` maps).  None: no specular truth; every measure is NaN.
+    threshold : float
+        A pair is highlighted where ``share > threshold``, in [0, 1).
+
+    Returns
+    -------
+    dict of str -> float
+        ``highlighted_fraction``: pixels with at least one highlighted image;
+        ``highlight_recall``: of the highlighted pairs, the fraction whose image
+        is not used (rejected at that pixel for any reason 1–4, or the pixel not
+        reconstructed); ``highlight_recall_named``: the fraction rejected by name
+        as a highlight (saturated or residual-highlight, codes 2k and 4k);
+        ``highlight_precision``: of the pixels rejected as a highlight (2k, 4k),
+        the fraction whose rejected image is highlighted.  A ratio over no
+        pixel is NaN.
+    """
+    code = np.asarray(code)
+    valid = np.asarray(valid, bool)
+    if code.ndim != 2 or valid.shape != code.shape:
+        raise ValueError(f"code, valid: expected two (H, W) arrays of one shape, got {code.shape} and {valid.shape}")
+    if not (np.isfinite(threshold) and 0 <= threshold < 1):
+        raise ValueError(f"threshold: expected a specular share in [0, 1), got {threshold}")
+    nan = float("nan")
+    if share is None:
+        return {m: nan for m in HIGHLIGHT_DETECTION_MEASURES}
+    share = np.asarray(share, np.float64)
+    if share.ndim != 3 or share.shape[1:] != code.shape:
+        raise ValueError(f"share: expected shape (K, {code.shape[0]}, {code.shape[1]}), got {share.shape}")
+    K = share.shape[0]
+    high = share > threshold                                   # (K, H, W)
+    k_rej, reason = _cps.decode_code(code.astype(np.int64))
+    rejected_k = k_rej[None] == np.arange(K)[:, None, None]    # image k rejected at the pixel
+    as_high = np.isin(reason, [_cps.Reason.SATURATED, _cps.Reason.RESIDUAL_HIGHLIGHT])
+    hit = np.take_along_axis(high, np.clip(k_rej, 0, K - 1)[None].astype(np.intp), axis=0)[0] & (k_rej >= 0)
+    n_pairs = int(high.sum())
+
+    def ratio(num: int, den: int) -> float:
+        return float(num / den) if den else nan
+
+    out = {"highlighted_fraction": float(high.any(axis=0).mean()),
+           "highlight_recall": ratio(int(((rejected_k | ~valid[None]) & high).sum()), n_pairs),
+           "highlight_recall_named": ratio(int((rejected_k & as_high[None] & high).sum()), n_pairs),
+           "highlight_precision": ratio(int((as_high & hit).sum()), int(as_high.sum()))}
+    return {m: out[m] for m in HIGHLIGHT_DETECTION_MEASURES}
+
+
+def _photometric_specular(ctx: Context, texture: str, d: str) -> np.ndarray | None:
+    """``(K, H, W)`` true specular shares at the photometric lights (``truth/specular_*`` maps), in CPS image
+    order; None if the dataset has none (a Lambertian render, an import)."""
+    maps = []
+    for e, t in ctx.images(texture, d, "photometric"):
+        try:
+            maps.append(np.asarray(ctx.dataset.truth(texture, d, "specular", tilt_deg=t, elevation_deg=e),
+                                   np.float64))
+        except ValueError:
+            return None
+    return np.stack(maps) if maps else None
+
+
 def _photometric_lit(ctx: Context, texture: str, d: str) -> np.ndarray | None:
     """``(K, H, W)`` true lit fractions at the photometric lights, in CPS image order (None if any is missing)."""
     maps = [_lit(ctx, texture, d, e, t) for e, t in ctx.images(texture, d, "photometric")]
@@ -423,8 +506,10 @@ def _photometric_lit(ctx: Context, texture: str, d: str) -> np.ndarray | None:
 
 
 def cps_truth_records(ctx: Context, texture: str, d: str) -> dict[str, Any]:
-    """CPS at ``d`` against the ground truth at ``d`` (normals, gradient, albedo) and
-    its shadow detection against the true lit fractions (:func:`shadow_detection`)."""
+    """CPS at ``d`` against the ground truth at ``d`` (normals, gradient, albedo), its
+    shadow detection against the true lit fractions (:func:`shadow_detection`) and its
+    highlight detection against the true specular shares (:func:`highlight_detection`,
+    NaN where the dataset has no ``truth/specular_*`` maps)."""
     res = ctx.cps(texture, d)
     n_true = ctx.truth(texture, d, "normal")
     g_true = ctx.truth(texture, d, "gradient")
@@ -456,7 +541,8 @@ def cps_truth_records(ctx: Context, texture: str, d: str) -> dict[str, Any]:
             "albedo_rel_error": float(np.mean(rel[rm])) if rm.any() else np.nan,
             "angular_error_rho_deg": ang_b, "b_rel_error": b_rel,
             "valid_fraction": float(v.mean()),
-            **shadow_detection(res.code, res.valid, _photometric_lit(ctx, texture, d))}
+            **shadow_detection(res.code, res.valid, _photometric_lit(ctx, texture, d)),
+            **highlight_detection(res.code, res.valid, _photometric_specular(ctx, texture, d))}
 
 
 # ---------------------------------------------------------------- table builders
@@ -767,7 +853,7 @@ def _run_6_3_5(ctx: Context) -> Result:
 
 
 _TRUTH_CPS_MEASURES = ("angular_error_deg", "p_mse", "q_mse", "albedo_rel_error", "angular_error_rho_deg",
-                       "b_rel_error", "valid_fraction", *SHADOW_DETECTION_MEASURES)
+                       "b_rel_error", "valid_fraction", *SHADOW_DETECTION_MEASURES, *HIGHLIGHT_DETECTION_MEASURES)
 
 
 def _run_truth_cps(ctx: Context) -> Result:
@@ -805,7 +891,11 @@ def _run_truth_cps(ctx: Context) -> Result:
            "rejected or the pixel flagged), invalid = not reconstructed; recall = rejected among shadowed "
            "(strong: among pixels at most half lit for some light), precision = shadowed among rejected, "
            "culprit accuracy = among shadowed pixels solved without one image, the rejected image is a "
-           "least-lit one.")
+           "least-lit one. Highlight detection (from the true specular shares at the photometric lights, "
+           "truth/specular_*; NaN without them): a pixel-image is highlighted where the specular share of its "
+           "radiance exceeds 0.1; recall = highlighted pixel-images not used (rejected, or the pixel not "
+           "reconstructed), named = rejected as saturated or as a highlight, precision = of the pixels rejected as "
+           "saturated or highlight, those whose rejected image is highlighted.")
     return Result(tables=[Table("table_truth_cps", frame, caption=cap, key=("distance", "measure")),
                           Table("table_truth_cps_detail", long, caption="Per texture and distance: " + cap,
                                 key=("texture", "distance"))], skipped=skipped)

@@ -51,6 +51,11 @@ class TextureSpec:
         lengths in world units.
     albedo : dict
         ``{"generator": <ALBEDO_GENERATORS key>, **params}``.
+    specular : dict or None
+        Optional ``{"weight": ..., "roughness": ..., "ior": ...}`` (any of
+        them): the texture's own values for a rig that renders specular
+        reflection (the rig's ``[specular]`` table; without it the entry
+        has no effect).  Checked like the rig's table.
     """
 
     id: str
@@ -58,6 +63,7 @@ class TextureSpec:
     name: str
     height: dict
     albedo: dict
+    specular: dict | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -126,11 +132,12 @@ def _validate_entry(tid: str, entry: Any, src: str) -> TextureSpec:
     where = f"{src}: [{tid}]"
     if not isinstance(entry, dict):
         raise ValueError(f"{where}: expected a table, got {type(entry).__name__}")
-    allowed = {"group", "name", "height", "albedo"}
+    required = {"group", "name", "height", "albedo"}
+    allowed = required | {"specular"}
     unknown = sorted(set(entry) - allowed)
     if unknown:
         raise ValueError(f"{where}: unknown key(s) {unknown}; valid: {sorted(allowed)}")
-    for k in sorted(allowed):
+    for k in sorted(required):
         if k not in entry:
             raise ValueError(f"{where}: missing key {k!r}")
     group = entry["group"]
@@ -159,7 +166,26 @@ def _validate_entry(tid: str, entry: Any, src: str) -> TextureSpec:
                          f"{sorted(OBJECT_GENERATORS)}, got {hg!r}")
     _check_params(ALBEDO_GENERATORS[ag], {k: v for k, v in albedo.items() if k != "generator"},
                   f"{where}.albedo", skip=4)
-    return TextureSpec(id=tid, group=group, name=name, height=height, albedo=albedo)
+    specular = entry.get("specular")
+    if specular is not None:
+        if not isinstance(specular, dict):
+            raise ValueError(f"{where}.specular: expected a table of weight, roughness, ior, got {specular!r}")
+        bad = sorted(set(specular) - set(SPECULAR_KEYS))
+        if bad:
+            raise ValueError(f"{where}.specular: unknown key(s) {bad}; valid: {list(SPECULAR_KEYS)}")
+        for k, v in specular.items():
+            lo, hi = SPECULAR_KEYS[k]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (lo <= v <= hi) or (k != "weight" and v == lo):
+                raise ValueError(f"{where}.specular.{k}: expected a number in {'[' if k == 'weight' else '('}{lo:g}, "
+                                 f"{hi:g}], got {v!r}")
+        specular = {k: float(v) for k, v in specular.items()}
+    return TextureSpec(id=tid, group=group, name=name, height=height, albedo=albedo, specular=specular)
+
+
+#: Keys of a catalogue entry's optional ``specular`` table and their ranges (weight: closed; the others open
+#: at the lower end), as for the rig's ``[specular]`` table (:class:`pbrtex.render.Specular`).
+SPECULAR_KEYS: dict[str, tuple[float, float]] = {"weight": (0.0, 1.0), "roughness": (0.0, 1.0),
+                                                 "ior": (1.0, float("inf"))}
 
 
 @lru_cache(maxsize=8)
