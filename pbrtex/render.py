@@ -302,8 +302,10 @@ class Specular:
         ``"roughplastic"``: Mitsuba's ``roughplastic`` (``nonlinear = false``,
         ``specular_reflectance = weight``): the same lobe over a body whose
         light has crossed the rough interface twice, so the body is *not* the
-        Lambertian ρ: measured on a plane at GGX α 0.2, ior 1.5, it is
-        0.79·ρ·cos θ_i/π at normal incidence, 0.786 at θ_i = 35°, 0.70 at 70°.
+        Lambertian ρ: measured on a plane (ior 1.5) it is ``k·ρ·cos θ_i/π``
+        with k = 0.99, 0.91, 0.79, 0.55 at GGX α 0.01, 0.1, 0.2, 0.5 for light
+        from the zenith, 1 % less at θ_i = 35° (the rig's 55° elevation), and
+        0.86, 0.79, 0.70, 0.46 at θ_i = 70°.
     weight : float
         Scale of the interface reflection, in [0, 1] (1: a dielectric
         interface; 0: no specular reflection).

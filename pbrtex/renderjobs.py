@@ -303,8 +303,9 @@ class RenderJob:
             note += ("; of the Lambertian body of albedo rho: the images add the specular reflection "
                      "(truth/specular_*)" if spec.model == "dichromatic" else
                      "; of a Lambertian body of albedo rho: the roughplastic body is not Lambertian (Fresnel "
-                     "transmission through the rough interface: about 0.79 rho cos/pi) and the images add its "
-                     "specular reflection (truth/specular_*)")
+                     "transmission through the rough interface, k rho cos/pi with k from 0.99 at GGX alpha 0.01 to "
+                     "0.55 at 0.5, pbrtex.render.Specular) and the images add its specular reflection "
+                     "(truth/specular_*)")
         if self.finite_lamps and name in ("lit", "rho_normal"):
             note += ("; for the lamp's nominal direction L and irradiance E at the view centre: the lamp's "
                      "direction and irradiance at each pixel are in truth/light_*" +
