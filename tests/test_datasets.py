@@ -34,6 +34,12 @@ def test_textures_in_natural_order(tmp_path):
     ({"format": datasets.FORMAT, "files": [{**_rec("T1"), "elevation_deg": None}]}, "'elevation_deg' must be a number"),
     ({"format": datasets.FORMAT, "files": [{k: v for k, v in _rec("T1").items() if k != "camera_distance"}]},
      "'camera_distance' must be a number"),
+    ({"format": datasets.FORMAT, "files": [_rec("T1"), {"path": "T1/A/flat/e055_t000.exr", "kind": "flat",
+                                                         "texture": "T1", "distance": "A", "elevation_deg": 55.0}]},
+     "'tilt_deg' must be a number"),
+    ({"format": datasets.FORMAT, "files": [_rec("T1"), {"path": "T1/A/truth/specular_e055_t000.exr", "kind": "truth",
+                                                         "name": "specular", "texture": "T1", "distance": "A"}]},
+     "'elevation_deg' must be a number"),
 ])
 def test_load_rejects_what_is_not_a_dataset(tmp_path, manifest, words):
     root = tmp_path / "d"
@@ -42,6 +48,17 @@ def test_load_rejects_what_is_not_a_dataset(tmp_path, manifest, words):
         _write(root, manifest)
     with pytest.raises(datasets.DatasetError, match=words):
         datasets.load(root)
+
+
+def test_per_light_paths():
+    import math
+
+    e, t = math.radians(55.0), math.radians(30.0)
+    for name in datasets.PER_LIGHT_TRUTH:
+        assert datasets.truth_relpath("T1", "A", name, e, t) == f"T1/A/truth/{name}_e055_t030.exr"
+        with pytest.raises(ValueError, match=name):
+            datasets.truth_relpath("T1", "A", name)
+    assert datasets.flat_relpath("T1", "B", e, t) == "T1/B/flat/e055_t030.exr"
 
 
 def test_load_rejects_corrupt_manifest(tmp_path):

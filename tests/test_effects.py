@@ -49,6 +49,7 @@ seed = 3
 """
 
 FX = BASE.format(name="fx", textures='["T1", "T15"]', distances="{ A = 1.0, B = 1.5 }") + """
+irradiance = 2.5
 integrator = "path"
 max_depth = 3
 [specular]
@@ -150,7 +151,7 @@ def test_effect_files_records_and_manifest(fx):
     # near the view centre the light is the nominal one and the irradiance E (the height moves it a little)
     c = lm[11:13, 11:13].reshape(-1, 4).mean(0)
     np.testing.assert_allclose(c[:3], ds.light("T1", "A", 45), atol=0.01)
-    assert c[3] == pytest.approx(np.pi, rel=0.02)
+    assert c[3] == pytest.approx(2.5, rel=0.02)
     assert ds.has_flat_fields("T1", "A") and ds.flat_field("T1", "A", 45).shape == (24, 24, 3)
 
 
@@ -312,28 +313,71 @@ def test_coloured_glossy_render_export_import_same_cps_within_quantisation(colou
     ph = [t for _, t in ds0.images("T15", "A", "photometric")]
     s = float(np.mean([COLOURS[int(t)] for t in ph]))
     assert s == pytest.approx(1.0)
-    res0, res1 = Context(dataset=ds0).cps("T15", "A"), Context(dataset=ds1).cps("T15", "A")
-    same = res0.code == res1.code
-    assert same.mean() >= 0.99, float(same.mean())
     c_min = min(min(COLOURS[int(t)]) for t in ph)
-    eps = (0.5 / 65535 + 4 * 2.0 ** -24) / c_min
-    lights = np.stack([ds0.light("T15", "A", t) for t in ph])
-    sigma = {k: np.linalg.svd(lights[[j for j in range(4) if j != k]], compute_uv=False)[-1] for k in range(4)}
-    sigma[-1] = np.linalg.svd(lights, compute_uv=False)[-1]
-    image, _ = cps.decode_code(res0.code)
-    v = res0.valid & res1.valid & same
-    n_used = np.where(image >= 0, 3, 4)[v]
-    db = np.sqrt(n_used) * eps / np.vectorize(sigma.get)(image[v])
-    theta = np.arcsin(np.minimum(1.0, db / np.abs(res0.albedo[v]).mean(axis=-1)))
-    angle = np.arccos(np.clip(np.sum(res0.normal[v] * res1.normal[v], axis=-1), -1, 1))
-    assert (angle <= theta + 1e-7).all(), float((angle / theta).max())
-    dalb = np.abs(res1.albedo[v] / s - res0.albedo[v])
-    assert (dalb <= db[:, None] + np.abs(res0.albedo[v]) * theta[:, None] + 1e-7).all()
+    eps = np.full((24, 24), (0.5 / 65535 + 4 * 2.0 ** -24) / c_min)
+    assert_same_cps_within(ds0, ds1, "T15", "A", eps, s)
     # the highlights are clipped at full scale by the export and flagged saturated on import, as CPS's
     # own threshold (1.0) flags them in the float render
     sat0 = cps.saturation_flags(np.stack([ds0.image("T15", "A", t) for t in ph]), cps.DEFAULT_SATURATED)
     sat1 = np.stack([ds1.saturation_mask("T15", "A", t) for t in ph])
     np.testing.assert_array_equal(sat0, sat1)
+
+
+def assert_same_cps_within(ds0: datasets.Dataset, ds1: datasets.Dataset, texture: str, distance: str,
+                           eps: np.ndarray, s: float) -> None:
+    """CPS of two datasets agree: the same code (on all but ≤ 1 % of pixels, whose decisions may lie within
+    quantisation of a threshold), normals within θ and albedos within |Δb_c| + |b_c| θ, from the largest
+    change ``eps`` (H, W) of a white-balanced sample (the docstring above); ds1's albedo is s times ds0's."""
+    res0, res1 = Context(dataset=ds0).cps(texture, distance), Context(dataset=ds1).cps(texture, distance)
+    same = res0.code == res1.code
+    assert same.mean() >= 0.99, float(same.mean())
+    ph = [t for _, t in ds0.images(texture, distance, "photometric")]
+    lights = np.stack([ds0.light(texture, distance, t) for t in ph])
+    sigma = {k: np.linalg.svd(lights[[j for j in range(4) if j != k]], compute_uv=False)[-1] for k in range(4)}
+    sigma[-1] = np.linalg.svd(lights, compute_uv=False)[-1]
+    image, _ = cps.decode_code(res0.code)
+    v = res0.valid & res1.valid & same
+    n_used = np.where(image >= 0, 3, 4)[v]
+    db = np.sqrt(n_used) * eps[v] / np.vectorize(sigma.get)(image[v])
+    theta = np.arcsin(np.minimum(1.0, db / np.abs(res0.albedo[v]).mean(axis=-1)))
+    angle = np.arccos(np.clip(np.sum(res0.normal[v] * res1.normal[v], axis=-1), -1, 1))
+    assert (angle <= theta + 1e-7).all(), float((angle / theta).max())
+    dalb = np.abs(res1.albedo[v] / s - res0.albedo[v])
+    assert (dalb <= db[:, None] + np.abs(res0.albedo[v]) * theta[:, None] + 1e-7).all()
+    assert np.median(theta) < np.radians(0.05)          # the bound is tight enough to mean something
+
+
+def test_finite_lamp_render_export_import_same_cps_within_quantisation(fx, tmp_path):
+    """A render with point lamps and flat fields is exported with its flat fields (flatfield.csv, 16-bit,
+    no colours in lights.csv: the flat fields carry them) and imported, where the import applies them:
+    the same CPS as ``pbrtex evaluate``'s own correction of the render, within the quantisation of images
+    and flat fields: the white-balanced sample w = image · s sin ε / flat moves by at most
+    s sin ε δ (1 + image/flat) / flat (δ = LSB/2 + float32 rounding of both), the largest over the four
+    photometric images of the pixel."""
+    import warnings
+
+    from pbrtex import importer
+
+    with warnings.catch_warnings(record=True) as caught:        # the lamps (E = 2.5) keep the flat fields < 1
+        warnings.simplefilter("always")
+        importer.export_database(fx, tmp_path / "db", bits=16, gamma="linear",
+                                 keep=lambda r: r["texture"] == "T1")
+    assert not [w for w in caught if "flat-field" in str(w.message)]
+    assert (tmp_path / "db/flatfield.csv").is_file()
+    assert (tmp_path / "db/lights.csv").read_text().splitlines()[0].split(",")[-3:] == ["x", "y", "z"]
+    ds1 = importer.import_database(tmp_path / "db", tmp_path / "ds",
+                                   options=importer.ImportOptions(bits=16, gamma="linear"))
+    ds0 = datasets.load(fx)
+    ctx = Context(dataset=ds0)
+    for d in ("A", "B"):
+        np.testing.assert_allclose(ds1.light_colour("T1", d, 90), ctx.light_colour("T1", d, 55.0, 90.0), rtol=1e-5)
+        ph = [t for _, t in ds0.images("T1", d, "photometric")]
+        gains = [ds0.flat_field("T1", d, t) / ds0.light("T1", d, t)[2] for t in ph]
+        s = float(np.mean([g.mean(axis=(0, 1)) for g in gains]))
+        delta = 0.5 / 65535 + 4 * 2.0 ** -24
+        eps = np.max([s * ds0.light("T1", d, t)[2] * delta * (1 + ds0.image("T1", d, t) / f) / f
+                      for t, f in ((t, ds0.flat_field("T1", d, t).astype(np.float64)) for t in ph)], axis=(0, 3))
+        assert_same_cps_within(ds0, ds1, "T1", d, eps, 1.0)
 
 
 # ------------------------------------------------------------------ flat fields

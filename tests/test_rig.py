@@ -248,6 +248,27 @@ BAD = [
     ({"sensor": {"gain_rgb": [1.0, 0.5, 0.0]}}, r"sensor.gain_rgb\[2\]", "> 0"),
     ({"sensor": {"gain_rgb": [1.0, 1.5, 0.5]}}, r"sensor.gain_rgb\[1\]", "<= 1"),
     ({"elevation": 55.0}, "elevation", "unknown key"),
+    ({"specular": {"weight": 1.5}}, "specular.weight", "<= 1"),
+    ({"specular": {"roughness": 0.0}}, "specular.roughness", "> 0"),
+    ({"specular": {"ior": 1.0}}, "specular.ior", "> 1"),
+    ({"specular": {"model": "phong"}}, "specular.model", "not one of"),
+    ({"specular": {"shininess": 3}}, "specular.shininess", "unknown key"),
+    ({"specular": 1}, "specular", "table"),
+    ({"lamps": {"kind": "laser"}}, "lamps.kind", "not one of"),
+    ({"lamps": {"kind": "point"}}, "lamps.distance", "required"),
+    ({"lamps": {"kind": "point", "distance": -1.0}}, "lamps.distance", "> 0"),
+    ({"lamps": {"distance": 5.0}}, "lamps.distance", "directional"),
+    ({"lamps": {"kind": "point", "distance": 5.0, "cutoff_deg": 30.0}}, "lamps.cutoff_deg", "spot"),
+    ({"lamps": {"kind": "spot", "distance": 5.0}}, "lamps.cutoff_deg", "required"),
+    ({"lamps": {"kind": "spot", "distance": 5.0, "cutoff_deg": 30.0, "beam_width_deg": 30.0}},
+     "lamps.beam_width_deg", "< 30"),
+    ({"lamps": {"kind": "spot", "distance": 2.0, "cutoff_deg": 20.0}}, "lamps.cutoff_deg", "whole view"),
+    ({"lamps": {"colour": [1.0, 0.0, 1.0]}}, r"lamps.colour\[1\]", "> 0"),
+    ({"lamps": {"colour": [1.0, 1.0]}}, "lamps.colour", r"\[r, g, b\]"),
+    ({"lamps": {"colours": {"45": [1.0, 1.0, 1.0]}}}, "lamps.colours.45", "not a light of the rig"),
+    ({"lamps": {"colours": {"up": [1.0, 1.0, 1.0]}}}, "lamps.colours.up", "tilt in degrees"),
+    ({"lamps": {"flat_fields": "yes"}}, "lamps.flat_fields", "true or false"),
+    ({"lamps": {"brightness": 2.0}}, "lamps.brightness", "unknown key"),
 ]
 
 
@@ -288,6 +309,37 @@ def test_unreadable_files(tmp_path):
     p.write_text("spp = \n")
     with pytest.raises(RigError, match=r"broken\.toml: invalid TOML"):
         load_rig(p)
+
+
+def test_effect_tables_defaults_merge_and_round_trip(tmp_path):
+    """Each effect is off without its table; a table fills in its defaults; overrides merge into the file's
+    table; to_dict of a rig with effects loads back to the same rig."""
+    from pbrtex import render as R
+
+    r = load_rig()
+    assert r.specular is None and r.lamps is None and r.light_colour(0.0) is None and not r.flat_fields
+    assert r.render_settings() == R.RenderSettings(spp=36, sampler="multijitter", integrator="direct", max_depth=2,
+                                                   irradiance=math.pi)
+    p = tmp_path / "fx.toml"
+    p.write_text(SCENES.joinpath("default.toml").read_text() + '\n[specular]\nroughness = 0.1\n[lamps]\nkind = "spot"\n'
+                 'distance = 10.0\ncutoff_deg = 30.0\ncolour = [1.1, 1.0, 0.9]\ncolours = { "90" = [1.2, 1.0, 0.8], '
+                 '"-90" = [0.9, 1.0, 1.1] }\n')
+    r = load_rig(p, {"lamps": {"flat_fields": False}, "specular": {"weight": 0.5}})
+    assert r.specular == R.Specular(model="dichromatic", weight=0.5, roughness=0.1, ior=1.5)
+    assert r.lamps.kind == "spot" and r.lamps.beam_width_deg == pytest.approx(22.5) and not r.flat_fields
+    assert r.light_colour(90.0) == (1.2, 1.0, 0.8) and r.light_colour(270.0) == (0.9, 1.0, 1.1)
+    assert r.light_colour(0.0) == (1.1, 1.0, 0.9)
+    st = r.render_settings()
+    assert st.lamp == R.Lamp("spot", 10.0, math.radians(30.0), math.radians(22.5)) and st.specular == r.specular
+    back = json.loads(json.dumps(r.to_dict()))
+    assert back["lamps"]["colours"] == {"90": [1.2, 1.0, 0.8], "270": [0.9, 1.0, 1.1]}
+    assert load_rig(overrides=back) == r
+    eff = r.effects()
+    assert eff["finite_lamps"]["cutoff_deg"] == 30.0 and eff["light_colours"]["270"] == [0.9, 1.0, 1.1]
+    # a point lamp flat-fields by default; a directional one only when asked
+    assert load_rig(overrides={"lamps": {"kind": "point", "distance": 5.0}}).flat_fields
+    assert not load_rig(overrides={"lamps": {"colour": [1.0, 1.0, 1.0]}}).flat_fields
+    assert load_rig(overrides={"lamps": {"flat_fields": True}}).flat_fields
 
 
 def test_rig_is_frozen():

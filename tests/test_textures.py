@@ -76,6 +76,10 @@ def test_custom_catalogue_loads(tmp_path):
     (("colour = [0.5, 0.5, 0.5]", "colour = [0.5, 0.5, 0.5], tint = 2"), "tint"),
     (("generator = \"plain\", colour = [0.5, 0.5, 0.5]", "generator = \"objects\", palette = [[0.5, 0.5, 0.5]], floor = [0, 0, 0]"), "objects"),
     (("name = \"test\"\n", ""), "name"),
+    (("group = \"isotropic\"", "group = \"isotropic\"\nspecular = { weight = 2.0 }"), "specular.weight"),
+    (("group = \"isotropic\"", "group = \"isotropic\"\nspecular = { roughness = 0.0 }"), "specular.roughness"),
+    (("group = \"isotropic\"", "group = \"isotropic\"\nspecular = { gloss = 0.5 }"), "gloss"),
+    (("group = \"isotropic\"", "group = \"isotropic\"\nspecular = 0.5"), "specular"),
 ])
 def test_catalogue_validation_names_the_problem(tmp_path, edit, needle):
     old, new = edit
@@ -85,6 +89,14 @@ def test_catalogue_validation_names_the_problem(tmp_path, edit, needle):
         tx.catalogue(p)
     assert str(p.resolve()) in str(ei.value)
     assert "X1" in str(ei.value)
+
+
+def test_catalogue_specular_entry(tmp_path):
+    cat = tx.catalogue(_write(tmp_path, GOOD.replace('group = "isotropic"',
+                                                     'group = "isotropic"\nspecular = { weight = 0.5, roughness = 0.1 }', 1)))
+    assert cat["X1"].specular == {"weight": 0.5, "roughness": 0.1}
+    assert tx.catalogue(_write(tmp_path, GOOD))["X1"].specular is None
+    assert all(s.specular is None for s in tx.catalogue().values())   # the shipped catalogue sets none
 
 
 def test_catalogue_bad_file(tmp_path):

@@ -31,7 +31,11 @@ def export_database(dataset: Dataset | str | os.PathLike[str], dst: str | os.Pat
     and footprints, ``lights.csv`` the measured lights (x, y, z) and the
     light colours (r, g, b: :meth:`pbrtex.datasets.Dataset.light_colour`, for
     every image when any has one) if any, ``masks.csv`` the region masks
-    (``<texture>/<distance>/mask.png``, 8-bit, 0 / 255) if any.  Ground-truth
+    (``<texture>/<distance>/mask.png``, 8-bit, 0 / 255) if any, and
+    ``flatfield.csv`` the flat fields (``<texture>/<distance>/flat_e055_t030.png``,
+    encoded like the images) of a dataset that has them (renders with finite
+    lamps); the light colours are then left out of ``lights.csv``, since the
+    flat fields carry them and the import takes one or the other.  Ground-truth
     maps and saturation masks are not exported (values at or above 1 become
     full-scale codes, which the import marks as saturated again).
 
@@ -72,17 +76,19 @@ def export_database(dataset: Dataset | str | os.PathLike[str], dst: str | os.Pat
         raise ValueError("export_database: no image selected")
     groups = {t: ds.manifest["textures"][t].get("group") for t in ds.textures}
     index_rows, dist_rows, light_rows = [], {}, []
-    coloured = any(r.get("light_colour") is not None for r in recs)
+    flats = any(ds.has_flat_fields(r["texture"], r["distance"]) for r in recs)
+    coloured = not flats and any(r.get("light_colour") is not None for r in recs)
     clipped = n_px = 0
     ext = ".png" if fmt == "png" else ".tif"
+    flat_rows = []
+    flat_clipped = 0
     with _staged_folder(dst, force, "exporting") as tmp:
-        for r in recs:
-            img = io.read_exr(ds.root / r["path"], ("R", "G", "B"))
-            clipped += int(np.sum((img < 0) | (img > 1) | ~np.isfinite(img)))
+        def put(img: np.ndarray, rel: str) -> int:
+            nonlocal clipped, n_px
+            n = int(np.sum((img < 0) | (img > 1) | ~np.isfinite(img)))
+            clipped += n
             n_px += img.size
             codes = encode_values(img, bits, g)
-            key = _key(float(r["elevation_deg"]), float(r["tilt_deg"]))
-            rel = f"{r['texture']}/{r['distance']}/{key}{ext}"
             if fmt == "png":
                 write_png(tmp / rel, codes)
             else:
@@ -90,6 +96,22 @@ def export_database(dataset: Dataset | str | os.PathLike[str], dst: str | os.Pat
 
                 with io.atomic_path(tmp / rel) as t:
                     tifffile.imwrite(t, codes, photometric="rgb")
+            return n
+
+        for r in recs:
+            key = _key(float(r["elevation_deg"]), float(r["tilt_deg"]))
+            rel = f"{r['texture']}/{r['distance']}/{key}{ext}"
+            put(io.read_exr(ds.root / r["path"], ("R", "G", "B")), rel)
+            if flats:
+                flat = ds.flat_field(r["texture"], r["distance"], float(r["tilt_deg"]), float(r["elevation_deg"]))
+                if flat is None:
+                    raise ValueError(f"export_database: {r['texture']}/{r['distance']} has flat fields, but none for "
+                                     f"{r['path']}")
+                frel = f"{r['texture']}/{r['distance']}/flat_{key}{ext}"
+                flat_clipped += put(flat, frel)
+                flat_rows.append({"texture": r["texture"], "distance": r["distance"],
+                                  "elevation_deg": _fmt_num(r["elevation_deg"]), "tilt_deg": _fmt_num(r["tilt_deg"]),
+                                  "path": frel})
             index_rows.append({"texture": r["texture"], "group": groups.get(r["texture"]) or "",
                                "distance": r["distance"], "elevation_deg": _fmt_num(r["elevation_deg"]),
                                "tilt_deg": _fmt_num(r["tilt_deg"]), "path": rel,
@@ -123,6 +145,11 @@ def export_database(dataset: Dataset | str | os.PathLike[str], dst: str | os.Pat
                 mask_rows.append({"texture": texture, "distance": distance, "path": rel})
         if mask_rows:
             _write_csv(tmp / "masks.csv", ["texture", "distance", "path"], mask_rows)
+        if flat_rows:
+            _write_csv(tmp / "flatfield.csv", ["texture", "distance", "elevation_deg", "tilt_deg", "path"], flat_rows)
+    if flat_clipped:
+        warnings.warn(f"export_database: {flat_clipped} flat-field sample values were outside [0, 1] and were "
+                      "clipped: the import's flat-field correction is wrong there", UserWarning, stacklevel=2)
     if clipped:
         warnings.warn(f"export_database: {clipped} of {n_px} sample values ({100 * clipped / n_px:.3g}%) were "
                       "outside [0, 1] and were clipped", UserWarning, stacklevel=2)
