@@ -1,4 +1,4 @@
-"""What the sensor and the skewed reliefs do to every stage, on the small rigs (docs/EFFECTS.md).
+"""What each capture effect does to every stage, on the small rigs (docs/EFFECTS.md).
 
 Renders and evaluates a few variants of the small 96-px rigs, each switching
 one capture effect on, and prints one table of the numbers docs/EFFECTS.md
@@ -6,8 +6,9 @@ discusses: the photometric-stereo and prediction errors of thesis Table 6.1
 (mean ΔE² of tB vs BB over the full view, tB vs imaAB over the A view), the
 overall texture and illuminant rates of Tables 6.7 and 6.8, the appendix A
 tilt error (Table A.1) and the CPS normal error against ground truth
-(experiment ``truth.cps``), per group and overall; then the same per texture
-for the relief rig.
+(experiment ``truth.cps``: angular error, shadow recall / precision, and
+highlight recall / precision where the render has specular truth), per group
+and overall; then the same per texture for the relief rig.
 
 Variants (``--only`` picks some):
 
@@ -19,11 +20,25 @@ Variants (``--only`` picks some):
 ``noise``          only its noise and channel gains (float output);
 ``camera_cos4``    the camera plus cos⁴ vignetting at the rig's 30° field of view;
 ``relief``         ``scenes/relief.toml`` (T26–T29 with T1, T2), ideal;
-``relief_camera``  the relief rig with the thesis camera.
+``relief_camera``  the relief rig with the thesis camera;
+``specular``       the default rig with a glossy coating on every texture
+                   (``[specular]``: dichromatic, weight 1, GGX α 0.2, ior 1.5);
+``path``           the default rig with inter-reflections (``integrator =
+                   "path"``, ``max_depth = 4``: up to two bounces);
+``lamps``          the default rig with point lamps at 5 world units from the
+                   view centre (5.2 A-view widths, 2.6 C-view widths) and their
+                   flat fields, evaluated with the flat-field correction
+                   (``flatfield = "common"``, the default);
+``lamps_raw``      the same dataset evaluated without the correction
+                   (``flatfield = "none"``);
+``colour``         the default rig with differently coloured lamps (channel
+                   mean 1), which the evaluation divides out.
 
 Each variant renders into ``OUT/<variant>`` (resumable: a finished render is
-reused) and is evaluated into ``OUT/<variant>-results`` with ``pbrtex
-evaluate --force``.  A variant takes about 1.5–3 minutes on 2 cores.
+reused; ``lamps_raw`` reuses ``OUT/lamps``) and is evaluated into
+``OUT/<variant>-results`` with ``pbrtex evaluate --force``.  A variant takes
+about 1.5–3 minutes on 2 cores (``specular`` and ``path`` render two and
+three times per image).
 
 Usage::
 
@@ -32,6 +47,7 @@ Usage::
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import tomllib
@@ -51,6 +67,13 @@ def _camera() -> dict:
         return dict(tomllib.load(fh)["sensor"])
 
 
+#: Lamp colours of the ``colour`` variant: halogen-like and filtered lamps, channel mean 1.
+COLOURS = {"0": [1.2, 1.0, 0.8], "90": [0.9, 1.0, 1.1], "180": [1.1, 1.05, 0.85], "270": [1.0, 1.1, 0.9]}
+
+#: Variants that evaluate another variant's render with an evaluation config: name → (render, config).
+EVALUATIONS = {"lamps_raw": ("lamps", {"flatfield": "none"})}
+
+
 def variants() -> dict[str, tuple[Path, dict]]:
     """Variant name → (rig file, overrides)."""
     cam = _camera()
@@ -65,6 +88,11 @@ def variants() -> dict[str, tuple[Path, dict]]:
         "camera_cos4": (d, {"name": "default_camera_cos4", "sensor": {**cam, "vignetting": "cos4"}}),
         "relief": (r, {}),
         "relief_camera": (r, {"name": "relief_camera", "sensor": cam}),
+        "specular": (d, {"name": "default_specular", "specular": {"model": "dichromatic", "weight": 1.0,
+                                                                  "roughness": 0.2, "ior": 1.5}}),
+        "path": (d, {"name": "default_path", "integrator": "path", "max_depth": 4}),
+        "lamps": (d, {"name": "default_lamps", "lamps": {"kind": "point", "distance": 5.0}}),
+        "colour": (d, {"name": "default_colour", "lamps": {"colours": COLOURS}}),
     }
 
 
@@ -91,6 +119,11 @@ def summary(res: Path) -> dict[str, float]:
     for dist in ("A", "B", "C"):
         row = tc[(tc.distance == dist) & (tc.measure == "angular_error_deg")].iloc[0]
         out[f"truth.cps angle deg {dist} [overall]"] = float(row["overall_avg"])
+    for m in ("shadow_recall", "shadow_precision", "highlighted_fraction", "highlight_recall",
+              "highlight_recall_named", "highlight_precision"):
+        row = tc[(tc.distance == "A") & (tc.measure == m)]
+        if len(row):
+            out[f"truth.cps {m} A [overall]"] = float(row.iloc[0]["overall_avg"])
     return out
 
 
@@ -121,19 +154,26 @@ def per_texture(res: Path) -> pd.DataFrame:
 def main(out: str, only: str | None, workers: int) -> None:
     """Render and evaluate the variants, then print the comparison (markdown)."""
     table = variants()
-    names = list(table) if not only else [v.strip() for v in only.split(",") if v.strip()]
-    bad = [v for v in names if v not in table]
+    known = list(table) + list(EVALUATIONS)
+    names = known if not only else [v.strip() for v in only.split(",") if v.strip()]
+    bad = [v for v in names if v not in known]
     if bad:
-        raise click.BadParameter(f"unknown variant(s) {bad}; valid: {', '.join(table)}", param_hint="--only")
+        raise click.BadParameter(f"unknown variant(s) {bad}; valid: {', '.join(known)}", param_hint="--only")
     root = Path(out)
     rows = {}
     for name in names:
-        rig_path, overrides = table[name]
+        source, config = EVALUATIONS.get(name, (name, None))
+        rig_path, overrides = table[source]
         rig = load_rig(rig_path, overrides=overrides)
-        data, res = root / name, root / f"{name}-results"
+        data, res = root / source, root / f"{name}-results"
         renderjobs.render_dataset(rig, data, workers=workers, progress=False)
-        proc = subprocess.run([sys.executable, "-m", "pbrtex.cli", "evaluate", str(data), "--out", str(res), "--force"],
-                              capture_output=True, text=True)
+        cmd = [sys.executable, "-m", "pbrtex.cli", "evaluate", str(data), "--out", str(res), "--force"]
+        if config is not None:
+            root.mkdir(parents=True, exist_ok=True)
+            cfg = root / f"{name}-config.json"
+            cfg.write_text(json.dumps(config))
+            cmd += ["--config", str(cfg)]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             raise click.ClickException(f"evaluate {name} failed: {proc.stderr.strip().splitlines()[-1:]}")
         rows[name] = summary(res)
