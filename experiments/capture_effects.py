@@ -23,6 +23,7 @@ Variants (``--only`` picks some):
 ``relief_camera``  the relief rig with the thesis camera;
 ``specular``       the default rig with a glossy coating on every texture
                    (``[specular]``: dichromatic, weight 1, GGX α 0.2, ior 1.5);
+``specular_rough`` the same with a rougher coating (GGX α 0.4);
 ``path``           the default rig with inter-reflections (``integrator =
                    "path"``, ``max_depth = 4``: up to two bounces);
 ``lamps``          the default rig with point lamps at 5 world units from the
@@ -32,7 +33,10 @@ Variants (``--only`` picks some):
 ``lamps_raw``      the same dataset evaluated without the correction
                    (``flatfield = "none"``);
 ``colour``         the default rig with differently coloured lamps (channel
-                   mean 1), which the evaluation divides out.
+                   mean 1), which the evaluation divides out;
+``default_d28``    the default render evaluated like these six (GLCM
+                   distances up to 28 instead of 31, :data:`SHORT_GLCM`), their
+                   baseline.
 
 Each variant renders into ``OUT/<variant>`` (resumable: a finished render is
 reused; ``lamps_raw`` reuses ``OUT/lamps``) and is evaluated into
@@ -70,8 +74,19 @@ def _camera() -> dict:
 #: Lamp colours of the ``colour`` variant: halogen-like and filtered lamps, channel mean 1.
 COLOURS = {"0": [1.2, 1.0, 0.8], "90": [0.9, 1.0, 1.1], "180": [1.1, 1.05, 0.85], "270": [1.0, 1.1, 0.9]}
 
-#: Variants that evaluate another variant's render with an evaluation config: name → (render, config).
-EVALUATIONS = {"lamps_raw": ("lamps", {"flatfield": "none"})}
+#: GLCM distances of the specular, path, lamps and colour evaluations: the thesis' 1, 4, ..., 28 (the default
+#: evaluation adds 31 on the 32-px sub-images of the 96-px rigs, where an offset of (±31, ±31) leaves a single
+#: pixel pair, and one pixel that photometric stereo could not reconstruct empties the co-occurrence matrix and
+#: stops the recognition experiments; with highlights 2-3 % of the pixels of some textures are such pixels).
+SHORT_GLCM = {"recognition": {"distances": list(range(1, 29, 3))}}
+
+#: Evaluation config per variant (None: the defaults).
+CONFIGS: dict[str, dict | None] = {"specular": SHORT_GLCM, "specular_rough": SHORT_GLCM, "path": SHORT_GLCM,
+                                   "lamps": SHORT_GLCM, "colour": SHORT_GLCM}
+
+#: Variants that evaluate another variant's render: name → (render, evaluation config).
+EVALUATIONS = {"default_d28": ("default", SHORT_GLCM),
+               "lamps_raw": ("lamps", {**SHORT_GLCM, "flatfield": "none"})}
 
 
 def variants() -> dict[str, tuple[Path, dict]]:
@@ -90,6 +105,8 @@ def variants() -> dict[str, tuple[Path, dict]]:
         "relief_camera": (r, {"name": "relief_camera", "sensor": cam}),
         "specular": (d, {"name": "default_specular", "specular": {"model": "dichromatic", "weight": 1.0,
                                                                   "roughness": 0.2, "ior": 1.5}}),
+        "specular_rough": (d, {"name": "default_specular_rough", "specular": {"model": "dichromatic", "weight": 1.0,
+                                                                              "roughness": 0.4, "ior": 1.5}}),
         "path": (d, {"name": "default_path", "integrator": "path", "max_depth": 4}),
         "lamps": (d, {"name": "default_lamps", "lamps": {"kind": "point", "distance": 5.0}}),
         "colour": (d, {"name": "default_colour", "lamps": {"colours": COLOURS}}),
@@ -162,7 +179,7 @@ def main(out: str, only: str | None, workers: int) -> None:
     root = Path(out)
     rows = {}
     for name in names:
-        source, config = EVALUATIONS.get(name, (name, None))
+        source, config = EVALUATIONS.get(name, (name, CONFIGS.get(name)))
         rig_path, overrides = table[source]
         rig = load_rig(rig_path, overrides=overrides)
         data, res = root / source, root / f"{name}-results"
