@@ -58,8 +58,34 @@ def render(rig: str | None, out: str, textures: str | None, variant: str | None,
     click.echo(f"pbrtex render: {n_img} images and {n_truth} truth maps written "
                f"({skipped} of {len(results)} jobs already complete) in {time.perf_counter() - t0:.1f} s; "
                f"manifest {manifest}")
+    click.echo(effects_line(manifest))
     for line in truth_error_lines(manifest):
         click.echo(line)
+
+
+def effects_line(manifest: str | Path) -> str:
+    """One line naming the capture effects of a render (its manifest's ``effects``)."""
+    from . import io
+
+    eff = io.read_json(manifest).get("effects") or {}
+    parts = []
+    if eff.get("sensor"):
+        parts.append("sensor")
+    sp = eff.get("specular")
+    if sp:
+        parts.append(f"specular ({sp['model']}, weight {sp['weight']:g}, GGX alpha {sp['roughness']:g}, "
+                     f"ior {sp['ior']:g}; truth/specular_*)")
+    ir = eff.get("interreflection")
+    if ir:
+        parts.append(f"inter-reflections (path, max_depth {ir['max_depth']}; truth/indirect_*)")
+    lamps = eff.get("finite_lamps")
+    if lamps:
+        parts.append(f"{lamps['kind']} lamps at distance {lamps['distance']:g} (truth/light_*)")
+    if eff.get("light_colours"):
+        parts.append("light colours")
+    if eff.get("flat_fields"):
+        parts.append("flat fields (flat/)")
+    return "capture effects: " + (", ".join(parts) if parts else "none (ideal Lambertian capture)")
 
 
 def truth_error_lines(manifest: str | Path) -> list[str]:

@@ -20,7 +20,17 @@ Scene model (DESIGN §2)
   (which the exact truth integrates; the ray-cast truth evaluates the texture
   at its hit points).
 * The light is a ``directional`` emitter of irradiance ``E`` whose direction is
-  :func:`pbrtex.conventions.mitsuba_direction` of the light vector ``L``.
+  :func:`pbrtex.conventions.mitsuba_direction` of the light vector ``L``, or a
+  ``point`` / ``spot`` lamp of intensity ``E·R²`` at ``R·L`` from the view
+  centre (:class:`Lamp`); its strength may be coloured per channel.
+* Capture effects (DESIGN §2), each off by default: a specular reflection
+  (:class:`Specular`: Lambertian body + GGX lobe, or Mitsuba's
+  ``roughplastic``), inter-reflections (``path``), finite lamps and light
+  colours.  :meth:`LoadedScene.render` also renders the parts of an image that
+  the effects' truth needs (its direct light, its specular reflection) from the
+  same samples, and :func:`load_flat_scene` the flat-field target.  BSDFs and
+  emitters are built by :func:`_bsdf_dict` and :func:`_emitter_dict`, for any
+  mesh.
 * The camera looks straight down −z at the view centre: ``perspective`` (the
   field of view is derived from the pixel footprint at ``z = 0`` and the camera
   distance) or ``orthographic`` (same footprint).  The film is an ``hdrfilm``

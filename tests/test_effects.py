@@ -200,6 +200,27 @@ def test_rig_without_effects_writes_what_it_wrote_before(tmp_path):
                    "flat_fields": False, "sensor": False}
 
 
+def test_cli_render_names_the_effects(fx):
+    from pbrtex.cli_render import effects_line
+
+    line = effects_line(fx / "manifest.json")
+    assert line.startswith("capture effects: specular (dichromatic, weight 1, GGX alpha 0.2")
+    assert "path, max_depth 3" in line and "point lamps at distance 3" in line and "flat fields" in line
+
+
+def test_flat_field_carries_the_sensor_vignetting_only():
+    from pbrtex import sensor
+    from pbrtex.rig import SensorModel
+
+    img = np.full((6, 8, 3), 0.5, np.float32)
+    assert RJ.flat_field(img) is not img and np.array_equal(RJ.flat_field(img), img)
+    noisy = SensorModel(gain=10.0, read_noise=3.0, bits=8)            # noise and quantisation: not applied
+    np.testing.assert_array_equal(RJ.flat_field(img, noisy), img)
+    vig = SensorModel(vignetting="radial", vignetting_corner=0.8)
+    np.testing.assert_allclose(RJ.flat_field(img, vig), img * sensor.vignetting_gain((6, 8), "radial", 0.8)[..., None],
+                               rtol=1e-6)
+
+
 def test_texture_catalogue_overrides_the_rig_specular(monkeypatch):
     from dataclasses import replace
 
@@ -470,3 +491,8 @@ def test_evaluation_of_finite_lamps_uses_their_flat_fields(fx):
     np.testing.assert_allclose(ctx.image("T1", "A", 55.0, 90.0), raw * s / G, rtol=2e-6)
     plain = Context(dataset=ds, config=evaluation.make_config({"flatfield": "none"}))
     np.testing.assert_allclose(plain.image("T1", "A", 55.0, 90.0), raw / np.array([1.2, 1.0, 0.8]), rtol=1e-12)
+    # per-light normalisation keeps each lamp's colour and strength: its mean gain over s
+    own = Context(dataset=ds, config=evaluation.make_config({"flatfield": "per-light"}))
+    np.testing.assert_allclose(own.light_colour("T1", "A", 55.0, 90.0), G.mean(axis=(0, 1)) / s, rtol=1e-9)
+    c90 = own.light_colour("T1", "A", 55.0, 90.0) / own.light_colour("T1", "A", 55.0, 0.0)
+    np.testing.assert_allclose(c90, np.array([1.2, 1.0, 0.8]) / np.array([1.1, 1.0, 0.9]), rtol=0.02)
