@@ -81,6 +81,7 @@ from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any, Sequence
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -137,9 +138,6 @@ _SLIVER = 1e-12
 _SNAP = 1e-9
 #: Triangles and pairs per vectorised batch (geometry), pieces and line tests per batch (lit maps): moderate
 #: sizes keep the temporaries in cache (measured: line tests 0.26 µs each in batches of 8192, 0.43 in 32768).
-_BATCH = 1 << 17
-_PIECES = 1 << 14
-_LINES = 1 << 13
 
 
 # --------------------------------------------------------------------------- mesh
@@ -240,12 +238,6 @@ class Mesh:
         return sum(wk[..., None] * ck for wk, ck in zip(w, corners))
 
 
-def _face_planes(P: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Upward normal (unnormalised, ``n_z > 0``) and offset ``N·X = k`` of each face ``(F, 3, 3)``."""
-    N = np.cross(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0])
-    return N, np.einsum("fk,fk->f", N, P[:, 0])
-
-
 # --------------------------------------------------------------------------- camera
 def project(view: Any, xyz: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Image-plane position ``(u, v)`` = (column, row), in pixels, of world points ``(..., 3)``.
@@ -264,95 +256,6 @@ def project(view: Any, xyz: NDArray[np.float64]) -> tuple[NDArray[np.float64], N
         k = view.camera_distance / ((view.camera_distance - xyz[..., 2]) * view.footprint)
     return (xyz[..., 0] - cx) * k + 0.5 * W, (cy - xyz[..., 1]) * k + 0.5 * H
 
-
-def _unproject(view: Any, u: NDArray[np.float64], v: NDArray[np.float64], N: NDArray[np.float64],
-               k: NDArray[np.float64]) -> NDArray[np.float64]:
-    """World point ``(..., 3)`` of the plane ``N·X = k`` seen at image position ``(u, v)``."""
-    return np.stack(_unproject_parts(view, u, v, N, k), axis=-1)
-
-
-def _unproject_parts(view: Any, u: NDArray[np.float64], v: NDArray[np.float64], N: NDArray[np.float64],
-                     k: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """:func:`_unproject` as the three coordinate arrays."""
-    H, W = view.image_size
-    cx, cy = view.centre
-    f = view.footprint
-    X = (u - 0.5 * W) * f
-    Y = (0.5 * H - v) * f
-    if view.camera == "orthographic":
-        x, y = cx + X, cy + Y
-        return x, y, (k - N[..., 0] * x - N[..., 1] * y) / N[..., 2]
-    d = view.camera_distance
-    dx, dy = X / d, Y / d
-    t = (k - N[..., 0] * cx - N[..., 1] * cy - N[..., 2] * d) / (N[..., 0] * dx + N[..., 1] * dy - N[..., 2])
-    return cx + t * dx, cy + t * dy, d - t
-
-
-# --------------------------------------------------------------------------- clipping
-def _bbox(tri: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Bounding box ``(lo, hi)``, each ``(n, 2)``, of triangles ``(n, 3, 2)``."""
-    return (np.minimum(np.minimum(tri[:, 0], tri[:, 1]), tri[:, 2]),
-            np.maximum(np.maximum(tri[:, 0], tri[:, 1]), tri[:, 2]))
-
-
-def _clip_halfplane(poly: NDArray[np.float64], cnt: NDArray[np.int64], axis: int, bound: NDArray[np.float64],
-                    keep_above: bool) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
-    """Sutherland–Hodgman step: keep ``poly[..., axis] ≥ bound`` (or ``≤``) of convex polygons ``(n, K, 2)``."""
-    n, K, _ = poly.shape
-    k = np.arange(K)
-    safe = np.maximum(cnt, 1)[:, None]
-    nxt = np.take_along_axis(poly, ((k[None, :] + 1) % safe)[..., None].repeat(2, axis=-1), axis=1)
-    sgn = 1.0 if keep_above else -1.0
-    dc = sgn * (poly[..., axis] - bound[:, None])
-    dn = sgn * (nxt[..., axis] - bound[:, None])
-    valid = k[None, :] < cnt[:, None]
-    inc, inn = dc >= 0, dn >= 0
-    cross = valid & (inc != inn)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        t = np.where(cross, dc / (dc - dn), 0.0)
-    inter = poly + t[..., None] * (nxt - poly)
-    inter[..., axis] = np.where(cross, bound[:, None], inter[..., axis])
-    cand = np.stack([poly, inter], axis=2).reshape(n, 2 * K, 2)          # slot 2k: vertex k, 2k+1: crossing
-    keep = np.stack([valid & inc, cross], axis=2).reshape(n, 2 * K)
-    new_cnt = keep.sum(axis=1)
-    pos = np.cumsum(keep, axis=1) - 1
-    out = np.zeros((n, K + 1, 2))
-    rows = np.broadcast_to(np.arange(n)[:, None], keep.shape)
-    out[rows[keep], pos[keep]] = cand[keep]
-    return out, new_cnt
-
-
-def _clip_to_pixels(tri: NDArray[np.float64], col: NDArray[np.int64], row: NDArray[np.int64],
-                    lo: NDArray[np.float64] | None = None, hi: NDArray[np.float64] | None = None
-                    ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
-    """Clip image triangles ``(n, 3, 2)`` to pixel squares ``[col, col+1] × [row, row+1]``: polygons ``(n, 7, 2)``.
-
-    Only the polygons whose triangle's bounding box crosses a clipping line go
-    through :func:`_clip_halfplane` for that line (a polygon inside the
-    triangle cannot cross a line its bounding box does not).
-    """
-    n = tri.shape[0]
-    poly = np.zeros((n, 7, 2))
-    poly[:, :3] = tri
-    cnt = np.full(n, 3, np.int64)
-    if lo is None or hi is None:
-        lo, hi = _bbox(tri)
-    width = 3
-    for axis, bound, above in ((0, col, True), (0, col + 1, False), (1, row, True), (1, row + 1, False)):
-        bound = bound.astype(np.float64)
-        cut = np.flatnonzero((lo[:, axis] < bound) & (hi[:, axis] > bound) if above else
-                             (hi[:, axis] > bound) & (lo[:, axis] < bound))
-        if above:
-            cnt[hi[:, axis] <= bound] = 0
-        else:
-            cnt[lo[:, axis] >= bound] = 0
-        cut = cut[cnt[cut] > 0]
-        if cut.size:
-            p2, c2 = _clip_halfplane(poly[cut, :width], cnt[cut], axis, bound[cut], above)
-            poly[cut, :width + 1] = p2
-            cnt[cut] = c2
-        width += 1
-    return poly, cnt
 
 
 # --------------------------------------------------------------------------- result
@@ -435,30 +338,27 @@ def footprint_truth(tile: Any, view: Any, lights: Sequence[Sequence[float]] | ND
     mesh = Mesh.from_tile(tile, mesh_region(view, tile, margin))
     H, W = view.image_size
     npix = H * W
-    vf = _view_faces(mesh, view)
-    lts = [_light(mesh, L, vf["block"]) for L in lights_a]
-    keep = np.zeros(2 * mesh.n_cells, bool)
-    for lt in lts:
-        keep |= lt.facing & ~lt.cert
-    geo = _geometry(mesh, view, vf, keep[vf["faces"]])
+    geo = _geometry(mesh, view)
     fold = geo["fold"]
-    maps, se = _maps_from_pieces(geo, npix, (H, W), irradiance)
+    maps, se = _maps_from_sums(geo["sums"], (H, W), irradiance)
     n_axis = fold_rays_per_axis(view.footprint, mesh.spacing, samples)
-    fold_lit = None
+    fold_hits = None
     if fold.any():
-        fmaps, fse, fold_lit = _fold_pixels(mesh, view, geo, lts, n_axis, irradiance, rng)
+        fmaps, fse, fold_hits = _fold_pixels(mesh, view, geo, n_axis, irradiance, rng)
         idx = np.flatnonzero(fold.ravel())
         for key in fmaps:
             _put(maps[key], idx, fmaps[key])
             _put(se[key], idx, fse[key])
-    lit = np.zeros((len(lts), H, W))
-    lit_se = np.zeros((len(lts), H, W))
+    lit = np.zeros((len(lights_a), H, W))
+    lit_se = np.zeros((len(lights_a), H, W))
     info_l = []
-    for li, lt in enumerate(lts):
+    for li, L in enumerate(lights_a):
+        lt = _light(mesh, L, geo["block"])
         est, err, inf = _lit_pieces(mesh, view, geo, lt, samples, rng, npix)
-        if fold_lit is not None:
-            est[fold.ravel()] = fold_lit[0][li]
-            err[fold.ravel()] = fold_lit[1][li]
+        if fold_hits is not None:
+            f_est, f_err = _fold_lit(mesh, lt, fold_hits)
+            est[fold.ravel()] = f_est
+            err[fold.ravel()] = f_err
         lit[li] = est.reshape(H, W)
         lit_se[li] = err.reshape(H, W)
         info_l.append(inf)
@@ -466,7 +366,7 @@ def footprint_truth(tile: Any, view: Any, lights: Sequence[Sequence[float]] | ND
     info = {"fold_pixels": int(fold.sum()), "fold_rays_per_pixel": 2 * n_axis * n_axis,
             "chords_per_pixel": samples, "camera": view.camera,
             "quadrature": "degree-2 Gauss (exact)" if view.camera == "orthographic" else "degree-5 Gauss",
-            "max_delta": float(vf["delta"].max()) if vf["delta"].size else 0.0, "pieces": int(geo["fi"].size),
+            "max_delta": geo["max_delta"], "pieces": int(geo["pf"].size),
             "uncertain_pieces": [i["uncertain_pieces"] for i in info_l],
             "chords": [i["chords"] for i in info_l]}
     return TruthResult({k: np.asarray(v, np.float32) for k, v in maps.items()},
@@ -485,243 +385,687 @@ def _put(dst: NDArray[np.float64], idx: NDArray[np.int64], val: NDArray[np.float
     flat[idx] = val
 
 
-# --------------------------------------------------------------------------- geometry pass
-def _view_faces(mesh: Mesh, view: Any) -> dict[str, Any]:
-    """Faces whose projection may meet the image: vertices, image triangles, planes, facing, depth spread."""
+def _view_args(view: Any) -> tuple[int, int, float, float, float, float, bool]:
+    """``(H, W, cx, cy, footprint, camera distance, perspective)`` for the kernels."""
     H, W = view.image_size
+    cx, cy = view.centre
+    return (int(H), int(W), float(cx), float(cy), float(view.footprint), float(view.camera_distance),
+            view.camera == "perspective")
+
+
+def _mesh_args(mesh: Mesh) -> tuple[int, int, int, int, float]:
+    """``(nc − 1, n_cells, i0, j0, spacing)`` for the kernels."""
+    return mesh.shape[1] - 1, mesh.n_cells, int(mesh.origin[0]), int(mesh.origin[1]), float(mesh.spacing)
+
+
+# --------------------------------------------------------------------------- geometry pass
+def _geometry(mesh: Mesh, view: Any) -> dict[str, Any]:
+    """Project the mesh, mark the fold pixels, clip every front face to its pixels and integrate the pieces.
+
+    Returns the per-pixel sums (``sums``, (H·W, 19): see :func:`_k_integrate`), the pieces
+    (``pf`` face, ``pp`` pixel, ``pa`` area), the front faces over fold pixels (``ff``, ``fpx``), the
+    fold mask, the projected vertices ``U``, ``V`` and the block of in-view cells.
+    """
+    H, W, cx, cy, fp, d, persp = _view_args(view)
+    nc1, ncell, i0, j0, s = _mesh_args(mesh)
     nr, nc = mesh.shape
     rr, cc = np.meshgrid(np.arange(nr), np.arange(nc), indexing="ij")
-    u, v = project(view, mesh._xyz(rr, cc))
+    U, V = project(view, mesh._xyz(rr, cc))
+    U, V = np.ascontiguousarray(U), np.ascontiguousarray(V)
     corners = lambda a: (a[:-1, :-1], a[:-1, 1:], a[1:, :-1], a[1:, 1:])  # noqa: E731
-    umin, umax = np.minimum.reduce(corners(u)), np.maximum.reduce(corners(u))
-    vmin, vmax = np.minimum.reduce(corners(v)), np.maximum.reduce(corners(v))
+    umin, umax = np.minimum.reduce(corners(U)), np.maximum.reduce(corners(U))
+    vmin, vmax = np.minimum.reduce(corners(V)), np.maximum.reduce(corners(V))
     inview = (umax > 0) & (umin < W) & (vmax > 0) & (vmin < H)
-    cells = np.flatnonzero(inview.ravel())
-    faces = np.concatenate([cells, cells + mesh.n_cells]).astype(np.int64)
-    P = mesh.face_vertices(faces)
-    uu, vv = project(view, P)
-    img = np.stack([uu, vv], axis=-1)
-    N, k = _face_planes(P)
-    # the v axis points down, so a triangle facing the camera is clockwise in the image
-    e1, e2 = img[:, 1] - img[:, 0], img[:, 2] - img[:, 0]
-    front = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0] < 0
-    if view.camera == "perspective":
-        w = view.camera_distance - P[..., 2]
-        wmin = np.minimum(np.minimum(w[:, 0], w[:, 1]), w[:, 2])
-        delta = (np.maximum(np.maximum(w[:, 0], w[:, 1]), w[:, 2]) - wmin) / wmin
-    else:
-        delta = np.zeros(faces.size)
-    s = mesh.spacing
-    cx, cy = view.centre
-    r_f, c_f, _ = mesh.face_cells(faces)
-    i0, j0 = mesh.origin
-    extra: dict[str, Any] = {"ox": cx / s - j0 - c_f, "oy": -cy / s - i0 - r_f, "spacing": s}
+    cells = np.flatnonzero(inview.ravel()).astype(np.int64)
     rows, cols = np.nonzero(inview)
     block = (int(rows.min()), int(rows.max()) + 1, int(cols.min()), int(cols.max()) + 1) if cells.size else (0, 1, 0, 1)
-    return {"faces": faces, "img": img, "N": N, "k": k, "front": front,
-            "delta": delta, "block": block,
-            "nhat": N / np.linalg.norm(N, axis=1, keepdims=True), **extra}
+    hgt = np.ascontiguousarray(mesh.height)
+    alb = np.ascontiguousarray(mesh.albedo)
+    n_back, n_front, dmax = _k_pairs(hgt, U, V, cells, nc1, ncell, i0, j0, s, H, W, persp, d)
+    fold = np.zeros(H * W, np.bool_)
+    if persp and n_back:
+        _k_fold_mark(hgt, U, V, cells, nc1, ncell, i0, j0, s, H, W, _SLIVER, fold)
+    top = int(math.ceil(math.log2(max(dmax, _DELTA_MAX) / _DELTA_MAX) - 1e-12)) if persp else 0
+    rules = [_composite(_RULE5 if persp else _RULE2, lv) if lv else (_RULE5 if persp else _RULE2)
+             for lv in range(top + 1)]
+    qmax = max(r[1].size for r in rules)
+    rule_b = np.zeros((top + 1, qmax, 3))
+    rule_w = np.zeros((top + 1, qmax))
+    rule_n = np.array([r[1].size for r in rules], np.int64)
+    for lv, (b, w) in enumerate(rules):
+        rule_b[lv, :b.shape[0]] = b
+        rule_w[lv, :w.size] = w
+    sums = np.zeros((H * W, 19))
+    pf = np.empty(n_front, np.int64)
+    pp = np.empty(n_front, np.int64)
+    pa = np.empty(n_front)
+    ff = np.empty(n_front, np.int64)
+    fpx = np.empty(n_front, np.int64)
+    npc, nfo = _k_integrate(hgt, alb, U, V, cells, nc1, ncell, i0, j0, s, H, W, cx, cy, fp, d, persp,
+                            rule_b, rule_w, rule_n, _DELTA_MAX, _SLIVER, fold, sums, pf, pp, pa, ff, fpx)
+    return {"sums": sums, "pf": pf[:npc].copy(), "pp": pp[:npc].copy(), "pa": pa[:npc].copy(),
+            "ff": ff[:nfo].copy(), "fpx": fpx[:nfo].copy(), "fold": fold.reshape(H, W), "U": U, "V": V,
+            "block": block, "max_delta": float(dmax)}
 
 
-def _pairs(vf: dict[str, Any], sel: NDArray[np.int64], shape: tuple[int, int]
-           ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
-    """(face, col, row) for every pixel of the image each face ``sel`` overlaps by its bounding box."""
+def _maps_from_sums(sums: NDArray[np.float64], shape: tuple[int, int], irradiance: float
+                    ) -> tuple[dict[str, NDArray[np.float64]], dict[str, NDArray[np.float64]]]:
+    """Per-pixel footprint means from the pieces' sums (fold pixels are filled in afterwards)."""
     H, W = shape
-    blo, bhi = _bbox(vf["img"][sel])
-    lo = np.floor(blo).astype(np.int64)
-    hi = np.floor(bhi).astype(np.int64)
-    c0, r0 = np.clip(lo[:, 0], 0, W - 1), np.clip(lo[:, 1], 0, H - 1)
-    c1, r1 = np.clip(hi[:, 0], 0, W - 1), np.clip(hi[:, 1], 0, H - 1)
-    ncol = np.maximum(c1 - c0 + 1, 0)
-    cnt = ncol * np.maximum(r1 - r0 + 1, 0)
-    rep = np.repeat(np.arange(sel.size), cnt)
-    within = np.arange(rep.size) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-    return sel[rep], c0[rep] + within % ncol[rep], r0[rep] + within // ncol[rep]
-
-
-def _face_batches(n: int, cost: NDArray[np.int64]) -> list[NDArray[np.int64]]:
-    """Consecutive index ranges of about ``_BATCH`` total cost."""
-    out = []
-    csum = np.cumsum(cost)
-    start = 0
-    while start < n:
-        stop = int(np.searchsorted(csum, (csum[start - 1] if start else 0) + _BATCH, side="right"))
-        stop = max(stop, start + 1)
-        out.append(np.arange(start, min(stop, n)))
-        start = stop
-    return out
-
-
-def _geometry(mesh: Mesh, view: Any, vf: dict[str, Any], keep: NDArray[np.bool_]) -> dict[str, Any]:
-    """Clip every face to the pixels it overlaps and integrate per piece (see :func:`footprint_truth`).
-
-    Back-facing faces (perspective) only mark fold pixels; front faces over
-    fold pixels are listed for :func:`_fold_pixels`; the other pieces are
-    integrated, and their image polygons kept where ``keep`` (faces that
-    some light may shadow).
-    """
-    H, W = view.image_size
-    img, N, k, front = vf["img"], vf["N"], vf["k"], vf["front"]
-    fold = np.zeros(H * W, bool)
-    if view.camera == "perspective":
-        back = np.flatnonzero(~front)
-        if back.size:
-            f, col, row = _pairs(vf, back, (H, W))
-            poly, nv = _clip_to_pixels(img[f], col, row)
-            fold[(row * W + col)[_polygon_area(poly, nv) > _SLIVER]] = True
-    fr = np.flatnonzero(front)
-    blo, bhi = _bbox(img[fr])
-    ext = np.ceil(bhi) - np.floor(blo) + 1
-    size = (ext[:, 0] * ext[:, 1]).astype(np.int64)
-    rule = _RULE2 if view.camera == "orthographic" else _RULE5
-    out: dict[str, list[NDArray[Any]]] = {key: [] for key in
-                                          ("fi", "pix", "area", "z", "rho", "poly", "nv", "whole", "has", "ffi",
-                                           "fpix")}
-    for b in _face_batches(fr.size, size):
-        f, col, row = _pairs(vf, fr[b], (H, W))
-        pix = row * W + col
-        infold = fold[pix]
-        out["ffi"].append(f[infold])
-        out["fpix"].append(pix[infold])
-        f, col, row, pix = f[~infold], col[~infold], row[~infold], pix[~infold]
-        lo, hi = _bbox(img[f])
-        poly, nv = _clip_to_pixels(img[f], col, row, lo, hi)
-        area, iz, irho = _integrate(mesh, view, vf, f, poly, nv, rule)
-        ok = area > _SLIVER
-        whole = (lo[:, 0] >= col) & (hi[:, 0] <= col + 1) & (lo[:, 1] >= row) & (hi[:, 1] <= row + 1)
-        out["fi"].append(f[ok])
-        out["pix"].append(pix[ok])
-        out["area"].append(area[ok])
-        out["z"].append(iz[ok])
-        out["rho"].append(irho[ok])
-        kp = ok & keep[f]
-        out["has"].append(kp[ok])
-        out["poly"].append(poly[kp])
-        out["nv"].append(nv[kp])
-        out["whole"].append(whole[kp])
-    cat = {key: np.concatenate(v) for key, v in out.items()}
-    has = cat.pop("has").astype(bool)
-    poly_of = np.full(has.size, -1, np.int64)
-    poly_of[has] = np.arange(int(has.sum()))
-    cat["den"] = np.bincount(cat["pix"].astype(np.int64), weights=cat["area"], minlength=H * W)
-    cat["piece_faces"] = vf["faces"][cat["fi"].astype(np.int64)]
-    return {**vf, **cat, "fi": cat["fi"].astype(np.int64), "pix": cat["pix"].astype(np.int64),
-            "ffi": cat["ffi"].astype(np.int64), "fpix": cat["fpix"].astype(np.int64), "poly_of": poly_of,
-            "fold": fold.reshape(H, W)}
-
-
-def _polygon_area(poly: NDArray[np.float64], nv: NDArray[np.int64]) -> NDArray[np.float64]:
-    """Area of convex polygons ``(n, K, 2)`` with ``nv`` vertices (shoelace)."""
-    K = poly.shape[1]
-    j = np.arange(K)
-    nxt = np.take_along_axis(poly, ((j[None, :] + 1) % np.maximum(nv, 1)[:, None])[..., None].repeat(2, -1), axis=1)
-    cross = poly[..., 0] * nxt[..., 1] - poly[..., 1] * nxt[..., 0]
-    return 0.5 * np.abs(np.where(j[None, :] < nv[:, None], cross, 0.0).sum(axis=1))
-
-
-def _integrate(mesh: Mesh, view: Any, vf: dict[str, Any], f: NDArray[np.int64], poly: NDArray[np.float64],
-               nv: NDArray[np.int64],
-               rule: tuple[NDArray[np.float64], NDArray[np.float64]]
-               ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """Area, ∫z and ∫ρ (3) over clipped polygons of view faces ``f`` (image-plane measure).
-
-    Fan triangles and a Gauss rule integrate ``z`` and the in-cell coordinates
-    ``α, β, αβ`` (ρ is bilinear: ``ρ = ρ00 + α(ρ01 − ρ00) + β(ρ10 − ρ00) + αβ(ρ00 − ρ01 − ρ10 + ρ11)``).
-    """
-    H, W = view.image_size
-    fp = view.footprint
-    n = poly.shape[0]
-    mom = np.zeros((5, n))                                  # ∫1, ∫z, ∫α, ∫β, ∫αβ
-    persp = view.camera == "perspective"
-    s = vf["spacing"]
-    # per polygon vertex: X, Y (world offsets at unit depth ratio) and the denominator D (perspective)
-    Xv = (poly[..., 0] - 0.5 * W) * fp
-    Yv = (0.5 * H - poly[..., 1]) * fp
-    N, k = vf["N"][f], vf["k"][f]
-    cx, cy = view.centre
-    if persp:
-        # t = d − z = ta/(tb + tc·u + td·v) on the face's plane
-        d = view.camera_distance
-        ta = k - (N[:, 0] * cx + N[:, 1] * cy + N[:, 2] * d)
-        tb = (-N[:, 0] * W + N[:, 1] * H) * fp / (2 * d) - N[:, 2]
-        tc, td = N[:, 0] * fp / d, -N[:, 1] * fp / d
-        Dv = tb[:, None] + tc[:, None] * poly[..., 0] + td[:, None] * poly[..., 1]
-    else:
-        # z = z0 + zx·X + zy·Y
-        z0, zx, zy = (k - N[:, 0] * cx - N[:, 1] * cy) / N[:, 2], -N[:, 0] / N[:, 2], -N[:, 1] / N[:, 2]
-    ox, oy = vf["ox"][f], vf["oy"][f]
-    # subdivision level of each piece's fan triangles (perspective: from its face's depth spread δ)
-    level = np.zeros(n, np.int64)
-    if persp:
-        dl = vf["delta"][f]
-        level = np.ceil(np.log2(np.maximum(dl, _DELTA_MAX) / _DELTA_MAX) - 1e-12).astype(np.int64)
-    groups = [(j, lv) for j in range(1, poly.shape[1] - 1) for lv in range(int(level.max()) + 1 if n else 1)]
-    for j, lv in groups:
-        sel = np.flatnonzero((nv > j + 1) & (level == lv))
-        if sel.size == 0:
-            continue
-        bary, wts = _composite(rule, lv) if lv else rule
-        bt = np.ascontiguousarray(bary.T)                   # (3, q)
-        cols = [0, j, j + 1]
-        a, b, c = poly[sel, 0], poly[sel, j], poly[sel, j + 1]
-        ar = 0.5 * np.abs((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
-        # (m, q) values at the rule's points (einsum: OpenBLAS threads make such tiny products slow)
-        X = np.einsum("mk,kq->mq", Xv[sel][:, cols], bt)
-        Y = np.einsum("mk,kq->mq", Yv[sel][:, cols], bt)
-        if persp:
-            t = ta[sel, None] / np.einsum("mk,kq->mq", Dv[sel][:, cols], bt)       # d − z
-            z = d - t
-            al = ox[sel, None] + t * X / (d * s)
-            be = oy[sel, None] - t * Y / (d * s)
-        else:
-            z = z0[sel, None] + zx[sel, None] * X + zy[sel, None] * Y
-            al = ox[sel, None] + X / s
-            be = oy[sel, None] - Y / s
-        mom[0, sel] += ar
-        mom[1, sel] += ar * np.einsum("mq,q->m", z, wts)
-        mom[2, sel] += ar * np.einsum("mq,q->m", al, wts)
-        mom[3, sel] += ar * np.einsum("mq,q->m", be, wts)
-        mom[4, sel] += ar * np.einsum("mq,q->m", al * be, wts)
-    r_f, c_f, _ = mesh.face_cells(vf["faces"][f])
-    al = mesh.albedo
-    r00, r01, r10, r11 = al[r_f, c_f], al[r_f, c_f + 1], al[r_f + 1, c_f], al[r_f + 1, c_f + 1]
-    rc = np.stack([r00, r01 - r00, r10 - r00, r00 - r01 - r10 + r11], axis=1)   # (n, 4, 3)
-    irho = (mom[0, :, None] * rc[:, 0] + mom[2, :, None] * rc[:, 1] + mom[3, :, None] * rc[:, 2]
-            + mom[4, :, None] * rc[:, 3])
-    return mom[0], mom[1], irho
-
-
-def _maps_from_pieces(geo: dict[str, Any], npix: int, shape: tuple[int, int], irradiance: float
-                      ) -> tuple[dict[str, NDArray[np.float64]], dict[str, NDArray[np.float64]]]:
-    """Per-pixel footprint means from the clipped pieces (fold pixels are filled in afterwards)."""
-    H, W = shape
-    fi, pix, area = geo["fi"], geo["pix"], geo["area"]
-    nhat = geo["nhat"][fi]
-    N = geo["N"][fi]
-    p, q = -N[:, 0] / N[:, 2], -N[:, 1] / N[:, 2]
-
-    def acc(w: NDArray[np.float64]) -> NDArray[np.float64]:
-        return np.bincount(pix, weights=w, minlength=npix)
-
-    a = acc(area)
+    a = sums[:, 0]
     den = np.where(a > 0, a, 1.0)
-    nsum = np.stack([acc(area * nhat[:, j]) for j in range(3)], axis=-1)
+    nsum = sums[:, 4:7]
     nlen = np.linalg.norm(nsum, axis=-1, keepdims=True)
-    rho = geo["rho"]
     e = irradiance / math.pi
     maps = {
-        "height": (acc(geo["z"]) / den).reshape(H, W),
-        "p": (acc(area * p) / den).reshape(H, W),
-        "q": (acc(area * q) / den).reshape(H, W),
+        "height": (sums[:, 1] / den).reshape(H, W),
+        "p": (sums[:, 2] / den).reshape(H, W),
+        "q": (sums[:, 3] / den).reshape(H, W),
         "normal": (nsum / np.where(nlen > 0, nlen, 1.0)).reshape(H, W, 3),
-        "albedo": (np.stack([acc(rho[:, c]) for c in range(3)], -1) / den[:, None]).reshape(H, W, 3),
-        "rho_normal": (e * np.stack([np.stack([acc(rho[:, c] * nhat[:, j]) for j in range(3)], -1)
-                                     for c in range(3)], -2) / den[:, None, None]).reshape(H, W, 3, 3),
+        "albedo": (sums[:, 7:10] / den[:, None]).reshape(H, W, 3),
+        "rho_normal": (e * sums[:, 10:19].reshape(-1, 3, 3) / den[:, None, None]).reshape(H, W, 3, 3),
         "hit": a.reshape(H, W),
     }
     se = {key: np.zeros(val.shape) for key, val in maps.items()}
     se["normal"] = np.zeros((H, W))
     return maps, se
+
+
+# --------------------------------------------------------------------------- compiled kernels
+# The per-triangle and per-chord work runs in numba-compiled loops over the same formulas the
+# module notes state (float64, no fast-math, so every operation rounds as in numpy); nothing
+# is kept per triangle but the pieces' (face, pixel, area).  Sums run in a fixed order (faces
+# in order, pixels row-major in each face's box, a pixel's rays in order), so the maps are
+# deterministic.
+_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+
+
+@_jit
+def _k_face(hgt: Any, U: Any, V: Any, cells: Any, nview: int, idx: int, nc1: int, ncell: int, i0: int, j0: int,
+            s: float, P: Any, T: Any) -> tuple[int, int, int, bool]:
+    """View face ``idx`` (lower faces of ``cells`` first, then the upper ones): world vertices ``P`` (3, 3) and
+    image vertices ``T`` (3, 2) filled in; returns (face id, cell row, cell column, upper)."""
+    upper = idx >= nview
+    cell = cells[idx - nview] if upper else cells[idx]
+    r, c = cell // nc1, cell % nc1
+    if upper:          # (r, c), (r+1, c+1), (r, c+1)
+        rr0, cc0, rr1, cc1, rr2, cc2 = r, c, r + 1, c + 1, r, c + 1
+    else:              # (r, c), (r+1, c), (r+1, c+1)
+        rr0, cc0, rr1, cc1, rr2, cc2 = r, c, r + 1, c, r + 1, c + 1
+    for k, (rk, ck) in enumerate(((rr0, cc0), (rr1, cc1), (rr2, cc2))):
+        P[k, 0] = (j0 + ck) * s
+        P[k, 1] = -(i0 + rk) * s
+        P[k, 2] = hgt[rk, ck]
+        T[k, 0] = U[rk, ck]
+        T[k, 1] = V[rk, ck]
+    return (cell + ncell if upper else cell), r, c, upper
+
+
+@_jit
+def _k_plane(P: Any) -> tuple[float, float, float, float]:
+    """Upward normal ``N`` (unnormalised) and offset ``k = N·P₀`` of a face ``P`` (3, 3)."""
+    ax, ay, az = P[1, 0] - P[0, 0], P[1, 1] - P[0, 1], P[1, 2] - P[0, 2]
+    bx, by, bz = P[2, 0] - P[0, 0], P[2, 1] - P[0, 1], P[2, 2] - P[0, 2]
+    n0 = ay * bz - az * by
+    n1 = az * bx - ax * bz
+    n2 = ax * by - ay * bx
+    return n0, n1, n2, n0 * P[0, 0] + n1 * P[0, 1] + n2 * P[0, 2]
+
+
+@_jit
+def _k_box(T: Any) -> tuple[float, float, float, float]:
+    """Bounding box ``(u_lo, u_hi, v_lo, v_hi)`` of an image triangle ``T`` (3, 2)."""
+    return (min(min(T[0, 0], T[1, 0]), T[2, 0]), max(max(T[0, 0], T[1, 0]), T[2, 0]),
+            min(min(T[0, 1], T[1, 1]), T[2, 1]), max(max(T[0, 1], T[1, 1]), T[2, 1]))
+
+
+@_jit
+def _k_pixel_range(lo: float, hi: float, n: int) -> tuple[int, int]:
+    """First and last pixel index (clipped to ``[0, n−1]``) of a box side."""
+    a, b = int(math.floor(lo)), int(math.floor(hi))
+    return min(max(a, 0), n - 1), min(max(b, 0), n - 1)
+
+
+@_jit
+def _k_clip_half(px: Any, py: Any, n: int, axis: int, bound: float, above: bool, qx: Any, qy: Any) -> int:
+    """Sutherland–Hodgman step: keep the part of polygon ``(px, py)[:n]`` with coordinate ``axis`` ≥ ``bound``
+    (``above``) or ≤; the result, written back into ``px, py``, has the returned vertex count."""
+    sgn = 1.0 if above else -1.0
+    m = 0
+    for k in range(n):
+        k1 = k + 1 if k + 1 < n else 0
+        dc = sgn * ((px[k] if axis == 0 else py[k]) - bound)
+        dn = sgn * ((px[k1] if axis == 0 else py[k1]) - bound)
+        inc, inn = dc >= 0, dn >= 0
+        if inc:
+            qx[m], qy[m] = px[k], py[k]
+            m += 1
+        if inc != inn:
+            t = dc / (dc - dn)
+            ix = px[k] + t * (px[k1] - px[k])
+            iy = py[k] + t * (py[k1] - py[k])
+            if axis == 0:
+                ix = bound
+            else:
+                iy = bound
+            qx[m], qy[m] = ix, iy
+            m += 1
+    for k in range(m):
+        px[k], py[k] = qx[k], qy[k]
+    return m
+
+
+@_jit
+def _k_clip_pixel(T: Any, box: tuple[float, float, float, float], col: int, row: int, px: Any, py: Any, qx: Any,
+                  qy: Any) -> int:
+    """Image triangle ``T`` clipped to pixel ``[col, col+1] × [row, row+1]``: polygon in ``px, py``, vertex count.
+
+    Only the lines the triangle's box crosses clip (a polygon inside the triangle cannot cross a line its box
+    does not); a box on the far side of a line gives 0.
+    """
+    for k in range(3):
+        px[k], py[k] = T[k, 0], T[k, 1]
+    n = 3
+    for step in range(4):
+        axis = step // 2
+        above = step % 2 == 0
+        bound = float((col if axis == 0 else row) + (0 if above else 1))
+        lo, hi = (box[0], box[1]) if axis == 0 else (box[2], box[3])
+        if above and hi <= bound or not above and lo >= bound:
+            return 0
+        if lo < bound < hi:
+            n = _k_clip_half(px, py, n, axis, bound, above, qx, qy)
+    return n
+
+
+@_jit
+def _k_polygon_area(px: Any, py: Any, n: int) -> float:
+    """Area of a convex polygon (shoelace)."""
+    acc = 0.0
+    for j in range(n):
+        j1 = j + 1 if j + 1 < n else 0
+        acc += px[j] * py[j1] - py[j] * px[j1]
+    return 0.5 * abs(acc)
+
+
+@_jit
+def _k_pairs(hgt: Any, U: Any, V: Any, cells: Any, nc1: int, ncell: int, i0: int, j0: int, s: float, H: int,
+             W: int, persp: bool, d: float) -> tuple[int, int, float]:
+    """Counts of the geometry pass: (face, pixel) box pairs of the back faces and of the front faces, and the
+    largest depth spread δ of the view faces."""
+    P = np.empty((3, 3))
+    T = np.empty((3, 2))
+    nview = cells.size
+    nb = nf = 0
+    dmax = 0.0
+    for idx in range(2 * nview):
+        _k_face(hgt, U, V, cells, nview, idx, nc1, ncell, i0, j0, s, P, T)
+        box = _k_box(T)
+        a0, a1 = _k_pixel_range(box[0], box[1], W)
+        b0, b1 = _k_pixel_range(box[2], box[3], H)
+        cnt = max(a1 - a0 + 1, 0) * max(b1 - b0 + 1, 0)
+        e1u, e1v = T[1, 0] - T[0, 0], T[1, 1] - T[0, 1]
+        e2u, e2v = T[2, 0] - T[0, 0], T[2, 1] - T[0, 1]
+        if e1u * e2v - e1v * e2u < 0:       # clockwise in the image (v points down): faces the camera
+            nf += cnt
+        else:
+            nb += cnt
+        if persp:
+            w0, w1, w2 = d - P[0, 2], d - P[1, 2], d - P[2, 2]
+            wmin = min(min(w0, w1), w2)
+            dmax = max(dmax, (max(max(w0, w1), w2) - wmin) / wmin)
+    return nb, nf, dmax
+
+
+@_jit
+def _k_fold_mark(hgt: Any, U: Any, V: Any, cells: Any, nc1: int, ncell: int, i0: int, j0: int, s: float, H: int,
+                 W: int, sliver: float, fold: Any) -> None:
+    """Mark the pixels into which a back-facing face projects (clipped area above ``sliver``)."""
+    P = np.empty((3, 3))
+    T = np.empty((3, 2))
+    px, py, qx, qy = np.empty(8), np.empty(8), np.empty(8), np.empty(8)
+    nview = cells.size
+    for idx in range(2 * nview):
+        _k_face(hgt, U, V, cells, nview, idx, nc1, ncell, i0, j0, s, P, T)
+        e1u, e1v = T[1, 0] - T[0, 0], T[1, 1] - T[0, 1]
+        e2u, e2v = T[2, 0] - T[0, 0], T[2, 1] - T[0, 1]
+        if e1u * e2v - e1v * e2u < 0:
+            continue
+        box = _k_box(T)
+        a0, a1 = _k_pixel_range(box[0], box[1], W)
+        b0, b1 = _k_pixel_range(box[2], box[3], H)
+        for row in range(b0, b1 + 1):
+            for col in range(a0, a1 + 1):
+                if fold[row * W + col]:
+                    continue
+                n = _k_clip_pixel(T, box, col, row, px, py, qx, qy)
+                if n and _k_polygon_area(px, py, n) > sliver:
+                    fold[row * W + col] = True
+
+
+@_jit
+def _k_integrate(hgt: Any, alb: Any, U: Any, V: Any, cells: Any, nc1: int, ncell: int, i0: int, j0: int, s: float,
+                 H: int, W: int, cx: float, cy: float, fp: float, d: float, persp: bool, rule_b: Any, rule_w: Any,
+                 rule_n: Any, dlt_max: float, sliver: float, fold: Any, sums: Any, pf: Any, pp: Any, pa: Any,
+                 ff: Any, fpx: Any) -> tuple[int, int]:
+    """Clip every front face to the pixels its box overlaps and integrate the pieces (see
+    :func:`footprint_truth`): per-pixel sums ``sums`` (npix, 19) — area, ∫z, area·p, area·q, area·n̂ (3),
+    ∫ρ (3), ∫ρ_c·n̂ (9) —, the pieces' (face, pixel, area) in ``pf, pp, pa``, and the (face, pixel) pairs
+    over fold pixels in ``ff, fpx`` (not integrated).  Returns the two counts.
+    """
+    P = np.empty((3, 3))
+    T = np.empty((3, 2))
+    px, py, qx, qy = np.empty(8), np.empty(8), np.empty(8), np.empty(8)
+    Xv, Yv, Dv = np.empty(8), np.empty(8), np.empty(8)
+    nview = cells.size
+    npc = nfo = 0
+    for idx in range(2 * nview):
+        face, r, c, upper = _k_face(hgt, U, V, cells, nview, idx, nc1, ncell, i0, j0, s, P, T)
+        e1u, e1v = T[1, 0] - T[0, 0], T[1, 1] - T[0, 1]
+        e2u, e2v = T[2, 0] - T[0, 0], T[2, 1] - T[0, 1]
+        if not e1u * e2v - e1v * e2u < 0:
+            continue
+        box = _k_box(T)
+        a0, a1 = _k_pixel_range(box[0], box[1], W)
+        b0, b1 = _k_pixel_range(box[2], box[3], H)
+        n0, n1, n2, kk = _k_plane(P)
+        nlen = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+        h0, h1, h2 = n0 / nlen, n1 / nlen, n2 / nlen
+        p, q = -n0 / n2, -n1 / n2
+        ox = cx / s - j0 - c
+        oy = -cy / s - i0 - r
+        level = 0
+        if persp:
+            ta = kk - (n0 * cx + n1 * cy + n2 * d)
+            tb = (-n0 * W + n1 * H) * fp / (2 * d) - n2
+            tc, td = n0 * fp / d, -n1 * fp / d
+            w0, w1, w2 = d - P[0, 2], d - P[1, 2], d - P[2, 2]
+            wmin = min(min(w0, w1), w2)
+            dl = (max(max(w0, w1), w2) - wmin) / wmin
+            level = int(math.ceil(math.log2(max(dl, dlt_max) / dlt_max) - 1e-12))
+        else:
+            ta = tb = tc = td = 0.0
+        z0, zx, zy = (kk - n0 * cx - n1 * cy) / n2, -n0 / n2, -n1 / n2
+        nq = rule_n[level]
+        # albedo of the cell: ρ = ρ00 + α(ρ01 − ρ00) + β(ρ10 − ρ00) + αβ(ρ00 − ρ01 − ρ10 + ρ11)
+        for row in range(b0, b1 + 1):
+            for col in range(a0, a1 + 1):
+                pix = row * W + col
+                if fold[pix]:
+                    ff[nfo], fpx[nfo] = face, pix
+                    nfo += 1
+                    continue
+                n = _k_clip_pixel(T, box, col, row, px, py, qx, qy)
+                if n < 3:
+                    continue
+                for v in range(n):
+                    Xv[v] = (px[v] - 0.5 * W) * fp
+                    Yv[v] = (0.5 * H - py[v]) * fp
+                    Dv[v] = tb + tc * px[v] + td * py[v]
+                m0 = m1 = m2 = m3 = m4 = 0.0
+                for j in range(1, n - 1):
+                    ar = 0.5 * abs((px[j] - px[0]) * (py[j + 1] - py[0]) - (py[j] - py[0]) * (px[j + 1] - px[0]))
+                    sz = sa = sb = sab = 0.0
+                    for iq in range(nq):
+                        w_a, w_b, w_c = rule_b[level, iq, 0], rule_b[level, iq, 1], rule_b[level, iq, 2]
+                        X = Xv[0] * w_a + Xv[j] * w_b + Xv[j + 1] * w_c
+                        Y = Yv[0] * w_a + Yv[j] * w_b + Yv[j + 1] * w_c
+                        if persp:
+                            t = ta / (Dv[0] * w_a + Dv[j] * w_b + Dv[j + 1] * w_c)        # d − z
+                            z = d - t
+                            al = ox + t * X / (d * s)
+                            be = oy - t * Y / (d * s)
+                        else:
+                            z = z0 + zx * X + zy * Y
+                            al = ox + X / s
+                            be = oy - Y / s
+                        wq = rule_w[level, iq]
+                        sz += z * wq
+                        sa += al * wq
+                        sb += be * wq
+                        sab += al * be * wq
+                    m0 += ar
+                    m1 += ar * sz
+                    m2 += ar * sa
+                    m3 += ar * sb
+                    m4 += ar * sab
+                if not m0 > sliver:
+                    continue
+                acc = sums[pix]
+                acc[0] += m0
+                acc[1] += m1
+                acc[2] += m0 * p
+                acc[3] += m0 * q
+                acc[4] += m0 * h0
+                acc[5] += m0 * h1
+                acc[6] += m0 * h2
+                for ch in range(3):
+                    r00, r01 = alb[r, c, ch], alb[r, c + 1, ch]
+                    r10, r11 = alb[r + 1, c, ch], alb[r + 1, c + 1, ch]
+                    rho = m0 * r00 + m2 * (r01 - r00) + m3 * (r10 - r00) + m4 * (r00 - r01 - r10 + r11)
+                    acc[7 + ch] += rho
+                    acc[10 + 3 * ch] += rho * h0
+                    acc[11 + 3 * ch] += rho * h1
+                    acc[12 + 3 * ch] += rho * h2
+                pf[npc], pp[npc], pa[npc] = face, pix, m0
+                npc += 1
+    return npc, nfo
+
+
+@_jit
+def _k_line_max_phi(hf: Any, nr: int, nc: int, i0: int, j0: int, s: float, x0: float, y0: float, e0: float,
+                    e1: float, tan_e: float, reach: float, stop: float) -> float:
+    """Maximum of ``φ`` on the mesh along ``X₀ + rℓ``, ``0 < r ≤ reach`` (:func:`line_max_phi`), or a value
+    above ``stop`` as soon as one is found (−inf if the line crosses no edge)."""
+    X0, Y0 = x0 / s - j0, -y0 / s - i0
+    dX, dY = e0 / s, -e1 / s
+    base = (x0 * e0 + y0 * e1) * tan_e
+    out = -np.inf
+    for kind in range(3):
+        if kind == 0:
+            g0, rate = X0, dX
+        elif kind == 1:
+            g0, rate = Y0, dY
+        else:
+            g0, rate = X0 - Y0, dX - dY
+        if abs(rate) < 1e-12:
+            continue
+        sgn = 1.0 if rate > 0 else -1.0
+        first = math.floor(g0) + 1 if rate > 0 else math.ceil(g0) - 1
+        k = 0
+        while True:
+            gm = first + sgn * k
+            k += 1
+            r = (gm - g0) / rate
+            if r > reach:
+                break
+            if not r > 0:
+                continue
+            if kind == 0:          # X = c: edge (Y, c)–(Y+1, c)
+                cf = gm
+                Y = Y0 + r * dY
+                rf = math.floor(Y)
+                t = Y - rf
+                step, rows_max, cols_max = nc, nr - 1, nc
+            elif kind == 1:        # Y = row: edge (row, X)–(row, X+1)
+                rf = gm
+                Xc = X0 + r * dX
+                cf = math.floor(Xc)
+                t = Xc - cf
+                step, rows_max, cols_max = 1, nr, nc - 1
+            else:                  # X − Y = k: edge (c − k, c)–(c − k + 1, c + 1)
+                Xc = X0 + r * dX
+                cf = math.floor(Xc)
+                t = Xc - cf
+                rf = cf - gm
+                step, rows_max, cols_max = nc + 1, nr - 1, nc - 1
+            ri, ci = int(rf), int(cf)
+            if ri < 0 or ri >= rows_max or ci < 0 or ci >= cols_max:
+                continue
+            i = ri * nc + ci
+            val = hf[i]
+            val += t * (hf[i + step] - val)
+            val -= r * tan_e
+            if val > out:
+                out = val
+                if out - base > stop:
+                    return out - base
+    return out - base
+
+
+@_jit
+def _k_line_span(pa: Any, pb: Any, n: int, b: float) -> tuple[float, float]:
+    """``[a_min, a_max]`` of the line ``b = const`` inside a convex polygon with vertex coordinates ``(a, b)``."""
+    lo, hi = np.inf, -np.inf
+    for i in range(n):
+        i1 = i + 1 if i + 1 < n else 0
+        db = pb[i1] - pb[i]
+        t = (b - pb[i]) / db
+        if db != 0 and t >= 0 and t <= 1:
+            a = pa[i] + t * (pa[i1] - pa[i])
+            lo = min(lo, a)
+            hi = max(hi, a)
+    return lo, hi
+
+
+@_jit
+def _k_lit(hgt: Any, U: Any, V: Any, nc1: int, ncell: int, i0: int, j0: int, s: float, H: int, W: int, cx: float,
+           cy: float, fp: float, d: float, persp: bool, pf: Any, pp: Any, pa: Any, facing: Any, cert: Any,
+           rise: Any, hahead: Any, br0: int, bc0: int, e0: float, e1: float, tan_e: float, pitch: float,
+           rng: Any, snap: float, out: Any) -> tuple[int, int]:
+    """Shadowed area per pixel ``out`` (3, npix) of one light — pooled, even and odd chords — from the pieces
+    not certified lit: the whole piece if it faces away, else ``1 − lit fraction`` of its chords
+    (:func:`footprint_truth`).  Returns (uncertain pieces, chords)."""
+    nr, nc = hgt.shape
+    hf = hgt.ravel()
+    P = np.empty((3, 3))
+    T = np.empty((3, 2))
+    px, py, qx, qy = np.empty(8), np.empty(8), np.empty(8), np.empty(8)
+    ua, ub = np.empty(8), np.empty(8)          # polygon vertices on the face, along ℓ and across
+    fa, fb = np.empty(3), np.empty(3)          # face vertices along ℓ and across
+    q0, q1 = -e1, e0                           # perp
+    n_unc = n_ch = 0
+    for ip in range(pf.size):
+        face = pf[ip]
+        if cert[face]:
+            continue
+        pix = pp[ip]
+        area = pa[ip]
+        if not facing[face]:
+            out[0, pix] += area
+            out[1, pix] += area
+            out[2, pix] += area
+            continue
+        n_unc += 1
+        upper = face >= ncell
+        cell = face - ncell if upper else face
+        r, c = cell // nc1, cell % nc1
+        if upper:
+            rr = (r, r + 1, r)
+            cc = (c, c + 1, c + 1)
+        else:
+            rr = (r, r + 1, r + 1)
+            cc = (c, c, c + 1)
+        for k in range(3):
+            P[k, 0] = (j0 + cc[k]) * s
+            P[k, 1] = -(i0 + rr[k]) * s
+            P[k, 2] = hgt[rr[k], cc[k]]
+            T[k, 0] = U[rr[k], cc[k]]
+            T[k, 1] = V[rr[k], cc[k]]
+            fa[k] = P[k, 0] * e0 + P[k, 1] * e1
+            fb[k] = P[k, 0] * q0 + P[k, 1] * q1
+        n0, n1, n2, kk = _k_plane(P)
+        col, row = pix % W, pix // W
+        box = _k_box(T)
+        whole = box[0] >= col and box[1] <= col + 1 and box[2] >= row and box[3] <= row + 1
+        bmin, bmax = min(min(fb[0], fb[1]), fb[2]), max(max(fb[0], fb[1]), fb[2])
+        nv = 3
+        if not whole:
+            nv = _k_clip_pixel(T, box, col, row, px, py, qx, qy)
+            bmin, bmax = np.inf, -np.inf
+            for v in range(nv):
+                X = (px[v] - 0.5 * W) * fp
+                Y = (0.5 * H - py[v]) * fp
+                if persp:
+                    dx, dy = X / d, Y / d
+                    t = (kk - n0 * cx - n1 * cy - n2 * d) / (n0 * dx + n1 * dy - n2)
+                    x, y = cx + t * dx, cy + t * dy
+                else:
+                    x, y = cx + X, cy + Y
+                ua[v] = x * e0 + y * e1
+                ub[v] = x * q0 + y * q1
+                bmin = min(bmin, ub[v])
+                bmax = max(bmax, ub[v])
+        m = 2 * max(1, int(math.ceil((bmax - bmin) / pitch - 1e-9)))
+        # along the chord's line z is linear in a: z = zc0 + zc1·a
+        zc1 = -(n0 * e0 + n1 * e1) / n2
+        rise_c = rise[r - br0, c - bc0]
+        ahead_c = hahead[r - br0, c - bc0]
+        tp = np.zeros(3)
+        lp = np.zeros(3)
+        for kc in range(m):
+            b = bmin + (kc + rng.random()) * (bmax - bmin) / m
+            f_in, a1 = _k_line_span(fa, fb, 3, b)
+            if whole:
+                a_in, a_out = f_in, a1
+            else:
+                a_in, a_out = _k_line_span(ua, ub, nv, b)
+            n_ch += 1
+            if not (np.isfinite(a_in) and np.isfinite(a_out) and np.isfinite(a1) and a_out > a_in):
+                continue
+            zc0 = (kk - b * (n0 * q0 + n1 * q1)) / n2
+            z_in, z_out, z1 = zc0 + zc1 * a_in, zc0 + zc1 * a_out, zc0 + zc1 * a1
+            phi_in, phi_out, phi1 = z_in - a_in * tan_e, z_out - a_out * tan_e, z1 - a1 * tan_e
+            S = phi1
+            if not phi1 >= rise_c:
+                reach = max((ahead_c - z1) / tan_e, 0.0) + 1e-12
+                S = max(S, _k_line_max_phi(hf, nr, nc, i0, j0, s, a1 * e0 + b * q0, a1 * e1 + b * q1, e0, e1,
+                                           tan_e, reach, max(phi_in, phi_out)))
+            dphi = phi_in - phi_out
+            if dphi > 0:
+                frac = (phi_in - S) / dphi
+            else:
+                frac = 1.0 if phi_out >= S else 0.0
+            frac = min(max(frac, 0.0), 1.0)
+            if frac > 1 - snap:
+                frac = 1.0
+            elif frac < snap:
+                frac = 0.0
+            a_star = a_in + frac * (a_out - a_in)
+            if persp:
+                w_in, w_out, w_star = d - z_in, d - z_out, d - (zc0 + zc1 * a_star)
+                t_ = (a_out - a_in) * (w_in + w_out) / (2.0 * w_in * w_in * w_out * w_out)
+                l_ = (a_star - a_in) * (w_in + w_star) / (2.0 * w_in * w_in * w_star * w_star)
+            else:
+                t_, l_ = a_out - a_in, a_star - a_in
+            lit = t_ if frac == 1.0 else (0.0 if frac == 0.0 else l_)
+            tp[0] += t_
+            lp[0] += lit
+            tp[1 + kc % 2] += t_
+            lp[1 + kc % 2] += lit
+        for k in range(3):
+            ratio = lp[k] / tp[k] if tp[k] > 0 else 1.0
+            out[k, pix] += area * (1.0 - min(max(ratio, 0.0), 1.0))
+    return n_unc, n_ch
+
+
+@_jit
+def _k_fold_rays(hgt: Any, alb: Any, U: Any, V: Any, nc1: int, ncell: int, i0: int, j0: int, s: float, H: int,
+                 W: int, cx: float, cy: float, fp: float, d: float, persp: bool, fold_idx: Any, cstart: Any,
+                 cface: Any, n_axis: int, jit: Any, e: float, res: Any, hit_slot: Any, hit_ray: Any, hit_face: Any,
+                 hit_x: Any) -> int:
+    """One ray pattern over the fold pixels: each ray resolved to the nearest front face whose image holds it
+    (candidates ``cface[cstart[i]:cstart[i+1]]`` of fold pixel ``i``, first of equal heights); sums of the hit
+    values per pixel into ``res`` (nf, 19) — height, p, q, n̂ (3), ρ (3), ρ_c·n̂ (9), hits — and each hit's
+    (slot, ray, face, point) into the ``hit_*`` arrays.  Returns the hit count."""
+    P = np.empty((3, 3))
+    T = np.empty((3, 2))
+    per = n_axis * n_axis
+    nh = 0
+    for sl in range(fold_idx.size):
+        col, row = fold_idx[sl] % W, fold_idx[sl] // W
+        for ir in range(per):
+            u = col + (ir % n_axis) / n_axis + jit[sl, ir, 0] / n_axis
+            v = row + (ir // n_axis) / n_axis + jit[sl, ir, 1] / n_axis
+            best = -np.inf
+            bf = -1
+            bx = by = 0.0
+            for ic in range(cstart[sl], cstart[sl + 1]):
+                face = cface[ic]
+                upper = face >= ncell
+                cell = face - ncell if upper else face
+                r, c = cell // nc1, cell % nc1
+                if upper:
+                    rr = (r, r + 1, r)
+                    cc = (c, c + 1, c + 1)
+                else:
+                    rr = (r, r + 1, r + 1)
+                    cc = (c, c, c + 1)
+                neg = pos = False
+                for k in range(3):
+                    k1 = k + 1 if k < 2 else 0
+                    du = U[rr[k1], cc[k1]] - U[rr[k], cc[k]]
+                    dv = V[rr[k1], cc[k1]] - V[rr[k], cc[k]]
+                    dd = du * (v - V[rr[k], cc[k]]) - dv * (u - U[rr[k], cc[k]])
+                    neg = neg or dd < 0
+                    pos = pos or dd > 0
+                if neg and pos:
+                    continue
+                for k in range(3):
+                    P[k, 0] = (j0 + cc[k]) * s
+                    P[k, 1] = -(i0 + rr[k]) * s
+                    P[k, 2] = hgt[rr[k], cc[k]]
+                n0, n1, n2, kk = _k_plane(P)
+                X = (u - 0.5 * W) * fp
+                Y = (0.5 * H - v) * fp
+                if persp:
+                    dx, dy = X / d, Y / d
+                    t = (kk - n0 * cx - n1 * cy - n2 * d) / (n0 * dx + n1 * dy - n2)
+                    x, y, z = cx + t * dx, cy + t * dy, d - t
+                else:
+                    x, y = cx + X, cy + Y
+                    z = (kk - n0 * x - n1 * y) / n2
+                if z > best:
+                    best, bf, bx, by = z, face, x, y
+            if bf < 0:
+                continue
+            face = bf
+            upper = face >= ncell
+            cell = face - ncell if upper else face
+            r, c = cell // nc1, cell % nc1
+            if upper:
+                rr = (r, r + 1, r)
+                cc = (c, c + 1, c + 1)
+            else:
+                rr = (r, r + 1, r + 1)
+                cc = (c, c, c + 1)
+            for k in range(3):
+                P[k, 0] = (j0 + cc[k]) * s
+                P[k, 1] = -(i0 + rr[k]) * s
+                P[k, 2] = hgt[rr[k], cc[k]]
+            n0, n1, n2, kk = _k_plane(P)
+            nlen = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+            h = (n0 / nlen, n1 / nlen, n2 / nlen)
+            al = bx / s - (j0 + c)
+            be = -by / s - (i0 + r)
+            acc = res[sl]
+            acc[0] += best
+            acc[1] += -n0 / n2
+            acc[2] += -n1 / n2
+            for k in range(3):
+                acc[3 + k] += h[k]
+            for ch in range(3):
+                rho = (0.0 + (1 - al) * (1 - be) * alb[r, c, ch] + al * (1 - be) * alb[r, c + 1, ch]
+                       + (1 - al) * be * alb[r + 1, c, ch] + al * be * alb[r + 1, c + 1, ch])
+                acc[6 + ch] += rho
+                for k in range(3):
+                    acc[9 + 3 * ch + k] += e * rho * h[k]
+            acc[18] += 1.0
+            hit_slot[nh], hit_ray[nh], hit_face[nh] = sl, ir, face
+            hit_x[nh, 0], hit_x[nh, 1], hit_x[nh, 2] = bx, by, best
+            nh += 1
+    return nh
+
+
+@_jit
+def _k_points_lit(hgt: Any, nc1: int, ncell: int, i0: int, j0: int, s: float, faces: Any, X: Any, facing: Any,
+                  cert: Any, rise: Any, hahead: Any, br0: int, bc0: int, e0: float, e1: float, tan_e: float,
+                  vertical: bool, out: Any) -> None:
+    """Whether points ``X`` (n, 3) of mesh faces ``faces`` see the light (exact), into ``out``."""
+    nr, nc = hgt.shape
+    hf = hgt.ravel()
+    for i in range(faces.size):
+        face = faces[i]
+        ok = facing[face]
+        if ok and not cert[face] and not vertical:
+            cell = face - ncell if face >= ncell else face
+            r, c = cell // nc1, cell % nc1
+            x, y, z = X[i, 0], X[i, 1], X[i, 2]
+            phi = z - (x * e0 + y * e1) * tan_e
+            if not phi >= rise[r - br0, c - bc0]:
+                reach = max((hahead[r - br0, c - bc0] - z) / tan_e, 0.0) + 1e-12
+                ok = phi >= _k_line_max_phi(hf, nr, nc, i0, j0, s, x, y, e0, e1, tan_e, reach, phi)
+        out[i] = ok
 
 
 # --------------------------------------------------------------------------- lit: certification
@@ -882,6 +1226,7 @@ def certified_lit(mesh: Mesh, L: Sequence[float] | NDArray[np.float64]) -> NDArr
     return _light(mesh, np.asarray(L, np.float64), (0, nr - 1, 0, nc - 1)).cert
 
 
+
 # --------------------------------------------------------------------------- lit: line test
 def line_max_phi(mesh: Mesh, x0: NDArray[np.float64], y0: NDArray[np.float64], ell: NDArray[np.float64],
                  tan_e: float, reach: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -895,356 +1240,134 @@ def line_max_phi(mesh: Mesh, x0: NDArray[np.float64], y0: NDArray[np.float64], e
     leave the mesh at its border (nothing casts shadows there, as in the
     render).  ``−inf`` where the line crosses no edge.
     """
-    out = np.full(x0.shape, -np.inf)
-    if x0.size == 0:
-        return out
-    s = mesh.spacing
-    i0, j0 = mesh.origin
-    nr, nc = mesh.shape
-    hf = mesh.height.ravel()
-    # grid coordinates: vertex (r, c) at (X, Y) = (c, r); along the line X, Y change by dX, dY per unit r.
-    # Arrays are (crossing k, line) so that the reductions run over contiguous rows.
-    X0, Y0 = x0 / s - j0, -y0 / s - i0
-    dX, dY = float(ell[0]) / s, -float(ell[1]) / s
-    rmax = float(np.max(reach))
-    for kind, g0, rate in (("v", X0, dX), ("h", Y0, dY), ("d", X0 - Y0, dX - dY)):
-        if abs(rate) < 1e-12:
-            continue
-        K = int(math.ceil(rmax * abs(rate))) + 1
-        first = np.floor(g0) + 1 if rate > 0 else np.ceil(g0) - 1
-        gm = first[None, :] + math.copysign(1.0, rate) * np.arange(K)[:, None]
-        r = (gm - g0) / rate
-        if kind == "v":                      # X = c: edge (Y, c)–(Y+1, c)
-            c = gm
-            Y = Y0 + r * dY
-            row = np.floor(Y)
-            t = Y - row
-            step, rows_max, cols_max = nc, nr - 1, nc
-        elif kind == "h":                    # Y = row: edge (row, X)–(row, X+1)
-            row = gm
-            Xc = X0 + r * dX
-            c = np.floor(Xc)
-            t = Xc - c
-            step, rows_max, cols_max = 1, nr, nc - 1
-        else:                                # X − Y = k: edge (c − k, c)–(c − k + 1, c + 1)
-            Xc = X0 + r * dX
-            c = np.floor(Xc)
-            t = Xc - c
-            row = c - gm
-            step, rows_max, cols_max = nc + 1, nr - 1, nc - 1
-        ri, ci = row.astype(np.int64), c.astype(np.int64)
-        # unsigned comparisons test 0 ≤ index < bound at once
-        ok = (ri.view(np.uint64) < rows_max) & (ci.view(np.uint64) < cols_max) & (r > 0) & (r <= reach)
-        idx = ri * nc + ci
-        idx[~ok] = 0
-        val = hf[idx]
-        val += t * (hf[idx + step] - val)
-        val -= r * tan_e
-        val[~ok] = -np.inf
-        np.maximum(out, val.max(axis=0), out=out)
-    return out - (x0 * ell[0] + y0 * ell[1]) * tan_e
-
-
-def _max_phi_batched(mesh: Mesh, x: NDArray[np.float64], y: NDArray[np.float64], ell: NDArray[np.float64],
-                     tan_e: float, reach: NDArray[np.float64]) -> NDArray[np.float64]:
-    """:func:`line_max_phi` in batches of similar reach (so the crossings arrays stay small)."""
-    out = np.empty(x.size)
-    order = np.argsort(reach)
-    step = _LINES
-    for a in range(0, x.size, step):
-        sel = order[a:a + step]
-        out[sel] = line_max_phi(mesh, x[sel], y[sel], ell, tan_e, reach[sel])
+    x0, y0 = np.asarray(x0, np.float64), np.asarray(y0, np.float64)
+    reach = np.broadcast_to(np.asarray(reach, np.float64), x0.shape)
+    out = np.empty(x0.shape)
+    _k_line_max_phi_many(np.ascontiguousarray(mesh.height), int(mesh.origin[0]), int(mesh.origin[1]),
+                         float(mesh.spacing), x0.ravel(), y0.ravel(), float(ell[0]), float(ell[1]), float(tan_e),
+                         np.ascontiguousarray(reach).ravel(), out.reshape(-1))
     return out
 
 
-def _points_lit(mesh: Mesh, lt: _Light, faces: NDArray[np.int64], X: NDArray[np.float64]) -> NDArray[np.bool_]:
-    """Whether points ``X`` (n, 3) of mesh faces ``faces`` see the light (exact)."""
-    ok = lt.facing[faces].copy()
-    test = np.flatnonzero(ok & ~lt.cert[faces])
-    if test.size and lt.frame is not None:
-        ell, tan_e = lt.frame
-        Xt = X[test]
-        phi = Xt[:, 2] - (Xt[:, 0] * ell[0] + Xt[:, 1] * ell[1]) * tan_e
-        march = np.flatnonzero(~lt.clear(mesh, faces[test], phi))
-        t = test[march]
-        S = _max_phi_batched(mesh, X[t, 0], X[t, 1], ell, tan_e, lt.reach(mesh, faces[t], X[t, 2]))
-        ok[t] = phi[march] >= S
-    return ok
+@_jit
+def _k_line_max_phi_many(hgt: Any, i0: int, j0: int, s: float, x0: Any, y0: Any, e0: float, e1: float, tan_e: float,
+                         reach: Any, out: Any) -> None:
+    nr, nc = hgt.shape
+    hf = hgt.ravel()
+    for i in range(x0.size):
+        out[i] = _k_line_max_phi(hf, nr, nc, i0, j0, s, x0[i], y0[i], e0, e1, tan_e, reach[i], np.inf)
+
+
+def _light_kernel_args(lt: _Light) -> tuple[Any, ...]:
+    """``(rise, hahead, block row, block column, ℓx, ℓy, tan ε, vertical)`` of a light for the kernels."""
+    dummy = np.zeros((1, 1), np.float32)
+    if lt.frame is None:
+        return dummy, dummy, 0, 0, 1.0, 0.0, 1.0, True
+    ell, tan_e = lt.frame
+    rise = lt.rise if lt.rise is not None else dummy
+    hahead = lt.hahead if lt.hahead is not None else dummy
+    return rise, hahead, lt.block[0], lt.block[2], float(ell[0]), float(ell[1]), float(tan_e), False
 
 
 # --------------------------------------------------------------------------- lit: chords
 def _lit_pieces(mesh: Mesh, view: Any, geo: dict[str, Any], lt: _Light, samples: int, rng: np.random.Generator,
                 npix: int) -> tuple[NDArray[np.float64], NDArray[np.float64], dict[str, int]]:
-    """Lit fraction (estimate, standard error), flat (H·W,), of the non-fold pixels for one light."""
-    fi, pix, area = geo["fi"], geo["pix"], geo["area"]
-    mf = geo["piece_faces"]
-    certified = lt.cert[mf]
-    den = geo["den"]
+    """Lit fraction (estimate, standard error), flat (H·W,), of the non-fold pixels for one light.
+
+    ``1 − (shadowed area)/(area)``, the shadowed area summed over the pieces not proven lit only: a pixel
+    with none is exactly 1, one with only fully shadowed pieces exactly 0.  Each uncertain piece (facing
+    the light, not certified) is crossed by ``m = 2·⌈b-extent / (2·footprint/samples)⌉ ≥ 2`` chords
+    along ℓ, one jittered in each of ``m`` equal strata across ℓ; its lit fraction is the ratio of its
+    chords' lit to total weights (:func:`_k_lit`).  Estimates from all chords, and from the even- and
+    the odd-numbered ones (two interleaved half-density patterns whose difference gives the standard
+    error, conservatively — collapsed strata).
+    """
+    H, W, cx, cy, fp, d, persp = _view_args(view)
+    nc1, ncell, i0, j0, s = _mesh_args(mesh)
+    den = geo["sums"][:, 0]
     good = den > 0
     safe = np.where(good, den, 1.0)
-    # 1 − (shadowed area)/(area) summed over the pieces not proven lit only: a pixel with none is
-    # exactly 1, one with only fully shadowed pieces exactly 0 (same pieces, same order as den)
-    dark = np.flatnonzero(~certified)
-    unc_in_dark = lt.facing[mf[dark]]
-    unc = dark[unc_in_dark]
-
-    def pixel_mean(deficit: NDArray[np.float64]) -> NDArray[np.float64]:
-        d = np.bincount(pix[dark], weights=area[dark] * deficit, minlength=npix)
-        return np.where(good, 1.0 - d / safe, 0.0)
-
-    if unc.size == 0:
-        return pixel_mean(np.ones(dark.size)), np.zeros(npix), {"uncertain_pieces": 0, "chords": 0}
-    ratios, n_chords = _chord_ratios(mesh, view, geo, lt, unc, samples, rng)
-    ests = []
-    for r in ratios:                       # pooled, even chords, odd chords
-        deficit = np.ones(dark.size)
-        deficit[unc_in_dark] = 1.0 - r
-        ests.append(pixel_mean(deficit))
-    err = 0.5 * np.abs(ests[1] - ests[2])
-    return ests[0], err, {"uncertain_pieces": int(unc.size), "chords": int(n_chords)}
-
-
-def _chord_ratios(mesh: Mesh, view: Any, geo: dict[str, Any], lt: _Light, q: NDArray[np.int64],
-                  samples: int, rng: np.random.Generator) -> tuple[list[NDArray[np.float64]], int]:
-    """Lit fraction of the pieces ``q`` (indices into the piece arrays) from chords.
-
-    Each piece's image polygon is lifted onto its face's plane and crossed by
-    ``m = 2·⌈b-extent / (2·footprint/samples)⌉ ≥ 2`` chords along ℓ, one
-    jittered in each of ``m`` equal strata across ℓ.  Returns the ratios
-    (pooled over all chords, over the even-numbered and over the odd-numbered
-    chords: two interleaved half-density patterns whose difference gives the
-    standard error, conservatively — collapsed strata) and the chord count.
-    """
-    if lt.frame is None:
-        return [np.ones(q.size)] * 3, 0
-    ell, tan_e = lt.frame
-    perp = np.array([-ell[1], ell[0]])
-    pitch = 2.0 * view.footprint / samples
-    ratios: list[list[NDArray[np.float64]]] = [[], [], []]
-    count = 0
-    for a0 in range(0, q.size, _PIECES):
-        sel = q[a0:a0 + _PIECES]
-        f = geo["fi"][sel]
-        N, k = geo["N"][f], geo["k"][f]
-        pi = geo["poly_of"][sel]
-        nv = geo["nv"][pi]
-        whole = geo["whole"][pi]
-        P = mesh.face_vertices(geo["faces"][f])
-        ta = (P[..., 0] * ell[0] + P[..., 1] * ell[1]).T                                  # (3, n) face vertices
-        tb = (P[..., 0] * perp[0] + P[..., 1] * perp[1]).T
-        bmin, bmax = tb.min(axis=0), tb.max(axis=0)
-        # clipped pieces: their polygon lifted onto the face's plane
-        cl = np.flatnonzero(~whole)
-        pt = np.ascontiguousarray(geo["poly"][pi[cl]].transpose(1, 0, 2))                 # (7, n_clipped, 2)
-        x, y, _ = _unproject_parts(view, pt[..., 0], pt[..., 1], N[None, cl, :], k[None, cl])
-        pa = x * ell[0] + y * ell[1]
-        pb = x * perp[0] + y * perp[1]
-        used = np.arange(pt.shape[0])[:, None] < nv[None, cl]
-        bmin[cl] = np.where(used, pb, np.inf).min(axis=0)
-        bmax[cl] = np.where(used, pb, -np.inf).max(axis=0)
-        slot = np.full(sel.size, -1)
-        slot[cl] = np.arange(cl.size)
-        m = 2 * np.maximum(1, np.ceil((bmax - bmin) / pitch - 1e-9)).astype(np.int64)
-        c = np.repeat(np.arange(sel.size), m)
-        kk = np.arange(c.size) - np.repeat(np.cumsum(m) - m, m)
-        b = bmin[c] + (kk + rng.random(c.size)) * (bmax - bmin)[c] / m[c]
-        a0_, a1 = _line_span(ta[:, c], tb[:, c], b)
-        a_in, a_out = a0_.copy(), a1.copy()          # a piece that is its whole face: the face's span
-        nvc = np.where(whole[c], 0, nv[c])
-        for g in range(3, pt.shape[0] + 1):          # clipped polygons of g vertices together: no padding rows
-            w = np.flatnonzero(nvc == g)
-            if w.size == 0:
-                continue
-            a_in[w], a_out[w] = _line_span(pa[:g, slot[c[w]]], pb[:g, slot[c[w]]], b[w])
-        tot, lit = _chord_weights(mesh, view, lt, geo["faces"][f][c], N[c], k[c], b, a_in, a_out, a1)
-        count += int(c.size)
-        odd = (kk % 2).astype(bool)
-        for slot, use in ((0, slice(None)), (1, ~odd), (2, odd)):
-            tp = np.bincount(c[use], weights=tot[use], minlength=sel.size)
-            lp = np.bincount(c[use], weights=lit[use], minlength=sel.size)
-            ratios[slot].append(np.clip(np.where(tp > 0, lp / np.where(tp > 0, tp, 1.0), 1.0), 0.0, 1.0))
-    return [np.concatenate(r) for r in ratios], count
-
-
-def _line_span(pa: NDArray[np.float64], pb: NDArray[np.float64], b: NDArray[np.float64]
-               ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """``[a_min, a_max]`` of the line ``b = const`` inside convex polygons with vertex coordinates ``(a, b)``.
-
-    ``pa``, ``pb``: ``(K, n)`` (vertex, polygon), every polygon with all K vertices.
-    """
-    pa1, pb1 = np.roll(pa, -1, axis=0), np.roll(pb, -1, axis=0)
-    db = pb1 - pb
-    with np.errstate(invalid="ignore", divide="ignore"):
-        t = (b[None, :] - pb) / db
-    ok = (db != 0) & (t >= 0) & (t <= 1)
-    a = pa + np.where(ok, t, 0.0) * (pa1 - pa)
-    return np.where(ok, a, np.inf).min(axis=0), np.where(ok, a, -np.inf).max(axis=0)
-
-
-def _chord_weights(mesh: Mesh, view: Any, lt: _Light, faces: NDArray[np.int64], N: NDArray[np.float64],
-                   k: NDArray[np.float64], b: NDArray[np.float64], a_in: NDArray[np.float64],
-                   a_out: NDArray[np.float64], a1: NDArray[np.float64]
-                   ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Image-area weights (total, lit) of chords ``[a_in, a_out]`` on the planes ``N·X = k`` of mesh ``faces``.
-
-    ``a1`` is where the line leaves the face toward the light; the lit part is
-    ``{a : φ(a) ≥ S}``, ``S`` the maximum of φ on the line beyond ``a1``.  The
-    weight of ``[p, q]`` is its length (orthographic) or ``∫ (d − z)⁻³ da``
-    (perspective: the image-plane area element on a plane is ∝ ``(d − z)⁻³ dx dy``).
-    """
-    ell, tan_e = lt.frame  # type: ignore[misc]
-    perp = np.array([-ell[1], ell[0]])
-    good = np.isfinite(a_in) & np.isfinite(a_out) & np.isfinite(a1) & (a_out > a_in)
-    tot = np.zeros(b.size)
-    lit = np.zeros(b.size)
-    g = np.flatnonzero(good)
-    if g.size == 0:
-        return tot, lit
-    b, a_in, a_out, a1, N, k, faces = b[g], a_in[g], a_out[g], a1[g], N[g], k[g], faces[g]
-
-    # along the chord's line z is linear in a: z = z0 + z1·a
-    zc0 = (k - b * (N[:, 0] * perp[0] + N[:, 1] * perp[1])) / N[:, 2]
-    zc1 = -(N[:, 0] * ell[0] + N[:, 1] * ell[1]) / N[:, 2]
-
-    def z_at(a: NDArray[np.float64]) -> NDArray[np.float64]:
-        return zc0 + zc1 * a
-
-    z_in, z_out, z1 = z_at(a_in), z_at(a_out), z_at(a1)
-    phi_in, phi_out, phi1 = z_in - a_in * tan_e, z_out - a_out * tan_e, z1 - a1 * tan_e
-    S = phi1.copy()
-    march = np.flatnonzero(~lt.clear(mesh, faces, phi1))
-    if march.size:
-        am, bm = a1[march], b[march]
-        S[march] = np.maximum(S[march], _max_phi_batched(mesh, am * ell[0] + bm * perp[0], am * ell[1] + bm * perp[1],
-                                                         ell, tan_e, lt.reach(mesh, faces[march], z1[march])))
-    dphi = phi_in - phi_out
-    with np.errstate(invalid="ignore", divide="ignore"):
-        frac = np.where(dphi > 0, (phi_in - S) / np.where(dphi > 0, dphi, 1.0), np.where(phi_out >= S, 1.0, 0.0))
-    frac = np.clip(frac, 0.0, 1.0)
-    frac = np.where(frac > 1 - _SNAP, 1.0, np.where(frac < _SNAP, 0.0, frac))
-    a_star = a_in + frac * (a_out - a_in)
-    if view.camera == "orthographic":
-        t_, l_ = a_out - a_in, a_star - a_in
-    else:
-        d = view.camera_distance
-        w_in, w_out, w_star = d - z_in, d - z_out, d - z_at(a_star)
-        t_ = (a_out - a_in) * (w_in + w_out) / (2.0 * w_in * w_in * w_out * w_out)
-        l_ = (a_star - a_in) * (w_in + w_star) / (2.0 * w_in * w_in * w_star * w_star)
-    tot[g] = t_
-    lit[g] = np.where(frac == 1.0, t_, np.where(frac == 0.0, 0.0, l_))   # whole chords exactly
-    return tot, lit
+    shadowed = np.zeros((3, npix))
+    rise, hahead, br0, bc0, e0, e1, tan_e, _ = _light_kernel_args(lt)
+    n_unc, n_ch = _k_lit(np.ascontiguousarray(mesh.height), geo["U"], geo["V"], nc1, ncell, i0, j0, s, H, W, cx, cy,
+                         fp, d, persp, geo["pf"], geo["pp"], geo["pa"], lt.facing, lt.cert, rise, hahead, br0, bc0,
+                         e0, e1, tan_e, 2.0 * view.footprint / samples, rng, _SNAP, shadowed)
+    ests = np.where(good[None, :], 1.0 - shadowed / safe[None, :], 0.0)
+    return ests[0], 0.5 * np.abs(ests[1] - ests[2]), {"uncertain_pieces": int(n_unc), "chords": int(n_ch)}
 
 
 # --------------------------------------------------------------------------- fold pixels
-def _fold_pixels(mesh: Mesh, view: Any, geo: dict[str, Any], lts: list[_Light], n_axis: int, irradiance: float,
+def _fold_pixels(mesh: Mesh, view: Any, geo: dict[str, Any], n_axis: int, irradiance: float,
                  rng: np.random.Generator
-                 ) -> tuple[dict[str, NDArray[np.float64]], dict[str, NDArray[np.float64]],
-                            tuple[NDArray[np.float64], NDArray[np.float64]]]:
-    """Sampled maps of the fold pixels (in flat pixel order): estimates, standard errors, (lit, lit error).
+                 ) -> tuple[dict[str, NDArray[np.float64]], dict[str, NDArray[np.float64]], dict[str, Any]]:
+    """Sampled maps of the fold pixels (in flat pixel order): estimates, standard errors, and the hits of
+    the first pattern (for :func:`_fold_lit`).
 
     Two patterns of ``n_axis²`` stratified jittered rays per pixel; each ray
     is resolved to the nearest front-facing triangle whose projection holds
-    it (candidates binned on a sub-pixel grid), and its hit point's values are
-    exact (plane, bilinear albedo, :func:`_points_lit`).  The lit fractions use
-    the first pattern only, with the standard error from its two checkerboard
-    halves.
+    it (:func:`_k_fold_rays`), and its hit point's values are exact (plane,
+    bilinear albedo).  The lit fractions use the first pattern only, with
+    the standard error from its two checkerboard halves.
     """
-    H, W = view.image_size
+    H, W, cx, cy, fp, d, persp = _view_args(view)
+    nc1, ncell, i0, j0, s = _mesh_args(mesh)
     fold_idx = np.flatnonzero(geo["fold"].ravel())
     nf = fold_idx.size
-    img, N, k, nhat = geo["img"], geo["N"], geo["k"], geo["nhat"]
-    B = max(1, int(round(2 * view.footprint / mesh.spacing)))     # sub-pixel bins per axis
-    # (fold pixel slot, bin, face) for every bin a face's image bounding box meets
-    ffi, fpix = geo["ffi"], geo["fpix"]
-    slot = np.searchsorted(fold_idx, fpix)
-    pr, pc = fpix // W, fpix % W
-    corner = np.stack([pc, pr], -1)
-    blo, bhi = _bbox(img[ffi])
-    lo = np.clip(np.floor((blo - corner) * B), 0, B - 1).astype(np.int64)
-    hi = np.clip(np.floor((bhi - corner) * B), 0, B - 1).astype(np.int64)
-    nbx, nby = hi[:, 0] - lo[:, 0] + 1, hi[:, 1] - lo[:, 1] + 1
-    cnt = nbx * nby
-    rep = np.repeat(np.arange(ffi.size), cnt)
-    within = np.arange(rep.size) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-    bkey = slot[rep] * B * B + (lo[rep, 1] + within // nbx[rep]) * B + lo[rep, 0] + within % nbx[rep]
-    order = np.argsort(bkey, kind="stable")
-    bkey, bface = bkey[order], ffi[rep][order]
+    order = np.argsort(geo["fpx"], kind="stable")              # candidates per fold pixel, in face order
+    cface = geo["ff"][order]
+    slot = np.searchsorted(fold_idx, geo["fpx"][order])
+    cstart = np.zeros(nf + 1, np.int64)
+    np.cumsum(np.bincount(slot, minlength=nf), out=cstart[1:])
     per = n_axis * n_axis
-    g = np.arange(n_axis) / n_axis
-    gy, gx = (a.ravel() for a in np.meshgrid(g, g, indexing="ij"))
     e = irradiance / math.pi
-    shapes = {"height": (), "p": (), "q": (), "normal": (3,), "albedo": (3,), "rho_normal": (3, 3), "hit": ()}
-    res = {key: np.zeros((2, nf) + sh) for key, sh in shapes.items()}
-    lit = np.zeros((2, len(lts), nf))         # lit rays of pattern 0, in its two checkerboard halves
-    half = ((np.arange(per) // n_axis + np.arange(per) % n_axis) % 2).astype(np.int64)
-    n_half = np.bincount(half, minlength=2).astype(np.float64)
-    chunk = max(1, (_BATCH // 4) // per)
+    res = np.zeros((2, nf, 19))
+    hits: dict[str, Any] = {}
+    hgt, alb = np.ascontiguousarray(mesh.height), np.ascontiguousarray(mesh.albedo)
     for pat in range(2):
         jit = rng.random((nf, per, 2))
-        for a0 in range(0, nf, chunk):
-            sl = np.arange(a0, min(nf, a0 + chunk))
-            su = (fold_idx[sl] % W)[:, None] + gx[None, :] + jit[sl, :, 0] / n_axis       # (b, per)
-            sv = (fold_idx[sl] // W)[:, None] + gy[None, :] + jit[sl, :, 1] / n_axis
-            sk = (sl[:, None] * B * B + np.minimum((np.floor((sv - np.floor(sv)) * B)).astype(np.int64), B - 1) * B
-                  + np.minimum((np.floor((su - np.floor(su)) * B)).astype(np.int64), B - 1)).ravel()
-            s0, s1 = np.searchsorted(bkey, sk), np.searchsorted(bkey, sk, side="right")
-            c = s1 - s0
-            samp = np.repeat(np.arange(sk.size), c)
-            cand = bface[np.repeat(s0, c) + np.arange(samp.size) - np.repeat(np.cumsum(c) - c, c)]
-            uu, vv = su.ravel()[samp], sv.ravel()[samp]
-            inside = _in_triangle(img[cand], uu, vv)
-            samp, cand, uu, vv = samp[inside], cand[inside], uu[inside], vv[inside]
-            X = _unproject(view, uu, vv, N[cand], k[cand])
-            best = np.full(sk.size, -np.inf)                 # nearest hit (highest z) per sample; samp is sorted
-            if samp.size:
-                starts = np.flatnonzero(np.concatenate([[True], samp[1:] != samp[:-1]]))
-                best[samp[starts]] = np.maximum.reduceat(X[:, 2], starts)
-            win = np.flatnonzero(X[:, 2] == best[samp])
-            sw = samp[win]                               # sorted: the first winner of each sample
-            win = win[np.concatenate([[True], sw[1:] != sw[:-1]])] if win.size else win
-            s_id, f, Xh = samp[win], cand[win], X[win]
-            mf = geo["faces"][f]
-            rho = mesh.bilinear_albedo(mf, Xh[:, 0], Xh[:, 1])
-            vals = {"height": Xh[:, 2], "p": -N[f, 0] / N[f, 2], "q": -N[f, 1] / N[f, 2], "normal": nhat[f],
-                    "albedo": rho, "rho_normal": e * rho[:, :, None] * nhat[f][:, None, :], "hit": np.ones(f.size)}
-            px = s_id // per
-            for key, v in vals.items():
-                flat = v.reshape(v.shape[0], -1)
-                acc = np.stack([np.bincount(px, weights=flat[:, j], minlength=sl.size) for j in range(flat.shape[1])],
-                               axis=-1)
-                res[key][pat, sl] = acc.reshape((sl.size,) + v.shape[1:])
-            if pat:
-                continue
-            # lit fractions from pattern 0 alone (the shadow tests dominate the cost); standard error
-            # from its two interleaved checkerboard halves (collapsed strata: conservative)
-            hx = half[s_id % per]
-            for li, lt in enumerate(lts):
-                ok = _points_lit(mesh, lt, mf, Xh).astype(float)
-                for hh in range(2):
-                    lit[hh, li, sl] = np.bincount(px[hx == hh], weights=ok[hx == hh], minlength=sl.size)
-    hits = res.pop("hit")                       # (2, nf) ray counts
-    den = np.maximum(hits, 1.0)
+        hs = np.empty(nf * per, np.int64)
+        hr = np.empty(nf * per, np.int64)
+        hf = np.empty(nf * per, np.int64)
+        hx = np.empty((nf * per, 3))
+        nh = _k_fold_rays(hgt, alb, geo["U"], geo["V"], nc1, ncell, i0, j0, s, H, W, cx, cy, fp, d, persp, fold_idx,
+                          cstart, cface, n_axis, jit, e, res[pat], hs, hr, hf, hx)
+        if pat == 0:
+            half = ((hr[:nh] // n_axis + hr[:nh] % n_axis) % 2).astype(np.int64)
+            hits = {"slot": hs[:nh], "half": half, "face": hf[:nh], "X": hx[:nh], "nf": nf,
+                    "n_half": np.bincount((np.arange(per) // n_axis + np.arange(per) % n_axis) % 2,
+                                          minlength=2).astype(np.float64), "per": per}
+    hits_n = res[:, :, 18]                       # (2, nf) ray counts
+    den = np.maximum(hits_n, 1.0)
+    parts = {"height": res[..., 0], "p": res[..., 1], "q": res[..., 2], "albedo": res[..., 6:9],
+             "rho_normal": res[..., 9:18].reshape(2, nf, 3, 3)}
     est: dict[str, NDArray[np.float64]] = {}
     err: dict[str, NDArray[np.float64]] = {}
-    for key in ("height", "p", "q", "albedo", "rho_normal"):
-        m = res[key] / den.reshape(den.shape + (1,) * (res[key].ndim - 2))
+    for key, v in parts.items():
+        m = v / den.reshape(den.shape + (1,) * (v.ndim - 2))
         est[key] = m.mean(axis=0)
         err[key] = 0.5 * np.abs(m[0] - m[1])
-    unit = [n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-300) for n in res["normal"]]
-    nsum = res["normal"].sum(axis=0)
+    normal = res[..., 3:6]
+    unit = [n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-300) for n in normal]
+    nsum = normal.sum(axis=0)
     est["normal"] = nsum / np.maximum(np.linalg.norm(nsum, axis=-1, keepdims=True), 1e-300)
     err["normal"] = 0.5 * np.degrees(np.arccos(np.clip((unit[0] * unit[1]).sum(-1), -1.0, 1.0)))
-    est["hit"] = hits.mean(axis=0) / per
-    err["hit"] = 0.5 * np.abs(hits[0] - hits[1]) / per
-    lf = lit / n_half[:, None, None]
-    return est, err, (lit.sum(axis=0) / per, 0.5 * np.abs(lf[0] - lf[1]))
+    est["hit"] = hits_n.mean(axis=0) / per
+    err["hit"] = 0.5 * np.abs(hits_n[0] - hits_n[1]) / per
+    return est, err, hits
 
 
-def _in_triangle(tri: NDArray[np.float64], u: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.bool_]:
-    """Whether ``(u, v)`` lies in the image triangles ``(n, 3, 2)`` (closed, either orientation)."""
-    d = np.stack([(tri[:, j, 0] - tri[:, i, 0]) * (v - tri[:, i, 1]) - (tri[:, j, 1] - tri[:, i, 1]) * (u - tri[:, i, 0])
-                  for i, j in ((0, 1), (1, 2), (2, 0))], axis=1)
-    return np.all(d >= 0, axis=1) | np.all(d <= 0, axis=1)
+def _fold_lit(mesh: Mesh, lt: _Light, hits: dict[str, Any]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Lit fraction (estimate, standard error) of the fold pixels for one light from the first pattern's hits."""
+    nc1, ncell, i0, j0, s = _mesh_args(mesh)
+    rise, hahead, br0, bc0, e0, e1, tan_e, vertical = _light_kernel_args(lt)
+    ok = np.empty(hits["face"].size, np.bool_)
+    _k_points_lit(np.ascontiguousarray(mesh.height), nc1, ncell, i0, j0, s, hits["face"], hits["X"], lt.facing,
+                  lt.cert, rise, hahead, br0, bc0, e0, e1, tan_e, vertical, ok)
+    nf = hits["nf"]
+    lit = np.stack([np.bincount(hits["slot"][hits["half"] == hh], weights=ok[hits["half"] == hh].astype(float),
+                                minlength=nf) for hh in range(2)])
+    lf = lit / hits["n_half"][:, None]
+    return lit.sum(axis=0) / hits["per"], 0.5 * np.abs(lf[0] - lf[1])
 
 
 # --------------------------------------------------------------------------- descriptions
