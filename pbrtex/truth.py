@@ -1104,20 +1104,117 @@ def _strip_offsets(e: NDArray[np.float64], t0: float, t1: float) -> NDArray[np.i
     return np.stack([dr[ok], dc[ok]], axis=1)
 
 
-def _sweep_max(a: NDArray[np.float64], offsets: NDArray[np.int64], block: tuple[int, int, int, int]
-               ) -> NDArray[np.float64]:
-    """``max`` over offsets ``(dr, dc)`` of ``a[r + dr, c + dc]`` (−inf outside) for the cells of ``block``."""
-    r0, r1, c0, c1 = block
+def _sweep_intervals(offsets: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Offsets ``(dr, dc)`` as runs ``(dr, dc_lo, dc_hi)`` of consecutive columns, for :func:`_k_sweep`."""
     if offsets.size == 0:
-        return np.full((r1 - r0, c1 - c0), -np.inf)
-    pr = int(np.abs(offsets[:, 0]).max())
-    pc = int(np.abs(offsets[:, 1]).max())
-    pad = np.full((a.shape[0] + 2 * pr, a.shape[1] + 2 * pc), -np.inf)
-    pad[pr:pr + a.shape[0], pc:pc + a.shape[1]] = a
-    out = np.full((r1 - r0, c1 - c0), -np.inf)
-    for dr, dc in offsets:
-        np.maximum(out, pad[pr + r0 + dr:pr + r1 + dr, pc + c0 + dc:pc + c1 + dc], out=out)
-    return out
+        return np.zeros((0, 3), np.int64)
+    o = offsets[np.lexsort((offsets[:, 1], offsets[:, 0]))]
+    brk = np.flatnonzero((np.diff(o[:, 0]) != 0) | (np.diff(o[:, 1]) != 1)) + 1
+    starts = np.concatenate([[0], brk])
+    stops = np.concatenate([brk, [len(o)]]) - 1
+    return np.stack([o[starts, 0], o[starts, 1], o[stops, 1]], axis=1).astype(np.int64)
+
+
+@_jit
+def _k_sweep(a: Any, a0: int, a1: int, b0: int, b1: int, runs: Any, out: Any) -> None:
+    """``out[r, c] = max`` over the offsets of ``a[a0 + r + dr, b0 + c + dc]`` (−inf outside ``a``), the
+    offsets given as runs ``(dr, dc_lo, dc_hi)``: a sliding-window maximum along each source row
+    (van Herk / Gil–Werman: three comparisons per cell whatever the run's length).  ``out`` starts at −inf."""
+    nR, nC = a.shape
+    nb = b1 - b0
+    wmax = 1
+    for k in range(runs.shape[0]):
+        wmax = max(wmax, runs[k, 2] - runs[k, 1] + 1)
+    x = np.empty(nb + wmax)
+    g = np.empty(nb + wmax)
+    hh = np.empty(nb + wmax)
+    for k in range(runs.shape[0]):
+        dr, lo, w = runs[k, 0], runs[k, 1], runs[k, 2] - runs[k, 1] + 1
+        n = nb + w - 1
+        for r in range(a1 - a0):
+            sr = a0 + r + dr
+            if sr < 0 or sr >= nR:
+                continue
+            for t in range(n):
+                col = b0 + lo + t
+                x[t] = a[sr, col] if 0 <= col < nC else -np.inf
+            orow = out[r]
+            if w <= 3:
+                for c in range(nb):
+                    m = x[c]
+                    for t in range(1, w):
+                        if x[c + t] > m:
+                            m = x[c + t]
+                    if m > orow[c]:
+                        orow[c] = m
+                continue
+            for t in range(n):             # prefix maxima within blocks of w
+                g[t] = x[t] if t % w == 0 or x[t] > g[t - 1] else g[t - 1]
+            for t in range(n - 1, -1, -1):  # suffix maxima within blocks of w
+                hh[t] = x[t] if t == n - 1 or (t + 1) % w == 0 or x[t] > hh[t + 1] else hh[t + 1]
+            for c in range(nb):
+                m = hh[c] if hh[c] > g[c + w - 1] else g[c + w - 1]
+                if m > orow[c]:
+                    orow[c] = m
+
+
+@_jit
+def _k_facing(h: Any, s: float, L0: float, L1: float, L2: float, out: Any) -> None:
+    """Whether each face (face order) faces the light: ``n·L > 0`` with the normals of :attr:`Mesh.normals`."""
+    nr, nc = h.shape
+    nc1 = nc - 1
+    ncell = (nr - 1) * nc1
+    for r in range(nr - 1):
+        for c in range(nc1):
+            h00, h10, h11, h01 = h[r, c], h[r + 1, c], h[r + 1, c + 1], h[r, c + 1]
+            k = r * nc1 + c
+            out[k] = s * (h10 - h11) * L0 + s * (h10 - h00) * L1 + s * s * L2 > 0
+            out[ncell + k] = s * (h00 - h01) * L0 + s * (h11 - h01) * L1 + s * s * L2 > 0
+
+
+@_jit
+def _k_certify(h: Any, region: Any, block: Any, i0: int, j0: int, s: float, e0: float, e1: float, tan_e: float,
+               facing: Any, runs: Any, cert: Any, ahead: Any, hahead: Any) -> None:
+    """:func:`certified_lit` for the cells of ``block`` ``(r0, r1, c0, c1)``, sweeping the cells of
+    ``region`` ``(R0, R1, C0, C1)`` (vertex rows ``R0..R1``): ``cert`` (faces, face order) set for the
+    block's faces proven lit, ``ahead`` / ``hahead`` (block cells) the largest φ of a face-away triangle
+    and the largest height met by each cell's sweep."""
+    R0, R1, C0, C1 = region[0], region[1], region[2], region[3]
+    r0, r1, c0, c1 = block[0], block[1], block[2], block[3]
+    nc1 = h.shape[1] - 1
+    ncell = (h.shape[0] - 1) * nc1
+    nR, nC = R1 - R0 + 1, C1 - C0 + 1
+    phi = np.empty((nR, nC))
+    big = 0.0
+    for r in range(nR):
+        y = -(i0 + R0 + r) * s
+        for c in range(nC):
+            x = (j0 + C0 + c) * s
+            v = h[R0 + r, C0 + c] - (x * e0 + y * e1) * tan_e
+            phi[r, c] = v
+            big = max(big, abs(v))
+    tol = 1e-12 * (1.0 + big)
+    rise = np.empty((nR - 1, nC - 1))
+    hcell = np.empty((nR - 1, nC - 1))
+    for r in range(nR - 1):
+        for c in range(nC - 1):
+            p00, p10, p11, p01 = phi[r, c], phi[r + 1, c], phi[r + 1, c + 1], phi[r, c + 1]
+            k = (R0 + r) * nc1 + C0 + c
+            lo = -np.inf if facing[k] else max(max(p00, p10), p11)
+            up = -np.inf if facing[ncell + k] else max(max(p00, p11), p01)
+            rise[r, c] = max(lo, up)
+            g, hb, hc, hd = h[R0 + r, C0 + c], h[R0 + r + 1, C0 + c], h[R0 + r + 1, C0 + c + 1], h[R0 + r, C0 + c + 1]
+            hcell[r, c] = max(max(g, hb), max(hc, hd))
+    _k_sweep(rise, r0 - R0, r1 - R0, c0 - C0, c1 - C0, runs, ahead)
+    _k_sweep(hcell, r0 - R0, r1 - R0, c0 - C0, c1 - C0, runs, hahead)
+    for r in range(r1 - r0):
+        for c in range(c1 - c0):
+            rr, cc = r0 + r - R0, c0 + c - C0
+            p00, p10, p11, p01 = phi[rr, cc], phi[rr + 1, cc], phi[rr + 1, cc + 1], phi[rr, cc + 1]
+            k = (r0 + r) * nc1 + c0 + c
+            a = ahead[r, c]
+            cert[k] = facing[k] and a <= min(min(p00, p10), p11) - tol
+            cert[ncell + k] = facing[ncell + k] and a <= min(min(p00, p11), p01) - tol
 
 
 @dataclass(frozen=True)
@@ -1132,63 +1229,34 @@ class _Light:
     hahead: NDArray[np.float32] | None    # max height met by the sweep of each block cell (rounded up)
     rise: NDArray[np.float32] | None      # max φ of the face-away triangles met by the sweep (rounded up)
 
-    def _at(self, mesh: Mesh, a: NDArray[np.float64] | None, faces: NDArray[np.int64]) -> NDArray[np.float64]:
-        r, c, _ = mesh.face_cells(faces)
-        r0, _, c0, _ = self.block
-        return a[r - r0, c - c0]  # type: ignore[index]
-
-    def reach(self, mesh: Mesh, faces: NDArray[np.int64], z: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Horizontal distance beyond which nothing ahead of a point at height ``z`` on ``faces`` can shadow it."""
-        return np.maximum((self._at(mesh, self.hahead, faces) - z) / self.frame[1], 0.0) + 1e-12  # type: ignore[index]
-
-    def clear(self, mesh: Mesh, faces: NDArray[np.int64], phi: NDArray[np.float64]) -> NDArray[np.bool_]:
-        """Points with ``φ`` on ``faces`` that nothing ahead can rise above (the :func:`certified_lit` argument)."""
-        return phi >= self._at(mesh, self.rise, faces)
-
 
 def _light(mesh: Mesh, L: NDArray[np.float64], block: tuple[int, int, int, int]) -> _Light:
     """:func:`certified_lit` and the reach bounds of one light, for the cells of ``block``."""
     L = np.asarray(L, np.float64)
     L = L / np.linalg.norm(L)
-    facing = np.einsum("fk,k->f", mesh.normals, L) > 0
+    h = np.ascontiguousarray(mesh.height)
+    s = float(mesh.spacing)
+    facing = np.empty(2 * mesh.n_cells, np.bool_)
+    _k_facing(h, s, float(L[0]), float(L[1]), float(L[2]), facing)
     frame = _light_frame(L)
     if frame is None or facing.all():
         # no triangle faces away: φ decreases along every light ray, nothing casts a shadow
         return _Light(L, facing, facing.copy(), frame, block, None, None)
     ell, tan_e = frame
-    s = mesh.spacing
     nr, nc = mesh.shape
     i0, j0 = mesh.origin
-    h = mesh.height
     reach = (float(h.max()) - float(h.min())) / tan_e + 2 * s * math.sqrt(2)
     offsets = _strip_offsets(np.array([ell[0], -ell[1]]) / s, 0.0, reach)
     # only the cells the block's sweeps can reach: rows [R0, R1), columns [C0, C1)
     r0, r1, c0, c1 = block
     pr, pc = (int(np.abs(offsets[:, k]).max()) if offsets.size else 0 for k in (0, 1))
-    R0, R1, C0, C1 = max(0, r0 - pr), min(nr - 1, r1 + pr), max(0, c0 - pc), min(nc - 1, c1 + pc)
-    hs = h[R0:R1 + 1, C0:C1 + 1]
-    x = (j0 + np.arange(C0, C1 + 1)) * s
-    y = -(i0 + np.arange(R0, R1 + 1)) * s
-    phi = hs - (x[None, :] * ell[0] + y[:, None] * ell[1]) * tan_e
-    ncell = mesh.n_cells
-    nc1 = nc - 1
-    fl = facing[:ncell].reshape(-1, nc1)[R0:R1, C0:C1]
-    fu = facing[ncell:].reshape(-1, nc1)[R0:R1, C0:C1]
-    p00, p10, p11, p01 = phi[:-1, :-1], phi[1:, :-1], phi[1:, 1:], phi[:-1, 1:]
-    rise = np.maximum(np.where(fl, -np.inf, np.maximum(np.maximum(p00, p10), p11)),
-                      np.where(fu, -np.inf, np.maximum(np.maximum(p00, p11), p01)))
-    hcell = np.maximum(np.maximum(hs[:-1, :-1], hs[1:, :-1]), np.maximum(hs[1:, 1:], hs[:-1, 1:]))
-    sub = (r0 - R0, r1 - R0, c0 - C0, c1 - C0)
-    ahead = _sweep_max(rise, offsets, sub)
-    hahead = _sweep_max(hcell, offsets, sub)
-    tol = 1e-12 * (1.0 + float(np.abs(phi).max()))
-    lower = ahead <= np.minimum(np.minimum(p00, p10), p11)[sub[0]:sub[1], sub[2]:sub[3]] - tol
-    upper = ahead <= np.minimum(np.minimum(p00, p11), p01)[sub[0]:sub[1], sub[2]:sub[3]] - tol
-    cert = np.zeros(2 * ncell, bool)
-    cells = (np.arange(r0, r1)[:, None] * nc1 + np.arange(c0, c1)[None, :]).ravel()
-    cert[cells] = lower.ravel()
-    cert[cells + ncell] = upper.ravel()
-    return _Light(L, facing, facing & cert, frame, block, _round_up32(hahead), _round_up32(ahead))
+    region = np.array([max(0, r0 - pr), min(nr - 1, r1 + pr), max(0, c0 - pc), min(nc - 1, c1 + pc)], np.int64)
+    cert = np.zeros(2 * mesh.n_cells, np.bool_)
+    ahead = np.full((r1 - r0, c1 - c0), -np.inf)
+    hahead = np.full((r1 - r0, c1 - c0), -np.inf)
+    _k_certify(h, region, np.array(block, np.int64), int(i0), int(j0), s, float(ell[0]), float(ell[1]),
+               float(tan_e), facing, _sweep_intervals(offsets), cert, ahead, hahead)
+    return _Light(L, facing, cert, frame, block, _round_up32(hahead), _round_up32(ahead))
 
 
 def _round_up32(a: NDArray[np.float64]) -> NDArray[np.float32]:
