@@ -23,16 +23,22 @@ import click
 @click.option("--workers", type=click.IntRange(min=1), default=None,
               help="Local worker processes, each rendering whole (texture, distance) jobs with "
                    "CPUs/N Dr.Jit threads; 1 renders in this process.  [default: CPUs, at most 4]")
+@click.option("--scheduler", default=None, metavar="tcp://HOST:PORT",
+              help="Render the (texture, distance) jobs on this running dask cluster instead of local processes "
+                   "(the workers need pbrtex installed, not the output folder: each job returns its files and "
+                   "this process writes them).")
 @click.option("--force", is_flag=True,
               help="Render into a folder that holds another rig's render (re-rendering every file).")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def render(rig: str | None, out: str, textures: str | None, variant: str | None, seed: int | None,
-           workers: int | None, force: bool, quiet: bool) -> None:
+           workers: int | None, scheduler: str | None, force: bool, quiet: bool) -> None:
     """Render RIG (a TOML file; default: the small packaged default rig, a copy of scenes/default.toml) into --out."""
     from .render import resolve_variant
     from .renderjobs import default_workers, render_dataset
     from .rig import load_rig
 
+    if scheduler is not None and not scheduler.strip():
+        raise ValueError("--scheduler: expected an address tcp://HOST:PORT")
     overrides = {"textures": textures, "variant": variant, "seed": seed}
     r = load_rig(rig, overrides)
     t0 = time.perf_counter()
@@ -47,7 +53,7 @@ def render(rig: str | None, out: str, textures: str | None, variant: str | None,
                    f"pixels ({'; '.join(bad)}); predictions compared with the far images will be misaligned by "
                    "a fraction of a pixel (a multiple of 24 px suits ratios 1.5, 2 and 4/3)", err=True)
     manifest, results = render_dataset(r, out, variant=active, workers=workers or default_workers(), force=force,
-                                       progress=not quiet and sys.stderr.isatty())
+                                       progress=not quiet and sys.stderr.isatty(), scheduler=scheduler)
     n_img = sum(x.rendered for x in results)
     n_truth = sum(x.truth for x in results)
     skipped = sum(1 for x in results if x.rendered == 0 and x.truth == 0)

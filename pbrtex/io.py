@@ -26,6 +26,8 @@ __all__ = [
     "PbrtexIOError",
     "atomic_path",
     "write_exr",
+    "encode_exr",
+    "write_bytes",
     "read_exr",
     "read_exr_channels",
     "write_json",
@@ -61,18 +63,19 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
         raise
 
 
-def write_exr(path: str | os.PathLike[str], channels: Mapping[str, NDArray[Any]]) -> None:
-    """Write float32 channels to an EXR file atomically.
+def encode_exr(channels: Mapping[str, NDArray[Any]]) -> bytes:
+    """The bytes of an EXR file of float32 channels (what :func:`write_exr` writes).
 
     Parameters
     ----------
-    path : path-like
-        Destination ``.exr`` file.
     channels : mapping of str to ndarray
         Channel name to array.  ``"RGB"`` may map to an ``(H, W, 3)`` array
         (stored as channels R, G, B); any other name maps to an ``(H, W)``
-        array.  All arrays share ``(H, W)``; they are stored as float32.
+        array.  All arrays share ``(H, W)``; they are stored as float32, ZIP
+        compressed, without time stamps (the same arrays give the same bytes).
     """
+    import io as io_mod
+
     import OpenEXR
 
     data: dict[str, NDArray[np.float32]] = {}
@@ -87,11 +90,34 @@ def write_exr(path: str | os.PathLike[str], channels: Mapping[str, NDArray[Any]]
         shape = a.shape[:2]
         data[name] = a
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    buf = io_mod.BytesIO()
+    try:
+        OpenEXR.File(header, data).write(buf)
+    except Exception as exc:  # OpenEXR raises plain RuntimeError/OSError
+        raise PbrtexIOError(f"cannot encode an EXR image: {exc}") from exc
+    return buf.getvalue()
+
+
+def write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically (e.g. :func:`encode_exr`'s bytes made elsewhere)."""
     with atomic_path(path) as tmp:
         try:
-            OpenEXR.File(header, data).write(str(tmp))
-        except Exception as exc:  # OpenEXR raises plain RuntimeError/OSError
-            raise PbrtexIOError(f"cannot write {path}: {exc}") from exc
+            tmp.write_bytes(data)
+        except OSError as exc:
+            raise PbrtexIOError(f"cannot write {path}: {exc.strerror or exc}") from exc
+
+
+def write_exr(path: str | os.PathLike[str], channels: Mapping[str, NDArray[Any]]) -> None:
+    """Write float32 channels to an EXR file atomically (:func:`encode_exr`'s bytes).
+
+    Parameters
+    ----------
+    path : path-like
+        Destination ``.exr`` file.
+    channels : mapping of str to ndarray
+        See :func:`encode_exr`.
+    """
+    write_bytes(path, encode_exr(channels))
 
 
 def read_exr_channels(path: str | os.PathLike[str]) -> dict[str, NDArray[np.float32]]:

@@ -4,8 +4,12 @@ A :class:`RenderJob` is one (texture, distance): it loads the scene once,
 renders every unique light tilt of the rig (photometric, test and reference
 roles), computes the ground-truth maps and writes the DESIGN §3 layout.  Jobs
 are plain picklable dataclasses holding no Mitsuba objects (this module does
-not import Mitsuba at module level), so a distributed engine can run the very
-same jobs; :func:`run_jobs` runs them in local processes.
+not import Mitsuba at module level).  :func:`run_jobs` runs them in this
+process (writing each file as soon as it is made), or through a
+:mod:`pbrtex.executor` on local worker processes or a dask.distributed cluster:
+there a job (:func:`render_job`) returns the encoded bytes of its files and
+only this process writes them, so workers need no shared filesystem and a job
+whose worker dies leaves no partial file (it is run again).
 
 Reproducibility: every file is written atomically, so an existing file is a
 complete one and a rerun skips it.  Each image's Mitsuba seed, and the seed of
@@ -33,8 +37,7 @@ import math
 import os
 import shutil
 import time
-from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
@@ -43,6 +46,7 @@ import numpy as np
 from . import io
 from .conventions import image_key, lamp_position
 from .datasets import FORMAT, MANIFEST, RHO_NORMAL_CHANNELS, STDERR, flat_relpath, image_relpath, truth_relpath
+from .executor import Executor, default_workers, make_executor
 
 __all__ = [
     "MARKER",
@@ -53,11 +57,11 @@ __all__ = [
     "stable_seed",
     "tile_shape",
     "make_jobs",
+    "render_job",
     "run_jobs",
     "render_dataset",
     "write_manifest",
     "RenderFolderError",
-    "JobInterrupted",
     "default_workers",
 ]
 
@@ -163,6 +167,10 @@ class RenderJob:
         Re-render files that already exist.
     threads : int or None
         Dr.Jit worker threads (None: all cores).
+    todo : frozenset of str, optional
+        Relative paths of the files still to make (None: those missing under
+        ``out``, every file with ``force``).  :func:`run_jobs` sets it from
+        the folder, so a worker that cannot see ``out`` makes only those.
     """
 
     rig: Any
@@ -172,6 +180,7 @@ class RenderJob:
     variant: str
     force: bool = False
     threads: int | None = None
+    todo: frozenset[str] | None = None
 
     # ------------------------------------------------------------- plan
     @property
@@ -315,12 +324,21 @@ class RenderJob:
         return note
 
     def pending(self) -> tuple[list[ImageSpec], list[str]]:
-        """Images (with their share maps and flat fields) and truth files not yet on disk (all with ``force``)."""
-        root = Path(self.out)
-        imgs = [i for i in self.images() if self.force or not (root / i.relpath).is_file()
-                or not all((root / rel).is_file() for _, rel in i.products)]
-        truth = [rel for _, rel, _ in self.truth_files() if self.force or not (root / rel).is_file()]
+        """Images (with their share maps and flat fields) and truth files still to make: those in
+        :attr:`todo`, else those not yet on disk (all with ``force``)."""
+        if self.todo is not None:
+            want = self.todo.__contains__
+        else:
+            root = Path(self.out)
+            want = (lambda rel: True) if self.force else (lambda rel: not (root / rel).is_file())
+        imgs = [i for i in self.images() if want(i.relpath) or any(want(rel) for _, rel in i.products)]
+        truth = [rel for _, rel, _ in self.truth_files() if want(rel)]
         return imgs, truth
+
+    def pending_files(self) -> frozenset[str]:
+        """Relative paths of every file a run of the job writes now (:meth:`pending`, images with their products)."""
+        imgs, truth = self.pending()
+        return frozenset([i.relpath for i in imgs] + [rel for i in imgs for _, rel in i.products] + truth)
 
     def work_units(self) -> int:
         """Progress units still to do: one per pending image, one for the truth maps."""
@@ -328,17 +346,24 @@ class RenderJob:
         return len(imgs) + (1 if truth else 0)
 
     # ------------------------------------------------------------- run
-    def run(self, progress: Callable[[int], None] | Any | None = None, stop: Any = None) -> JobResult:
-        """Render what is missing and write it (atomically, file by file).
+    def run(self, progress: Callable[[int], None] | Any | None = None) -> JobResult:
+        """Render what is missing (:meth:`pending`) and write it under :attr:`out`, atomically, file by file
+        as each is made (an interrupted job keeps its finished files).
 
         Parameters
         ----------
         progress : callable or queue, optional
             Called (or ``put``) with 1 after each image and after the truth maps.
-        stop : event, optional
-            Anything with ``is_set()``; checked before each image and the
-            truth maps: when set, the job stops with :class:`JobInterrupted`
-            (the files written so far are complete).
+        """
+        root = Path(self.out)
+        return self.produce(lambda rel, data: io.write_bytes(root / rel, data), progress)
+
+    def produce(self, emit: Callable[[str, bytes], Any], progress: Callable[[int], None] | Any | None = None
+                ) -> JobResult:
+        """Render what is pending and hand each file to ``emit(relpath, encoded EXR bytes)`` as it is made.
+
+        Writes nothing itself: :meth:`run` writes the files, :func:`render_job` collects them.  The bytes
+        are a deterministic function of the job (seeds from :func:`stable_seed`).
         """
         t0 = time.perf_counter()
         res = JobResult(self.texture, self.distance)
@@ -347,11 +372,10 @@ class RenderJob:
             return res
         tick = _ticker(progress)
 
-        def check() -> None:
-            if stop is not None and stop.is_set():
-                raise JobInterrupted(f"job {self.texture}/{self.distance} interrupted")
+        def put(rel: str, chans: dict[str, Any]) -> None:
+            emit(rel, io.encode_exr(chans))
 
-        from . import render, sensor, textures
+        from . import render, sensor
 
         render.set_thread_count(self.threads)
         render.select_variant(self.variant)
@@ -361,12 +385,10 @@ class RenderJob:
                            float(rig.camera_distance(self.distance)))
         settings = self.settings()
         scene = render.load_scene(tile, view, settings, margin=float(rig.margin), variant=self.variant)
-        root = Path(self.out)
         model = getattr(rig, "sensor", None)
         lam = getattr(rig, "lamps", None)
         flat_scene = None
         for img in imgs:
-            check()
             L = rig.light_vector(img.tilt_deg)
             colour = rig.light_colour(img.tilt_deg) if lam is not None else None
             scene.set_light(L, colour)
@@ -376,19 +398,18 @@ class RenderJob:
                     if flat_scene is None:
                         flat_scene = render.load_flat_scene(view, settings, variant=self.variant)
                     flat_scene.set_light(L, colour)
-                    io.write_exr(root / rel, {"RGB": flat_field(flat_scene.render(img.flat_seed), model)})
+                    put(rel, {"RGB": flat_field(flat_scene.render(img.flat_seed), model)})
                 elif name == "specular":
-                    io.write_exr(root / rel, {"Y": render.radiance_share(scene.render(img.seed, part="specular"), rgb)})
+                    put(rel, {"Y": render.radiance_share(scene.render(img.seed, part="specular"), rgb)})
                 else:  # indirect
                     direct = scene.render(img.seed, part="direct")
-                    io.write_exr(root / rel, {"Y": render.radiance_share(rgb - direct, rgb)})
+                    put(rel, {"Y": render.radiance_share(rgb - direct, rgb)})
             if model is not None:
                 rgb = sensor.apply_model(rgb, model, np.random.default_rng(img.sensor_seed))
-            io.write_exr(root / img.relpath, {"RGB": rgb})
+            put(img.relpath, {"RGB": rgb})
             res.rendered += 1
             tick(1)
         if truth:
-            check()
             files = self.truth_files()
             lit_tilts = [t for n, _, t in files if n == "lit"]
             c0 = time.process_time()
@@ -419,7 +440,7 @@ class RenderJob:
                 else:
                     chans = maps[name]
                 if rel in want:
-                    io.write_exr(root / rel, chans)
+                    put(rel, chans)
                     res.truth += 1
             tick(1)
         del scene
@@ -505,102 +526,73 @@ def make_jobs(rig: Any, out: str | os.PathLike[str], variant: str, textures: Seq
     return [RenderJob(rig, t, d, str(out), variant, force, threads) for t in tex for d in rig.distances]
 
 
-class JobInterrupted(Exception):
-    """A job stopped early because the run was interrupted."""
+def render_job(job: RenderJob) -> tuple[JobResult, dict[str, bytes]]:
+    """Run a job without writing anything: its result and its files, relative path -> encoded EXR bytes
+    (the :mod:`pbrtex.executor` job function of :func:`run_jobs`; the client writes the files)."""
+    files: dict[str, bytes] = {}
+    res = job.produce(files.__setitem__)
+    return res, files
 
 
-def _ignore_sigint() -> None:
-    import signal
+def run_jobs(jobs: Sequence[RenderJob], workers: int = 1, progress: bool = True, scheduler: str | None = None,
+             executor: Executor | None = None) -> list[JobResult]:
+    """Run jobs: in this process (``workers=1``), in local worker processes or on a dask cluster.
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _run_one(job: RenderJob, queue: Any = None, stop: Any = None) -> JobResult:
-    return job.run(queue, stop)
-
-
-def default_workers() -> int:
-    """Worker processes used by default: the CPU count, at most 4.
-
-    Separate single-threaded processes render small images faster than one
-    process with several Dr.Jit threads (measured on the default rig with 2
-    CPUs: 16 s with 2 workers vs 25 s with 1 for two textures), and the
-    results are the same bytes.
-    """
-    return max(1, min(os.cpu_count() or 1, 4))
-
-
-def run_jobs(jobs: Sequence[RenderJob], workers: int = 1, progress: bool = True) -> list[JobResult]:
-    """Run jobs, in this process (``workers=1``) or in a pool of local processes.
-
-    A failing job stops the run (the others are cancelled); every file already
-    written is complete and kept, so a rerun resumes.
+    In this process each file is written as soon as it is made.  Otherwise
+    the jobs (only the files still missing, :attr:`RenderJob.todo`) run
+    through a :mod:`pbrtex.executor` and return their files' bytes, which
+    this process writes atomically as each job completes: a worker needs
+    pbrtex, not the output folder, and a job whose worker dies is run again
+    and leaves no partial file.  A failing job, or Ctrl-C, stops the run (the
+    other jobs are cancelled); every file already written is complete and
+    kept, so a rerun resumes.  The files are the same bytes whichever runs them.
 
     Parameters
     ----------
     jobs : sequence of RenderJob
     workers : int
-        Processes (>= 1).  With several, each job gets ``cpu_count // workers``
-        Dr.Jit threads.
+        Local processes (>= 1), each job with ``cpu_count // workers`` Dr.Jit threads.
     progress : bool
         Show a tqdm progress bar over images.
+    scheduler : str, optional
+        A running dask scheduler, ``tcp://HOST:PORT`` (``workers`` is then ignored; one Dr.Jit
+        thread per job: start the workers with ``--nthreads 1``).
+    executor : pbrtex.executor.Executor, optional
+        Run the jobs on this one instead (e.g. a ``DaskExecutor`` of an existing client).
+
+    Returns
+    -------
+    list of JobResult
+        One per job, in the order of ``jobs`` (all zero for a job with nothing to do).
     """
     if int(workers) < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
-    total = sum(j.work_units() for j in jobs)
-    bar = _bar(total, progress)
-    results: list[JobResult] = []
+    results = [JobResult(j.texture, j.distance) for j in jobs]
+    units = [j.work_units() for j in jobs]
+    bar = _bar(sum(units), progress)
     try:
-        if workers == 1 or len(jobs) <= 1:
-            for j in jobs:
-                results.append(j.run(bar.update))
+        if executor is None and not scheduler and int(workers) == 1:
+            for k, j in enumerate(jobs):
+                if units[k]:
+                    results[k] = j.run(bar.update)
             return results
-        import multiprocessing as mp
-        import queue as queue_mod
-
-        threads = max(1, (os.cpu_count() or 1) // int(workers))
-        jobs = [RenderJob(j.rig, j.texture, j.distance, j.out, j.variant, j.force, j.threads or threads)
-                for j in jobs]
-        from multiprocessing.managers import SyncManager
-
-        ctx = mp.get_context("spawn")
-        # Workers and the manager ignore Ctrl-C: this process handles it, asks the
-        # running jobs to stop after their current image, and waits for them, so
-        # no worker is killed in the middle of writing a file.
-        manager = SyncManager(ctx=ctx)
-        manager.start(_ignore_sigint)
-        pool = ProcessPoolExecutor(max_workers=int(workers), mp_context=ctx, initializer=_ignore_sigint)
+        todo = [k for k in range(len(jobs)) if units[k]]
+        if not todo:
+            return results
+        threads = 1 if (scheduler or executor is not None) else max(1, (os.cpu_count() or 1) // int(workers))
+        batch = [replace(jobs[k], todo=jobs[k].pending_files(), threads=jobs[k].threads or threads) for k in todo]
+        root = {k: Path(jobs[k].out) for k in todo}
+        ex = executor if executor is not None else make_executor(int(workers), scheduler)
         try:
-            q = manager.Queue()
-            stop = manager.Event()
-            futs = [pool.submit(_run_one, j, q, stop) for j in jobs]
-            pending = set(futs)
-
-            def drain() -> None:
-                while True:
-                    try:
-                        bar.update(q.get_nowait())
-                    except queue_mod.Empty:
-                        break
-
-            try:
-                while pending:
-                    done, pending = wait(pending, timeout=0.2, return_when=FIRST_EXCEPTION)
-                    drain()
-                    for f in done:
-                        if f.exception() is not None:
-                            stop.set()
-                            raise f.exception()  # type: ignore[misc]
-            except BaseException:
-                stop.set()
-                for f in pending:
-                    f.cancel()
-                pool.shutdown(wait=True, cancel_futures=True)
-                raise
-            results = [f.result() for f in futs]
+            for i, (res, files) in ex.map(render_job, batch):
+                k = todo[i]
+                for rel, data in files.items():
+                    io.write_bytes(root[k] / rel, data)
+                results[k] = res
+                bar.update(units[k])
         finally:
-            pool.shutdown(wait=True, cancel_futures=True)
-            manager.shutdown()
+            if executor is None:
+                ex.close()
         return results
     finally:
         bar.close()
@@ -859,7 +851,8 @@ class _TruthErrors:
 
 def render_dataset(rig: Any, out: str | os.PathLike[str], textures: Sequence[str] | None = None,
                    variant: str | None = None, workers: int = 1, force: bool = False,
-                   progress: bool = True) -> tuple[Path, list[JobResult]]:
+                   progress: bool = True, scheduler: str | None = None,
+                   executor: Executor | None = None) -> tuple[Path, list[JobResult]]:
     """Render a rig into a dataset folder (resuming if it was started before).
 
     Parameters
@@ -873,6 +866,10 @@ def render_dataset(rig: Any, out: str | os.PathLike[str], textures: Sequence[str
         ``auto``, ``llvm_ad_rgb`` or ``scalar_rgb`` (default: the rig's).
     workers : int
         Local worker processes.
+    scheduler : str, optional
+        Render on this running dask cluster, ``tcp://HOST:PORT`` (see :func:`run_jobs`).
+    executor : pbrtex.executor.Executor, optional
+        Render on this executor instead (see :func:`run_jobs`).
     force : bool
         Render into a folder holding another rig's render (or other files),
         re-rendering every file.
@@ -913,7 +910,7 @@ def render_dataset(rig: Any, out: str | os.PathLike[str], textures: Sequence[str
     _, keep = _prepare_folder(root, fp, force)
     _remove_stale_temporaries(root, tex)
     jobs = make_jobs(rig, root, active, tex, force=force)
-    results = run_jobs(jobs, workers=workers, progress=progress)
+    results = run_jobs(jobs, workers=workers, progress=progress, scheduler=scheduler, executor=executor)
     all_tex = tex + [t for t in keep if t not in tex and t in cat]
     # keep earlier textures only if their files are still complete
     final = []

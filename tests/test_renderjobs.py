@@ -350,3 +350,83 @@ def test_cli_auto_falls_back_to_scalar_with_a_warning(rig_path, tmp_path, monkey
     assert ds.manifest["variant"] == "scalar_rgb"
     ds.verify()
     assert np.isfinite(ds.image("T1", "B", 90)).all()
+
+
+# --------------------------------------------------------------------------- dask.distributed
+# The jobs on a dask cluster (a LocalCluster on loopback, 2 worker processes) return their files' bytes and
+# this process writes them: the dataset must be the same bytes as the in-process render, also when a worker
+# dies in the middle of a job (the job runs again elsewhere) and when resuming without the folder on the workers.
+
+@pytest.fixture(scope="module")
+def cluster():
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None, silence_logs=40) as c, \
+            distributed.Client(c, set_as_default=False) as client:
+        yield client
+
+
+def kill_worker_once(marker: str, job):
+    """Render ``job``, but first kill this (worker) process if ``marker`` does not exist yet (then create it)."""
+    import os
+    import signal
+
+    if not os.path.exists(marker):
+        Path(marker).write_text("killed once")
+        os.kill(os.getpid(), signal.SIGKILL)
+    return RJ.render_job(job)
+
+
+class _KillOnce:
+    """An executor running every job through :func:`kill_worker_once` on the wrapped one."""
+
+    def __init__(self, inner, marker: str) -> None:
+        self.inner, self.marker = inner, marker
+
+    def map(self, fn, jobs, *, progress=None):
+        import functools
+
+        assert fn is RJ.render_job
+        return self.inner.map(functools.partial(kill_worker_once, self.marker), jobs, progress=progress)
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+def test_dask_cluster_renders_the_same_bytes_and_resumes(rendered, rig, tmp_path, cluster):
+    from pbrtex.executor import DaskExecutor
+
+    want = hashes(rendered)
+    out = tmp_path / "dask"
+    _, res = RJ.render_dataset(rig, out, executor=DaskExecutor(client=cluster), progress=False)
+    assert hashes(out) == want and sum(r.rendered for r in res) == 24
+    assert json.loads((out / "manifest.json").read_text())["files"] == \
+        json.loads((rendered / "manifest.json").read_text())["files"]
+    # resume on the cluster: the workers cannot see the folder; only the deleted files are rendered
+    (out / "T1/B/images/e055_t090.exr").unlink()
+    (out / "T15/A/truth/stderr.exr").unlink()
+    _, res = RJ.render_dataset(rig, out, executor=DaskExecutor(client=cluster), progress=False)
+    assert [(r.texture, r.distance, r.rendered, r.truth) for r in res if r.rendered or r.truth] == \
+        [("T1", "B", 1, 0), ("T15", "A", 0, 1)]
+    assert hashes(out) == want
+
+
+def test_dask_worker_killed_mid_run_gives_the_complete_dataset(rendered, rig, tmp_path, cluster):
+    from pbrtex.executor import DaskExecutor
+
+    marker = tmp_path / "killed"
+    out = tmp_path / "killed-run"
+    RJ.render_dataset(rig, out, executor=_KillOnce(DaskExecutor(client=cluster), str(marker)), progress=False)
+    assert marker.is_file()                      # a worker process did die in a job
+    assert not list(out.rglob(".*.part*"))       # and left no temporary file
+    assert hashes(out) == hashes(rendered)
+    datasets.load(out).verify()
+
+
+def test_cli_scheduler(rig_path, rendered, tmp_path, cluster):
+    out = tmp_path / "cli-dask"
+    r = run_cli([rig_path, "--out", out, "--textures", "T1", "--quiet", "--scheduler", cluster.scheduler.address])
+    assert r.exit_code == 0, r.output
+    assert hashes(out) == {k: v for k, v in hashes(rendered).items() if k.startswith("T1/")}
+    r = run_cli([rig_path, "--out", tmp_path / "blank", "--scheduler", " "])
+    assert r.exit_code == 2 and "--scheduler" in r.output and not (tmp_path / "blank").exists()
