@@ -6,14 +6,21 @@
    400x400 scene at spp 64 by default).  The ratio should be >= 0.9.
 2. Bitwise determinism of one image for a fixed seed across repeated renders
    and Dr.Jit thread counts.
-3. Time of whole (texture, distance) jobs of ``scenes/thesis.toml`` at full
-   size (render of the 28 unique tilts, ground truth, EXR writes), and the
-   full-rig time EXTRAPOLATED from them (25 textures x the measured distances).
+3. Whole (texture, distance) jobs of the rig (default ``scenes/thesis.toml``
+   at full size: the 28 unique tilts, the ground truth, the EXR files), one
+   Dr.Jit thread each as each of ``pbrtex render``'s 2 workers on 2 CPUs: CPU
+   and wall seconds, the CPU seconds per phase (surface generation, scene
+   build, image renders, truth, EXR encoding/writing, other), and, measured
+   in the same run right after each job, a bare ``mi.render`` loop of the
+   job's images on the job's scene (scene built before the clock starts):
+   the ratio job / bare is what pbrtex adds to Mitsuba's own work.  The
+   full-rig time is EXTRAPOLATED from the measured jobs (25 textures x the
+   rig's distances, CPU seconds over the cores).
 
 Usage::
 
-    .venv/bin/python experiments/bench_render.py [--rig scenes/thesis.toml] [--texture T15]
-        [--distances A,B,C] [--repeats 8] [--skip-jobs] [--spp N] [--truth-samples N]
+    .venv/bin/python experiments/bench_render.py [--rig scenes/thesis.toml] [--textures T15,T1]
+        [--distances A,B,C] [--repeats 8] [--skip-jobs] [--skip-throughput] [--spp N] [--truth-samples N]
 """
 
 from __future__ import annotations
@@ -85,27 +92,118 @@ def throughput(rig, texture: str, label: str, repeats: int) -> dict:
             "threads": before}
 
 
-def job_times(rig, texture: str, labels: list[str]) -> tuple[dict[str, float], dict[str, float]]:
-    out, cpu = {}, {}
+#: Phases of a job timed in section 3: (label, module attribute path).  Patched in place for the job's run;
+#: a name missing in this revision is skipped (so the script also times older revisions).
+PHASES = (("surface", "pbrtex.renderjobs:surface_tile"),
+          ("scene", "pbrtex.render:load_scene"),
+          ("images", "pbrtex.render:LoadedScene.render"),
+          ("truth", "pbrtex.render:LoadedScene.truth"),
+          ("exr", "pbrtex.io:encode_exr"),
+          ("exr", "pbrtex.io:write_exr"),
+          ("exr", "pbrtex.io:write_bytes"))
+
+
+class PhaseTimer:
+    """CPU and wall seconds spent inside the :data:`PHASES` functions (outermost call only)."""
+
+    def __init__(self) -> None:
+        self.cpu: dict[str, float] = {}
+        self.wall: dict[str, float] = {}
+        self._saved: list[tuple[object, str, object]] = []
+        self._depth = 0
+
+    def __enter__(self) -> "PhaseTimer":
+        import importlib
+
+        for label, target in PHASES:
+            mod_name, attr = target.split(":")
+            owner: object = importlib.import_module(mod_name)
+            *path, name = attr.split(".")
+            for part in path:
+                owner = getattr(owner, part)
+            fn = getattr(owner, name, None)
+            if fn is None:
+                continue
+            self._saved.append((owner, name, fn))
+            setattr(owner, name, self._wrap(label, fn))
+        return self
+
+    def _wrap(self, label: str, fn):
+        def timed(*a, **k):
+            if self._depth:
+                return fn(*a, **k)
+            self._depth += 1
+            c0, t0 = time.process_time(), time.perf_counter()
+            try:
+                return fn(*a, **k)
+            finally:
+                self._depth -= 1
+                self.cpu[label] = self.cpu.get(label, 0.0) + time.process_time() - c0
+                self.wall[label] = self.wall.get(label, 0.0) + time.perf_counter() - t0
+        return timed
+
+    def __exit__(self, *exc) -> None:
+        for owner, name, fn in reversed(self._saved):
+            setattr(owner, name, fn)
+
+
+def bare_loop(rig, texture: str, label: str) -> tuple[float, float, int]:
+    """CPU and wall seconds of a bare ``mi.render`` loop over the job's lights on the job's scene (built
+    before the clock starts; one warm-up render first), and the number of renders."""
+    import drjit as dr
+    import mitsuba as mi
+
+    job = RJ.RenderJob(rig, texture, label, "", R.resolve_variant(rig.variant), threads=1)
+    tile = RJ.surface_tile(rig, texture)
+    view = R.View(tuple(rig.image_size), rig.footprint_at(label), rig.camera, rig.camera_distance(label))
+    scene = R.load_scene(tile, view, job.settings(), margin=rig.margin, variant=job.variant)
+    imgs = job.images()
+    scene.set_light(rig.light_vector(imgs[0].tilt_deg))
+    dr.eval(mi.render(scene.scene, seed=0, spp=scene.spp))
+    c0, t0 = time.process_time(), time.perf_counter()
+    for img in imgs:
+        scene.set_light(rig.light_vector(img.tilt_deg))
+        out = mi.render(scene.scene, seed=img.seed, spp=scene.spp)
+        dr.eval(out)
+        dr.sync_thread()
+    return time.process_time() - c0, time.perf_counter() - t0, len(imgs)
+
+
+def job_vs_bare(rig, textures: list[str], labels: list[str]) -> dict[tuple[str, str], dict]:
+    """Section 3: each whole job (CPU, wall, per phase) and the bare loop on its scene, in this run."""
+    out = {}
+    R.set_thread_count(1)
+    variant = R.resolve_variant(rig.variant)
     with tempfile.TemporaryDirectory(prefix="pbrtex-bench-") as tmp:
-        for label in labels:
-            job = RJ.RenderJob(rig, texture, label, tmp, R.resolve_variant(rig.variant))
-            t0, c0 = time.perf_counter(), time.process_time()
-            res = job.run()
-            out[label] = time.perf_counter() - t0
-            cpu[label] = time.process_time() - c0
-            print(f"   job {texture}/{label}: {res.rendered} images + {res.truth} truth maps in {out[label]:.1f} s wall, "
-                  f"{cpu[label]:.1f} CPU-s", flush=True)
-    return out, cpu
+        for texture in textures:
+            for label in labels:
+                job = RJ.RenderJob(rig, texture, label, tmp, variant, threads=1)
+                if hasattr(RJ, "_tile"):
+                    RJ._tile.cache_clear()     # every job makes its surface, as when each runs on another worker
+                with PhaseTimer() as pt:
+                    c0, t0 = time.process_time(), time.perf_counter()
+                    res = job.run()
+                    cpu, wall = time.process_time() - c0, time.perf_counter() - t0
+                bcpu, bwall, n = bare_loop(rig, texture, label)
+                rec = {"cpu": cpu, "wall": wall, "phases": dict(pt.cpu), "bare_cpu": bcpu, "bare_wall": bwall,
+                       "images": res.rendered, "truth_maps": res.truth}
+                rec["phases"]["other"] = cpu - sum(pt.cpu.values())
+                out[(texture, label)] = rec
+                ph = "  ".join(f"{k} {v:.1f}" for k, v in rec["phases"].items())
+                print(f"   {texture}/{label}: job {cpu:.1f} CPU-s ({wall:.1f} s wall; {ph}); bare mi.render loop "
+                      f"({n} images) {bcpu:.1f} CPU-s ({bwall:.1f} s wall); job / bare = {cpu / bcpu:.2f} CPU, "
+                      f"{wall / bwall:.2f} wall", flush=True)
+    return out
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--rig", default=str(ROOT / "scenes" / "thesis.toml"))
-    ap.add_argument("--texture", default="T15")
+    ap.add_argument("--textures", default="T15", help="comma-separated: section 3's jobs (section 1: the first)")
     ap.add_argument("--distances", default=None, help="labels for the job timing (default: all of the rig's)")
     ap.add_argument("--repeats", type=int, default=8)
     ap.add_argument("--skip-jobs", action="store_true")
+    ap.add_argument("--skip-throughput", action="store_true", help="only section 3")
     ap.add_argument("--spp", type=int, default=None, help="override the rig's spp")
     ap.add_argument("--truth-samples", type=int, default=None, help="override the rig's truth_samples")
     args = ap.parse_args()
@@ -114,31 +212,41 @@ def main() -> None:
     variant = R.select_variant(rig.variant)
     print(f"pbrtex render benchmark: rig {rig.name}, variant {variant}, {os.cpu_count()} CPUs, "
           f"load average {os.getloadavg()[0]:.2f} (other users' work slows wall times)")
-    near = rig.labels[0]
-    tp = throughput(rig, args.texture, near, args.repeats)
-    print(f"1. throughput on {tp['texture']}/{tp['distance']} ({tp['size'][0]}x{tp['size'][1]}, spp {tp['spp']}, "
-          f"{tp['mesh_triangles']} triangles, scene load {tp['scene_load_s']:.2f} s, {tp['threads']} threads):")
-    print(f"   bare mi.render loop : {tp['bare_img_per_s']:.3f} images/s")
-    print(f"   pbrtex set_light+render(+numpy): {tp['pbrtex_img_per_s']:.3f} images/s")
-    print(f"   ratio pbrtex / bare = {tp['ratio']:.3f}  (target >= 0.9)")
-    print(f"2. bitwise deterministic for a fixed seed across repeats and thread counts: {tp['deterministic']} "
-          f"{tp['digests']}")
+    textures = args.textures.split(",")
+    if not args.skip_throughput:
+        near = rig.labels[0]
+        tp = throughput(rig, textures[0], near, args.repeats)
+        print(f"1. throughput on {tp['texture']}/{tp['distance']} ({tp['size'][0]}x{tp['size'][1]}, spp {tp['spp']}, "
+              f"{tp['mesh_triangles']} triangles, scene load {tp['scene_load_s']:.2f} s, {tp['threads']} threads):")
+        print(f"   bare mi.render loop : {tp['bare_img_per_s']:.3f} images/s")
+        print(f"   pbrtex set_light+render(+numpy): {tp['pbrtex_img_per_s']:.3f} images/s")
+        print(f"   ratio pbrtex / bare = {tp['ratio']:.3f}  (target >= 0.9)")
+        print(f"2. bitwise deterministic for a fixed seed across repeats and thread counts: {tp['deterministic']} "
+              f"{tp['digests']}")
     if args.skip_jobs:
         return
     labels = args.distances.split(",") if args.distances else list(rig.labels)
-    print(f"3. full-size jobs of {args.texture} ({len(rig.lights())} unique tilts + truth, "
-          f"truth_samples {rig.truth_samples}):", flush=True)
-    jt, jc = job_times(rig, args.texture, labels)
-    scale = len(rig.labels) / len(labels) * len(rig.textures)
-    total, total_cpu = sum(jt.values()) * scale, sum(jc.values()) * scale
+    print(f"3. whole jobs ({len(rig.lights())} unique tilts + truth, truth_samples {rig.truth_samples}, one Dr.Jit "
+          "thread, as each of 2 workers on 2 CPUs) against a bare mi.render loop of the same images on the same "
+          "scene; CPU seconds per phase:", flush=True)
+    jobs = job_vs_bare(rig, textures, labels)
+    cpu = sum(r["cpu"] for r in jobs.values())
+    bare = sum(r["bare_cpu"] for r in jobs.values())
+    phases: dict[str, float] = {}
+    for r in jobs.values():
+        for k, v in r["phases"].items():
+            phases[k] = phases.get(k, 0.0) + v
+    print(f"   measured jobs: {cpu:.1f} CPU-s, bare loop {bare:.1f} CPU-s: job / bare = {cpu / bare:.2f}; "
+          + ", ".join(f"{k} {v / cpu:.0%}" for k, v in phases.items()))
+    scale = len(rig.textures) * len(rig.labels) / len(jobs)
     ncpu = os.cpu_count() or 1
-    print(f"   EXTRAPOLATED full rig ({len(rig.textures)} textures x {len(rig.labels)} distances, "
-          f"{len(rig.textures) * len(rig.labels) * len(rig.lights())} images) from these jobs:")
-    print(f"     wall time at this load : {total:.0f} s = {total / 3600:.2f} h (1 worker)")
-    print(f"     CPU time               : {total_cpu:.0f} CPU-s -> about {total_cpu / ncpu / 3600:.2f} h on an idle "
-          f"{ncpu}-core machine")
-    print(f"   (textures differ in cost only through surface generation and shadows; load average now "
-          f"{os.getloadavg()[0]:.2f})")
+    total = cpu * scale
+    print(f"   EXTRAPOLATED full rig ({len(rig.textures)} textures x {len(rig.labels)} distances = "
+          f"{len(rig.textures) * len(rig.labels)} jobs, {len(rig.textures) * len(rig.labels) * len(rig.lights())} "
+          f"images) as {len(jobs)} measured job(s) x {scale:.1f}: {total:.0f} CPU-s -> {total / ncpu / 60:.1f} min on "
+          f"{ncpu} idle cores ({ncpu} workers; textures differ in surface generation and shadows, so this is a "
+          f"guess of +-20% unless the measured textures are typical); bare renders alone {bare * scale / ncpu / 60:.1f} min")
+    print(f"   (load average now {os.getloadavg()[0]:.2f}: other users' work slows wall times, CPU times less)")
 
 
 if __name__ == "__main__":

@@ -32,6 +32,7 @@ crops a larger or smaller part of it.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 import os
@@ -510,13 +511,26 @@ def _ticker(progress: Any) -> Callable[[int], None]:
 
 
 def surface_tile(rig: Any, texture: str) -> Any:
-    """The render tile of a texture: the rig's surface with its mean height moved to ``z = 0``."""
+    """The render tile of a texture: the rig's surface with its mean height moved to ``z = 0``.
+
+    The same tile serves every distance of the texture: a process keeps the last two it made
+    (read-only arrays), so a worker that renders several distances of a texture makes its
+    surface once.
+    """
+    return _tile(texture, tile_shape(rig), mesh_spacing(rig), int(rig.seed))
+
+
+@functools.lru_cache(maxsize=2)
+def _tile(texture: str, shape: tuple[int, int], spacing: float, seed: int) -> Any:
     from . import render, textures
 
-    surf = textures.make_surface(texture, tile_shape(rig), mesh_spacing(rig), int(rig.seed))
+    surf = textures.make_surface(texture, shape, spacing, seed)
     h = np.asarray(surf.height, np.float64)
-    return render.HeightTile((h - h.mean()).astype(np.float32), np.asarray(surf.albedo, np.float32),
+    tile = render.HeightTile((h - h.mean()).astype(np.float32), np.asarray(surf.albedo, np.float32),
                              float(surf.spacing))
+    tile.height.flags.writeable = False
+    tile.albedo.flags.writeable = False
+    return tile
 
 
 def make_jobs(rig: Any, out: str | os.PathLike[str], variant: str, textures: Sequence[str] | None = None,

@@ -443,8 +443,7 @@ def _geometry(mesh: Mesh, view: Any) -> dict[str, Any]:
     fpx = np.empty(n_front, np.int64)
     npc, nfo = _k_integrate(hgt, alb, U, V, cells, nc1, ncell, i0, j0, s, H, W, cx, cy, fp, d, persp,
                             rule_b, rule_w, rule_n, _DELTA_MAX, _SLIVER, fold, sums, pf, pp, pa, ff, fpx)
-    return {"sums": sums, "pf": pf[:npc].copy(), "pp": pp[:npc].copy(), "pa": pa[:npc].copy(),
-            "ff": ff[:nfo].copy(), "fpx": fpx[:nfo].copy(), "fold": fold.reshape(H, W), "U": U, "V": V,
+    return {"sums": sums, "pf": pf[:npc], "pp": pp[:npc], "pa": pa[:npc], "ff": ff[:nfo], "fpx": fpx[:nfo], "fold": fold.reshape(H, W), "U": U, "V": V,
             "block": block, "max_delta": float(dmax)}
 
 
@@ -844,6 +843,7 @@ def _k_lit(hgt: Any, U: Any, V: Any, nc1: int, ncell: int, i0: int, j0: int, s: 
     ua, ub = np.empty(8), np.empty(8)          # polygon vertices on the face, along ℓ and across
     fa, fb = np.empty(3), np.empty(3)          # face vertices along ℓ and across
     q0, q1 = -e1, e0                           # perp
+    tp, lp = np.empty(3), np.empty(3)          # total and lit chord weights: all, even, odd chords
     n_unc = n_ch = 0
     for ip in range(pf.size):
         face = pf[ip]
@@ -901,8 +901,9 @@ def _k_lit(hgt: Any, U: Any, V: Any, nc1: int, ncell: int, i0: int, j0: int, s: 
         zc1 = -(n0 * e0 + n1 * e1) / n2
         rise_c = rise[r - br0, c - bc0]
         ahead_c = hahead[r - br0, c - bc0]
-        tp = np.zeros(3)
-        lp = np.zeros(3)
+        for k in range(3):
+            tp[k] = 0.0
+            lp[k] = 0.0
         for kc in range(m):
             b = bmin + (kc + rng.random()) * (bmax - bmin) / m
             f_in, a1 = _k_line_span(fa, fb, 3, b)
@@ -1173,17 +1174,37 @@ def _k_facing(h: Any, s: float, L0: float, L1: float, L2: float, out: Any) -> No
 
 
 @_jit
+def _k_up32(v: float) -> np.float32:
+    """The smallest float32 ``>= v`` (an upper bound stays one at half the memory)."""
+    b = np.float32(v)
+    if b < v:
+        b = np.nextafter(b, np.float32(np.inf))
+    return b
+
+
+@_jit
 def _k_certify(h: Any, region: Any, block: Any, i0: int, j0: int, s: float, e0: float, e1: float, tan_e: float,
-               facing: Any, runs: Any, cert: Any, ahead: Any, hahead: Any) -> None:
+               facing: Any, offsets: Any, runs: Any, mode: int, cert: Any, rise32: Any, hahead32: Any) -> None:
     """:func:`certified_lit` for the cells of ``block`` ``(r0, r1, c0, c1)``, sweeping the cells of
-    ``region`` ``(R0, R1, C0, C1)`` (vertex rows ``R0..R1``): ``cert`` (faces, face order) set for the
-    block's faces proven lit, ``ahead`` / ``hahead`` (block cells) the largest φ of a face-away triangle
-    and the largest height met by each cell's sweep."""
+    ``region`` ``(R0, R1, C0, C1)`` (vertex rows ``R0..R1``) along the strip ``offsets`` ``(dr, dc)``
+    (also given as ``runs``, :func:`_sweep_intervals`): ``cert`` (faces, face order) set for the block's
+    faces proven lit; ``rise32`` (block cells) the largest φ of a face-away triangle met by each cell's
+    sweep and ``hahead32`` the largest height met, both rounded up to float32.
+
+    Both maxima are exact maxima over the same sets whichever way they are found: ``rise`` by scattering
+    each face-away cell's φ to the cells whose sweep meets it when there are few such cells (most face the
+    light), else by the sliding-window sweep (:func:`_k_sweep`); ``hahead`` is read only at the cells
+    holding a face that faces the light and is not certified, so it is gathered there (or swept, if that
+    is cheaper) and left +inf (a bound that is always safe) elsewhere.  ``mode``: 0 chooses the cheaper
+    way, 1 always scatters / gathers, 2 always sweeps (the tests check that all give the same).
+    """
     R0, R1, C0, C1 = region[0], region[1], region[2], region[3]
     r0, r1, c0, c1 = block[0], block[1], block[2], block[3]
     nc1 = h.shape[1] - 1
     ncell = (h.shape[0] - 1) * nc1
     nR, nC = R1 - R0 + 1, C1 - C0 + 1
+    nbr, nbc = r1 - r0, c1 - c0
+    a0, b0 = r0 - R0, c0 - C0
     phi = np.empty((nR, nC))
     big = 0.0
     for r in range(nR):
@@ -1196,6 +1217,7 @@ def _k_certify(h: Any, region: Any, block: Any, i0: int, j0: int, s: float, e0: 
     tol = 1e-12 * (1.0 + big)
     rise = np.empty((nR - 1, nC - 1))
     hcell = np.empty((nR - 1, nC - 1))
+    n_src = 0
     for r in range(nR - 1):
         for c in range(nC - 1):
             p00, p10, p11, p01 = phi[r, c], phi[r + 1, c], phi[r + 1, c + 1], phi[r, c + 1]
@@ -1203,18 +1225,56 @@ def _k_certify(h: Any, region: Any, block: Any, i0: int, j0: int, s: float, e0: 
             lo = -np.inf if facing[k] else max(max(p00, p10), p11)
             up = -np.inf if facing[ncell + k] else max(max(p00, p11), p01)
             rise[r, c] = max(lo, up)
+            if rise[r, c] > -np.inf:
+                n_src += 1
             g, hb, hc, hd = h[R0 + r, C0 + c], h[R0 + r + 1, C0 + c], h[R0 + r + 1, C0 + c + 1], h[R0 + r, C0 + c + 1]
             hcell[r, c] = max(max(g, hb), max(hc, hd))
-    _k_sweep(rise, r0 - R0, r1 - R0, c0 - C0, c1 - C0, runs, ahead)
-    _k_sweep(hcell, r0 - R0, r1 - R0, c0 - C0, c1 - C0, runs, hahead)
-    for r in range(r1 - r0):
-        for c in range(c1 - c0):
-            rr, cc = r0 + r - R0, c0 + c - C0
+    n_off = offsets.shape[0]
+    dense = 4 * nbr * nbc * runs.shape[0]          # operations of a sweep (about 4 per cell and run)
+    ahead = np.full((nbr, nbc), -np.inf)
+    if mode == 1 or mode == 0 and n_src * n_off <= dense:
+        for r in range(nR - 1):
+            for c in range(nC - 1):
+                v = rise[r, c]
+                if v == -np.inf:
+                    continue
+                for k in range(n_off):
+                    tr, tc = r - offsets[k, 0] - a0, c - offsets[k, 1] - b0
+                    if 0 <= tr < nbr and 0 <= tc < nbc and v > ahead[tr, tc]:
+                        ahead[tr, tc] = v
+    else:
+        _k_sweep(rise, a0, r1 - R0, b0, c1 - C0, runs, ahead)
+    n_unc = 0
+    for r in range(nbr):
+        for c in range(nbc):
+            rr, cc = a0 + r, b0 + c
             p00, p10, p11, p01 = phi[rr, cc], phi[rr + 1, cc], phi[rr + 1, cc + 1], phi[rr, cc + 1]
             k = (r0 + r) * nc1 + c0 + c
             a = ahead[r, c]
             cert[k] = facing[k] and a <= min(min(p00, p10), p11) - tol
             cert[ncell + k] = facing[ncell + k] and a <= min(min(p00, p11), p01) - tol
+            rise32[r, c] = _k_up32(a)
+            if facing[k] and not cert[k] or facing[ncell + k] and not cert[ncell + k]:
+                n_unc += 1
+    if mode == 1 or mode == 0 and n_unc * n_off <= dense:
+        for r in range(nbr):
+            for c in range(nbc):
+                k = (r0 + r) * nc1 + c0 + c
+                if not (facing[k] and not cert[k] or facing[ncell + k] and not cert[ncell + k]):
+                    hahead32[r, c] = np.float32(np.inf)
+                    continue
+                m = -np.inf
+                for j in range(n_off):
+                    sr, sc = a0 + r + offsets[j, 0], b0 + c + offsets[j, 1]
+                    if 0 <= sr < nR - 1 and 0 <= sc < nC - 1 and hcell[sr, sc] > m:
+                        m = hcell[sr, sc]
+                hahead32[r, c] = _k_up32(m)
+    else:
+        hahead = np.full((nbr, nbc), -np.inf)
+        _k_sweep(hcell, a0, r1 - R0, b0, c1 - C0, runs, hahead)
+        for r in range(nbr):
+            for c in range(nbc):
+                hahead32[r, c] = _k_up32(hahead[r, c])
 
 
 @dataclass(frozen=True)
@@ -1226,12 +1286,14 @@ class _Light:
     cert: NDArray[np.bool_]
     frame: tuple[NDArray[np.float64], float] | None
     block: tuple[int, int, int, int]
-    hahead: NDArray[np.float32] | None    # max height met by the sweep of each block cell (rounded up)
+    hahead: NDArray[np.float32] | None    # max height met by the sweep of each uncertain block cell (rounded
+                                          # up; +inf at the others, where it is not read)
     rise: NDArray[np.float32] | None      # max φ of the face-away triangles met by the sweep (rounded up)
 
 
-def _light(mesh: Mesh, L: NDArray[np.float64], block: tuple[int, int, int, int]) -> _Light:
-    """:func:`certified_lit` and the reach bounds of one light, for the cells of ``block``."""
+def _light(mesh: Mesh, L: NDArray[np.float64], block: tuple[int, int, int, int], mode: int = 0) -> _Light:
+    """:func:`certified_lit` and the reach bounds of one light, for the cells of ``block`` (``mode``: see
+    :func:`_k_certify`)."""
     L = np.asarray(L, np.float64)
     L = L / np.linalg.norm(L)
     h = np.ascontiguousarray(mesh.height)
@@ -1252,19 +1314,12 @@ def _light(mesh: Mesh, L: NDArray[np.float64], block: tuple[int, int, int, int])
     pr, pc = (int(np.abs(offsets[:, k]).max()) if offsets.size else 0 for k in (0, 1))
     region = np.array([max(0, r0 - pr), min(nr - 1, r1 + pr), max(0, c0 - pc), min(nc - 1, c1 + pc)], np.int64)
     cert = np.zeros(2 * mesh.n_cells, np.bool_)
-    ahead = np.full((r1 - r0, c1 - c0), -np.inf)
-    hahead = np.full((r1 - r0, c1 - c0), -np.inf)
+    rise = np.empty((r1 - r0, c1 - c0), np.float32)
+    hahead = np.empty((r1 - r0, c1 - c0), np.float32)
     _k_certify(h, region, np.array(block, np.int64), int(i0), int(j0), s, float(ell[0]), float(ell[1]),
-               float(tan_e), facing, _sweep_intervals(offsets), cert, ahead, hahead)
-    return _Light(L, facing, cert, frame, block, _round_up32(hahead), _round_up32(ahead))
-
-
-def _round_up32(a: NDArray[np.float64]) -> NDArray[np.float32]:
-    """float32 copy no smaller than ``a`` (upper bounds stay upper bounds at half the memory)."""
-    b = a.astype(np.float32)
-    low = b < a
-    b[low] = np.nextafter(b[low], np.float32(np.inf))
-    return b
+               float(tan_e), facing, np.ascontiguousarray(offsets, np.int64), _sweep_intervals(offsets), int(mode),
+               cert, rise, hahead)
+    return _Light(L, facing, cert, frame, block, hahead, rise)
 
 
 def certified_lit(mesh: Mesh, L: Sequence[float] | NDArray[np.float64]) -> NDArray[np.bool_]:
@@ -1424,6 +1479,14 @@ def _fold_pixels(mesh: Mesh, view: Any, geo: dict[str, Any], n_axis: int, irradi
     return est, err, hits
 
 
+@_jit
+def _k_half_counts(slot: Any, half: Any, ok: Any, out: Any) -> None:
+    """``out[h, i]`` += 1 for each point with ``ok`` in slot ``i`` and checkerboard half ``h`` (exact counts)."""
+    for k in range(slot.size):
+        if ok[k]:
+            out[half[k], slot[k]] += 1.0
+
+
 def _fold_lit(mesh: Mesh, lt: _Light, hits: dict[str, Any]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Lit fraction (estimate, standard error) of the fold pixels for one light from the first pattern's hits."""
     nc1, ncell, i0, j0, s = _mesh_args(mesh)
@@ -1431,9 +1494,8 @@ def _fold_lit(mesh: Mesh, lt: _Light, hits: dict[str, Any]) -> tuple[NDArray[np.
     ok = np.empty(hits["face"].size, np.bool_)
     _k_points_lit(np.ascontiguousarray(mesh.height), nc1, ncell, i0, j0, s, hits["face"], hits["X"], lt.facing,
                   lt.cert, rise, hahead, br0, bc0, e0, e1, tan_e, vertical, ok)
-    nf = hits["nf"]
-    lit = np.stack([np.bincount(hits["slot"][hits["half"] == hh], weights=ok[hits["half"] == hh].astype(float),
-                                minlength=nf) for hh in range(2)])
+    lit = np.zeros((2, hits["nf"]))
+    _k_half_counts(hits["slot"], hits["half"], ok, lit)
     lf = lit / hits["n_half"][:, None]
     return lit.sum(axis=0) / hits["per"], 0.5 * np.abs(lf[0] - lf[1])
 

@@ -328,6 +328,56 @@ def test_line_test_and_certification_against_brute_force(rough):
         assert cert.mean() > 0.2
 
 
+def _up32(a):
+    b = a.astype(np.float32)
+    b[b < a] = np.nextafter(b[b < a], np.float32(np.inf))
+    return b
+
+
+@pytest.mark.parametrize("mode", [1, 2], ids=["scatter", "sweep"])
+def test_certification_maxima_are_the_strip_maxima(rough, mode):
+    """The sweep's maxima (largest φ of a face-away triangle, largest height) over each cell's strip along
+    the light, found by scattering/gathering or by the sliding-window sweep, equal the maxima taken
+    offset by offset (numpy, from the definitions), and certify the same faces."""
+    tile, view, mesh, tri = rough
+    nr, nc = mesh.shape
+    s = mesh.spacing
+    i0, j0 = mesh.origin
+    h = mesh.height
+    for tilt in (0.0, 30.0, 90.0, 215.0):
+        L = light_vector(math.radians(tilt), math.radians(35.0))
+        lt = T._light(mesh, L, (0, nr - 1, 0, nc - 1), mode=mode)
+        ell, tan_e = T._light_frame(L)
+        facing = mesh.normals @ L > 0
+        x = (j0 + np.arange(nc)) * s
+        y = -(i0 + np.arange(nr)) * s
+        phi = h - (x[None, :] * ell[0] + y[:, None] * ell[1]) * tan_e
+        p00, p10, p11, p01 = phi[:-1, :-1], phi[1:, :-1], phi[1:, 1:], phi[:-1, 1:]
+        fl, fu = facing[:mesh.n_cells].reshape(nr - 1, nc - 1), facing[mesh.n_cells:].reshape(nr - 1, nc - 1)
+        rise = np.maximum(np.where(fl, -np.inf, np.maximum(np.maximum(p00, p10), p11)),
+                          np.where(fu, -np.inf, np.maximum(np.maximum(p00, p11), p01)))
+        hcell = np.maximum(np.maximum(h[:-1, :-1], h[1:, :-1]), np.maximum(h[1:, 1:], h[:-1, 1:]))
+        reach = (h.max() - h.min()) / tan_e + 2 * s * math.sqrt(2)
+        offsets = T._strip_offsets(np.array([ell[0], -ell[1]]) / s, 0.0, reach)
+        ahead = np.full(rise.shape, -np.inf)
+        hahead = np.full(rise.shape, -np.inf)
+        for dr, dc in offsets:
+            src = (slice(max(dr, 0), nr - 1 + min(dr, 0)), slice(max(dc, 0), nc - 1 + min(dc, 0)))
+            dst = (slice(max(-dr, 0), nr - 1 + min(-dr, 0)), slice(max(-dc, 0), nc - 1 + min(-dc, 0)))
+            np.maximum(ahead[dst], rise[src], out=ahead[dst])
+            np.maximum(hahead[dst], hcell[src], out=hahead[dst])
+        tol = 1e-12 * (1 + np.abs(phi).max())
+        cert_l = fl & (ahead <= np.minimum(np.minimum(p00, p10), p11) - tol)
+        cert_u = fu & (ahead <= np.minimum(np.minimum(p00, p11), p01) - tol)
+        assert np.array_equal(lt.cert, np.concatenate([cert_l.ravel(), cert_u.ravel()]))
+        assert 0.2 < lt.cert.mean() < facing.mean()
+        assert np.array_equal(lt.rise, _up32(ahead))
+        unc = (fl & ~cert_l) | (fu & ~cert_u)       # the cells whose reach bound is read
+        assert unc.any()
+        assert np.array_equal(lt.hahead[unc], _up32(hahead)[unc])
+        assert np.all(lt.hahead >= hahead)
+
+
 def test_lit_maps_agree_with_a_brute_force_reference_within_their_error(rough):
     tile, view, mesh, tri = rough
     lights = light_vector(np.radians([0.0, 30.0, 215.0]), math.radians(35.0))
