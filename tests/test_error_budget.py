@@ -1,0 +1,123 @@
+"""experiments/error_budget.py on a CI-sized fixture of its --quick rig.
+
+The budget's ``ideal`` row must be what ``pbrtex evaluate`` reports for the same
+rig: the test evaluates the ideal render again in a separate folder and reads
+the numbers from those tables itself.  The thesis row must carry the thesis'
+values as experiments/thesis_report.py states them, and switching the sensor
+noise on must raise the photometric-stereo error (a noisy image cannot be
+predicted better than a noise-free one of the same scene).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+pytestmark = pytest.mark.render
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _module(name: str):
+    spec = importlib.util.spec_from_file_location(f"pbrtex_{name}", ROOT / "experiments" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def budget(tmp_path_factory):
+    out = tmp_path_factory.mktemp("budget") / "b"
+    cmd = [sys.executable, str(ROOT / "experiments" / "error_budget.py"), "--quick", "--size", "24",
+           "--textures", "T1,T11,T15", "--configurations", "ideal,sensor", "--out", str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env={**__import__("os").environ,
+                                                                              "PYTHONPATH": str(ROOT)})
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return out, proc
+
+
+def test_ideal_row_is_what_pbrtex_evaluate_reports(budget, tmp_path):
+    out, _ = budget
+    frame = pd.read_csv(out / "budget.csv").set_index("configuration")
+    assert list(frame.index) == ["ideal", "sensor", "thesis"]
+    cfg = out / "renders" / "ideal-evaluation.json"
+    again = tmp_path / "again"
+    proc = subprocess.run([sys.executable, "-m", "pbrtex.cli", "evaluate", str(out / "renders" / "ideal"),
+                           "--out", str(again), "--quiet", "--no-figures", "--config", str(cfg)],
+                          capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    t61 = pd.read_csv(again / "table_6_1.csv").set_index("approach")
+    t64 = pd.read_csv(again / "table_6_4.csv").set_index("approach")
+    t67 = pd.read_csv(again / "table_6_7.csv").set_index("texture")
+    t68 = pd.read_csv(again / "table_6_8.csv").set_index("texture")
+    split = pd.read_csv(again / "table_6_1_split.csv")
+    a1 = pd.read_csv(again / "table_A_1.csv").set_index("measure")
+    ideal = frame.loc["ideal"]
+    want = {
+        "tB_vs_BB": t61.loc["tB vs BB", "overall_avg"],
+        "tB_vs_BB_rough": t61.loc["tB vs BB", "rough_avg"],
+        "tB_vs_BB_isotropic": t61.loc["tB vs BB", "isotropic_avg"],
+        "tB_vs_imaAB": t61.loc["tB vs imaAB", "overall_avg"],
+        "tB_vs_surAB": t61.loc["tB vs surAB", "overall_avg"],
+        "tC_vs_AC": t64.loc["tC vs AC", "overall_avg"],
+        "tC_vs_BC": t64.loc["tC vs BC", "overall_avg"],
+        "ps_part": split[(split.approach == "tB vs BB") & (split.region == "A view")].overall_avg.item(),
+        "distance_part": split[(split.approach == "BB vs imaAB") & (split.region == "A view")].overall_avg.item(),
+        "model_texture_B": t67.loc["Overall", "model_texture"],
+        "naive_texture_B": t67.loc["Overall", "naive_texture"],
+        "illuminant_B": t67.loc["Overall", "model_illuminant"],
+        "model_texture_AB": t68.loc["Overall", "model_texture"],
+        "render_texture_AB": t68.loc["Overall", "render_texture"],
+        "tilt_error_isotropic": a1.loc["mean_abs_error_deg", "isotropic_avg"],
+    }
+    for k, v in want.items():
+        assert ideal[k] == pytest.approx(float(v), rel=1e-5), k      # budget.csv keeps 6 significant digits
+    assert 0 <= ideal["claims_hold"] <= ideal["claims_total"] and ideal["claims_total"] >= 20
+
+
+def test_thesis_row_and_the_sensor_effect(budget):
+    out, proc = budget
+    frame = pd.read_csv(out / "budget.csv").set_index("configuration")
+    tr = _module("thesis_report")
+    thesis = frame.loc["thesis"]
+    assert thesis["tB_vs_BB"] == pytest.approx(tr.THESIS_6_1["tB vs BB"][0])
+    assert thesis["tB_vs_imaAB"] == pytest.approx(tr.THESIS_6_1["tB vs imaAB"][0])
+    assert thesis["tC_vs_BC"] == pytest.approx(tr.THESIS_6_4["tC vs BC"][0])
+    assert thesis["model_texture_AB"] == pytest.approx(tr.THESIS_6_8["model_texture"])
+    assert thesis["illuminant_B"] == pytest.approx(tr.THESIS_6_7["model_illuminant"])
+    assert thesis["tilt_error_isotropic"] == pytest.approx(tr.THESIS_A_1["isotropic"][0])
+    assert math.isnan(thesis["ps_part"])
+    # 8-bit sRGB capture with shot and read noise: the photometric-stereo error can only grow
+    assert frame.loc["sensor", "tB_vs_BB"] > frame.loc["ideal", "tB_vs_BB"]
+    assert (out / "budget.png").stat().st_size > 10_000
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["configurations"]["sensor"]["overrides"]["sensor"]["bits"] == 8
+    assert man["configurations"]["ideal"]["overrides"] == {}
+    assert "| tB_vs_BB" in (out / "budget.md").read_text()
+
+
+def test_rerun_skips_complete_configurations(budget):
+    out, _ = budget
+    before = (out / "ideal" / "table_6_1.csv").stat().st_mtime_ns
+    cmd = [sys.executable, str(ROOT / "experiments" / "error_budget.py"), "--quick", "--size", "24",
+           "--textures", "T1,T11,T15", "--configurations", "ideal,sensor", "--out", str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env={**__import__("os").environ,
+                                                                              "PYTHONPATH": str(ROOT)})
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "ideal: complete, skipped" in proc.stderr and "sensor: complete, skipped" in proc.stderr
+    assert (out / "ideal" / "table_6_1.csv").stat().st_mtime_ns == before
+
+
+def test_bad_options_fail_with_one_line(tmp_path):
+    for args, msg in ((["--configurations", "ideal,glare"], "unknown configuration"),
+                      (["--size", "50"], "multiple of 24")):
+        proc = subprocess.run([sys.executable, str(ROOT / "experiments" / "error_budget.py"), "--quick",
+                               "--out", str(tmp_path / "x"), *args], capture_output=True, text=True, cwd=ROOT)
+        assert proc.returncode == 2 and msg in proc.stderr
