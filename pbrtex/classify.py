@@ -325,18 +325,41 @@ class Recognition(NamedTuple):
     distances: NDArray[np.float64]
     selection: SelectionResult
     standardiser: Standardiser
+    dropped: tuple[int, ...] = ()
 
 
 def recognise(ref_X: ArrayLike, ref_labels: ArrayLike, ref_tilts: ArrayLike | None,
               train_X: ArrayLike, train_labels: ArrayLike, test_X: ArrayLike, *,
-              max_features: int | None = None, tol: float = 0.0) -> Recognition:
+              max_features: int | None = None, tol: float = 0.0,
+              drop_nonfinite: bool = False) -> Recognition:
     """The thesis recognition chain (§6.4): standardise, select, classify.
 
     Standardisation fitted on ``ref_X`` only; SFS on (references, training
     set); 1-NN of ``test_X`` against the references on the selected features.
     Shapes as in :func:`sequential_forward_selection` and
     :func:`nearest_neighbour`; every training class must have references.
+
+    With ``drop_nonfinite=True`` a feature (column) that is NaN or infinite in
+    any vector of the three sets — a co-occurrence offset with no valid pixel
+    pair in some window, :func:`pbrtex.features.cooccurrence_features` with
+    ``empty="nan"`` — is left out before standardisation, so that every
+    vector is compared on the same features; ``Recognition.dropped`` lists
+    those columns, ``selection.selected`` indexes the original columns and
+    ``standardiser`` covers the kept columns only.  Without it non-finite
+    values raise ``ValueError``.
     """
+    dropped: tuple[int, ...] = ()
+    keep = None
+    if drop_nonfinite:
+        sets = [np.asarray(a, dtype=np.float64) for a in (ref_X, train_X, test_X)]
+        if all(a.ndim == 2 and a.shape[1] == sets[0].shape[1] for a in sets):
+            ok = np.logical_and.reduce([np.isfinite(a).all(axis=0) for a in sets])
+            if not ok.any():
+                raise ValueError("no feature is finite in every reference, training and test vector")
+            if not ok.all():
+                keep = np.flatnonzero(ok)
+                dropped = tuple(int(i) for i in np.flatnonzero(~ok))
+                ref_X, train_X, test_X = (a[:, keep] for a in sets)
     st = Standardiser.fit(ref_X)
     R = st.transform(ref_X)
     sel = sequential_forward_selection(R, ref_labels, st.transform(train_X), train_labels,
@@ -344,7 +367,9 @@ def recognise(ref_X: ArrayLike, ref_labels: ArrayLike, ref_tilts: ArrayLike | No
     cols = list(sel.selected)
     labels, tilts, dist = nearest_neighbour(R[:, cols], ref_labels, ref_tilts,
                                             st.transform(test_X)[:, cols])
-    return Recognition(labels, tilts, dist, sel, st)
+    if keep is not None:
+        sel = SelectionResult(selected=tuple(int(keep[i]) for i in cols), errors=sel.errors)
+    return Recognition(labels, tilts, dist, sel, st, dropped)
 
 
 # ---------------------------------------------------------------- appendix A

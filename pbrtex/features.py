@@ -357,10 +357,13 @@ def _sum_sq_counts(codes: NDArray[np.intp], nbins: int) -> float:
 
 
 def cooccurrence_features(levels_image: ArrayLike, valid: ArrayLike | None, offsets: ArrayLike,
-                          levels: int) -> NDArray[np.float64]:
+                          levels: int, *, empty: str = "raise") -> NDArray[np.float64]:
     """Contrast, homogeneity and energy (thesis Table 5.1) of masked GLCMs.
 
-    Same inputs, conventions and errors as :func:`glcm`; the result equals
+    Same inputs, conventions and errors as :func:`glcm`, except that with
+    ``empty="nan"`` an offset with no pair of valid pixels (e.g. offset
+    ``(31, 31)`` in a 32 × 32 window whose corner pixel is masked) gives NaN
+    for its three features instead of raising; the result equals
     ``features_from_glcm(glcm(levels_image, valid, offsets, levels))`` (up to
     rounding) but the matrices are never formed: contrast and homogeneity
     come from the histogram of ``i − j`` over the valid pairs, energy from the
@@ -373,8 +376,10 @@ def cooccurrence_features(levels_image: ArrayLike, valid: ArrayLike | None, offs
         ``[contrast(N), homogeneity(N), energy(N)]`` in offset order, named by
         :func:`feature_names` when the offsets come from :func:`offsets`.
         Ranges: contrast in ``[0, (levels−1)²]``, homogeneity in ``(0, 1]``,
-        energy in ``(0, 1]``.
+        energy in ``(0, 1]``; NaN for an empty offset when ``empty="nan"``.
     """
+    if empty not in ("raise", "nan"):
+        raise ValueError(f"empty: expected 'raise' or 'nan', got {empty!r}")
     img, m = _check_image(levels_image, valid, levels)
     offs = _check_offsets(offsets, img.shape)
     n_off = len(offs)
@@ -387,7 +392,11 @@ def cooccurrence_features(levels_image: ArrayLike, valid: ArrayLike | None, offs
         a, b = _pairs(img, m, int(dr), int(dc))
         n = a.size
         if n == 0:
-            raise _no_pair_error(int(dr), int(dc), img.shape)
+            if empty == "raise":
+                raise _no_pair_error(int(dr), int(dc), img.shape)
+            dh[k] = np.nan
+            energy[k] = np.nan
+            continue
         code = a * levels + b
         dh[k] = np.bincount(a - b + (levels - 1), minlength=2 * levels - 1) / n
         energy[k] = _sum_sq_counts(code, nbins) / (float(n) * n)

@@ -261,3 +261,37 @@ def test_tilt_bad_input():
                                     RAD([0, 30, 60, 0, 30]), np.zeros((1, 2)))
     with pytest.raises(ValueError, match="no references"):
         C.classify_texture_and_tilt(Fm, ["A"] * 3, RAD([0, 30, 60]), np.zeros((1, 2)), classes=["A", "B"])
+
+
+def test_recognise_drop_nonfinite_leaves_out_columns_nan_anywhere():
+    # Column 0 separates the classes perfectly on references and training vectors but is NaN
+    # in one test vector; column 1 separates them too (less cleanly), column 2 is noise.  With
+    # drop_nonfinite the chain must never use column 0, select column 1 (index in the original
+    # columns), and classify the test vectors by column 1 alone.
+    rng = np.random.default_rng(3)
+    ref_y = np.repeat(["a", "b"], 5)
+    tr_y = np.repeat(["a", "b"], 20)
+    te_y = np.array(["a", "b", "a", "b"])
+
+    def make(y):
+        s = np.where(y == "a", 0.0, 10.0)
+        return np.stack([s, s + rng.normal(0, 1.0, len(y)), rng.normal(0, 1, len(y))], axis=1)
+
+    R, T, X = make(ref_y), make(tr_y), make(te_y)
+    X[2, 0] = np.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        C.recognise(R, ref_y, None, T, tr_y, X)
+    rec = C.recognise(R, ref_y, None, T, tr_y, X, drop_nonfinite=True)
+    assert rec.dropped == (0,)
+    assert 0 not in rec.selection.selected and rec.selection.selected[0] == 1
+    assert list(rec.labels) == list(te_y)
+    assert rec.standardiser.mean.shape == (2,)
+    # a set without non-finite values is untouched by the option
+    X[2, 0] = 0.0
+    a = C.recognise(R, ref_y, None, T, tr_y, X)
+    b = C.recognise(R, ref_y, None, T, tr_y, X, drop_nonfinite=True)
+    assert a.selection.selected == b.selection.selected and b.dropped == ()
+    np.testing.assert_array_equal(a.distances, b.distances)
+    X[:, :] = np.nan
+    with pytest.raises(ValueError, match="no feature is finite"):
+        C.recognise(R, ref_y, None, T, tr_y, X, drop_nonfinite=True)

@@ -296,3 +296,27 @@ def test_to_levels_bad_input():
         F.to_levels(np.ones((4, 4, 2)))
     with pytest.raises(ValueError, match="no valid pixel"):
         F.to_levels(np.full((3, 3), np.nan))
+
+
+def test_empty_offset_nan_option_hand_worked():
+    # 32x32 window: offset (31, 31) has exactly one pair, (0, 0) -> (31, 31).  Masking (31, 31)
+    # leaves none: the default raises, empty="nan" gives NaN for that offset's contrast,
+    # homogeneity and energy, and the other offsets keep the values of a direct computation.
+    rng = np.random.default_rng(0)
+    img = rng.integers(0, 4, (32, 32))
+    ok = np.ones((32, 32), bool)
+    ok[31, 31] = False
+    offs = np.array([[0, 1], [31, 31], [1, 0]])
+    with pytest.raises(ValueError, match="no pair of valid pixels"):
+        F.cooccurrence_features(img, ok, offs, 4)
+    f = F.cooccurrence_features(img, ok, offs, 4, empty="nan")
+    n = len(offs)
+    assert np.isnan(f[[1, n + 1, 2 * n + 1]]).all()
+    rest = F.cooccurrence_features(img, ok, offs[[0, 2]], 4)
+    np.testing.assert_array_equal(f[[0, 2, n, n + 2, 2 * n, 2 * n + 2]], rest)
+    # the single pair (0,0)->(31,31) when valid: contrast = (a-b)^2, homogeneity 1/(1+|a-b|), energy 1
+    g = F.cooccurrence_features(img, None, offs[[1]], 4)
+    a, b = int(img[0, 0]), int(img[31, 31])
+    np.testing.assert_allclose(g, [(a - b) ** 2, 1 / (1 + abs(a - b)), 1.0])
+    with pytest.raises(ValueError, match="empty"):
+        F.cooccurrence_features(img, ok, offs, 4, empty="zero")

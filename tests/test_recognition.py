@@ -241,6 +241,15 @@ def test_cell_features_mask_and_errors():
         R.cell_features(bad, [(0, 0)], 20, offs, cfg, 1.0, where="T9/B at tilt 30°")
     with pytest.raises(ValueError, match="no valid pixel"):
         R.cell_features(np.full((8, 8, 3), np.nan), None, 8, offs[:1], cfg, 1.0, where="T9")
+    # an offset with no valid pair in a cell (the one pair of offset (19, 19) in a 20-px cell
+    # loses its end pixel): NaN features for that offset only, no error
+    far = R.features.offsets([19], [45])
+    assert (far == [[-19, 19]]).all()
+    hole = img.copy()
+    hole[0, 19] = np.nan
+    G = R.cell_features(hole, [(0, 0), (20, 20)], 20, np.vstack([offs, far]), cfg, 1.0)
+    assert np.isnan(G[0, [4, 9, 14]]).all() and np.isfinite(np.delete(G[0], [4, 9, 14])).all()
+    assert np.isfinite(G[1]).all()
 
 
 def test_config_validation():

@@ -126,18 +126,20 @@ def cell_features(image: ArrayLike, cells: Sequence[tuple[int, int]] | None, siz
     -------
     ndarray, shape (n_cells, 3 · N)
         :func:`pbrtex.features.cooccurrence_features` per cell (pairs only
-        between valid pixels).
+        between valid pixels); NaN for an offset with no valid pair in a cell
+        (the recognition then leaves that feature out, see
+        :func:`pbrtex.classify.recognise` ``drop_nonfinite``).
 
     Raises
     ------
     ValueError
         Naming ``where`` and the cell: no valid pixel, an empty mask in a
-        cell, a cell outside the image, an offset with no valid pair.
+        cell, a cell outside the image.
     """
     lev, ok = _levels(image, cfg, white, valid, where)
     if cells is None:
         try:
-            return features.cooccurrence_features(lev, ok, offsets, cfg.levels)[None]
+            return features.cooccurrence_features(lev, ok, offsets, cfg.levels, empty="nan")[None]
         except ValueError as exc:
             raise ValueError(f"{where} (whole image): {exc}") from None
     out = []
@@ -148,7 +150,7 @@ def cell_features(image: ArrayLike, cells: Sequence[tuple[int, int]] | None, siz
             raise ValueError(f"{tag}: outside the {h}x{w} image")
         try:
             out.append(features.cooccurrence_features(lev[r:r + size, c:c + size], ok[r:r + size, c:c + size],
-                                                      offsets, cfg.levels))
+                                                      offsets, cfg.levels, empty="nan"))
         except ValueError as exc:
             raise ValueError(f"{tag}: {exc}") from None
     return np.stack(out)

@@ -363,7 +363,11 @@ def _case(ctx: Context, cfg: RecognitionConfig, st: _Setup, case: str) -> CaseRe
         ref_lab = np.array([f"{a}|{b:g}" for a, b in zip(ref_y, rbin)], dtype=object)
         tr_lab = np.array([f"{a}|{b:g}" for a, b in zip(tr_y, tbin)], dtype=object)
     rec = classify.recognise(R, ref_lab, np.radians(ref_t), T, tr_lab, test_X,
-                             max_features=cfg.max_features, tol=cfg.tol)
+                             max_features=cfg.max_features, tol=cfg.tol, drop_nonfinite=True)
+    if rec.dropped:
+        names = [st.names[i] for i in rec.dropped]
+        notes = [*notes, f"{case}: {len(names)} feature(s) left out, without a valid pixel pair in some "
+                         f"sub-image: {', '.join(names[:6])}{' …' if len(names) > 6 else ''}"]
     out = samples.copy()
     out.insert(0, "case", case)
     out["predicted_texture"] = [str(x).split("|")[0] for x in rec.labels]
