@@ -108,23 +108,89 @@ def linear_rgb_to_xyz(rgb: ArrayLike, white_radiance: float = 1.0) -> NDArray[np
     ndarray, shape ``(..., 3)``
     """
     arr = _rgb(rgb, "rgb")
+    _check_white(white_radiance)
+    return _xyz(arr, white_radiance)
+
+
+def _check_white(white_radiance: float) -> None:
     if not np.isfinite(white_radiance) or white_radiance <= 0:
         raise ValueError(f"white_radiance must be a finite number > 0, got {white_radiance!r}")
-    # colour.RGB_to_XYZ(x, RGB_COLOURSPACES["sRGB"], illuminant=None, apply_cctf_decoding=False) is
-    # exactly this product with colour-science's sRGB matrix; the plain matmul is ~5x faster.
-    return (arr / white_radiance) @ _srgb_matrix().T
 
 
-def _srgb_matrix() -> NDArray[np.float64]:
-    global _SRGB_TO_XYZ
-    if _SRGB_TO_XYZ is None:
+def _xyz(arr: NDArray[np.float64], white_radiance: float) -> NDArray[np.float64]:
+    """``(arr / w) @ Mᵀ`` with colour-science's sRGB matrix M; ``arr`` float64 ``(..., 3)``.
+
+    ``colour.RGB_to_XYZ(x, RGB_COLOURSPACES["sRGB"], illuminant=None, apply_cctf_decoding=False)``
+    is this product.  The matrix is passed as a C-contiguous ``Mᵀ`` and the pixels as one
+    ``(N, 3)`` block: numpy's matmul with the transposed view ``M.T`` takes a generic loop
+    about 25× slower, with the same result (measured on the thesis-scale images: bitwise
+    equal).  Each output row depends only on its input row, so converting an image and
+    cropping it equals converting the crop.
+    """
+    x = arr if white_radiance == 1.0 else arr / white_radiance  # x / 1.0 is x exactly
+    with np.errstate(invalid="ignore", over="ignore"):
+        return (x.reshape(-1, 3) @ _constants()[0]).reshape(arr.shape)
+
+
+def _constants() -> tuple[NDArray[np.float64], float, float, float]:
+    """``(Mᵀ, Y_n, 4 X_n/D_n, 9 Y_n/D_n)`` with ``D_n = X_n + 15 Y_n + 3 Z_n``: the sRGB→XYZ
+    matrix (transposed, C-contiguous) and the D65 white of L*u*v*, from colour-science (once)."""
+    global _CONSTANTS
+    if _CONSTANTS is None:
         import colour
 
-        _SRGB_TO_XYZ = np.asarray(colour.RGB_COLOURSPACES["sRGB"].matrix_RGB_to_XYZ, np.float64)
-    return _SRGB_TO_XYZ
+        m = np.asarray(colour.RGB_COLOURSPACES["sRGB"].matrix_RGB_to_XYZ, np.float64)
+        xr, yr, zr = (float(v) for v in colour.xyY_to_XYZ(colour.xy_to_xyY(D65)))
+        dr = xr + 15 * yr + 3 * zr
+        _CONSTANTS = (np.ascontiguousarray(m.T), yr, 4 * (xr / dr), 9 * (yr / dr))
+    return _CONSTANTS
 
 
-_SRGB_TO_XYZ: NDArray[np.float64] | None = None
+_CONSTANTS: tuple[NDArray[np.float64], float, float, float] | None = None
+
+#: CIE 1976 lightness: ``f(t) = t^(1/3)`` above ``(6/29)³ = (24/116)³``, else ``(841/108) t + 16/116``.
+_LIGHTNESS_KNEE = (24 / 116) ** 3
+
+
+def _xyz_to_luv(xyz: NDArray[np.float64]) -> NDArray[np.float64]:
+    """CIE 1976 L*u*v* of XYZ (``Y = 1`` at the white) relative to D65, ``(..., 3)`` float64.
+
+    The formulas and the order of the floating-point operations of colour-science's
+    ``colour.XYZ_to_Luv(xyz, D65)`` (``lightness_CIE1976``, and its safe division in the
+    default mode, which turns the NaN and ±inf of 0/0 and x/0 into 0), without its per-call
+    overhead: the results are bitwise equal (tests/test_metrics.py checks it against
+    colour-science).
+
+    ``L* = 116 f(Y/Y_n) − 16``; ``u* = 13 L* (u′ − u′_n)``, ``v* = 13 L* (v′ − v′_n)`` with
+    ``u′ = 4X/(X + 15Y + 3Z)``, ``v′ = 9Y/(X + 15Y + 3Z)``.
+    """
+    _, yr, ur, vr = _constants()
+    X, Y, Z = xyz[..., 0], xyz[..., 1], xyz[..., 2]
+    out = np.empty(xyz.shape, np.float64)
+    L = out[..., 0]
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        t = Y / yr
+        # colour: where(t > knee, sign(t)·|t|^(1/3), (841/108) t + 16/116); above the knee t > 0,
+        # so sign(t)·|t|^(1/3) is t^(1/3) exactly
+        np.power(t, 1 / 3, out=L)
+        low = ~(t > _LIGHTNESS_KNEE)
+        if low.any():
+            L[low] = (841 / 108) * t[low] + 16 / 116
+        L *= 116
+        L -= 16
+        d = X + 15 * Y
+        d += 3 * Z
+        for c, num, k, ref in ((1, X, 4, ur), (2, Y, 9, vr)):
+            q = num / d
+            bad = ~np.isfinite(q)
+            if bad.any():
+                q[bad] = 0.0
+            q *= k
+            q -= ref
+            w = out[..., c]
+            np.multiply(L, 13, out=w)
+            w *= q
+    return out
 
 
 def linear_rgb_to_luv(rgb: ArrayLike, white_radiance: float = 1.0) -> NDArray[np.float64]:
@@ -142,13 +208,11 @@ def linear_rgb_to_luv(rgb: ArrayLike, white_radiance: float = 1.0) -> NDArray[np
     ndarray, shape ``(..., 3)``
         ``L*`` in ``[0, 100]`` for radiances in ``[0, white_radiance]`` (it
         exceeds 100 above the white and is negative below 0), ``u*``, ``v*``
-        unbounded.  Black maps to ``(0, 0, 0)``.
+        unbounded.  Black maps to ``(0, 0, 0)``.  Equal to
+        ``colour.XYZ_to_Luv(linear_rgb_to_xyz(rgb, white_radiance), D65)``
+        (:func:`_xyz_to_luv`).
     """
-    import colour
-
-    xyz = linear_rgb_to_xyz(rgb, white_radiance)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return colour.XYZ_to_Luv(xyz, D65)
+    return _xyz_to_luv(linear_rgb_to_xyz(rgb, white_radiance))
 
 
 def _mask(shape: tuple[int, ...], valid: ArrayLike | None, name: str = "valid") -> NDArray[np.bool_]:
@@ -195,9 +259,9 @@ def colour_difference(a: ArrayLike, b: ArrayLike, valid: ArrayLike | None = None
 def luv_image(rgb: ArrayLike, white_radiance: float = 1.0) -> NDArray[np.float64]:
     """L*u*v* of a linear RGB image with non-finite pixels kept NaN (for :func:`luv_error`).
 
-    Converting an image once and comparing it with several others through
-    :func:`luv_error` gives the same numbers as :func:`image_error` at a
-    fraction of the cost.
+    Converting an image once and comparing it (or crops of it: the conversion is per pixel)
+    with several others through :func:`luv_error` gives the same numbers as
+    :func:`image_error` at a fraction of the cost.
 
     Parameters
     ----------
@@ -206,27 +270,49 @@ def luv_image(rgb: ArrayLike, white_radiance: float = 1.0) -> NDArray[np.float64
 
     Returns
     -------
-    ndarray, shape (H, W, 3); all three values NaN where any channel is non-finite.
+    ndarray, shape (H, W, 3), float64; all three values NaN where any channel is non-finite.
+    Bitwise equal to :func:`linear_rgb_to_luv` of the finite pixels.
     """
     a = _rgb(rgb, "rgb")
-    ok = np.isfinite(a).all(-1)
-    out = np.full(a.shape, np.nan)
-    if ok.any():
-        out[ok] = linear_rgb_to_luv(a[ok], white_radiance)
+    _check_white(white_radiance)
+    out = _xyz_to_luv(_xyz(a, white_radiance))
+    bad = ~np.isfinite(a).all(-1)
+    if bad.any():
+        out[bad] = np.nan
     return out
 
 
 def luv_error(luv_a: ArrayLike, luv_b: ArrayLike, valid: ArrayLike | None = None) -> ImageError:
-    """:func:`image_error` of two images already converted with :func:`luv_image`."""
+    """:func:`image_error` of two images already converted with :func:`luv_image`.
+
+    Per pixel ``ΔE² = ΔL*² + Δu*² + Δv*²`` (summed in that order), then the mean of ``ΔE²``
+    and of ``ΔE`` over the usable pixels in row-major order (numpy's pairwise sum), computed
+    in one pass over the whole image.  :func:`image_error` squares ``ΔE = √ΔE²`` again, so the
+    two MSEs agree to rounding (a relative 1e-15), the means and counts exactly.
+    """
     a = _rgb(luv_a, "luv_a")
     b = _rgb(luv_b, "luv_b")
     if a.shape != b.shape:
         raise ValueError(f"luv_a and luv_b: shapes differ, {a.shape} vs {b.shape}")
-    m = _mask(a.shape[:-1], valid) & np.isfinite(a).all(-1) & np.isfinite(b).all(-1)
-    n = int(m.sum())
+    with np.errstate(invalid="ignore", over="ignore"):
+        d = a - b
+        np.square(d, out=d)
+        d2 = d[..., 0] + d[..., 1]
+        d2 += d[..., 2]
+    # d2 is finite exactly where both pixels are finite, except where a square overflows to
+    # inf (finite inputs) or inf − inf gives NaN: decide those few pixels from the inputs
+    m = np.isfinite(d2)
+    odd = ~m
+    if odd.any():
+        odd &= np.isinf(d2)
+        if odd.any():
+            m[odd] = np.isfinite(a[odd]).all(-1) & np.isfinite(b[odd]).all(-1)
+    if valid is not None:
+        m &= _mask(a.shape[:-1], valid)
+    n = int(np.count_nonzero(m))
     if n == 0:
         return ImageError(float("nan"), float("nan"), 0)
-    d2 = np.sum((a[m] - b[m]) ** 2, axis=-1)
+    d2 = d2[m]
     return ImageError(float(np.mean(d2)), float(np.mean(np.sqrt(d2))), n)
 
 

@@ -210,3 +210,56 @@ def test_xyz_matches_colour_rgb_to_xyz():
     want = colour.RGB_to_XYZ(rgb / 2.0, colour.RGB_COLOURSPACES["sRGB"], illuminant=None,
                              apply_cctf_decoding=False)
     np.testing.assert_allclose(metrics.linear_rgb_to_xyz(rgb, 2.0), want, rtol=1e-12, atol=1e-15)
+
+
+def test_luv_is_colour_science_bit_for_bit():
+    """The fused CIE 1976 conversion against colour-science's XYZ_to_Luv (the oracle), on
+    values across the lightness knee (Y/Y_n = (6/29)^3), negatives, zero denominators (black,
+    X + 15Y + 3Z = 0 with X != 0) and NaN."""
+    import colour
+
+    rng = np.random.default_rng(11)
+    xyz = np.concatenate([rng.uniform(-0.05, 1.3, (500, 3)),
+                          rng.uniform(0, 0.02, (200, 3)),                  # around the knee
+                          [[0, 0, 0], [1e-300, 0, 0], [3.0, 0.0, -1.0], [0.0, 1e-9, 0.0],
+                           [(6 / 29) ** 3, (6 / 29) ** 3, (6 / 29) ** 3], [np.nan, 0.2, 0.2]]])
+    white = colour.CCS_ILLUMINANTS["CIE 1931 2 Degree Standard Observer"]["D65"]
+    with np.errstate(all="ignore"):
+        want = colour.XYZ_to_Luv(xyz, white)
+    got = metrics._xyz_to_luv(xyz)
+    np.testing.assert_array_equal(got, want)
+    rgb = rng.uniform(-0.1, 1.5, (40, 3))
+    np.testing.assert_array_equal(metrics.linear_rgb_to_luv(rgb, 0.7),
+                                  colour.XYZ_to_Luv(metrics.linear_rgb_to_xyz(rgb, 0.7), white))
+
+
+def test_luv_image_crop_equals_crop_of_luv_and_errors_are_exact():
+    rng = np.random.default_rng(12)
+    a = rng.uniform(0, 1.1, (37, 41, 3))
+    b = a * rng.uniform(0.9, 1.1, a.shape)
+    a[3, 4, 2] = np.nan
+    b[5, 6, 0] = np.inf
+    la, lb = metrics.luv_image(a), metrics.luv_image(b)
+    np.testing.assert_array_equal(metrics.luv_image(a[5:30, 7:29]), la[5:30, 7:29])
+    assert np.isnan(lb[5, 6]).all() and np.isfinite(lb[5, 7]).all()
+    valid = rng.uniform(size=a.shape[:2]) > 0.3
+    got = metrics.luv_error(la, lb, valid)
+    want = metrics.image_error(a, b, valid)
+    assert (got.mean, got.n) == (want.mean, want.n)
+    assert got.mse == pytest.approx(want.mse, rel=1e-14)  # image_error squares a square root
+    # by hand: the usable pixels' squared L*u*v* distances, gathered first
+    use = valid & np.isfinite(la).all(-1) & np.isfinite(lb).all(-1)
+    d2 = np.sum((la[use] - lb[use]) ** 2, axis=-1)
+    assert got.n == use.sum()
+    assert (got.mse, got.mean) == (np.mean(d2), np.mean(np.sqrt(d2)))
+
+
+def test_luv_error_overflowing_square_counts_like_image_error():
+    a = np.zeros((1, 2, 3))
+    b = np.zeros((1, 2, 3))
+    a[0, 0] = (1e200, 0.0, 0.0)  # finite, squared difference overflows: used, MSE inf
+    e = metrics.luv_error(a, b)
+    assert e.n == 2 and e.mse == np.inf
+    a[0, 0] = (np.inf, 0.0, 0.0)  # not finite: left out
+    e = metrics.luv_error(a, b)
+    assert e.n == 1 and e.mse == 0.0
