@@ -32,6 +32,7 @@ to any slope); far pixels with too little valid area are NaN.
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Callable
 
 import numpy as np
@@ -63,8 +64,10 @@ def far_size(n_near: int, ratio: float) -> int:
     return int(np.floor(n_near / r + _EPS))
 
 
+@lru_cache(maxsize=64)
 def _overlaps(n_near: int, k: float) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """``(lo, hi, length)`` of ``[i k, (i+1) k) ∩ [j, j+1)``, each (n_far, n_near); length 0 where disjoint."""
+    """``(lo, hi, length)`` of ``[i k, (i+1) k) ∩ [j, j+1)``, each (n_far, n_near); length 0 where
+    disjoint.  Cached: the arrays are read-only."""
     nf = far_size(n_near, k)
     i = np.arange(nf, dtype=np.float64)[:, None]
     j = np.arange(n_near, dtype=np.float64)[None, :]
@@ -72,6 +75,8 @@ def _overlaps(n_near: int, k: float) -> tuple[NDArray[np.float64], NDArray[np.fl
     hi = np.minimum(np.minimum((i + 1) * k, float(n_near)), j + 1)
     w = np.clip(hi - lo, 0.0, None)
     w[w < 1e-12] = 0.0
+    for a in (lo, hi, w):
+        a.setflags(write=False)
     return lo, hi, w
 
 
@@ -91,7 +96,7 @@ def area_weights(n_near: int, ratio: float) -> NDArray[np.float64]:
         ``W[i, j] = |[i k, (i+1) k) ∩ [j, j+1)|``; each row sums to ``k``
         (to rounding), ``n_far = floor(n_near / k)``.
     """
-    return _overlaps(n_near, check_ratio(ratio))[2]
+    return _overlaps(int(n_near), check_ratio(ratio))[2].copy()
 
 
 def moment_weights(n_near: int, ratio: float) -> NDArray[np.float64]:
@@ -113,10 +118,54 @@ def moment_weights(n_near: int, ratio: float) -> NDArray[np.float64]:
         Exactly 0 where the near pixel is wholly inside (or outside) the far
         pixel, so all 0 at integer ratios.
     """
-    k = check_ratio(ratio)
+    return _moments(int(n_near), check_ratio(ratio)).copy()
+
+
+@lru_cache(maxsize=64)
+def _moments(n_near: int, k: float) -> NDArray[np.float64]:
     lo, hi, w = _overlaps(n_near, k)
     j = np.arange(n_near, dtype=np.float64)[None, :]
-    return np.where(w > 0, w * ((lo + hi) / 2 - j - 0.5), 0.0)
+    m = np.where(w > 0, w * ((lo + hi) / 2 - j - 0.5), 0.0)
+    m.setflags(write=False)
+    return m
+
+
+class _Band:
+    """An (n_far, n_near) weight matrix that is zero outside each far footprint, a run of
+    adjacent near pixels (``support``, the non-zero overlaps): ``cols[i, t]`` and ``w[i, t]``,
+    ``t < taps``, in increasing column order; shorter runs are padded with weight 0."""
+
+    def __init__(self, matrix: NDArray[np.float64], support: NDArray[np.float64]) -> None:
+        nz = support != 0
+        n_far, n_near = matrix.shape
+        count = nz.sum(axis=1)
+        first = np.where(count > 0, nz.argmax(axis=1), 0)
+        taps = max(int(count.max()) if count.size else 0, 1)
+        cols = first[:, None] + np.arange(taps)[None, :]
+        inside = cols < n_near
+        cols = np.minimum(cols, max(n_near - 1, 0))
+        w = np.where(inside, np.take_along_axis(matrix, cols, axis=1) if n_near else 0.0, 0.0)
+        # each footprint is one run of near pixels starting at `first`, and the matrix is 0 outside it
+        assert np.array_equal(np.where(inside, np.take_along_axis(nz, cols, axis=1), False).sum(axis=1), count)
+        assert np.count_nonzero(matrix) == np.count_nonzero(w), "weights outside the footprints"
+        self.any = bool(np.any(matrix != 0))
+        self.cols, self.w, self.taps = cols, w, taps
+
+    def apply(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``matrix @ x`` along the first axis of ``x`` (n_near, ...) -> (n_far, ...): the
+        products summed left to right in column order."""
+        shape = (-1,) + (1,) * (x.ndim - 1)
+        out = self.w[:, 0].reshape(shape) * x[self.cols[:, 0]]
+        for t in range(1, self.taps):
+            out += self.w[:, t].reshape(shape) * x[self.cols[:, t]]
+        return out
+
+
+@lru_cache(maxsize=64)
+def _band(n_near: int, k: float, kind: str) -> _Band:
+    """Banded :func:`area_weights` (``kind="area"``) or :func:`moment_weights` (``"moment"``)."""
+    area = _overlaps(n_near, k)[2]
+    return _Band(area if kind == "area" else _moments(n_near, k), area)
 
 
 def pixel_slope(image: ArrayLike, axis: int, valid: ArrayLike | None = None) -> NDArray[np.float64]:
@@ -181,34 +230,40 @@ def _valid_mask(x: NDArray[np.float64], valid: ArrayLike | None) -> NDArray[np.b
     return v & finite
 
 
-def _sandwich(wr: NDArray[np.float64], x: NDArray[np.float64], wc: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``wr @ x @ wcᵀ`` per channel: (H', W'[, C])."""
-    if x.ndim == 2:
-        return wr @ x @ wc.T
-    return np.einsum("ih,hwc,jw->ijc", wr, x, wc, optimize=True)
+def _sandwich(br: _Band, x: NDArray[np.float64], bc: _Band) -> NDArray[np.float64]:
+    """``W_r x W_cᵀ`` (per channel) for banded ``W_r``, ``W_c``: (H', W'[, C]).
+
+    Along the rows, then along the columns; each far value is the sum of its few non-zero
+    products left to right (equal to the dense product up to rounding: bitwise where the
+    products are exact, e.g. the weights 1 and ½ of the ratios 2 and 1.5; within an ulp or
+    so otherwise, where a BLAS matrix product may fuse the multiply-adds).
+    """
+    y = br.apply(x)                                        # (H', W[, C])
+    y = np.ascontiguousarray(np.swapaxes(y, 0, 1))         # (W, H'[, C])
+    return np.swapaxes(bc.apply(y), 0, 1)                  # (H', W'[, C])
 
 
 def _box_integral(xz: NDArray[np.float64], v: NDArray[np.bool_], k: float) -> NDArray[np.float64]:
     """Integral of the piecewise-constant image over each far footprint: ``W_r X W_cᵀ``."""
-    return _sandwich(area_weights(xz.shape[0], k), xz, area_weights(xz.shape[1], k))
+    return _sandwich(_band(xz.shape[0], k, "area"), xz, _band(xz.shape[1], k, "area"))
 
 
 def _linear_integral(xz: NDArray[np.float64], v: NDArray[np.bool_], k: float) -> NDArray[np.float64]:
     """Integral of the piecewise-linear image (with mixed term) over each far footprint:
     ``W_r X W_cᵀ + M_r S_r W_cᵀ + W_r S_c M_cᵀ + M_r S_rc M_cᵀ``."""
     H, W = xz.shape[:2]
-    wr, wc = area_weights(H, k), area_weights(W, k)
-    mr, mc = moment_weights(H, k), moment_weights(W, k)
+    wr, wc = _band(H, k, "area"), _band(W, k, "area")
+    mr, mc = _band(H, k, "moment"), _band(W, k, "moment")
     sr = _slope(xz, v, 0)
     sc = _slope(xz, v, 1)
     # mixed slope ∂²/∂r∂c: the two orders agree without a mask; their mean keeps transposition symmetry
     src = (_slope(sr, v, 1) + _slope(sc, v, 0)) / 2
     out = _sandwich(wr, xz, wc)
-    if mr.any():
+    if mr.any:
         out = out + _sandwich(mr, sr, wc)
-    if mc.any():
+    if mc.any:
         out = out + _sandwich(wr, sc, mc)
-    if mr.any() and mc.any():
+    if mr.any and mc.any:
         out = out + _sandwich(mr, src, mc)
     return out
 
@@ -269,10 +324,8 @@ def area_average(image: ArrayLike, ratio: float, valid: ArrayLike | None = None,
         raise ValueError(f"min_coverage: expected a value in [0, 1], got {min_coverage!r}")
     H, W = x.shape[:2]
     v = _valid_mask(x, valid)
-    wr = area_weights(H, k)
-    wc = area_weights(W, k)
     xz = np.where(v if x.ndim == 2 else v[..., None], x, 0.0)
-    den = wr @ v.astype(np.float64) @ wc.T
+    den = _sandwich(_band(H, k, "area"), v.astype(np.float64), _band(W, k, "area"))
     num = METHODS[method](xz, v, k)
     coverage = den / (k * k)
     keep = (coverage >= min_coverage - 1e-12) & (den > 0)
