@@ -12,6 +12,11 @@ Writes, under RESULTS:
 
 Every file is written atomically (:mod:`pbrtex.io`).  RESULTS must not exist or
 be empty unless ``--force`` (then files are overwritten; others are kept).
+
+The per-texture work (photometric stereo, predictions, errors, features) runs as one
+job per texture on ``--workers`` local processes or, with ``--scheduler``, on a dask
+cluster (:mod:`pbrtex.executor`); the tables are the same bytes whichever runs it.
+Only this process writes files.
 """
 
 from __future__ import annotations
@@ -66,16 +71,23 @@ def _list_experiments() -> str:
 @click.option("--no-figures", is_flag=True, help="Tables only.")
 @click.option("--dpi", default=110, show_default=True, help="Resolution of the PNG figures.")
 @click.option("--list", "list_only", is_flag=True, help="List the experiments and exit.")
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Local worker processes for the per-texture work; 1 runs everything in this process.  "
+                   "[default: CPUs, at most 4]")
+@click.option("--scheduler", default=None, metavar="tcp://HOST:PORT",
+              help="Run the per-texture work on this running dask cluster instead of local processes "
+                   "(the workers need pbrtex installed, not the dataset: each job carries its texture's files).")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bars.")
 def evaluate(dataset: Path | None, out: Path | None, experiments: str | None, textures: str | None,
              config_path: Path | None, force: bool, no_verify: bool, no_figures: bool, dpi: int,
-             list_only: bool, quiet: bool) -> None:
+             list_only: bool, workers: int | None, scheduler: str | None, quiet: bool) -> None:
     """Run the prediction (and recognition) experiments on DATASET and write tables,
     figures and a manifest to --out."""
     from tqdm import tqdm
 
     from . import evaluation as ev
     from .evaluation import tables as tb
+    from .executor import make_executor
 
     if list_only:
         click.echo(_list_experiments())
@@ -140,7 +152,12 @@ def evaluate(dataset: Path | None, out: Path | None, experiments: str | None, te
         figures_of[res.experiment_id] = names
         res.figures = []  # free the figures; only their names are kept
 
-    results = ev.run(ds, ids, cfg, progress=progress, textures=sel, logger=logger, on_result=on_result)
+    if scheduler is not None and not scheduler.strip():
+        raise ev.EvaluationError("--scheduler: expected an address tcp://HOST:PORT")
+    with make_executor(workers, scheduler) as executor:
+        exec_info = {"backend": executor.name, "slots": executor.slots, **({"scheduler": scheduler} if scheduler else {})}
+        results = ev.run(ds, ids, cfg, progress=progress, textures=sel, logger=logger, on_result=on_result,
+                         executor=executor)
     tables = ev.collect_tables(results)
     for name, table in tables.items():
         for suffix, text in ((".csv", tb.to_csv(table)), (".md", tb.to_markdown(table))):
@@ -157,6 +174,7 @@ def evaluate(dataset: Path | None, out: Path | None, experiments: str | None, te
         "textures": sel or ds.textures,
         "versions": io.versions(),
         "command": [Path(sys.argv[0]).name, *sys.argv[1:]],
+        "executor": exec_info,
         "experiments": {
             eid: {"title": ev.EXPERIMENTS[eid].title, "status": r.status,
                   "tables": list(dict.fromkeys(t.name for t in r.tables)),

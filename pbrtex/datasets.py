@@ -38,9 +38,11 @@ from __future__ import annotations
 
 import os
 import re
+import tempfile
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Iterable, Iterator
 
 import numpy as np
 from numpy.typing import NDArray
@@ -48,7 +50,8 @@ from numpy.typing import NDArray
 from . import io
 from .conventions import elevation_key_deg, image_key, tilt_key_deg
 
-__all__ = ["FORMAT", "DatasetError", "Dataset", "load", "image_relpath", "truth_relpath", "TRUTH_CHANNELS"]
+__all__ = ["FORMAT", "DatasetError", "Dataset", "DatasetPack", "load", "pack", "opened", "image_relpath",
+           "truth_relpath", "TRUTH_CHANNELS"]
 
 FORMAT = "pbrtex-dataset/1"
 MANIFEST = "manifest.json"
@@ -104,6 +107,9 @@ class Dataset:
     root: Path
     manifest: dict[str, Any]
     _records: list[dict[str, Any]] = field(default_factory=list, repr=False)
+    #: Where the files are read from when not under ``root`` (an unpacked :class:`DatasetPack`);
+    #: messages still name ``root``.
+    _read_root: Path | None = field(default=None, repr=False)
 
     # ------------------------------------------------------------- queries
     @property
@@ -153,7 +159,7 @@ class Dataset:
     def image(self, texture: str, distance: str, tilt_deg: float, elevation_deg: float | None = None) -> NDArray[np.float32]:
         """Linear RGB image ``(H, W, 3)`` float32 lit from the given tilt."""
         rec = self._image_record(texture, distance, tilt_deg, elevation_deg)
-        return io.read_exr(self.root / rec["path"], ("R", "G", "B"))
+        return self._read(rec["path"], ("R", "G", "B"))
 
     def light(self, texture: str, distance: str, tilt_deg: float, elevation_deg: float | None = None) -> NDArray[np.float64]:
         """Unit light vector of an image: the measured one if recorded, else from the angles."""
@@ -188,8 +194,7 @@ class Dataset:
             raise DatasetError(f"{self.root}: no truth map {name!r} for {texture}/{distance}"
                                + (f" at tilt {tilt_deg}°" if tilt_deg is not None else ""))
         ch = TRUTH_CHANNELS[name]
-        arr = io.read_exr(self.root / cands[0]["path"], ch if len(ch) > 1 else ch[0])
-        return arr
+        return self._read(cands[0]["path"], ch if len(ch) > 1 else ch[0])
 
     def verify(self, textures: Iterable[str] | None = None) -> None:
         """Check every recorded file exists and matches its SHA-256.
@@ -210,6 +215,14 @@ class Dataset:
                 raise DatasetError(f"{p}: SHA-256 does not match the manifest (file changed or corrupt)")
 
     # ------------------------------------------------------------- helpers
+    def _read(self, relpath: str, channels: str | tuple[str, ...]) -> NDArray[np.float32]:
+        if self._read_root is None:
+            return io.read_exr(self.root / relpath, channels)
+        try:
+            return io.read_exr(self._read_root / relpath, channels)
+        except io.PbrtexIOError as exc:  # name the dataset's own file, as a local read would
+            raise io.PbrtexIOError(str(exc).replace(str(self._read_root / relpath), str(self.root / relpath))) from None
+
     def _check_texture(self, texture: str) -> None:
         if texture not in self.manifest.get("textures", {}):
             raise DatasetError(f"unknown texture {texture!r}; dataset has {self.textures}")
@@ -276,3 +289,61 @@ def load(path: str | os.PathLike[str]) -> Dataset:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or v != v:
                 raise DatasetError(f"{mpath}: file record {i} ({r['path']}): {k!r} must be a number, got {v!r}")
     return Dataset(root=root, manifest=manifest, _records=records)
+
+
+@dataclass(frozen=True)
+class DatasetPack:
+    """A dataset's manifest and the bytes of the files of some of its textures: what a job
+    carries to a worker that cannot reach the dataset folder (:func:`pack`, :func:`opened`).
+
+    Attributes
+    ----------
+    root : str
+        The dataset folder on the client (messages name its files).
+    manifest : dict
+        The whole manifest (every texture's records).
+    files : dict of str -> bytes
+        Relative path -> file content, for the packed textures' files.
+    """
+
+    root: str
+    manifest: dict[str, Any]
+    files: dict[str, bytes]
+
+
+def pack(dataset: Dataset, textures: Iterable[str]) -> DatasetPack:
+    """The files of ``textures`` (every recorded image and truth map) with the manifest.
+
+    Raises
+    ------
+    DatasetError
+        A recorded file is missing or unreadable.
+    """
+    want = set(textures)
+    files = {}
+    for r in dataset._records:
+        if r["texture"] in want:
+            p = (dataset._read_root or dataset.root) / r["path"]
+            try:
+                files[r["path"]] = p.read_bytes()
+            except OSError as exc:
+                raise DatasetError(f"{dataset.root / r['path']}: cannot read ({exc.strerror})") from None
+    return DatasetPack(root=str(dataset.root), manifest=dataset.manifest, files=files)
+
+
+@contextmanager
+def opened(source: "Dataset | DatasetPack") -> Iterator[Dataset]:
+    """A :class:`Dataset` for a dataset or a pack: the dataset itself, or the pack's files
+    written to a private temporary folder (removed afterwards) that the returned dataset reads,
+    reporting paths under the original ``root``.  Only the packed textures can be read."""
+    if isinstance(source, Dataset):
+        yield source
+        return
+    with tempfile.TemporaryDirectory(prefix="pbrtex-pack-") as tmp:
+        base = Path(tmp)
+        for rel, data in source.files.items():
+            p = base / rel
+            p.parent.mkdir(parents=True, exist_ok=True)
+            p.write_bytes(data)
+        yield Dataset(root=Path(source.root), manifest=source.manifest, _records=source.manifest["files"],
+                      _read_root=base)

@@ -57,7 +57,9 @@ import numpy as np
 from .. import cps as _cps
 from .. import predict as _predict
 from .. import register as _register
+from ..conventions import elevation_key_deg, tilt_key_deg
 from ..datasets import Dataset, DatasetError
+from ..io import PbrtexIOError
 from .tables import Table, merge_tables
 
 __all__ = [
@@ -105,13 +107,24 @@ class Result:
 
 @dataclass(frozen=True)
 class Experiment:
-    """A registered experiment: ``run(ctx) -> Result``."""
+    """A registered experiment: ``run(ctx) -> Result``.
+
+    ``prepare(ctx, texture)``, optional, computes (through :meth:`Context.memo`) the work of
+    one qualifying texture that ``run`` will ask for: the per-texture stage, run in a
+    texture job (:func:`texture_job`), possibly in another process, before ``run`` combines
+    the textures.  It must not depend on other textures' images, and errors it meets are
+    left to ``run`` (memoised failures are raised again there).  ``shared(ctx)``, optional,
+    runs in the client before the texture jobs; what it memoises (small, dataset-wide facts
+    such as image shapes) is given to every texture job.
+    """
 
     id: str
     title: str
     requires: frozenset[str]
     run: Callable[["Context"], Result]
     description: str = ""
+    prepare: Callable[["Context", str], None] | None = None
+    shared: Callable[["Context"], None] | None = None
 
 
 #: Registry id -> experiment, in registration order (the order :func:`run` uses).
@@ -231,6 +244,36 @@ def _find_key(obj: Any, key: str) -> Any:
     return None
 
 
+class _Failed:
+    """A memoised computation that raised a ValueError or PbrtexIOError (bad or unusable
+    data): every later request raises a copy of the same error."""
+
+    __slots__ = ("error",)
+
+    def __init__(self, error: BaseException) -> None:
+        self.error = _fresh(error)  # no traceback: it would keep the failed computation's arrays alive
+
+    def __reduce__(self) -> tuple:
+        return (_Failed, (self.error,))
+
+    def raise_(self) -> None:
+        raise _fresh(self.error)
+
+
+def _fresh(error: BaseException) -> BaseException:
+    """A copy of an exception without traceback (the same type and message)."""
+    try:
+        return copy.copy(error).with_traceback(None)
+    except Exception:  # noqa: BLE001 - an exception type whose arguments do not round-trip
+        return type(error)(str(error)) if isinstance(error, (ValueError, RuntimeError)) else error
+
+
+#: Memo kinds a texture job keeps to itself: inputs and intermediates only its own stages use.
+LOCAL_KINDS = frozenset({"image", "truth", "naive"})
+#: Memo kinds only figures ask for again: a texture job returns them for figure textures only.
+FIGURE_KINDS = frozenset({"cps", "surface", "ima_cps"})
+
+
 @dataclass
 class Context:
     """Shared state of one evaluation run.
@@ -247,6 +290,12 @@ class Context:
         Textures selected for this run (default: all of the dataset).
     messages : list of str
         Everything passed to :meth:`log`.
+    experiments : tuple of str
+        Ids of the experiments of this run (default: all registered); a stage
+        shared by several experiments computes what all of them need at once.
+    cache_images : bool
+        Keep every image read (float32, as stored): texture jobs set it, so that a
+        texture's images are read once whatever the experiments.
     """
 
     dataset: Dataset
@@ -255,11 +304,15 @@ class Context:
     textures: list[str] = field(default_factory=list)
     messages: list[str] = field(default_factory=list)
     logger: Callable[[str], None] | None = None
+    experiments: tuple[str, ...] = ()
+    cache_images: bool = False
     _cache: dict[Any, Any] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         if not self.textures:
             self.textures = list(self.dataset.textures)
+        if not self.experiments:
+            self.experiments = tuple(EXPERIMENTS)
 
     # ------------------------------------------------------------ messages
     def log(self, msg: str) -> None:
@@ -270,10 +323,40 @@ class Context:
 
     # -------------------------------------------------------------- caching
     def memo(self, key: Any, compute: Callable[[], Any]) -> Any:
-        """``compute()`` once per ``key`` for this run."""
-        if key not in self._cache:
-            self._cache[key] = compute()
-        return self._cache[key]
+        """``compute()`` once per ``key`` for this run.
+
+        A ``compute`` that raises ValueError or :class:`~pbrtex.io.PbrtexIOError` (bad or
+        unusable data) is not run again: later requests raise the same error.
+        """
+        try:
+            v = self._cache[key]
+        except KeyError:
+            try:
+                v = compute()
+            except (ValueError, PbrtexIOError) as exc:
+                self._cache[key] = _Failed(exc)
+                raise
+            self._cache[key] = v
+            return v
+        if isinstance(v, _Failed):
+            v.raise_()
+        return v
+
+    def cached(self, key: Any) -> bool:
+        """Whether ``key`` is memoised (a value or an error)."""
+        return key in self._cache
+
+    def put(self, key: Any, value: Any = None, error: BaseException | None = None) -> None:
+        """Memoise ``value`` for ``key`` (or the ``error`` later requests raise)."""
+        self._cache[key] = _Failed(error) if error is not None else value
+
+    def export(self, *, figures: bool, exclude: Iterable[Any] = ()) -> dict[Any, Any]:
+        """The memo entries worth returning from a texture job: all but :data:`LOCAL_KINDS`,
+        :data:`FIGURE_KINDS` unless ``figures``, and the keys in ``exclude``."""
+        skip = set(exclude)
+        return {k: v for k, v in self._cache.items()
+                if k not in skip and not (isinstance(k, tuple) and k and (
+                    k[0] in LOCAL_KINDS or (not figures and k[0] in FIGURE_KINDS)))}
 
     def clear_cache(self) -> None:
         self._cache.clear()
@@ -300,8 +383,12 @@ class Context:
         return out
 
     def image(self, texture: str, distance: str, elevation_deg: float, tilt_deg: float) -> np.ndarray:
-        """Linear RGB image ``(H, W, 3)`` float64."""
-        return np.asarray(self.dataset.image(texture, distance, tilt_deg, elevation_deg), np.float64)
+        """Linear RGB image ``(H, W, 3)`` float64 (a new array on every call)."""
+        if not self.cache_images:
+            return np.asarray(self.dataset.image(texture, distance, tilt_deg, elevation_deg), np.float64)
+        stored = self.memo(("image", texture, distance, elevation_key_deg(elevation_deg), tilt_key_deg(tilt_deg)),
+                           lambda: self.dataset.image(texture, distance, tilt_deg, elevation_deg))
+        return np.array(stored, np.float64)
 
     def light(self, texture: str, distance: str, elevation_deg: float, tilt_deg: float) -> np.ndarray:
         """Unit light vector of an image."""
@@ -400,11 +487,136 @@ def resolve_ids(ids: Iterable[str] | None) -> list[str]:
     return [i for i in EXPERIMENTS if i in ids]
 
 
+@dataclass(frozen=True)
+class TextureJob:
+    """The per-texture stages of one run, for one texture (picklable; :func:`texture_job`).
+
+    ``dataset`` is the :class:`~pbrtex.datasets.Dataset` (read where it is: this process or a
+    local worker) or a :class:`~pbrtex.datasets.DatasetPack` carrying the texture's files (a
+    dask worker).  ``shared``: the memo entries of :attr:`Experiment.shared`.  ``figures``:
+    also return what the figures of this texture need (:data:`FIGURE_KINDS`).
+    """
+
+    texture: str
+    dataset: Any
+    config: dict[str, Any]
+    textures: tuple[str, ...]
+    experiments: tuple[str, ...]
+    shared: dict[Any, Any]
+    figures: bool
+
+
+@dataclass
+class TextureOutput:
+    """What a texture job returns: memo entries for the client, its log messages, its time."""
+
+    texture: str
+    entries: dict[Any, Any]
+    messages: list[str]
+    seconds: float
+
+
+def texture_job(job: TextureJob) -> TextureOutput:
+    """Run ``prepare(ctx, texture)`` of every experiment of the run that the texture qualifies
+    for, in a fresh context (images read once), and return its memo entries (less
+    :data:`LOCAL_KINDS`).  Errors of the data are memoised, not raised: the experiments report
+    them.  The result depends only on the job, not on where it runs."""
+    import time
+
+    from .. import datasets
+
+    t0 = time.perf_counter()
+    with _one_blas_thread(), datasets.opened(job.dataset) as ds:
+        ctx = Context(dataset=ds, config=job.config, textures=list(job.textures), experiments=job.experiments,
+                      cache_images=True)
+        ctx._cache.update(job.shared)
+        for eid in job.experiments:
+            exp = EXPERIMENTS[eid]
+            if exp.prepare is None or ctx.missing(job.texture, exp.requires):
+                continue
+            try:
+                exp.prepare(ctx, job.texture)
+            except (ValueError, PbrtexIOError):
+                pass  # memoised where it arose; run() reports it as the serial computation would
+        entries = ctx.export(figures=job.figures, exclude=job.shared)
+    return TextureOutput(job.texture, entries, list(ctx.messages), time.perf_counter() - t0)
+
+
+def _one_blas_thread() -> Any:
+    """BLAS limited to one thread: jobs run side by side (the parallelism is theirs), a busy
+    machine makes OpenBLAS's spinning threads 30× slower on these small products, and a dot
+    product's sum depends on its thread count, so every job computes the same bits wherever
+    it runs."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
+
+def _texture_stages(ctx: Context, executor: Any) -> None:
+    """Run the texture jobs of ``ctx.experiments`` (on ``executor``) and merge their results
+    into ``ctx``, in texture order, so the result does not depend on where or in which order
+    the jobs ran."""
+    exps = [EXPERIMENTS[e] for e in ctx.experiments if ctx.textures_for(EXPERIMENTS[e].requires)]
+    todo = [t for t in ctx.textures if any(e.prepare is not None and not ctx.missing(t, e.requires) for e in exps)]
+    if not todo:
+        return
+    for e in exps:
+        if e.shared is not None:
+            try:
+                e.shared(ctx)
+            except (ValueError, PbrtexIOError):
+                pass  # the experiment meets it again
+    shared = dict(ctx._cache)
+    figures = set(ctx.figure_textures(todo))
+    if executor is None:
+        from ..executor import SerialExecutor
+
+        executor = SerialExecutor()
+    carry = getattr(executor, "name", "") == "dask"
+
+    def job(t: str) -> TextureJob:
+        from .. import datasets
+
+        data = datasets.pack(ctx.dataset, [t]) if carry else ctx.dataset
+        return TextureJob(t, data, ctx.config, tuple(ctx.textures), tuple(ctx.experiments), shared, t in figures)
+
+    jobs = _LazyJobs(todo, job)
+    bar = iter(ctx.progress(range(len(todo)), desc="per-texture stages", total=len(todo)))
+    outs: dict[int, TextureOutput] = {}
+    for i, out in executor.map(texture_job, jobs, progress=lambda _n: next(bar, None)):
+        outs[i] = out
+    for _ in bar:
+        pass
+    for i in range(len(todo)):
+        ctx._cache.update(outs[i].entries)
+        for m in outs[i].messages:
+            ctx.log(m)
+
+
+class _LazyJobs:
+    """A sequence of jobs built when an executor asks for one (a packed job holds a texture's
+    files: only the jobs in flight are in memory)."""
+
+    def __init__(self, textures: list[str], make: Callable[[str], TextureJob]) -> None:
+        self._textures, self._make = textures, make
+
+    def __len__(self) -> int:
+        return len(self._textures)
+
+    def __getitem__(self, i: int) -> TextureJob:
+        return self._make(self._textures[i])
+
+
 def run(dataset: Dataset, ids: Iterable[str] | None = None, config: Mapping[str, Any] | None = None,
         progress: Callable[..., Iterable[Any]] | None = None, textures: Iterable[str] | None = None,
         logger: Callable[[str], None] | None = None,
-        on_result: Callable[[Result], None] | None = None) -> dict[str, Result]:
+        on_result: Callable[[Result], None] | None = None, executor: Any = None) -> dict[str, Result]:
     """Run experiments on a dataset.
+
+    Two stages: the per-texture work of every experiment (:attr:`Experiment.prepare`: CPS,
+    predictions, image and shape errors, features), one :class:`TextureJob` per texture run on
+    ``executor``; then each experiment's ``run``, which combines the textures (tables,
+    classification).  The results are the same for every executor.
 
     Parameters
     ----------
@@ -423,6 +635,9 @@ def run(dataset: Dataset, ids: Iterable[str] | None = None, config: Mapping[str,
     on_result : callable, optional
         Called with each experiment's :class:`Result` as soon as it is done
         (the CLI saves and drops the figures there, to bound memory).
+    executor : pbrtex.executor.Executor, optional
+        Where the texture jobs run (default: this process, one after the other;
+        :func:`pbrtex.executor.make_executor` for local processes or a dask cluster).
 
     Returns
     -------
@@ -440,7 +655,14 @@ def run(dataset: Dataset, ids: Iterable[str] | None = None, config: Mapping[str,
         if not sel:
             raise EvaluationError("textures: empty selection")
     ctx = Context(dataset=dataset, config=cfg, progress=progress or _identity_progress,
-                  textures=sel, logger=logger)
+                  textures=sel, logger=logger, experiments=tuple(order))
+    with _one_blas_thread():
+        return _run(ctx, order, executor, on_result)
+
+
+def _run(ctx: Context, order: list[str], executor: Any, on_result: Callable[[Result], None] | None
+         ) -> dict[str, Result]:
+    _texture_stages(ctx, executor)
     results: dict[str, Result] = {}
     for eid in order:
         exp = EXPERIMENTS[eid]

@@ -36,7 +36,7 @@ the ideal local model appear when the dataset has ground truth).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable, Iterable
+from typing import Any, Callable, Iterable, Iterator
 
 import numpy as np
 import pandas as pd
@@ -189,23 +189,23 @@ def _naive_image(ctx: Context, texture: str, d: str, elevation_deg: float) -> np
 
 def full_view_errors(ctx: Context, texture: str, d: str) -> list[dict[str, Any]]:
     """``t{d} vs {d}{d}`` and the naive ``t{d} vs t{d}(τ0)`` over the full view, per test image (cached)."""
-    def compute() -> list[dict[str, Any]]:
-        res = ctx.cps(texture, d)
-        rows = []
-        base = {"texture": texture, "group": ctx.group(texture), "region": "full", "near": d, "far": d}
-        naive_tilt = float(ctx.config["naive_tilt_deg"])
-        for e, t in ctx.images(texture, d, "test"):
-            img = _luv(ctx, ctx.image(texture, d, e, t))
-            rendered = _luv(ctx, relight.render(res, ctx.light(texture, d, e, t)))
-            rows.append({**base, "comparison": f"t{d} vs {d}{d}", "elevation_deg": e, "tilt_deg": t,
-                         **_err_row(img, rendered)})
-            naive = _naive_image(ctx, texture, d, e)
-            if naive is not None:
-                rows.append({**base, "comparison": f"t{d} vs t{d}({naive_tilt:g}°)", "elevation_deg": e,
-                             "tilt_deg": t, **_err_row(img, naive)})
-        return rows
+    return _image_errors(ctx, ("full", texture, d))
 
-    return ctx.memo(("full", texture, d), compute)
+
+def _full_view_rows(ctx: Context, texture: str, d: str, shared: "_Shared") -> Iterator[list[dict[str, Any]]]:
+    """The rows of :func:`full_view_errors`, one list per test image."""
+    res = ctx.cps(texture, d)
+    base = {"texture": texture, "group": ctx.group(texture), "region": "full", "near": d, "far": d}
+    naive_tilt = float(ctx.config["naive_tilt_deg"])
+    for e, t in ctx.images(texture, d, "test"):
+        img = shared.test(e, t)
+        rendered = shared.relit(res, e, t)
+        rows = [{**base, "comparison": f"t{d} vs {d}{d}", "elevation_deg": e, "tilt_deg": t, **_err_row(img, rendered)}]
+        naive = _naive_image(ctx, texture, d, e)
+        if naive is not None:
+            rows.append({**base, "comparison": f"t{d} vs t{d}({naive_tilt:g}°)", "elevation_deg": e,
+                         "tilt_deg": t, **_err_row(img, naive)})
+        yield rows
 
 
 def _ideal(ctx: Context, texture: str, d: str, light: np.ndarray) -> np.ndarray:
@@ -238,36 +238,143 @@ def prediction_errors(ctx: Context, texture: str, near: str, far: str) -> list[d
     ground truth at ``far``, ``t{F} vs ideal{F}``, ``ideal{F} vs {F}{F}`` and (with lit-fraction maps)
     ``t{F} vs ideal{F}×lit`` — the ideal model times the true lit fraction (cast shadows put back).
     """
-    def compute() -> list[dict[str, Any]]:
-        reg = registration(ctx, texture, near, far)
-        res_n, res_f = ctx.cps(texture, near), ctx.cps(texture, far)
-        k = ctx.ratio(texture, near, far)
-        popts = ctx.config["predict"]
-        truth = ctx.has_truth(texture, far)
-        base = {"texture": texture, "group": ctx.group(texture), "region": f"{near} view", "near": near, "far": far}
-        F, N = far, near
-        surf = surface_prediction(ctx, texture, near, far)
-        rows = []
-        for e, t in ctx.images(texture, far, "test"):
-            L = ctx.light(texture, far, e, t)
-            tf = _luv(ctx, reg.crop(ctx.image(texture, far, e, t)))
-            ff = _luv(ctx, reg.crop(relight.render(res_f, L)))
-            ima = _luv(ctx, predict.direct(res_n, L, k, **popts))
-            sur = _luv(ctx, _via_surface(surf, L, popts))
-            pairs = [(f"t{F} vs ima{N}{F}", tf, ima), (f"t{F} vs sur{N}{F}", tf, sur), (f"t{F} vs {F}{F}", tf, ff),
-                     (f"{F}{F} vs ima{N}{F}", ff, ima), (f"{F}{F} vs sur{N}{F}", ff, sur)]
-            if truth:
-                ideal_full = _ideal(ctx, texture, far, L)
-                ideal = _luv(ctx, reg.crop(ideal_full))
-                pairs += [(f"t{F} vs ideal{F}", tf, ideal), (f"ideal{F} vs {F}{F}", ideal, ff)]
-                lit = _lit(ctx, texture, far, e, t)
-                if lit is not None:
-                    pairs.append((f"t{F} vs ideal{F}×lit", tf, _luv(ctx, reg.crop(ideal_full * lit[..., None]))))
-            for name, a, b in pairs:
-                rows.append({**base, "comparison": name, "elevation_deg": e, "tilt_deg": t, **_err_row(a, b)})
-        return rows
+    return _image_errors(ctx, ("pred", texture, near, far))
 
-    return ctx.memo(("pred", texture, near, far), compute)
+
+def _prediction_rows(ctx: Context, texture: str, near: str, far: str,
+                     shared: "_Shared") -> Iterator[list[dict[str, Any]]]:
+    """The rows of :func:`prediction_errors`, one list per far test image."""
+    reg = registration(ctx, texture, near, far)
+    res_n, res_f = ctx.cps(texture, near), ctx.cps(texture, far)
+    k = ctx.ratio(texture, near, far)
+    popts = ctx.config["predict"]
+    truth = ctx.has_truth(texture, far)
+    base = {"texture": texture, "group": ctx.group(texture), "region": f"{near} view", "near": near, "far": far}
+    F, N = far, near
+    surf = surface_prediction(ctx, texture, near, far)
+    for e, t in ctx.images(texture, far, "test"):
+        L = ctx.light(texture, far, e, t)
+        tf = reg.crop(shared.test(e, t))
+        ff = reg.crop(shared.relit(res_f, e, t))
+        ima = _luv(ctx, predict.direct(res_n, L, k, **popts))
+        sur = _luv(ctx, _via_surface(surf, L, popts))
+        pairs = [(f"t{F} vs ima{N}{F}", tf, ima), (f"t{F} vs sur{N}{F}", tf, sur), (f"t{F} vs {F}{F}", tf, ff),
+                 (f"{F}{F} vs ima{N}{F}", ff, ima), (f"{F}{F} vs sur{N}{F}", ff, sur)]
+        if truth:
+            ideal_full, ideal_lit = shared.ideal(e, t)
+            ideal = reg.crop(ideal_full)
+            pairs += [(f"t{F} vs ideal{F}", tf, ideal), (f"ideal{F} vs {F}{F}", ideal, ff)]
+            if ideal_lit is not None:
+                pairs.append((f"t{F} vs ideal{F}×lit", tf, reg.crop(ideal_lit)))
+        yield [{**base, "comparison": name, "elevation_deg": e, "tilt_deg": t, **_err_row(a, b)}
+               for name, a, b in pairs]
+
+
+class _Shared:
+    """L*u*v* of the full-view images of one test image at ``far``, converted once and shared by
+    the comparisons of :func:`_image_errors` (a crop of a converted image is the conversion of
+    the crop).  A conversion that fails raises its error for every comparison that asks."""
+
+    def __init__(self, ctx: Context, texture: str, far: str) -> None:
+        self.ctx, self.texture, self.far = ctx, texture, far
+        self._done: dict[Any, tuple[bool, Any]] = {}
+
+    def clear(self) -> None:
+        self._done.clear()
+
+    def _get(self, key: Any, compute: Callable[[], Any]) -> Any:
+        if key not in self._done:
+            try:
+                self._done[key] = (True, compute())
+            except (ValueError, io.PbrtexIOError) as exc:
+                self._done[key] = (False, exc)
+        ok, v = self._done[key]
+        if not ok:
+            raise v
+        return v
+
+    def test(self, e: float, t: float) -> np.ndarray:
+        """The captured test image."""
+        c = self.ctx
+        return self._get(("test", e, t), lambda: _luv(c, c.image(self.texture, self.far, e, t)))
+
+    def relit(self, res: _cps.CPSResult, e: float, t: float) -> np.ndarray:
+        """The far CPS result relit for the test light."""
+        c = self.ctx
+        return self._get(("relit", e, t), lambda: _luv(c, relight.render(res, c.light(self.texture, self.far, e, t))))
+
+    def ideal(self, e: float, t: float) -> tuple[np.ndarray, np.ndarray | None]:
+        """The ideal local model for the test light, and times the true lit fraction (None without it)."""
+        c, tex, far = self.ctx, self.texture, self.far
+
+        def compute() -> tuple[np.ndarray, np.ndarray | None]:
+            ideal_full = _ideal(c, tex, far, c.light(tex, far, e, t))
+            lit = _lit(c, tex, far, e, t)
+            return _luv(c, ideal_full), (None if lit is None else _luv(c, ideal_full * lit[..., None]))
+
+        return self._get(("ideal", e, t), compute)
+
+
+def _image_errors(ctx: Context, key: tuple) -> list[dict[str, Any]]:
+    """The memoised rows of ``key`` = ``("full", texture, far)`` or ``("pred", texture, near, far)``.
+
+    Not cached yet: computed with every other image-error table of ``(texture, far)`` that the
+    run's experiments need (:func:`_image_error_keys`), image by image, so that each far test
+    image, CPS rendering and ideal image is read and converted to L*u*v* once.  Each table is
+    computed by its own generator in lockstep, and fails (its error memoised) exactly where it
+    would alone.
+    """
+    if not ctx.cached(key):
+        texture, far = key[1], key[-1]
+        keys = [k for k in _image_error_keys(ctx, texture, far) if not ctx.cached(k)]
+        if key not in keys:
+            keys.append(key)
+        shared = _Shared(ctx, texture, far)
+        gens = {k: (_full_view_rows(ctx, texture, far, shared) if k[0] == "full"
+                    else _prediction_rows(ctx, texture, k[2], far, shared)) for k in keys}
+        rows: dict[tuple, list[dict[str, Any]]] = {k: [] for k in keys}
+        while gens:
+            shared.clear()
+            for k, g in list(gens.items()):
+                try:
+                    rows[k] += next(g)
+                except StopIteration:
+                    del gens[k]
+                    ctx.put(k, rows[k])
+                except (ValueError, io.PbrtexIOError) as exc:
+                    del gens[k]
+                    ctx.put(k, error=exc)
+    return ctx.memo(key, lambda: None)
+
+
+#: The image-error tables of each experiment: ``(near, far)``, ``near`` None for the full view.
+_IMAGE_ERROR_TABLES = {"6.3.1": ((None, "B"),), "6.3.2": ((None, "B"), ("A", "B")),
+                       "6.3.4": ((None, "C"), ("A", "C"), ("B", "C"))}
+
+
+def _image_error_keys(ctx: Context, texture: str, far: str | None = None) -> list[tuple]:
+    """Memo keys of the image-error tables of ``texture`` (at ``far``) that the run's
+    experiments need, in experiment order."""
+    from . import EXPERIMENTS
+
+    out: list[tuple] = []
+    for eid in ctx.experiments:
+        if eid not in _IMAGE_ERROR_TABLES or ctx.missing(texture, EXPERIMENTS[eid].requires):
+            continue
+        for n, f in _IMAGE_ERROR_TABLES[eid]:
+            k = ("full", texture, f) if n is None else ("pred", texture, n, f)
+            if (far is None or f == far) and k not in out:
+                out.append(k)
+    return out
+
+
+def _prepare_image_errors(ctx: Context, texture: str) -> None:
+    """Texture stage of 6.3.1, 6.3.2, 6.3.4: every image-error table they need, per far distance."""
+    for k in _image_error_keys(ctx, texture):
+        try:
+            _image_errors(ctx, k)
+        except (ValueError, io.PbrtexIOError):
+            pass  # memoised: the experiment leaves the texture out with this message
 
 
 def _predicted_cps(ctx: Context, texture: str, near: str, far: str) -> _cps.CPSResult:
@@ -295,7 +402,12 @@ def _shape_of(ctx: Context, texture: str, near: str, far: str, method: str) -> t
 def shape_records(ctx: Context, texture: str, near: str, far: str, method: str, name: str) -> dict[str, Any]:
     """Shape errors of one prediction (``method`` ``"ima"``: CPS of the direct
     predictions; ``"sur"``: the surface prediction) against the far CPS on the
-    registered region, over the pixels valid in both."""
+    registered region, over the pixels valid in both (cached)."""
+    return ctx.memo(("shape", texture, near, far, method, name),
+                    lambda: _shape_record(ctx, texture, near, far, method, name))
+
+
+def _shape_record(ctx: Context, texture: str, near: str, far: str, method: str, name: str) -> dict[str, Any]:
     reg = registration(ctx, texture, near, far)
     far_res = ctx.cps(texture, far)
     fp, fq, fv = reg.crop(far_res.p), reg.crop(far_res.q), reg.crop(far_res.valid)
@@ -398,7 +510,11 @@ def _photometric_lit(ctx: Context, texture: str, d: str) -> np.ndarray | None:
 
 def cps_truth_records(ctx: Context, texture: str, d: str) -> dict[str, Any]:
     """CPS at ``d`` against the ground truth at ``d`` (normals, gradient, albedo) and
-    its shadow detection against the true lit fractions (:func:`shadow_detection`)."""
+    its shadow detection against the true lit fractions (:func:`shadow_detection`; cached)."""
+    return ctx.memo(("cps_truth", texture, d), lambda: _cps_truth_record(ctx, texture, d))
+
+
+def _cps_truth_record(ctx: Context, texture: str, d: str) -> dict[str, Any]:
     res = ctx.cps(texture, d)
     n_true = ctx.truth(texture, d, "normal")
     g_true = ctx.truth(texture, d, "gradient")
@@ -645,11 +761,15 @@ def _shape_experiment(ctx: Context, exp: Experiment, desc: str, specs: list[tupl
     return res
 
 
+#: The predictions of the shape experiments: ``(near, far, method, label)``.
+_SHAPE_SPECS = {"6.3.3": [("A", "B", "ima", "imaAB"), ("A", "B", "sur", "surAB")],
+                "6.3.5": [("A", "C", "sur", "AC"), ("B", "C", "sur", "BC")]}
+
+
 def _run_6_3_3(ctx: Context) -> Result:
     ref = (" Reference: CPS at B. imaAB: CPS applied to the direct predictions at B's photometric lights; "
            "surAB: the surface prediction (footprint means of A's p, q).")
-    return _shape_experiment(ctx, EXP_6_3_3, "6.3.3 shape prediction A->B",
-                             [("A", "B", "ima", "imaAB"), ("A", "B", "sur", "surAB")],
+    return _shape_experiment(ctx, EXP_6_3_3, "6.3.3 shape prediction A->B", _SHAPE_SPECS["6.3.3"],
                              ("table_6_2", "table_6_3"), ref, "fig_6_8")
 
 
@@ -726,8 +846,7 @@ def _run_6_3_4(ctx: Context) -> Result:
 
 def _run_6_3_5(ctx: Context) -> Result:
     ref = " Reference: CPS at C. AC, BC: surface predictions from A's and B's CPS (thesis 6.3.5)."
-    return _shape_experiment(ctx, EXP_6_3_5, "6.3.5 shape prediction A,B->C",
-                             [("A", "C", "sur", "AC"), ("B", "C", "sur", "BC")],
+    return _shape_experiment(ctx, EXP_6_3_5, "6.3.5 shape prediction A,B->C", _SHAPE_SPECS["6.3.5"],
                              ("table_6_5", "table_6_6"), ref, "fig_pdf_C")
 
 
@@ -735,20 +854,21 @@ _TRUTH_CPS_MEASURES = ("angular_error_deg", "p_mse", "q_mse", "albedo_rel_error"
                        *SHADOW_DETECTION_MEASURES)
 
 
+def _truth_cps_texture(ctx: Context, t: str, skipped: list[str]) -> list[dict[str, Any]]:
+    """:func:`cps_truth_records` of every distance of ``t`` with a photometric set and truth."""
+    out = []
+    for d in ctx.labels(t):
+        if len(ctx.images(t, d, "photometric")) < 3 or not ctx.has_truth(t, d):
+            skipped.append(f"truth.cps: {t}/{d} left out: no photometric set or no truth")
+            continue
+        out.append(cps_truth_records(ctx, t, d))
+    return out
+
+
 def _run_truth_cps(ctx: Context) -> Result:
     skipped: list[str] = []
-
-    def one(t: str) -> list[dict[str, Any]]:
-        out = []
-        for d in ctx.labels(t):
-            if len(ctx.images(t, d, "photometric")) < 3 or not ctx.has_truth(t, d):
-                skipped.append(f"truth.cps: {t}/{d} left out: no photometric set or no truth")
-                continue
-            out.append(cps_truth_records(ctx, t, d))
-        return out
-
     _, vals, failed = _over_textures(ctx, "truth.cps", ctx.textures_for(EXP_TRUTH_CPS.requires),
-                                     "truth: CPS vs ground truth", one)
+                                     "truth: CPS vs ground truth", lambda t: _truth_cps_texture(ctx, t, skipped))
     skipped += failed
     recs = [r for v in vals for r in v]
     long = pd.DataFrame(recs, columns=["texture", "group", "distance", *_TRUTH_CPS_MEASURES])
@@ -795,29 +915,40 @@ def _surface_truth_record(ctx: Context, t: str, name: str, far: str, reg: Regist
             "pdf_outside_p_truth": se["outside_p_b"], "pdf_outside_q_truth": se["outside_q_b"]}
 
 
-def _run_truth_surface(ctx: Context) -> Result:
-    skipped: list[str] = []
-
-    def one(t: str) -> list[dict[str, Any]]:
-        recs = []
-        labels = ctx.labels(t)
-        pairs = [(n, f) for n, f in (("A", "B"), ("A", "C"), ("B", "C")) if n in labels and f in labels]
-        for n, f in pairs:
-            if not ctx.has_truth(t, f):
-                skipped.append(f"truth.surface: {t} {n}->{f} left out: no truth at {f}")
-                continue
-            reg = registration(ctx, t, n, f)
-            s = surface_prediction(ctx, t, n, f)
-            recs.append(_surface_truth_record(ctx, t, f"sur{n}{f} vs true {f}", f, reg, s.p, s.q, s.valid))
-            r = _predicted_cps(ctx, t, n, f)
-            recs.append(_surface_truth_record(ctx, t, f"ima{n}{f} vs true {f}", f, reg, r.p, r.q, r.valid))
-            fr = ctx.cps(t, f)
-            recs.append(_surface_truth_record(ctx, t, f"CPS {f} vs true {f} ({n} view)", f, reg,
-                                              reg.crop(fr.p), reg.crop(fr.q), reg.crop(fr.valid)))
+def _surface_truth_records(ctx: Context, t: str, n: str, f: str) -> list[dict[str, Any]]:
+    """The three records of :func:`_run_truth_surface` of one pair (cached)."""
+    def compute() -> list[dict[str, Any]]:
+        reg = registration(ctx, t, n, f)
+        s = surface_prediction(ctx, t, n, f)
+        recs = [_surface_truth_record(ctx, t, f"sur{n}{f} vs true {f}", f, reg, s.p, s.q, s.valid)]
+        r = _predicted_cps(ctx, t, n, f)
+        recs.append(_surface_truth_record(ctx, t, f"ima{n}{f} vs true {f}", f, reg, r.p, r.q, r.valid))
+        fr = ctx.cps(t, f)
+        recs.append(_surface_truth_record(ctx, t, f"CPS {f} vs true {f} ({n} view)", f, reg,
+                                          reg.crop(fr.p), reg.crop(fr.q), reg.crop(fr.valid)))
         return recs
 
+    return ctx.memo(("truth_surface", t, n, f), compute)
+
+
+def _truth_surface_texture(ctx: Context, t: str, skipped: list[str]) -> list[dict[str, Any]]:
+    """:func:`_surface_truth_records` of every pair of distances of ``t`` with truth at the far one."""
+    recs = []
+    labels = ctx.labels(t)
+    pairs = [(n, f) for n, f in (("A", "B"), ("A", "C"), ("B", "C")) if n in labels and f in labels]
+    for n, f in pairs:
+        if not ctx.has_truth(t, f):
+            skipped.append(f"truth.surface: {t} {n}->{f} left out: no truth at {f}")
+            continue
+        recs += _surface_truth_records(ctx, t, n, f)
+    return recs
+
+
+def _run_truth_surface(ctx: Context) -> Result:
+    skipped: list[str] = []
     _, vals, failed = _over_textures(ctx, "truth.surface", ctx.textures_for(EXP_TRUTH_SURFACE.requires),
-                                     "truth: predicted surface vs ground truth", one)
+                                     "truth: predicted surface vs ground truth",
+                                     lambda t: _truth_surface_texture(ctx, t, skipped))
     skipped += failed
     recs = [r for v in vals for r in v]
     cols = ["texture", "group", "comparison", "far", *_TRUTH_SURFACE_MEASURES, "n_pixels", *_TRUTH_SURFACE_OUTSIDE]
@@ -841,17 +972,38 @@ def _run_truth_surface(ctx: Context) -> Result:
                                 key=("texture", "comparison"))], skipped=skipped)
 
 
+# ---------------------------------------------------------------- texture stages
+
+def _prepare_shapes(eid: str) -> Callable[[Context, str], None]:
+    def prepare(ctx: Context, texture: str) -> None:
+        for n, f, m, label in _SHAPE_SPECS[eid]:
+            shape_records(ctx, texture, n, f, m, label)
+    return prepare
+
+
+def _prepare_truth_cps(ctx: Context, texture: str) -> None:
+    _truth_cps_texture(ctx, texture, [])
+
+
+def _prepare_truth_surface(ctx: Context, texture: str) -> None:
+    _truth_surface_texture(ctx, texture, [])
+
+
 EXP_6_3_1 = register(Experiment("6.3.1", "Accuracy of photometric stereo (tB vs BB)", frozenset({"B"}), _run_6_3_1,
-                                "Table 6.1 row 1, Fig. 6.6"))
+                                "Table 6.1 row 1, Fig. 6.6", prepare=_prepare_image_errors))
 EXP_6_3_2 = register(Experiment("6.3.2", "Accuracy of image prediction when the distance changes (imaAB, surAB vs tB)",
-                                frozenset({"A", "B"}), _run_6_3_2, "Table 6.1, Fig. 6.7, 6.13, error split"))
+                                frozenset({"A", "B"}), _run_6_3_2, "Table 6.1, Fig. 6.7, 6.13, error split",
+                                prepare=_prepare_image_errors))
 EXP_6_3_3 = register(Experiment("6.3.3", "Accuracy of surface shape prediction (imaAB, surAB vs B)",
-                                frozenset({"A", "B"}), _run_6_3_3, "Tables 6.2, 6.3, Fig. 6.8"))
+                                frozenset({"A", "B"}), _run_6_3_3, "Tables 6.2, 6.3, Fig. 6.8",
+                                prepare=_prepare_shapes("6.3.3")))
 EXP_6_3_4 = register(Experiment("6.3.4", "Accuracy of image prediction from different distances (AC, BC vs tC)",
-                                frozenset({"A", "B", "C"}), _run_6_3_4, "Table 6.4"))
+                                frozenset({"A", "B", "C"}), _run_6_3_4, "Table 6.4", prepare=_prepare_image_errors))
 EXP_6_3_5 = register(Experiment("6.3.5", "Accuracy of surface shape prediction from different distances (AC, BC)",
-                                frozenset({"A", "B", "C"}), _run_6_3_5, "Tables 6.5, 6.6"))
+                                frozenset({"A", "B", "C"}), _run_6_3_5, "Tables 6.5, 6.6",
+                                prepare=_prepare_shapes("6.3.5")))
 EXP_TRUTH_CPS = register(Experiment("truth.cps", "Photometric stereo against ground truth", frozenset({"truth"}),
-                                    _run_truth_cps, "table_truth_cps"))
+                                    _run_truth_cps, "table_truth_cps", prepare=_prepare_truth_cps))
 EXP_TRUTH_SURFACE = register(Experiment("truth.surface", "Predicted far surface against ground truth",
-                                        frozenset({"A", "B", "truth"}), _run_truth_surface, "table_truth_surface"))
+                                        frozenset({"A", "B", "truth"}), _run_truth_surface, "table_truth_surface",
+                                        prepare=_prepare_truth_surface))

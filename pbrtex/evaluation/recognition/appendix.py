@@ -43,7 +43,7 @@ grey conversion and encoding are those of ``config["recognition"]``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -87,91 +87,143 @@ def _anisotropic(ctx: Context, cfg: RecognitionConfig, textures: Sequence[str]) 
     return {str(x) for x in a}
 
 
+@dataclass(frozen=True)
+class _Plan:
+    """What appendix A's per-texture features depend on besides the texture (hashable)."""
+
+    distance: str
+    elevation_deg: float
+    white: float
+    mode: str
+    model_tilts_deg: tuple[float, ...]
+    anisotropic: tuple[str, ...]
+    notes: tuple[str, ...]
+
+
+def _plan(ctx: Context, cfg: RecognitionConfig, textures: Sequence[str]) -> _Plan:
+    """Distance, elevation, white, model mode and tilts for ``textures`` (see the module doc)."""
+    app = cfg.appendix
+    d = str(app["distance"])
+    e = _elevation(ctx, textures, d)
+    white = cfg.white if cfg.white is not None else ctx.white_radiance
+    aniso = _anisotropic(ctx, cfg, textures)
+    model_tilts = app["model_tilts_deg"]
+    mk = {tilt_key_deg(x) for x in model_tilts}
+    test_avail = {t: _test_tilts(ctx, t, d, e) for t in textures}
+    have = {t: _available_tilts(ctx, t, d, e) for t in textures}
+    captured_ok = all(mk <= have[t] and any(tilt_key_deg(x) not in mk for x in test_avail[t]) for t in textures)
+    mode = app["model"]
+    notes = []
+    if mode == "captured" and not captured_ok:
+        bad = [t for t in textures if not (mk <= have[t] and any(tilt_key_deg(x) not in mk for x in test_avail[t]))]
+        raise ValueError(f"appendix A: captured model needs images at {d} at the model tilts "
+                         f"{sorted(mk)} and test images at other tilts; {bad[0]} has tilts {sorted(have[bad[0]])}")
+    if mode == "auto":
+        mode = "captured" if captured_ok else "virtual"
+    if mode == "virtual":
+        notes.append("model virtual: A's CPS relit on the model patch (the thesis captures it)")
+    if mode == "virtual" and any(all(tilt_key_deg(x) in mk for x in test_avail[t]) for t in textures):
+        steps = np.diff(np.sort(np.asarray(model_tilts) % 360.0))
+        half = float(np.min(steps)) / 2.0 if steps.size else 15.0
+        if app["model"] != "auto":
+            raise ValueError(f"appendix A: every test tilt at {d} is a model tilt {sorted(mk)}; choose "
+                             "other appendix.model_tilts_deg")
+        model_tilts = tuple((x + half) % 360.0 for x in model_tilts)
+        notes.append(f"every captured test tilt is a model tilt: the virtual model uses the model tilts "
+                     f"shifted by {half:g} deg")
+    return _Plan(d, float(e), float(white), mode, tuple(float(x) for x in model_tilts), tuple(sorted(aniso)),
+                 tuple(notes))
+
+
+def _test_tilts(ctx: Context, t: str, d: str, e: float) -> list[float]:
+    return [x for el, x in ctx.images(t, d, "test") if round(el, 6) == round(e, 6)]
+
+
+def _texture_features(ctx: Context, cfg: RecognitionConfig, plan: _Plan, t: str
+                      ) -> tuple[int, tuple[NDArray[np.float64], NDArray[np.float64]], list[dict[str, Any]],
+                                 list[NDArray[np.float64]]]:
+    """``(patch size, (model tilts, model features), test rows, test features)`` of one texture (cached)."""
+    app = cfg.appendix
+
+    def compute() -> tuple:
+        d, e, white = plan.distance, plan.elevation_deg, plan.white
+        mk = {tilt_key_deg(x) for x in plan.model_tilts_deg}
+        pr, pc = app["patches"]
+        shape = _shape(ctx, t, d)
+        size_p = min(shape[0] // pr, shape[1] // pc)
+        if size_p <= int(app["d"]):
+            raise ValueError(f"appendix A: images of {t}/{d} ({shape[0]}x{shape[1]} px) give "
+                             f"{size_p}-px patches, too small for co-occurrence distance {app['d']}")
+        cells = subimage_grid(shape, size_p, (pr, pc))
+        mp = int(app["model_patch"])
+        src = ("captured", t, d) if plan.mode == "captured" else ("relit", t, d)
+
+        def patch_feats(image: Any, valid: Any, cells_: Sequence[tuple[int, int]], where: str) -> list:
+            lev, ok = _levels(image, cfg, white, valid, where)
+            out = []
+            for r, c in cells_:
+                try:
+                    out.append(features.directional_contrast(lev[r:r + size_p, c:c + size_p],
+                                                             ok[r:r + size_p, c:c + size_p], cfg.levels,
+                                                             d=int(app["d"])))
+                except ValueError as exc:
+                    raise ValueError(f"{where}, patch at (row {r}, col {c}) of {size_p} px: {exc}") from None
+            return out
+
+        mt, mf = [], []
+        for tilt in plan.model_tilts_deg:
+            img, valid, where = _load(ctx, src, e, tilt)
+            mt.append(float(tilt))
+            mf += patch_feats(img, valid, [cells[mp]], where)
+        tests = [x for x in _test_tilts(ctx, t, d, e) if tilt_key_deg(x) not in mk]
+        if not tests:
+            raise ValueError(f"appendix A: {t}/{d} has no test tilt apart from the model tilts {sorted(mk)}")
+        others = [k for k in range(len(cells)) if k != mp]
+        rows, F = [], []
+        for tilt in tests:
+            img, valid, where = _load(ctx, ("captured", t, d), e, tilt)
+            F += patch_feats(img, valid, [cells[k] for k in others], where)
+            rows += [{"texture": t, "group": ctx.group(t),
+                      "appendix_group": "anisotropic" if t in plan.anisotropic else "isotropic",
+                      "tilt_deg": float(tilt), "patch": k} for k in others]
+        return size_p, (np.asarray(mt), np.stack(mf)), rows, F
+
+    return ctx.memo(("rec_appendix_texture", t, repr(cfg), plan), compute)
+
+
 def appendix_run(ctx: Context, textures: Sequence[str]) -> AppendixRun:
     """Models and test features of appendix A (cached; see the module doc)."""
     cfg = recognition_config(ctx.config)
     app = cfg.appendix
 
     def compute() -> AppendixRun:
-        d = str(app["distance"])
-        e = _elevation(ctx, textures, d)
-        white = cfg.white if cfg.white is not None else ctx.white_radiance
-        aniso = _anisotropic(ctx, cfg, textures)
-        model_tilts = app["model_tilts_deg"]
-        mk = {tilt_key_deg(x) for x in model_tilts}
-        test_avail = {t: [x for el, x in ctx.images(t, d, "test") if round(el, 6) == round(e, 6)] for t in textures}
-        have = {t: _available_tilts(ctx, t, d, e) for t in textures}
-        captured_ok = all(mk <= have[t] and any(tilt_key_deg(x) not in mk for x in test_avail[t]) for t in textures)
-        mode = app["model"]
-        notes = []
-        if mode == "captured" and not captured_ok:
-            bad = [t for t in textures if not (mk <= have[t] and any(tilt_key_deg(x) not in mk for x in test_avail[t]))]
-            raise ValueError(f"appendix A: captured model needs images at {d} at the model tilts "
-                             f"{sorted(mk)} and test images at other tilts; {bad[0]} has tilts {sorted(have[bad[0]])}")
-        if mode == "auto":
-            mode = "captured" if captured_ok else "virtual"
-        if mode == "virtual":
-            notes.append("model virtual: A's CPS relit on the model patch (the thesis captures it)")
-        if mode == "virtual" and any(all(tilt_key_deg(x) in mk for x in test_avail[t]) for t in textures):
-            steps = np.diff(np.sort(np.asarray(model_tilts) % 360.0))
-            half = float(np.min(steps)) / 2.0 if steps.size else 15.0
-            if app["model"] != "auto":
-                raise ValueError(f"appendix A: every test tilt at {d} is a model tilt {sorted(mk)}; choose "
-                                 "other appendix.model_tilts_deg")
-            model_tilts = tuple((x + half) % 360.0 for x in model_tilts)
-            mk = {tilt_key_deg(x) for x in model_tilts}
-            notes.append(f"every captured test tilt is a model tilt: the virtual model uses the model tilts "
-                         f"shifted by {half:g} deg")
+        plan = _plan(ctx, cfg, textures)
+        notes = list(plan.notes)
         models, rows, F = {}, [], []
         pr, pc = app["patches"]
         size_p = None
         for t in ctx.progress(list(textures), desc="appendix A features", total=len(textures)):
-            shape = _shape(ctx, t, d)
-            size_p = min(shape[0] // pr, shape[1] // pc)
-            if size_p <= int(app["d"]):
-                raise ValueError(f"appendix A: images of {t}/{d} ({shape[0]}x{shape[1]} px) give "
-                                 f"{size_p}-px patches, too small for co-occurrence distance {app['d']}")
-            cells = subimage_grid(shape, size_p, (pr, pc))
-            mp = int(app["model_patch"])
-            src = ("captured", t, d) if mode == "captured" else ("relit", t, d)
-
-            def patch_feats(image: Any, valid: Any, cells_: Sequence[tuple[int, int]], where: str) -> list:
-                lev, ok = _levels(image, cfg, white, valid, where)
-                out = []
-                for r, c in cells_:
-                    try:
-                        out.append(features.directional_contrast(lev[r:r + size_p, c:c + size_p],
-                                                                 ok[r:r + size_p, c:c + size_p], cfg.levels,
-                                                                 d=int(app["d"])))
-                    except ValueError as exc:
-                        raise ValueError(f"{where}, patch at (row {r}, col {c}) of {size_p} px: {exc}") from None
-                return out
-
-            mt, mf = [], []
-            for tilt in model_tilts:
-                img, valid, where = _load(ctx, src, e, tilt)
-                mt.append(float(tilt))
-                mf += patch_feats(img, valid, [cells[mp]], where)
-            models[t] = (np.asarray(mt), np.stack(mf))
-            tests = [x for x in test_avail[t] if tilt_key_deg(x) not in mk]
-            if not tests:
-                raise ValueError(f"appendix A: {t}/{d} has no test tilt apart from the model tilts {sorted(mk)}")
-            others = [k for k in range(len(cells)) if k != mp]
-            for tilt in tests:
-                img, valid, where = _load(ctx, ("captured", t, d), e, tilt)
-                F += patch_feats(img, valid, [cells[k] for k in others], where)
-                rows += [{"texture": t, "group": ctx.group(t),
-                          "appendix_group": "anisotropic" if t in aniso else "isotropic",
-                          "tilt_deg": float(tilt), "patch": k} for k in others]
-        notes.insert(0, f"distance {d}, elevation {e:g} deg; {pr}x{pc} disjoint patches of {size_p} px per image, "
-                        f"patch {int(app['model_patch'])} (row-major) is the model; model {mode} at tilts "
-                        f"{[f'{x:g}' for x in model_tilts]} deg; 8 upper-triangle contrasts at d = {app['d']}, "
-                        f"{cfg.levels} levels of {cfg.grey} grey / {white:g}, {cfg.encoding} encoding; "
-                        f"anisotropic: {sorted(aniso) or 'none'}")
-        return AppendixRun(models=models, tests=pd.DataFrame(rows), test_features=np.stack(F), mode=mode,
-                           distance=d, patch_size=int(size_p or 0), notes=notes)
+            size_p, models[t], rows_t, F_t = _texture_features(ctx, cfg, plan, t)
+            rows += rows_t
+            F += F_t
+        notes.insert(0, f"distance {plan.distance}, elevation {plan.elevation_deg:g} deg; {pr}x{pc} disjoint patches "
+                        f"of {size_p} px per image, patch {int(app['model_patch'])} (row-major) is the model; model "
+                        f"{plan.mode} at tilts {[f'{x:g}' for x in plan.model_tilts_deg]} deg; 8 upper-triangle "
+                        f"contrasts at d = {app['d']}, {cfg.levels} levels of {cfg.grey} grey / {plan.white:g}, "
+                        f"{cfg.encoding} encoding; anisotropic: {list(plan.anisotropic) or 'none'}")
+        return AppendixRun(models=models, tests=pd.DataFrame(rows), test_features=np.stack(F), mode=plan.mode,
+                           distance=plan.distance, patch_size=int(size_p or 0), notes=notes)
 
     return ctx.memo(("rec_appendix", tuple(textures), repr(cfg)), compute)
+
+
+def _prepare(requires: frozenset[str]) -> Callable[[Context, str], None]:
+    """Texture stage of A.4.1 / A.4.2: the texture's model and test features."""
+    def prepare(ctx: Context, texture: str) -> None:
+        cfg = recognition_config(ctx.config)
+        ts = ctx.textures_for(requires)
+        _texture_features(ctx, cfg, _plan(ctx, cfg, ts), texture)
+    return prepare
 
 
 def _a41(ctx: Context, ar: AppendixRun, app: Mapping[str, Any]) -> pd.DataFrame:
@@ -255,6 +307,7 @@ def _run_a_4_2(ctx: Context) -> Result:
 
 
 EXP_A_4_1 = register(Experiment("A.4.1", "Appendix A: accuracy of the tilt angle prediction",
-                                frozenset({"A"}), _run_a_4_1, "Table A.1, Fig. A.2, A.5"))
+                                frozenset({"A"}), _run_a_4_1, "Table A.1, Fig. A.2, A.5",
+                                prepare=_prepare(frozenset({"A"}))))
 EXP_A_4_2 = register(Experiment("A.4.2", "Appendix A: texture classification with tilt prediction",
-                                frozenset({"A"}), _run_a_4_2, "Table A.2"))
+                                frozenset({"A"}), _run_a_4_2, "Table A.2", prepare=_prepare(frozenset({"A"}))))

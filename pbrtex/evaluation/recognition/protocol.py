@@ -116,7 +116,7 @@ Tables
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import pandas as pd
@@ -294,42 +294,54 @@ def _test_set(ctx: Context, cfg: RecognitionConfig, st: _Setup) -> tuple[NDArray
                      cfg.levels, cfg.grey, cfg.encoding, cfg.grid), compute)
 
 
+def _case_sources(ctx: Context, cfg: RecognitionConfig, st: _Setup, case: str, t: str
+                  ) -> tuple[tuple, tuple[float, ...], tuple, tuple[float, ...], str | None]:
+    """``(reference source, reference tilts, training source, training tilts, note)`` of class
+    ``t`` in a case; ``note`` is ``"fallback"`` / ``"partial"`` for the best case's training set."""
+    far, near = st.far, st.near
+    note = None
+    if case == "model":
+        src = ("relit", t, far) if near is None else ("direct", t, near, far)
+        return src, st.reference_tilts_deg, src, st.training_tilts_deg, None
+    if case == "best":
+        ref_src = ("captured", t, far)
+        refs = st.reference_tilts_deg
+        have = _available_tilts(ctx, t, far, st.elevation_deg)
+        trains = tuple(x for x in st.training_tilts_deg if tilt_key_deg(x) in have)
+        tr_src = ref_src
+        if cfg.best_training == "virtual":
+            tr_src, trains = ("relit", t, far), st.training_tilts_deg
+        elif not trains:
+            tr_src, trains = ("relit", t, far), st.training_tilts_deg
+            note = "fallback"
+        elif len(trains) < len(st.training_tilts_deg):
+            note = "partial"
+        missing = [x for x in refs if tilt_key_deg(x) not in have]
+        if missing:
+            raise ValueError(f"best case: class {t} has no captured reference image at {far} for tilt(s) "
+                             f"{[f'{x:g}°' for x in missing]} (elevation {st.elevation_deg:g}°)")
+        return ref_src, refs, tr_src, trains, note
+    if case == "naive":
+        d = far if near is None else near
+        src = ("captured", t, d)
+        return src, (st.naive_tilt_deg,), src, (st.naive_tilt_deg,), None
+    raise ValueError(f"unknown case {case!r}")
+
+
 def _case(ctx: Context, cfg: RecognitionConfig, st: _Setup, case: str) -> CaseResult:
     """Reference and training sets of a case, then standardise, SFS, 1-NN."""
     ref_X, ref_y, ref_t, tr_X, tr_y, tr_t = [], [], [], [], [], []
     notes: list[str] = []
     n_draw = cfg.training_subimages
-    far, near = st.far, st.near
+    far = st.far
     fallback: list[str] = []
     partial: list[str] = []
     for t in st.textures:
-        if case == "model":
-            src = ("relit", t, far) if near is None else ("direct", t, near, far)
-            ref_src = tr_src = src
-            refs, trains = st.reference_tilts_deg, st.training_tilts_deg
-        elif case == "best":
-            ref_src = ("captured", t, far)
-            refs = st.reference_tilts_deg
-            have = _available_tilts(ctx, t, far, st.elevation_deg)
-            trains = tuple(x for x in st.training_tilts_deg if tilt_key_deg(x) in have)
-            tr_src = ref_src
-            if cfg.best_training == "virtual":
-                tr_src, trains = ("relit", t, far), st.training_tilts_deg
-            elif not trains:
-                tr_src, trains = ("relit", t, far), st.training_tilts_deg
-                fallback.append(t)
-            elif len(trains) < len(st.training_tilts_deg):
-                partial.append(t)
-            missing = [x for x in refs if tilt_key_deg(x) not in have]
-            if missing:
-                raise ValueError(f"best case: class {t} has no captured reference image at {far} for tilt(s) "
-                                 f"{[f'{x:g}°' for x in missing]} (elevation {st.elevation_deg:g}°)")
-        elif case == "naive":
-            d = far if near is None else near
-            ref_src = tr_src = ("captured", t, d)
-            refs = trains = (st.naive_tilt_deg,)
-        else:
-            raise ValueError(f"unknown case {case!r}")
+        ref_src, refs, tr_src, trains, note = _case_sources(ctx, cfg, st, case, t)
+        if note == "fallback":
+            fallback.append(t)
+        elif note == "partial":
+            partial.append(t)
         for tilt in refs:
             ref_X.append(_reference_vector(ctx, cfg, st, ref_src, tilt))
             ref_y.append(t)
@@ -487,6 +499,37 @@ def _classification_result(ctx: Context, exp: Experiment, name: str, near: str |
     return Result(tables=tables, figures=figures, skipped=list(run.skipped))
 
 
+def _shared(requires: frozenset[str]) -> Callable[[Context], None]:
+    """Client side, before the texture jobs: the shapes of the classes' far test images (the
+    sub-image size depends on all of them)."""
+    def shared(ctx: Context) -> None:
+        for t in _qualifying(ctx, ctx.textures_for(requires), _FAR)[0]:
+            if ctx.images(t, _FAR, "test"):
+                _shape(ctx, t, _FAR)
+    return shared
+
+
+def _prepare(requires: frozenset[str], near: str | None) -> Callable[[Context, str], None]:
+    """Texture stage: every feature vector of one class that the three cases and the test set
+    of the run will ask for."""
+    def prepare(ctx: Context, texture: str) -> None:
+        cfg = recognition_config(ctx.config)
+        keep, _ = _qualifying(ctx, ctx.textures_for(requires), _FAR)
+        if texture not in keep:
+            return
+        st = _setup(ctx, cfg, keep, _FAR, near)
+        for case in CASES:
+            sc = _setup(ctx, cfg, keep, _FAR, None) if case == "best" else st
+            ref_src, refs, tr_src, trains, _ = _case_sources(ctx, cfg, sc, case, texture)
+            for tilt in refs:
+                _reference_vector(ctx, cfg, sc, ref_src, tilt)
+            for tilt in trains:
+                _features(ctx, cfg, sc, tr_src, tilt, ("draw", cfg.training_subimages, case))
+        for tilt in st.test_tilts[texture]:
+            _features(ctx, cfg, st, ("captured", texture, _FAR), tilt, "cells")
+    return prepare
+
+
 def _run_6_4_1(ctx: Context) -> Result:
     return _classification_result(ctx, EXP_6_4_1, "table_6_7", None, "texture")
 
@@ -504,10 +547,14 @@ def _run_6_4_4(ctx: Context) -> Result:
 
 
 EXP_6_4_1 = register(Experiment("6.4.1", "Texture classification, photometric and test images at the same distance",
-                                frozenset({"B"}), _run_6_4_1, "Table 6.7 (texture), confusion matrices"))
+                                frozenset({"B"}), _run_6_4_1, "Table 6.7 (texture), confusion matrices",
+                                prepare=_prepare(frozenset({"B"}), None), shared=_shared(frozenset({"B"}))))
 EXP_6_4_2 = register(Experiment("6.4.2", "Illuminant estimation, photometric and test images at the same distance",
-                                frozenset({"B"}), _run_6_4_2, "Table 6.7 (illuminant), Fig. 6.11"))
+                                frozenset({"B"}), _run_6_4_2, "Table 6.7 (illuminant), Fig. 6.11",
+                                prepare=_prepare(frozenset({"B"}), None), shared=_shared(frozenset({"B"}))))
 EXP_6_4_3 = register(Experiment("6.4.3", "Texture classification, photometric set at A, test images at B",
-                                frozenset({"A", "B"}), _run_6_4_3, "Table 6.8 (texture), confusion matrices"))
+                                frozenset({"A", "B"}), _run_6_4_3, "Table 6.8 (texture), confusion matrices",
+                                prepare=_prepare(frozenset({"A", "B"}), _NEAR), shared=_shared(frozenset({"A", "B"}))))
 EXP_6_4_4 = register(Experiment("6.4.4", "Illuminant estimation, photometric set at A, test images at B",
-                                frozenset({"A", "B"}), _run_6_4_4, "Table 6.8 (illuminant)"))
+                                frozenset({"A", "B"}), _run_6_4_4, "Table 6.8 (illuminant)",
+                                prepare=_prepare(frozenset({"A", "B"}), _NEAR), shared=_shared(frozenset({"A", "B"}))))
