@@ -23,6 +23,7 @@ Pipeline stages, one module each (pure functions on numpy arrays):
 :mod:`pbrtex.datasets`     the dataset layout and its reader
 :mod:`pbrtex.importer`     real photometric databases in and out
 :mod:`pbrtex.io`           EXR / JSON files, hashes, atomic writes
+:mod:`pbrtex.executor`     jobs in this process, local processes or on a dask cluster
 =========================  ==================================================
 """
 

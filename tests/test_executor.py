@@ -1,0 +1,170 @@
+"""pbrtex.executor (serial, local processes, dask) and the evaluation's texture jobs on them.
+
+The evaluation must give the same bytes whatever runs its texture jobs: the tables of a run
+on local processes and on a dask ``LocalCluster`` (loopback, 2 worker processes) are compared
+with the in-process run, also when a worker process dies in the middle of a job (the job is
+run again) — a job that kills its own worker the first time it runs, remembered by a marker
+file.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import signal
+from pathlib import Path
+
+import pytest
+
+from pbrtex import datasets
+from pbrtex import evaluation as ev
+from pbrtex.evaluation import tables as tb
+from pbrtex.executor import DaskExecutor, LocalExecutor, SerialExecutor, WorkerLost, make_executor
+
+#: Experiments of the cross-executor checks: per-texture image and shape errors, truth, a
+#: classification (client-side shared shapes, features per texture) and appendix A.
+IDS = ["6.3.1", "6.3.2", "6.3.3", "truth.cps", "A.4.1", "6.4.1"]
+
+
+# ------------------------------------------------------------------ job functions (picklable)
+
+def square(x: int) -> int:
+    return x * x
+
+
+def fail_on_three(x: int) -> int:
+    if x == 3:
+        raise ValueError("job 3 is bad")
+    return x
+
+
+def die_once(marker: str, fn, job):
+    """Kill this worker process the first time any job runs here with ``marker`` absent."""
+    if not os.path.exists(marker):
+        Path(marker).write_text("died once")
+        os.kill(os.getpid(), signal.SIGKILL)
+    return fn(job)
+
+
+def _die_always(x: int) -> int:
+    os.kill(os.getpid(), signal.SIGKILL)
+    return x
+
+
+# ------------------------------------------------------------------ the executors
+
+@pytest.mark.parametrize("make", [SerialExecutor, lambda: LocalExecutor(2)], ids=["serial", "local"])
+def test_map_returns_every_result_with_its_index(make):
+    with make() as ex:
+        ticks = []
+        got = dict(ex.map(square, list(range(7)), progress=ticks.append))
+    assert got == {i: i * i for i in range(7)}
+    assert sum(ticks) == 7
+
+
+@pytest.mark.parametrize("make", [SerialExecutor, lambda: LocalExecutor(2)], ids=["serial", "local"])
+def test_first_failure_is_raised(make):
+    with make() as ex, pytest.raises(ValueError, match="job 3 is bad"):
+        dict(ex.map(fail_on_three, list(range(6))))
+
+
+def test_local_worker_death_reruns_the_unfinished_jobs(tmp_path):
+    marker = str(tmp_path / "died")
+    fn = functools.partial(die_once, marker, square)
+    got = dict(LocalExecutor(2).map(fn, list(range(5))))
+    assert Path(marker).is_file()  # a worker did die
+    assert got == {i: i * i for i in range(5)}
+
+
+def test_local_worker_that_always_dies_gives_up():
+    with pytest.raises(WorkerLost):
+        dict(LocalExecutor(2, max_restarts=1).map(_die_always, [1, 2]))
+
+
+def test_make_executor_choices():
+    assert isinstance(make_executor(1), SerialExecutor)
+    ex = make_executor(3)
+    assert isinstance(ex, LocalExecutor) and ex.slots == 3
+    with pytest.raises(ValueError, match="workers"):
+        make_executor(0)
+    with pytest.raises(ValueError, match="cannot connect"):
+        DaskExecutor("tcp://127.0.0.1:9", timeout=1)
+
+
+# ------------------------------------------------------------------ the evaluation on them
+
+def _tables(results) -> dict[str, tuple[str, str]]:
+    return {n: (tb.to_csv(t), tb.to_markdown(t)) for n, t in ev.collect_tables(results).items()}
+
+
+@pytest.fixture(scope="module")
+def serial_run(exact_dataset):
+    ds = datasets.load(exact_dataset)
+    res = ev.run(ds, IDS, config={"figure_textures": []})
+    return ds, _tables(res), [m for r in res.values() for m in r.skipped]
+
+
+def test_local_processes_give_the_same_tables(serial_run):
+    ds, want, skipped = serial_run
+    res = ev.run(ds, IDS, config={"figure_textures": []}, executor=LocalExecutor(2))
+    assert _tables(res) == want
+    assert [m for r in res.values() for m in r.skipped] == skipped
+
+
+def test_combining_needs_no_image_and_no_photometric_stereo(exact_dataset, monkeypatch):
+    """After the texture jobs the experiments only combine: with figures off they read no image
+    and solve no CPS (everything per texture was done in the jobs)."""
+    from pbrtex import cps, io
+
+    ds = datasets.load(exact_dataset)
+    ctx = ev.Context(dataset=ds, config=ev.make_config({"figure_textures": []}), experiments=tuple(ev.EXPERIMENTS))
+    ev._texture_stages(ctx, SerialExecutor())
+
+    def forbidden(*a, **k):
+        raise AssertionError("per-texture work in the combining stage")
+
+    monkeypatch.setattr(cps, "solve", forbidden)
+    monkeypatch.setattr(io, "read_exr", forbidden)
+    for eid in ev.EXPERIMENTS:
+        assert ev.EXPERIMENTS[eid].run(ctx).tables
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None, silence_logs=40) as c, distributed.Client(c) as client:
+        yield client
+
+
+def test_dask_cluster_gives_the_same_tables(serial_run, cluster):
+    ds, want, skipped = serial_run
+    res = ev.run(ds, IDS, config={"figure_textures": []}, executor=DaskExecutor(client=cluster))
+    assert _tables(res) == want
+    assert [m for r in res.values() for m in r.skipped] == skipped
+
+
+class _DyingDask(DaskExecutor):
+    """The dask executor with every job wrapped in :func:`die_once`."""
+
+    def __init__(self, marker: str, client) -> None:
+        super().__init__(client=client)
+        self.marker = marker
+
+    def map(self, fn, jobs, *, progress=None):
+        return super().map(functools.partial(die_once, self.marker, fn), jobs, progress=progress)
+
+
+def test_dask_job_whose_worker_dies_is_rerun(serial_run, cluster, tmp_path):
+    ds, want, _ = serial_run
+    marker = str(tmp_path / "died")
+    res = ev.run(ds, IDS, config={"figure_textures": []}, executor=_DyingDask(marker, cluster))
+    assert Path(marker).is_file()  # one worker was killed mid-run
+    assert _tables(res) == want
+
+
+def test_dask_map_raises_the_job_error_and_cancels(cluster):
+    ex = DaskExecutor(client=cluster)
+    with pytest.raises(ValueError, match="job 3 is bad"):
+        dict(ex.map(fail_on_three, list(range(8))))
+    assert dict(ex.map(square, [2, 3])) == {0: 4, 1: 9}
