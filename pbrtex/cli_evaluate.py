@@ -155,7 +155,8 @@ def evaluate(dataset: Path | None, out: Path | None, experiments: str | None, te
     if scheduler is not None and not scheduler.strip():
         raise ev.EvaluationError("--scheduler: expected an address tcp://HOST:PORT")
     with make_executor(workers, scheduler) as executor:
-        exec_info = {"backend": executor.name, "slots": executor.slots, **({"scheduler": scheduler} if scheduler else {})}
+        exec_info = {"backend": executor.name, "slots": executor.slots,
+                     **({"scheduler": scheduler} if scheduler else {})}
         results = ev.run(ds, ids, cfg, progress=progress, textures=sel, logger=logger, on_result=on_result,
                          executor=executor)
     tables = ev.collect_tables(results)

@@ -41,6 +41,7 @@ __all__ = [
     "image_key",
     "tilt_key_deg",
     "elevation_key_deg",
+    "finite_pixels",
 ]
 
 
@@ -248,3 +249,27 @@ def image_key(elevation: float, tilt: float) -> str:
     e = elevation_key_deg(np.degrees(elevation))
     t = tilt_key_deg(np.degrees(tilt))
     return f"e{e:03d}_t{t:03d}"
+
+
+def finite_pixels(image: ArrayLike) -> NDArray[np.bool_]:
+    """Pixels whose every channel is finite (the DESIGN §1 convention: a NaN in any channel
+    marks an invalid pixel).
+
+    Parameters
+    ----------
+    image : array_like, shape (..., C)
+        Channels last (an ``(H, W)`` array counts as ``W`` channels: pass ``image[..., None]``).
+
+    Returns
+    -------
+    ndarray of bool, shape (...)
+        Equal to ``np.isfinite(image).all(axis=-1)``, computed channel by channel (numpy's
+        reduction over a short last axis is about 10× slower).
+    """
+    a = np.asarray(image)
+    if a.ndim == 0 or a.shape[-1] == 0:
+        return np.isfinite(a).all(axis=-1) if a.ndim else np.bool_(np.isfinite(a))
+    out = np.isfinite(a[..., 0])
+    for c in range(1, a.shape[-1]):
+        out &= np.isfinite(a[..., c])
+    return out

@@ -48,6 +48,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import colourspace
+from .conventions import finite_pixels
 
 __all__ = [
     "THESIS_DISTANCES",
@@ -481,7 +482,7 @@ def to_levels(image: ArrayLike, levels: int = 256, *, grey: str = "luminance", w
         raise ValueError(f"gamma: must be > 0, got {gamma}")
     im = np.asarray(image, dtype=np.float64)
     if im.ndim == 3 and im.shape[2] == 3:
-        finite = np.all(np.isfinite(im), axis=2)
+        finite = finite_pixels(im)
         g = GREY_METHODS[grey](np.where(finite[..., None], im, 0.0))
     elif im.ndim == 2:
         finite = np.isfinite(im)

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .conventions import aasr
+from .conventions import aasr, finite_pixels
 
 __all__ = [
     "D65",
@@ -247,7 +247,7 @@ def colour_difference(a: ArrayLike, b: ArrayLike, valid: ArrayLike | None = None
     b = _rgb(b, "b")
     if a.shape != b.shape:
         raise ValueError(f"a and b: shapes differ, {a.shape} vs {b.shape}")
-    m = _mask(a.shape[:-1], valid) & np.isfinite(a).all(-1) & np.isfinite(b).all(-1)
+    m = _mask(a.shape[:-1], valid) & finite_pixels(a) & finite_pixels(b)
     out = np.full(a.shape[:-1], np.nan)
     if m.any():
         la = linear_rgb_to_luv(a[m], white_radiance)
@@ -276,7 +276,7 @@ def luv_image(rgb: ArrayLike, white_radiance: float = 1.0) -> NDArray[np.float64
     a = _rgb(rgb, "rgb")
     _check_white(white_radiance)
     out = _xyz_to_luv(_xyz(a, white_radiance))
-    bad = ~np.isfinite(a).all(-1)
+    bad = ~finite_pixels(a)
     if bad.any():
         out[bad] = np.nan
     return out
@@ -306,7 +306,7 @@ def luv_error(luv_a: ArrayLike, luv_b: ArrayLike, valid: ArrayLike | None = None
     if odd.any():
         odd &= np.isinf(d2)
         if odd.any():
-            m[odd] = np.isfinite(a[odd]).all(-1) & np.isfinite(b[odd]).all(-1)
+            m[odd] = finite_pixels(a[odd]) & finite_pixels(b[odd])
     if valid is not None:
         m &= _mask(a.shape[:-1], valid)
     n = int(np.count_nonzero(m))
@@ -524,7 +524,7 @@ def angular_error(n_a: ArrayLike, n_b: ArrayLike, valid: ArrayLike | None = None
     b = np.asarray(n_b, np.float64)
     if a.shape != b.shape or a.ndim < 1 or a.shape[-1] != 3:
         raise ValueError(f"n_a and n_b: need equal shapes (..., 3), got {a.shape} and {b.shape}")
-    m = _mask(a.shape[:-1], valid) & np.isfinite(a).all(-1) & np.isfinite(b).all(-1)
+    m = _mask(a.shape[:-1], valid) & finite_pixels(a) & finite_pixels(b)
     na = np.linalg.norm(np.where(m[..., None], a, 0.0), axis=-1)
     nb = np.linalg.norm(np.where(m[..., None], b, 0.0), axis=-1)
     m &= (na > 0) & (nb > 0)

@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
 from . import relight
-from .conventions import normal_from_gradient
+from .conventions import finite_pixels, normal_from_gradient
 from .resample import area_average, check_method, check_ratio
 
 __all__ = ["SurfacePrediction", "surface", "direct", "via_surface", "apply_psf"]
@@ -98,7 +98,7 @@ def apply_psf(image: ArrayLike, psf: float | ArrayLike | None) -> NDArray[np.flo
         return x.copy()
     if x.ndim not in (2, 3):
         raise ValueError(f"image: expected shape (H, W) or (H, W, C), got {x.shape}")
-    m = np.isfinite(x) if x.ndim == 2 else np.all(np.isfinite(x), axis=-1)
+    m = np.isfinite(x) if x.ndim == 2 else finite_pixels(x)
     if np.ndim(psf) == 0:
         sigma = float(psf)  # type: ignore[arg-type]
         if not np.isfinite(sigma) or sigma < 0:
@@ -159,7 +159,7 @@ def surface(result: Any, ratio: float, *, min_coverage: float = 0.5, method: str
     p, cov = area_average(result.p, k, **opts)
     q, _ = area_average(result.q, k, **opts)
     alb, _ = area_average(result.albedo, k, **opts)
-    valid = np.isfinite(p) & np.isfinite(q) & np.all(np.isfinite(alb), axis=-1)
+    valid = np.isfinite(p) & np.isfinite(q) & finite_pixels(alb)
     p = np.where(valid, p, np.nan)
     q = np.where(valid, q, np.nan)
     alb = np.where(valid[..., None], alb, np.nan)

@@ -38,6 +38,8 @@ from typing import Callable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .conventions import finite_pixels
+
 __all__ = ["area_weights", "moment_weights", "pixel_slope", "area_average", "far_size", "check_ratio",
            "check_method", "METHODS"]
 
@@ -221,7 +223,7 @@ def _slope(xz: NDArray[np.float64], v: NDArray[np.bool_], axis: int) -> NDArray[
 
 def _valid_mask(x: NDArray[np.float64], valid: ArrayLike | None) -> NDArray[np.bool_]:
     H, W = x.shape[:2]
-    finite = np.isfinite(x) if x.ndim == 2 else np.all(np.isfinite(x), axis=-1)
+    finite = np.isfinite(x) if x.ndim == 2 else finite_pixels(x)
     if valid is None:
         return finite
     v = np.asarray(valid, dtype=bool)

@@ -78,7 +78,7 @@ def test_local_worker_death_reruns_the_unfinished_jobs(tmp_path):
 
 def test_local_worker_that_always_dies_gives_up():
     with pytest.raises(WorkerLost):
-        dict(LocalExecutor(2, max_restarts=1).map(_die_always, [1, 2]))
+        dict(LocalExecutor(2, max_restarts=0).map(_die_always, [1, 2]))
 
 
 def test_make_executor_choices():

@@ -113,9 +113,11 @@ class Experiment:
     one qualifying texture that ``run`` will ask for: the per-texture stage, run in a
     texture job (:func:`texture_job`), possibly in another process, before ``run`` combines
     the textures.  It must not depend on other textures' images, and errors it meets are
-    left to ``run`` (memoised failures are raised again there).  ``shared(ctx)``, optional,
-    runs in the client before the texture jobs; what it memoises (small, dataset-wide facts
-    such as image shapes) is given to every texture job.
+    left to ``run`` (memoised failures are raised again there).  Experiments with the same
+    ``job`` name share one job per texture (and what they compute, e.g. photometric stereo);
+    different names run as separate jobs, side by side.  ``shared(ctx)``, optional, runs in
+    the client before the texture jobs; what it memoises (small, dataset-wide facts such as
+    image shapes) is given to every texture job.
     """
 
     id: str
@@ -125,6 +127,7 @@ class Experiment:
     description: str = ""
     prepare: Callable[["Context", str], None] | None = None
     shared: Callable[["Context"], None] | None = None
+    job: str = "texture"
 
 
 #: Registry id -> experiment, in registration order (the order :func:`run` uses).
@@ -493,8 +496,10 @@ class TextureJob:
 
     ``dataset`` is the :class:`~pbrtex.datasets.Dataset` (read where it is: this process or a
     local worker) or a :class:`~pbrtex.datasets.DatasetPack` carrying the texture's files (a
-    dask worker).  ``shared``: the memo entries of :attr:`Experiment.shared`.  ``figures``:
-    also return what the figures of this texture need (:data:`FIGURE_KINDS`).
+    dask worker).  ``experiments``: the run's; ``stages``: those whose ``prepare`` this job
+    runs (one :attr:`Experiment.job`).  ``shared``: the memo entries of
+    :attr:`Experiment.shared`.  ``figures``: also return what the figures of this texture
+    need (:data:`FIGURE_KINDS`).
     """
 
     texture: str
@@ -502,6 +507,7 @@ class TextureJob:
     config: dict[str, Any]
     textures: tuple[str, ...]
     experiments: tuple[str, ...]
+    stages: tuple[str, ...]
     shared: dict[Any, Any]
     figures: bool
 
@@ -517,7 +523,7 @@ class TextureOutput:
 
 
 def texture_job(job: TextureJob) -> TextureOutput:
-    """Run ``prepare(ctx, texture)`` of every experiment of the run that the texture qualifies
+    """Run ``prepare(ctx, texture)`` of the job's experiments that the texture qualifies
     for, in a fresh context (images read once), and return its memo entries (less
     :data:`LOCAL_KINDS`).  Errors of the data are memoised, not raised: the experiments report
     them.  The result depends only on the job, not on where it runs."""
@@ -530,7 +536,7 @@ def texture_job(job: TextureJob) -> TextureOutput:
         ctx = Context(dataset=ds, config=job.config, textures=list(job.textures), experiments=job.experiments,
                       cache_images=True)
         ctx._cache.update(job.shared)
-        for eid in job.experiments:
+        for eid in job.stages:
             exp = EXPERIMENTS[eid]
             if exp.prepare is None or ctx.missing(job.texture, exp.requires):
                 continue
@@ -557,8 +563,11 @@ def _texture_stages(ctx: Context, executor: Any) -> None:
     into ``ctx``, in texture order, so the result does not depend on where or in which order
     the jobs ran."""
     exps = [EXPERIMENTS[e] for e in ctx.experiments if ctx.textures_for(EXPERIMENTS[e].requires)]
-    todo = [t for t in ctx.textures if any(e.prepare is not None and not ctx.missing(t, e.requires) for e in exps)]
-    if not todo:
+    staged = [e for e in exps if e.prepare is not None]
+    # one job per (stage group, texture), group-major: the groups' jobs run side by side
+    pairs = [(g, t) for g in dict.fromkeys(e.job for e in staged) for t in ctx.textures
+             if any(e.job == g and not ctx.missing(t, e.requires) for e in staged)]
+    if not pairs:
         return
     for e in exps:
         if e.shared is not None:
@@ -567,27 +576,30 @@ def _texture_stages(ctx: Context, executor: Any) -> None:
             except (ValueError, PbrtexIOError):
                 pass  # the experiment meets it again
     shared = dict(ctx._cache)
-    figures = set(ctx.figure_textures(todo))
+    figures = set(ctx.figure_textures(ctx.textures))
     if executor is None:
         from ..executor import SerialExecutor
 
         executor = SerialExecutor()
     carry = getattr(executor, "name", "") == "dask"
 
-    def job(t: str) -> TextureJob:
+    def job(pair: tuple[str, str]) -> TextureJob:
         from .. import datasets
 
+        g, t = pair
         data = datasets.pack(ctx.dataset, [t]) if carry else ctx.dataset
-        return TextureJob(t, data, ctx.config, tuple(ctx.textures), tuple(ctx.experiments), shared, t in figures)
+        stages = tuple(e.id for e in staged if e.job == g)
+        return TextureJob(t, data, ctx.config, tuple(ctx.textures), tuple(ctx.experiments), stages, shared,
+                          t in figures)
 
-    jobs = _LazyJobs(todo, job)
-    bar = iter(ctx.progress(range(len(todo)), desc="per-texture stages", total=len(todo)))
+    jobs = _LazyJobs(pairs, job)
+    bar = iter(ctx.progress(range(len(pairs)), desc="per-texture stages", total=len(pairs)))
     outs: dict[int, TextureOutput] = {}
     for i, out in executor.map(texture_job, jobs, progress=lambda _n: next(bar, None)):
         outs[i] = out
     for _ in bar:
         pass
-    for i in range(len(todo)):
+    for i in range(len(pairs)):
         ctx._cache.update(outs[i].entries)
         for m in outs[i].messages:
             ctx.log(m)
@@ -597,14 +609,14 @@ class _LazyJobs:
     """A sequence of jobs built when an executor asks for one (a packed job holds a texture's
     files: only the jobs in flight are in memory)."""
 
-    def __init__(self, textures: list[str], make: Callable[[str], TextureJob]) -> None:
-        self._textures, self._make = textures, make
+    def __init__(self, items: list[Any], make: Callable[[Any], TextureJob]) -> None:
+        self._items, self._make = items, make
 
     def __len__(self) -> int:
-        return len(self._textures)
+        return len(self._items)
 
     def __getitem__(self, i: int) -> TextureJob:
-        return self._make(self._textures[i])
+        return self._make(self._items[i])
 
 
 def run(dataset: Dataset, ids: Iterable[str] | None = None, config: Mapping[str, Any] | None = None,

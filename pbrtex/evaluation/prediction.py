@@ -43,7 +43,7 @@ import pandas as pd
 
 from .. import cps as _cps
 from .. import io, metrics, predict, register as _register, relight
-from ..conventions import aasr, elevation_key_deg, light_vector, normal_from_gradient, tilt_key_deg
+from ..conventions import aasr, elevation_key_deg, finite_pixels, light_vector, normal_from_gradient, tilt_key_deg
 from . import Context, Experiment, Figure, Result, register
 from . import figures as _fig
 from .tables import Table, group_summary
@@ -384,7 +384,7 @@ def _predicted_cps(ctx: Context, texture: str, near: str, far: str) -> _cps.CPSR
         k = ctx.ratio(texture, near, far)
         lights = ctx.photometric_lights(texture, far)
         imgs = np.stack([predict.direct(res_n, L, k, **ctx.config["predict"]) for L in lights])
-        good = np.isfinite(imgs).all(axis=(0, 3))
+        good = np.logical_and.reduce([finite_pixels(x) for x in imgs])
         # far pixels that could not be predicted are masked out (not fed to CPS as black pixels)
         return _cps.solve(np.where(good[None, ..., None], imgs, 0.0), lights, mask=good, **ctx.config["cps"])
 
@@ -990,20 +990,22 @@ def _prepare_truth_surface(ctx: Context, texture: str) -> None:
 
 
 EXP_6_3_1 = register(Experiment("6.3.1", "Accuracy of photometric stereo (tB vs BB)", frozenset({"B"}), _run_6_3_1,
-                                "Table 6.1 row 1, Fig. 6.6", prepare=_prepare_image_errors))
+                                "Table 6.1 row 1, Fig. 6.6", prepare=_prepare_image_errors, job="prediction"))
 EXP_6_3_2 = register(Experiment("6.3.2", "Accuracy of image prediction when the distance changes (imaAB, surAB vs tB)",
                                 frozenset({"A", "B"}), _run_6_3_2, "Table 6.1, Fig. 6.7, 6.13, error split",
-                                prepare=_prepare_image_errors))
+                                prepare=_prepare_image_errors, job="prediction"))
 EXP_6_3_3 = register(Experiment("6.3.3", "Accuracy of surface shape prediction (imaAB, surAB vs B)",
                                 frozenset({"A", "B"}), _run_6_3_3, "Tables 6.2, 6.3, Fig. 6.8",
-                                prepare=_prepare_shapes("6.3.3")))
+                                prepare=_prepare_shapes("6.3.3"), job="prediction"))
 EXP_6_3_4 = register(Experiment("6.3.4", "Accuracy of image prediction from different distances (AC, BC vs tC)",
-                                frozenset({"A", "B", "C"}), _run_6_3_4, "Table 6.4", prepare=_prepare_image_errors))
+                                frozenset({"A", "B", "C"}), _run_6_3_4, "Table 6.4", prepare=_prepare_image_errors,
+                                job="prediction"))
 EXP_6_3_5 = register(Experiment("6.3.5", "Accuracy of surface shape prediction from different distances (AC, BC)",
                                 frozenset({"A", "B", "C"}), _run_6_3_5, "Tables 6.5, 6.6",
-                                prepare=_prepare_shapes("6.3.5")))
+                                prepare=_prepare_shapes("6.3.5"), job="prediction"))
 EXP_TRUTH_CPS = register(Experiment("truth.cps", "Photometric stereo against ground truth", frozenset({"truth"}),
-                                    _run_truth_cps, "table_truth_cps", prepare=_prepare_truth_cps))
+                                    _run_truth_cps, "table_truth_cps", prepare=_prepare_truth_cps,
+                                    job="prediction"))
 EXP_TRUTH_SURFACE = register(Experiment("truth.surface", "Predicted far surface against ground truth",
                                         frozenset({"A", "B", "truth"}), _run_truth_surface, "table_truth_surface",
-                                        prepare=_prepare_truth_surface))
+                                        prepare=_prepare_truth_surface, job="prediction"))

@@ -548,13 +548,17 @@ def _run_6_4_4(ctx: Context) -> Result:
 
 EXP_6_4_1 = register(Experiment("6.4.1", "Texture classification, photometric and test images at the same distance",
                                 frozenset({"B"}), _run_6_4_1, "Table 6.7 (texture), confusion matrices",
-                                prepare=_prepare(frozenset({"B"}), None), shared=_shared(frozenset({"B"}))))
+                                prepare=_prepare(frozenset({"B"}), None),
+                                shared=_shared(frozenset({"B"})), job="recognition"))
 EXP_6_4_2 = register(Experiment("6.4.2", "Illuminant estimation, photometric and test images at the same distance",
                                 frozenset({"B"}), _run_6_4_2, "Table 6.7 (illuminant), Fig. 6.11",
-                                prepare=_prepare(frozenset({"B"}), None), shared=_shared(frozenset({"B"}))))
+                                prepare=_prepare(frozenset({"B"}), None),
+                                shared=_shared(frozenset({"B"})), job="recognition"))
 EXP_6_4_3 = register(Experiment("6.4.3", "Texture classification, photometric set at A, test images at B",
                                 frozenset({"A", "B"}), _run_6_4_3, "Table 6.8 (texture), confusion matrices",
-                                prepare=_prepare(frozenset({"A", "B"}), _NEAR), shared=_shared(frozenset({"A", "B"}))))
+                                prepare=_prepare(frozenset({"A", "B"}), _NEAR),
+                                shared=_shared(frozenset({"A", "B"})), job="recognition"))
 EXP_6_4_4 = register(Experiment("6.4.4", "Illuminant estimation, photometric set at A, test images at B",
                                 frozenset({"A", "B"}), _run_6_4_4, "Table 6.8 (illuminant)",
-                                prepare=_prepare(frozenset({"A", "B"}), _NEAR), shared=_shared(frozenset({"A", "B"}))))
+                                prepare=_prepare(frozenset({"A", "B"}), _NEAR),
+                                shared=_shared(frozenset({"A", "B"})), job="recognition"))
