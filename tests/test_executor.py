@@ -168,3 +168,21 @@ def test_dask_map_raises_the_job_error_and_cancels(cluster):
     with pytest.raises(ValueError, match="job 3 is bad"):
         dict(ex.map(fail_on_three, list(range(8))))
     assert dict(ex.map(square, [2, 3])) == {0: 4, 1: 9}
+
+
+def test_cli_workers_and_scheduler_options(tmp_path, exact_dataset_ab):
+    from click.testing import CliRunner
+
+    from pbrtex.cli import main
+
+    outs = {}
+    for w in ("1", "2"):
+        out = tmp_path / f"w{w}"
+        res = CliRunner().invoke(main, ["evaluate", str(exact_dataset_ab), "--out", str(out), "-e", "6.3.1,6.3.2",
+                                        "-q", "--no-figures", "--workers", w])
+        assert res.exit_code == 0, res.output
+        outs[w] = {p.name: p.read_bytes() for p in out.iterdir() if p.suffix in (".csv", ".md")}
+    assert outs["1"] == outs["2"] and "table_6_1.csv" in outs["1"]
+    res = CliRunner().invoke(main, ["evaluate", str(exact_dataset_ab), "--out", str(tmp_path / "d"), "-e", "6.3.1",
+                                    "-q", "--scheduler", " "])
+    assert res.exit_code == 2 and "--scheduler" in res.output
