@@ -109,15 +109,16 @@ class Result:
 class Experiment:
     """A registered experiment: ``run(ctx) -> Result``.
 
-    ``prepare(ctx, texture)``, optional, computes (through :meth:`Context.memo`) the work of
-    one qualifying texture that ``run`` will ask for: the per-texture stage, run in a
-    texture job (:func:`texture_job`), possibly in another process, before ``run`` combines
-    the textures.  It must not depend on other textures' images, and errors it meets are
-    left to ``run`` (memoised failures are raised again there).  Experiments with the same
-    ``job`` name share one job per texture (and what they compute, e.g. photometric stereo);
-    different names run as separate jobs, side by side.  ``shared(ctx)``, optional, runs in
-    the client before the texture jobs; what it memoises (small, dataset-wide facts such as
-    image shapes) is given to every texture job.
+    ``stages``: the experiment's per-texture work, pairs ``(job, prepare)``.  Each
+    ``prepare(ctx, texture)`` computes, through :meth:`Context.memo`, part of what ``run``
+    will ask for about one qualifying texture; it runs in a texture job
+    (:func:`texture_job`), possibly in another process, before ``run`` combines the textures.
+    It must not depend on other textures' images; errors it meets are left to ``run``
+    (memoised failures are raised again there).  Stages with the same ``job`` name run in
+    one job per texture and share what they compute (e.g. photometric stereo); jobs of
+    different names run side by side.  ``shared(ctx)``, optional, runs in the client before
+    the texture jobs; what it memoises (small, dataset-wide facts such as image shapes) is
+    given to every texture job.
     """
 
     id: str
@@ -125,9 +126,8 @@ class Experiment:
     requires: frozenset[str]
     run: Callable[["Context"], Result]
     description: str = ""
-    prepare: Callable[["Context", str], None] | None = None
+    stages: tuple[tuple[str, Callable[["Context", str], None]], ...] = ()
     shared: Callable[["Context"], None] | None = None
-    job: str = "texture"
 
 
 #: Registry id -> experiment, in registration order (the order :func:`run` uses).
@@ -496,8 +496,8 @@ class TextureJob:
 
     ``dataset`` is the :class:`~pbrtex.datasets.Dataset` (read where it is: this process or a
     local worker) or a :class:`~pbrtex.datasets.DatasetPack` carrying the texture's files (a
-    dask worker).  ``experiments``: the run's; ``stages``: those whose ``prepare`` this job
-    runs (one :attr:`Experiment.job`).  ``shared``: the memo entries of
+    dask worker).  ``experiments``: the run's; ``stages``: ``(experiment id, index into its
+    stages)`` of the stages this job runs (one job name).  ``shared``: the memo entries of
     :attr:`Experiment.shared`.  ``figures``: also return what the figures of this texture
     need (:data:`FIGURE_KINDS`).
     """
@@ -507,7 +507,7 @@ class TextureJob:
     config: dict[str, Any]
     textures: tuple[str, ...]
     experiments: tuple[str, ...]
-    stages: tuple[str, ...]
+    stages: tuple[tuple[str, int], ...]
     shared: dict[Any, Any]
     figures: bool
 
@@ -523,8 +523,8 @@ class TextureOutput:
 
 
 def texture_job(job: TextureJob) -> TextureOutput:
-    """Run ``prepare(ctx, texture)`` of the job's experiments that the texture qualifies
-    for, in a fresh context (images read once), and return its memo entries (less
+    """Run the job's stages of the experiments that the texture qualifies for, in a fresh
+    context (images read once), and return its memo entries (less
     :data:`LOCAL_KINDS`).  Errors of the data are memoised, not raised: the experiments report
     them.  The result depends only on the job, not on where it runs."""
     import time
@@ -536,12 +536,12 @@ def texture_job(job: TextureJob) -> TextureOutput:
         ctx = Context(dataset=ds, config=job.config, textures=list(job.textures), experiments=job.experiments,
                       cache_images=True)
         ctx._cache.update(job.shared)
-        for eid in job.stages:
+        for eid, k in job.stages:
             exp = EXPERIMENTS[eid]
-            if exp.prepare is None or ctx.missing(job.texture, exp.requires):
+            if ctx.missing(job.texture, exp.requires):
                 continue
             try:
-                exp.prepare(ctx, job.texture)
+                exp.stages[k][1](ctx, job.texture)
             except (ValueError, PbrtexIOError):
                 pass  # memoised where it arose; run() reports it as the serial computation would
         entries = ctx.export(figures=job.figures, exclude=job.shared)
@@ -563,10 +563,10 @@ def _texture_stages(ctx: Context, executor: Any) -> None:
     into ``ctx``, in texture order, so the result does not depend on where or in which order
     the jobs ran."""
     exps = [EXPERIMENTS[e] for e in ctx.experiments if ctx.textures_for(EXPERIMENTS[e].requires)]
-    staged = [e for e in exps if e.prepare is not None]
-    # one job per (stage group, texture), group-major: the groups' jobs run side by side
-    pairs = [(g, t) for g in dict.fromkeys(e.job for e in staged) for t in ctx.textures
-             if any(e.job == g and not ctx.missing(t, e.requires) for e in staged)]
+    staged = [(e, k, name) for e in exps for k, (name, _) in enumerate(e.stages)]
+    # one job per (job name, texture), name-major: the names' jobs run side by side
+    pairs = [(g, t) for g in dict.fromkeys(name for _, _, name in staged) for t in ctx.textures
+             if any(name == g and not ctx.missing(t, e.requires) for e, _, name in staged)]
     if not pairs:
         return
     for e in exps:
@@ -588,7 +588,7 @@ def _texture_stages(ctx: Context, executor: Any) -> None:
 
         g, t = pair
         data = datasets.pack(ctx.dataset, [t]) if carry else ctx.dataset
-        stages = tuple(e.id for e in staged if e.job == g)
+        stages = tuple((e.id, k) for e, k, name in staged if name == g)
         return TextureJob(t, data, ctx.config, tuple(ctx.textures), tuple(ctx.experiments), stages, shared,
                           t in figures)
 
@@ -625,7 +625,7 @@ def run(dataset: Dataset, ids: Iterable[str] | None = None, config: Mapping[str,
         on_result: Callable[[Result], None] | None = None, executor: Any = None) -> dict[str, Result]:
     """Run experiments on a dataset.
 
-    Two stages: the per-texture work of every experiment (:attr:`Experiment.prepare`: CPS,
+    Two stages: the per-texture work of every experiment (:attr:`Experiment.stages`: CPS,
     predictions, image and shape errors, features), one :class:`TextureJob` per texture run on
     ``executor``; then each experiment's ``run``, which combines the textures (tables,
     classification).  The results are the same for every executor.

@@ -990,22 +990,21 @@ def _prepare_truth_surface(ctx: Context, texture: str) -> None:
 
 
 EXP_6_3_1 = register(Experiment("6.3.1", "Accuracy of photometric stereo (tB vs BB)", frozenset({"B"}), _run_6_3_1,
-                                "Table 6.1 row 1, Fig. 6.6", prepare=_prepare_image_errors, job="prediction"))
+                                "Table 6.1 row 1, Fig. 6.6", stages=(("cps", _prepare_image_errors),)))
 EXP_6_3_2 = register(Experiment("6.3.2", "Accuracy of image prediction when the distance changes (imaAB, surAB vs tB)",
                                 frozenset({"A", "B"}), _run_6_3_2, "Table 6.1, Fig. 6.7, 6.13, error split",
-                                prepare=_prepare_image_errors, job="prediction"))
+                                stages=(("cps", _prepare_image_errors),)))
 EXP_6_3_3 = register(Experiment("6.3.3", "Accuracy of surface shape prediction (imaAB, surAB vs B)",
                                 frozenset({"A", "B"}), _run_6_3_3, "Tables 6.2, 6.3, Fig. 6.8",
-                                prepare=_prepare_shapes("6.3.3"), job="prediction"))
+                                stages=(("cps", _prepare_shapes("6.3.3")),)))
 EXP_6_3_4 = register(Experiment("6.3.4", "Accuracy of image prediction from different distances (AC, BC vs tC)",
-                                frozenset({"A", "B", "C"}), _run_6_3_4, "Table 6.4", prepare=_prepare_image_errors,
-                                job="prediction"))
+                                frozenset({"A", "B", "C"}), _run_6_3_4, "Table 6.4",
+                                stages=(("cps", _prepare_image_errors),)))
 EXP_6_3_5 = register(Experiment("6.3.5", "Accuracy of surface shape prediction from different distances (AC, BC)",
                                 frozenset({"A", "B", "C"}), _run_6_3_5, "Tables 6.5, 6.6",
-                                prepare=_prepare_shapes("6.3.5"), job="prediction"))
+                                stages=(("cps", _prepare_shapes("6.3.5")),)))
 EXP_TRUTH_CPS = register(Experiment("truth.cps", "Photometric stereo against ground truth", frozenset({"truth"}),
-                                    _run_truth_cps, "table_truth_cps", prepare=_prepare_truth_cps,
-                                    job="prediction"))
+                                    _run_truth_cps, "table_truth_cps", stages=(("cps", _prepare_truth_cps),)))
 EXP_TRUTH_SURFACE = register(Experiment("truth.surface", "Predicted far surface against ground truth",
                                         frozenset({"A", "B", "truth"}), _run_truth_surface, "table_truth_surface",
-                                        prepare=_prepare_truth_surface, job="prediction"))
+                                        stages=(("cps", _prepare_truth_surface),)))

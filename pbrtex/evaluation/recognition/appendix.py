@@ -308,7 +308,7 @@ def _run_a_4_2(ctx: Context) -> Result:
 
 EXP_A_4_1 = register(Experiment("A.4.1", "Appendix A: accuracy of the tilt angle prediction",
                                 frozenset({"A"}), _run_a_4_1, "Table A.1, Fig. A.2, A.5",
-                                prepare=_prepare(frozenset({"A"})), job="recognition"))
+                                stages=(("images", _prepare(frozenset({"A"}))),)))
 EXP_A_4_2 = register(Experiment("A.4.2", "Appendix A: texture classification with tilt prediction",
-                                frozenset({"A"}), _run_a_4_2, "Table A.2", prepare=_prepare(frozenset({"A"})),
-                                job="recognition"))
+                                frozenset({"A"}), _run_a_4_2, "Table A.2",
+                                stages=(("images", _prepare(frozenset({"A"}))),)))

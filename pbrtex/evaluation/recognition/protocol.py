@@ -509,25 +509,33 @@ def _shared(requires: frozenset[str]) -> Callable[[Context], None]:
     return shared
 
 
-def _prepare(requires: frozenset[str], near: str | None) -> Callable[[Context, str], None]:
-    """Texture stage: every feature vector of one class that the three cases and the test set
-    of the run will ask for."""
+def _prepare(requires: frozenset[str], near: str | None, cases: tuple[str, ...], tests: bool
+             ) -> Callable[[Context, str], None]:
+    """Texture stage: every feature vector of one class that ``cases`` (and, with ``tests``,
+    the test set) of the run will ask for.  The model case renders CPS results (the ``cps``
+    job, with the prediction experiments); the others read captured images only."""
     def prepare(ctx: Context, texture: str) -> None:
         cfg = recognition_config(ctx.config)
         keep, _ = _qualifying(ctx, ctx.textures_for(requires), _FAR)
         if texture not in keep:
             return
         st = _setup(ctx, cfg, keep, _FAR, near)
-        for case in CASES:
+        for case in cases:
             sc = _setup(ctx, cfg, keep, _FAR, None) if case == "best" else st
             ref_src, refs, tr_src, trains, _ = _case_sources(ctx, cfg, sc, case, texture)
             for tilt in refs:
                 _reference_vector(ctx, cfg, sc, ref_src, tilt)
             for tilt in trains:
                 _features(ctx, cfg, sc, tr_src, tilt, ("draw", cfg.training_subimages, case))
-        for tilt in st.test_tilts[texture]:
-            _features(ctx, cfg, st, ("captured", texture, _FAR), tilt, "cells")
+        if tests:
+            for tilt in st.test_tilts[texture]:
+                _features(ctx, cfg, st, ("captured", texture, _FAR), tilt, "cells")
     return prepare
+
+
+def _stages(requires: frozenset[str], near: str | None) -> tuple[tuple[str, Callable[[Context, str], None]], ...]:
+    return (("cps", _prepare(requires, near, ("model",), False)),
+            ("images", _prepare(requires, near, tuple(c for c in CASES if c != "model"), True)))
 
 
 def _run_6_4_1(ctx: Context) -> Result:
@@ -548,17 +556,17 @@ def _run_6_4_4(ctx: Context) -> Result:
 
 EXP_6_4_1 = register(Experiment("6.4.1", "Texture classification, photometric and test images at the same distance",
                                 frozenset({"B"}), _run_6_4_1, "Table 6.7 (texture), confusion matrices",
-                                prepare=_prepare(frozenset({"B"}), None),
-                                shared=_shared(frozenset({"B"})), job="recognition"))
+                                stages=_stages(frozenset({"B"}), None),
+                                shared=_shared(frozenset({"B"}))))
 EXP_6_4_2 = register(Experiment("6.4.2", "Illuminant estimation, photometric and test images at the same distance",
                                 frozenset({"B"}), _run_6_4_2, "Table 6.7 (illuminant), Fig. 6.11",
-                                prepare=_prepare(frozenset({"B"}), None),
-                                shared=_shared(frozenset({"B"})), job="recognition"))
+                                stages=_stages(frozenset({"B"}), None),
+                                shared=_shared(frozenset({"B"}))))
 EXP_6_4_3 = register(Experiment("6.4.3", "Texture classification, photometric set at A, test images at B",
                                 frozenset({"A", "B"}), _run_6_4_3, "Table 6.8 (texture), confusion matrices",
-                                prepare=_prepare(frozenset({"A", "B"}), _NEAR),
-                                shared=_shared(frozenset({"A", "B"})), job="recognition"))
+                                stages=_stages(frozenset({"A", "B"}), _NEAR),
+                                shared=_shared(frozenset({"A", "B"}))))
 EXP_6_4_4 = register(Experiment("6.4.4", "Illuminant estimation, photometric set at A, test images at B",
                                 frozenset({"A", "B"}), _run_6_4_4, "Table 6.8 (illuminant)",
-                                prepare=_prepare(frozenset({"A", "B"}), _NEAR),
-                                shared=_shared(frozenset({"A", "B"})), job="recognition"))
+                                stages=_stages(frozenset({"A", "B"}), _NEAR),
+                                shared=_shared(frozenset({"A", "B"}))))
