@@ -165,11 +165,13 @@ def _xyz_to_luv(xyz: NDArray[np.float64]) -> NDArray[np.float64]:
     ``u′ = 4X/(X + 15Y + 3Z)``, ``v′ = 9Y/(X + 15Y + 3Z)``.
     """
     _, yr, ur, vr = _constants()
-    X, Y, Z = xyz[..., 0], xyz[..., 1], xyz[..., 2]
+    shape = xyz.shape
+    xyz = xyz.reshape(-1, 3)
+    X, Y, Z = xyz[:, 0], xyz[:, 1], xyz[:, 2]
     out = np.empty(xyz.shape, np.float64)
-    L = out[..., 0]
+    L = out[:, 0]
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        t = Y / yr
+        t = Y if yr == 1.0 else Y / yr  # Y / 1.0 is Y exactly
         # colour: where(t > knee, sign(t)·|t|^(1/3), (841/108) t + 16/116); above the knee t > 0,
         # so sign(t)·|t|^(1/3) is t^(1/3) exactly
         np.power(t, 1 / 3, out=L)
@@ -178,19 +180,21 @@ def _xyz_to_luv(xyz: NDArray[np.float64]) -> NDArray[np.float64]:
             L[low] = (841 / 108) * t[low] + 16 / 116
         L *= 116
         L -= 16
-        d = X + 15 * Y
-        d += 3 * Z
+        d = np.multiply(Y, 15)               # X + 15 Y + 3 Z, added in that order
+        d += X
+        tmp = np.multiply(Z, 3)
+        d += tmp
+        L13 = np.multiply(L, 13, out=tmp)    # 13 L*, for u* and v*
+        q = np.empty_like(d)
         for c, num, k, ref in ((1, X, 4, ur), (2, Y, 9, vr)):
-            q = num / d
+            np.divide(num, d, out=q)
             bad = ~np.isfinite(q)
             if bad.any():
                 q[bad] = 0.0
             q *= k
             q -= ref
-            w = out[..., c]
-            np.multiply(L, 13, out=w)
-            w *= q
-    return out
+            np.multiply(L13, q, out=out[:, c])
+    return out.reshape(shape)
 
 
 def linear_rgb_to_luv(rgb: ArrayLike, white_radiance: float = 1.0) -> NDArray[np.float64]:
