@@ -260,7 +260,7 @@ class DaskExecutor(Executor):
             return new
 
         running = submit_more()
-        queue = as_completed(running)
+        queue = as_completed(running, loop=self._client.loop)  # the client need not be the default one
         try:
             for f in queue:
                 i = index.pop(f)

@@ -133,7 +133,8 @@ def test_combining_needs_no_image_and_no_photometric_stereo(exact_dataset, monke
 def cluster():
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None, silence_logs=40) as c, distributed.Client(c) as client:
+                                  dashboard_address=None, silence_logs=40) as c, \
+            distributed.Client(c, set_as_default=False) as client:
         yield client
 
 
