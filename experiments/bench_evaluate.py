@@ -17,16 +17,21 @@ value as printed (``%.10g``).
 Usage::
 
     .venv/bin/python experiments/bench_evaluate.py DATASET [--baseline-rev REV]
-        [--textures T1,T11] [--workers N] [--experiments IDS] [--rounds 1] [--keep DIR]
+        [--textures T1,T11] [--workers N] [--experiments IDS] [--config JSON] [--rounds 1] [--keep DIR]
 
 ``--baseline-rev`` defaults to the merge base of ``HEAD`` and ``main`` (the code before this
 branch's changes).  ``--workers`` is passed to the new code only (default: its default).
+``--config`` is an evaluation config (JSON text) for the new code only, e.g.
+``'{"render_prediction": false}'`` so that it computes the same experiments as a baseline
+without rendered predictions; tables that one side has and the other lacks, or that the two
+revisions compute differently, are listed as differences (exit status 1).
 The dataset is only read.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import resource
 import shutil
@@ -117,6 +122,7 @@ def main() -> None:
     ap.add_argument("--textures", default=None)
     ap.add_argument("--experiments", default=None)
     ap.add_argument("--workers", type=int, default=None, help="--workers of the new code (default: its default)")
+    ap.add_argument("--config", default=None, help="evaluation config (JSON text) of the new code only")
     ap.add_argument("--rounds", type=int, default=1)
     ap.add_argument("--keep", type=Path, default=None, help="keep both results folders here")
     args = ap.parse_args()
@@ -131,9 +137,20 @@ def main() -> None:
     if args.experiments:
         common += ["--experiments", args.experiments]
     new_extra = common + (["--workers", str(args.workers)] if args.workers else [])
+    config = None
+    if args.config is not None:
+        try:
+            config = json.loads(args.config)
+        except json.JSONDecodeError as exc:
+            raise SystemExit(f"--config: not JSON ({exc})") from None
+        if not isinstance(config, dict):
+            raise SystemExit(f"--config: expected a JSON object, got {args.config!r}")
 
     tmp = Path(tempfile.mkdtemp(prefix="pbrtex-bench-"))
     try:
+        if config is not None:
+            (tmp / "config.json").write_text(json.dumps(config))
+            new_extra += ["--config", str(tmp / "config.json")]
         base_tree = tmp / "baseline"
         export_tree(rev, base_tree)
         for tree in (base_tree, REPO):
@@ -161,7 +178,8 @@ def main() -> None:
     print(f"\ndataset {args.dataset}; baseline {rev_id}, new {head}{dirty}; python {sys.version.split()[0]}, "
           f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}")
     print(f"baseline: wall {wb:.1f} s, cpu {cb:.1f} s")
-    print(f"new:      wall {wn:.1f} s, cpu {cn:.1f} s  (workers: {args.workers or 'default'})")
+    print(f"new:      wall {wn:.1f} s, cpu {cn:.1f} s  (workers: {args.workers or 'default'}"
+          + (f"; config {json.dumps(config)}" if config is not None else "") + ")")
     print(f"speed-up: wall {wb / wn:.2f}x, cpu {cb / cn:.2f}x  (target: wall >= 3x)")
     if problems:
         print(f"\ntables differ ({len(problems)}):")

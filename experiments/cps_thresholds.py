@@ -1,17 +1,25 @@
 """Measure the Barsky–Petrou thresholds of pbrtex.cps (dark, residual, shadow_rank).
 
-Pure numpy: no Mitsuba.  For catalogue textures (pbrtex.textures.make_surface)
-the four photometric images (elevation 55°, tilts 0/90/180/270) are rendered
-as Lambertian height fields with exact cast + attached shadows from
-pbrtex.textures.cast_shadow_mask, at ``oversample`` samples per camera pixel
-(box filter, so partial shadows occur), with irradiance E = π (a white facet
-facing the light has radiance 1), then passed through the sensor model
+For catalogue textures (pbrtex.textures.make_surface, sampled as the default
+rig does: footprint 0.01, ``mesh_oversampling`` 2 mesh vertices per pixel) the
+four photometric images (elevation 55°, tilts 0/90/180/270) are computed on
+the rendered mesh itself: pbrtex.render.probe_surface casts ``samples²``
+stratified rays per camera pixel (the positions of the ground truth,
+pbrtex.render.truth_pattern) straight down onto the mesh and, at each hit,
+gives the exact face normal n̂ of the facet, the albedo texture and whether
+each light reaches the point (n̂·L > 0 and Mitsuba's ``ray_test`` of the shadow
+ray finds no occluder).  A pixel's radiance is the mean over its rays of
+``ρ · max(0, n̂·L) · lit`` (irradiance E = π: a white facet facing the light
+has radiance 1; box filter, so partial shadows occur), then the sensor model
 (pbrtex.sensor: Poisson shot noise at ``gain`` electrons full scale + read
-noise, clip at 1).
+noise, clip at 1) is applied.
+(``probe_set`` and ``shade``, shared with experiments/cps_robustness.py, which
+adds a specular lobe.)
 
-Ground truth per camera pixel and light: the lit fraction of the footprint
-(``shadowed`` = lit fraction < 1 − 1e-9) and the normalised footprint mean of
-n̂ (DESIGN §2).
+Ground truth per camera pixel and light: the lit fraction of the rays
+(``shadowed`` = lit fraction < 1 − 1e-9) and the normalised mean of the face
+normals over the rays (DESIGN §2): the same estimators, on the same rays, as
+the datasets' truth maps.  Angular errors: pbrtex.metrics.angular_error.
 
 For every (dark, residual) pair of a grid, and both shadow rankings, it reports
 
@@ -34,12 +42,16 @@ at what keeping it would have cost, so the rule favours neither flagging
 everything nor nothing.  Pooled over the textures and noise levels.  The
 objective turns out flat in ``dark``, so the smallest ``dark`` within 0.5 % of
 the minimum is taken (fewest images flagged: a pixel keeps its budget of one
-bad image for a saturated one), with its best ``residual``.
+bad image for a saturated one), with its best ``residual``.  The last run's
+numbers, and why the library defaults were kept although this rule now picks
+(0.3, 0.1), are in the notes of ``pbrtex.cps.DEFAULT_DARK``.
 
 Usage::
 
-    .venv/bin/python experiments/cps_thresholds.py            # full (a few minutes on 1 core)
+    .venv/bin/python experiments/cps_thresholds.py            # full (6 min on 2 shared cores)
     .venv/bin/python experiments/cps_thresholds.py --quick    # small, for a smoke test
+
+Needs Mitsuba (the llvm_ad_rgb variant; scalar_rgb works but is very slow).
 """
 
 from __future__ import annotations
@@ -51,37 +63,71 @@ import time
 import numpy as np
 
 from pbrtex import conventions as cv
-from pbrtex import cps, sensor
+from pbrtex import cps, metrics, render, sensor
 from pbrtex import textures as tx
-from pbrtex.resample import area_average
 
 ELEVATION = np.radians(55.0)
 TILTS = np.radians([0.0, 90.0, 180.0, 270.0])
 
 
-def render_set(texture: str, pixels: int, oversample: int, footprint: float, seed: int):
-    """Noiseless photometric images, lit fractions and truth normals of one texture."""
-    spacing = footprint / oversample
-    n = pixels * oversample
+def probe_set(texture: str, pixels: int, footprint: float, oversampling: int, samples: int, seed: int):
+    """The mesh under ``samples²`` rays per camera pixel (pbrtex.render.probe_surface): per ray the face normal,
+    albedo and lit flags (``normal`` (P, P, T, 3), ``albedo`` (P, P, T, 3), ``lit`` (4, P, P, T)), the lights
+    and the texture's group."""
+    spacing = footprint / oversampling
+    n = pixels * oversampling
     surf = tx.make_surface(texture, (n, n), spacing, seed)
-    p, q = cv.gradient_from_height(surf.height, spacing)
-    nrm = cv.normal_from_gradient(p, q)
     lights = cv.light_vector(TILTS, ELEVATION)
-    albedo = surf.albedo.astype(np.float64)
-    images, lit = [], []
-    for L in lights:
-        shadow = tx.cast_shadow_mask(surf.height, spacing, L, attached=True)
-        radiance = albedo * (np.maximum(0.0, nrm @ L) * ~shadow)[..., None]  # E = π: ρ·E/π·cos = ρ·cos
-        images.append(area_average(radiance, oversample)[0])
-        lit.append(area_average((~shadow).astype(np.float64), oversample)[0])
-    truth_n, _ = area_average(nrm, oversample)
+    # world (x, y) of samples² rays per pixel of a camera looking straight down whose top-left pixel
+    # corner is the world origin (so the pixels sit on whole mesh cells)
+    xc, yc = cv.pixel_centres((pixels, pixels), footprint, (pixels * footprint / 2, -pixels * footprint / 2))
+    off = (render.truth_pattern(samples).reshape(-1, 2) - 0.5) * footprint   # (T, 2): (x, y down) from the centre
+    pts = np.stack([xc[..., None] + off[:, 0], yc[..., None] - off[:, 1]], axis=-1)   # (P, P, T, 2)
+    probe = render.probe_surface(render.HeightTile.from_surface(surf), pts, lights)
+    if not probe["hit"].all():
+        raise RuntimeError(f"{texture}: {int((~probe['hit']).sum())} rays missed the mesh")
+    return probe, lights, surf.group
+
+
+def shade(probe: dict, lights: np.ndarray, specular: float = 0.0, shininess: float = 100.0):
+    """Pixel radiance of the probed rays (box filter): the Lambertian term ``ρ · max(0, n̂·L) · lit`` (E = π) plus,
+    if ``specular > 0``, a white Blinn–Phong lobe ``specular · (n̂·ĥ)^shininess · lit`` where ``n̂·L > 0``
+    (``ĥ`` the half-vector of L and the view (0, 0, 1)), per ray, exactly.
+
+    Returns images (4, P, P, 3), lit fraction (4, P, P), the truth normal (normalised mean face normal),
+    the footprint mean of ``ρ̄ n̂`` (``ρ̄`` the grey albedo: the direction CPS recovers, DESIGN §2) and the
+    specular share of each pixel's grey radiance (4, P, P) in [0, 1] (0 where the pixel is black).
+    """
+    nrm, albedo, lit = probe["normal"], probe["albedo"], probe["lit"].astype(np.float64)
+    cos = np.einsum("...x,kx->k...", nrm, lights)                                  # (4, P, P, T)
+    diffuse = albedo[None] * (np.maximum(0.0, cos) * lit)[..., None]                 # E = π: ρ·E/π·cos = ρ·cos
+    images = diffuse.mean(axis=3)
+    spec = np.zeros(lit.shape[:3])
+    if specular > 0:
+        half = lights + np.array([0.0, 0.0, 1.0])
+        half /= np.linalg.norm(half, axis=1, keepdims=True)
+        lobe = specular * np.maximum(0.0, np.einsum("...x,kx->k...", nrm, half)) ** shininess * (cos > 0) * lit
+        spec = lobe.mean(axis=3)
+        images = images + spec[..., None]
+    grey = images.mean(axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        share = np.where(grey > 0, spec / np.where(grey > 0, grey, 1.0), 0.0)
+    truth_n = nrm.mean(axis=2)
     truth_n /= np.linalg.norm(truth_n, axis=-1, keepdims=True)
-    return np.stack(images), np.stack(lit), truth_n, lights, surf.group
+    b_grey = (albedo.mean(axis=-1)[..., None] * nrm).mean(axis=2)
+    return images, lit.mean(axis=3), truth_n, b_grey, np.clip(share, 0.0, 1.0)
+
+
+def render_set(texture: str, pixels: int, footprint: float, oversampling: int, samples: int, seed: int):
+    """Noiseless photometric images, lit fractions and truth normals of one texture (ray-cast on the mesh)."""
+    probe, lights, group = probe_set(texture, pixels, footprint, oversampling, samples, seed)
+    images, lit, truth_n, _, _ = shade(probe, lights)
+    return images, lit, truth_n, lights, group
 
 
 def angular_error_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    c = np.clip(np.sum(a * b, axis=-1), -1.0, 1.0)
-    return np.degrees(np.arccos(c))
+    """Per-pixel angle in degrees (pbrtex.metrics.angular_error; NaN where a normal is invalid)."""
+    return np.degrees(metrics.angular_error(a, b))
 
 
 def evaluate(res: cps.CPSResult, dark_flag: np.ndarray, shadowed: np.ndarray, deep: np.ndarray,
@@ -125,25 +171,26 @@ def main() -> None:
     t0 = time.time()
     if args.quick:
         textures = ["T1", "T15"]
-        pixels, oversample = 64, 2
+        pixels, samples = 64, 2
         gains = [None, 1000.0]
         darks = [0.05, 0.1, 0.2]
         residuals = [0.02, 0.05, 0.1, np.inf]
     else:
         textures = ["T1", "T5", "T8", "T11", "T14", "T15", "T18", "T20", "T22", "T25"]
-        pixels, oversample = 128, 3
+        pixels, samples = 128, 4
         gains = [None, 4000.0, 1000.0]
         darks = [0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.5, 0.6]
         residuals = [0.01, 0.02, 0.03, 0.05, 0.065, 0.08, 0.1, 0.12, 0.2, np.inf]
-    footprint = 0.01
+    footprint, oversampling = 0.01, 2
     rng = np.random.default_rng(args.seed)
     ranks = ["facing", "deficit"]
     acc = {}
     groups = {}
-    print(f"textures {textures}, {pixels}x{pixels} px, {oversample}x{oversample} samples/px, "
+    print(f"textures {textures}, {pixels}x{pixels} px, mesh {oversampling}x{oversampling} vertices/px, "
+          f"{samples}x{samples} rays/px, "
           f"gains {gains} e- full scale (None = noiseless), read noise 2 e-")
     for tex in textures:
-        clean, lit, truth_n, lights, group = render_set(tex, pixels, oversample, footprint, args.seed)
+        clean, lit, truth_n, lights, group = render_set(tex, pixels, footprint, oversampling, samples, args.seed)
         groups[tex] = group
         shadowed = lit < 1 - 1e-9
         deep = lit <= 0.5

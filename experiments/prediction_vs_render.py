@@ -16,8 +16,8 @@ on rendered data, separating the parts of the error:
           truth (albedo × E/π, normalised footprint-mean normal): the ideal local
           model.  It is *not* exact even without noise: a pixel's radiance is
           ``(E/π) L·mean(ρ n̂)`` and ``|mean n̂| < 1`` where the slope varies inside
-          the pixel (see pbrtex.evaluation.prediction._ideal), and the truth is a
-          ``truth_samples²``-ray quadrature of the footprint means;
+          the pixel (see pbrtex.evaluation.prediction._ideal; the truth maps
+          themselves are exact footprint means, :mod:`pbrtex.truth`);
 ``ima_lin`` ``ima`` with ``method="linear"`` (:func:`pbrtex.predict.direct`,
           :mod:`pbrtex.resample`): each near pixel reconstructed as linear
           (neighbour slopes) instead of uniform inside the area average; the
@@ -61,7 +61,7 @@ midpoint rule on one world grid nested in every pixel) to check the rendered
 ``sys`` against.
 
 Surfaces: catalogue textures checked shadow-free at elevation 55°
-(``textures.shadowed_fraction`` = 0 for T1, T2, T3, T12, T13; the rendered lit
+(no shadowed point in ``render.probe_surface`` for T1, T2, T3, T12, T13; the rendered lit
 fractions are reported) and the custom sines, via ``pbrtex.rig.load_rig``
 overrides, ``pbrtex.renderjobs.surface_tile`` and ``pbrtex.render``.
 

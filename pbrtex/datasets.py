@@ -8,7 +8,25 @@ Layout::
     OUT/<texture>/<distance>/truth/gradient.exr        channels p, q
     OUT/<texture>/<distance>/truth/albedo.exr          R, G, B
     OUT/<texture>/<distance>/truth/normal.exr          X, Y, Z
+    OUT/<texture>/<distance>/truth/rho_normal.exr      R.X R.Y R.Z G.X … B.Z: (E/π)·mean(ρ_c n̂)
     OUT/<texture>/<distance>/truth/lit_e055_t030.exr   channel Y (lit fraction)
+    OUT/<texture>/<distance>/truth/stderr.exr          estimated standard error of each map (0 = exact)
+    OUT/<texture>/<distance>/masks/saturated_e055_t030.exr   channel Y: 1 = the image is saturated there
+    OUT/<texture>/<distance>/masks/region.exr          channel Y: 1 = inside the region to evaluate
+
+Masks (optional) are 0/1 float32 EXR maps of the images' size.  A *saturation
+mask* marks the pixels of one image where a channel was recorded at its
+full-scale code, before any flat field.  ``pbrtex import`` checks every
+integer image: its record says ``"saturated_pixels": n`` and, for n > 0, a
+mask file is listed (n = 0: no file, nothing saturated).  Records without the
+key were not checked (renders, float sources); photometric stereo then tests
+the values themselves (:meth:`Dataset.saturation_mask`).  A *region mask*
+marks the object or region of a texture and distance that photometric stereo
+and the error measures use (the rest is left out, CPS code 70).
+
+``rho_normal`` and ``stderr`` exist in renders with exact truth; older
+datasets lack them (and the manifest's ``truth_error``) and still load: their
+truth maps are ray-cast estimates (:attr:`Dataset.truth_error` is None).
 
 The manifest (``format: "pbrtex-dataset/1"``) holds::
 
@@ -18,6 +36,7 @@ The manifest (``format: "pbrtex-dataset/1"``) holds::
       "config": {...},            # rig / import configuration as used
       "seeds": {...}, "versions": {...}, "variant": "llvm_ad_rgb" | null,
       "textures": {"T1": {"group": "isotropic", ...}, ...},
+      "truth_error": {"lit": {"A": {"median": ..., "p99": ..., ...}}, ...},  # renders with exact truth
       "files": [                  # one record per file
         {"path": "T1/A/images/e055_t030.exr", "kind": "image",
          "texture": "T1", "group": "isotropic", "distance": "A",
@@ -26,9 +45,28 @@ The manifest (``format: "pbrtex-dataset/1"``) holds::
          "roles": ["test"], "sha256": "..."},
         {"path": "T1/A/truth/gradient.exr", "kind": "truth", "name": "gradient", ...},
         {"path": "T1/A/truth/lit_e055_t030.exr", "kind": "truth", "name": "lit",
-         "elevation_deg": 55.0, "tilt_deg": 30.0, ...}
+         "elevation_deg": 55.0, "tilt_deg": 30.0, ...},
+        {"path": "T1/A/masks/saturated_e055_t030.exr", "kind": "mask", "name": "saturated",
+         "texture": "T1", "distance": "A", "elevation_deg": 55.0, "tilt_deg": 30.0, ...},
+        {"path": "T1/A/masks/region.exr", "kind": "mask", "name": "region", "texture": "T1",
+         "distance": "A", ...}
       ]
     }
+
+Optional keys of an image record: ``"light"``, the measured unit light vector
+``[x, y, z]`` (:meth:`Dataset.light` prefers it to the nominal angles), and
+``"light_colour"``, the light's colour and relative strength ``[r, g, b]``
+(:meth:`Dataset.light_colour`): linear RGB factors, each > 0, by which this
+image's light differs from the dataset's nominal white light, i.e. a white
+Lambertian facet facing the light has radiance ``(E/π)·[r, g, b]`` where the
+nominal light gives ``E/π`` in every channel.  Absent means ``[1, 1, 1]``.  A
+coloured light of the nominal strength has ``mean(r, g, b) = 1`` (the
+convention of ``pbrtex import``, which normalises the recorded colours so
+that the mean over the channels of the photometric lights' mean colour is
+1).  ``pbrtex evaluate`` divides every image by its light colour before using
+it (exact for a Lambertian surface, ``I_c = colour_c · (E/π) ρ_c max(0, n̂·L)``),
+so photometric stereo and the error measures see white light of the nominal
+strength.
 
 Roles of an image: ``photometric`` (the CPS set), ``test``, ``reference``
 (the "best case" captured references at the reference tilts).
@@ -51,10 +89,13 @@ from . import io
 from .conventions import elevation_key_deg, image_key, tilt_key_deg
 
 __all__ = ["FORMAT", "DatasetError", "Dataset", "DatasetPack", "load", "pack", "opened", "image_relpath",
-           "truth_relpath", "TRUTH_CHANNELS"]
+           "truth_relpath", "mask_relpath", "TRUTH_CHANNELS", "RHO_NORMAL_CHANNELS", "STDERR", "MASK_NAMES"]
 
 FORMAT = "pbrtex-dataset/1"
 MANIFEST = "manifest.json"
+
+#: Channels of ``rho_normal.exr``: colour channel, then normal component.
+RHO_NORMAL_CHANNELS = tuple(f"{c}.{a}" for c in "RGB" for a in "XYZ")
 
 #: Channels stored in each ground-truth file.
 TRUTH_CHANNELS: dict[str, tuple[str, ...]] = {
@@ -62,8 +103,16 @@ TRUTH_CHANNELS: dict[str, tuple[str, ...]] = {
     "gradient": ("p", "q"),
     "albedo": ("R", "G", "B"),
     "normal": ("X", "Y", "Z"),
+    "rho_normal": RHO_NORMAL_CHANNELS,
     "lit": ("Y",),
 }
+
+#: Per-pixel standard-error file of the exact truth (channels: see :meth:`Dataset.truth_stderr`).
+STDERR = "stderr"
+
+
+#: Names of the mask maps (channel Y, 1 = marked): ``saturated`` per image, ``region`` per texture and distance.
+MASK_NAMES: tuple[str, ...] = ("saturated", "region")
 
 
 class DatasetError(ValueError):
@@ -82,9 +131,21 @@ def truth_relpath(texture: str, distance: str, name: str,
         if elevation is None or tilt is None:
             raise ValueError("truth 'lit' needs elevation and tilt")
         return f"{texture}/{distance}/truth/lit_{image_key(elevation, tilt)}.exr"
-    if name not in TRUTH_CHANNELS:
-        raise ValueError(f"unknown truth map {name!r}; known: {sorted(TRUTH_CHANNELS)}")
+    if name not in TRUTH_CHANNELS and name != STDERR:
+        raise ValueError(f"unknown truth map {name!r}; known: {sorted(TRUTH_CHANNELS) + [STDERR]}")
     return f"{texture}/{distance}/truth/{name}.exr"
+
+
+def mask_relpath(texture: str, distance: str, name: str,
+                 elevation: float | None = None, tilt: float | None = None) -> str:
+    """Relative path of a mask; ``name='saturated'`` needs the image's light angles (radians)."""
+    if name == "saturated":
+        if elevation is None or tilt is None:
+            raise ValueError("mask 'saturated' needs elevation and tilt")
+        return f"{texture}/{distance}/masks/saturated_{image_key(elevation, tilt)}.exr"
+    if name != "region":
+        raise ValueError(f"unknown mask {name!r}; known: {list(MASK_NAMES)}")
+    return f"{texture}/{distance}/masks/region.exr"
 
 
 def _natural_key(name: str) -> list[tuple[int, int | str]]:
@@ -171,15 +232,96 @@ class Dataset:
             return v / np.linalg.norm(v)
         return light_vector(np.radians(rec["tilt_deg"]), np.radians(rec["elevation_deg"]))
 
+    def light_colour(self, texture: str, distance: str, tilt_deg: float,
+                     elevation_deg: float | None = None) -> NDArray[np.float64]:
+        """Colour and relative strength ``(3,)`` of an image's light (module docstring); white ``(1, 1, 1)`` if not recorded."""
+        rec = self._image_record(texture, distance, tilt_deg, elevation_deg)
+        c = rec.get("light_colour")
+        return np.ones(3) if c is None else np.asarray(c, np.float64)
+
+    def saturation_mask(self, texture: str, distance: str, tilt_deg: float,
+                        elevation_deg: float | None = None) -> NDArray[np.bool_] | None:
+        """Pixels ``(H, W)`` of an image recorded at full scale (True), or None if the dataset did not check.
+
+        An image whose record has ``"saturated_pixels"`` was checked (on
+        import): its mask file, or all False when that count is 0.  Other
+        images (renders, float sources) return None: only a threshold on
+        their values can tell.
+        """
+        rec = self._image_record(texture, distance, tilt_deg, elevation_deg)
+        if rec.get("saturated_pixels") is None:
+            return None
+        for r in self._records:
+            if (r["kind"] == "mask" and r.get("name") == "saturated" and r["texture"] == texture
+                    and r["distance"] == distance and _tkey(r["elevation_deg"], r["tilt_deg"])
+                    == _tkey(rec["elevation_deg"], rec["tilt_deg"])):
+                return self._read_mask(r)
+        if rec["saturated_pixels"]:
+            raise DatasetError(f"{self.root}: {rec['path']} has {rec['saturated_pixels']} saturated pixels but "
+                               "no saturation mask is listed")
+        if "size" not in rec:
+            return np.zeros(self.image(texture, distance, tilt_deg, elevation_deg).shape[:2], bool)
+        return np.zeros(tuple(rec["size"]), bool)
+
+    def region_mask(self, texture: str, distance: str) -> NDArray[np.bool_] | None:
+        """The region ``(H, W)`` to evaluate at a texture and distance (True inside), or None for all pixels."""
+        self._check_texture(texture)
+        for r in self._records:
+            if r["kind"] == "mask" and r.get("name") == "region" and r["texture"] == texture \
+                    and r["distance"] == distance:
+                return self._read_mask(r)
+        return None
+
+    def _read_mask(self, rec: dict[str, Any]) -> NDArray[np.bool_]:
+        return np.asarray(self._read(rec["path"], "Y") > 0.5)
+
     @property
     def has_truth(self) -> bool:
         """True if any ground-truth map is recorded."""
         return any(r["kind"] == "truth" for r in self._records)
 
+    @property
+    def truth_error(self) -> dict[str, Any] | None:
+        """The manifest's ``truth_error`` (estimated standard error of the truth maps per kind and
+        distance), or None: the dataset has no truth, or it was rendered before the exact truth
+        (its maps are ray-cast estimates of unknown error)."""
+        te = self.manifest.get("truth_error")
+        return te if isinstance(te, dict) else None
+
+    def truth_note(self) -> str | None:
+        """One line on how exact the truth is, for messages (None without truth maps)."""
+        if not self.has_truth:
+            return None
+        if self.truth_error is None:
+            return (f"{self.root}: the manifest has no truth_error (rendered before the exact truth): its truth "
+                    "maps are ray-cast estimates of unknown error, and it has no rho_normal maps")
+        return None
+
+    def has_truth_map(self, texture: str, distance: str, name: str) -> bool:
+        """Whether a truth file ``name`` (e.g. ``rho_normal``, ``stderr``) is recorded for a texture and distance."""
+        return any(r["kind"] == "truth" and r["texture"] == texture and r["distance"] == distance
+                   and r.get("name") == name for r in self._records)
+
+    def truth_stderr(self, texture: str, distance: str) -> dict[str, NDArray[np.float32]] | None:
+        """Per-pixel standard error of each truth map (``stderr.exr``), or None if the dataset has none.
+
+        Channels: ``height`` (world units), ``p``, ``q``, ``normal`` (degrees),
+        ``albedo`` and ``rho_normal`` (largest over their channels), one
+        ``lit_e055_t030`` per light, and ``sampled`` (1 where the geometric maps
+        were sampled: perspective fold pixels).  0 = exact.
+        """
+        rec = [r for r in self._records if r["kind"] == "truth" and r["texture"] == texture
+               and r["distance"] == distance and r.get("name") == STDERR]
+        if not rec:
+            return None
+        return self._read(rec[0]["path"], None)
+
     def truth(self, texture: str, distance: str, name: str, tilt_deg: float | None = None,
               elevation_deg: float | None = None) -> NDArray[np.float32]:
         """Ground-truth map: ``height`` (H, W), ``gradient`` (H, W, 2) as (p, q),
-        ``albedo`` (H, W, 3), ``normal`` (H, W, 3), ``lit`` (H, W) for one light."""
+        ``albedo`` (H, W, 3), ``normal`` (H, W, 3), ``rho_normal`` (H, W, 3, 3)
+        as ``[..., colour, xyz]`` (in image units, ``(E/π)·mean(ρ_c n̂)``), ``lit``
+        (H, W) for one light."""
         if name not in TRUTH_CHANNELS:
             raise DatasetError(f"unknown truth map {name!r}; known: {sorted(TRUTH_CHANNELS)}")
         cands = [r for r in self._records if r["kind"] == "truth" and r["texture"] == texture
@@ -194,7 +336,10 @@ class Dataset:
             raise DatasetError(f"{self.root}: no truth map {name!r} for {texture}/{distance}"
                                + (f" at tilt {tilt_deg}°" if tilt_deg is not None else ""))
         ch = TRUTH_CHANNELS[name]
-        return self._read(cands[0]["path"], ch if len(ch) > 1 else ch[0])
+        arr = self._read(cands[0]["path"], ch if len(ch) > 1 else ch[0])
+        if name == "rho_normal":
+            arr = arr.reshape(arr.shape[:2] + (3, 3))
+        return arr
 
     def verify(self, textures: Iterable[str] | None = None) -> None:
         """Check every recorded file exists and matches its SHA-256.
@@ -215,11 +360,14 @@ class Dataset:
                 raise DatasetError(f"{p}: SHA-256 does not match the manifest (file changed or corrupt)")
 
     # ------------------------------------------------------------- helpers
-    def _read(self, relpath: str, channels: str | tuple[str, ...]) -> NDArray[np.float32]:
+    def _read(self, relpath: str, channels: str | tuple[str, ...] | None) -> Any:
+        """An EXR file of the dataset: ``channels`` as one array, or (``None``) every channel by name."""
+        def read(path: Path) -> Any:
+            return io.read_exr_channels(path) if channels is None else io.read_exr(path, channels)
         if self._read_root is None:
-            return io.read_exr(self.root / relpath, channels)
+            return read(self.root / relpath)
         try:
-            return io.read_exr(self._read_root / relpath, channels)
+            return read(self._read_root / relpath)
         except io.PbrtexIOError as exc:  # name the dataset's own file, as a local read would
             raise io.PbrtexIOError(str(exc).replace(str(self._read_root / relpath), str(self.root / relpath))) from None
 
@@ -228,9 +376,10 @@ class Dataset:
             raise DatasetError(f"unknown texture {texture!r}; dataset has {self.textures}")
 
     def _first(self, texture: str, distance: str) -> dict[str, Any]:
+        """The first image record of a texture and distance (images carry the camera distance)."""
         self._check_texture(texture)
         for r in self._records:
-            if r["texture"] == texture and r["distance"] == distance:
+            if r["kind"] == "image" and r["texture"] == texture and r["distance"] == distance:
                 return r
         raise DatasetError(f"texture {texture!r} has no distance {distance!r}; has {self.distances(texture)}")
 
@@ -258,6 +407,31 @@ def load(path: str | os.PathLike[str]) -> Dataset:
     ------
     DatasetError
         If the folder or manifest is missing or not a pbrtex dataset.
+
+    Examples
+    --------
+    A tiny dataset imported from four 8-bit PNGs (sRGB code 188 is linear
+    0.5029), then opened:
+
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import numpy as np
+    >>> from pbrtex import datasets, importer
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> src, out = Path(tmp.name) / "db", Path(tmp.name) / "ds"
+    >>> rows = [{"texture": "T1", "distance": "A", "elevation_deg": 55, "tilt_deg": t, "path": f"t{t}.png"}
+    ...         for t in (0, 90, 180, 270)]
+    >>> for r in rows:
+    ...     importer.write_png(src / r["path"], np.full((4, 6, 3), 188, np.uint8))
+    >>> importer.write_index(rows, src / "index.csv")
+    >>> _ = importer.import_database(src, out)
+    >>> ds = datasets.load(out)
+    >>> ds.textures, ds.distances("T1"), ds.images("T1", "A", role="photometric")[:2]
+    (['T1'], ['A'], [(55.0, 0.0), (55.0, 90.0)])
+    >>> img = ds.image("T1", "A", 90)
+    >>> img.shape, round(float(img[0, 0, 0]), 4)
+    ((4, 6, 3), 0.5029)
+    >>> tmp.cleanup()
     """
     root = Path(path)
     if not root.is_dir():
@@ -282,12 +456,20 @@ def load(path: str | os.PathLike[str]) -> Dataset:
         for k in ("path", "kind", "texture", "distance"):
             if k not in r:
                 raise DatasetError(f"{mpath}: file record {i} lacks {k!r}")
+        if r["kind"] == "mask" and r.get("name") not in MASK_NAMES:
+            raise DatasetError(f"{mpath}: file record {i} ({r['path']}): mask name must be one of "
+                               f"{list(MASK_NAMES)}, got {r.get('name')!r}")
         needs = (("elevation_deg", "tilt_deg", "camera_distance") if r["kind"] == "image" else
-                 ("elevation_deg", "tilt_deg") if r.get("name") == "lit" else ())
+                 ("elevation_deg", "tilt_deg") if r.get("name") in ("lit", "saturated") else ())
         for k in needs:
             v = r.get(k)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or v != v:
                 raise DatasetError(f"{mpath}: file record {i} ({r['path']}): {k!r} must be a number, got {v!r}")
+        c = r.get("light_colour") if r["kind"] == "image" else None
+        if c is not None and not (isinstance(c, list) and len(c) == 3 and all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x) and x > 0 for x in c)):
+            raise DatasetError(f"{mpath}: file record {i} ({r['path']}): 'light_colour' must be 3 finite "
+                               f"numbers > 0 ([r, g, b]), got {c!r}")
     return Dataset(root=root, manifest=manifest, _records=records)
 
 

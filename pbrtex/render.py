@@ -15,9 +15,10 @@ Scene model (DESIGN §2)
   the render is a true piecewise-planar Lambertian surface.
 * The albedo is a float32 ``bitmap`` texture (``raw=True``: never sRGB
   decoded), ``wrap_mode=repeat``, ``filter_type=bilinear``, with texcoords such
-  that texel ``(i, j)`` is centred on height sample ``(i, j)``.  Ground-truth
-  albedo is the same texture evaluated by Mitsuba at the hit points, so truth
-  and render use identical albedo values.
+  that texel ``(i, j)`` is centred on height sample ``(i, j)``: inside a mesh
+  cell the albedo is the bilinear interpolation of its four vertex albedos
+  (which the exact truth integrates; the ray-cast truth evaluates the texture
+  at its hit points).
 * The light is a ``directional`` emitter of irradiance ``E`` whose direction is
   :func:`pbrtex.conventions.mitsuba_direction` of the light vector ``L``.
 * The camera looks straight down −z at the view centre: ``perspective`` (the
@@ -25,9 +26,12 @@ Scene model (DESIGN §2)
   distance) or ``orthographic`` (same footprint).  The film is an ``hdrfilm``
   (linear RGB float32) with a **box** pixel filter.
 
-Ground truth (:meth:`LoadedScene.truth`) is computed by casting
-``truth_samples²`` stratified primary rays per pixel through the same Mitsuba
-sensor, so it is consistent with the camera, perspective included.
+Ground truth (:meth:`LoadedScene.truth`): by default exact footprint means
+computed from the same mesh, camera and albedo in numpy (:mod:`pbrtex.truth`:
+triangles clipped to the pixel squares; the lit maps and the rare perspective
+pixels where the projection folds are sampled, with their standard error);
+``method="raycast"`` keeps the earlier estimate, ``samples²`` stratified
+primary rays per pixel through the Mitsuba sensor.
 
 Reproducibility: :meth:`LoadedScene.render` gives bitwise identical images for
 a seed whatever the thread count (``mi.render`` does not in the LLVM variants;
@@ -37,8 +41,9 @@ Variants: ``llvm_ad_rgb`` needs Dr.Jit's LLVM backend with LLVM >= 16 (the
 Debian/Ubuntu default LLVM 14 is refused by Dr.Jit and LLVM 15 makes it abort
 the process with ``LLVM ERROR: Cannot select ... fmaximum``), so the check runs
 in a subprocess; ``DRJIT_LIBLLVM_PATH`` picks the library.  ``scalar_rgb``
-renders with Mitsuba's CPU tiles and casts the truth one ray at a time (slow:
-meant for small images on machines without a usable LLVM).
+renders with Mitsuba's CPU tiles (the exact truth is numpy, the same in every
+variant; the ray-cast truth casts one ray at a time there: slow, meant for
+small images on machines without a usable LLVM).
 """
 
 from __future__ import annotations
@@ -51,7 +56,7 @@ from dataclasses import dataclass
 from typing import Any, Sequence
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from .conventions import mitsuba_direction
 
@@ -71,7 +76,14 @@ __all__ = [
     "effective_spp",
     "resolve_variant",
     "truth_pattern",
+    "TRUTH_METHODS",
     "set_thread_count",
+    "probe_surface",
+    "cell_points",
+    "FACET_MESHES",
+    "FacetMesh",
+    "facet_mesh_arrays",
+    "load_facet_scene",
 ]
 
 
@@ -497,13 +509,17 @@ class LoadedScene:
     Use :func:`load_scene`.
     """
 
-    def __init__(self, scene: Any, view: View, settings: RenderSettings, variant: str) -> None:
+    def __init__(self, scene: Any, view: View, settings: RenderSettings, variant: str,
+                 tile: HeightTile | None = None, margin: float = 0.0) -> None:
         import mitsuba as mi
 
         self.scene = scene
         self.view = view
         self.settings = settings
         self.variant = variant
+        #: The surface and mesh margin the scene was built from (needed by the exact truth).
+        self.tile = tile
+        self.margin = float(margin)
         self.params = mi.traverse(scene)
         #: Samples per pixel actually rendered (the sampler's rounded count).
         self.spp = int(scene.sensors()[0].sampler().sample_count())
@@ -597,34 +613,52 @@ class LoadedScene:
         return out
 
     # ----------------------------------------------------------------- truth
-    def truth(self, lights: Sequence[Sequence[float]], samples: int = 4, chunk: int = 1 << 20
-              ) -> dict[str, NDArray[np.float32]]:
-        """Exact ground-truth maps by stratified ray casting through the camera.
-
-        Per pixel, ``samples²`` primary rays at the positions of
-        :func:`truth_pattern` in the pixel's film footprint are cast; the maps
-        are means over the hits.
+    def truth(self, lights: Sequence[Sequence[float]], samples: int = 4, chunk: int = 1 << 20,
+              method: str = "exact", seed: int = 0) -> dict[str, Any]:
+        """Ground-truth maps of the view (DESIGN §2): footprint means over each pixel.
 
         Parameters
         ----------
         lights : sequence of (3,) array_like
             Light vectors ``L`` for the lit-fraction maps.
         samples : int
-            Rays per pixel per axis (>= 1).
+            ``"exact"``: chords per pixel width of the sampled lit maps and the
+            least rays per axis of fold pixels (:func:`pbrtex.truth.footprint_truth`);
+            ``"raycast"``: rays per pixel per axis (``samples²`` per pixel).
         chunk : int
-            Maximum rays per batch (whole image rows; JIT variants).
+            ``"raycast"``: maximum rays per batch (whole image rows; JIT variants).
+        method : {"exact", "raycast"}
+            See :data:`TRUTH_METHODS`.
+        seed : int
+            Jitter of the sampled parts (``"exact"``; the ray cast is a fixed pattern).
 
         Returns
         -------
         dict
-            ``height`` (H, W): mean hit z; ``p``, ``q`` (H, W): means of
-            ``−n_x/n_z``, ``−n_y/n_z`` of the face normal; ``normal``
-            (H, W, 3): normalised mean of n̂; ``albedo`` (H, W, 3): mean of
-            the albedo texture at the hits; ``lit`` (K, H, W): fraction of
-            the rays whose hit point sees light ``k`` (unoccluded shadow ray
-            and ``n̂·L > 0``); ``hit`` (H, W): fraction of rays that hit the
-            surface (1 unless the mesh does not cover the view).
+            ``height`` (H, W); ``p``, ``q`` (H, W); ``normal`` (H, W, 3):
+            normalised mean of n̂; ``albedo`` (H, W, 3); ``rho_normal``
+            (H, W, 3, 3): ``(E/π)·mean(ρ_c n̂)`` indexed ``[..., c, xyz]``;
+            ``lit`` (K, H, W): lit fraction of the footprint for light ``k``;
+            ``hit`` (H, W): covered fraction (1 unless the mesh does not cover
+            the view); all float32.  ``stderr``: dict of the estimated standard
+            error of each map (``normal`` as an angle in degrees), or None
+            (``"raycast"`` estimates none); ``fold`` (H, W) bool: pixels that
+            were sampled (``"exact"``); ``info``: dict of what was done.
         """
+        if method not in TRUTH_METHODS:
+            raise ValueError(f"truth method: unknown {method!r}; choose " + ", ".join(TRUTH_METHODS))
+        if method == "raycast":
+            return self._truth_raycast(lights, samples, chunk)
+        if self.tile is None:
+            raise ValueError("truth method 'exact' needs the scene's tile: load it with load_scene")
+        from . import truth as truth_mod
+
+        res = truth_mod.footprint_truth(self.tile, self.view, lights, margin=self.margin, samples=samples,
+                                        irradiance=self.settings.irradiance, seed=seed)
+        return {**res.maps, "stderr": res.stderr, "fold": res.fold, "info": res.info}
+
+    def _truth_raycast(self, lights: Sequence[Sequence[float]], samples: int, chunk: int) -> dict[str, Any]:
+        """The ray-cast estimate: ``samples²`` primary rays per pixel at :func:`truth_pattern`; means over the hits."""
         samples = int(samples)
         if samples < 1:
             raise ValueError(f"truth samples must be >= 1, got {samples}")
@@ -648,23 +682,29 @@ class LoadedScene:
         nh = np.maximum(s["hit"], 1.0)
         nsum = s["n"]                                                  # (3, P)
         nmean = nsum / np.maximum(np.linalg.norm(nsum, axis=0, keepdims=True), 1e-300)
+        e = float(self.settings.irradiance) / np.pi
         res = {
             "height": s["z"] / nh,
             "p": s["p"] / nh,
             "q": s["q"] / nh,
             "normal": np.moveaxis(nmean, 0, -1),
             "albedo": np.moveaxis(s["alb"] / nh, 0, -1),
+            "rho_normal": e * np.moveaxis(s["rn"].reshape(3, 3, -1) / nh, -1, 0),
             "lit": s["lit"] / tt,
             "hit": s["hit"] / tt,
         }
-        shapes = {"normal": (h, w, 3), "albedo": (h, w, 3), "lit": (len(lights_a), h, w)}
-        return {k: np.asarray(v, np.float32).reshape(shapes.get(k, (h, w))) for k, v in res.items()}
+        shapes = {"normal": (h, w, 3), "albedo": (h, w, 3), "rho_normal": (h, w, 3, 3), "lit": (len(lights_a), h, w)}
+        out: dict[str, Any] = {k: np.asarray(v, np.float32).reshape(shapes.get(k, (h, w))) for k, v in res.items()}
+        out.update(stderr=None, fold=np.zeros((h, w), bool),
+                   info={"method": "raycast", "rays_per_pixel": tt})
+        return out
 
     def _cast_sums(self, pos: NDArray[np.float64], lights: NDArray[np.float64], tt: int
                    ) -> dict[str, NDArray[np.float64]]:
         """Per-pixel sums over ``tt`` consecutive rays at film positions ``pos`` (R, 2).
 
-        Returns ``hit`` (P,), ``z``, ``p``, ``q`` (P,) and ``n``, ``alb`` (3, P)
+        Returns ``hit`` (P,), ``z``, ``p``, ``q`` (P,), ``n``, ``alb`` (3, P) and
+        ``rn`` (9, P: albedo channel c times normal component j at ``3c + j``)
         summed over the rays that hit, ``lit`` (K, P) summed over all rays.
         """
         scene = self.scene
@@ -694,7 +734,7 @@ class LoadedScene:
         alb = bsdf.eval_diffuse_reflectance(si, valid)
         vals = {"hit": [one], "z": [si.p.z * one], "p": [-n.x / nz * one], "q": [-n.y / nz * one],
                 "n": [n.x * one, n.y * one, n.z * one], "alb": [alb[0] * one, alb[1] * one, alb[2] * one],
-                "lit": []}
+                "rn": [alb[c] * nj * one for c in range(3) for nj in (n.x, n.y, n.z)], "lit": []}
         for L in lights:
             lv = mi.Vector3f(*[float(c) for c in L])
             facing = valid & (dr.dot(n, lv) > 0)
@@ -709,7 +749,12 @@ class LoadedScene:
         return res
 
 
-#: Rotation (radians) of the truth sample grid about the pixel centre.
+#: Ground-truth methods of :meth:`LoadedScene.truth`: ``"exact"`` (:mod:`pbrtex.truth`: clipping, exact
+#: geometry, sampled lit maps with their standard error) and ``"raycast"`` (the earlier estimate:
+#: ``samples²`` stratified primary rays per pixel through the Mitsuba sensor).
+TRUTH_METHODS = ("exact", "raycast")
+
+#: Rotation (radians) of the ray-cast truth sample grid about the pixel centre.
 TRUTH_ROTATION = 0.1234
 
 
@@ -746,7 +791,8 @@ def _cast_scalar(scene: Any, sensor: Any, bsdf: Any, pos: NDArray[np.float64],
 
     n_rays = pos.shape[0]
     out = {"hit": np.zeros(n_rays), "z": np.zeros(n_rays), "p": np.zeros(n_rays), "q": np.zeros(n_rays),
-           "n": np.zeros((3, n_rays)), "alb": np.zeros((3, n_rays)), "lit": np.zeros((len(lights), n_rays))}
+           "n": np.zeros((3, n_rays)), "alb": np.zeros((3, n_rays)), "rn": np.zeros((9, n_rays)),
+           "lit": np.zeros((len(lights), n_rays))}
     lv = [mi.Vector3f(*[float(c) for c in L]) for L in lights]
     film = sensor.film().crop_size()
     for k in range(n_rays):
@@ -766,6 +812,7 @@ def _cast_scalar(scene: Any, sensor: Any, bsdf: Any, pos: NDArray[np.float64],
         out["n"][:, k] = n
         a = bsdf.eval_diffuse_reflectance(si)
         out["alb"][:, k] = [a[0], a[1], a[2]]
+        out["rn"][:, k] = np.outer(out["alb"][:, k], n).ravel()
         for li, L in enumerate(lv):
             if dr.dot(si.n, L) > 0 and not scene.ray_test(si.spawn_ray(L)):
                 out["lit"][li, k] = 1.0
@@ -791,4 +838,525 @@ def load_scene(tile: HeightTile, view: View, settings: RenderSettings, margin: f
 
     active = select_variant(variant)
     scene = mi.load_dict(scene_dict(tile, view, settings, margin=margin))
-    return LoadedScene(scene, view, settings, active)
+    return LoadedScene(scene, view, settings, active, tile=tile, margin=margin)
+
+
+# ----------------------------------------------------------------- probes
+def probe_surface(tile: HeightTile, xy: ArrayLike, lights: ArrayLike, *, variant: str = "auto",
+                  chunk: int = 1 << 20) -> dict[str, NDArray[Any]]:
+    """The mesh surface over world points ``(x, y)``: face normal, albedo, and which lights reach it.
+
+    A vertical ray cast down onto the height-field mesh (the one that is
+    rendered: the tile repeated, two triangles per cell, :func:`heightfield_arrays`)
+    finds the surface point above each ``(x, y)``; there, ``lit[k]`` is true
+    when light ``k`` is in front of the facet (``n̂·L > 0``) and Mitsuba's
+    ``ray_test`` of the shadow ray toward ``L`` finds no occluder.  These are
+    the quantities behind :meth:`LoadedScene.truth`, at points the caller
+    chooses instead of through a camera; they are exact for the mesh (up to
+    the intersector's float32 precision), so a point exactly on a mesh edge or
+    a shadow boundary may go either way: choose points off the sample lattice
+    (e.g. :func:`truth_pattern` positions within the cells).
+
+    Parameters
+    ----------
+    tile : HeightTile
+        The periodic tile (e.g. ``HeightTile.from_surface(textures.make_surface(...))``).
+    xy : array_like, shape (..., 2)
+        World ``(x, y)`` of the points (``x = col·s``, ``y = −row·s`` at the
+        samples; any values, the tile repeats).
+    lights : array_like, shape (K, 3) or (3,)
+        Light vectors ``L`` (surface → light, any length), elevation > 0.
+    variant : str
+        See :func:`select_variant`.
+    chunk : int
+        Most points per batch (JIT variants).
+
+    Returns
+    -------
+    dict
+        ``normal`` (..., 3) float64 unit face normal (``n_z > 0``);
+        ``height`` (...) the surface z; ``albedo`` (..., 3) the albedo
+        texture there (bilinear, as rendered); ``lit`` (K, ...) bool;
+        ``hit`` (...) bool (false only if the cast missed the mesh, then the
+        other values are NaN / False).
+
+    Raises
+    ------
+    ValueError
+        ``xy`` not of shape (..., 2) or not finite, a light not a finite
+        3-vector with ``L_z > 0``.
+    """
+    pts = np.asarray(xy, np.float64)
+    if pts.ndim < 1 or pts.shape[-1] != 2 or not np.all(np.isfinite(pts)):
+        raise ValueError(f"xy: expected finite world points of shape (..., 2), got shape {pts.shape}")
+    shape = pts.shape[:-1]
+    pts = pts.reshape(-1, 2)
+    L = np.asarray(lights, np.float64)
+    L = L[None] if L.ndim == 1 else L
+    if L.ndim != 2 or L.shape[1] != 3 or not np.all(np.isfinite(L)) or np.any(np.linalg.norm(L, axis=1) == 0):
+        raise ValueError(f"lights: expected finite non-zero 3-vectors of shape (K, 3), got {np.shape(lights)}")
+    L = L / np.linalg.norm(L, axis=1, keepdims=True)
+    if np.any(L[:, 2] <= 0):
+        raise ValueError(f"lights: every light needs elevation > 0 (L_z > 0), got L_z = {L[:, 2].tolist()}")
+    active = select_variant(variant)
+    import mitsuba as mi
+
+    s = tile.spacing
+    zmin, zmax = float(np.min(tile.height)), float(np.max(tile.height))
+    tan_e = float(np.min(L[:, 2] / np.sqrt(np.maximum(1.0 - L[:, 2] ** 2, 1e-300))))
+    margin = (zmax - zmin) / tan_e + 2 * s       # every occluder of a shadow ray lies within this
+    region = (int(np.floor(-(pts[:, 1].max() + margin) / s)) - 1, int(np.ceil(-(pts[:, 1].min() - margin) / s)) + 1,
+              int(np.floor((pts[:, 0].min() - margin) / s)) - 1, int(np.ceil((pts[:, 0].max() + margin) / s)) + 1)
+    scene = mi.load_dict({"type": "scene", "surface": _build_mesh(tile, region)})
+    top = zmax + 1.0 + abs(zmax)
+    out = {"normal": np.full((pts.shape[0], 3), np.nan), "height": np.full(pts.shape[0], np.nan),
+           "albedo": np.full((pts.shape[0], 3), np.nan), "lit": np.zeros((len(L), pts.shape[0]), bool),
+           "hit": np.zeros(pts.shape[0], bool)}
+    cast = _probe_scalar if active == "scalar_rgb" else _probe_jit
+    for p0 in range(0, pts.shape[0], max(1, int(chunk))):
+        sl = slice(p0, min(pts.shape[0], p0 + max(1, int(chunk))))
+        part = cast(scene, pts[sl], L, top, 1e-4 * s)
+        for k, v in part.items():
+            if k == "lit":
+                out[k][:, sl] = v
+            else:
+                out[k][sl] = v
+    return {k: v.reshape((len(L),) + shape if k == "lit" else shape + v.shape[1:]) for k, v in out.items()}
+
+
+def _probe_jit(scene: Any, pts: NDArray[np.float64], lights: NDArray[np.float64], top: float,
+               nudge: float) -> dict[str, NDArray[Any]]:
+    import drjit as dr
+    import mitsuba as mi
+
+    down = mi.Vector3f(0.0, 0.0, -1.0)
+    x, y = mi.Float(pts[:, 0].astype(np.float32)), mi.Float(pts[:, 1].astype(np.float32))
+    si = scene.ray_intersect(mi.Ray3f(mi.Point3f(x, y, top), down))
+    valid = si.is_valid()
+    # a ray exactly on a triangle edge can slip through the mesh (not watertight): retry it nudged
+    si2 = scene.ray_intersect(mi.Ray3f(mi.Point3f(x + 0.61 * nudge, y + 0.37 * nudge, top), down), ~valid)
+    si = dr.select(valid, si, si2)
+    valid = si.is_valid()
+    alb = scene.shapes()[0].bsdf().eval_diffuse_reflectance(si, valid)
+    lit = []
+    for L in lights:
+        lv = mi.Vector3f(*[float(c) for c in L])
+        facing = valid & (dr.dot(si.n, lv) > 0)
+        lit.append(facing & ~scene.ray_test(si.spawn_ray(lv), facing))
+    dr.eval(si, alb, lit)
+    hit = np.array(valid, bool)
+    n = np.stack([np.array(si.n.x), np.array(si.n.y), np.array(si.n.z)], axis=1).astype(np.float64)
+    a = np.stack([np.array(alb[0]), np.array(alb[1]), np.array(alb[2])], axis=1).astype(np.float64)
+    n[~hit] = np.nan
+    a[~hit] = np.nan
+    z = np.where(hit, np.array(si.p.z, np.float64), np.nan)
+    return {"normal": n, "height": z, "albedo": a, "lit": np.stack([np.array(m, bool) for m in lit]) & hit,
+            "hit": hit}
+
+
+def _probe_scalar(scene: Any, pts: NDArray[np.float64], lights: NDArray[np.float64], top: float,
+                  nudge: float) -> dict[str, NDArray[Any]]:
+    """One point at a time (scalar variants; slow, for small probes)."""
+    import drjit as dr
+    import mitsuba as mi
+
+    P = pts.shape[0]
+    out = {"normal": np.full((P, 3), np.nan), "height": np.full(P, np.nan), "albedo": np.full((P, 3), np.nan),
+           "lit": np.zeros((len(lights), P), bool), "hit": np.zeros(P, bool)}
+    bsdf = scene.shapes()[0].bsdf()
+    lv = [mi.Vector3f(*[float(c) for c in L]) for L in lights]
+    for k in range(P):
+        for dx, dy in ((0.0, 0.0), (0.61 * nudge, 0.37 * nudge)):
+            si = scene.ray_intersect(mi.Ray3f(mi.Point3f(float(pts[k, 0] + dx), float(pts[k, 1] + dy), top),
+                                              mi.Vector3f(0.0, 0.0, -1.0)))
+            if si.is_valid():
+                break
+        if not si.is_valid():
+            continue
+        out["hit"][k] = True
+        out["normal"][k] = [si.n.x, si.n.y, si.n.z]
+        out["height"][k] = si.p.z
+        a = bsdf.eval_diffuse_reflectance(si)
+        out["albedo"][k] = [a[0], a[1], a[2]]
+        for li, v in enumerate(lv):
+            out["lit"][li, k] = bool(dr.dot(si.n, v) > 0) and not bool(scene.ray_test(si.spawn_ray(v)))
+    return out
+
+
+def cell_points(shape: tuple[int, int], spacing: float, per_axis: int = 2) -> NDArray[np.float64]:
+    """World ``(x, y)`` of ``per_axis²`` stratified points in every cell of a height tile.
+
+    Cell ``(i, j)`` spans samples ``(i, j)`` to ``(i + 1, j + 1)``; its points
+    are the :func:`truth_pattern` positions within it, so none lies on a mesh
+    edge or cell diagonal: what :func:`probe_surface` needs for area fractions
+    (e.g. the shadowed fraction of a surface).
+
+    Returns
+    -------
+    ndarray, shape (N, M, per_axis², 2)
+        ``x = (j + u)·s``, ``y = −(i + v)·s`` for pattern positions ``(u, v)``.
+    """
+    off = truth_pattern(per_axis).reshape(-1, 2)
+    jj, ii = np.meshgrid(np.arange(int(shape[1])), np.arange(int(shape[0])))
+    x = (jj[..., None] + off[:, 0]) * float(spacing)
+    y = -(ii[..., None] + off[:, 1]) * float(spacing)
+    return np.stack([x, y], axis=-1)
+
+
+# ------------------------------------------------------- a recovered surface as a mesh
+#: Meshes of a surface given per facet of the near camera's (sub-)pixel grid
+#: (:func:`facet_mesh_arrays`; DESIGN §5).
+FACET_MESHES = ("continuous", "facets")
+
+
+@dataclass(frozen=True)
+class FacetMesh:
+    """Arrays of a facet mesh (:func:`facet_mesh_arrays`).
+
+    Attributes
+    ----------
+    vertices : ndarray, shape (V, 3), float32
+        World positions.
+    faces : ndarray, shape (F, 3), uint32
+        Triangles (counter-clockwise seen from the side their normal points to).
+    normals : ndarray, shape (V, 3), float32
+        Per-vertex shading normals, constant over every triangle: the facet's
+        ``normal`` on a facet, the wall plane's normal on a wall.
+    texcoords : ndarray, shape (V, 2), float32
+        Texel centre of the vertex's facet in the ``(N, M)`` reflectance
+        bitmap (a wall vertex takes its side's facet).
+    z_range : (float, float)
+        Lowest and highest vertex height.
+    n_clipped : int
+        Facets whose gradient was scaled down so that no facet corner ray
+        grazes its plane (perspective only; see ``min_cos``).
+    """
+
+    vertices: NDArray[np.float32]
+    faces: NDArray[np.uint32]
+    normals: NDArray[np.float32]
+    texcoords: NDArray[np.float32]
+    z_range: tuple[float, float]
+    n_clipped: int
+
+
+def _grid_rays(view: View) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+                                    NDArray[np.float64]]:
+    """z = 0 offsets from the camera axis of the grid's corner (U, V) and centre (uc, vc) rays."""
+    n, m = view.image_size
+    s = view.footprint
+    U = (np.arange(m + 1) - m / 2.0) * s
+    V = -(np.arange(n + 1) - n / 2.0) * s
+    uc = (np.arange(m) + 0.5 - m / 2.0) * s
+    vc = -(np.arange(n) + 0.5 - n / 2.0) * s
+    return U, V, uc, vc
+
+
+def _on_ray(view: View, U: NDArray[np.float64], V: NDArray[np.float64], z: NDArray[np.float64]
+            ) -> NDArray[np.float64]:
+    """World points at height ``z`` on the camera rays through ``(U, V)`` (offsets at z = 0)."""
+    cx, cy = view.centre
+    scale = (view.camera_distance - z) / view.camera_distance if view.camera == "perspective" else 1.0
+    U, V, z = np.broadcast_arrays(U, V, z)
+    return np.stack([cx + U * scale, cy + V * scale, z], axis=-1)
+
+
+def facet_mesh_arrays(height: ArrayLike, p: ArrayLike, q: ArrayLike, normal: ArrayLike, view: View, *,
+                      subdivision: int = 1, mesh: str = "continuous", min_cos: float = 0.25) -> FacetMesh:
+    """Mesh of a surface given as one plane per pixel of a camera.
+
+    Pixel ``(i, j)``'s plane passes through the point at height
+    ``height[i, j]`` on the ray through the pixel centre, with gradient
+    ``(p, q)``.  Its facet is the part of the plane that the camera sees
+    through the pixel: the corners lie on the pixel's corner rays (vertical
+    for the orthographic camera, through the centre of projection for the
+    perspective one).  Each pixel is cut into ``s × s`` sub-facets
+    (``s = subdivision``) along the rays through its ``s × s`` sub-cells; each
+    sub-facet is shaded with its own normal (``normal``) and texel.  Every ray
+    of the camera through a sub-cell meets that sub-facet and nothing in front
+    of it, so a render through ``view`` reproduces the per-sub-cell local model
+    exactly wherever nothing casts a shadow.
+
+    Parameters
+    ----------
+    height : array_like, shape (N, M)
+        World z of each pixel plane's centre point.
+    p, q : array_like, shape (N, M)
+        Gradient ``∂z/∂x``, ``∂z/∂y`` of each pixel's plane.
+    normal : array_like, shape (s N, s M, 3)
+        Shading normal of each sub-facet (``n_z > 0``; normalised here).
+    view : View
+        The camera whose ``(N, M)`` pixels the planes fill.
+    subdivision : int
+        Sub-facets per pixel along each axis (>= 1).
+    mesh : {"continuous", "facets"}
+        ``"continuous"``: one watertight height field (relative to the
+        camera's rays) whose vertices on the pixel borders average the
+        adjacent pixels' planes there (inside a pixel they lie on its plane);
+        each sub-cell a pair of triangles shaded with its sub-facet normal.
+        ``"facets"``: each pixel keeps its own plane; neighbouring pixels whose
+        edges do not meet are joined by walls in the plane of the shared corner
+        rays (seen edge-on by ``view``, so invisible to it), shaded with the
+        wall's normal.
+    min_cos : float in (0, 1)
+        Perspective only: a pixel's gradient is scaled down where a corner ray
+        would meet its plane at ``1 + (p U + q V)/d < min_cos`` (``(U, V)`` the
+        corner's offset from the axis at z = 0: nearly edge-on, the corner
+        would run off to infinity).
+
+    Returns
+    -------
+    FacetMesh
+        Texcoords address an ``(s N, s M)`` bitmap, texel ``(I, J)`` for
+        sub-facet ``(I, J)`` (row ``I = s i + β``).
+
+    Raises
+    ------
+    ValueError
+        Shapes that do not match ``view.image_size``, non-finite values, a
+        non-positive ``n_z``, a plane at or above the camera, an unknown mesh.
+    """
+    if mesh not in FACET_MESHES:
+        raise ValueError(f"mesh: expected one of {FACET_MESHES}, got {mesh!r}")
+    if not 0.0 < float(min_cos) < 1.0:
+        raise ValueError(f"min_cos: expected a number in (0, 1), got {min_cos!r}")
+    sub = int(subdivision)
+    if sub != subdivision or sub < 1:
+        raise ValueError(f"subdivision: expected an integer >= 1, got {subdivision!r}")
+    h = np.asarray(height, np.float64)
+    P = np.asarray(p, np.float64).copy()
+    Q = np.asarray(q, np.float64).copy()
+    nrm = np.asarray(normal, np.float64)
+    shape = tuple(view.image_size)
+    fine = (shape[0] * sub, shape[1] * sub)
+    for name, a, want in (("height", h, shape), ("p", P, shape), ("q", Q, shape), ("normal", nrm, fine + (3,))):
+        if a.shape != want:
+            raise ValueError(f"{name}: expected shape {want} (the view's grid), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"{name}: contains non-finite values")
+    if np.any(nrm[..., 2] <= 0):
+        raise ValueError("normal: every shading normal needs n_z > 0")
+    nrm = nrm / np.linalg.norm(nrm, axis=-1, keepdims=True)
+    n, m = shape
+    d = view.camera_distance
+    persp = view.camera == "perspective"
+    if persp and h.max() >= d:
+        raise ValueError(f"height: a plane at z = {h.max():g} is at or above the camera (distance {d:g})")
+    fview = View(fine, view.footprint / sub, view.camera, d, view.centre)
+    U, V, _, _ = _grid_rays(fview)              # sub-corner rays (sM + 1,), (sN + 1,)
+    _, _, uc, vc = _grid_rays(view)             # pixel centre rays
+    k = np.arange(sub + 1)
+    Us = U[(np.arange(m)[:, None] * sub + k[None, :])][None, :, None, :]   # (1, M, 1, s+1)
+    Vs = V[(np.arange(n)[:, None] * sub + k[None, :])][:, None, :, None]   # (N, 1, s+1, 1)
+    n_clipped = 0
+    if persp:
+        worst = np.minimum.reduce([(P * U[j0] + Q * V[i0][:, None]) / d
+                                   for j0 in (np.arange(m) * sub, np.arange(m) * sub + sub)
+                                   for i0 in (np.arange(n) * sub, np.arange(n) * sub + sub)])
+        bad = worst < min_cos - 1.0
+        if bad.any():
+            sc = np.where(bad, (1.0 - min_cos) / np.maximum(-worst, 1e-300), 1.0)
+            P, Q = P * sc, Q * sc
+            n_clipped = int(bad.sum())
+        a_c = (P[..., None, None] * Us + Q[..., None, None] * Vs) / d       # (N, M, s+1, s+1)
+        b_c = (P * uc[None, :] + Q * vc[:, None]) / d
+        hh = h[..., None, None]
+        zc = (hh + d * a_c - (d - hh) * b_c[..., None, None]) / (1.0 + a_c)  # plane ∩ sub-corner ray
+    else:
+        zc = (h[..., None, None] + P[..., None, None] * (Us - uc[None, :, None, None])
+              + Q[..., None, None] * (Vs - vc[:, None, None, None]))
+    N, M = fine
+    II, JJ = np.meshgrid(np.arange(N), np.arange(M), indexing="ij")
+    tex = np.stack([(JJ + 0.5) / M, (II + 0.5) / N], axis=-1)              # (sN, sM, 2)
+    # corner heights of every sub-facet, (sN, sM, 2, 2) indexed [I, J, b, a]
+    zf = np.empty((N, M, 2, 2))
+    if mesh == "continuous":
+        zs = np.zeros((N + 1, M + 1))
+        cnt = np.zeros((N + 1, M + 1))
+        for b in range(sub + 1):
+            for a in range(sub + 1):
+                zs[b:N + b:sub, a:M + a:sub] += zc[:, :, b, a]
+                cnt[b:N + b:sub, a:M + a:sub] += 1.0
+        zs /= cnt
+        for b in (0, 1):
+            for a in (0, 1):
+                zf[:, :, b, a] = zs[b:N + b, a:M + a]
+    else:
+        for b in (0, 1):
+            for a in (0, 1):
+                # sub-facet (s i + β, s j + α) has corner (β + b, α + a) of pixel (i, j)'s plane
+                blk = np.stack([np.stack([zc[:, :, be + b, al + a] for al in range(sub)], axis=-1)
+                                for be in range(sub)], axis=-2)           # (N, M, s(β), s(α))
+                zf[:, :, b, a] = blk.transpose(0, 2, 1, 3).reshape(N, M)
+    Uf = np.stack([U[:-1], U[1:]], -1)[None, :, None, :]                  # (1, sM, 1, 2)
+    Vf = np.stack([V[:-1], V[1:]], -1)[:, None, :, None]                  # (sN, 1, 2, 1)
+    pos = _on_ray(fview, Uf, Vf, zf)                                      # (sN, sM, 2, 2, 3)
+    verts = [pos.reshape(-1, 3).astype(np.float32)]
+    norms = [np.repeat(nrm.reshape(-1, 3).astype(np.float32), 4, axis=0)]
+    texs = [np.repeat(tex.reshape(-1, 2).astype(np.float32), 4, axis=0)]
+    tl = np.arange(0, 4 * N * M, 4, dtype=np.uint32)
+    tr, bl, br = tl + 1, tl + 2, tl + 3                                    # index 2b + a
+    faces = [np.stack([tl, bl, br], -1), np.stack([tl, br, tr], -1)]
+    if mesh == "facets":
+        n_v = 4 * N * M
+        walls = []
+        if M > 1:   # between (I, J) and (I, J+1): rays through corners (I, J+1), (I+1, J+1)
+            walls.append((zf[:, :-1, 0, 1], zf[:, :-1, 1, 1], zf[:, 1:, 0, 0], zf[:, 1:, 1, 0],
+                          np.broadcast_to(U[None, 1:-1], (N, M - 1)), np.broadcast_to(V[:-1, None], (N, M - 1)),
+                          np.broadcast_to(U[None, 1:-1], (N, M - 1)), np.broadcast_to(V[1:, None], (N, M - 1)),
+                          tex[:, :-1], tex[:, 1:]))
+        if N > 1:   # between (I, J) and (I+1, J): rays through corners (I+1, J), (I+1, J+1)
+            walls.append((zf[:-1, :, 1, 0], zf[:-1, :, 1, 1], zf[1:, :, 0, 0], zf[1:, :, 0, 1],
+                          np.broadcast_to(U[None, :-1], (N - 1, M)), np.broadcast_to(V[1:-1, None], (N - 1, M)),
+                          np.broadcast_to(U[None, 1:], (N - 1, M)), np.broadcast_to(V[1:-1, None], (N - 1, M)),
+                          tex[:-1], tex[1:]))
+        for w in walls:
+            v_w, f_w, n_w, t_w = _wall_arrays(fview, *w, n_v, tol=1e-6 * view.footprint)
+            verts.append(v_w)
+            faces.append(f_w)
+            norms.append(n_w)
+            texs.append(t_w)
+            n_v += v_w.shape[0]
+    def cat(parts: list[NDArray[Any]], dtype: Any) -> NDArray[Any]:
+        return parts[0] if len(parts) == 1 else np.concatenate([x.astype(dtype, copy=False) for x in parts])
+
+    vertices = cat(verts, np.float32)
+    return FacetMesh(vertices=vertices, faces=cat(faces, np.uint32), normals=cat(norms, np.float32),
+                     texcoords=cat(texs, np.float32),
+                     z_range=(float(vertices[:, 2].min()), float(vertices[:, 2].max())), n_clipped=n_clipped)
+
+
+def _wall_arrays(view: View, zA0: NDArray[np.float64], zA1: NDArray[np.float64], zB0: NDArray[np.float64],
+                 zB1: NDArray[np.float64], U0: NDArray[np.float64], V0: NDArray[np.float64],
+                 U1: NDArray[np.float64], V1: NDArray[np.float64], texA: NDArray[np.float64],
+                 texB: NDArray[np.float64], first: int, tol: float
+                 ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
+    """Walls between facet edges A (heights zA0, zA1 on rays 0, 1) and B; walls whose gap is
+    below ``tol`` at both ends are left out.  Returns vertices, faces (indices from ``first``),
+    normals, texcoords: per wall A0, A1, B0, B1 and the crossing point X."""
+    keep = (np.abs(zA0 - zB0) > tol) | (np.abs(zA1 - zB1) > tol)
+    zA0, zA1, zB0, zB1, U0, V0, U1, V1 = (x[keep] for x in (zA0, zA1, zB0, zB1, U0, V0, U1, V1))
+    texA, texB = texA[keep], texB[keep]
+    A0, A1 = _on_ray(view, U0, V0, zA0), _on_ray(view, U1, V1, zA1)
+    B0, B1 = _on_ray(view, U0, V0, zB0), _on_ray(view, U1, V1, zB1)
+    a, b, w = A1 - A0, B1 - B0, B0 - A0
+    aa, bb, ab = (a * a).sum(-1), (b * b).sum(-1), (a * b).sum(-1)
+    aw, bw = (a * w).sum(-1), (b * w).sum(-1)
+    det = aa * bb - ab * ab
+    cross = ((zA0 - zB0) * (zA1 - zB1) < 0) & (det > 0)
+    lam = np.where(cross, (aw * bb - ab * bw) / np.where(det > 0, det, 1.0), 0.0)
+    X = A0 + np.clip(lam, 0.0, 1.0)[:, None] * a
+    k = keep.sum()
+    idx = first + 5 * np.arange(k)
+    iA0, iA1, iB0, iB1, iX = idx, idx + 1, idx + 2, idx + 3, idx + 4
+    t1 = np.where(cross[:, None], np.stack([iA0, iX, iB0], -1), np.stack([iA0, iA1, iB1], -1))
+    t2 = np.where(cross[:, None], np.stack([iX, iA1, iB1], -1), np.stack([iA0, iB1, iB0], -1))
+    # the wall's plane normal: the plane of the two corner rays
+    if view.camera == "perspective":
+        C = np.array([view.centre[0], view.centre[1], view.camera_distance])
+        r0 = _on_ray(view, U0, V0, np.zeros_like(U0)) - C
+        r1 = _on_ray(view, U1, V1, np.zeros_like(U1)) - C
+        nw = np.cross(r0, r1)
+    else:
+        e = np.stack([U1 - U0, V1 - V0, np.zeros_like(U0)], -1)
+        nw = np.cross(e, np.array([0.0, 0.0, 1.0]))
+    nw = nw / np.linalg.norm(nw, axis=-1, keepdims=True)
+    P = np.stack([A0, A1, B0, B1, X], axis=1).reshape(-1, 3)
+    faces = []
+    for t in (t1, t2):
+        g = np.cross(P[t[:, 1] - first] - P[t[:, 0] - first], P[t[:, 2] - first] - P[t[:, 0] - first])
+        flip = (g * nw).sum(-1) < 0
+        faces.append(np.where(flip[:, None], t[:, [0, 2, 1]], t))
+    tX = (texA + texB) / 2
+    tex = np.stack([texA, texA, texB, texB, tX], axis=1).reshape(-1, 2)
+    return P, np.concatenate(faces), np.repeat(nw, 5, axis=0), tex
+
+
+def _frame_sensor_dict(frame: View, settings: RenderSettings, axis: tuple[float, float]) -> dict[str, Any]:
+    """:func:`_sensor_dict` for a window of a camera whose optical axis passes through ``axis``.
+
+    ``frame`` gives the window: its pixels, their footprint at z = 0, its
+    centre and the camera height.  Orthographic: the camera of ``frame``
+    itself (no parallax, so its axis does not matter).  Perspective: the
+    camera of the same height on ``axis``, with Mitsuba's principal point
+    shifted by the window's offset from the axis (in film widths / heights:
+    +x right, +y up), so every pixel ray is the ray of the axis camera
+    through that window pixel.
+    """
+    if frame.camera == "orthographic":
+        return _sensor_dict(frame, settings)
+    on_axis = View(frame.image_size, frame.footprint, frame.camera, frame.camera_distance, tuple(axis))
+    out = _sensor_dict(on_axis, settings)
+    h, w = frame.image_size
+    out["principal_point_offset_x"] = (frame.centre[0] - axis[0]) / (w * frame.footprint)
+    out["principal_point_offset_y"] = (frame.centre[1] - axis[1]) / (h * frame.footprint)
+    return out
+
+
+def _facet_mesh(arrays: FacetMesh, reflectance: NDArray[np.float64]) -> Any:
+    import mitsuba as mi
+
+    bitmap = np.array(reflectance, dtype=np.float32, order="C", copy=True)
+    bsdf = mi.load_dict({"type": "twosided", "bsdf": {"type": "diffuse", "reflectance": {
+        "type": "bitmap", "bitmap": mi.Bitmap(bitmap), "raw": True,
+        "filter_type": "nearest", "wrap_mode": "clamp"}}})
+    props = mi.Properties()
+    props["bsdf"] = bsdf
+    mesh = mi.Mesh("recovered", arrays.vertices.shape[0], arrays.faces.shape[0], props,
+                   has_vertex_normals=True, has_vertex_texcoords=True)
+    p = mi.traverse(mesh)
+    p["vertex_positions"] = type(p["vertex_positions"])(arrays.vertices.ravel())
+    p["faces"] = type(p["faces"])(arrays.faces.ravel())
+    p["vertex_normals"] = type(p["vertex_normals"])(arrays.normals.ravel())
+    p["vertex_texcoords"] = type(p["vertex_texcoords"])(arrays.texcoords.ravel())
+    p.update()
+    return mesh
+
+
+def load_facet_scene(arrays: FacetMesh, reflectance: ArrayLike, frame: View, settings: RenderSettings, *,
+                     axis: tuple[float, float] = (0.0, 0.0), light: Sequence[float] = (0.0, 0.0, 1.0),
+                     variant: str = "auto") -> LoadedScene:
+    """Select the variant and load a facet mesh seen through a window of an on-axis camera.
+
+    The scene uses the rig's conventions (:func:`_integrator_dict`,
+    :func:`_light_transform`, the sensor of :func:`_sensor_dict` through
+    :func:`_frame_sensor_dict`, rendered by :meth:`LoadedScene.render`); the
+    surface is ``arrays`` with a two-sided diffuse BSDF whose reflectance is
+    constant per facet (``nearest`` bitmap, ``raw``).
+
+    Parameters
+    ----------
+    arrays : FacetMesh
+        :func:`facet_mesh_arrays` output.
+    reflectance : array_like, shape (N, M, 3)
+        Diffuse reflectance of each facet (not clipped: the ``direct``
+        integrator is linear in it).
+    frame : View
+        The rendered window (:func:`_frame_sensor_dict`).
+    settings : RenderSettings
+    axis : (float, float)
+        World ``(x, y)`` of the perspective camera's axis.
+    light : (3,) array_like
+        Initial light vector.
+    variant : str
+        See :func:`select_variant`.
+
+    Returns
+    -------
+    LoadedScene
+        Whose ``view`` is ``frame``; change the light with ``set_light``.
+    """
+    import mitsuba as mi
+
+    refl = np.asarray(reflectance, np.float64)
+    if refl.ndim != 3 or refl.shape[-1] != 3 or not np.all(np.isfinite(refl)):
+        raise ValueError(f"reflectance: expected finite values of shape (N, M, 3), got {refl.shape}")
+    active = select_variant(variant)
+    scene = mi.load_dict({
+        "type": "scene",
+        "integrator": _integrator_dict(settings),
+        "sensor": _frame_sensor_dict(frame, settings, axis),
+        "light": {"type": "directional", "irradiance": float(settings.irradiance), "to_world": _light_transform(light)},
+        "surface": _facet_mesh(arrays, refl),
+    })
+    return LoadedScene(scene, frame, settings, active)

@@ -204,7 +204,7 @@ def box_error_1_5(field: Callable[[np.ndarray, np.ndarray], np.ndarray], n_far: 
 
 def make_exact_dataset(root: Path, *, size: int = 48,
                        distances: Sequence[str] | Mapping[str, Sequence[str]] = ("A", "B", "C"),
-                       groups: Mapping[str, str] = GROUPS, truth: bool = True) -> Path:
+                       groups: Mapping[str, str] = GROUPS, truth: bool = True, rho_normal: bool = False) -> Path:
     """Write the exact dataset described in the module docstring under ``root``.
 
     ``distances`` is a tuple of labels for every texture or a mapping
@@ -212,6 +212,10 @@ def make_exact_dataset(root: Path, *, size: int = 48,
     is the same for every ``size`` (period ``PERIOD_A`` A pixels, tiled when
     the farthest view is larger); the camera at ratio ``k`` sees the central
     ``size · k`` A pixels of a ``size · max k`` square.
+    ``rho_normal``
+    adds the ``rho_normal`` truth maps (the exact ``B_c`` the images are made
+    from) and a ``truth_error`` of zeros, as a render with the exact truth has;
+    without it the dataset looks like one rendered before the exact truth.
     """
     root = Path(root)
     kmax = max(RATIOS.values())
@@ -263,6 +267,9 @@ def make_exact_dataset(root: Path, *, size: int = 48,
                 "albedo": {"RGB": fmean(fields["albedo"])},
                 "normal": dict(zip("XYZ", np.moveaxis(mean_n / np.linalg.norm(mean_n, axis=-1, keepdims=True), -1, 0))),
             }
+            if rho_normal:
+                maps["rho_normal"] = {f"{c}.{a}": bvec[..., ci, ai] for ci, c in enumerate("RGB")
+                                      for ai, a in enumerate("XYZ")}
             for name, ch in maps.items():
                 rel = truth_relpath(tex, d, name)
                 io.write_exr(root / rel, ch)
@@ -278,6 +285,10 @@ def make_exact_dataset(root: Path, *, size: int = 48,
                 "config": {"irradiance": float(np.pi), "size": size, "ratios": RATIOS, "facet": FACET,
                            "facets_per_a_pixel": FACETS_PER_A},
                 "seeds": {}, "versions": {}, "variant": None, "textures": textures, "files": records}
+    if rho_normal and truth:
+        zero = {"median": 0.0, "p99": 0.0, "rms": 0.0, "max": 0.0, "sampled_fraction": 0.0}
+        manifest["truth_error"] = {k: {d: dict(zero) for d in RATIOS} for k in
+                                   ("height", "gradient", "normal", "albedo", "rho_normal", "lit")}
     io.write_json(root / "manifest.json", manifest)
     return root
 
@@ -334,3 +345,31 @@ def variant(request) -> str:
     yield request.param
     if request.param != "llvm_ad_rgb" and R.llvm_status()[0]:
         R.select_variant("llvm_ad_rgb")
+
+
+def smooth_tile(n: int = 160, s: float = 0.005, seed: int = 4, speckle: bool = True):
+    """A render tile (:class:`pbrtex.render.HeightTile`): a periodic sum of three sinusoids whose slopes
+    stay below tan 55° (no attached or cast shadow at elevation 55°), with an albedo of one chromaticity
+    (the CPS relighting is exact): a grey speckle per sample (``speckle``) or a smooth grey modulation.
+    Heights have mean 0."""
+    from pbrtex import render as R
+
+    rng = np.random.default_rng(seed)
+    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    x, y = j * s, -i * s
+    per = n * s
+    h, p, q = np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n))
+    for fx, fy in ((2, 1), (-1, 3), (4, 2)):
+        kx, ky = 2 * np.pi * fx / per, 2 * np.pi * fy / per
+        amp = 0.12 / np.hypot(kx, ky)
+        ph = rng.uniform(0, 2 * np.pi)
+        h += amp * np.sin(kx * x + ky * y + ph)
+        p += amp * kx * np.cos(kx * x + ky * y + ph)
+        q += amp * ky * np.cos(kx * x + ky * y + ph)
+    assert np.hypot(p, q).max() < np.tan(np.radians(ELEVATION_DEG)), "fixture surface would self-shadow"
+    if speckle:
+        grey = 1.0 + 0.4 * rng.uniform(-1, 1, (n, n, 1))
+    else:
+        grey = 1.0 + 0.3 * (np.sin(2 * np.pi * 3 * j / n + 1.0) * np.cos(2 * np.pi * 2 * i / n))[..., None]
+    alb = np.clip(np.array([0.55, 0.45, 0.3]) * grey, 0, 1)
+    return R.HeightTile((h - h.mean()).astype(np.float32), alb.astype(np.float32), s)

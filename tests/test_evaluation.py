@@ -81,7 +81,7 @@ def test_table_6_1_schema_and_known_prediction_error(exact):
     ds, _, tables = exact
     t = tables["table_6_1"].frame
     assert list(t.columns) == ["approach"] + GROUP_COLS
-    assert list(t["approach"]) == ["tB vs BB", "tB vs imaAB", "tB vs surAB"]
+    assert list(t["approach"]) == ["tB vs BB", "tB vs imaAB", "tB vs surAB", "tB vs renAB"]
     # imaAB at ratio 1.5 is not exact: every test image's error is that of the first-order box error
     d = tables["table_6_1_detail"].frame
     ima = d.loc[(d["comparison"] == "tB vs imaAB") & (d["region"] == "A view")]
@@ -138,8 +138,8 @@ def test_split_table_with_truth(exact):
     _, _, tables = exact
     s = tables["table_6_1_split"].frame
     assert list(s.columns) == ["approach", "region"] + GROUP_COLS
-    assert list(s["approach"]) == ["tB vs imaAB", "tB vs surAB", "tB vs BB", "BB vs imaAB", "BB vs surAB",
-                                   "tB vs idealB", "tB vs idealB×lit", "idealB vs BB"]
+    assert list(s["approach"]) == ["tB vs imaAB", "tB vs surAB", "tB vs renAB", "tB vs BB", "BB vs imaAB",
+                                   "BB vs surAB", "BB vs renAB", "tB vs idealB", "tB vs idealB×lit", "idealB vs BB"]
     assert set(s["region"]) == {"A view"}
     # nothing is shadowed (lit ≡ 1): putting the cast shadows back changes nothing
     for c in GROUP_COLS:
@@ -180,7 +180,8 @@ def test_shape_tables(exact):
     t2 = tables["table_6_2"].frame
     assert list(t2.columns) == ["measure", "prediction", "component"] + GROUP_COLS
     keys = list(zip(t2["measure"], t2["prediction"], t2["component"]))
-    assert keys[:8] == [(m, p, c) for m in ("PDF error", "pixel error") for c in ("p", "q") for p in ("imaAB", "surAB")]
+    assert keys[:12] == [(m, p, c) for m in ("PDF error", "pixel error") for c in ("p", "q")
+                         for p in ("imaAB", "surAB", "renAB")]
     # CPS of the direct predictions at B's 4 lights recovers the box average of A's grey vector
     # g = mean_c ρ_c n̂ exactly (the predictions are linear in L), CPS at B its B-footprint mean: the
     # difference δg is the first-order box error of g, and p = −g_x/g_z moves by δp = −(δg_x + p δg_z)/g_z
@@ -199,11 +200,11 @@ def test_shape_tables(exact):
         assert row["pixel_mse_p"] == pytest.approx(want_p, rel=FIRST_ORDER_RTOL), tex
         assert row["pixel_mse_q"] == pytest.approx(want_q, rel=FIRST_ORDER_RTOL), tex
     t3 = tables["table_6_3"].frame
-    assert list(t3.columns) == ["prediction"] + GROUP_COLS and list(t3["prediction"]) == ["imaAB", "surAB"]
+    assert list(t3.columns) == ["prediction"] + GROUP_COLS and list(t3["prediction"]) == ["imaAB", "surAB", "renAB"]
     t5 = tables["table_6_5"].frame
-    assert set(t5["prediction"]) == {"AC", "BC"}
+    assert set(t5["prediction"]) == {"AC", "BC", "renAC", "renBC"}
     t6 = tables["table_6_6"].frame
-    assert list(t6["prediction"]) == ["AC", "BC"]
+    assert list(t6["prediction"]) == ["AC", "BC", "renAC", "renBC"]
     # AC (ratio 2) differs from CPS at C only at second order (mean of p vs p of the mean normal), BC
     # (ratio 4/3) at first order
     pix = t5.loc[t5["measure"] == "pixel error"].set_index(["prediction", "component"])["overall_avg"]
@@ -215,7 +216,7 @@ def test_pdf_tables_report_the_mass_outside_the_range(exact, exact_dataset):
     """Every PDF table reports the fraction of pixels outside the PDF range (rows appended to the
     summaries, columns appended to the details; the existing rows and columns unchanged)."""
     _, _, tables = exact
-    for name, preds in (("table_6_2", ("imaAB", "surAB")), ("table_6_5", ("AC", "BC"))):
+    for name, preds in (("table_6_2", ("imaAB", "surAB", "renAB")), ("table_6_5", ("AC", "BC", "renAC", "renBC"))):
         keys = list(zip(*(tables[name].frame[k] for k in ("measure", "prediction", "component"))))
         assert keys == [(m, p, c) for m in ("PDF error", "pixel error", "PDF outside range, prediction",
                                             "PDF outside range, reference") for c in ("p", "q") for p in preds]
@@ -260,12 +261,46 @@ def test_table_6_4(exact):
     _, _, tables = exact
     t = tables["table_6_4"].frame
     assert list(t.columns) == ["approach"] + GROUP_COLS
-    assert list(t["approach"]) == ["tC vs CC", "tC vs AC", "tC vs BC"]
+    assert list(t["approach"]) == ["tC vs CC", "tC vs AC", "tC vs BC", "tC vs renAC", "tC vs renBC"]
     # integer ratio 2: a C pixel is exactly the mean of 2 x 2 A pixels, CPS at A is exact (the albedo is
     # constant in an A pixel): exact up to float32 storage.  Ratio 4/3: first-order error
     for c in GROUP_COLS[::2]:
         assert _row(t, approach="tC vs AC")[c] < FLOAT32_MSE, c
         assert _row(t, approach="tC vs BC")[c] > 1e3 * FLOAT32_MSE, c
+
+
+def test_rendered_rows_on_exact_data(exact):
+    """The rendered predictions on the shadow-free fixture (no camera recorded: orthographic): at the
+    integer ratio A→C each C pixel covers 2 × 2 A pixels of 2 × 2 sub-facets, one multijitter stratum
+    each (16 spp), so renAC is direct's AC up to float32 and the odd sample a mesh edge lets through
+    (bound 1e-4, a tenth of the noise-free tC vs CC); at 1.5 and 4/3 the sub-facets' linear
+    reconstruction removes most of the box weights' first-order error (test_predict_rendered has the
+    Monte Carlo statistics): renAB and renBC beat imaAB and BC.  The ren rows cover the far pixels the
+    rendering supports (the shadow border: fewer than imaAB's, more than half)."""
+    _, _, tables = exact
+    t1, t4 = tables["table_6_1"].frame, tables["table_6_4"].frame
+    for c in GROUP_COLS[::2]:
+        assert _row(t4, approach="tC vs renAC")[c] < 1e-4, c
+        assert _row(t1, approach="tB vs renAB")[c] < _row(t1, approach="tB vs imaAB")[c], c
+        assert _row(t4, approach="tC vs renBC")[c] < _row(t4, approach="tC vs BC")[c], c
+    assert _row(t1, approach="tB vs renAB")["overall_avg"] < 0.5 * _row(t1, approach="tB vs imaAB")["overall_avg"]
+    d = tables["table_6_1_detail"].frame
+    n_ren = d.loc[d["comparison"] == "tB vs renAB", "n_pixels"]
+    assert len(n_ren) == 3 * N_TEST_TILTS and ((n_ren < 32 * 32) & (n_ren > 16 * 32)).all()
+    assert "ren: the surface recovered" in tables["table_6_1"].caption
+
+
+def test_rendered_rows_can_be_switched_off(exact_dataset):
+    ds = datasets.load(exact_dataset)
+    res = ev.run(ds, ["6.3.2"], textures=["T1"], config={"render_prediction": False, "figure_textures": []})
+    t = ev.collect_tables(res)
+    assert "tB vs renAB" not in set(t["table_6_1_detail"].frame["comparison"])
+    assert "No ren rows: rendered predictions disabled" in t["table_6_1"].caption
+    with pytest.raises(ev.EvaluationError, match="render_prediction.*spp"):
+        ev.make_config({"render_prediction": {"spp": 0}})
+    with pytest.raises(ev.EvaluationError, match="unknown key"):
+        ev.make_config({"render_prediction": {"samples": 4}})
+    assert ev.make_config({"render_prediction": False})["render_prediction"]["enabled"] is False
 
 
 def test_truth_tables(exact):
@@ -567,6 +602,103 @@ def test_shadow_detection_hand_worked():
         pr.shadow_detection(code, valid, np.ones((K, 3, 2)))
 
 
+def test_truth_cps_highlight_rows(tmp_path, exact_dataset, monkeypatch):
+    """A white specular excess painted into one photometric image of the exact fixture where the true
+    normal is within 15° of the half-vector of its light and the view (a highlight), with its specular
+    share served as the ``specular`` truth map (standing in for the renderer's truth/specular_* files):
+    truth.cps reports the highlight rows next to the shadow rows.  robust (noiseless) rejects image 0 as a
+    highlight at every painted pixel and recovers the normals as exactly as on the unpainted fixture;
+    barsky_petrou, which prefers a shadow without colour evidence, does not."""
+    root = tmp_path / "specular"
+    shutil.copytree(exact_dataset, root)
+    man = io.read_json(root / "manifest.json")
+    ds0 = datasets.load(root)
+    light0 = ds0.light("T1", "A", 0.0, 55.0)
+    half = (light0 + [0.0, 0.0, 1.0]) / np.linalg.norm(light0 + [0.0, 0.0, 1.0])
+    sq = np.degrees(np.arccos(np.clip(ds0.truth("T1", "A", "normal") @ half, -1, 1))) < 15.0
+    assert 30 < sq.sum() < 48 ** 2 / 2
+    shares = {}
+    for r in man["files"]:
+        if r["texture"] == "T1" and r["distance"] == "A" and r["kind"] == "image" and r.get("tilt_deg") == 0.0 \
+                and "photometric" in r.get("roles", []):
+            img = io.read_exr(root / r["path"])
+            share = np.zeros(img.shape[:2], np.float32)
+            grey = img[sq].mean(axis=-1)
+            img[sq] += 0.1
+            share[sq] = 0.1 / (grey + 0.1)
+            io.write_exr(root / r["path"], {"RGB": img})
+            r["sha256"] = io.sha256_file(root / r["path"])
+            shares[(r["elevation_deg"], r["tilt_deg"])] = share
+    assert shares
+    io.write_json(root / "manifest.json", man)
+    real = datasets.Dataset.truth
+
+    def truth(self, texture, distance, name, tilt_deg=None, elevation_deg=None):
+        if name != "specular":
+            return real(self, texture, distance, name, tilt_deg=tilt_deg, elevation_deg=elevation_deg)
+        shape = real(self, texture, distance, "height").shape
+        return shares.get((elevation_deg, tilt_deg), np.zeros(shape, np.float32)) \
+            if (texture, distance) == ("T1", "A") else np.zeros(shape, np.float32)
+
+    monkeypatch.setattr(datasets.Dataset, "truth", truth)
+    rows = {}
+    for method in ("barsky_petrou", "robust"):
+        res = ev.run(datasets.load(root), ids=["truth.cps"], textures=["T1"],
+                     config={"cps": {"method": method, **({"noise": None} if method == "robust" else {})}})
+        rows[method] = _row(ev.collect_tables(res)["table_truth_cps_detail"].frame, texture="T1", distance="A")
+    n_sq = int(sq.sum())
+    for method, a in rows.items():
+        assert a["highlighted_fraction"] == pytest.approx(n_sq / 48 ** 2), method
+        assert set(pr.SHADOW_DETECTION_MEASURES) <= set(a.index)
+    rob = rows["robust"]
+    assert rob["highlight_recall"] == 1.0 and rob["highlight_recall_named"] == 1.0 and rob["highlight_precision"] == 1.0
+    assert rob["one_highlight_valid_fraction"] == 1.0
+    # no worse than the unpainted fixture's own CPS-vs-truth error (the truth is the normalised mean n̂)
+    assert rob["one_highlight_angular_error_deg"] < 0.05
+    assert rows["barsky_petrou"]["highlight_recall_named"] < 1.0
+    assert rows["barsky_petrou"]["one_highlight_angular_error_deg"] > rob["one_highlight_angular_error_deg"]
+    # the rows of the summary table
+    assert np.isnan(_row(ev.collect_tables(res)["table_truth_cps"].frame, distance="B",
+                         measure="highlight_recall")["overall_avg"])
+
+
+def test_highlight_detection_hand_worked():
+    K, H, W = 4, 2, 3
+    share = np.zeros((K, H, W))
+    share[0, 0, 0] = 0.3                     # one highlighted image (0)
+    share[1, 0, 1] = 0.5                     # one highlighted image (1)
+    share[2, 0, 2] = 0.05                    # under the threshold: not a highlight
+    share[3, 1, 0], share[0, 1, 0] = 0.2, 0.4  # two highlighted images
+    code = np.array([[40, 42, 22],           # right highlight; wrong image named; a false alarm (saturated)
+                     [50, 0, 0]])            # the two-highlight pixel flagged un-reconstructable
+    valid = code < 50
+    n_true = np.zeros((H, W, 3))
+    n_true[..., 2] = 1.0
+    normal = n_true.copy()
+    normal[0, 1] = [np.sin(np.radians(10.0)), 0.0, np.cos(np.radians(10.0))]   # 10° off, 0° at (0, 0)
+    got = pr.highlight_detection(code, valid, share, normal=normal, normal_true=n_true)
+    assert list(got) == list(pr.HIGHLIGHT_DETECTION_MEASURES)
+    want = {"highlighted_fraction": 3 / 6,
+            # highlighted pairs: (0,0,0) rejected by name, (1,0,1) used (image 2 rejected instead),
+            # (3,1,0) and (0,1,0) not used (pixel invalid)
+            "highlight_recall": 3 / 4, "highlight_recall_named": 1 / 4,
+            # rejected as a highlight: 40 (right), 42 (image 2 is not highlighted), 22 (not highlighted)
+            "highlight_precision": 1 / 3,
+            "one_highlight_valid_fraction": 1.0, "one_highlight_angular_error_deg": 5.0}
+    for k, v in want.items():
+        assert got[k] == pytest.approx(v), k
+    # without normals the angle is unknown; without specular truth everything is
+    assert np.isnan(pr.highlight_detection(code, valid, share)["one_highlight_angular_error_deg"])
+    assert all(np.isnan(v) for v in pr.highlight_detection(code, valid, None).values())
+    # a higher threshold drops the 0.2 pair: the pixel has one highlighted image, and it is invalid
+    hi = pr.highlight_detection(code, valid, share, threshold=0.25)
+    assert hi["highlight_recall"] == pytest.approx(2 / 3) and hi["one_highlight_valid_fraction"] == pytest.approx(2 / 3)
+    with pytest.raises(ValueError, match="share"):
+        pr.highlight_detection(code, valid, np.zeros((K, 3, 2)))
+    with pytest.raises(ValueError, match="threshold"):
+        pr.highlight_detection(code, valid, share, threshold=1.0)
+
+
 def test_truth_cps_finds_a_painted_shadow(tmp_path, exact_dataset):
     """A square made black in one photometric image and marked unlit in its lit map is found
     exactly: CPS rejects that image there (dark flag), so recall, precision and culprit are 1."""
@@ -596,3 +728,35 @@ def test_truth_cps_finds_a_painted_shadow(tmp_path, exact_dataset):
     for m in ("shadow_recall", "shadow_recall_strong", "shadow_precision", "culprit_accuracy"):
         assert a[m] == 1.0, m
     assert _row(d, texture="T1", distance="B")["shadowed_fraction"] == 0.0
+
+
+# ------------------------------------------------------ exact truth (rho_normal) vs older datasets
+def test_ideal_rows_use_rho_normal_and_are_exact(tmp_path):
+    from conftest import make_exact_dataset
+
+    ds = datasets.load(make_exact_dataset(tmp_path / "ds", groups={"T1": "isotropic"}, rho_normal=True))
+    assert ds.truth_error is not None and ds.truth_note() is None
+    assert ds.truth("T1", "B", "rho_normal").shape == (48, 48, 3, 3)
+    res = ev.run(ds, ["6.3.2", "truth.cps"], config={"figure_textures": []})
+    tables = ev.collect_tables(res)
+    s = tables["table_6_1_split"]
+    # the images are L·B exactly (no shadow): the ideal model with the true B is exact
+    assert _row(s.frame, approach="tB vs idealB")["overall_avg"] < 1e-8
+    assert "rho_normal" in s.caption and "lower bound" in s.caption and "not a lower bound" not in s.caption
+    c = tables["table_truth_cps"].frame
+    assert _row(c, distance="B", measure="angular_error_rho_deg")["overall_avg"] < 1e-3
+    assert _row(c, distance="B", measure="b_rel_error")["overall_avg"] < 1e-5
+    assert not any("rho_normal" in m for r in res.values() for m in r.skipped)
+
+
+def test_dataset_without_exact_truth_is_reported_and_still_evaluates(exact):
+    ds, results, tables = exact
+    assert ds.truth_error is None and "truth_error" in ds.truth_note()
+    s = tables["table_6_1_split"]
+    assert "not a lower bound" in s.caption
+    assert _row(s.frame, approach="tB vs idealB")["overall_avg"] > 1e-6   # foreshortening: the old model is not exact
+    c = tables["table_truth_cps"].frame
+    assert np.isnan(_row(c, distance="B", measure="angular_error_rho_deg")["overall_avg"])
+    msgs = []
+    ev.run(ds, ["6.3.2"], config={"figure_textures": []}, logger=msgs.append)
+    assert any("truth_error" in m for m in msgs) and any("no rho_normal" in m for m in msgs)

@@ -129,6 +129,18 @@ def test_combining_needs_no_image_and_no_photometric_stereo(exact_dataset, monke
         assert ev.EXPERIMENTS[eid].run(ctx).tables
 
 
+def test_once_per_run_notes_are_logged_once(exact_dataset):
+    """A note a serial evaluation logs once per run (rendered predictions switched off; the ideal model
+    of a dataset without rho_normal) is logged once, not once per texture job that meets it."""
+    ds = datasets.load(exact_dataset)
+    assert len(ds.textures) > 1
+    msgs: list[str] = []
+    ev.run(ds, ["6.3.2", "6.3.4", "A.4.1", "6.4.1"], config={"render_prediction": False, "figure_textures": []},
+           logger=msgs.append, executor=SerialExecutor())
+    assert msgs.count("rendered predictions disabled (config render_prediction.enabled = false)") == 1
+    assert sum("no rho_normal truth map" in m for m in msgs) == 1
+
+
 @pytest.fixture(scope="module")
 def cluster():
     distributed = pytest.importorskip("distributed")

@@ -231,9 +231,9 @@ def test_photometric_stereo_on_render_matches_truth(camera, variant):
     g = b.sum(axis=2)                                         # grey: sum over channels
     nrm = g / np.linalg.norm(g, axis=-1, keepdims=True)
     ang = np.degrees(np.arccos(np.clip((nrm * truth["normal"]).sum(-1), -1, 1)))
-    # Measured: orthographic max 0.08 deg (render MC noise); perspective max 0.4 deg, mean 0.08,
-    # dominated by the 4x4-ray quadrature of the truth (the mesh lines do not align with the
-    # pixel footprints at h != 0; 8x8 rays give 0.15 deg).
+    # Measured with the exact truth: max 0.08 deg (orthographic) and 0.14 deg (perspective), means
+    # 0.012 and 0.022: the render's Monte Carlo noise (with the earlier 4x4-ray truth the perspective
+    # case reached 0.4 deg, its quadrature error; tests/test_truth.py bounds b against rho_normal).
     assert ang[full].max() < 1.0 and ang[full].mean() < 0.15
     p, q = gradient_from_normal(nrm)
     # PS recovers the normal of the footprint-mean normal; the mean gradient differs at 2nd order
@@ -393,7 +393,8 @@ def test_truth_pattern_is_stratified_and_centred():
                 assert np.diff(v).min() > 1e-3
 
 
-def test_truth_is_deterministic_across_thread_counts(llvm):
+@pytest.mark.parametrize("method", ["raycast", "exact"])
+def test_truth_is_deterministic_across_thread_counts(method, llvm):
     import drjit as dr
 
     tile = waves(n=128, slope=0.6, speckle=0.5)
@@ -405,8 +406,8 @@ def test_truth_is_deterministic_across_thread_counts(llvm):
         outs = []
         for threads in (before, 1, 4):
             dr.set_thread_count(threads)
-            t = scene.truth(lights, samples=3, chunk=24 * 40 * 9 // 5)   # several chunks
-            outs.append(b"".join(t[k].tobytes() for k in sorted(t)))
+            t = scene.truth(lights, samples=3, chunk=24 * 40 * 9 // 5, method=method)   # several chunks
+            outs.append(b"".join(t[k].tobytes() for k in sorted(t) if isinstance(t[k], np.ndarray)))
     finally:
         dr.set_thread_count(before)
     assert outs[0] == outs[1] == outs[2]

@@ -11,6 +11,26 @@ photometric-stereo result of each texture and distance (:meth:`Context.cps`),
 computed once from the images whose role is ``photometric`` and reused by
 every experiment, prediction and recognition alike.
 
+Light colour, saturation and region masks (``pbrtex.datasets``)
+    Every image an experiment sees (:meth:`Context.image`) is divided by its
+    recorded light colour (:meth:`pbrtex.datasets.Dataset.light_colour`;
+    white when none is recorded, then the image is unchanged) and is NaN
+    outside the texture and distance's region mask, if the dataset has one.
+    For a Lambertian surface the division is exact
+    (``I_c = colour_c · (E/π) ρ_c max(0, n̂·L)``): the experiments, and the
+    colour cue of photometric stereo, see white light of the nominal
+    strength whatever the lights' colours, equal or different per light, and
+    relit predictions compare with white-balanced captures.  Photometric
+    stereo (:meth:`Context.cps`) solves only inside the region (outside:
+    code 70, invalid, so every measure built on its validity leaves those
+    pixels out, and the NaN images leave them out of the others) and flags
+    saturated pixel-images: for an image checked on import
+    (:meth:`~pbrtex.datasets.Dataset.saturation_mask`: the pixels at
+    full-scale codes, before any flat field, which moves the clip level
+    away from 1) the recorded mask, for any other image the threshold
+    ``config["cps"]["saturated"]`` on the values as stored, before the white
+    balance, since that is where a sensor clips.
+
 Requirements
     ``Experiment.requires`` is a set of tokens a texture must satisfy to take
     part: a distance label (``"A"``, ``"B"``, ``"C"``: the texture has
@@ -38,6 +58,9 @@ Configuration (:data:`DEFAULT_CONFIG`; ``run(config=...)`` overrides keys)
     ``figure_tilt_deg``: tilt of the contact sheet of predictions
     (``None``: the first reference tilt, else the first test tilt).
     ``elevation_deg``: only test images of this elevation (``None``: all).
+    ``render_prediction``: options of the rendered predictions ("renAB",
+    :data:`pbrtex.evaluation.rendered.RENDER_DEFAULTS`; ``true`` / ``false``
+    stand for ``{"enabled": ...}``).
     ``recognition``, ``appendix``: options of the recognition experiments
     (§6.4) and of appendix A, defaults
     :data:`pbrtex.evaluation.recognition.RECOGNITION_DEFAULTS` and
@@ -71,6 +94,7 @@ __all__ = [
     "Context",
     "EXPERIMENTS",
     "DEFAULT_CONFIG",
+    "make_config",
     "register",
     "run",
     "collect_tables",
@@ -146,7 +170,7 @@ DEFAULT_CONFIG: dict[str, Any] = {
     "figure_textures": None,
     "figure_tilt_deg": None,
     "elevation_deg": None,
-    # "recognition", "appendix": added at the end of this module from
+    # "render_prediction", "recognition", "appendix": added at the end of this module from
     # pbrtex.evaluation.recognition (which imports this module), so that
     # their defaults are defined there only.
 }
@@ -171,8 +195,9 @@ def _identity_progress(iterable: Iterable[Any], **_: Any) -> Iterable[Any]:
 def make_config(config: Mapping[str, Any] | None) -> dict[str, Any]:
     """:data:`DEFAULT_CONFIG` updated by ``config`` (unknown keys → EvaluationError).
 
-    ``recognition`` and ``appendix`` are merged key by key over their
-    defaults (and checked by
+    ``recognition``, ``appendix`` and ``render_prediction`` are merged key by
+    key over their defaults (the last checked by
+    :func:`pbrtex.evaluation.rendered.render_options`, the others by
     :func:`pbrtex.evaluation.recognition.recognition_config`); every other key
     is replaced whole.
     """
@@ -188,7 +213,9 @@ def make_config(config: Mapping[str, Any] | None) -> dict[str, Any]:
     for k in ("cps", "predict", "register"):
         if not isinstance(out[k], Mapping):
             raise EvaluationError(f"config[{k!r}]: expected a mapping of options, got {out[k]!r}")
-    for k, known in (("predict", _keyword_options(_predict.direct)),
+    cps_known = (_keyword_options(_cps.solve) - {"mask", "saturated_mask"}) | {
+        o for opts in _cps.OPTIONS.values() for o in opts}
+    for k, known in (("cps", cps_known), ("predict", _keyword_options(_predict.direct)),
                      ("register", _keyword_options(_register.find_shift) - {"valid_a", "valid_b"})):
         unknown = sorted(set(out[k]) - known)
         if unknown:
@@ -226,6 +253,7 @@ def make_config(config: Mapping[str, Any] | None) -> dict[str, Any]:
     recognition_config(out)
     for k, defaults in (("recognition", RECOGNITION_DEFAULTS), ("appendix", APPENDIX_DEFAULTS)):
         out[k] = {**copy.deepcopy(defaults), **(out[k] or {})}
+    out["render_prediction"] = render_options(out)
     return out
 
 
@@ -271,10 +299,12 @@ def _fresh(error: BaseException) -> BaseException:
         return type(error)(str(error)) if isinstance(error, (ValueError, RuntimeError)) else error
 
 
-#: Memo kinds a texture job keeps to itself: inputs and intermediates only its own stages use.
-LOCAL_KINDS = frozenset({"image", "truth", "naive"})
+#: Memo kinds a texture job keeps to itself: inputs and intermediates only its own stages use
+#: (``ren_lru`` holds loaded Mitsuba scenes, ``recovered`` the integrated heights; ``note_once``
+#: is merged through the messages, see :class:`TextureOutput`).
+LOCAL_KINDS = frozenset({"image", "truth", "naive", "region", "ren_lru", "recovered", "note_once"})
 #: Memo kinds only figures ask for again: a texture job returns them for figure textures only.
-FIGURE_KINDS = frozenset({"cps", "surface", "ima_cps"})
+FIGURE_KINDS = frozenset({"cps", "surface", "ima_cps", "ren_cps"})
 
 
 @dataclass
@@ -299,6 +329,8 @@ class Context:
     cache_images : bool
         Keep every image read (float32, as stored): texture jobs set it, so that a
         texture's images are read once whatever the experiments.
+    once : dict of int -> str
+        The messages logged by :meth:`note_once`: index in ``messages`` -> key.
     """
 
     dataset: Dataset
@@ -309,6 +341,7 @@ class Context:
     logger: Callable[[str], None] | None = None
     experiments: tuple[str, ...] = ()
     cache_images: bool = False
+    once: dict[int, str] = field(default_factory=dict, repr=False)
     _cache: dict[Any, Any] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
@@ -386,12 +419,37 @@ class Context:
         return out
 
     def image(self, texture: str, distance: str, elevation_deg: float, tilt_deg: float) -> np.ndarray:
-        """Linear RGB image ``(H, W, 3)`` float64 (a new array on every call)."""
+        """Linear RGB image ``(H, W, 3)`` float64, divided by its light colour, NaN outside the region mask
+        (a new array on every call).
+
+        See the module docstring; without a recorded colour or region mask
+        this is the image as stored.
+        """
+        return self._balanced(texture, distance, self._recorded(texture, distance, elevation_deg, tilt_deg),
+                              self.light_colour(texture, distance, elevation_deg, tilt_deg))
+
+    def _recorded(self, texture: str, distance: str, elevation_deg: float, tilt_deg: float) -> np.ndarray:
+        """The image as stored, float64 (a new array on every call); with ``cache_images`` the stored
+        float32 image is read once and kept (the light colour and region mask apply on the way out)."""
         if not self.cache_images:
             return np.asarray(self.dataset.image(texture, distance, tilt_deg, elevation_deg), np.float64)
         stored = self.memo(("image", texture, distance, elevation_key_deg(elevation_deg), tilt_key_deg(tilt_deg)),
                            lambda: self.dataset.image(texture, distance, tilt_deg, elevation_deg))
         return np.array(stored, np.float64)
+
+    def _balanced(self, texture: str, distance: str, image: np.ndarray, colour: np.ndarray) -> np.ndarray:
+        if np.any(colour != 1.0):
+            image = image / colour
+        region = self.region(texture, distance)
+        return image if region is None else np.where(region[..., None], image, np.nan)
+
+    def light_colour(self, texture: str, distance: str, elevation_deg: float, tilt_deg: float) -> np.ndarray:
+        """``(3,)`` colour and relative strength of an image's light (white if not recorded)."""
+        return self.dataset.light_colour(texture, distance, tilt_deg, elevation_deg)
+
+    def region(self, texture: str, distance: str) -> np.ndarray | None:
+        """The region mask ``(H, W)`` of a texture and distance (True inside), None for the whole view (cached)."""
+        return self.memo(("region", texture, distance), lambda: self.dataset.region_mask(texture, distance))
 
     def light(self, texture: str, distance: str, elevation_deg: float, tilt_deg: float) -> np.ndarray:
         """Unit light vector of an image."""
@@ -405,16 +463,34 @@ class Context:
     def cps(self, texture: str, distance: str) -> _cps.CPSResult:
         """Photometric stereo of a texture at a distance, computed once per run.
 
-        From the images of role ``photometric`` and their recorded lights,
-        with the options ``config["cps"]``.
+        From the images of role ``photometric`` (:meth:`image`: divided by
+        their light colours), their recorded lights, the region mask
+        (``mask``), the recorded saturation masks (``saturated_mask``), with
+        the options ``config["cps"]``; see the module docstring.
         """
         def compute() -> _cps.CPSResult:
             ph = self.images(texture, distance, "photometric")
             if len(ph) < 3:
                 raise DatasetError(f"{texture}/{distance}: {len(ph)} photometric image(s), need >= 3")
-            imgs = np.stack([self.image(texture, distance, e, t) for e, t in ph])
+            raw = np.stack([self._recorded(texture, distance, e, t) for e, t in ph])
+            colours = np.stack([self.light_colour(texture, distance, e, t) for e, t in ph])
+            imgs = np.stack([self._balanced(texture, distance, im, c) for im, c in zip(raw, colours)])
             lights = self.photometric_lights(texture, distance)
-            return _cps.solve(imgs, lights, **self.config["cps"])
+            opts = dict(self.config["cps"])
+            method = _cps.resolve_method(opts.pop("method", "auto"), len(ph))
+            sat = None
+            if method == "barsky_petrou":
+                # per image: the mask recorded on import (full-scale codes), else the threshold on the
+                # recorded values (not on the white-balanced ones: the sensor clips what it records)
+                level = opts.get("saturated", _cps.DEFAULT_SATURATED)
+                if isinstance(level, bool) or not isinstance(level, (int, float)) or np.isnan(level):
+                    raise EvaluationError(f"config['cps']['saturated']: expected a number, got {level!r}")
+                masks = [self.dataset.saturation_mask(texture, distance, t, e) for e, t in ph]
+                sat = np.stack([_cps.saturation_flags(r[None], level)[0] if m is None else m
+                                for r, m in zip(raw, masks)])
+                opts["saturated"] = np.inf
+            return _cps.solve(imgs, lights, method=method, mask=self.region(texture, distance),
+                              saturated_mask=sat, **opts)
 
         return self.memo(("cps", texture, distance), compute)
 
@@ -424,6 +500,19 @@ class Context:
         names = {r.get("name") for r in recs if r.get("kind") == "truth"
                  and r.get("texture") == texture and r.get("distance") == distance}
         return all(n in names for n in _TRUTH_MAPS)
+
+    def has_truth_map(self, texture: str, distance: str, name: str) -> bool:
+        """Whether the dataset records truth map ``name`` (e.g. ``rho_normal``) at a distance."""
+        return self.dataset.has_truth_map(texture, distance, name)
+
+    def note_once(self, key: str, msg: str) -> None:
+        """:meth:`log` a message the first time ``key`` is seen in this run (texture jobs' notes
+        included: the client replays a job's note only if it has not logged that key yet)."""
+        seen = self._cache.setdefault(("note_once",), set())
+        if key not in seen:
+            seen.add(key)
+            self.once[len(self.messages)] = key
+            self.log(msg)
 
     def truth(self, texture: str, distance: str, name: str) -> np.ndarray:
         """A ground-truth map as float64 (cached)."""
@@ -514,12 +603,14 @@ class TextureJob:
 
 @dataclass
 class TextureOutput:
-    """What a texture job returns: memo entries for the client, its log messages, its time."""
+    """What a texture job returns: memo entries for the client, its log messages, its time, and
+    which of the messages are once-per-run notes (:meth:`Context.note_once`: index -> key)."""
 
     texture: str
     entries: dict[Any, Any]
     messages: list[str]
     seconds: float
+    once: dict[int, str] = field(default_factory=dict)
 
 
 def texture_job(job: TextureJob) -> TextureOutput:
@@ -545,7 +636,7 @@ def texture_job(job: TextureJob) -> TextureOutput:
             except (ValueError, PbrtexIOError):
                 pass  # memoised where it arose; run() reports it as the serial computation would
         entries = ctx.export(figures=job.figures, exclude=job.shared)
-    return TextureOutput(job.texture, entries, list(ctx.messages), time.perf_counter() - t0)
+    return TextureOutput(job.texture, entries, list(ctx.messages), time.perf_counter() - t0, dict(ctx.once))
 
 
 def _one_blas_thread() -> Any:
@@ -601,8 +692,11 @@ def _texture_stages(ctx: Context, executor: Any) -> None:
         pass
     for i in range(len(pairs)):
         ctx._cache.update(outs[i].entries)
-        for m in outs[i].messages:
-            ctx.log(m)
+        for j, m in enumerate(outs[i].messages):
+            if j in outs[i].once:
+                ctx.note_once(outs[i].once[j], m)
+            else:
+                ctx.log(m)
 
 
 class _LazyJobs:
@@ -668,6 +762,9 @@ def run(dataset: Dataset, ids: Iterable[str] | None = None, config: Mapping[str,
             raise EvaluationError("textures: empty selection")
     ctx = Context(dataset=dataset, config=cfg, progress=progress or _identity_progress,
                   textures=sel, logger=logger, experiments=tuple(order))
+    note = dataset.truth_note()
+    if note is not None and any(EXPERIMENTS[e].requires & {"truth"} or e.startswith("6.3") for e in order):
+        ctx.log(note)
     with _one_blas_thread():
         return _run(ctx, order, executor, on_result)
 
@@ -714,6 +811,8 @@ def collect_tables(results: Mapping[str, Result]) -> dict[str, Table]:
 # Experiments register themselves on import.
 from . import prediction  # noqa: E402,F401
 from .recognition import APPENDIX_DEFAULTS, RECOGNITION_DEFAULTS, recognition_config  # noqa: E402
+from .rendered import RENDER_DEFAULTS, render_options  # noqa: E402
 
+DEFAULT_CONFIG["render_prediction"] = RENDER_DEFAULTS
 DEFAULT_CONFIG["recognition"] = RECOGNITION_DEFAULTS
 DEFAULT_CONFIG["appendix"] = APPENDIX_DEFAULTS

@@ -46,6 +46,7 @@ from .. import io, metrics, predict, register as _register, relight
 from ..conventions import aasr, elevation_key_deg, finite_pixels, light_vector, normal_from_gradient, tilt_key_deg
 from . import Context, Experiment, Figure, Result, register
 from . import figures as _fig
+from . import rendered as _ren
 from .tables import Table, group_summary
 
 __all__ = [
@@ -59,6 +60,9 @@ __all__ = [
     "cps_truth_records",
     "shadow_detection",
     "SHADOW_DETECTION_MEASURES",
+    "highlight_detection",
+    "HIGHLIGHT_DETECTION_MEASURES",
+    "HIGHLIGHT_SHARE",
     "IMAGE_COLUMNS",
     "SHAPE_COLUMNS",
 ]
@@ -209,15 +213,41 @@ def _full_view_rows(ctx: Context, texture: str, d: str, shared: "_Shared") -> It
 
 
 def _ideal(ctx: Context, texture: str, d: str, light: np.ndarray) -> np.ndarray:
-    """The ideal local model at ``d``: true albedo (× E/π) and true normal, relit (no cast shadows).
+    """The ideal local model at ``d``, relit (no cast shadows).
 
-    The truth is the footprint-mean albedo ρ̄ and the *normalised* footprint-mean normal n̄, so this is
-    ``ρ̄ (E/π) max(0, n̄·L)`` whereas an unshadowed pixel is ``(E/π) L·mean(ρ n̂)``: the two differ by the
-    foreshortening ``|mean n̂| < 1`` and by albedo–slope correlation inside the pixel.  It is the image of
-    an exact per-pixel (albedo, normal) description, not a lower bound of the error.
+    With a ``rho_normal`` truth map (exact truth): ``I_c = max(0, L·B_c)``, ``B_c`` the footprint mean of
+    ``ρ_c n̂`` in image units — exactly what an unshadowed pixel records, so ``tX vs idealX`` is the lower
+    bound of any shadow-free local per-pixel model.  Without it (datasets rendered before the exact truth)
+    the old model: footprint-mean albedo ρ̄ (× E/π) and normalised mean normal n̄, ``ρ̄ (E/π) max(0, n̄·L)``,
+    which differs from an unshadowed pixel by the foreshortening ``|mean n̂| < 1`` and albedo–slope
+    correlation inside the pixel (not a lower bound); a message says so once per run.
     """
+    if ctx.has_truth_map(texture, d, "rho_normal"):
+        return relight.render_b(ctx.truth(texture, d, "rho_normal"), light)
+    ctx.note_once("ideal-fallback", f"{texture}/{d}: no rho_normal truth map (dataset rendered before the exact "
+                  "truth): the ideal rows use the footprint-mean albedo and normalised mean normal, which is not "
+                  "a lower bound of the local model's error")
     return relight.render_maps(ctx.truth(texture, d, "normal"),
                                ctx.truth(texture, d, "albedo") * ctx.white_radiance, light)
+
+
+def _ideal_caption(ctx: Context, textures: Iterable[str], d: str) -> str:
+    """What the ideal rows at ``d`` are, for the textures evaluated (see :func:`_ideal`)."""
+    with_b = [t for t in textures if ctx.has_truth(t, d) and ctx.has_truth_map(t, d, "rho_normal")]
+    old = [t for t in textures if ctx.has_truth(t, d) and not ctx.has_truth_map(t, d, "rho_normal")]
+    exact = (f"ideal{d} = max(0, L·B_c) with B_c the true footprint mean of ρ_c n̂ at {d} (truth map rho_normal): "
+             "exactly what an unshadowed pixel records, the exact shadow-free local model; t"
+             f"{d} vs ideal{d} is what it misses — cast and in-pixel attached shadows, inter-reflections and noise "
+             "— the lower bound of a local per-pixel model with the true b (a b fitted to the shadowed "
+             "photometric images, as CPS's, can score lower on shadowed pixels, where it absorbs part of the "
+             "shadowing).")
+    approx = (f"ideal{d} renders the true footprint-mean albedo and normalised mean normal at {d} (datasets "
+              "without rho_normal): what an exact per-pixel (albedo, normal) description misses, including the "
+              "pixel aggregation (|mean n̂| < 1, albedo-slope correlation), so it is not a lower bound and CPS, "
+              "which fits the pixel's own b = mean(ρn̂), can beat it.")
+    if with_b and old:
+        return f"{exact} For {', '.join(old)}: {approx}"
+    return approx if old else exact
 
 
 def _lit(ctx: Context, texture: str, d: str, elevation_deg: float, tilt_deg: float) -> np.ndarray | None:
@@ -234,7 +264,10 @@ def prediction_errors(ctx: Context, texture: str, near: str, far: str) -> list[d
     registered region (cached).
 
     Comparisons: ``t{F} vs ima{N}{F}``, ``t{F} vs sur{N}{F}``, ``t{F} vs {F}{F}``
-    (same region), ``{F}{F} vs ima{N}{F}``, ``{F}{F} vs sur{N}{F}`` and, with
+    (same region), ``{F}{F} vs ima{N}{F}``, ``{F}{F} vs sur{N}{F}``; where the
+    rendered prediction runs (:mod:`pbrtex.evaluation.rendered`)
+    ``t{F} vs ren{N}{F}`` and ``{F}{F} vs ren{N}{F}`` (the rendered image is NaN
+    outside its support, so these rows cover the pixels it predicts); and, with
     ground truth at ``far``, ``t{F} vs ideal{F}``, ``ideal{F} vs {F}{F}`` and (with lit-fraction maps)
     ``t{F} vs ideal{F}×lit`` — the ideal model times the true lit fraction (cast shadows put back).
     """
@@ -252,7 +285,8 @@ def _prediction_rows(ctx: Context, texture: str, near: str, far: str,
     base = {"texture": texture, "group": ctx.group(texture), "region": f"{near} view", "near": near, "far": far}
     F, N = far, near
     surf = surface_prediction(ctx, texture, near, far)
-    for e, t in ctx.images(texture, far, "test"):
+    ren = _rendered_tests(ctx, texture, near, far) if _ren.log_unavailable(ctx, [texture]) else None
+    for i, (e, t) in enumerate(ctx.images(texture, far, "test")):
         L = ctx.light(texture, far, e, t)
         tf = reg.crop(shared.test(e, t))
         ff = reg.crop(shared.relit(res_f, e, t))
@@ -260,6 +294,9 @@ def _prediction_rows(ctx: Context, texture: str, near: str, far: str,
         sur = _luv(ctx, _via_surface(surf, L, popts))
         pairs = [(f"t{F} vs ima{N}{F}", tf, ima), (f"t{F} vs sur{N}{F}", tf, sur), (f"t{F} vs {F}{F}", tf, ff),
                  (f"{F}{F} vs ima{N}{F}", ff, ima), (f"{F}{F} vs sur{N}{F}", ff, sur)]
+        if ren is not None:
+            pairs += [(f"t{F} vs ren{N}{F}", tf, ren[i]), (f"{F}{F} vs ren{N}{F}", ff, ren[i])]
+            ren[i] = None
         if truth:
             ideal_full, ideal_lit = shared.ideal(e, t)
             ideal = reg.crop(ideal_full)
@@ -268,6 +305,18 @@ def _prediction_rows(ctx: Context, texture: str, near: str, far: str,
                 pairs.append((f"t{F} vs ideal{F}×lit", tf, reg.crop(ideal_lit)))
         yield [{**base, "comparison": name, "elevation_deg": e, "tilt_deg": t, **_err_row(a, b)}
                for name, a, b in pairs]
+
+
+def _rendered_tests(ctx: Context, texture: str, near: str, far: str) -> list[np.ndarray | None]:
+    """L*u*v* of the rendered predictions from ``near`` at every far test light, in test order, and
+    the rendered CPS (:func:`pbrtex.evaluation.rendered.rendered_cps`, the shape experiments' images):
+    all rendered in one pass, while the pair's scene is loaded (:func:`_image_errors` runs the pairs
+    of one far distance in lockstep, which would otherwise take turns loading their scenes)."""
+    out: list[np.ndarray | None] = [
+        _luv(ctx, _ren.rendered_image(ctx, texture, near, far, ctx.light(texture, far, e, t)))
+        for e, t in ctx.images(texture, far, "test")]
+    _ren.rendered_cps(ctx, texture, near, far)
+    return out
 
 
 class _Shared:
@@ -392,8 +441,8 @@ def _predicted_cps(ctx: Context, texture: str, near: str, far: str) -> _cps.CPSR
 
 
 def _shape_of(ctx: Context, texture: str, near: str, far: str, method: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    if method == "ima":
-        r = _predicted_cps(ctx, texture, near, far)
+    if method in ("ima", "ren"):
+        r = _predicted_cps(ctx, texture, near, far) if method == "ima" else _ren.rendered_cps(ctx, texture, near, far)
         return r.p, r.q, r.valid
     s = surface_prediction(ctx, texture, near, far)
     return s.p, s.q, s.valid
@@ -401,8 +450,9 @@ def _shape_of(ctx: Context, texture: str, near: str, far: str, method: str) -> t
 
 def shape_records(ctx: Context, texture: str, near: str, far: str, method: str, name: str) -> dict[str, Any]:
     """Shape errors of one prediction (``method`` ``"ima"``: CPS of the direct
-    predictions; ``"sur"``: the surface prediction) against the far CPS on the
-    registered region, over the pixels valid in both (cached)."""
+    predictions; ``"ren"``: CPS of the rendered predictions; ``"sur"``: the
+    surface prediction) against the far CPS on the registered region, over the
+    pixels valid in both (cached)."""
     return ctx.memo(("shape", texture, near, far, method, name),
                     lambda: _shape_record(ctx, texture, near, far, method, name))
 
@@ -439,7 +489,8 @@ def shadow_detection(code: np.ndarray, valid: np.ndarray, lit: np.ndarray | None
     code : ndarray of int, shape (H, W)
         :attr:`pbrtex.cps.CPSResult.code`: 0 = all images used; anything else
         = an image was rejected (reasons 1–4, rejected image ``code % 10``) or
-        the pixel was flagged un-reconstructable (50, 60) or masked (70).
+        the pixel was flagged un-reconstructable (50, 60, and 80, 90 of the
+        ``robust`` method) or masked (70).
     valid : ndarray of bool, shape (H, W)
         :attr:`pbrtex.cps.CPSResult.valid`.
     lit : ndarray, shape (K, H, W), or None
@@ -500,6 +551,105 @@ def shadow_detection(code: np.ndarray, valid: np.ndarray, lit: np.ndarray | None
     return {m: out[m] for m in SHADOW_DETECTION_MEASURES}
 
 
+#: Measures of :func:`highlight_detection`, in table order.
+HIGHLIGHT_DETECTION_MEASURES = ("highlighted_fraction", "highlight_recall", "highlight_recall_named",
+                                "highlight_precision", "one_highlight_valid_fraction",
+                                "one_highlight_angular_error_deg")
+
+#: A (pixel, image) pair is *highlighted* where the specular share of its radiance exceeds this: the
+#: highlight moves the image by more than a tenth of its value (for the symmetric rig at 55° an excess of
+#: 10 % in one image moves the 4-light normal by up to about 2 tan 55° · 0.1 / 4 rad ≈ 4°).
+HIGHLIGHT_SHARE = 0.1
+
+
+def highlight_detection(code: np.ndarray, valid: np.ndarray, share: np.ndarray | None, *,
+                        threshold: float = HIGHLIGHT_SHARE, normal: np.ndarray | None = None,
+                        normal_true: np.ndarray | None = None) -> dict[str, float]:
+    """How well the CPS rejection codes find the truly highlighted (pixel, image) pairs.
+
+    Parameters
+    ----------
+    code, valid : ndarray, shape (H, W)
+        :attr:`pbrtex.cps.CPSResult.code` and ``valid``.
+    share : ndarray, shape (K, H, W), or None
+        True specular share of each pixel's radiance in [0, 1] for each
+        photometric light, in the order of the CPS images (0 for a Lambertian
+        render).  None: no specular truth; every measure but none is NaN.
+    threshold : float
+        A pair is *highlighted* where ``share > threshold`` (default
+        :data:`HIGHLIGHT_SHARE`).
+    normal, normal_true : ndarray, shape (H, W, 3), optional
+        CPS and true normals, for ``one_highlight_angular_error_deg`` (NaN
+        without them).
+
+    Returns
+    -------
+    dict of str -> float
+        ``highlighted_fraction``: pixels with at least one highlighted image;
+        ``highlight_recall``: of the highlighted pairs, the fraction whose
+        image is not used (rejected at that pixel for any reason 1–4, or the
+        pixel not reconstructed); ``highlight_recall_named``: the fraction
+        rejected by name as a highlight (saturated or residual-highlight, codes
+        2k and 4k); ``highlight_precision``: of the pixels rejected as a
+        highlight (2k, 4k), the fraction whose rejected image is highlighted;
+        ``one_highlight_valid_fraction``: of the pixels with exactly one
+        highlighted image, the fraction reconstructed;
+        ``one_highlight_angular_error_deg``: their mean angle between CPS and
+        true normal (valid ones).  A ratio over no pixel is NaN.
+    """
+    code = np.asarray(code)
+    valid = np.asarray(valid, bool)
+    if code.ndim != 2 or valid.shape != code.shape:
+        raise ValueError(f"code, valid: expected two (H, W) arrays of one shape, got {code.shape} and {valid.shape}")
+    if not (np.isfinite(threshold) and 0 <= threshold < 1):
+        raise ValueError(f"threshold: expected a specular share in [0, 1), got {threshold}")
+    nan = float("nan")
+    if share is None:
+        return {m: nan for m in HIGHLIGHT_DETECTION_MEASURES}
+    share = np.asarray(share, np.float64)
+    if share.ndim != 3 or share.shape[1:] != code.shape:
+        raise ValueError(f"share: expected shape (K, {code.shape[0]}, {code.shape[1]}), got {share.shape}")
+    K = share.shape[0]
+    high = share > threshold                         # (K, H, W)
+    n_high = high.sum(axis=0)
+    k_rej, reason = _cps.decode_code(code.astype(np.int64))
+    images = np.arange(K)[:, None, None]
+    rejected_k = k_rej[None] == images               # (K, H, W): image k rejected by name
+    not_used = rejected_k | ~valid[None]
+    as_high = np.isin(reason, [_cps.Reason.SATURATED, _cps.Reason.RESIDUAL_HIGHLIGHT])
+
+    def ratio(num: int, den: int) -> float:
+        return float(num / den) if den else nan
+
+    n_pairs = int(high.sum())
+    hit = np.take_along_axis(high, np.clip(k_rej, 0, K - 1)[None].astype(np.intp), axis=0)[0] & (k_rej >= 0)
+    one = n_high == 1
+    ang = nan
+    if normal is not None and normal_true is not None:
+        use = one & valid
+        ang = metrics.mean_angular_error_deg(normal, normal_true, use) if use.any() else nan
+    out = {"highlighted_fraction": float((n_high >= 1).mean()),
+           "highlight_recall": ratio(int((not_used & high).sum()), n_pairs),
+           "highlight_recall_named": ratio(int((rejected_k & as_high[None] & high).sum()), n_pairs),
+           "highlight_precision": ratio(int((as_high & hit).sum()), int(as_high.sum())),
+           "one_highlight_valid_fraction": ratio(int((one & valid).sum()), int(one.sum())),
+           "one_highlight_angular_error_deg": ang}
+    return {m: out[m] for m in HIGHLIGHT_DETECTION_MEASURES}
+
+
+def _photometric_specular(ctx: Context, texture: str, d: str) -> np.ndarray | None:
+    """``(K, H, W)`` true specular shares at the photometric lights (``truth/specular_*`` maps), in CPS image
+    order; None if the dataset has none (a Lambertian render, or a reader that does not know the maps)."""
+    maps = []
+    for e, t in ctx.images(texture, d, "photometric"):
+        try:
+            maps.append(np.asarray(ctx.dataset.truth(texture, d, "specular", tilt_deg=t, elevation_deg=e),
+                                   np.float64))
+        except ValueError:
+            return None
+    return np.stack(maps) if maps else None
+
+
 def _photometric_lit(ctx: Context, texture: str, d: str) -> np.ndarray | None:
     """``(K, H, W)`` true lit fractions at the photometric lights, in CPS image order (None if any is missing)."""
     maps = [_lit(ctx, texture, d, e, t) for e, t in ctx.images(texture, d, "photometric")]
@@ -509,8 +659,10 @@ def _photometric_lit(ctx: Context, texture: str, d: str) -> np.ndarray | None:
 
 
 def cps_truth_records(ctx: Context, texture: str, d: str) -> dict[str, Any]:
-    """CPS at ``d`` against the ground truth at ``d`` (normals, gradient, albedo) and
-    its shadow detection against the true lit fractions (:func:`shadow_detection`; cached)."""
+    """CPS at ``d`` against the ground truth at ``d`` (normals, gradient, albedo), its
+    shadow detection against the true lit fractions (:func:`shadow_detection`) and its
+    highlight detection against the true specular shares (:func:`highlight_detection`,
+    NaN where the dataset has no ``truth/specular_*`` maps; cached)."""
     return ctx.memo(("cps_truth", texture, d), lambda: _cps_truth_record(ctx, texture, d))
 
 
@@ -527,21 +679,38 @@ def _cps_truth_record(ctx: Context, texture: str, d: str) -> dict[str, Any]:
     with np.errstate(divide="ignore", invalid="ignore"):
         rel = np.abs(res.albedo / ctx.white_radiance - a_true) / a_true
     rm = m[..., None] & np.isfinite(rel)
+    ang_b = b_rel = np.nan
+    if ctx.has_truth_map(texture, d, "rho_normal"):
+        # what CPS estimates: the grey direction of B = mean(ρ n̂) and the projections B_c · n̂
+        B = ctx.truth(texture, d, "rho_normal")
+        g = B.sum(axis=2)
+        n_b = g / np.linalg.norm(g, axis=-1, keepdims=True)
+        ang_b = metrics.mean_angular_error_deg(res.normal, n_b, v)
+        a_b = np.einsum("hwcx,hwx->hwc", B, n_b)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rb = np.abs(res.albedo - a_b) / a_b
+        bm = v[..., None] & np.isfinite(rb)
+        b_rel = float(np.mean(rb[bm])) if bm.any() else np.nan
     return {"texture": texture, "group": ctx.group(texture), "distance": d,
             "angular_error_deg": ang,
             "p_mse": float(np.mean(pe[m] ** 2)) if m.any() else np.nan,
             "q_mse": float(np.mean(qe[m] ** 2)) if m.any() else np.nan,
             "albedo_rel_error": float(np.mean(rel[rm])) if rm.any() else np.nan,
+            "angular_error_rho_deg": ang_b, "b_rel_error": b_rel,
             "valid_fraction": float(v.mean()),
-            **shadow_detection(res.code, res.valid, _photometric_lit(ctx, texture, d))}
+            **shadow_detection(res.code, res.valid, _photometric_lit(ctx, texture, d)),
+            **highlight_detection(res.code, res.valid, _photometric_specular(ctx, texture, d),
+                                  normal=res.normal, normal_true=n_true)}
 
 
 # ---------------------------------------------------------------- table builders
 
 #: (approach, region) of each thesis-table row: the same-distance row over the full far view, each
 #: prediction over the registered region of the far view that its near view covers.
-TABLE_6_1_ROWS = [("tB vs BB", "full"), ("tB vs imaAB", "A view"), ("tB vs surAB", "A view")]
-TABLE_6_4_ROWS = [("tC vs CC", "full"), ("tC vs AC", "A view"), ("tC vs BC", "B view")]
+TABLE_6_1_ROWS = [("tB vs BB", "full"), ("tB vs imaAB", "A view"), ("tB vs surAB", "A view"),
+                  ("tB vs renAB", "A view")]
+TABLE_6_4_ROWS = [("tC vs CC", "full"), ("tC vs AC", "A view"), ("tC vs BC", "B view"), ("tC vs renAC", "A view"),
+                  ("tC vs renBC", "B view")]
 
 _IMAGE_CAPTION = ("Mean squared colour difference ΔE*uv (CIE 1976 L*u*v*, white = radiance {w:g}) per image, "
                   "then mean and population std over textures × test tilts, by texture group.")
@@ -667,19 +836,17 @@ def _run_6_3_2(ctx: Context) -> Result:
     region = [r for v in vals for r in v[1]]
     w = ctx.white_radiance
     cap = (_IMAGE_CAPTION.format(w=w) + " tB vs BB over the full B view; predictions imaAB (direct) and surAB "
-           "(via the surface) from A's CPS over the registered part of the B view seen from A (thesis 6.3.1–6.3.2).")
-    split_order = [("tB vs imaAB", "A view"), ("tB vs surAB", "A view"), ("tB vs BB", "A view"),
-                   ("BB vs imaAB", "A view"), ("BB vs surAB", "A view"),
+           "(via the surface) from A's CPS over the registered part of the B view seen from A (thesis 6.3.1–6.3.2)"
+           + _ren_caption(ctx))
+    split_order = [("tB vs imaAB", "A view"), ("tB vs surAB", "A view"), ("tB vs renAB", "A view"),
+                   ("tB vs BB", "A view"), ("BB vs imaAB", "A view"), ("BB vs surAB", "A view"),
+                   ("BB vs renAB", "A view"),
                    ("tB vs idealB", "A view"), ("tB vs idealB×lit", "A view"), ("idealB vs BB", "A view")]
     split_cap = (_IMAGE_CAPTION.format(w=w) + " All rows over the same registered region (the A view). "
                  "Total error tB vs imaAB/surAB; photometric-stereo part tB vs BB; distance-change part "
                  "BB vs imaAB/surAB (prediction against what CPS at B itself gives). With ground truth: "
-                 "idealB renders the true footprint-mean albedo and normalised mean normal at B with the local "
-                 "model (no cast shadows); tB vs idealB is what an exact per-pixel (albedo, normal) description "
-                 "misses — cast shadows, inter-reflections, noise, and the pixel aggregation (|mean n̂| < 1, "
-                 "albedo-slope correlation), so CPS, which fits the pixel's own b = mean(ρn̂), can beat it; "
-                 "tB vs idealB×lit multiplies idealB by the true lit fraction (cast shadows put back); "
-                 "idealB vs BB compares the CPS rendering with the ideal one. "
+                 + _ideal_caption(ctx, ts, "B") + " tB vs idealB×lit multiplies idealB by the true lit fraction "
+                 "(cast shadows put back); idealB vs BB compares the CPS rendering with the ideal one. "
                  "Mean squares of ΔE are not additive: the parts bound, not sum to, the total.")
     tables = [
         _image_table("table_6_1", full + region, TABLE_6_1_ROWS, cap),
@@ -708,6 +875,15 @@ def _run_6_3_2(ctx: Context) -> Result:
         res.figures.append(Figure("fig_6_13", _fig.contact_sheet(
             sheet, f"Predicted images imaAB ({tilt_label}); flagged pixels white", white_radiance=w)))
     return res
+
+
+def _ren_caption(ctx: Context) -> str:
+    """End of an image-table caption: what the ren rows are (or why they are missing)."""
+    why = _ren.unavailable(ctx, ctx.textures)
+    if why is not None:
+        return f". No ren rows: {why}."
+    return (f". {_ren.describe(ctx)}; over the far pixels it predicts (NaN where the near view gives no support, "
+            "pbrtex.predict.rendered_predictor).")
 
 
 def _has_image(ctx: Context, t: str, d: str, e: float, tilt: float) -> bool:
@@ -761,16 +937,31 @@ def _shape_experiment(ctx: Context, exp: Experiment, desc: str, specs: list[tupl
     return res
 
 
-#: The predictions of the shape experiments: ``(near, far, method, label)``.
+#: The predictions of the shape experiments: ``(near, far, method, label)``, and the pairs of
+#: their rendered predictions (:func:`_ren_specs`).
 _SHAPE_SPECS = {"6.3.3": [("A", "B", "ima", "imaAB"), ("A", "B", "sur", "surAB")],
                 "6.3.5": [("A", "C", "sur", "AC"), ("B", "C", "sur", "BC")]}
+_REN_PAIRS = {"6.3.3": [("A", "B")], "6.3.5": [("A", "C"), ("B", "C")]}
+
+
+def _shape_specs(ctx: Context, eid: str) -> list[tuple[str, str, str, str]]:
+    """The shape experiment's predictions, with the rendered ones where they run."""
+    return _SHAPE_SPECS[eid] + _ren_specs(ctx, _REN_PAIRS[eid])
 
 
 def _run_6_3_3(ctx: Context) -> Result:
     ref = (" Reference: CPS at B. imaAB: CPS applied to the direct predictions at B's photometric lights; "
-           "surAB: the surface prediction (footprint means of A's p, q).")
-    return _shape_experiment(ctx, EXP_6_3_3, "6.3.3 shape prediction A->B", _SHAPE_SPECS["6.3.3"],
+           "surAB: the surface prediction (footprint means of A's p, q); renAB: CPS applied to the rendered "
+           "predictions at B's photometric lights.")
+    return _shape_experiment(ctx, EXP_6_3_3, "6.3.3 shape prediction A->B", _shape_specs(ctx, "6.3.3"),
                              ("table_6_2", "table_6_3"), ref, "fig_6_8")
+
+
+def _ren_specs(ctx: Context, pairs: list[tuple[str, str]]) -> list[tuple[str, str, str, str]]:
+    """Shape-table entries of the rendered predictions, if they run (else none, with a message)."""
+    if not _ren.log_unavailable(ctx, ctx.textures):
+        return []
+    return [(n, f, "ren", f"ren{n}{f}") for n, f in pairs]
 
 
 def _pdf_figures(ctx: Context, textures: list[str], near: str, far: str, methods: list[tuple[str, str]],
@@ -819,16 +1010,17 @@ def _run_6_3_4(ctx: Context) -> Result:
     region = [{**r, "comparison": ren.get(r["comparison"], r["comparison"])} for r in region]
     w = ctx.white_radiance
     cap = (_IMAGE_CAPTION.format(w=w) + " tC vs CC over the full C view; AC, BC: direct predictions from A's and "
-           "B's CPS, each over the registered part of the C view it covers (thesis 6.3.4).")
+           "B's CPS, each over the registered part of the C view it covers (thesis 6.3.4)" + _ren_caption(ctx))
     split_order = []
     for n in ("A", "B"):
-        split_order += [(f"tC vs {n}C", f"{n} view"), (f"tC vs sur{n}C", f"{n} view"), ("tC vs CC", f"{n} view"),
-                        (f"CC vs {n}C", f"{n} view"), (f"CC vs sur{n}C", f"{n} view"),
+        split_order += [(f"tC vs {n}C", f"{n} view"), (f"tC vs sur{n}C", f"{n} view"), (f"tC vs ren{n}C", f"{n} view"),
+                        ("tC vs CC", f"{n} view"), (f"CC vs {n}C", f"{n} view"), (f"CC vs sur{n}C", f"{n} view"),
+                        (f"CC vs ren{n}C", f"{n} view"),
                         ("tC vs idealC", f"{n} view"), ("tC vs idealC×lit", f"{n} view"), ("idealC vs CC", f"{n} view")]
     split_cap = (_IMAGE_CAPTION.format(w=w) + " Each row over the region its prediction covers (A view or B view). "
                  "Photometric-stereo part tC vs CC, distance-change part CC vs AC / BC; with ground truth the local "
                  "model (tC vs idealC, with cast shadows put back: tC vs idealC×lit) and the CPS rendering against the ideal one "
-                 "(idealC vs CC); see table_6_1_split for what the ideal model is. Not additive.")
+                 "(idealC vs CC). " + _ideal_caption(ctx, ts, "C") + " Not additive.")
     res = Result(skipped=skipped, tables=[
         _image_table("table_6_4", full + region, TABLE_6_4_ROWS, cap),
         _detail_table("table_6_4_detail", full + region, "Per test image and comparison: " + cap),
@@ -845,13 +1037,14 @@ def _run_6_3_4(ctx: Context) -> Result:
 
 
 def _run_6_3_5(ctx: Context) -> Result:
-    ref = " Reference: CPS at C. AC, BC: surface predictions from A's and B's CPS (thesis 6.3.5)."
-    return _shape_experiment(ctx, EXP_6_3_5, "6.3.5 shape prediction A,B->C", _SHAPE_SPECS["6.3.5"],
+    ref = (" Reference: CPS at C. AC, BC: surface predictions from A's and B's CPS (thesis 6.3.5); renAC, renBC: CPS "
+           "applied to the rendered predictions at C's photometric lights.")
+    return _shape_experiment(ctx, EXP_6_3_5, "6.3.5 shape prediction A,B->C", _shape_specs(ctx, "6.3.5"),
                              ("table_6_5", "table_6_6"), ref, "fig_pdf_C")
 
 
-_TRUTH_CPS_MEASURES = ("angular_error_deg", "p_mse", "q_mse", "albedo_rel_error", "valid_fraction",
-                       *SHADOW_DETECTION_MEASURES)
+_TRUTH_CPS_MEASURES = ("angular_error_deg", "p_mse", "q_mse", "albedo_rel_error", "angular_error_rho_deg",
+                       "b_rel_error", "valid_fraction", *SHADOW_DETECTION_MEASURES, *HIGHLIGHT_DETECTION_MEASURES)
 
 
 def _truth_cps_texture(ctx: Context, t: str, skipped: list[str]) -> list[dict[str, Any]]:
@@ -881,13 +1074,21 @@ def _run_truth_cps(ctx: Context) -> Result:
            "(degrees), mean squared error of p and q, mean relative albedo error (CPS albedo / (E/π) vs the true "
            "footprint-mean albedo), fraction of pixels CPS reconstructed. Over CPS-valid pixels of the full view; "
            "mean and population std over textures. The true normal is the normalised footprint mean of n̂, so "
-           "even exact data differ slightly where albedo varies inside a pixel. Shadow detection (over the full "
+           "even exact data differ slightly where albedo varies inside a pixel; what CPS recovers on an "
+           "unshadowed pixel is B_c = mean(ρ_c n̂) (truth map rho_normal): angular_error_rho_deg is the angle to "
+           "the direction of Σ_c B_c and b_rel_error the mean relative error of the albedo against B_c·n̂ "
+           "(NaN for datasets rendered before the exact truth, which lack rho_normal). Shadow detection (over the full "
            "view, from the true lit-fraction maps at the photometric lights; NaN without them): shadowed = lit "
            "fraction < 1 for at least one light (multi: for two or more), rejected = CPS code != 0 (an image "
            "rejected or the pixel flagged), invalid = not reconstructed; recall = rejected among shadowed "
            "(strong: among pixels at most half lit for some light), precision = shadowed among rejected, "
            "culprit accuracy = among shadowed pixels solved without one image, the rejected image is a "
-           "least-lit one.")
+           "least-lit one. Highlight detection (from the true specular-share maps; NaN without them): a "
+           f"(pixel, image) pair is highlighted where the specular share of its radiance exceeds {HIGHLIGHT_SHARE}; "
+           "recall = highlighted pairs whose image CPS did not use (rejected, or the pixel not reconstructed), "
+           "named: rejected as a highlight (saturated or residual highlight); precision = of the pixels "
+           "rejected as a highlight, the rejected image is highlighted; pixels with exactly one highlighted "
+           "image: fraction reconstructed and mean angular error (degrees).")
     return Result(tables=[Table("table_truth_cps", frame, caption=cap, key=("distance", "measure")),
                           Table("table_truth_cps_detail", long, caption="Per texture and distance: " + cap,
                                 key=("texture", "distance"))], skipped=skipped)
@@ -916,13 +1117,17 @@ def _surface_truth_record(ctx: Context, t: str, name: str, far: str, reg: Regist
 
 
 def _surface_truth_records(ctx: Context, t: str, n: str, f: str) -> list[dict[str, Any]]:
-    """The three records of :func:`_run_truth_surface` of one pair (cached)."""
+    """The records of :func:`_run_truth_surface` of one pair (cached): sur, ima, ren (where the
+    rendered predictions run) and the far CPS."""
     def compute() -> list[dict[str, Any]]:
         reg = registration(ctx, t, n, f)
         s = surface_prediction(ctx, t, n, f)
         recs = [_surface_truth_record(ctx, t, f"sur{n}{f} vs true {f}", f, reg, s.p, s.q, s.valid)]
         r = _predicted_cps(ctx, t, n, f)
         recs.append(_surface_truth_record(ctx, t, f"ima{n}{f} vs true {f}", f, reg, r.p, r.q, r.valid))
+        if _ren.log_unavailable(ctx, [t]):
+            r = _ren.rendered_cps(ctx, t, n, f)
+            recs.append(_surface_truth_record(ctx, t, f"ren{n}{f} vs true {f}", f, reg, r.p, r.q, r.valid))
         fr = ctx.cps(t, f)
         recs.append(_surface_truth_record(ctx, t, f"CPS {f} vs true {f} ({n} view)", f, reg,
                                           reg.crop(fr.p), reg.crop(fr.q), reg.crop(fr.valid)))
@@ -961,7 +1166,8 @@ def _run_truth_surface(ctx: Context) -> Result:
     order = [(c, m) for ms in (_TRUTH_SURFACE_MEASURES, _TRUTH_SURFACE_OUTSIDE) for c in comps for m in ms]
     frame = group_summary(melted, "value", ["comparison", "measure"], order=order)
     cap = ("Predicted far surface against the true far gradient (footprint means of p, q) on the registered region: "
-           "surXY = surface prediction from X's CPS, imaXY = CPS of the direct predictions, 'CPS Y' = photometric "
+           "surXY = surface prediction from X's CPS, imaXY = CPS of the direct predictions, renXY = CPS of the "
+           "rendered predictions, 'CPS Y' = photometric "
            "stereo at Y itself on the same region (what the thesis used as reference). p/q: mean squared "
            "per-pixel error; angle between normal_from_gradient(p, q) and the true normal (degrees); PDF MSE; "
            "|AASR difference|; pdf_outside_p/q (…_truth): the fraction of the pixels whose p (q) of the "
@@ -976,7 +1182,7 @@ def _run_truth_surface(ctx: Context) -> Result:
 
 def _prepare_shapes(eid: str) -> Callable[[Context, str], None]:
     def prepare(ctx: Context, texture: str) -> None:
-        for n, f, m, label in _SHAPE_SPECS[eid]:
+        for n, f, m, label in _shape_specs(ctx, eid):
             shape_records(ctx, texture, n, f, m, label)
     return prepare
 
@@ -993,18 +1199,18 @@ EXP_6_3_1 = register(Experiment("6.3.1", "Accuracy of photometric stereo (tB vs 
                                 "Table 6.1 row 1, Fig. 6.6", stages=(("cps", _prepare_image_errors),)))
 EXP_6_3_2 = register(Experiment("6.3.2", "Accuracy of image prediction when the distance changes (imaAB, surAB vs tB)",
                                 frozenset({"A", "B"}), _run_6_3_2, "Table 6.1, Fig. 6.7, 6.13, error split",
-                                stages=(("cps", _prepare_image_errors),)))
+                                stages=(("cps", _prepare_image_errors),), shared=_ren.decide))
 EXP_6_3_3 = register(Experiment("6.3.3", "Accuracy of surface shape prediction (imaAB, surAB vs B)",
                                 frozenset({"A", "B"}), _run_6_3_3, "Tables 6.2, 6.3, Fig. 6.8",
-                                stages=(("cps", _prepare_shapes("6.3.3")),)))
+                                stages=(("cps", _prepare_shapes("6.3.3")),), shared=_ren.decide))
 EXP_6_3_4 = register(Experiment("6.3.4", "Accuracy of image prediction from different distances (AC, BC vs tC)",
                                 frozenset({"A", "B", "C"}), _run_6_3_4, "Table 6.4",
-                                stages=(("cps", _prepare_image_errors),)))
+                                stages=(("cps", _prepare_image_errors),), shared=_ren.decide))
 EXP_6_3_5 = register(Experiment("6.3.5", "Accuracy of surface shape prediction from different distances (AC, BC)",
                                 frozenset({"A", "B", "C"}), _run_6_3_5, "Tables 6.5, 6.6",
-                                stages=(("cps", _prepare_shapes("6.3.5")),)))
+                                stages=(("cps", _prepare_shapes("6.3.5")),), shared=_ren.decide))
 EXP_TRUTH_CPS = register(Experiment("truth.cps", "Photometric stereo against ground truth", frozenset({"truth"}),
                                     _run_truth_cps, "table_truth_cps", stages=(("cps", _prepare_truth_cps),)))
 EXP_TRUTH_SURFACE = register(Experiment("truth.surface", "Predicted far surface against ground truth",
                                         frozenset({"A", "B", "truth"}), _run_truth_surface, "table_truth_surface",
-                                        stages=(("cps", _prepare_truth_surface),)))
+                                        stages=(("cps", _prepare_truth_surface),), shared=_ren.decide))

@@ -5,15 +5,18 @@ tables (the format is specified in ``docs/IMPORT.md``)::
 
     SRC/index.csv        one row per image: texture, group, distance,
                          elevation_deg, tilt_deg, path [, roles]
-    SRC/lights.csv       optional: measured light vectors
+    SRC/lights.csv       optional: measured light vectors, calibrated intensities (r, g, b)
     SRC/flatfield.csv    optional: flat-field (white reference) image per light
+    SRC/masks.csv        optional: region mask image per texture and distance
     SRC/distances.csv    optional: camera distance (and pixel footprint) per label
 
 :func:`import_database` validates all of it first (headers of every image
 included; PNG and EXR images are decoded for that), then decodes each image
 to linear float32 RGB (sRGB or a stated gamma, integer codes scaled by the
-declared bit depth), divides by the normalised flat field of its light, and
-writes the DESIGN §3 layout with a ``pbrtex-dataset/1`` manifest into a
+declared bit depth), records the pixels at full-scale codes, divides by the
+normalised flat field (or calibrated intensities) of its light, records the
+light's resulting colour (or divides by it, ``white_balance``), and writes
+the DESIGN §3 layout with a ``pbrtex-dataset/1`` manifest into a
 temporary folder next to the destination, which is renamed into place only
 when everything succeeded.  Ground-truth maps are simply absent.
 
@@ -37,48 +40,18 @@ transfer functions, flat fields), :mod:`~pbrtex.importer.images` (image files),
 
 from __future__ import annotations
 
+from . import export, images, mapping, plan, tables, values, write
 from .export import export_database
-from .images import ImageInfo, probe_image, read_image, write_png
+from .images import IMAGE_EXTENSIONS, ImageInfo, probe_image, read_image, write_png
 from .mapping import load_mapping, make_index
-from .plan import ImportOptions, ImportPlan, PlannedImage, load_rows, plan_import
+from .plan import ImportOptions, ImportPlan, PlannedImage, PlannedMask, load_rows, plan_import
 from .tables import (  # noqa: F401 (_write_csv: tests write side tables with it)
     DEFAULT_DISTANCES, DEFAULT_PHOTOMETRIC_TILTS_DEG, DEFAULT_REFERENCE_TILTS_DEG, INDEX_COLUMNS, ROLES,
     DatabaseError, IndexRow, _write_csv, parse_distances, parse_index_rows, parse_tilts, read_index, write_index)
-from .values import apply_flatfield, decode_values, encode_values, flatfield_gain, parse_gamma
+from .values import (apply_flatfield, decode_values, encode_values, flatfield_gain, light_normalisers, parse_gamma,
+                     saturated_codes)
 from .write import check_destination, import_database, write_plan
 
-__all__ = [
-    "DatabaseError",
-    "INDEX_COLUMNS",
-    "DEFAULT_DISTANCES",
-    "DEFAULT_PHOTOMETRIC_TILTS_DEG",
-    "DEFAULT_REFERENCE_TILTS_DEG",
-    "ROLES",
-    "ImportOptions",
-    "IndexRow",
-    "ImageInfo",
-    "ImportPlan",
-    "parse_gamma",
-    "parse_distances",
-    "parse_tilts",
-    "decode_values",
-    "encode_values",
-    "flatfield_gain",
-    "apply_flatfield",
-    "probe_image",
-    "read_image",
-    "write_png",
-    "read_index",
-    "parse_index_rows",
-    "write_index",
-    "load_mapping",
-    "make_index",
-    "plan_import",
-    "check_destination",
-    "load_rows",
-    "import_database",
-    "write_plan",
-    "export_database",
-]
-
-
+#: Every public name of the topics, importable from here.
+__all__ = [*tables.__all__, *values.__all__, *images.__all__, *mapping.__all__, *plan.__all__, *write.__all__,
+           *export.__all__]

@@ -35,6 +35,12 @@ ddof = 1.  Table A.2 (``table_A_2``): texture classification in percent;
 tilt error mean and sample std over all test patches (misclassified ones
 included, tilt from the model of the predicted texture).
 
+With rendered predictions available (:mod:`pbrtex.evaluation.rendered`)
+both experiments are repeated with a *rendered* model — the model patch
+images rendered from the recovered surface at the patch distance, at the
+same model tilts — in ``table_A_1_render`` and ``table_A_2_render`` (and
+their ``_detail`` tables): whether cast shadows in the model help the tilt.
+
 Options: ``config["appendix"]``, keys of
 :data:`~pbrtex.evaluation.recognition.config.APPENDIX_DEFAULTS`; grey levels,
 grey conversion and encoding are those of ``config["recognition"]``.
@@ -139,60 +145,98 @@ def _test_tilts(ctx: Context, t: str, d: str, e: float) -> list[float]:
     return [x for el, x in ctx.images(t, d, "test") if round(el, 6) == round(e, 6)]
 
 
-def _texture_features(ctx: Context, cfg: RecognitionConfig, plan: _Plan, t: str
-                      ) -> tuple[int, tuple[NDArray[np.float64], NDArray[np.float64]], list[dict[str, Any]],
-                                 list[NDArray[np.float64]]]:
-    """``(patch size, (model tilts, model features), test rows, test features)`` of one texture (cached)."""
+def _patches(ctx: Context, cfg: RecognitionConfig, t: str, d: str) -> tuple[int, list[tuple[int, int]]]:
+    """Patch size and the patches' top-left corners ``(row, col)``, row-major, of ``t`` at ``d``."""
     app = cfg.appendix
+    pr, pc = app["patches"]
+    shape = _shape(ctx, t, d)
+    size_p = min(shape[0] // pr, shape[1] // pc)
+    if size_p <= int(app["d"]):
+        raise ValueError(f"appendix A: images of {t}/{d} ({shape[0]}x{shape[1]} px) give "
+                         f"{size_p}-px patches, too small for co-occurrence distance {app['d']}")
+    return size_p, subimage_grid(shape, size_p, (pr, pc))
 
+
+def _patch_features(cfg: RecognitionConfig, white: float, size_p: int, image: Any, valid: Any,
+                    cells: Sequence[tuple[int, int]], where: str) -> list[NDArray[np.float64]]:
+    """The 8 directional contrasts of each patch of ``cells`` in an image."""
+    app = cfg.appendix
+    lev, ok = _levels(image, cfg, white, valid, where)
+    out = []
+    for r, c in cells:
+        try:
+            out.append(features.directional_contrast(lev[r:r + size_p, c:c + size_p],
+                                                     ok[r:r + size_p, c:c + size_p], cfg.levels, d=int(app["d"])))
+        except ValueError as exc:
+            raise ValueError(f"{where}, patch at (row {r}, col {c}) of {size_p} px: {exc}") from None
+    return out
+
+
+def _model_source(plan: _Plan, t: str, rendered: bool) -> tuple:
+    """The image source of ``t``'s model patch: rendered, captured or relit (module doc)."""
+    d = plan.distance
+    return ("rendered", t, d, d) if rendered else ("captured", t, d) if plan.mode == "captured" else ("relit", t, d)
+
+
+def _model_features(ctx: Context, cfg: RecognitionConfig, plan: _Plan, t: str, rendered: bool = False
+                    ) -> tuple[int, tuple[NDArray[np.float64], NDArray[np.float64]]]:
+    """``(patch size, (model tilts, model features))`` of one texture (cached)."""
     def compute() -> tuple:
-        d, e, white = plan.distance, plan.elevation_deg, plan.white
-        mk = {tilt_key_deg(x) for x in plan.model_tilts_deg}
-        pr, pc = app["patches"]
-        shape = _shape(ctx, t, d)
-        size_p = min(shape[0] // pr, shape[1] // pc)
-        if size_p <= int(app["d"]):
-            raise ValueError(f"appendix A: images of {t}/{d} ({shape[0]}x{shape[1]} px) give "
-                             f"{size_p}-px patches, too small for co-occurrence distance {app['d']}")
-        cells = subimage_grid(shape, size_p, (pr, pc))
-        mp = int(app["model_patch"])
-        src = ("captured", t, d) if plan.mode == "captured" else ("relit", t, d)
-
-        def patch_feats(image: Any, valid: Any, cells_: Sequence[tuple[int, int]], where: str) -> list:
-            lev, ok = _levels(image, cfg, white, valid, where)
-            out = []
-            for r, c in cells_:
-                try:
-                    out.append(features.directional_contrast(lev[r:r + size_p, c:c + size_p],
-                                                             ok[r:r + size_p, c:c + size_p], cfg.levels,
-                                                             d=int(app["d"])))
-                except ValueError as exc:
-                    raise ValueError(f"{where}, patch at (row {r}, col {c}) of {size_p} px: {exc}") from None
-            return out
-
+        size_p, cells = _patches(ctx, cfg, t, plan.distance)
+        src = _model_source(plan, t, rendered)
         mt, mf = [], []
         for tilt in plan.model_tilts_deg:
-            img, valid, where = _load(ctx, src, e, tilt)
+            img, valid, where = _load(ctx, src, plan.elevation_deg, tilt)
             mt.append(float(tilt))
-            mf += patch_feats(img, valid, [cells[mp]], where)
+            mf += _patch_features(cfg, plan.white, size_p, img, valid, [cells[int(cfg.appendix["model_patch"])]],
+                                  where)
+        return size_p, (np.asarray(mt), np.stack(mf))
+
+    return ctx.memo(("rec_appendix_model", t, repr(cfg), plan, bool(rendered)), compute)
+
+
+def _test_features(ctx: Context, cfg: RecognitionConfig, plan: _Plan, t: str
+                   ) -> tuple[list[dict[str, Any]], list[NDArray[np.float64]]]:
+    """``(test rows, test features)`` of one texture: the patches other than the model's at the
+    test tilts that are not model tilts (cached)."""
+    def compute() -> tuple:
+        d, e = plan.distance, plan.elevation_deg
+        size_p, cells = _patches(ctx, cfg, t, d)
+        mk = {tilt_key_deg(x) for x in plan.model_tilts_deg}
         tests = [x for x in _test_tilts(ctx, t, d, e) if tilt_key_deg(x) not in mk]
         if not tests:
             raise ValueError(f"appendix A: {t}/{d} has no test tilt apart from the model tilts {sorted(mk)}")
-        others = [k for k in range(len(cells)) if k != mp]
+        others = [k for k in range(len(cells)) if k != int(cfg.appendix["model_patch"])]
         rows, F = [], []
         for tilt in tests:
             img, valid, where = _load(ctx, ("captured", t, d), e, tilt)
-            F += patch_feats(img, valid, [cells[k] for k in others], where)
+            F += _patch_features(cfg, plan.white, size_p, img, valid, [cells[k] for k in others], where)
             rows += [{"texture": t, "group": ctx.group(t),
                       "appendix_group": "anisotropic" if t in plan.anisotropic else "isotropic",
                       "tilt_deg": float(tilt), "patch": k} for k in others]
-        return size_p, (np.asarray(mt), np.stack(mf)), rows, F
+        return rows, F
 
-    return ctx.memo(("rec_appendix_texture", t, repr(cfg), plan), compute)
+    return ctx.memo(("rec_appendix_tests", t, repr(cfg), plan), compute)
 
 
-def appendix_run(ctx: Context, textures: Sequence[str]) -> AppendixRun:
-    """Models and test features of appendix A (cached; see the module doc)."""
+def _texture_features(ctx: Context, cfg: RecognitionConfig, plan: _Plan, t: str, rendered: bool = False
+                      ) -> tuple[int, tuple[NDArray[np.float64], NDArray[np.float64]], list[dict[str, Any]],
+                                 list[NDArray[np.float64]]]:
+    """``(patch size, (model tilts, model features), test rows, test features)`` of one texture:
+    the model first, so that a texture fails with the error a single pass would meet first."""
+    size_p, model = _model_features(ctx, cfg, plan, t, rendered)
+    rows, F = _test_features(ctx, cfg, plan, t)
+    return size_p, model, rows, F
+
+
+def appendix_run(ctx: Context, textures: Sequence[str], rendered: bool = False) -> AppendixRun:
+    """Models and test features of appendix A (cached; see the module doc).
+
+    ``rendered``: the model patch images are rendered from the recovered
+    surface at the patch distance (``("rendered", t, d, d)``,
+    :mod:`pbrtex.evaluation.rendered`) at the tilts the model would have
+    otherwise (captured, or virtual and shifted); the tests are the same.
+    """
     cfg = recognition_config(ctx.config)
     app = cfg.appendix
 
@@ -203,7 +247,7 @@ def appendix_run(ctx: Context, textures: Sequence[str]) -> AppendixRun:
         pr, pc = app["patches"]
         size_p = None
         for t in ctx.progress(list(textures), desc="appendix A features", total=len(textures)):
-            size_p, models[t], rows_t, F_t = _texture_features(ctx, cfg, plan, t)
+            size_p, models[t], rows_t, F_t = _texture_features(ctx, cfg, plan, t, rendered)
             rows += rows_t
             F += F_t
         notes.insert(0, f"distance {plan.distance}, elevation {plan.elevation_deg:g} deg; {pr}x{pc} disjoint patches "
@@ -211,19 +255,50 @@ def appendix_run(ctx: Context, textures: Sequence[str]) -> AppendixRun:
                         f"{plan.mode} at tilts {[f'{x:g}' for x in plan.model_tilts_deg]} deg; 8 upper-triangle "
                         f"contrasts at d = {app['d']}, {cfg.levels} levels of {cfg.grey} grey / {plan.white:g}, "
                         f"{cfg.encoding} encoding; anisotropic: {list(plan.anisotropic) or 'none'}")
-        return AppendixRun(models=models, tests=pd.DataFrame(rows), test_features=np.stack(F), mode=plan.mode,
-                           distance=plan.distance, patch_size=int(size_p or 0), notes=notes)
+        if rendered:
+            from .. import rendered as _ren
 
-    return ctx.memo(("rec_appendix", tuple(textures), repr(cfg)), compute)
+            d = plan.distance
+            notes.append(f"model rendered: {d}'s recovered surface rendered with the camera at {d} on the model "
+                         f"patch at the model tilts ({_ren.describe(ctx)}); references from the direct prediction "
+                         "where the render has no support (reference_fill)")
+        return AppendixRun(models=models, tests=pd.DataFrame(rows), test_features=np.stack(F),
+                           mode="rendered" if rendered else plan.mode, distance=plan.distance,
+                           patch_size=int(size_p or 0), notes=notes)
+
+    return ctx.memo(("rec_appendix", tuple(textures), repr(cfg), bool(rendered)), compute)
 
 
-def _prepare(requires: frozenset[str]) -> Callable[[Context, str], None]:
-    """Texture stage of A.4.1 / A.4.2: the texture's model and test features."""
+def _prepare(requires: frozenset[str], job: str) -> Callable[[Context, str], None]:
+    """Texture stage of A.4.1 / A.4.2: the texture's model and test features.  ``job``
+    ``"images"``: the test features and a captured model; ``"cps"``: a relit (virtual) model
+    and, where the rendered predictions run, the rendered model (both need photometric stereo)."""
     def prepare(ctx: Context, texture: str) -> None:
+        from .. import rendered as _ren
+
         cfg = recognition_config(ctx.config)
         ts = ctx.textures_for(requires)
-        _texture_features(ctx, cfg, _plan(ctx, cfg, ts), texture)
+        plan = _plan(ctx, cfg, ts)
+        if job == "images":
+            if plan.mode == "captured":
+                _model_features(ctx, cfg, plan, texture)
+            _test_features(ctx, cfg, plan, texture)
+            return
+        if plan.mode != "captured":
+            _model_features(ctx, cfg, plan, texture)
+        if _ren.log_unavailable(ctx, list(ts)):
+            _model_features(ctx, cfg, plan, texture, rendered=True)
     return prepare
+
+
+def _decide(ctx: Context) -> None:
+    from .. import rendered as _ren
+
+    _ren.decide(ctx)
+
+
+def _stages(requires: frozenset[str]) -> tuple[tuple[str, Callable[[Context, str], None]], ...]:
+    return (("images", _prepare(requires, "images")), ("cps", _prepare(requires, "cps")))
 
 
 def _a41(ctx: Context, ar: AppendixRun, app: Mapping[str, Any]) -> pd.DataFrame:
@@ -242,28 +317,44 @@ def _appendix_textures(ctx: Context, exp: Experiment) -> list[str]:
     return ctx.textures_for(exp.requires)
 
 
+def _with_rendered(ctx: Context, ts: Sequence[str]) -> list[tuple[str, AppendixRun]]:
+    """``[("", run), ("_render", rendered-model run)]``, the second where the rendered predictions run."""
+    from .. import rendered as _ren
+
+    out = [("", appendix_run(ctx, ts))]
+    if _ren.log_unavailable(ctx, list(ts)):
+        out.append(("_render", appendix_run(ctx, ts, rendered=True)))
+    return out
+
+
 def _run_a_4_1(ctx: Context) -> Result:
     cfg = recognition_config(ctx.config)
     ts = _appendix_textures(ctx, EXP_A_4_1)
-    ar = appendix_run(ctx, ts)
-    per_test = _a41(ctx, ar, cfg.appendix)
-    per_tex = (per_test.groupby("texture", sort=False)
-               .agg(group=("group", "first"), appendix_group=("appendix_group", "first"), n_test=("abs_error_deg", "size"),
-                    mean_abs_error_deg=("abs_error_deg", "mean"),
-                    rms_error_deg=("abs_error_deg", lambda x: float(np.sqrt(np.mean(np.square(x))))),
-                    max_abs_error_deg=("abs_error_deg", "max"))
-               .reset_index())
-    cap = ("Illuminant tilt prediction of appendix A (thesis Table A.1): absolute tilt error in degrees, per texture "
-           "the mean (and RMS) over its test patches against its own model, then mean and sample std (ddof = 1) "
-           "over the textures of each group.")
-    tables = [Table("table_A_1", tilt_error_table(per_tex), caption=cap, notes=list(ar.notes), key=("measure",)),
-              Table("table_A_1_detail", per_tex, caption="Per texture: " + cap, notes=list(ar.notes), key=("texture",)),
-              Table("table_A_1_tests_detail", per_test, caption="Per test patch: true and predicted tilt (degrees).",
-                    key=("texture", "tilt_deg", "patch"))]
-    figs = []
-    sel = ctx.figure_textures(ts)
-    if sel:
-        figs = [Figure("fig_A_5", _error_figure(per_test, sel)), Figure("fig_A_2", _behaviour_figure(ar, sel))]
+    tables, figs = [], []
+    for suffix, ar in _with_rendered(ctx, ts):
+        per_test = _a41(ctx, ar, cfg.appendix)
+        per_tex = (per_test.groupby("texture", sort=False)
+                   .agg(group=("group", "first"), appendix_group=("appendix_group", "first"),
+                        n_test=("abs_error_deg", "size"), mean_abs_error_deg=("abs_error_deg", "mean"),
+                        rms_error_deg=("abs_error_deg", lambda x: float(np.sqrt(np.mean(np.square(x))))),
+                        max_abs_error_deg=("abs_error_deg", "max"))
+                   .reset_index())
+        cap = ("Illuminant tilt prediction of appendix A (thesis Table A.1): absolute tilt error in degrees, per "
+               "texture the mean (and RMS) over its test patches against its own model, then mean and sample std "
+               "(ddof = 1) over the textures of each group.")
+        if suffix:
+            cap += " Model rendered from the recovered surface (cast shadows) instead of " + \
+                ("captured." if "model captured" in " ".join(appendix_run(ctx, ts).notes) else "relit.")
+        tables += [Table(f"table_A_1{suffix}", tilt_error_table(per_tex), caption=cap, notes=list(ar.notes),
+                         key=("measure",)),
+                   Table(f"table_A_1{suffix}_detail", per_tex, caption="Per texture: " + cap, notes=list(ar.notes),
+                         key=("texture",)),
+                   Table(f"table_A_1{suffix}_tests_detail", per_test,
+                         caption="Per test patch: true and predicted tilt (degrees).",
+                         key=("texture", "tilt_deg", "patch"))]
+        sel = ctx.figure_textures(ts)
+        if sel and not suffix:
+            figs = [Figure("fig_A_5", _error_figure(per_test, sel)), Figure("fig_A_2", _behaviour_figure(ar, sel))]
     return Result(tables=tables, figures=figs)
 
 
@@ -271,44 +362,47 @@ def _run_a_4_2(ctx: Context) -> Result:
     cfg = recognition_config(ctx.config)
     app = cfg.appendix
     ts = _appendix_textures(ctx, EXP_A_4_2)
-    ar = appendix_run(ctx, ts)
-    sets: dict[str, pd.DataFrame] = {}
-    panels = {}
-    notes = list(ar.notes)
-    iso = [t for t in ts if t not in _anisotropic(ctx, cfg, ts)]
-    for name, members in (("isotropic", iso), ("all", list(ts))):
-        if not members:
-            notes.append(f"set {name}: no texture, row left out")
-            continue
-        rX = np.concatenate([ar.models[t][1] for t in members])
-        ry = np.concatenate([[t] * len(ar.models[t][0]) for t in members])
-        rt = np.radians(np.concatenate([ar.models[t][0] for t in members]))
-        rows = ar.tests["texture"].isin(members).to_numpy()
-        s = ar.tests.loc[rows].reset_index(drop=True).copy()
-        lab, tilt, _ = classify.classify_texture_and_tilt(rX, ry, rt, ar.test_features[rows],
-                                                          flat_tol=float(app["flat_tol"]), clip=bool(app["clip"]))
-        s["predicted_texture"] = lab
-        s["texture_correct"] = s["predicted_texture"].to_numpy() == s["texture"].to_numpy()
-        s["predicted_tilt_deg"] = np.degrees(tilt) % 360.0
-        s["abs_error_deg"] = np.degrees(tilt_difference(tilt, np.radians(s["tilt_deg"].to_numpy())))
-        s.insert(0, "set", name)
-        sets[name] = s
-        panels[f"{name} textures"] = (confusion(s["texture"], s["predicted_texture"], members), members)
-    cap = ("Texture classification rate (%) and absolute tilt error (degrees; mean and sample std over all test "
-           "patches, misclassified ones included) when each test patch is classified against the models of every "
-           "texture of the set (thesis Table A.2; the thesis calls the tilt error 'MSE').")
-    tables = [Table("table_A_2", appendix_classification_table(sets), caption=cap, notes=notes, key=("set",)),
-              Table("table_A_2_detail", pd.concat(list(sets.values()), ignore_index=True),
-                    caption="Per test patch: " + cap, notes=notes, key=("set", "texture", "tilt_deg", "patch"))]
-    figs = []
-    if panels and ctx.figure_textures(ts):
-        figs = [Figure("fig_A_2_confusion", confusion_figure("Texture confusion, appendix A", panels))]
+    tables, figs = [], []
+    for suffix, ar in _with_rendered(ctx, ts):
+        sets: dict[str, pd.DataFrame] = {}
+        panels = {}
+        notes = list(ar.notes)
+        iso = [t for t in ts if t not in _anisotropic(ctx, cfg, ts)]
+        for name, members in (("isotropic", iso), ("all", list(ts))):
+            if not members:
+                notes.append(f"set {name}: no texture, row left out")
+                continue
+            rX = np.concatenate([ar.models[t][1] for t in members])
+            ry = np.concatenate([[t] * len(ar.models[t][0]) for t in members])
+            rt = np.radians(np.concatenate([ar.models[t][0] for t in members]))
+            rows = ar.tests["texture"].isin(members).to_numpy()
+            s = ar.tests.loc[rows].reset_index(drop=True).copy()
+            lab, tilt, _ = classify.classify_texture_and_tilt(rX, ry, rt, ar.test_features[rows],
+                                                              flat_tol=float(app["flat_tol"]), clip=bool(app["clip"]))
+            s["predicted_texture"] = lab
+            s["texture_correct"] = s["predicted_texture"].to_numpy() == s["texture"].to_numpy()
+            s["predicted_tilt_deg"] = np.degrees(tilt) % 360.0
+            s["abs_error_deg"] = np.degrees(tilt_difference(tilt, np.radians(s["tilt_deg"].to_numpy())))
+            s.insert(0, "set", name)
+            sets[name] = s
+            panels[f"{name} textures"] = (confusion(s["texture"], s["predicted_texture"], members), members)
+        cap = ("Texture classification rate (%) and absolute tilt error (degrees; mean and sample std over all test "
+               "patches, misclassified ones included) when each test patch is classified against the models of "
+               "every texture of the set (thesis Table A.2; the thesis calls the tilt error 'MSE').")
+        if suffix:
+            cap += " Models rendered from the recovered surface (cast shadows)."
+        tables += [Table(f"table_A_2{suffix}", appendix_classification_table(sets), caption=cap, notes=notes,
+                         key=("set",)),
+                   Table(f"table_A_2{suffix}_detail", pd.concat(list(sets.values()), ignore_index=True),
+                         caption="Per test patch: " + cap, notes=notes, key=("set", "texture", "tilt_deg", "patch"))]
+        if panels and ctx.figure_textures(ts) and not suffix:
+            figs = [Figure("fig_A_2_confusion", confusion_figure("Texture confusion, appendix A", panels))]
     return Result(tables=tables, figures=figs)
 
 
 EXP_A_4_1 = register(Experiment("A.4.1", "Appendix A: accuracy of the tilt angle prediction",
                                 frozenset({"A"}), _run_a_4_1, "Table A.1, Fig. A.2, A.5",
-                                stages=(("images", _prepare(frozenset({"A"}))),)))
+                                stages=_stages(frozenset({"A"})), shared=_decide))
 EXP_A_4_2 = register(Experiment("A.4.2", "Appendix A: texture classification with tilt prediction",
                                 frozenset({"A"}), _run_a_4_2, "Table A.2",
-                                stages=(("images", _prepare(frozenset({"A"}))),)))
+                                stages=_stages(frozenset({"A"})), shared=_decide))
