@@ -9,7 +9,8 @@
   photometric stereo of a coloured render is that of the white render of the
   same seeds (to float32 rounding);
 * the flat-field correction of ``pbrtex evaluate`` makes a rendered plane
-  under point lamps uniform (to Monte Carlo noise);
+  under point lamps uniform (to Monte Carlo noise), and a texture job on a
+  packed dataset (a dask worker's) reads the flat fields from the pack;
 * ``truth.cps`` reports highlight and shadow detection on a specular rough
   render; a render with coloured lights and highlights, exported to 16-bit
   PNG and imported back, gives the same photometric stereo within the 16-bit
@@ -499,3 +500,29 @@ def test_evaluation_of_finite_lamps_uses_their_flat_fields(fx):
     np.testing.assert_allclose(own.light_colour("T1", "A", 55.0, 90.0), G.mean(axis=(0, 1)) / s, rtol=1e-9)
     c90 = own.light_colour("T1", "A", 55.0, 90.0) / own.light_colour("T1", "A", 55.0, 0.0)
     np.testing.assert_allclose(c90, np.array([1.2, 1.0, 0.8]) / np.array([1.1, 1.0, 0.9]), rtol=0.02)
+
+
+def test_flat_fields_reach_a_texture_job(tmp_path):
+    """A texture job on a packed copy of the dataset (a dask worker's, datasets.pack / opened) reads the
+    flat fields from the pack, not from the dataset folder (moved away here), and keeps the stored flat
+    fields with the images (cache_images): the same corrected images, again on a second request, the
+    same light colours and the same CPS as a plain context on the dataset."""
+    ds, _ = plane_dataset(tmp_path / "plane", spp=4)
+    plain = Context(dataset=ds)
+    tilts = (0.0, 90.0, 180.0, 270.0)
+    want = {t: plain.image("T1", "A", 55.0, t) for t in tilts}
+    colours = {t: plain.light_colour("T1", "A", 55.0, t) for t in tilts}
+    b = plain.cps("T1", "A")
+    assert not np.allclose(want[0.0], ds.image("T1", "A", 0.0))       # the correction does something
+    pk = datasets.pack(ds, ["T1"])
+    (tmp_path / "plane").rename(tmp_path / "away")
+    with datasets.opened(pk) as packed:
+        assert packed.root == tmp_path / "plane" and packed.has_flat_fields("T1", "A")
+        job = Context(dataset=packed, cache_images=True)
+        for _ in range(2):
+            for t in tilts:
+                np.testing.assert_array_equal(job.image("T1", "A", 55.0, t), want[t])
+                np.testing.assert_array_equal(job.light_colour("T1", "A", 55.0, t), colours[t])
+        a = job.cps("T1", "A")
+        np.testing.assert_array_equal(a.code, b.code)
+        np.testing.assert_array_equal(a.normal, b.normal)

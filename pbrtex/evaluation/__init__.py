@@ -328,7 +328,7 @@ def _fresh(error: BaseException) -> BaseException:
 #: Memo kinds a texture job keeps to itself: inputs and intermediates only its own stages use
 #: (``ren_lru`` holds loaded Mitsuba scenes, ``recovered`` the integrated heights; ``note_once``
 #: is merged through the messages, see :class:`TextureOutput`).
-LOCAL_KINDS = frozenset({"image", "truth", "naive", "region", "ren_lru", "recovered", "note_once"})
+LOCAL_KINDS = frozenset({"image", "flat", "truth", "naive", "region", "ren_lru", "recovered", "note_once"})
 #: Memo kinds only figures ask for again: a texture job returns them for figure textures only.
 FIGURE_KINDS = frozenset({"cps", "surface", "ima_cps", "ren_cps"})
 
@@ -484,8 +484,13 @@ class Context:
         return self.dataset.light_colour(texture, distance, tilt_deg, elevation_deg)
 
     def _flat_gain(self, texture: str, distance: str, elevation_deg: float, tilt_deg: float) -> np.ndarray:
-        """``G = flat / sin ε`` of an image's light (:func:`pbrtex.importer.values.flatfield_gain`)."""
-        flat = self.dataset.flat_field(texture, distance, tilt_deg, elevation_deg)
+        """``G = flat / sin ε`` of an image's light (:func:`pbrtex.importer.values.flatfield_gain`); with
+        ``cache_images`` the stored flat field is read once and kept, like the images."""
+        def read() -> np.ndarray | None:
+            return self.dataset.flat_field(texture, distance, tilt_deg, elevation_deg)
+
+        flat = self.memo(("flat", texture, distance, *_key(elevation_deg, tilt_deg)), read) if self.cache_images \
+            else read()
         if flat is None:
             raise DatasetError(f"{self.dataset.root}: {texture}/{distance} has flat fields, but none for the "
                                f"light at tilt {tilt_deg:g}°, elevation {elevation_deg:g}°")
