@@ -271,6 +271,32 @@ def test_region_mask_restricts_cps_and_errors(tmp_path):
     assert all(r["n_pixels"] == int((res.valid & region).sum()) for r in rows if r not in naive)
 
 
+def test_colours_and_masks_reach_a_texture_job(tmp_path):
+    """A texture job reads a packed copy of the dataset (a dask worker's, datasets.pack / opened)
+    and keeps the stored images (cache_images): the light colours and the region mask apply there
+    as in a plain context — the same balanced images, again on a second request (the cache holds
+    the stored image, not the balanced one), and the same CPS."""
+    rng = np.random.default_rng(7)
+    write_db(tmp_path / "db", {t: rng.uniform(0.3, 0.6, (6, 7, 3)) for t in TILTS + (30,)}, rgb=COL)
+    region = np.ones((6, 7), bool)
+    region[2:4, 1:3] = False
+    importer.write_png(tmp_path / "db/masks/T1_A.png", np.where(region, 255, 0).astype(np.uint8))
+    importer._write_csv(tmp_path / "db/masks.csv", ["texture", "distance", "path"],
+                        [{"texture": "T1", "distance": "A", "path": "masks/T1_A.png"}])
+    ds = importer.import_database(tmp_path / "db", tmp_path / "ds")
+    plain = Context(dataset=ds)
+    want = plain.image("T1", "A", 55.0, 90.0)
+    assert np.isnan(want[~region]).all() and np.isfinite(want[region]).all()
+    with datasets.opened(datasets.pack(ds, ["T1"])) as packed:
+        np.testing.assert_array_equal(packed.region_mask("T1", "A"), region)
+        job = Context(dataset=packed, cache_images=True)
+        for _ in range(2):
+            np.testing.assert_array_equal(job.image("T1", "A", 55.0, 90.0), want)
+        a, b = job.cps("T1", "A"), plain.cps("T1", "A")
+        np.testing.assert_array_equal(a.code, b.code)
+        np.testing.assert_array_equal(a.normal, b.normal)
+
+
 # ------------------------------------------------------------------ bad input
 def _db_with_rgb(src: Path, **cells):
     rng = np.random.default_rng(0)

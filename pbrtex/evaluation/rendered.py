@@ -26,6 +26,14 @@ Cost.  Building a scene (heights, mesh, Mitsuba load) takes a few seconds at
 predictions use it (:func:`predictor` keeps the last one); every image is
 rendered with a seed derived from texture, distances and light
 (:func:`seed`), so a prediction rendered twice is the same bitwise.
+
+Texture jobs (DESIGN §14).  The client decides whether the run renders
+(:func:`decide`, an ``Experiment.shared``) and every job follows it; each job
+(local process or dask worker) loads its own scenes and renders its texture's
+images, which, seeded per image, are the same bits wherever they are
+rendered.  The image errors of a (texture, near, far) render all its far test
+images and the rendered CPS in one pass (one scene load per pair, although the
+pairs of one far distance are computed in lockstep).
 """
 
 from __future__ import annotations
@@ -42,8 +50,8 @@ from . import Context
 from . import options as op
 from .options import Option
 
-__all__ = ["RENDER_OPTIONS", "RENDER_DEFAULTS", "render_options", "unavailable", "log_unavailable", "near_view",
-           "predictor", "seed", "rendered_image", "reference_image", "rendered_cps", "describe"]
+__all__ = ["RENDER_OPTIONS", "RENDER_DEFAULTS", "render_options", "unavailable", "log_unavailable", "decide",
+           "near_view", "predictor", "seed", "rendered_image", "reference_image", "rendered_cps", "describe"]
 
 #: Options of ``config["render_prediction"]``: default, check, meaning.
 RENDER_OPTIONS: dict[str, Option] = {
@@ -118,15 +126,20 @@ def unavailable(ctx: Context, textures: list[str] | None = None) -> str | None:
 
 
 def log_unavailable(ctx: Context, textures: list[str] | None = None) -> bool:
-    """True if the rendered predictions run; else logs why (once per run and reason) and returns False."""
+    """True if the rendered predictions run; else logs why (once per run and reason,
+    :meth:`~pbrtex.evaluation.Context.note_once`) and returns False."""
     why = unavailable(ctx, textures)
     if why is None:
         return True
-    seen = ctx.memo(("ren_logged",), set)
-    if why not in seen:
-        seen.add(why)
-        ctx.log(why)
+    ctx.note_once(f"render_prediction: {why}", why)
     return False
+
+
+def decide(ctx: Context) -> None:
+    """Decide in the client whether this run renders (:func:`unavailable`'s per-run part), before
+    the texture jobs (``Experiment.shared``): every job then follows the client's verdict rather
+    than its own worker's, so that no texture has rendered rows another lacks."""
+    unavailable(ctx)
 
 
 def near_view(ctx: Context, texture: str, d: str) -> render.View:
