@@ -40,6 +40,7 @@ sys.path.insert(0, str(ROOT))
 
 from pbrtex import render as R  # noqa: E402
 from pbrtex import renderjobs as RJ  # noqa: E402
+from pbrtex import truth as T  # noqa: E402
 from pbrtex.rig import load_rig  # noqa: E402
 
 
@@ -169,9 +170,12 @@ def bare_loop(rig, texture: str, label: str) -> tuple[float, float, int]:
     return time.process_time() - c0, time.perf_counter() - t0, len(imgs)
 
 
-def job_vs_bare(rig, textures: list[str], labels: list[str]) -> dict[tuple[str, str], dict]:
-    """Section 3: each whole job (CPU, wall, per phase) and the bare loop on its scene, in this run."""
+def job_vs_bare(rig, textures: list[str], labels: list[str]) -> tuple[dict[tuple[str, str], dict], float | None]:
+    """Section 3: each whole job (CPU, wall, per phase) and the bare loop on its scene, in this run; and the CPU
+    seconds of writing the manifest of the measured textures (the client's serial tail; None unless every
+    distance was measured)."""
     out = {}
+    manifest_cpu = None
     R.set_thread_count(1)
     variant = R.resolve_variant(rig.variant)
     with tempfile.TemporaryDirectory(prefix="pbrtex-bench-") as tmp:
@@ -193,6 +197,25 @@ def job_vs_bare(rig, textures: list[str], labels: list[str]) -> dict[tuple[str, 
                 print(f"   {texture}/{label}: job {cpu:.1f} CPU-s ({wall:.1f} s wall; {ph}); bare mi.render loop "
                       f"({n} images) {bcpu:.1f} CPU-s ({bwall:.1f} s wall); job / bare = {cpu / bcpu:.2f} CPU, "
                       f"{wall / bwall:.2f} wall", flush=True)
+        if set(labels) == set(rig.labels):
+            c0 = time.process_time()
+            RJ.write_manifest(rig, tmp, variant, textures)
+            manifest_cpu = time.process_time() - c0
+    return out, manifest_cpu
+
+
+def truth_survey(rig, label: str) -> dict[str, float]:
+    """CPU seconds of the exact truth (every light of the rig) of each texture of the rig at one distance."""
+    view = R.View(tuple(rig.image_size), rig.footprint_at(label), rig.camera, rig.camera_distance(label))
+    lights = [rig.light_vector(t) for t, _ in rig.lights()]
+    out = {}
+    for texture in rig.textures:
+        tile = RJ.surface_tile(rig, texture)
+        c0 = time.process_time()
+        T.footprint_truth(tile, view, lights, margin=rig.margin, samples=int(rig.truth_samples),
+                          irradiance=rig.irradiance, seed=0)
+        out[texture] = time.process_time() - c0
+        print(f"   {texture}/{label}: truth {out[texture]:.1f} CPU-s", flush=True)
     return out
 
 
@@ -204,6 +227,9 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=8)
     ap.add_argument("--skip-jobs", action="store_true")
     ap.add_argument("--skip-throughput", action="store_true", help="only section 3")
+    ap.add_argument("--survey", default=None, metavar="LABEL",
+                    help="also time the truth of every texture of the rig at this distance, and scale section 3's "
+                         "truth by it in the extrapolation")
     ap.add_argument("--spp", type=int, default=None, help="override the rig's spp")
     ap.add_argument("--truth-samples", type=int, default=None, help="override the rig's truth_samples")
     args = ap.parse_args()
@@ -229,7 +255,7 @@ def main() -> None:
     print(f"3. whole jobs ({len(rig.lights())} unique tilts + truth, truth_samples {rig.truth_samples}, one Dr.Jit "
           "thread, as each of 2 workers on 2 CPUs) against a bare mi.render loop of the same images on the same "
           "scene; CPU seconds per phase:", flush=True)
-    jobs = job_vs_bare(rig, textures, labels)
+    jobs, manifest_cpu = job_vs_bare(rig, textures, labels)
     cpu = sum(r["cpu"] for r in jobs.values())
     bare = sum(r["bare_cpu"] for r in jobs.values())
     phases: dict[str, float] = {}
@@ -246,6 +272,23 @@ def main() -> None:
           f"images) as {len(jobs)} measured job(s) x {scale:.1f}: {total:.0f} CPU-s -> {total / ncpu / 60:.1f} min on "
           f"{ncpu} idle cores ({ncpu} workers; textures differ in surface generation and shadows, so this is a "
           f"guess of +-20% unless the measured textures are typical); bare renders alone {bare * scale / ncpu / 60:.1f} min")
+    if args.survey:
+        print(f"4. the truth of every texture at {args.survey} (where the measured textures stand among the rig's):",
+              flush=True)
+        sv = truth_survey(rig, args.survey)
+        mean_all = sum(sv.values()) / len(sv)
+        mean_meas = sum(sv[t] for t in textures) / len(textures)
+        k = mean_all / mean_meas
+        truth = phases.get("truth", 0.0)
+        total2 = (cpu - truth + truth * k) * scale
+        print(f"   mean truth over the rig's textures / over the measured ones = {k:.2f}: EXTRAPOLATED full rig with "
+              f"the truth so scaled: {total2:.0f} CPU-s -> {total2 / ncpu / 60:.1f} min on {ncpu} idle cores")
+        total = total2
+    if manifest_cpu is not None:
+        per_tex = manifest_cpu / len(textures)
+        print(f"   manifest of the {len(textures)} texture(s) (hashes, truth errors; in the client after the jobs, "
+              f"serial): {manifest_cpu:.1f} CPU-s -> {per_tex * len(rig.textures):.0f} s for the rig, to add to the "
+              f"{total / ncpu / 60:.1f} min: {(total / ncpu + per_tex * len(rig.textures)) / 60:.1f} min")
     print(f"   (load average now {os.getloadavg()[0]:.2f}: other users' work slows wall times, CPU times less)")
 
 

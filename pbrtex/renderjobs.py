@@ -590,7 +590,11 @@ def run_jobs(jobs: Sequence[RenderJob], workers: int = 1, progress: bool = True,
                 if units[k]:
                     results[k] = j.run(bar.update)
             return results
-        todo = [k for k in range(len(jobs)) if units[k]]
+        # farthest distance of each texture first (the largest mesh: the longest job), so that the run does
+        # not end on a long job while the other workers idle; a texture's jobs stay together (surface reuse)
+        first = {t: k for k, t in reversed(list(enumerate(j.texture for j in jobs)))}
+        todo = sorted((k for k in range(len(jobs)) if units[k]),
+                      key=lambda k: (first[jobs[k].texture], -float(jobs[k].rig.camera_distance(jobs[k].distance))))
         if not todo:
             return results
         threads = 1 if (scheduler or executor is not None) else max(1, (os.cpu_count() or 1) // int(workers))
