@@ -480,24 +480,39 @@ _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 
 @_jit
+def _k_face_cells(face: int, nc1: int, ncell: int) -> tuple[int, int, tuple[int, int, int], tuple[int, int, int]]:
+    """Cell ``(r, c)`` of a face (:class:`Mesh` face order) and its vertices' rows and columns."""
+    upper = face >= ncell
+    cell = face - ncell if upper else face
+    r, c = cell // nc1, cell % nc1
+    if upper:          # (r, c), (r+1, c+1), (r, c+1)
+        return r, c, (r, r + 1, r), (c, c + 1, c + 1)
+    return r, c, (r, r + 1, r + 1), (c, c, c + 1)   # (r, c), (r+1, c), (r+1, c+1)
+
+
+@_jit
+def _k_face_points(hgt: Any, i0: int, j0: int, s: float, rr: tuple[int, int, int], cc: tuple[int, int, int],
+                   P: Any) -> None:
+    """World vertices ``P`` (3, 3) of the face with vertex rows ``rr`` and columns ``cc``."""
+    for k in range(3):
+        P[k, 0] = (j0 + cc[k]) * s
+        P[k, 1] = -(i0 + rr[k]) * s
+        P[k, 2] = hgt[rr[k], cc[k]]
+
+
+@_jit
 def _k_face(hgt: Any, U: Any, V: Any, cells: Any, nview: int, idx: int, nc1: int, ncell: int, i0: int, j0: int,
             s: float, P: Any, T: Any) -> tuple[int, int, int, bool]:
     """View face ``idx`` (lower faces of ``cells`` first, then the upper ones): world vertices ``P`` (3, 3) and
     image vertices ``T`` (3, 2) filled in; returns (face id, cell row, cell column, upper)."""
     upper = idx >= nview
-    cell = cells[idx - nview] if upper else cells[idx]
-    r, c = cell // nc1, cell % nc1
-    if upper:          # (r, c), (r+1, c+1), (r, c+1)
-        rr0, cc0, rr1, cc1, rr2, cc2 = r, c, r + 1, c + 1, r, c + 1
-    else:              # (r, c), (r+1, c), (r+1, c+1)
-        rr0, cc0, rr1, cc1, rr2, cc2 = r, c, r + 1, c, r + 1, c + 1
-    for k, (rk, ck) in enumerate(((rr0, cc0), (rr1, cc1), (rr2, cc2))):
-        P[k, 0] = (j0 + ck) * s
-        P[k, 1] = -(i0 + rk) * s
-        P[k, 2] = hgt[rk, ck]
-        T[k, 0] = U[rk, ck]
-        T[k, 1] = V[rk, ck]
-    return (cell + ncell if upper else cell), r, c, upper
+    face = cells[idx - nview] + ncell if upper else cells[idx]
+    r, c, rr, cc = _k_face_cells(face, nc1, ncell)
+    _k_face_points(hgt, i0, j0, s, rr, cc, P)
+    for k in range(3):
+        T[k, 0] = U[rr[k], cc[k]]
+        T[k, 1] = V[rr[k], cc[k]]
+    return face, r, c, upper
 
 
 @_jit
@@ -857,19 +872,9 @@ def _k_lit(hgt: Any, U: Any, V: Any, nc1: int, ncell: int, i0: int, j0: int, s: 
             out[2, pix] += area
             continue
         n_unc += 1
-        upper = face >= ncell
-        cell = face - ncell if upper else face
-        r, c = cell // nc1, cell % nc1
-        if upper:
-            rr = (r, r + 1, r)
-            cc = (c, c + 1, c + 1)
-        else:
-            rr = (r, r + 1, r + 1)
-            cc = (c, c, c + 1)
+        r, c, rr, cc = _k_face_cells(face, nc1, ncell)
+        _k_face_points(hgt, i0, j0, s, rr, cc, P)
         for k in range(3):
-            P[k, 0] = (j0 + cc[k]) * s
-            P[k, 1] = -(i0 + rr[k]) * s
-            P[k, 2] = hgt[rr[k], cc[k]]
             T[k, 0] = U[rr[k], cc[k]]
             T[k, 1] = V[rr[k], cc[k]]
             fa[k] = P[k, 0] * e0 + P[k, 1] * e1
@@ -973,15 +978,7 @@ def _k_fold_rays(hgt: Any, alb: Any, U: Any, V: Any, nc1: int, ncell: int, i0: i
             bx = by = 0.0
             for ic in range(cstart[sl], cstart[sl + 1]):
                 face = cface[ic]
-                upper = face >= ncell
-                cell = face - ncell if upper else face
-                r, c = cell // nc1, cell % nc1
-                if upper:
-                    rr = (r, r + 1, r)
-                    cc = (c, c + 1, c + 1)
-                else:
-                    rr = (r, r + 1, r + 1)
-                    cc = (c, c, c + 1)
+                r, c, rr, cc = _k_face_cells(face, nc1, ncell)
                 neg = pos = False
                 for k in range(3):
                     k1 = k + 1 if k < 2 else 0
@@ -992,10 +989,7 @@ def _k_fold_rays(hgt: Any, alb: Any, U: Any, V: Any, nc1: int, ncell: int, i0: i
                     pos = pos or dd > 0
                 if neg and pos:
                     continue
-                for k in range(3):
-                    P[k, 0] = (j0 + cc[k]) * s
-                    P[k, 1] = -(i0 + rr[k]) * s
-                    P[k, 2] = hgt[rr[k], cc[k]]
+                _k_face_points(hgt, i0, j0, s, rr, cc, P)
                 n0, n1, n2, kk = _k_plane(P)
                 X = (u - 0.5 * W) * fp
                 Y = (0.5 * H - v) * fp
@@ -1011,19 +1005,8 @@ def _k_fold_rays(hgt: Any, alb: Any, U: Any, V: Any, nc1: int, ncell: int, i0: i
             if bf < 0:
                 continue
             face = bf
-            upper = face >= ncell
-            cell = face - ncell if upper else face
-            r, c = cell // nc1, cell % nc1
-            if upper:
-                rr = (r, r + 1, r)
-                cc = (c, c + 1, c + 1)
-            else:
-                rr = (r, r + 1, r + 1)
-                cc = (c, c, c + 1)
-            for k in range(3):
-                P[k, 0] = (j0 + cc[k]) * s
-                P[k, 1] = -(i0 + rr[k]) * s
-                P[k, 2] = hgt[rr[k], cc[k]]
+            r, c, rr, cc = _k_face_cells(face, nc1, ncell)
+            _k_face_points(hgt, i0, j0, s, rr, cc, P)
             n0, n1, n2, kk = _k_plane(P)
             nlen = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
             h = (n0 / nlen, n1 / nlen, n2 / nlen)

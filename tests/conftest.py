@@ -373,3 +373,14 @@ def smooth_tile(n: int = 160, s: float = 0.005, seed: int = 4, speckle: bool = T
         grey = 1.0 + 0.3 * (np.sin(2 * np.pi * 3 * j / n + 1.0) * np.cos(2 * np.pi * 2 * i / n))[..., None]
     alb = np.clip(np.array([0.55, 0.45, 0.3]) * grey, 0, 1)
     return R.HeightTile((h - h.mean()).astype(np.float32), alb.astype(np.float32), s)
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """A client of a dask ``LocalCluster`` on loopback: 2 worker processes with one thread each (one per
+    test module that uses it; skipped without dask.distributed)."""
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None, silence_logs=40) as c, \
+            distributed.Client(c, set_as_default=False) as client:
+        yield client

@@ -141,15 +141,6 @@ def test_once_per_run_notes_are_logged_once(exact_dataset):
     assert sum("no rho_normal truth map" in m for m in msgs) == 1
 
 
-@pytest.fixture(scope="module")
-def cluster():
-    distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None, silence_logs=40) as c, \
-            distributed.Client(c, set_as_default=False) as client:
-        yield client
-
-
 def test_dask_cluster_gives_the_same_tables(serial_run, cluster):
     ds, want, skipped = serial_run
     res = ev.run(ds, IDS, config={"figure_textures": []}, executor=DaskExecutor(client=cluster))

@@ -357,15 +357,6 @@ def test_cli_auto_falls_back_to_scalar_with_a_warning(rig_path, tmp_path, monkey
 # this process writes them: the dataset must be the same bytes as the in-process render, also when a worker
 # dies in the middle of a job (the job runs again elsewhere) and when resuming without the folder on the workers.
 
-@pytest.fixture(scope="module")
-def cluster():
-    distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None, silence_logs=40) as c, \
-            distributed.Client(c, set_as_default=False) as client:
-        yield client
-
-
 def kill_worker_once(marker: str, job):
     """Render ``job``, but first kill this (worker) process if ``marker`` does not exist yet (then create it)."""
     import os
