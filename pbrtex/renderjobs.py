@@ -38,9 +38,10 @@ import math
 import os
 import shutil
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Callable, Iterable, Sequence
+from typing import Any, Callable, Iterable, Iterator, Sequence
 
 import numpy as np
 
@@ -366,6 +367,10 @@ class RenderJob:
         Writes nothing itself: :meth:`run` writes the files, :func:`render_job` collects them.  The bytes
         are a deterministic function of the job (seeds from :func:`stable_seed`).
         """
+        with _small_pages():
+            return self._produce(emit, progress)
+
+    def _produce(self, emit: Callable[[str, bytes], Any], progress: Any) -> JobResult:
         t0 = time.perf_counter()
         res = JobResult(self.texture, self.distance)
         imgs, truth = self.pending()
@@ -500,6 +505,28 @@ def texture_specular(rig: Any, texture: str) -> Any:
     own = getattr(spec, "specular", None) or {}
     out = specular_from(own, key=f"textures [{texture}].specular", base=asdict(base)) if own else base
     return out if out.weight > 0 else None
+
+
+@contextmanager
+def _small_pages() -> Iterator[None]:
+    """Large numpy arrays without transparent huge pages while a job runs (the setting restored afterwards).
+
+    numpy advises Linux to back large arrays with huge pages (``madvise``); in a process holding a large
+    Mitsuba scene the kernel then spends long in memory compaction on the page faults of the truth's and
+    the surface's many large temporaries: measured on the thesis rig's T15/C job, truth 29.0 -> 21.1 and
+    surface 4.4 -> 1.7 CPU-s, nearly all of it system time (``experiments/bench_render.py`` with
+    ``NUMPY_MADVISE_HUGEPAGE=1`` / ``0``).  Only speed changes: the arrays and the files are the same.
+    """
+    core = getattr(np, "_core", None) or getattr(np, "core", None)
+    setter = getattr(getattr(core, "multiarray", None), "_set_madvise_hugepage", None)
+    if setter is None:  # pragma: no cover - a numpy without the switch
+        yield
+        return
+    before = setter(False)
+    try:
+        yield
+    finally:
+        setter(before)
 
 
 def _ticker(progress: Any) -> Callable[[int], None]:
