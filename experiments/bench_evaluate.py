@@ -1,6 +1,6 @@
 """Benchmark: ``pbrtex evaluate`` of this checkout against a previous revision, same data, one run.
 
-Issue 13 target: the evaluation of a thesis-scale dataset (3 textures of ``scenes/thesis.toml``,
+Target: the evaluation of a thesis-scale dataset (3 textures of ``scenes/thesis.toml``,
 408 × 408 px, A/B/C, 28 tilts) at least 3 × faster than the previous implementation, with the
 default ``--workers``, and every table the same to its printed precision.
 

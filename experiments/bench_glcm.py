@@ -1,6 +1,6 @@
 """Benchmark: the 240 masked thesis features vs scikit-image graycomatrix + graycoprops.
 
-Issue 5 target: :func:`pbrtex.features.cooccurrence_features` computes the 240
+Target: :func:`pbrtex.features.cooccurrence_features` computes the 240
 masked features (4 angles × 20 distances × contrast/homogeneity/energy) of a
 133×133 sub-image at 256 levels in at most 1/4 of the time scikit-image takes
 for the same 80 *unmasked* matrices and their properties, i.e. ratio >= 4.

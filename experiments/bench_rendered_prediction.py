@@ -1,6 +1,6 @@
 """Benchmark: a rendered prediction ("renAB") of a 408² view at 16 spp against the direct prediction.
 
-Issue 11 item 5 target: one rendered prediction of a thesis-size view (408 × 408 near pixels, ratio
+Target: one rendered prediction of a thesis-size view (408 × 408 near pixels, ratio
 1.5: a 272 × 272 far frame) at 16 samples per pixel costs at most about 1 s on 2 cores once the scene
 is built — the scene is built once per (texture, near, far) and only the light changes between
 predictions (:class:`pbrtex.predict.RenderedPredictor`).

@@ -1,4 +1,4 @@
-"""How the CPS decisions survive capture effects: partial shadows, sensor noise and highlights (DESIGN §4).
+"""How the CPS decisions survive capture effects: partial shadows, sensor noise and highlights (docs/DESIGN.md §4).
 
 The photometric sets are those of experiments/cps_thresholds.py (``probe_set`` /
 ``shade``): catalogue textures (pbrtex.textures.make_surface) ray-cast on the
@@ -12,7 +12,7 @@ or through pbrtex.sensor (Poisson shot noise at ``gain`` electrons full scale �
 16 000 and 4 000 by default — read noise 2 e⁻, clip at 1).  Truth per pixel and light, exact for the rays: the
 lit fraction (*shadowed*: < 1), the specular share of the pixel's grey radiance
 (*highlighted*: > pbrtex.evaluation.prediction.HIGHLIGHT_SHARE = 0.1), and the
-normalised mean face normal (the dataset's truth normal, DESIGN §2); also the
+normalised mean face normal (the dataset's truth normal, docs/DESIGN.md §2); also the
 direction of the footprint mean of ρ̄ n̂, which is what CPS recovers from an
 unshadowed pixel (the two differ where albedo varies inside a pixel).
 

@@ -18,7 +18,7 @@ adds a specular lobe.)
 
 Ground truth per camera pixel and light: the lit fraction of the rays
 (``shadowed`` = lit fraction < 1 − 1e-9) and the normalised mean of the face
-normals over the rays (DESIGN §2): the same estimators, on the same rays, as
+normals over the rays (docs/DESIGN.md §2): the same estimators, on the same rays, as
 the datasets' truth maps.  Angular errors: pbrtex.metrics.angular_error.
 
 For every (dark, residual) pair of a grid, and both shadow rankings, it reports
@@ -95,7 +95,7 @@ def shade(probe: dict, lights: np.ndarray, specular: float = 0.0, shininess: flo
     (``ĥ`` the half-vector of L and the view (0, 0, 1)), per ray, exactly.
 
     Returns images (4, P, P, 3), lit fraction (4, P, P), the truth normal (normalised mean face normal),
-    the footprint mean of ``ρ̄ n̂`` (``ρ̄`` the grey albedo: the direction CPS recovers, DESIGN §2) and the
+    the footprint mean of ``ρ̄ n̂`` (``ρ̄`` the grey albedo: the direction CPS recovers, docs/DESIGN.md §2) and the
     specular share of each pixel's grey radiance (4, P, P) in [0, 1] (0 where the pixel is black).
     """
     nrm, albedo, lit = probe["normal"], probe["albedo"], probe["lit"].astype(np.float64)

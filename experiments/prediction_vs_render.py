@@ -1,6 +1,6 @@
-"""Direct prediction against the far render on shadow-free surfaces (issue 3, DESIGN §2, §5).
+"""Direct prediction against the far render on shadow-free surfaces (docs/DESIGN.md §2, §5).
 
-DESIGN §2: where nothing is shadowed, a far pixel's radiance is the mean of the
+docs/DESIGN.md §2: where nothing is shadowed, a far pixel's radiance is the mean of the
 near radiance over its footprint, so the direct prediction ``imaXY`` (CPS at
 the near distance X, relit for the test light, area-averaged to Y's pixels) must
 match the image rendered at Y up to Monte Carlo noise.  This script checks that

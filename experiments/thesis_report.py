@@ -8,7 +8,7 @@ RESULTS are folders written by ``pbrtex evaluate`` (several may be given when
 the experiments were run in separate folders, e.g. prediction and recognition
 in parallel).  The script prints Markdown: our overall rows next to the
 thesis' (X. Lladó, ch. 6 and appendix A; the numbers below are copied from
-the thesis text in ``shared/reference``), then each of the thesis' qualitative
+the thesis' chapter 6 and appendix A), then each of the thesis' qualitative
 claims marked **holds** / **does not hold** with the numbers that decide it.
 """
 

@@ -2,7 +2,7 @@
 
 On a pixel that no light of the photometric set shadows (true lit fraction 1
 for all of them), the render is ``I_c = L · B_c`` with ``B_c`` the footprint
-mean of ``ρ_c n̂`` (truth map ``rho_normal``, DESIGN §2), so plain least
+mean of ``ρ_c n̂`` (truth map ``rho_normal``, docs/DESIGN.md §2), so plain least
 squares ``b_c = pinv(S) I_c`` over the photometric lights recovers ``B_c`` up
 to the render's Monte Carlo noise.  Per texture and distance, over the fully
 lit pixels: the median angle between the grey vectors ``Σ_c b_c`` and

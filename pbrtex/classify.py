@@ -1,6 +1,6 @@
 """Recognition: standardisation, sequential forward selection, 1-NN, tilt estimation.
 
-Thesis §5.3.2 and §6.4 (DESIGN §7):
+Thesis §5.3.2 and §6.4 (docs/DESIGN.md §7):
 
 * **References** are the feature vectors of the (virtual) database, one per
   texture and reference tilt; each carries a class label and a tilt.

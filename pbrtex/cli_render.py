@@ -1,4 +1,4 @@
-"""``pbrtex render``: render a rig into a dataset folder (DESIGN §3 layout)."""
+"""``pbrtex render``: render a rig into a dataset folder (docs/DESIGN.md §3 layout)."""
 
 from __future__ import annotations
 

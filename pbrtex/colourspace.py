@@ -1,6 +1,6 @@
 """Transfer functions between linear values and encoded (display) values: the one place.
 
-pbrtex works on linear radiance (DESIGN §1); encoded values exist only where a
+pbrtex works on linear radiance (docs/DESIGN.md §1); encoded values exist only where a
 camera or a file format has them: the sensor model's quantisation
 (:mod:`pbrtex.sensor`), the grey levels of the co-occurrence features
 (:func:`pbrtex.features.to_levels`) and the integer codes of imported and

@@ -1,7 +1,7 @@
 """Geometric conventions of pbrtex, stated once.
 
 Everything else in the package imports these functions instead of re-deriving
-them.  The conventions (DESIGN §1):
+them.  The conventions (docs/DESIGN.md §1):
 
 * Images are arrays ``(row, col[, channel])`` with the origin at the top-left.
 * World frame: the surface lies in the x–y plane, **x = +col, y = −row (up),
@@ -315,7 +315,7 @@ def image_key(elevation: float, tilt: float) -> str:
 
 
 def finite_pixels(image: ArrayLike) -> NDArray[np.bool_]:
-    """Pixels whose every channel is finite (the DESIGN §1 convention: a NaN in any channel
+    """Pixels whose every channel is finite (the docs/DESIGN.md §1 convention: a NaN in any channel
     marks an invalid pixel).
 
     Parameters

@@ -1,7 +1,7 @@
-"""Colour photometric stereo (DESIGN §4): least squares for any K ≥ 3 lights and
+"""Colour photometric stereo (docs/DESIGN.md §4): least squares for any K ≥ 3 lights and
 the 4-source Barsky–Petrou scheme with shadow / highlight rejection.
 
-Image model (DESIGN §2): an unshadowed Lambertian pixel has, per colour channel
+Image model (docs/DESIGN.md §2): an unshadowed Lambertian pixel has, per colour channel
 ``c``, ``I_c = L · b_c`` with ``b_c = ρ_c (E/π) n̂`` (footprint mean of it for a
 real camera pixel).  Stacking the K photometric images gives ``I_c = S b_c``
 with the ``(K, 3)`` light matrix ``S`` whose rows are the light vectors ``L_k``
@@ -80,7 +80,7 @@ Methods (``method=``):
     un-reconstructable (:attr:`Reason.IMPLAUSIBLE`).
 ``"robust"``
     Exactly 4 lights, as ``barsky_petrou``, with decisions that survive
-    partial shadows, sensor noise and highlights (DESIGN §4).  A pixel whose
+    partial shadows, sensor noise and highlights (docs/DESIGN.md §4).  A pixel whose
     footprint is shadowed in part for light k is inconsistent by a small
     residual that one pixel cannot attribute: a deficit in image k darkens
     ``r`` exactly as one in the opposite image does, and a partial *attached*
@@ -118,7 +118,7 @@ Methods (``method=``):
     Masked pixels (``mask``) give no neighbourhood evidence; large images are
     solved in overlapping row blocks, so the result does not depend on the
     block size.  The defaults were measured by
-    ``experiments/cps_robustness.py`` (DESIGN §4).
+    ``experiments/cps_robustness.py`` (docs/DESIGN.md §4).
 
 Per-pixel codes: ``code = 10 · reason + k`` where ``k`` is the rejected image
 (its index in ``images``) for reasons 1–4 and 0 otherwise (so 0 = all images
@@ -238,7 +238,7 @@ DEFAULT_COLOUR_ANGLE = float(np.radians(5.0))
 #: direction cue of Barsky & Petrou.
 DEFAULT_SHADOW_RANK = "facing"
 
-# The defaults of the ``robust`` method (measured by experiments/cps_robustness.py; see DESIGN §4).
+# The defaults of the ``robust`` method (measured by experiments/cps_robustness.py; see docs/DESIGN.md §4).
 #: Relative residual floor ``|r| / Σ g`` of ``robust``: below it all four images are used whatever the noise
 #: model says (an undetected deficit of this size moves the normal of a near-level pixel by about
 #: 2 tan ε · floor radians: 0.16° at ε = 55°).  Above ``residual_max`` (default :data:`DEFAULT_RESIDUAL`,
@@ -471,7 +471,7 @@ def null_vector(lights: ArrayLike) -> NDArray[np.float64]:
 
 
 def symmetric_gradient(images: ArrayLike, elevation: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Closed-form gradient for the symmetric 4-light rig (DESIGN §4 oracle).
+    """Closed-form gradient for the symmetric 4-light rig (docs/DESIGN.md §4 oracle).
 
     With lights at tilts 0, 90, 180, 270° (in this order) and one elevation
     ``ε`` (``a = cos ε``, ``c = sin ε``), grey images ``g_k = ρ n̂·L_k`` give
@@ -480,7 +480,7 @@ def symmetric_gradient(images: ArrayLike, elevation: float) -> tuple[NDArray[np.
 
         p = −(2c/a)(g1 − g3)/Σg,   q = −(2c/a)(g2 − g4)/Σg
 
-    which is the form of DESIGN §4 (consistent with pbrtex.conventions).
+    which is the form of docs/DESIGN.md §4 (consistent with pbrtex.conventions).
 
     Parameters
     ----------

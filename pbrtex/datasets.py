@@ -1,4 +1,4 @@
-"""Photometric datasets on disk (DESIGN §3 layout): the manifest and its reader.
+"""Photometric datasets on disk (docs/DESIGN.md §3 layout): the manifest and its reader.
 
 Layout::
 

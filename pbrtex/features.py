@@ -1,6 +1,6 @@
 """Masked grey-level co-occurrence matrices and their features (thesis ch. 5, app. A).
 
-Conventions (DESIGN §1, §7)
+Conventions (docs/DESIGN.md §1, §7)
 ---------------------------
 * An *offset* is an integer pair ``(Δrow, Δcol)`` in image (row, col)
   coordinates.  Directions are given as **world-frame angles**: counter-clockwise
@@ -482,7 +482,7 @@ def to_levels(image: ArrayLike, levels: int = 256, *, grey: str = "luminance", w
     white : float
         Grey radiance mapped to the top of the range (> 0); brighter values
         are clipped.  Default 1: in pbrtex images radiance 1 is a white
-        (ρ = 1) facet facing the light (DESIGN §6), so a flat white surface at
+        (ρ = 1) facet facing the light (docs/DESIGN.md §6), so a flat white surface at
         elevation 55° maps to level ``floor(0.819 · levels)``.
     encoding : {"linear", "srgb", "gamma"}
         Transfer function applied after normalisation.

@@ -1,4 +1,4 @@
-"""Error measures of the thesis' chapter 6 (DESIGN §6).
+"""Error measures of the thesis' chapter 6 (docs/DESIGN.md §6).
 
 Image error
     Per pixel, the Euclidean colour difference ΔE in CIE 1976 L*u*v*

@@ -1,4 +1,4 @@
-"""Prediction of images and surfaces at a longer camera distance (DESIGN §5).
+"""Prediction of images and surfaces at a longer camera distance (docs/DESIGN.md §5).
 
 ``ratio = k = d_far / d_near ≥ 1``; far pixel ``(i, j)`` covers near pixels
 ``[i k, (i+1) k) × [j k, (j+1) k)`` (:mod:`pbrtex.resample`), so far pixel
@@ -8,7 +8,7 @@
 * :func:`direct` (thesis "imaAB"): render the near CPS result for the new
   light, then area-average the image (masked: invalid near pixels are left
   out; far pixels with too little valid area are NaN).  Where nothing is
-  shadowed this is exact (DESIGN §2) at integer ratios; at non-integer ratios
+  shadowed this is exact (docs/DESIGN.md §2) at integer ratios; at non-integer ratios
   the default ``method="box"`` treats a partly covered near pixel as uniform
   (first-order error in the radiance gradient inside a near pixel) and
   ``method="linear"`` reconstructs it linearly (second order; identical at
@@ -257,7 +257,7 @@ def detrend_height(height: ArrayLike, method: str = "quadratic") -> NDArray[np.f
     surfaces pbrtex studies are stationary textures whose mean plane is
     z = 0, so the trend is error, not relief; for the perspective camera it
     is harmful, since a point's parallax between two distances is
-    proportional to its height (DESIGN §5).  Measured on the thesis-scale
+    proportional to its height (docs/DESIGN.md §5).  Measured on the thesis-scale
     T15 (408² at A): RMS height error 0.039 world units before (the true
     relief's RMS is 0.016), 0.0076 after removing the quadratic trend.
 
@@ -295,7 +295,7 @@ def subfacet_shading(albedo: ArrayLike, normal: ArrayLike, valid: ArrayLike, sub
                      ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Shading of ``s × s`` sub-facets per pixel that keeps each pixel's mean exactly.
 
-    A pixel's radiance is linear in ``b_c = albedo_c · n`` (DESIGN §2).  The
+    A pixel's radiance is linear in ``b_c = albedo_c · n`` (docs/DESIGN.md §2).  The
     grey vector ``b̄ = mean_c(albedo_c) · n`` is reconstructed linearly inside
     each pixel — slopes from the valid neighbours and the mixed term, as
     :func:`pbrtex.resample.area_average` ``method="linear"`` does for an image

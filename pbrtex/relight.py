@@ -1,4 +1,4 @@
-"""Lambertian rendering of a photometric-stereo result (DESIGN §5).
+"""Lambertian rendering of a photometric-stereo result (docs/DESIGN.md §5).
 
 ``I_c(L') = ρ_c · max(0, n̂ · L')`` per valid pixel — the local model: no cast
 shadows, no inter-reflections.  Because the albedo of a
@@ -82,7 +82,7 @@ def render_b(b: ArrayLike, light: ArrayLike) -> NDArray[np.float64]:
     """Local Lambertian image of per-channel vectors ``b_c``: ``I_c = max(0, b_c · L)``.
 
     With ``b_c`` the footprint mean of ``ρ_c n̂`` in image units (the truth map
-    ``rho_normal``), this is exactly what an unshadowed pixel records (DESIGN §2),
+    ``rho_normal``), this is exactly what an unshadowed pixel records (docs/DESIGN.md §2),
     the image of the exact shadow-free local model.
 
     Parameters

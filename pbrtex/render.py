@@ -3,7 +3,7 @@
 This is the only pbrtex module that imports :mod:`mitsuba` / :mod:`drjit`
 (lazily: importing :mod:`pbrtex.render` itself does not load them).
 
-Scene model (DESIGN §2)
+Scene model (docs/DESIGN.md §2)
 -----------------------
 * The surface is a periodic height tile ``h[i, j]`` (world units) sampled with
   spacing ``s``; sample ``(i, j)`` (any integers, taken modulo the tile) sits at
@@ -23,7 +23,7 @@ Scene model (DESIGN §2)
   :func:`pbrtex.conventions.mitsuba_direction` of the light vector ``L``, or a
   ``point`` / ``spot`` lamp of intensity ``E·R²`` at ``R·L`` from the view
   centre (:class:`Lamp`); its strength may be coloured per channel.
-* Capture effects (DESIGN §2), each off by default: a specular reflection
+* Capture effects (docs/DESIGN.md §2), each off by default: a specular reflection
   (:class:`Specular`: Lambertian body + GGX lobe, or Mitsuba's
   ``roughplastic``), inter-reflections (``path``), finite lamps and light
   colours.  :meth:`LoadedScene.render` also renders the parts of an image that
@@ -288,7 +288,7 @@ class View:
         return float(np.degrees(2 * np.arctan(0.5 * self.extent[0] / self.camera_distance)))
 
 
-#: Specular models of :class:`Specular` (DESIGN §2): ``"dichromatic"`` keeps the Lambertian body exactly and
+#: Specular models of :class:`Specular` (docs/DESIGN.md §2): ``"dichromatic"`` keeps the Lambertian body exactly and
 #: adds a GGX lobe with the dielectric Fresnel term; ``"roughplastic"`` is Mitsuba's coated dielectric.
 SPECULAR_MODELS = ("dichromatic", "roughplastic")
 
@@ -298,7 +298,7 @@ LAMP_KINDS = ("directional", "point", "spot")
 
 @dataclass(frozen=True)
 class Specular:
-    """A specular (glossy) reflection on the surface, besides its Lambertian albedo (DESIGN §2).
+    """A specular (glossy) reflection on the surface, besides its Lambertian albedo (docs/DESIGN.md §2).
 
     Attributes
     ----------
@@ -349,7 +349,7 @@ class Specular:
 
 @dataclass(frozen=True)
 class Lamp:
-    """The kind of light source (DESIGN §2).
+    """The kind of light source (docs/DESIGN.md §2).
 
     Attributes
     ----------
@@ -1034,7 +1034,7 @@ class LoadedScene:
     # ----------------------------------------------------------------- truth
     def truth(self, lights: Sequence[Sequence[float]], samples: int = 4, chunk: int = 1 << 20,
               method: str = "exact", seed: int = 0) -> dict[str, Any]:
-        """Ground-truth maps of the view (DESIGN §2): footprint means over each pixel.
+        """Ground-truth maps of the view (docs/DESIGN.md §2): footprint means over each pixel.
 
         Parameters
         ----------
@@ -1439,7 +1439,7 @@ def cell_points(shape: tuple[int, int], spacing: float, per_axis: int = 2) -> ND
 
 # ------------------------------------------------------- a recovered surface as a mesh
 #: Meshes of a surface given per facet of the near camera's (sub-)pixel grid
-#: (:func:`facet_mesh_arrays`; DESIGN §5).
+#: (:func:`facet_mesh_arrays`; docs/DESIGN.md §5).
 FACET_MESHES = ("continuous", "facets")
 
 

@@ -2,7 +2,7 @@
 
 A :class:`RenderJob` is one (texture, distance): it loads the scene once,
 renders every unique light tilt of the rig (photometric, test and reference
-roles), computes the ground-truth maps and writes the DESIGN §3 layout.  Jobs
+roles), computes the ground-truth maps and writes the docs/DESIGN.md §3 layout.  Jobs
 are plain picklable dataclasses holding no Mitsuba objects (this module does
 not import Mitsuba at module level), so a distributed engine can run the very
 same jobs; :func:`run_jobs` runs them in local processes.

@@ -1,4 +1,4 @@
-"""Exact area-overlap resampling to a longer camera distance (DESIGN §2, §5).
+"""Exact area-overlap resampling to a longer camera distance (docs/DESIGN.md §2, §5).
 
 A camera at ``ratio = k = d_far / d_near`` times the distance, same optics,
 sees each far pixel cover ``k × k`` near pixels.  In near-pixel coordinates

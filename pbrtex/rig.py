@@ -5,7 +5,7 @@ textures to render, with which cameras, lights and Mitsuba settings.
 Degrees exist only here, at the configuration boundary (``*_deg`` fields);
 :meth:`Rig.light_vector` converts to the library's radians-based light vectors.
 
-Geometry (DESIGN §3): the cameras look straight down at the surface plane.
+Geometry (docs/DESIGN.md §3): the cameras look straight down at the surface plane.
 The nearest camera (relative distance 1) has a pixel footprint of
 ``footprint`` world units; a camera at relative distance k has the same optics
 (same image size and field of view), so its footprint is ``k·footprint``.
@@ -112,7 +112,7 @@ class SensorModel:
 
 @dataclass(frozen=True)
 class LampModel:
-    """The rig's light sources (the ``[lamps]`` table; DESIGN §2, §3).
+    """The rig's light sources (the ``[lamps]`` table; docs/DESIGN.md §2, §3).
 
     Attributes
     ----------
@@ -367,7 +367,7 @@ def default_rig_path() -> Path:
     return Path(str(resources.files("pbrtex") / "data" / "default.toml"))
 
 
-#: Defaults for keys a rig file may omit (DESIGN §3).  ``name`` defaults to the file stem.
+#: Defaults for keys a rig file may omit (docs/DESIGN.md §3).  ``name`` defaults to the file stem.
 DEFAULTS: dict[str, Any] = {
     "textures": "all",
     "image_size": [96, 96],

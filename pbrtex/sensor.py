@@ -27,7 +27,7 @@ every downstream stage (CPS, prediction, errors) reads it like a clean render:
    inverse curve;
 9. back to radiance units: divide by ``exposure``.
 
-The result stays *linear* radiance (DESIGN §1: display-referred values exist
+The result stays *linear* radiance (docs/DESIGN.md §1: display-referred values exist
 only at I/O boundaries); what the sensor leaves in it is saturation, noise,
 vignetting and the quantisation error of an encoded ``bits``-bit camera.
 With ``bits=None`` the encoding is an identity and is skipped.

@@ -8,7 +8,7 @@ the recovered surface (cast shadows, parallax) instead of relighting it.
 What is integrated, and where the heights sit
 ---------------------------------------------
 A CPS pixel's gradient is the footprint mean of ``p = ∂h/∂x`` (and of ``q``)
-over its ``s × s`` footprint (DESIGN §2).  Differentiation commutes with the box
+over its ``s × s`` footprint (docs/DESIGN.md §2).  Differentiation commutes with the box
 filter, so ``p̄`` *is* the exact derivative of the box-filtered height ``H̄``
 at the pixel centre.  The integrators therefore return ``H̄`` at the pixel
 centres — the footprint-mean height of each pixel, the quantity in a dataset's

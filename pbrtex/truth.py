@@ -1,4 +1,4 @@
-"""Exact footprint ground truth of a rendered height field (pure numpy; DESIGN §2).
+"""Exact footprint ground truth of a rendered height field (pure numpy; docs/DESIGN.md §2).
 
 The scene is :mod:`pbrtex.render`'s: a mesh with one vertex per height sample
 ``(i, j)`` at world ``(j·s, −i·s, h)``, two planar triangles per cell split

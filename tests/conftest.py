@@ -1,7 +1,7 @@
 """Shared test fixtures.
 
 ``exact_dataset`` / :func:`make_exact_dataset`
-    A small dataset in the DESIGN §3 layout whose images are *exact*
+    A small dataset in the docs/DESIGN.md §3 layout whose images are *exact*
     footprint means of ``ρ n̂ · L`` over a Lambertian, shadow-free surface
     that is **finer than every camera pixel**, so that the prediction's own
     model (a near pixel is uniform) is not built into the data.
@@ -15,7 +15,7 @@
     channels and photometric stereo at A recovers ``B_c`` exactly.  A camera
     at ratio ``k`` has pixels of ``4k`` facets (A 4, B 6, C 8: integers), so
     every image value is an exact block mean of facet values — the
-    footprint mean of ``ρ_c n̂`` dotted with the light (DESIGN §2,
+    footprint mean of ``ρ_c n̂`` dotted with the light (docs/DESIGN.md §2,
     irradiance ``E = π``) — and the truth maps are the footprint means of
     ``p, q, ρ, h`` and the normalised mean of ``n̂``.  Slopes stay below
     ``tan 55°``, so no facet is ever in attached shadow; there are no cast

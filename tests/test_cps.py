@@ -361,7 +361,7 @@ def test_mask_leaves_pixels_out(method):
         cps.solve(images, RIG, mask=mask.astype(int))
 
 
-# ------------------------------------------------------------------ saturated_mask (issue 10, item 8)
+# ------------------------------------------------------------------ saturated_mask (import of real captures)
 def test_saturated_mask_flags_pixel_images_or_ed_with_threshold(monkeypatch):
     """A marked pixel-image is rejected as saturated (code 20 + k) and the pixel solved exactly from the
     other three; a marked image plus one above the threshold is two flags (50).  Unmarked pixels are as

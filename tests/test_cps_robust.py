@@ -13,7 +13,7 @@ RIG = cv.light_vector(np.radians([0.0, 90.0, 180.0, 270.0]), E55)
 
 def facet_pixel(gradients, rho, lit):
     """Grey images (4,) of one camera pixel made of equal-area flat facets: the mean over the facets of
-    ``ρ max(0, n̂·L_k) lit[k, facet]`` (a box filter over the footprint, DESIGN §2), and the direction of the
+    ``ρ max(0, n̂·L_k) lit[k, facet]`` (a box filter over the footprint, docs/DESIGN.md §2), and the direction of the
     footprint mean of ρ n̂ (what photometric stereo recovers from unshadowed images)."""
     nf = np.array([cv.normal_from_gradient(np.float64(p), np.float64(q)) for p, q in gradients])
     g = np.array([np.mean(rho * np.maximum(0.0, nf @ L) * lit[k]) for k, L in enumerate(RIG)])

@@ -1,4 +1,4 @@
-"""Light colour, saturation and region masks through the import (issue 10, item 8).
+"""Light colour, saturation and region masks through the import.
 
 Databases are written here: coloured lights as calibrated intensities
 (``lights.csv`` columns r, g, b) or as flat fields, integer images with
@@ -383,7 +383,7 @@ def write_scene_dataset(root: Path, images: dict, region: np.ndarray) -> dataset
 
 
 def test_coloured_render_export_import_same_cps_within_quantisation(tmp_path):
-    """Issue 10 item 8, must show: a render with coloured lights and highlights (emulated: the coloured
+    """A render with coloured lights and highlights (emulated: the coloured
     Lambertian scene with a light-coloured highlight, a saturated patch and a region mask, written as a
     dataset with per-image light colours), exported to 16-bit linear PNG with ``pbrtex export`` and
     imported back with ``pbrtex import`` (lights.csv r, g, b, masks.csv, saturation from the full-scale

@@ -1,4 +1,4 @@
-"""End to end (issue 6, item 4): render -> export to 8-bit sRGB PNGs -> ``pbrtex import`` -> evaluate.
+"""End to end: render -> export to 8-bit sRGB PNGs -> ``pbrtex import`` -> evaluate.
 
 A tiny rig (3 textures, one per group, 48 px, 4 spp, 24 test tilts) is
 rendered.  It is exported as a real-format database with texture T15 missing

@@ -50,7 +50,7 @@ def test_constant_surface_stays_constant(ratio):
 
 @pytest.mark.parametrize("ratio", [2, 3])
 def test_direct_prediction_exact_without_shadows_at_integer_ratios(ratio):
-    # a far box-filter pixel is the mean of the k x k near pixels it covers (DESIGN §2): the oracle is a
+    # a far box-filter pixel is the mean of the k x k near pixels it covers (docs/DESIGN.md §2): the oracle is a
     # plain block mean, not the area weights predict.direct uses
     n, albedo = rough(shape=(36, 36), seed=4, slope=0.3)
     res = result_of(n, albedo)

@@ -1,10 +1,10 @@
-"""Direct prediction against a Mitsuba far render (issue 3: on shadow-free surfaces the
+"""Direct prediction against a Mitsuba far render (on shadow-free surfaces the
 direct prediction must match the far render to within Monte Carlo noise).
 
 Orthographic camera, integer ratio k = 2: a far pixel's footprint is exactly 2 × 2
 near footprints and both cameras see the surface along the same direction, so the
 far radiance is the mean of the near radiances and ``predict.direct`` of the near
-CPS is exact up to noise (DESIGN §2).  Every image is rendered twice with
+CPS is exact up to noise (docs/DESIGN.md §2).  Every image is rendered twice with
 independent seeds; the statistics are those of ``experiments/prediction_vs_render.py``:
 
 * per far pixel, ``a = |Luv P₁ − Luv F₁|²`` (what the image error averages) and the

@@ -1,9 +1,9 @@
-"""Rendered prediction (issue 11): the surface recovered by CPS rendered with the far camera.
+"""Rendered prediction: the surface recovered by CPS rendered with the far camera.
 
 Oracles, each independent of the code under test:
 
 * the local model :func:`pbrtex.relight.render` and :func:`pbrtex.predict.direct` on shadow-free
-  surfaces (DESIGN §2: where nothing is shadowed a far pixel is the mean of the near radiance, so the
+  surfaces (docs/DESIGN.md §2: where nothing is shadowed a far pixel is the mean of the near radiance, so the
   facet mesh must reproduce them where its construction says it does);
 * Mitsuba renders of the true surface (the rig's height-field mesh, :func:`pbrtex.render.load_scene`)
   at the far distance, for the shadows and the sub-pixel reconstruction;

@@ -1,6 +1,6 @@
 """Tests of the recognition experiments (pbrtex.evaluation.recognition).
 
-Fixture: :func:`write_rec_dataset` writes a small dataset in the DESIGN §3
+Fixture: :func:`write_rec_dataset` writes a small dataset in the docs/DESIGN.md §3
 layout whose images are exact Lambertian renderings of height fields without
 shadows (slopes < tan 55°, local shading only), so CPS and direct prediction
 reproduce the captured images: the model-based case then sees the same

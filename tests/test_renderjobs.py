@@ -159,7 +159,7 @@ def test_exact_truth_files_and_truth_error_in_the_manifest(rendered, rig):
 
 
 def test_fully_lit_pixels_follow_lambert(rendered, rig):
-    """On fully lit pixels I = (E/pi) L . B, with B ~ albedo * normal (DESIGN §2)."""
+    """On fully lit pixels I = (E/pi) L . B, with B ~ albedo * normal (docs/DESIGN.md §2)."""
     ds = datasets.load(rendered)
     alb = ds.truth("T1", "A", "albedo")
     nrm = ds.truth("T1", "A", "normal")

@@ -2,7 +2,7 @@
 
 A *rendered prediction* ("renAB") renders the surface recovered from the near
 CPS result with the far camera (:func:`pbrtex.predict.rendered_predictor`,
-DESIGN §5), so that cast shadows and parallax come from Mitsuba.  The
+docs/DESIGN.md §5), so that cast shadows and parallax come from Mitsuba.  The
 prediction experiments add ``t{F} vs ren{N}{F}`` rows and the shape of the
 rendered predictions (``ren{N}{F}``: CPS applied to them at the far
 photometric lights); the recognition experiments add the case ``render``
@@ -27,7 +27,7 @@ predictions use it (:func:`predictor` keeps the last one); every image is
 rendered with a seed derived from texture, distances and light
 (:func:`seed`), so a prediction rendered twice is the same bitwise.
 
-Texture jobs (DESIGN §14).  The client decides whether the run renders
+Texture jobs (docs/DESIGN.md §14).  The client decides whether the run renders
 (:func:`decide`, an ``Experiment.shared``) and every job follows it; each job
 (local process or dask worker) loads its own scenes and renders its texture's
 images, which, seeded per image, are the same bits wherever they are

@@ -16,7 +16,7 @@ to linear float32 RGB (sRGB or a stated gamma, integer codes scaled by the
 declared bit depth), records the pixels at full-scale codes, divides by the
 normalised flat field (or calibrated intensities) of its light, records the
 light's resulting colour (or divides by it, ``white_balance``), and writes
-the DESIGN §3 layout with a ``pbrtex-dataset/1`` manifest into a
+the docs/DESIGN.md §3 layout with a ``pbrtex-dataset/1`` manifest into a
 temporary folder next to the destination, which is renamed into place only
 when everything succeeded.  Ground-truth maps are simply absent.
 

@@ -50,7 +50,7 @@ _INDEX_REQUIRED = ("texture", "distance", "elevation_deg", "tilt_deg", "path")
 _INDEX_OPTIONAL = ("group", "roles")
 
 #: Relative camera distances assumed when neither ``--distances`` nor
-#: ``distances.csv`` gives them (DESIGN §3 default ratios 1 : 1.5 : 2).
+#: ``distances.csv`` gives them (docs/DESIGN.md §3 default ratios 1 : 1.5 : 2).
 DEFAULT_DISTANCES: dict[str, float] = {"A": 1.0, "B": 1.5, "C": 2.0}
 DEFAULT_PHOTOMETRIC_TILTS_DEG: tuple[float, ...] = (0.0, 90.0, 180.0, 270.0)
 #: The thesis' reference ("virtual database") tilts, §6.4.1.

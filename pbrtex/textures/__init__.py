@@ -6,7 +6,7 @@ names (:mod:`~pbrtex.textures.heights`, :mod:`~pbrtex.textures.albedo`,
 :mod:`~pbrtex.textures.colours`) and the function that turns a catalogue entry
 into a sampled :class:`Surface` (:mod:`~pbrtex.textures.catalogue`).
 
-Conventions (DESIGN §1, :mod:`pbrtex.conventions`): a height map
+Conventions (docs/DESIGN.md §1, :mod:`pbrtex.conventions`): a height map
 ``h[row, col]`` sampled every ``spacing`` world units has ``x = +col`` and
 ``y = −row``.  Heights are in world units.  Every map is **periodic** in both
 axes with the tile period ``(N·spacing, M·spacing)``: frequencies are snapped to

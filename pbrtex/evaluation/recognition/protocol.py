@@ -6,7 +6,7 @@ The options are :data:`~pbrtex.evaluation.recognition.config.RECOGNITION_DEFAULT
 :mod:`~pbrtex.evaluation.recognition.tables` and
 :mod:`~pbrtex.evaluation.recognition.figures`.
 
-Protocol (thesis §5.3, §6.4.1–6.4.4; DESIGN §7–§8)
+Protocol (thesis §5.3, §6.4.1–6.4.4; docs/DESIGN.md §7–§8)
 --------------------------------------------------
 Distances: the test images are captured at the far distance **B**; the
 "different distance" experiments (6.4.3, 6.4.4) build the model from the
@@ -21,7 +21,7 @@ Virtual database ("model-based" case, thesis Fig. 5.4, §6.4.1)
     §6.4.3 uses the direct method because it predicts images best, §6.3.2),
     which is ``H/ratio`` pixels wide: its sub-images are taken inside it.
     Pixels flagged by CPS, or that cannot be predicted (NaN), take no part in
-    any co-occurrence pair (DESIGN §7, thesis §6.4.1).
+    any co-occurrence pair (docs/DESIGN.md §7, thesis §6.4.1).
 Training set (sequential forward selection, thesis §6.4.1)
     "3 virtual images for each surface texture and each illuminant tilt
     angle … 600 rendered images = 25 textures × 8 illuminations × 3": 3
