@@ -372,11 +372,9 @@ def main(rig_path: Path | None, out: Path, textures: str | None, quick: bool, co
     evaluation: dict[str, Any] = quick_evaluation(base["image_size"][0]) if quick else {}
     if config_path is not None:
         try:
-            extra = io.read_json(config_path)
+            extra = io.read_json_object(config_path, "--config:")
         except io.PbrtexIOError as exc:
-            raise click.ClickException(f"--config: {exc}") from exc
-        if not isinstance(extra, dict):
-            raise click.ClickException(f"--config {config_path}: expected a JSON object")
+            raise click.ClickException(str(exc)) from exc
         evaluation.update(extra)
     path = rig_path if rig_path is not None else (SCENES / ("default.toml" if quick else "thesis.toml"))
     try:

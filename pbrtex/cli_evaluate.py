@@ -100,11 +100,9 @@ def evaluate(dataset: Path | None, out: Path | None, experiments: str | None, te
     config: dict[str, Any] = {}
     if config_path is not None:
         try:
-            config = io.read_json(config_path)
+            config = io.read_json_object(config_path, "--config:")
         except io.PbrtexIOError as exc:
-            raise ev.EvaluationError(f"--config: {exc}") from exc
-        if not isinstance(config, dict):
-            raise ev.EvaluationError(f"--config {config_path}: expected a JSON object")
+            raise ev.EvaluationError(str(exc)) from exc
     if no_figures:
         config["figure_textures"] = []
     cfg = ev.make_config(config)

@@ -161,6 +161,21 @@ def read_json(path: str | os.PathLike[str]) -> Any:
         raise PbrtexIOError(f"{path}: not valid JSON ({exc})") from exc
 
 
+def read_json_object(path: str | os.PathLike[str], what: str = "") -> dict[str, Any]:
+    """Read a JSON file that must hold an object (e.g. an evaluation config).
+
+    Raises :class:`PbrtexIOError` naming ``what`` (e.g. ``"--config"``) and the file when it is
+    missing, not JSON, or not an object."""
+    tag = f"{what} " if what else ""
+    try:
+        value = read_json(path)
+    except PbrtexIOError as exc:
+        raise PbrtexIOError(f"{tag}{exc}") from exc
+    if not isinstance(value, dict):
+        raise PbrtexIOError(f"{tag}{path}: expected a JSON object")
+    return value
+
+
 def sha256_file(path: str | os.PathLike[str]) -> str:
     """Hex SHA-256 of a file's bytes."""
     h = hashlib.sha256()

@@ -380,29 +380,29 @@ def _read_lights(path: Path) -> list[_SideRow]:
     return out
 
 
-def _read_masks(path: Path) -> list[_SideRow]:
-    """Rows of masks.csv: a region mask image per texture and distance (blank key = any)."""
+def _read_path_rows(path: Path, required: tuple[str, ...], optional: tuple[str, ...],
+                    keys: tuple[str, ...]) -> list[_SideRow]:
+    """Rows of a side table whose value is an image ``path``, keyed by ``keys`` (blank key = any)."""
     out = []
-    for line, r in _read_csv(path, ("path",), ("texture", "distance")):
+    for line, r in _read_csv(path, required, optional):
         w = _where(path, line)
-        keys = _side_keys(r, w, ("texture", "distance"))
+        row_keys = _side_keys(r, w, keys)
         if not r["path"]:
             raise DatabaseError(f"{w}: path is empty")
-        out.append(_SideRow(line, keys, {"path": r["path"]}))
+        out.append(_SideRow(line, row_keys, {"path": r["path"]}))
     _check_side_dups(out, path)
     return out
+
+
+def _read_masks(path: Path) -> list[_SideRow]:
+    """Rows of masks.csv: a region mask image per texture and distance (blank key = any)."""
+    return _read_path_rows(path, ("path",), ("texture", "distance"), ("texture", "distance"))
 
 
 def _read_flatfields(path: Path) -> list[_SideRow]:
-    out = []
-    for line, r in _read_csv(path, ("tilt_deg", "path"), ("texture", "distance", "elevation_deg")):
-        w = _where(path, line)
-        keys = _side_keys(r, w, ("texture", "distance", "elevation", "tilt"))
-        if not r["path"]:
-            raise DatabaseError(f"{w}: path is empty")
-        out.append(_SideRow(line, keys, {"path": r["path"]}))
-    _check_side_dups(out, path)
-    return out
+    """Rows of flatfield.csv: a flat-field image per light (tilt), optionally per texture, distance, elevation."""
+    return _read_path_rows(path, ("tilt_deg", "path"), ("texture", "distance", "elevation_deg"),
+                           ("texture", "distance", "elevation", "tilt"))
 
 
 def _read_distances(path: Path) -> list[_SideRow]:
