@@ -1,4 +1,5 @@
-"""Exact footprint ground truth of a rendered height field (pure numpy; docs/DESIGN.md §2).
+"""Footprint ground truth of a rendered height field, exact or with its error stated (numpy and numba
+kernels; docs/DESIGN.md §2).
 
 The scene is :mod:`pbrtex.render`'s: a mesh with one vertex per height sample
 ``(i, j)`` at world ``(j·s, −i·s, h)``, two planar triangles per cell split
@@ -1512,8 +1513,12 @@ def describe(name: str, camera: str, samples: int, fold_rays: int) -> str:
         if camera == "orthographic":
             return ("exact: mesh triangles clipped to each pixel square, degree-2 Gauss rule on the pieces "
                     "(exact for the linear z and the bilinear albedo)")
-        return ("exact: projected mesh triangles clipped to each pixel square, degree-5 Gauss rule on the pieces "
-                "for z and ρ (relative error ≤ 2δ⁶/(1−δ), δ = relative depth spread of a triangle)" + fold)
+        if name in ("gradient", "normal"):
+            return ("exact: projected mesh triangles clipped to each pixel square, the triangle's constant value "
+                    "times its piece's area" + fold)
+        return ("clipped: projected mesh triangles clipped to each pixel square, degree-5 Gauss rule on the pieces "
+                "for z and ρ (relative error ≤ 2δ⁶/(1−δ) < 2e-12, δ ≤ 0.01 the relative depth spread of a "
+                "subdivided triangle)" + fold)
     if name == "lit":
         return ("attached shadows and triangles proven lit exact; the others sampled by chords along the light "
                 f"({samples} per pixel width, at least 2 per piece, exact along each chord), standard error from "
