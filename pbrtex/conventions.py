@@ -46,6 +46,7 @@ __all__ = [
     "tilt_difference",
     "image_key",
     "tilt_key_deg",
+    "light_key_deg",
     "elevation_key_deg",
     "finite_pixels",
 ]
@@ -300,6 +301,16 @@ def tilt_key_deg(tilt_deg: float) -> int:
 def elevation_key_deg(elevation_deg: float) -> int:
     """Integer-degree key of an elevation given in degrees (the ``eNNN`` of :func:`image_key`)."""
     return int(round(float(elevation_deg)))
+
+
+def light_key_deg(elevation_deg: float, tilt_deg: float) -> tuple[int, int]:
+    """Integer-degree key ``(elevation, tilt)`` of a light given in degrees (:func:`elevation_key_deg`,
+    :func:`tilt_key_deg`): two lights are the same for the dataset when their keys are equal.
+
+    >>> light_key_deg(54.6, -90.0)
+    (55, 270)
+    """
+    return elevation_key_deg(elevation_deg), tilt_key_deg(tilt_deg)
 
 
 def image_key(elevation: float, tilt: float) -> str:

@@ -103,7 +103,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import io
-from .conventions import elevation_key_deg, image_key, tilt_key_deg
+from .conventions import elevation_key_deg, image_key, light_key_deg, tilt_key_deg
 
 __all__ = ["FORMAT", "DatasetError", "Dataset", "DatasetPack", "load", "pack", "opened", "image_relpath",
            "truth_relpath", "mask_relpath", "flat_relpath", "TRUTH_CHANNELS", "PER_LIGHT_TRUTH",
@@ -182,8 +182,7 @@ def _natural_key(name: str) -> list[tuple[int, int | str]]:
     return [(0, int(part)) if part.isdigit() else (1, part) for part in re.findall(r"\d+|\D+", name)]
 
 
-def _tkey(elevation_deg: float, tilt_deg: float) -> tuple[int, int]:
-    return elevation_key_deg(elevation_deg), tilt_key_deg(tilt_deg)
+_tkey = light_key_deg
 
 
 @dataclass

@@ -244,7 +244,6 @@ class DaskExecutor(Executor):
         limit = 2 * self.slots
         nxt = 0
         index: dict[Any, int] = {}
-        running: list[Any] = []
 
         def submit_more() -> list[Any]:
             nonlocal nxt

@@ -193,12 +193,14 @@ class RenderJob:
         """The job's images, one per unique tilt of the rig, in rig order."""
         rig, e = self.rig, self.elevation_deg
         out = []
+        share = self.share_maps()
+        el = math.radians(e)
         for tilt_deg, roles in rig.lights():
             t = float(tilt_deg)
-            rel = image_relpath(self.texture, self.distance, math.radians(e), math.radians(t))
+            tl = math.radians(t)
+            rel = image_relpath(self.texture, self.distance, el, tl)
             key = (rig.seed, self.texture, self.distance, int(round(e)), int(round(t)) % 360)
-            el, tl = math.radians(e), math.radians(t)
-            prods = [(n, truth_relpath(self.texture, self.distance, n, el, tl)) for n in self.share_maps()]
+            prods = [(n, truth_relpath(self.texture, self.distance, n, el, tl)) for n in share]
             if getattr(rig, "flat_fields", False):
                 prods.append(("flat", flat_relpath(self.texture, self.distance, el, tl)))
             out.append(ImageSpec(t, tuple(roles), rel, stable_seed(*key, "mitsuba"),
@@ -354,8 +356,8 @@ class RenderJob:
 
         Parameters
         ----------
-        progress : callable or queue, optional
-            Called (or ``put``) with 1 after each image and after the truth maps.
+        progress : callable, optional
+            Called with 1 after each image and after the truth maps.
         """
         root = Path(self.out)
         return self.produce(lambda rel, data: io.write_bytes(root / rel, data), progress)
@@ -530,11 +532,7 @@ def _small_pages() -> Iterator[None]:
 
 
 def _ticker(progress: Any) -> Callable[[int], None]:
-    if progress is None:
-        return lambda n: None
-    if hasattr(progress, "put"):
-        return progress.put
-    return progress
+    return (lambda n: None) if progress is None else progress
 
 
 def surface_tile(rig: Any, texture: str) -> Any:

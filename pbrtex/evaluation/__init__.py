@@ -95,7 +95,7 @@ import numpy as np
 from .. import cps as _cps
 from .. import predict as _predict
 from .. import register as _register
-from ..conventions import elevation_key_deg, tilt_key_deg
+from ..conventions import light_key_deg
 from ..datasets import Dataset, DatasetError
 from ..importer.values import apply_flatfield, flatfield_gain, light_normalisers
 from ..io import PbrtexIOError
@@ -205,11 +205,6 @@ def register(experiment: Experiment) -> Experiment:
         raise EvaluationError(f"experiment id {experiment.id!r} is already registered")
     EXPERIMENTS[experiment.id] = experiment
     return experiment
-
-
-def _key(elevation_deg: float, tilt_deg: float) -> tuple[int, int]:
-    """Integer-degree key of a light (as the dataset's file names)."""
-    return elevation_key_deg(elevation_deg), tilt_key_deg(tilt_deg)
 
 
 def _identity_progress(iterable: Iterable[Any], **_: Any) -> Iterable[Any]:
@@ -459,7 +454,7 @@ class Context:
         float32 image is read once and kept (the light colour and region mask apply on the way out)."""
         if not self.cache_images:
             return np.asarray(self.dataset.image(texture, distance, tilt_deg, elevation_deg), np.float64)
-        stored = self.memo(("image", texture, distance, *_key(elevation_deg, tilt_deg)),
+        stored = self.memo(("image", texture, distance, *light_key_deg(elevation_deg, tilt_deg)),
                            lambda: self.dataset.image(texture, distance, tilt_deg, elevation_deg))
         return np.array(stored, np.float64)
 
@@ -468,7 +463,7 @@ class Context:
         ff = self._flatfield(texture, distance)
         if ff is not None:
             gain = self._flat_gain(texture, distance, elevation_deg, tilt_deg)
-            image = np.asarray(apply_flatfield(image, gain, ff[_key(elevation_deg, tilt_deg)][0]), np.float64)
+            image = np.asarray(apply_flatfield(image, gain, ff[light_key_deg(elevation_deg, tilt_deg)][0]), np.float64)
         colour = self.light_colour(texture, distance, elevation_deg, tilt_deg)
         if np.any(colour != 1.0):
             image = image / colour
@@ -480,7 +475,7 @@ class Context:
         correction's (module docstring), else the recorded one (white if none)."""
         ff = self._flatfield(texture, distance)
         if ff is not None:
-            return ff[_key(elevation_deg, tilt_deg)][1]
+            return ff[light_key_deg(elevation_deg, tilt_deg)][1]
         return self.dataset.light_colour(texture, distance, tilt_deg, elevation_deg)
 
     def _flat_gain(self, texture: str, distance: str, elevation_deg: float, tilt_deg: float) -> np.ndarray:
@@ -489,7 +484,7 @@ class Context:
         def read() -> np.ndarray | None:
             return self.dataset.flat_field(texture, distance, tilt_deg, elevation_deg)
 
-        flat = self.memo(("flat", texture, distance, *_key(elevation_deg, tilt_deg)), read) if self.cache_images \
+        flat = self.memo(("flat", texture, distance, *light_key_deg(elevation_deg, tilt_deg)), read) if self.cache_images \
             else read()
         if flat is None:
             raise DatasetError(f"{self.dataset.root}: {texture}/{distance} has flat fields, but none for the "
@@ -508,10 +503,10 @@ class Context:
             if mode == "none" or not self.dataset.has_flat_fields(texture, distance):
                 return None
             ims = self.dataset.images(texture, distance)
-            photometric = {_key(e, t) for e, t in self.dataset.images(texture, distance, "photometric")}
+            photometric = {light_key_deg(e, t) for e, t in self.dataset.images(texture, distance, "photometric")}
             means = [self._flat_gain(texture, distance, e, t).mean(axis=(0, 1)) for e, t in ims]
-            norms, colours = light_normalisers(means, [_key(e, t) in photometric for e, t in ims], mode)
-            return {_key(e, t): (n, c) for (e, t), n, c in zip(ims, norms, colours)}
+            norms, colours = light_normalisers(means, [light_key_deg(e, t) in photometric for e, t in ims], mode)
+            return {light_key_deg(e, t): (n, c) for (e, t), n, c in zip(ims, norms, colours)}
 
         return self.memo(("flatfield", texture, distance), compute)
 

@@ -45,6 +45,7 @@ import numpy as np
 
 from .. import cps as _cps
 from .. import predict, render
+from ..conventions import finite_pixels
 from ..renderjobs import stable_seed
 from . import Context
 from . import options as op
@@ -202,7 +203,7 @@ def reference_image(ctx: Context, texture: str, near: str, far: str, light: np.n
     """
     img = rendered_image(ctx, texture, near, far, light)
     if render_options(ctx.config)["reference_fill"] == "direct":
-        gap = ~np.isfinite(img).all(axis=-1)
+        gap = ~finite_pixels(img)
         if gap.any():
             k = ctx.ratio(texture, near, far) if near != far else 1.0
             direct = predict.direct(ctx.cps(texture, near), light, k, **ctx.config["predict"])
