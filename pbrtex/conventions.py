@@ -49,6 +49,8 @@ __all__ = [
     "light_key_deg",
     "elevation_key_deg",
     "finite_pixels",
+    "unit_lights",
+    "UNIT_TOLERANCE",
 ]
 
 
@@ -347,3 +349,61 @@ def finite_pixels(image: ArrayLike) -> NDArray[np.bool_]:
     for c in range(1, a.shape[-1]):
         out &= np.isfinite(a[..., c])
     return out
+
+
+#: Largest ``| |L| − 1 |`` that :func:`unit_lights` accepts as a unit vector written with rounding
+#: (the light directions shipped with public photometric captures have norms 1 ± 4·10⁻⁵).
+UNIT_TOLERANCE = 1e-3
+
+
+def unit_lights(lights: ArrayLike, name: str = "lights", *, min_count: int = 1,
+                tol: float | None = UNIT_TOLERANCE) -> NDArray[np.float64]:
+    """Check and normalise light vectors: the one validator of light vectors in pbrtex.
+
+    Parameters
+    ----------
+    lights : array_like, shape (K, 3) or (3,)
+        Light vectors (surface → light, docs/DESIGN.md §1); a single vector is taken as K = 1.
+    name : str
+        The argument's name in error messages.
+    min_count : int
+        The fewest lights accepted.
+    tol : float or None
+        Largest accepted deviation of a norm from 1 (the vectors are then divided by their
+        norms); ``None`` accepts any non-zero length (a direction given by a point, say).
+
+    Returns
+    -------
+    ndarray, shape (K, 3), float64
+        Unit vectors with ``L_z > 0``.
+
+    Raises
+    ------
+    ValueError
+        Wrong shape, too few lights, NaN/inf, a zero vector, a norm off 1 by more than ``tol``,
+        or a light at or below the horizon (``L_z <= 0``); the message names ``name`` and the
+        offending value.
+
+    >>> unit_lights([0.0, 0.0, 1.00004]).tolist()
+    [[0.0, 0.0, 1.0]]
+    """
+    S = np.asarray(lights, dtype=np.float64)
+    if S.ndim == 1 and S.shape == (3,):
+        S = S[None]
+    if S.ndim != 2 or S.shape[1] != 3:
+        raise ValueError(f"{name}: expected shape (K, 3), got {S.shape}")
+    if S.shape[0] < min_count:
+        raise ValueError(f"{name}: need at least {min_count} lights, got {S.shape[0]}")
+    if not np.all(np.isfinite(S)):
+        raise ValueError(f"{name}: contains NaN or inf")
+    norms = np.linalg.norm(S, axis=1)
+    if np.any(norms == 0):
+        raise ValueError(f"{name}: light {int(np.argmin(norms))} is the zero vector")
+    if tol is not None and np.any(np.abs(norms - 1.0) > tol):
+        k = int(np.argmax(np.abs(norms - 1.0)))
+        raise ValueError(f"{name}: light vectors must be unit length (within {tol:g}), "
+                         f"light {k} has norm {norms[k]:.6g}")
+    S = S / norms[:, None]
+    if np.any(S[:, 2] <= 0):
+        raise ValueError(f"{name}: every light must be above the horizon (L_z > 0), got L_z = {S[:, 2]}")
+    return S

@@ -101,10 +101,17 @@ class SerialExecutor(Executor):
             yield i, result
 
 
-def _ignore_sigint() -> None:
+def _start_worker(plugins: Sequence[str] = ()) -> None:
+    """A local worker's start: ignore Ctrl-C (the client handles it) and import the plug-ins the
+    client loaded (:func:`pbrtex.registry.loaded_plugins`), so that their registered methods exist
+    in the worker too."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if plugins:
+        from .registry import load_plugins
+
+        load_plugins(plugins)
 
 
 class LocalExecutor(Executor):
@@ -145,8 +152,10 @@ class LocalExecutor(Executor):
         todo = list(range(len(jobs)))
         restarts = 0
         while todo:
+            from .registry import loaded_plugins
+
             pool = ProcessPoolExecutor(max_workers=min(self.workers, len(todo)), mp_context=mp.get_context("spawn"),
-                                       initializer=_ignore_sigint)
+                                       initializer=_start_worker, initargs=(tuple(loaded_plugins()),))
             broken = False
             try:
                 pending = {pool.submit(fn, jobs[i]): i for i in todo}
