@@ -280,10 +280,8 @@ class Registry(Generic[E]):
         return list(self._entries.items())
 
 
-#: Prediction methods (rows and columns of Tables 6.1, 6.4, 6.7, 6.8).  The thesis' ``ima``,
-#: ``sur`` and ``ren`` rows keep their own names and are not entries of this registry.
-PREDICTIONS: Registry[PredictionMethod] = Registry("prediction method", PredictionMethod,
-                                                   reserved=("ima", "sur", "ren"))
+#: Prediction methods (rows and columns of Tables 6.1, 6.4, 6.7, 6.8).
+PREDICTIONS: Registry[PredictionMethod] = Registry("prediction method", PredictionMethod)
 #: Photometric-stereo methods (``config["cps"]["method"]``).
 CPS_METHODS: Registry[CPSMethod] = Registry("photometric-stereo method", CPSMethod, reserved=("auto",))
 #: Feature families (``config["recognition"]["features"]``).
