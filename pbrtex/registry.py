@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import inspect
 import sys
 import threading
 from dataclasses import dataclass, field
@@ -45,6 +46,7 @@ __all__ = [
     "Registry",
     "PredictionMethod",
     "CPSMethod",
+    "CPS_SOLVE_KEYWORDS",
     "FeatureFamily",
     "CaptureEffect",
     "PREDICTIONS",
@@ -101,32 +103,61 @@ class PredictionMethod:
     description: str = ""
 
 
+#: Keywords :func:`pbrtex.cps.solve` computes and passes to a photometric-stereo method itself, as its
+#: :class:`CPSMethod` says (never config options): the white level, the known saturated pixel-images and the
+#: solved pixels.
+CPS_SOLVE_KEYWORDS = ("white", "saturated_mask", "inside")
+
+
 @dataclass(frozen=True)
 class CPSMethod:
-    """A photometric-stereo method.
+    """A photometric-stereo method: what :func:`pbrtex.cps.solve` and the evaluation ask instead of
+    testing names.
 
     Attributes
     ----------
     name : str
-        Selected by ``{"cps": {"method": name}}``.
+        Selected by ``{"cps": {"method": name}}`` (``cps.solve(method=name)``).
     solve : callable
-        ``solve(images (K, H, W, 3), lights (K, 3), **options) -> CPSResult``.
+        ``solve(images (K, H, W, 3), lights (K, 3), **options) -> CPSResult``: ``images`` float64,
+        finite (0 outside :func:`pbrtex.cps.solve`'s ``mask``), ``lights`` unit vectors with
+        ``L_z > 0`` (checked by :func:`pbrtex.cps.solve`); it also receives the keywords below
+        that its entry asks for.  It may be handed a block of rows (:attr:`halo`).
     options : tuple of str
-        The options (keyword arguments) it accepts from a config.
+        The options (keyword arguments) it accepts from a config or from ``cps.solve(**options)``;
+        any other is a ValueError before it is called.  Never one of
+        :data:`CPS_SOLVE_KEYWORDS`.  :func:`register_cps` takes them from ``solve``'s signature
+        when not given.
     min_lights, max_lights : int, int or None
-        The numbers of lights K it takes (``max_lights=None``: any K ≥ ``min_lights``).
+        The numbers of lights K it takes (``max_lights=None``: any K ≥ ``min_lights``);
+        :func:`pbrtex.cps.solve` refuses others with a message naming the method.
     needs_white : bool
-        Whether it is given the white level of the images (keyword ``white``).
+        Whether it is given the white level of the images (keyword ``white``, a float:
+        :func:`pbrtex.cps.white_level` over every solved pixel, the same for every block).
     uses_saturation_mask : bool
         Whether it takes the known saturated pixel-images (keyword ``saturated_mask``
-        ``(K, H, W)`` bool): the evaluation then passes the masks recorded on import, else it
-        sets such pixels NaN itself.
+        ``(K, H, W)`` bool, passed only when the caller has one): the evaluation then passes the
+        masks recorded on import, else it sets such pixels NaN itself.  A method without it
+        never sees the masks.
     noise_model : bool
-        Whether it takes a noise model or estimate (keyword ``noise``).
+        Whether it takes a noise model or estimate (keyword ``noise``, one of its
+        :attr:`options`: None, ``(a, b)`` with ``var(I_c) = a I_c + b``, or ``"estimate"``, which
+        :func:`pbrtex.cps.solve` replaces by :func:`pbrtex.cps.estimate_noise` of the whole
+        image — also when the option is left out and ``solve``'s own default is
+        ``"estimate"``).
     halo : int
-        Pixels of neighbourhood it reads around each solved pixel (0: per-pixel), so a caller
-        that solves in blocks overlaps them by this much.
+        The most pixels of neighbourhood it reads around each solved pixel at any options
+        (0: per-pixel), so a caller that solves in blocks and overlaps them by this much gets
+        the result of one solve.  :meth:`halo_for` gives the halo at given options.
+    needs_inside : bool
+        Whether it is given the solved pixels (keyword ``inside`` ``(H, W)`` bool: False outside
+        :func:`pbrtex.cps.solve`'s ``mask``, where the images are 0), so that a method reading
+        neighbourhoods takes no evidence from left-out pixels.
+    option_halo : callable or None
+        ``option_halo(options) -> int`` (≤ :attr:`halo`): the halo at these options (a mapping
+        of the options given, defaults left out); None: :attr:`halo` whatever the options.
     description : str
+        One line for ``pbrtex evaluate --list`` and error messages.
     """
 
     name: str
@@ -139,6 +170,57 @@ class CPSMethod:
     noise_model: bool = False
     halo: int = 0
     description: str = ""
+    needs_inside: bool = False
+    option_halo: Callable[[Mapping[str, Any]], int] | None = None
+
+    def __post_init__(self) -> None:
+        where = f"photometric-stereo method {self.name!r}"
+        if not callable(self.solve):
+            raise RegistryError(f"{where}: solve must be callable, got {type(self.solve).__name__}")
+        opts = (self.options,) if isinstance(self.options, str) else tuple(self.options)
+        if not all(isinstance(o, str) and o.isidentifier() for o in opts):
+            raise RegistryError(f"{where}: options must be keyword names, got {self.options!r}")
+        clash = sorted(set(opts) & set(CPS_SOLVE_KEYWORDS))
+        if clash:
+            raise RegistryError(f"{where}: {clash} are passed by pbrtex.cps.solve, not options")
+        object.__setattr__(self, "options", opts)
+        for f in ("min_lights", "halo"):
+            v = getattr(self, f)
+            if isinstance(v, bool) or not isinstance(v, int) or v < (1 if f == "min_lights" else 0):
+                raise RegistryError(f"{where}: {f} must be an integer >= {1 if f == 'min_lights' else 0}, got {v!r}")
+        mx = self.max_lights
+        if mx is not None and (isinstance(mx, bool) or not isinstance(mx, int) or mx < self.min_lights):
+            raise RegistryError(f"{where}: max_lights must be None or an integer >= min_lights "
+                                f"({self.min_lights}), got {mx!r}")
+        for f in ("needs_white", "uses_saturation_mask", "noise_model", "needs_inside"):
+            if not isinstance(getattr(self, f), bool):
+                raise RegistryError(f"{where}: {f} must be True or False, got {getattr(self, f)!r}")
+        if self.noise_model and "noise" not in opts:
+            raise RegistryError(f"{where}: noise_model=True needs 'noise' among its options")
+        if self.option_halo is not None and not callable(self.option_halo):
+            raise RegistryError(f"{where}: option_halo must be callable or None")
+
+    def accepts(self, k: int) -> bool:
+        """Whether it takes ``k`` lights."""
+        return k >= self.min_lights and (self.max_lights is None or k <= self.max_lights)
+
+    def lights_text(self) -> str:
+        """``"exactly 4"``, ``"at least 3"`` or ``"3 to 6"``: the numbers of lights it takes, for messages."""
+        if self.max_lights is None:
+            return f"at least {self.min_lights}"
+        if self.max_lights == self.min_lights:
+            return f"exactly {self.min_lights}"
+        return f"{self.min_lights} to {self.max_lights}"
+
+    def halo_for(self, options: Mapping[str, Any]) -> int:
+        """The halo at ``options`` (:attr:`option_halo`, else :attr:`halo`), checked to lie in ``0..halo``."""
+        if self.option_halo is None:
+            return self.halo
+        h = self.option_halo(options)
+        if isinstance(h, bool) or not isinstance(h, int) or not 0 <= h <= self.halo:
+            raise RegistryError(f"photometric-stereo method {self.name!r}: option_halo gave {h!r}, "
+                                f"expected an integer in 0..{self.halo}")
+        return h
 
 
 @dataclass(frozen=True)
@@ -297,12 +379,30 @@ def register_prediction(name: str, fn: Callable[..., Any], *, shape: Callable[..
 
 
 def register_cps(name: str, fn: Callable[..., Any], *, replace: bool = False, **needs: Any) -> CPSMethod:
-    """Register a photometric-stereo method; ``needs`` are :class:`CPSMethod`'s other fields."""
+    """Register a photometric-stereo method; ``needs`` are :class:`CPSMethod`'s other fields.
+
+    ``options`` left out: the parameters of ``fn`` after the images and the lights (keyword-only
+    ones included, ``*args`` / ``**kwargs`` not), less :data:`CPS_SOLVE_KEYWORDS`; e.g.
+    ``fn(images, lights, *, level=1.0, white=None)`` takes the option ``level``.
+    """
+    if "options" not in needs and callable(fn):
+        needs["options"] = _keyword_options(fn)
     try:
         entry = CPSMethod(name, fn, **needs)
     except TypeError as exc:
         raise RegistryError(f"register_cps({name!r}): {exc}") from None
     return CPS_METHODS.register(entry, replace=replace)
+
+
+def _keyword_options(fn: Callable[..., Any]) -> tuple[str, ...]:
+    params = list(inspect.signature(fn).parameters.values())
+    out = []
+    for i, p in enumerate(params):
+        if p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD) or p.name in CPS_SOLVE_KEYWORDS:
+            continue
+        if p.kind is p.KEYWORD_ONLY or (i >= 2 and p.kind is not p.POSITIONAL_ONLY):
+            out.append(p.name)
+    return tuple(out)
 
 
 def register_features(name: str, fn: Callable[..., dict[str, float]], *, options: Mapping[str, Any] | None = None,
