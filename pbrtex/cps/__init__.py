@@ -31,14 +31,20 @@ Per-pixel codes ``10 · reason + k`` (:class:`Reason`, :func:`encode_code`, :fun
 0 all images used, 1k dark, 2k saturated, 3k residual shadow, 4k residual highlight (k the
 rejected image), 50 two or more flagged, 60 implausible, 70 masked, 80 ambiguous, 90 suspect.
 
-A plug-in method (a module of :mod:`pbrtex.plugins`, an entry point or ``--plugin``)::
+A plug-in method (a module of :mod:`pbrtex.plugins`, an entry point or ``--plugin``), then
+``solve(..., method="grey_least_squares")`` or ``{"cps": {"method": "grey_least_squares"}}``::
 
-    from pbrtex.cps.core import Reason, lstsq_b, make_result, relative_residual
+    import numpy as np
+    from pbrtex.cps.core import lstsq_b, make_result, relative_residual
     from pbrtex.registry import register_cps
 
     def grey_least_squares(images, lights):
-        ...
-        return make_result(b, reason, image, residual, lights, "grey_least_squares")
+        # least squares on the luminance only (every channel gets the grey albedo)
+        grey = np.repeat(images.mean(axis=-1, keepdims=True), 3, axis=-1)
+        b = lstsq_b(np.linalg.pinv(lights), grey)
+        shape = images.shape[1:3]
+        return make_result(b, np.zeros(shape, np.int16), np.full(shape, -1, np.int16),
+                           relative_residual(grey[..., 0], lights), lights, "grey_least_squares")
 
     register_cps("grey_least_squares", grey_least_squares, min_lights=3)
 

@@ -9,7 +9,7 @@ which every 3 are linearly independent).  Per pixel:
    to one shadowed or highlighted image) or ``g_k ≤ min_signal · G``
    (``G``: the 99th percentile over the pixels of ``max_j g_j``, the set's
    white level), and **saturated** if any channel ``≥ saturated`` or
-   ``saturated_mask`` (an argument of :func:`solve`) marks it;
+   ``saturated_mask`` (an argument of :func:`pbrtex.cps.solve`) marks it;
 2. two or more flagged → un-reconstructable (:attr:`Reason.MULTIPLE`);
    one flagged → solve from the other three (:attr:`Reason.DARK` /
    :attr:`Reason.SATURATED`);
@@ -80,16 +80,16 @@ __all__ = ["solve_barsky_petrou"]
 
 
 def solve_barsky_petrou(I: NDArray[np.float64], S: NDArray[np.float64], *,
-                         dark: float = DEFAULT_DARK,
-                         min_signal: float = DEFAULT_MIN_SIGNAL,
-                         saturated: float = DEFAULT_SATURATED,
-                         residual: float = DEFAULT_RESIDUAL,
-                         highlight_angle: float = DEFAULT_HIGHLIGHT_ANGLE,
-                         light_colour: ArrayLike = (1.0, 1.0, 1.0),
-                         colour_angle: float = DEFAULT_COLOUR_ANGLE,
-                         shadow_rank: str = DEFAULT_SHADOW_RANK,
-                         white: float | None = None,
-                         saturated_mask: NDArray[np.bool_] | None = None) -> CPSResult:
+                        dark: float = DEFAULT_DARK,
+                        min_signal: float = DEFAULT_MIN_SIGNAL,
+                        saturated: float = DEFAULT_SATURATED,
+                        residual: float = DEFAULT_RESIDUAL,
+                        highlight_angle: float = DEFAULT_HIGHLIGHT_ANGLE,
+                        light_colour: ArrayLike = (1.0, 1.0, 1.0),
+                        colour_angle: float = DEFAULT_COLOUR_ANGLE,
+                        shadow_rank: str = DEFAULT_SHADOW_RANK,
+                        white: float | None = None,
+                        saturated_mask: NDArray[np.bool_] | None = None) -> CPSResult:
     """Barsky & Petrou's 4-source method (module docstring).
 
     Parameters
@@ -111,10 +111,10 @@ def solve_barsky_petrou(I: NDArray[np.float64], S: NDArray[np.float64], *,
     """
     K, H, W, C = I.shape
     lc, subsets = check_four_source(S, "barsky_petrou", dark=dark, min_signal=min_signal, saturated=saturated,
-                                     residual=residual, highlight_angle=highlight_angle,
-                                     light_colour=light_colour, colour_angle=colour_angle, shadow_rank=shadow_rank)
+                                    residual=residual, highlight_angle=highlight_angle,
+                                    light_colour=light_colour, colour_angle=colour_angle, shadow_rank=shadow_rank)
     g, dark_flag, flag, rel, b_all, b3, reason, image = flag_step(I, S, subsets, dark, min_signal, saturated,
-                                                                   white, None, saturated_mask)
+                                                                  white, None, saturated_mask)
     nflag = flag.sum(axis=0)
     cue = (nflag == 0) & ~(rel <= residual)  # NaN residual (Σg ≤ 0) goes to the cues
     if np.any(cue):

@@ -62,8 +62,8 @@ def _unit(v: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def check_four_source(S: NDArray[np.float64], method: str, *, dark: float, min_signal: float, saturated: float,
-                       residual: float, highlight_angle: float, light_colour: ArrayLike, colour_angle: float,
-                       shadow_rank: str) -> tuple[NDArray[np.float64], list[list[int]]]:
+                      residual: float, highlight_angle: float, light_colour: ArrayLike, colour_angle: float,
+                      shadow_rank: str) -> tuple[NDArray[np.float64], list[list[int]]]:
     """Validate the options the 4-source methods share; returns the unit light colour and the 3-light subsets."""
     if shadow_rank not in ("facing", "deficit"):
         raise ValueError(f"shadow_rank: expected 'facing' or 'deficit', got {shadow_rank!r}")
@@ -91,7 +91,8 @@ def check_four_source(S: NDArray[np.float64], method: str, *, dark: float, min_s
 
 @dataclass(frozen=True)
 class Explanations:
-    """The residual cues' per-candidate tests (module docstring, step 4), each ``(4, H, W)``: leaving out image k."""
+    """The residual cues' per-candidate tests (:mod:`pbrtex.cps.barsky_petrou`, step 4), each ``(4, H, W)``:
+    leaving out image k."""
 
     cast: NDArray[np.bool_]        # physical, darker than predicted, colour not contradicting
     attached: NDArray[np.bool_]    # physical, light k behind the facet

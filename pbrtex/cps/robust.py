@@ -18,8 +18,8 @@ neighbourhood to find the shadows the residual cannot see:
    and either ``|r| > significance · σ_r`` or ``|r| / Σ g >
    residual_max``, with ``σ_r² = Σ_k w_k² var(g_k)`` from the noise model
    ``var(I_c) = a·I_c + b`` of each channel (``noise=(a, b)``,
-   :func:`noise_model` for pbrtex.sensor's parameters, ``"estimate"``:
-   :func:`estimate_noise` over the whole image, None: noiseless), so
+   :func:`pbrtex.cps.noise.noise_model` for pbrtex.sensor's parameters, ``"estimate"``:
+   :func:`pbrtex.cps.noise.estimate_noise` over the whole image, None: noiseless), so
    ``var(g_k) = (a g_k + b)/3``;
 4. significant: the explanations of ``barsky_petrou`` are tried; a
    highlight (inside ``highlight_angle`` of the half-vector, colour not
@@ -78,9 +78,9 @@ __all__ = [
 #: Barsky–Petrou's threshold) the residual is significant whatever the noise model says.
 DEFAULT_ROBUST_RESIDUAL = 1e-3
 #: ``robust``: the noise model ``(a, b)`` of ``var(I_c) = a·I_c + b``, None (noiseless) or ``"estimate"``
-#: (:func:`estimate_noise`).  The estimate equals the sensor's model within 30 % on Lambertian sets and is 0 on
-#: exact data; a specular lobe inflates it (its residuals look like noise), so give the model where it is
-#: known (:func:`noise_model`).
+#: (:func:`pbrtex.cps.noise.estimate_noise`).  The estimate equals the sensor's model within 30 % on Lambertian
+#: sets and is 0 on exact data; a specular lobe inflates it (its residuals look like noise), so give the model
+#: where it is known (:func:`pbrtex.cps.noise.noise_model`).
 DEFAULT_NOISE = "estimate"
 #: ``robust``: the residual is significant where ``|r| > significance · σ_r`` (σ_r from the noise model).
 DEFAULT_SIGNIFICANCE = 3.0
@@ -112,24 +112,23 @@ def _window_median(x: NDArray[np.float64], radius: int) -> NDArray[np.float64]:
 
 
 def solve_robust(I: NDArray[np.float64], S: NDArray[np.float64], *,
-                  dark: float = DEFAULT_DARK,
-                  min_signal: float = DEFAULT_MIN_SIGNAL,
-                  saturated: float = DEFAULT_SATURATED,
-                  residual: float = DEFAULT_ROBUST_RESIDUAL,
-                  residual_max: float = DEFAULT_RESIDUAL,
-                  noise: Any = DEFAULT_NOISE,
-                  significance: float = DEFAULT_SIGNIFICANCE,
-                  support: int = DEFAULT_SUPPORT,
-                  crevice: float = DEFAULT_CREVICE,
-                  ambiguous: str = DEFAULT_AMBIGUOUS,
-                  highlight_angle: float = DEFAULT_HIGHLIGHT_ANGLE,
-                  light_colour: ArrayLike = (1.0, 1.0, 1.0),
-                  colour_angle: float = DEFAULT_COLOUR_ANGLE,
-                  shadow_rank: str = DEFAULT_SHADOW_RANK,
-                  white: float | None = None,
-                  saturated_mask: NDArray[np.bool_] | None = None,
-                  inside: NDArray[np.bool_] | None = None) -> CPSResult:
-    K, H, W, C = I.shape
+                 dark: float = DEFAULT_DARK,
+                 min_signal: float = DEFAULT_MIN_SIGNAL,
+                 saturated: float = DEFAULT_SATURATED,
+                 residual: float = DEFAULT_ROBUST_RESIDUAL,
+                 residual_max: float = DEFAULT_RESIDUAL,
+                 noise: Any = DEFAULT_NOISE,
+                 significance: float = DEFAULT_SIGNIFICANCE,
+                 support: int = DEFAULT_SUPPORT,
+                 crevice: float = DEFAULT_CREVICE,
+                 ambiguous: str = DEFAULT_AMBIGUOUS,
+                 highlight_angle: float = DEFAULT_HIGHLIGHT_ANGLE,
+                 light_colour: ArrayLike = (1.0, 1.0, 1.0),
+                 colour_angle: float = DEFAULT_COLOUR_ANGLE,
+                 shadow_rank: str = DEFAULT_SHADOW_RANK,
+                 white: float | None = None,
+                 saturated_mask: NDArray[np.bool_] | None = None,
+                 inside: NDArray[np.bool_] | None = None) -> CPSResult:
     """The robust 4-source method (module docstring).
 
     Parameters
@@ -138,10 +137,11 @@ def solve_robust(I: NDArray[np.float64], S: NDArray[np.float64], *,
         Linear RGB images (checked by :func:`pbrtex.cps.solve`; 0 outside ``inside``).
     S : ndarray, shape (4, 3)
         Unit light vectors, every 3 of them independent (ValueError otherwise).
-    dark, min_signal, saturated, residual, residual_max, noise, significance, support, crevice, ambiguous, \
-highlight_angle, light_colour, colour_angle, shadow_rank
+    dark, min_signal, saturated, residual, residual_max, noise, significance, support, crevice, ambiguous
         The options (:func:`pbrtex.cps.solve`); ``noise`` None or ``(a, b)`` (:func:`pbrtex.cps.solve`
         replaces ``"estimate"`` by :func:`pbrtex.cps.noise.estimate_noise`).
+    highlight_angle, light_colour, colour_angle, shadow_rank
+        As for ``barsky_petrou``.
     white : float, optional
         The set's white level (:func:`pbrtex.cps.core.white_level`); None: of ``I`` inside ``inside``.
     saturated_mask : ndarray of bool, shape (4, H, W), optional
@@ -153,9 +153,10 @@ highlight_angle, light_colour, colour_angle, shadow_rank
     -------
     CPSResult
     """
+    K, H, W, C = I.shape
     lc, subsets = check_four_source(S, "robust", dark=dark, min_signal=min_signal, saturated=saturated,
-                                     residual=residual, highlight_angle=highlight_angle,
-                                     light_colour=light_colour, colour_angle=colour_angle, shadow_rank=shadow_rank)
+                                    residual=residual, highlight_angle=highlight_angle,
+                                    light_colour=light_colour, colour_angle=colour_angle, shadow_rank=shadow_rank)
     a, b = noise_params(noise)  # solve() has replaced "estimate" by the estimate
     if not residual <= residual_max:  # also rejects NaN
         raise ValueError(f"residual_max: expected a value >= residual ({residual}), got {residual_max}")
@@ -170,7 +171,7 @@ highlight_angle, light_colour, colour_angle, shadow_rank
     inside = np.ones((H, W), bool) if inside is None else inside
 
     g, dark_flag, flag, rel, b_all, b3, reason, image = flag_step(I, S, subsets, dark, min_signal, saturated,
-                                                                   white, inside, saturated_mask)
+                                                                  white, inside, saturated_mask)
     nflag = flag.sum(axis=0)
     w = null_vector(S)
     r = np.abs(np.tensordot(w, g, axes=1))
