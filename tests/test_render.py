@@ -240,7 +240,14 @@ def test_photometric_stereo_on_render_matches_truth(camera, variant):
     assert np.abs(p - truth["p"])[full].max() < 0.02
     assert np.abs(q - truth["q"])[full].max() < 0.02
     rho = np.linalg.norm(b, axis=-1) * np.pi / E             # (H, W, 3)
-    np.testing.assert_allclose(rho[full], truth["albedo"][full], rtol=5e-3)
+    dev = rho[full] / truth["albedo"][full] - 1.0              # (n, 3)
+    ok = np.abs(dev).max(axis=1) < 5e-3
+    # A camera ray can slip through the crack between two mesh triangles and hit nothing: that
+    # pixel loses one of its 64 samples in every image (relative albedo -1/64 in all channels).
+    # Seen on one pixel of 576 on an AMD EPYC host (Embree's CPU code path), never on others;
+    # allow at most 1 % of the pixels to be off by exactly one lost sample, nothing else.
+    lost = ~ok & (np.abs(dev + 1.0 / 64).max(axis=1) < 5e-3)
+    assert (ok | lost).all() and lost.mean() <= 0.01, dev[~ok]
 
 
 def test_truth_height_and_gradient_consistent_with_mesh_perspective(variant):
