@@ -1,68 +1,34 @@
-"""A cache across runs: expensive intermediates on disk, addressed by what they depend on.
+"""A cache across runs: expensive intermediates on disk, addressed by what they depend on
+(docs/DESIGN.md §15).
 
-A study varies one option and runs ``pbrtex evaluate`` again; everything the
-option does not reach (photometric stereo, predictions, renders, recovered
-surfaces, feature vectors) can be read back instead of recomputed.  An entry
-is addressed by a **key** (:func:`stage_key`): a SHA-256 of the canonical
-JSON encoding of
+A study varies one option and runs ``pbrtex evaluate`` again; what the option does not reach
+(photometric stereo, predictions, renders, recovered surfaces, feature vectors) is read back
+instead of recomputed.  An entry's key (:func:`stage_key`) is a SHA-256 of the canonical JSON
+of the stage name, the input files' SHA-256 (as the dataset manifest records them), the
+configuration parts that reach the stage, its code version (:func:`code_version`: the source
+of the modules that compute it and the versions of the packages that reach the numbers), the
+keys of the cached stages it is computed from (``parents``) and anything else it depends on
+(``extra``).  Nothing about where or when a run happens enters a key.
 
-* the stage name (``"cps"``, ``"rec_features"``, …),
-* the **input files' hashes** (relative path → SHA-256, as the dataset
-  manifest records them),
-* the **configuration** that reaches the stage (only those parts: an option
-  that does not reach it must not invalidate it),
-* the stage's **code version** (:func:`code_version`: a hash of the source
-  files of the modules that compute it plus the versions of the packages
-  that reach the numbers), and
-* ``parents``: the keys of the cached stages it is computed from (so a
-  change upstream invalidates everything downstream without repeating the
-  upstream inputs), and ``extra`` (anything else: texture, distances, lights).
+Location (:func:`default_root`): the user's cache folder, not the dataset's.  Entries are
+pickles, and reading a pickle runs whatever code its writer put in, so a run reads only
+entries from a folder its user chose; the keys are content addressed, so one folder serves
+every dataset and every copy of it, read-only datasets included.  ``Cache(DIR)`` (``--cache
+DIR``) chooses another (a shared team folder, or one kept with the data).
 
-Nothing about where or when a run happens (absolute paths, dict order,
-process, time) enters a key, so a dataset that is moved or copied still
-finds its entries.
+Files ``ROOT/<stage>/<hex[:2]>/<hex>.pkl``: magic, header (format, key, payload length and
+SHA-256), payload (``pickle`` protocol 5: arrays come back bit for bit, dataclasses of arrays
+round-trip).  A write goes to a temporary file in the entry's folder and is renamed onto it
+(``os.replace``), so readers see a complete entry or none and two processes writing one key
+both succeed; there are no locks (two runs missing one key both compute it).  An entry that
+fails its length, checksum or unpickling is a miss, removed and recomputed.  Trouble with the
+disk or an unpicklable value gives a :class:`CacheWarning`; the run goes on uncached.
 
-Location (:func:`default_root`)
-    ``$PBRTEX_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/pbrtex``, else
-    ``~/.cache/pbrtex``: the user's own cache folder, not the dataset's.
-    Entries are pickles, and reading a pickle runs whatever code its writer
-    put in it, so a run must read only entries from a folder its user chose:
-    a dataset received from someone else must not bring a cache along that
-    runs code when read.  Since the keys are content addressed, one user
-    folder serves every dataset and every copy of it; read-only datasets
-    need no fallback; dataset folders stay data (manifest, images).  To share
-    a cache (a team, a cluster's shared file system) or keep it with the
-    data, pass a folder explicitly (``--cache DIR``, ``Cache(DIR)``).
-
-Layout and format
-    ``ROOT/<stage>/<hex[:2]>/<hex>.pkl`` per entry, and a ``CACHEDIR.TAG``
-    (backup tools skip the folder).  A file is an 8-byte magic, a 4-byte
-    header length, a JSON header (format, key, payload length and SHA-256)
-    and the payload: ``pickle`` protocol 5 of the value, so numpy arrays come
-    back bit for bit (dtype, shape, memory order, NaN payloads) and
-    dataclasses of arrays (:class:`pbrtex.cps.CPSResult`) round-trip.
-
-Concurrency and failures
-    A write goes to a temporary file in the entry's own folder (``.<hex>.<random>.part``)
-    and is renamed onto the entry (``os.replace``, atomic), so a reader sees
-    a complete entry or none; two processes writing one key both succeed and
-    leave one complete entry (the last rename; the values are equal, both
-    computed from the same inputs).  There are no locks: two runs missing the
-    same key at once both compute it.  An entry that fails its length or
-    checksum, or does not unpickle (a file truncated by hand or by a crash
-    without ``fsync``, garbage bytes), is a miss: it is removed and
-    recomputed, never an error.  Cache trouble (a full or read-only disk, a
-    value that does not pickle) gives a :class:`CacheWarning` and the run
-    goes on uncached.
-
-Failures are not cached
-    :meth:`Cache.get_or_compute` stores only values: an exception propagates
-    and nothing is written, and exception instances are refused by
-    :meth:`Cache.put`.  A failure may be transient (a missing or unreadable
-    file that is fixed before the next run, memory, a bug fixed in a
-    dependency that the code version does not see), its message names this
-    run's paths, and it is cheap to meet again; the evaluation's per-run
-    memo (``Context.memo``) still remembers it within the run.
+Failures are not cached: :meth:`Cache.get_or_compute` stores values only (an exception
+propagates, nothing is written; :meth:`Cache.put` refuses exception instances).  A failure
+may be transient (a missing file fixed before the next run, memory, a dependency's bug the
+code version does not see), its message names this run's paths, and it is cheap to meet
+again; the evaluation's per-run memo still remembers it within the run.
 """
 
 from __future__ import annotations
@@ -86,17 +52,8 @@ from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
-__all__ = [
-    "MISSING",
-    "Cache",
-    "NullCache",
-    "CacheKeyError",
-    "CacheWarning",
-    "stage_key",
-    "code_version",
-    "default_root",
-    "open_cache",
-]
+__all__ = ["MISSING", "Cache", "NullCache", "CacheKeyError", "CacheWarning", "stage_key", "code_version",
+           "default_root", "open_cache"]
 
 #: Default packages whose versions enter every :func:`code_version` (numpy reaches every stage).
 DEFAULT_PACKAGES = ("numpy",)
@@ -114,14 +71,7 @@ _CACHEDIR_TAG = ("Signature: 8a477f597d28d172789f06886806bc55\n"
 
 
 class _Missing:
-    """The result of a lookup that found nothing (:data:`MISSING`)."""
-
-    _instance: "_Missing | None" = None
-
-    def __new__(cls) -> "_Missing":
-        if cls._instance is None:
-            cls._instance = super().__new__(cls)
-        return cls._instance
+    """The result of a lookup that found nothing (:data:`MISSING`; one instance, also unpickled)."""
 
     def __repr__(self) -> str:
         return "MISSING"
@@ -420,12 +370,6 @@ class Cache:
     enabled : bool
         False: behave as :class:`NullCache` (read nothing, write nothing, touch nothing).
 
-    Attributes
-    ----------
-    stats : dict
-        This process's ``hits``, ``misses``, ``writes``, ``corrupt`` (entries found bad and
-        removed) and ``errors`` (writes that failed) (:meth:`stats`).
-
     A ``Cache`` pickles as its root and flag, so texture jobs in local worker processes
     share the folder; the counters stay with each process.
     """
@@ -448,7 +392,8 @@ class Cache:
         return f"{type(self).__name__}({str(self.root)!r}, enabled={self.enabled})"
 
     def stats(self) -> dict[str, int]:
-        """This process's counters: hits, misses, writes, corrupt, errors."""
+        """This process's counters: ``hits``, ``misses``, ``writes``, ``corrupt`` (bad entries
+        found and removed) and ``errors`` (writes that failed)."""
         return dataclasses.asdict(self._stats)
 
     # ------------------------------------------------------------------ paths
@@ -697,8 +642,8 @@ class Cache:
         return n
 
     def prune(self, max_bytes: int) -> tuple[int, int]:
-        """Keep the most recently used entries whose sizes sum to at most ``max_bytes`` and
-        remove the others (least recently used first), and stale temporary files.
+        """Keep the most recently used entries, as many as fit in ``max_bytes`` together, and
+        remove the others (from the first that does not fit on), and stale temporary files.
 
         "Used" is the last :meth:`get` hit or :meth:`put` (the entry's access time, which
         both set explicitly).  Returns ``(entries removed, bytes freed)``."""
@@ -708,8 +653,10 @@ class Cache:
             return 0, 0
         entries = sorted(self._entries(), key=lambda e: e[2].st_atime_ns, reverse=True)
         kept = removed = freed = 0
+        full = False
         for _, p, st in entries:
-            if kept + st.st_size <= max_bytes:
+            full = full or kept + st.st_size > max_bytes
+            if not full:
                 kept += st.st_size
                 continue
             try:
