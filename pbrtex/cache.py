@@ -259,11 +259,11 @@ def code_version(*parts: types.ModuleType | Callable[..., Any] | type | str,
     Parameters
     ----------
     *parts : module, function, class or str
-        The code of the stage.  A module counts with its whole source file (a package:
-        every ``.py`` file under it); a function or class counts with its *defining
-        module's* whole file (helpers it calls in that module included); a string is a
-        module name to import.  Name every module whose code reaches the result: a helper
-        in a module not named is not seen.
+        The code of the stage.  A module counts with its source file, a package with every
+        ``.py`` file under it; a function or class with its defining module's whole file
+        (the helpers it calls there included; for one defined in a package's
+        ``__init__.py``, that file only); a string is a module name to import.  Name every
+        module whose code reaches the result: a helper in a module not named is not seen.
     packages : iterable of str
         Distributions whose versions enter the key (default: numpy, which reaches every
         stage); add ``scipy``, ``scikit-image``, ``mitsuba``, … where they reach the
@@ -296,6 +296,11 @@ def code_version(*parts: types.ModuleType | Callable[..., Any] | type | str,
             mod = part
         elif callable(part) and getattr(part, "__module__", None) in sys.modules:
             mod = sys.modules[part.__module__]
+            f = getattr(mod, "__file__", None)
+            if f:  # its own file, not the whole package around it
+                files[f"{mod.__name__}/__init__.py" if hasattr(mod, "__path__") else mod.__name__] = \
+                    _file_digest(Path(f))
+                continue
         else:
             raise CacheKeyError(f"code_version: expected a module, function, class or module name, got {part!r}")
         found = _module_files(mod)

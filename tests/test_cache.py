@@ -160,14 +160,15 @@ def test_code_version_follows_the_source(tmp_path, monkeypatch):
 def test_code_version_of_a_package_covers_its_files(tmp_path, monkeypatch):
     pkg = tmp_path / "pkg_for_cache_test"
     (pkg / "sub").mkdir(parents=True)
-    (pkg / "__init__.py").write_text("")
     (pkg / "sub" / "inner.py").write_text("A = 1\n")
     monkeypatch.syspath_prepend(str(tmp_path))
+    (pkg / "__init__.py").write_text("def g():\n    return 0\n")
     import pkg_for_cache_test as p
 
-    v1 = C.code_version(p)
+    v1, vg = C.code_version(p), C.code_version(p.g)
     (pkg / "sub" / "inner.py").write_text("A = 22\n")
-    assert C.code_version(p) != v1
+    assert C.code_version(p) != v1                # a package: every file under it
+    assert C.code_version(p.g) == vg              # a function of its __init__: that file only
 
 
 # --------------------------------------------------------------------------- store
