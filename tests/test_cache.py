@@ -248,8 +248,8 @@ def _writer(root: str, i: int, barrier, queue) -> None:
     bad = 0
     barrier.wait()
     for r in range(15):
-        cache.put(shared, big)
-        cache.put(_key(stage="own", extra=[i, r]), np.full(1000, i * 100 + r, np.int64))
+        bad += not cache.put(shared, big)                                   # every write succeeds
+        bad += not cache.put(_key(stage="own", extra=[i, r]), np.full(1000, i * 100 + r, np.int64))
         v = cache.get(shared)
         bad += v is C.MISSING or v.shape != big.shape or not np.all(v == 3.25)
     queue.put((i, bad, cache.stats()["corrupt"]))
@@ -266,7 +266,7 @@ def test_processes_share_a_cache(tmp_path):
     for p in procs:
         p.join(timeout=60)
         assert p.exitcode == 0
-    assert sorted(g[1:] for g in got) == [(0, 0)] * n     # every read during the writes was complete
+    assert sorted(g[1:] for g in got) == [(0, 0)] * n     # every write succeeded, every read was complete
     cache = C.Cache(tmp_path)
     assert np.all(cache.get(_key(stage="shared")) == 3.25)
     for i in range(n):
