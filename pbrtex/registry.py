@@ -58,6 +58,10 @@ __all__ = [
     "load_plugins",
     "loaded_plugins",
     "ENTRY_POINT_GROUP",
+    "TiltEstimator",
+    "TILT_ESTIMATORS",
+    "TILT_KINDS",
+    "register_tilt",
 ]
 
 #: The entry-point group whose modules :func:`load_plugins` imports.
@@ -394,3 +398,52 @@ def load_plugins(extra: Iterable[str] = ()) -> None:
 def loaded_plugins() -> list[str]:
     """The extra plug-ins :func:`load_plugins` imported (module names or paths), in order."""
     return list(_extra)
+
+
+# ---------------------------------------------------------------------------- tilt estimators
+
+#: The kinds of :class:`TiltEstimator`: the light's axis (tilt modulo π) or its sense along it.
+TILT_KINDS: tuple[str, ...] = ("axis", "sense")
+
+
+@dataclass(frozen=True)
+class TiltEstimator:
+    """An estimator of the light's tilt from one image (project issue 21; :mod:`pbrtex.tilt`).
+
+    Attributes
+    ----------
+    name : str
+        Registered name (``derivative_energy_axis``, ``skew_sense``, ...).
+    kind : str
+        ``"axis"``: ``fn(image (H, W[, 3]), valid (H, W) bool or None, **options) ->``
+        :class:`pbrtex.tilt.AxisEstimate` (tilt in ``[0, π)`` radians, anisotropy, stderr,
+        identifiable); ``"sense"``: ``fn(test_image, predicted_tau, predicted_tau_plus_180,
+        valid=None, *, tilt, **options) ->`` :class:`pbrtex.tilt.SenseEstimate` (``sense`` +1 / −1
+        / 0 = not identifiable, ``margin``, ``separation``).
+    fn : callable
+        The estimator.
+    description : str
+        One line for tables and listings.
+    """
+
+    name: str
+    kind: str
+    fn: Callable[..., Any]
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        if self.kind not in TILT_KINDS:
+            raise RegistryError(f"tilt estimator {self.name!r}: kind must be one of {TILT_KINDS}, got {self.kind!r}")
+        if not callable(self.fn):
+            raise RegistryError(f"tilt estimator {self.name!r}: fn is not callable")
+
+
+#: Tilt estimators (:mod:`pbrtex.tilt` registers its built-ins when it is imported).
+TILT_ESTIMATORS: Registry[TiltEstimator] = Registry("tilt estimator", TiltEstimator)
+
+
+def register_tilt(name: str, kind: str, fn: Callable[..., Any], *, description: str = "",
+                  replace: bool = False) -> TiltEstimator:
+    """Register a tilt estimator (:class:`TiltEstimator`) of ``kind`` ``"axis"`` or ``"sense"``;
+    returns the entry."""
+    return TILT_ESTIMATORS.register(TiltEstimator(name, kind, fn, description), replace=replace)
