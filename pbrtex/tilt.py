@@ -27,7 +27,7 @@ the directional derivative ``∂I/∂u`` along ``u = (cos τ, sin τ)`` (odd und
 image; first order ``−cos ε ∂²h/∂u²``: polar relief, bumps against pits) and the skewness of the
 intensity (first order ``−∂h/∂u``: asymmetric slopes, sawtooth ridges across the axis).  Their
 block-jackknife covariance measures how far apart the two predictions are in noise units; below
-``min_separation`` the answer is 0, *not identifiable* (a relief statistically unchanged by a
+Hotelling's critical value the answer is 0, *not identifiable* (a relief statistically unchanged by a
 180° turn and by h → −h), otherwise the sign of the test's position between the predictions.
 
 Both images may be normalised first (:data:`NORMALISATIONS`): ``"linear"`` (I), ``"log"``
@@ -47,7 +47,7 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import ndimage
+from scipy import ndimage, stats
 
 from .conventions import finite_pixels
 from .features import GREY_METHODS
@@ -147,7 +147,7 @@ NORMALISATIONS: dict[str, Callable[[FloatArray, BoolArray, float], tuple[FloatAr
 }
 
 
-def normalise(grey: FloatArray, valid: BoolArray, how: str = "log", *, window: float = 8.0
+def normalise(grey: FloatArray, valid: BoolArray, how: str = "linear", *, window: float = 8.0
               ) -> tuple[FloatArray, BoolArray]:
     """Apply the normalisation ``how`` (a key of :data:`NORMALISATIONS`).
 
@@ -220,9 +220,11 @@ def block_index(shape: tuple[int, int], blocks: int) -> NDArray[np.int64]:
     return (rb[:, None] * blocks + cb[None, :]).astype(np.int64)
 
 
-def _block_sums(values: list[FloatArray], ok: BoolArray, blocks: int) -> FloatArray:
-    """Per-block sums ``(B, 1 + len(values))``: count, then each value (valid elements only)."""
-    idx = block_index(ok.shape, blocks)[ok]
+def _block_sums(values: list[FloatArray], ok: BoolArray, blocks: int,
+                index: NDArray[np.int64] | None = None) -> FloatArray:
+    """Per-block sums ``(B, 1 + len(values))``: count, then each value (valid elements only);
+    ``index`` gives the elements' block numbers (default :func:`block_index` of ``ok.shape``)."""
+    idx = (block_index(ok.shape, blocks) if index is None else index)[ok]
     n = blocks * blocks
     cols = [np.bincount(idx, minlength=n).astype(np.float64)]
     cols += [np.bincount(idx, weights=v[ok], minlength=n) for v in values]
@@ -306,7 +308,7 @@ def _tensor(t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     return 0.5 * (xx - yy), xy, 0.5 * (xx + yy)
 
 
-def derivative_energy_axis(image: ArrayLike, valid: ArrayLike | None = None, *, normalisation: str = "linear",
+def derivative_energy_axis(image: ArrayLike, valid: ArrayLike | None = None, *, normalisation: str = "local_mean",
                            clip: float | None = 1.0, window: float = 8.0, sigma: float = 0.0,
                            grey: str = "luminance", blocks: int = 4, min_anisotropy: float = 0.02,
                            max_anisotropy: float = 0.6, max_stderr: float = np.radians(10.0),
@@ -327,8 +329,11 @@ def derivative_energy_axis(image: ArrayLike, valid: ArrayLike | None = None, *, 
     valid : array_like of bool, shape (H, W), optional
         Pixels to use (with the finite ones).
     normalisation : str
-        :data:`NORMALISATIONS` key applied first (default ``"linear"``; with clipping the three
-        are equal within the sampling error on the demo dataset, without it ``"linear"`` is best).
+        :data:`NORMALISATIONS` key applied first.  Default ``"local_mean"``: dividing by the local
+        mean cancels the gradient of a slowly varying albedo to first order
+        (``∇(I/m) ≈ ∇s/s̄``), which ``"log"`` only turns into an additive term; on the demo
+        dataset the three are equal within the sampling error once the gradients are clipped
+        (without clipping ``"log"`` is the worst: dark pixels' log-gradients dominate).
     clip : float or None
         Gradients longer than ``clip`` times their median length are shortened to it (> 0);
         None: the plain structure tensor (the fit ``E[(∂I/∂θ)²] = a + b cos 2(θ − τ)``).
@@ -388,7 +393,7 @@ def _lattice(t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
 
 
 def lattice_contrast_axis(image: ArrayLike, valid: ArrayLike | None = None, *, distance: int = 1,
-                          normalisation: str = "linear", window: float = 8.0, sigma: float = 0.0,
+                          normalisation: str = "local_mean", window: float = 8.0, sigma: float = 0.0,
                           grey: str = "luminance", blocks: int = 4, min_anisotropy: float = 0.02,
                           max_anisotropy: float = 0.6, max_stderr: float = np.radians(10.0),
                           min_samples: int = 16) -> AxisEstimate:
@@ -411,16 +416,21 @@ def lattice_contrast_axis(image: ArrayLike, valid: ArrayLike | None = None, *, d
     g, ok = _prepare(image, valid, normalisation, window, sigma, grey, "image")
     H, W = g.shape
     d = int(distance)
-    if 2 * d >= W or d >= H:
+    if d >= min(H, W):
         raise ValueError(f"distance: {d} does not fit the image {g.shape}")
-    # Pairs anchored on one (H − d, W − 2d) grid of origin pixels for every direction, so the
-    # blocks are the same regions.
-    h, w = H - d, W - 2 * d
-    origin = (slice(d, d + h), slice(d, d + w))
+    # Every pair inside the image in each direction (so a 180° turn of the image gives the same
+    # sums); a pair's block is its origin pixel's.
+    full = block_index((H, W), blocks)
+
+    def span(step: int, size: int) -> tuple[slice, slice]:
+        return ((slice(0, size), slice(0, size)) if step == 0 else
+                (slice(0, size - d), slice(d, size)) if step > 0 else (slice(d, size), slice(0, size - d)))
+
     sums = []
     for dr, dc in _LATTICE:
-        other = (slice(d + d * dr, d + d * dr + h), slice(d + d * dc, d + d * dc + w))
-        sums.append(_block_sums([(g[other] - g[origin]) ** 2], ok[origin] & ok[other], blocks))
+        (ro, rp), (co, cp) = span(dr, H), span(dc, W)
+        a, b = (ro, co), (rp, cp)
+        sums.append(_block_sums([(g[b] - g[a]) ** 2], ok[a] & ok[b], blocks, full[a]))
     per_block = np.concatenate(sums, axis=1)  # n0, Σd0², n45, Σd45², ...
     tot = per_block.sum(axis=0)
     if min(tot[0::2]) < min_samples:
@@ -446,8 +456,8 @@ class SenseEstimate(NamedTuple):
     ----------
     sense : int
         +1: the light is at the tilt of the first prediction (τ); −1: at τ + π; 0: not
-        identifiable (the predictions' statistics differ by less than ``min_separation`` times
-        their sampling noise).
+        identifiable (the predictions' statistics do not differ by more than their sampling
+        noise: parameter ``alpha`` of :func:`skew_sense`).
     margin : float
         Position of the test's statistics between the predictions', ``+1`` at τ's and ``−1`` at
         τ + π's (Mahalanobis projection; its sign is the sense when decided).
@@ -490,7 +500,7 @@ def _stats(t: FloatArray) -> FloatArray:
 
 
 def sense_statistics(image: ArrayLike, tilt: float, valid: ArrayLike | None = None, *,
-                     normalisation: str = "log", window: float = 8.0, sigma: float = 0.0,
+                     normalisation: str = "linear", window: float = 8.0, sigma: float = 0.0,
                      grey: str = "luminance") -> FloatArray:
     """The two statistics :func:`skew_sense` compares: ``[skewness of I, skewness of ∂I/∂u]``
     ``(2,)`` with ``u = (cos tilt, sin tilt)``, after the normalisation (``I`` stands for the
@@ -509,8 +519,8 @@ def _check_tilt(tilt: float) -> float:
 
 def skew_sense(test_image: ArrayLike, predicted_tau: ArrayLike, predicted_tau_plus_180: ArrayLike,
                valid: ArrayLike | None = None, *, tilt: float, valid_predicted: ArrayLike | None = None,
-               normalisation: str = "log", window: float = 8.0, sigma: float = 0.0, grey: str = "luminance",
-               blocks: int = 4, min_separation: float = 3.0, min_samples: int = 64) -> SenseEstimate:
+               normalisation: str = "linear", window: float = 8.0, sigma: float = 0.0, grey: str = "luminance",
+               blocks: int = 4, alpha: float = 0.01, min_samples: int = 64) -> SenseEstimate:
     """τ or τ + π: the skewness of the intensity and of ∂I/∂u of the test image against the two
     predicted images'.
 
@@ -528,13 +538,18 @@ def skew_sense(test_image: ArrayLike, predicted_tau: ArrayLike, predicted_tau_pl
     valid_predicted : array_like of bool, shape (H', W'), optional
         Prediction pixels to use (with the finite ones of both predictions).
     normalisation, window, sigma, grey
-        As :func:`derivative_energy_axis`.
+        As :func:`derivative_energy_axis`; the default ``"linear"`` (``"log"`` makes the skewness
+        that of the few darkest pixels; ``"local_mean"`` does as well as ``"linear"`` on the test
+        reliefs).
     blocks : int
         The predictions' noise is the block jackknife over ``blocks × blocks`` blocks (the same
         blocks in both, so the covariance of their difference includes their correlation).
-    min_separation : float
-        The predictions' statistics must differ by at least this many noise units
-        (Mahalanobis) for a decision; below it the sense is 0.
+    alpha : float
+        In (0, 1): the chance that two predictions whose statistics are equal in expectation (a
+        relief that cannot tell τ from τ + π) are called different.  The decision needs a
+        separation ``s`` with ``s²`` above Hotelling's ``T²`` quantile ``p(m−1)/(m−p) ·
+        F(1−alpha; p, m−p)`` for ``p = 2`` statistics and ``m`` jackknife blocks (3.7 noise
+        units for the default 16 blocks); below it the sense is 0.
     min_samples : int
         Fewest valid cells in each image (ValueError below).
 
@@ -544,8 +559,8 @@ def skew_sense(test_image: ArrayLike, predicted_tau: ArrayLike, predicted_tau_pl
         ``(sense, margin, separation)``.
     """
     tilt = _check_tilt(tilt)
-    if not (np.isfinite(min_separation) and min_separation >= 0):
-        raise ValueError(f"min_separation: must be a non-negative number, got {min_separation!r}")
+    if not (isinstance(alpha, (float, int)) and 0 < alpha < 1):
+        raise ValueError(f"alpha: must be in (0, 1), got {alpha!r}")
     pa, pb = np.asarray(predicted_tau, np.float64), np.asarray(predicted_tau_plus_180, np.float64)
     if pa.shape != pb.shape:
         raise ValueError(f"predicted_tau_plus_180: shape {pb.shape} differs from predicted_tau's {pa.shape}")
@@ -563,9 +578,10 @@ def skew_sense(test_image: ArrayLike, predicted_tau: ArrayLike, predicted_tau_pl
     sa, sb = _stats(ta.sum(axis=0))[0], _stats(tb.sum(axis=0))[0]
     delta = sa - sb
     used = (ta[:, 0] > 0) & (tb[:, 0] > 0) & (ta[:, 4] > 0) & (tb[:, 4] > 0)
-    if used.sum() < 3:
+    p = 2
+    if used.sum() < p + 2:
         raise ValueError(f"predictions: valid data in only {int(used.sum())} of {blocks * blocks} blocks; "
-                         "the jackknife needs at least 3")
+                         f"the jackknife needs at least {p + 2}")
     d_i = _stats(ta.sum(axis=0) - ta[used]) - _stats(tb.sum(axis=0) - tb[used])
     m = len(d_i)
     cov = (m - 1) / m * (d_i - d_i.mean(axis=0)).T @ (d_i - d_i.mean(axis=0))
@@ -573,7 +589,8 @@ def skew_sense(test_image: ArrayLike, predicted_tau: ArrayLike, predicted_tau_pl
     q = float(delta @ prec @ delta)
     separation = float(np.sqrt(max(q, 0.0)))
     margin = float(2.0 * (test - 0.5 * (sa + sb)) @ prec @ delta / q) if q > 0 else 0.0
-    sense = int(np.sign(margin)) if separation >= min_separation else 0
+    critical = np.sqrt(p * (m - 1) / (m - p) * stats.f.ppf(1.0 - alpha, p, m - p))
+    sense = int(np.sign(margin)) if separation > critical else 0
     return SenseEstimate(sense, margin, separation)
 
 
