@@ -12,14 +12,15 @@ directional derivative ``∂I/∂θ`` is
 
     E[(∂I/∂θ)²] = a + b cos 2(θ − τ),   b / a = 1/2 (for every spectrum S),
 
-largest along the tilt axis.  This is the structure tensor ``J = mean(∇I ∇Iᵀ)``:
-``a = (Jxx + Jyy)/2``, ``b cos 2τ = (Jxx − Jyy)/2``, ``b sin 2τ = Jxy``, so the fit over all
-directions θ is closed-form.  The anisotropy ``b/a`` is the confidence: about 1/2 for an
-isotropic relief (less where albedo or noise adds isotropic energy), near 1 when the texture's
-own direction dominates (ridges: the derivative energy lies across them whatever the light):
-the axis is then the texture's, not the light's, and the estimate says *not identifiable*.
-Its sampling error is a block jackknife.  The statistic is even under a 180° turn of the image
-(∇I → −∇I), so it says nothing about the sense.
+largest along the tilt axis: the structure tensor ``J = mean(∇I ∇Iᵀ)`` is that fit in closed
+form (``a = (Jxx + Jyy)/2``, ``b cos 2τ = (Jxx − Jyy)/2``, ``b sin 2τ = Jxy``).  The axis is
+taken from the tensor of gradients clipped at their median length, so that sparse strong albedo
+edges weigh no more than shading, on the image over its local mean (default).  The plain
+tensor's ``b/a`` is the confidence: at most about 1/2 for an isotropic relief (less where albedo
+or noise adds isotropic energy), near 1 where the texture's own direction dominates (ridges):
+the axis is then the texture's and the estimate says *not identifiable*.  Its sampling error is
+a block jackknife.  ∇I → −∇I under a 180° turn of the image, so the axis says nothing of the
+sense.
 
 **Sense** (:func:`skew_sense`).  Given the test image and the images predicted (from the
 photometric set) under τ and τ + π, compare statistics that tell the two apart: the skewness of
@@ -30,10 +31,10 @@ block-jackknife covariance measures how far apart the two predictions are in noi
 Hotelling's critical value the answer is 0, *not identifiable* (a relief statistically unchanged by a
 180° turn and by h → −h), otherwise the sign of the test's position between the predictions.
 
-Both images may be normalised first (:data:`NORMALISATIONS`): ``"linear"`` (I), ``"log"``
-(log I: a multiplicative albedo becomes additive; pixels ≤ 0 are dropped), ``"local_mean"``
-(I over its masked Gaussian local mean).  Pixels flagged invalid or non-finite never enter a
-statistic, so their values do not matter.
+Normalisations (:data:`NORMALISATIONS`): ``"linear"`` (I; the sense's default), ``"log"``
+(pixels ≤ 0 dropped), ``"local_mean"`` (I over its masked Gaussian local mean; the axis'
+default).  Pixels flagged invalid or non-finite never enter a statistic: their values do not
+matter.
 
 The estimators are entries of :data:`pbrtex.registry.TILT_ESTIMATORS`, registered when this
 module is imported, as a plug-in registers its own: ``derivative_energy_axis`` and
@@ -270,19 +271,17 @@ class AxisEstimate:
     n: int
 
 
-def _axis_from_components(c: FloatArray, s: FloatArray, a: FloatArray) -> tuple[FloatArray, FloatArray]:
-    tilt = np.mod(0.5 * np.arctan2(s, c), np.pi)
-    aniso = np.divide(np.hypot(c, s), a, out=np.zeros_like(np.asarray(a, np.float64)), where=a > 0)
-    return tilt, aniso
+def _axis_from_components(c: FloatArray, s: FloatArray, a: FloatArray) -> FloatArray:
+    return np.mod(0.5 * np.arctan2(s, c), np.pi)
 
 
 def _axis_result(tot: FloatArray, per_block: FloatArray, comps: Callable[[FloatArray], tuple[FloatArray, ...]],
                  anisotropy: float, min_anisotropy: float, max_anisotropy: float, max_stderr: float) -> AxisEstimate:
     """Axis of the summed components ``tot``, its block-jackknife error from ``per_block``."""
-    tilt, _ = _axis_from_components(*comps(tot))
+    tilt = _axis_from_components(*comps(tot))
     used = per_block[per_block[:, 0] > 0]
     if len(used) >= 2:
-        t_i, _ = _axis_from_components(*comps(tot[None, :] - used))
+        t_i = _axis_from_components(*comps(tot[None, :] - used))
         d = 0.5 * np.angle(np.exp(2j * (t_i - tilt)))  # doubled-angle differences, wrapped
         se = float(np.sqrt((len(used) - 1) / len(used) * np.sum((d - d.mean()) ** 2)))
     else:
