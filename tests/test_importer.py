@@ -269,7 +269,7 @@ def test_flatfield_common_and_per_light(tmp_path):
         frows.append({"elevation_deg": e, "tilt_deg": t, "path": f"ff_{k}.exr"})
         base[t], pat[t] = B, P * s
     write_rows(src, rows)
-    importer._write_csv(src / "flatfield.csv", ["elevation_deg", "tilt_deg", "path"], frows)
+    importer.write_csv(src / "flatfield.csv", ["elevation_deg", "tilt_deg", "path"], frows)
     ds = importer.import_database(src, tmp_path / "ds")
     common = np.mean([(0.9 * pat[t]).mean(axis=(0, 1)) for t in (0, 90, 180, 270)], axis=0)
     for e, t in lights:
@@ -290,7 +290,7 @@ def test_flatfield_png_shared_by_textures_and_errors(tmp_path):
     for t in (0, 90, 180, 270):
         importer.write_png(src / f"ff_{t}.png", np.full((6, 7, 3), 200, np.uint8))
         frows.append({"tilt_deg": t, "path": f"ff_{t}.png"})
-    importer._write_csv(src / "flatfield.csv", ["tilt_deg", "path"], frows)
+    importer.write_csv(src / "flatfield.csv", ["tilt_deg", "path"], frows)
     ds = importer.import_database(src, out)
     # a uniform flat field, equal for all lights, changes nothing (common normaliser = its own gain)
     for r in ds.manifest["files"]:
@@ -311,7 +311,7 @@ def test_flatfield_png_shared_by_textures_and_errors(tmp_path):
         importer.import_database(src, tmp_path / "o3")
     assert_nothing_written(tmp_path / "o3")
     # an image without a flat field
-    importer._write_csv(src / "flatfield.csv", ["tilt_deg", "path"], frows[:3])
+    importer.write_csv(src / "flatfield.csv", ["tilt_deg", "path"], frows[:3])
     with pytest.raises(DatabaseError, match=r"line \d+ \(T1/A/img_270.png\): no flat field"):
         importer.import_database(src, tmp_path / "o4")
 
@@ -325,7 +325,7 @@ def test_lights_csv_honoured_and_checked(tmp_path):
     lrows = [{"tilt_deg": 90, "x": L90[0] * 2, "y": L90[1] * 2, "z": L90[2] * 2},       # all textures/distances
              {"texture": "T2", "distance": "B", "tilt_deg": 0, "x": Lt2[0], "y": Lt2[1], "z": Lt2[2]}]
     cols = ["texture", "distance", "tilt_deg", "x", "y", "z"]
-    importer._write_csv(src / "lights.csv", cols, lrows)
+    importer.write_csv(src / "lights.csv", cols, lrows)
     ds = importer.import_database(src, out)
     for t in ("T1", "T2"):
         for d in ("A", "B"):
@@ -336,17 +336,17 @@ def test_lights_csv_honoured_and_checked(tmp_path):
     assert ds.manifest["config"]["lights_csv"] is True
     # the y-down mistake: far from nominal
     bad = dict(lrows[0], y=-L90[1])
-    importer._write_csv(src / "lights.csv", cols, [bad, lrows[1]])
+    importer.write_csv(src / "lights.csv", cols, [bad, lrows[1]])
     with pytest.raises(DatabaseError, match=r"lights.csv line 2: measured light .* from the nominal"):
         importer.import_database(src, tmp_path / "o2")
-    importer._write_csv(src / "lights.csv", cols, [dict(lrows[0], z=-1)])
+    importer.write_csv(src / "lights.csv", cols, [dict(lrows[0], z=-1)])
     with pytest.raises(DatabaseError, match=r"lights.csv line 2: light vector has z"):
         importer.import_database(src, tmp_path / "o3")
-    importer._write_csv(src / "lights.csv", cols, [lrows[0], dict(lrows[1], texture="T9")])
+    importer.write_csv(src / "lights.csv", cols, [lrows[0], dict(lrows[1], texture="T9")])
     with pytest.raises(DatabaseError, match=r"lights.csv line 3: applies to no image"):
         importer.import_database(src, tmp_path / "o4")
     # equally specific rows for one image
-    importer._write_csv(src / "lights.csv", cols, [dict(lrows[1], distance=""), dict(lrows[1], texture="")])
+    importer.write_csv(src / "lights.csv", cols, [dict(lrows[1], distance=""), dict(lrows[1], texture="")])
     with pytest.raises(DatabaseError, match=r"T2/B/img_000.png\): ambiguous: lines \[2, 3\]"):
         importer.import_database(src, tmp_path / "o5")
     for o in ("o2", "o3", "o4", "o5"):
@@ -360,7 +360,7 @@ def test_distances_csv_and_option(tmp_path):
         importer.import_database(src, tmp_path / "o1")
     ds = importer.import_database(src, tmp_path / "o2", options=ImportOptions(distances={"near": 2, "far": 3}))
     assert ds.distances("T1") == ["near", "far"] and ds.ratio("T2", "near", "far") == pytest.approx(1.5)
-    importer._write_csv(src / "distances.csv", ["texture", "distance", "camera_distance", "footprint"],
+    importer.write_csv(src / "distances.csv", ["texture", "distance", "camera_distance", "footprint"],
                         [{"distance": "near", "camera_distance": 1, "footprint": 0.01},
                          {"distance": "far", "camera_distance": 1.25, "footprint": 0.0125},
                          {"texture": "T2", "distance": "far", "camera_distance": 2, "footprint": 0.02}])
@@ -654,7 +654,7 @@ def test_mapping_errors_and_row_lines(tmp_path):
 def test_export_then_import_is_lossless_on_codes(tmp_path):
     src = tmp_path / "db"
     make_db(src, textures=("T1", "T2"), distances=("A", "B", "C"), tilts=(0, 90, 180, 270, 30, 60, 10))
-    importer._write_csv(src / "lights.csv", ["tilt_deg", "x", "y", "z"], [{"tilt_deg": 30, "x": 0.5, "y": 0.3, "z": 0.81}])
+    importer.write_csv(src / "lights.csv", ["tilt_deg", "x", "y", "z"], [{"tilt_deg": 30, "x": 0.5, "y": 0.3, "z": 0.81}])
     ds = importer.import_database(src, tmp_path / "ds")
     keep = lambda r: not (r["texture"] == "T2" and r["distance"] == "C") and r["tilt_deg"] != 60.0  # noqa: E731
     db2 = importer.export_database(ds, tmp_path / "db2", keep=keep)

@@ -45,13 +45,17 @@ from .export import export_database
 from .images import IMAGE_EXTENSIONS, ImageInfo, probe_image, read_image, write_png
 from .mapping import load_mapping, make_index
 from .plan import ImportOptions, ImportPlan, PlannedImage, PlannedMask, load_rows, plan_import
-from .tables import (  # noqa: F401 (_write_csv: tests write side tables with it)
-    DEFAULT_DISTANCES, DEFAULT_PHOTOMETRIC_TILTS_DEG, DEFAULT_REFERENCE_TILTS_DEG, INDEX_COLUMNS, ROLES,
-    DatabaseError, IndexRow, _write_csv, parse_distances, parse_index_rows, parse_tilts, read_index, write_index)
+from .tables import (DEFAULT_DISTANCES, DEFAULT_PHOTOMETRIC_TILTS_DEG, DEFAULT_REFERENCE_TILTS_DEG, INDEX_COLUMNS,
+                     INDEX_REQUIRED, ROLES, DatabaseError, IndexRow, SideRow, file_line, format_number, match_side,
+                     parse_distances, parse_index_rows, parse_tilts, read_distances, read_flatfields, read_index,
+                     read_lights, read_masks, write_csv, write_index)
 from .values import (apply_flatfield, decode_values, encode_values, flatfield_gain, light_normalisers, parse_gamma,
                      saturated_codes)
-from .write import check_destination, import_database, write_plan
+from .write import check_destination, import_database, staged_folder, write_plan
 
 #: Every public name of the topics, importable from here.
 __all__ = [*tables.__all__, *values.__all__, *images.__all__, *mapping.__all__, *plan.__all__, *write.__all__,
            *export.__all__]
+
+#: The former private name of :func:`write_csv`, kept for callers not yet moved (tests/test_import_colour.py).
+_write_csv = write_csv

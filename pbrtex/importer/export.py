@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import warnings
 from pathlib import Path
@@ -10,11 +11,12 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from .. import io
+from ..conventions import image_key
 from ..datasets import Dataset, load
 from .images import write_png
-from .tables import _fmt_num, _key, _write_csv, write_index
+from .tables import format_number, write_csv, write_index
 from .values import encode_values, parse_gamma
-from .write import _staged_folder, check_destination
+from .write import check_destination, staged_folder
 
 __all__ = ["export_database"]
 
@@ -82,7 +84,7 @@ def export_database(dataset: Dataset | str | os.PathLike[str], dst: str | os.Pat
     ext = ".png" if fmt == "png" else ".tif"
     flat_rows = []
     flat_clipped = 0
-    with _staged_folder(dst, force, "exporting") as tmp:
+    with staged_folder(dst, force, "exporting") as tmp:
         def put(img: np.ndarray, rel: str) -> int:
             nonlocal clipped, n_px
             n = int(np.sum((img < 0) | (img > 1) | ~np.isfinite(img)))
@@ -99,7 +101,7 @@ def export_database(dataset: Dataset | str | os.PathLike[str], dst: str | os.Pat
             return n
 
         for r in recs:
-            key = _key(float(r["elevation_deg"]), float(r["tilt_deg"]))
+            key = image_key(math.radians(float(r["elevation_deg"])), math.radians(float(r["tilt_deg"])))
             rel = f"{r['texture']}/{r['distance']}/{key}{ext}"
             put(io.read_exr(ds.root / r["path"], ("R", "G", "B")), rel)
             if flats:
@@ -110,11 +112,11 @@ def export_database(dataset: Dataset | str | os.PathLike[str], dst: str | os.Pat
                 frel = f"{r['texture']}/{r['distance']}/flat_{key}{ext}"
                 flat_clipped += put(flat, frel)
                 flat_rows.append({"texture": r["texture"], "distance": r["distance"],
-                                  "elevation_deg": _fmt_num(r["elevation_deg"]), "tilt_deg": _fmt_num(r["tilt_deg"]),
+                                  "elevation_deg": format_number(r["elevation_deg"]), "tilt_deg": format_number(r["tilt_deg"]),
                                   "path": frel})
             index_rows.append({"texture": r["texture"], "group": groups.get(r["texture"]) or "",
-                               "distance": r["distance"], "elevation_deg": _fmt_num(r["elevation_deg"]),
-                               "tilt_deg": _fmt_num(r["tilt_deg"]), "path": rel,
+                               "distance": r["distance"], "elevation_deg": format_number(r["elevation_deg"]),
+                               "tilt_deg": format_number(r["tilt_deg"]), "path": rel,
                                "roles": " ".join(r.get("roles", []))})
             dist_rows[(r["texture"], r["distance"])] = {
                 "texture": r["texture"], "distance": r["distance"],
@@ -122,7 +124,7 @@ def export_database(dataset: Dataset | str | os.PathLike[str], dst: str | os.Pat
                 "footprint": "" if r.get("footprint") is None else repr(float(r["footprint"]))}
             if r.get("light") is not None or coloured:
                 row = {"texture": r["texture"], "distance": r["distance"],
-                       "elevation_deg": _fmt_num(r["elevation_deg"]), "tilt_deg": _fmt_num(r["tilt_deg"])}
+                       "elevation_deg": format_number(r["elevation_deg"]), "tilt_deg": format_number(r["tilt_deg"])}
                 if r.get("light") is not None:
                     row.update(zip("xyz", (repr(float(v)) for v in r["light"])))
                 if coloured:
@@ -131,11 +133,11 @@ def export_database(dataset: Dataset | str | os.PathLike[str], dst: str | os.Pat
         write_index(index_rows, tmp / "index.csv")
         cols = ["texture", "distance", "camera_distance"] + (
             ["footprint"] if any(d["footprint"] for d in dist_rows.values()) else [])
-        _write_csv(tmp / "distances.csv", cols, dist_rows.values())
+        write_csv(tmp / "distances.csv", cols, dist_rows.values())
         if light_rows:
             lcols = ["texture", "distance", "elevation_deg", "tilt_deg"] + (
                 ["x", "y", "z"] if any("x" in row for row in light_rows) else []) + (["r", "g", "b"] if coloured else [])
-            _write_csv(tmp / "lights.csv", lcols, light_rows)
+            write_csv(tmp / "lights.csv", lcols, light_rows)
         mask_rows = []
         for texture, distance in dist_rows:
             region = ds.region_mask(texture, distance)
@@ -144,9 +146,9 @@ def export_database(dataset: Dataset | str | os.PathLike[str], dst: str | os.Pat
                 write_png(tmp / rel, np.where(region, 255, 0).astype(np.uint8))
                 mask_rows.append({"texture": texture, "distance": distance, "path": rel})
         if mask_rows:
-            _write_csv(tmp / "masks.csv", ["texture", "distance", "path"], mask_rows)
+            write_csv(tmp / "masks.csv", ["texture", "distance", "path"], mask_rows)
         if flat_rows:
-            _write_csv(tmp / "flatfield.csv", ["texture", "distance", "elevation_deg", "tilt_deg", "path"], flat_rows)
+            write_csv(tmp / "flatfield.csv", ["texture", "distance", "elevation_deg", "tilt_deg", "path"], flat_rows)
     if flat_clipped:
         warnings.warn(f"export_database: {flat_clipped} flat-field sample values were outside [0, 1] and were "
                       "clipped: the import's flat-field correction is wrong there", UserWarning, stacklevel=2)

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping
 
 from .images import IMAGE_EXTENSIONS
-from .tables import _INDEX_REQUIRED, INDEX_COLUMNS, DatabaseError
+from .tables import INDEX_REQUIRED, INDEX_COLUMNS, DatabaseError
 
 __all__ = ["load_mapping", "make_index"]
 
@@ -123,7 +123,7 @@ def load_mapping(path: str | os.PathLike[str] | Mapping[str, Any]) -> dict[str, 
         if both:
             raise DatabaseError(f"{w}: {sorted(both)} both in the pattern and given as constants")
         have = set(names) | set(consts)
-        missing = [c for c in _INDEX_REQUIRED if c != "path" and c not in have]
+        missing = [c for c in INDEX_REQUIRED if c != "path" and c not in have]
         if missing:
             raise DatabaseError(f"{w}: pattern {f['pattern']!r} gives no {missing}: add fields or constants")
         compiled.append((rx, names, consts))

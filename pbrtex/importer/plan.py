@@ -21,8 +21,8 @@ from ..datasets import image_relpath
 from .images import ImageInfo, probe_image, read_image
 from .mapping import load_mapping, make_index
 from .tables import (DEFAULT_DISTANCES, DEFAULT_PHOTOMETRIC_TILTS_DEG, DEFAULT_REFERENCE_TILTS_DEG, ROLES,
-                     DatabaseError, IndexRow, _match_side, _read_distances, _read_flatfields, _read_lights,
-                     _read_masks, _SideRow, _where, parse_distances, parse_index_rows, parse_tilts, read_index)
+                     DatabaseError, IndexRow, SideRow, file_line, match_side, parse_distances, parse_index_rows,
+                     parse_tilts, read_distances, read_flatfields, read_index, read_lights, read_masks)
 from .values import parse_gamma
 
 __all__ = ["ImportOptions", "PlannedImage", "PlannedMask", "ImportPlan", "plan_import", "load_rows"]
@@ -233,24 +233,24 @@ def plan_import(src: str | os.PathLike[str], options: ImportOptions | None = Non
             textures[r.texture]["group"] = r.group
 
     # ---- side tables
-    lights = _read_lights(src / "lights.csv") if (src / "lights.csv").is_file() else []
-    flats = _read_flatfields(src / "flatfield.csv") if (src / "flatfield.csv").is_file() else []
-    mask_rows = _read_masks(src / "masks.csv") if (src / "masks.csv").is_file() else []
+    lights = read_lights(src / "lights.csv") if (src / "lights.csv").is_file() else []
+    flats = read_flatfields(src / "flatfield.csv") if (src / "flatfield.csv").is_file() else []
+    mask_rows = read_masks(src / "masks.csv") if (src / "masks.csv").is_file() else []
     # direction rows and intensity rows are matched independently (the most specific row of each kind wins)
     dir_rows = [r for r in lights if r.values["light"] is not None]
     int_rows = [r for r in lights if r.values["intensity"] is not None]
     if int_rows and flats:
-        raise DatabaseError(f"{_where(src / 'lights.csv', int_rows[0].line)}: gives intensities (r, g, b) but "
+        raise DatabaseError(f"{file_line(src / 'lights.csv', int_rows[0].line)}: gives intensities (r, g, b) but "
                             f"{src / 'flatfield.csv'} exists too: they are alternatives, use one of them")
     if opts.distances is not None:
-        dist_rows = [_SideRow(0, (("texture", None), ("distance", k)), {"camera_distance": v, "footprint": None})
+        dist_rows = [SideRow(0, (("texture", None), ("distance", k)), {"camera_distance": v, "footprint": None})
                      for k, v in opts.distances.items()]
         dist_src, dist_where = "option", Path("--distances")
     elif (src / "distances.csv").is_file():
-        dist_rows = _read_distances(src / "distances.csv")
+        dist_rows = read_distances(src / "distances.csv")
         dist_src, dist_where = "distances.csv", src / "distances.csv"
     else:
-        dist_rows = [_SideRow(0, (("texture", None), ("distance", k)), {"camera_distance": v, "footprint": None})
+        dist_rows = [SideRow(0, (("texture", None), ("distance", k)), {"camera_distance": v, "footprint": None})
                      for k, v in DEFAULT_DISTANCES.items()]
         dist_src, dist_where = "default", Path("default distances A=1,B=1.5,C=2")
 
@@ -292,7 +292,7 @@ def plan_import(src: str | os.PathLike[str], options: ImportOptions | None = Non
                                "(every image needs them when lights.csv gives any)")
                 im.intensity, im.intensity_line = ir.values["intensity"], ir.line
             if dir_rows:
-                lr = _match_side(dir_rows, r, src / "lights.csv")
+                lr = match_side(dir_rows, r, src / "lights.csv")
                 if lr is not None:
                     used_lights.add(id(lr))
                     v = np.asarray(lr.values["light"])
@@ -300,7 +300,7 @@ def plan_import(src: str | os.PathLike[str], options: ImportOptions | None = Non
                     dev = float(np.degrees(metrics.angular_error(v, nominal)))
                     if dev > opts.max_light_deviation_deg:
                         raise DatabaseError(
-                            f"{_where(src / 'lights.csv', lr.line)}: measured light {np.round(v, 4).tolist()} is "
+                            f"{file_line(src / 'lights.csv', lr.line)}: measured light {np.round(v, 4).tolist()} is "
                             f"{dev:.1f}° from the nominal elevation {r.elevation_deg:g}°, tilt {r.tilt_deg:g}° of "
                             f"{r.at} (limit {opts.max_light_deviation_deg:g}°; x = +col, y = up the image, "
                             "z toward the camera)")
@@ -310,7 +310,7 @@ def plan_import(src: str | os.PathLike[str], options: ImportOptions | None = Non
                                f"no flat field for this light in {src / 'flatfield.csv'} "
                                "(every image needs one when flatfield.csv exists)")
                 fp = _resolve(src, fr.values["path"])
-                fw = f"{_where(src / 'flatfield.csv', fr.line)} ({fr.values['path']})"
+                fw = f"{file_line(src / 'flatfield.csv', fr.line)} ({fr.values['path']})"
                 finfo = _probe_checked(fp, opts.bits, fw)
                 if finfo.shape != info.shape:
                     raise DatabaseError(f"{fw}: flat field is {finfo.shape[0]}×{finfo.shape[1]} but {r.at} is "
@@ -338,7 +338,7 @@ def plan_import(src: str | os.PathLike[str], options: ImportOptions | None = Non
                    if len({elevation_key_deg(im.row.elevation_deg) for im in ph}) > 1 else ""))
         planned.sort(key=lambda im: (tilt_key_deg(im.row.tilt_deg), elevation_key_deg(im.row.elevation_deg)))
         groups[g] = planned
-        mr = _match_side(mask_rows, rs[0], src / "masks.csv") if mask_rows else None
+        mr = match_side(mask_rows, rs[0], src / "masks.csv") if mask_rows else None
         if mr is not None:
             used_masks.add(id(mr))
             masks[g] = _region_mask(src, mr, first)
@@ -347,11 +347,11 @@ def plan_import(src: str | os.PathLike[str], options: ImportOptions | None = Non
                               (mask_rows, used_masks, "masks.csv")):
         for sr in table:
             if id(sr) not in used:
-                raise DatabaseError(f"{_where(src / name, sr.line)}: applies to no image of the index")
+                raise DatabaseError(f"{file_line(src / name, sr.line)}: applies to no image of the index")
     if dist_src == "distances.csv":
         for sr in dist_rows:
             if id(sr) not in used_dists:
-                raise DatabaseError(f"{_where(dist_where, sr.line)}: applies to no image of the index")
+                raise DatabaseError(f"{file_line(dist_where, sr.line)}: applies to no image of the index")
     # ---- distances must be consistent with the order of labels per texture: strictly positive, distinct
     for t in textures:
         cds: dict[float, str] = {}
@@ -387,20 +387,20 @@ def plan_import(src: str | os.PathLike[str], options: ImportOptions | None = Non
     return ImportPlan(src, opts, textures, groups, config, masks)
 
 
-def _required(rows: Sequence[_SideRow], img: IndexRow, where: Path, used: set[int], missing: str) -> _SideRow:
+def _required(rows: Sequence[SideRow], img: IndexRow, where: Path, used: set[int], missing: str) -> SideRow:
     """The side-table row that applies to an image, which must exist (``missing``: the message's reason)."""
-    sr = _match_side(rows, img, where)
+    sr = match_side(rows, img, where)
     if sr is None:
         raise DatabaseError(f"{img.at}: {missing}")
     used.add(id(sr))
     return sr
 
 
-def _region_mask(src: Path, row: _SideRow, first: PlannedImage) -> PlannedMask:
+def _region_mask(src: Path, row: SideRow, first: PlannedImage) -> PlannedMask:
     """Decode and check a region mask: same size as the images, binary (0 / full scale), not empty."""
     given = row.values["path"]
     path = _resolve(src, given)
-    where = f"{_where(src / 'masks.csv', row.line)} ({given})"
+    where = f"{file_line(src / 'masks.csv', row.line)} ({given})"
     if not path.is_file():
         raise DatabaseError(f"{where}: file not found: {path}")
     try:
@@ -459,7 +459,7 @@ def load_rows(src: str | os.PathLike[str], mapping: str | os.PathLike[str] | Map
     if (src / "index.csv").is_file():
         raise DatabaseError(f"{src / 'index.csv'}: exists, and a mapping was given too: use one of them")
     m = load_mapping(mapping)
-    exclude = [fr.values["path"] for name, read in (("flatfield.csv", _read_flatfields), ("masks.csv", _read_masks))
+    exclude = [fr.values["path"] for name, read in (("flatfield.csv", read_flatfields), ("masks.csv", read_masks))
                if (src / name).is_file() for fr in read(src / name)]
     raw = make_index(src, m, exclude=exclude)
     rows = parse_index_rows([(i + 2, r) for i, r in enumerate(raw)], f"<index from {m['_where']}>")

@@ -34,6 +34,16 @@ __all__ = [
     "write_index",
     "parse_distances",
     "parse_tilts",
+    "INDEX_REQUIRED",
+    "SideRow",
+    "file_line",
+    "format_number",
+    "write_csv",
+    "match_side",
+    "read_lights",
+    "read_masks",
+    "read_flatfields",
+    "read_distances",
 ]
 
 
@@ -46,7 +56,8 @@ class DatabaseError(ValueError):
 
 #: Columns of ``index.csv``: required ones, then optional ones.
 INDEX_COLUMNS: tuple[str, ...] = ("texture", "group", "distance", "elevation_deg", "tilt_deg", "path", "roles")
-_INDEX_REQUIRED = ("texture", "distance", "elevation_deg", "tilt_deg", "path")
+#: The columns every ``index.csv`` must have.
+INDEX_REQUIRED: tuple[str, ...] = ("texture", "distance", "elevation_deg", "tilt_deg", "path")
 _INDEX_OPTIONAL = ("group", "roles")
 
 #: Relative camera distances assumed when neither ``--distances`` nor
@@ -105,7 +116,8 @@ def _read_csv(path: Path, required: Sequence[str], optional: Sequence[str],
     return rows
 
 
-def _where(file: str | Path, line: int) -> str:
+def file_line(file: str | Path, line: int) -> str:
+    """``"FILE line N"``: where a CSV row is, for error messages."""
     return f"{file} line {line}"
 
 
@@ -200,7 +212,7 @@ def parse_index_rows(rows: Iterable[tuple[int, Mapping[str, str]]], where: str) 
     paths: dict[str, IndexRow] = {}
     groups: dict[str, tuple[str, int]] = {}
     for line, r in rows:
-        w = _where(where, line)
+        w = file_line(where, line)
         unknown = [k for k in r if k not in INDEX_COLUMNS]
         if unknown:
             raise DatabaseError(f"{w}: unknown column(s) {unknown}; known: {list(INDEX_COLUMNS)}")
@@ -244,7 +256,7 @@ def read_index(src: str | os.PathLike[str]) -> list[IndexRow]:
     path = Path(src) / "index.csv"
     if not path.is_file():
         raise DatabaseError(f"{path}: no such file (a database folder needs index.csv, or use a mapping)")
-    return parse_index_rows(_read_csv(path, _INDEX_REQUIRED, _INDEX_OPTIONAL), str(path))
+    return parse_index_rows(_read_csv(path, INDEX_REQUIRED, _INDEX_OPTIONAL), str(path))
 
 
 def write_index(rows: Iterable[Mapping[str, Any] | IndexRow], path: str | os.PathLike[str]) -> None:
@@ -253,21 +265,32 @@ def write_index(rows: Iterable[Mapping[str, Any] | IndexRow], path: str | os.Pat
     for r in rows:
         if isinstance(r, IndexRow):
             r = {"texture": r.texture, "group": r.group or "", "distance": r.distance,
-                 "elevation_deg": _fmt_num(r.elevation_deg), "tilt_deg": _fmt_num(r.tilt_deg),
+                 "elevation_deg": format_number(r.elevation_deg), "tilt_deg": format_number(r.tilt_deg),
                  "path": r.path, "roles": " ".join(r.roles) if r.roles else ""}
         dicts.append(r)
-    cols = [c for c in INDEX_COLUMNS if c in _INDEX_REQUIRED or any(d.get(c) for d in dicts)]
-    _write_csv(Path(path), cols, dicts)
+    cols = [c for c in INDEX_COLUMNS if c in INDEX_REQUIRED or any(d.get(c) for d in dicts)]
+    write_csv(Path(path), cols, dicts)
 
 
-def _fmt_num(v: Any) -> str:
+def format_number(v: Any) -> str:
+    """A number as a CSV cell: integers without a decimal point, others by ``repr``; None or "" -> ""."""
     if v is None or v == "":
         return ""
     f = float(v)
     return str(int(f)) if f == int(f) else repr(f)
 
 
-def _write_csv(path: Path, cols: Sequence[str], rows: Iterable[Mapping[str, Any]]) -> None:
+def write_csv(path: str | os.PathLike[str], cols: Sequence[str], rows: Iterable[Mapping[str, Any]]) -> None:
+    """Write a CSV table atomically: header ``cols``, one line per row (missing or None cells empty).
+
+    Parameters
+    ----------
+    path : path-like
+    cols : sequence of str
+        Column names, in order.
+    rows : iterable of mapping
+        Column -> value (written with ``str``).
+    """
     import io as _io
 
     buf = _io.StringIO()
@@ -281,7 +304,7 @@ def _write_csv(path: Path, cols: Sequence[str], rows: Iterable[Mapping[str, Any]
 
 # ------------------------------------------------------------ side tables
 @dataclass(frozen=True)
-class _SideRow:
+class SideRow:
     """A row of lights.csv / flatfield.csv / distances.csv: keys (None = any) and values."""
 
     line: int
@@ -315,16 +338,20 @@ def _side_keys(r: Mapping[str, str], w: str, fields: Sequence[str]) -> tuple[tup
     return tuple(out)
 
 
-def _check_side_dups(rows: list[_SideRow], where: Path) -> None:
+def _check_side_dups(rows: list[SideRow], where: Path) -> None:
     seen: dict[tuple, int] = {}
     for r in rows:
         if r.keys in seen:
-            raise DatabaseError(f"{_where(where, r.line)}: duplicate of line {seen[r.keys]} (same "
+            raise DatabaseError(f"{file_line(where, r.line)}: duplicate of line {seen[r.keys]} (same "
                                 + ", ".join(f"{k}={'any' if v is None else v}" for k, v in r.keys) + ")")
         seen[r.keys] = r.line
 
 
-def _match_side(rows: Sequence[_SideRow], img: IndexRow, where: Path) -> _SideRow | None:
+def match_side(rows: Sequence[SideRow], img: IndexRow, where: Path) -> SideRow | None:
+    """The side-table row that applies to an image: the most specific matching one (None: no row matches).
+
+    Raises :class:`DatabaseError` naming ``where`` when two matching rows are equally specific.
+    """
     keys = _image_keys(img)
     cands = [r for r in rows if r.matches(keys)]
     if not cands:
@@ -349,12 +376,12 @@ def _optional_triple(r: Mapping[str, str], cols: str, w: str, what: str) -> list
     return [_parse_float(r[c], c, w) for c in cols]
 
 
-def _read_lights(path: Path) -> list[_SideRow]:
+def read_lights(path: Path) -> list[SideRow]:
     """Rows of lights.csv: values ``light`` (unit vector or None) and ``intensity`` ((r, g, b) or None)."""
     out = []
     for line, r in _read_csv(path, ("tilt_deg",), ("texture", "distance", "elevation_deg", "x", "y", "z",
                                                    "r", "g", "b")):
-        w = _where(path, line)
+        w = file_line(path, line)
         keys = _side_keys(r, w, ("texture", "distance", "elevation", "tilt"))
         light = None
         xyz = _optional_triple(r, "xyz", w, "the light vector")
@@ -375,40 +402,42 @@ def _read_lights(path: Path) -> list[_SideRow]:
                                         "intensity in that channel)")
         if light is None and rgb is None:
             raise DatabaseError(f"{w}: gives neither a light vector (x, y, z) nor intensities (r, g, b)")
-        out.append(_SideRow(line, keys, {"light": light, "intensity": None if rgb is None else tuple(rgb)}))
+        out.append(SideRow(line, keys, {"light": light, "intensity": None if rgb is None else tuple(rgb)}))
     _check_side_dups(out, path)
     return out
 
 
 def _read_path_rows(path: Path, required: tuple[str, ...], optional: tuple[str, ...],
-                    keys: tuple[str, ...]) -> list[_SideRow]:
+                    keys: tuple[str, ...]) -> list[SideRow]:
     """Rows of a side table whose value is an image ``path``, keyed by ``keys`` (blank key = any)."""
     out = []
     for line, r in _read_csv(path, required, optional):
-        w = _where(path, line)
+        w = file_line(path, line)
         row_keys = _side_keys(r, w, keys)
         if not r["path"]:
             raise DatabaseError(f"{w}: path is empty")
-        out.append(_SideRow(line, row_keys, {"path": r["path"]}))
+        out.append(SideRow(line, row_keys, {"path": r["path"]}))
     _check_side_dups(out, path)
     return out
 
 
-def _read_masks(path: Path) -> list[_SideRow]:
+def read_masks(path: Path) -> list[SideRow]:
     """Rows of masks.csv: a region mask image per texture and distance (blank key = any)."""
     return _read_path_rows(path, ("path",), ("texture", "distance"), ("texture", "distance"))
 
 
-def _read_flatfields(path: Path) -> list[_SideRow]:
+def read_flatfields(path: Path) -> list[SideRow]:
     """Rows of flatfield.csv: a flat-field image per light (tilt), optionally per texture, distance, elevation."""
     return _read_path_rows(path, ("tilt_deg", "path"), ("texture", "distance", "elevation_deg"),
                            ("texture", "distance", "elevation", "tilt"))
 
 
-def _read_distances(path: Path) -> list[_SideRow]:
+def read_distances(path: Path) -> list[SideRow]:
+    """Rows of distances.csv: values ``camera_distance`` and ``footprint`` (or None) per distance label
+    (optionally per texture)."""
     out = []
     for line, r in _read_csv(path, ("distance", "camera_distance"), ("texture", "footprint")):
-        w = _where(path, line)
+        w = file_line(path, line)
         keys = _side_keys(r, w, ("texture", "distance"))
         d = _parse_float(r["camera_distance"], "camera_distance", w)
         if d <= 0:
@@ -418,7 +447,7 @@ def _read_distances(path: Path) -> list[_SideRow]:
             fp = _parse_float(r["footprint"], "footprint", w)
             if fp <= 0:
                 raise DatabaseError(f"{w}: footprint must be > 0, got {fp}")
-        out.append(_SideRow(line, keys, {"camera_distance": d, "footprint": fp}))
+        out.append(SideRow(line, keys, {"camera_distance": d, "footprint": fp}))
     _check_side_dups(out, path)
     return out
 

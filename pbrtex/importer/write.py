@@ -24,15 +24,17 @@ from .plan import ImportOptions, ImportPlan, load_rows, plan_import
 from .tables import DatabaseError
 from .values import apply_flatfield, decode_values, flatfield_gain, light_normalisers, saturated_codes
 
-__all__ = ["check_destination", "import_database", "write_plan"]
+__all__ = ["check_destination", "import_database", "write_plan", "staged_folder"]
 
 
 @contextmanager
-def _staged_folder(out: Path, force: bool, what: str) -> Iterator[Path]:
+def staged_folder(out: Path, force: bool, what: str) -> Iterator[Path]:
     """Yield a temporary folder next to ``out``; on success it replaces ``out``.
 
     On any exception (including KeyboardInterrupt) the temporary folder is
-    removed and ``out`` is untouched.
+    removed and ``out`` is untouched.  ``force``: replace an ``out`` that appeared meanwhile (else
+    :class:`DatabaseError`); ``what`` names the operation in the temporary folder's name
+    (``.OUT.importing-1a2b3c4d``).  Shared by the import and the export.
     """
     created = []  # parent folders made here, removed again on failure
     p = out.parent
@@ -148,7 +150,7 @@ def write_plan(plan: ImportPlan, out: str | os.PathLike[str], *, force: bool = F
     total = len(plan.images)
     done = 0
     records: list[dict[str, Any]] = []
-    with _staged_folder(out, force, "importing") as tmp:
+    with staged_folder(out, force, "importing") as tmp:
         for (texture, distance), ims in plan.groups.items():
             gains = _gains(ims, opts)
             norms = colours = None

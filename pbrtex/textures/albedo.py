@@ -12,8 +12,8 @@ from typing import Any, Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from .colours import _colours, resolve_colour
-from .heights import HeightField, _bandlimited_noise, _gaussian_blur_periodic, _world_xy
+from .colours import resolve_colour, resolve_colours
+from .heights import HeightField, bandlimited_noise, gaussian_blur_periodic, world_xy
 
 __all__ = ["ALBEDO_GENERATORS", "albedo_plain", "albedo_speckled", "albedo_patterned", "albedo_objects"]
 
@@ -22,7 +22,7 @@ def _variation(shape, spacing, rng, noise: float, wavelength: float) -> NDArray 
     """Multiplicative smooth brightness variation ``1 + noise·n`` (or 1)."""
     if noise <= 0:
         return 1.0
-    n = np.clip(_bandlimited_noise(shape, spacing, rng, wavelength, 8 * wavelength, 1.0), -2.0, 2.0)
+    n = np.clip(bandlimited_noise(shape, spacing, rng, wavelength, 8 * wavelength, 1.0), -2.0, 2.0)
     return 1.0 + noise * n[..., None]
 
 
@@ -50,14 +50,14 @@ def albedo_speckled(shape, spacing, rng, hf: HeightField, *, colour: Any, speckl
         Typical speckle radius, world units.
     """
     base = resolve_colour(colour, "albedo.colour")
-    spk = _colours(speckles, "albedo.speckles")
+    spk = resolve_colours(speckles, "albedo.speckles")
     fr = np.asarray(fractions, dtype=np.float64)
     if fr.shape != (len(spk),) or fr.min() <= 0 or fr.sum() >= 1:
         raise ValueError(f"albedo.fractions: need one positive fraction per speckle colour, sum < 1, got {fractions}")
     out = np.broadcast_to(base, shape + (3,)).copy()
     free = np.ones(shape, bool)
     for col, f in zip(spk, fr):
-        n = _gaussian_blur_periodic(rng.standard_normal(shape), spacing, size)
+        n = gaussian_blur_periodic(rng.standard_normal(shape), spacing, size)
         thr = np.quantile(n, 1.0 - f)
         msk = (n > thr) & free
         out[msk] = col
@@ -82,13 +82,13 @@ def albedo_patterned(shape, spacing, rng, hf: HeightField, *, colours: list, pat
     softness : float
         Width of the transition as a fraction of ``size`` (0 = hard edges).
     """
-    cols = _colours(colours, "albedo.colours")
+    cols = resolve_colours(colours, "albedo.colours")
     if len(cols) != 2:
         raise ValueError(f"albedo.colours: patterned needs exactly 2 colours, got {len(cols)}")
     n, m = shape
-    x, y = _world_xy(shape, spacing)
+    x, y = world_xy(shape, spacing)
     if pattern == "blotches":
-        s = _bandlimited_noise(shape, spacing, rng, size / 2, 2 * size, 2.0)
+        s = bandlimited_noise(shape, spacing, rng, size / 2, 2 * size, 2.0)
         w = 0.5 + 0.5 * np.tanh(s / max(softness, 1e-6) / 2)
     elif pattern in ("stripes", "checker"):
         px, py = m * spacing, n * spacing
@@ -129,7 +129,7 @@ def albedo_objects(shape, spacing, rng, hf: HeightField, *, palette: list, floor
     """
     if hf.ids is None:
         raise ValueError("albedo generator 'objects' needs a height generator with objects (packing, rods)")
-    pal = _colours(palette, "albedo.palette")
+    pal = resolve_colours(palette, "albedo.palette")
     fl = resolve_colour(floor, "albedo.floor")
     k = int(hf.ids.max()) + 1
     pick = rng.integers(0, len(pal), max(k, 1))
@@ -139,7 +139,7 @@ def albedo_objects(shape, spacing, rng, hf: HeightField, *, palette: list, floor
     out = table[hf.ids]
     if speckles is not None and speckle_fraction > 0:
         sc = resolve_colour(speckles, "albedo.speckles")
-        nz = _gaussian_blur_periodic(rng.standard_normal(shape), spacing, speckle_size)
+        nz = gaussian_blur_periodic(rng.standard_normal(shape), spacing, speckle_size)
         out[nz > np.quantile(nz, 1.0 - speckle_fraction)] = sc
     return out * _variation(shape, spacing, rng, noise, noise_wavelength)
 

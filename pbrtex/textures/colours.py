@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["resolve_colour"]
+__all__ = ["resolve_colour", "resolve_colours"]
 
 
 @lru_cache(maxsize=1)
@@ -65,7 +65,11 @@ def resolve_colour(value: Any, where: str = "colour") -> NDArray[np.float64]:
     return rgb
 
 
-def _colours(values: Any, where: str) -> NDArray[np.float64]:
+def resolve_colours(values: Any, where: str) -> NDArray[np.float64]:
+    """A non-empty list of catalogue colours as linear RGB, shape ``(K, 3)`` in ``[0, 1]``.
+
+    Each item as :func:`resolve_colour`; ``where`` names the list in error messages (items as ``where[i]``).
+    """
     if not isinstance(values, (list, tuple)) or not values:
         raise ValueError(f"{where}: expected a non-empty list of colours, got {values!r}")
     return np.stack([resolve_colour(v, f"{where}[{i}]") for i, v in enumerate(values)])

@@ -15,7 +15,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = ["HeightField", "HEIGHT_GENERATORS", "OBJECT_GENERATORS", "height_fbm", "height_ridges",
-           "height_packing", "height_rods", "height_flakes"]
+           "height_packing", "height_rods", "height_flakes", "bandlimited_noise", "gaussian_blur_periodic",
+           "world_xy"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -37,7 +38,7 @@ class HeightField:
 
 
 # --------------------------------------------------------------------------
-# Helpers: grids, noise
+# Helpers: grids, noise (public: the albedo generators use them too)
 # --------------------------------------------------------------------------
 
 def _freqs(shape: tuple[int, int], spacing: float) -> tuple[NDArray, NDArray]:
@@ -52,7 +53,7 @@ def _freqs(shape: tuple[int, int], spacing: float) -> tuple[NDArray, NDArray]:
     return fx, fy
 
 
-def _bandlimited_noise(shape: tuple[int, int], spacing: float, rng: np.random.Generator,
+def bandlimited_noise(shape: tuple[int, int], spacing: float, rng: np.random.Generator,
                        wavelength_min: float, wavelength_max: float, beta: float = 2.0,
                        anisotropy: float = 1.0, angle: float = 0.0) -> NDArray[np.float64]:
     """Periodic Gaussian noise with a band-limited power-law spectrum.
@@ -89,14 +90,14 @@ def _bandlimited_noise(shape: tuple[int, int], spacing: float, rng: np.random.Ge
     return (out - out.mean()) / sd
 
 
-def _gaussian_blur_periodic(img: NDArray, spacing: float, sigma: float) -> NDArray:
+def gaussian_blur_periodic(img: NDArray, spacing: float, sigma: float) -> NDArray:
     """Periodic Gaussian blur of a 2-D array (sigma in world units)."""
     fx, fy = _freqs(img.shape, spacing)
     g = np.exp(-2.0 * (np.pi * sigma) ** 2 * (fx ** 2 + fy ** 2))
     return np.fft.irfft2(np.fft.rfft2(img) * g, s=img.shape)
 
 
-def _world_xy(shape: tuple[int, int], spacing: float) -> tuple[NDArray, NDArray]:
+def world_xy(shape: tuple[int, int], spacing: float) -> tuple[NDArray, NDArray]:
     """World x (cols) and y (−rows) of sample positions, broadcastable."""
     n, m = shape
     x = (np.arange(m) * spacing)[None, :]
@@ -124,7 +125,7 @@ def height_fbm(shape, spacing, rng, *, wavelength_min: float, wavelength_max: fl
     """
     if not 0 < wavelength_min < wavelength_max:
         raise ValueError(f"fbm: need 0 < wavelength_min < wavelength_max, got {wavelength_min}, {wavelength_max}")
-    n = _bandlimited_noise(shape, spacing, rng, wavelength_min, wavelength_max, beta,
+    n = bandlimited_noise(shape, spacing, rng, wavelength_min, wavelength_max, beta,
                            anisotropy, np.radians(angle_deg))
     if fold == "none":
         h = n
@@ -176,15 +177,15 @@ def height_ridges(shape, spacing, rng, *, wavelength: float, angle_deg: float = 
     ky = int(round(np.sin(a) * py / wavelength))
     if kx == 0 and ky == 0:
         raise ValueError(f"ridges: wavelength {wavelength} does not fit the tile {py}x{px}")
-    x, y = _world_xy(shape, spacing)
+    x, y = world_xy(shape, spacing)
     u = kx * x / px + ky * y / py          # cycles; integer steps over the tile
     if warp > 0:
-        w = _bandlimited_noise(shape, spacing, rng, warp_wavelength / 2.0, warp_wavelength * 2.0, 0.0)
+        w = bandlimited_noise(shape, spacing, rng, warp_wavelength / 2.0, warp_wavelength * 2.0, 0.0)
         u = u + warp * w / wavelength
     t = np.mod(u, 1.0)
     h = _RIDGE_PROFILES[profile](t)
     if noise > 0:
-        h = h + noise * _bandlimited_noise(shape, spacing, rng, noise_wavelength, 4 * noise_wavelength, 2.0)
+        h = h + noise * bandlimited_noise(shape, spacing, rng, noise_wavelength, 4 * noise_wavelength, 2.0)
     return HeightField(np.asarray(h, np.float64))
 
 
