@@ -45,7 +45,8 @@ def _register() -> None:
     import importlib
 
     for mod, name in (("pbrtex.cli_render", "render"), ("pbrtex.cli_evaluate", "evaluate"),
-                      ("pbrtex.cli_import", "import_"), ("pbrtex.cli_import", "export")):
+                      ("pbrtex.cli_import", "import_"), ("pbrtex.cli_import", "export"),
+                      ("pbrtex.cli_surface", "surface_")):
         try:
             m = importlib.import_module(mod)
         except ModuleNotFoundError as exc:

@@ -34,6 +34,13 @@ __all__ = [
     "read_json",
     "sha256_file",
     "versions",
+    "read_npy",
+    "SURFACE_FORMAT",
+    "SURFACE_MANIFEST",
+    "SURFACE_UNITS",
+    "world_unit",
+    "write_surface",
+    "read_surface_manifest",
 ]
 
 
@@ -223,3 +230,190 @@ def versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             out[dist] = "absent"
     return out
+
+
+# --------------------------------------------------------------------------
+# Height maps and recovered surfaces (the ``file`` generators of pbrtex.textures read them)
+# --------------------------------------------------------------------------
+
+def read_npy(path: str | os.PathLike[str]) -> NDArray[Any]:
+    """Read a ``.npy`` array (no pickles), with errors naming the file.
+
+    Raises
+    ------
+    PbrtexIOError
+        If the file is missing or not a readable ``.npy`` array of numbers.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise PbrtexIOError(f"{path}: no such file")
+    try:
+        a = np.load(path, allow_pickle=False)
+    except Exception as exc:  # ValueError, OSError, EOFError from a corrupt or foreign file
+        raise PbrtexIOError(f"{path}: not a readable .npy array ({exc})") from exc
+    if not isinstance(a, np.ndarray) or not (np.issubdtype(a.dtype, np.number) or a.dtype == np.bool_):
+        raise PbrtexIOError(f"{path}: not a numeric .npy array")
+    return a
+
+
+#: ``format`` of a surface manifest (:func:`write_surface`).
+SURFACE_FORMAT = "pbrtex-surface/1"
+#: File name of the manifest :func:`write_surface` writes in its folder.
+SURFACE_MANIFEST = "surface.json"
+#: Length units of a surface file and their size in metres (``"world"``: the rig's world units, no
+#: physical size; a physical unit needs ``world_unit_m``, the metres of one world unit).
+SURFACE_UNITS: dict[str, float | None] = {"world": None, "m": 1.0, "mm": 1e-3, "um": 1e-6}
+
+
+def world_unit(units: Any, world_unit_m: Any) -> float | None:
+    """Check a surface file's ``units`` and ``world_unit_m``; the metres of one world unit (None: ``"world"``).
+
+    Raises
+    ------
+    ValueError
+        Unknown units, a physical unit without a positive ``world_unit_m``, or ``world_unit_m`` with
+        ``"world"``; the message starts with the key (``"units: ..."``, ``"world_unit_m: ..."``).
+    """
+    if not isinstance(units, str) or units not in SURFACE_UNITS:
+        raise ValueError(f"units: {units!r} is not one of {sorted(SURFACE_UNITS)}")
+    if units == "world":
+        if world_unit_m is not None:
+            raise ValueError("world_unit_m: only with physical units (m, mm, um), not 'world'")
+        return None
+    if isinstance(world_unit_m, bool) or not isinstance(world_unit_m, (int, float)) or not (
+            np.isfinite(world_unit_m) and world_unit_m > 0):
+        raise ValueError(f"world_unit_m: units {units!r} need the metres of one world unit (a number > 0), "
+                         f"got {world_unit_m!r}")
+    return float(world_unit_m)
+
+
+def write_surface(out: str | os.PathLike[str], height: NDArray[Any], spacing: float, units: str = "world",
+                  albedo: NDArray[Any] | None = None, *, periodic: bool = False, world_unit_m: float | None = None,
+                  source: Mapping[str, Any] | None = None) -> Path:
+    """Write a surface (height map, optional albedo) in the format of the ``file`` texture generators.
+
+    Writes, each atomically, into the folder ``out``:
+
+    * ``height.exr``: channel ``Z``, the heights (float32) in ``units``;
+    * ``albedo.exr`` (if ``albedo`` is given): channels ``R, G, B``, linear reflectance (float32);
+    * ``surface.json`` (:data:`SURFACE_MANIFEST`): ``format`` (:data:`SURFACE_FORMAT`), ``shape``,
+      ``spacing``, ``units``, ``world_unit_m`` (physical units only), ``periodic``, ``height`` and
+      ``albedo`` (``{"file": ..., "sha256": ...}``, names relative to the folder) and ``source``.
+
+    A catalogue entry then names the manifest: ``height = { generator = "file", path =
+    "OUT/surface.json" }`` and ``albedo = { generator = "file", path = "OUT/surface.json" }``
+    (:mod:`pbrtex.textures.files`).
+
+    Parameters
+    ----------
+    out : path-like
+        Folder to write (created if needed; files of the same names are replaced).
+    height : ndarray, shape (N, M)
+        Finite heights in ``units``; sample ``(r, c)`` at ``x = +c·spacing``, ``y = −r·spacing``
+        (docs/DESIGN.md §1), the map's centre on the view axis when rendered.
+    spacing : float
+        Distance between neighbouring samples, in ``units`` (> 0).
+    units : {"world", "m", "mm", "um"}
+        Unit of ``spacing`` and of the heights (:data:`SURFACE_UNITS`).
+    albedo : ndarray, shape (N, M, 3), optional
+        Finite linear reflectance, ``>= 0`` (values above 1 are kept; the generator clips to [0, 1]).
+    periodic : bool
+        ``height`` is one period of a periodic surface (repeated as is); otherwise it is mirror-tiled
+        where a tile needs more than it covers.
+    world_unit_m : float, optional
+        Metres of one world unit; required for a physical ``units``, refused for ``"world"``.
+    source : mapping, optional
+        Provenance recorded as ``source`` (e.g. the dataset, texture, distance and method).
+
+    Returns
+    -------
+    Path
+        The manifest ``out/surface.json``.
+
+    Raises
+    ------
+    ValueError
+        Bad shape, non-finite values, non-positive spacing, unknown units or a missing ``world_unit_m``.
+    PbrtexIOError
+        A file cannot be written.
+    """
+    h = np.asarray(height, dtype=np.float64)
+    if h.ndim != 2 or min(h.shape) < 2:
+        raise ValueError(f"height: expected shape (N, M) with N, M >= 2, got {np.shape(height)}")
+    if not np.all(np.isfinite(h)):
+        raise ValueError(f"height: {int(np.sum(~np.isfinite(h)))} non-finite value(s)")
+    if isinstance(spacing, bool) or not isinstance(spacing, (int, float, np.floating)) or not (
+            np.isfinite(spacing) and spacing > 0):
+        raise ValueError(f"spacing: expected a number > 0, got {spacing!r}")
+    wu = world_unit(units, world_unit_m)
+    if albedo is not None:
+        a = np.asarray(albedo, dtype=np.float64)
+        if a.shape != h.shape + (3,):
+            raise ValueError(f"albedo: expected shape {h.shape + (3,)}, got {a.shape}")
+        if not np.all(np.isfinite(a)) or a.min() < 0:
+            raise ValueError("albedo: values must be finite and >= 0")
+    out = Path(out)
+    manifest: dict[str, Any] = {"format": SURFACE_FORMAT, "shape": list(h.shape), "spacing": float(spacing),
+                                "units": units, "periodic": bool(periodic), "source": dict(source or {})}
+    if wu is not None:
+        manifest["world_unit_m"] = wu
+    write_exr(out / "height.exr", {"Z": h})
+    manifest["height"] = {"file": "height.exr", "sha256": sha256_file(out / "height.exr")}
+    if albedo is not None:
+        write_exr(out / "albedo.exr", {"RGB": a})
+        manifest["albedo"] = {"file": "albedo.exr", "sha256": sha256_file(out / "albedo.exr")}
+    write_json(out / SURFACE_MANIFEST, manifest)
+    return out / SURFACE_MANIFEST
+
+
+def read_surface_manifest(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read and check a surface manifest written by :func:`write_surface`.
+
+    Returns
+    -------
+    dict
+        ``shape`` (N, M), ``spacing`` (float, in ``units``), ``units``, ``world_unit_m`` (float or
+        None), ``periodic`` (bool), ``height`` and ``albedo`` (absolute :class:`~pathlib.Path` of
+        each file, ``albedo`` None if absent), ``source`` (dict).
+
+    Raises
+    ------
+    PbrtexIOError
+        Missing or unreadable file.
+    ValueError
+        Not a surface manifest, or a key is missing or bad (the message names the file and key).
+    """
+    path = Path(path)
+    m = read_json_object(path)
+    where = f"{path}: "
+    if m.get("format") != SURFACE_FORMAT:
+        raise ValueError(f"{where}format: expected {SURFACE_FORMAT!r}, got {m.get('format')!r}")
+    for k in ("shape", "spacing", "units", "height"):
+        if k not in m:
+            raise ValueError(f"{where}missing key {k!r}")
+    sp = m["spacing"]
+    if isinstance(sp, bool) or not isinstance(sp, (int, float)) or not (np.isfinite(sp) and sp > 0):
+        raise ValueError(f"{where}spacing: expected a number > 0, got {sp!r}")
+    shape = m["shape"]
+    if not (isinstance(shape, list) and len(shape) == 2 and all(isinstance(v, int) and v >= 2 for v in shape)):
+        raise ValueError(f"{where}shape: expected [N, M] with N, M >= 2, got {shape!r}")
+    try:
+        wu = world_unit(m["units"], m.get("world_unit_m"))
+    except ValueError as exc:
+        raise ValueError(f"{where}{exc}") from None
+    periodic = m.get("periodic", False)
+    if not isinstance(periodic, bool):
+        raise ValueError(f"{where}periodic: expected true or false, got {periodic!r}")
+    files: dict[str, Path | None] = {}
+    for k in ("height", "albedo"):
+        entry = m.get(k)
+        if entry is None and k == "albedo":
+            files[k] = None
+            continue
+        if not isinstance(entry, dict) or not isinstance(entry.get("file"), str) or not entry["file"]:
+            raise ValueError(f"{where}{k}: expected {{'file': NAME}}, got {entry!r}")
+        files[k] = (path.parent / entry["file"]).resolve()
+    source = m.get("source", {})
+    return {"shape": (shape[0], shape[1]), "spacing": float(sp), "units": m["units"], "world_unit_m": wu,
+            "periodic": periodic, "height": files["height"], "albedo": files["albedo"],
+            "source": source if isinstance(source, dict) else {}}

@@ -137,6 +137,7 @@ __all__ = [
     "fill_invalid",
     "fill_albedo",
     "from_cps",
+    "reflectance",
     "footprint_means",
     "check_method",
     "METHODS",
@@ -796,6 +797,31 @@ def from_cps(result: Any, footprint: float, method: str = "poisson", *, fill: st
         arr.setflags(write=False)
     return RecoveredSurface(height=height, albedo=albedo, valid=valid, footprint=_check_footprint(footprint),
                             method=method, n_components=n)
+
+
+def reflectance(surface: RecoveredSurface, white_radiance: float) -> NDArray[np.float64]:
+    """The recovered albedo as linear reflectance ``ρ``, for writing the surface as a texture.
+
+    CPS measures the albedo in image units, ``ρ·E/π``; dividing by the radiance of a white facet
+    facing the light, ``E/π`` (e.g. :attr:`pbrtex.evaluation.Context.white_radiance`), gives
+    ``ρ`` (:func:`pbrtex.io.write_surface` writes it; the ``file`` albedo generator clips to
+    ``[0, 1]``).
+
+    Parameters
+    ----------
+    surface : RecoveredSurface
+    white_radiance : float
+        ``E/π`` (> 0), in the images' units.
+
+    Returns
+    -------
+    ndarray of float64, shape (H, W, 3)
+        ``surface.albedo / white_radiance`` (negative values, from noise in filled pixels, set to 0).
+    """
+    w = float(white_radiance)
+    if not (np.isfinite(w) and w > 0):
+        raise ValueError(f"white_radiance: expected a number > 0, got {white_radiance!r}")
+    return np.maximum(np.asarray(surface.albedo, np.float64) / w, 0.0)
 
 
 # --------------------------------------------------------------------------

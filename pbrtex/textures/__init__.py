@@ -26,6 +26,11 @@ Each catalogue entry names
   X-Rite ColorChecker patch (``"orange"``, ``"neutral 8 (.23 D)"``, …), converted
   from colour-science's xyY data to linear sRGB (Bradford adaptation to D65).
 
+* or the ``file`` generators (:mod:`~pbrtex.textures.files`): a measured or
+  recovered surface read from a height map (EXR, NPY, 16-bit PNG) and an albedo
+  map, resampled to the rig's spacing, mirror-tiled where the tile reaches
+  beyond a non-periodic map; their heights keep their size (``aasr`` optional).
+
 Shadows are not computed here: :func:`pbrtex.render.probe_surface` ray-casts
 them on the rendered mesh.
 """
@@ -35,6 +40,7 @@ from __future__ import annotations
 from .albedo import ALBEDO_GENERATORS, albedo_objects, albedo_patterned, albedo_plain, albedo_speckled
 from .catalogue import GROUPS, Surface, TextureSpec, catalogue, default_catalogue_path, make_surface
 from .colours import resolve_colour
+from .files import albedo_file, height_file, resample_map
 from .heights import (HEIGHT_GENERATORS, OBJECT_GENERATORS, HeightField, height_fbm, height_flakes, height_packing,
                       height_rods, height_ridges)
 
@@ -59,4 +65,7 @@ __all__ = [
     "albedo_speckled",
     "albedo_patterned",
     "albedo_objects",
+    "height_file",
+    "albedo_file",
+    "resample_map",
 ]

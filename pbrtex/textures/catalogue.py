@@ -2,6 +2,21 @@
 
 The default catalogue is the package data file ``pbrtex/data/textures.toml``
 (a byte-identical copy is ``scenes/textures.toml``, for reading).
+
+A generator may carry traits (function attributes) that the catalogue honours, so that no
+generator is named here:
+
+``path_keys`` (tuple of str)
+    Parameters holding file paths; a relative path is resolved against the folder of the
+    catalogue file that names it (the spec holds the absolute path).
+``check_params(params, where)``
+    Called with the entry's (resolved) parameters when the catalogue is loaded, to reject a bad
+    entry before any rendering (the ``file`` generators read and check their files then).
+``keeps_scale`` (bool)
+    The generator's heights are in world units already: ``aasr`` is optional (given, the heights
+    are still scaled to it).
+
+The ``file`` generators (:mod:`pbrtex.textures.files`) have all three.
 """
 
 from __future__ import annotations
@@ -48,7 +63,8 @@ class TextureSpec:
         Human-readable name.
     height : dict
         ``{"generator": <HEIGHT_GENERATORS key>, "aasr": <target>, **params}``;
-        lengths in world units.
+        lengths in world units (``aasr`` optional for a generator that ``keeps_scale``; file
+        paths absolute, see the module notes).
     albedo : dict
         ``{"generator": <ALBEDO_GENERATORS key>, **params}``.
     specular : dict or None
@@ -128,8 +144,18 @@ def _check_params(gen: Callable, params: Mapping[str, Any], where: str, skip: in
         raise ValueError(f"{where}: missing key(s) {missing}")
 
 
+def _resolve_paths(gen: Callable, params: dict, base: Path | None) -> None:
+    """Make the generator's path parameters absolute, relative to ``base`` (the catalogue's folder)."""
+    for k in getattr(gen, "path_keys", ()):
+        v = params.get(k)
+        if isinstance(v, str) and v:
+            p = Path(v).expanduser()
+            params[k] = str(p if p.is_absolute() or base is None else (base / p).resolve())
+
+
 def _validate_entry(tid: str, entry: Any, src: str) -> TextureSpec:
     where = f"{src}: [{tid}]"
+    base = Path(src).parent
     if not isinstance(entry, dict):
         raise ValueError(f"{where}: expected a table, got {type(entry).__name__}")
     required = {"group", "name", "height", "albedo"}
@@ -154,18 +180,26 @@ def _validate_entry(tid: str, entry: Any, src: str) -> TextureSpec:
     if hg not in HEIGHT_GENERATORS:
         raise ValueError(f"{where}.height.generator: {hg!r} is not one of {sorted(HEIGHT_GENERATORS)}")
     target = height.get("aasr")
-    if not isinstance(target, (int, float)) or isinstance(target, bool) or not (0 < target < 2):
+    hgen = HEIGHT_GENERATORS[hg]
+    optional = getattr(hgen, "keeps_scale", False) and target is None
+    if not optional and (not isinstance(target, (int, float)) or isinstance(target, bool) or not (0 < target < 2)):
         raise ValueError(f"{where}.height.aasr: expected a number in (0, 2), got {target!r}")
-    _check_params(HEIGHT_GENERATORS[hg], {k: v for k, v in height.items() if k not in ("generator", "aasr")},
-                  f"{where}.height", skip=3)
+    hparams = {k: v for k, v in height.items() if k not in ("generator", "aasr")}
+    _check_params(hgen, hparams, f"{where}.height", skip=3)
+    _resolve_paths(hgen, height, base)
     ag = albedo.get("generator")
     if ag not in ALBEDO_GENERATORS:
         raise ValueError(f"{where}.albedo.generator: {ag!r} is not one of {sorted(ALBEDO_GENERATORS)}")
     if ag == "objects" and hg not in OBJECT_GENERATORS:
         raise ValueError(f"{where}.albedo: generator 'objects' needs height generator "
                          f"{sorted(OBJECT_GENERATORS)}, got {hg!r}")
-    _check_params(ALBEDO_GENERATORS[ag], {k: v for k, v in albedo.items() if k != "generator"},
-                  f"{where}.albedo", skip=4)
+    agen = ALBEDO_GENERATORS[ag]
+    _check_params(agen, {k: v for k, v in albedo.items() if k != "generator"}, f"{where}.albedo", skip=4)
+    _resolve_paths(agen, albedo, base)
+    for gen, params, key in ((hgen, height, "height"), (agen, albedo, "albedo")):
+        check = getattr(gen, "check_params", None)
+        if check is not None:
+            check({k: v for k, v in params.items() if k not in ("generator", "aasr")}, f"{where}.{key}")
     specular = entry.get("specular")
     if specular is not None:
         if not isinstance(specular, dict):
@@ -265,8 +299,9 @@ def make_surface(texture: str | TextureSpec, shape: tuple[int, int], spacing: fl
     -------
     Surface
         Height (float32, world units, minimum 0) scaled so the AASR of its
-        central-difference gradient equals the spec's ``aasr``; albedo
-        (float32, linear RGB in [0, 1]).
+        central-difference gradient equals the spec's ``aasr`` (a generator that
+        ``keeps_scale`` without ``aasr``: unscaled); albedo (float32, linear RGB
+        in [0, 1]).
 
     Raises
     ------
@@ -295,10 +330,11 @@ def make_surface(texture: str | TextureSpec, shape: tuple[int, int], spacing: fl
     hf = HEIGHT_GENERATORS[spec.height["generator"]]((n, m), spacing, hrng, **hp)
     h = np.asarray(hf.height, np.float64)
     h = h - h.min()
-    a = _aasr(*gradient_from_height(h, spacing))
-    if not (np.isfinite(a) and a > 0):
-        raise ValueError(f"texture {spec.id}: flat height field on a {shape} tile of spacing {spacing}")
-    h *= float(spec.height["aasr"]) / a
+    if spec.height.get("aasr") is not None:
+        a = _aasr(*gradient_from_height(h, spacing))
+        if not (np.isfinite(a) and a > 0):
+            raise ValueError(f"texture {spec.id}: flat height field on a {shape} tile of spacing {spacing}")
+        h *= float(spec.height["aasr"]) / a
     ap = {k: v for k, v in spec.albedo.items() if k != "generator"}
     alb = ALBEDO_GENERATORS[spec.albedo["generator"]]((n, m), spacing, arng, hf, **ap)
     alb = np.clip(np.asarray(alb, np.float64), 0.0, 1.0).astype(np.float32)
