@@ -8,7 +8,7 @@ into a sampled :class:`Surface` (:mod:`~pbrtex.textures.catalogue`).
 
 Conventions (docs/DESIGN.md §1, :mod:`pbrtex.conventions`): a height map
 ``h[row, col]`` sampled every ``spacing`` world units has ``x = +col`` and
-``y = −row``.  Heights are in world units.  Every map is **periodic** in both
+``y = −row``.  Heights are in world units.  Every procedural map is **periodic** in both
 axes with the tile period ``(N·spacing, M·spacing)``: frequencies are snapped to
 tile harmonics and placed objects wrap around the tile edges, so a tile can be
 repeated seamlessly.
