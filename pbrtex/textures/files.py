@@ -290,8 +290,11 @@ def load_map(role: str, params: dict[str, Any], where: str = "") -> MapSource:
     try:
         values = _read_cached(str(file), st.st_mtime_ns, st.st_size, role, channel, z_step, encoding)
     except (ValueError, io.PbrtexIOError) as exc:
-        key = next((k for k in ("channel", "z_step", "encoding") if str(exc).startswith(k + ":")), "path")
-        raise ValueError(f"{where}.{key}: {file}: {exc}") from None
+        msg = str(exc)
+        key = next((k for k in ("channel", "z_step", "encoding") if msg.startswith(k + ":")), None)
+        if key is None:
+            raise ValueError(f"{where}.path: {file}: {msg}") from None
+        raise ValueError(f"{where}.{key}: {file}: {msg[len(key) + 1:].strip()}") from None
     if shape is not None and tuple(values.shape[:2]) != tuple(shape):
         raise ValueError(f"{where}.path: {file}: shape {values.shape[:2]} differs from the manifest's {tuple(shape)}")
     scale = 1.0 if wu is None else float(io.SURFACE_UNITS[units]) / wu  # type: ignore[arg-type]
