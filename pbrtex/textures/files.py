@@ -253,9 +253,7 @@ def load_map(role: str, params: dict[str, Any], where: str = "") -> MapSource:
             raise ValueError(f"{where}: {clash} are given by the surface manifest {path}; remove them")
         try:
             m = io.read_surface_manifest(path)
-        except io.PbrtexIOError as exc:
-            raise ValueError(f"{where}.path: {exc}") from None
-        except ValueError as exc:
+        except (io.PbrtexIOError, ValueError) as exc:
             raise ValueError(f"{where}.path: {exc}") from None
         if m[role] is None:
             raise ValueError(f"{where}.path: surface manifest {path} has no {role} map")
@@ -308,11 +306,16 @@ def load_map(role: str, params: dict[str, Any], where: str = "") -> MapSource:
 # Resampling (pure)
 # --------------------------------------------------------------------------
 
-def _tile_coordinates(n_tile: int, n_map: int, ratio: float, sign: float) -> NDArray[np.float64]:
-    """Map sample coordinates (0 … n_map − 1 inside) of the tile samples along one axis."""
+def _tile_coordinates(n_tile: int, n_map: int, ratio: float) -> NDArray[np.float64]:
+    """Map sample coordinates (0 … n_map − 1 inside the map) of the tile samples along one axis.
+
+    Tile index ``i`` stands for ``ii = i`` or ``i − n_tile``, whichever is in ``[−n_tile/2, n_tile/2)``;
+    its world offset from the axis is ``ii·s`` along the axis (rows: ``y = −ii·s``, and map rows
+    run along −y too), i.e. map coordinate ``ii·s/d + (n_map − 1)/2``.
+    """
     i = np.arange(n_tile)
     centred = (i + n_tile // 2) % n_tile - n_tile // 2
-    return sign * centred * ratio + (n_map - 1) / 2.0
+    return centred * ratio + (n_map - 1) / 2.0
 
 
 def _fold(u: NDArray[np.float64], n: int, periodic: bool) -> NDArray[np.float64]:
@@ -385,8 +388,8 @@ def resample_map(values: NDArray[Any], map_spacing: float, shape: tuple[int, int
     n, m = v.shape[:2]
     nt, mt = (int(x) for x in shape)
     ratio = float(spacing) / float(map_spacing)
-    rows = _tile_coordinates(nt, n, ratio, 1.0)     # tile row i -> world y = −i s -> map row i s/d + (n−1)/2
-    cols = _tile_coordinates(mt, m, ratio, 1.0)
+    rows = _tile_coordinates(nt, n, ratio)
+    cols = _tile_coordinates(mt, m, ratio)
     chans = v.reshape(n, m, -1)
     out = np.empty((nt, mt, chans.shape[2]))
     if ratio <= 1.0 + 1e-9:
