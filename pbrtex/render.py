@@ -1,7 +1,10 @@
 """Mitsuba 3 rendering of Lambertian height fields, and exact ground truth.
 
 This is the only pbrtex module that imports :mod:`mitsuba` / :mod:`drjit`
-(lazily: importing :mod:`pbrtex.render` itself does not load them).
+(lazily: importing :mod:`pbrtex.render` itself does not load them).  The scene's Mitsuba-free
+description -- :class:`View`, :class:`HeightTile`, the mesh arrays, :class:`Specular`,
+:class:`Lamp`, :class:`RenderSettings`, the lamp's closed-form field, the facet meshes -- is
+:mod:`pbrtex.geometry`; its names are re-exported here, as the arguments of the functions below.
 
 Scene model (docs/DESIGN.md §2)
 -----------------------
@@ -62,19 +65,35 @@ import os
 import subprocess
 import sys
 import warnings
-from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .conventions import lamp_position, lamp_vectors, mitsuba_direction, pixel_centres
+from .conventions import lamp_position, mitsuba_direction, unit_lights
+from .geometry import (FACET_MESHES, LAMP_KINDS, SPECULAR_MODELS, FacetMesh, HeightTile, Lamp, RenderSettings,
+                       Specular, View, cell_points, facet_mesh_arrays, heightfield_arrays, lamp_field, mesh_region,
+                       spot_falloff, truth_pattern)
 
 __all__ = [
     "VARIANTS",
     "LLVMUnavailableError",
     "llvm_status",
     "select_variant",
+    "scene_dict",
+    "flat_scene_dict",
+    "radiance_share",
+    "RENDER_PARTS",
+    "LoadedScene",
+    "load_scene",
+    "load_flat_scene",
+    "effective_spp",
+    "resolve_variant",
+    "TRUTH_METHODS",
+    "set_thread_count",
+    "probe_surface",
+    "load_facet_scene",
+    # the scene's description, :mod:`pbrtex.geometry` (re-exported: the arguments of the functions above)
     "View",
     "Specular",
     "Lamp",
@@ -84,26 +103,13 @@ __all__ = [
     "HeightTile",
     "mesh_region",
     "heightfield_arrays",
-    "scene_dict",
-    "flat_scene_dict",
     "spot_falloff",
     "lamp_field",
-    "radiance_share",
-    "RENDER_PARTS",
-    "LoadedScene",
-    "load_scene",
-    "load_flat_scene",
-    "effective_spp",
-    "resolve_variant",
     "truth_pattern",
-    "TRUTH_METHODS",
-    "set_thread_count",
-    "probe_surface",
     "cell_points",
     "FACET_MESHES",
     "FacetMesh",
     "facet_mesh_arrays",
-    "load_facet_scene",
 ]
 
 
@@ -242,310 +248,6 @@ def set_thread_count(n: int | None) -> None:
 
 
 # --------------------------------------------------------------------- specs
-@dataclass(frozen=True)
-class View:
-    """A camera looking straight down −z at ``centre``.
-
-    Attributes
-    ----------
-    image_size : (int, int)
-        ``(H, W)`` pixels.
-    footprint : float
-        World units per pixel on the plane ``z = 0`` (> 0).
-    camera : {"perspective", "orthographic"}
-    camera_distance : float
-        Height of the camera's centre of projection above ``z = 0`` (world
-        units, > 0); for the orthographic camera only the ray origin.
-    centre : (float, float)
-        World ``(x, y)`` of the view centre.
-    """
-
-    image_size: tuple[int, int]
-    footprint: float
-    camera: str = "perspective"
-    camera_distance: float = 1.0
-    centre: tuple[float, float] = (0.0, 0.0)
-
-    def __post_init__(self) -> None:
-        h, w = self.image_size
-        if int(h) <= 0 or int(w) <= 0:
-            raise ValueError(f"image_size must be positive, got {self.image_size}")
-        if not self.footprint > 0:
-            raise ValueError(f"footprint must be > 0, got {self.footprint}")
-        if self.camera not in ("perspective", "orthographic"):
-            raise ValueError(f"camera: must be 'perspective' or 'orthographic', got {self.camera!r}")
-        if not self.camera_distance > 0:
-            raise ValueError(f"camera_distance must be > 0, got {self.camera_distance}")
-
-    @property
-    def extent(self) -> tuple[float, float]:
-        """``(width, height)`` of the view on ``z = 0`` in world units."""
-        return self.image_size[1] * self.footprint, self.image_size[0] * self.footprint
-
-    @property
-    def fov_x_deg(self) -> float:
-        """Horizontal field of view (degrees) of the perspective camera."""
-        return float(np.degrees(2 * np.arctan(0.5 * self.extent[0] / self.camera_distance)))
-
-
-#: Specular models of :class:`Specular` (docs/DESIGN.md §2): ``"dichromatic"`` keeps the Lambertian body exactly and
-#: adds a GGX lobe with the dielectric Fresnel term; ``"roughplastic"`` is Mitsuba's coated dielectric.
-SPECULAR_MODELS = ("dichromatic", "roughplastic")
-
-#: Lamp kinds of :class:`Lamp`: a distant light, or a point or spot lamp at a finite distance.
-LAMP_KINDS = ("directional", "point", "spot")
-
-
-@dataclass(frozen=True)
-class Specular:
-    """A specular (glossy) reflection on the surface, besides its Lambertian albedo (docs/DESIGN.md §2).
-
-    Attributes
-    ----------
-    model : {"dichromatic", "roughplastic"}
-        ``"dichromatic"``: the Lambertian body of albedo ρ exactly as without
-        the effect, plus an interface reflection
-        ``weight · F(θ_d) · D(h) · G / (4 cos θ_i cos θ_o)`` (GGX ``D``, Smith
-        ``G``, the unpolarised dielectric Fresnel term ``F`` of ``ior``): the
-        dichromatic reflection model that Barsky–Petrou's colour cue assumes.
-        The body ignores the Fresnel transmission, so reflectance can exceed 1
-        by up to ``weight · F`` (4 % at normal incidence for ``ior`` 1.5).
-        Rendered as Mitsuba's ``blendbsdf`` (weight ½) of ``diffuse`` (2ρ) and
-        ``roughconductor`` (``eta = ior``, ``k = 0``: the dielectric Fresnel
-        term; reflectance ``2·weight``), which is exactly body + lobe.
-        ``"roughplastic"``: Mitsuba's ``roughplastic`` (``nonlinear = false``,
-        ``specular_reflectance = weight``): the same lobe over a body whose
-        light has crossed the rough interface twice, so the body is *not* the
-        Lambertian ρ: measured on a plane (ior 1.5) it is ``k·ρ·cos θ_i/π``
-        with k = 0.99, 0.91, 0.79, 0.55 at GGX α 0.01, 0.1, 0.2, 0.5 for light
-        from the zenith, 1 % less at θ_i = 35° (the rig's 55° elevation), and
-        0.86, 0.79, 0.70, 0.46 at θ_i = 70°.
-    weight : float
-        Scale of the interface reflection, in [0, 1] (1: a dielectric
-        interface; 0: no specular reflection).
-    roughness : float
-        GGX α of the microfacet distribution (Mitsuba's ``alpha``), in
-        (0, 1]: 0.01 is nearly a mirror, 0.3 a rough gloss.
-    ior : float
-        Relative index of refraction of the interface (> 1; 1.5 for paints,
-        plastics and glass).
-    """
-
-    model: str = "dichromatic"
-    weight: float = 1.0
-    roughness: float = 0.2
-    ior: float = 1.5
-
-    def __post_init__(self) -> None:
-        if self.model not in SPECULAR_MODELS:
-            raise ValueError(f"specular model: {self.model!r} is not one of {list(SPECULAR_MODELS)}")
-        if not 0.0 <= self.weight <= 1.0:
-            raise ValueError(f"specular weight must be in [0, 1], got {self.weight}")
-        if not 0.0 < self.roughness <= 1.0:
-            raise ValueError(f"specular roughness (GGX alpha) must be in (0, 1], got {self.roughness}")
-        if not self.ior > 1.0:
-            raise ValueError(f"specular ior must be > 1, got {self.ior}")
-
-
-@dataclass(frozen=True)
-class Lamp:
-    """The kind of light source (docs/DESIGN.md §2).
-
-    Attributes
-    ----------
-    kind : {"directional", "point", "spot"}
-        ``directional``: a distant light of irradiance ``E`` across its beam
-        (the default rig).  ``point``: an isotropic lamp of intensity
-        ``I = E·R²`` at ``R·L`` from the view centre (:func:`pbrtex.conventions.lamp_position`),
-        so that the irradiance across its beam at the view centre is ``E``;
-        ``spot``: the same lamp aimed at the view centre, its intensity
-        falling linearly in angle from 1 at ``beam_width`` to 0 at ``cutoff``
-        (Mitsuba's ``spot``; :func:`spot_falloff`).
-    distance : float or None
-        ``R`` in world units (point and spot lamps, > 0).
-    cutoff, beam_width : float or None
-        Spot half-angles in radians, ``0 < beam_width < cutoff ≤ π/2``.
-    """
-
-    kind: str = "directional"
-    distance: float | None = None
-    cutoff: float | None = None
-    beam_width: float | None = None
-
-    def __post_init__(self) -> None:
-        if self.kind not in LAMP_KINDS:
-            raise ValueError(f"lamp kind: {self.kind!r} is not one of {list(LAMP_KINDS)}")
-        if self.kind != "directional" and not (self.distance is not None and self.distance > 0):
-            raise ValueError(f"lamp distance must be > 0 for a {self.kind} lamp, got {self.distance}")
-        if self.kind == "spot":
-            c, b = self.cutoff, self.beam_width
-            if c is None or b is None or not (0 < b < c <= np.pi / 2):
-                raise ValueError(f"spot lamp: needs 0 < beam_width < cutoff <= 90 deg, got beam_width {b}, cutoff {c}")
-
-    @property
-    def finite(self) -> bool:
-        """Whether the lamp is at a finite distance (point or spot)."""
-        return self.kind != "directional"
-
-
-@dataclass(frozen=True)
-class RenderSettings:
-    """Rendering parameters that do not depend on the view.
-
-    Attributes
-    ----------
-    spp : int
-        Samples per pixel (> 0).
-    sampler : str
-        Mitsuba sampler plugin (``multijitter``, ``stratified``, ``independent``, ...).
-    integrator : {"direct", "path"}
-    max_depth : int
-        Path length limit for ``path`` (``-1``: unlimited).
-    irradiance : float
-        ``E``, irradiance of the light across its beam (> 0; for a finite
-        lamp at the view centre).
-    specular : Specular or None
-        Specular reflection (None: the Lambertian surface).
-    lamp : Lamp or None
-        The light source (None: a directional light).
-    """
-
-    spp: int = 16
-    sampler: str = "multijitter"
-    integrator: str = "direct"
-    max_depth: int = 8
-    irradiance: float = float(np.pi)
-    specular: Specular | None = None
-    lamp: Lamp | None = None
-
-    def __post_init__(self) -> None:
-        if int(self.spp) <= 0:
-            raise ValueError(f"spp must be > 0, got {self.spp}")
-        if self.integrator not in ("direct", "path"):
-            raise ValueError(f"integrator: must be 'direct' or 'path', got {self.integrator!r}")
-        if not self.irradiance > 0:
-            raise ValueError(f"irradiance must be > 0, got {self.irradiance}")
-
-    @property
-    def glossy(self) -> bool:
-        """Whether the surface has a specular reflection (a :class:`Specular` of weight > 0)."""
-        return self.specular is not None and self.specular.weight > 0
-
-
-@dataclass(frozen=True)
-class HeightTile:
-    """A periodic height/albedo tile placed in the world (see the module notes).
-
-    Attributes
-    ----------
-    height : ndarray, shape (N, M)
-        Heights in world units.
-    albedo : ndarray, shape (N, M, 3)
-        Linear RGB albedo in [0, 1] at the height samples.
-    spacing : float
-        World units between samples.
-    """
-
-    height: NDArray[np.float32]
-    albedo: NDArray[np.float32]
-    spacing: float
-
-    @classmethod
-    def from_surface(cls, surface: Any) -> "HeightTile":
-        """From any object with ``height``, ``albedo`` and ``spacing`` (e.g. ``textures.Surface``)."""
-        return cls(np.asarray(surface.height, np.float32), np.asarray(surface.albedo, np.float32),
-                   float(surface.spacing))
-
-    def __post_init__(self) -> None:
-        h = np.asarray(self.height)
-        a = np.asarray(self.albedo)
-        if h.ndim != 2 or min(h.shape) < 2:
-            raise ValueError(f"height: expected shape (N, M) with N, M >= 2, got {h.shape}")
-        if a.shape != h.shape + (3,):
-            raise ValueError(f"albedo: expected shape {h.shape + (3,)}, got {a.shape}")
-        if not np.all(np.isfinite(h)):
-            raise ValueError("height: contains non-finite values")
-        if not (np.all(np.isfinite(a)) and a.min() >= 0 and a.max() <= 1):
-            raise ValueError("albedo: values must be finite and in [0, 1]")
-        if not self.spacing > 0:
-            raise ValueError(f"spacing must be > 0, got {self.spacing}")
-
-
-def mesh_region(view: View, tile: HeightTile, margin: float) -> tuple[int, int, int, int]:
-    """Sample index range ``(i0, i1, j0, j1)`` (inclusive) of the mesh for a view.
-
-    The region covers the camera's view at the lowest height of the tile (a
-    perspective view widens below ``z = 0``), plus ``margin`` world units on
-    every side (for shadows cast from outside the view), plus one sample.
-    """
-    if margin < 0:
-        raise ValueError(f"margin must be >= 0, got {margin}")
-    wx, wy = view.extent
-    grow = 1.0
-    if view.camera == "perspective":
-        zmin = float(np.min(tile.height))
-        zmax = float(np.max(tile.height))
-        if zmax >= view.camera_distance:
-            raise ValueError(f"camera_distance {view.camera_distance} is inside the surface (max height {zmax})")
-        grow = max(1.0, (view.camera_distance - zmin) / view.camera_distance)
-    hx = 0.5 * wx * grow + margin
-    hy = 0.5 * wy * grow + margin
-    s = tile.spacing
-    cx, cy = view.centre
-    j0 = int(np.floor((cx - hx) / s)) - 1
-    j1 = int(np.ceil((cx + hx) / s)) + 1
-    # y = -i*s  ->  i = -y/s
-    i0 = int(np.floor(-(cy + hy) / s)) - 1
-    i1 = int(np.ceil(-(cy - hy) / s)) + 1
-    return i0, i1, j0, j1
-
-
-def heightfield_arrays(tile: HeightTile, region: tuple[int, int, int, int]
-                       ) -> tuple[NDArray[np.float32], NDArray[np.uint32], NDArray[np.float32]]:
-    """Vertex, face and texcoord arrays of the height-field mesh over a region.
-
-    Parameters
-    ----------
-    tile : HeightTile
-    region : (i0, i1, j0, j1)
-        Inclusive sample index range (any integers; the tile repeats).
-
-    Returns
-    -------
-    vertices : ndarray, shape (V, 3), float32
-        ``(j·s, −i·s, h[i mod N, j mod M])``, row-major over ``(i, j)``.
-    faces : ndarray, shape (F, 3), uint32
-        Two counter-clockwise (seen from +z, so normals point up) triangles
-        per cell, split along the ``(i, j)``–``(i+1, j+1)`` diagonal.
-    texcoords : ndarray, shape (V, 2), float32
-        ``((j + ½)/M, (i + ½)/N)``: texel ``(i mod N, j mod M)`` of the albedo
-        bitmap is centred on vertex ``(i, j)`` (the bitmap repeats).
-    """
-    i0, i1, j0, j1 = region
-    if i1 <= i0 or j1 <= j0:
-        raise ValueError(f"region: empty sample range {region}")
-    n, m = tile.height.shape
-    s = tile.spacing
-    ii = np.arange(i0, i1 + 1)
-    jj = np.arange(j0, j1 + 1)
-    nr, nc = ii.size, jj.size
-    z = np.asarray(tile.height, np.float32)[np.ix_(ii % n, jj % m)]
-    x = np.broadcast_to((jj * s)[None, :], (nr, nc))
-    y = np.broadcast_to((-ii * s)[:, None], (nr, nc))
-    vertices = np.stack([x, y, z], axis=-1).reshape(-1, 3).astype(np.float32)
-    u = np.broadcast_to(((jj + 0.5) / m)[None, :], (nr, nc))
-    v = np.broadcast_to(((ii + 0.5) / n)[:, None], (nr, nc))
-    texcoords = np.stack([u, v], axis=-1).reshape(-1, 2).astype(np.float32)
-    idx = np.arange(nr * nc, dtype=np.uint32).reshape(nr, nc)
-    a = idx[:-1, :-1]
-    b = idx[:-1, 1:]
-    c = idx[1:, 1:]
-    d = idx[1:, :-1]
-    faces = np.concatenate([np.stack([a, d, c], -1).reshape(-1, 3),
-                            np.stack([a, c, b], -1).reshape(-1, 3)], axis=0).astype(np.uint32)
-    return vertices, faces, texcoords
-
-
 # --------------------------------------------------------------------- scene
 def _sensor_dict(view: View, settings: RenderSettings) -> dict[str, Any]:
     import mitsuba as mi
@@ -672,80 +374,6 @@ def _emitter_dict(light: Sequence[float], settings: RenderSettings, colour: Sequ
         return {"type": "point", "intensity": strength, "position": [float(v) for v in pos]}
     return {"type": "spot", "intensity": strength, "cutoff_angle": float(np.degrees(lamp.cutoff)),
             "beam_width": float(np.degrees(lamp.beam_width)), "to_world": _spot_transform(pos, c3)}
-
-
-def spot_falloff(cos_angle: ArrayLike, cutoff: float, beam_width: float) -> NDArray[np.float64]:
-    """Relative intensity of a spot lamp at an angle θ from its axis (Mitsuba 3's ``spot``).
-
-    1 for ``θ ≤ beam_width``, ``(cutoff − θ)/(cutoff − beam_width)`` between
-    them, 0 beyond ``cutoff`` (checked against renders in
-    ``tests/test_render_effects.py``).
-
-    Parameters
-    ----------
-    cos_angle : array_like
-        ``cos θ``.
-    cutoff, beam_width : float
-        Radians, ``0 < beam_width < cutoff``.
-    """
-    c = np.clip(np.asarray(cos_angle, np.float64), -1.0, 1.0)
-    theta = np.arccos(c)
-    ramp = np.clip((cutoff - theta) / (cutoff - beam_width), 0.0, 1.0)
-    return np.where(theta <= beam_width, 1.0, np.where(theta < cutoff, ramp, 0.0))
-
-
-def lamp_field(view: View, height: ArrayLike, light: Sequence[float], settings: RenderSettings
-               ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Per-pixel light vector and irradiance of a finite lamp (closed form, numpy).
-
-    At each pixel's point ``P``: where its centre ray meets the plane
-    ``z = height`` (the footprint-mean height, e.g. the truth's ``height``
-    map; for the orthographic camera straight below the pixel centre).
-
-    Parameters
-    ----------
-    view : View
-    height : array_like, shape (H, W)
-        World z of each pixel's point.
-    light : (3,) array_like
-        The nominal light vector ``L`` (the lamp's direction from the view centre).
-    settings : RenderSettings
-        Its ``lamp`` (point or spot) and ``irradiance`` E.
-
-    Returns
-    -------
-    light : ndarray, shape (H, W, 3)
-        Unit vector from ``P`` to the lamp.
-    irradiance : ndarray, shape (H, W)
-        Irradiance across the beam at ``P``: ``E·R²/|lamp − P|²``, times
-        :func:`spot_falloff` for a spot.  Exact for the lamp as rendered
-        (a point source; Mitsuba's spot profile).
-
-    Raises
-    ------
-    ValueError
-        The settings' lamp is not a finite one, or ``height`` has the wrong shape.
-    """
-    lamp = settings.lamp
-    if lamp is None or not lamp.finite:
-        raise ValueError("lamp_field: the settings have no point or spot lamp")
-    z = np.asarray(height, np.float64)
-    if z.shape != tuple(view.image_size):
-        raise ValueError(f"height: expected shape {tuple(view.image_size)}, got {z.shape}")
-    cx, cy = view.centre
-    x0, y0 = pixel_centres(view.image_size, view.footprint, view.centre)
-    if view.camera == "perspective":
-        k = (view.camera_distance - z) / view.camera_distance
-        x0, y0 = cx + (x0 - cx) * k, cy + (y0 - cy) * k
-    pts = np.stack([x0, y0, z], axis=-1)
-    pos = lamp_position(light, float(lamp.distance), (cx, cy, 0.0))
-    vec, r = lamp_vectors(pts, pos)
-    e = float(settings.irradiance) * (float(lamp.distance) / r) ** 2
-    if lamp.kind == "spot":
-        axis = np.array([cx, cy, 0.0]) - pos
-        axis /= np.linalg.norm(axis)
-        e = e * spot_falloff(-(vec @ axis), float(lamp.cutoff), float(lamp.beam_width))
-    return vec, e
 
 
 def _build_mesh(tile: HeightTile, region: tuple[int, int, int, int], specular: Specular | None = None) -> Any:
@@ -883,7 +511,15 @@ class LoadedScene:
 
         ``colour`` (linear factors per channel) multiplies the light's
         strength; None is white (a scene never given a colour is not touched).
+
+        Raises
+        ------
+        ValueError
+            ``light`` is not a finite non-zero 3-vector above the horizon
+            (:func:`pbrtex.conventions.unit_lights`; any length: the direction
+            and the lamp position normalise it).
         """
+        unit_lights(light, "light", tol=None)
         if self._kind == "directional":
             self.params[self._light_key] = _light_transform(light)
         else:
@@ -1070,7 +706,7 @@ class LoadedScene:
             return self._truth_raycast(lights, samples, chunk)
         if self.tile is None:
             raise ValueError("truth method 'exact' needs the scene's tile: load it with load_scene")
-        from . import truth as truth_mod
+        from . import truth as truth_mod  # numba: loaded when the truth is first asked for
 
         res = truth_mod.footprint_truth(self.tile, self.view, lights, margin=self.margin, samples=samples,
                                         irradiance=self.settings.irradiance, seed=seed)
@@ -1081,8 +717,7 @@ class LoadedScene:
         samples = int(samples)
         if samples < 1:
             raise ValueError(f"truth samples must be >= 1, got {samples}")
-        lights_a = np.asarray(lights, np.float64).reshape(-1, 3)
-        lights_a = lights_a / np.linalg.norm(lights_a, axis=1, keepdims=True)
+        lights_a = unit_lights(np.asarray(lights, np.float64).reshape(-1, 3), "lights", min_count=0, tol=None)
         h, w = self.view.image_size
         tt = samples * samples
         off = truth_pattern(samples).reshape(tt, 2)               # (x, y) within the pixel
@@ -1172,30 +807,6 @@ class LoadedScene:
 #: geometry, sampled lit maps with their standard error) and ``"raycast"`` (the earlier estimate:
 #: ``samples²`` stratified primary rays per pixel through the Mitsuba sensor).
 TRUTH_METHODS = ("exact", "raycast")
-
-#: Rotation (radians) of the ray-cast truth sample grid about the pixel centre.
-TRUTH_ROTATION = 0.1234
-
-
-def truth_pattern(samples: int) -> NDArray[np.float64]:
-    """Sub-pixel ray positions of the ground truth, shape ``(T, T, 2)`` as (x, y) in [0, 1).
-
-    A ``T × T`` grid of stratum centres rotated by :data:`TRUTH_ROTATION`
-    about the pixel centre: one ray per stratum, the centroid exactly at the
-    pixel centre (so footprint means of functions linear over the pixel are
-    exact), and no ray on a mesh grid line or cell diagonal.  (Unrotated
-    centres fall exactly on the lattice when the mesh is aligned with the
-    pixels, and an axis-aligned shadow ray running along a mesh edge can slip
-    through the non-watertight intersector.)
-    """
-    t = int(samples)
-    c = (np.arange(t) + 0.5) / t - 0.5
-    gy, gx = np.meshgrid(c, c, indexing="ij")
-    co, si = np.cos(TRUTH_ROTATION), np.sin(TRUTH_ROTATION)
-    x = co * gx - si * gy + 0.5
-    y = si * gx + co * gy + 0.5
-    return np.stack([x, y], axis=-1)
-
 
 def _cast_scalar(scene: Any, sensor: Any, bsdf: Any, pos: NDArray[np.float64],
                  lights: NDArray[np.float64], nudge: tuple[float, float] = (0.0, 0.0)
@@ -1299,7 +910,8 @@ def probe_surface(tile: HeightTile, xy: ArrayLike, lights: ArrayLike, *, variant
         World ``(x, y)`` of the points (``x = col·s``, ``y = −row·s`` at the
         samples; any values, the tile repeats).
     lights : array_like, shape (K, 3) or (3,)
-        Light vectors ``L`` (surface → light, any length), elevation > 0.
+        Light vectors ``L`` (surface → light, any non-zero length), elevation > 0
+        (:func:`pbrtex.conventions.unit_lights`).
     variant : str
         See :func:`select_variant`.
     chunk : int
@@ -1325,13 +937,7 @@ def probe_surface(tile: HeightTile, xy: ArrayLike, lights: ArrayLike, *, variant
         raise ValueError(f"xy: expected finite world points of shape (..., 2), got shape {pts.shape}")
     shape = pts.shape[:-1]
     pts = pts.reshape(-1, 2)
-    L = np.asarray(lights, np.float64)
-    L = L[None] if L.ndim == 1 else L
-    if L.ndim != 2 or L.shape[1] != 3 or not np.all(np.isfinite(L)) or np.any(np.linalg.norm(L, axis=1) == 0):
-        raise ValueError(f"lights: expected finite non-zero 3-vectors of shape (K, 3), got {np.shape(lights)}")
-    L = L / np.linalg.norm(L, axis=1, keepdims=True)
-    if np.any(L[:, 2] <= 0):
-        raise ValueError(f"lights: every light needs elevation > 0 (L_z > 0), got L_z = {L[:, 2].tolist()}")
+    L = unit_lights(lights, "lights", tol=None)
     active = select_variant(variant)
     import mitsuba as mi
 
@@ -1415,295 +1021,6 @@ def _probe_scalar(scene: Any, pts: NDArray[np.float64], lights: NDArray[np.float
         for li, v in enumerate(lv):
             out["lit"][li, k] = bool(dr.dot(si.n, v) > 0) and not bool(scene.ray_test(si.spawn_ray(v)))
     return out
-
-
-def cell_points(shape: tuple[int, int], spacing: float, per_axis: int = 2) -> NDArray[np.float64]:
-    """World ``(x, y)`` of ``per_axis²`` stratified points in every cell of a height tile.
-
-    Cell ``(i, j)`` spans samples ``(i, j)`` to ``(i + 1, j + 1)``; its points
-    are the :func:`truth_pattern` positions within it, so none lies on a mesh
-    edge or cell diagonal: what :func:`probe_surface` needs for area fractions
-    (e.g. the shadowed fraction of a surface).
-
-    Returns
-    -------
-    ndarray, shape (N, M, per_axis², 2)
-        ``x = (j + u)·s``, ``y = −(i + v)·s`` for pattern positions ``(u, v)``.
-    """
-    off = truth_pattern(per_axis).reshape(-1, 2)
-    jj, ii = np.meshgrid(np.arange(int(shape[1])), np.arange(int(shape[0])))
-    x = (jj[..., None] + off[:, 0]) * float(spacing)
-    y = -(ii[..., None] + off[:, 1]) * float(spacing)
-    return np.stack([x, y], axis=-1)
-
-
-# ------------------------------------------------------- a recovered surface as a mesh
-#: Meshes of a surface given per facet of the near camera's (sub-)pixel grid
-#: (:func:`facet_mesh_arrays`; docs/DESIGN.md §5).
-FACET_MESHES = ("continuous", "facets")
-
-
-@dataclass(frozen=True)
-class FacetMesh:
-    """Arrays of a facet mesh (:func:`facet_mesh_arrays`).
-
-    Attributes
-    ----------
-    vertices : ndarray, shape (V, 3), float32
-        World positions.
-    faces : ndarray, shape (F, 3), uint32
-        Triangles (counter-clockwise seen from the side their normal points to).
-    normals : ndarray, shape (V, 3), float32
-        Per-vertex shading normals, constant over every triangle: the facet's
-        ``normal`` on a facet, the wall plane's normal on a wall.
-    texcoords : ndarray, shape (V, 2), float32
-        Texel centre of the vertex's facet in the ``(N, M)`` reflectance
-        bitmap (a wall vertex takes its side's facet).
-    z_range : (float, float)
-        Lowest and highest vertex height.
-    n_clipped : int
-        Facets whose gradient was scaled down so that no facet corner ray
-        grazes its plane (perspective only; see ``min_cos``).
-    """
-
-    vertices: NDArray[np.float32]
-    faces: NDArray[np.uint32]
-    normals: NDArray[np.float32]
-    texcoords: NDArray[np.float32]
-    z_range: tuple[float, float]
-    n_clipped: int
-
-
-def _grid_rays(view: View) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
-                                    NDArray[np.float64]]:
-    """z = 0 offsets from the camera axis of the grid's corner (U, V) and centre (uc, vc) rays."""
-    n, m = view.image_size
-    s = view.footprint
-    U = (np.arange(m + 1) - m / 2.0) * s
-    V = -(np.arange(n + 1) - n / 2.0) * s
-    uc = (np.arange(m) + 0.5 - m / 2.0) * s
-    vc = -(np.arange(n) + 0.5 - n / 2.0) * s
-    return U, V, uc, vc
-
-
-def _on_ray(view: View, U: NDArray[np.float64], V: NDArray[np.float64], z: NDArray[np.float64]
-            ) -> NDArray[np.float64]:
-    """World points at height ``z`` on the camera rays through ``(U, V)`` (offsets at z = 0)."""
-    cx, cy = view.centre
-    scale = (view.camera_distance - z) / view.camera_distance if view.camera == "perspective" else 1.0
-    U, V, z = np.broadcast_arrays(U, V, z)
-    return np.stack([cx + U * scale, cy + V * scale, z], axis=-1)
-
-
-def facet_mesh_arrays(height: ArrayLike, p: ArrayLike, q: ArrayLike, normal: ArrayLike, view: View, *,
-                      subdivision: int = 1, mesh: str = "continuous", min_cos: float = 0.25) -> FacetMesh:
-    """Mesh of a surface given as one plane per pixel of a camera.
-
-    Pixel ``(i, j)``'s plane passes through the point at height
-    ``height[i, j]`` on the ray through the pixel centre, with gradient
-    ``(p, q)``.  Its facet is the part of the plane that the camera sees
-    through the pixel: the corners lie on the pixel's corner rays (vertical
-    for the orthographic camera, through the centre of projection for the
-    perspective one).  Each pixel is cut into ``s × s`` sub-facets
-    (``s = subdivision``) along the rays through its ``s × s`` sub-cells; each
-    sub-facet is shaded with its own normal (``normal``) and texel.  Every ray
-    of the camera through a sub-cell meets that sub-facet and nothing in front
-    of it, so a render through ``view`` reproduces the per-sub-cell local model
-    exactly wherever nothing casts a shadow.
-
-    Parameters
-    ----------
-    height : array_like, shape (N, M)
-        World z of each pixel plane's centre point.
-    p, q : array_like, shape (N, M)
-        Gradient ``∂z/∂x``, ``∂z/∂y`` of each pixel's plane.
-    normal : array_like, shape (s N, s M, 3)
-        Shading normal of each sub-facet (``n_z > 0``; normalised here).
-    view : View
-        The camera whose ``(N, M)`` pixels the planes fill.
-    subdivision : int
-        Sub-facets per pixel along each axis (>= 1).
-    mesh : {"continuous", "facets"}
-        ``"continuous"``: one watertight height field (relative to the
-        camera's rays) whose vertices on the pixel borders average the
-        adjacent pixels' planes there (inside a pixel they lie on its plane);
-        each sub-cell a pair of triangles shaded with its sub-facet normal.
-        ``"facets"``: each pixel keeps its own plane; neighbouring pixels whose
-        edges do not meet are joined by walls in the plane of the shared corner
-        rays (seen edge-on by ``view``, so invisible to it), shaded with the
-        wall's normal.
-    min_cos : float in (0, 1)
-        Perspective only: a pixel's gradient is scaled down where a corner ray
-        would meet its plane at ``1 + (p U + q V)/d < min_cos`` (``(U, V)`` the
-        corner's offset from the axis at z = 0: nearly edge-on, the corner
-        would run off to infinity).
-
-    Returns
-    -------
-    FacetMesh
-        Texcoords address an ``(s N, s M)`` bitmap, texel ``(I, J)`` for
-        sub-facet ``(I, J)`` (row ``I = s i + β``).
-
-    Raises
-    ------
-    ValueError
-        Shapes that do not match ``view.image_size``, non-finite values, a
-        non-positive ``n_z``, a plane at or above the camera, an unknown mesh.
-    """
-    if mesh not in FACET_MESHES:
-        raise ValueError(f"mesh: expected one of {FACET_MESHES}, got {mesh!r}")
-    if not 0.0 < float(min_cos) < 1.0:
-        raise ValueError(f"min_cos: expected a number in (0, 1), got {min_cos!r}")
-    sub = int(subdivision)
-    if sub != subdivision or sub < 1:
-        raise ValueError(f"subdivision: expected an integer >= 1, got {subdivision!r}")
-    h = np.asarray(height, np.float64)
-    P = np.asarray(p, np.float64).copy()
-    Q = np.asarray(q, np.float64).copy()
-    nrm = np.asarray(normal, np.float64)
-    shape = tuple(view.image_size)
-    fine = (shape[0] * sub, shape[1] * sub)
-    for name, a, want in (("height", h, shape), ("p", P, shape), ("q", Q, shape), ("normal", nrm, fine + (3,))):
-        if a.shape != want:
-            raise ValueError(f"{name}: expected shape {want} (the view's grid), got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"{name}: contains non-finite values")
-    if np.any(nrm[..., 2] <= 0):
-        raise ValueError("normal: every shading normal needs n_z > 0")
-    nrm = nrm / np.linalg.norm(nrm, axis=-1, keepdims=True)
-    n, m = shape
-    d = view.camera_distance
-    persp = view.camera == "perspective"
-    if persp and h.max() >= d:
-        raise ValueError(f"height: a plane at z = {h.max():g} is at or above the camera (distance {d:g})")
-    fview = View(fine, view.footprint / sub, view.camera, d, view.centre)
-    U, V, _, _ = _grid_rays(fview)              # sub-corner rays (sM + 1,), (sN + 1,)
-    _, _, uc, vc = _grid_rays(view)             # pixel centre rays
-    k = np.arange(sub + 1)
-    Us = U[(np.arange(m)[:, None] * sub + k[None, :])][None, :, None, :]   # (1, M, 1, s+1)
-    Vs = V[(np.arange(n)[:, None] * sub + k[None, :])][:, None, :, None]   # (N, 1, s+1, 1)
-    n_clipped = 0
-    if persp:
-        worst = np.minimum.reduce([(P * U[j0] + Q * V[i0][:, None]) / d
-                                   for j0 in (np.arange(m) * sub, np.arange(m) * sub + sub)
-                                   for i0 in (np.arange(n) * sub, np.arange(n) * sub + sub)])
-        bad = worst < min_cos - 1.0
-        if bad.any():
-            sc = np.where(bad, (1.0 - min_cos) / np.maximum(-worst, 1e-300), 1.0)
-            P, Q = P * sc, Q * sc
-            n_clipped = int(bad.sum())
-        a_c = (P[..., None, None] * Us + Q[..., None, None] * Vs) / d       # (N, M, s+1, s+1)
-        b_c = (P * uc[None, :] + Q * vc[:, None]) / d
-        hh = h[..., None, None]
-        zc = (hh + d * a_c - (d - hh) * b_c[..., None, None]) / (1.0 + a_c)  # plane ∩ sub-corner ray
-    else:
-        zc = (h[..., None, None] + P[..., None, None] * (Us - uc[None, :, None, None])
-              + Q[..., None, None] * (Vs - vc[:, None, None, None]))
-    N, M = fine
-    II, JJ = np.meshgrid(np.arange(N), np.arange(M), indexing="ij")
-    tex = np.stack([(JJ + 0.5) / M, (II + 0.5) / N], axis=-1)              # (sN, sM, 2)
-    # corner heights of every sub-facet, (sN, sM, 2, 2) indexed [I, J, b, a]
-    zf = np.empty((N, M, 2, 2))
-    if mesh == "continuous":
-        zs = np.zeros((N + 1, M + 1))
-        cnt = np.zeros((N + 1, M + 1))
-        for b in range(sub + 1):
-            for a in range(sub + 1):
-                zs[b:N + b:sub, a:M + a:sub] += zc[:, :, b, a]
-                cnt[b:N + b:sub, a:M + a:sub] += 1.0
-        zs /= cnt
-        for b in (0, 1):
-            for a in (0, 1):
-                zf[:, :, b, a] = zs[b:N + b, a:M + a]
-    else:
-        for b in (0, 1):
-            for a in (0, 1):
-                # sub-facet (s i + β, s j + α) has corner (β + b, α + a) of pixel (i, j)'s plane
-                blk = np.stack([np.stack([zc[:, :, be + b, al + a] for al in range(sub)], axis=-1)
-                                for be in range(sub)], axis=-2)           # (N, M, s(β), s(α))
-                zf[:, :, b, a] = blk.transpose(0, 2, 1, 3).reshape(N, M)
-    Uf = np.stack([U[:-1], U[1:]], -1)[None, :, None, :]                  # (1, sM, 1, 2)
-    Vf = np.stack([V[:-1], V[1:]], -1)[:, None, :, None]                  # (sN, 1, 2, 1)
-    pos = _on_ray(fview, Uf, Vf, zf)                                      # (sN, sM, 2, 2, 3)
-    verts = [pos.reshape(-1, 3).astype(np.float32)]
-    norms = [np.repeat(nrm.reshape(-1, 3).astype(np.float32), 4, axis=0)]
-    texs = [np.repeat(tex.reshape(-1, 2).astype(np.float32), 4, axis=0)]
-    tl = np.arange(0, 4 * N * M, 4, dtype=np.uint32)
-    tr, bl, br = tl + 1, tl + 2, tl + 3                                    # index 2b + a
-    faces = [np.stack([tl, bl, br], -1), np.stack([tl, br, tr], -1)]
-    if mesh == "facets":
-        n_v = 4 * N * M
-        walls = []
-        if M > 1:   # between (I, J) and (I, J+1): rays through corners (I, J+1), (I+1, J+1)
-            walls.append((zf[:, :-1, 0, 1], zf[:, :-1, 1, 1], zf[:, 1:, 0, 0], zf[:, 1:, 1, 0],
-                          np.broadcast_to(U[None, 1:-1], (N, M - 1)), np.broadcast_to(V[:-1, None], (N, M - 1)),
-                          np.broadcast_to(U[None, 1:-1], (N, M - 1)), np.broadcast_to(V[1:, None], (N, M - 1)),
-                          tex[:, :-1], tex[:, 1:]))
-        if N > 1:   # between (I, J) and (I+1, J): rays through corners (I+1, J), (I+1, J+1)
-            walls.append((zf[:-1, :, 1, 0], zf[:-1, :, 1, 1], zf[1:, :, 0, 0], zf[1:, :, 0, 1],
-                          np.broadcast_to(U[None, :-1], (N - 1, M)), np.broadcast_to(V[1:-1, None], (N - 1, M)),
-                          np.broadcast_to(U[None, 1:], (N - 1, M)), np.broadcast_to(V[1:-1, None], (N - 1, M)),
-                          tex[:-1], tex[1:]))
-        for w in walls:
-            v_w, f_w, n_w, t_w = _wall_arrays(fview, *w, n_v, tol=1e-6 * view.footprint)
-            verts.append(v_w)
-            faces.append(f_w)
-            norms.append(n_w)
-            texs.append(t_w)
-            n_v += v_w.shape[0]
-    def cat(parts: list[NDArray[Any]], dtype: Any) -> NDArray[Any]:
-        return parts[0] if len(parts) == 1 else np.concatenate([x.astype(dtype, copy=False) for x in parts])
-
-    vertices = cat(verts, np.float32)
-    return FacetMesh(vertices=vertices, faces=cat(faces, np.uint32), normals=cat(norms, np.float32),
-                     texcoords=cat(texs, np.float32),
-                     z_range=(float(vertices[:, 2].min()), float(vertices[:, 2].max())), n_clipped=n_clipped)
-
-
-def _wall_arrays(view: View, zA0: NDArray[np.float64], zA1: NDArray[np.float64], zB0: NDArray[np.float64],
-                 zB1: NDArray[np.float64], U0: NDArray[np.float64], V0: NDArray[np.float64],
-                 U1: NDArray[np.float64], V1: NDArray[np.float64], texA: NDArray[np.float64],
-                 texB: NDArray[np.float64], first: int, tol: float
-                 ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
-    """Walls between facet edges A (heights zA0, zA1 on rays 0, 1) and B; walls whose gap is
-    below ``tol`` at both ends are left out.  Returns vertices, faces (indices from ``first``),
-    normals, texcoords: per wall A0, A1, B0, B1 and the crossing point X."""
-    keep = (np.abs(zA0 - zB0) > tol) | (np.abs(zA1 - zB1) > tol)
-    zA0, zA1, zB0, zB1, U0, V0, U1, V1 = (x[keep] for x in (zA0, zA1, zB0, zB1, U0, V0, U1, V1))
-    texA, texB = texA[keep], texB[keep]
-    A0, A1 = _on_ray(view, U0, V0, zA0), _on_ray(view, U1, V1, zA1)
-    B0, B1 = _on_ray(view, U0, V0, zB0), _on_ray(view, U1, V1, zB1)
-    a, b, w = A1 - A0, B1 - B0, B0 - A0
-    aa, bb, ab = (a * a).sum(-1), (b * b).sum(-1), (a * b).sum(-1)
-    aw, bw = (a * w).sum(-1), (b * w).sum(-1)
-    det = aa * bb - ab * ab
-    cross = ((zA0 - zB0) * (zA1 - zB1) < 0) & (det > 0)
-    lam = np.where(cross, (aw * bb - ab * bw) / np.where(det > 0, det, 1.0), 0.0)
-    X = A0 + np.clip(lam, 0.0, 1.0)[:, None] * a
-    k = keep.sum()
-    idx = first + 5 * np.arange(k)
-    iA0, iA1, iB0, iB1, iX = idx, idx + 1, idx + 2, idx + 3, idx + 4
-    t1 = np.where(cross[:, None], np.stack([iA0, iX, iB0], -1), np.stack([iA0, iA1, iB1], -1))
-    t2 = np.where(cross[:, None], np.stack([iX, iA1, iB1], -1), np.stack([iA0, iB1, iB0], -1))
-    # the wall's plane normal: the plane of the two corner rays
-    if view.camera == "perspective":
-        C = np.array([view.centre[0], view.centre[1], view.camera_distance])
-        r0 = _on_ray(view, U0, V0, np.zeros_like(U0)) - C
-        r1 = _on_ray(view, U1, V1, np.zeros_like(U1)) - C
-        nw = np.cross(r0, r1)
-    else:
-        e = np.stack([U1 - U0, V1 - V0, np.zeros_like(U0)], -1)
-        nw = np.cross(e, np.array([0.0, 0.0, 1.0]))
-    nw = nw / np.linalg.norm(nw, axis=-1, keepdims=True)
-    P = np.stack([A0, A1, B0, B1, X], axis=1).reshape(-1, 3)
-    faces = []
-    for t in (t1, t2):
-        g = np.cross(P[t[:, 1] - first] - P[t[:, 0] - first], P[t[:, 2] - first] - P[t[:, 0] - first])
-        flip = (g * nw).sum(-1) < 0
-        faces.append(np.where(flip[:, None], t[:, [0, 2, 1]], t))
-    tX = (texA + texB) / 2
-    tex = np.stack([texA, texA, texB, texB, tX], axis=1).reshape(-1, 2)
-    return P, np.concatenate(faces), np.repeat(nw, 5, axis=0), tex
 
 
 def _frame_sensor_dict(frame: View, settings: RenderSettings, axis: tuple[float, float]) -> dict[str, Any]:

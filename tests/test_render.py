@@ -125,6 +125,22 @@ def test_tilted_facets_render_lambert_radiance(camera, variant):
         np.testing.assert_allclose(img[:, 9:], np.broadcast_to(lambert(+a, L), (8, 7, 3)), rtol=2e-5)
 
 
+def test_set_light_takes_any_length_and_rejects_zero(variant):
+    """The render normalises a light vector (a light twice as long renders the same bytes) and rejects the
+    zero vector and a light below the horizon (conventions.unit_lights with tol=None)."""
+    view = R.View((4, 8), 0.02, "orthographic", 2.0)
+    scene = R.load_scene(valley(0.3), view, R.RenderSettings(spp=4), margin=0.1, variant=variant)
+    L = light_vector(0.7, ELEV)
+    scene.set_light(L)
+    a = scene.render(seed=2)
+    scene.set_light(2.0 * L)
+    assert np.array_equal(scene.render(seed=2), a)
+    with pytest.raises(ValueError, match="light: light 0 is the zero vector"):
+        scene.set_light([0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="above the horizon"):
+        scene.set_light([0.3, 0.0, -1.0])
+
+
 def test_mitsuba_direction_sign_light_at_tilt0_brightens_facets_facing_plus_x(variant):
     assert np.allclose(mitsuba_direction([0.6, 0, 0.8]), [-0.6, 0, -0.8])
     view = R.View((4, 8), 0.02, "orthographic", 2.0)

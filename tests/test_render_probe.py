@@ -130,8 +130,10 @@ def test_probe_bad_arguments():
         R.probe_surface(t, np.zeros((4, 3)), [0.0, 0.0, 1.0])
     with pytest.raises(ValueError, match="lights"):
         R.probe_surface(t, np.zeros((4, 2)), [1.0, 0.0])
-    with pytest.raises(ValueError, match="elevation"):
+    with pytest.raises(ValueError, match="above the horizon"):
         R.probe_surface(t, np.zeros((4, 2)), [1.0, 0.0, -0.1])
+    with pytest.raises(ValueError, match="lights: light 0 is the zero vector"):
+        R.probe_surface(t, np.zeros((4, 2)), [0.0, 0.0, 0.0])
 
 
 def test_rough_group_casts_shadows_smooth_does_not():

@@ -26,6 +26,7 @@ import pytest
 
 from pbrtex import render as R
 from pbrtex import truth as T
+from pbrtex.truth import _lit as TL  # the lit-fraction internals (certification, line test)
 from pbrtex.conventions import light_vector, normal_from_gradient
 
 S = 2.0 ** -7
@@ -314,7 +315,7 @@ def test_line_test_and_certification_against_brute_force(rough):
     P = np.einsum("pk,pkx->px", w, tri[faces])
     for tilt in (0.0, 30.0, 215.0):
         L = light_vector(math.radians(tilt), math.radians(35.0))
-        ell, tan_e = T._light_frame(L)
+        ell, tan_e = TL.light_frame(L)
         phi = P[:, 2] - (P[:, :2] @ ell) * tan_e
         S_ = T.line_max_phi(mesh, P[:, 0], P[:, 1], ell, tan_e, np.full(len(P), 1.0))
         facing = mesh.normals[faces] @ L > 0
@@ -346,8 +347,8 @@ def test_certification_maxima_are_the_strip_maxima(rough, mode):
     h = mesh.height
     for tilt in (0.0, 30.0, 90.0, 215.0):
         L = light_vector(math.radians(tilt), math.radians(35.0))
-        lt = T._light(mesh, L, (0, nr - 1, 0, nc - 1), mode=mode)
-        ell, tan_e = T._light_frame(L)
+        lt = TL.prepare_light(mesh, L, (0, nr - 1, 0, nc - 1), mode=mode)
+        ell, tan_e = TL.light_frame(L)
         facing = mesh.normals @ L > 0
         x = (j0 + np.arange(nc)) * s
         y = -(i0 + np.arange(nr)) * s
@@ -358,7 +359,7 @@ def test_certification_maxima_are_the_strip_maxima(rough, mode):
                           np.where(fu, -np.inf, np.maximum(np.maximum(p00, p11), p01)))
         hcell = np.maximum(np.maximum(h[:-1, :-1], h[1:, :-1]), np.maximum(h[1:, 1:], h[:-1, 1:]))
         reach = (h.max() - h.min()) / tan_e + 2 * s * math.sqrt(2)
-        offsets = T._strip_offsets(np.array([ell[0], -ell[1]]) / s, 0.0, reach)
+        offsets = TL.strip_offsets(np.array([ell[0], -ell[1]]) / s, 0.0, reach)
         ahead = np.full(rise.shape, -np.inf)
         hahead = np.full(rise.shape, -np.inf)
         for dr, dc in offsets:
@@ -481,10 +482,23 @@ def test_deterministic_for_a_seed_and_mesh_covering(rough):
     np.testing.assert_allclose(a.maps["hit"], 1.0, atol=1e-12)
 
 
+def test_lights_of_any_length_are_normalised():
+    """The truth takes light vectors of any non-zero length (conventions.unit_lights, tol=None): a light
+    given twice as long gives the same maps, bit for bit (the lit test sees only its direction)."""
+    tile = rough_tile(n=16)
+    view = R.View((4, 4), 2 * S, "orthographic", 2.0, centre=(8 * S, -8 * S))
+    L = light_vector(0.5, math.radians(35.0))
+    a = T.footprint_truth(tile, view, [L], seed=1)
+    b = T.footprint_truth(tile, view, [2.0 * L], seed=1)
+    assert all(np.array_equal(a.maps[k], b.maps[k]) for k in a.maps)
+
+
 def test_bad_input():
     tile = rough_tile(n=16)
     view = R.View((4, 4), 2 * S, "orthographic", 2.0, centre=(8 * S, -8 * S))
     with pytest.raises(ValueError, match="samples"):
         T.footprint_truth(tile, view, [], samples=0)
-    with pytest.raises(ValueError, match="above the surface"):
+    with pytest.raises(ValueError, match="above the horizon"):
         T.footprint_truth(tile, view, [[0.0, 0.0, -1.0]])
+    with pytest.raises(ValueError, match="lights: light 1 is the zero vector"):
+        T.footprint_truth(tile, view, [[0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
