@@ -29,16 +29,21 @@ import click
                    "this process writes them).")
 @click.option("--force", is_flag=True,
               help="Render into a folder that holds another rig's render (re-rendering every file).")
+@click.option("--plugin", "plugins", multiple=True, metavar="MODULE_OR_PATH",
+              help="Load a plug-in (a module name or a .py file; repeatable) before reading the rig, so the rig may "
+                   "use its capture effect's table; recorded in the manifest's plugins.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def render(rig: str | None, out: str, textures: str | None, variant: str | None, seed: int | None,
-           workers: int | None, scheduler: str | None, force: bool, quiet: bool) -> None:
+           workers: int | None, scheduler: str | None, force: bool, plugins: tuple[str, ...], quiet: bool) -> None:
     """Render RIG (a TOML file; default: the small packaged default rig, a copy of scenes/default.toml) into --out."""
+    from .registry import load_plugins
     from .render import resolve_variant
     from .renderjobs import default_workers, render_dataset
     from .rig import load_rig
 
     if scheduler is not None and not scheduler.strip():
         raise ValueError("--scheduler: expected an address tcp://HOST:PORT")
+    load_plugins(plugins)
     overrides = {"textures": textures, "variant": variant, "seed": seed}
     r = load_rig(rig, overrides)
     t0 = time.perf_counter()
@@ -70,28 +75,16 @@ def render(rig: str | None, out: str, textures: str | None, variant: str | None,
 
 
 def effects_line(manifest: str | Path) -> str:
-    """One line naming the capture effects of a render (its manifest's ``effects``)."""
+    """One line naming the capture effects of a render (its manifest's ``capture_effects``: each active
+    effect's method text, in registration order)."""
     from . import io
 
-    eff = io.read_json(manifest).get("effects") or {}
-    parts = []
-    if eff.get("sensor"):
-        parts.append("sensor")
-    sp = eff.get("specular")
-    if sp:
-        parts.append(f"specular ({sp['model']}, weight {sp['weight']:g}, GGX alpha {sp['roughness']:g}, "
-                     f"ior {sp['ior']:g}; truth/specular_*)")
-    ir = eff.get("interreflection")
-    if ir:
-        parts.append(f"inter-reflections (path, max_depth {ir['max_depth']}; truth/indirect_*)")
-    lamps = eff.get("finite_lamps")
-    if lamps:
-        parts.append(f"{lamps['kind']} lamps at distance {lamps['distance']:g} (truth/light_*)")
-    if eff.get("light_colours"):
-        parts.append("light colours")
-    if eff.get("flat_fields"):
-        parts.append("flat fields (flat/)")
-    return "capture effects: " + (", ".join(parts) if parts else "none (ideal Lambertian capture)")
+    m = io.read_json(manifest)
+    parts = [e["method"] for e in m.get("capture_effects") or []]
+    line = "capture effects: " + ("; ".join(parts) if parts else "none (ideal Lambertian capture)")
+    if m.get("plugins"):
+        line += f" [plug-ins: {', '.join(m['plugins'])}]"
+    return line
 
 
 def truth_error_lines(manifest: str | Path) -> list[str]:

@@ -167,40 +167,87 @@ class FeatureFamily:
 
 @dataclass(frozen=True)
 class CaptureEffect:
-    """A capture effect of the rig (docs/DESIGN.md §3): something of the real capture that the
-    renders may include.
+    """A capture effect of the rig (docs/DESIGN.md §3, §15): something of the real capture that the
+    renders may include, described by what it needs from the rig and what it does to a render job.
+
+    Every hook is optional except ``validate`` and ``describe``; the job calls the hooks of the
+    rig's active effects in registration order.  The contexts (``job``, ``capture``) are the
+    dataclasses of :mod:`pbrtex.capture`; ``settings`` is what ``validate`` returned.
 
     Attributes
     ----------
     name : str
-        The rig TOML table ``[name]`` that switches it on (absent: off).
+        The rig TOML table ``[name]`` that switches it on (absent: off), and its key in the rig's
+        ``capture_effects`` and in the manifest's ``capture_effects``.
     options : mapping
-        Option name -> default; an option the table gives that is not here is an error.
+        The table's keys -> defaults (the option schema; a key not here is an error naming it).
     validate : callable
-        ``validate(table: Mapping) -> Any``: the checked options (raises ValueError naming the
-        key); the result is what the other hooks receive as ``settings``.
-    scene : callable or None
-        ``scene(scene_dict, settings, *, texture, distance, light) -> scene_dict``: what it
-        adds to (or changes in) the Mitsuba scene description of one image.
-    image : callable or None
-        ``image(image (H, W, 3), settings, *, texture, distance, light, rng) -> image``: what it
-        does to a rendered image (linear radiance) before it is stored.
-    truth_maps : mapping
-        Truth map name -> channel names that it writes (``truth/<name>.exr``).
-    truth : callable or None
-        ``truth(settings, *, texture, distance, lights, view) -> dict[name, ndarray]``.
+        ``validate(table, rig, check) -> settings``: the checked options (a frozen, picklable value);
+        ``table`` holds known keys only, ``rig`` is the rig without its effects (for checks
+        against its cameras and lights), ``check`` a :class:`pbrtex.rig.RigChecker` whose messages
+        name the file and the key.  With ``table=False`` it is called for every rig with
+        ``table=None`` and returns None when the effect is off.
     describe : callable
-        ``describe(settings) -> str``: the manifest's method text.
+        ``describe(settings) -> str``: one line (the manifest's ``capture_effects`` method text, and
+        what ``pbrtex render`` prints).
+    table : bool
+        False for an effect switched on by the rig's own keys instead of a table (inter-reflections:
+        ``integrator = "path"``).
+    summary : callable or None
+        ``summary(settings or None, rig, textures or None) -> dict``: entries of the manifest's
+        ``effects`` (called with None when the effect is off, so a reader sees every key).
+    config : callable or None
+        ``config(settings) -> JSON-able``: the table as the rig's ``to_dict`` (and so the render
+        folder's fingerprint and the manifest's ``config``) records it; None: the settings themselves
+        (a dataclass as a dict), or nothing for ``table=False``.
+    scene : callable or None
+        ``scene(render_settings, settings, texture or None) -> RenderSettings``: what it changes in
+        the Mitsuba scene of a texture (:class:`pbrtex.geometry.RenderSettings`).
+    light : callable or None
+        ``light(settings, tilt_deg) -> (r, g, b) or None``: factors of the light's strength for the
+        image lit from ``tilt_deg`` (the effects' factors multiply; None: 1).
+    image : callable or None
+        ``image(radiance (H, W, 3), settings, capture) -> (H, W, 3)``: what it does to a rendered image
+        (``capture.kind``: ``"image"`` for the photograph, with ``capture.rng``; ``"flat"`` for a
+        flat field) before it is stored.
+    products : callable or None
+        ``products(settings, job) -> tuple of capture.Product``: files rendered with each image.
+    render_product : callable or None
+        ``render_product(name, settings, capture) -> dict channel -> (H, W)``.
+    truth_maps : callable or None
+        ``truth_maps(settings, job) -> {name: channels}``: the per-light truth maps it writes
+        (``truth/<name>_eEEE_tTTT.exr``).
+    truth : callable or None
+        ``truth(name, settings, capture) -> dict channel -> (H, W)`` (a :class:`pbrtex.capture.TruthCapture`).
+    method : callable or None
+        ``method(name, settings, job) -> str``: the manifest's method text of its products and truth maps.
+    note : callable or None
+        ``note(name, settings, job) -> str``: appended to the method of a ground-truth map of the
+        render (``height``, ``lit``, ...) whose meaning the effect changes ("" for none).
+    record : callable or None
+        ``record(settings, job, tilt_deg, light) -> dict``: fields added to an image's manifest record.
+    seeds : callable or None
+        ``seeds(settings) -> dict``: entries of the manifest's ``seeds``.
     """
 
     name: str
     options: Mapping[str, Any]
-    validate: Callable[[Mapping[str, Any]], Any]
+    validate: Callable[..., Any]
     describe: Callable[[Any], str]
+    table: bool = True
+    summary: Callable[..., dict[str, Any]] | None = None
+    config: Callable[[Any], Any] | None = None
     scene: Callable[..., Any] | None = None
+    light: Callable[..., Any] | None = None
     image: Callable[..., Any] | None = None
-    truth_maps: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    products: Callable[..., Any] | None = None
+    render_product: Callable[..., Any] | None = None
+    truth_maps: Callable[..., Mapping[str, tuple[str, ...]]] | None = None
     truth: Callable[..., Any] | None = None
+    method: Callable[..., str] | None = None
+    note: Callable[..., str] | None = None
+    record: Callable[..., dict[str, Any]] | None = None
+    seeds: Callable[[Any], dict[str, str]] | None = None
 
 
 class Registry(Generic[E]):
@@ -311,8 +358,22 @@ def register_features(name: str, fn: Callable[..., dict[str, float]], *, options
     return FEATURE_FAMILIES.register(FeatureFamily(name, fn, dict(options or {}), description), replace=replace)
 
 
-def register_effect(entry: CaptureEffect, *, replace: bool = False) -> CaptureEffect:
-    """Register a capture effect (:class:`CaptureEffect`); returns it."""
+def register_effect(entry: CaptureEffect | None = None, *, replace: bool = False, **fields: Any) -> CaptureEffect:
+    """Register a capture effect: a :class:`CaptureEffect`, or its fields as keywords; returns the entry.
+
+    ``register_effect(name="lamp_power", options={...}, validate=..., describe=..., light=...)``.
+    """
+    if entry is None:
+        try:
+            entry = CaptureEffect(**fields)
+        except TypeError as exc:
+            raise RegistryError(f"register_effect({fields.get('name')!r}): {exc}") from None
+    elif fields:
+        raise RegistryError("register_effect: pass a CaptureEffect or its fields, not both")
+    if not callable(entry.validate) or not callable(entry.describe):
+        raise RegistryError(f"capture effect {entry.name!r}: validate and describe must be callables")
+    if not isinstance(entry.options, Mapping):
+        raise RegistryError(f"capture effect {entry.name!r}: options must be a mapping of option -> default")
     return CAPTURE_EFFECTS.register(entry, replace=replace)
 
 

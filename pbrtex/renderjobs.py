@@ -45,17 +45,17 @@ from typing import Any, Callable, Iterable, Iterator, Sequence
 
 import numpy as np
 
-from . import io
-from .conventions import image_key, lamp_position
+from . import io, truth
+from .capture import EffectJob, ImageCapture, Product, TruthCapture, active_effects, light_strength
+from .conventions import image_key
 from .datasets import FORMAT, MANIFEST, RHO_NORMAL_CHANNELS, STDERR, flat_relpath, image_relpath, truth_relpath
 from .executor import Executor, default_workers, make_executor
+from .geometry import HeightTile, RenderSettings, View
 
 __all__ = [
     "MARKER",
     "RenderJob",
     "JobResult",
-    "texture_specular",
-    "flat_field",
     "stable_seed",
     "tile_shape",
     "make_jobs",
@@ -127,12 +127,12 @@ class ImageSpec:
     relpath: str
     seed: int
     sensor_seed: int
-    #: Files rendered with the image (same seed): ``(name, relpath)`` of its ``specular`` / ``indirect``
-    #: share maps and its ``flat`` field, as the rig's effects need.
+    #: Files the rig's capture effects render with the image: ``(name, relpath)`` of each
+    #: :class:`pbrtex.capture.Product` (a share map, a flat field).
     products: tuple[tuple[str, str], ...] = ()
-    #: Seed of the flat-field render (the same for every texture: flat fields of one light and distance are
-    #: byte-identical across textures).
-    flat_seed: int = 0
+    #: Their Mitsuba seeds, in the order of :attr:`products` (the image's own, or one shared by every
+    #: texture: :attr:`pbrtex.capture.Product.seed`).
+    product_seeds: tuple[int, ...] = ()
 
 
 @dataclass
@@ -189,99 +189,130 @@ class RenderJob:
     def elevation_deg(self) -> float:
         return float(self.rig.elevation_deg)
 
+    def view(self) -> View:
+        """The camera of the job's distance."""
+        rig = self.rig
+        return View(tuple(rig.image_size), float(rig.footprint_at(self.distance)), rig.camera,
+                    float(rig.camera_distance(self.distance)))
+
+    def settings(self) -> RenderSettings:
+        """The job's :class:`pbrtex.geometry.RenderSettings` (every capture effect's ``scene`` hook for
+        the texture: its own specular reflection, say)."""
+        return self.rig.render_settings(self.texture)
+
+    def effect_job(self) -> EffectJob:
+        """The job as the capture effects' hooks see it (:class:`pbrtex.capture.EffectJob`)."""
+        return EffectJob(self.rig, self.texture, self.distance, self.view(), self.settings(), self.variant)
+
+    def effects(self) -> list[tuple[Any, Any]]:
+        """The rig's active capture effects ``(entry, settings)``, in registration order."""
+        return active_effects(self.rig)
+
+    def product_table(self) -> dict[str, tuple[Any, Any, Product]]:
+        """Product name -> ``(effect entry, its settings, Product)`` of the job's per-image files."""
+        ej = self.effect_job()
+        out: dict[str, tuple[Any, Any, Product]] = {}
+        for entry, st in self.effects():
+            for prod in (entry.products(st, ej) if entry.products is not None else ()):
+                if prod.name in out:
+                    raise ValueError(f"capture effects {out[prod.name][0].name!r} and {entry.name!r} both write "
+                                     f"a product {prod.name!r}")
+                out[prod.name] = (entry, st, prod)
+        return out
+
+    def share_maps(self) -> list[str]:
+        """Names of the per-light truth maps the effects render with each image (e.g. ``specular`` for a
+        glossy texture, ``indirect`` with inter-reflections), in order."""
+        return [name for name, (_, _, p) in self.product_table().items() if p.folder == "truth"]
+
+    def effect_truth_maps(self) -> dict[str, tuple[Any, Any, tuple[str, ...]]]:
+        """Per-light truth map name -> ``(effect entry, its settings, channels)`` of the active effects."""
+        ej = self.effect_job()
+        out: dict[str, tuple[Any, Any, tuple[str, ...]]] = {}
+        for entry, st in self.effects():
+            for name, ch in (entry.truth_maps(st, ej) if entry.truth_maps is not None else {}).items():
+                if name in out or name in TRUTH_NAMES or name == "lit":
+                    raise ValueError(f"capture effect {entry.name!r}: truth map {name!r} is already written")
+                out[name] = (entry, st, tuple(ch))
+        return out
+
     def images(self) -> list[ImageSpec]:
         """The job's images, one per unique tilt of the rig, in rig order."""
         rig, e = self.rig, self.elevation_deg
         out = []
-        share = self.share_maps()
+        products = list(self.product_table().values())
         el = math.radians(e)
         for tilt_deg, roles in rig.lights():
             t = float(tilt_deg)
             tl = math.radians(t)
             rel = image_relpath(self.texture, self.distance, el, tl)
             key = (rig.seed, self.texture, self.distance, int(round(e)), int(round(t)) % 360)
-            prods = [(n, truth_relpath(self.texture, self.distance, n, el, tl)) for n in share]
-            if getattr(rig, "flat_fields", False):
-                prods.append(("flat", flat_relpath(self.texture, self.distance, el, tl)))
-            out.append(ImageSpec(t, tuple(roles), rel, stable_seed(*key, "mitsuba"),
-                                 stable_seed(*key, "sensor", bits=128), tuple(prods),
-                                 stable_seed(rig.seed, self.distance, int(round(e)), int(round(t)) % 360, "flat")))
+            seed = stable_seed(*key, "mitsuba")
+            prods, seeds = [], []
+            for _, _, p in products:
+                prods.append((p.name, flat_relpath(self.texture, self.distance, el, tl) if p.folder == "flat"
+                              else truth_relpath(self.texture, self.distance, p.name, el, tl)))
+                seeds.append(seed if p.seed is None else
+                             stable_seed(rig.seed, self.distance, int(round(e)), int(round(t)) % 360, p.seed))
+            out.append(ImageSpec(t, tuple(roles), rel, seed, stable_seed(*key, "sensor", bits=128), tuple(prods),
+                                 tuple(seeds)))
         return out
-
-    def settings(self) -> Any:
-        """The job's :class:`pbrtex.render.RenderSettings` (the texture's specular reflection, if any)."""
-        import dataclasses
-
-        st = self.rig.render_settings()
-        return dataclasses.replace(st, specular=texture_specular(self.rig, self.texture))
-
-    def share_maps(self) -> list[str]:
-        """Per-image share maps the rig's effects call for: ``specular`` (a glossy texture), ``indirect`` (path)."""
-        out = []
-        if texture_specular(self.rig, self.texture) is not None:
-            out.append("specular")
-        if self.rig.integrator == "path":
-            out.append("indirect")
-        return out
-
-    @property
-    def finite_lamps(self) -> bool:
-        """Whether the rig's lamps are at a finite distance (point or spot)."""
-        lam = getattr(self.rig, "lamps", None)
-        return lam is not None and lam.kind != "directional"
 
     def truth_files(self) -> list[tuple[str, str, float | None]]:
         """``(name, relpath, tilt_deg or None)`` of the job's ground-truth maps."""
         e = math.radians(self.elevation_deg)
         out: list[tuple[str, str, float | None]] = [
             (n, truth_relpath(self.texture, self.distance, n), None) for n in TRUTH_NAMES]
-        names = ["lit"] + (["light"] if self.finite_lamps else [])
-        for name in names:
-            for img in self.images():
+        images = self.images()
+        for name in ["lit", *self.effect_truth_maps()]:
+            for img in images:
                 out.append((name, truth_relpath(self.texture, self.distance, name, e, math.radians(img.tilt_deg)),
                             img.tilt_deg))
         return out
 
     def fold_rays(self) -> int:
         """Rays per fold pixel of the exact truth at this distance (both patterns)."""
-        from .truth import fold_rays_per_axis
-
-        n = fold_rays_per_axis(float(self.rig.footprint_at(self.distance)), mesh_spacing(self.rig),
-                               int(self.rig.truth_samples))
+        n = truth.fold_rays_per_axis(float(self.rig.footprint_at(self.distance)), mesh_spacing(self.rig),
+                                     int(self.rig.truth_samples))
         return 2 * n * n
 
     def records(self, group: str | None = None) -> list[dict[str, Any]]:
         """Manifest records of the job's files (without ``sha256``)."""
-        from .truth import describe
-
         rig = self.rig
+        ej = self.effect_job()
+        effects = self.effects()
+        products = self.product_table()
+        maps = self.effect_truth_maps()
         base = {"texture": self.texture, "group": group, "distance": self.distance,
                 "camera_distance": float(rig.camera_distance(self.distance)),
                 "footprint": float(rig.footprint_at(self.distance)),
                 "camera": rig.camera, "image_size": list(rig.image_size)}
         recs = []
-        lam = getattr(rig, "lamps", None)
         for img in self.images():
             light = [float(v) for v in rig.light_vector(img.tilt_deg)]
             angles = {"elevation_deg": self.elevation_deg, "tilt_deg": img.tilt_deg, "light": light}
             r = {**base, "path": img.relpath, "kind": "image", **angles, "roles": list(img.roles), "seed": img.seed}
-            colour = rig.light_colour(img.tilt_deg) if lam is not None else None
-            if colour is not None:
-                r["light_colour"] = [float(c) for c in colour]
-            if self.finite_lamps:
-                r["lamp_position"] = [float(v) for v in lamp_position(light, float(lam.distance))]
+            for entry, st in effects:
+                if entry.record is not None:
+                    r.update(entry.record(st, ej, img.tilt_deg, light))
             recs.append(r)
-            for name, rel in img.products:
-                if name == "flat":
-                    recs.append({**base, "path": rel, "kind": "flat", **angles, "seed": img.flat_seed,
-                                 "albedo": 1.0, "method": FLAT_METHOD})
+            for (name, rel), seed in zip(img.products, img.product_seeds):
+                entry, st, prod = products[name]
+                method = entry.method(name, st, ej) if entry.method is not None else ""
+                if prod.folder == "flat":
+                    recs.append({**base, "path": rel, "kind": "flat", **angles, "seed": seed, **prod.record,
+                                 "method": method})
                 else:
-                    recs.append({**base, "path": rel, "kind": "truth", "name": name, **angles,
-                                 "truth_method": self.effect_method(name)})
+                    recs.append({**base, "path": rel, "kind": "truth", "name": name, **angles, **prod.record,
+                                 "truth_method": method})
         fold_rays = self.fold_rays()
         for name, rel, tilt in self.truth_files():
-            method = (self.effect_method(name) if name == "light"
-                      else describe(name, rig.camera, int(rig.truth_samples), fold_rays) + self.effect_note(name))
+            if name in maps:
+                entry, st, _ = maps[name]
+                method = entry.method(name, st, ej) if entry.method is not None else ""
+            else:
+                method = truth.describe(name, rig.camera, int(rig.truth_samples), fold_rays) + "".join(
+                    entry.note(name, st, ej) for entry, st in effects if entry.note is not None)
             r = {**base, "path": rel, "kind": "truth", "name": name, "truth_method": method}
             if tilt is not None:
                 r.update(elevation_deg=self.elevation_deg, tilt_deg=tilt,
@@ -289,65 +320,27 @@ class RenderJob:
             recs.append(r)
         return recs
 
-    def effect_method(self, name: str) -> str:
-        """``truth_method`` of the effect maps ``specular``, ``indirect`` and ``light``."""
-        path = self.rig.integrator == "path"
-        if name == "specular":
-            return ("mean_c(specular)/mean_c(image): specular is the same render (same seed, same samples) with the "
-                    "albedo texture set to 0, " + ("the direct light only (path integrator at max_depth 2), " if path
-                                                  else "") +
-                    "so the share is the exact split of the rendered pixel (float32 rounding); as an estimate of the "
-                    "expected share it has the Monte Carlo error of the pixel (spp samples)")
-        if name == "indirect":
-            return ("(image - direct)/image in grey (mean_c), direct = the path integrator at max_depth 2 with the same "
-                    "seed: the same random numbers up to the first bounce, so image - direct is exactly the "
-                    "inter-reflected light of the rendered samples; Monte Carlo error of the pixel as an estimate")
-        if name == "light":
-            return ("closed form: X, Y, Z the unit vector to the lamp from the point where the pixel's centre ray meets "
-                    "z = the footprint-mean height (truth/height.exr), E the irradiance across the beam there "
-                    "(E*R^2/r^2, times the spot falloff)")
-        raise ValueError(f"unknown effect map {name!r}")
-
-    def effect_note(self, name: str) -> str:
-        """What the rig's effects change about a truth map's meaning (appended to its ``truth_method``)."""
-        spec = texture_specular(self.rig, self.texture)
-        note = ""
-        if spec is not None and name in ("albedo", "rho_normal"):
-            note += ("; of the Lambertian body of albedo rho: the images add the specular reflection "
-                     "(truth/specular_*)" if spec.model == "dichromatic" else
-                     "; of a Lambertian body of albedo rho: the roughplastic body is not Lambertian (Fresnel "
-                     "transmission through the rough interface, k rho cos/pi with k from 0.99 at GGX alpha 0.01 to "
-                     "0.55 at 0.5, pbrtex.render.Specular) and the images add its specular reflection "
-                     "(truth/specular_*)")
-        if self.finite_lamps and name in ("lit", "rho_normal"):
-            note += ("; for the lamp's nominal direction L and irradiance E at the view centre: the lamp's "
-                     "direction and irradiance at each pixel are in truth/light_*" +
-                     (" (shadows of the render fall along the per-pixel direction)" if name == "lit" else ""))
-        if self.rig.integrator == "path" and name == "lit":
-            note += "; direct light only (inter-reflected light reaches shadowed points: truth/indirect_*)"
-        return note
-
     def pending(self) -> tuple[list[ImageSpec], list[str]]:
-        """Images (with their share maps and flat fields) and truth files still to make: those in
-        :attr:`todo`, else those not yet on disk (all with ``force``)."""
+        """Images (with their products) and truth files still to make: those in :attr:`todo`, else
+        those not yet on disk (all with ``force``)."""
         if self.todo is not None:
             want = self.todo.__contains__
         else:
             root = Path(self.out)
             want = (lambda rel: True) if self.force else (lambda rel: not (root / rel).is_file())
         imgs = [i for i in self.images() if want(i.relpath) or any(want(rel) for _, rel in i.products)]
-        truth = [rel for _, rel, _ in self.truth_files() if want(rel)]
-        return imgs, truth
+        truth_rel = [rel for _, rel, _ in self.truth_files() if want(rel)]
+        return imgs, truth_rel
 
     def pending_files(self) -> frozenset[str]:
         """Relative paths of every file a run of the job writes now (:meth:`pending`, images with their products)."""
-        imgs, truth = self.pending()
-        return frozenset([i.relpath for i in imgs] + [rel for i in imgs for _, rel in i.products] + truth)
+        imgs, truth_rel = self.pending()
+        return frozenset([i.relpath for i in imgs] + [rel for i in imgs for _, rel in i.products] + truth_rel)
 
     def work_units(self) -> int:
         """Progress units still to do: one per pending image, one for the truth maps."""
-        imgs, truth = self.pending()
-        return len(imgs) + (1 if truth else 0)
+        imgs, truth_rel = self.pending()
+        return len(imgs) + (1 if truth_rel else 0)
 
     # ------------------------------------------------------------- run
     def run(self, progress: Callable[[int], None] | Any | None = None) -> JobResult:
@@ -375,49 +368,47 @@ class RenderJob:
     def _produce(self, emit: Callable[[str, bytes], Any], progress: Any) -> JobResult:
         t0 = time.perf_counter()
         res = JobResult(self.texture, self.distance)
-        imgs, truth = self.pending()
-        if not imgs and not truth:
+        imgs, truth_rel = self.pending()
+        if not imgs and not truth_rel:
             return res
         tick = _ticker(progress)
 
         def put(rel: str, chans: dict[str, Any]) -> None:
             emit(rel, io.encode_exr(chans))
 
-        from . import render, sensor
+        from . import render
 
         render.set_thread_count(self.threads)
         render.select_variant(self.variant)
         rig = self.rig
-        tile = surface_tile(rig, self.texture)
-        view = render.View(tuple(rig.image_size), float(rig.footprint_at(self.distance)), rig.camera,
-                           float(rig.camera_distance(self.distance)))
-        settings = self.settings()
-        scene = render.load_scene(tile, view, settings, margin=float(rig.margin), variant=self.variant)
-        model = getattr(rig, "sensor", None)
-        lam = getattr(rig, "lamps", None)
-        flat_scene = None
+        ej = self.effect_job()
+        effects = self.effects()
+        products = self.product_table()
+        scene = render.load_scene(surface_tile(rig, self.texture), ej.view, ej.settings, margin=float(rig.margin),
+                                  variant=self.variant)
+        cache: dict[str, Any] = {}
+
+        def finish(img: Any, kind: str, rng: np.random.Generator | None = None) -> Any:
+            cap = ImageCapture(ej, 0.0, np.zeros(3), None, 0, scene, img, cache, finish, kind, rng)
+            for entry, st in effects:
+                if entry.image is not None:
+                    img = entry.image(img, st, cap)
+            return img
+
         for img in imgs:
             L = rig.light_vector(img.tilt_deg)
-            colour = rig.light_colour(img.tilt_deg) if lam is not None else None
-            scene.set_light(L, colour)
+            strength = light_strength(rig, img.tilt_deg)
+            scene.set_light(L, strength)
             rgb = scene.render(img.seed)
-            for name, rel in img.products:
-                if name == "flat":
-                    if flat_scene is None:
-                        flat_scene = render.load_flat_scene(view, settings, variant=self.variant)
-                    flat_scene.set_light(L, colour)
-                    put(rel, {"RGB": flat_field(flat_scene.render(img.flat_seed), model)})
-                elif name == "specular":
-                    put(rel, {"Y": render.radiance_share(scene.render(img.seed, part="specular"), rgb)})
-                else:  # indirect
-                    direct = scene.render(img.seed, part="direct")
-                    put(rel, {"Y": render.radiance_share(rgb - direct, rgb)})
-            if model is not None:
-                rgb = sensor.apply_model(rgb, model, np.random.default_rng(img.sensor_seed))
-            put(img.relpath, {"RGB": rgb})
+            cap = ImageCapture(ej, img.tilt_deg, L, strength, img.seed, scene, rgb, cache, finish)
+            for (name, rel), seed in zip(img.products, img.product_seeds):
+                entry, st, _ = products[name]
+                cap.product_seed = seed
+                put(rel, entry.render_product(name, st, cap))
+            put(img.relpath, {"RGB": finish(rgb, "image", np.random.default_rng(img.sensor_seed))})
             res.rendered += 1
             tick(1)
-        if truth:
+        if truth_rel:
             files = self.truth_files()
             lit_tilts = [t for n, _, t in files if n == "lit"]
             c0 = time.process_time()
@@ -426,32 +417,31 @@ class RenderJob:
             res.truth_cpu_seconds = time.process_time() - c0
             res.max_missed = float(1.0 - tr["hit"].min())
             rn = tr["rho_normal"].reshape(tr["rho_normal"].shape[:2] + (9,))
-            light_maps = {}
-            if self.finite_lamps:
-                for t in lit_tilts:
-                    vec, irr = render.lamp_field(view, tr["height"], rig.light_vector(t), settings)
-                    light_maps[t] = {"X": vec[..., 0], "Y": vec[..., 1], "Z": vec[..., 2], "E": irr}
             maps = {"height": {"Z": tr["height"]},
                     "gradient": {"p": tr["p"], "q": tr["q"]},
                     "albedo": {"RGB": tr["albedo"]},
                     "normal": {"X": tr["normal"][..., 0], "Y": tr["normal"][..., 1], "Z": tr["normal"][..., 2]},
                     "rho_normal": {c: rn[..., i] for i, c in enumerate(RHO_NORMAL_CHANNELS)},
                     STDERR: stderr_channels(tr, self.elevation_deg, lit_tilts)}
-            want = set(truth)
+            extra = self.effect_truth_maps()
+            want = set(truth_rel)
             k = 0
             for name, rel, tilt in files:
                 if name == "lit":
                     chans = {"Y": tr["lit"][k]}
                     k += 1
-                elif name == "light":
-                    chans = light_maps[tilt]
+                elif name in extra:
+                    if rel not in want:
+                        continue
+                    entry, st, _ = extra[name]
+                    chans = entry.truth(name, st, TruthCapture(ej, float(tilt), rig.light_vector(tilt), tr))
                 else:
                     chans = maps[name]
                 if rel in want:
                     put(rel, chans)
                     res.truth += 1
             tick(1)
-        del scene
+        del scene, cache
         res.seconds = time.perf_counter() - t0
         return res
 
@@ -469,44 +459,6 @@ def stderr_channels(truth: dict[str, Any], elevation_deg: float, tilts_deg: Sequ
     for k, t in enumerate(tilts_deg):
         out["lit_" + image_key(e, math.radians(t))] = se["lit"][k]
     return out
-
-
-#: How a flat field is made (its manifest record's ``method``).
-FLAT_METHOD = ("flat matte (Lambertian) target of albedo 1 on z = 0 under the image's lamp, same camera and spp, "
-               "direct integrator, seeded per light and distance (the same for every texture); times the sensor's "
-               "vignetting if it has one (what an averaged capture of a white target records); no noise, no "
-               "quantisation")
-
-
-def flat_field(radiance: np.ndarray, model: Any = None) -> np.ndarray:
-    """A rendered flat field as recorded: times the sensor's vignetting gain (if any), float32 ``(H, W, 3)``.
-
-    The sensor's noise and quantisation are left out: a flat field is the
-    mean of many captures (docs/IMPORT.md).
-    """
-    from . import sensor
-
-    img = np.asarray(radiance, np.float64)
-    if model is not None and getattr(model, "vignetting", None) is not None:
-        img = img * sensor.vignetting_gain(img.shape[:2], model.vignetting, float(model.vignetting_corner))[..., None]
-    return img.astype(np.float32)
-
-
-def texture_specular(rig: Any, texture: str) -> Any:
-    """The specular reflection of a texture in a rig: the rig's ``[specular]`` table with the texture's
-    catalogue values (``specular = {weight, roughness, ior}``) over it; None without the table or at weight 0."""
-    base = getattr(rig, "specular", None)
-    if base is None:
-        return None
-    from dataclasses import asdict
-
-    from . import textures as tex_mod
-    from .rig import specular_from
-
-    spec = tex_mod.catalogue().get(texture)
-    own = getattr(spec, "specular", None) or {}
-    out = specular_from(own, key=f"textures [{texture}].specular", base=asdict(base)) if own else base
-    return out if out.weight > 0 else None
 
 
 @contextmanager
@@ -547,11 +499,11 @@ def surface_tile(rig: Any, texture: str) -> Any:
 
 @functools.lru_cache(maxsize=2)
 def _tile(texture: str, shape: tuple[int, int], spacing: float, seed: int) -> Any:
-    from . import render, textures
+    from . import textures
 
     surf = textures.make_surface(texture, shape, spacing, seed)
     h = np.asarray(surf.height, np.float64)
-    tile = render.HeightTile((h - h.mean()).astype(np.float32), np.asarray(surf.albedo, np.float32),
+    tile = HeightTile((h - h.mean()).astype(np.float32), np.asarray(surf.albedo, np.float32),
                              float(surf.spacing))
     tile.height.flags.writeable = False
     tile.albedo.flags.writeable = False
@@ -650,11 +602,9 @@ def _bar(total: int, show: bool) -> Any:
 
 # ----------------------------------------------------------------- folder & manifest
 def _fingerprint(rig: Any, variant: str) -> dict[str, Any]:
-    from .truth import TRUTH_VERSION
-
     cfg = dict(rig.to_dict())
     cfg.pop("textures", None)
-    return {"config": cfg, "variant": variant, "truth": TRUTH_VERSION}
+    return {"config": cfg, "variant": variant, "truth": truth.TRUTH_VERSION}
 
 
 def _diff_keys(a: dict[str, Any], b: dict[str, Any], prefix: str = "") -> list[str]:
@@ -686,8 +636,8 @@ def _prepare_folder(out: Path, fp: dict[str, Any], force: bool) -> tuple[bool, l
                 old = io.read_json(marker)
             except io.PbrtexIOError:
                 old = None
-            old = _normalise_json(old)
-            new = _normalise_json(fp)
+            old = _comparable(_normalise_json(old))
+            new = _comparable(_normalise_json(fp))
             if old != new and not force:
                 diff = _diff_keys(old, new) if isinstance(old, dict) else ["(unreadable marker)"]
                 raise RenderFolderError(
@@ -725,6 +675,14 @@ def _remove_stale_temporaries(root: Path, textures: Iterable[str]) -> None:
             for p in d.rglob(".*.part*"):
                 if p.is_file():
                     p.unlink(missing_ok=True)
+
+
+def _comparable(fp: Any) -> Any:
+    """A fingerprint without the config's null values (a marker written when every capture effect was
+    recorded, ``"sensor": null`` for none, compares equal to one that leaves them out)."""
+    if isinstance(fp, dict) and isinstance(fp.get("config"), dict):
+        return {**fp, "config": {k: v for k, v in fp["config"].items() if v is not None}}
+    return fp
 
 
 def _normalise_json(obj: Any) -> Any:
@@ -772,7 +730,7 @@ def write_manifest(rig: Any, out: str | os.PathLike[str], variant: str, textures
     cfg = dict(rig.to_dict())
     cfg["textures"] = list(textures)
     from . import render
-    from .truth import TRUTH_VERSION
+    from .registry import loaded_plugins
 
     truth_error = errs.summary(list(rig.distances))
     render.select_variant(variant)
@@ -790,33 +748,28 @@ def write_manifest(rig: Any, out: str | os.PathLike[str], variant: str, textures
                    "pixel_filter": "box", "film": "hdrfilm rgb float32",
                    "mesh_spacing": mesh_spacing(rig), "tile_shape": list(tile_shape(rig)),
                    "height_origin": "tile mean height at z = 0",
-                   "truth": {"method": "exact", "version": TRUTH_VERSION, "samples": int(rig.truth_samples),
+                   "truth": {"method": "exact", "version": truth.TRUTH_VERSION, "samples": int(rig.truth_samples),
                              "fold_rays_per_pixel": {d: RenderJob(rig, textures[0], d, str(root), variant).fold_rays()
                                                      for d in rig.distances} if textures else {}}},
         "effects": effects_summary(rig, textures),
+        "capture_effects": [{"name": entry.name, "method": entry.describe(st)} for entry, st in active_effects(rig)],
+        "plugins": loaded_plugins(),
         "textures": tex_meta,
         "truth_error": truth_error,
         "files": files,
     }
-    if getattr(rig, "flat_fields", False):
-        manifest["seeds"]["flat"] = ("stable_seed(rig seed, distance, elevation_deg, tilt_deg, 'flat') -> uint32 "
-                                     "(the same for every texture); per-file value in files[].seed")
+    for entry, st in active_effects(rig):
+        if entry.seeds is not None:
+            manifest["seeds"].update(entry.seeds(st))
     path = root / MANIFEST
     io.write_json(path, manifest)
     return path
 
 
 def effects_summary(rig: Any, textures: Sequence[str]) -> dict[str, Any]:
-    """The manifest's ``effects``: :meth:`pbrtex.rig.Rig.effects` with each texture's specular reflection
-    (``specular_by_texture``: where the catalogue changes the rig's values, or a weight of 0 switches it off)."""
-    from dataclasses import asdict
-
-    eff = dict(rig.effects()) if hasattr(rig, "effects") else {}
-    base = getattr(rig, "specular", None)
-    if base is not None:
-        own = {t: texture_specular(rig, t) for t in textures}
-        eff["specular_by_texture"] = {t: (None if v is None else asdict(v)) for t, v in own.items() if v != base}
-    return eff
+    """The manifest's ``effects``: :meth:`pbrtex.rig.Rig.effects` with the textures' own values of an
+    effect (e.g. ``specular_by_texture``: where the catalogue changes the rig's specular reflection)."""
+    return rig.effects(list(textures))
 
 
 #: Kinds of ``truth_error`` and their ``stderr.exr`` channels (units: world, gradient, degrees, albedo, image, fraction).

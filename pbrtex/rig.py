@@ -24,24 +24,23 @@ from __future__ import annotations
 import math
 import tomllib
 from importlib import resources
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, is_dataclass, replace
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Iterable, Mapping
 
 import numpy as np
 from numpy.typing import NDArray
 
-from . import colourspace, render
-from . import sensor as sensor_model
-from .conventions import image_key, lamp_position, light_vector
+from . import render
+from .geometry import RenderSettings
+from .registry import CAPTURE_EFFECTS
+from .conventions import image_key, light_vector
 
 __all__ = [
     "RigError",
-    "SensorModel",
-    "LampModel",
+    "RigChecker",
     "Rig",
-    "specular_from",
-    "SPECULAR_DEFAULTS",
+    "wrap_deg",
     "load_rig",
     "default_rig_path",
     "CAMERAS",
@@ -62,97 +61,6 @@ class RigError(ValueError):
 
 
 @dataclass(frozen=True)
-class SensorModel:
-    """Optional camera sensor applied to rendered radiance (see :mod:`pbrtex.sensor`).
-
-    Signal ``s = exposure · radiance`` as a fraction of full scale; shot noise
-    ``Poisson(gain · s)/gain`` (none when ``gain`` is None); Gaussian read
-    noise of ``read_noise`` electrons (full-scale units without ``gain``);
-    clipping to ``[0, 1]``; gamma encoding and quantisation to
-    ``bits`` bits (None = float); decoded back to linear radiance.  Optional
-    vignetting and per-channel raw sensitivities (white-balanced in the camera).
-
-    Attributes
-    ----------
-    exposure : float
-        Radiance → full-scale factor (> 0); radiance 1 = white facet facing the light.
-    gain : float or None
-        Photo-electrons at full scale (> 0).
-    read_noise : float
-        Read-noise standard deviation in electrons (>= 0).
-    bits : int or None
-        Quantisation bits, 1–32, or None for no quantisation.
-    gamma : "linear", "srgb" or float
-        Encoding around the quantisation: linear, the sRGB curve
-        (IEC 61966-2-1), or a power law ``y = s ** (1/g)`` with g > 0.
-    vignetting : "cos4", "radial" or None
-        Lens falloff applied to the signal before the noise
-        (:func:`pbrtex.sensor.vignetting_gain`); None: none.
-    vignetting_corner : float or None
-        Relative illumination at the image corners, in (0, 1].  For
-        ``"cos4"`` a rig file may omit it: it is then the natural vignetting
-        of the rig's perspective camera, ``cos⁴`` of the corner ray's angle
-        (:func:`pbrtex.sensor.cos4_corner` of ``image_size`` and ``fov_deg``),
-        and the resolved value is what the manifest records.
-    gain_rgb : (float, float, float)
-        Relative raw sensitivities of the R, G, B channels in (0, 1]; the
-        camera white balances them back, so they change the noise per channel,
-        not the mean (:mod:`pbrtex.sensor`).
-    """
-
-    exposure: float = 1.0
-    gain: float | None = None
-    read_noise: float = 0.0
-    bits: int | None = None
-    gamma: str | float = "linear"
-    vignetting: str | None = None
-    vignetting_corner: float | None = None
-    gain_rgb: tuple[float, float, float] = (1.0, 1.0, 1.0)
-
-
-@dataclass(frozen=True)
-class LampModel:
-    """The rig's light sources (the ``[lamps]`` table; docs/DESIGN.md §2, §3).
-
-    Attributes
-    ----------
-    kind : {"directional", "point", "spot"}
-        See :class:`pbrtex.render.Lamp`.
-    distance : float or None
-        ``R``: world units from the view centre along each light vector
-        (point and spot lamps).
-    cutoff_deg, beam_width_deg : float or None
-        Spot half-angles (``beam_width_deg`` defaults to ¾ of ``cutoff_deg``).
-    colour : (float, float, float) or None
-        Linear colour factors of every lamp (each > 0; channel mean 1 keeps the
-        nominal strength); None: white.
-    colours : dict of str -> (float, float, float)
-        Per-tilt colours overriding ``colour``, keyed by the tilt in degrees as
-        written by ``f"{tilt:g}"``.
-    flat_fields : bool
-        Render a flat white target under every lamp at every distance
-        (``flat/e055_tTTT.exr``); defaults to true for point and spot lamps.
-    """
-
-    kind: str = "directional"
-    distance: float | None = None
-    cutoff_deg: float | None = None
-    beam_width_deg: float | None = None
-    colour: tuple[float, float, float] | None = None
-    colours: dict[str, tuple[float, float, float]] = field(default_factory=dict)
-    flat_fields: bool = False
-
-    def lamp(self) -> render.Lamp:
-        """The lamp as :mod:`pbrtex.render` takes it (radians inside)."""
-        rad = (lambda v: None if v is None else math.radians(v))
-        return render.Lamp(self.kind, self.distance, rad(self.cutoff_deg), rad(self.beam_width_deg))
-
-    def colour_at(self, tilt_deg: float) -> tuple[float, float, float] | None:
-        """Colour of the lamp at a tilt (None: white)."""
-        return self.colours.get(f"{_wrap_deg(tilt_deg):g}", self.colour)
-
-
-@dataclass(frozen=True)
 class Rig:
     """A validated capture rig (see ``scenes/default.toml`` for every key).
 
@@ -163,12 +71,13 @@ class Rig:
     the exact truth used it as rays per pixel per axis of a ray-cast estimate;
     rig files keep loading unchanged.)
 
-    Capture effects, each off unless its table is given: ``sensor``
-    (:class:`SensorModel`), ``specular`` (:class:`pbrtex.render.Specular`; a
-    texture's catalogue entry may override its weight, roughness and ior),
-    ``lamps`` (:class:`LampModel`: finite lamps, light colours, flat fields)
-    and inter-reflections (``integrator = "path"``).  :meth:`effects`
-    summarises them for the manifest.
+    Capture effects (docs/DESIGN.md §15) are registered entries
+    (:data:`pbrtex.registry.CAPTURE_EFFECTS`, the built-in ones in :mod:`pbrtex.plugins`):
+    each is off unless its table ``[name]`` is given (or, for an effect without a table,
+    the rig's own keys switch it on: inter-reflections with ``integrator = "path"``).
+    ``capture_effects`` maps the active effects' names to their validated settings;
+    ``rig.<name>`` reads them too (None when off), e.g. ``rig.sensor``.
+    :meth:`effects` summarises them for the manifest.
     """
 
     name: str
@@ -192,9 +101,21 @@ class Rig:
     truth_samples: int
     irradiance: float
     margin: float
-    sensor: SensorModel | None = None
-    specular: render.Specular | None = None
-    lamps: LampModel | None = None
+    capture_effects: dict[str, Any] = field(default_factory=dict)
+
+    def __getattr__(self, name: str) -> Any:
+        # rig.<effect name>: the settings of a registered capture effect, None when it is off
+        if name.startswith("__"):
+            raise AttributeError(name)
+        on = self.__dict__.get("capture_effects")
+        if on is not None and name in CAPTURE_EFFECTS:
+            return on.get(name)
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    def effect(self, name: str) -> Any:
+        """The settings of the capture effect ``name`` (None when off; RegistryError if unknown)."""
+        CAPTURE_EFFECTS.get(name)
+        return self.capture_effects.get(name)
 
     # ------------------------------------------------------------------ geometry
     def _ratio(self, label: str) -> float:
@@ -284,7 +205,7 @@ class Rig:
         for role, tilts in zip(ROLES, (self.photometric_tilts_deg, self.test_tilts_deg,
                                        self.reference_tilts_deg)):
             for t in tilts:
-                key = _wrap_deg(t)
+                key = wrap_deg(t)
                 roles.setdefault(key, [])
                 if role not in roles[key]:
                     roles[key].append(role)
@@ -298,61 +219,54 @@ class Rig:
         """File stem ``eEEE_tTTT`` of the image lit from ``tilt_deg``."""
         return image_key(np.radians(self.elevation_deg), np.radians(tilt_deg))
 
-    def light_colour(self, tilt_deg: float) -> tuple[float, float, float] | None:
-        """Colour of the light at a tilt (linear factors), None for white (no ``[lamps]`` colour)."""
-        return None if self.lamps is None else self.lamps.colour_at(tilt_deg)
+    def render_settings(self, texture: str | None = None) -> RenderSettings:
+        """The :class:`pbrtex.geometry.RenderSettings` of the rig, with every active effect's ``scene``
+        hook applied (for ``texture``: its own values of an effect, e.g. its specular reflection)."""
+        st = RenderSettings(spp=int(self.spp), sampler=self.sampler, integrator=self.integrator,
+                            max_depth=int(self.max_depth), irradiance=float(self.irradiance))
+        for name, entry in CAPTURE_EFFECTS.items():
+            if name in self.capture_effects and entry.scene is not None:
+                st = entry.scene(st, self.capture_effects[name], texture)
+        return st
 
-    @property
-    def flat_fields(self) -> bool:
-        """Whether the render writes flat fields (``[lamps] flat_fields``)."""
-        return self.lamps is not None and self.lamps.flat_fields
-
-    def render_settings(self) -> render.RenderSettings:
-        """The :class:`pbrtex.render.RenderSettings` of the rig (the rig's specular reflection, not a texture's)."""
-        return render.RenderSettings(spp=int(self.spp), sampler=self.sampler, integrator=self.integrator,
-                                     max_depth=int(self.max_depth), irradiance=float(self.irradiance),
-                                     specular=self.specular,
-                                     lamp=None if self.lamps is None or self.lamps.kind == "directional"
-                                     else self.lamps.lamp())
-
-    def effects(self) -> dict[str, Any]:
-        """Which capture effects are on (for the manifest's ``effects``); every value None/False when off."""
-        lam = self.lamps
-        finite = lam is not None and lam.kind != "directional"
-        coloured = lam is not None and (lam.colour is not None or bool(lam.colours))
-        return {
-            "specular": None if self.specular is None else asdict(self.specular),
-            "interreflection": ({"integrator": "path", "max_depth": int(self.max_depth)}
-                                if self.integrator == "path" else None),
-            "finite_lamps": ({"kind": lam.kind, "distance": lam.distance, "cutoff_deg": lam.cutoff_deg,
-                              "beam_width_deg": lam.beam_width_deg} if finite else None),
-            "light_colours": ({f"{t:g}": list(c) for t, _ in self.lights()
-                               if (c := self.light_colour(t)) is not None} if coloured else None),
-            "flat_fields": self.flat_fields,
-            "sensor": self.sensor is not None,
-        }
+    def effects(self, textures: list[str] | None = None) -> dict[str, Any]:
+        """Which capture effects are on (the manifest's ``effects``): every registered effect's
+        ``summary`` (off: its None/False values), with per-texture values for ``textures``."""
+        out: dict[str, Any] = {}
+        for name, entry in CAPTURE_EFFECTS.items():
+            if entry.summary is not None:
+                out.update(entry.summary(self.capture_effects.get(name), self, textures))
+        return out
 
     # ---------------------------------------------------------------- manifests
     def to_dict(self) -> dict[str, Any]:
-        """JSON-able dict of every field (tuples become lists).
-
-        ``specular`` and ``lamps`` appear only when set, so that rigs without
-        them give the same dict (and the same render-folder fingerprint) as
-        before these effects existed.
-        """
-        d = asdict(self)
-        for k, v in list(d.items()):
-            if isinstance(v, tuple):
-                d[k] = list(v)
+        """JSON-able dict of every field (tuples become lists), each active effect's table under its
+        name (its ``config``); an effect that is off is left out."""
+        d: dict[str, Any] = {}
+        for f in fields(self):
+            if f.name == "capture_effects":
+                continue
+            v = getattr(self, f.name)
+            d[f.name] = list(v) if isinstance(v, tuple) else v
         d["distances"] = dict(self.distances)
-        for k in ("specular", "lamps"):
-            if d[k] is None:
-                del d[k]
-        if "lamps" in d:
-            d["lamps"] = {k: (list(v) if isinstance(v, tuple) else
-                              {t: list(c) for t, c in v.items()} if isinstance(v, dict) else v)
-                          for k, v in d["lamps"].items()}
+        for name, entry in CAPTURE_EFFECTS.items():
+            if name not in self.capture_effects:
+                continue
+            s = self.capture_effects[name]
+            if entry.config is not None:
+                d[name] = _jsonable(entry.config(s))
+            elif entry.table:
+                d[name] = _jsonable(asdict(s) if is_dataclass(s) else s)
         return d
+
+
+def _jsonable(v: Any) -> Any:
+    """Tuples as lists, recursively (so that a dict written back validates to the same rig)."""
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, Mapping):
+        return {k: _jsonable(x) for k, x in v.items()}
+    return v
 
 
 # --------------------------------------------------------------------------
@@ -389,21 +303,19 @@ DEFAULTS: dict[str, Any] = {
     "truth_samples": 4,
     "irradiance": math.pi,
     "margin": 0.25,
-    "sensor": None,
-    "specular": None,
-    "lamps": None,
 }
 
-#: Defaults of the ``[specular]`` table (:class:`pbrtex.render.Specular`).
-SPECULAR_DEFAULTS: dict[str, Any] = {"model": "dichromatic", "weight": 1.0, "roughness": 0.2, "ior": 1.5}
-_SPECULAR_KEYS = set(SPECULAR_DEFAULTS)
-_LAMP_KEYS = {f.name for f in fields(LampModel)}
-
-_SENSOR_KEYS = {f.name for f in fields(SensorModel)}
-_RIG_KEYS = {f.name for f in fields(Rig)}
+#: The rig's own keys (the capture effects' tables come from :data:`pbrtex.registry.CAPTURE_EFFECTS`).
+_RIG_KEYS = {f.name for f in fields(Rig)} - {"capture_effects"}
 
 
-def _wrap_deg(t: float) -> float:
+def _effect_tables() -> dict[str, Any]:
+    """Registered capture effects switched on by a rig table, by table name."""
+    return {name: e for name, e in CAPTURE_EFFECTS.items() if e.table}
+
+
+def wrap_deg(t: float) -> float:
+    """A tilt in degrees wrapped to [0, 360)."""
     w = float(t) % 360.0
     return 0.0 if w == 360.0 else w
 
@@ -412,8 +324,9 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-class _Checker:
-    """Builds error messages naming the source (file or overrides) and the key."""
+class RigChecker:
+    """Checks rig values and builds error messages naming the source (file or overrides) and the key;
+    a capture effect's ``validate`` receives one (:class:`pbrtex.registry.CaptureEffect`)."""
 
     def __init__(self, sources: Mapping[str, str]):
         self.sources = sources
@@ -454,18 +367,62 @@ class _Checker:
         out = tuple(self.number(f"{key}[{i}]", t) for i, t in enumerate(v))
         if len(out) < min_count:
             raise self.fail(key, f"needs at least {min_count} tilts, got {len(out)}")
-        wrapped = [_wrap_deg(t) for t in out]
+        wrapped = [wrap_deg(t) for t in out]
         if len(set(wrapped)) != len(wrapped):
             raise self.fail(key, f"duplicate tilts in {list(out)}")
         return out
 
+    def boolean(self, key: str, v: Any) -> bool:
+        if not isinstance(v, bool):
+            raise self.fail(key, f"expected true or false, got {v!r}")
+        return v
+
+    def rgb(self, key: str, v: Any) -> tuple[float, float, float]:
+        """A linear colour ``[r, g, b]``, each > 0."""
+        if not isinstance(v, (list, tuple)) or len(v) != 3:
+            raise self.fail(key, f"expected a linear colour [r, g, b], got {v!r}")
+        return tuple(self.number(f"{key}[{i}]", x, lo=0.0, lo_open=True) for i, x in enumerate(v))  # type: ignore[return-value]
+
+    def table(self, key: str, v: Any, known: Iterable[str]) -> Mapping[str, Any]:
+        """A rig sub-table whose keys are all in ``known``."""
+        if not isinstance(v, Mapping):
+            raise self.fail(key, f"expected a table, got {v!r}")
+        known = set(known)
+        unknown = sorted(set(v) - known)
+        if unknown:
+            raise self.fail(f"{key}.{unknown[0]}", f"unknown key; valid keys: {', '.join(sorted(known))}")
+        return v
+
+    def tilt_table(self, key: str, v: Any, rig: "Rig") -> dict[str, Any]:
+        """A table keyed by tilts in degrees, each a light of ``rig``: ``{f"{wrap_deg(tilt):g}": value}``."""
+        if not isinstance(v, Mapping):
+            raise self.fail(key, f"expected a table tilt_deg -> value, got {v!r}")
+        tilts = {f"{t:g}" for t, _ in rig.lights()}
+        out: dict[str, Any] = {}
+        for k, x in v.items():
+            try:
+                tilt = float(k)
+            except ValueError:
+                raise self.fail(f"{key}.{k}", "key must be a tilt in degrees") from None
+            w = f"{wrap_deg(tilt):g}"
+            if w not in tilts:
+                raise self.fail(f"{key}.{k}", f"tilt {k} is not a light of the rig (tilts: "
+                                              f"{', '.join(sorted(tilts, key=float))})")
+            out[w] = x
+        return out
+
 
 def _validate(raw: Mapping[str, Any], sources: Mapping[str, str]) -> Rig:
-    ck = _Checker(sources)
-    unknown = sorted(set(raw) - _RIG_KEYS)
+    ck = RigChecker(sources)
+    tables = _effect_tables()
+    unknown = sorted(set(raw) - _RIG_KEYS - set(tables))
     if unknown:
         k = unknown[0]
-        raise ck.fail(k, f"unknown key; valid keys: {', '.join(sorted(_RIG_KEYS))}")
+        effects = ", ".join(tables) or "none"
+        if isinstance(raw[k], Mapping):
+            raise ck.fail(k, f"unknown table [{k}]: not a registered capture effect (registered: {effects}; "
+                             "a plug-in's effect needs --plugin MODULE_OR_PATH)")
+        raise ck.fail(k, f"unknown key; valid keys: {', '.join(sorted(_RIG_KEYS))}; capture effect tables: {effects}")
     d = dict(DEFAULTS)
     d.update(raw)
 
@@ -523,23 +480,18 @@ def _validate(raw: Mapping[str, Any], sources: Mapping[str, str]) -> Rig:
     overs = ck.integer("mesh_oversampling", d["mesh_oversampling"], lo=2)
     integrator = ck.choice("integrator", d["integrator"], INTEGRATORS)
     max_depth = ck.integer("max_depth", d["max_depth"], lo=1)
-    if integrator == "path" and max_depth < 2:
-        raise ck.fail("max_depth", f"the path integrator needs max_depth >= 2, got {max_depth}")
     variant = ck.choice("variant", d["variant"], VARIANTS)
     seed = ck.integer("seed", d["seed"], lo=0)
     truth = ck.integer("truth_samples", d["truth_samples"], lo=1)
     irradiance = ck.number("irradiance", d["irradiance"], lo=0.0, lo_open=True)
     margin = ck.number("margin", d["margin"], lo=0.0)
-    sensor = _validate_sensor(d["sensor"], ck, camera=camera, image_size=size, fov_deg=fov)
-    specular = _validate_specular(d["specular"], ck)
-    lamps = _validate_lamps(d["lamps"], ck)
 
     rig = Rig(name=name.strip(), textures=tuple(tex), image_size=size, footprint=footprint,
               distances=distances, camera=camera, fov_deg=fov, elevation_deg=elevation,
               photometric_tilts_deg=photometric, test_tilts_deg=test, reference_tilts_deg=reference,
               spp=spp, sampler=sampler, mesh_oversampling=overs, integrator=integrator,
               max_depth=max_depth, variant=variant, seed=seed, truth_samples=truth,
-              irradiance=irradiance, margin=margin, sensor=sensor, specular=specular, lamps=lamps)
+              irradiance=irradiance, margin=margin)
     # distinct lights must have distinct file names (integer degrees)
     keys: dict[str, float] = {}
     for t, _ in rig.lights():
@@ -548,166 +500,20 @@ def _validate(raw: Mapping[str, Any], sources: Mapping[str, str]) -> Rig:
             raise ck.fail("test_tilts_deg", f"tilts {keys[k]:g} and {t:g} give the same image name {k} "
                                             "(file names use integer degrees)")
         keys[k] = t
-    if lamps is not None:
-        _check_lamps(rig, ck)
-    return rig
-
-
-def _table(v: Any, ck: _Checker, key: str, known: set[str]) -> Mapping[str, Any] | None:
-    """A rig sub-table, or None when absent / false; unknown keys are errors."""
-    if v is None or v is False:
-        return None
-    if not isinstance(v, Mapping):
-        raise ck.fail(key, f"expected a table, got {v!r}")
-    unknown = sorted(set(v) - known)
-    if unknown:
-        raise ck.fail(f"{key}.{unknown[0]}", f"unknown key; valid keys: {', '.join(sorted(known))}")
-    return v
-
-
-def _rgb(ck: _Checker, key: str, v: Any) -> tuple[float, float, float]:
-    if not isinstance(v, (list, tuple)) or len(v) != 3:
-        raise ck.fail(key, f"expected a linear colour [r, g, b], got {v!r}")
-    return tuple(ck.number(f"{key}[{i}]", x, lo=0.0, lo_open=True) for i, x in enumerate(v))  # type: ignore[return-value]
-
-
-def specular_from(table: Mapping[str, Any], ck: _Checker | None = None, key: str = "specular",
-                  base: Mapping[str, Any] | None = None) -> render.Specular:
-    """A :class:`pbrtex.render.Specular` from a ``[specular]`` table over ``base`` (default :data:`SPECULAR_DEFAULTS`).
-
-    Raises
-    ------
-    RigError
-        A bad value (the message names ``key`` and the field).
-    """
-    ck = ck or _Checker({})
-    s = {**(base or SPECULAR_DEFAULTS), **table}
-    model = ck.choice(f"{key}.model", s["model"], render.SPECULAR_MODELS)
-    weight = ck.number(f"{key}.weight", s["weight"], lo=0.0, hi=1.0)
-    rough = ck.number(f"{key}.roughness", s["roughness"], lo=0.0, hi=1.0, lo_open=True)
-    ior = ck.number(f"{key}.ior", s["ior"], lo=1.0, lo_open=True)
-    return render.Specular(model=model, weight=weight, roughness=rough, ior=ior)
-
-
-def _validate_specular(v: Any, ck: _Checker) -> render.Specular | None:
-    t = _table(v, ck, "specular", _SPECULAR_KEYS)
-    return None if t is None else specular_from(t, ck)
-
-
-def _validate_lamps(v: Any, ck: _Checker) -> LampModel | None:
-    t = _table(v, ck, "lamps", _LAMP_KEYS)
-    if t is None:
-        return None
-    kind = ck.choice("lamps.kind", t.get("kind", "directional"), render.LAMP_KINDS)
-    dist = cut = beam = None
-    if kind == "directional":
-        for k in ("distance", "cutoff_deg", "beam_width_deg"):
-            if t.get(k) is not None:
-                raise ck.fail(f"lamps.{k}", f"given for kind 'directional' (set kind = \"point\" or \"spot\")")
-    else:
-        if t.get("distance") is None:
-            raise ck.fail("lamps.distance", f"required for kind {kind!r} (world units from the view centre)")
-        dist = ck.number("lamps.distance", t["distance"], lo=0.0, lo_open=True)
-    if kind == "spot":
-        if t.get("cutoff_deg") is None:
-            raise ck.fail("lamps.cutoff_deg", "required for kind 'spot' (half-angle of the beam)")
-        cut = ck.number("lamps.cutoff_deg", t["cutoff_deg"], lo=0.0, hi=90.0, lo_open=True)
-        beam = ck.number("lamps.beam_width_deg", t.get("beam_width_deg", 0.75 * cut), lo=0.0, hi=cut,
-                         lo_open=True, hi_open=True)
-    elif kind == "point" and (t.get("cutoff_deg") is not None or t.get("beam_width_deg") is not None):
-        raise ck.fail("lamps.cutoff_deg", "given for kind 'point' (set kind = \"spot\")")
-    colour = None if t.get("colour") is None else _rgb(ck, "lamps.colour", t["colour"])
-    cols = t.get("colours", {})
-    if not isinstance(cols, Mapping):
-        raise ck.fail("lamps.colours", f"expected a table tilt_deg -> [r, g, b], got {cols!r}")
-    colours: dict[str, tuple[float, float, float]] = {}
-    for k, c in cols.items():
-        try:
-            tilt = float(k)
-        except ValueError:
-            raise ck.fail(f"lamps.colours.{k}", "key must be a tilt in degrees") from None
-        colours[f"{_wrap_deg(tilt):g}"] = _rgb(ck, f"lamps.colours.{k}", c)
-    flat = t.get("flat_fields", kind != "directional")
-    if not isinstance(flat, bool):
-        raise ck.fail("lamps.flat_fields", f"expected true or false, got {flat!r}")
-    return LampModel(kind=kind, distance=dist, cutoff_deg=cut, beam_width_deg=beam, colour=colour,
-                     colours=colours, flat_fields=flat)
-
-
-def _check_lamps(rig: Rig, ck: _Checker) -> None:
-    """Per-tilt colours name rig tilts; a lamp lies above the surface; a spot covers every view."""
-    lam = rig.lamps
-    assert lam is not None
-    tilts = {f"{t:g}" for t, _ in rig.lights()}
-    for k in lam.colours:
-        if k not in tilts:
-            raise ck.fail(f"lamps.colours.{k}", f"tilt {k} is not a light of the rig (tilts: {', '.join(sorted(tilts, key=float))})")
-    if lam.kind == "directional":
-        return
-    far = rig.labels[-1]
-    vh, vw = rig.view_size(far)
-    corners = np.array([[sx * vw / 2, sy * vh / 2, 0.0] for sx in (-1, 1) for sy in (-1, 1)])
-    for t, _ in rig.lights():
-        pos = lamp_position(rig.light_vector(t), float(lam.distance))
-        if lam.kind == "spot":
-            axis = -pos / np.linalg.norm(pos)
-            d = corners - pos
-            ang = np.degrees(np.arccos(np.clip(d @ axis / np.linalg.norm(d, axis=1), -1, 1))).max()
-            if ang >= float(lam.cutoff_deg):
-                raise ck.fail("lamps.cutoff_deg", f"the spot at tilt {t:g} does not light the whole view at "
-                                                  f"{far} (its corner is {ang:.3g} deg off the axis)")
-
-
-def _validate_sensor(v: Any, ck: _Checker, *, camera: str, image_size: tuple[int, int],
-                     fov_deg: float) -> SensorModel | None:
-    if v is None or v is False:
-        return None
-    if not isinstance(v, Mapping):
-        raise ck.fail("sensor", f"expected a table of sensor settings, got {v!r}")
-    unknown = sorted(set(v) - _SENSOR_KEYS)
-    if unknown:
-        raise ck.fail(f"sensor.{unknown[0]}", f"unknown key; valid keys: {', '.join(sorted(_SENSOR_KEYS))}")
-    s = {**asdict(SensorModel()), **v}
-    exposure = ck.number("sensor.exposure", s["exposure"], lo=0.0, lo_open=True)
-    gain = s["gain"]
-    if gain is not None:
-        gain = ck.number("sensor.gain", gain, lo=0.0, lo_open=True)
-    read_noise = ck.number("sensor.read_noise", s["read_noise"], lo=0.0)
-    bits = s["bits"]
-    if bits is not None:
-        bits = ck.integer("sensor.bits", bits, lo=1)
-        if bits > 32:
-            raise ck.fail("sensor.bits", f"must be <= 32, got {bits}")
-    try:
-        gamma = colourspace.parse_gamma(s["gamma"], "gamma")
-    except ValueError as exc:
-        raise ck.fail("sensor.gamma", str(exc).removeprefix("gamma: ")) from None
-    if not isinstance(s["gamma"], str):
-        gamma = float(s["gamma"])  # a number stays a number (1.0 is recorded as 1.0, not "linear")
-    law = s["vignetting"]
-    if law is False or (isinstance(law, str) and law.strip().lower() == "none"):
-        law = None
-    corner = s["vignetting_corner"]
-    if law is None:
-        if corner is not None:
-            raise ck.fail("sensor.vignetting_corner", "given without sensor.vignetting (set vignetting = "
-                                                      f"{' or '.join(repr(k) for k in sensor_model.VIGNETTING)})")
-    else:
-        law = ck.choice("sensor.vignetting", law, tuple(sensor_model.VIGNETTING))
-        if corner is None:
-            if law != "cos4" or camera != "perspective":
-                raise ck.fail("sensor.vignetting_corner", "required (the relative illumination at the image "
-                                                          "corners, in (0, 1]); only \"cos4\" with the perspective "
-                                                          "camera derives it from fov_deg")
-            corner = sensor_model.cos4_corner(image_size, fov_deg)
+    # the capture effects, in registration order, each checked against the rig without effects
+    on: dict[str, Any] = {}
+    for ename, entry in CAPTURE_EFFECTS.items():
+        if entry.table:
+            v = raw.get(ename)
+            if v is None or v is False:
+                continue
+            settings = entry.validate(ck.table(ename, v, entry.options), rig, ck)
         else:
-            corner = ck.number("sensor.vignetting_corner", corner, lo=0.0, hi=1.0, lo_open=True)
-    g = s["gain_rgb"]
-    if not isinstance(g, (list, tuple)) or len(g) != 3:
-        raise ck.fail("sensor.gain_rgb", f"expected three relative channel sensitivities [r, g, b], got {g!r}")
-    gain_rgb = tuple(ck.number(f"sensor.gain_rgb[{i}]", x, lo=0.0, hi=1.0, lo_open=True) for i, x in enumerate(g))
-    return SensorModel(exposure=exposure, gain=gain, read_noise=read_noise, bits=bits, gamma=gamma,
-                       vignetting=law, vignetting_corner=corner, gain_rgb=gain_rgb)
+            settings = entry.validate(None, rig, ck)
+            if settings is None:
+                continue
+        on[ename] = settings
+    return replace(rig, capture_effects=on)
 
 
 def load_rig(path: str | Path | None = None, overrides: Mapping[str, Any] | None = None) -> Rig:
@@ -720,8 +526,8 @@ def load_rig(path: str | Path | None = None, overrides: Mapping[str, Any] | None
     overrides : mapping, optional
         Field → value applied over the file (e.g. from the command line:
         ``{"textures": "T1,T5", "variant": "scalar_rgb", "seed": 3}``).  Values
-        that are None are ignored.  A ``sensor``, ``specular`` or ``lamps``
-        mapping is merged into the file's table of that name; other values
+        that are None are ignored.  A mapping for a capture effect's table
+        (``sensor``, ``specular``, ``lamps``, ...) is merged into the file's table of that name; other values
         replace the file's.
 
     Returns
@@ -750,7 +556,7 @@ def load_rig(path: str | Path | None = None, overrides: Mapping[str, Any] | None
         if v is None:
             continue
         sources[k] = "overrides"
-        if k in ("sensor", "specular", "lamps") and isinstance(v, Mapping) and isinstance(raw.get(k), Mapping):
+        if k in _effect_tables() and isinstance(v, Mapping) and isinstance(raw.get(k), Mapping):
             raw[k] = {**raw[k], **v}
         else:
             raw[k] = v

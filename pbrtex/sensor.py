@@ -59,6 +59,7 @@ results.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
 import numpy as np
@@ -66,12 +67,62 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import colourspace
 
-__all__ = ["apply", "apply_model", "FIELDS", "VIGNETTING", "vignetting_profile", "vignetting_gain",
+__all__ = ["apply", "apply_model", "SensorModel", "FIELDS", "VIGNETTING", "vignetting_profile", "vignetting_gain",
            "cos4_corner"]
 
 #: Parameters of the model and their defaults (identity).
 FIELDS: dict[str, Any] = {"exposure": 1.0, "gain": None, "read_noise": 0.0, "bits": None, "gamma": 1.0,
                           "vignetting": None, "vignetting_corner": None, "gain_rgb": (1.0, 1.0, 1.0)}
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """The camera sensor of a rig's ``[sensor]`` table (:mod:`pbrtex.plugins.capture_sensor`), as :func:`apply_model` takes it.
+
+    Signal ``s = exposure · radiance`` as a fraction of full scale; shot noise
+    ``Poisson(gain · s)/gain`` (none when ``gain`` is None); Gaussian read
+    noise of ``read_noise`` electrons (full-scale units without ``gain``);
+    clipping to ``[0, 1]``; gamma encoding and quantisation to
+    ``bits`` bits (None = float); decoded back to linear radiance.  Optional
+    vignetting and per-channel raw sensitivities (white-balanced in the camera).
+
+    Attributes
+    ----------
+    exposure : float
+        Radiance → full-scale factor (> 0); radiance 1 = white facet facing the light.
+    gain : float or None
+        Photo-electrons at full scale (> 0).
+    read_noise : float
+        Read-noise standard deviation in electrons (>= 0).
+    bits : int or None
+        Quantisation bits, 1–32, or None for no quantisation.
+    gamma : "linear", "srgb" or float
+        Encoding around the quantisation: linear, the sRGB curve
+        (IEC 61966-2-1), or a power law ``y = s ** (1/g)`` with g > 0.
+    vignetting : "cos4", "radial" or None
+        Lens falloff applied to the signal before the noise
+        (:func:`vignetting_gain`); None: none.
+    vignetting_corner : float or None
+        Relative illumination at the image corners, in (0, 1].  For
+        ``"cos4"`` a rig file may omit it: it is then the natural vignetting
+        of the rig's perspective camera, ``cos⁴`` of the corner ray's angle
+        (:func:`cos4_corner` of ``image_size`` and ``fov_deg``),
+        and the resolved value is what the manifest records.
+    gain_rgb : (float, float, float)
+        Relative raw sensitivities of the R, G, B channels in (0, 1]; the
+        camera white balances them back, so they change the noise per channel,
+        not the mean (module notes).
+    """
+
+    exposure: float = 1.0
+    gain: float | None = None
+    read_noise: float = 0.0
+    bits: int | None = None
+    gamma: str | float = "linear"
+    vignetting: str | None = None
+    vignetting_corner: float | None = None
+    gain_rgb: tuple[float, float, float] = (1.0, 1.0, 1.0)
+
 
 
 def _cos4(rho: NDArray[np.float64], corner: float) -> NDArray[np.float64]:

@@ -211,14 +211,15 @@ def test_cli_render_names_the_effects(fx):
 
 def test_flat_field_carries_the_sensor_vignetting_only():
     from pbrtex import sensor
-    from pbrtex.rig import SensorModel
+    from pbrtex.plugins.capture_sensor import flat_field
+    from pbrtex.sensor import SensorModel
 
     img = np.full((6, 8, 3), 0.5, np.float32)
-    assert RJ.flat_field(img) is not img and np.array_equal(RJ.flat_field(img), img)
+    assert flat_field(img) is not img and np.array_equal(flat_field(img), img)
     noisy = SensorModel(gain=10.0, read_noise=3.0, bits=8)            # noise and quantisation: not applied
-    np.testing.assert_array_equal(RJ.flat_field(img, noisy), img)
+    np.testing.assert_array_equal(flat_field(img, noisy), img)
     vig = SensorModel(vignetting="radial", vignetting_corner=0.8)
-    np.testing.assert_allclose(RJ.flat_field(img, vig), img * sensor.vignetting_gain((6, 8), "radial", 0.8)[..., None],
+    np.testing.assert_allclose(flat_field(img, vig), img * sensor.vignetting_gain((6, 8), "radial", 0.8)[..., None],
                                rtol=1e-6)
 
 
@@ -226,16 +227,17 @@ def test_texture_catalogue_overrides_the_rig_specular(monkeypatch):
     from dataclasses import replace
 
     from pbrtex import textures
+    from pbrtex.plugins.capture_gloss import texture_specular
 
     rig = load_rig(overrides={"specular": {"roughness": 0.2}})
     cat = dict(textures.catalogue())
     cat["T1"] = replace(cat["T1"], specular={"roughness": 0.05, "weight": 0.5})
     cat["T5"] = replace(cat["T5"], specular={"weight": 0.0})
     monkeypatch.setattr(textures, "catalogue", lambda path=None: cat)
-    assert RJ.texture_specular(rig, "T1") == R.Specular(weight=0.5, roughness=0.05)
-    assert RJ.texture_specular(rig, "T5") is None                         # weight 0: a matte texture
-    assert RJ.texture_specular(rig, "T11") == rig.specular
-    assert RJ.texture_specular(load_rig(), "T1") is None                  # no [specular]: no effect
+    assert texture_specular(rig, "T1") == R.Specular(weight=0.5, roughness=0.05)
+    assert texture_specular(rig, "T5") is None                         # weight 0: a matte texture
+    assert texture_specular(rig, "T11") == rig.specular
+    assert texture_specular(load_rig(), "T1") is None                  # no [specular]: no effect
     summary = RJ.effects_summary(rig, ["T1", "T5", "T11"])
     assert summary["specular_by_texture"] == {"T1": {"model": "dichromatic", "weight": 0.5, "roughness": 0.05,
                                                      "ior": 1.5}, "T5": None}

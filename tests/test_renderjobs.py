@@ -421,3 +421,44 @@ def test_cli_scheduler(rig_path, rendered, tmp_path, cluster):
     assert hashes(out) == {k: v for k, v in hashes(rendered).items() if k.startswith("T1/")}
     r = run_cli([rig_path, "--out", tmp_path / "blank", "--scheduler", " "])
     assert r.exit_code == 2 and "--scheduler" in r.output and not (tmp_path / "blank").exists()
+
+
+DOUBLE = '''
+from pbrtex.registry import register_effect
+
+register_effect(name="double_exposure", options={"factor": 2.0},
+                validate=lambda table, rig, ck: ck.number("double_exposure.factor", table.get("factor", 2.0), lo=0.0),
+                describe=lambda f: f"double exposure (x{f:g})",
+                image=lambda img, f, capture: img * f if capture.kind == "image" else img)
+'''
+
+
+def test_cli_plugin_effect_reaches_the_workers_and_the_manifest(rendered, tmp_path, monkeypatch):
+    """``--plugin PATH`` loads an effect before the rig is read; its table is then valid, its image hook
+    runs in the worker processes (the images are exactly twice those of the plain render: the seeds do not
+    depend on the effects, and x2 is exact in float32), and the manifest records the plug-in."""
+    from pbrtex import registry
+
+    monkeypatch.setattr(registry, "_extra", list(registry._extra))
+    plugin = tmp_path / "double_plugin.py"
+    plugin.write_text(DOUBLE)
+    rig_file = tmp_path / "double.toml"
+    rig_file.write_text(TINY + "[double_exposure]\nfactor = 2.0\n")
+    try:
+        r = run_cli([rig_file, "--out", tmp_path / "no"])            # without the plug-in: an unknown table
+        assert r.exit_code == 2 and "double_exposure: unknown table [double_exposure]" in r.output
+        assert "registered: specular" in r.output and "--plugin" in r.output
+        out = tmp_path / "double"
+        r = run_cli([rig_file, "--out", out, "--textures", "T1", "--quiet", "--workers", "2", "--plugin", plugin])
+        assert r.exit_code == 0, r.output
+        assert "capture effects: double exposure (x2)" in r.output and "plug-ins:" in r.output
+        m = io.read_json(out / "manifest.json")
+        assert m["plugins"] == [str(plugin)]
+        assert m["capture_effects"] == [{"name": "double_exposure", "method": "double exposure (x2)"}]
+        assert m["config"]["double_exposure"] == 2.0
+        imgs = [f["path"] for f in m["files"] if f["kind"] == "image"]
+        assert imgs
+        for rel in imgs:
+            np.testing.assert_array_equal(io.read_exr(out / rel), 2 * io.read_exr(rendered / rel))
+    finally:
+        registry.CAPTURE_EFFECTS.unregister("double_exposure")

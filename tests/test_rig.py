@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from pbrtex import rig as rigmod
-from pbrtex.rig import Rig, RigError, SensorModel, load_rig
+from pbrtex.rig import Rig, RigError, load_rig
+from pbrtex.sensor import SensorModel
 
 SCENES = Path(__file__).resolve().parents[1] / "scenes"
 
@@ -50,7 +51,7 @@ def test_both_rig_files_list_every_field():
     """The shipped files document every key explicitly (the effect tables as commented examples)."""
     import tomllib
 
-    fields = set(Rig.__dataclass_fields__) - {"sensor", "specular", "lamps"}
+    fields = set(Rig.__dataclass_fields__) - {"capture_effects"}
     for name in ("default.toml", "thesis.toml", "relief.toml"):
         with open(SCENES / name, "rb") as fh:
             assert set(tomllib.load(fh)) == fields, name
@@ -82,7 +83,7 @@ def test_thesis_camera_is_the_thesis_rig_with_a_camera():
     da, db = a.to_dict(), b.to_dict()
     for d in (da, db):
         d.pop("name")
-        d.pop("sensor")
+        d.pop("sensor", None)
     assert da == db
     s = b.sensor
     assert s.bits == 8 and s.gamma == "srgb" and s.gain and 10_000 <= s.gain <= 20_000
@@ -145,7 +146,7 @@ def test_to_dict_is_json_and_complete():
     assert back["sensor"] == {"exposure": 1.0, "gain": 1000.0, "read_noise": 0.0, "bits": 12, "gamma": "srgb",
                               "vignetting": None, "vignetting_corner": None, "gain_rgb": [1.0, 1.0, 1.0]}
     # the effect tables appear only when set (old render folders keep their fingerprint)
-    assert set(back) == set(Rig.__dataclass_fields__) - {"specular", "lamps"}
+    assert set(back) == set(Rig.__dataclass_fields__) - {"capture_effects"} | {"sensor"}
     # a dict written back (with tuples as lists) validates to the same rig
     d2 = dict(back)
     assert load_rig(overrides=d2) == r
@@ -316,8 +317,10 @@ def test_effect_tables_defaults_merge_and_round_trip(tmp_path):
     table; to_dict of a rig with effects loads back to the same rig."""
     from pbrtex import render as R
 
+    from pbrtex.capture import light_strength
+
     r = load_rig()
-    assert r.specular is None and r.lamps is None and r.light_colour(0.0) is None and not r.flat_fields
+    assert r.specular is None and r.lamps is None and light_strength(r, 0.0) is None and r.capture_effects == {}
     assert r.render_settings() == R.RenderSettings(spp=36, sampler="multijitter", integrator="direct", max_depth=2,
                                                    irradiance=math.pi)
     p = tmp_path / "fx.toml"
@@ -326,9 +329,9 @@ def test_effect_tables_defaults_merge_and_round_trip(tmp_path):
                  '"-90" = [0.9, 1.0, 1.1] }\n')
     r = load_rig(p, {"lamps": {"flat_fields": False}, "specular": {"weight": 0.5}})
     assert r.specular == R.Specular(model="dichromatic", weight=0.5, roughness=0.1, ior=1.5)
-    assert r.lamps.kind == "spot" and r.lamps.beam_width_deg == pytest.approx(22.5) and not r.flat_fields
-    assert r.light_colour(90.0) == (1.2, 1.0, 0.8) and r.light_colour(270.0) == (0.9, 1.0, 1.1)
-    assert r.light_colour(0.0) == (1.1, 1.0, 0.9)
+    assert r.lamps.kind == "spot" and r.lamps.beam_width_deg == pytest.approx(22.5) and not r.lamps.flat_fields
+    assert light_strength(r, 90.0) == (1.2, 1.0, 0.8) and light_strength(r, 270.0) == (0.9, 1.0, 1.1)
+    assert light_strength(r, 0.0) == (1.1, 1.0, 0.9)
     st = r.render_settings()
     assert st.lamp == R.Lamp("spot", 10.0, math.radians(30.0), math.radians(22.5)) and st.specular == r.specular
     back = json.loads(json.dumps(r.to_dict()))
@@ -337,9 +340,9 @@ def test_effect_tables_defaults_merge_and_round_trip(tmp_path):
     eff = r.effects()
     assert eff["finite_lamps"]["cutoff_deg"] == 30.0 and eff["light_colours"]["270"] == [0.9, 1.0, 1.1]
     # a point lamp flat-fields by default; a directional one only when asked
-    assert load_rig(overrides={"lamps": {"kind": "point", "distance": 5.0}}).flat_fields
-    assert not load_rig(overrides={"lamps": {"colour": [1.0, 1.0, 1.0]}}).flat_fields
-    assert load_rig(overrides={"lamps": {"flat_fields": True}}).flat_fields
+    assert load_rig(overrides={"lamps": {"kind": "point", "distance": 5.0}}).lamps.flat_fields
+    assert not load_rig(overrides={"lamps": {"colour": [1.0, 1.0, 1.0]}}).lamps.flat_fields
+    assert load_rig(overrides={"lamps": {"flat_fields": True}}).lamps.flat_fields
 
 
 def test_rig_is_frozen():
@@ -357,3 +360,81 @@ def test_view_offsets_hand_worked():
     assert off[("B", "C")] == (50.0, 50.0)                 # (400 - 300) / 2
     assert [m.split(" ")[0] for m in r.misaligned_views()] == ["A->B"]
     assert load_rig(overrides={"image_size": [96, 96]}).misaligned_views() == []
+
+
+# ------------------------------------------------------------------ capture-effect registry
+PLUGIN = '''
+from dataclasses import dataclass
+
+from pbrtex.registry import register_effect
+
+
+@dataclass(frozen=True)
+class Haze:
+    density: float
+
+
+def validate(table, rig, ck):
+    return Haze(ck.number("haze.density", table.get("density", 0.1), lo=0.0))
+
+
+register_effect(name="haze", options={"density": 0.1}, validate=validate,
+                describe=lambda s: f"haze (density {s.density:g})",
+                summary=lambda s, rig, textures: {"haze": None if s is None else s.density},
+                config=lambda s: {"density": s.density})
+'''
+
+
+@pytest.fixture()
+def haze_plugin(tmp_path, monkeypatch):
+    """A capture effect defined in a plug-in file, loaded as ``--plugin PATH`` loads it (unregistered, and
+    the list of loaded plug-ins restored, after)."""
+    from pbrtex import registry
+
+    monkeypatch.setattr(registry, "_extra", list(registry._extra))
+    path = tmp_path / "haze_plugin.py"
+    path.write_text(PLUGIN)
+    registry.load_plugins([str(path)])
+    yield path
+    registry.CAPTURE_EFFECTS.unregister("haze")
+
+
+def test_unknown_table_names_the_key_and_lists_the_registered_effects(tmp_path):
+    from pbrtex.registry import CAPTURE_EFFECTS
+
+    p = tmp_path / "fog.toml"
+    p.write_text('[fog]\ndensity = 0.2\n')
+    with pytest.raises(RigError) as ei:
+        load_rig(p)
+    msg = str(ei.value)
+    assert msg.startswith(f"{p}: fog: unknown table [fog]") and "--plugin" in msg
+    for name in ("specular", "lamps", "sensor"):
+        assert name in msg and name in CAPTURE_EFFECTS
+    assert "interreflection" not in msg.split("registered:")[1].split(";")[0]   # no table of its own
+
+
+def test_a_plugin_effect_table_validates_records_and_round_trips(haze_plugin):
+    with pytest.raises(RigError, match=r"overrides: haze\.thickness: unknown key; valid keys: density"):
+        load_rig(overrides={"haze": {"thickness": 1.0}})
+    with pytest.raises(RigError, match=r"haze\.density: must be >= 0"):
+        load_rig(overrides={"haze": {"density": -1.0}})
+    r = load_rig(overrides={"haze": {"density": 0.3}})
+    assert r.haze.density == 0.3 and r.effect("haze") == r.haze and load_rig().haze is None
+    assert r.effects()["haze"] == 0.3 and load_rig().effects()["haze"] is None
+    back = json.loads(json.dumps(r.to_dict()))
+    assert back["haze"] == {"density": 0.3} and load_rig(overrides=back) == r
+    # the effect changes nothing it does not declare
+    assert r.render_settings() == load_rig().render_settings()
+
+
+def test_register_effect_rejects_malformed_entries():
+    from pbrtex.registry import RegistryError, register_effect
+
+    with pytest.raises(RegistryError, match="unexpected keyword"):
+        register_effect(name="bad", options={}, validate=lambda t, r, c: t, describe=str, colour=1)
+    with pytest.raises(RegistryError, match="callables"):
+        register_effect(name="bad", options={}, validate=None, describe=str)
+    with pytest.raises(RegistryError, match="options must be a mapping"):
+        register_effect(name="bad", options=["a"], validate=lambda t, r, c: t, describe=str)
+    with pytest.raises(RegistryError, match="already registered"):
+        register_effect(name="sensor", options={}, validate=lambda t, r, c: t, describe=str)

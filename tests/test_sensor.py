@@ -109,7 +109,7 @@ def test_srgb_curve_matches_colour_science():
 
 
 def test_rig_sensor_model_is_accepted():
-    from pbrtex.rig import SensorModel
+    from pbrtex.sensor import SensorModel
 
     m = SensorModel(exposure=1.0, gain=1000.0, read_noise=2.0, bits=12, gamma="srgb")
     a = sensor.apply_model(np.full((8, 8, 3), 0.4), m, rng(3))
