@@ -255,8 +255,18 @@ def test_photometric_stereo_on_render_matches_truth(camera, variant):
     # PS recovers the normal of the footprint-mean normal; the mean gradient differs at 2nd order
     assert np.abs(p - truth["p"])[full].max() < 0.02
     assert np.abs(q - truth["q"])[full].max() < 0.02
+    # |b_c| = (E/pi) rho_c |mean n| (the pixel's mean of unit normals is shorter than 1 where they vary, 1.6 %
+    # at the sharpest pixel of the perspective view): the exact truth's rho_normal is that mean, so for a
+    # fully lit Lambertian pixel b must equal it to the render's Monte Carlo noise
     rho = np.linalg.norm(b, axis=-1) * np.pi / E             # (H, W, 3)
-    np.testing.assert_allclose(rho[full], truth["albedo"][full], rtol=5e-3)
+    want = np.linalg.norm(truth["rho_normal"].astype(np.float64), axis=-1) * np.pi / E
+    # Mitsuba's intersector is not watertight: a camera ray through a mesh edge or vertex can slip through
+    # the surface and lose its sample (seen here: one pixel of the perspective view 1/64 short under every
+    # light, with seed 5 at 64 spp); such a pixel is short by exactly k/spp, every other one matches
+    ratio = (rho / want)[full]                                # (pixels, 3 channels)
+    leak = np.all(np.abs(ratio - (1.0 - 1.0 / scene.spp)) < 5e-3, axis=-1)
+    assert np.all(np.all(np.abs(ratio - 1.0) < 5e-3, axis=-1) | leak) and leak.sum() <= 2
+    assert np.all(want[full] <= truth["albedo"][full] * (1 + 1e-6))   # |mean n| <= 1
 
 
 def test_truth_height_and_gradient_consistent_with_mesh_perspective(variant):
