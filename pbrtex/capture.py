@@ -121,8 +121,8 @@ class ImageCapture:
     cache : dict
         Per job, for an effect's own objects (keyed by its name: e.g. the flat-field scene).
     finish : callable
-        ``finish(radiance, kind) -> radiance``: the ``image`` hooks of every active effect for
-        ``kind`` (``"flat"`` for a flat field), in order.
+        ``finish(radiance, kind) -> radiance``: the ``image`` hooks of every active effect, in order,
+        for ``kind`` (``"flat"`` for a flat field), with this capture's other fields.
     kind : {"image", "flat"}
         What ``image`` hooks are applied to.
     rng : numpy.random.Generator or None

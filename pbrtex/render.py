@@ -364,6 +364,7 @@ def _emitter_dict(light: Sequence[float], settings: RenderSettings, colour: Sequ
     (the spot aimed at the centre).  ``colour`` multiplies the strength per
     channel (None: white).
     """
+    unit_lights(light, "light", tol=None)
     lamp = settings.lamp
     strength = _strength(settings, colour)
     if lamp is None or lamp.kind == "directional":
@@ -1099,6 +1100,7 @@ def load_facet_scene(arrays: FacetMesh, reflectance: ArrayLike, frame: View, set
     """
     import mitsuba as mi
 
+    unit_lights(light, "light", tol=None)
     refl = np.asarray(reflectance, np.float64)
     if refl.ndim != 3 or refl.shape[-1] != 3 or not np.all(np.isfinite(refl)):
         raise ValueError(f"reflectance: expected finite values of shape (N, M, 3), got {refl.shape}")

@@ -32,6 +32,7 @@ crops a larger or smaller part of it.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import math
@@ -388,24 +389,28 @@ class RenderJob:
                                   variant=self.variant)
         cache: dict[str, Any] = {}
 
-        def finish(img: Any, kind: str, rng: np.random.Generator | None = None) -> Any:
-            cap = ImageCapture(ej, 0.0, np.zeros(3), None, 0, scene, img, cache, finish, kind, rng)
-            for entry, st in effects:
-                if entry.image is not None:
-                    img = entry.image(img, st, cap)
-            return img
+        def image_hooks(cap: ImageCapture) -> Callable[..., Any]:
+            """``finish(radiance, kind, rng=None)``: every active effect's ``image`` hook, in order."""
+            def finish(radiance: Any, kind: str, rng: np.random.Generator | None = None) -> Any:
+                c = dataclasses.replace(cap, radiance=radiance, kind=kind, rng=rng)
+                for entry, st in effects:
+                    if entry.image is not None:
+                        radiance = entry.image(radiance, st, c)
+                return radiance
+            return finish
 
         for img in imgs:
             L = rig.light_vector(img.tilt_deg)
             strength = light_strength(rig, img.tilt_deg)
             scene.set_light(L, strength)
             rgb = scene.render(img.seed)
-            cap = ImageCapture(ej, img.tilt_deg, L, strength, img.seed, scene, rgb, cache, finish)
+            cap = ImageCapture(ej, img.tilt_deg, L, strength, img.seed, scene, rgb, cache, lambda r, k: r)
+            cap.finish = image_hooks(cap)
             for (name, rel), seed in zip(img.products, img.product_seeds):
                 entry, st, _ = products[name]
                 cap.product_seed = seed
                 put(rel, entry.render_product(name, st, cap))
-            put(img.relpath, {"RGB": finish(rgb, "image", np.random.default_rng(img.sensor_seed))})
+            put(img.relpath, {"RGB": cap.finish(rgb, "image", np.random.default_rng(img.sensor_seed))})
             res.rendered += 1
             tick(1)
         if truth_rel:
