@@ -125,6 +125,22 @@ def test_tilted_facets_render_lambert_radiance(camera, variant):
         np.testing.assert_allclose(img[:, 9:], np.broadcast_to(lambert(+a, L), (8, 7, 3)), rtol=2e-5)
 
 
+def test_set_light_takes_any_length_and_rejects_zero(variant):
+    """The render normalises a light vector (a light twice as long renders the same bytes) and rejects the
+    zero vector and a light below the horizon (conventions.unit_lights with tol=None)."""
+    view = R.View((4, 8), 0.02, "orthographic", 2.0)
+    scene = R.load_scene(valley(0.3), view, R.RenderSettings(spp=4), margin=0.1, variant=variant)
+    L = light_vector(0.7, ELEV)
+    scene.set_light(L)
+    a = scene.render(seed=2)
+    scene.set_light(2.0 * L)
+    assert np.array_equal(scene.render(seed=2), a)
+    with pytest.raises(ValueError, match="light: light 0 is the zero vector"):
+        scene.set_light([0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="above the horizon"):
+        scene.set_light([0.3, 0.0, -1.0])
+
+
 def test_mitsuba_direction_sign_light_at_tilt0_brightens_facets_facing_plus_x(variant):
     assert np.allclose(mitsuba_direction([0.6, 0, 0.8]), [-0.6, 0, -0.8])
     view = R.View((4, 8), 0.02, "orthographic", 2.0)
@@ -239,15 +255,18 @@ def test_photometric_stereo_on_render_matches_truth(camera, variant):
     # PS recovers the normal of the footprint-mean normal; the mean gradient differs at 2nd order
     assert np.abs(p - truth["p"])[full].max() < 0.02
     assert np.abs(q - truth["q"])[full].max() < 0.02
+    # |b_c| = (E/pi) rho_c |mean n| (the pixel's mean of unit normals is shorter than 1 where they vary, 1.6 %
+    # at the sharpest pixel of the perspective view): the exact truth's rho_normal is that mean, so for a
+    # fully lit Lambertian pixel b must equal it to the render's Monte Carlo noise
     rho = np.linalg.norm(b, axis=-1) * np.pi / E             # (H, W, 3)
-    dev = rho[full] / truth["albedo"][full] - 1.0              # (n, 3)
-    ok = np.abs(dev).max(axis=1) < 5e-3
-    # A camera ray can slip through the crack between two mesh triangles and hit nothing: that
-    # pixel loses one of its 64 samples in every image (relative albedo -1/64 in all channels).
-    # Seen on one pixel of 576 on an AMD EPYC host (Embree's CPU code path), never on others;
-    # allow at most 1 % of the pixels to be off by exactly one lost sample, nothing else.
-    lost = ~ok & (np.abs(dev + 1.0 / 64).max(axis=1) < 5e-3)
-    assert (ok | lost).all() and lost.mean() <= 0.01, dev[~ok]
+    want = np.linalg.norm(truth["rho_normal"].astype(np.float64), axis=-1) * np.pi / E
+    # Mitsuba's intersector is not watertight: a camera ray through a mesh edge or vertex can slip through
+    # the surface and lose its sample (seen here: one pixel of the perspective view 1/64 short under every
+    # light, with seed 5 at 64 spp); such a pixel is short by exactly k/spp, every other one matches
+    ratio = (rho / want)[full]                                # (pixels, 3 channels)
+    leak = np.all(np.abs(ratio - (1.0 - 1.0 / scene.spp)) < 5e-3, axis=-1)
+    assert np.all(np.all(np.abs(ratio - 1.0) < 5e-3, axis=-1) | leak) and leak.sum() <= 2
+    assert np.all(want[full] <= truth["albedo"][full] * (1 + 1e-6))   # |mean n| <= 1
 
 
 def test_truth_height_and_gradient_consistent_with_mesh_perspective(variant):
