@@ -431,27 +431,92 @@ def test_harmonic_fill_stays_within_the_boundary_values():
     assert out[~valid].min() >= x[ring].min() - 1e-12
 
 
-def test_from_cps():
-    rng = np.random.default_rng(2)
+def quadratic_relief(shape, s=S):
+    """A quadratic height field on hand-built pixel centres (x = col·s, y = −row·s), in closed form.
+
+    h = a x² + b xy + c y² + d x + e y.  Its footprint means over the s × s pixel are
+    H̄ = h(xc, yc) + (a + c) s²/12 (a constant, which the integrators' mean-0 convention removes),
+    p̄ = 2a xc + b yc + d, q̄ = b xc + 2c yc + e (linear: the mean is the centre value).  Both
+    Poisson stencils are exact for a quadratic H̄, so the integrated heights must be h up to one
+    constant per connected component.
+    """
+    H, W = shape
+    r, c = np.mgrid[0:H, 0:W].astype(float)
+    x, y = c * s, -r * s
+    a, b, cc, d, e = 3.0, -2.0, 1.5, 0.2, -0.1
+    h = a * x * x + b * x * y + cc * y * y + d * x + e * y
+    return h, 2 * a * x + b * y + d, b * x + 2 * cc * y + e
+
+
+def linear_albedo(shape):
+    """Albedo linear in row and column per channel: every fill is exact for it in holes off the edge."""
+    H, W = shape
+    r, c = np.mgrid[0:H, 0:W].astype(float)
+    return np.stack([0.2 + 0.004 * r + 0.003 * c, 0.3 - 0.002 * r + 0.005 * c, 0.4 + 0.001 * r - 0.004 * c], -1)
+
+
+def cps_like(p, q, albedo, valid):
+    """A CPS-like result: NaN wherever the mask says CPS failed."""
+    return SimpleNamespace(p=np.where(valid, p, np.nan), q=np.where(valid, q, np.nan),
+                           albedo=np.where(valid[..., None], albedo, np.nan), valid=valid)
+
+
+@pytest.mark.parametrize("stencil, fill", [("cubic", "biharmonic"), ("trapezoid", "harmonic")])
+def test_from_cps_returns_the_known_heights_and_albedo(stencil, fill):
+    # oracle: a quadratic height field given by its closed-form footprint-mean gradient and a linear
+    # albedo, with holes by construction: isolated pixels and one 2 × 3 block, all at least 2 pixels
+    # from the image edge and apart from each other, so the valid pixels are one component.  Both
+    # stencils are exact for quadratic H̄ and both fills are exact for linear data in such holes (the
+    # gradient of a quadratic is linear), so every pixel — valid or filled — must get h − mean_valid(h)
+    # and the albedo must be the linear field.
+    shape = (16, 20)
+    h, p, q = quadratic_relief(shape)
+    alb = linear_albedo(shape)
+    valid = np.ones(shape, bool)
+    for r, c in [(3, 4), (3, 14), (12, 9), (11, 16)]:
+        valid[r, c] = False
+    valid[6:8, 7:10] = False
+    rs = surface.from_cps(cps_like(p, q, alb, valid), S, stencil=stencil, fill=fill, rtol=1e-13)
+    expect = h - h[valid].mean()
+    assert np.ptp(expect) > 0.1                          # a real relief (world units; footprint 0.01)
+    np.testing.assert_allclose(rs.height, expect, rtol=0, atol=1e-9 * np.ptp(expect))
+    np.testing.assert_allclose(rs.albedo, alb, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(rs.albedo[valid], alb[valid])   # measured pixels untouched
+    np.testing.assert_array_equal(rs.valid, valid)
+    assert rs.footprint == S and rs.method == "poisson" and rs.shape == shape
+    assert rs.n_components == 1                           # by construction of the holes
+    assert not (rs.height.flags.writeable or rs.albedo.flags.writeable or rs.valid.flags.writeable)
+
+
+def test_from_cps_two_components_keep_their_shape():
+    # an invalid column splits the valid pixels into two components (known by construction): the
+    # data fixes each one's heights up to its own constant, so within each component the heights
+    # must be h plus one constant, whatever the bridging across the column decides
+    shape = (14, 21)
+    h, p, q = quadratic_relief(shape)
+    valid = np.ones(shape, bool)
+    valid[:, 9] = False
+    rs = surface.from_cps(cps_like(p, q, linear_albedo(shape), valid), S, stencil="trapezoid", rtol=1e-13)
+    assert rs.n_components == 2
+    for part in (np.s_[:, :9], np.s_[:, 10:]):
+        d = rs.height[part] - h[part]
+        np.testing.assert_allclose(d, d.mean(), rtol=0, atol=1e-9 * np.ptp(h))
+    assert np.all(np.isfinite(rs.height))
+
+
+def test_from_cps_frankot_chellappa_periodic_sine():
+    # oracle: the closed-form footprint means of a DFT-harmonic sine (sine_relief): FC returns the
+    # footprint-mean height H̄ exactly (test_frankot_chellappa_exact_for_periodic_sine), so from_cps
+    # must too; the albedo is passed through where every pixel is valid
     shape = (16, 20)
     kx, ky = harmonic_k(shape, 2, 1)
-    _, _, p, q = sine_relief(shape, kx, ky)
-    valid = rng.random(shape) > 0.1
-    albedo = np.broadcast_to([0.2, 0.3, 0.4], shape + (3,)) + rng.normal(0, 0.01, shape + (3,))
-    res = SimpleNamespace(p=np.where(valid, p, np.nan), q=np.where(valid, q, np.nan),
-                          albedo=np.where(valid[..., None], albedo, np.nan), valid=valid)
-    rs = surface.from_cps(res, S, method="poisson", stencil="trapezoid", rtol=1e-12)
-    np.testing.assert_array_equal(rs.height, surface.integrate(res.p, res.q, S, valid, stencil="trapezoid",
-                                                               rtol=1e-12))
-    np.testing.assert_array_equal(rs.albedo, surface.fill_albedo(res.albedo, valid))
-    np.testing.assert_array_equal(rs.valid, valid)
-    assert np.all(np.isfinite(rs.height)) and np.all(np.isfinite(rs.albedo))
-    assert rs.footprint == S and rs.method == "poisson" and rs.shape == shape
-    assert rs.n_components == surface.components(valid)[0]
-    assert not (rs.height.flags.writeable or rs.albedo.flags.writeable or rs.valid.flags.writeable)
-    rs = surface.from_cps(res, S, method="frankot_chellappa", fill="harmonic")
-    assert rs.method == "frankot_chellappa"
-    np.testing.assert_array_equal(rs.albedo, surface.fill_albedo(res.albedo, valid, "harmonic"))
+    _, hbar, p, q = sine_relief(shape, kx, ky)
+    valid = np.ones(shape, bool)
+    alb = linear_albedo(shape)
+    rs = surface.from_cps(cps_like(p, q, alb, valid), S, method="frankot_chellappa", fill="harmonic")
+    assert rs.method == "frankot_chellappa" and rs.n_components == 1
+    np.testing.assert_allclose(rs.height, centred(hbar), rtol=0, atol=1e-14)
+    np.testing.assert_array_equal(rs.albedo, alb)
 
 
 # ---------------------------------------------------------------- validation
