@@ -63,7 +63,11 @@ def ggx_radiance(n: np.ndarray, view: np.ndarray, light: np.ndarray, alpha: floa
 # --------------------------------------------------------------------------- no effects
 def test_scene_without_effects_is_the_lambertian_scene_of_before(llvm):
     """The default settings build exactly the scene pbrtex built before the effects (directional emitter of
-    irradiance E, ``diffuse`` BSDF with the raw albedo bitmap, direct integrator): same bytes."""
+    irradiance E travelling along −L, ``diffuse`` BSDF with the raw albedo bitmap, direct integrator): same
+    bytes.  And that scene is the light it means: both facets of the valley (slopes ∓0.3 along x, left
+    and right of the crease at the image centre; no cast shadow at 55° elevation) have the cos law
+    ``ρ E (n·L)/π`` of the light vector L, whose tilt 0.7 rad makes a light from −L, or with its x or y
+    mirrored, give other values (the facets' n·L differ by the sign of L_x)."""
     import mitsuba as mi
 
     tile = valley(0.3)
@@ -81,7 +85,7 @@ def test_scene_without_effects_is_the_lambertian_scene_of_before(llvm):
     p = mi.traverse(mesh)
     p["vertex_positions"], p["faces"], p["vertex_texcoords"] = mi.Float(v.ravel()), mi.UInt32(f.ravel()), mi.Float(uv.ravel())
     p.update()
-    d = mitsuba_d = -L
+    mitsuba_d = -L                        # written out here: Mitsuba's directional emitter travels along −L
     up = [0.0, 0.0, 1.0]
     old = mi.load_dict({
         "type": "scene",
@@ -92,8 +96,11 @@ def test_scene_without_effects_is_the_lambertian_scene_of_before(llvm):
                                                              up=up)},
         "surface": mesh})
     before = R.LoadedScene(old, view, settings, "llvm_ad_rgb")
-    assert d is mitsuba_d
-    np.testing.assert_array_equal(ours.render(seed=5), before.render(seed=5))
+    img = ours.render(seed=5)
+    for cols, p in ((slice(0, 7), -0.3), (slice(9, 16), 0.3)):   # a flat facet under a delta light: every
+        want = np.broadcast_to(lambert(p, L), (8, 7, 3))        # sample is the cos law, to float32 rounding
+        np.testing.assert_allclose(img[:, cols], want, rtol=2e-5)
+    np.testing.assert_array_equal(img, before.render(seed=5))
 
 
 # --------------------------------------------------------------------------- specular
