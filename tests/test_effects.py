@@ -174,10 +174,35 @@ def test_effect_files_resume_to_the_same_bytes(fx, tmp_path_factory, tmp_path):
     assert datasets.load(out).manifest["files"] == datasets.load(fx).manifest["files"]
 
 
-def test_rig_without_effects_writes_what_it_wrote_before(tmp_path):
-    """No products, no new truth maps, no new record keys; settings without specular or lamp."""
-    from pbrtex.truth import describe
+#: Fold rays per pixel of the BASE rig at distance A, by hand: footprint 0.01 and the default mesh
+#: oversampling 2 give 2·2² = 8 mesh triangles per pixel; at least 8 rays each (truth.MIN_RAYS_PER_TRIANGLE)
+#: need 2n² ≥ 64 over the two patterns, n = ⌈√32⌉ = 6 ≥ truth_samples = 2, so 2·6² = 72.
+BASE_FOLD_RAYS = 72
 
+
+def check_plain_truth_method(name: str, text: str) -> None:
+    """The manifest's note on a truth map of the BASE rig (perspective, truth_samples 2), without effects."""
+    import re
+
+    assert not re.search(r"specular|indirect|lamp|inter-reflection|flat field", text), (name, text)
+    if name == "stderr":
+        assert text.startswith("estimated standard error"), text
+        return
+    rays = re.findall(r"(\d+) stratified jittered rays per pixel", text)
+    assert rays == [str(BASE_FOLD_RAYS)], (name, text)             # perspective: fold pixels ray-traced
+    if name in ("gradient", "normal"):
+        assert text.startswith("exact: projected mesh triangles"), text
+    elif name in ("height", "albedo", "rho_normal"):
+        assert text.startswith("clipped: projected mesh triangles"), text
+    else:
+        assert name == "lit", name
+        assert re.findall(r"\((\d+) per pixel width", text) == ["2"], text     # the rig's truth_samples
+
+
+def test_rig_without_effects_writes_what_it_wrote_before(tmp_path):
+    """No products, no new truth maps, no new record keys; settings without specular or lamp.  The truth
+    maps' method notes state what this rig asked for: its perspective camera (the default), truth_samples = 2
+    chords per pixel width for ``lit``, and the fold pixels' rays worked out by hand below."""
     p = tmp_path / "plain.toml"
     p.write_text(BASE.format(name="plain", textures='["T1"]', distances="{ A = 1.0 }"))
     rig = load_rig(p)
@@ -194,8 +219,8 @@ def test_rig_without_effects_writes_what_it_wrote_before(tmp_path):
                  "truth": {"name", "truth_method"} | ({"elevation_deg", "tilt_deg", "light"} if r.get("tilt_deg")
                                                       is not None else set())}[r["kind"]]
         assert set(r) == base | extra, r
-        if r["kind"] == "truth":   # the method as the exact truth describes it, no effect notes
-            assert r["truth_method"] == describe(r["name"], rig.camera, rig.truth_samples, job.fold_rays())
+        if r["kind"] == "truth":
+            check_plain_truth_method(r["name"], r["truth_method"])
     eff = rig.effects()
     assert eff == {"specular": None, "interreflection": None, "finite_lamps": None, "light_colours": None,
                    "flat_fields": False, "sensor": False}
@@ -287,10 +312,22 @@ def test_truth_cps_reports_highlight_and_shadow_detection_on_a_specular_rough_re
     for m in ("highlight_recall", "highlight_recall_named", "highlight_precision", "shadow_recall",
               "shadow_precision"):
         assert 0 <= row[m] <= 1, m
-    # and they are what highlight_detection makes of the CPS codes
+    # and they are the counts of the CPS codes against the truth maps, by the measures' definitions
+    # (code = 10·reason + rejected image; reasons 1–4 reject one image, 2 and 4 name it a highlight)
     r = Context(dataset=ds).cps("T15", "A")
-    hd = highlight_detection(r.code, r.valid, share)
-    assert row["highlight_recall"] == pytest.approx(hd["highlight_recall"])
+    reason, k = r.code // 10, r.code % 10
+    one_image = (reason >= 1) & (reason <= 4)
+    high = share > HIGHLIGHT_SHARE                                       # (K, H, W) highlighted pairs
+    n_pairs = int(high.sum())
+    assert n_pairs > 0
+    named = one_image & np.isin(reason, [2, 4])
+    rejected = np.stack([one_image & (k == i) for i in range(len(share))])
+    unused = rejected | ~r.valid[None]
+    assert row["highlight_recall"] == pytest.approx((unused & high).sum() / n_pairs)
+    assert row["highlight_recall_named"] == pytest.approx((rejected & named[None] & high).sum() / n_pairs)
+    assert named.any()
+    named_hit = sum(bool(high[k[i, j], i, j]) for i, j in zip(*np.nonzero(named)))
+    assert row["highlight_precision"] == pytest.approx(named_hit / named.sum())
 
 
 def test_highlight_detection_hand_worked():
