@@ -3,7 +3,8 @@
 The budget's ``ideal`` row must be what ``pbrtex evaluate`` reports for the same
 rig: the test evaluates the ideal render again in a separate folder and reads
 the numbers from those tables itself.  The thesis row must carry the thesis'
-values as experiments/thesis_report.py states them, and switching the sensor
+published values, written out in this test with the tables they come from (and
+experiments/thesis_report.py's copy of them must agree), and switching the sensor
 noise on must raise the photometric-stereo error (a noisy image cannot be
 predicted better than a noise-free one of the same scene).
 """
@@ -82,18 +83,45 @@ def test_ideal_row_is_what_pbrtex_evaluate_reports(budget, tmp_path):
     assert 0 <= ideal["claims_hold"] <= ideal["claims_total"] and ideal["claims_total"] >= 20
 
 
+#: The thesis' published numbers (X. Lladó's thesis; published constants, not results of this code), by
+#: the budget's column names: Table 6.1 (image error tB vs BB overall and per group — isotropic,
+#: directional, rough — and tB vs imaAB, tB vs surAB, overall means), Table 6.4 (tC vs AC, tC vs BC),
+#: Table 6.7 (classification rates at distance B: best texture, model texture, naive texture, model
+#: illuminant), Table 6.8 (prediction A→B: model texture, naive texture), Table A.1 (mean absolute tilt
+#: error of the isotropic textures, degrees).
+THESIS_PUBLISHED = {
+    "tB_vs_BB": 9.2512, "tB_vs_BB_isotropic": 7.2346, "tB_vs_BB_directional": 6.7650, "tB_vs_BB_rough": 11.9886,
+    "tB_vs_imaAB": 10.1352, "tB_vs_surAB": 10.2526,                                          # Table 6.1
+    "tC_vs_AC": 11.4239, "tC_vs_BC": 13.2937,                                                # Table 6.4
+    "best_texture_B": 100.0, "model_texture_B": 97.04, "naive_texture_B": 87.73, "illuminant_B": 70.15,  # 6.7
+    "model_texture_AB": 89.57, "naive_texture_AB": 34.35,                                    # Table 6.8
+    "tilt_error_isotropic": 5.96,                                                            # Table A.1
+}
+#: Budget columns the thesis does not report (blank in the thesis row).
+NOT_IN_THESIS = ("ps_part", "distance_part", "claims_hold", "claims_total", "render_texture_AB")
+
+
 def test_thesis_row_and_the_sensor_effect(budget):
     out, proc = budget
     frame = pd.read_csv(out / "budget.csv").set_index("configuration")
-    tr = _module("thesis_report")
     thesis = frame.loc["thesis"]
-    assert thesis["tB_vs_BB"] == pytest.approx(tr.THESIS_6_1["tB vs BB"][0])
-    assert thesis["tB_vs_imaAB"] == pytest.approx(tr.THESIS_6_1["tB vs imaAB"][0])
-    assert thesis["tC_vs_BC"] == pytest.approx(tr.THESIS_6_4["tC vs BC"][0])
-    assert thesis["model_texture_AB"] == pytest.approx(tr.THESIS_6_8["model_texture"])
-    assert thesis["illuminant_B"] == pytest.approx(tr.THESIS_6_7["model_illuminant"])
-    assert thesis["tilt_error_isotropic"] == pytest.approx(tr.THESIS_A_1["isotropic"][0])
-    assert math.isnan(thesis["ps_part"])
+    assert set(thesis.index) == set(THESIS_PUBLISHED) | set(NOT_IN_THESIS)
+    for k, v in THESIS_PUBLISHED.items():
+        assert thesis[k] == pytest.approx(v, rel=1e-6), k               # budget.csv keeps 6 significant digits
+    for k in NOT_IN_THESIS:
+        assert math.isnan(thesis[k]), k
+    # thesis_report.py compares with its own copy of the same published tables: it must agree
+    tr = _module("thesis_report")
+    for k, (table, key) in {"tB_vs_BB": ("THESIS_6_1", "tB vs BB"), "tB_vs_imaAB": ("THESIS_6_1", "tB vs imaAB"),
+                            "tB_vs_surAB": ("THESIS_6_1", "tB vs surAB"), "tC_vs_AC": ("THESIS_6_4", "tC vs AC"),
+                            "tC_vs_BC": ("THESIS_6_4", "tC vs BC"),
+                            "tilt_error_isotropic": ("THESIS_A_1", "isotropic")}.items():
+        assert getattr(tr, table)[key][0] == THESIS_PUBLISHED[k], k
+    for k, key in (("model_texture", "model_texture"), ("naive_texture", "naive_texture"),
+                   ("illuminant", "model_illuminant"), ("best_texture", "best_texture")):
+        for table, suffix in (("THESIS_6_7", "_B"), ("THESIS_6_8", "_AB")):
+            if k + suffix in THESIS_PUBLISHED:
+                assert getattr(tr, table)[key] == THESIS_PUBLISHED[k + suffix], (table, key)
     # 8-bit sRGB capture with shot and read noise: the photometric-stereo error can only grow
     assert frame.loc["sensor", "tB_vs_BB"] > frame.loc["ideal", "tB_vs_BB"]
     assert (out / "budget.png").stat().st_size > 10_000
