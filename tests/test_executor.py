@@ -10,8 +10,10 @@ file.
 from __future__ import annotations
 
 import functools
+import multiprocessing as mp
 import os
 import signal
+import time
 from pathlib import Path
 
 import pytest
@@ -46,6 +48,37 @@ def die_once(marker: str, fn, job):
     return fn(job)
 
 
+def block_after_the_failure(folder: str, x: int) -> int:
+    """Job ``x`` of a run whose job 0 fails.  Job 0 leaves ``started-0`` and raises.  Another job that
+    starts before job 0 did is an ordinary job (returns at once: the backend may run jobs in any order);
+    one that starts after leaves ``late-x`` and holds its worker thread until the test writes
+    ``release``, then leaves ``finished-x``.  So once job 0 has failed, at most one late job per
+    worker thread can have started, and no thread is free to start another until the release."""
+    d = Path(folder)
+    if x == 0:
+        (d / "started-0").write_text("")
+        raise ValueError("job 0 is bad")
+    if not (d / "started-0").exists():
+        return x
+    (d / f"late-{x}").write_text("")
+    cap = time.monotonic() + 60.0      # not an assertion: a broken executor must not hang the test
+    while not (d / "release").exists() and time.monotonic() < cap:
+        time.sleep(0.01)
+    (d / f"finished-{x}").write_text("")
+    return x
+
+
+def markers(folder: Path, kind: str) -> set[int]:
+    return {int(p.name.split("-")[1]) for p in folder.glob(f"{kind}-*")}
+
+
+def wait_until(cond, cap: float = 30.0) -> None:
+    """Poll ``cond`` until true or ``cap`` seconds passed (no timing is asserted)."""
+    end = time.monotonic() + cap
+    while not cond() and time.monotonic() < end:
+        time.sleep(0.05)
+
+
 def _die_always(x: int) -> int:
     os.kill(os.getpid(), signal.SIGKILL)
     return x
@@ -66,6 +99,20 @@ def test_map_returns_every_result_with_its_index(make):
 def test_first_failure_is_raised(make):
     with make() as ex, pytest.raises(ValueError, match="job 3 is bad"):
         dict(ex.map(fail_on_three, list(range(6))))
+
+
+def test_local_failure_terminates_the_pool(tmp_path):
+    """Job 0 fails while the 2 workers may hold late jobs (block_after_the_failure): the error reaches
+    the client with the pool's processes gone (killed, not left to finish), so after the release no
+    late job finishes and no queued job starts: at most one late job per worker, none finished."""
+    before = set(mp.active_children())
+    fn = functools.partial(block_after_the_failure, str(tmp_path))
+    with pytest.raises(ValueError, match="job 0 is bad"):
+        dict(LocalExecutor(2).map(fn, list(range(12))))
+    assert [p for p in mp.active_children() if p not in before] == []       # no worker process left
+    (tmp_path / "release").write_text("")
+    assert len(markers(tmp_path, "late")) <= 2, sorted(markers(tmp_path, "late"))
+    assert markers(tmp_path, "finished") == set()
 
 
 def test_local_worker_death_reruns_the_unfinished_jobs(tmp_path):
@@ -167,11 +214,32 @@ def test_dask_job_whose_worker_dies_is_rerun(serial_run, cluster, tmp_path):
     assert _tables(res) == want
 
 
-def test_dask_map_raises_the_job_error_and_cancels(cluster):
+def _queued_on_workers(client) -> int:
+    """Tasks of DaskExecutor.map (keys ``job-…``) that the workers hold but are not running."""
+    def queued(dask_worker):
+        return sum(1 for k, ts in dask_worker.state.tasks.items()
+                   if str(k).startswith("job-") and ts.state in ("waiting", "ready", "constrained", "fetch", "flight"))
+    return sum(client.run(queued).values())
+
+
+def test_dask_map_raises_the_job_error_and_cancels(cluster, tmp_path):
+    """2 single-thread workers, up to 4 jobs in flight.  Job 0 fails while late jobs hold the worker
+    threads (block_after_the_failure): the error cancels the jobs in flight, so once the workers have
+    dropped them and the late jobs are released, no queued job runs: at most one late job per worker
+    thread ever started (without the cancel the queued in-flight jobs would run after the release)."""
     ex = DaskExecutor(client=cluster)
-    with pytest.raises(ValueError, match="job 3 is bad"):
-        dict(ex.map(fail_on_three, list(range(8))))
-    assert dict(ex.map(square, [2, 3])) == {0: 4, 1: 9}
+    assert ex.slots == 2
+    fn = functools.partial(block_after_the_failure, str(tmp_path))
+    with pytest.raises(ValueError, match="job 0 is bad"):
+        dict(ex.map(fn, list(range(12))))
+    wait_until(lambda: _queued_on_workers(cluster) == 0)
+    (tmp_path / "release").write_text("")
+    wait_until(lambda: not any(cluster.processing().values()) and _queued_on_workers(cluster) == 0
+               and markers(tmp_path, "finished") == markers(tmp_path, "late"))
+    late = markers(tmp_path, "late")
+    assert len(late) <= 2, sorted(late)
+    assert markers(tmp_path, "finished") == late                           # released, and done
+    assert dict(ex.map(square, [2, 3])) == {0: 4, 1: 9}                     # still usable afterwards
 
 
 def test_cli_workers_and_scheduler_options(tmp_path, exact_dataset_ab):
