@@ -29,12 +29,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from pbrtex import datasets  # noqa: E402
+from pbrtex.metrics import angular_error  # noqa: E402
 
 
 def angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    a = a / np.linalg.norm(a, axis=-1, keepdims=True)
-    b = b / np.linalg.norm(b, axis=-1, keepdims=True)
-    return np.degrees(np.arccos(np.clip((a * b).sum(-1), -1.0, 1.0)))
+    return np.degrees(angular_error(a, b))
 
 
 def check(ds: datasets.Dataset, texture: str, distance: str) -> dict[str, float]:

@@ -3,9 +3,12 @@
 pbrtex works on linear radiance (docs/DESIGN.md §1); encoded values exist only where a
 camera or a file format has them: the sensor model's quantisation
 (:mod:`pbrtex.sensor`), the grey levels of the co-occurrence features
-(:func:`pbrtex.features.to_levels`) and the integer codes of imported and
-exported images (:mod:`pbrtex.importer`).  They all use :func:`encode`,
-:func:`decode` and the one parser of a gamma setting, :func:`parse_gamma`.
+(:func:`pbrtex.features.to_levels`), the integer codes of imported and
+exported images (:mod:`pbrtex.importer`) and the display images of the
+evaluation's figures (:func:`pbrtex.evaluation.figures.display_image`).  They
+all use :func:`encode`, :func:`decode` and the one parser of a gamma setting,
+:func:`parse_gamma`; no other module evaluates the sRGB curve (tests write it
+out themselves, as an independent oracle).
 
 A gamma setting is
 

@@ -510,19 +510,25 @@ def aasr_difference(p_a: ArrayLike, q_a: ArrayLike, p_b: ArrayLike, q_b: ArrayLi
 
 
 def angular_error(n_a: ArrayLike, n_b: ArrayLike, valid: ArrayLike | None = None) -> NDArray[np.float64]:
-    """Per-pixel angle (radians) between two normal maps.
+    """Per-pixel angle (radians) between two normal maps (or any two sets of 3-vectors).
+
+    The one home of the angle between two vectors in pbrtex: every angle
+    between directions (normals, light or lamp directions, truth estimates)
+    is computed here.
 
     Parameters
     ----------
-    n_a, n_b : array_like, shape ``(H, W, 3)``
+    n_a, n_b : array_like, shape ``(H, W, 3)`` (any ``(..., 3)``, the same for both)
         Normals (need not be unit length: both are normalised).
-    valid : array_like of bool, shape ``(H, W)``, optional
+    valid : array_like of bool, shape ``(H, W)`` (the leading shape), optional
 
     Returns
     -------
-    ndarray, shape ``(H, W)``
+    ndarray, shape ``(H, W)`` (the leading shape)
         Angle in ``[0, π]`` (computed as ``atan2(|a × b|, a · b)``, accurate
-        for small angles); NaN where invalid, non-finite or a normal is zero.
+        for small angles, where ``arccos`` of the dot product loses half the
+        digits: about 1.5e-8 rad at float64); NaN where invalid, non-finite or
+        a vector is zero.
     """
     a = np.asarray(n_a, np.float64)
     b = np.asarray(n_b, np.float64)

@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 from . import colourspace, render
 from . import sensor as sensor_model
 from .conventions import image_key, lamp_position, light_vector
+from .metrics import angular_error
 
 __all__ = [
     "RigError",
@@ -652,7 +653,7 @@ def _check_lamps(rig: Rig, ck: _Checker) -> None:
         if lam.kind == "spot":
             axis = -pos / np.linalg.norm(pos)
             d = corners - pos
-            ang = np.degrees(np.arccos(np.clip(d @ axis / np.linalg.norm(d, axis=1), -1, 1))).max()
+            ang = np.degrees(angular_error(d, np.broadcast_to(axis, d.shape))).max()
             if ang >= float(lam.cutoff_deg):
                 raise ck.fail("lamps.cutoff_deg", f"the spot at tilt {t:g} does not light the whole view at "
                                                   f"{far} (its corner is {ang:.3g} deg off the axis)")

@@ -86,6 +86,8 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from .metrics import angular_error
+
 __all__ = [
     "Mesh",
     "TruthResult",
@@ -1457,7 +1459,7 @@ def _fold_pixels(mesh: Mesh, view: Any, geo: dict[str, Any], n_axis: int, irradi
     unit = [n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-300) for n in normal]
     nsum = normal.sum(axis=0)
     est["normal"] = nsum / np.maximum(np.linalg.norm(nsum, axis=-1, keepdims=True), 1e-300)
-    err["normal"] = 0.5 * np.degrees(np.arccos(np.clip((unit[0] * unit[1]).sum(-1), -1.0, 1.0)))
+    err["normal"] = 0.5 * np.degrees(angular_error(unit[0], unit[1]))
     est["hit"] = hits_n.mean(axis=0) / per
     err["hit"] = 0.5 * np.abs(hits_n[0] - hits_n[1]) / per
     return est, err, hits

@@ -18,6 +18,8 @@ import pandas as pd
 from matplotlib.figure import Figure
 from numpy.typing import ArrayLike, NDArray
 
+from .. import colourspace
+
 __all__ = ["display_image", "pdf_figure", "tilt_figure", "contact_sheet"]
 
 
@@ -37,14 +39,12 @@ def display_image(image: ArrayLike, white_radiance: float = 1.0) -> NDArray[np.f
         ``sRGB_encode(clip(image / white_radiance, 0, 1))``, flagged (non-finite)
         pixels set to 1 (white), as in the thesis' figures.
     """
-    import colour
-
     x = np.asarray(image, np.float64)
     if x.ndim != 3 or x.shape[-1] != 3:
         raise ValueError(f"image: expected shape (H, W, 3), got {x.shape}")
     bad = ~np.isfinite(x).all(-1)
     y = np.clip(np.where(bad[..., None], 0.0, x) / float(white_radiance), 0.0, 1.0)
-    y = np.clip(colour.cctf_encoding(y, function="sRGB"), 0.0, 1.0)
+    y = np.clip(colourspace.encode(y, "srgb"), 0.0, 1.0)
     y[bad] = 1.0
     return y
 
