@@ -24,6 +24,7 @@ import numpy as np
 from pbrtex import render
 from pbrtex.capture import Product
 from pbrtex.conventions import lamp_position
+from pbrtex.metrics import angular_error
 from pbrtex.geometry import LAMP_KINDS, Lamp, RenderSettings, lamp_field
 from pbrtex.registry import register_effect
 from pbrtex.rig import wrap_deg
@@ -121,7 +122,7 @@ def validate(t: Mapping[str, Any], rig: Any, ck: Any) -> LampModel:
             pos = lamp_position(rig.light_vector(tilt), float(dist))
             axis = -pos / np.linalg.norm(pos)
             d = corners - pos
-            ang = np.degrees(np.arccos(np.clip(d @ axis / np.linalg.norm(d, axis=1), -1, 1))).max()
+            ang = np.degrees(angular_error(d, np.broadcast_to(axis, d.shape))).max()
             if ang >= float(cut):
                 raise ck.fail("lamps.cutoff_deg", f"the spot at tilt {tilt:g} does not light the whole view at "
                                                   f"{far} (its corner is {ang:.3g} deg off the axis)")
