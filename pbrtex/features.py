@@ -51,13 +51,15 @@ References
 
 from __future__ import annotations
 
-from typing import Callable
+from functools import lru_cache
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import colourspace
 from .conventions import finite_pixels
+from .registry import FEATURE_FAMILIES, register_features
 
 __all__ = [
     "THESIS_DISTANCES",
@@ -72,7 +74,16 @@ __all__ = [
     "cooccurrence_features",
     "features_from_glcm",
     "directional_contrast",
+    "to_grey",
+    "quantise",
     "to_levels",
+    "DEFAULT_FAMILIES",
+    "FAMILY_SEPARATOR",
+    "glcm_family",
+    "resolve_families",
+    "families_key",
+    "family_features",
+    "family_features_cells",
 ]
 
 #: Thesis GLCM distances d = 1, 4, …, 58 (20 values, step 3; thesis §6.4.1).
@@ -350,7 +361,9 @@ def _sum_sq_counts(codes: NDArray[np.intp], nbins: int) -> float:
     """Σ_c count(c)² over the distinct values of ``codes`` (all in [0, nbins))."""
     if nbins <= _MAX_BINCOUNT_BINS:
         c = np.bincount(codes)
-        return float(np.dot(c, c))
+        # Σ_c n_c² = Σ_x n_{code(x)}: a gather of the n codes beats a dot over all the bins when
+        # there are fewer codes than bins (a small window, 256² bins); exact integers either way.
+        return float(c[codes].sum() if codes.size < c.size else np.dot(c, c))
     s = np.sort(codes)
     edges = np.flatnonzero(np.diff(s)) + 1
     runs = np.diff(np.concatenate([[0], edges, [s.size]]))
@@ -457,6 +470,97 @@ GREY_METHODS: dict[str, Callable[[NDArray[np.float64]], NDArray[np.float64]]] = 
 ENCODINGS: tuple[str, ...] = ("linear", "srgb", "gamma")
 
 
+def to_grey(image: ArrayLike, *, grey: str = "luminance", white: float = 1.0, encoding: str = "linear",
+            gamma: float = 2.2) -> NDArray[np.float64]:
+    """The encoded grey image of a linear radiance image, before quantisation.
+
+    Steps (1)–(3) of :func:`to_levels`: grey value ``g`` = ``GREY_METHODS[grey]`` of the RGB
+    channels (an ``(H, W)`` image is used as it is), ``v = clip(g / white, 0, 1)``, then the
+    encoding.  ``quantise(to_grey(image, ...), levels)`` is ``to_levels(image, levels, ...)[0]``
+    bit for bit, and ``isfinite(to_grey(image, ...))`` its mask (without ``valid``).
+
+    Parameters
+    ----------
+    image : array_like, shape ``(H, W)`` or ``(H, W, 3)``
+        Linear radiance (float), NaN where unknown.
+    grey, white, encoding, gamma
+        As in :func:`to_levels`.
+
+    Returns
+    -------
+    ndarray of float64, shape ``(H, W)``
+        Values in ``[0, 1]``; NaN where any channel is non-finite.
+
+    Raises
+    ------
+    ValueError
+        Bad shape, unknown ``grey`` or ``encoding``, ``white`` or ``gamma`` not > 0.
+    """
+    if grey not in GREY_METHODS:
+        raise ValueError(f"grey: unknown method {grey!r}; choose one of {sorted(GREY_METHODS)}")
+    if encoding not in ENCODINGS:
+        raise ValueError(f"encoding: unknown {encoding!r}; choose one of {ENCODINGS}")
+    if not (np.isfinite(white) and white > 0):
+        raise ValueError(f"white: must be a finite radiance > 0, got {white}")
+    if encoding == "gamma" and not (np.isfinite(gamma) and gamma > 0):
+        raise ValueError(f"gamma: must be > 0, got {gamma}")
+    im = np.asarray(image, dtype=np.float64)
+    if im.ndim == 3 and im.shape[2] == 3:
+        finite = finite_pixels(im)
+        g = GREY_METHODS[grey](np.where(finite[..., None], im, 0.0))
+    elif im.ndim == 2:
+        finite = np.isfinite(im)
+        g = np.where(finite, im, 0.0)
+    else:
+        raise ValueError(f"image: expected shape (H, W) or (H, W, 3), got {im.shape}")
+    v = np.clip(g / white, 0.0, 1.0)
+    if encoding != "linear":
+        v = colourspace.encode(v, "srgb" if encoding == "srgb" else gamma)
+    v = np.array(v, dtype=np.float64, copy=True)
+    v[~finite] = np.nan
+    return v
+
+
+def quantise(grey: ArrayLike, levels: int = 256, valid: ArrayLike | None = None) -> NDArray[np.int64]:
+    """Grey values in ``[0, 1]`` to levels ``min(floor(v · levels), levels − 1)``.
+
+    Parameters
+    ----------
+    grey : array_like of float, shape ``(H, W)``
+        E.g. :func:`to_grey` output; values in ``[0, 1]`` on valid pixels (1 is the top level).
+    levels : int
+        ``2 <= levels <= 65536``.
+    valid : array_like of bool, shape ``(H, W)``, optional
+        Pixels to quantise; default: the finite ones.
+
+    Returns
+    -------
+    ndarray of int64, shape ``(H, W)``
+        Values in ``[0, levels)``; **invalid (and non-finite) pixels are 0**.
+
+    Raises
+    ------
+    ValueError
+        ``levels`` out of range, a valid pixel non-finite or outside ``[0, 1]``, bad mask.
+    """
+    levels = _check_levels(levels)
+    if not 2 <= levels <= 65536:
+        raise ValueError(f"levels: must be in [2, 65536], got {levels}")
+    v = np.asarray(grey, dtype=np.float64)
+    ok = np.isfinite(v)
+    if valid is not None:
+        vm = np.asarray(valid)
+        if vm.dtype != np.bool_ or vm.shape != v.shape:
+            raise ValueError(f"valid: expected a bool array of shape {v.shape}, got {vm.dtype} {vm.shape}")
+        if not np.all(ok[vm]):
+            raise ValueError("grey: a valid pixel is not finite")
+        ok = vm
+    v = np.where(ok, v, 0.0)
+    if v.size and (v.min() < 0.0 or v.max() > 1.0):
+        raise ValueError(f"grey: values span [{v.min():g}, {v.max():g}], outside [0, 1]")
+    return np.minimum(np.floor(v * levels), levels - 1).astype(np.int64)
+
+
 def to_levels(image: ArrayLike, levels: int = 256, *, grey: str = "luminance", white: float = 1.0,
               encoding: str = "linear", gamma: float = 2.2,
               valid: ArrayLike | None = None) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
@@ -466,7 +570,8 @@ def to_levels(image: ArrayLike, levels: int = 256, *, grey: str = "luminance", w
     (an ``(H, W)`` image is used as it is); (2) ``v = clip(g / white, 0, 1)``;
     (3) encoding: ``"linear"`` keeps ``v``, ``"srgb"`` applies the sRGB
     transfer function, ``"gamma"`` gives ``v ** (1/gamma)``; (4) level
-    ``min(floor(v · levels), levels − 1)``.
+    ``min(floor(v · levels), levels − 1)``.  That is :func:`quantise` of
+    :func:`to_grey`.
 
     Parameters
     ----------
@@ -508,24 +613,8 @@ def to_levels(image: ArrayLike, levels: int = 256, *, grey: str = "luminance", w
     levels = _check_levels(levels)
     if not 2 <= levels <= 65536:
         raise ValueError(f"levels: must be in [2, 65536], got {levels}")
-    if grey not in GREY_METHODS:
-        raise ValueError(f"grey: unknown method {grey!r}; choose one of {sorted(GREY_METHODS)}")
-    if encoding not in ENCODINGS:
-        raise ValueError(f"encoding: unknown {encoding!r}; choose one of {ENCODINGS}")
-    if not (np.isfinite(white) and white > 0):
-        raise ValueError(f"white: must be a finite radiance > 0, got {white}")
-    if encoding == "gamma" and not (np.isfinite(gamma) and gamma > 0):
-        raise ValueError(f"gamma: must be > 0, got {gamma}")
-    im = np.asarray(image, dtype=np.float64)
-    if im.ndim == 3 and im.shape[2] == 3:
-        finite = finite_pixels(im)
-        g = GREY_METHODS[grey](np.where(finite[..., None], im, 0.0))
-    elif im.ndim == 2:
-        finite = np.isfinite(im)
-        g = np.where(finite, im, 0.0)
-    else:
-        raise ValueError(f"image: expected shape (H, W) or (H, W, 3), got {im.shape}")
-    ok = finite
+    v = to_grey(image, grey=grey, white=white, encoding=encoding, gamma=gamma)
+    ok = np.isfinite(v)
     if valid is not None:
         vm = np.asarray(valid)
         if vm.dtype != np.bool_ or vm.shape != ok.shape:
@@ -533,9 +622,324 @@ def to_levels(image: ArrayLike, levels: int = 256, *, grey: str = "luminance", w
         ok = ok & vm
     if not ok.any():
         raise ValueError("image: no valid pixel (all masked or non-finite)")
-    v = np.clip(g / white, 0.0, 1.0)
-    if encoding != "linear":
-        v = colourspace.encode(v, "srgb" if encoding == "srgb" else gamma)
-    lev = np.minimum(np.floor(v * levels), levels - 1).astype(np.int64)
-    lev[~ok] = 0
-    return lev, ok
+    return quantise(v, levels, ok), ok
+
+
+# ------------------------------------------------------------ feature families
+
+#: The feature families of the recognition when the config names none (the thesis' GLCM set).
+DEFAULT_FAMILIES: tuple[str, ...] = ("glcm",)
+#: Separates a family's name from its feature's name when several families are chosen.
+FAMILY_SEPARATOR = ":"
+
+
+@lru_cache(maxsize=64)
+def _glcm_names(distances: tuple[int, ...], angles_deg: tuple[float, ...], kinds: tuple[str, ...]) -> tuple[str, ...]:
+    names = feature_names(distances, angles_deg)
+    n = len(names) // len(FEATURE_KINDS)
+    return tuple(x for k in kinds for x in names[FEATURE_KINDS.index(k) * n:(FEATURE_KINDS.index(k) + 1) * n])
+
+
+def _glcm_settings(levels: int, distances: Sequence[int] | None, angles_deg: Sequence[float], kinds: Sequence[str],
+                   shape: tuple[int, int]) -> tuple[tuple[int, ...], tuple[float, ...], tuple[str, ...]]:
+    """Checked ``(distances, angles_deg, kinds)`` of the ``glcm`` family for images of ``shape``."""
+    levels = _check_levels(levels)
+    if not 2 <= levels <= 65536:
+        raise ValueError(f"levels: must be in [2, 65536], got {levels}")
+    if isinstance(kinds, str) or not kinds or any(k not in FEATURE_KINDS for k in kinds) or len(set(kinds)) < len(kinds):
+        raise ValueError(f"kinds: expected distinct names among {FEATURE_KINDS}, got {kinds!r}")
+    angles = tuple(float(a) for a in np.atleast_1d(np.asarray(angles_deg, dtype=np.float64)))
+    _angle_indices(angles)
+    if distances is None:
+        d = tuple(x for x in THESIS_DISTANCES if x < min(shape))
+        if not d:
+            raise ValueError(f"image of {shape[0]}x{shape[1]} px is too small for any GLCM distance (need >= 2 px)")
+    else:
+        d = tuple(int(x) for x in _distances(distances))
+    return d, angles, tuple(kinds)
+
+
+def glcm_family(image: ArrayLike, valid: ArrayLike | None, *, levels: int = 256,
+                distances: Sequence[int] | None = None, angles_deg: Sequence[float] = THESIS_ANGLES_DEG,
+                kinds: Sequence[str] = FEATURE_KINDS) -> dict[str, float]:
+    """The thesis' GLCM features of a grey image: the registered feature family ``glcm``.
+
+    The image is quantised by :func:`quantise` to ``levels`` levels and
+    :func:`cooccurrence_features` computed (``empty="nan"``) for
+    ``offsets(distances, angles_deg)``, so that on ``to_grey`` of an image this is
+    ``cooccurrence_features(to_levels(image, levels, ...))`` bit for bit.
+
+    Parameters
+    ----------
+    image : array_like of float, shape ``(h, w)``
+        Grey values in ``[0, 1]`` on the valid pixels (:func:`to_grey`).
+    valid : array_like of bool, shape ``(h, w)``, or None
+        Pixels taking part (``None``: the finite ones).
+    levels : int
+        Grey levels, ``2 <= levels <= 65536`` (thesis: 256).
+    distances : sequence of int or None
+        Chessboard distances; ``None``: :data:`THESIS_DISTANCES` smaller than ``min(h, w)``.
+    angles_deg : sequence of float
+        World-frame directions, multiples of 45° (thesis: :data:`THESIS_ANGLES_DEG`).
+    kinds : sequence of str
+        Blocks of :data:`FEATURE_KINDS` to return, in this order (default all three).
+
+    Returns
+    -------
+    dict of str to float
+        ``feature_names(distances, angles_deg)`` of the chosen kinds (e.g. ``"contrast_d1_a0"``)
+        → value, in block order; NaN for an offset with no valid pair, all NaN without a valid
+        pixel.
+    """
+    img = np.asarray(image, dtype=np.float64)
+    if img.ndim != 2:
+        raise ValueError(f"image: expected a 2-D (h, w) grey array, got shape {img.shape}")
+    d, a, k = _glcm_settings(levels, distances, angles_deg, kinds, img.shape)
+    names = _glcm_names(d, a, k)
+    ok = np.isfinite(img) if valid is None else np.asarray(valid)
+    lev = quantise(img, levels, ok)
+    if not ok.any():
+        return dict.fromkeys(names, float("nan"))
+    vals = cooccurrence_features(lev, ok, offsets(d, a), levels, empty="nan")
+    if k != FEATURE_KINDS:
+        n = len(vals) // len(FEATURE_KINDS)
+        vals = np.concatenate([vals[FEATURE_KINDS.index(x) * n:(FEATURE_KINDS.index(x) + 1) * n] for x in k])
+    return dict(zip(names, vals.tolist()))
+
+
+def _check_glcm_options(options: Mapping[str, Any]) -> None:
+    d = options["distances"]
+    _glcm_settings(options["levels"], d, options["angles_deg"], options["kinds"],
+                   (1 << 30, 1 << 30) if d is None else (max(_distances(d)) + 1,) * 2)
+
+
+register_features("glcm", glcm_family,
+                  options={"levels": 256, "distances": None, "angles_deg": list(THESIS_ANGLES_DEG),
+                           "kinds": list(FEATURE_KINDS)},
+                  check=_check_glcm_options,
+                  description="thesis GLCM contrast, homogeneity, energy (Haralick et al. 1973; thesis Table 5.1)")
+
+
+def resolve_families(families: Sequence[str | tuple[str, Mapping[str, Any]] | Mapping[str, Mapping[str, Any]]]
+                     | None = None, options: Mapping[str, Mapping[str, Any]] | None = None, *,
+                     where: str = "recognition.features") -> tuple[tuple[str, dict[str, Any]], ...]:
+    """Checked feature families with their full options, as :func:`family_features` takes them.
+
+    Parameters
+    ----------
+    families : sequence or None
+        Items ``name``, ``(name, options)`` or ``{name: options}``, each a registered
+        :data:`pbrtex.registry.FEATURE_FAMILIES` name at most once; ``None``:
+        :data:`DEFAULT_FAMILIES`.
+    options : mapping, optional
+        ``name -> options`` applied before an item's own options.
+    where : str
+        Names the config key in error messages.
+
+    Returns
+    -------
+    tuple of (name, dict)
+        In the given order; each dict the registered defaults updated by the given options.
+
+    Raises
+    ------
+    ValueError
+        An unknown family (listing the registered ones), a family chosen twice, an unknown
+        option (listing the family's options), an option value its family rejects.
+    """
+    items = DEFAULT_FAMILIES if families is None else families
+    if isinstance(items, (str, Mapping)) or not isinstance(items, Sequence):
+        items = [items]
+    pairs: list[tuple[Any, Mapping[str, Any]]] = []
+    for it in items:
+        if isinstance(it, str):
+            pairs.append((it, {}))
+        elif isinstance(it, Mapping) and len(it) == 1:
+            pairs.append(next(iter(it.items())))
+        elif isinstance(it, (tuple, list)) and len(it) == 2 and isinstance(it[1], Mapping):
+            pairs.append((it[0], it[1]))
+        else:
+            raise ValueError(f"{where}: expected a family name, (name, options) or {{name: options}}, got {it!r}")
+    names = FEATURE_FAMILIES.check([p[0] for p in pairs], where)
+    if not names:
+        raise ValueError(f"{where}: no feature family chosen; registered: {', '.join(FEATURE_FAMILIES.names())}")
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ValueError(f"{where}: feature famil{'ies' if len(twice) > 1 else 'y'} {', '.join(map(repr, twice))} "
+                         "chosen more than once")
+    extra = dict(options or {})
+    bad = [n for n in extra if n not in FEATURE_FAMILIES]
+    if bad:
+        FEATURE_FAMILIES.check(bad, f"{where} options")
+    out = []
+    for name, own in pairs:
+        entry = FEATURE_FAMILIES.get(name)
+        opts = dict(entry.options)
+        for src in (extra.get(name, {}), own):
+            if not isinstance(src, Mapping):
+                raise ValueError(f"{where}: options of feature family {name!r} must be a mapping, got {src!r}")
+            unknown = [k for k in src if k not in entry.options]
+            if unknown:
+                raise ValueError(f"{where}: feature family {name!r} has no option{'s' if len(unknown) > 1 else ''} "
+                                 f"{', '.join(map(repr, unknown))}; its options: {', '.join(entry.options) or 'none'}")
+            opts.update(src)
+        if entry.check is not None:
+            try:
+                entry.check(opts)
+            except ValueError as exc:
+                raise ValueError(f"{where}: feature family {name!r}: {exc}") from None
+        out.append((name, opts))
+    return tuple(out)
+
+
+def _freeze(v: Any) -> Any:
+    if isinstance(v, Mapping):
+        return tuple(sorted((str(k), _freeze(x)) for k, x in v.items()))
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return tuple(_freeze(x) for x in v)
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def families_key(families: Sequence[tuple[str, Mapping[str, Any]]]) -> tuple:
+    """A hashable, order-preserving key of resolved families (for caches)."""
+    return tuple((name, _freeze(opts)) for name, opts in families)
+
+
+def _grey_and_mask(grey: ArrayLike, valid: ArrayLike | None) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    g = np.asarray(grey, dtype=np.float64)
+    if g.ndim != 2 or g.size == 0:
+        raise ValueError(f"grey: expected a non-empty 2-D (h, w) array, got shape {g.shape}")
+    ok = np.isfinite(g)
+    if valid is not None:
+        vm = np.asarray(valid)
+        if vm.dtype != np.bool_ or vm.shape != g.shape:
+            raise ValueError(f"valid: expected a bool array of shape {g.shape}, got {vm.dtype} {vm.shape}")
+        ok &= vm
+    if not ok.any():
+        raise ValueError("grey: no valid pixel (all masked or non-finite)")
+    lo, hi = float(g[ok].min()), float(g[ok].max())
+    if lo < 0.0 or hi > 1.0:
+        raise ValueError(f"grey: valid values span [{lo:g}, {hi:g}], outside [0, 1]")
+    return g, ok
+
+
+def _one_window(g: NDArray[np.float64], ok: NDArray[np.bool_], resolved: Sequence[tuple[str, Mapping[str, Any]]],
+                entries: Sequence[Any], prefix: bool) -> tuple[list[str], list[float]]:
+    names: list[str] = []
+    vals: list[float] = []
+    for (name, opts), entry in zip(resolved, entries):
+        try:
+            out = entry.compute(g, ok, **opts)
+        except ValueError as exc:
+            raise ValueError(f"feature family {name!r}: {exc}") from None
+        if not isinstance(out, Mapping):
+            raise ValueError(f"feature family {name!r}: returned {type(out).__name__}, expected a dict of features")
+        names += [f"{name}{FAMILY_SEPARATOR}{k}" for k in out] if prefix else list(out)
+        vals += out.values()
+    return names, vals
+
+
+def family_features(grey: ArrayLike, valid: ArrayLike | None,
+                    families: Sequence[Any] | None = None) -> tuple[list[str], NDArray[np.float64]]:
+    """The union of the chosen feature families of one grey (sub-)image.
+
+    Parameters
+    ----------
+    grey : array_like of float, shape ``(h, w)``
+        Grey values in ``[0, 1]`` on the valid pixels (:func:`to_grey`); non-finite pixels
+        are invalid.
+    valid : array_like of bool, shape ``(h, w)``, or None
+        Further invalid pixels (``None``: every finite pixel is valid).
+    families : sequence, optional
+        ``(name, options)`` pairs or anything :func:`resolve_families` takes (``None``: the
+        default, the thesis' ``glcm``); options not given take the registered defaults.
+
+    Returns
+    -------
+    names : list of str
+        The families' feature names in the given family order.  With one family they are the
+        family's own names (``glcm`` alone: ``"contrast_d1_a0"`` … as
+        :func:`feature_names`); with several, each is prefixed by its family and
+        :data:`FAMILY_SEPARATOR` (``"glcm:contrast_d1_a0"``, ``"lbp:r1_code0"``), so the
+        names stay unique; strip the prefix to recover a family's own name.
+    values : ndarray of float64, shape ``(F,)``
+        NaN where a feature is undefined on this image.
+
+    Raises
+    ------
+    ValueError
+        Bad shapes, no valid pixel, grey values outside ``[0, 1]``, an unknown family or
+        option (listing the registered ones), an error of a family (named).
+    """
+    names, X = family_features_cells(grey, valid, None, 0, families)
+    return names, X[0]
+
+
+def family_features_cells(grey: ArrayLike, valid: ArrayLike | None, cells: Sequence[tuple[int, int]] | None,
+                          size: int, families: Sequence[Any] | None = None, *,
+                          where: str = "image") -> tuple[list[str], NDArray[np.float64]]:
+    """:func:`family_features` of many ``size × size`` sub-images of one grey image.
+
+    The families are resolved once; each window is computed on its own (a family sees only
+    the sub-image and its mask), so this equals :func:`family_features` of each slice.
+
+    Parameters
+    ----------
+    grey, valid, families
+        As in :func:`family_features`, for the whole image ``(H, W)``.
+    cells : sequence of (row, col) or None
+        Top-left corners of the sub-images; ``None``: one window, the whole image.
+    size : int
+        Sub-image side in pixels (ignored when ``cells`` is None).
+    where : str
+        Names the image in error messages.
+
+    Returns
+    -------
+    names : list of str
+    values : ndarray of float64, shape ``(n_cells, F)``
+
+    Raises
+    ------
+    ValueError
+        As :func:`family_features`, naming ``where`` and the cell; a cell outside the image, a
+        cell with no valid pixel, a family whose names differ between windows.
+    """
+    resolved = resolve_families(families)
+    entries = [FEATURE_FAMILIES.get(n) for n, _ in resolved]
+    prefix = len(resolved) > 1
+    try:
+        g, ok = _grey_and_mask(grey, valid)
+    except ValueError as exc:
+        raise ValueError(f"{where}: {exc}") from None
+    if cells is None:
+        try:
+            names, vals = _one_window(g, ok, resolved, entries, prefix)
+        except ValueError as exc:
+            raise ValueError(f"{where} (whole image): {exc}") from None
+        return names, np.asarray(vals, dtype=np.float64)[None]
+    h, w = g.shape
+    names = None
+    rows = []
+    for k, (r, c) in enumerate(cells):
+        tag = f"{where}, sub-image {k} at (row {r}, col {c}) of {size}x{size} px"
+        if size < 1 or r < 0 or c < 0 or r + size > h or c + size > w:
+            raise ValueError(f"{tag}: outside the {h}x{w} image")
+        m = ok[r:r + size, c:c + size]
+        if not m.any():
+            raise ValueError(f"{tag}: no valid pixel")
+        try:
+            nk, vals = _one_window(g[r:r + size, c:c + size], m, resolved, entries, prefix)
+        except ValueError as exc:
+            raise ValueError(f"{tag}: {exc}") from None
+        if names is None:
+            names = nk
+        elif nk != names:
+            raise ValueError(f"{tag}: the features' names differ from those of sub-image 0")
+        rows.append(vals)
+    if names is None:
+        raise ValueError(f"{where}: no sub-image given")
+    return names, np.asarray(rows, dtype=np.float64)
+

@@ -155,14 +155,19 @@ class FeatureFamily:
         that vectors line up); invalid pixels take no part.  A feature undefined on an image
         (no valid pixel pair, say) is NaN.
     options : mapping
-        Default options (each a plain value), overridable by the config.
+        Default options (each a plain value), overridable by the config; the config may give
+        only these (:func:`pbrtex.features.resolve_families` rejects any other, by name).
     description : str
+    check : callable or None
+        Optional ``check(options) -> None``: raises ValueError naming a bad option value, so a
+        config is checked before any work starts (given the full options, defaults filled in).
     """
 
     name: str
     compute: Callable[..., dict[str, float]]
     options: Mapping[str, Any] = field(default_factory=dict)
     description: str = ""
+    check: Callable[[Mapping[str, Any]], None] | None = None
 
 
 @dataclass(frozen=True)
@@ -306,9 +311,12 @@ def register_cps(name: str, fn: Callable[..., Any], *, replace: bool = False, **
 
 
 def register_features(name: str, fn: Callable[..., dict[str, float]], *, options: Mapping[str, Any] | None = None,
-                      description: str = "", replace: bool = False) -> FeatureFamily:
-    """Register a feature family (:class:`FeatureFamily`); returns the entry."""
-    return FEATURE_FAMILIES.register(FeatureFamily(name, fn, dict(options or {}), description), replace=replace)
+                      description: str = "", check: Callable[[Mapping[str, Any]], None] | None = None,
+                      replace: bool = False) -> FeatureFamily:
+    """Register a feature family (:class:`FeatureFamily`); returns the entry.  ``fn(image, valid,
+    **options)`` is called with every option of ``options`` (the defaults updated by the config)."""
+    return FEATURE_FAMILIES.register(FeatureFamily(name, fn, dict(options or {}), description, check),
+                                     replace=replace)
 
 
 def register_effect(entry: CaptureEffect, *, replace: bool = False) -> CaptureEffect:

@@ -320,3 +320,188 @@ def test_empty_offset_nan_option_hand_worked():
     np.testing.assert_allclose(g, [(a - b) ** 2, 1 / (1 + abs(a - b)), 1.0])
     with pytest.raises(ValueError, match="empty"):
         F.cooccurrence_features(img, ok, offs, 4, empty="zero")
+
+
+# ------------------------------------------------- to_grey, quantise (the family path)
+
+from pbrtex import colourspace  # noqa: E402
+from pbrtex.conventions import finite_pixels  # noqa: E402
+
+
+def _to_levels_at_f93120e(image, levels, grey, white, encoding, gamma):
+    """The regression oracle: to_levels' arithmetic as it stood at commit f93120e, before it was
+    split into to_grey and quantise (kept verbatim, validation left out)."""
+    im = np.asarray(image, dtype=np.float64)
+    if im.ndim == 3:
+        finite = finite_pixels(im)
+        g = F.GREY_METHODS[grey](np.where(finite[..., None], im, 0.0))
+    else:
+        finite = np.isfinite(im)
+        g = np.where(finite, im, 0.0)
+    v = np.clip(g / white, 0.0, 1.0)
+    if encoding != "linear":
+        v = colourspace.encode(v, "srgb" if encoding == "srgb" else gamma)
+    lev = np.minimum(np.floor(v * levels), levels - 1).astype(np.int64)
+    lev[~finite] = 0
+    return lev, finite
+
+
+def _boundary_image(rng, shape, levels, white, encoding, gamma):
+    """Random RGB radiance with NaNs, negatives, values above white and grey pixels whose
+    encoded value lands exactly on (or one ulp either side of) a level boundary k / levels."""
+    im = rng.uniform(-0.2, 1.6, shape + (3,)) * white
+    n = shape[0] * shape[1] // 3
+    k = rng.integers(0, levels + 1, n) / levels
+    k = np.concatenate([k, np.nextafter(k[: n // 3], 0), np.nextafter(k[: n // 3], 2)])
+    enc = "srgb" if encoding == "srgb" else gamma
+    lin = k if encoding == "linear" else colourspace.decode(np.clip(k, 0, 1), enc)
+    flat = im.reshape(-1, 3)
+    idx = rng.choice(len(flat), size=len(k), replace=False)
+    flat[idx] = (lin * white)[:, None]
+    flat[rng.choice(len(flat), size=len(flat) // 20, replace=False), rng.integers(0, 3)] = np.nan
+    return im
+
+
+@pytest.mark.parametrize("encoding", ["linear", "srgb", "gamma"])
+@pytest.mark.parametrize("grey", ["luminance", "mean", "green"])
+@pytest.mark.parametrize("levels", [2, 16, 256, 1000])
+def test_quantise_of_to_grey_is_to_levels_bit_for_bit(encoding, grey, levels):
+    rng = np.random.default_rng(levels + len(grey) + len(encoding))
+    for white in (1.0, 0.25, 1 / np.pi):
+        im = _boundary_image(rng, (48, 40), levels, white, encoding, 2.2)
+        expect, ok_expect = _to_levels_at_f93120e(im, levels, grey, white, encoding, 2.2)
+        g = F.to_grey(im, grey=grey, white=white, encoding=encoding, gamma=2.2)
+        assert g.shape == im.shape[:2]
+        np.testing.assert_array_equal(np.isfinite(g), ok_expect)
+        assert np.nanmin(g) >= 0.0 and np.nanmax(g) <= 1.0
+        np.testing.assert_array_equal(F.quantise(g, levels), expect)
+        lev, ok = F.to_levels(im, levels, grey=grey, white=white, encoding=encoding, gamma=2.2)
+        np.testing.assert_array_equal(lev, expect)
+        np.testing.assert_array_equal(ok, ok_expect)
+    # a 2-D radiance image takes the same path
+    im2 = im[..., 1]
+    expect, _ = _to_levels_at_f93120e(im2, levels, grey, 1.0, encoding, 2.2)
+    np.testing.assert_array_equal(F.quantise(F.to_grey(im2, encoding=encoding)), F.to_levels(im2, 256, encoding=encoding)[0])
+    np.testing.assert_array_equal(F.quantise(F.to_grey(im2, encoding=encoding), levels), expect)
+
+
+def test_quantise_hand_values():
+    # 4 levels: [0, 1/4) -> 0, [1/4, 1/2) -> 1, ..., 1 -> 3 (the top level includes white)
+    v = np.array([[0.0, np.nextafter(0.25, 0), 0.25, 0.5, 0.75, np.nextafter(1.0, 0), 1.0]])
+    np.testing.assert_array_equal(F.quantise(v, 4), [[0, 0, 1, 2, 3, 3, 3]])
+    # above white clips to the top level, negatives to 0 (to_grey clips before encoding)
+    g = F.to_grey(np.array([[2.0, -1.0, 0.5]]), white=1.0)
+    np.testing.assert_array_equal(g, [[1.0, 0.0, 0.5]])
+    np.testing.assert_array_equal(F.quantise(g, 256), [[255, 0, 128]])
+    # invalid and non-finite pixels are 0 and are never range-checked
+    np.testing.assert_array_equal(F.quantise(np.array([[np.nan, 0.5, 7.0]]), 2, np.array([[False, True, False]])),
+                                  [[0, 1, 0]])
+    for bad, kw in ((np.array([[1.5]]), {}), (np.array([[-0.1]]), {}), (np.array([[0.5]]), {"levels": 1}),
+                    (np.array([[np.nan]]), {"valid": np.array([[True]])}),
+                    (np.array([[0.5]]), {"valid": np.array([[1]])})):
+        with pytest.raises(ValueError):
+            F.quantise(bad, **kw)
+
+
+# ------------------------------------------------------------ feature families
+
+def _thesis_cells(rng, size=40, n=3):
+    g = rng.random((size * n, size * n))
+    ok = rng.random(g.shape) > 0.05
+    g[~ok & (rng.random(g.shape) < 0.5)] = np.nan  # some invalid pixels NaN, some masked only
+    cells = [(r, c) for r in range(0, size * n, size) for c in range(0, size * n, size)]
+    return g, ok, cells
+
+
+def test_glcm_family_alone_reproduces_today_names_and_values():
+    rng = np.random.default_rng(7)
+    g, ok, cells = _thesis_cells(rng)
+    size = 40
+    dists = tuple(d for d in F.THESIS_DISTANCES if d < size)
+    offs = F.offsets(dists, F.THESIS_ANGLES_DEG)
+    lev = F.quantise(g, 256, ok & np.isfinite(g))
+    valid = ok & np.isfinite(g)
+    today = np.stack([F.cooccurrence_features(lev[r:r + size, c:c + size], valid[r:r + size, c:c + size],
+                                              offs, 256, empty="nan") for r, c in cells])
+    for fam in (None, ["glcm"], [("glcm", {})], [{"glcm": {"distances": list(dists)}}]):
+        names, X = F.family_features_cells(g, ok, cells, size, fam)
+        assert names == F.feature_names(dists, F.THESIS_ANGLES_DEG)
+        assert names[0] == "contrast_d1_a0" and names[-1] == f"energy_d{dists[-1]}_a135" and len(names) == 3 * len(offs)
+        np.testing.assert_array_equal(X, today)
+    names1, x1 = F.family_features(g[40:80, 80:120], ok[40:80, 80:120])
+    assert names1 == names
+    np.testing.assert_array_equal(x1, today[5])
+
+
+def test_glcm_family_options_levels_kinds_and_hand_worked_values():
+    # Haralick's 4x4 image as grey values (level + 0.5) / 4: 0° d=1 pairs give the Fig. 5.7 counts,
+    # contrast = (2·0 + 2·1 + 1·4 + 2·0 + 3·0 + 1·1 + 1·0) / 12 = 7/12
+    g = (HARALICK + 0.5) / 4
+    f = F.glcm_family(g, None, levels=4, distances=[1], angles_deg=[0], kinds=["energy", "contrast"])
+    assert list(f) == ["energy_d1_a0", "contrast_d1_a0"]
+    assert f["contrast_d1_a0"] == pytest.approx(7 / 12)
+    assert f["energy_d1_a0"] == pytest.approx((4 + 4 + 1 + 4 + 9 + 1 + 1) / 144)
+    # no valid pixel: every feature NaN (the family contract), names unchanged
+    nan = F.glcm_family(g, np.zeros((4, 4), bool), levels=4, distances=[1], angles_deg=[0])
+    assert list(nan) == ["contrast_d1_a0", "homogeneity_d1_a0", "energy_d1_a0"] and np.isnan(list(nan.values())).all()
+
+
+def test_family_union_prefixed_in_given_order():
+    from pbrtex import registry
+
+    def mean_grey(image, valid, *, scale=1.0):
+        return {"mean": scale * float(image[valid].mean()), "n": float(valid.sum())}
+
+    registry.register_features("test_mean_grey", mean_grey, options={"scale": 1.0}, replace=True)
+    try:
+        g = (HARALICK + 0.5) / 4
+        ok = np.ones((4, 4), bool)
+        ok[0, 0] = False
+        fams = [("test_mean_grey", {"scale": 2.0}), ("glcm", {"levels": 4, "distances": [1], "angles_deg": [0]})]
+        names, x = F.family_features(g, ok, fams)
+        assert names == ["test_mean_grey:mean", "test_mean_grey:n", "glcm:contrast_d1_a0",
+                         "glcm:homogeneity_d1_a0", "glcm:energy_d1_a0"]
+        assert x[0] == pytest.approx(2 * g[ok].mean()) and x[1] == 15
+        # the prefix strips back to the family's own names and values
+        n_g, x_g = F.family_features(g, ok, fams[1:])
+        assert [n.split(F.FAMILY_SEPARATOR, 1)[1] for n in names[2:]] == n_g
+        np.testing.assert_array_equal(x[2:], x_g)
+        # NaN pixels are invalid like masked ones
+        g2 = g.copy()
+        g2[0, 0] = np.nan
+        np.testing.assert_array_equal(F.family_features(g2, None, fams)[1], x)
+    finally:
+        registry.FEATURE_FAMILIES.unregister("test_mean_grey")
+
+
+def test_family_validation_names_the_culprit():
+    g = np.full((8, 8), 0.5)
+    with pytest.raises(ValueError, match=r"unknown feature family 'nope'; registered: .*glcm"):
+        F.family_features(g, None, ["nope"])
+    with pytest.raises(ValueError, match=r"glcm.*no option 'level'; its options: levels, distances, angles_deg, kinds"):
+        F.family_features(g, None, [("glcm", {"level": 8})])
+    with pytest.raises(ValueError, match="more than once"):
+        F.resolve_families(["glcm", "glcm"])
+    with pytest.raises(ValueError, match="kinds"):
+        F.resolve_families([("glcm", {"kinds": ["contrast", "entropy"]})])
+    with pytest.raises(ValueError, match="multiples of 45"):
+        F.resolve_families([("glcm", {"angles_deg": [30]})])
+    with pytest.raises(ValueError, match=r"options.*unknown feature family 'glcn'"):
+        F.resolve_families(["glcm"], {"glcn": {}})
+    with pytest.raises(ValueError, match=r"outside \[0, 1\]"):
+        F.family_features(np.full((8, 8), 1.5), None)
+    with pytest.raises(ValueError, match="no valid pixel"):
+        F.family_features(g, np.zeros((8, 8), bool))
+    with pytest.raises(ValueError, match=r"sub-image 1 at \(row 4, col 4\).*outside"):
+        F.family_features_cells(g, None, [(0, 0), (4, 4)], 5)
+    ok = np.ones((8, 8), bool)
+    ok[4:, 4:] = False
+    with pytest.raises(ValueError, match=r"sub-image 1 .*no valid pixel"):
+        F.family_features_cells(g, ok, [(0, 0), (4, 4)], 4)
+    with pytest.raises(ValueError, match="too small for any GLCM distance"):
+        F.family_features(np.full((1, 5), 0.5), None)
+    # the resolved form carries every option, and its key is hashable and order-preserving
+    r = F.resolve_families([("glcm", {"levels": 8})])
+    assert r[0][0] == "glcm" and r[0][1]["levels"] == 8 and r[0][1]["distances"] is None
+    assert hash(F.families_key(r)) == hash(F.families_key(F.resolve_families([{"glcm": {"levels": 8}}])))
+    assert F.families_key(r) != F.families_key(F.resolve_families(None))
