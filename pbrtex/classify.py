@@ -6,7 +6,9 @@ Thesis §5.3.2 and §6.4 (docs/DESIGN.md §7):
   texture and reference tilt; each carries a class label and a tilt.
 * **Standardisation** (:class:`Standardiser`) is fitted on the references only
   and then applied to references, training and test vectors alike.
-* **Sequential forward selection** (:func:`sequential_forward_selection`) uses
+* **Sequential forward selection** (:func:`sequential_forward_selection`) selects among
+  the columns it is given — the union of the chosen feature families
+  (:func:`pbrtex.features.family_features`) — and uses
   as criterion the error of the 1-NN classifier when a separate *training*
   set (virtual sub-images) is classified against the references with the
   selected features.
@@ -342,7 +344,9 @@ def recognise(ref_X: ArrayLike, ref_labels: ArrayLike, ref_tilts: ArrayLike | No
     With ``drop_nonfinite=True`` a feature (column) that is NaN or infinite in
     any vector of the three sets — a co-occurrence offset with no valid pixel
     pair in some window, :func:`pbrtex.features.cooccurrence_features` with
-    ``empty="nan"`` — is left out before standardisation, so that every
+    ``empty="nan"``, or any feature-family value undefined on a window
+    (:func:`pbrtex.features.family_features`: a Gabor frequency whose filter
+    does not fit, say) — is left out before standardisation, so that every
     vector is compared on the same features; ``Recognition.dropped`` lists
     those columns, ``selection.selected`` indexes the original columns and
     ``standardiser`` covers the kept columns only.  Without it non-finite

@@ -295,3 +295,39 @@ def test_recognise_drop_nonfinite_leaves_out_columns_nan_anywhere():
     X[:, :] = np.nan
     with pytest.raises(ValueError, match="no feature is finite"):
         C.recognise(R, ref_y, None, T, tr_y, X, drop_nonfinite=True)
+
+
+# ------------------------------------------------- the union of feature families
+
+def test_recognise_on_a_union_of_feature_families_drops_the_undefined_family_columns():
+    """Gratings at 0° and 90° in 32-px windows: the union of glcm and gabor has the Gabor
+    f = 0.05 columns NaN (its 69-px filter does not fit), which drop_nonfinite leaves out; the
+    rest separates the two orientations, so every test window is recognised."""
+    from pbrtex import features as F
+
+    rng = np.random.default_rng(0)
+    fams = [("glcm", {"levels": 16, "distances": [1], "angles_deg": [0, 90]}),
+            ("gabor", {"frequencies": [0.05, 0.2], "angles_deg": [0, 90]})]
+    r, c = np.mgrid[:32, :32].astype(float)
+
+    def window(angle_deg):
+        t = np.radians(angle_deg)
+        g = 0.5 + 0.3 * np.sin(2 * np.pi * 0.2 * (c * np.cos(t) - r * np.sin(t)) + rng.uniform(0, 2 * np.pi))
+        return np.clip(g + rng.normal(0, 0.03, g.shape), 0, 1)
+
+    def sample(n):
+        names, X, y = None, [], []
+        for label, a in ((0, 0.0), (1, 90.0)):
+            for _ in range(n):
+                names, x = F.family_features(window(a), None, fams)
+                X.append(x)
+                y.append(label)
+        return names, np.array(X), np.array(y)
+
+    names, ref_X, ref_y = sample(2)
+    _, train_X, train_y = sample(4)
+    _, test_X, test_y = sample(5)
+    rec = C.recognise(ref_X, ref_y, None, train_X, train_y, test_X, drop_nonfinite=True)
+    assert [names[i] for i in rec.dropped] == ["gabor:f0.05_a0", "gabor:f0.05_a90"]
+    assert rec.selection.selected and not set(rec.selection.selected) & set(rec.dropped)
+    np.testing.assert_array_equal(rec.labels, test_y)
