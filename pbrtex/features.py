@@ -674,7 +674,7 @@ def glcm_family(image: ArrayLike, valid: ArrayLike | None, *, levels: int = 256,
     image : array_like of float, shape ``(h, w)``
         Grey values in ``[0, 1]`` on the valid pixels (:func:`to_grey`).
     valid : array_like of bool, shape ``(h, w)``, or None
-        Pixels taking part (``None``: the finite ones).
+        Pixels taking part (``None``: every one); non-finite pixels never do.
     levels : int
         Grey levels, ``2 <= levels <= 65536`` (thesis: 256).
     distances : sequence of int or None
@@ -696,7 +696,12 @@ def glcm_family(image: ArrayLike, valid: ArrayLike | None, *, levels: int = 256,
         raise ValueError(f"image: expected a 2-D (h, w) grey array, got shape {img.shape}")
     d, a, k = _glcm_settings(levels, distances, angles_deg, kinds, img.shape)
     names = _glcm_names(d, a, k)
-    ok = np.isfinite(img) if valid is None else np.asarray(valid)
+    ok = np.isfinite(img)
+    if valid is not None:
+        vm = np.asarray(valid)
+        if vm.dtype != np.bool_ or vm.shape != img.shape:
+            raise ValueError(f"valid: expected a bool array of shape {img.shape}, got {vm.dtype} {vm.shape}")
+        ok &= vm
     lev = quantise(img, levels, ok)
     if not ok.any():
         return dict.fromkeys(names, float("nan"))

@@ -444,6 +444,13 @@ def test_glcm_family_options_levels_kinds_and_hand_worked_values():
     # no valid pixel: every feature NaN (the family contract), names unchanged
     nan = F.glcm_family(g, np.zeros((4, 4), bool), levels=4, distances=[1], angles_deg=[0])
     assert list(nan) == ["contrast_d1_a0", "homogeneity_d1_a0", "energy_d1_a0"] and np.isnan(list(nan.values())).all()
+    # a NaN pixel takes no part even where the mask says valid
+    g2 = g.copy()
+    g2[1, 1] = np.nan
+    ok = np.ones((4, 4), bool)
+    ok[1, 1] = False
+    kw = dict(levels=4, distances=[1], angles_deg=[0, 90])
+    assert F.glcm_family(g2, np.ones((4, 4), bool), **kw) == F.glcm_family(g, ok, **kw)
 
 
 def test_family_union_prefixed_in_given_order():
