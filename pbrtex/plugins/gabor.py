@@ -44,7 +44,6 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.signal import fftconvolve
 
 from ..registry import register_features
 
@@ -130,6 +129,8 @@ def gabor_features(image: ArrayLike, valid: ArrayLike | None, *,
         ``"f{f:g}_a{θ:g}"`` → mean response magnitude (≥ 0, grey units), frequency-major; NaN
         for a frequency whose window fits around no counted pixel.
     """
+    from scipy.signal import fftconvolve  # here: plug-in discovery imports this module
+
     freqs, angles = _settings(frequencies, angles_deg, bandwidth, n_stds)
     img = np.asarray(image, dtype=np.float64)
     if img.ndim != 2:
