@@ -26,6 +26,12 @@ NaN policy
     excluded and never propagates.  A measure with no usable pixel returns NaN
     (and ``n = 0`` where a count is reported); it does not raise.
 
+Photometric stereo against the truth
+    How well the rejection codes of a CPS result find the truly shadowed pixels
+    (:func:`shadow_detection`, from the true lit fractions) and the truly
+    highlighted pixel-images (:func:`highlight_detection`, from the true
+    specular shares): the ``truth.cps`` rows of the evaluation.
+
 Bad input (arrays of different shapes, wrong channel count, a mask of the
 wrong shape, a non-positive ``white_radiance``) raises :class:`ValueError`
 naming the argument.
@@ -38,9 +44,15 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import cps
 from .conventions import aasr, finite_pixels
 
 __all__ = [
+    "shadow_detection",
+    "SHADOW_DETECTION_MEASURES",
+    "highlight_detection",
+    "HIGHLIGHT_DETECTION_MEASURES",
+    "HIGHLIGHT_SHARE",
     "D65",
     "ImageError",
     "linear_rgb_to_xyz",
@@ -549,3 +561,167 @@ def mean_angular_error(n_a: ArrayLike, n_b: ArrayLike, valid: ArrayLike | None =
 def mean_angular_error_deg(n_a: ArrayLike, n_b: ArrayLike, valid: ArrayLike | None = None) -> float:
     """:func:`mean_angular_error` in degrees, for reports and tables."""
     return float(np.degrees(mean_angular_error(n_a, n_b, valid)))
+
+
+# ------------------------------------------------- photometric stereo against the truth
+
+SHADOW_DETECTION_MEASURES = ("shadowed_fraction", "multi_shadowed_fraction", "rejected_fraction",
+                             "invalid_fraction", "shadow_recall", "shadow_recall_strong",
+                             "shadow_precision", "culprit_accuracy")
+
+
+def shadow_detection(code: np.ndarray, valid: np.ndarray, lit: np.ndarray | None, *,
+                     tol: float = 1e-6, strong: float = 0.5) -> dict[str, float]:
+    """How well the CPS rejection codes find the truly shadowed pixels.
+
+    Parameters
+    ----------
+    code : ndarray of int, shape (H, W)
+        :attr:`pbrtex.cps.CPSResult.code`: 0 = all images used; anything else
+        = an image was rejected (reasons 1–4, rejected image ``code % 10``) or
+        the pixel was flagged un-reconstructable (50, 60, and 80, 90 of the
+        ``robust`` method) or masked (70).
+    valid : ndarray of bool, shape (H, W)
+        :attr:`pbrtex.cps.CPSResult.valid`.
+    lit : ndarray, shape (K, H, W), or None
+        True lit fraction in [0, 1] of each pixel's footprint for each
+        photometric light, in the order of the CPS images (cast and attached
+        shadows: 1 = fully lit).  None: the dataset has no lit maps; the
+        shadow measures are NaN.
+    tol : float
+        A pixel is *shadowed* for light k where ``lit[k] < 1 − tol``.
+    strong : float
+        ``shadow_recall_strong`` counts the pixels whose smallest lit fraction
+        is ``≤ strong`` (at least half of the footprint dark for 0.5).
+
+    Returns
+    -------
+    dict of str -> float
+        ``shadowed_fraction``: pixels shadowed for at least one light;
+        ``multi_shadowed_fraction``: for two or more (not exactly solvable by
+        a 3-light subset); ``rejected_fraction``: ``code != 0``;
+        ``invalid_fraction``: ``~valid``; ``shadow_recall``: of the shadowed
+        pixels, the fraction with ``code != 0``; ``shadow_recall_strong``: the
+        same over the pixels with ``min_k lit ≤ strong``; ``shadow_precision``:
+        of the ``code != 0`` pixels, the fraction truly shadowed;
+        ``culprit_accuracy``: of the shadowed pixels solved without one image
+        (reasons 1–4), the fraction whose rejected image is a least-lit one
+        (``lit[k] ≤ min_j lit[j] + tol``).  A ratio over no pixel is NaN.
+    """
+    code = np.asarray(code)
+    valid = np.asarray(valid, bool)
+    if code.ndim != 2 or valid.shape != code.shape:
+        raise ValueError(f"code, valid: expected two (H, W) arrays of one shape, got {code.shape} and {valid.shape}")
+    rejected = code != 0
+    out = {"rejected_fraction": float(rejected.mean()), "invalid_fraction": float((~valid).mean())}
+    nan = float("nan")
+    if lit is None:
+        return {m: out.get(m, nan) for m in SHADOW_DETECTION_MEASURES}
+    lit = np.asarray(lit, np.float64)
+    if lit.ndim != 3 or lit.shape[1:] != code.shape:
+        raise ValueError(f"lit: expected shape (K, {code.shape[0]}, {code.shape[1]}), got {lit.shape}")
+    dark = lit < 1.0 - tol                      # (K, H, W)
+    n_dark = dark.sum(axis=0)
+    shadowed = n_dark >= 1
+    lmin = lit.min(axis=0)
+    strong_px = lmin <= strong
+
+    def frac(num: np.ndarray, of: np.ndarray) -> float:
+        n = int(of.sum())
+        return float((num & of).sum() / n) if n else nan
+
+    k_rej, _ = cps.decode_code(code.astype(np.int64))
+    single = k_rej >= 0
+    k_safe = np.clip(k_rej, 0, lit.shape[0] - 1).astype(np.intp)
+    lit_rej = np.take_along_axis(lit, k_safe[None], axis=0)[0]
+    culprit = single & (lit_rej <= lmin + tol)
+    out.update(shadowed_fraction=float(shadowed.mean()), multi_shadowed_fraction=float((n_dark >= 2).mean()),
+               shadow_recall=frac(rejected, shadowed), shadow_recall_strong=frac(rejected, strong_px),
+               shadow_precision=frac(shadowed, rejected), culprit_accuracy=frac(culprit, single & shadowed))
+    return {m: out[m] for m in SHADOW_DETECTION_MEASURES}
+
+
+#: Measures of :func:`highlight_detection`, in table order.
+HIGHLIGHT_DETECTION_MEASURES = ("highlighted_fraction", "highlight_recall", "highlight_recall_named",
+                                "highlight_precision", "one_highlight_valid_fraction",
+                                "one_highlight_angular_error_deg")
+
+#: A (pixel, image) pair is *highlighted* where the specular share of its radiance exceeds this: the
+#: highlight moves the image by more than a tenth of its value (for the symmetric rig at 55° an excess of
+#: 10 % in one image moves the 4-light normal by up to about 2 tan 55° · 0.1 / 4 rad ≈ 4°).
+HIGHLIGHT_SHARE = 0.1
+
+
+def highlight_detection(code: np.ndarray, valid: np.ndarray, share: np.ndarray | None, *,
+                        threshold: float = HIGHLIGHT_SHARE, normal: np.ndarray | None = None,
+                        normal_true: np.ndarray | None = None) -> dict[str, float]:
+    """How well the CPS rejection codes find the truly highlighted (pixel, image) pairs.
+
+    Parameters
+    ----------
+    code, valid : ndarray, shape (H, W)
+        :attr:`pbrtex.cps.CPSResult.code` and ``valid``.
+    share : ndarray, shape (K, H, W), or None
+        True specular share of each pixel's radiance in [0, 1] for each
+        photometric light, in the order of the CPS images (0 for a Lambertian
+        render).  None: no specular truth; every measure but none is NaN.
+    threshold : float
+        A pair is *highlighted* where ``share > threshold`` (default
+        :data:`HIGHLIGHT_SHARE`).
+    normal, normal_true : ndarray, shape (H, W, 3), optional
+        CPS and true normals, for ``one_highlight_angular_error_deg`` (NaN
+        without them).
+
+    Returns
+    -------
+    dict of str -> float
+        ``highlighted_fraction``: pixels with at least one highlighted image;
+        ``highlight_recall``: of the highlighted pairs, the fraction whose
+        image is not used (rejected at that pixel for any reason 1–4, or the
+        pixel not reconstructed); ``highlight_recall_named``: the fraction
+        rejected by name as a highlight (saturated or residual-highlight, codes
+        2k and 4k); ``highlight_precision``: of the pixels rejected as a
+        highlight (2k, 4k), the fraction whose rejected image is highlighted;
+        ``one_highlight_valid_fraction``: of the pixels with exactly one
+        highlighted image, the fraction reconstructed;
+        ``one_highlight_angular_error_deg``: their mean angle between CPS and
+        true normal (valid ones).  A ratio over no pixel is NaN.
+    """
+    code = np.asarray(code)
+    valid = np.asarray(valid, bool)
+    if code.ndim != 2 or valid.shape != code.shape:
+        raise ValueError(f"code, valid: expected two (H, W) arrays of one shape, got {code.shape} and {valid.shape}")
+    if not (np.isfinite(threshold) and 0 <= threshold < 1):
+        raise ValueError(f"threshold: expected a specular share in [0, 1), got {threshold}")
+    nan = float("nan")
+    if share is None:
+        return {m: nan for m in HIGHLIGHT_DETECTION_MEASURES}
+    share = np.asarray(share, np.float64)
+    if share.ndim != 3 or share.shape[1:] != code.shape:
+        raise ValueError(f"share: expected shape (K, {code.shape[0]}, {code.shape[1]}), got {share.shape}")
+    K = share.shape[0]
+    high = share > threshold                         # (K, H, W)
+    n_high = high.sum(axis=0)
+    k_rej, reason = cps.decode_code(code.astype(np.int64))
+    images = np.arange(K)[:, None, None]
+    rejected_k = k_rej[None] == images               # (K, H, W): image k rejected by name
+    not_used = rejected_k | ~valid[None]
+    as_high = np.isin(reason, [cps.Reason.SATURATED, cps.Reason.RESIDUAL_HIGHLIGHT])
+
+    def ratio(num: int, den: int) -> float:
+        return float(num / den) if den else nan
+
+    n_pairs = int(high.sum())
+    hit = np.take_along_axis(high, np.clip(k_rej, 0, K - 1)[None].astype(np.intp), axis=0)[0] & (k_rej >= 0)
+    one = n_high == 1
+    ang = nan
+    if normal is not None and normal_true is not None:
+        use = one & valid
+        ang = mean_angular_error_deg(normal, normal_true, use) if use.any() else nan
+    out = {"highlighted_fraction": float((n_high >= 1).mean()),
+           "highlight_recall": ratio(int((not_used & high).sum()), n_pairs),
+           "highlight_recall_named": ratio(int((rejected_k & as_high[None] & high).sum()), n_pairs),
+           "highlight_precision": ratio(int((as_high & hit).sum()), int(as_high.sum())),
+           "one_highlight_valid_fraction": ratio(int((one & valid).sum()), int(one.sum())),
+           "one_highlight_angular_error_deg": ang}
+    return {m: out[m] for m in HIGHLIGHT_DETECTION_MEASURES}

@@ -555,7 +555,7 @@ def test_cached_via_surface_equals_predict(exact_dataset):
     ctx = ev.Context(dataset=datasets.load(exact_dataset), config=ev.make_config({"predict": {"psf": 0.7}}))
     L = ctx.light("T3", "B", 55.0, 60.0)
     want = predict.via_surface(ctx.cps("T3", "A"), L, 1.5, psf=0.7)
-    got = pr._via_surface(pr.surface_prediction(ctx, "T3", "A", "B"), L, ctx.config["predict"])
+    got = pr.surface_image(pr.surface_prediction(ctx, "T3", "A", "B"), L, ctx.config["predict"])
     np.testing.assert_array_equal(got, want)
 
 

@@ -22,6 +22,7 @@ from typing import Any, Callable, Iterable, Mapping
 import numpy as np
 
 from ..conventions import tilt_key_deg
+from .experiments import EvaluationError
 
 __all__ = [
     "Option",
@@ -45,8 +46,6 @@ Check = Callable[[Any, str], Any]
 
 
 def _error(where: str, msg: str) -> Exception:
-    from . import EvaluationError  # the package imports this module: import late
-
     return EvaluationError(f"{where}: {msg}")
 
 

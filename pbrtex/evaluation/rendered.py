@@ -10,7 +10,8 @@ photometric lights); the recognition experiments add the case ``render``
 ``render_illuminant``); appendix A adds tables with a rendered model.
 
 Options (``config["render_prediction"]``; ``true`` / ``false`` stand for
-``{"enabled": ...}``): :data:`RENDER_OPTIONS`.  ``config["predict"]``'s
+``{"enabled": ...}``): :data:`RENDER_OPTIONS` (declared with the other config keys in
+:mod:`pbrtex.evaluation.config`, re-exported here).  ``config["predict"]``'s
 ``min_coverage`` and ``psf`` apply as for the direct prediction.
 
 Availability.  The rows need Mitsuba (a usable variant,
@@ -39,7 +40,6 @@ pairs of one far distance are computed in lockstep).
 from __future__ import annotations
 
 from collections import OrderedDict
-from typing import Any
 
 import numpy as np
 
@@ -47,46 +47,11 @@ from .. import cps as _cps
 from .. import predict, render
 from ..conventions import finite_pixels
 from ..renderjobs import stable_seed
-from . import Context
-from . import options as op
-from .options import Option
+from .config import RENDER_DEFAULTS, RENDER_OPTIONS, render_options
+from .context import Context
 
 __all__ = ["RENDER_OPTIONS", "RENDER_DEFAULTS", "render_options", "unavailable", "log_unavailable", "decide",
            "near_view", "predictor", "seed", "rendered_image", "reference_image", "rendered_cps", "describe"]
-
-#: Options of ``config["render_prediction"]``: default, check, meaning.
-RENDER_OPTIONS: dict[str, Option] = {
-    "enabled": Option(True, op.boolean, "add the rendered predictions (skipped with a message without Mitsuba)"),
-    "spp": Option(16, op.integer(1), "samples per pixel (multijitter rounds to a grid)"),
-    "sampler": Option("multijitter", op.choice(("multijitter", "stratified", "independent")), "Mitsuba sampler"),
-    "integrator": Option("direct", op.choice(("direct", "path")), "direct light + cast shadows, or path"),
-    "max_depth": Option(2, op.integer(-1), "path length of the path integrator"),
-    "mesh": Option("continuous", op.choice(render.FACET_MESHES), "pbrtex.render.facet_mesh_arrays mesh"),
-    "subdivision": Option(2, op.integer(1, 8), "sub-facets per pixel and axis (pbrtex.predict.subfacet_shading)"),
-    "height_method": Option("poisson", op.choice(("poisson", "frankot_chellappa")),
-                            "pbrtex.surface.integrate method"),
-    "detrend": Option("quadratic", op.choice(tuple(predict.DETRENDS)),
-                      "polynomial trend removed from the heights (integration drift)"),
-    "border": Option("shadow", op.choice(predict.BORDERS),
-                     "shadow: also NaN where a shadow from outside the near view could fall"),
-    "seed": Option(0, op.integer(0), "master seed of the renders (stable_seed with texture, distances, light)"),
-    "variant": Option("auto", op.choice(("auto",) + render.VARIANTS), "Mitsuba variant"),
-    "cache": Option(1, op.integer(1, 16), "scenes kept loaded at once (each holds the mesh of one view)"),
-    "reference_fill": Option("direct", op.choice(("direct", "none")),
-                             "recognition references: far pixels the render does not support taken from the direct "
-                             "prediction (direct) or left NaN (none)"),
-}
-
-#: Defaults of ``config["render_prediction"]``.
-RENDER_DEFAULTS: dict[str, Any] = op.defaults(RENDER_OPTIONS)
-
-
-def render_options(config: dict[str, Any]) -> dict[str, Any]:
-    """Validated ``config["render_prediction"]`` (a bool stands for ``{"enabled": bool}``)."""
-    raw = config.get("render_prediction")
-    if isinstance(raw, (bool, np.bool_)):
-        raw = {"enabled": bool(raw)}
-    return op.validate({"render_prediction": raw}, "render_prediction", RENDER_OPTIONS)
 
 
 def _camera(ctx: Context, texture: str, d: str) -> str:
@@ -128,7 +93,7 @@ def unavailable(ctx: Context, textures: list[str] | None = None) -> str | None:
 
 def log_unavailable(ctx: Context, textures: list[str] | None = None) -> bool:
     """True if the rendered predictions run; else logs why (once per run and reason,
-    :meth:`~pbrtex.evaluation.Context.note_once`) and returns False."""
+    :meth:`~pbrtex.evaluation.context.Context.note_once`) and returns False."""
     why = unavailable(ctx, textures)
     if why is None:
         return True

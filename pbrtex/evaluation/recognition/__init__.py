@@ -2,26 +2,48 @@
 
 Registered as ``6.4.1`` … ``6.4.4`` (:mod:`~pbrtex.evaluation.recognition.protocol`:
 the protocol, its sets and cases) and ``A.4.1``, ``A.4.2``
-(:mod:`~pbrtex.evaluation.recognition.appendix`).  Their options are declared
-once in :mod:`~pbrtex.evaluation.recognition.config`; image sources, sub-image
-grids and features shared by both are in
-:mod:`~pbrtex.evaluation.recognition.images`; tables and figures in
-:mod:`~pbrtex.evaluation.recognition.tables` and
-:mod:`~pbrtex.evaluation.recognition.figures`.  Every public name is
-importable from ``pbrtex.evaluation.recognition`` itself.
+(:mod:`~pbrtex.evaluation.recognition.appendix`); :mod:`pbrtex.evaluation` imports both.
+Their options are declared once in :mod:`~pbrtex.evaluation.recognition.config`; image
+sources, sub-image grids and features shared by both are in
+:mod:`~pbrtex.evaluation.recognition.images`; the results are the dataclasses of
+:mod:`~pbrtex.evaluation.recognition.runs`, which the tables and figures
+(:mod:`~pbrtex.evaluation.recognition.tables`, :mod:`~pbrtex.evaluation.recognition.figures`)
+read.  Every public name is importable from ``pbrtex.evaluation.recognition`` itself.
+
+This module imports only the options eagerly (:mod:`pbrtex.evaluation.config` needs them, and
+importing a submodule runs this module first); the other names are looked up in their modules
+on first use (PEP 562), so that no module of the evaluation is imported before the config.
 """
 
 from __future__ import annotations
 
-from ... import features  # noqa: F401 (the GLCM module the protocol uses, for callers)
-from .appendix import AppendixRun, appendix_run
+import importlib
+from typing import Any
+
 from .config import (APPENDIX_DEFAULTS, APPENDIX_OPTIONS, RECOGNITION_DEFAULTS, RECOGNITION_OPTIONS,
                      THESIS_REFERENCE_TILTS_DEG, THESIS_TRAINING_TILTS_DEG, RecognitionConfig, recognition_config)
-from .figures import confusion_figure
-from .images import cell_features, default_subimage_size, glcm_distances, subimage_grid
-from .protocol import CaseResult, ClassificationRun, classification_run
-from .tables import (CASES, TABLE_COLUMNS, appendix_classification_table, classification_table, confusion,
-                     tilt_error_table)
+
+#: Public name -> the submodule that defines it.
+_WHERE = {
+    "AppendixRun": "runs", "CaseResult": "runs", "ClassificationRun": "runs", "Setup": "runs",
+    "appendix_run": "appendix",
+    "confusion_figure": "figures",
+    "cell_features": "images", "default_subimage_size": "images", "glcm_distances": "images",
+    "subimage_grid": "images",
+    "classification_run": "protocol",
+    "CASES": "tables", "TABLE_COLUMNS": "tables", "appendix_classification_table": "tables",
+    "classification_table": "tables", "confusion": "tables", "tilt_error_table": "tables",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name == "features":  # the GLCM module the protocol uses, for callers
+        return importlib.import_module("pbrtex.features")
+    where = _WHERE.get(name)
+    if where is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(importlib.import_module(f"{__name__}.{where}"), name)
+
 
 __all__ = [
     "TABLE_COLUMNS",
@@ -38,6 +60,7 @@ __all__ = [
     "glcm_distances",
     "subimage_grid",
     "cell_features",
+    "Setup",
     "CaseResult",
     "ClassificationRun",
     "classification_run",
@@ -49,4 +72,3 @@ __all__ = [
     "tilt_error_table",
     "appendix_classification_table",
 ]
-

@@ -56,34 +56,18 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from ... import classify, features
-from ...conventions import tilt_difference, tilt_key_deg
-from .. import Context, Experiment, Figure, Result, register
+from ...conventions import elevation_key_deg, tilt_difference, tilt_key_deg
+from .. import rendered as _ren
+from ..context import Context
+from ..experiments import Experiment, Figure, Result, register
 from ..tables import Table
 from .config import RecognitionConfig, recognition_config
-from .figures import _behaviour_figure, _error_figure, confusion_figure
-from .images import _available_tilts, _elevation, _levels, _load, _shape, subimage_grid
+from .figures import behaviour_figure, confusion_figure, error_figure
+from .images import available_tilts, grey_levels, image_shape, load_image, subimage_grid, test_elevation
+from .runs import AppendixRun
 from .tables import appendix_classification_table, confusion, tilt_error_table
 
 __all__ = ["AppendixRun", "appendix_run"]
-
-
-@dataclass
-class AppendixRun:
-    """Appendix A features.
-
-    ``models[t]``: (tilts_deg ``(M,)``, features ``(M, 8)``) of the model
-    patch; ``tests``: one row per test patch image (``texture, group,
-    appendix_group, tilt_deg, patch``) with ``features`` ``(n, 8)`` in the
-    same order.
-    """
-
-    models: dict[str, tuple[NDArray[np.float64], NDArray[np.float64]]]
-    tests: pd.DataFrame
-    test_features: NDArray[np.float64]
-    mode: str
-    distance: str
-    patch_size: int
-    notes: list[str]
 
 
 def _anisotropic(ctx: Context, cfg: RecognitionConfig, textures: Sequence[str]) -> set[str]:
@@ -110,13 +94,13 @@ def _plan(ctx: Context, cfg: RecognitionConfig, textures: Sequence[str]) -> _Pla
     """Distance, elevation, white, model mode and tilts for ``textures`` (see the module doc)."""
     app = cfg.appendix
     d = str(app["distance"])
-    e = _elevation(ctx, textures, d)
+    e = test_elevation(ctx, textures, d)
     white = cfg.white if cfg.white is not None else ctx.white_radiance
     aniso = _anisotropic(ctx, cfg, textures)
     model_tilts = app["model_tilts_deg"]
     mk = {tilt_key_deg(x) for x in model_tilts}
     test_avail = {t: _test_tilts(ctx, t, d, e) for t in textures}
-    have = {t: _available_tilts(ctx, t, d, e) for t in textures}
+    have = {t: available_tilts(ctx, t, d, e) for t in textures}
     captured_ok = all(mk <= have[t] and any(tilt_key_deg(x) not in mk for x in test_avail[t]) for t in textures)
     mode = app["model"]
     notes = []
@@ -142,14 +126,14 @@ def _plan(ctx: Context, cfg: RecognitionConfig, textures: Sequence[str]) -> _Pla
 
 
 def _test_tilts(ctx: Context, t: str, d: str, e: float) -> list[float]:
-    return [x for el, x in ctx.images(t, d, "test") if round(el, 6) == round(e, 6)]
+    return [x for el, x in ctx.images(t, d, "test") if elevation_key_deg(el) == elevation_key_deg(e)]
 
 
 def _patches(ctx: Context, cfg: RecognitionConfig, t: str, d: str) -> tuple[int, list[tuple[int, int]]]:
     """Patch size and the patches' top-left corners ``(row, col)``, row-major, of ``t`` at ``d``."""
     app = cfg.appendix
     pr, pc = app["patches"]
-    shape = _shape(ctx, t, d)
+    shape = image_shape(ctx, t, d)
     size_p = min(shape[0] // pr, shape[1] // pc)
     if size_p <= int(app["d"]):
         raise ValueError(f"appendix A: images of {t}/{d} ({shape[0]}x{shape[1]} px) give "
@@ -161,7 +145,7 @@ def _patch_features(cfg: RecognitionConfig, white: float, size_p: int, image: An
                     cells: Sequence[tuple[int, int]], where: str) -> list[NDArray[np.float64]]:
     """The 8 directional contrasts of each patch of ``cells`` in an image."""
     app = cfg.appendix
-    lev, ok = _levels(image, cfg, white, valid, where)
+    lev, ok = grey_levels(image, cfg, white, valid, where)
     out = []
     for r, c in cells:
         try:
@@ -186,7 +170,7 @@ def _model_features(ctx: Context, cfg: RecognitionConfig, plan: _Plan, t: str, r
         src = _model_source(plan, t, rendered)
         mt, mf = [], []
         for tilt in plan.model_tilts_deg:
-            img, valid, where = _load(ctx, src, plan.elevation_deg, tilt)
+            img, valid, where = load_image(ctx, src, plan.elevation_deg, tilt)
             mt.append(float(tilt))
             mf += _patch_features(cfg, plan.white, size_p, img, valid, [cells[int(cfg.appendix["model_patch"])]],
                                   where)
@@ -209,7 +193,7 @@ def _test_features(ctx: Context, cfg: RecognitionConfig, plan: _Plan, t: str
         others = [k for k in range(len(cells)) if k != int(cfg.appendix["model_patch"])]
         rows, F = [], []
         for tilt in tests:
-            img, valid, where = _load(ctx, ("captured", t, d), e, tilt)
+            img, valid, where = load_image(ctx, ("captured", t, d), e, tilt)
             F += _patch_features(cfg, plan.white, size_p, img, valid, [cells[k] for k in others], where)
             rows += [{"texture": t, "group": ctx.group(t),
                       "appendix_group": "anisotropic" if t in plan.anisotropic else "isotropic",
@@ -256,8 +240,6 @@ def appendix_run(ctx: Context, textures: Sequence[str], rendered: bool = False) 
                         f"contrasts at d = {app['d']}, {cfg.levels} levels of {cfg.grey} grey / {plan.white:g}, "
                         f"{cfg.encoding} encoding; anisotropic: {list(plan.anisotropic) or 'none'}")
         if rendered:
-            from .. import rendered as _ren
-
             d = plan.distance
             notes.append(f"model rendered: {d}'s recovered surface rendered with the camera at {d} on the model "
                          f"patch at the model tilts ({_ren.describe(ctx)}); references from the direct prediction "
@@ -274,8 +256,6 @@ def _prepare(requires: frozenset[str], job: str) -> Callable[[Context, str], Non
     ``"images"``: the test features and a captured model; ``"cps"``: a relit (virtual) model
     and, where the rendered predictions run, the rendered model (both need photometric stereo)."""
     def prepare(ctx: Context, texture: str) -> None:
-        from .. import rendered as _ren
-
         cfg = recognition_config(ctx.config)
         ts = ctx.textures_for(requires)
         plan = _plan(ctx, cfg, ts)
@@ -292,8 +272,6 @@ def _prepare(requires: frozenset[str], job: str) -> Callable[[Context, str], Non
 
 
 def _decide(ctx: Context) -> None:
-    from .. import rendered as _ren
-
     _ren.decide(ctx)
 
 
@@ -319,8 +297,6 @@ def _appendix_textures(ctx: Context, exp: Experiment) -> list[str]:
 
 def _with_rendered(ctx: Context, ts: Sequence[str]) -> list[tuple[str, AppendixRun]]:
     """``[("", run), ("_render", rendered-model run)]``, the second where the rendered predictions run."""
-    from .. import rendered as _ren
-
     out = [("", appendix_run(ctx, ts))]
     if _ren.log_unavailable(ctx, list(ts)):
         out.append(("_render", appendix_run(ctx, ts, rendered=True)))
@@ -354,7 +330,7 @@ def _run_a_4_1(ctx: Context) -> Result:
                          key=("texture", "tilt_deg", "patch"))]
         sel = ctx.figure_textures(ts)
         if sel and not suffix:
-            figs = [Figure("fig_A_5", _error_figure(per_test, sel)), Figure("fig_A_2", _behaviour_figure(ar, sel))]
+            figs = [Figure("fig_A_5", error_figure(per_test, sel)), Figure("fig_A_2", behaviour_figure(ar, sel))]
     return Result(tables=tables, figures=figs)
 
 

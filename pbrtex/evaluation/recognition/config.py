@@ -18,6 +18,7 @@ from typing import Any, Mapping
 
 from ... import features
 from .. import options as op
+from ..experiments import EvaluationError
 from ..options import Option
 
 __all__ = [
@@ -143,8 +144,6 @@ def recognition_config(config: Mapping[str, Any]) -> RecognitionConfig:
     app = op.validate(config, "appendix", APPENDIX_OPTIONS)
     n_p = app["patches"][0] * app["patches"][1]
     if app["model_patch"] >= n_p:
-        from .. import EvaluationError
-
         raise EvaluationError(f"config['appendix']['model_patch']: expected 0..{n_p - 1}, "
                               f"got {app['model_patch']!r}")
     return RecognitionConfig(**rec, appendix=app)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -11,13 +11,10 @@ from numpy.typing import NDArray
 
 from ... import features
 from ...conventions import tilt_key_deg
+from .runs import AppendixRun, ClassificationRun, Setup
 from .tables import confusion
 
-if TYPE_CHECKING:
-    from .appendix import AppendixRun
-    from .protocol import ClassificationRun, _Setup
-
-__all__ = ["confusion_figure"]
+__all__ = ["confusion_figure", "CASE_TITLES", "confusion_panels", "tilts_figure", "error_figure", "behaviour_figure"]
 
 
 def confusion_figure(title: str, panels: Mapping[str, tuple[NDArray[np.int64], Sequence[Any]]],
@@ -52,7 +49,8 @@ def confusion_figure(title: str, panels: Mapping[str, tuple[NDArray[np.int64], S
 CASE_TITLES = {"best": "best case", "model": "model-based", "render": "rendered model", "naive": "naive case"}
 
 
-def _confusion_panels(run: ClassificationRun, cases: Sequence[str], kind: str) -> dict:
+def confusion_panels(run: ClassificationRun, cases: Sequence[str], kind: str) -> dict:
+    """The panels of :func:`confusion_figure` for ``cases`` of a run (``kind`` ``"texture"`` or ``"tilt"``)."""
     panels = {}
     for c in cases:
         s = run.cases[c].samples
@@ -66,7 +64,7 @@ def _confusion_panels(run: ClassificationRun, cases: Sequence[str], kind: str) -
     return panels
 
 
-def _tilts_figure(st: _Setup) -> MplFigure:
+def tilts_figure(st: Setup) -> MplFigure:
     """Thesis Fig. 6.11: test tilts and the reference (virtual database) tilts."""
     fig = MplFigure(figsize=(7.5, 3.8), layout="constrained")
     tests = sorted({tilt_key_deg(x) for v in st.test_tilts.values() for x in v})
@@ -87,7 +85,7 @@ def _tilts_figure(st: _Setup) -> MplFigure:
     return fig
 
 
-def _error_figure(per_test: pd.DataFrame, textures: Sequence[str]) -> MplFigure:
+def error_figure(per_test: pd.DataFrame, textures: Sequence[str]) -> MplFigure:
     """Thesis Fig. A.5: distribution of the absolute tilt error per texture."""
     n = max(1, len(textures))
     ncol = min(5, n)
@@ -108,7 +106,7 @@ def _error_figure(per_test: pd.DataFrame, textures: Sequence[str]) -> MplFigure:
     return fig
 
 
-def _behaviour_figure(ar: AppendixRun, textures: Sequence[str]) -> MplFigure:
+def behaviour_figure(ar: AppendixRun, textures: Sequence[str]) -> MplFigure:
     """Thesis Fig. A.2 (b, d, f): the 8 directional contrasts of the model against tilt."""
     n = max(1, len(textures))
     ncol = min(4, n)

@@ -21,10 +21,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from ... import features, predict, relight
 from ...conventions import elevation_key_deg, light_vector, tilt_key_deg
-from .. import Context
+from .. import rendered
+from ..context import Context
 from .config import RecognitionConfig
 
-__all__ = ["default_subimage_size", "glcm_distances", "subimage_grid", "cell_features"]
+__all__ = ["default_subimage_size", "glcm_distances", "subimage_grid", "cell_features", "grey_levels", "draw_seed",
+           "test_elevation", "image_shape", "load_image", "available_tilts"]
 
 
 def default_subimage_size(shape: tuple[int, int], thesis_size: int = 133, per_side: int = 3) -> int:
@@ -89,8 +91,10 @@ def subimage_grid(shape: tuple[int, int], size: int, max_grid: tuple[int, int] =
     return [(r0 + i * size, c0 + j * size) for i in range(nr) for j in range(nc)]
 
 
-def _levels(image: ArrayLike, cfg: RecognitionConfig, white: float, valid: ArrayLike | None,
-            where: str) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+def grey_levels(image: ArrayLike, cfg: RecognitionConfig, white: float, valid: ArrayLike | None,
+                where: str) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+    """:func:`pbrtex.features.to_levels` of an image with the options of ``cfg``: ``(levels (H, W),
+    valid (H, W))``; a ValueError names ``where``."""
     try:
         return features.to_levels(image, cfg.levels, grey=cfg.grey, white=white, encoding=cfg.encoding,
                                   gamma=cfg.gamma, valid=valid)
@@ -136,7 +140,7 @@ def cell_features(image: ArrayLike, cells: Sequence[tuple[int, int]] | None, siz
         Naming ``where`` and the cell: no valid pixel, an empty mask in a
         cell, a cell outside the image.
     """
-    lev, ok = _levels(image, cfg, white, valid, where)
+    lev, ok = grey_levels(image, cfg, white, valid, where)
     if cells is None:
         try:
             return features.cooccurrence_features(lev, ok, offsets, cfg.levels, empty="nan")[None]
@@ -156,13 +160,18 @@ def cell_features(image: ArrayLike, cells: Sequence[tuple[int, int]] | None, siz
     return np.stack(out)
 
 
-def _seed(*parts: Any) -> list[int]:
+def draw_seed(*parts: Any) -> list[int]:
     """A stable integer seed sequence from strings and numbers."""
     return [zlib.crc32(str(p).encode()) for p in parts]
 
 
-def _elevation(ctx: Context, textures: Iterable[str], d: str) -> float:
-    el = sorted({round(e, 6) for t in textures for e, _ in ctx.images(t, d, "test")})
+def test_elevation(ctx: Context, textures: Iterable[str], d: str) -> float:
+    """The one elevation (degrees) of the test images of ``textures`` at ``d`` (ValueError if several)."""
+    found: dict[int, float] = {}
+    for t in textures:
+        for e, _ in ctx.images(t, d, "test"):
+            found.setdefault(elevation_key_deg(e), float(e))
+    el = [found[k] for k in sorted(found)]
     if not el:
         raise ValueError(f"no test images at distance {d}")
     if len(el) > 1:
@@ -171,14 +180,15 @@ def _elevation(ctx: Context, textures: Iterable[str], d: str) -> float:
     return float(el[0])
 
 
-def _shape(ctx: Context, texture: str, d: str) -> tuple[int, int]:
+def image_shape(ctx: Context, texture: str, d: str) -> tuple[int, int]:
+    """``(H, W)`` of the test images of ``texture`` at ``d`` (cached)."""
     def compute() -> tuple[int, int]:
         e, t = ctx.images(texture, d, "test")[0]
         return tuple(ctx.image(texture, d, e, t).shape[:2])  # type: ignore[return-value]
     return ctx.memo(("rec_shape", texture, d), compute)
 
 
-def _load(ctx: Context, src: tuple, e: float, tilt: float) -> tuple[NDArray[np.float64], NDArray[np.bool_] | None, str]:
+def load_image(ctx: Context, src: tuple, e: float, tilt: float) -> tuple[NDArray[np.float64], NDArray[np.bool_] | None, str]:
     """An image of a source (module doc): ``("captured", t, d)``, ``("relit", t, d)``,
     ``("direct", t, near, far)`` or ``("rendered", t, near, far)``."""
     kind, t = src[0], src[1]
@@ -200,14 +210,13 @@ def _load(ctx: Context, src: tuple, e: float, tilt: float) -> tuple[NDArray[np.f
         img = predict.direct(ctx.cps(t, near), L, ctx.ratio(t, near, far), **ctx.config["predict"])
         return img, None, f"predicted image {t}/ima{near}{far} at tilt {tilt:g}°"
     if kind == "rendered":
-        from .. import rendered
-
         near, far = src[2], src[3]
         return rendered.reference_image(ctx, t, near, far, L), None, f"rendered image {t}/ren{near}{far} at tilt {tilt:g}°"
     raise ValueError(f"unknown image source {src!r}")
 
 
-def _available_tilts(ctx: Context, t: str, d: str, e: float) -> set[int]:
+def available_tilts(ctx: Context, t: str, d: str, e: float) -> set[int]:
+    """Tilt keys (:func:`pbrtex.conventions.tilt_key_deg`) of the images of ``t`` at ``d`` and elevation ``e``."""
     return {tilt_key_deg(x) for el, x in ctx.dataset.images(t, d) if elevation_key_deg(el) == elevation_key_deg(e)}
 
 

@@ -115,7 +115,6 @@ Tables
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -123,79 +122,22 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from ... import classify, features
-from ...conventions import tilt_difference, tilt_key_deg
-from .. import Context, Experiment, Figure, Result, register
+from ...conventions import elevation_key_deg, tilt_difference, tilt_key_deg
+from .. import rendered
+from ..context import Context
+from ..experiments import Experiment, Figure, Result, register
 from ..tables import Table
 from .config import THESIS_REFERENCE_TILTS_DEG, RecognitionConfig, recognition_config
-from .figures import _confusion_panels, _tilts_figure, confusion_figure
-from .images import (_available_tilts, _elevation, _load, _seed, _shape, cell_features, default_subimage_size,
-                     glcm_distances, subimage_grid)
-from .tables import (CASES, RENDER_CASE, _confusion_long, _run_notes, _tilt_table, classification_table, run_cases,
-                     tilt_cases)
+from .figures import confusion_figure, confusion_panels, tilts_figure
+from .images import (available_tilts, cell_features, default_subimage_size, draw_seed, glcm_distances, image_shape,
+                     load_image, subimage_grid, test_elevation)
+from .runs import CaseResult, ClassificationRun, Setup
+from .tables import (CASES, RENDER_CASE, classification_table, confusion_long, run_cases, run_notes, tilt_cases,
+                     tilt_table)
 
 __all__ = ["CaseResult", "ClassificationRun", "classification_run"]
 
 _NEAR, _FAR = "A", "B"
-
-
-@dataclass(frozen=True)
-class _Setup:
-    """What one classification run (same or different distance) uses."""
-
-    textures: tuple[str, ...]
-    far: str
-    near: str | None
-    elevation_deg: float
-    size: int
-    distances: tuple[int, ...]
-    offsets: NDArray[np.int64]
-    names: tuple[str, ...]
-    reference_tilts_deg: tuple[float, ...]
-    training_tilts_deg: tuple[float, ...]
-    naive_tilt_deg: float
-    test_tilts: dict[str, tuple[float, ...]]
-    white: float
-
-    @property
-    def key(self) -> tuple:
-        """What the features of an image depend on (for caching)."""
-        return (self.size, self.distances, tuple(map(tuple, self.offsets.tolist())), self.white,
-                self.elevation_deg)
-
-    @property
-    def run_key(self) -> tuple:
-        """Everything a case result depends on besides the config."""
-        return (self.key, self.textures, self.far, self.near, self.reference_tilts_deg,
-                self.training_tilts_deg, self.naive_tilt_deg, tuple(sorted(self.test_tilts.items())))
-
-
-@dataclass
-class CaseResult:
-    """One case (best / model / naive) of a classification run.
-
-    ``samples`` has one row per test sub-image: ``texture, group, tilt_deg,
-    cell, predicted_texture, predicted_tilt_deg, true_bin_deg,
-    texture_correct, illuminant_correct`` (``predicted_tilt_deg`` and
-    ``illuminant_correct`` are NaN / False for the naive case, which has no
-    tilt estimate).
-    """
-
-    case: str
-    samples: pd.DataFrame
-    selected: tuple[str, ...]
-    training_error: float
-    n_references: int
-    n_training: int
-    notes: list[str]
-
-
-@dataclass
-class ClassificationRun:
-    """The three cases of one experiment pair (6.4.1/6.4.2 or 6.4.3/6.4.4)."""
-
-    setup: _Setup
-    cases: dict[str, CaseResult]
-    skipped: list[str]
 
 
 def _reference_tilts(ctx: Context, cfg: RecognitionConfig, textures: Sequence[str], far: str) -> tuple[float, ...]:
@@ -207,9 +149,9 @@ def _reference_tilts(ctx: Context, cfg: RecognitionConfig, textures: Sequence[st
     return tuple(float(t) for t in found) if found else THESIS_REFERENCE_TILTS_DEG
 
 
-def _setup(ctx: Context, cfg: RecognitionConfig, textures: Sequence[str], far: str, near: str | None) -> _Setup:
-    e = _elevation(ctx, textures, far)
-    shapes = {t: _shape(ctx, t, far) for t in textures}
+def _setup(ctx: Context, cfg: RecognitionConfig, textures: Sequence[str], far: str, near: str | None) -> Setup:
+    e = test_elevation(ctx, textures, far)
+    shapes = {t: image_shape(ctx, t, far) for t in textures}
     if cfg.subimage_size is not None:
         size = cfg.subimage_size
     else:
@@ -234,24 +176,24 @@ def _setup(ctx: Context, cfg: RecognitionConfig, textures: Sequence[str], far: s
     test_tilts = {}
     for t in textures:
         tt = tuple(tilt for el, tilt in ctx.images(t, far, "test")
-                   if round(el, 6) == round(e, 6) and tilt_key_deg(tilt) not in excluded)
+                   if elevation_key_deg(el) == elevation_key_deg(e) and tilt_key_deg(tilt) not in excluded)
         if not tt:
             have = sorted(tilt_key_deg(x) for _, x in ctx.images(t, far, "test"))
             raise ValueError(f"{t}/{far}: no test tilt left after excluding the reference, training and "
                              f"naive tilts {sorted(excluded)} (test tilts: {have})")
         test_tilts[t] = tt
     white = cfg.white if cfg.white is not None else ctx.white_radiance
-    return _Setup(textures=tuple(textures), far=far, near=near, elevation_deg=e, size=size, distances=dists,
+    return Setup(textures=tuple(textures), far=far, near=near, elevation_deg=e, size=size, distances=dists,
                   offsets=offs, names=names, reference_tilts_deg=ref, training_tilts_deg=cfg.training_tilts_deg,
                   naive_tilt_deg=naive, test_tilts=test_tilts, white=white)
 
 
-def _features(ctx: Context, cfg: RecognitionConfig, st: _Setup, src: tuple, tilt: float,
+def _features(ctx: Context, cfg: RecognitionConfig, st: Setup, src: tuple, tilt: float,
               which: Any) -> NDArray[np.float64]:
     """Feature vectors of an image: ``which`` = "cells" (all grid cells), "whole",
     "centre", or ("draw", n, salt) (n cells drawn without replacement, seeded)."""
     def compute() -> NDArray[np.float64]:
-        img, valid, where = _load(ctx, src, st.elevation_deg, tilt)
+        img, valid, where = load_image(ctx, src, st.elevation_deg, tilt)
         if which == "whole":
             return cell_features(img, None, st.size, st.offsets, cfg, st.white, valid=valid, where=where)
         try:
@@ -264,7 +206,7 @@ def _features(ctx: Context, cfg: RecognitionConfig, st: _Setup, src: tuple, tilt
             cells = [cells[k]]
         elif isinstance(which, tuple) and which[0] == "draw":
             n = min(int(which[1]), len(cells))
-            rng = np.random.default_rng(_seed(cfg.seed, *which[2:], *src, tilt_key_deg(tilt)))
+            rng = np.random.default_rng(draw_seed(cfg.seed, *which[2:], *src, tilt_key_deg(tilt)))
             pick = np.sort(rng.choice(len(cells), size=n, replace=False))
             cells = [cells[i] for i in pick]
         elif which != "cells":
@@ -275,13 +217,13 @@ def _features(ctx: Context, cfg: RecognitionConfig, st: _Setup, src: tuple, tilt
                      cfg.seed, src, tilt_key_deg(tilt), which), compute)
 
 
-def _reference_vector(ctx: Context, cfg: RecognitionConfig, st: _Setup, src: tuple, tilt: float) -> NDArray[np.float64]:
+def _reference_vector(ctx: Context, cfg: RecognitionConfig, st: Setup, src: tuple, tilt: float) -> NDArray[np.float64]:
     mode = cfg.reference_features
     X = _features(ctx, cfg, st, src, tilt, "cells" if mode == "mean" else mode)
     return X.mean(axis=0)
 
 
-def _test_set(ctx: Context, cfg: RecognitionConfig, st: _Setup) -> tuple[NDArray[np.float64], pd.DataFrame]:
+def _test_set(ctx: Context, cfg: RecognitionConfig, st: Setup) -> tuple[NDArray[np.float64], pd.DataFrame]:
     def compute() -> tuple[NDArray[np.float64], pd.DataFrame]:
         X, rows = [], []
         for t in ctx.progress(st.textures, desc=f"recognition: test features at {st.far}", total=len(st.textures)):
@@ -295,7 +237,7 @@ def _test_set(ctx: Context, cfg: RecognitionConfig, st: _Setup) -> tuple[NDArray
                      cfg.levels, cfg.grey, cfg.encoding, cfg.grid), compute)
 
 
-def _case_sources(ctx: Context, cfg: RecognitionConfig, st: _Setup, case: str, t: str
+def _case_sources(ctx: Context, cfg: RecognitionConfig, st: Setup, case: str, t: str
                   ) -> tuple[tuple, tuple[float, ...], tuple, tuple[float, ...], str | None]:
     """``(reference source, reference tilts, training source, training tilts, note)`` of class
     ``t`` in a case; ``note`` is ``"fallback"`` / ``"partial"`` for the best case's training set."""
@@ -310,7 +252,7 @@ def _case_sources(ctx: Context, cfg: RecognitionConfig, st: _Setup, case: str, t
     if case == "best":
         ref_src = ("captured", t, far)
         refs = st.reference_tilts_deg
-        have = _available_tilts(ctx, t, far, st.elevation_deg)
+        have = available_tilts(ctx, t, far, st.elevation_deg)
         trains = tuple(x for x in st.training_tilts_deg if tilt_key_deg(x) in have)
         tr_src = ref_src
         if cfg.best_training == "virtual":
@@ -332,7 +274,7 @@ def _case_sources(ctx: Context, cfg: RecognitionConfig, st: _Setup, case: str, t
     raise ValueError(f"unknown case {case!r}")
 
 
-def _case(ctx: Context, cfg: RecognitionConfig, st: _Setup, case: str) -> CaseResult:
+def _case(ctx: Context, cfg: RecognitionConfig, st: Setup, case: str) -> CaseResult:
     """Reference and training sets of a case, then standardise, SFS, 1-NN."""
     ref_X, ref_y, ref_t, tr_X, tr_y, tr_t = [], [], [], [], [], []
     notes: list[str] = []
@@ -370,10 +312,10 @@ def _case(ctx: Context, cfg: RecognitionConfig, st: _Setup, case: str) -> CaseRe
         # a training sub-image is right only if its nearest reference has its texture and the
         # reference tilt nearest to its own tilt
         bins = np.radians(st.reference_tilts_deg)
-        rbin = np.round(np.degrees(classify.nearest_reference_tilt(np.radians(ref_t), bins)) % 360, 6)
-        tbin = np.round(np.degrees(classify.nearest_reference_tilt(np.radians(tr_t), bins)) % 360, 6)
-        ref_lab = np.array([f"{a}|{b:g}" for a, b in zip(ref_y, rbin)], dtype=object)
-        tr_lab = np.array([f"{a}|{b:g}" for a, b in zip(tr_y, tbin)], dtype=object)
+        rbin = np.degrees(classify.nearest_reference_tilt(np.radians(ref_t), bins))
+        tbin = np.degrees(classify.nearest_reference_tilt(np.radians(tr_t), bins))
+        ref_lab = np.array([f"{a}|{tilt_key_deg(b)}" for a, b in zip(ref_y, rbin)], dtype=object)
+        tr_lab = np.array([f"{a}|{tilt_key_deg(b)}" for a, b in zip(tr_y, tbin)], dtype=object)
     rec = classify.recognise(R, ref_lab, np.radians(ref_t), T, tr_lab, test_X,
                              max_features=cfg.max_features, tol=cfg.tol, drop_nonfinite=True)
     if rec.dropped:
@@ -442,8 +384,6 @@ def classification_run(ctx: Context, textures: Sequence[str], far: str = _FAR,
                              "classes")
         st = _setup(ctx, cfg, keep, far, near)
         cases = {}
-        from .. import rendered
-
         extra = (RENDER_CASE,) if rendered.log_unavailable(ctx, keep) else ()
         for case in CASES + extra:
             if case == "best":
@@ -475,11 +415,9 @@ def _classification_result(ctx: Context, exp: Experiment, name: str, near: str |
     ts = ctx.textures_for(exp.requires)
     run = classification_run(ctx, ts, _FAR, near)
     groups = {t: ctx.group(t) for t in run.setup.textures}
-    notes = _run_notes(run, cfg)
+    notes = run_notes(run, cfg)
     cap = _CAPTION[name]
     if RENDER_CASE in run.cases:
-        from .. import rendered
-
         cap += (" render_texture, render_illuminant: the model-based case with its references and training images "
                 "rendered instead of " + ("relit" if near is None else "predicted") + " (" + rendered.describe(ctx)
                 + ").")
@@ -492,14 +430,14 @@ def _classification_result(ctx: Context, exp: Experiment, name: str, near: str |
         detail = pd.concat([run.cases[c].samples for c in run_cases(run)], ignore_index=True)
         tables.append(Table(f"{name}_detail", detail, caption="One row per case and test sub-image. " + table.caption,
                             notes=notes, key=("case", "texture", "tilt_deg", "cell")))
-        tables.append(Table(f"{name}_confusion_detail", _confusion_long(run, run_cases(run), "texture"),
+        tables.append(Table(f"{name}_confusion_detail", confusion_long(run, run_cases(run), "texture"),
                             caption="Texture confusion counts (rows: true texture).", key=("case", "kind", "true", "predicted")))
         if draw:
             figures.append(Figure(f"{fig_stem}_confusion", confusion_figure(
                 f"Texture confusion ({'same distance B' if near is None else 'A predicted to B'})",
-                _confusion_panels(run, run_cases(run), "texture"))))
+                confusion_panels(run, run_cases(run), "texture"))))
     else:
-        tables.append(Table(f"{name}_tilt", _tilt_table(run),
+        tables.append(Table(f"{name}_tilt", tilt_table(run),
                             caption="Illuminant (and texture) classification rate (%) per true test tilt; "
                                     "true_bin_deg is the reference tilt nearest to it; opposite: % of estimates "
                                     "180 deg from it (contrast, homogeneity and energy do not change when an image "
@@ -507,15 +445,15 @@ def _classification_result(ctx: Context, exp: Experiment, name: str, near: str |
                                     "only through what breaks that symmetry: shadows, asymmetric relief, albedo "
                                     "correlated with slope, the grey encoding).",
                             notes=notes, key=("case", "tilt_deg")))
-        tables.append(Table(f"{name}_tilt_confusion_detail", _confusion_long(run, tilt_cases(run), "tilt"),
+        tables.append(Table(f"{name}_tilt_confusion_detail", confusion_long(run, tilt_cases(run), "tilt"),
                             caption="Illuminant confusion counts (rows: reference tilt nearest to the true tilt).",
                             key=("case", "kind", "true", "predicted")))
         if draw:
             figures.append(Figure(f"{fig_stem}_tilt_confusion", confusion_figure(
                 f"Illuminant tilt confusion ({'same distance B' if near is None else 'A predicted to B'})",
-                _confusion_panels(run, tilt_cases(run), "tilt"), label="tilt bin")))
+                confusion_panels(run, tilt_cases(run), "tilt"), label="tilt bin")))
         if draw and near is None:
-            figures.append(Figure("fig_6_11", _tilts_figure(run.setup)))
+            figures.append(Figure("fig_6_11", tilts_figure(run.setup)))
     return Result(tables=tables, figures=figures, skipped=list(run.skipped))
 
 
@@ -523,12 +461,10 @@ def _shared(requires: frozenset[str]) -> Callable[[Context], None]:
     """Client side, before the texture jobs: the shapes of the classes' far test images (the
     sub-image size depends on all of them) and whether the run renders (the render case)."""
     def shared(ctx: Context) -> None:
-        from .. import rendered
-
         rendered.decide(ctx)
         for t in _qualifying(ctx, ctx.textures_for(requires), _FAR)[0]:
             if ctx.images(t, _FAR, "test"):
-                _shape(ctx, t, _FAR)
+                image_shape(ctx, t, _FAR)
     return shared
 
 
@@ -540,8 +476,6 @@ def _prepare(requires: frozenset[str], near: str | None, cases: tuple[str, ...],
     render case only where :func:`classification_run` runs it); the others read captured
     images only."""
     def prepare(ctx: Context, texture: str) -> None:
-        from .. import rendered
-
         cfg = recognition_config(ctx.config)
         keep, _ = _qualifying(ctx, ctx.textures_for(requires), _FAR)
         if texture not in keep:

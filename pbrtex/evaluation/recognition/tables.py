@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -10,12 +10,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from ...conventions import tilt_difference, tilt_key_deg
 from .config import RecognitionConfig
-
-if TYPE_CHECKING:
-    from .protocol import ClassificationRun
+from .runs import ClassificationRun
 
 __all__ = ["TABLE_COLUMNS", "RENDER_COLUMNS", "CASES", "RENDER_CASE", "run_cases", "tilt_cases", "confusion",
-           "classification_table", "tilt_error_table", "appendix_classification_table"]
+           "classification_table", "run_notes", "confusion_long", "tilt_table", "tilt_error_table",
+           "appendix_classification_table"]
 
 #: Columns of ``table_6_7`` and ``table_6_8`` (percent).
 TABLE_COLUMNS = ["texture", "group", "best_texture", "best_illuminant", "model_texture",
@@ -95,7 +94,8 @@ def classification_table(run: ClassificationRun, groups: Mapping[str, str]) -> p
     return pd.DataFrame(rows, columns=TABLE_COLUMNS + (RENDER_COLUMNS if RENDER_CASE in cases else []))
 
 
-def _run_notes(run: ClassificationRun, cfg: RecognitionConfig) -> list[str]:
+def run_notes(run: ClassificationRun, cfg: RecognitionConfig) -> list[str]:
+    """The notes of Tables 6.7 / 6.8: sub-images, features, references, training sets, per case its SFS."""
     st = run.setup
     n_test = len(run.cases["model"].samples)
     tilts = sorted({tilt_key_deg(x) for v in st.test_tilts.values() for x in v})
@@ -128,7 +128,8 @@ def _run_notes(run: ClassificationRun, cfg: RecognitionConfig) -> list[str]:
     return notes
 
 
-def _confusion_long(run: ClassificationRun, cases: Sequence[str], kind: str) -> pd.DataFrame:
+def confusion_long(run: ClassificationRun, cases: Sequence[str], kind: str) -> pd.DataFrame:
+    """Confusion counts in long form (``case, kind, true, predicted, count``) of ``kind`` ``"texture"`` or ``"tilt"``."""
     rows = []
     for c in cases:
         s = run.cases[c].samples
@@ -144,7 +145,8 @@ def _confusion_long(run: ClassificationRun, cases: Sequence[str], kind: str) -> 
     return pd.DataFrame(rows, columns=["case", "kind", "true", "predicted", "count"])
 
 
-def _tilt_table(run: ClassificationRun) -> pd.DataFrame:
+def tilt_table(run: ClassificationRun) -> pd.DataFrame:
+    """Per case and true test tilt: illuminant and texture rates (%) and the share of opposite estimates."""
     rows = []
     for c in tilt_cases(run):
         s = run.cases[c].samples
