@@ -39,6 +39,10 @@ def main(ctx: click.Context, debug: bool) -> None:
     """pbrtex: synthetic photometric datasets and the thesis' experiments."""
     ctx.ensure_object(dict)
     ctx.obj["debug"] = debug
+    from . import predict  # noqa: F401  (the built-in prediction methods first: they keep their table order)
+    from . import registry
+
+    registry.load_plugins()  # the built-in plug-ins and those of the entry-point group pbrtex.plugins
 
 
 def _register() -> None:

@@ -7,8 +7,12 @@ Writes, under RESULTS:
 * ``<figure>.png`` for every figure (``fig_6_7_T1``, ``fig_6_13``, …);
 * ``manifest.json`` (written last): the dataset's path and the SHA-256 of its
   manifest, whether its file hashes were verified, the resolved config,
-  versions, per experiment what ran / was skipped and why, the log messages
+  versions, the plug-ins loaded (``--plugin``) and the registered prediction
+  methods, per experiment what ran / was skipped and why, the log messages
   and the SHA-256 of every file written.
+
+The terminal gets what was written and the headline numbers (:func:`headline`);
+``--verbose`` prints every summary table.
 
 Every file is written atomically (:mod:`pbrtex.io`).  RESULTS must not exist or
 be empty unless ``--force`` (then files are overwritten; others are kept).
@@ -29,7 +33,7 @@ import click
 
 from . import datasets, io
 
-__all__ = ["evaluate"]
+__all__ = ["evaluate", "headline"]
 
 
 def _split(value: str | None) -> list[str] | None:
@@ -55,6 +59,11 @@ def _list_experiments() -> str:
     for e in ev.EXPERIMENTS.values():
         req = ", ".join(sorted(e.requires))
         lines.append(f"{e.id:14s} {e.title}  [needs {req}]" + (f" — {e.description}" if e.description else ""))
+    from . import registry
+
+    lines.append("\nprediction methods (config 'predictions'; rows tB vs <name>AB, ...):")
+    for name in registry.PREDICTIONS.names():
+        lines.append(f"  {name:12s} {registry.PREDICTIONS.get(name).description}")
     return "\n".join(lines)
 
 
@@ -78,11 +87,21 @@ def _list_experiments() -> str:
               help="Run the per-texture work on this running dask cluster instead of local processes "
                    "(the workers need pbrtex installed, not the dataset: each job carries its texture's files).")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bars.")
+@click.option("--verbose", "-v", is_flag=True, help="Print every summary table, not only the headline numbers.")
+@click.option("--plugin", "plugins", multiple=True, metavar="MODULE_OR_PATH",
+              help="Import a plug-in (a module name or a .py file) before anything else, e.g. one that registers "
+                   "a prediction method (pbrtex.registry); repeatable.  Local workers import it too; dask "
+                   "workers need it installed.")
 def evaluate(dataset: Path | None, out: Path | None, experiments: str | None, textures: str | None,
              config_path: Path | None, force: bool, no_verify: bool, no_figures: bool, dpi: int,
-             list_only: bool, workers: int | None, scheduler: str | None, quiet: bool) -> None:
+             list_only: bool, workers: int | None, scheduler: str | None, quiet: bool, verbose: bool,
+             plugins: tuple[str, ...]) -> None:
     """Run the prediction (and recognition) experiments on DATASET and write tables,
     figures and a manifest to --out."""
+    from . import registry
+
+    registry.load_plugins(plugins)  # before anything reads a registry: a config may name the plug-ins' methods
+
     from tqdm import tqdm
 
     from . import evaluation as ev
@@ -174,6 +193,9 @@ def evaluate(dataset: Path | None, out: Path | None, experiments: str | None, te
         "versions": io.versions(),
         "command": [Path(sys.argv[0]).name, *sys.argv[1:]],
         "executor": exec_info,
+        "plugins": registry.loaded_plugins(),
+        "predictions": [{"name": n, "description": registry.PREDICTIONS.get(n).description}
+                        for n in registry.PREDICTIONS.names()],
         "experiments": {
             eid: {"title": ev.EXPERIMENTS[eid].title, "status": r.status,
                   "tables": list(dict.fromkeys(t.name for t in r.tables)),
@@ -186,12 +208,44 @@ def evaluate(dataset: Path | None, out: Path | None, experiments: str | None, te
 
     ran = [e for e, r in results.items() if r.status == "ran"]
     skipped = [e for e, r in results.items() if r.status == "skipped"]
-    click.echo(f"wrote {len(tables)} tables and {sum(map(len, figures_of.values()))} figures to {out}")
+    n_fig = sum(map(len, figures_of.values()))
+    click.echo(f"wrote {len(tables)} tables (.csv and .md), {n_fig} figures and manifest.json to {out}")
     click.echo(f"ran: {', '.join(ran) or 'none'}" + (f"; skipped: {', '.join(skipped)}" if skipped else ""))
     for eid in skipped:
         click.echo(f"  {results[eid].skipped[0]}")
-    for name, table in tables.items():
-        if name.endswith("_detail") or name == "registration":
-            continue
-        click.echo(f"\n{name}")
-        click.echo(table.frame.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    if verbose:
+        for name, table in tables.items():
+            if name.endswith("_detail") or name == "registration":
+                continue
+            click.echo(f"\n{name}")
+            click.echo(table.frame.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+        return
+    lines = headline(tables)
+    if lines:
+        click.echo("headline numbers (--verbose prints every summary table; all of them are in the files):")
+        for line in lines:
+            click.echo(f"  {line}")
+
+
+def headline(tables: dict[str, Any]) -> list[str]:
+    """The headline numbers of an evaluation, one line per table present: the overall mean squared
+    ΔE*uv of each approach of Tables 6.1 and 6.4, and the Overall texture (and illuminant) rates of
+    Tables 6.7 and 6.8."""
+    out = []
+    for name in ("table_6_1", "table_6_4"):
+        if name in tables:
+            f = tables[name].frame
+            vals = ", ".join(f"{a.split(' vs ', 1)[1]} {v:.4g}" for a, v in zip(f["approach"], f["overall_avg"]))
+            out.append(f"{name} (overall mean ΔE*uv², t vs): {vals}")
+    for name in ("table_6_7", "table_6_8"):
+        if name in tables:
+            f = tables[name].frame
+            row = f.loc[f["texture"] == "Overall"]
+            if len(row):
+                r = row.iloc[0]
+                vals = ", ".join(f"{c[:-len('_texture')]} {r[c]:.1f}"
+                                 + (f"/{r[c[:-len('texture')] + 'illuminant']:.1f}"
+                                    if c[:-len("texture")] + "illuminant" in f.columns else "")
+                                 for c in f.columns if c.endswith("_texture"))
+                out.append(f"{name} (Overall % texture/illuminant): {vals}")
+    return out

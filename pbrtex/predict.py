@@ -24,6 +24,10 @@
   come from the renderer — see :func:`rendered_predictor` for the surface
   model, what it reproduces exactly, and the border.
 
+The three are registered prediction methods (:data:`pbrtex.registry.PREDICTIONS`: ``"ima"``,
+``"sur"``, ``"ren"``, with their thesis row and column names as labels), so the evaluation's tables
+treat them exactly as a plug-in's.
+
 Optional PSF (applied after averaging, at the far resolution, NaN-aware:
 normalised convolution over the finite pixels, NaN pixels stay NaN): a
 Gaussian ``sigma`` in far pixels (float) or an explicit 2-D kernel.
@@ -47,6 +51,7 @@ from . import render as _render
 from . import surface as _surface
 from .conventions import finite_pixels, light_angles, normal_from_gradient
 from .cps import validate_lights
+from .registry import register_prediction
 from .resample import area_average, check_method, check_ratio, far_size, pixel_slope
 
 __all__ = ["SurfacePrediction", "surface", "direct", "via_surface", "apply_psf", "RenderedPredictor",
@@ -725,3 +730,60 @@ def rendered(result: Any, light: ArrayLike, ratio: float, view: _render.View, *,
     For several lights build the predictor once (the scene is reused).
     """
     return rendered_predictor(result, ratio, view, **options).predict(light, seed)
+
+
+# ------------------------------------------------------------ the registered built-ins
+# The thesis' two predictions and the rendered one as entries of pbrtex.registry.PREDICTIONS, exactly
+# as a plug-in registers its own: the evaluation's tables loop over the registry (labels: their thesis
+# row and column names).
+
+def _near_of_frame(frame: _render.View | None, ratio: float, shape: tuple[int, int]) -> _render.View:
+    """The near camera whose :func:`frame_view` at ``ratio`` is ``frame`` (a near view of ``shape`` pixels)."""
+    if frame is None:
+        raise ValueError("rendered prediction: the dataset records no pixel footprint (world units), so the "
+                         "recovered heights have no scale")
+    k = check_ratio(ratio)
+    h, w = int(shape[0]), int(shape[1])
+    hf, wf = frame.image_size
+    f = frame.footprint / k
+    cx = frame.centre[0] + w * f / 2 - wf * k * f / 2
+    cy = frame.centre[1] - h * f / 2 + hf * k * f / 2
+    return _render.View((h, w), f, frame.camera, frame.camera_distance / k, (cx, cy))
+
+
+def _direct_entry(result: Any, light: ArrayLike, ratio: float, view: Any, *, seed: int = 0,
+                  **options: Any) -> NDArray[np.float64]:
+    """:func:`direct` as a registered prediction (``view`` and ``seed`` unused)."""
+    return direct(result, light, ratio, **options)
+
+
+def _via_surface_entry(result: Any, light: ArrayLike, ratio: float, view: Any, *, seed: int = 0,
+                       **options: Any) -> NDArray[np.float64]:
+    """:func:`via_surface` as a registered prediction (``view`` and ``seed`` unused)."""
+    return via_surface(result, light, ratio, **options)
+
+
+def _surface_shape_entry(result: Any, ratio: float, view: Any, *, seed: int = 0, psf: Any = None,
+                         **options: Any) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    """``(p, q, valid)`` of :func:`surface` (the shape of "surAB"; the PSF is an image option)."""
+    s = surface(result, ratio, **options)
+    return s.p, s.q, s.valid
+
+
+def _rendered_entry(result: Any, light: ArrayLike, ratio: float, view: Any, *, seed: int = 0,
+                    **options: Any) -> NDArray[np.float64]:
+    """:func:`rendered` as a registered prediction: the near camera recovered from the far frame ``view``."""
+    return rendered(result, light, ratio, _near_of_frame(view, ratio, result.shape), seed=seed, **options)
+
+
+_PREDICT_OPTIONS = ("psf", "min_coverage", "method")
+
+register_prediction("ima", _direct_entry, options=_PREDICT_OPTIONS, cps_shape=True, thesis=True, builtin=True,
+                    labels={"table_6_4": "", "table_6_5": None, "recognition": None},
+                    description="direct image prediction: the near CPS relit, then area-averaged (thesis imaAB)")
+register_prediction("sur", _via_surface_entry, shape=_surface_shape_entry, options=_PREDICT_OPTIONS, thesis=True,
+                    builtin=True, labels={"table_6_4": None, "table_6_5": "", "recognition": None},
+                    description="prediction via the surface: footprint means of p, q and albedo, relit (thesis surAB)")
+register_prediction("ren", _rendered_entry, options=("psf", "min_coverage"), cps_shape=True, builtin=True,
+                    figures=False, labels={"recognition": "render"},
+                    description="the surface recovered from the near CPS rendered by Mitsuba with the far camera")

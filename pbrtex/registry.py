@@ -83,22 +83,84 @@ class PredictionMethod:
         Registered name ``N``: rows ``tB vs NAB`` (Table 6.1 and its split), ``tC vs NAC`` and
         ``tC vs NBC`` (Table 6.4), columns ``N_texture`` and ``N_illuminant`` (Tables 6.7, 6.8).
     predict : callable
-        ``predict(result, light, ratio, view, *, seed) -> ndarray (H', W', 3)``: the far image
-        in image units (NaN where not predicted) of the near CPS result ``result``
+        ``predict(result, light, ratio, view, *, seed, **options) -> ndarray (H', W', 3)``: the far
+        image in image units (NaN where not predicted) of the near CPS result ``result``
         (:class:`pbrtex.cps.CPSResult`) under the unit light vector ``light`` ``(3,)``, at
         ``ratio = d_far / d_near >= 1``, seen by the far camera ``view``
-        (:class:`pbrtex.geometry.View`); ``seed`` for a stochastic method.
+        (:class:`pbrtex.geometry.View`: :func:`pbrtex.predict.frame_view` of the near camera,
+        the far camera's window on the ``floor(H / ratio) × floor(W / ratio)`` frame; None for a
+        dataset that records no pixel footprint); ``seed`` for a stochastic method; ``options``
+        those of :attr:`options` that the evaluation config gives.
     shape : callable or None
-        Optional ``shape(result, ratio, view, *, seed) -> (p, q, valid)`` at the far resolution
-        (each ``(H', W')``; for the shape errors of Tables 6.2 and 6.5).
+        Optional ``shape(result, ratio, view, *, seed, **options) -> (p, q, valid)`` at the far
+        resolution (each ``(H', W')``; for the shape errors of Tables 6.2 and 6.5).
     description : str
         One line for table captions and ``pbrtex evaluate --list``.
+    options : tuple of str
+        The options of ``config["predict"]`` (:func:`pbrtex.predict.direct`'s keywords: ``psf``,
+        ``min_coverage``, ``method``) it takes as keywords.
+    cps_shape : bool
+        Its shape (Tables 6.2, 6.5, ``truth.surface``) is photometric stereo applied to its
+        predictions at the far photometric lights, as the thesis does for imaAB (instead of, or
+        without, ``shape``).
+    label : str or None
+        Stem of its row and column names (default ``name``): ``tB vs {label}AB``.
+    labels : mapping
+        Per-table stems overriding ``label``: ``"table_6_4"`` (Table 6.4 and its split and detail;
+        ``""`` gives the thesis' bare ``tC vs AC``; None leaves it out of Table 6.4 itself, the
+        split and detail keep it under ``label``), ``"table_6_5"`` (Tables 6.5, 6.6 and their detail;
+        None: no shape rows from two distances), ``"recognition"`` (the case of Tables 6.7, 6.8:
+        columns ``{stem}_texture``, ``{stem}_illuminant``; None: no case).
+    thesis : bool
+        One of the thesis' own predictions (imaAB, surAB): its rows stand in the thesis' block of
+        the detail tables (every ``tB vs`` row, ``tB vs BB``, then the ``BB vs`` rows); the other
+        methods follow, each with its two rows.
+    builtin : bool
+        Described by the tables' own captions (pbrtex's methods); otherwise ``description`` is added
+        to the captions.
+    figures : bool
+        Drawn in the per-texture tilt figures (Figs. 6.7, and 6.4's if it has Table 6.4 rows).
     """
 
     name: str
     predict: Callable[..., Any]
     shape: Callable[..., Any] | None = None
     description: str = ""
+    options: tuple[str, ...] = ()
+    cps_shape: bool = False
+    label: str | None = None
+    labels: Mapping[str, str | None] = field(default_factory=dict)
+    thesis: bool = False
+    builtin: bool = False
+    figures: bool = True
+
+    #: The tables :attr:`labels` may name.
+    LABEL_TABLES = ("table_6_4", "table_6_5", "recognition")
+
+    def __post_init__(self) -> None:
+        where = f"prediction method {self.name!r}"
+        if not callable(self.predict) or (self.shape is not None and not callable(self.shape)):
+            raise RegistryError(f"{where}: predict (and shape, if given) must be callable")
+        bad = sorted(set(self.labels) - set(self.LABEL_TABLES))
+        if bad:
+            raise RegistryError(f"{where}: labels: unknown table(s) {bad}; known: {list(self.LABEL_TABLES)}")
+        opts = (self.options,) if isinstance(self.options, str) else tuple(self.options)
+        object.__setattr__(self, "options", opts)
+        object.__setattr__(self, "labels", dict(self.labels))
+
+    @property
+    def stem(self) -> str:
+        """:attr:`label`, else :attr:`name`."""
+        return self.name if self.label is None else self.label
+
+    def stem_in(self, table: str) -> str | None:
+        """The stem in ``table`` (one of :attr:`LABEL_TABLES`): :attr:`labels`, else :attr:`stem`."""
+        return self.labels.get(table, self.stem)
+
+    @property
+    def has_shape(self) -> bool:
+        """Whether it predicts a shape (:attr:`shape` or :attr:`cps_shape`)."""
+        return self.shape is not None or self.cps_shape
 
 
 @dataclass(frozen=True)
@@ -291,9 +353,14 @@ CAPTURE_EFFECTS: Registry[CaptureEffect] = Registry("capture effect", CaptureEff
 
 
 def register_prediction(name: str, fn: Callable[..., Any], *, shape: Callable[..., Any] | None = None,
-                        description: str = "", replace: bool = False) -> PredictionMethod:
-    """Register a prediction method (:class:`PredictionMethod`); returns the entry."""
-    return PREDICTIONS.register(PredictionMethod(name, fn, shape, description), replace=replace)
+                        description: str = "", replace: bool = False, **fields: Any) -> PredictionMethod:
+    """Register a prediction method (:class:`PredictionMethod`; ``fields`` are its other fields,
+    e.g. ``options=("psf",)``, ``label="dbl"``); returns the entry."""
+    try:
+        entry = PredictionMethod(name, fn, shape, description, **fields)
+    except TypeError as exc:
+        raise RegistryError(f"register_prediction({name!r}): {exc}") from None
+    return PREDICTIONS.register(entry, replace=replace)
 
 
 def register_cps(name: str, fn: Callable[..., Any], *, replace: bool = False, **needs: Any) -> CPSMethod:

@@ -9,6 +9,8 @@ integer ratio A→C (to float32 storage) and has the first-order error of
 
 from __future__ import annotations
 
+import cps_registry_shim  # noqa: F401  TEMPORARY: CPS descriptors until pbrtex.cps registers its methods
+
 import json
 import shutil
 from pathlib import Path
@@ -101,8 +103,9 @@ def test_table_6_1_schema_and_known_prediction_error(exact):
 def test_thesis_rows_average_their_own_region(exact):
     """Each row of Tables 6.1/6.4 is the mean of its detail rows over the region the caption names
     (tB vs BB over the full view, not mixed with the same comparison over the registered A view)."""
-    _, _, tables = exact
-    for name, rows in (("table_6_1", pr.TABLE_6_1_ROWS), ("table_6_4", pr.TABLE_6_4_ROWS)):
+    ds, _, tables = exact
+    ctx = ev.Context(dataset=ds, config=ev.make_config({"figure_textures": ["T1"]}))
+    for name, rows in (("table_6_1", pr.table_6_1_rows(ctx)), ("table_6_4", pr.table_6_4_rows(ctx))):
         t = tables[name].frame
         d = tables[name + "_detail"].frame
         for approach, region in rows:
@@ -760,3 +763,95 @@ def test_dataset_without_exact_truth_is_reported_and_still_evaluates(exact):
     msgs = []
     ev.run(ds, ["6.3.2"], config={"figure_textures": []}, logger=msgs.append)
     assert any("truth_error" in m for m in msgs) and any("no rho_normal" in m for m in msgs)
+
+
+# ------------------------------------------------------- CPS descriptor, names checked up front
+
+def _with_saturation_mask(src: Path, dst: Path) -> tuple[str, float, np.ndarray]:
+    """A copy of ``src`` whose first photometric image of T1 at A records a saturation mask (import-style)."""
+    shutil.copytree(src, dst)
+    man = json.loads((dst / "manifest.json").read_text())
+    rec = next(r for r in man["files"] if r["kind"] == "image" and r["texture"] == "T1" and r["distance"] == "A"
+               and "photometric" in r["roles"])
+    size = datasets.load(src).image("T1", "A", rec["tilt_deg"]).shape[:2]
+    mask = np.zeros(size, bool)
+    mask[3, 5] = mask[10, 2] = True
+    rel = datasets.mask_relpath("T1", "A", "saturated", np.radians(rec["elevation_deg"]), np.radians(rec["tilt_deg"]))
+    io.write_exr(dst / rel, {"Y": mask.astype(np.float32)})
+    rec["saturated_pixels"] = int(mask.sum())
+    man["files"].append({"path": rel, "kind": "mask", "name": "saturated", "texture": "T1", "distance": "A",
+                         "elevation_deg": rec["elevation_deg"], "tilt_deg": rec["tilt_deg"],
+                         "sha256": io.sha256_file(dst / rel)})
+    (dst / "manifest.json").write_text(json.dumps(man))
+    return rec["tilt_deg"], rec["elevation_deg"], mask
+
+
+@pytest.mark.parametrize("method, passed", [("robust", True), ("barsky_petrou", True), ("least_squares", False)])
+def test_cps_gets_recorded_saturation_masks_by_its_descriptor(exact_dataset, tmp_path, monkeypatch, method, passed):
+    """Context.cps asks the method's registry entry (uses_saturation_mask): robust, like barsky_petrou, is
+    given the masks recorded on import and its own threshold is off; least_squares never sees them."""
+    from pbrtex import cps, registry
+
+    tilt, _, mask = _with_saturation_mask(exact_dataset, tmp_path / "ds")
+    assert registry.CPS_METHODS.get(method).uses_saturation_mask is passed
+    seen = {}
+    real = cps.solve
+
+    def spy(images, lights, **kw):
+        seen.update(kw)
+        return real(images, lights, **kw)
+
+    monkeypatch.setattr(cps, "solve", spy)
+    ds = datasets.load(tmp_path / "ds")
+    ctx = ev.Context(dataset=ds, config=ev.make_config({"cps": {"method": method}}))
+    ctx.cps("T1", "A")
+    assert seen["method"] == method
+    if not passed:
+        assert seen["saturated_mask"] is None and "saturated" not in seen
+        return
+    k = [t for _, t in ds.images("T1", "A", "photometric")].index(tilt)
+    np.testing.assert_array_equal(seen["saturated_mask"][k], mask)
+    assert not np.delete(seen["saturated_mask"], k, axis=0).any()  # the fixture's values are < 1
+    assert seen["saturated"] == np.inf
+
+
+@pytest.mark.parametrize("config, culprit", [
+    ({"cps": {"method": "robus"}}, r"config\['cps'\]\['method'\].*'robus'"),
+    ({"cps": {"method": "least_squares", "dark": 0.1}}, r"config\['cps'\].*'dark'"),
+    ({"predictions": ["ima", "nope"]}, r"config\['predictions'\].*'nope'"),
+    ({"recognition": {"features": ["glcx"]}}, r"config\['recognition'\]\['features'\].*'glcx'"),
+    ({"recognition": {"features": []}}, r"config\['recognition'\]\['features'\]"),
+    ({"recognition": {"feature_options": {"glcm": {"no_such_option": 1}}}}, r"feature_options.*no_such_option"),
+])
+def test_bad_names_are_errors_before_any_work(config, culprit):
+    with pytest.raises(ev.EvaluationError, match=culprit):
+        ev.make_config(config)
+
+
+def test_cli_rejects_an_unknown_cps_method_before_any_texture(exact_dataset, tmp_path):
+    from pbrtex.cli import main
+
+    cfg = tmp_path / "cfg.json"
+    cfg.write_text(json.dumps({"cps": {"method": "robus"}}))
+    r = CliRunner().invoke(main, ["evaluate", str(exact_dataset), "--out", str(tmp_path / "out"), "--config", str(cfg),
+                                  "--quiet"])
+    assert r.exit_code == 2
+    assert "robus" in r.output and "left out" not in r.output
+    assert not (tmp_path / "out").exists()
+
+
+def test_cli_prints_headline_numbers_not_every_table(exact_dataset, tmp_path):
+    from pbrtex.cli import main
+
+    r = CliRunner().invoke(main, ["evaluate", str(exact_dataset), "--out", str(tmp_path / "out"), "-e", "6.3.2",
+                                  "--quiet", "--no-figures", "--no-verify", "--workers", "1"])
+    assert r.exit_code == 0, r.output
+    frame = __import__("pandas").read_csv(tmp_path / "out" / "table_6_1.csv")
+    ima = float(frame.loc[frame["approach"] == "tB vs imaAB", "overall_avg"].iloc[0])
+    assert f"imaAB {ima:.4g}" in r.output
+    assert "table_6_1_split" not in r.output and len(r.output.splitlines()) < 10
+    man = json.loads((tmp_path / "out" / "manifest.json").read_text())
+    assert man["plugins"] == [] and [p["name"] for p in man["predictions"]][:3] == ["ima", "sur", "ren"]
+    rv = CliRunner().invoke(main, ["evaluate", str(exact_dataset), "--out", str(tmp_path / "out"), "-e", "6.3.2",
+                                   "--quiet", "--no-figures", "--no-verify", "--force", "--verbose", "--workers", "1"])
+    assert "table_6_1_split" in rv.output

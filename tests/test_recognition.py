@@ -15,6 +15,8 @@ facets.
 
 from __future__ import annotations
 
+import cps_registry_shim  # noqa: F401  TEMPORARY: CPS descriptors until pbrtex.cps registers its methods
+
 from pathlib import Path
 
 import numpy as np

@@ -16,7 +16,9 @@ module                    what it holds
                           (:mod:`pbrtex.calibration`), photometric stereo
 ``runner``                the per-texture jobs, :func:`run`, :func:`collect_tables`
 ``tables``, ``figures``   :class:`Table`, group summaries, text formats; matplotlib figures
-``rendered``              the rendered predictions ("renAB"): scenes, seeds, availability
+``methods``               the registered prediction methods (:data:`pbrtex.registry.PREDICTIONS`)
+                          in the tables: selection, labels, images, shapes, recognition cases
+``rendered``              the rendered prediction "ren" in a run: scenes, seeds, availability
 ``prediction``            thesis §6.3 and the ground-truth experiments (a package by topic)
 ``recognition``           thesis §6.4 and appendix A (a package by topic)
 ========================  ====================================================================

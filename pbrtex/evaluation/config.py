@@ -23,6 +23,11 @@ Keys (``run(config=...)`` overrides them)
     :data:`RENDER_OPTIONS`; ``true`` / ``false`` stand for ``{"enabled": ...}``).
     ``flatfield``: ``"common"``, ``"per-light"`` or ``"none"``
     (:mod:`pbrtex.calibration`).
+    ``predictions``: the registered prediction methods to evaluate
+    (:data:`pbrtex.registry.PREDICTIONS`: ``"ima"``, ``"sur"``, ``"ren"`` and any a plug-in
+    registers), e.g. ``["ima", "my_method"]``; ``None`` (default): all of them, a plug-in's
+    included.  Unknown names are errors before any work starts.  ``render_prediction.enabled =
+    false`` still leaves ``ren`` out.
     ``recognition``, ``appendix``: options of the recognition experiments
     (§6.4) and of appendix A, defaults
     :data:`pbrtex.evaluation.recognition.config.RECOGNITION_DEFAULTS` and
@@ -39,10 +44,9 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from .. import cps as _cps
 from .. import predict as _predict
 from .. import register as _register
-from .. import render
+from .. import registry, render
 from ..calibration import FLATFIELD_MODES
 from . import options as op
 from .experiments import EvaluationError
@@ -105,6 +109,9 @@ DEFAULT_CONFIG: dict[str, Any] = {
     "figure_tilt_deg": None,
     "elevation_deg": None,
     "flatfield": "common",
+    # the registered prediction methods a run evaluates (pbrtex.registry.PREDICTIONS); None: every one
+    # registered, so that a method a plug-in registers is on
+    "predictions": None,
     "render_prediction": RENDER_DEFAULTS,
     "recognition": RECOGNITION_DEFAULTS,
     "appendix": APPENDIX_DEFAULTS,
@@ -116,8 +123,26 @@ def keyword_options(func: Callable[..., Any]) -> set[str]:
     return {n for n, p in inspect.signature(func).parameters.items() if p.kind is p.KEYWORD_ONLY}
 
 
+def _cps_options(cps: Mapping[str, Any]) -> set[str]:
+    """The options ``config["cps"]`` may give: ``method`` (``"auto"`` or a registered photometric-stereo
+    method, :data:`pbrtex.registry.CPS_METHODS`) and that method's options (for ``"auto"``: those of
+    any registered method, as the number of lights decides)."""
+    method = cps.get("method", "auto")
+    if method == "auto":
+        entries = [e for _, e in registry.CPS_METHODS.items()]
+    else:
+        if not isinstance(method, str):
+            raise EvaluationError(f"config['cps']['method']: expected a method name, got {method!r}")
+        try:
+            entries = [registry.CPS_METHODS.get(method)]
+        except registry.RegistryError as exc:
+            raise EvaluationError(f"config['cps']['method']: {exc} (or 'auto')") from None
+    return {"method"} | {o for e in entries for o in e.options}
+
+
 def make_config(config: Mapping[str, Any] | None) -> dict[str, Any]:
-    """:data:`DEFAULT_CONFIG` updated by ``config`` (unknown keys → EvaluationError).
+    """:data:`DEFAULT_CONFIG` updated by ``config``, every key checked before any work starts (unknown keys,
+    unknown method or feature-family names, bad values → EvaluationError naming the key).
 
     ``recognition``, ``appendix`` and ``render_prediction`` are merged key by
     key over their defaults (the last checked by :func:`render_options`, the others by
@@ -136,8 +161,7 @@ def make_config(config: Mapping[str, Any] | None) -> dict[str, Any]:
     for k in ("cps", "predict", "register"):
         if not isinstance(out[k], Mapping):
             raise EvaluationError(f"config[{k!r}]: expected a mapping of options, got {out[k]!r}")
-    cps_known = (keyword_options(_cps.solve) - {"mask", "saturated_mask"}) | {
-        o for opts in _cps.OPTIONS.values() for o in opts}
+    cps_known = _cps_options(out["cps"])
     for k, known in (("cps", cps_known), ("predict", keyword_options(_predict.direct)),
                      ("register", keyword_options(_register.find_shift) - {"valid_a", "valid_b"})):
         unknown = sorted(set(out[k]) - known)
@@ -175,6 +199,15 @@ def make_config(config: Mapping[str, Any] | None) -> dict[str, Any]:
     if not (ok_bins and ok_rng):
         raise EvaluationError(f"config: bad PDF binning pdf_bins={bins!r} (an integer >= 1) on "
                               f"pdf_range={rng!r} (two increasing numbers)")
+    preds = out["predictions"]
+    if preds is not None:
+        if isinstance(preds, str) or not all(isinstance(n, str) for n in preds):
+            raise EvaluationError(f"config['predictions']: expected a list of prediction method names or null, "
+                                  f"got {preds!r}")
+        try:
+            out["predictions"] = registry.PREDICTIONS.check(preds, "config['predictions']")
+        except registry.RegistryError as exc:
+            raise EvaluationError(str(exc)) from None
     recognition_config(out)
     for k, defaults in (("recognition", RECOGNITION_DEFAULTS), ("appendix", APPENDIX_DEFAULTS)):
         out[k] = {**copy.deepcopy(defaults), **(out[k] or {})}

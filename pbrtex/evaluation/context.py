@@ -34,6 +34,7 @@ import numpy as np
 
 from .. import calibration
 from .. import cps as _cps
+from .. import registry
 from ..conventions import elevation_key_deg, light_key_deg
 from ..datasets import Dataset
 from ..io import PbrtexIOError
@@ -95,7 +96,7 @@ def fresh(error: BaseException) -> BaseException:
 #: is merged through the messages, see :class:`TextureOutput`).
 LOCAL_KINDS = frozenset({"image", "flat", "truth", "naive", "region", "ren_lru", "recovered", "note_once"})
 #: Memo kinds only figures ask for again: a texture job returns them for figure textures only.
-FIGURE_KINDS = frozenset({"cps", "surface", "ima_cps", "ren_cps"})
+FIGURE_KINDS = frozenset({"cps", "surface", "pred_shape", "ren_cps"})
 
 
 @dataclass
@@ -293,7 +294,10 @@ class Context:
         with the options ``config["cps"]``.  A method that takes the saturated pixel-images is given
         them (``saturated_mask``: the masks recorded on import, else the threshold
         ``config["cps"]["saturated"]`` on the stored values) and its own threshold is switched off,
-        since the calibrated values are white-balanced, not what the sensor clipped.
+        since the calibrated values are white-balanced, not what the sensor clipped.  Which method
+        takes them is its registry entry's :attr:`pbrtex.registry.CPSMethod.uses_saturation_mask`
+        (and whether it has the option ``saturated``: :attr:`~pbrtex.registry.CPSMethod.options`),
+        for the method :func:`pbrtex.cps.resolve_method` resolves ``"auto"`` to.
         """
         def compute() -> _cps.CPSResult:
             ps = calibration.photometric_set(self.dataset, texture, distance, self.config,
@@ -302,10 +306,12 @@ class Context:
                                              region=self.region(texture, distance))
             opts = dict(self.config["cps"])
             method = _cps.resolve_method(opts.pop("method", "auto"), len(ps.lights))
+            desc = registry.CPS_METHODS.get(method)
             sat = None
-            if method == "barsky_petrou":
+            if desc.uses_saturation_mask:
                 sat = ps.saturated
-                opts["saturated"] = np.inf
+                if "saturated" in desc.options:
+                    opts["saturated"] = np.inf  # the masks say it; the balanced values are not what was clipped
             return _cps.solve(ps.images, ps.lights, method=method, mask=ps.mask, saturated_mask=sat, **opts)
 
         return self.memo(("cps", texture, distance), compute)

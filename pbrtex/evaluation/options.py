@@ -38,6 +38,7 @@ __all__ = [
     "boolean",
     "text",
     "names",
+    "registered",
     "checked_by",
 ]
 
@@ -211,6 +212,20 @@ def names(v: Any, where: str) -> tuple[str, ...]:
     if isinstance(v, str) or not isinstance(v, (list, tuple)) or not all(isinstance(x, str) for x in v):
         raise _error(where, f"expected a list of strings, got {v!r}")
     return tuple(v)
+
+
+def registered(reg: Any) -> Check:
+    """A non-empty list of names registered in ``reg`` (a :class:`pbrtex.registry.Registry`), as a tuple."""
+    def check(v: Any, where: str) -> tuple[str, ...]:
+        got = names(v, where)
+        if not got:
+            raise _error(where, f"expected at least one {reg.kind}")
+        bad = [n for n in got if n not in reg]
+        if bad:
+            raise _error(where, f"unknown {reg.kind}{'s' if len(bad) > 1 else ''} {', '.join(map(repr, bad))}; "
+                                f"registered: {', '.join(reg.names()) or 'none'}")
+        return got
+    return check
 
 
 def checked_by(func: Callable[[Any], Any], what: str = "") -> Check:

@@ -1,4 +1,6 @@
-"""Rendered predictions in the evaluation: options, the scene cache, seeds.
+"""Rendered predictions in the evaluation: the scene cache, seeds, availability — the
+:class:`~pbrtex.evaluation.methods.ContextHooks` of the registered prediction ``"ren"``
+(:mod:`pbrtex.predict`), through which every table computes it.
 
 A *rendered prediction* ("renAB") renders the surface recovered from the near
 CPS result with the far camera (:func:`pbrtex.predict.rendered_predictor`,
@@ -47,20 +49,12 @@ from .. import cps as _cps
 from .. import predict, render
 from ..conventions import finite_pixels
 from ..renderjobs import stable_seed
+from . import methods
 from .config import RENDER_DEFAULTS, RENDER_OPTIONS, render_options
 from .context import Context
 
 __all__ = ["RENDER_OPTIONS", "RENDER_DEFAULTS", "render_options", "unavailable", "log_unavailable", "decide",
-           "near_view", "predictor", "seed", "rendered_image", "reference_image", "rendered_cps", "describe"]
-
-
-def _camera(ctx: Context, texture: str, d: str) -> str:
-    recs = ctx.dataset.manifest.get("files", [])
-    for r in recs:
-        if r.get("texture") == texture and r.get("distance") == d and r.get("kind") == "image":
-            cam = r.get("camera")
-            return cam if cam in ("perspective", "orthographic") else "orthographic"
-    return "orthographic"
+           "near_view", "predictor", "seed", "rendered_image", "reference_image", "rendered_cps", "describe", "HOOKS"]
 
 
 def unavailable(ctx: Context, textures: list[str] | None = None) -> str | None:
@@ -109,12 +103,8 @@ def decide(ctx: Context) -> None:
 
 
 def near_view(ctx: Context, texture: str, d: str) -> render.View:
-    """The camera of a texture at distance ``d`` (the CPS result's pixels; axis at the world origin)."""
-    fp = ctx.dataset.footprint(texture, d)
-    if fp is None:
-        raise ValueError(f"{texture}/{d}: no pixel footprint in the dataset (needed to render the recovered surface)")
-    shape = ctx.cps(texture, d).shape
-    return render.View(tuple(shape), float(fp), _camera(ctx, texture, d), ctx.dataset.camera_distance(texture, d))
+    """The camera of a texture at distance ``d`` (:func:`pbrtex.evaluation.methods.near_view`)."""
+    return methods.near_view(ctx, texture, d)
 
 
 def predictor(ctx: Context, texture: str, near: str, far: str) -> predict.RenderedPredictor:
@@ -194,3 +184,31 @@ def describe(ctx: Context) -> str:
             f"removed) rendered by Mitsuba with "
             f"the far camera ({o['mesh']} mesh, {o['subdivision']}x{o['subdivision']} sub-facets per pixel, "
             f"{o['integrator']} integrator, {o['spp']} spp {o['sampler']}, border {o['border']}, seed {o['seed']})")
+
+
+def _caption(ctx: Context) -> str:
+    return (f"{describe(ctx)}; over the far pixels it predicts (NaN where the near view gives no support, "
+            "pbrtex.predict.rendered_predictor)")
+
+
+def _recognition_note(d: str, far: str) -> str:
+    return (f"render: the same protocol as model, references and training images rendered from {d}'s "
+            f"recovered surface with the camera at {far} (ren{d}{far})")
+
+
+def _recognition_caption(ctx: Context, near: str | None) -> str:
+    return (" render_texture, render_illuminant: the model-based case with its references and training images "
+            "rendered instead of " + ("relit" if near is None else "predicted") + " (" + describe(ctx) + ").")
+
+
+def _shape(ctx: Context, texture: str, near: str, far: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    r = rendered_cps(ctx, texture, near, far)
+    return r.p, r.q, r.valid
+
+
+#: How the evaluation computes the registered prediction "ren" (:mod:`pbrtex.predict`) in a run: the
+#: scenes kept loaded, the options of ``config["render_prediction"]``, Mitsuba's availability.
+HOOKS = methods.register_hooks("ren", methods.ContextHooks(
+    image=rendered_image, shape=_shape, reference=reference_image, unavailable=unavailable, decide=decide,
+    caption=_caption, batch=True, source="rendered", where="rendered", recognition_note=_recognition_note,
+    recognition_caption=_recognition_caption, title="rendered model"))

@@ -28,10 +28,10 @@ from __future__ import annotations
 from ...metrics import (HIGHLIGHT_DETECTION_MEASURES, HIGHLIGHT_SHARE, SHADOW_DETECTION_MEASURES, highlight_detection,
                         shadow_detection)
 from ..experiments import register
-from .image_errors import (EXP_6_3_1, EXP_6_3_2, EXP_6_3_4, IMAGE_COLUMNS, TABLE_6_1_ROWS, TABLE_6_4_ROWS,
+from .image_errors import (EXP_6_3_1, EXP_6_3_2, EXP_6_3_4, IMAGE_COLUMNS, table_6_1_rows, table_6_4_rows,
                            full_view_errors, ideal_image, prediction_errors)
 from .registration import Registration, expected_shift, registration, surface_image, surface_prediction
-from .shape_errors import EXP_6_3_3, EXP_6_3_5, SHAPE_COLUMNS, predicted_cps, shape_records
+from .shape_errors import EXP_6_3_3, EXP_6_3_5, SHAPE_COLUMNS, shape_records
 from .truth import EXP_TRUTH_CPS, EXP_TRUTH_SURFACE, cps_truth_records
 
 for _exp in (EXP_6_3_1, EXP_6_3_2, EXP_6_3_3, EXP_6_3_4, EXP_6_3_5, EXP_TRUTH_CPS, EXP_TRUTH_SURFACE):
@@ -47,7 +47,6 @@ __all__ = [
     "full_view_errors",
     "prediction_errors",
     "ideal_image",
-    "predicted_cps",
     "shape_records",
     "cps_truth_records",
     "shadow_detection",
@@ -57,6 +56,6 @@ __all__ = [
     "HIGHLIGHT_SHARE",
     "IMAGE_COLUMNS",
     "SHAPE_COLUMNS",
-    "TABLE_6_1_ROWS",
-    "TABLE_6_4_ROWS",
+    "table_6_1_rows",
+    "table_6_4_rows",
 ]

@@ -19,14 +19,14 @@ import pandas as pd
 from ... import cps as _cps
 from ... import io, predict, relight
 from .. import figures as _fig
-from .. import rendered as _ren
+from .. import methods
 from ..context import Context
 from ..experiments import EXPERIMENTS, Experiment, Figure, Result
 from ..tables import Table, group_summary
 from .common import error_row, figure_tilt, has_image, light_from_angles, lit_fraction, over_textures, pairs_for, to_luv
-from .registration import registration, registration_table, surface_image, surface_prediction
+from .registration import registration, registration_table
 
-__all__ = ["IMAGE_COLUMNS", "TABLE_6_1_ROWS", "TABLE_6_4_ROWS", "full_view_errors", "prediction_errors",
+__all__ = ["IMAGE_COLUMNS", "table_6_1_rows", "table_6_4_rows", "full_view_errors", "prediction_errors",
            "ideal_image", "ideal_caption", "image_errors", "image_error_keys", "prepare_image_errors",
            "EXP_6_3_1", "EXP_6_3_2", "EXP_6_3_4"]
 
@@ -112,12 +112,13 @@ def prediction_errors(ctx: Context, texture: str, near: str, far: str) -> list[d
     """Image errors of the predictions from ``near`` at ``far``, per far test image, on the
     registered region (cached).
 
-    Comparisons: ``t{F} vs ima{N}{F}``, ``t{F} vs sur{N}{F}``, ``t{F} vs {F}{F}``
-    (same region), ``{F}{F} vs ima{N}{F}``, ``{F}{F} vs sur{N}{F}``; where the
-    rendered prediction runs (:mod:`pbrtex.evaluation.rendered`)
-    ``t{F} vs ren{N}{F}`` and ``{F}{F} vs ren{N}{F}`` (the rendered image is NaN
-    outside its support, so these rows cover the pixels it predicts); and, with
-    ground truth at ``far``, ``t{F} vs ideal{F}``, ``ideal{F} vs {F}{F}`` and (with lit-fraction maps)
+    Comparisons, for the registered prediction methods that run
+    (:func:`pbrtex.evaluation.methods.available`, stem ``M``): the thesis' block
+    ``t{F} vs M{N}{F}`` of each thesis method (``ima``, ``sur``), ``t{F} vs {F}{F}`` (same region),
+    ``{F}{F} vs M{N}{F}`` of each; then per further method (``ren``, plug-ins)
+    ``t{F} vs M{N}{F}`` and ``{F}{F} vs M{N}{F}`` (a prediction is NaN outside its support, so
+    its rows cover the pixels it predicts); and, with ground truth at ``far``,
+    ``t{F} vs ideal{F}``, ``ideal{F} vs {F}{F}`` and (with lit-fraction maps)
     ``t{F} vs ideal{F}×lit`` — the ideal model times the true lit fraction (cast shadows put back).
     """
     return image_errors(ctx, ("pred", texture, near, far))
@@ -127,25 +128,30 @@ def _prediction_rows(ctx: Context, texture: str, near: str, far: str,
                      shared: "_Shared") -> Iterator[list[dict[str, Any]]]:
     """The rows of :func:`prediction_errors`, one list per far test image."""
     reg = registration(ctx, texture, near, far)
-    res_n, res_f = ctx.cps(texture, near), ctx.cps(texture, far)
-    k = ctx.ratio(texture, near, far)
-    popts = ctx.config["predict"]
+    res_f = ctx.cps(texture, far)
     truth = ctx.has_truth(texture, far)
     base = {"texture": texture, "group": ctx.group(texture), "region": f"{near} view", "near": near, "far": far}
     F, N = far, near
-    surf = surface_prediction(ctx, texture, near, far)
-    ren = _rendered_tests(ctx, texture, near, far) if _ren.log_unavailable(ctx, [texture]) else None
-    for i, (e, t) in enumerate(ctx.images(texture, far, "test")):
+    names = methods.available(ctx, [texture])
+    thesis = [m for m in names if methods.entry(m).thesis]
+    others = [m for m in names if m not in thesis]
+    stem = {m: methods.entry(m).stem for m in names}
+    tests = ctx.images(texture, far, "test")
+    batched = {m: _batch(ctx, m, texture, near, far) for m in names if methods.batch(m)}
+    for i, (e, t) in enumerate(tests):
         L = ctx.light(texture, far, e, t)
         tf = reg.crop(shared.test(e, t))
         ff = reg.crop(shared.relit(res_f, e, t))
-        ima = to_luv(ctx, predict.direct(res_n, L, k, **popts))
-        sur = to_luv(ctx, surface_image(surf, L, popts))
-        pairs = [(f"t{F} vs ima{N}{F}", tf, ima), (f"t{F} vs sur{N}{F}", tf, sur), (f"t{F} vs {F}{F}", tf, ff),
-                 (f"{F}{F} vs ima{N}{F}", ff, ima), (f"{F}{F} vs sur{N}{F}", ff, sur)]
-        if ren is not None:
-            pairs += [(f"t{F} vs ren{N}{F}", tf, ren[i]), (f"{F}{F} vs ren{N}{F}", ff, ren[i])]
-            ren[i] = None
+        pred = {}
+        for m in names:
+            if m in batched:
+                pred[m], batched[m][i] = batched[m][i], None
+            else:
+                pred[m] = to_luv(ctx, methods.image(ctx, m, texture, near, far, L))
+        pairs = ([(f"t{F} vs {stem[m]}{N}{F}", tf, pred[m]) for m in thesis] + [(f"t{F} vs {F}{F}", tf, ff)]
+                 + [(f"{F}{F} vs {stem[m]}{N}{F}", ff, pred[m]) for m in thesis])
+        for m in others:
+            pairs += [(f"t{F} vs {stem[m]}{N}{F}", tf, pred[m]), (f"{F}{F} vs {stem[m]}{N}{F}", ff, pred[m])]
         if truth:
             ideal_full, ideal_lit = shared.ideal(e, t)
             ideal = reg.crop(ideal_full)
@@ -156,15 +162,16 @@ def _prediction_rows(ctx: Context, texture: str, near: str, far: str,
                for name, a, b in pairs]
 
 
-def _rendered_tests(ctx: Context, texture: str, near: str, far: str) -> list[np.ndarray | None]:
-    """L*u*v* of the rendered predictions from ``near`` at every far test light, in test order, and
-    the rendered CPS (:func:`pbrtex.evaluation.rendered.rendered_cps`, the shape experiments' images):
-    all rendered in one pass, while the pair's scene is loaded (:func:`image_errors` runs the pairs
-    of one far distance in lockstep, which would otherwise take turns loading their scenes)."""
+def _batch(ctx: Context, name: str, texture: str, near: str, far: str) -> list[np.ndarray | None]:
+    """L*u*v* of method ``name``'s predictions from ``near`` at every far test light, in test order, and
+    its shape (the shape experiments' input) where it predicts one: all in one pass, e.g. while the
+    pair's scene is loaded (:func:`image_errors` runs the pairs of one far distance in lockstep, which
+    would otherwise take turns loading their scenes)."""
     out: list[np.ndarray | None] = [
-        to_luv(ctx, _ren.rendered_image(ctx, texture, near, far, ctx.light(texture, far, e, t)))
+        to_luv(ctx, methods.image(ctx, name, texture, near, far, ctx.light(texture, far, e, t)))
         for e, t in ctx.images(texture, far, "test")]
-    _ren.rendered_cps(ctx, texture, near, far)
+    if methods.entry(name).has_shape:
+        methods.shape(ctx, name, texture, near, far)
     return out
 
 
@@ -274,12 +281,25 @@ def prepare_image_errors(ctx: Context, texture: str) -> None:
 
 
 
-#: (approach, region) of each thesis-table row: the same-distance row over the full far view, each
-#: prediction over the registered region of the far view that its near view covers.
-TABLE_6_1_ROWS = [("tB vs BB", "full"), ("tB vs imaAB", "A view"), ("tB vs surAB", "A view"),
-                  ("tB vs renAB", "A view")]
-TABLE_6_4_ROWS = [("tC vs CC", "full"), ("tC vs AC", "A view"), ("tC vs BC", "B view"), ("tC vs renAC", "A view"),
-                  ("tC vs renBC", "B view")]
+def table_6_1_rows(ctx: Context) -> list[tuple[str, str]]:
+    """(approach, region) of each row of Table 6.1: the same-distance row over the full far view, each
+    selected prediction method over the registered region of the far view that its near view covers."""
+    return [("tB vs BB", "full")] + [(f"tB vs {methods.entry(m).stem}AB", "A view") for m in methods.selected(ctx)]
+
+
+def _label_6_4(m: str) -> str:
+    """Method ``m``'s stem in Table 6.4's split and detail (its ``table_6_4`` label, else its stem)."""
+    e = methods.entry(m)
+    label = e.stem_in("table_6_4")
+    return e.stem if label is None else label
+
+
+def table_6_4_rows(ctx: Context) -> list[tuple[str, str]]:
+    """(approach, region) of each row of Table 6.4: ``tC vs CC`` over the full view, then per method with
+    Table 6.4 rows its predictions from A and from B (the thesis' direct prediction: ``tC vs AC``)."""
+    return [("tC vs CC", "full")] + [(f"tC vs {methods.entry(m).stem_in('table_6_4')}{n}C", f"{n} view")
+                                     for m in methods.selected(ctx) if methods.entry(m).stem_in("table_6_4") is not None
+                                     for n in ("A", "B")]
 
 _IMAGE_CAPTION = ("Mean squared colour difference ΔE*uv (CIE 1976 L*u*v*, white = radiance {w:g}) per image, "
                   "then mean and population std over textures × test tilts, by texture group.")
@@ -312,9 +332,6 @@ def _split_table(name: str, rows: list[dict[str, Any]], order: list[tuple[str, s
     return Table(name, frame, caption=caption, key=("approach", "region"))
 
 
-#: Rows of the shape tables: (measure label, record column without the ``_p``/``_q`` part, suffix).
-#: The last two: the fraction of pixels outside the PDF range, which the PDFs leave out.
-
 def _run_6_3_1(ctx: Context) -> Result:
     ts, vals, skipped = over_textures(ctx, "6.3.1", ctx.textures_for(EXP_6_3_1.requires),
                                        "6.3.1 photometric stereo", lambda t: full_view_errors(ctx, t, "B"))
@@ -322,7 +339,7 @@ def _run_6_3_1(ctx: Context) -> Result:
     cap = (_IMAGE_CAPTION.format(w=ctx.white_radiance) +
            " tB vs BB: test images at B against B's CPS relit for the test light, full view (thesis 6.3.1).")
     res = Result(skipped=skipped, tables=[
-        _image_table("table_6_1", rows, TABLE_6_1_ROWS[:1], cap),
+        _image_table("table_6_1", rows, table_6_1_rows(ctx)[:1], cap),
         _detail_table("table_6_1_detail", rows, "Per test image: " + cap +
                       " The naive row compares each test image with the captured image at the naive tilt."),
     ])
@@ -336,6 +353,22 @@ def _run_6_3_1(ctx: Context) -> Result:
     return res
 
 
+def _split_order(ctx: Context, far: str, near: str, label: Callable[[str], str]) -> list[tuple[str, str]]:
+    """Rows of a split table over the ``near`` view: every method's total error, the photometric-stereo part,
+    every method's distance-change part, the ideal rows."""
+    names = methods.selected(ctx)
+    F, region = far, f"{near} view"
+    return ([(f"t{F} vs {label(m)}{near}{F}", region) for m in names] + [(f"t{F} vs {F}{F}", region)]
+            + [(f"{F}{F} vs {label(m)}{near}{F}", region) for m in names]
+            + [(f"t{F} vs ideal{F}", region), (f"t{F} vs ideal{F}×lit", region), (f"ideal{F} vs {F}{F}", region)])
+
+
+def _figure_methods(ctx: Context, table: str | None = None) -> list[str]:
+    """The selected methods drawn in the tilt figures (with ``table``: those with rows in it)."""
+    return [m for m in methods.selected(ctx) if methods.entry(m).figures
+            and (table is None or methods.entry(m).stem_in(table) is not None)]
+
+
 def _run_6_3_2(ctx: Context) -> Result:
     ts, vals, skipped = over_textures(
         ctx, "6.3.2", ctx.textures_for(EXP_6_3_2.requires), "6.3.2 image prediction A->B",
@@ -345,11 +378,8 @@ def _run_6_3_2(ctx: Context) -> Result:
     w = ctx.white_radiance
     cap = (_IMAGE_CAPTION.format(w=w) + " tB vs BB over the full B view; predictions imaAB (direct) and surAB "
            "(via the surface) from A's CPS over the registered part of the B view seen from A (thesis 6.3.1–6.3.2)"
-           + _ren_caption(ctx))
-    split_order = [("tB vs imaAB", "A view"), ("tB vs surAB", "A view"), ("tB vs renAB", "A view"),
-                   ("tB vs BB", "A view"), ("BB vs imaAB", "A view"), ("BB vs surAB", "A view"),
-                   ("BB vs renAB", "A view"),
-                   ("tB vs idealB", "A view"), ("tB vs idealB×lit", "A view"), ("idealB vs BB", "A view")]
+           + methods.caption(ctx))
+    split_order = _split_order(ctx, "B", "A", lambda m: methods.entry(m).stem)
     split_cap = (_IMAGE_CAPTION.format(w=w) + " All rows over the same registered region (the A view). "
                  "Total error tB vs imaAB/surAB; photometric-stereo part tB vs BB; distance-change part "
                  "BB vs imaAB/surAB (prediction against what CPS at B itself gives). With ground truth: "
@@ -357,7 +387,7 @@ def _run_6_3_2(ctx: Context) -> Result:
                  "(cast shadows put back); idealB vs BB compares the CPS rendering with the ideal one. "
                  "Mean squares of ΔE are not additive: the parts bound, not sum to, the total.")
     tables = [
-        _image_table("table_6_1", full + region, TABLE_6_1_ROWS, cap),
+        _image_table("table_6_1", full + region, table_6_1_rows(ctx), cap),
         _detail_table("table_6_1_detail", full + region, "Per test image and comparison: " + cap),
         _split_table("table_6_1_split", region, split_order, split_cap),
         registration_table(ctx, pairs_for(ctx, ts, [("A", "B")])),
@@ -366,12 +396,12 @@ def _run_6_3_2(ctx: Context) -> Result:
     df = pd.DataFrame(full + region, columns=IMAGE_COLUMNS)
     naive = next((r["comparison"] for r in full if r["comparison"].startswith("tB vs tB(")), None)
     figs = ctx.figure_textures(ts)
+    drawn = [f"tB vs {methods.entry(m).stem}AB" for m in _figure_methods(ctx)]
     for t in figs:
-        part = df.loc[(df["texture"] == t) & ((df["region"] == "full") |
-                                              df["comparison"].isin(["tB vs imaAB", "tB vs surAB"]))]
+        part = df.loc[(df["texture"] == t) & ((df["region"] == "full") | df["comparison"].isin(drawn))]
         res.figures.append(Figure(f"fig_6_7_{t}", _fig.tilt_figure(
             f"{t}: accuracy of image prediction A→B", part,
-            order=["tB vs BB", "tB vs imaAB", "tB vs surAB"] + ([naive] if naive else []))))
+            order=["tB vs BB", *drawn] + ([naive] if naive else []))))
     if figs:
         sheet = {}
         tilt_label = ""
@@ -385,50 +415,41 @@ def _run_6_3_2(ctx: Context) -> Result:
     return res
 
 
-def _ren_caption(ctx: Context) -> str:
-    """End of an image-table caption: what the ren rows are (or why they are missing)."""
-    why = _ren.unavailable(ctx, ctx.textures)
-    if why is not None:
-        return f". No ren rows: {why}."
-    return (f". {_ren.describe(ctx)}; over the far pixels it predicts (NaN where the near view gives no support, "
-            "pbrtex.predict.rendered_predictor).")
-
-
-
 def _run_6_3_4(ctx: Context) -> Result:
     ts, vals, skipped = over_textures(
         ctx, "6.3.4", ctx.textures_for(EXP_6_3_4.requires), "6.3.4 image prediction A,B->C",
         lambda t: (full_view_errors(ctx, t, "C"), prediction_errors(ctx, t, "A", "C") + prediction_errors(ctx, t, "B", "C")))
     full = [r for v in vals for r in v[0]]
     region = [r for v in vals for r in v[1]]
-    # thesis names: direct predictions AC, BC
-    ren = {"tC vs imaAC": "tC vs AC", "tC vs imaBC": "tC vs BC", "CC vs imaAC": "CC vs AC", "CC vs imaBC": "CC vs BC"}
-    region = [{**r, "comparison": ren.get(r["comparison"], r["comparison"])} for r in region]
+    # the thesis' names in Table 6.4 (labels "table_6_4"): its direct predictions are AC, BC
+    rename = {}
+    for m in methods.selected(ctx):
+        stem, label = methods.entry(m).stem, _label_6_4(m)
+        if label != stem:
+            for n in ("A", "B"):
+                rename.update({f"tC vs {stem}{n}C": f"tC vs {label}{n}C", f"CC vs {stem}{n}C": f"CC vs {label}{n}C"})
+    region = [{**r, "comparison": rename.get(r["comparison"], r["comparison"])} for r in region]
     w = ctx.white_radiance
     cap = (_IMAGE_CAPTION.format(w=w) + " tC vs CC over the full C view; AC, BC: direct predictions from A's and "
-           "B's CPS, each over the registered part of the C view it covers (thesis 6.3.4)" + _ren_caption(ctx))
-    split_order = []
-    for n in ("A", "B"):
-        split_order += [(f"tC vs {n}C", f"{n} view"), (f"tC vs sur{n}C", f"{n} view"), (f"tC vs ren{n}C", f"{n} view"),
-                        ("tC vs CC", f"{n} view"), (f"CC vs {n}C", f"{n} view"), (f"CC vs sur{n}C", f"{n} view"),
-                        (f"CC vs ren{n}C", f"{n} view"),
-                        ("tC vs idealC", f"{n} view"), ("tC vs idealC×lit", f"{n} view"), ("idealC vs CC", f"{n} view")]
+           "B's CPS, each over the registered part of the C view it covers (thesis 6.3.4)" + methods.caption(ctx))
+    split_order = [row for n in ("A", "B") for row in _split_order(ctx, "C", n, _label_6_4)]
     split_cap = (_IMAGE_CAPTION.format(w=w) + " Each row over the region its prediction covers (A view or B view). "
                  "Photometric-stereo part tC vs CC, distance-change part CC vs AC / BC; with ground truth the local "
                  "model (tC vs idealC, with cast shadows put back: tC vs idealC×lit) and the CPS rendering against the ideal one "
                  "(idealC vs CC). " + ideal_caption(ctx, ts, "C") + " Not additive.")
     res = Result(skipped=skipped, tables=[
-        _image_table("table_6_4", full + region, TABLE_6_4_ROWS, cap),
+        _image_table("table_6_4", full + region, table_6_4_rows(ctx), cap),
         _detail_table("table_6_4_detail", full + region, "Per test image and comparison: " + cap),
         _split_table("table_6_4_split", region, split_order, split_cap),
         registration_table(ctx, pairs_for(ctx, ts, [("A", "C"), ("B", "C")])),
     ])
     df = pd.DataFrame(full + region, columns=IMAGE_COLUMNS)
+    drawn = [f"tC vs {_label_6_4(m)}{n}C" for m in _figure_methods(ctx, "table_6_4") for n in ("A", "B")]
     for t in ctx.figure_textures(ts):
-        part = df.loc[(df["texture"] == t) & ((df["region"] == "full") | df["comparison"].isin(["tC vs AC", "tC vs BC"]))]
+        part = df.loc[(df["texture"] == t) & ((df["region"] == "full") | df["comparison"].isin(drawn))]
         res.figures.append(Figure(f"fig_tilt_C_{t}", _fig.tilt_figure(
             f"{t}: accuracy of image prediction A→C, B→C", part,
-            order=["tC vs CC", "tC vs AC", "tC vs BC"])))
+            order=["tC vs CC", *drawn])))
     return res
 
 
@@ -436,7 +457,7 @@ EXP_6_3_1 = Experiment("6.3.1", "Accuracy of photometric stereo (tB vs BB)", fro
                        "Table 6.1 row 1, Fig. 6.6", stages=(("cps", prepare_image_errors),))
 EXP_6_3_2 = Experiment("6.3.2", "Accuracy of image prediction when the distance changes (imaAB, surAB vs tB)",
                        frozenset({"A", "B"}), _run_6_3_2, "Table 6.1, Fig. 6.7, 6.13, error split",
-                       stages=(("cps", prepare_image_errors),), shared=_ren.decide)
+                       stages=(("cps", prepare_image_errors),), shared=methods.decide)
 EXP_6_3_4 = Experiment("6.3.4", "Accuracy of image prediction from different distances (AC, BC vs tC)",
                        frozenset({"A", "B", "C"}), _run_6_3_4, "Table 6.4",
-                       stages=(("cps", prepare_image_errors),), shared=_ren.decide)
+                       stages=(("cps", prepare_image_errors),), shared=methods.decide)

@@ -19,11 +19,12 @@ import numpy as np
 import pandas as pd
 
 from ... import predict, register as _register, relight
+from .. import methods
 from ..context import Context
 from ..tables import Table
 
 __all__ = ["Registration", "registration", "expected_shift", "surface_prediction", "surface_image",
-           "registration_frame", "registration_table"]
+           "registration_frame", "registration_table", "HOOKS"]
 
 
 @dataclass(frozen=True)
@@ -123,3 +124,17 @@ def registration_table(ctx: Context, pairs: Iterable[tuple[str, str, str]]) -> T
                  caption=("Shift of each prediction in the far view: far[r + drow, c + dcol] ≈ prediction[r, c]; "
                           "score = mean masked NCC of p and q; expected = offset for cameras on a common axis."),
                  key=("texture", "near", "far"))
+
+
+def _surface_image(ctx: Context, texture: str, near: str, far: str, light: np.ndarray) -> np.ndarray:
+    return surface_image(surface_prediction(ctx, texture, near, far), light, ctx.config["predict"])
+
+
+def _surface_shape(ctx: Context, texture: str, near: str, far: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    s = surface_prediction(ctx, texture, near, far)
+    return s.p, s.q, s.valid
+
+
+#: The registered prediction "sur" (:func:`pbrtex.predict.via_surface`) in a run: from the surface
+#: prediction the registration computes anyway (cached), not once per light.
+HOOKS = methods.register_hooks("sur", methods.ContextHooks(image=_surface_image, shape=_surface_shape))

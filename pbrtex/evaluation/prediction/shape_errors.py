@@ -9,21 +9,19 @@ from __future__ import annotations
 
 from typing import Any, Callable
 
-import numpy as np
 import pandas as pd
 
-from ... import cps as _cps
 from ... import metrics, predict
-from ...conventions import aasr, finite_pixels
+from ...conventions import aasr
 from .. import figures as _fig
-from .. import rendered as _ren
+from .. import methods
 from ..context import Context
 from ..experiments import Experiment, Figure, Result
 from ..tables import Table, group_summary
 from .common import figure_tilt, has_image, light_from_angles, over_textures, pairs_for
-from .registration import registration, registration_table, surface_prediction
+from .registration import registration, registration_table
 
-__all__ = ["SHAPE_COLUMNS", "predicted_cps", "shape_records", "EXP_6_3_3", "EXP_6_3_5"]
+__all__ = ["SHAPE_COLUMNS", "shape_records", "EXP_6_3_3", "EXP_6_3_5"]
 
 #: Columns of the per-texture shape tables (``table_6_2_detail``, ``table_6_5_detail``).
 SHAPE_COLUMNS = ["texture", "group", "prediction", "near", "far", "pdf_mse_p", "pdf_mse_q",
@@ -32,34 +30,11 @@ SHAPE_COLUMNS = ["texture", "group", "prediction", "near", "far", "pdf_mse_p", "
                  "pdf_outside_p_reference", "pdf_outside_q_reference"]
 
 
-
-def predicted_cps(ctx: Context, texture: str, near: str, far: str) -> _cps.CPSResult:
-    """CPS applied to the direct predictions at the far photometric lights ("imaAB" shape; cached)."""
-    def compute() -> _cps.CPSResult:
-        res_n = ctx.cps(texture, near)
-        k = ctx.ratio(texture, near, far)
-        lights = ctx.photometric_lights(texture, far)
-        imgs = np.stack([predict.direct(res_n, L, k, **ctx.config["predict"]) for L in lights])
-        good = np.logical_and.reduce([finite_pixels(x) for x in imgs])
-        # far pixels that could not be predicted are masked out (not fed to CPS as black pixels)
-        return _cps.solve(np.where(good[None, ..., None], imgs, 0.0), lights, mask=good, **ctx.config["cps"])
-
-    return ctx.memo(("ima_cps", texture, near, far), compute)
-
-
-def _shape_of(ctx: Context, texture: str, near: str, far: str, method: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    if method in ("ima", "ren"):
-        r = predicted_cps(ctx, texture, near, far) if method == "ima" else _ren.rendered_cps(ctx, texture, near, far)
-        return r.p, r.q, r.valid
-    s = surface_prediction(ctx, texture, near, far)
-    return s.p, s.q, s.valid
-
-
 def shape_records(ctx: Context, texture: str, near: str, far: str, method: str, name: str) -> dict[str, Any]:
-    """Shape errors of one prediction (``method`` ``"ima"``: CPS of the direct
-    predictions; ``"ren"``: CPS of the rendered predictions; ``"sur"``: the
-    surface prediction) against the far CPS on the registered region, over the
-    pixels valid in both (cached)."""
+    """Shape errors of one prediction (the far surface of the registered prediction ``method``,
+    :func:`pbrtex.evaluation.methods.shape`: for ``"ima"`` and ``"ren"`` CPS of their predictions, for
+    ``"sur"`` the surface prediction) against the far CPS on the registered region, over the
+    pixels valid in both, labelled ``name`` (cached)."""
     return ctx.memo(("shape", texture, near, far, method, name),
                     lambda: _shape_record(ctx, texture, near, far, method, name))
 
@@ -68,7 +43,7 @@ def _shape_record(ctx: Context, texture: str, near: str, far: str, method: str, 
     reg = registration(ctx, texture, near, far)
     far_res = ctx.cps(texture, far)
     fp, fq, fv = reg.crop(far_res.p), reg.crop(far_res.q), reg.crop(far_res.valid)
-    p, q, v = _shape_of(ctx, texture, near, far, method)
+    p, q, v = methods.shape(ctx, method, texture, near, far)
     use = v & fv
     bins, rng = int(ctx.config["pdf_bins"]), tuple(ctx.config["pdf_range"])
     se = metrics.shape_errors(p, q, fp, fq, use, bins=bins, range=rng)
@@ -81,8 +56,8 @@ def _shape_record(ctx: Context, texture: str, near: str, far: str, method: str, 
                for who, ab in (("prediction", "a"), ("reference", "b")) for c in ("p", "q")}}
 
 
-#: Measures of :func:`shadow_detection`, in table order.
-
+#: Rows of the shape tables: (measure label, record column without the ``_p``/``_q`` part, suffix).
+#: The last two: the fraction of pixels outside the PDF range, which the PDFs leave out.
 _SHAPE_MEASURES = (("PDF error", "pdf_mse", ""), ("pixel error", "pixel_mse", ""),
                    ("PDF outside range, prediction", "pdf_outside", "_prediction"),
                    ("PDF outside range, reference", "pdf_outside", "_reference"))
@@ -105,7 +80,6 @@ def _aasr_table(name: str, recs: list[dict[str, Any]], predictions: list[str], c
     long = pd.DataFrame(recs, columns=SHAPE_COLUMNS)
     frame = group_summary(long, "aasr_abs_diff", ["prediction"], order=[(p,) for p in predictions])
     return Table(name, frame, caption=caption, key=("prediction",))
-
 
 
 _SHAPE_CAPTION = ("Per texture, over the registered region and the pixels valid in both: MSE between the "
@@ -150,34 +124,27 @@ def _shape_experiment(ctx: Context, exp: Experiment, desc: str, specs: list[tupl
     return res
 
 
-#: The predictions of the shape experiments: ``(near, far, method, label)``, and the pairs of
-#: their rendered predictions (:func:`_ren_specs`).
-_SHAPE_SPECS = {"6.3.3": [("A", "B", "ima", "imaAB"), ("A", "B", "sur", "surAB")],
-                "6.3.5": [("A", "C", "sur", "AC"), ("B", "C", "sur", "BC")]}
-_REN_PAIRS = {"6.3.3": [("A", "B")], "6.3.5": [("A", "C"), ("B", "C")]}
-
-
 def _shape_specs(ctx: Context, eid: str) -> list[tuple[str, str, str, str]]:
-    """The shape experiment's predictions, with the rendered ones where they run."""
-    return _SHAPE_SPECS[eid] + _ren_specs(ctx, _REN_PAIRS[eid])
+    """The shape experiment's predictions ``(near, far, method, label)``: every method that runs and predicts a
+    shape (6.3.3: from A at B, ``{stem}AB``; 6.3.5: those with Table 6.5 rows, from A and from B at C, the
+    thesis' surface prediction as ``AC``, ``BC``)."""
+    names = methods.available(ctx, ctx.textures, shapes=True)
+    if eid == "6.3.3":
+        return [("A", "B", m, f"{methods.entry(m).stem}AB") for m in names]
+    return [(n, "C", m, f"{methods.entry(m).stem_in('table_6_5')}{n}C") for m in names
+            if methods.entry(m).stem_in("table_6_5") is not None for n in ("A", "B")]
 
 
 def _run_6_3_3(ctx: Context) -> Result:
+    specs = _shape_specs(ctx, "6.3.3")
     ref = (" Reference: CPS at B. imaAB: CPS applied to the direct predictions at B's photometric lights; "
            "surAB: the surface prediction (footprint means of A's p, q); renAB: CPS applied to the rendered "
-           "predictions at B's photometric lights.")
-    return _shape_experiment(ctx, EXP_6_3_3, "6.3.3 shape prediction A->B", _shape_specs(ctx, "6.3.3"),
+           "predictions at B's photometric lights." + methods.shape_caption(ctx, dict.fromkeys(m for _, _, m, _ in specs), ("AB",)))
+    return _shape_experiment(ctx, EXP_6_3_3, "6.3.3 shape prediction A->B", specs,
                              ("table_6_2", "table_6_3"), ref, "fig_6_8")
 
 
-def _ren_specs(ctx: Context, pairs: list[tuple[str, str]]) -> list[tuple[str, str, str, str]]:
-    """Shape-table entries of the rendered predictions, if they run (else none, with a message)."""
-    if not _ren.log_unavailable(ctx, ctx.textures):
-        return []
-    return [(n, f, "ren", f"ren{n}{f}") for n, f in pairs]
-
-
-def _pdf_figures(ctx: Context, textures: list[str], near: str, far: str, methods: list[tuple[str, str]],
+def _pdf_figures(ctx: Context, textures: list[str], near: str, far: str, specs: list[tuple[str, str]],
                  stem: str, nears: dict[str, str] | None = None) -> list[Figure]:
     out = []
     bins, rng = int(ctx.config["pdf_bins"]), tuple(ctx.config["pdf_range"])
@@ -187,11 +154,11 @@ def _pdf_figures(ctx: Context, textures: list[str], near: str, far: str, methods
         img_title = ""
         masks = []
         maps = []
-        for method, label in methods:
+        for method, label in specs:
             n = (nears or {}).get(label, near)
             reg = registration(ctx, t, n, far)
             far_res = ctx.cps(t, far)
-            p, q, v = _shape_of(ctx, t, n, far, method)
+            p, q, v = methods.shape(ctx, method, t, n, far)
             fv = reg.crop(far_res.valid)
             maps.append((label, p, q, v & fv, reg))
         # the far CPS on the region of the first prediction
@@ -212,13 +179,13 @@ def _pdf_figures(ctx: Context, textures: list[str], near: str, far: str, methods
     return out
 
 
-
 def _run_6_3_5(ctx: Context) -> Result:
+    specs = _shape_specs(ctx, "6.3.5")
     ref = (" Reference: CPS at C. AC, BC: surface predictions from A's and B's CPS (thesis 6.3.5); renAC, renBC: CPS "
-           "applied to the rendered predictions at C's photometric lights.")
-    return _shape_experiment(ctx, EXP_6_3_5, "6.3.5 shape prediction A,B->C", _shape_specs(ctx, "6.3.5"),
+           "applied to the rendered predictions at C's photometric lights."
+           + methods.shape_caption(ctx, dict.fromkeys(m for _, _, m, _ in specs), ("AC", "BC"), "table_6_5"))
+    return _shape_experiment(ctx, EXP_6_3_5, "6.3.5 shape prediction A,B->C", specs,
                              ("table_6_5", "table_6_6"), ref, "fig_pdf_C")
-
 
 
 def _prepare_shapes(eid: str) -> Callable[[Context, str], None]:
@@ -230,7 +197,7 @@ def _prepare_shapes(eid: str) -> Callable[[Context, str], None]:
 
 EXP_6_3_3 = Experiment("6.3.3", "Accuracy of surface shape prediction (imaAB, surAB vs B)",
                        frozenset({"A", "B"}), _run_6_3_3, "Tables 6.2, 6.3, Fig. 6.8",
-                       stages=(("cps", _prepare_shapes("6.3.3")),), shared=_ren.decide)
+                       stages=(("cps", _prepare_shapes("6.3.3")),), shared=methods.decide)
 EXP_6_3_5 = Experiment("6.3.5", "Accuracy of surface shape prediction from different distances (AC, BC)",
                        frozenset({"A", "B", "C"}), _run_6_3_5, "Tables 6.5, 6.6",
-                       stages=(("cps", _prepare_shapes("6.3.5")),), shared=_ren.decide)
+                       stages=(("cps", _prepare_shapes("6.3.5")),), shared=methods.decide)

@@ -18,13 +18,12 @@ import pandas as pd
 from ... import metrics
 from ...conventions import normal_from_gradient
 from ...metrics import HIGHLIGHT_DETECTION_MEASURES, HIGHLIGHT_SHARE, SHADOW_DETECTION_MEASURES, highlight_detection, shadow_detection
-from .. import rendered as _ren
+from .. import methods
 from ..context import Context
 from ..experiments import Experiment, Result
 from ..tables import Table, group_summary
 from .common import lit_fraction, over_textures
-from .registration import Registration, registration, surface_prediction
-from .shape_errors import predicted_cps
+from .registration import Registration, registration
 
 __all__ = ["cps_truth_records", "EXP_TRUTH_CPS", "EXP_TRUTH_SURFACE"]
 
@@ -170,17 +169,16 @@ def _surface_truth_record(ctx: Context, t: str, name: str, far: str, reg: Regist
 
 
 def _surface_truth_records(ctx: Context, t: str, n: str, f: str) -> list[dict[str, Any]]:
-    """The records of :func:`_run_truth_surface` of one pair (cached): sur, ima, ren (where the
-    rendered predictions run) and the far CPS."""
+    """The records of :func:`_run_truth_surface` of one pair (cached): every method that runs and predicts a
+    shape — those with a shape of their own first (sur), then those whose shape is CPS of their
+    predictions (ima, ren) — and the far CPS."""
     def compute() -> list[dict[str, Any]]:
         reg = registration(ctx, t, n, f)
-        s = surface_prediction(ctx, t, n, f)
-        recs = [_surface_truth_record(ctx, t, f"sur{n}{f} vs true {f}", f, reg, s.p, s.q, s.valid)]
-        r = predicted_cps(ctx, t, n, f)
-        recs.append(_surface_truth_record(ctx, t, f"ima{n}{f} vs true {f}", f, reg, r.p, r.q, r.valid))
-        if _ren.log_unavailable(ctx, [t]):
-            r = _ren.rendered_cps(ctx, t, n, f)
-            recs.append(_surface_truth_record(ctx, t, f"ren{n}{f} vs true {f}", f, reg, r.p, r.q, r.valid))
+        names = sorted(methods.available(ctx, [t], shapes=True), key=lambda m: methods.entry(m).cps_shape)
+        recs = []
+        for m in names:
+            p, q, v = methods.shape(ctx, m, t, n, f)
+            recs.append(_surface_truth_record(ctx, t, f"{methods.entry(m).stem}{n}{f} vs true {f}", f, reg, p, q, v))
         fr = ctx.cps(t, f)
         recs.append(_surface_truth_record(ctx, t, f"CPS {f} vs true {f} ({n} view)", f, reg,
                                           reg.crop(fr.p), reg.crop(fr.q), reg.crop(fr.valid)))
@@ -226,6 +224,7 @@ def _run_truth_surface(ctx: Context) -> Result:
            "|AASR difference|; pdf_outside_p/q (…_truth): the fraction of the pixels whose p (q) of the "
            "prediction (of the truth) lies outside the PDF range, which the PDFs leave out. Mean and population "
            "std over textures.")
+    cap += methods.shape_caption(ctx, methods.available(ctx, ctx.textures, shapes=True), ("XY",))
     return Result(tables=[Table("table_truth_surface", frame, caption=cap, key=("comparison", "measure")),
                           Table("table_truth_surface_detail", long, caption="Per texture: " + cap,
                                 key=("texture", "comparison"))], skipped=skipped)
@@ -244,4 +243,4 @@ EXP_TRUTH_CPS = Experiment("truth.cps", "Photometric stereo against ground truth
                            _run_truth_cps, "table_truth_cps", stages=(("cps", _prepare_truth_cps),))
 EXP_TRUTH_SURFACE = Experiment("truth.surface", "Predicted far surface against ground truth",
                                frozenset({"A", "B", "truth"}), _run_truth_surface, "table_truth_surface",
-                               stages=(("cps", _prepare_truth_surface),), shared=_ren.decide)
+                               stages=(("cps", _prepare_truth_surface),), shared=methods.decide)

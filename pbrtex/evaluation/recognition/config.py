@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Mapping
 
-from ... import features
+from ... import features, registry
 from .. import options as op
 from ..experiments import EvaluationError
 from ..options import Option
@@ -40,6 +40,23 @@ THESIS_TRAINING_TILTS_DEG = tuple(float(t) for t in range(0, 360, 45))
 
 def _glcm_distances(v: Any) -> tuple[int, ...]:
     return tuple(int(d) for d in features.offsets(v, [0])[:, 1])
+
+
+def _family_options(v: Any, where: str) -> dict[str, dict[str, Any]]:
+    """``{family: {option: value}}``: registered families, each option one its entry declares."""
+    if not isinstance(v, Mapping) or not all(isinstance(o, Mapping) for o in v.values()):
+        raise EvaluationError(f"{where}: expected a mapping family -> {{option: value}}, got {v!r}")
+    out = {}
+    for fam, opts in v.items():
+        if fam not in registry.FEATURE_FAMILIES:
+            raise EvaluationError(f"{where}: unknown feature family {fam!r}; registered: "
+                                  f"{', '.join(registry.FEATURE_FAMILIES.names()) or 'none'}")
+        known = registry.FEATURE_FAMILIES.get(fam).options
+        bad = sorted(set(opts) - set(known))
+        if bad:
+            raise EvaluationError(f"{where}[{fam!r}]: unknown option(s) {bad}; known: {sorted(known)}")
+        out[str(fam)] = dict(opts)
+    return out
 
 
 def _angles(v: Any) -> tuple[float, ...]:
@@ -74,6 +91,10 @@ RECOGNITION_OPTIONS: dict[str, Option] = {
     "max_features": Option(None, op.optional(op.integer(1)),
                            "SFS limit (None: until the training error stops falling)"),
     "tol": Option(0.0, op.number(finite=False), "SFS least error decrease"),
+    "features": Option(["glcm"], op.registered(registry.FEATURE_FAMILIES),
+                       "feature families of the vectors (pbrtex.registry.FEATURE_FAMILIES; glcm: the thesis' "
+                       "contrast, homogeneity, energy)"),
+    "feature_options": Option({}, _family_options, "per family {option: value} over the family's defaults"),
 }
 
 #: Options of ``config["appendix"]`` (appendix A): default, check, meaning.
@@ -119,6 +140,8 @@ class RecognitionConfig:
     seed: int
     max_features: int | None
     tol: float
+    features: tuple[str, ...]
+    feature_options: dict[str, dict[str, Any]]
     appendix: dict[str, Any]
 
 
@@ -142,6 +165,10 @@ def recognition_config(config: Mapping[str, Any]) -> RecognitionConfig:
     """
     rec = op.validate(config, "recognition", RECOGNITION_OPTIONS)
     app = op.validate(config, "appendix", APPENDIX_OPTIONS)
+    stray = sorted(set(rec["feature_options"]) - set(rec["features"]))
+    if stray:
+        raise EvaluationError(f"config['recognition']['feature_options']: families {stray} are not among "
+                              f"config['recognition']['features'] {list(rec['features'])}")
     n_p = app["patches"][0] * app["patches"][1]
     if app["model_patch"] >= n_p:
         raise EvaluationError(f"config['appendix']['model_patch']: expected 0..{n_p - 1}, "

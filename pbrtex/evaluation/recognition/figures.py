@@ -45,8 +45,8 @@ def confusion_figure(title: str, panels: Mapping[str, tuple[NDArray[np.int64], S
     return fig
 
 
-#: Panel titles of the cases.
-CASE_TITLES = {"best": "best case", "model": "model-based", "render": "rendered model", "naive": "naive case"}
+#: Panel titles of the thesis' cases (a prediction method's case: :attr:`ClassificationRun.case_titles`).
+CASE_TITLES = {"best": "best case", "model": "model-based", "naive": "naive case"}
 
 
 def confusion_panels(run: ClassificationRun, cases: Sequence[str], kind: str) -> dict:
@@ -60,7 +60,7 @@ def confusion_panels(run: ClassificationRun, cases: Sequence[str], kind: str) ->
         else:
             classes = [round(float(x) % 360.0, 6) for x in run.setup.reference_tilts_deg]
             m = confusion(s["true_bin_deg"], s["predicted_tilt_deg"], classes)
-        panels[CASE_TITLES[c]] = (m, classes)
+        panels[CASE_TITLES.get(c) or run.case_titles.get(c, c)] = (m, classes)
     return panels
 
 

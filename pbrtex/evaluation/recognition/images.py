@@ -4,9 +4,10 @@ An image *source* is a tuple: ``("captured", texture, d)`` (the dataset's
 image), ``("relit", texture, d)`` (the CPS result at ``d`` relit,
 :func:`pbrtex.relight.render`), ``("direct", texture, near, far)`` (the
 direct image prediction from ``near``'s CPS, :func:`pbrtex.predict.direct`)
-or ``("rendered", texture, near, far)`` (the surface recovered from
-``near``'s CPS rendered with ``far``'s camera, ``near == far`` allowed:
-:func:`pbrtex.evaluation.rendered.rendered_image`).
+or ``(tag, texture, near, far)`` for a registered prediction method
+(:func:`pbrtex.evaluation.methods.source_tag`; ``near == far`` allowed: ratio 1;
+"ren"'s tag is ``"rendered"``: the surface recovered from ``near``'s CPS rendered with
+``far``'s camera, :func:`pbrtex.evaluation.rendered.reference_image`).
 Grey levels: :func:`pbrtex.features.to_levels` with the options of
 ``config["recognition"]``.
 """
@@ -21,7 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ... import features, predict, relight
 from ...conventions import elevation_key_deg, light_vector, tilt_key_deg
-from .. import rendered
+from .. import methods
 from ..context import Context
 from .config import RecognitionConfig
 
@@ -140,6 +141,12 @@ def cell_features(image: ArrayLike, cells: Sequence[tuple[int, int]] | None, siz
         Naming ``where`` and the cell: no valid pixel, an empty mask in a
         cell, a cell outside the image.
     """
+    # TODO(merge, issue 18): compute the vectors with pbrtex.features.family_features(grey, valid,
+    # [(f, cfg.feature_options.get(f, {})) for f in cfg.features]) (the features engineer's function:
+    # the union of the chosen families' features, "glcm" reproducing these thesis features from the grey
+    # image quantised to cfg.levels), once it exists; config['recognition']['features'] is validated
+    # against pbrtex.registry.FEATURE_FAMILIES already, but only the thesis' GLCM features are computed
+    # here so far (their offsets, names and tables stay byte-identical).
     lev, ok = grey_levels(image, cfg, white, valid, where)
     if cells is None:
         try:
@@ -209,9 +216,11 @@ def load_image(ctx: Context, src: tuple, e: float, tilt: float) -> tuple[NDArray
         near, far = src[2], src[3]
         img = predict.direct(ctx.cps(t, near), L, ctx.ratio(t, near, far), **ctx.config["predict"])
         return img, None, f"predicted image {t}/ima{near}{far} at tilt {tilt:g}°"
-    if kind == "rendered":
+    name = methods.method_of_source(kind)
+    if name is not None:
         near, far = src[2], src[3]
-        return rendered.reference_image(ctx, t, near, far, L), None, f"rendered image {t}/ren{near}{far} at tilt {tilt:g}°"
+        return (methods.reference(ctx, name, t, near, far, L), None,
+                f"{methods.where(name)} image {t}/{methods.entry(name).stem}{near}{far} at tilt {tilt:g}°")
     raise ValueError(f"unknown image source {src!r}")
 
 

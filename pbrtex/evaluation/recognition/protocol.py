@@ -123,7 +123,7 @@ from numpy.typing import NDArray
 
 from ... import classify, features
 from ...conventions import elevation_key_deg, tilt_difference, tilt_key_deg
-from .. import rendered
+from .. import methods
 from ..context import Context
 from ..experiments import Experiment, Figure, Result, register
 from ..tables import Table
@@ -132,8 +132,7 @@ from .figures import confusion_figure, confusion_panels, tilts_figure
 from .images import (available_tilts, cell_features, default_subimage_size, draw_seed, glcm_distances, image_shape,
                      load_image, subimage_grid, test_elevation)
 from .runs import CaseResult, ClassificationRun, Setup
-from .tables import (CASES, RENDER_CASE, classification_table, confusion_long, run_cases, run_notes, tilt_cases,
-                     tilt_table)
+from .tables import CASES, classification_table, confusion_long, run_cases, run_notes, tilt_cases, tilt_table
 
 __all__ = ["CaseResult", "ClassificationRun", "classification_run"]
 
@@ -243,11 +242,8 @@ def _case_sources(ctx: Context, cfg: RecognitionConfig, st: Setup, case: str, t:
     ``t`` in a case; ``note`` is ``"fallback"`` / ``"partial"`` for the best case's training set."""
     far, near = st.far, st.near
     note = None
-    if case in ("model", RENDER_CASE):
-        if case == "model":
-            src = ("relit", t, far) if near is None else ("direct", t, near, far)
-        else:
-            src = ("rendered", t, far if near is None else near, far)
+    if case == "model":
+        src = ("relit", t, far) if near is None else ("direct", t, near, far)
         return src, st.reference_tilts_deg, src, st.training_tilts_deg, None
     if case == "best":
         ref_src = ("captured", t, far)
@@ -271,7 +267,17 @@ def _case_sources(ctx: Context, cfg: RecognitionConfig, st: Setup, case: str, t:
         d = far if near is None else near
         src = ("captured", t, d)
         return src, (st.naive_tilt_deg,), src, (st.naive_tilt_deg,), None
+    name = _case_method(ctx, case)
+    if name is not None:
+        # a prediction method's case: the model-based protocol with its predictions (ratio 1 at the same distance)
+        src = (methods.source_tag(name), t, far if near is None else near, far)
+        return src, st.reference_tilts_deg, src, st.training_tilts_deg, None
     raise ValueError(f"unknown case {case!r}")
+
+
+def _case_method(ctx: Context, case: str) -> str | None:
+    """The prediction method whose recognition case is ``case`` (None: a thesis case or unknown)."""
+    return next((n for n in methods.selected(ctx) if methods.entry(n).stem_in("recognition") == case), None)
 
 
 def _case(ctx: Context, cfg: RecognitionConfig, st: Setup, case: str) -> CaseResult:
@@ -354,9 +360,9 @@ def _qualifying(ctx: Context, textures: Sequence[str], far: str) -> tuple[list[s
 
 def classification_run(ctx: Context, textures: Sequence[str], far: str = _FAR,
                        near: str | None = None) -> ClassificationRun:
-    """Run the best, model-based and naive cases, and the model-based case with
-    rendered references (``render``) where the rendered predictions are
-    available (:mod:`pbrtex.evaluation.rendered`); cached per context.
+    """Run the best, model-based and naive cases, and the case of every registered prediction method
+    with a recognition case that runs (:func:`pbrtex.evaluation.methods.recognition_cases`; e.g.
+    ``render``: references rendered, :mod:`pbrtex.evaluation.rendered`); cached per context.
 
     Parameters
     ----------
@@ -384,15 +390,18 @@ def classification_run(ctx: Context, textures: Sequence[str], far: str = _FAR,
                              "classes")
         st = _setup(ctx, cfg, keep, far, near)
         cases = {}
-        extra = (RENDER_CASE,) if rendered.log_unavailable(ctx, keep) else ()
-        for case in CASES + extra:
+        extra = methods.recognition_cases(ctx, keep)
+        for case in CASES + tuple(c for c, _ in extra):
             if case == "best":
                 st_b = _setup(ctx, cfg, keep, far, None)
                 cases[case] = ctx.memo(("rec_case", "best", st_b.run_key, repr(cfg)),
                                        lambda: _case(ctx, cfg, st_b, "best"))
             else:
                 cases[case] = _case(ctx, cfg, st, case)
-        return ClassificationRun(setup=st, cases=cases, skipped=skipped)
+        d = far if near is None else near
+        return ClassificationRun(setup=st, cases=cases, skipped=skipped, predictions=dict(extra),
+                                 case_notes={c: methods.recognition_note(n, d, far) for c, n in extra},
+                                 case_titles={c: methods.case_title(n) for c, n in extra})
 
     return ctx.memo(("rec_run", tuple(textures), far, near, repr(cfg), float(ctx.config["naive_tilt_deg"]),
                      ctx.config.get("elevation_deg")), compute)
@@ -417,10 +426,8 @@ def _classification_result(ctx: Context, exp: Experiment, name: str, near: str |
     groups = {t: ctx.group(t) for t in run.setup.textures}
     notes = run_notes(run, cfg)
     cap = _CAPTION[name]
-    if RENDER_CASE in run.cases:
-        cap += (" render_texture, render_illuminant: the model-based case with its references and training images "
-                "rendered instead of " + ("relit" if near is None else "predicted") + " (" + rendered.describe(ctx)
-                + ").")
+    for n in run.predictions.values():
+        cap += methods.recognition_caption(ctx, n, near)
     table = Table(name, classification_table(run, groups), caption=cap, notes=notes, key=("texture",))
     tables = [table]
     figures: list[Figure] = []
@@ -461,7 +468,7 @@ def _shared(requires: frozenset[str]) -> Callable[[Context], None]:
     """Client side, before the texture jobs: the shapes of the classes' far test images (the
     sub-image size depends on all of them) and whether the run renders (the render case)."""
     def shared(ctx: Context) -> None:
-        rendered.decide(ctx)
+        methods.decide(ctx)
         for t in _qualifying(ctx, ctx.textures_for(requires), _FAR)[0]:
             if ctx.images(t, _FAR, "test"):
                 image_shape(ctx, t, _FAR)
@@ -481,7 +488,7 @@ def _prepare(requires: frozenset[str], near: str | None, cases: tuple[str, ...],
         if texture not in keep:
             return
         st = _setup(ctx, cfg, keep, _FAR, near)
-        extra = (RENDER_CASE,) if "model" in cases and rendered.log_unavailable(ctx, keep) else ()
+        extra = tuple(c for c, _ in methods.recognition_cases(ctx, keep)) if "model" in cases else ()
         for case in cases + extra:
             sc = _setup(ctx, cfg, keep, _FAR, None) if case == "best" else st
             ref_src, refs, tr_src, trains, _ = _case_sources(ctx, cfg, sc, case, texture)

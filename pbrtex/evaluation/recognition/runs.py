@@ -6,7 +6,7 @@ read them, so neither side imports the other."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
@@ -68,11 +68,17 @@ class CaseResult:
 
 @dataclass
 class ClassificationRun:
-    """The three cases of one experiment pair (6.4.1/6.4.2 or 6.4.3/6.4.4)."""
+    """The cases of one experiment pair (6.4.1/6.4.2 or 6.4.3/6.4.4): the thesis' three, then one per
+    registered prediction method with a recognition case (:func:`pbrtex.evaluation.methods.recognition_cases`)."""
 
     setup: Setup
     cases: dict[str, CaseResult]
     skipped: list[str]
+    #: The cases of registered prediction methods (after best, model, naive): case -> method name.
+    predictions: dict[str, str] = field(default_factory=dict)
+    #: Their notes in the tables (case -> text) and panel titles in the figures (case -> title).
+    case_notes: dict[str, str] = field(default_factory=dict)
+    case_titles: dict[str, str] = field(default_factory=dict)
 
 
 @dataclass

@@ -12,25 +12,20 @@ from ...conventions import tilt_difference, tilt_key_deg
 from .config import RecognitionConfig
 from .runs import ClassificationRun
 
-__all__ = ["TABLE_COLUMNS", "RENDER_COLUMNS", "CASES", "RENDER_CASE", "run_cases", "tilt_cases", "confusion",
+__all__ = ["TABLE_COLUMNS", "CASES", "run_cases", "tilt_cases", "confusion",
            "classification_table", "run_notes", "confusion_long", "tilt_table", "tilt_error_table",
            "appendix_classification_table"]
 
 #: Columns of ``table_6_7`` and ``table_6_8`` (percent).
 TABLE_COLUMNS = ["texture", "group", "best_texture", "best_illuminant", "model_texture",
                  "model_illuminant", "naive_texture"]
-#: Columns added when the rendered-reference case ran (:data:`RENDER_CASE`).
-RENDER_COLUMNS = ["render_texture", "render_illuminant"]
 #: The three reference sets compared (thesis Fig. 6.12).
 CASES = ("best", "model", "naive")
-#: The model-based case with rendered references (:mod:`pbrtex.evaluation.rendered`), run after
-#: :data:`CASES` where the rendered predictions are available.
-RENDER_CASE = "render"
 
 
 def run_cases(run: ClassificationRun) -> tuple[str, ...]:
-    """The cases of a run, in table order (:data:`CASES`, then :data:`RENDER_CASE` if it ran)."""
-    return tuple(c for c in (*CASES, RENDER_CASE) if c in run.cases)
+    """The cases of a run, in table order (:data:`CASES`, then those of the prediction methods)."""
+    return tuple(c for c in (*CASES, *run.predictions) if c in run.cases)
 
 
 def tilt_cases(run: ClassificationRun) -> tuple[str, ...]:
@@ -68,8 +63,8 @@ def confusion(true: ArrayLike, pred: ArrayLike, classes: Sequence[Any]) -> NDArr
 
 
 def classification_table(run: ClassificationRun, groups: Mapping[str, str]) -> pd.DataFrame:
-    """Table 6.7 / 6.8: :data:`TABLE_COLUMNS` (and :data:`RENDER_COLUMNS` when the
-    rendered case ran), one row per texture then ``Overall``.
+    """Table 6.7 / 6.8: :data:`TABLE_COLUMNS`, then ``{case}_texture``, ``{case}_illuminant`` of each
+    prediction method's case (``render`` for "ren"), one row per texture then ``Overall``.
 
     Percentages of the test sub-images of each texture; ``Overall`` (group
     ``all``) pools every test sub-image.
@@ -91,7 +86,8 @@ def classification_table(run: ClassificationRun, groups: Mapping[str, str]) -> p
         if c != "naive":
             overall[f"{c}_illuminant"] = _pct(s[c]["illuminant_correct"])
     rows.append(overall)
-    return pd.DataFrame(rows, columns=TABLE_COLUMNS + (RENDER_COLUMNS if RENDER_CASE in cases else []))
+    extra = [f"{c}_{what}" for c in cases if c in run.predictions for what in ("texture", "illuminant")]
+    return pd.DataFrame(rows, columns=TABLE_COLUMNS + extra)
 
 
 def run_notes(run: ClassificationRun, cfg: RecognitionConfig) -> list[str]:
@@ -115,10 +111,7 @@ def run_notes(run: ClassificationRun, cfg: RecognitionConfig) -> list[str]:
         ("model: CPS at " + (f"{st.far} relit ({st.far}{st.far})" if st.near is None else
                               f"{st.near} predicted to {st.far} by direct image prediction (ima{st.near}{st.far})")),
     ]
-    if RENDER_CASE in run.cases:
-        d = st.far if st.near is None else st.near
-        notes.append(f"render: the same protocol as model, references and training images rendered from {d}'s "
-                     f"recovered surface with the camera at {st.far} (ren{d}{st.far})")
+    notes += [run.case_notes[c] for c in run.predictions if c in run.cases and c in run.case_notes]
     for c, r in run.cases.items():
         notes.append(f"{c}: {r.n_references} references, {r.n_training} training sub-images; SFS selected "
                      f"{len(r.selected)} feature(s) {list(r.selected)} (training error "
