@@ -40,7 +40,7 @@ def smooth(result, light, ratio, view, *, seed, psf=None, min_coverage=0.5, meth
 
 
 registry.register_prediction("smooth", smooth, options=("psf", "min_coverage", "method"), replace=True,
-                             description=f"the direct prediction blurred by a Gaussian (plug-in example)")
+                             description="the direct prediction blurred by a Gaussian (plug-in example)")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -90,5 +90,3 @@ def encode_values(linear: ArrayLike, bits: int = 8, gamma: str | float = "srgb")
     v = colourspace.encode(np.clip(v, 0.0, 1.0), gamma)
     top = (1 << bits) - 1
     return np.rint(np.clip(v, 0.0, 1.0) * top).astype(np.uint8 if bits == 8 else np.uint16)
-
-
