@@ -5,10 +5,11 @@ feature family in :data:`pbrtex.registry.FEATURE_FAMILIES`, for this branch's te
 The evaluation asks ``registry.CPS_METHODS.get(name)`` (``uses_saturation_mask``, ``options``)
 instead of testing method names; on this branch pbrtex.cps does not register its methods yet.
 Each descriptor is registered only where the name is missing, so after the merge (pbrtex.cps
-registers the real entries) this module does nothing.  Imported by tests/test_evaluation.py,
-test_recognition.py and test_predict_registry.py (collection imports them before any test runs,
-so a whole-suite run has the descriptors everywhere) and loadable as a plug-in
-(``pbrtex evaluate --plugin tests/cps_registry_shim.py``).
+registers the real entries) this module does nothing.  Loaded as a plug-in
+(:func:`pbrtex.registry.load_plugins`) by tests/test_evaluation.py, test_recognition.py and
+test_predict_registry.py — collection imports them before any test runs, so a whole-suite run
+has the descriptors everywhere, local worker processes included — and by hand:
+``pbrtex evaluate --plugin tests/cps_registry_shim.py``.
 """
 
 from __future__ import annotations

@@ -9,7 +9,9 @@ integer ratio A→C (to float32 storage) and has the first-order error of
 
 from __future__ import annotations
 
-import cps_registry_shim  # noqa: F401  TEMPORARY: CPS descriptors until pbrtex.cps registers its methods
+# TEMPORARY until pbrtex.cps and pbrtex.features register their methods: their descriptors, loaded as a
+# plug-in so that local worker processes have them too (tests/cps_registry_shim.py)
+__import__("pbrtex.registry").registry.load_plugins([__file__.rsplit("/", 1)[0] + "/cps_registry_shim.py"])
 
 import json
 import shutil
@@ -842,6 +844,7 @@ def test_cli_rejects_an_unknown_cps_method_before_any_texture(exact_dataset, tmp
 
 def test_cli_prints_headline_numbers_not_every_table(exact_dataset, tmp_path):
     from pbrtex.cli import main
+    from pbrtex.registry import loaded_plugins as registry_plugins
 
     r = CliRunner().invoke(main, ["evaluate", str(exact_dataset), "--out", str(tmp_path / "out"), "-e", "6.3.2",
                                   "--quiet", "--no-figures", "--no-verify", "--workers", "1"])
@@ -851,7 +854,7 @@ def test_cli_prints_headline_numbers_not_every_table(exact_dataset, tmp_path):
     assert f"imaAB {ima:.4g}" in r.output
     assert "table_6_1_split" not in r.output and len(r.output.splitlines()) < 10
     man = json.loads((tmp_path / "out" / "manifest.json").read_text())
-    assert man["plugins"] == [] and [p["name"] for p in man["predictions"]][:3] == ["ima", "sur", "ren"]
+    assert man["plugins"] == registry_plugins() and [p["name"] for p in man["predictions"]][:3] == ["ima", "sur", "ren"]
     rv = CliRunner().invoke(main, ["evaluate", str(exact_dataset), "--out", str(tmp_path / "out"), "-e", "6.3.2",
                                    "--quiet", "--no-figures", "--no-verify", "--force", "--verbose", "--workers", "1"])
     assert "table_6_1_split" in rv.output

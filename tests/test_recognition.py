@@ -15,7 +15,9 @@ facets.
 
 from __future__ import annotations
 
-import cps_registry_shim  # noqa: F401  TEMPORARY: CPS descriptors until pbrtex.cps registers its methods
+# TEMPORARY until pbrtex.cps and pbrtex.features register their methods: their descriptors, loaded as a
+# plug-in so that local worker processes have them too (tests/cps_registry_shim.py)
+__import__("pbrtex.registry").registry.load_plugins([__file__.rsplit("/", 1)[0] + "/cps_registry_shim.py"])
 
 from pathlib import Path
 
