@@ -9,6 +9,10 @@ against the light colour ``N / s``), and the light colours differ: common ``M / 
 
 from __future__ import annotations
 
+# TEMPORARY until pbrtex.cps and pbrtex.features register their methods: their descriptors, loaded as a
+# plug-in so that local worker processes have them too (tests/cps_registry_shim.py)
+__import__("pbrtex.registry").registry.load_plugins([__file__.rsplit("/", 1)[0] + "/cps_registry_shim.py"])
+
 from pathlib import Path
 
 import numpy as np

@@ -38,7 +38,7 @@ from .context import Context
 __all__ = ["ContextHooks", "HOOKS", "register_hooks", "entry", "selected", "unavailable", "available", "decide",
            "camera", "near_view", "far_view", "seed", "image", "shape", "reference", "caption", "source_tag",
            "method_of_source", "recognition_cases", "SOURCE_PREFIX", "batch", "shape_caption", "where",
-           "recognition_note", "recognition_caption", "case_title"]
+           "recognition_note", "recognition_caption", "case_title", "unavailable_key"]
 
 
 @dataclass(frozen=True)
@@ -141,8 +141,13 @@ def available(ctx: Context, textures: Iterable[str] | None = None, *, shapes: bo
         if why is None:
             out.append(n)
         else:
-            ctx.note_once(f"prediction {n}: {why}", why)
+            ctx.note_once(unavailable_key(n, why), why)
     return out
+
+
+def unavailable_key(name: str, why: str) -> str:
+    """The :meth:`Context.note_once` key of the message that method ``name`` is left out (``why``)."""
+    return f"prediction {name}: {why}"
 
 
 def decide(ctx: Context) -> None:

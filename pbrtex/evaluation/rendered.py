@@ -91,7 +91,7 @@ def log_unavailable(ctx: Context, textures: list[str] | None = None) -> bool:
     why = unavailable(ctx, textures)
     if why is None:
         return True
-    ctx.note_once(f"render_prediction: {why}", why)
+    ctx.note_once(methods.unavailable_key("ren", why), why)  # the same note as the tables' (methods.available)
     return False
 
 
