@@ -1,4 +1,6 @@
-"""Rendered predictions in the evaluation: options, the scene cache, seeds.
+"""Rendered predictions in the evaluation: the scene cache, seeds, availability — the
+:class:`~pbrtex.evaluation.methods.ContextHooks` of the registered prediction ``"ren"``
+(:mod:`pbrtex.predict`), through which every table computes it.
 
 A *rendered prediction* ("renAB") renders the surface recovered from the near
 CPS result with the far camera (:func:`pbrtex.predict.rendered_predictor`,
@@ -10,7 +12,8 @@ photometric lights); the recognition experiments add the case ``render``
 ``render_illuminant``); appendix A adds tables with a rendered model.
 
 Options (``config["render_prediction"]``; ``true`` / ``false`` stand for
-``{"enabled": ...}``): :data:`RENDER_OPTIONS`.  ``config["predict"]``'s
+``{"enabled": ...}``): :data:`RENDER_OPTIONS` (declared with the other config keys in
+:mod:`pbrtex.evaluation.config`, re-exported here).  ``config["predict"]``'s
 ``min_coverage`` and ``psf`` apply as for the direct prediction.
 
 Availability.  The rows need Mitsuba (a usable variant,
@@ -39,7 +42,6 @@ pairs of one far distance are computed in lockstep).
 from __future__ import annotations
 
 from collections import OrderedDict
-from typing import Any
 
 import numpy as np
 
@@ -47,55 +49,12 @@ from .. import cps as _cps
 from .. import predict, render
 from ..conventions import finite_pixels
 from ..renderjobs import stable_seed
-from . import Context
-from . import options as op
-from .options import Option
+from . import methods
+from .config import RENDER_DEFAULTS, RENDER_OPTIONS, render_options
+from .context import Context
 
 __all__ = ["RENDER_OPTIONS", "RENDER_DEFAULTS", "render_options", "unavailable", "log_unavailable", "decide",
-           "near_view", "predictor", "seed", "rendered_image", "reference_image", "rendered_cps", "describe"]
-
-#: Options of ``config["render_prediction"]``: default, check, meaning.
-RENDER_OPTIONS: dict[str, Option] = {
-    "enabled": Option(True, op.boolean, "add the rendered predictions (skipped with a message without Mitsuba)"),
-    "spp": Option(16, op.integer(1), "samples per pixel (multijitter rounds to a grid)"),
-    "sampler": Option("multijitter", op.choice(("multijitter", "stratified", "independent")), "Mitsuba sampler"),
-    "integrator": Option("direct", op.choice(("direct", "path")), "direct light + cast shadows, or path"),
-    "max_depth": Option(2, op.integer(-1), "path length of the path integrator"),
-    "mesh": Option("continuous", op.choice(render.FACET_MESHES), "pbrtex.render.facet_mesh_arrays mesh"),
-    "subdivision": Option(2, op.integer(1, 8), "sub-facets per pixel and axis (pbrtex.predict.subfacet_shading)"),
-    "height_method": Option("poisson", op.choice(("poisson", "frankot_chellappa")),
-                            "pbrtex.surface.integrate method"),
-    "detrend": Option("quadratic", op.choice(tuple(predict.DETRENDS)),
-                      "polynomial trend removed from the heights (integration drift)"),
-    "border": Option("shadow", op.choice(predict.BORDERS),
-                     "shadow: also NaN where a shadow from outside the near view could fall"),
-    "seed": Option(0, op.integer(0), "master seed of the renders (stable_seed with texture, distances, light)"),
-    "variant": Option("auto", op.choice(("auto",) + render.VARIANTS), "Mitsuba variant"),
-    "cache": Option(1, op.integer(1, 16), "scenes kept loaded at once (each holds the mesh of one view)"),
-    "reference_fill": Option("direct", op.choice(("direct", "none")),
-                             "recognition references: far pixels the render does not support taken from the direct "
-                             "prediction (direct) or left NaN (none)"),
-}
-
-#: Defaults of ``config["render_prediction"]``.
-RENDER_DEFAULTS: dict[str, Any] = op.defaults(RENDER_OPTIONS)
-
-
-def render_options(config: dict[str, Any]) -> dict[str, Any]:
-    """Validated ``config["render_prediction"]`` (a bool stands for ``{"enabled": bool}``)."""
-    raw = config.get("render_prediction")
-    if isinstance(raw, (bool, np.bool_)):
-        raw = {"enabled": bool(raw)}
-    return op.validate({"render_prediction": raw}, "render_prediction", RENDER_OPTIONS)
-
-
-def _camera(ctx: Context, texture: str, d: str) -> str:
-    recs = ctx.dataset.manifest.get("files", [])
-    for r in recs:
-        if r.get("texture") == texture and r.get("distance") == d and r.get("kind") == "image":
-            cam = r.get("camera")
-            return cam if cam in ("perspective", "orthographic") else "orthographic"
-    return "orthographic"
+           "near_view", "predictor", "seed", "rendered_image", "reference_image", "rendered_cps", "describe", "HOOKS"]
 
 
 def unavailable(ctx: Context, textures: list[str] | None = None) -> str | None:
@@ -128,11 +87,11 @@ def unavailable(ctx: Context, textures: list[str] | None = None) -> str | None:
 
 def log_unavailable(ctx: Context, textures: list[str] | None = None) -> bool:
     """True if the rendered predictions run; else logs why (once per run and reason,
-    :meth:`~pbrtex.evaluation.Context.note_once`) and returns False."""
+    :meth:`~pbrtex.evaluation.context.Context.note_once`) and returns False."""
     why = unavailable(ctx, textures)
     if why is None:
         return True
-    ctx.note_once(f"render_prediction: {why}", why)
+    ctx.note_once(methods.unavailable_key("ren", why), why)  # the same note as the tables' (methods.available)
     return False
 
 
@@ -144,12 +103,8 @@ def decide(ctx: Context) -> None:
 
 
 def near_view(ctx: Context, texture: str, d: str) -> render.View:
-    """The camera of a texture at distance ``d`` (the CPS result's pixels; axis at the world origin)."""
-    fp = ctx.dataset.footprint(texture, d)
-    if fp is None:
-        raise ValueError(f"{texture}/{d}: no pixel footprint in the dataset (needed to render the recovered surface)")
-    shape = ctx.cps(texture, d).shape
-    return render.View(tuple(shape), float(fp), _camera(ctx, texture, d), ctx.dataset.camera_distance(texture, d))
+    """The camera of a texture at distance ``d`` (:func:`pbrtex.evaluation.methods.near_view`)."""
+    return methods.near_view(ctx, texture, d)
 
 
 def predictor(ctx: Context, texture: str, near: str, far: str) -> predict.RenderedPredictor:
@@ -229,3 +184,31 @@ def describe(ctx: Context) -> str:
             f"removed) rendered by Mitsuba with "
             f"the far camera ({o['mesh']} mesh, {o['subdivision']}x{o['subdivision']} sub-facets per pixel, "
             f"{o['integrator']} integrator, {o['spp']} spp {o['sampler']}, border {o['border']}, seed {o['seed']})")
+
+
+def _caption(ctx: Context) -> str:
+    return (f"{describe(ctx)}; over the far pixels it predicts (NaN where the near view gives no support, "
+            "pbrtex.predict.rendered_predictor)")
+
+
+def _recognition_note(d: str, far: str) -> str:
+    return (f"render: the same protocol as model, references and training images rendered from {d}'s "
+            f"recovered surface with the camera at {far} (ren{d}{far})")
+
+
+def _recognition_caption(ctx: Context, near: str | None) -> str:
+    return (" render_texture, render_illuminant: the model-based case with its references and training images "
+            "rendered instead of " + ("relit" if near is None else "predicted") + " (" + describe(ctx) + ").")
+
+
+def _shape(ctx: Context, texture: str, near: str, far: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    r = rendered_cps(ctx, texture, near, far)
+    return r.p, r.q, r.valid
+
+
+#: How the evaluation computes the registered prediction "ren" (:mod:`pbrtex.predict`) in a run: the
+#: scenes kept loaded, the options of ``config["render_prediction"]``, Mitsuba's availability.
+HOOKS = methods.register_hooks("ren", methods.ContextHooks(
+    image=rendered_image, shape=_shape, reference=reference_image, unavailable=unavailable, decide=decide,
+    caption=_caption, batch=True, source="rendered", where="rendered", recognition_note=_recognition_note,
+    recognition_caption=_recognition_caption, title="rendered model"))
