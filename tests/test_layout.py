@@ -91,19 +91,12 @@ def test_walker_finds_a_planted_circle():
     assert _cycles({"a": {"b"}, "b": set()}) == []
 
 
-import pytest  # noqa: E402
-
-_LAYOUT_PENDING = pytest.mark.xfail(strict=True, reason="layout refactor in progress (circles in evaluation, render/truth)")
-
-
-@_LAYOUT_PENDING
 def test_no_import_circles():
     mods = _modules()
     graph = {m: {t for t, _ in e} for m, e in _edges(mods).items()}
     assert _cycles(graph) == [], "import circles in pbrtex"
 
 
-@_LAYOUT_PENDING
 def test_no_private_name_imported_across_modules():
     mods = _modules()
     bad = sorted(f"{m} imports {t}.{n}" for m, e in _edges(mods).items() for t, names in e for n in names
