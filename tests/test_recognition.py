@@ -221,12 +221,15 @@ def test_tilt_error_table_sample_std_reproduces_thesis_overall():
 
 
 def test_cell_features_mask_and_errors():
-    cfg = R.recognition_config({})
+    cfg = R.recognition_config({"recognition": {"angles_deg": [0, 90]}})
     offs = R.features.offsets([1, 4], [0, 90])
+    fams = R.recognition_families(cfg, [1, 4])
+    assert fams == (("glcm", {"levels": 256, "distances": [1, 4], "angles_deg": [0.0, 90.0],
+                              "kinds": ["contrast", "homogeneity", "energy"]}),)
     rng = np.random.default_rng(0)
     img = rng.uniform(0.1, 0.9, (40, 40, 3))
-    F = R.cell_features(img, [(0, 0), (20, 20)], 20, offs, cfg, 1.0)
-    assert F.shape == (2, 12)
+    names, F = R.cell_features(img, [(0, 0), (20, 20)], 20, fams, cfg, 1.0)
+    assert F.shape == (2, 12) and names == R.features.feature_names([1, 4], [0, 90])
     lev, ok = R.features.to_levels(img, 256, encoding="srgb")
     np.testing.assert_allclose(F[1], R.features.cooccurrence_features(lev[20:, 20:], None, offs, 256))
     # NaN pixels take no part: same features as with the explicit mask
@@ -234,21 +237,24 @@ def test_cell_features_mask_and_errors():
     bad[3:6, 3:9] = np.nan
     valid = np.isfinite(bad).all(-1)
     lev2, _ = R.features.to_levels(bad, 256, encoding="srgb")
-    np.testing.assert_allclose(R.cell_features(bad, [(0, 0)], 20, offs, cfg, 1.0)[0],
+    np.testing.assert_allclose(R.cell_features(bad, [(0, 0)], 20, fams, cfg, 1.0)[1][0],
                                R.features.cooccurrence_features(lev2[:20, :20], valid[:20, :20], offs, 256))
     bad[:20, :20] = np.nan
-    with pytest.raises(ValueError, match=r"T9/B at tilt 30.*sub-image 0 at \(row 0, col 0\).*mask is empty"):
-        R.cell_features(bad, [(0, 0)], 20, offs, cfg, 1.0, where="T9/B at tilt 30°")
+    with pytest.raises(ValueError, match=r"T9/B at tilt 30.*sub-image 0 at \(row 0, col 0\)"):
+        R.cell_features(bad, [(0, 0)], 20, fams, cfg, 1.0, where="T9/B at tilt 30°")
     with pytest.raises(ValueError, match="no valid pixel"):
-        R.cell_features(np.full((8, 8, 3), np.nan), None, 8, offs[:1], cfg, 1.0, where="T9")
+        R.cell_features(np.full((8, 8, 3), np.nan), None, 8, R.recognition_families(cfg, [1]), cfg, 1.0,
+                        where="T9")
     # an offset with no valid pair in a cell (the one pair of offset (19, 19) in a 20-px cell
     # loses its end pixel): NaN features for that offset only, no error
     far = R.features.offsets([19], [45])
     assert (far == [[-19, 19]]).all()
     hole = img.copy()
     hole[0, 19] = np.nan
-    G = R.cell_features(hole, [(0, 0), (20, 20)], 20, np.vstack([offs, far]), cfg, 1.0)
-    assert np.isnan(G[0, [4, 9, 14]]).all() and np.isfinite(np.delete(G[0], [4, 9, 14])).all()
+    wide = (("glcm", {**fams[0][1], "distances": [1, 4, 19], "angles_deg": [0.0, 90.0, 45.0]}),)
+    names, G = R.cell_features(hole, [(0, 0), (20, 20)], 20, wide, cfg, 1.0)
+    gone = np.array(["d19_a45" in n for n in names])
+    assert gone.sum() == 3 and np.isnan(G[0, gone]).all() and np.isfinite(G[0, ~gone]).all()
     assert np.isfinite(G[1]).all()
 
 
@@ -506,3 +512,33 @@ def test_no_test_tilt_left(tmp_path):
     root = write_rec_dataset(tmp_path / "notest", test_tilts=(0, 90, 180, 270), textures={"T1": TEXTURES["T3"]})
     with pytest.raises(ValueError, match=r"T1/B: no test tilt left"):
         run(datasets.load(root), ["6.4.1"], config=CFG)
+
+
+
+def _sfs_selected(table) -> list[list[str]]:
+    """The features SFS selected per case, read back from a recognition table's notes."""
+    import ast
+    import re
+
+    return [ast.literal_eval(m.group(1)) for n in table.notes for m in [re.search(r"SFS selected \d+ feature\(s\) (\[.*?\])", n)] if m]
+
+
+def test_feature_families_from_the_config(tmp_path_factory):
+    """``recognition.features`` reaches the classification: with GLCM + LBP the separable textures stay
+    perfectly classified and every selected feature carries its family's prefix; LBP alone selects only
+    LBP bins; the caption line names the families instead of the thesis' GLCM protocol."""
+    root = tmp_path_factory.getbasetemp() / "separable"
+    if not (root / "manifest.json").exists():
+        write_rec_dataset(root, textures=SEPARABLE)
+    both = collect_tables(run(datasets.load(root), ["6.4.1"], config={
+        "recognition": {"subimage_size": 24, "features": ["glcm", "lbp"], "feature_options": {"lbp": {"radii": [1, 2]}}},
+        "render_prediction": False}))["table_6_7"]
+    f = both.frame
+    assert (f["best_texture"] == 100.0).all() and (f["model_texture"] == 100.0).all()
+    sel = _sfs_selected(both)
+    assert sel and all(n.split(":")[0] in ("glcm", "lbp") and ":" in n for case in sel for n in case)
+    assert any("from the families glcm" in n and "lbp (" in n for n in both.notes)
+    alone = collect_tables(run(datasets.load(root), ["6.4.1"], config={
+        "recognition": {"subimage_size": 24, "features": ["lbp"]}, "render_prediction": False}))["table_6_7"]
+    sel = _sfs_selected(alone)
+    assert sel and all(n.startswith("r") and "p" in n for case in sel for n in case)  # LBP bins: r1p8_u3, ...

@@ -15,7 +15,7 @@ Grey levels: :func:`pbrtex.features.to_levels` with the options of
 from __future__ import annotations
 
 import zlib
-from typing import Any, Iterable, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -26,7 +26,7 @@ from .. import methods
 from ..context import Context
 from .config import RecognitionConfig
 
-__all__ = ["default_subimage_size", "glcm_distances", "subimage_grid", "cell_features", "grey_levels", "draw_seed",
+__all__ = ["default_subimage_size", "glcm_distances", "subimage_grid", "recognition_families", "cell_features", "grey_levels", "draw_seed",
            "test_elevation", "image_shape", "load_image", "available_tilts"]
 
 
@@ -103,10 +103,29 @@ def grey_levels(image: ArrayLike, cfg: RecognitionConfig, white: float, valid: A
         raise ValueError(f"{where}: {exc}") from None
 
 
+def recognition_families(cfg: RecognitionConfig, distances: Sequence[int]) -> tuple[tuple[str, dict[str, Any]], ...]:
+    """The feature families of a recognition config, resolved with their options.
+
+    The protocol's own GLCM keys (``levels``, the GLCM ``distances`` that fit the sub-image and
+    ``angles_deg``) are the options of the thesis' family ``glcm`` (thesis §5.2: the protocol
+    states them); ``feature_options[name]`` overrides any family's options.
+
+    Returns
+    -------
+    tuple of (name, options)
+        :func:`pbrtex.features.resolve_families` output, in ``cfg.features`` order.
+    """
+    protocol = {"glcm": {"levels": cfg.levels, "distances": [int(d) for d in distances],
+                         "angles_deg": [float(a) for a in cfg.angles_deg]}}
+    return features.resolve_families([(f, {**protocol.get(f, {}), **cfg.feature_options.get(f, {})})
+                                      for f in cfg.features], where="config['recognition']['features']")
+
+
 def cell_features(image: ArrayLike, cells: Sequence[tuple[int, int]] | None, size: int,
-                  offsets: ArrayLike, cfg: RecognitionConfig, white: float, *,
-                  valid: ArrayLike | None = None, where: str = "image") -> NDArray[np.float64]:
-    """Thesis GLCM features of sub-images of a linear radiance image.
+                  families: Sequence[tuple[str, Mapping[str, Any]]], cfg: RecognitionConfig, white: float, *,
+                  valid: ArrayLike | None = None, where: str = "image") -> tuple[list[str], NDArray[np.float64]]:
+    """Feature vectors of sub-images of a linear radiance image: the chosen families of the grey
+    image :func:`pbrtex.features.to_grey` makes with the options of ``cfg``.
 
     Parameters
     ----------
@@ -116,12 +135,12 @@ def cell_features(image: ArrayLike, cells: Sequence[tuple[int, int]] | None, siz
         Top-left corners of ``size × size`` sub-images; ``None``: one window
         over the whole image.
     size : int
-    offsets : array_like, shape (N, 2)
-        :func:`pbrtex.features.offsets` output.
+    families : sequence of (name, options)
+        :func:`recognition_families` output (thesis: ``glcm`` alone).
     cfg : RecognitionConfig
-        Grey conversion and quantisation.
+        Grey conversion (grey method, encoding, gamma).
     white : float
-        Radiance of the top level.
+        Radiance of grey 1 (the top level).
     valid : array_like of bool, shape (H, W), optional
         Further invalid pixels (e.g. flagged by CPS).
     where : str
@@ -129,11 +148,12 @@ def cell_features(image: ArrayLike, cells: Sequence[tuple[int, int]] | None, siz
 
     Returns
     -------
-    ndarray, shape (n_cells, 3 · N)
-        :func:`pbrtex.features.cooccurrence_features` per cell (pairs only
-        between valid pixels); NaN for an offset with no valid pair in a cell
-        (the recognition then leaves that feature out, see
-        :func:`pbrtex.classify.recognise` ``drop_nonfinite``).
+    names : list of str
+        Feature names (``glcm`` alone: ``contrast_d1_a0``, …; several families: ``family:name``).
+    values : ndarray, shape (n_cells, F)
+        Per cell (pairs only between valid pixels for ``glcm``); NaN for a feature undefined in
+        a cell, e.g. an offset with no valid pair (the recognition then leaves that feature
+        out, see :func:`pbrtex.classify.recognise` ``drop_nonfinite``).
 
     Raises
     ------
@@ -141,30 +161,11 @@ def cell_features(image: ArrayLike, cells: Sequence[tuple[int, int]] | None, siz
         Naming ``where`` and the cell: no valid pixel, an empty mask in a
         cell, a cell outside the image.
     """
-    # TODO(merge, issue 18): compute the vectors with pbrtex.features.family_features(grey, valid,
-    # [(f, cfg.feature_options.get(f, {})) for f in cfg.features]) (the features engineer's function:
-    # the union of the chosen families' features, "glcm" reproducing these thesis features from the grey
-    # image quantised to cfg.levels), once it exists; config['recognition']['features'] is validated
-    # against pbrtex.registry.FEATURE_FAMILIES already, but only the thesis' GLCM features are computed
-    # here so far (their offsets, names and tables stay byte-identical).
-    lev, ok = grey_levels(image, cfg, white, valid, where)
-    if cells is None:
-        try:
-            return features.cooccurrence_features(lev, ok, offsets, cfg.levels, empty="nan")[None]
-        except ValueError as exc:
-            raise ValueError(f"{where} (whole image): {exc}") from None
-    out = []
-    h, w = lev.shape
-    for k, (r, c) in enumerate(cells):
-        tag = f"{where}, sub-image {k} at (row {r}, col {c}) of {size}x{size} px"
-        if r < 0 or c < 0 or r + size > h or c + size > w:
-            raise ValueError(f"{tag}: outside the {h}x{w} image")
-        try:
-            out.append(features.cooccurrence_features(lev[r:r + size, c:c + size], ok[r:r + size, c:c + size],
-                                                      offsets, cfg.levels, empty="nan"))
-        except ValueError as exc:
-            raise ValueError(f"{tag}: {exc}") from None
-    return np.stack(out)
+    try:
+        grey = features.to_grey(image, grey=cfg.grey, white=white, encoding=cfg.encoding, gamma=cfg.gamma)
+    except ValueError as exc:
+        raise ValueError(f"{where}: {exc}") from None
+    return features.family_features_cells(grey, valid, cells, size, families, where=where)
 
 
 def draw_seed(*parts: Any) -> list[int]:

@@ -129,7 +129,7 @@ from ..experiments import Experiment, Figure, Result, register
 from ..tables import Table
 from .config import THESIS_REFERENCE_TILTS_DEG, RecognitionConfig, recognition_config
 from .figures import confusion_figure, confusion_panels, tilts_figure
-from .images import (available_tilts, cell_features, default_subimage_size, draw_seed, glcm_distances, image_shape,
+from .images import (available_tilts, cell_features, recognition_families, default_subimage_size, draw_seed, glcm_distances, image_shape,
                      load_image, subimage_grid, test_elevation)
 from .runs import CaseResult, ClassificationRun, Setup
 from .tables import CASES, classification_table, confusion_long, run_cases, run_notes, tilt_cases, tilt_table
@@ -168,7 +168,9 @@ def _setup(ctx: Context, cfg: RecognitionConfig, textures: Sequence[str], far: s
     except ValueError as exc:
         raise ValueError(f"distance {far}: {exc}") from None
     offs = features.offsets(dists, cfg.angles_deg)
-    names = tuple(features.feature_names(dists, cfg.angles_deg))
+    fams = recognition_families(cfg, dists)
+    # the names of a family depend on its options and the window size only (registry.FeatureFamily)
+    names = tuple(features.family_features(np.linspace(0.0, 1.0, size * size).reshape(size, size), None, fams)[0])
     ref = _reference_tilts(ctx, cfg, textures, far)
     naive = float(ctx.config["naive_tilt_deg"]) % 360.0
     excluded = {tilt_key_deg(t) for t in (*ref, *cfg.training_tilts_deg, naive)}
@@ -183,7 +185,7 @@ def _setup(ctx: Context, cfg: RecognitionConfig, textures: Sequence[str], far: s
         test_tilts[t] = tt
     white = cfg.white if cfg.white is not None else ctx.white_radiance
     return Setup(textures=tuple(textures), far=far, near=near, elevation_deg=e, size=size, distances=dists,
-                  offsets=offs, names=names, reference_tilts_deg=ref, training_tilts_deg=cfg.training_tilts_deg,
+                  offsets=offs, names=names, families=fams, reference_tilts_deg=ref, training_tilts_deg=cfg.training_tilts_deg,
                   naive_tilt_deg=naive, test_tilts=test_tilts, white=white)
 
 
@@ -194,7 +196,7 @@ def _features(ctx: Context, cfg: RecognitionConfig, st: Setup, src: tuple, tilt:
     def compute() -> NDArray[np.float64]:
         img, valid, where = load_image(ctx, src, st.elevation_deg, tilt)
         if which == "whole":
-            return cell_features(img, None, st.size, st.offsets, cfg, st.white, valid=valid, where=where)
+            return cell_features(img, None, st.size, st.families, cfg, st.white, valid=valid, where=where)[1]
         try:
             cells = subimage_grid(img.shape[:2], st.size, cfg.grid)
         except ValueError as exc:
@@ -210,7 +212,7 @@ def _features(ctx: Context, cfg: RecognitionConfig, st: Setup, src: tuple, tilt:
             cells = [cells[i] for i in pick]
         elif which != "cells":
             raise ValueError(f"unknown sub-image selection {which!r}")
-        return cell_features(img, cells, st.size, st.offsets, cfg, st.white, valid=valid, where=where)
+        return cell_features(img, cells, st.size, st.families, cfg, st.white, valid=valid, where=where)[1]
 
     return ctx.memo(("rec_features", st.key, cfg.levels, cfg.grey, cfg.encoding, cfg.gamma, cfg.grid,
                      cfg.seed, src, tilt_key_deg(tilt), which), compute)

@@ -7,10 +7,13 @@ read them, so neither side imports the other."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
+
+from ...features import families_key as features_key
 
 __all__ = ["Setup", "CaseResult", "ClassificationRun", "AppendixRun"]
 
@@ -27,6 +30,7 @@ class Setup:
     distances: tuple[int, ...]
     offsets: NDArray[np.int64]
     names: tuple[str, ...]
+    families: tuple[tuple[str, dict[str, Any]], ...]
     reference_tilts_deg: tuple[float, ...]
     training_tilts_deg: tuple[float, ...]
     naive_tilt_deg: float
@@ -37,7 +41,7 @@ class Setup:
     def key(self) -> tuple:
         """What the features of an image depend on (for caching)."""
         return (self.size, self.distances, tuple(map(tuple, self.offsets.tolist())), self.white,
-                self.elevation_deg)
+                self.elevation_deg, features_key(self.families))
 
     @property
     def run_key(self) -> tuple:

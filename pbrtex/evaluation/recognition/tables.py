@@ -8,6 +8,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
+from ... import features, registry
 from ...conventions import tilt_difference, tilt_key_deg
 from .config import RecognitionConfig
 from .runs import ClassificationRun
@@ -99,10 +100,7 @@ def run_notes(run: ClassificationRun, cfg: RecognitionConfig) -> list[str]:
         f"sub-images {st.size}x{st.size} px, grid at most {cfg.grid[0]}x{cfg.grid[1]} per image "
         f"(centred, disjoint); {n_test} test sub-images of {len(st.textures)} textures at test tilts "
         f"{tilts} deg, elevation {st.elevation_deg:g} deg",
-        f"GLCM: {len(st.names)} features = contrast, homogeneity, energy x angles "
-        f"{[int(a) for a in cfg.angles_deg]} deg x distances {list(st.distances)} px (thesis 1..58 limited "
-        f"to < sub-image size); {cfg.levels} levels of {cfg.grey} grey / {st.white:g} (white radiance), "
-        f"{cfg.encoding} encoding; pixels flagged by CPS or NaN excluded from the pairs",
+        _features_note(run, cfg),
         f"references at tilts {[f'{x:g}' for x in st.reference_tilts_deg]} deg "
         f"(reference_features={cfg.reference_features}); SFS training sets: "
         f"{cfg.training_subimages} sub-images per texture and training tilt "
@@ -184,3 +182,15 @@ def appendix_classification_table(samples: Mapping[str, pd.DataFrame]) -> pd.Dat
                                        "n_textures", "n_test"])
 
 
+def _features_note(run: Any, cfg: Any) -> str:
+    """The caption's line on the features: the thesis' GLCM protocol, or the chosen families."""
+    st = run.setup
+    grey = (f"{cfg.grey} grey / {st.white:g} (white radiance), {cfg.encoding} encoding; pixels flagged by CPS "
+            "or NaN excluded")
+    if tuple(cfg.features) == features.DEFAULT_FAMILIES:
+        return (f"GLCM: {len(st.names)} features = contrast, homogeneity, energy x angles "
+                f"{[int(a) for a in cfg.angles_deg]} deg x distances {list(st.distances)} px (thesis 1..58 limited "
+                f"to < sub-image size); {cfg.levels} levels of {grey} from the pairs")
+    fams = "; ".join(f"{name} ({registry.FEATURE_FAMILIES.get(name).description}; options {opts})"
+                     for name, opts in st.families)
+    return f"features: {len(st.names)} from the families {fams}; {grey}"
