@@ -151,7 +151,9 @@ def image_relpath(texture: str, distance: str, elevation: float, tilt: float) ->
 def truth_relpath(texture: str, distance: str, name: str,
                   elevation: float | None = None, tilt: float | None = None) -> str:
     """Relative path of a ground-truth map; the :data:`PER_LIGHT_TRUTH` maps need the light's angles (radians)."""
-    if name in PER_LIGHT_TRUTH:
+    if name in PER_LIGHT_TRUTH or (name not in TRUTH_CHANNELS and name != STDERR and name.isidentifier()
+                                   and elevation is not None and tilt is not None):
+        # the per-light maps: pbrtex's own and those a capture effect declares (CaptureEffect.truth_maps)
         if elevation is None or tilt is None:
             raise ValueError(f"truth {name!r} needs elevation and tilt")
         return f"{texture}/{distance}/truth/{name}_{image_key(elevation, tilt)}.exr"
@@ -367,11 +369,13 @@ class Dataset:
         as ``[..., colour, xyz]`` (in image units, ``(E/π)·mean(ρ_c n̂)``), and
         for one light: ``lit``, ``specular``, ``indirect`` (H, W), ``light``
         (H, W, 4) as (x, y, z, irradiance)."""
-        if name not in TRUTH_CHANNELS:
-            raise DatasetError(f"unknown truth map {name!r}; known: {sorted(TRUTH_CHANNELS)}")
         cands = [r for r in self._records if r["kind"] == "truth" and r["texture"] == texture
                  and r["distance"] == distance and r.get("name") == name]
-        if name in PER_LIGHT_TRUTH:
+        if name not in TRUTH_CHANNELS and not any(r.get("channels") for r in cands):
+            # a capture effect's map (pbrtex.registry.CaptureEffect.truth_maps) records its channels
+            raise DatasetError(f"unknown truth map {name!r}; known: {sorted(TRUTH_CHANNELS)} and the recorded "
+                               "maps of capture effects")
+        if name in PER_LIGHT_TRUTH or any("tilt_deg" in r for r in cands):
             if tilt_deg is None:
                 raise DatasetError(f"truth {name!r} needs tilt_deg")
             cands = [r for r in cands if tilt_key_deg(r["tilt_deg"]) == tilt_key_deg(tilt_deg)
@@ -380,7 +384,7 @@ class Dataset:
         if not cands:
             raise DatasetError(f"{self.root}: no truth map {name!r} for {texture}/{distance}"
                                + (f" at tilt {tilt_deg}°" if tilt_deg is not None else ""))
-        ch = TRUTH_CHANNELS[name]
+        ch = tuple(cands[0].get("channels") or TRUTH_CHANNELS[name])
         arr = self._read(cands[0]["path"], ch if len(ch) > 1 else ch[0])
         if name == "rho_normal":
             arr = arr.reshape(arr.shape[:2] + (3, 3))

@@ -308,13 +308,16 @@ class RenderJob:
                                  "truth_method": method})
         fold_rays = self.fold_rays()
         for name, rel, tilt in self.truth_files():
+            channels = None
             if name in maps:
-                entry, st, _ = maps[name]
+                entry, st, channels = maps[name]
                 method = entry.method(name, st, ej) if entry.method is not None else ""
             else:
                 method = truth.describe(name, rig.camera, int(rig.truth_samples), fold_rays) + "".join(
                     entry.note(name, st, ej) for entry, st in effects if entry.note is not None)
             r = {**base, "path": rel, "kind": "truth", "name": name, "truth_method": method}
+            if channels is not None:  # a capture effect's map: the reader takes its channels from here
+                r["channels"] = list(channels)
             if tilt is not None:
                 r.update(elevation_deg=self.elevation_deg, tilt_deg=tilt,
                          light=[float(v) for v in rig.light_vector(tilt)])
