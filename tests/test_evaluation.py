@@ -525,7 +525,8 @@ def test_experiment_script_runs_one_experiment(tmp_path, exact_dataset_ab):
     proc = subprocess.run([sys.executable, str(script), str(exact_dataset_ab), "--out", str(out), "-q",
                            "--no-figures", "-t", "T2"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
-    assert "table_6_1" in proc.stdout and "tB vs BB" in proc.stdout
+    assert "table_6_1" in proc.stdout and "BB " in proc.stdout            # the headline numbers
+    assert "tB vs BB" in (out / "table_6_1.md").read_text()
     man = json.loads((out / "manifest.json").read_text())
     assert list(man["experiments"]) == ["6.3.1"]
 

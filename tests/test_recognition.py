@@ -495,7 +495,7 @@ def test_missing_reference_image_names_class_and_tilt(tmp_path):
 
 def test_empty_sub_image_names_texture_distance_tilt(tmp_path):
     root = write_rec_dataset(tmp_path / "nan", nan_cell=("T3", "B", 60))
-    with pytest.raises(ValueError, match=r"captured image T3/B at tilt 60°, sub-image 0 .*mask is empty"):
+    with pytest.raises(ValueError, match=r"captured image T3/B at tilt 60°, sub-image 0 at \(row 12, col 12\) of 24x24 px: no valid pixel"):
         run(datasets.load(root), ["6.4.1"], config=CFG)
 
 
