@@ -20,6 +20,9 @@ import click
 @click.option("--variant", type=click.Choice(["auto", "llvm_ad_rgb", "scalar_rgb"]), default=None,
               help="Mitsuba variant (default: the rig's; auto = llvm, falling back to scalar).")
 @click.option("--seed", type=int, default=None, help="Master seed (default: the rig's).")
+@click.option("--catalogue", default=None, type=click.Path(dir_okay=False), metavar="TEXTURES.toml",
+              help="Texture catalogue to read the textures from, relative to the current folder (default: the "
+                   "rig's catalogue key, else the packaged catalogue; copy it and add entries, e.g. file textures).")
 @click.option("--workers", type=click.IntRange(min=1), default=None,
               help="Local worker processes, each rendering whole (texture, distance) jobs with "
                    "CPUs/N Dr.Jit threads; 1 renders in this process.  [default: CPUs, at most 4]")
@@ -34,7 +37,8 @@ import click
                    "use its capture effect's table; recorded in the manifest's plugins.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def render(rig: str | None, out: str, textures: str | None, variant: str | None, seed: int | None,
-           workers: int | None, scheduler: str | None, force: bool, plugins: tuple[str, ...], quiet: bool) -> None:
+           catalogue: str | None, workers: int | None, scheduler: str | None, force: bool,
+           plugins: tuple[str, ...], quiet: bool) -> None:
     """Render RIG (a TOML file; default: the small packaged default rig, a copy of scenes/default.toml) into --out."""
     from .registry import load_plugins
     from .render import resolve_variant
@@ -44,7 +48,7 @@ def render(rig: str | None, out: str, textures: str | None, variant: str | None,
     if scheduler is not None and not scheduler.strip():
         raise ValueError("--scheduler: expected an address tcp://HOST:PORT")
     load_plugins(plugins)
-    overrides = {"textures": textures, "variant": variant, "seed": seed}
+    overrides = {"textures": textures, "variant": variant, "seed": seed, "catalogue": catalogue}
     r = load_rig(rig, overrides)
     t0 = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:

@@ -288,7 +288,8 @@ class CaptureEffect:
         (a dataclass as a dict), or nothing for ``table=False``.
     scene : callable or None
         ``scene(render_settings, settings, texture or None) -> RenderSettings``: what it changes in
-        the Mitsuba scene of a texture (:class:`pbrtex.geometry.RenderSettings`).
+        the Mitsuba scene of a texture (:class:`pbrtex.geometry.RenderSettings`); ``texture`` is the
+        texture's entry in the rig's catalogue (a :class:`pbrtex.textures.TextureSpec`).
     light : callable or None
         ``light(settings, tilt_deg) -> (r, g, b) or None``: factors of the light's strength for the
         image lit from ``tilt_deg`` (the effects' factors multiply; None: 1).

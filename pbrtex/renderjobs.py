@@ -495,18 +495,30 @@ def _ticker(progress: Any) -> Callable[[int], None]:
 def surface_tile(rig: Any, texture: str) -> Any:
     """The render tile of a texture: the rig's surface with its mean height moved to ``z = 0``.
 
-    The same tile serves every distance of the texture: a process keeps the last two it made
+    The texture's entry comes from the rig's catalogue (:meth:`pbrtex.rig.Rig.texture_spec`).  The
+    same tile serves every distance of the texture: a process keeps the last two it made
     (read-only arrays), so a worker that renders several distances of a texture makes its
     surface once.
     """
-    return _tile(texture, tile_shape(rig), mesh_spacing(rig), int(rig.seed))
+    spec = rig.texture_spec(texture)
+    return _tile(_spec_key(spec), tile_shape(rig), mesh_spacing(rig), int(rig.seed))
+
+
+def _spec_key(spec: Any) -> str:
+    """A catalogue entry as JSON (hashable: the key of the tile cache; keys in the entry's own order, which
+    :func:`_tile` keeps when it rebuilds the entry)."""
+    import json
+
+    return json.dumps(dataclasses.asdict(spec))
 
 
 @functools.lru_cache(maxsize=2)
-def _tile(texture: str, shape: tuple[int, int], spacing: float, seed: int) -> Any:
+def _tile(spec_json: str, shape: tuple[int, int], spacing: float, seed: int) -> Any:
+    import json
+
     from . import textures
 
-    surf = textures.make_surface(texture, shape, spacing, seed)
+    surf = textures.make_surface(textures.TextureSpec(**json.loads(spec_json)), shape, spacing, seed)
     h = np.asarray(surf.height, np.float64)
     tile = HeightTile((h - h.mean()).astype(np.float32), np.asarray(surf.albedo, np.float32),
                              float(surf.spacing))
@@ -607,9 +619,13 @@ def _bar(total: int, show: bool) -> Any:
 
 # ----------------------------------------------------------------- folder & manifest
 def _fingerprint(rig: Any, variant: str) -> dict[str, Any]:
+    """What a folder's marker records and a resume must match: the rig (without its textures, which a
+    later run may add to), the variant, the truth's version and the SHA-256 of the texture catalogue
+    (its content, not its path: a moved project resumes; an edited catalogue does not)."""
     cfg = dict(rig.to_dict())
     cfg.pop("textures", None)
-    return {"config": cfg, "variant": variant, "truth": truth.TRUTH_VERSION}
+    cfg.pop("catalogue", None)
+    return {"config": cfg, "variant": variant, "truth": truth.TRUTH_VERSION, "catalogue": rig.catalogue_sha256}
 
 
 def _diff_keys(a: dict[str, Any], b: dict[str, Any], prefix: str = "") -> list[str]:
@@ -643,6 +659,9 @@ def _prepare_folder(out: Path, fp: dict[str, Any], force: bool) -> tuple[bool, l
                 old = None
             old = _comparable(_normalise_json(old))
             new = _comparable(_normalise_json(fp))
+            if isinstance(old, dict) and "catalogue" not in old and _packaged(new):
+                # a marker of a pbrtex before the rig's catalogue key: that render used the packaged catalogue
+                old = {**old, "catalogue": new["catalogue"]}
             if old != new and not force:
                 diff = _diff_keys(old, new) if isinstance(old, dict) else ["(unreadable marker)"]
                 raise RenderFolderError(
@@ -670,6 +689,16 @@ def _prepare_folder(out: Path, fp: dict[str, Any], force: bool) -> tuple[bool, l
             shutil.rmtree(out, ignore_errors=True)
         raise io.PbrtexIOError(f"output folder {out} is not writable: {exc}") from exc
     return created, keep
+
+
+def _packaged(fp: dict[str, Any]) -> bool:
+    """Whether a fingerprint's catalogue is the packaged catalogue as it is now."""
+    from .textures import default_catalogue_path
+
+    try:
+        return fp.get("catalogue") == hashlib.sha256(default_catalogue_path().read_bytes()).hexdigest()
+    except OSError:
+        return False
 
 
 def _remove_stale_temporaries(root: Path, textures: Iterable[str]) -> None:
@@ -702,12 +731,11 @@ def write_manifest(rig: Any, out: str | os.PathLike[str], variant: str, textures
 
     Every file of the given textures' jobs must exist; its SHA-256 is recorded.
     Per texture the manifest also gives its group, name and the AASR of the
-    ground-truth gradient at each distance (``aasr`` = nearest distance).
+    ground-truth gradient at each distance (``aasr`` = nearest distance), from the rig's catalogue,
+    whose path and SHA-256 it records (``catalogue``, :meth:`pbrtex.rig.Rig.catalogue_record`).
     """
-    from . import textures as tex_mod
-
     root = Path(out)
-    cat = tex_mod.catalogue()
+    cat = rig.texture_specs
     files = []
     tex_meta: dict[str, Any] = {}
     errs = _TruthErrors()
@@ -743,6 +771,7 @@ def write_manifest(rig: Any, out: str | os.PathLike[str], variant: str, textures
         "format": FORMAT,
         "source": "render",
         "config": cfg,
+        "catalogue": rig.catalogue_record(),
         "seeds": {"rig": int(rig.seed), "surface": int(rig.seed),
                   "image": "stable_seed(rig seed, texture, distance, elevation_deg, tilt_deg, 'mitsuba') "
                            "-> uint32 (SHA-256); per-file value in files[].seed",
@@ -892,15 +921,15 @@ def render_dataset(rig: Any, out: str | os.PathLike[str], textures: Sequence[str
         The folder cannot be created or written.
     """
     from . import render
-    from . import textures as tex_mod
 
-    cat = tex_mod.catalogue()
+    cat = rig.texture_specs
     tex = list(rig.textures if textures is None else textures)
     if not tex:
         raise ValueError("textures: empty list")
     bad = [t for t in tex if t not in cat]
     if bad:
-        raise ValueError(f"unknown texture id {bad[0]!r}; valid ids: {', '.join(cat)}")
+        raise ValueError(f"unknown texture id {bad[0]!r} in the rig's catalogue {rig.catalogue_path()}; "
+                         f"valid ids: {', '.join(cat)}")
     if len(set(tex)) != len(tex):
         raise ValueError(f"textures: duplicate ids in {tex}")
     if int(workers) < 1:

@@ -14,6 +14,14 @@ For the perspective camera the absolute distance of the near camera is
 same footprints (a telecentric camera whose view grows with k) without
 perspective parallax.
 
+Textures come from one texture catalogue: the packaged ``pbrtex/data/textures.toml``
+unless the rig names another with ``catalogue = "my_textures.toml"`` (relative to the rig
+file; an override on the command line is relative to the current folder).  The rig loads
+and validates it once and carries it (:attr:`Rig.texture_specs`, with the file's SHA-256):
+every stage that needs a texture's entry asks the rig (:meth:`Rig.texture_spec`), never the
+packaged catalogue.  To add textures (a ``file`` texture from a measured or recovered
+surface, say), copy the packaged catalogue, add the entries and name the copy.
+
 Every value is checked on loading; unknown keys are rejected.  Errors are
 :class:`RigError` (a ``ValueError``) with a one-line message naming the file
 and the key.
@@ -21,12 +29,13 @@ and the key.
 
 from __future__ import annotations
 
+import hashlib
 import math
 import tomllib
 from importlib import resources
 from dataclasses import asdict, dataclass, field, fields, is_dataclass, replace
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import TYPE_CHECKING, Any, Iterable, Mapping
 
 import numpy as np
 from numpy.typing import NDArray
@@ -35,6 +44,9 @@ from . import render
 from .geometry import RenderSettings
 from .registry import CAPTURE_EFFECTS
 from .conventions import image_key, light_vector
+
+if TYPE_CHECKING:  # pragma: no cover - typing only
+    from .textures import TextureSpec
 
 __all__ = [
     "RigError",
@@ -78,6 +90,11 @@ class Rig:
     ``capture_effects`` maps the active effects' names to their validated settings;
     ``rig.<name>`` reads them too (None when off), e.g. ``rig.sensor``.
     :meth:`effects` summarises them for the manifest.
+
+    ``catalogue`` is the rig key: the absolute path of the texture catalogue the rig names, None
+    for the packaged one (:func:`pbrtex.textures.default_catalogue_path`).  ``texture_specs`` is
+    that catalogue as loaded and validated (texture id -> :class:`pbrtex.textures.TextureSpec`, in
+    file order) and ``catalogue_sha256`` the SHA-256 of its file; neither is a rig key.
     """
 
     name: str
@@ -102,6 +119,9 @@ class Rig:
     irradiance: float
     margin: float
     capture_effects: dict[str, Any] = field(default_factory=dict)
+    catalogue: str | None = None
+    texture_specs: dict[str, "TextureSpec"] = field(default_factory=dict, repr=False)
+    catalogue_sha256: str = field(default="", repr=False)
 
     def __getattr__(self, name: str) -> Any:
         # rig.<effect name>: the settings of a registered capture effect, None when it is off
@@ -116,6 +136,36 @@ class Rig:
         """The settings of the capture effect ``name`` (None when off; RegistryError if unknown)."""
         CAPTURE_EFFECTS.get(name)
         return self.capture_effects.get(name)
+
+    # ----------------------------------------------------------------- textures
+    def texture_spec(self, texture: str) -> "TextureSpec":
+        """The catalogue entry of ``texture`` in the rig's catalogue.
+
+        Raises
+        ------
+        RigError
+            ``texture`` is not in the rig's catalogue (the message names the catalogue and lists its ids).
+        """
+        try:
+            return self.texture_specs[texture]
+        except KeyError:
+            raise RigError(f"{self.catalogue_path()}: unknown texture id {texture!r}; valid ids: "
+                           f"{', '.join(self.texture_specs)}") from None
+
+    def catalogue_path(self) -> Path:
+        """The texture catalogue file of the rig (the packaged one when the rig names none)."""
+        from .textures import default_catalogue_path  # local: textures imports nothing from here
+
+        return Path(self.catalogue) if self.catalogue is not None else default_catalogue_path()
+
+    def catalogue_record(self) -> dict[str, Any]:
+        """The manifest's ``catalogue``: ``path`` (absolute), ``sha256`` of the file as loaded, and
+        ``packaged`` (true for pbrtex's own ``textures.toml``)."""
+        from .textures import default_catalogue_path
+
+        p = self.catalogue_path()
+        return {"path": str(p), "sha256": self.catalogue_sha256,
+                "packaged": p.resolve() == default_catalogue_path().resolve()}
 
     # ------------------------------------------------------------------ geometry
     def _ratio(self, label: str) -> float:
@@ -221,12 +271,14 @@ class Rig:
 
     def render_settings(self, texture: str | None = None) -> RenderSettings:
         """The :class:`pbrtex.geometry.RenderSettings` of the rig, with every active effect's ``scene``
-        hook applied (for ``texture``: its own values of an effect, e.g. its specular reflection)."""
+        hook applied (for ``texture``: its own values of an effect, e.g. its specular reflection; the
+        hook receives the texture's entry in the rig's catalogue, :meth:`texture_spec`)."""
         st = RenderSettings(spp=int(self.spp), sampler=self.sampler, integrator=self.integrator,
                             max_depth=int(self.max_depth), irradiance=float(self.irradiance))
+        spec = None if texture is None else self.texture_spec(texture)
         for name, entry in CAPTURE_EFFECTS.items():
             if name in self.capture_effects and entry.scene is not None:
-                st = entry.scene(st, self.capture_effects[name], texture)
+                st = entry.scene(st, self.capture_effects[name], spec)
         return st
 
     def effects(self, textures: list[str] | None = None) -> dict[str, Any]:
@@ -240,11 +292,12 @@ class Rig:
 
     # ---------------------------------------------------------------- manifests
     def to_dict(self) -> dict[str, Any]:
-        """JSON-able dict of every field (tuples become lists), each active effect's table under its
-        name (its ``config``); an effect that is off is left out."""
+        """JSON-able dict of every rig key (tuples become lists; ``catalogue`` the absolute path or
+        None), each active effect's table under its name (its ``config``); an effect that is off is
+        left out."""
         d: dict[str, Any] = {}
         for f in fields(self):
-            if f.name == "capture_effects":
+            if f.name in _NOT_KEYS:
                 continue
             v = getattr(self, f.name)
             d[f.name] = list(v) if isinstance(v, tuple) else v
@@ -303,10 +356,14 @@ DEFAULTS: dict[str, Any] = {
     "truth_samples": 4,
     "irradiance": math.pi,
     "margin": 0.25,
+    "catalogue": None,
 }
 
+#: Fields of :class:`Rig` that are no rig keys: the effects' settings, the loaded catalogue and its hash.
+_NOT_KEYS = frozenset({"capture_effects", "texture_specs", "catalogue_sha256"})
+
 #: The rig's own keys (the capture effects' tables come from :data:`pbrtex.registry.CAPTURE_EFFECTS`).
-_RIG_KEYS = {f.name for f in fields(Rig)} - {"capture_effects"}
+_RIG_KEYS = {f.name for f in fields(Rig)} - _NOT_KEYS
 
 
 def _effect_tables() -> dict[str, Any]:
@@ -412,7 +469,33 @@ class RigChecker:
         return out
 
 
-def _validate(raw: Mapping[str, Any], sources: Mapping[str, str]) -> Rig:
+def _load_catalogue(ck: RigChecker, value: Any, base: Path) -> tuple[str | None, dict[str, Any], str]:
+    """The rig's ``catalogue`` key: (absolute path or None, the loaded catalogue, its file's SHA-256)."""
+    from .textures import catalogue, default_catalogue_path  # local: textures imports nothing from here
+
+    if value is None:
+        path, p = None, default_catalogue_path()
+    else:
+        if not isinstance(value, str) or not value.strip():
+            raise ck.fail("catalogue", f"expected the path of a texture catalogue TOML file, got {value!r}")
+        p = Path(value.strip()).expanduser()
+        p = (p if p.is_absolute() else base / p).resolve()
+        path = str(p)
+    if p.is_dir():
+        raise ck.fail("catalogue", f"{p} is a folder, expected a texture catalogue TOML file")
+    try:
+        data = p.read_bytes()
+        specs = catalogue(p)
+    except FileNotFoundError:
+        raise ck.fail("catalogue", f"texture catalogue {p} does not exist") from None
+    except OSError as exc:
+        raise ck.fail("catalogue", f"cannot read texture catalogue {p}: {exc.strerror or exc}") from None
+    except ValueError as exc:
+        raise ck.fail("catalogue", str(exc)) from None
+    return path, specs, hashlib.sha256(data).hexdigest()
+
+
+def _validate(raw: Mapping[str, Any], sources: Mapping[str, str], bases: Mapping[str, Path]) -> Rig:
     ck = RigChecker(sources)
     tables = _effect_tables()
     unknown = sorted(set(raw) - _RIG_KEYS - set(tables))
@@ -430,10 +513,10 @@ def _validate(raw: Mapping[str, Any], sources: Mapping[str, str]) -> Rig:
     if not isinstance(name, str) or not name.strip():
         raise ck.fail("name", f"expected a non-empty string, got {name!r}")
 
+    # the texture catalogue (relative to the rig file, or to the current folder for an override)
+    cat_path, specs, cat_sha = _load_catalogue(ck, d["catalogue"], bases.get("catalogue", Path.cwd()))
     # textures: "all", a list, or a comma-separated string; checked against the catalogue
-    from .textures import catalogue  # local: textures imports nothing from here
-
-    valid_ids = list(catalogue())
+    valid_ids = list(specs)
     tex = d["textures"]
     if isinstance(tex, str):
         tex = valid_ids if tex.strip().lower() == "all" else [t.strip() for t in tex.split(",") if t.strip()]
@@ -441,7 +524,8 @@ def _validate(raw: Mapping[str, Any], sources: Mapping[str, str]) -> Rig:
         raise ck.fail("textures", f"expected \"all\" or a non-empty list of texture ids, got {d['textures']!r}")
     bad = [t for t in tex if t not in valid_ids]
     if bad:
-        raise ck.fail("textures", f"unknown texture id(s) {bad}; valid ids: {', '.join(valid_ids)}")
+        raise ck.fail("textures", f"unknown texture id(s) {bad} in {cat_path or 'the packaged catalogue'}; "
+                                  f"valid ids: {', '.join(valid_ids)}")
     if len(set(tex)) != len(tex):
         raise ck.fail("textures", f"duplicate texture ids in {list(tex)}")
 
@@ -491,7 +575,8 @@ def _validate(raw: Mapping[str, Any], sources: Mapping[str, str]) -> Rig:
               photometric_tilts_deg=photometric, test_tilts_deg=test, reference_tilts_deg=reference,
               spp=spp, sampler=sampler, mesh_oversampling=overs, integrator=integrator,
               max_depth=max_depth, variant=variant, seed=seed, truth_samples=truth,
-              irradiance=irradiance, margin=margin)
+              irradiance=irradiance, margin=margin, catalogue=cat_path, texture_specs=specs,
+              catalogue_sha256=cat_sha)
     # distinct lights must have distinct file names (integer degrees)
     keys: dict[str, float] = {}
     for t, _ in rig.lights():
@@ -528,7 +613,8 @@ def load_rig(path: str | Path | None = None, overrides: Mapping[str, Any] | None
         ``{"textures": "T1,T5", "variant": "scalar_rgb", "seed": 3}``).  Values
         that are None are ignored.  A mapping for a capture effect's table
         (``sensor``, ``specular``, ``lamps``, ...) is merged into the file's table of that name; other values
-        replace the file's.
+        replace the file's.  A relative ``catalogue`` here is relative to the current folder (in the
+        file: to the file's folder).
 
     Returns
     -------
@@ -551,13 +637,16 @@ def load_rig(path: str | Path | None = None, overrides: Mapping[str, Any] | None
     except tomllib.TOMLDecodeError as exc:
         raise RigError(f"{p}: invalid TOML: {exc}") from None
     sources = {k: str(p) for k in set(raw) | _RIG_KEYS}
+    bases = {"catalogue": p.resolve().parent}
     raw.setdefault("name", p.stem)
     for k, v in (overrides or {}).items():
         if v is None:
             continue
         sources[k] = "overrides"
+        if k == "catalogue":
+            bases[k] = Path.cwd()
         if k in _effect_tables() and isinstance(v, Mapping) and isinstance(raw.get(k), Mapping):
             raw[k] = {**raw[k], **v}
         else:
             raw[k] = v
-    return _validate(raw, sources)
+    return _validate(raw, sources, bases)

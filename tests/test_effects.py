@@ -223,17 +223,16 @@ def test_flat_field_carries_the_sensor_vignetting_only():
                                rtol=1e-6)
 
 
-def test_texture_catalogue_overrides_the_rig_specular(monkeypatch):
+def test_texture_catalogue_overrides_the_rig_specular():
     from dataclasses import replace
 
     from pbrtex import textures
     from pbrtex.plugins.capture_gloss import texture_specular
 
-    rig = load_rig(overrides={"specular": {"roughness": 0.2}})
     cat = dict(textures.catalogue())
     cat["T1"] = replace(cat["T1"], specular={"roughness": 0.05, "weight": 0.5})
     cat["T5"] = replace(cat["T5"], specular={"weight": 0.0})
-    monkeypatch.setattr(textures, "catalogue", lambda path=None: cat)
+    rig = replace(load_rig(overrides={"specular": {"roughness": 0.2}}), texture_specs=cat)   # the rig's catalogue
     assert texture_specular(rig, "T1") == R.Specular(weight=0.5, roughness=0.05)
     assert texture_specular(rig, "T5") is None                         # weight 0: a matte texture
     assert texture_specular(rig, "T11") == rig.specular

@@ -48,15 +48,15 @@ def test_thesis_rig_loads():
 
 
 def test_both_rig_files_list_every_field():
-    """The shipped files document every key explicitly (the effect tables as commented examples)."""
+    """The shipped files document every key explicitly (the effect tables and the optional catalogue
+    as commented examples: a copied rig file keeps reading the packaged catalogue)."""
     import tomllib
 
-    fields = set(Rig.__dataclass_fields__) - {"capture_effects"}
-    for name in ("default.toml", "thesis.toml", "relief.toml"):
+    fields = set(Rig.__dataclass_fields__) - rigmod._NOT_KEYS - {"catalogue"}
+    for name in ("default.toml", "thesis.toml", "relief.toml", "thesis_camera.toml"):
         with open(SCENES / name, "rb") as fh:
-            assert set(tomllib.load(fh)) == fields, name
-    with open(SCENES / "thesis_camera.toml", "rb") as fh:
-        assert set(tomllib.load(fh)) == fields | {"sensor"}
+            assert set(tomllib.load(fh)) == fields | ({"sensor"} if name == "thesis_camera.toml" else set()), name
+        assert '\n# catalogue = "' in (SCENES / name).read_text(), name
 
 
 def test_relief_rig_is_the_default_rig_with_the_relief_textures():
@@ -146,7 +146,8 @@ def test_to_dict_is_json_and_complete():
     assert back["sensor"] == {"exposure": 1.0, "gain": 1000.0, "read_noise": 0.0, "bits": 12, "gamma": "srgb",
                               "vignetting": None, "vignetting_corner": None, "gain_rgb": [1.0, 1.0, 1.0]}
     # the effect tables appear only when set (old render folders keep their fingerprint)
-    assert set(back) == set(Rig.__dataclass_fields__) - {"capture_effects"} | {"sensor"}
+    assert set(back) == set(Rig.__dataclass_fields__) - rigmod._NOT_KEYS | {"sensor"}
+    assert back["catalogue"] is None                   # the packaged catalogue
     # a dict written back (with tuples as lists) validates to the same rig
     d2 = dict(back)
     assert load_rig(overrides=d2) == r

@@ -14,7 +14,7 @@ from __future__ import annotations
 from dataclasses import asdict, replace
 from typing import Any, Mapping
 
-from pbrtex import render, textures
+from pbrtex import render
 from pbrtex.capture import Product
 from pbrtex.geometry import SPECULAR_MODELS, RenderSettings, Specular
 from pbrtex.registry import register_effect
@@ -45,30 +45,32 @@ def specular_from(table: Mapping[str, Any], ck: RigChecker | None = None, key: s
     return Specular(model=model, weight=weight, roughness=rough, ior=ior)
 
 
-def _own(base: Specular | None, texture: str | None) -> Specular | None:
-    """The specular reflection of a texture: the catalogue's values over the rig's; None at weight 0."""
+def _own(base: Specular | None, spec: Any) -> Specular | None:
+    """The specular reflection of a texture (its catalogue entry ``spec``, a
+    :class:`pbrtex.textures.TextureSpec`, or None): the entry's values over the rig's; None at weight 0."""
     if base is None:
         return None
-    if texture is None:
+    if spec is None:
         return base
-    spec = textures.catalogue().get(texture)
     own = getattr(spec, "specular", None) or {}
-    out = specular_from(own, key=f"textures [{texture}].specular", base=asdict(base)) if own else base
+    out = specular_from(own, key=f"textures [{spec.id}].specular", base=asdict(base)) if own else base
     return out if out.weight > 0 else None
 
 
 def texture_specular(rig: Any, texture: str) -> Specular | None:
     """The specular reflection of a texture in a rig: the rig's ``[specular]`` table with the texture's
-    catalogue values (``specular = {weight, roughness, ior}``) over it; None without the table or at weight 0."""
-    return _own(rig.capture_effects.get("specular"), texture)
+    values in the rig's catalogue (``specular = {weight, roughness, ior}``) over it; None without the table
+    or at weight 0."""
+    base = rig.capture_effects.get("specular")
+    return None if base is None else _own(base, rig.texture_spec(texture))
 
 
-def _scene(st: RenderSettings, base: Specular, texture: str | None) -> RenderSettings:
-    return replace(st, specular=_own(base, texture))
+def _scene(st: RenderSettings, base: Specular, spec: Any) -> RenderSettings:
+    return replace(st, specular=_own(base, spec))
 
 
 def _products(base: Specular, job: Any) -> tuple[Product, ...]:
-    return (Product("specular"),) if _own(base, job.texture) is not None else ()
+    return (Product("specular"),) if texture_specular(job.rig, job.texture) is not None else ()
 
 
 def _render_product(name: str, base: Specular, capture: Any) -> dict[str, Any]:
@@ -86,7 +88,7 @@ def _method(name: str, base: Specular, job: Any) -> str:
 
 
 def _note(name: str, base: Specular, job: Any) -> str:
-    spec = _own(base, job.texture)
+    spec = texture_specular(job.rig, job.texture)
     if spec is None or name not in ("albedo", "rho_normal"):
         return ""
     if spec.model == "dichromatic":
@@ -101,7 +103,7 @@ def _note(name: str, base: Specular, job: Any) -> str:
 def _summary(base: Specular | None, rig: Any, texture_ids: list[str] | None) -> dict[str, Any]:
     out: dict[str, Any] = {"specular": None if base is None else asdict(base)}
     if base is not None and texture_ids is not None:
-        own = {t: _own(base, t) for t in texture_ids}
+        own = {t: texture_specular(rig, t) for t in texture_ids}
         out["specular_by_texture"] = {t: (None if v is None else asdict(v)) for t, v in own.items() if v != base}
     return out
 
