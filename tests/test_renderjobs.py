@@ -212,6 +212,45 @@ def test_same_seed_byte_identical_with_workers_and_resume(rendered, rig, tmp_pat
     assert a == b
 
 
+def test_manifest_records_the_catalogue_and_resume_checks_its_content(rendered, rig_path, tmp_path):
+    """The manifest names the catalogue and its SHA-256; a resume needs the same content (a copy elsewhere
+    resumes, an edited one is refused), and a marker of a pbrtex before the key counts as the packaged one."""
+    import hashlib
+    import shutil
+
+    from pbrtex import textures
+
+    packaged = textures.default_catalogue_path()
+    m = json.loads((rendered / "manifest.json").read_text())
+    assert m["catalogue"] == {"path": str(packaged), "sha256": hashlib.sha256(packaged.read_bytes()).hexdigest(),
+                              "packaged": True}
+    assert m["config"]["catalogue"] is None
+    out = tmp_path / "copy"
+    shutil.copytree(rendered, out)
+    want = hashes(out)
+    copy = tmp_path / "cats" / "copy.toml"
+    copy.parent.mkdir()
+    shutil.copyfile(packaged, copy)
+    rig2 = load_rig(rig_path, {"catalogue": str(copy)})
+    _, res = RJ.render_dataset(rig2, out, progress=False)            # same content, another path: resumes
+    assert sum(r.rendered + r.truth for r in res) == 0 and hashes(out) == want
+    m2 = json.loads((out / "manifest.json").read_text())
+    assert m2["catalogue"] == {"path": str(copy.resolve()), "sha256": m["catalogue"]["sha256"], "packaged": False}
+    assert m2["files"] == m["files"]
+    copy.write_text(copy.read_text() + "\n# a note\n")               # edited: another catalogue
+    with pytest.raises(RJ.RenderFolderError, match=r"differs in: catalogue"):
+        RJ.render_dataset(load_rig(rig_path, {"catalogue": str(copy)}), out, progress=False)
+    # an old marker (no catalogue): the packaged catalogue resumes, another is refused
+    marker = json.loads((out / RJ.MARKER).read_text())
+    marker.pop("catalogue")
+    (out / RJ.MARKER).write_text(json.dumps(marker))
+    with pytest.raises(RJ.RenderFolderError, match=r"differs in: catalogue"):
+        RJ.render_dataset(load_rig(rig_path, {"catalogue": str(copy)}), out, progress=False)
+    (out / RJ.MARKER).write_text(json.dumps(marker))
+    _, res = RJ.render_dataset(load_rig(rig_path), out, progress=False)
+    assert sum(r.rendered + r.truth for r in res) == 0 and hashes(out) == want
+
+
 def test_other_seed_differs_and_is_refused_in_the_same_folder(rendered, rig_path, tmp_path):
     rig1 = load_rig(rig_path, {"seed": 4, "textures": ["T1"]})
     with pytest.raises(RJ.RenderFolderError, match="seed"):

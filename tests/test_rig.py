@@ -439,3 +439,87 @@ def test_register_effect_rejects_malformed_entries():
         register_effect(name="bad", options=["a"], validate=lambda t, r, c: t, describe=str)
     with pytest.raises(RegistryError, match="already registered"):
         register_effect(name="sensor", options={}, validate=lambda t, r, c: t, describe=str)
+
+
+# ------------------------------------------------------------------ the rig's texture catalogue
+MY_CATALOGUE = """
+[G1]
+group = "isotropic"
+name = "glossy bumps"
+height = { generator = "fbm", aasr = 0.3, wavelength_min = 0.03, wavelength_max = 0.12 }
+albedo = { generator = "plain", colour = [0.5, 0.4, 0.3] }
+specular = { weight = 0.5, roughness = 0.05 }
+
+[G2]
+group = "rough"
+name = "matte bumps"
+height = { generator = "fbm", aasr = 0.2, wavelength_min = 0.03, wavelength_max = 0.12 }
+albedo = { generator = "plain", colour = [0.3, 0.3, 0.3] }
+"""
+
+
+def test_catalogue_key_is_relative_to_the_rig_file_and_carried_by_the_rig(tmp_path, monkeypatch):
+    import hashlib
+
+    from pbrtex import textures
+
+    cat = tmp_path / "project" / "cats" / "my.toml"
+    cat.parent.mkdir(parents=True)
+    cat.write_text(MY_CATALOGUE)
+    rig_file = tmp_path / "project" / "rig.toml"
+    rig_file.write_text('catalogue = "cats/my.toml"\ntextures = "all"\n')
+    monkeypatch.chdir(tmp_path)                       # not the rig's folder
+    r = load_rig(rig_file)
+    assert r.catalogue == str(cat.resolve()) and r.textures == ("G1", "G2")
+    assert r.texture_spec("G1").name == "glossy bumps" and r.texture_spec("G2").group == "rough"
+    assert r.catalogue_sha256 == hashlib.sha256(cat.read_bytes()).hexdigest()
+    assert r.catalogue_record() == {"path": str(cat.resolve()), "sha256": r.catalogue_sha256, "packaged": False}
+    with pytest.raises(RigError, match=r"my\.toml: unknown texture id 'T1'; valid ids: G1, G2"):
+        r.texture_spec("T1")
+    # a packaged id is unknown here, and a G id in the packaged catalogue
+    with pytest.raises(RigError, match=r"overrides: textures: unknown texture id\(s\) \[.T1.\] in .*my\.toml"):
+        load_rig(rig_file, overrides={"textures": "T1"})
+    with pytest.raises(RigError, match=r"textures: unknown texture id\(s\) \['G1'\] in the packaged catalogue"):
+        load_rig(overrides={"textures": "G1"})
+    # an override is relative to the current folder
+    assert load_rig(overrides={"catalogue": "project/cats/my.toml", "textures": "G2"}).catalogue == str(cat.resolve())
+    # the record round-trips (the absolute path), and the default rig reads the packaged catalogue
+    back = json.loads(json.dumps(r.to_dict()))
+    assert back["catalogue"] == str(cat.resolve()) and load_rig(overrides=back) == r
+    d = load_rig()
+    assert d.catalogue is None and d.texture_specs == textures.catalogue()
+    assert d.catalogue_record() == {"path": str(textures.default_catalogue_path()), "packaged": True,
+                                    "sha256": hashlib.sha256(textures.default_catalogue_path().read_bytes()).hexdigest()}
+
+
+def test_catalogue_of_the_rig_gives_the_textures_own_specular(tmp_path):
+    """A catalogue entry's specular values reach the render settings through the rig, not the packaged
+    catalogue (which sets none)."""
+    from pbrtex.geometry import Specular
+    from pbrtex.plugins.capture_gloss import texture_specular
+
+    (tmp_path / "my.toml").write_text(MY_CATALOGUE)
+    (tmp_path / "rig.toml").write_text('catalogue = "my.toml"\ntextures = ["G1", "G2"]\n[specular]\nroughness = 0.3\n')
+    r = load_rig(tmp_path / "rig.toml")
+    assert texture_specular(r, "G1") == Specular(weight=0.5, roughness=0.05)
+    assert r.render_settings("G1").specular == Specular(weight=0.5, roughness=0.05)
+    assert r.render_settings("G2").specular == Specular(roughness=0.3) == r.specular
+    assert r.effects(["G1", "G2"])["specular_by_texture"] == {
+        "G1": {"model": "dichromatic", "weight": 0.5, "roughness": 0.05, "ior": 1.5}}
+
+
+@pytest.mark.parametrize("text, needle", [
+    ('catalogue = "nope.toml"\n', r"rig\.toml: catalogue: texture catalogue .*nope\.toml does not exist"),
+    ('catalogue = "sub"\n', r"rig\.toml: catalogue: .*sub is a folder"),
+    ('catalogue = 3\n', r"rig\.toml: catalogue: expected the path of a texture catalogue"),
+    ('catalogue = "broken.toml"\n', r"rig\.toml: catalogue: texture catalogue .*broken\.toml: invalid TOML"),
+    ('catalogue = "bad.toml"\n', r"rig\.toml: catalogue: .*bad\.toml: \[X1\]\.group: 'wavy' is not one of"),
+])
+def test_bad_catalogue_names_the_rig_file_and_the_key(tmp_path, text, needle):
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "broken.toml").write_text("[X1\n")
+    (tmp_path / "bad.toml").write_text(MY_CATALOGUE.replace("[G1]", "[X1]").replace('"isotropic"', '"wavy"'))
+    (tmp_path / "rig.toml").write_text(text)
+    with pytest.raises(RigError, match=needle) as ei:
+        load_rig(tmp_path / "rig.toml")
+    assert "\n" not in str(ei.value)

@@ -10,7 +10,6 @@ periodic function, and the interpolation error has the closed-form bound of cubi
 
 from __future__ import annotations
 
-import importlib
 import json
 from pathlib import Path
 
@@ -306,19 +305,27 @@ seed = 0
 """
 
 
+def mesh_footprint_means(v: np.ndarray, per_pixel: int) -> np.ndarray:
+    """Footprint means of the rig's mesh over square pixels of ``per_pixel`` × ``per_pixel`` cells, from
+    the heights ``v`` at the vertices: two triangles per cell split along (i, j)–(i+1, j+1), so a cell's
+    mean is (2 h00 + h01 + h10 + 2 h11)/6 (each triangle's mean is the mean of its corners)."""
+    cell = (2 * v[:-1, :-1] + v[:-1, 1:] + v[1:, :-1] + 2 * v[1:, 1:]) / 6
+    h, w = cell.shape[0] // per_pixel, cell.shape[1] // per_pixel
+    return cell.reshape(h, per_pixel, w, per_pixel).mean(axis=(1, 3))
+
+
 @pytest.mark.render
-def test_file_texture_renders_and_its_truth_is_the_resampled_map(tmp_path, monkeypatch, llvm):
+def test_file_texture_renders_and_its_truth_is_the_resampled_map(tmp_path, llvm):
     from pbrtex import renderjobs
     from pbrtex.rig import load_rig
 
     # a map coarser than the mesh (0.02 vs 0.01) covering the 0.32-unit view; the margins are mirrored
     f = EvenField(21, 21, 0.02, A=0.01, B=0.005, a=2, b=3, c=4)
     io.write_surface(tmp_path / "maps", f.samples(), 0.02, albedo=np.full((21, 21, 3), 0.5))
-    cat = write_catalogue(tmp_path / "textures.toml", '{ generator = "file", path = "maps/surface.json" }',
-                          '{ generator = "file", path = "maps/surface.json" }')
-    # the rig and the render jobs read the default catalogue (pbrtex.textures.catalogue() without a path)
-    monkeypatch.setattr(importlib.import_module("pbrtex.textures.catalogue"), "default_catalogue_path", lambda: cat)
-    (tmp_path / "rig.toml").write_text(RIG)
+    write_catalogue(tmp_path / "textures.toml", '{ generator = "file", path = "maps/surface.json" }',
+                    '{ generator = "file", path = "maps/surface.json" }')
+    # the rig names its catalogue (relative to the rig file)
+    (tmp_path / "rig.toml").write_text(RIG + 'catalogue = "textures.toml"\n')
     rig = load_rig(tmp_path / "rig.toml")
     out = tmp_path / "ds"
     renderjobs.render_dataset(rig, out, variant="llvm_ad_rgb", progress=False)
@@ -333,13 +340,76 @@ def test_file_texture_renders_and_its_truth_is_the_resampled_map(tmp_path, monke
     s, H = 0.01, 16
     i = np.arange(-H, H + 1)                            # vertex rows/cols spanning the view
     X, Y = np.meshgrid(i * s, -i * s)
-    v = f(X, Y)
-    cell = (2 * v[:-1, :-1] + v[:-1, 1:] + v[1:, :-1] + 2 * v[1:, 1:]) / 6
-    want = cell.reshape(H, 2, H, 2).mean(axis=(1, 3))
+    want = mesh_footprint_means(f(X, Y), 2)
     d = truth - want
     # tile = spline of the map (bound) ; orthographic footprint means exact; float32 tile and EXR
     bound = f.spline_bound() + 4 * EPS32 * (f.A + f.B)
     assert np.ptp(d) <= 2 * bound, (np.ptp(d), bound)
+
+
+def skewed_bumps(n: int, seed: int, width: float = 2.5) -> np.ndarray:
+    """A non-symmetric height map (map samples): positive Gaussian bumps at random places (a skewed height
+    distribution, no symmetry of its own), amplitude 0.01 world units, ``width`` samples wide."""
+    rng = np.random.default_rng(seed)
+    r, c = np.mgrid[0:n, 0:n].astype(np.float64)
+    h = np.zeros((n, n))
+    for _ in range(n * n // 40):
+        r0, c0 = rng.uniform(-2, n + 1, 2)
+        h += rng.uniform(0.3, 1.0) * np.exp(-((r - r0) ** 2 + (c - c0) ** 2) / (2 * width ** 2))
+    return 0.01 * h / h.max()
+
+
+@pytest.mark.render
+def test_cli_renders_a_file_texture_of_the_rigs_catalogue(tmp_path, monkeypatch, llvm):
+    """``pbrtex render RIG --out OUT`` with a rig whose catalogue holds a file texture: the truth height is
+    the footprint mean of the mesh through the file's own heights (the map at the mesh spacing, its samples on
+    the mesh vertices: odd size, centre on the axis), up to a constant (the tile's height origin).
+
+    Bound: the map is stored in float32 (EXR), the tile and the truth map are float32 again, each rounding
+    at most eps32/2 of max|h| (the tile's shift of origin at most doubles it): |truth − (want + c)| ≤
+    4·eps32·max|h| per pixel, so the spread of the difference is at most twice that.  A tile sampled half
+    a map sample off, or mirrored or flipped, misses by ~1e-3 (the bumps' slope × 0.005)."""
+    import hashlib
+
+    from pbrtex.cli import main
+
+    n = 41                                            # 0.4 units at 0.01: covers the 0.32-unit view
+    h = skewed_bumps(n, seed=7)
+    io.write_surface(tmp_path / "maps", h, 0.01, albedo=np.full((n, n, 3), 0.5))
+    cat = write_catalogue(tmp_path / "cat" / "textures.toml", '{ generator = "file", path = "../maps/surface.json" }',
+                          '{ generator = "file", path = "../maps/surface.json" }')
+    rig = tmp_path / "rig.toml"
+    rig.write_text(RIG + 'catalogue = "cat/textures.toml"\n')
+    out = tmp_path / "out"
+    res = CliRunner().invoke(main, ["render", str(rig), "--out", str(out), "--quiet", "--workers", "1"])
+    assert res.exit_code == 0, res.output
+    ds = datasets.load(out)
+    ds.verify()
+    m = ds.manifest
+    assert ds.textures == ["F1"] and ds.group("F1") == "rough"
+    assert m["catalogue"] == {"path": str(cat.resolve()), "sha256": hashlib.sha256(cat.read_bytes()).hexdigest(),
+                              "packaged": False}
+    truth = np.asarray(ds.truth("F1", "A", "height"), np.float64)
+    # vertices of the view: x = j·0.01, j = −16..16 -> map columns j + 20 (map centre (n − 1)/2 = 20 on the axis)
+    v = h.astype(np.float32).astype(np.float64)[4:37, 4:37]
+    d = truth - mesh_footprint_means(v, 2)
+    bound = 4 * EPS32 * h.max()
+    assert np.ptp(d) <= 2 * bound, (np.ptp(d), bound)
+    off = truth - mesh_footprint_means(h[3:36, 4:37], 2)          # one map row off: far outside the bound
+    assert np.ptp(off) > 100 * bound
+    # the same render through --catalogue (relative to the current folder) instead of the rig key
+    rig2 = tmp_path / "rig2.toml"
+    rig2.write_text(RIG)
+    out2 = tmp_path / "out2"
+    monkeypatch.chdir(tmp_path)
+    res = CliRunner().invoke(main, ["render", str(rig2), "--out", str(out2), "--quiet", "--workers", "1",
+                                    "--catalogue", "cat/textures.toml"])
+    assert res.exit_code == 0, res.output
+    assert [r["sha256"] for r in datasets.load(out2).manifest["files"]] == [r["sha256"] for r in m["files"]]
+    # without a catalogue the rig reads the packaged one, which has no F1: a one-line error naming the key
+    res = CliRunner().invoke(main, ["render", str(rig2), "--out", str(tmp_path / "out3")])
+    assert res.exit_code == 2 and "textures: unknown texture id(s) ['F1'] in the packaged catalogue" in res.output
+    assert not (tmp_path / "out3").exists()
 
 
 # ------------------------------------------------------------------ pbrtex surface
