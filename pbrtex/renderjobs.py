@@ -64,6 +64,7 @@ __all__ = [
     "run_jobs",
     "render_dataset",
     "write_manifest",
+    "catalogue_record",
     "RenderFolderError",
     "default_workers",
 ]
@@ -693,11 +694,11 @@ def _prepare_folder(out: Path, fp: dict[str, Any], force: bool) -> tuple[bool, l
 
 def _packaged(fp: dict[str, Any]) -> bool:
     """Whether a fingerprint's catalogue is the packaged catalogue as it is now."""
-    from .textures import default_catalogue_path
+    from .textures.catalogue import catalogue_sha256
 
     try:
-        return fp.get("catalogue") == hashlib.sha256(default_catalogue_path().read_bytes()).hexdigest()
-    except OSError:
+        return fp.get("catalogue") == catalogue_sha256()
+    except ValueError:
         return False
 
 
@@ -732,7 +733,7 @@ def write_manifest(rig: Any, out: str | os.PathLike[str], variant: str, textures
     Every file of the given textures' jobs must exist; its SHA-256 is recorded.
     Per texture the manifest also gives its group, name and the AASR of the
     ground-truth gradient at each distance (``aasr`` = nearest distance), from the rig's catalogue,
-    whose path and SHA-256 it records (``catalogue``, :meth:`pbrtex.rig.Rig.catalogue_record`).
+    whose path and SHA-256 it records (``catalogue``, :func:`catalogue_record`).
     """
     root = Path(out)
     cat = rig.texture_specs
@@ -771,7 +772,7 @@ def write_manifest(rig: Any, out: str | os.PathLike[str], variant: str, textures
         "format": FORMAT,
         "source": "render",
         "config": cfg,
-        "catalogue": rig.catalogue_record(),
+        "catalogue": catalogue_record(rig),
         "seeds": {"rig": int(rig.seed), "surface": int(rig.seed),
                   "image": "stable_seed(rig seed, texture, distance, elevation_deg, tilt_deg, 'mitsuba') "
                            "-> uint32 (SHA-256); per-file value in files[].seed",
@@ -798,6 +799,16 @@ def write_manifest(rig: Any, out: str | os.PathLike[str], variant: str, textures
     path = root / MANIFEST
     io.write_json(path, manifest)
     return path
+
+
+def catalogue_record(rig: Any) -> dict[str, Any]:
+    """The manifest's ``catalogue``: the rig's texture catalogue, ``path`` (absolute), ``sha256`` of the
+    file as the rig loaded it, and ``packaged`` (true for pbrtex's own ``textures.toml``)."""
+    from .textures import default_catalogue_path
+
+    p = rig.catalogue_path()
+    return {"path": str(p), "sha256": rig.catalogue_sha256,
+            "packaged": p.resolve() == default_catalogue_path().resolve()}
 
 
 def effects_summary(rig: Any, textures: Sequence[str]) -> dict[str, Any]:

@@ -14,13 +14,10 @@ For the perspective camera the absolute distance of the near camera is
 same footprints (a telecentric camera whose view grows with k) without
 perspective parallax.
 
-Textures come from one texture catalogue: the packaged ``pbrtex/data/textures.toml``
-unless the rig names another with ``catalogue = "my_textures.toml"`` (relative to the rig
-file; an override on the command line is relative to the current folder).  The rig loads
-and validates it once and carries it (:attr:`Rig.texture_specs`, with the file's SHA-256):
-every stage that needs a texture's entry asks the rig (:meth:`Rig.texture_spec`), never the
-packaged catalogue.  To add textures (a ``file`` texture from a measured or recovered
-surface, say), copy the packaged catalogue, add the entries and name the copy.
+Textures come from one catalogue: the packaged ``textures.toml`` unless the key ``catalogue``
+names another (relative to the rig file; an override: to the current folder).  The rig loads
+it once and carries it; every stage asks the rig (:meth:`Rig.texture_spec`).  To add textures
+(a ``file`` texture of a measured surface, say), copy the packaged catalogue and name the copy.
 
 Every value is checked on loading; unknown keys are rejected.  Errors are
 :class:`RigError` (a ``ValueError``) with a one-line message naming the file
@@ -29,7 +26,6 @@ and the key.
 
 from __future__ import annotations
 
-import hashlib
 import math
 import tomllib
 from importlib import resources
@@ -91,10 +87,9 @@ class Rig:
     ``rig.<name>`` reads them too (None when off), e.g. ``rig.sensor``.
     :meth:`effects` summarises them for the manifest.
 
-    ``catalogue`` is the rig key: the absolute path of the texture catalogue the rig names, None
-    for the packaged one (:func:`pbrtex.textures.default_catalogue_path`).  ``texture_specs`` is
-    that catalogue as loaded and validated (texture id -> :class:`pbrtex.textures.TextureSpec`, in
-    file order) and ``catalogue_sha256`` the SHA-256 of its file; neither is a rig key.
+    ``catalogue``: the absolute path of the rig's texture catalogue (None: the packaged one);
+    ``texture_specs``: that catalogue as loaded (id -> :class:`pbrtex.textures.TextureSpec`, in file
+    order), ``catalogue_sha256``: its file's SHA-256 (neither a rig key).
     """
 
     name: str
@@ -139,13 +134,7 @@ class Rig:
 
     # ----------------------------------------------------------------- textures
     def texture_spec(self, texture: str) -> "TextureSpec":
-        """The catalogue entry of ``texture`` in the rig's catalogue.
-
-        Raises
-        ------
-        RigError
-            ``texture`` is not in the rig's catalogue (the message names the catalogue and lists its ids).
-        """
+        """The entry of ``texture`` in the rig's catalogue (RigError naming the catalogue if it has none)."""
         try:
             return self.texture_specs[texture]
         except KeyError:
@@ -157,15 +146,6 @@ class Rig:
         from .textures import default_catalogue_path  # local: textures imports nothing from here
 
         return Path(self.catalogue) if self.catalogue is not None else default_catalogue_path()
-
-    def catalogue_record(self) -> dict[str, Any]:
-        """The manifest's ``catalogue``: ``path`` (absolute), ``sha256`` of the file as loaded, and
-        ``packaged`` (true for pbrtex's own ``textures.toml``)."""
-        from .textures import default_catalogue_path
-
-        p = self.catalogue_path()
-        return {"path": str(p), "sha256": self.catalogue_sha256,
-                "packaged": p.resolve() == default_catalogue_path().resolve()}
 
     # ------------------------------------------------------------------ geometry
     def _ratio(self, label: str) -> float:
@@ -471,28 +451,15 @@ class RigChecker:
 
 def _load_catalogue(ck: RigChecker, value: Any, base: Path) -> tuple[str | None, dict[str, Any], str]:
     """The rig's ``catalogue`` key: (absolute path or None, the loaded catalogue, its file's SHA-256)."""
-    from .textures import catalogue, default_catalogue_path  # local: textures imports nothing from here
+    from .textures.catalogue import catalogue, catalogue_sha256  # local: textures imports nothing from here
 
-    if value is None:
-        path, p = None, default_catalogue_path()
-    else:
-        if not isinstance(value, str) or not value.strip():
-            raise ck.fail("catalogue", f"expected the path of a texture catalogue TOML file, got {value!r}")
-        p = Path(value.strip()).expanduser()
-        p = (p if p.is_absolute() else base / p).resolve()
-        path = str(p)
-    if p.is_dir():
-        raise ck.fail("catalogue", f"{p} is a folder, expected a texture catalogue TOML file")
+    if value is not None and (not isinstance(value, str) or not value.strip()):
+        raise ck.fail("catalogue", f"expected the path of a texture catalogue TOML file, got {value!r}")
+    path = None if value is None else str((base / Path(value.strip()).expanduser()).resolve())
     try:
-        data = p.read_bytes()
-        specs = catalogue(p)
-    except FileNotFoundError:
-        raise ck.fail("catalogue", f"texture catalogue {p} does not exist") from None
-    except OSError as exc:
-        raise ck.fail("catalogue", f"cannot read texture catalogue {p}: {exc.strerror or exc}") from None
+        return path, catalogue(path), catalogue_sha256(path)
     except ValueError as exc:
         raise ck.fail("catalogue", str(exc)) from None
-    return path, specs, hashlib.sha256(data).hexdigest()
 
 
 def _validate(raw: Mapping[str, Any], sources: Mapping[str, str], bases: Mapping[str, Path]) -> Rig:

@@ -473,7 +473,7 @@ def test_catalogue_key_is_relative_to_the_rig_file_and_carried_by_the_rig(tmp_pa
     assert r.catalogue == str(cat.resolve()) and r.textures == ("G1", "G2")
     assert r.texture_spec("G1").name == "glossy bumps" and r.texture_spec("G2").group == "rough"
     assert r.catalogue_sha256 == hashlib.sha256(cat.read_bytes()).hexdigest()
-    assert r.catalogue_record() == {"path": str(cat.resolve()), "sha256": r.catalogue_sha256, "packaged": False}
+    assert r.catalogue_path() == cat.resolve()
     with pytest.raises(RigError, match=r"my\.toml: unknown texture id 'T1'; valid ids: G1, G2"):
         r.texture_spec("T1")
     # a packaged id is unknown here, and a G id in the packaged catalogue
@@ -488,8 +488,8 @@ def test_catalogue_key_is_relative_to_the_rig_file_and_carried_by_the_rig(tmp_pa
     assert back["catalogue"] == str(cat.resolve()) and load_rig(overrides=back) == r
     d = load_rig()
     assert d.catalogue is None and d.texture_specs == textures.catalogue()
-    assert d.catalogue_record() == {"path": str(textures.default_catalogue_path()), "packaged": True,
-                                    "sha256": hashlib.sha256(textures.default_catalogue_path().read_bytes()).hexdigest()}
+    assert d.catalogue_path() == textures.default_catalogue_path()
+    assert d.catalogue_sha256 == hashlib.sha256(textures.default_catalogue_path().read_bytes()).hexdigest()
 
 
 def test_catalogue_of_the_rig_gives_the_textures_own_specular(tmp_path):

@@ -22,6 +22,7 @@ The ``file`` generators (:mod:`pbrtex.textures.files`) have all three.
 from __future__ import annotations
 
 import copy
+import hashlib
 import inspect
 import tomllib
 import zlib
@@ -39,7 +40,8 @@ from ..conventions import gradient_from_height
 from .albedo import ALBEDO_GENERATORS
 from .heights import HEIGHT_GENERATORS, OBJECT_GENERATORS
 
-__all__ = ["GROUPS", "TextureSpec", "Surface", "catalogue", "make_surface", "default_catalogue_path"]
+__all__ = ["GROUPS", "TextureSpec", "Surface", "catalogue", "catalogue_sha256", "make_surface",
+           "default_catalogue_path"]
 
 #: Texture groups of the thesis, in catalogue order.
 GROUPS: tuple[str, ...] = ("isotropic", "directional", "rough")
@@ -229,6 +231,8 @@ def _load_catalogue(path: str, mtime: float) -> dict[str, TextureSpec]:
             data = tomllib.load(fh)
     except FileNotFoundError:
         raise ValueError(f"texture catalogue {path} does not exist") from None
+    except IsADirectoryError:
+        raise ValueError(f"texture catalogue {path} is a folder, expected a TOML file") from None
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"texture catalogue {path}: invalid TOML: {exc}") from None
     if not data:
@@ -263,6 +267,21 @@ def catalogue(path: str | Path | None = None) -> dict[str, TextureSpec]:
         raise ValueError(f"texture catalogue {p} does not exist") from None
     # deep copies: callers may modify their specs without touching the cache
     return copy.deepcopy(_load_catalogue(str(p), mtime))
+
+
+def catalogue_sha256(path: str | Path | None = None) -> str:
+    """SHA-256 (hex) of a catalogue file (default: the packaged one), what a render records of it.
+
+    Raises
+    ------
+    ValueError
+        The file cannot be read.
+    """
+    p = Path(path) if path is not None else default_catalogue_path()
+    try:
+        return hashlib.sha256(p.read_bytes()).hexdigest()
+    except OSError as exc:
+        raise ValueError(f"texture catalogue {p}: cannot read it: {exc.strerror or exc}") from None
 
 
 def _rngs(seed: int | np.random.Generator, texture: str) -> tuple[np.random.Generator, np.random.Generator]:
