@@ -64,6 +64,7 @@ __all__ = [
     "run_jobs",
     "render_dataset",
     "write_manifest",
+    "catalogue_record",
     "RenderFolderError",
     "default_workers",
 ]
@@ -498,18 +499,30 @@ def _ticker(progress: Any) -> Callable[[int], None]:
 def surface_tile(rig: Any, texture: str) -> Any:
     """The render tile of a texture: the rig's surface with its mean height moved to ``z = 0``.
 
-    The same tile serves every distance of the texture: a process keeps the last two it made
+    The texture's entry comes from the rig's catalogue (:meth:`pbrtex.rig.Rig.texture_spec`).  The
+    same tile serves every distance of the texture: a process keeps the last two it made
     (read-only arrays), so a worker that renders several distances of a texture makes its
     surface once.
     """
-    return _tile(texture, tile_shape(rig), mesh_spacing(rig), int(rig.seed))
+    spec = rig.texture_spec(texture)
+    return _tile(_spec_key(spec), tile_shape(rig), mesh_spacing(rig), int(rig.seed))
+
+
+def _spec_key(spec: Any) -> str:
+    """A catalogue entry as JSON (hashable: the key of the tile cache; keys in the entry's own order, which
+    :func:`_tile` keeps when it rebuilds the entry)."""
+    import json
+
+    return json.dumps(dataclasses.asdict(spec))
 
 
 @functools.lru_cache(maxsize=2)
-def _tile(texture: str, shape: tuple[int, int], spacing: float, seed: int) -> Any:
+def _tile(spec_json: str, shape: tuple[int, int], spacing: float, seed: int) -> Any:
+    import json
+
     from . import textures
 
-    surf = textures.make_surface(texture, shape, spacing, seed)
+    surf = textures.make_surface(textures.TextureSpec(**json.loads(spec_json)), shape, spacing, seed)
     h = np.asarray(surf.height, np.float64)
     tile = HeightTile((h - h.mean()).astype(np.float32), np.asarray(surf.albedo, np.float32),
                              float(surf.spacing))
@@ -610,9 +623,13 @@ def _bar(total: int, show: bool) -> Any:
 
 # ----------------------------------------------------------------- folder & manifest
 def _fingerprint(rig: Any, variant: str) -> dict[str, Any]:
+    """What a folder's marker records and a resume must match: the rig (without its textures, which a
+    later run may add to), the variant, the truth's version and the SHA-256 of the texture catalogue
+    (its content, not its path: a moved project resumes; an edited catalogue does not)."""
     cfg = dict(rig.to_dict())
     cfg.pop("textures", None)
-    return {"config": cfg, "variant": variant, "truth": truth.TRUTH_VERSION}
+    cfg.pop("catalogue", None)
+    return {"config": cfg, "variant": variant, "truth": truth.TRUTH_VERSION, "catalogue": rig.catalogue_sha256}
 
 
 def _diff_keys(a: dict[str, Any], b: dict[str, Any], prefix: str = "") -> list[str]:
@@ -646,6 +663,9 @@ def _prepare_folder(out: Path, fp: dict[str, Any], force: bool) -> tuple[bool, l
                 old = None
             old = _comparable(_normalise_json(old))
             new = _comparable(_normalise_json(fp))
+            if isinstance(old, dict) and "catalogue" not in old and _packaged(new):
+                # a marker of a pbrtex before the rig's catalogue key: that render used the packaged catalogue
+                old = {**old, "catalogue": new["catalogue"]}
             if old != new and not force:
                 diff = _diff_keys(old, new) if isinstance(old, dict) else ["(unreadable marker)"]
                 raise RenderFolderError(
@@ -673,6 +693,16 @@ def _prepare_folder(out: Path, fp: dict[str, Any], force: bool) -> tuple[bool, l
             shutil.rmtree(out, ignore_errors=True)
         raise io.PbrtexIOError(f"output folder {out} is not writable: {exc}") from exc
     return created, keep
+
+
+def _packaged(fp: dict[str, Any]) -> bool:
+    """Whether a fingerprint's catalogue is the packaged catalogue as it is now."""
+    from .textures.catalogue import catalogue_sha256
+
+    try:
+        return fp.get("catalogue") == catalogue_sha256()
+    except ValueError:
+        return False
 
 
 def _remove_stale_temporaries(root: Path, textures: Iterable[str]) -> None:
@@ -705,12 +735,11 @@ def write_manifest(rig: Any, out: str | os.PathLike[str], variant: str, textures
 
     Every file of the given textures' jobs must exist; its SHA-256 is recorded.
     Per texture the manifest also gives its group, name and the AASR of the
-    ground-truth gradient at each distance (``aasr`` = nearest distance).
+    ground-truth gradient at each distance (``aasr`` = nearest distance), from the rig's catalogue,
+    whose path and SHA-256 it records (``catalogue``, :func:`catalogue_record`).
     """
-    from . import textures as tex_mod
-
     root = Path(out)
-    cat = tex_mod.catalogue()
+    cat = rig.texture_specs
     files = []
     tex_meta: dict[str, Any] = {}
     errs = _TruthErrors()
@@ -746,6 +775,7 @@ def write_manifest(rig: Any, out: str | os.PathLike[str], variant: str, textures
         "format": FORMAT,
         "source": "render",
         "config": cfg,
+        "catalogue": catalogue_record(rig),
         "seeds": {"rig": int(rig.seed), "surface": int(rig.seed),
                   "image": "stable_seed(rig seed, texture, distance, elevation_deg, tilt_deg, 'mitsuba') "
                            "-> uint32 (SHA-256); per-file value in files[].seed",
@@ -772,6 +802,16 @@ def write_manifest(rig: Any, out: str | os.PathLike[str], variant: str, textures
     path = root / MANIFEST
     io.write_json(path, manifest)
     return path
+
+
+def catalogue_record(rig: Any) -> dict[str, Any]:
+    """The manifest's ``catalogue``: the rig's texture catalogue, ``path`` (absolute), ``sha256`` of the
+    file as the rig loaded it, and ``packaged`` (true for pbrtex's own ``textures.toml``)."""
+    from .textures import default_catalogue_path
+
+    p = rig.catalogue_path()
+    return {"path": str(p), "sha256": rig.catalogue_sha256,
+            "packaged": p.resolve() == default_catalogue_path().resolve()}
 
 
 def effects_summary(rig: Any, textures: Sequence[str]) -> dict[str, Any]:
@@ -895,15 +935,15 @@ def render_dataset(rig: Any, out: str | os.PathLike[str], textures: Sequence[str
         The folder cannot be created or written.
     """
     from . import render
-    from . import textures as tex_mod
 
-    cat = tex_mod.catalogue()
+    cat = rig.texture_specs
     tex = list(rig.textures if textures is None else textures)
     if not tex:
         raise ValueError("textures: empty list")
     bad = [t for t in tex if t not in cat]
     if bad:
-        raise ValueError(f"unknown texture id {bad[0]!r}; valid ids: {', '.join(cat)}")
+        raise ValueError(f"unknown texture id {bad[0]!r} in the rig's catalogue {rig.catalogue_path()}; "
+                         f"valid ids: {', '.join(cat)}")
     if len(set(tex)) != len(tex):
         raise ValueError(f"textures: duplicate ids in {tex}")
     if int(workers) < 1:
