@@ -77,6 +77,7 @@ from ..registry import CPS_METHODS, CPSMethod
 from . import least_squares  # noqa: F401, I001
 from . import barsky_petrou  # noqa: F401
 from . import robust  # noqa: F401
+from . import robust_k  # noqa: F401
 from .core import (DEFAULT_DARK, DEFAULT_MIN_SIGNAL, DEFAULT_SATURATED, RESULT_FIELDS, CPSResult, Reason,
                    check_images, dark_flags, decode_code, encode_code, null_vector, saturation_flags,
                    symmetric_gradient, validate_lights, white_level)

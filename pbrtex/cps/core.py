@@ -26,7 +26,8 @@ Per-pixel codes: ``code = 10 · reason + k`` where ``k`` is the rejected image
 (its index in ``images``) for reasons 1–4 and 0 otherwise (so 0 = all images
 used, 12 = image 2 dark, 23 = image 3 saturated, 31 = image 1 residual-shadow,
 40 = image 0 residual-highlight, 50 = two or more flagged, 60 = implausible,
-70 = masked, 80 = ambiguous, 90 = suspect); see :class:`Reason`,
+70 = masked, 80 = ambiguous, 90 = suspect, 100 = solved from a subset without
+several images); see :class:`Reason`,
 :func:`encode_code` and :func:`decode_code`.
 """
 
@@ -120,16 +121,19 @@ class Reason(enum.IntEnum):
     #: un-reconstructable (``robust``): the residual shows an inconsistent image and no explanation is
     #: certain enough (``ambiguous="invalid"``)
     AMBIGUOUS = 8
-    #: un-reconstructable (``robust``): neighbourhood evidence that a second image is shadowed in part (a
-    #: dark image next to a pixel with one flagged image, or a crevice)
+    #: un-reconstructable (``robust``, ``robust_k``): neighbourhood evidence that a second image is shadowed in
+    #: part (a dark image next to a pixel with one flagged image, or a crevice)
     SUSPECT = 9
+    #: reconstructed from a subset of at least 3 images with two or more left out, or one whose index is
+    #: above 9 (methods for K > 4 lights, ``robust_k``): code 100
+    SUBSET = 10
 
 
 
 #: The reasons whose code carries the rejected image (1–4).
 WITH_IMAGE = (Reason.DARK, Reason.SATURATED, Reason.RESIDUAL_SHADOW, Reason.RESIDUAL_HIGHLIGHT)
 #: The reasons of a reconstructed pixel.
-VALID_REASONS = (Reason.OK,) + WITH_IMAGE
+VALID_REASONS = (Reason.OK,) + WITH_IMAGE + (Reason.SUBSET,)
 
 
 def encode_code(reason: ArrayLike, image: ArrayLike = -1) -> NDArray[np.int16]:
