@@ -1,6 +1,6 @@
 """The noise model of the photometric images (docs/DESIGN.md §4): the Poisson–Gaussian model of
 :mod:`pbrtex.sensor` as ``var(I_c) = a·I_c + b``, the standard deviation it gives the 4-light
-consistency residual, and its estimate from the residuals of a set.  Used by the ``robust`` method
+consistency residual, and its estimate from the residuals of a set of K ≥ 4.  Used by ``robust``, ``robust_k``
 and by :func:`pbrtex.cps.solve` for any method whose entry says ``noise_model=True``.
 """
 
@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy import stats
 
 from .core import (DEFAULT_DARK, DEFAULT_MIN_SIGNAL, DEFAULT_SATURATED, check_images, dark_flags, null_vector,
                    saturation_flags, validate_lights, white_level)
@@ -85,15 +86,22 @@ def estimate_noise(images: ArrayLike, lights: ArrayLike, mask: ArrayLike | None 
                    dark: float = DEFAULT_DARK, min_signal: float = DEFAULT_MIN_SIGNAL,
                    saturated: float = DEFAULT_SATURATED,
                    saturated_mask: ArrayLike | None = None) -> tuple[float, float]:
-    """Shot-noise level ``(a, 0)`` of a 4-light set, estimated from its consistency residuals.
+    """Shot-noise level ``(a, 0)`` of a set of K ≥ 4 lights, estimated from its consistency residuals.
 
-    On an unshadowed Lambertian pixel ``r = Σ_k w_k g_k`` is pure noise, with
+    K = 4: on an unshadowed Lambertian pixel ``r = Σ_k w_k g_k`` is pure noise, with
     ``var(r) = a Σ_k w_k² g_k / 3`` under shot noise ``var(I_c) = a·I_c``
     (:func:`noise_model`).  ``z = r / √(Σ_k w_k² g_k / 3)`` is then ``N(0, a)``
     and ``a`` is estimated from the lower quartile of ``|z|`` over the pixels
-    with no dark or saturated image: ``a = (q₂₅(|z|) / Φ⁻¹(0.625))²``.  The
-    quartile is robust to shadowed or highlighted pixels up to about half of
-    the pixels (they make ``|z|`` larger, so the estimate errs upward: fewer
+    with no dark or saturated image: ``a = (q₂₅(|z|) / Φ⁻¹(0.625))²``.
+
+    K > 4: the least-squares residuals ``e = g − S S⁺ g`` of such a pixel have
+    ``E[Σ_k e_k²] = (a/3) Σ_k g_k (1 − h_k)`` (``h_k`` the leverages, the
+    diagonal of ``S S⁺``), so ``Q = 3 Σ_k e_k² / Σ_k g_k (1 − h_k)`` is about
+    ``a χ²_ν / ν`` with ``ν = K − 3`` (exactly so for equal ``g_k``), and
+    ``a = q₂₅(Q) · ν / F⁻¹_{χ²_ν}(0.25)``.
+
+    The quartile is robust to shadowed or highlighted pixels up to about half of
+    the pixels (they make ``|z|`` or ``Q`` larger, so the estimate errs upward: fewer
     rejections).  Read noise is not separated (``b = 0``); exact data give
     ``a = 0``.
 
@@ -116,14 +124,17 @@ def estimate_noise(images: ArrayLike, lights: ArrayLike, mask: ArrayLike | None 
         ``b`` is 0.
     """
     S = validate_lights(lights, "lights", min_count=3)
-    if S.shape[0] != 4:
-        raise ValueError(f"lights: estimate_noise needs exactly 4 lights, got {S.shape[0]}")
+    K = S.shape[0]
+    if K < 4:
+        raise ValueError(f"lights: estimate_noise needs at least 4 lights, got {K}")
     m = None if mask is None else np.asarray(mask, bool)
-    I = check_images(images, 4, m)
+    I = check_images(images, K, m)
     g = I.mean(axis=-1)
     flag = dark_flags(g, dark, min_signal, white_level(I, m)) | saturation_flags(I, saturated)
     if saturated_mask is not None:
         flag |= np.asarray(saturated_mask, bool)
+    if K > 4:
+        return _estimate_noise_many(g, S, flag, m), 0.0
     w = null_vector(S)
     scale = np.sqrt(np.tensordot(w ** 2, np.maximum(g, 0.0), axes=1) / 3.0)
     use = ~flag.any(axis=0) & (scale > 0)
@@ -134,3 +145,22 @@ def estimate_noise(images: ArrayLike, lights: ArrayLike, mask: ArrayLike | None 
     z = np.abs(np.tensordot(w, g, axes=1))[use] / scale[use]
     return float((np.quantile(z, 0.25) / _Q25_ABS_NORMAL) ** 2), 0.0
 
+
+
+def _estimate_noise_many(g: NDArray[np.float64], S: NDArray[np.float64], flag: NDArray[np.bool_],
+                         mask: NDArray[np.bool_] | None) -> float:
+    """The shot-noise ``a`` of :func:`estimate_noise` for K > 4 lights: grey images ``g`` (K, H, W), flags
+    (K, H, W), the pixels ``mask`` (None: all)."""
+    K = S.shape[0]
+    hat = S @ np.linalg.pinv(S)
+    one_h = 1.0 - np.diag(hat)
+    e = g - np.tensordot(hat, g, axes=1)
+    scale = np.tensordot(one_h, np.maximum(g, 0.0), axes=1) / 3.0
+    use = ~flag.any(axis=0) & (scale > 0)
+    if mask is not None:
+        use &= mask
+    if not use.any():
+        return 0.0
+    q = (e ** 2).sum(axis=0)[use] / scale[use]
+    nu = K - 3
+    return float(np.quantile(q, 0.25) * nu / stats.chi2.ppf(0.25, nu))

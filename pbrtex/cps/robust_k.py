@@ -21,9 +21,10 @@ time until the rest agree, and the normal and albedo are the least-squares solut
    repeated.  With exactly 4 in use every ``|d_k|/σ_k`` is the same (the 4-source ambiguity: one
    residual, four suspects), so the culprit is chosen by the cues instead: a *shadow* of k (``d_k <
    0``, ``ĝ_k > 0``) with the smallest ``g_k / ĝ_k`` — the darkest image relative to its prediction,
-   which for a cast shadow on one facet is always the shadowed image and not its opposite — or, where
-   no image is explained by a shadow, a *highlight* (``d_k > 0``, the fit without k within
-   ``highlight_angle`` of k's half-vector); no explanation: :attr:`Reason.AMBIGUOUS`;
+   which for a cast shadow on one facet is always the shadowed image and not its opposite — or a
+   *highlight* (``d_k > 0``, the fit without k within ``highlight_angle`` of k's half-vector; the one
+   nearest it), which is preferred unless a shadow explanation has a deeply dark image (step 4)
+   within ``max(support, 1)`` pixels; no explanation: :attr:`Reason.AMBIGUOUS`;
 3. **re-admission**: a flagged (not saturated) image that the final fit of at least 4 images, or of
    3 images for K = 4, predicts within the threshold of step 2 is used again (a dark but lit image at
    grazing light);
@@ -68,7 +69,7 @@ __all__ = [
 
 #: ``robust_k``: relative floor of a significant deletion residual, as a fraction of the pixel's grey albedo
 #: ``|b̄|`` (for the symmetric 4-light rig at 55° this is about ``residual / 3.3`` of ``robust``'s ``|r|/Σg``).
-DEFAULT_K_RESIDUAL = 0.005
+DEFAULT_K_RESIDUAL = 0.01
 #: ``robust_k``: a deletion residual is significant beyond this many standard deviations of the noise model.
 DEFAULT_K_SIGNIFICANCE = 3.0
 #: ``robust_k``: radius (pixels) of the neighbourhood test of the fits on 3 images (0 disables it).
@@ -217,6 +218,11 @@ def fit_inliers(I: NDArray[np.float64], S: NDArray[np.float64], *,
     half = S + _VIEW
     half /= np.linalg.norm(half, axis=1, keepdims=True)
     cos_hl = np.cos(highlight_angle)
+    med = np.median(g, axis=0)
+    deep_dark = ((g < deep * med[None]) | (g <= min_signal * max(float(white), 0.0))) & inside.reshape(P)
+    size = 2 * max(support, 1) + 1
+    near_deep = np.stack([ndimage.maximum_filter(deep_dark[k].reshape(H, W), size=size, mode="constant", cval=False)
+                          for k in range(K)]).reshape(K, P)
     # status: 0 being trimmed, 1 done, 2 ambiguous
     status = np.where(inside.reshape(P), 0, 1).astype(np.int8)
 
@@ -270,8 +276,10 @@ def fit_inliers(I: NDArray[np.float64], S: NDArray[np.float64], *,
             k_h = np.argmax(np.where(high, cos_h, -np.inf), axis=0)
             has_s, has_h = shadow.any(axis=0), high.any(axis=0)
             cols = sel[f]
-            why[k_s[has_s], cols[has_s]] = _SHADOW
-            hh = ~has_s & has_h
+            # a highlight unless a shadow explanation has a deeply dark image next to the pixel
+            hh = has_h & ~(shadow & near_deep[:, cols]).any(axis=0)
+            ss = has_s & ~hh
+            why[k_s[ss], cols[ss]] = _SHADOW
             why[k_h[hh], cols[hh]] = _HIGH
             status[cols[~has_s & ~has_h]] = 2
             status[cols] = np.where(has_s | has_h, 1, status[cols])
@@ -313,11 +321,7 @@ def fit_inliers(I: NDArray[np.float64], S: NDArray[np.float64], *,
     image[(reason == Reason.MULTIPLE) | (reason == Reason.AMBIGUOUS)] = -1
     # neighbourhood test of the fits on exactly 3 images
     if support > 0:
-        med = np.median(g, axis=0)
-        deep_dark = ((g < deep * med[None]) | (g <= min_signal * max(float(white), 0.0))) & inside.reshape(P)
-        size = 2 * support + 1
-        near = np.stack([ndimage.maximum_filter(deep_dark[k].reshape(H, W), size=size, mode="constant", cval=False)
-                         for k in range(K)]).reshape(K, P)
+        near = near_deep
         three = (n_used == 3) & np.isin(reason, np.array([Reason.OK, Reason.DARK, Reason.SATURATED,
                                                           Reason.RESIDUAL_SHADOW, Reason.RESIDUAL_HIGHLIGHT,
                                                           Reason.SUBSET]))
