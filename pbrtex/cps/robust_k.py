@@ -43,6 +43,7 @@ The defaults were chosen on the tuning scenes of ``experiments/cps_blobs.py`` (d
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from typing import Any, Mapping
 
@@ -83,7 +84,11 @@ _VIEW = np.array([0.0, 0.0, 1.0])
 #: Relative determinant below which a pixel's normal matrix ``Σ L Lᵀ`` over its images counts as singular.
 _SINGULAR = 1e-9
 #: Why an image is left out (internal codes of :attr:`InlierFit.why`).
-_USED, _DARK, _SAT, _SHADOW, _HIGH = 0, 1, 2, 3, 4
+_USED, _DARK, _SAT, _SHADOW, _HIGH, _OUT = 0, 1, 2, 3, 4, 5
+#: Most 3-light subsets tried by the consensus start (all of them up to K = 16; a fixed sample beyond).
+MAX_TRIPLETS = 560
+#: Condition number above which a 3-light subset is not used by the consensus start.
+_TRIPLET_COND = 20.0
 _WHY_REASON = {_DARK: Reason.DARK, _SAT: Reason.SATURATED, _SHADOW: Reason.RESIDUAL_SHADOW,
                _HIGH: Reason.RESIDUAL_HIGHLIGHT}
 
@@ -145,6 +150,44 @@ def _fit(S: NDArray[np.float64], u: NDArray[np.bool_], y: NDArray[np.float64]
     inv, ok = _inv3(A)
     rhs = np.einsum("kp,kx,kpc->pcx", w, S, y, optimize=True)
     return np.einsum("pxy,pcy->pcx", inv, rhs, optimize=True), inv, ok
+
+
+def _triplets(S: NDArray[np.float64]) -> NDArray[np.intp]:
+    """The 3-light subsets of the consensus start: every well-conditioned one, or :data:`MAX_TRIPLETS` of them
+    drawn with a fixed seed (so the result is deterministic) when there are more."""
+    K = S.shape[0]
+    idx = np.array(list(itertools.combinations(range(K), 3)), np.intp)
+    cond = np.linalg.cond(S[idx])
+    idx = idx[cond < _TRIPLET_COND]
+    if len(idx) > MAX_TRIPLETS:
+        idx = idx[np.sort(np.random.default_rng(0).choice(len(idx), MAX_TRIPLETS, replace=False))]
+    return idx
+
+
+def _consensus(S: NDArray[np.float64], g: NDArray[np.float64], u: NDArray[np.bool_], var_g: NDArray[np.float64],
+               significance: float, residual: float) -> NDArray[np.bool_]:
+    """Per pixel, the images (K, n) within the threshold of the 3-light fit that most images agree with (ties:
+    the smallest sum of squared residuals of the agreeing images), among the fits on usable images ``u``."""
+    K, n = g.shape
+    best = np.full(n, -1)
+    best_ss = np.full(n, np.inf)
+    inl = u.copy()
+    for t in _triplets(S):
+        if not np.all(u[t].any(axis=1)):
+            continue
+        ok = u[t].all(axis=0)
+        B = np.linalg.inv(S[t]) @ g[t]                                   # (3, n)
+        e = g - S @ B
+        thr = np.maximum(significance * np.sqrt(2.0 * var_g), residual * np.linalg.norm(B, axis=0)[None])
+        agree = u & (np.abs(e) <= thr)
+        count = np.where(ok, agree.sum(axis=0), -1)
+        ss = np.where(agree, e ** 2, 0.0).sum(axis=0)
+        better = (count > best) | ((count == best) & (ss < best_ss))
+        best = np.where(better, count, best)
+        best_ss = np.where(better, ss, best_ss)
+        inl[:, better] = agree[:, better]
+    inl[:, best < 3] = u[:, best < 3]
+    return inl
 
 
 def _check_options(dark: float, min_signal: float, saturated: float, residual: float, significance: float,
@@ -240,6 +283,17 @@ def fit_inliers(I: NDArray[np.float64], S: NDArray[np.float64], *,
         t = np.maximum(significance * sig, residual * np.linalg.norm(bg, axis=-1)[None])
         return np.where(u, d, 0.0), t, bg, inv, ok
 
+    if K > 4:
+        # consensus start: the images agreeing with the best 3-light fit (LS on all images is swamped where
+        # several images are outliers of one sign, e.g. a highlight spread over neighbouring lights)
+        # (an image dark only relative to the median may take part: with many lights it is often a lit one)
+        act = np.flatnonzero(status == 0)
+        if act.size:
+            floor = g[:, act] <= min_signal * max(float(white), 0.0)
+            usable = (why[:, act] == _USED) | ((why[:, act] == _DARK) & ~floor)
+            inl = _consensus(S, g[:, act], usable, var_g[:, act], significance, residual)
+            why[:, act] = np.where(usable & inl, _USED, np.where(usable, _OUT, why[:, act]))
+
     for _ in range(K - 3):
         n_used = (why == _USED).sum(axis=0)
         act = (status == 0) & (n_used >= 4)
@@ -288,7 +342,7 @@ def fit_inliers(I: NDArray[np.float64], S: NDArray[np.float64], *,
     used = why == _USED
     n_used = used.sum(axis=0)
     fitted = (status != 2) & (n_used >= 3)
-    flagged_dark = why == _DARK
+    flagged_dark = (why == _DARK) | (why == _OUT)
     cand = fitted & flagged_dark.any(axis=0) & ((n_used >= 4) | (K == 4))
     if cand.any():
         sel = np.flatnonzero(cand)
@@ -301,9 +355,13 @@ def fit_inliers(I: NDArray[np.float64], S: NDArray[np.float64], *,
         t = np.maximum(significance * sig, residual * np.linalg.norm(bg, axis=-1)[None])
         back = flagged_dark[:, sel] & ok[None] & (np.abs(e) <= t)
         why[:, sel] = np.where(back, _USED, why[:, sel])
+        # images left out by the consensus start and not taken back: a shadow or a highlight by their sign
+        rest = why[:, sel] == _OUT
+        why[:, sel] = np.where(rest, np.where(e < 0, _SHADOW, _HIGH), why[:, sel])
         used = why == _USED
         n_used = used.sum(axis=0)
 
+    why[why == _OUT] = _SHADOW  # (only where the pixel was not fitted: no solution uses them)
     # reasons
     reason = np.full(P, Reason.OK, np.int16)
     image = np.full(P, -1, np.int16)
