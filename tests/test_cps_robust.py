@@ -299,7 +299,7 @@ def test_bad_options():
         cps.noise_model(100.0, -1.0)
     with pytest.raises(ValueError, match="exposure"):
         cps.noise_model(100.0, exposure=0.0)
-    with pytest.raises(ValueError, match="exactly 4 lights"):
+    with pytest.raises(ValueError, match="at least 4 lights"):
         cps.estimate_noise(g[:3], three)
     assert set(cps.OPTIONS["robust"]) >= {"noise", "significance", "support", "crevice", "ambiguous"}
     assert "inside" not in cps.OPTIONS["robust"] and "white" not in cps.OPTIONS["robust"]
@@ -308,6 +308,7 @@ def test_bad_options():
 def test_codes_of_the_new_reasons():
     assert cps.decode_code(80) == (-1, Reason.AMBIGUOUS)
     assert cps.decode_code(90) == (-1, Reason.SUSPECT)
-    for bad in (51, 85, 99, 100):
+    assert cps.decode_code(100) == (-1, Reason.SUBSET)     # robust_k: several images left out
+    for bad in (51, 85, 99, 101, 110):
         with pytest.raises(ValueError, match="code"):
             cps.decode_code(bad)
