@@ -31,7 +31,7 @@ pixels with exactly one highlighted image; ``ms/MP``: CPS time per megapixel.
 Usage::
 
     python experiments/cps_blobs.py                   # K = 4, noiseless and 16 000 e-, matte and glossy
-    python experiments/cps_blobs.py --many 16         # 16 lights
+    python experiments/cps_blobs.py --many 16         # 16 lights (least_squares and robust_k)
     python experiments/cps_blobs.py --sets TUNE       # the tuning scenes
 
 Needs Mitsuba (the llvm_ad_rgb variant) for the ray casts; about 1 minute for K = 4 at 96 px on 2 cores.

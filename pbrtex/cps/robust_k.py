@@ -10,7 +10,12 @@ time until the rest agree, and the normal and albedo are the least-squares solut
    ``g_k ≤ min_signal · G`` (``G`` the white level), *saturated* where a channel is ``≥ saturated``
    or ``saturated_mask`` says so; flagged images are left out (fewer than 3 left:
    :attr:`Reason.MULTIPLE`);
-2. **trimming**, while at least 4 images are in use: the fit on the images in use U gives, for each
+2. **trimming**.  For K > 4 it starts from a consensus: of the fits on 3 usable images (every
+   well-conditioned subset, at most :data:`MAX_TRIPLETS` of them), the one that most images agree
+   with (within ``max(significance · √2 σ_k, residual · |b̄|)``) gives the images in use (an image
+   dark only relative to the median may take part), so that several outliers of one sign (a
+   highlight spread over neighbouring lights) cannot swamp the first fit.  Then, while at least 4
+   images are in use: the fit on the images in use U gives, for each
    k in U, the *deletion residual* ``d_k = g_k − ĝ_k⁽⁻ᵏ⁾`` (the observation minus its prediction by
    the fit on U without k: ``e_k / (1 − h_k)`` with the residual ``e_k`` and leverage ``h_k`` of the
    fit on U).  It is *significant* where ``|d_k| > max(significance · σ_k, residual · |b̄|)``, with
@@ -25,9 +30,10 @@ time until the rest agree, and the normal and albedo are the least-squares solut
    *highlight* (``d_k > 0``, the fit without k within ``highlight_angle`` of k's half-vector; the one
    nearest it), which is preferred unless a shadow explanation has a deeply dark image (step 4)
    within ``max(support, 1)`` pixels; no explanation: :attr:`Reason.AMBIGUOUS`;
-3. **re-admission**: a flagged (not saturated) image that the final fit of at least 4 images, or of
-   3 images for K = 4, predicts within the threshold of step 2 is used again (a dark but lit image at
-   grazing light);
+3. **re-admission**: a dark-flagged image, or one the consensus left out, that the final fit of at
+   least 4 images (of 3 images for K = 4) predicts within the threshold of step 2 is used again (a
+   dark but lit image at grazing light); the consensus' others are shadows or highlights by the sign
+   of their residual;
 4. **neighbourhood**: a fit on exactly 3 images cannot be checked; it is :attr:`Reason.SUSPECT` where
    one of its images is deeply dark (``g_j < deep · median``) within ``support`` pixels (a shadow
    boundary of that light runs next to the pixel, so the pixel is likely shadowed in part by it too).
@@ -85,8 +91,9 @@ _VIEW = np.array([0.0, 0.0, 1.0])
 _SINGULAR = 1e-9
 #: Why an image is left out (internal codes of :attr:`InlierFit.why`).
 _USED, _DARK, _SAT, _SHADOW, _HIGH, _OUT = 0, 1, 2, 3, 4, 5
-#: Most 3-light subsets tried by the consensus start (all of them up to K = 16; a fixed sample beyond).
-MAX_TRIPLETS = 560
+#: Most 3-light subsets tried by the consensus start (all of them up to K = 9; a fixed sample beyond: on the
+#: 16-light blob scenes of experiments/cps_blobs.py 100 of the 560 give the same errors in a third of the time).
+MAX_TRIPLETS = 100
 #: Condition number above which a 3-light subset is not used by the consensus start.
 _TRIPLET_COND = 20.0
 _WHY_REASON = {_DARK: Reason.DARK, _SAT: Reason.SATURATED, _SHADOW: Reason.RESIDUAL_SHADOW,
@@ -172,16 +179,17 @@ def _consensus(S: NDArray[np.float64], g: NDArray[np.float64], u: NDArray[np.boo
     best = np.full(n, -1)
     best_ss = np.full(n, np.inf)
     inl = u.copy()
+    noise_thr = significance * np.sqrt(2.0 * var_g)                      # (K, n): the same for every subset
     for t in _triplets(S):
-        if not np.all(u[t].any(axis=1)):
+        ok = u[t[0]] & u[t[1]] & u[t[2]]
+        if not ok.any():
             continue
-        ok = u[t].all(axis=0)
         B = np.linalg.inv(S[t]) @ g[t]                                   # (3, n)
-        e = g - S @ B
-        thr = np.maximum(significance * np.sqrt(2.0 * var_g), residual * np.linalg.norm(B, axis=0)[None])
-        agree = u & (np.abs(e) <= thr)
+        e = np.abs(g - S @ B)
+        thr = np.maximum(noise_thr, (residual * np.sqrt(np.einsum("xn,xn->n", B, B)))[None])
+        agree = u & (e <= thr)
         count = np.where(ok, agree.sum(axis=0), -1)
-        ss = np.where(agree, e ** 2, 0.0).sum(axis=0)
+        ss = np.einsum("kn,kn->n", np.where(agree, e, 0.0), e)
         better = (count > best) | ((count == best) & (ss < best_ss))
         best = np.where(better, count, best)
         best_ss = np.where(better, ss, best_ss)
