@@ -15,6 +15,10 @@ Methods (``method=``; each a module that registers itself with
 ``"robust"`` (:mod:`pbrtex.cps.robust`)
     Exactly 4 lights, as ``barsky_petrou`` with decisions that survive partial shadows, sensor
     noise (:mod:`pbrtex.cps.noise`) and highlights, and neighbourhood tests.
+``"robust_k"`` (:mod:`pbrtex.cps.robust_k`)
+    Any K ≥ 4: trimmed least squares leaving out the images the data show shadowed or highlighted
+    (deletion residuals, a consensus start for K > 4, the 4-source cues for the last choice, a
+    neighbourhood test of fits on 3 images); code 100 (:attr:`Reason.SUBSET`) where several are left out.
 ``"auto"``
     ``"barsky_petrou"`` for K = 4, otherwise ``"least_squares"`` (:func:`resolve_method`).
 
@@ -29,7 +33,8 @@ method's ``halo``.
 
 Per-pixel codes ``10 · reason + k`` (:class:`Reason`, :func:`encode_code`, :func:`decode_code`):
 0 all images used, 1k dark, 2k saturated, 3k residual shadow, 4k residual highlight (k the
-rejected image), 50 two or more flagged, 60 implausible, 70 masked, 80 ambiguous, 90 suspect.
+rejected image), 50 two or more flagged, 60 implausible, 70 masked, 80 ambiguous, 90 suspect,
+100 solved from a subset without several images.
 
 A plug-in method (a module of :mod:`pbrtex.plugins`, an entry point or ``--plugin``), then
 ``solve(..., method="grey_least_squares")`` or ``{"cps": {"method": "grey_least_squares"}}``::
@@ -232,7 +237,10 @@ def solve(images: ArrayLike, lights: ArrayLike, *, method: str = "auto", mask: A
         (:data:`DEFAULT_SIGNIFICANCE`), ``support`` (pixels,
         :data:`DEFAULT_SUPPORT`), ``crevice`` (:data:`DEFAULT_CREVICE`, 0
         disables), ``ambiguous`` (:data:`AMBIGUOUS_CHOICES`,
-        :data:`DEFAULT_AMBIGUOUS`).
+        :data:`DEFAULT_AMBIGUOUS`).  ``robust_k``: ``dark``, ``min_signal``,
+        ``saturated``, ``residual`` (its floor relative to the grey albedo,
+        :data:`pbrtex.cps.robust_k.DEFAULT_K_RESIDUAL`), ``noise``,
+        ``significance``, ``support``, ``deep``, ``highlight_angle``.
 
     Returns
     -------
