@@ -89,7 +89,7 @@ __all__ = [
     "DEFAULT_MARGIN",
     "DEFAULT_INVALID_WEIGHT",
     "DEFAULT_ITERATIONS",
-    "DEFAULT_ATTACHED",
+    "DEFAULT_LIT_FRACTION",
 ]
 
 #: Weight μ of a shadow constraint relative to one neighbour pair (default of :func:`shadow_fit`).
@@ -103,8 +103,9 @@ DEFAULT_MARGIN = 0.25
 DEFAULT_INVALID_WEIGHT = 0.1
 #: Active-set iterations (each one sparse solve); the default set converges in 3–8.
 DEFAULT_ITERATIONS = 20
-#: ``n̂·L_k`` at or below which a dark observation is an attached shadow (no caster needed).
-DEFAULT_ATTACHED = 0.05
+#: With the images, the largest ratio of an image to the shading its pixel's normal and albedo
+#: predict that counts as a cast shadow (:func:`observed_shadows`).
+DEFAULT_LIT_FRACTION = 0.5
 
 
 # --------------------------------------------------------------------------- kernels
@@ -279,55 +280,83 @@ def _surface_footprint(footprint: Any) -> float:
 
 # --------------------------------------------------------------------------- observations
 def observed_shadows(result: Any, images: ArrayLike | None = None, *, dark: float = DEFAULT_DARK,
-                     min_signal: float = DEFAULT_MIN_SIGNAL, attached: float = DEFAULT_ATTACHED,
-                     normal: ArrayLike | None = None) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+                     min_signal: float = DEFAULT_MIN_SIGNAL, lit_fraction: float = DEFAULT_LIT_FRACTION,
+                     normal: ArrayLike | None = None, albedo: ArrayLike | None = None,
+                     shading_test: bool = True) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
     """Which (light, pixel) pairs the near photometric set shows in cast shadow, and which lit.
+
+    A pair is *shadowed* where the image is dark or darker than the Lambertian shading of the
+    pixel's normal and albedo predicts, ``ĝ_k = mean_c(albedo_c) · max(0, n̂·L_k)``, and that
+    shading does not explain it:
+
+    * from the CPS codes: the pixel was solved without image ``k`` because it was dark
+      (:attr:`~pbrtex.cps.Reason.DARK`) — shadowed if ``ĝ_k >= dark · median_j ĝ_j`` (unshadowed,
+      image k would not have been dark; otherwise the facet is merely turned away) — or because
+      of the residual's shadow cue (:attr:`~pbrtex.cps.Reason.RESIDUAL_SHADOW`, darker than
+      predicted);
+    * with the images, also every pixel (the invalid ones included, with the filled ``normal`` and
+      ``albedo``) whose grey image is below ``lit_fraction · ĝ_k`` and is flagged dark
+      (:func:`pbrtex.cps.dark_flags`) or was rejected as above.
+
+    A valid pixel is *lit* under every light it is not shadowed under (a highlight is lit too).
 
     Parameters
     ----------
     result : pbrtex.cps.CPSResult
-        ``code``, ``valid``, ``normal``, ``lights`` are used.  A pixel solved without image ``k``
-        because it was dark (:attr:`~pbrtex.cps.Reason.DARK`) or a residual shadow
-        (:attr:`~pbrtex.cps.Reason.RESIDUAL_SHADOW`) is shadowed under ``k``; a valid pixel is lit
-        under every other light (a highlight is lit too).
+        ``code``, ``valid``, ``normal``, ``albedo``, ``lights`` are used.
     images : array_like, shape (K, H, W, 3), optional
-        The photometric images: then also every pixel's dark flags (:func:`pbrtex.cps.dark_flags`
-        with ``dark``, ``min_signal`` and the set's white level) count as shadowed, the invalid
-        pixels included (two or more dark images).
-    attached : float
-        A shadowed observation whose normal has ``n̂·L_k <= attached`` is an attached shadow
-        (the facet faces away from the light) and is left out.
-    normal : array_like, shape (H, W, 3), optional
-        Normals for that test where the CPS result has none (its invalid pixels), e.g. from the
-        filled gradient; default: invalid pixels are not tested.
+        The photometric images.
+    dark, min_signal : float
+        The dark flags' thresholds (:func:`pbrtex.cps.dark_flags`).
+    lit_fraction : float
+        With the images: the largest ``g_k / ĝ_k`` taken as a cast shadow.
+    normal, albedo : array_like, shapes (H, W, 3), optional
+        Normals and albedo for the invalid pixels (e.g. from the filled gradient and
+        :func:`pbrtex.surface.fill_albedo`); without them invalid pixels are unknown.
+    shading_test : bool
+        False: every dark or rejected pair is shadowed, explained by shading or not (more shadows
+        and steeper fits; on the default set T15 slope 0.95 instead of 0.88, but T11 1.02 with its
+        correlation 0.984 → 0.949, and shadow-free Gaussian bumps 13 % too high: dark by grazing
+        light is not a shadow).
 
     Returns
     -------
     shadowed, lit : ndarray of bool, shape (K, H, W)
-        Disjoint; pairs in neither are unknown (invalid pixels without image evidence).
+        Disjoint; pairs in neither are unknown.
     """
-    for attr in ("code", "valid", "normal", "lights"):
+    for attr in ("code", "valid", "normal", "albedo", "lights"):
         if not hasattr(result, attr):
             raise ValueError(f"result: has no attribute {attr!r} (expected a CPSResult)")
     S = np.asarray(result.lights, np.float64)
     K = S.shape[0]
     valid = np.asarray(result.valid, bool)
+    shape = valid.shape
     img, reason = decode_code(np.asarray(result.code))
-    rejected_shadow = np.isin(reason, (int(Reason.DARK), int(Reason.RESIDUAL_SHADOW)))
-    shadowed = np.stack([rejected_shadow & (img == k) for k in range(K)])
+    n = np.where(valid[..., None], np.nan_to_num(np.asarray(result.normal, np.float64)), np.nan)
+    a = np.where(valid, np.nan_to_num(np.asarray(result.albedo, np.float64)).mean(axis=-1), np.nan)
+    for name, x in (("normal", normal), ("albedo", albedo)):
+        if x is not None and np.shape(x) != shape + (3,):
+            raise ValueError(f"{name}: expected shape {shape + (3,)}, got {np.shape(x)}")
+    if normal is not None:
+        n = np.where(valid[..., None], n, np.asarray(normal, np.float64))
+    if albedo is not None:
+        a = np.where(valid, a, np.asarray(albedo, np.float64).mean(axis=-1))
+    g_hat = a[None] * np.clip(np.einsum("hwj,kj->khw", n, S), 0.0, None)          # (K, H, W), NaN unknown
+    with np.errstate(invalid="ignore"):
+        not_shading = g_hat >= dark * np.median(g_hat, axis=0)[None]
+    dark_k = np.stack([(reason == int(Reason.DARK)) & (img == k) for k in range(K)])
+    cue_k = np.stack([(reason == int(Reason.RESIDUAL_SHADOW)) & (img == k) for k in range(K)])
+    if not shading_test:
+        not_shading = np.ones_like(not_shading)
+    shadowed = (dark_k & not_shading) | cue_k
     if images is not None:
         I = np.asarray(images, np.float64)
-        if I.ndim != 4 or I.shape[0] != K or I.shape[1:3] != valid.shape:
-            raise ValueError(f"images: expected shape ({K}, {valid.shape[0]}, {valid.shape[1]}, C), got {I.shape}")
-        shadowed |= dark_flags(I.mean(axis=-1), dark, min_signal, white_level(I))
-    n = np.where(valid[..., None], np.nan_to_num(np.asarray(result.normal, np.float64)), np.nan)
-    if normal is not None:
-        nn = np.asarray(normal, np.float64)
-        if nn.shape != valid.shape + (3,):
-            raise ValueError(f"normal: expected shape {valid.shape + (3,)}, got {nn.shape}")
-        n = np.where(valid[..., None], n, nn)
-    nl = np.einsum("hwj,kj->khw", n, S)
-    shadowed &= ~(nl <= attached)              # NaN (no normal) keeps the observation
+        if I.ndim != 4 or I.shape[0] != K or I.shape[1:3] != shape:
+            raise ValueError(f"images: expected shape ({K}, {shape[0]}, {shape[1]}, C), got {I.shape}")
+        g = I.mean(axis=-1)
+        flagged = dark_flags(g, dark, min_signal, white_level(I)) | dark_k | cue_k
+        with np.errstate(invalid="ignore"):
+            shadowed = flagged & ((g < lit_fraction * g_hat) | (not shading_test))
     lit = valid[None] & ~shadowed
     return shadowed, lit
 
@@ -454,7 +483,7 @@ def _resolved_result(result: Any, images: NDArray[np.float64], lights: NDArray[n
 def shadow_fit(images: ArrayLike | None, lights: ArrayLike, result: Any, footprint: float, *,
                iterations: int = DEFAULT_ITERATIONS, weight: float = DEFAULT_WEIGHT,
                margin: float = DEFAULT_MARGIN, invalid_weight: float = DEFAULT_INVALID_WEIGHT,
-               attached: float = DEFAULT_ATTACHED, resolve: bool = False, step: float = 0.5,
+               lit_fraction: float = DEFAULT_LIT_FRACTION, shading_test: bool = True, resolve: bool = False, step: float = 0.5,
                method: str = "poisson", fill: str = "biharmonic", **options: Any) -> ShadowFit:
     """Heights whose cast shadows reproduce the shadows of the near photometric images (module docstring).
 
@@ -477,7 +506,7 @@ def shadow_fit(images: ArrayLike | None, lights: ArrayLike, result: Any, footpri
         Pixel footprints by which a constrained ray must pass the caster (>= 0).
     invalid_weight : float
         Weight of a neighbour pair that touches an invalid pixel (> 0).
-    attached : float
+    lit_fraction, shading_test
         See :func:`observed_shadows`.
     resolve : bool
         Before the fit, re-solve the pixels whose CPS solution used an image that the plain heights
@@ -519,7 +548,8 @@ def shadow_fit(images: ArrayLike | None, lights: ArrayLike, result: Any, footpri
     plain = _surface.from_cps(result, s, method, fill=fill, **options)
     pq = _surface.fill_invalid(np.stack([np.where(valid, result.p, np.nan), np.where(valid, result.q, np.nan)], -1),
                                valid)
-    shadowed, lit = observed_shadows(result, I, attached=attached, normal=normal_from_gradient(pq[..., 0], pq[..., 1]))
+    shadowed, lit = observed_shadows(result, I, lit_fraction=lit_fraction, shading_test=bool(shading_test),
+                                     normal=normal_from_gradient(pq[..., 0], pq[..., 1]), albedo=plain.albedo)
     before = _agreement(detrend_height(plain.height), s, S, shadowed, lit, step)
     base = plain
     hd, active, n_it = _fit_delta(detrend_height(plain.height), valid, s, S, shadowed, lit, it_max, float(weight),
@@ -563,7 +593,7 @@ def _fit_delta(h0: NDArray[np.float64], valid: NDArray[np.bool_], s: float, S: N
             reach = 2.0 * float(np.ptp(h)) / (s * fr[2]) + 2.0
             phi, _ = horizon(h, s, S[k], reach=reach, step=step)
             up = shadowed[k] & np.isfinite(phi) & ((active[k] > 0) | (phi <= margin * s))
-            dn = lit[k] & ~up & ((active[k] < 0) | (phi > -margin * s))
+            dn = lit[k] & ~up & ((active[k] < 0) | (phi > 0))
             new += int((up & (active[k] <= 0)).sum() + (dn & (active[k] >= 0)).sum())
             active[k][up] = 1
             active[k][dn] = -1
@@ -573,8 +603,8 @@ def _fit_delta(h0: NDArray[np.float64], valid: NDArray[np.bool_], s: float, S: N
                 xi, ci, cw, t, ph = _caster_rows(h, s, fr, reach, step, sel)
                 keep = np.isfinite(ph)
                 xi, ci, cw, t = xi[keep], ci[keep], cw[keep], t[keep]
-                # δ(c) − δ(x) = t s tan ε ± m s − (h0(c) − h0(x))
-                target = t * s * fr[2] + sign * margin * s - ((h0f[ci] * cw).sum(axis=1) - h0f[xi])
+                # δ(c) − δ(x) = t s tan ε (+ m s for a shadow) − (h0(c) − h0(x))
+                target = t * s * fr[2] + max(sign, 0.0) * margin * s - ((h0f[ci] * cw).sum(axis=1) - h0f[xi])
                 rows.append((xi, ci, cw, target))
         if new == 0 or not rows:
             break
