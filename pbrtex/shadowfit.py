@@ -54,8 +54,25 @@ Geometry.  The heights are on the pixel grid ``x = col·s, y = −row·s`` (orth
 perspective near view displaces a point at height z by ``x z/d`` (under a pixel on the default
 rig), which the shadow test ignores.
 
-Numbers (default set, 96 px, codes and images, defaults): see ``experiments/shadow_surface.py``
-and the module's report in docs.
+Measured (``experiments/shadow_surface.py /work/baseline/demo --render``: 96 px default rig, A → B,
+defaults; slope and correlation of the detrended heights against the exact truth; tB vs renAB the
+mean squared ΔE*uv of the rendered prediction at tilts 30/120/210/300°):
+
+=======  ===============  ===============  ===============  ==========================
+texture  plain            codes            images           tB vs renAB plain/codes/img
+=======  ===============  ===============  ===============  ==========================
+T15      0.661 (0.918)    0.892 (0.948)    0.904 (0.949)    10.25 / 9.61 / 9.05
+T20      0.719 (0.910)    0.900 (0.936)    0.888 (0.939)    11.42 / 10.87 / 10.58
+T5       0.928 (0.994)    0.971 (0.997)    0.950 (0.996)    1.05 / 1.02 / 1.04
+T1       0.991 (0.999)    unchanged        unchanged        0.54
+=======  ===============  ===============  ===============  ==========================
+
+(the true heights, CPS shading kept, give 8.4 on T15: docs/DESIGN.md §5).  Every dark pair as a
+shadow (``shading_test=False``) gives slopes 1.02 / 1.02 but worse predictions (13.9 / 13.5), the
+global scale (1.5 on T15: slope 0.99) 12.2.  The fit takes 0.3–0.9 s per 96² texture.  The
+correction ``δ`` is a membrane pulled at points (the casters), so it is peaked there: the
+geometry's normal (CPS gradient plus ∇δ) is 7–8° from the truth normal on T15 (plain 2.7°).  The
+rendered prediction shades with the CPS normals either way; only its cast shadows use ``δ``.
 """
 
 from __future__ import annotations
@@ -93,7 +110,8 @@ __all__ = [
 ]
 
 #: Weight μ of a shadow constraint relative to one neighbour pair (default of :func:`shadow_fit`).
-#: Measured on the default set's T15 / T20 with the images (margin 0.25): slope 0.931 / 0.924 and
+#: Measured on the default set's T15 / T20 with the images and every dark pair as a shadow
+#: (``shading_test=False``, margin 0.25, an earlier draft's lit constraints): slope 0.931 / 0.924 and
 #: correlation 0.948 / 0.929 with μ = 10; 0.955 / 0.940, 0.939 / 0.912 with μ = 30; 0.954 / 0.945,
 #: 0.929 / 0.899 with μ = 100 (margin 0: 0.914 / 0.916; margin 0.5: 0.925 / 0.862).
 DEFAULT_WEIGHT = 30.0
