@@ -222,3 +222,26 @@ def test_near_view_inverts_frame_view():
     assert near_view(near, 1.5, (96, 96)) is near
     with pytest.raises(ValueError, match="view"):
         near_view(render.View((50, 50), 0.015, "perspective", 2.7), 1.5, (96, 96))
+
+
+@pytest.mark.render
+def test_shadowfit_prediction_without_shadows_is_the_direct_one(llvm):
+    # orthographic, ratio 2, 2 x 2 sub-facets, 16 spp: where nothing is shadowed the rendered prediction
+    # equals the direct one (docs/DESIGN.md §5), and with no observed shadow shadowfit renders the plain surface
+    from pbrtex.plugins.prediction_shadowfit import predict_shadowfit
+
+    N = 24
+    x = np.arange(N) * S_FP
+    X, Y = np.meshgrid(x, -x, indexing="xy")
+    k = 2 * np.pi / (12 * S_FP)
+    n = conventions.normal_from_gradient(0.2 * np.cos(k * X), 0.2 * np.sin(k * Y))
+    L = conventions.light_vector(np.radians([0, 90, 180, 270]), np.radians(55))
+    imgs = np.repeat((0.5 * np.einsum("hwj,kj->khw", n, L))[..., None], 3, axis=-1)
+    res = cps.solve(imgs, L)
+    near = render.View((N, N), S_FP, "orthographic", 1.0)
+    light = conventions.light_vector(np.radians(30.0), np.radians(55))
+    got = predict_shadowfit(res, light, 2.0, predict.frame_view(near, 2.0), seed=3)
+    want = predict.direct(res, light, 2.0)
+    ok = np.isfinite(got).all(axis=-1)
+    assert ok.mean() > 0.5
+    assert np.allclose(got[ok], want[ok], rtol=1e-4, atol=1e-6)
