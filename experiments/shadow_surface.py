@@ -69,7 +69,7 @@ def main() -> None:
     ap.add_argument("--tilts", default="30,120,210,300")
     args = ap.parse_args()
     ds = datasets.load(args.dataset)
-    texs = args.textures.split(",") if args.textures else ds.textures()
+    texs = args.textures.split(",") if args.textures else list(ds.textures)
     print("| texture | distance | surface | slope | corr | normal err vs truth normal ° | vs truth gradient ° "
           "| shadows reproduced | fit s |" + (" tB vs ren |" if args.render else ""))
     print("| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |" + (" ---: |" if args.render else ""))

@@ -67,7 +67,10 @@ T5       0.928 (0.994)    0.971 (0.997)    0.950 (0.996)    1.05 / 1.02 / 1.04
 T1       0.991 (0.999)    unchanged        unchanged        0.54
 =======  ===============  ===============  ===============  ==========================
 
-(the true heights, CPS shading kept, give 8.4 on T15: docs/DESIGN.md §5).  Every dark pair as a
+(the true heights, CPS shading kept, give 8.4 on T15: docs/DESIGN.md §5).  Thesis scale (T15, 408 px,
+``scenes/thesis.toml``): slope 0.720 (0.891) plain, 0.905 (0.935) codes, 0.928 (0.912) images;
+tB vs renAB 11.97 / 10.74 / 10.38 (true heights: 8.8); the fit 22–25 s on a loaded 2-core machine
+(plain integration 1.1 s).  Every dark pair as a
 shadow (``shading_test=False``) gives slopes 1.02 / 1.02 but worse predictions (13.9 / 13.5), the
 global scale (1.5 on T15: slope 0.99) 12.2.  The fit takes 0.3–0.9 s per 96² texture.  The
 correction ``δ`` is a membrane pulled at points (the casters), so it is peaked there: the
