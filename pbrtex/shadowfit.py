@@ -15,7 +15,7 @@ misses, is how far each relief casts its shadow.
 The model (:func:`shadow_fit`).  Heights ``h = h₀ + δ``, ``h₀`` the plain integration
 (:func:`pbrtex.surface.from_cps`).  ``δ`` minimises
 
-    Σ_pairs w_ab (δ_b − δ_a)²  +  μ Σ_active (h(c) − h(x) − r s tan ε ∓ m s)²
+    Σ_pairs w_ab (δ_b − δ_a)²  +  μ Σ_active (h(c) − h(x) − r s tan ε − [m s])²
 
 over the 4-neighbour pairs (``w = 1`` between valid pixels, ``invalid_weight`` where a pair
 touches an invalid pixel, whose gradient was only filled) and the *active shadow constraints*:
@@ -24,18 +24,19 @@ touches an invalid pixel, whose gradient was only filled) and the *active shadow
   ``c`` — the point ahead along the light (``x + r ℓ``, bilinear between pixel centres) where
   the surface rises most above the light ray — is raised relative to ``x`` until the ray from
   ``x`` passes ``margin`` pixel footprints (``m s``) below it;
-* a pixel observed lit whose heights shadow it: its caster is lowered until the ray passes
-  ``margin`` footprints above it.
+* a pixel observed lit whose heights shadow it: its caster is lowered until the ray just
+  clears it.
 
 Observed shadows (:func:`observed_shadows`): from the CPS codes alone (a pixel solved without
 image k because k was dark or a residual shadow: shadowed under k; the others valid: lit), and,
 with the images, also the dark flags of :func:`pbrtex.cps.dark_flags` at every pixel (the
-invalid pixels with two or more dark images among them).  Dark observations whose normal faces
-away from the light (``n̂·L_k ≤ attached``) are attached shadows and need no caster.
+invalid pixels with two or more dark images among them), where the image is below half the
+shading its normal predicts.  A dark pair that the shading explains (a facet lit at grazing
+incidence, not shadowed) is left out (``shading_test``).
 
 The constraints are an active set: a constraint once violated stays active (its caster re-chosen
-from the current heights) and the least-squares problem is re-solved (sparse Cholesky-free LU of
-the normal equations) until no new constraint becomes active or ``iterations`` is reached.  With
+from the current heights) and the least-squares problem is re-solved (SuperLU of the normal
+equations) until no new constraint becomes active or ``iterations`` is reached.  With
 no observed shadow, or none violated, ``δ = 0`` and the result *is* :func:`~pbrtex.surface.from_cps`'s
 (same arrays).  The shadows are tested on the quadratically detrended heights (what
 :func:`pbrtex.predict.rendered_predictor` renders); ``δ`` is added to the heights as integrated.
