@@ -126,6 +126,9 @@ class PredictionMethod:
         to the captions.
     figures : bool
         Drawn in the per-texture tilt figures (Figs. 6.7, and 6.4's if it has Table 6.4 rows).
+    default : bool
+        Evaluated by a run that names no methods (``config["predictions"]`` None); False: only when
+        named (an expensive or experimental method, e.g. the built-in ``shadowfit``).
     """
 
     name: str
@@ -139,6 +142,7 @@ class PredictionMethod:
     thesis: bool = False
     builtin: bool = False
     figures: bool = True
+    default: bool = True
 
     #: The tables :attr:`labels` may name.
     LABEL_TABLES = ("table_6_4", "table_6_5", "recognition")

@@ -166,3 +166,18 @@ def test_recognition_columns_of_a_registered_method(tmp_path_factory, toy):
     assert t8["direct2_texture"].tolist() == t8["model_texture"].tolist()
     assert t8["direct2_illuminant"].tolist() == t8["model_illuminant"].tolist()
     assert any(n.startswith("direct2: the same protocol as model") for n in t["table_6_8"].notes)
+
+
+def test_a_method_registered_off_by_default_runs_only_when_named(exact_dataset):
+    """``default=False`` (e.g. the built-in ``shadowfit``): no rows unless ``config['predictions']`` names it."""
+    registry.register_prediction("grey_off", _grey, description="grey, off by default (test)", default=False,
+                                 replace=True)
+    try:
+        ds = datasets.load(exact_dataset)
+        plain = ev.collect_tables(ev.run(ds, ["6.3.2"], config=BASE))
+        named = ev.collect_tables(ev.run(ds, ["6.3.2"], config={**BASE, "predictions": ["ima", "grey_off"]}))
+        assert "tB vs grey_offAB" not in _rows(plain["table_6_1"])
+        assert _rows(named["table_6_1"]) == ["tB vs BB", "tB vs imaAB", "tB vs grey_offAB"]
+        assert not registry.PREDICTIONS.get("shadowfit").default
+    finally:
+        registry.PREDICTIONS.unregister("grey_off")

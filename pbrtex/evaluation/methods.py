@@ -117,10 +117,12 @@ def entry(name: str) -> registry.PredictionMethod:
 
 
 def selected(ctx: Context) -> list[str]:
-    """The methods this run evaluates, in registration order (``config["predictions"]``; None: all)."""
+    """The methods this run evaluates, in registration order (``config["predictions"]``; None: every
+    method registered with ``default=True``)."""
     want = ctx.config.get("predictions")
-    names = registry.PREDICTIONS.names()
-    return names if want is None else [n for n in names if n in want]
+    if want is None:
+        return [n for n, e in registry.PREDICTIONS.items() if e.default]
+    return [n for n in registry.PREDICTIONS.names() if n in want]
 
 
 def unavailable(ctx: Context, name: str, textures: Iterable[str] | None = None) -> str | None:

@@ -16,14 +16,13 @@ Measured: ``experiments/shadow_surface.py``.
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import predict, render, shadowfit
-from ..registry import PredictionMethod, register_prediction
+from ..registry import register_prediction
 
 __all__ = ["predict_shadowfit", "near_view"]
 
@@ -94,10 +93,8 @@ def predict_shadowfit(result: Any, light: ArrayLike, ratio: float, view: Any, *,
     return _LAST["predictor"].predict(light, int(seed))
 
 
-_FIELDS = {f.name for f in dataclasses.fields(PredictionMethod)}
-_EXTRA: dict[str, Any] = {k: v for k, v in {"options": ("psf", "min_coverage"), "cps_shape": True,
-                                             "figures": False}.items() if k in _FIELDS}
-
 register_prediction("shadowfit", predict_shadowfit,
                     description="the rendered prediction of the surface whose heights are fitted to the cast "
-                                "shadows the CPS codes record (pbrtex.shadowfit)", **_EXTRA)
+                                "shadows the CPS codes record (pbrtex.shadowfit)",
+                    options=("psf", "min_coverage"), cps_shape=True, figures=False,
+                    default=False)  # a second rendered prediction per texture: evaluated when named
