@@ -385,6 +385,7 @@ class Cache:
         self.root = None if root is None else Path(root)
         self.enabled = bool(enabled)
         self._stats = _Stats()
+        self._by_stage: dict[str, _Stats] = {}
         self._last_ns = 0
 
     def __getstate__(self) -> dict[str, Any]:
@@ -398,8 +399,29 @@ class Cache:
 
     def stats(self) -> dict[str, int]:
         """This process's counters: ``hits``, ``misses``, ``writes``, ``corrupt`` (bad entries
-        found and removed) and ``errors`` (writes that failed)."""
+        found and removed) and ``errors`` (writes that failed), plus those :meth:`absorb` added."""
         return dataclasses.asdict(self._stats)
+
+    def stage_stats(self) -> dict[str, dict[str, int]]:
+        """The counters of :meth:`stats` per stage (the part of a key before ``:``), stages in name order."""
+        return {s: dataclasses.asdict(self._by_stage[s]) for s in sorted(self._by_stage)}
+
+    def absorb(self, stage_stats: Mapping[str, Mapping[str, int]]) -> None:
+        """Add another process's :meth:`stage_stats` (a worker's copy of this cache) to these counters."""
+        for stage, counts in stage_stats.items():
+            for name, n in counts.items():
+                self._count(stage, name, int(n))
+
+    def fork(self) -> "Cache":
+        """The same folder with counters of its own (what a worker process gets by pickling)."""
+        return pickle.loads(pickle.dumps(self))
+
+    def _count(self, stage: str, name: str, n: int = 1) -> None:
+        if name not in _Stats.__dataclass_fields__:
+            raise ValueError(f"cache counters: unknown counter {name!r}")
+        setattr(self._stats, name, getattr(self._stats, name) + n)
+        st = self._by_stage.setdefault(stage, _Stats())
+        setattr(st, name, getattr(st, name) + n)
 
     # ------------------------------------------------------------------ paths
     def path(self, key: str) -> Path:
@@ -425,30 +447,31 @@ class Cache:
         if not self.enabled:
             return MISSING
         path = self.path(key)
+        stage = key.split(":", 1)[0]
         try:
             f = open(path, "rb")
         except OSError:
-            self._stats.misses += 1
+            self._count(stage, "misses")
             return MISSING
         with f:
             try:
                 data = f.read()
                 st = os.fstat(f.fileno())
             except OSError:
-                self._stats.misses += 1
+                self._count(stage, "misses")
                 return MISSING
         try:
             value = _decode(data, key)
         except Exception:  # noqa: BLE001 - any bad entry (truncated, garbage, stale class) is a miss
-            self._stats.corrupt += 1
-            self._stats.misses += 1
+            self._count(stage, "corrupt")
+            self._count(stage, "misses")
             self._remove_if_same(path, st)
             return MISSING
         try:
             os.utime(path, ns=(self._now_ns(), st.st_mtime_ns))
         except OSError:
             pass  # a read-only cache still serves hits; its LRU order stays the writes'
-        self._stats.hits += 1
+        self._count(stage, "hits")
         return value
 
     def put(self, key: str, value: Any) -> bool:
@@ -465,7 +488,7 @@ class Cache:
         try:
             payload = pickle.dumps(value, protocol=5)
         except Exception as exc:  # noqa: BLE001 - pickle raises TypeError, AttributeError, PicklingError...
-            self._stats.errors += 1
+            self._count(key.split(":", 1)[0], "errors")
             warnings.warn(f"cache: {key.split(':')[0]} value of type {type(value).__name__} not stored: "
                           f"it does not pickle ({exc})", CacheWarning, stacklevel=2)
             return False
@@ -475,7 +498,7 @@ class Cache:
         for attempt in range(2):  # a concurrent clear() may remove the folder between mkdir and open
             try:
                 self._write(path, blob)
-                self._stats.writes += 1
+                self._count(key.split(":", 1)[0], "writes")
                 return True
             except FileNotFoundError:
                 if attempt:
@@ -487,7 +510,8 @@ class Cache:
         return False
 
     def _warn_write(self, path: Path, exc: OSError) -> None:
-        self._stats.errors += 1
+        assert self.root is not None
+        self._count(path.relative_to(self.root).parts[0], "errors")
         warnings.warn(f"cache: cannot write {path} ({exc.strerror or exc}); going on without storing it",
                       CacheWarning, stacklevel=3)
 
@@ -603,6 +627,18 @@ class Cache:
             lines.append(f"  {len(temps)} temporary file(s), {sum(t.st_size for _, t in temps) / 1e6:.3f} MB "
                          "(writes in progress or left by killed runs; clear/prune remove the stale ones)")
         return "\n".join(lines)
+
+    def summary(self) -> str:
+        """One line: the folder, this run's hits, misses and writes (:meth:`stats`), and the folder's
+        entries and size in MB (10⁶ bytes; :meth:`size`)."""
+        if not self.enabled:
+            return "cache: off"
+        n, b = self.size()
+        st = self._stats
+        return (f"cache {self.root}: {st.hits} hit(s), {st.misses} miss(es), {st.writes} written"
+                + (f", {st.corrupt} bad removed" if st.corrupt else "")
+                + (f", {st.errors} write(s) failed" if st.errors else "")
+                + f"; {n} entries, {b / 1e6:.1f} MB")
 
     def _stale_temporaries(self, stage: str | None = None) -> int:
         cutoff = time.time() - STALE_TEMP_S

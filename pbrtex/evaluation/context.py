@@ -32,6 +32,7 @@ from typing import Any, Callable, Iterable, Mapping
 
 import numpy as np
 
+from .. import cache as _store
 from .. import calibration
 from .. import cps as _cps
 from .. import registry
@@ -42,7 +43,7 @@ from .config import make_config
 from .experiments import EXPERIMENTS
 
 __all__ = ["Context", "Failed", "fresh", "identity_progress", "find_key", "LOCAL_KINDS", "FIGURE_KINDS",
-           "TRUTH_MAPS", "ROLES"]
+           "TRUTH_MAPS", "ROLES", "PERSISTED", "register_persisted"]
 
 #: The ground-truth maps every ``"truth"`` requirement needs.
 TRUTH_MAPS = ("normal", "gradient", "albedo")
@@ -95,6 +96,22 @@ def fresh(error: BaseException) -> BaseException:
 #: (``ren_lru`` holds loaded Mitsuba scenes, ``recovered`` the integrated heights; ``note_once``
 #: is merged through the messages, see :class:`TextureOutput`).
 LOCAL_KINDS = frozenset({"image", "flat", "truth", "naive", "region", "ren_lru", "recovered", "note_once"})
+#: Memo kind -> ``key(ctx, memo_key) -> str | None``: the :func:`pbrtex.cache.stage_key` of a memo entry
+#: that persists across runs in the run's store (:attr:`Context.store`; None: this entry does not).  The
+#: modules that compute a kind register it (:func:`register_persisted`; :mod:`.persist`, :mod:`.rendered`).
+PERSISTED: dict[str, Callable[["Context", tuple], str | None]] = {}
+
+
+def register_persisted(kind: str, key: Callable[["Context", tuple], str | None]) -> None:
+    """Persist memo ``kind`` across runs (docs/DESIGN.md §15): ``key(ctx, memo_key)`` gives the entry's
+    :func:`pbrtex.cache.stage_key` from everything the value depends on (the input files' hashes, the
+    config parts that reach it, the code version of its stage, its parents' keys), or None where it
+    cannot say (the value is then computed as without a store).  Replaces an earlier registration."""
+    if not isinstance(kind, str) or not callable(key):
+        raise TypeError(f"register_persisted: expected a kind name and a callable, got {kind!r}, {key!r}")
+    PERSISTED[kind] = key
+
+
 #: Memo kinds only figures ask for again: a texture job returns them for figure textures only.
 FIGURE_KINDS = frozenset({"cps", "surface", "pred_shape", "ren_cps"})
 
@@ -123,6 +140,10 @@ class Context:
         texture's images are read once whatever the experiments.
     once : dict of int -> str
         The messages logged by :meth:`note_once`: index in ``messages`` -> key.
+    store : pbrtex.cache.Cache
+        The cache across runs (default :class:`~pbrtex.cache.NullCache`: none).  :meth:`memo` and
+        :meth:`recall` read and write the kinds of :data:`PERSISTED` there; values only, and only
+        those whose computation logged nothing (a hit would lose the message).
     """
 
     dataset: Dataset
@@ -134,7 +155,9 @@ class Context:
     experiments: tuple[str, ...] = ()
     cache_images: bool = False
     once: dict[int, str] = field(default_factory=dict, repr=False)
+    store: _store.Cache = field(default_factory=_store.NullCache, repr=False)
     _cache: dict[Any, Any] = field(default_factory=dict, repr=False)
+    _keys: dict[Any, str | None] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         if not self.textures:
@@ -151,16 +174,24 @@ class Context:
 
     # -------------------------------------------------------------- caching
     def memo(self, key: Any, compute: Callable[[], Any]) -> Any:
-        """``compute()`` once per ``key`` for this run.
+        """``compute()`` once per ``key`` for this run; for a kind of :data:`PERSISTED`, read from
+        :attr:`store` if an earlier run stored it, else computed and stored.
 
         A ``compute`` that raises ValueError or :class:`~pbrtex.io.PbrtexIOError` (bad or
-        unusable data) is not run again: later requests raise the same error.
+        unusable data) is not run again: later requests raise the same error (failures are
+        not stored).
         """
         try:
             v = self._cache[key]
         except KeyError:
+            skey = self.stage_key(key)
+            if skey is not None:
+                v = self.store.get(skey)
+                if v is not _store.MISSING:
+                    self._cache[key] = v
+                    return v
             try:
-                v = compute()
+                v = self._compute_and_store(skey, compute)
             except (ValueError, PbrtexIOError) as exc:
                 self._cache[key] = Failed(exc)
                 raise
@@ -169,6 +200,48 @@ class Context:
         if isinstance(v, Failed):
             v.raise_()
         return v
+
+    def recall(self, key: tuple, compute: Callable[[], Any]) -> Any:
+        """The stored value of a :data:`PERSISTED` kind's ``key``, else ``compute()`` (stored): like
+        :meth:`memo` but not kept in this run's memo (values too large to keep, asked for once)."""
+        skey = self.stage_key(key)
+        if skey is not None:
+            v = self.store.get(skey)
+            if v is not _store.MISSING:
+                return v
+        return self._compute_and_store(skey, compute)
+
+    def _compute_and_store(self, skey: str | None, compute: Callable[[], Any]) -> Any:
+        n0 = len(self.messages)
+        v = compute()
+        if skey is not None and len(self.messages) == n0:
+            self.store.put(skey, v)
+        return v
+
+    def stage_key(self, key: Any) -> str | None:
+        """The store key of memo ``key`` (:data:`PERSISTED`), None if it does not persist or the store is
+        off; computed once per run.  A key function that meets bad data (ValueError, PbrtexIOError)
+        gives None: the computation meets the error itself."""
+        if not (self.store.enabled and isinstance(key, tuple) and key and key[0] in PERSISTED):
+            return None
+        try:
+            return self._keys[key]
+        except KeyError:
+            pass
+        try:
+            skey = PERSISTED[key[0]](self, key)
+        except (ValueError, PbrtexIOError):
+            skey = None
+        self._keys[key] = skey
+        return skey
+
+    def input_key(self, tag: tuple, make: Callable[[], str | None]) -> str | None:
+        """A store key that is no entry's but the parent of several (e.g. the images of a texture and
+        distance, :mod:`.persist`): ``make()`` once per run and ``tag``."""
+        k = ("input", *tag)
+        if k not in self._keys:
+            self._keys[k] = make()
+        return self._keys[k]
 
     def cached(self, key: Any) -> bool:
         """Whether ``key`` is memoised (a value or an error)."""

@@ -30,6 +30,14 @@ predictions use it (:func:`predictor` keeps the last one); every image is
 rendered with a seed derived from texture, distances and light
 (:func:`seed`), so a prediction rendered twice is the same bitwise.
 
+Across runs (docs/DESIGN.md §15).  The rendered predictions (``ren_image``, read back without
+keeping them in the run's memo: :meth:`~pbrtex.evaluation.context.Context.recall`), their CPS
+(``ren_cps``), the recovered surfaces (``recovered``) and the features of rendered references
+persist in the run's store, keyed by the near CPS, the rendering options that reach the image
+(all but ``enabled``, ``cache`` and ``reference_fill``), ``predict``'s ``min_coverage`` and
+``psf``, the ratio, the white radiance, the Mitsuba variant resolved, the light and seed, the
+rendering code and the versions of Mitsuba and Dr.Jit (:func:`render_key`).
+
 Texture jobs (docs/DESIGN.md §14).  The client decides whether the run renders
 (:func:`decide`, an ``Experiment.shared``) and every job follows it; each job
 (local process or dask worker) loads its own scenes and renders its texture's
@@ -45,16 +53,20 @@ from collections import OrderedDict
 
 import numpy as np
 
+from typing import Any
+
+from .. import cache as _cache
 from .. import cps as _cps
 from .. import predict, render
 from ..conventions import finite_pixels
 from ..renderjobs import stable_seed
-from . import methods
+from . import methods, persist
 from .config import RENDER_DEFAULTS, RENDER_OPTIONS, render_options
-from .context import Context
+from .context import Context, register_persisted
 
 __all__ = ["RENDER_OPTIONS", "RENDER_DEFAULTS", "render_options", "unavailable", "log_unavailable", "decide",
-           "near_view", "predictor", "seed", "rendered_image", "reference_image", "rendered_cps", "describe", "HOOKS"]
+           "near_view", "predictor", "seed", "rendered_image", "reference_image", "rendered_cps", "describe", "HOOKS",
+           "render_key", "RENDER_CODE", "RENDER_PACKAGES"]
 
 
 def unavailable(ctx: Context, textures: list[str] | None = None) -> str | None:
@@ -142,8 +154,11 @@ def seed(ctx: Context, texture: str, near: str, far: str, light: np.ndarray) -> 
 
 
 def rendered_image(ctx: Context, texture: str, near: str, far: str, light: np.ndarray) -> np.ndarray:
-    """The rendered prediction of ``near``'s CPS at ``far`` for one light (NaN: not predictable)."""
-    return predictor(ctx, texture, near, far).predict(light, seed(ctx, texture, near, far, light))
+    """The rendered prediction of ``near``'s CPS at ``far`` for one light (NaN: not predictable; read
+    from the run's store if an earlier run rendered it)."""
+    key = ("ren_image", texture, near, far, tuple(float(x) for x in np.asarray(light, np.float64)))
+    return ctx.recall(key, lambda: predictor(ctx, texture, near, far).predict(light, seed(ctx, texture, near, far,
+                                                                                        light)))
 
 
 def reference_image(ctx: Context, texture: str, near: str, far: str, light: np.ndarray) -> np.ndarray:
@@ -175,6 +190,73 @@ def rendered_cps(ctx: Context, texture: str, near: str, far: str) -> _cps.CPSRes
         return _cps.solve(np.where(good[None, ..., None], imgs, 0.0), lights, mask=good, **ctx.config["cps"])
 
     return ctx.memo(("ren_cps", texture, near, far), compute)
+
+
+#: The code a rendered prediction passes through, and the packages that reach its numbers.
+RENDER_CODE = ("pbrtex.render", "pbrtex.geometry", "pbrtex.predict", "pbrtex.surface", "pbrtex.resample", "pbrtex.relight",
+               "pbrtex.renderjobs", "pbrtex.evaluation.methods", "pbrtex.evaluation.rendered")
+RENDER_PACKAGES = ("numpy", "scipy", "mitsuba", "drjit")
+
+
+def render_key(ctx: Context, texture: str, near: str, far: str) -> str | None:
+    """What every rendered prediction of ``(texture, near, far)`` depends on besides its light (a store
+    key that is no entry's: module docstring), None when the near CPS does not persist."""
+    def make() -> str | None:
+        parent = persist.cps_key(ctx, texture, near)
+        if parent is None:
+            return None
+        opts = {k: v for k, v in render_options(ctx.config).items() if k not in ("enabled", "cache", "reference_fill")}
+        popts = ctx.config["predict"]
+        return _cache.stage_key(
+            "ren", inputs={}, config={"render_prediction": opts,
+                                      "predict": {k: popts.get(k) for k in ("min_coverage", "psf")}},
+            code=persist.code(*RENDER_CODE, packages=RENDER_PACKAGES),
+            extra={"ratio": ctx.ratio(texture, near, far) if near != far else 1.0, "white": ctx.white_radiance,
+                   "variant": render.resolve_variant(opts["variant"])}, parents=[parent])
+
+    return ctx.input_key(("ren", texture, near, far), make)
+
+
+def _image_key(ctx: Context, key: tuple) -> str | None:
+    _, t, n, f, light = key
+    base = render_key(ctx, t, n, f)
+    return None if base is None else _cache.stage_key(
+        "ren_image", inputs={}, config=None, code=persist.code(*RENDER_CODE, packages=RENDER_PACKAGES),
+        extra={"light": list(light), "seed": seed(ctx, t, n, f, np.asarray(light))}, parents=[base])
+
+
+def _cps_key(ctx: Context, key: tuple) -> str | None:
+    _, t, n, f = key
+    base = render_key(ctx, t, n, f)
+    lights = ctx.photometric_lights(t, f)
+    return None if base is None else _cache.stage_key(
+        "ren_cps", inputs={}, config={"cps": ctx.config["cps"]},
+        code=persist.code("pbrtex.evaluation.rendered", "pbrtex.cps", persist.cps_solver(ctx, len(lights)),
+                          packages=("numpy", "scipy")),
+        extra={"lights": lights}, parents=[base])
+
+
+def _recovered_key(ctx: Context, key: tuple) -> str | None:
+    _, t, n, method = key
+    parent = persist.cps_key(ctx, t, n)
+    return None if parent is None else _cache.stage_key(
+        "recovered", inputs={}, config={"height_method": method},
+        code=persist.code("pbrtex.surface", packages=("numpy", "scipy")),
+        extra={"footprint": ctx.dataset.footprint(t, n)}, parents=[parent])
+
+
+def _reference_source(ctx: Context, src: tuple) -> tuple[list[str], Any, str] | None:
+    _, t, n, f = src
+    base = render_key(ctx, t, n, f)
+    return None if base is None else (
+        [base], {"reference_fill": render_options(ctx.config)["reference_fill"], "predict": ctx.config["predict"],
+                 "ratio": ctx.ratio(t, n, f) if n != f else 1.0},
+        persist.code(*RENDER_CODE, packages=RENDER_PACKAGES))
+
+
+register_persisted("ren_image", _image_key)
+register_persisted("ren_cps", _cps_key)
+register_persisted("recovered", _recovered_key)
 
 
 def describe(ctx: Context) -> str:
@@ -212,3 +294,4 @@ HOOKS = methods.register_hooks("ren", methods.ContextHooks(
     image=rendered_image, shape=_shape, reference=reference_image, unavailable=unavailable, decide=decide,
     caption=_caption, batch=True, source="rendered", where="rendered", recognition_note=_recognition_note,
     recognition_caption=_recognition_caption, title="rendered model"))
+persist.register_source(HOOKS.source, _reference_source)

@@ -13,8 +13,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable, Mapping
 
+from .. import cache as _cache
 from ..datasets import Dataset
 from ..io import PbrtexIOError
+from . import persist  # noqa: F401  (registers the memo kinds that persist across runs)
 from .config import make_config
 from .context import Context, identity_progress
 from .experiments import EXPERIMENTS, EvaluationError, Result, resolve_ids
@@ -33,7 +35,8 @@ class TextureJob:
     dask worker).  ``experiments``: the run's; ``stages``: ``(experiment id, index into its
     stages)`` of the stages this job runs (one job name).  ``shared``: the memo entries of
     :attr:`Experiment.shared`.  ``figures``: also return what the figures of this texture
-    need (:data:`FIGURE_KINDS`).
+    need (:data:`FIGURE_KINDS`).  ``store``: the cache across runs (:mod:`pbrtex.cache`; a
+    :class:`~pbrtex.cache.Cache` pickles as its folder, so a local worker uses the client's).
     """
 
     texture: str
@@ -44,18 +47,21 @@ class TextureJob:
     stages: tuple[tuple[str, int], ...]
     shared: dict[Any, Any]
     figures: bool
+    store: _cache.Cache = field(default_factory=_cache.NullCache)
 
 
 @dataclass
 class TextureOutput:
-    """What a texture job returns: memo entries for the client, its log messages, its time, and
-    which of the messages are once-per-run notes (:meth:`Context.note_once`: index -> key)."""
+    """What a texture job returns: memo entries for the client, its log messages, its time,
+    which of the messages are once-per-run notes (:meth:`Context.note_once`: index -> key), and
+    its store's counters per stage (:meth:`pbrtex.cache.Cache.stage_stats`)."""
 
     texture: str
     entries: dict[Any, Any]
     messages: list[str]
     seconds: float
     once: dict[int, str] = field(default_factory=dict)
+    cache_stats: dict[str, dict[str, int]] = field(default_factory=dict)
 
 
 def texture_job(job: TextureJob) -> TextureOutput:
@@ -68,9 +74,10 @@ def texture_job(job: TextureJob) -> TextureOutput:
     from .. import datasets
 
     t0 = time.perf_counter()
+    store = job.store.fork()  # counters of its own, returned to the client
     with one_blas_thread(), datasets.opened(job.dataset) as ds:
         ctx = Context(dataset=ds, config=job.config, textures=list(job.textures), experiments=job.experiments,
-                      cache_images=True)
+                      cache_images=True, store=store)
         ctx.merge(job.shared)
         for eid, k in job.stages:
             exp = EXPERIMENTS[eid]
@@ -81,7 +88,8 @@ def texture_job(job: TextureJob) -> TextureOutput:
             except (ValueError, PbrtexIOError):
                 pass  # memoised where it arose; run() reports it as the serial computation would
         entries = ctx.export(figures=job.figures, exclude=job.shared)
-    return TextureOutput(job.texture, entries, list(ctx.messages), time.perf_counter() - t0, dict(ctx.once))
+    return TextureOutput(job.texture, entries, list(ctx.messages), time.perf_counter() - t0, dict(ctx.once),
+                         store.stage_stats())
 
 
 def one_blas_thread() -> Any:
@@ -94,10 +102,14 @@ def one_blas_thread() -> Any:
     return threadpool_limits(limits=1, user_api="blas")
 
 
-def texture_stages(ctx: Context, executor: Any) -> None:
+def texture_stages(ctx: Context, executor: Any, remote_cache: bool = False) -> None:
     """Run the texture jobs of ``ctx.experiments`` (on ``executor``) and merge their results
     into ``ctx``, in texture order, so the result does not depend on where or in which order
-    the jobs ran."""
+    the jobs ran.
+
+    The jobs use ``ctx.store`` (the cache across runs) in this process and local workers; dask
+    workers only with ``remote_cache`` (its folder is one they share), else none: a worker on
+    another machine does not see the client's folder."""
     exps = [EXPERIMENTS[e] for e in ctx.experiments if ctx.textures_for(EXPERIMENTS[e].requires)]
     staged = [(e, k, name) for e in exps for k, (name, _) in enumerate(e.stages)]
     # one job per (job name, texture), name-major: the names' jobs run side by side
@@ -118,6 +130,7 @@ def texture_stages(ctx: Context, executor: Any) -> None:
 
         executor = SerialExecutor()
     carry = getattr(executor, "name", "") == "dask"
+    store = ctx.store if (remote_cache or not carry) else _cache.NullCache()
 
     def job(pair: tuple[str, str]) -> TextureJob:
         from .. import datasets
@@ -126,7 +139,7 @@ def texture_stages(ctx: Context, executor: Any) -> None:
         data = datasets.pack(ctx.dataset, [t]) if carry else ctx.dataset
         stages = tuple((e.id, k) for e, k, name in staged if name == g)
         return TextureJob(t, data, ctx.config, tuple(ctx.textures), tuple(ctx.experiments), stages, shared,
-                          t in figures)
+                          t in figures, store)
 
     jobs = LazyJobs(pairs, job)
     bar = iter(ctx.progress(range(len(pairs)), desc="per-texture stages", total=len(pairs)))
@@ -137,6 +150,7 @@ def texture_stages(ctx: Context, executor: Any) -> None:
         pass
     for i in range(len(pairs)):
         ctx.merge(outs[i].entries)
+        ctx.store.absorb(outs[i].cache_stats)
         for j, m in enumerate(outs[i].messages):
             if j in outs[i].once:
                 ctx.note_once(outs[i].once[j], m)
@@ -161,7 +175,8 @@ class LazyJobs:
 def run(dataset: Dataset, ids: Iterable[str] | None = None, config: Mapping[str, Any] | None = None,
         progress: Callable[..., Iterable[Any]] | None = None, textures: Iterable[str] | None = None,
         logger: Callable[[str], None] | None = None,
-        on_result: Callable[[Result], None] | None = None, executor: Any = None) -> dict[str, Result]:
+        on_result: Callable[[Result], None] | None = None, executor: Any = None,
+        cache: _cache.Cache | None = None, remote_cache: bool = False) -> dict[str, Result]:
     """Run experiments on a dataset.
 
     Two stages: the per-texture work of every experiment (:attr:`Experiment.stages`: CPS,
@@ -189,6 +204,15 @@ def run(dataset: Dataset, ids: Iterable[str] | None = None, config: Mapping[str,
     executor : pbrtex.executor.Executor, optional
         Where the texture jobs run (default: this process, one after the other;
         :func:`pbrtex.executor.make_executor` for local processes or a dask cluster).
+    cache : pbrtex.cache.Cache, optional
+        The cache across runs (docs/DESIGN.md §15; :func:`pbrtex.cache.open_cache`): CPS results,
+        predictions, rendered predictions, recovered surfaces and feature vectors are read from
+        it where an earlier run stored them, else computed and stored.  Default: none (the
+        command ``pbrtex evaluate`` uses the user's cache folder by default).  Its counters
+        (:meth:`~pbrtex.cache.Cache.stage_stats`) include the texture jobs'.
+    remote_cache : bool
+        Dask workers use ``cache`` too (its folder is on a file system they share); otherwise
+        they run without one.
 
     Returns
     -------
@@ -206,17 +230,18 @@ def run(dataset: Dataset, ids: Iterable[str] | None = None, config: Mapping[str,
         if not sel:
             raise EvaluationError("textures: empty selection")
     ctx = Context(dataset=dataset, config=cfg, progress=progress or identity_progress,
-                  textures=sel, logger=logger, experiments=tuple(order))
+                  textures=sel, logger=logger, experiments=tuple(order),
+                  store=cache if cache is not None else _cache.NullCache())
     note = dataset.truth_note()
     if note is not None and any(EXPERIMENTS[e].requires & {"truth"} or e.startswith("6.3") for e in order):
         ctx.log(note)
     with one_blas_thread():
-        return _run_experiments(ctx, order, executor, on_result)
+        return _run_experiments(ctx, order, executor, on_result, remote_cache)
 
 
-def _run_experiments(ctx: Context, order: list[str], executor: Any, on_result: Callable[[Result], None] | None
-         ) -> dict[str, Result]:
-    texture_stages(ctx, executor)
+def _run_experiments(ctx: Context, order: list[str], executor: Any, on_result: Callable[[Result], None] | None,
+                     remote_cache: bool = False) -> dict[str, Result]:
+    texture_stages(ctx, executor, remote_cache)
     results: dict[str, Result] = {}
     for eid in order:
         exp = EXPERIMENTS[eid]
