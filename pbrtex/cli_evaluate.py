@@ -14,6 +14,16 @@ Writes, under RESULTS:
 The terminal gets what was written and the headline numbers (:func:`headline`);
 ``--verbose`` prints every summary table.
 
+The expensive intermediates (photometric stereo, predictions, rendered predictions, recovered
+surfaces, feature vectors) are kept across runs in a cache folder (docs/DESIGN.md §15): by
+default the user's (``$PBRTEX_CACHE_DIR``, else ``$XDG_CACHE_HOME/pbrtex``, else
+``~/.cache/pbrtex``: :func:`pbrtex.cache.default_root`), ``--cache DIR`` another, ``--no-cache``
+none.  A run reads back what an earlier one computed with the same inputs, config parts and
+code, and the tables are the same bytes as without the cache.  The terminal gets one line with
+the run's hits and misses and the folder's size; ``manifest.json`` records the folder and the
+hits and misses per stage; after the run the folder is pruned to ``--cache-max-gb`` (least
+recently used entries first).
+
 Every file is written atomically (:mod:`pbrtex.io`).  RESULTS must not exist or
 be empty unless ``--force`` (then files are overwritten; others are kept).
 
@@ -92,10 +102,17 @@ def _list_experiments() -> str:
               help="Import a plug-in (a module name or a .py file) before anything else, e.g. one that registers "
                    "a prediction method (pbrtex.registry); repeatable.  Local workers import it too; dask "
                    "workers need it installed.")
+@click.option("--cache", "cache_dir", type=click.Path(file_okay=False, path_type=Path), default=None, metavar="DIR",
+              help="Cache folder for intermediates kept across runs [default: $PBRTEX_CACHE_DIR, else "
+                   "$XDG_CACHE_HOME/pbrtex, else ~/.cache/pbrtex].  With --scheduler the dask workers use it "
+                   "too: it must be a folder they all share (without --cache they run uncached).")
+@click.option("--no-cache", is_flag=True, help="Read and write no cache (every intermediate computed).")
+@click.option("--cache-max-gb", type=click.FloatRange(min=0.0), default=5.0, show_default=True,
+              help="After the run, remove the least recently used cache entries beyond this size.")
 def evaluate(dataset: Path | None, out: Path | None, experiments: str | None, textures: str | None,
              config_path: Path | None, force: bool, no_verify: bool, no_figures: bool, dpi: int,
              list_only: bool, workers: int | None, scheduler: str | None, quiet: bool, verbose: bool,
-             plugins: tuple[str, ...]) -> None:
+             plugins: tuple[str, ...], cache_dir: Path | None, no_cache: bool, cache_max_gb: float) -> None:
     """Run the prediction (and recognition) experiments on DATASET and write tables,
     figures and a manifest to --out."""
     from . import registry
@@ -104,6 +121,7 @@ def evaluate(dataset: Path | None, out: Path | None, experiments: str | None, te
 
     from tqdm import tqdm
 
+    from . import cache as _cache
     from . import evaluation as ev
     from .evaluation import tables as tb
     from .executor import make_executor
@@ -171,11 +189,19 @@ def evaluate(dataset: Path | None, out: Path | None, experiments: str | None, te
 
     if scheduler is not None and not scheduler.strip():
         raise ev.EvaluationError("--scheduler: expected an address tcp://HOST:PORT")
+    if no_cache and cache_dir is not None:
+        raise click.UsageError("give either --cache DIR or --no-cache, not both")
+    store = _cache.open_cache(cache_dir, enabled=not no_cache)
+    remote = scheduler is not None and cache_dir is not None
+    if scheduler is not None and store.enabled and not remote:
+        logger("cache: the dask workers run without the cache (--cache DIR on a folder they share gives it them)")
     with make_executor(workers, scheduler) as executor:
         exec_info = {"backend": executor.name, "slots": executor.slots,
                      **({"scheduler": scheduler} if scheduler else {})}
         results = ev.run(ds, ids, cfg, progress=progress, textures=sel, logger=logger, on_result=on_result,
-                         executor=executor)
+                         executor=executor, cache=store, remote_cache=remote)
+    pruned = store.prune(int(cache_max_gb * 1e9)) if store.enabled else (0, 0)
+    summary = store.summary()
     tables = ev.collect_tables(results)
     for name, table in tables.items():
         for suffix, text in ((".csv", tb.to_csv(table)), (".md", tb.to_markdown(table))):
@@ -202,6 +228,7 @@ def evaluate(dataset: Path | None, out: Path | None, experiments: str | None, te
                   "figures": figures_of.get(eid, []), "skipped": r.skipped}
             for eid, r in results.items()},
         "messages": messages,
+        "cache": _cache_record(store, remote, pruned),
         "files": written,
     }
     io.write_json(out / "manifest.json", manifest)
@@ -213,6 +240,10 @@ def evaluate(dataset: Path | None, out: Path | None, experiments: str | None, te
     click.echo(f"ran: {', '.join(ran) or 'none'}" + (f"; skipped: {', '.join(skipped)}" if skipped else ""))
     for eid in skipped:
         click.echo(f"  {results[eid].skipped[0]}")
+    click.echo(summary + (f"; pruned {pruned[0]} entries ({pruned[1] / 1e6:.1f} MB) to {cache_max_gb:g} GB"
+                          if pruned[0] else ""))
+    if verbose and store.enabled:
+        click.echo(store.report())
     if verbose:
         for name, table in tables.items():
             if name.endswith("_detail") or name == "registration":
@@ -225,6 +256,17 @@ def evaluate(dataset: Path | None, out: Path | None, experiments: str | None, te
         click.echo("headline numbers (--verbose prints every summary table; all of them are in the files):")
         for line in lines:
             click.echo(f"  {line}")
+
+
+def _cache_record(store: Any, remote: bool, pruned: tuple[int, int]) -> dict[str, Any]:
+    """The manifest's ``cache``: folder (None: off), whether dask workers used it, hits, misses and
+    writes per stage (texture jobs included), the folder's entries and bytes after pruning."""
+    if not store.enabled:
+        return {"folder": None, "enabled": False}
+    n, b = store.size()
+    return {"folder": str(Path(store.root).resolve()), "enabled": True, "dask_workers": remote,
+            "stages": store.stage_stats(), "totals": store.stats(), "entries": n, "bytes": b,
+            "pruned": {"entries": pruned[0], "bytes": pruned[1]}}
 
 
 def headline(tables: dict[str, Any]) -> list[str]:
