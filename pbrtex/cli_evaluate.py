@@ -86,7 +86,8 @@ def _list_experiments() -> str:
 @click.option("--config", "config_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="JSON file overriding evaluation parameters (pbrtex.evaluation.DEFAULT_CONFIG).")
 @click.option("--force", is_flag=True, help="Write into an existing, non-empty results folder.")
-@click.option("--no-verify", is_flag=True, help="Skip checking the dataset's file hashes.")
+@click.option("--no-verify", is_flag=True, help="Skip checking the dataset's file hashes (the cache then trusts the "
+              "manifest's hashes: a file changed without a new manifest is not seen).")
 @click.option("--no-figures", is_flag=True, help="Tables only.")
 @click.option("--dpi", default=110, show_default=True, help="Resolution of the PNG figures.")
 @click.option("--list", "list_only", is_flag=True, help="List the experiments and exit.")
