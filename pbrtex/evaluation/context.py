@@ -14,6 +14,13 @@ the same code path as a research script's (the module docstring of
 only inside the region (outside: code 70, invalid, so every measure built on its
 validity leaves those pixels out, and the NaN images leave them out of the others).
 
+Across runs
+    The memo kinds registered in :data:`PERSISTED` (photometric stereo, predictions, rendered
+    predictions, recovered surfaces, feature vectors: :mod:`.persist`, :mod:`.rendered`) are read
+    from the run's store (:attr:`Context.store`, :mod:`pbrtex.cache`) where an earlier run with
+    the same inputs, config parts and code stored them, and stored when computed
+    (docs/DESIGN.md §15).
+
 Requirements
     ``Experiment.requires`` is a set of tokens a texture must satisfy to take
     part: a distance label (``"A"``, ``"B"``, ``"C"``: the texture has
@@ -260,8 +267,9 @@ class Context:
                     k[0] in LOCAL_KINDS or (not figures and k[0] in FIGURE_KINDS)))}
 
     def clear_cache(self) -> None:
-        """Forget every memoised value."""
+        """Forget every memoised value (the store keeps its entries)."""
         self._cache.clear()
+        self._keys.clear()
 
     def entries(self) -> dict[Any, Any]:
         """A shallow copy of the memo (what :attr:`Experiment.shared` computed, for the texture jobs)."""
