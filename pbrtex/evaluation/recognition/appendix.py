@@ -56,6 +56,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from ... import classify, features
+from ...tilt import axis_error
 from ...conventions import elevation_key_deg, tilt_difference, tilt_key_deg
 from .. import rendered as _ren
 from ..context import Context
@@ -63,6 +64,7 @@ from ..experiments import Experiment, Figure, Result, register
 from ..tables import Table
 from .config import RecognitionConfig, recognition_config
 from .figures import behaviour_figure, confusion_figure, error_figure
+from .estimates import patch_axes
 from .images import available_tilts, grey_levels, image_shape, load_image, subimage_grid, test_elevation
 from .runs import AppendixRun
 from .tables import appendix_classification_table, confusion, tilt_error_table
@@ -192,12 +194,15 @@ def _test_features(ctx: Context, cfg: RecognitionConfig, plan: _Plan, t: str
             raise ValueError(f"appendix A: {t}/{d} has no test tilt apart from the model tilts {sorted(mk)}")
         others = [k for k in range(len(cells)) if k != int(cfg.appendix["model_patch"])]
         rows, F = [], []
+        axis = cfg.tilt_estimator("axis")
         for tilt in tests:
             img, valid, where = load_image(ctx, ("captured", t, d), e, tilt)
             F += _patch_features(cfg, plan.white, size_p, img, valid, [cells[k] for k in others], where)
+            axes = patch_axes(axis, img, valid, [cells[k] for k in others], size_p)
             rows += [{"texture": t, "group": ctx.group(t),
                       "appendix_group": "anisotropic" if t in plan.anisotropic else "isotropic",
-                      "tilt_deg": float(tilt), "patch": k} for k in others]
+                      "tilt_deg": float(tilt), "patch": k, **({"estimator_axis_deg": a} if axis else {})}
+                     for k, a in zip(others, axes)]
         return rows, F
 
     return ctx.memo(("rec_appendix_tests", t, repr(cfg), plan), compute)
@@ -287,7 +292,13 @@ def _a41(ctx: Context, ar: AppendixRun, app: Mapping[str, Any]) -> pd.DataFrame:
         pred[rows] = classify.predict_tilt(mf, np.radians(mt), ar.test_features[rows],
                                            flat_tol=float(app["flat_tol"]), clip=bool(app["clip"]))
     out["predicted_tilt_deg"] = np.degrees(pred) % 360.0
-    out["abs_error_deg"] = np.degrees(tilt_difference(pred, np.radians(out["tilt_deg"].to_numpy())))
+    true = np.radians(out["tilt_deg"].to_numpy())
+    out["abs_error_deg"] = np.degrees(tilt_difference(pred, true))
+    # issue 21: the same estimate modulo 180°, and the axis estimator's error (where configured)
+    out["axis_error_deg"] = np.degrees(axis_error(pred, true))
+    if "estimator_axis_deg" in out:
+        out["estimator_axis_error_deg"] = np.degrees(axis_error(np.radians(out["estimator_axis_deg"].to_numpy(float)),
+                                                                true))
     return out
 
 
@@ -313,11 +324,16 @@ def _run_a_4_1(ctx: Context) -> Result:
                    .agg(group=("group", "first"), appendix_group=("appendix_group", "first"),
                         n_test=("abs_error_deg", "size"), mean_abs_error_deg=("abs_error_deg", "mean"),
                         rms_error_deg=("abs_error_deg", lambda x: float(np.sqrt(np.mean(np.square(x))))),
-                        max_abs_error_deg=("abs_error_deg", "max"))
+                        max_abs_error_deg=("abs_error_deg", "max"),
+                        mean_axis_error_deg=("axis_error_deg", "mean"),
+                        **({"estimator_axis_error_deg": ("estimator_axis_error_deg", "mean")}
+                           if "estimator_axis_error_deg" in per_test else {}))
                    .reset_index())
         cap = ("Illuminant tilt prediction of appendix A (thesis Table A.1): absolute tilt error in degrees, per "
                "texture the mean (and RMS) over its test patches against its own model, then mean and sample std "
-               "(ddof = 1) over the textures of each group.")
+               "(ddof = 1) over the textures of each group.  mean_axis_error_deg: the same estimate's error "
+               "modulo 180 deg; estimator_axis_error_deg: the axis estimator "
+               f"{cfg.tilt_estimator('axis') or '(none configured)'} on each test patch, modulo 180 deg.")
         if suffix:
             cap += " Model rendered from the recovered surface (cast shadows) instead of " + \
                 ("captured." if "model captured" in " ".join(appendix_run(ctx, ts).notes) else "relit.")

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from typing import Any, Mapping
 
 from ... import features, registry
+from ... import tilt  # noqa: F401  (its import registers the estimators of registry.TILT_ESTIMATORS)
 from .. import options as op
 from ..experiments import EvaluationError
 from ..options import Option
@@ -28,6 +29,8 @@ __all__ = [
     "APPENDIX_OPTIONS",
     "RECOGNITION_DEFAULTS",
     "APPENDIX_DEFAULTS",
+    "REFERENCE_FEATURES",
+    "PER_CELL_REFERENCES",
     "RecognitionConfig",
     "recognition_config",
 ]
@@ -59,6 +62,31 @@ def _family_options(v: Any, where: str) -> dict[str, dict[str, Any]]:
     return out
 
 
+def _tilt_estimator_names(v: Any, where: str) -> tuple[str, ...]:
+    """Registered tilt estimators (:data:`pbrtex.registry.TILT_ESTIMATORS`), at most one of each kind;
+    a sense estimator needs an axis estimator (its candidate tilt).  Empty: no estimator columns."""
+    got = op.names(v, where)
+    bad = [n for n in got if n not in registry.TILT_ESTIMATORS]
+    if bad:
+        raise EvaluationError(f"{where}: unknown tilt estimator(s) {bad}; registered: "
+                              f"{', '.join(registry.TILT_ESTIMATORS.names()) or 'none'}")
+    kinds = [registry.TILT_ESTIMATORS.get(n).kind for n in got]
+    for k in registry.TILT_KINDS:
+        if kinds.count(k) > 1:
+            raise EvaluationError(f"{where}: at most one estimator of kind {k!r}, got "
+                                  f"{[n for n, kk in zip(got, kinds) if kk == k]}")
+    if "sense" in kinds and "axis" not in kinds:
+        raise EvaluationError(f"{where}: the sense estimator {got[kinds.index('sense')]!r} needs an axis "
+                              "estimator (its candidate tilt τ̂ and τ̂ + 180°)")
+    return got
+
+
+#: Reference vectors: one per reference image, or (per-cell modes) one per test sub-image's grid cell.
+REFERENCE_FEATURES = ("mean", "whole", "centre", "same_cell", "disjoint")
+#: The modes whose reference depends on the test sub-image's cell (thesis protocol variants of the tilt study).
+PER_CELL_REFERENCES = ("same_cell", "disjoint")
+
+
 def _angles(v: Any) -> tuple[float, ...]:
     features.offsets([1], v)
     return tuple(float(a) for a in v)
@@ -82,8 +110,9 @@ RECOGNITION_OPTIONS: dict[str, Option] = {
                                   "None: the dataset's reference-role tilts, else 10/100/190/280"),
     "training_tilts_deg": Option(list(THESIS_TRAINING_TILTS_DEG), op.tilts(), "tilts of the SFS training set"),
     "training_subimages": Option(3, op.integer(1), "per texture and training tilt"),
-    "reference_features": Option("mean", op.choice(("mean", "whole", "centre")),
-                                 "reference vector: mean over the grid, whole image or centre cell"),
+    "reference_features": Option("mean", op.choice(REFERENCE_FEATURES),
+                                 "reference vector: mean over the grid, whole image or centre cell; per test "
+                                 "sub-image: its own cell (same_cell) or the mean of the other cells (disjoint)"),
     "best_training": Option("captured", op.choice(("captured", "virtual")), "SFS training set of the best case"),
     "seed": Option(0, op.integer(0), "sub-image draws of the training sets"),
     "sfs_criterion": Option("texture", op.choice(("texture", "texture+tilt")),
@@ -95,6 +124,9 @@ RECOGNITION_OPTIONS: dict[str, Option] = {
                        "feature families of the vectors (pbrtex.registry.FEATURE_FAMILIES; glcm: the thesis' "
                        "contrast, homogeneity, energy)"),
     "feature_options": Option({}, _family_options, "per family {option: value} over the family's defaults"),
+    "tilt_estimators": Option(["derivative_energy_axis", "skew_sense"], _tilt_estimator_names,
+                              "tilt estimators reported beside the 1-NN tilt (pbrtex.registry.TILT_ESTIMATORS: "
+                              "at most one axis and one sense estimator; [] for none)"),
 }
 
 #: Options of ``config["appendix"]`` (appendix A): default, check, meaning.
@@ -142,7 +174,12 @@ class RecognitionConfig:
     tol: float
     features: tuple[str, ...]
     feature_options: dict[str, dict[str, Any]]
+    tilt_estimators: tuple[str, ...]
     appendix: dict[str, Any]
+
+    def tilt_estimator(self, kind: str) -> str | None:
+        """The configured tilt estimator of ``kind`` (``"axis"`` or ``"sense"``), None if none."""
+        return next((n for n in self.tilt_estimators if registry.TILT_ESTIMATORS.get(n).kind == kind), None)
 
 
 

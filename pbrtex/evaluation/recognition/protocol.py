@@ -48,7 +48,13 @@ References
     of the feature vectors of the image's sub-image grid (the whole image
     used, the same window size as the tests).  ``"whole"`` (one window over
     the whole image) and ``"centre"`` (the grid cell nearest the centre) are
-    the alternatives.
+    the alternatives; per test sub-image (the tilt study's protocol variants):
+    ``"same_cell"`` (the reference image's cell at the test's own cell: the
+    same physical patch) and ``"disjoint"`` (the mean of the other cells).
+    These two need references in the test's view (captured or relit at the
+    test distance); the SFS and the standardisation use the mean references,
+    only the 1-NN the per-cell ones.  Elsewhere (the A→B prediction) the mean
+    is used, noted.
 Recognition (thesis §5.3.2, :func:`pbrtex.classify.recognise`)
     240 features (contrast, homogeneity, energy × 4 directions × 20
     distances), standardised with the reference statistics; SFS with the
@@ -91,6 +97,11 @@ The ±180° symmetry
     correlated with slope, the non-linear grey encoding.  The ``*_tilt``
     table counts how often the estimate is the opposite reference tilt.
     Appendix A's upper-triangle contrasts are built to break this (A.2.1).
+Tilt estimators (issue 21, :mod:`~pbrtex.evaluation.recognition.estimates`)
+    Beside the 1-NN: each case's rates modulo 180° (``*_axis``) and share 180°
+    off (``*_opposite``), the axis estimator's rate and the sense estimator's
+    against the model case's predictions (``config["recognition"]
+    ["tilt_estimators"]``).
 Grey levels
     :func:`pbrtex.features.to_levels`: grey ``luminance``, divided by the
     white radiance (config ``white_radiance``: ``E/π``, the radiance of a
@@ -127,12 +138,14 @@ from .. import methods
 from ..context import Context
 from ..experiments import Experiment, Figure, Result, register
 from ..tables import Table
-from .config import THESIS_REFERENCE_TILTS_DEG, RecognitionConfig, recognition_config
+from .config import PER_CELL_REFERENCES, THESIS_REFERENCE_TILTS_DEG, RecognitionConfig, recognition_config
+from .estimates import axis_estimates, run_estimates, sense_estimates
 from .figures import confusion_figure, confusion_panels, tilts_figure
 from .images import (available_tilts, cell_features, recognition_families, default_subimage_size, draw_seed, glcm_distances, image_shape,
                      load_image, subimage_grid, test_elevation)
 from .runs import CaseResult, ClassificationRun, Setup
-from .tables import CASES, classification_table, confusion_long, run_cases, run_notes, tilt_cases, tilt_table
+from .tables import (CASES, classification_table, confusion_long, detail_frame, run_cases, run_notes, tilt_cases,
+                     tilt_table)
 
 __all__ = ["CaseResult", "ClassificationRun", "classification_run"]
 
@@ -290,14 +303,18 @@ def _case(ctx: Context, cfg: RecognitionConfig, st: Setup, case: str) -> CaseRes
     far = st.far
     fallback: list[str] = []
     partial: list[str] = []
+    per_cell, views, cell_refs = cfg.reference_features in PER_CELL_REFERENCES, True, []
     for t in st.textures:
         ref_src, refs, tr_src, trains, note = _case_sources(ctx, cfg, st, case, t)
         if note == "fallback":
             fallback.append(t)
         elif note == "partial":
             partial.append(t)
+        views &= _in_test_view(ref_src, far)
         for tilt in refs:
             ref_X.append(_reference_vector(ctx, cfg, st, ref_src, tilt))
+            if per_cell:
+                cell_refs.append(_features(ctx, cfg, st, ref_src, tilt, "cells"))
             ref_y.append(t)
             ref_t.append(float(tilt))
         for tilt in trains:
@@ -330,9 +347,19 @@ def _case(ctx: Context, cfg: RecognitionConfig, st: Setup, case: str) -> CaseRes
         names = [st.names[i] for i in rec.dropped]
         notes = [*notes, f"{case}: {len(names)} feature(s) left out, without a valid pixel pair in some "
                          f"sub-image: {', '.join(names[:6])}{' …' if len(names) > 6 else ''}"]
+    labels, tilts = rec.labels, rec.tilts
+    if per_cell:
+        cells = samples["cell"].to_numpy(int)
+        if views and all(len(C) > cells.max() for C in cell_refs) and (
+                cfg.reference_features != "disjoint" or min(len(C) for C in cell_refs) > 1):
+            labels, tilts = _per_cell_nn(rec, cell_refs, ref_lab, np.radians(ref_t), test_X, cells,
+                                         _CELL_REFERENCE[cfg.reference_features])
+        else:
+            notes.append(f"{case}: reference_features={cfg.reference_features} needs references on the test "
+                         f"images' grid at {far}; the mean of each reference image's grid is used")
     out = samples.copy()
     out.insert(0, "case", case)
-    out["predicted_texture"] = [str(x).split("|")[0] for x in rec.labels]
+    out["predicted_texture"] = [str(x).split("|")[0] for x in labels]
     truth_bin = np.degrees(classify.nearest_reference_tilt(np.radians(out["tilt_deg"].to_numpy()),
                                                            np.radians(st.reference_tilts_deg))) % 360.0
     out["true_bin_deg"] = np.round(truth_bin, 6)
@@ -340,13 +367,53 @@ def _case(ctx: Context, cfg: RecognitionConfig, st: Setup, case: str) -> CaseRes
     if case == "naive":
         out["predicted_tilt_deg"] = np.nan
         out["illuminant_correct"] = False
+        out["axis_correct"] = False
+        out["opposite"] = False
     else:
-        pt = np.degrees(np.asarray(rec.tilts)) % 360.0
+        pt = np.degrees(np.asarray(tilts, dtype=np.float64)) % 360.0
         out["predicted_tilt_deg"] = np.round(pt, 6)
-        out["illuminant_correct"] = np.degrees(tilt_difference(np.radians(pt), np.radians(truth_bin))) < 1e-6
+        diff = np.degrees(tilt_difference(np.radians(pt), np.radians(truth_bin)))
+        out["illuminant_correct"] = diff < 1e-6
+        out["axis_correct"] = (diff < 1e-6) | (np.abs(diff - 180.0) < 1e-6)
+        out["opposite"] = np.abs(diff - 180.0) < 1e-6
     sel = tuple(st.names[i] for i in rec.selection.selected)
     return CaseResult(case=case, samples=out, selected=sel, training_error=rec.selection.error,
                       n_references=len(R), n_training=len(T), notes=notes)
+
+
+#: Per-cell references (``reference_features``): the cells ``(n_cells, F)`` of a reference image and a
+#: test's cell -> its reference vector ``(F,)``.
+_CELL_REFERENCE: dict[str, Callable[[NDArray[np.float64], int], NDArray[np.float64]]] = {
+    "same_cell": lambda C, k: C[k],
+    "disjoint": lambda C, k: np.delete(C, k, axis=0).mean(axis=0),
+}
+
+
+def _in_test_view(src: tuple, far: str) -> bool:
+    """Whether an image source shows the test images' view at ``far`` (its grid cells are theirs)."""
+    return (src[0] in ("captured", "relit") and src[2] == far) or (len(src) == 4 and src[2] == src[3] == far)
+
+
+def _per_cell_nn(rec: classify.Recognition, cell_refs: Sequence[NDArray[np.float64]], ref_lab: NDArray,
+                 ref_tilts: NDArray[np.float64], test_X: NDArray[np.float64], cells: NDArray[np.int64],
+                 pick: Callable[[NDArray[np.float64], int], NDArray[np.float64]]) -> tuple[NDArray, NDArray]:
+    """1-NN of each test sub-image against its cell's references, on the standardisation and the
+    features ``rec`` selected (with the mean references)."""
+    kept = np.setdiff1d(np.arange(test_X.shape[1]), rec.dropped)
+    pos = {int(i): j for j, i in enumerate(kept)}
+    cols = [pos[int(i)] for i in rec.selection.selected]
+    labels, tilts = np.empty(len(test_X), dtype=object), np.empty(len(test_X))
+    for k in np.unique(cells):
+        rows = cells == k
+        R = rec.standardiser.transform(np.stack([pick(C, int(k)) for C in cell_refs])[:, kept])[:, cols]
+        lab, tl, _ = classify.nearest_neighbour(R, ref_lab, ref_tilts,
+                                                rec.standardiser.transform(test_X[rows][:, kept])[:, cols])
+        labels[rows], tilts[rows] = lab, tl
+    return labels, tilts
+
+
+def _model_sources(ctx: Context, cfg: RecognitionConfig, st: Setup) -> dict[str, tuple]:
+    return {t: _case_sources(ctx, cfg, st, "model", t)[0] for t in st.textures}
 
 
 def _qualifying(ctx: Context, textures: Sequence[str], far: str) -> tuple[list[str], list[str]]:
@@ -401,9 +468,12 @@ def classification_run(ctx: Context, textures: Sequence[str], far: str = _FAR,
             else:
                 cases[case] = _case(ctx, cfg, st, case)
         d = far if near is None else near
+        used = {k: n for k in ("axis", "sense") if (n := cfg.tilt_estimator(k)) is not None}
         return ClassificationRun(setup=st, cases=cases, skipped=skipped, predictions=dict(extra),
                                  case_notes={c: methods.recognition_note(n, d, far) for c, n in extra},
-                                 case_titles={c: methods.case_title(n) for c, n in extra})
+                                 case_titles={c: methods.case_title(n) for c, n in extra},
+                                 estimates=run_estimates(ctx, cfg, st, _model_sources(ctx, cfg, st)),
+                                 estimators=used)
 
     return ctx.memo(("rec_run", tuple(textures), far, near, repr(cfg), float(ctx.config["naive_tilt_deg"]),
                      ctx.config.get("elevation_deg")), compute)
@@ -436,7 +506,7 @@ def _classification_result(ctx: Context, exp: Experiment, name: str, near: str |
     fig_stem = name.replace("table", "fig")
     draw = bool(ctx.figure_textures(run.setup.textures))  # config figure_textures = []: no figures
     if part == "texture":
-        detail = pd.concat([run.cases[c].samples for c in run_cases(run)], ignore_index=True)
+        detail = detail_frame(run)
         tables.append(Table(f"{name}_detail", detail, caption="One row per case and test sub-image. " + table.caption,
                             notes=notes, key=("case", "texture", "tilt_deg", "cell")))
         tables.append(Table(f"{name}_confusion_detail", confusion_long(run, run_cases(run), "texture"),
@@ -501,6 +571,10 @@ def _prepare(requires: frozenset[str], near: str | None, cases: tuple[str, ...],
         if tests:
             for tilt in st.test_tilts[texture]:
                 _features(ctx, cfg, st, ("captured", texture, _FAR), tilt, "cells")
+            if cfg.tilt_estimator("axis") is not None:
+                axis_estimates(ctx, cfg, st, texture)
+        if "model" in cases and cfg.tilt_estimator("sense") is not None:
+            sense_estimates(ctx, cfg, st, texture, _case_sources(ctx, cfg, st, "model", texture)[0])
     return prepare
 
 

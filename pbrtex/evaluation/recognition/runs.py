@@ -56,9 +56,10 @@ class CaseResult:
 
     ``samples`` has one row per test sub-image: ``texture, group, tilt_deg,
     cell, predicted_texture, predicted_tilt_deg, true_bin_deg,
-    texture_correct, illuminant_correct`` (``predicted_tilt_deg`` and
-    ``illuminant_correct`` are NaN / False for the naive case, which has no
-    tilt estimate).
+    texture_correct, illuminant_correct, axis_correct, opposite``
+    (``predicted_tilt_deg`` NaN and the last three False for the naive case,
+    which has no tilt estimate; ``axis_correct``: the estimate equals the true
+    bin modulo 180°; ``opposite``: it is 180° from the true bin).
     """
 
     case: str
@@ -83,6 +84,11 @@ class ClassificationRun:
     #: Their notes in the tables (case -> text) and panel titles in the figures (case -> title).
     case_notes: dict[str, str] = field(default_factory=dict)
     case_titles: dict[str, str] = field(default_factory=dict)
+    #: The tilt estimators' results per test sub-image, in the order of every case's samples
+    #: (:func:`pbrtex.evaluation.recognition.estimates.run_estimates`); None without an axis estimator.
+    estimates: pd.DataFrame | None = None
+    #: The estimators used: kind -> registered name (``axis``, ``sense``).
+    estimators: dict[str, str] = field(default_factory=dict)
 
 
 @dataclass

@@ -14,7 +14,7 @@ from .config import RecognitionConfig
 from .runs import ClassificationRun
 
 __all__ = ["TABLE_COLUMNS", "CASES", "run_cases", "tilt_cases", "confusion",
-           "classification_table", "run_notes", "confusion_long", "tilt_table", "tilt_error_table",
+           "classification_table", "estimator_columns", "estimator_note", "detail_frame", "run_notes", "confusion_long", "tilt_table", "tilt_error_table",
            "appendix_classification_table"]
 
 #: Columns of ``table_6_7`` and ``table_6_8`` (percent).
@@ -70,25 +70,75 @@ def classification_table(run: ClassificationRun, groups: Mapping[str, str]) -> p
     Percentages of the test sub-images of each texture; ``Overall`` (group
     ``all``) pools every test sub-image.
     """
-    rows = []
     s = {c: r.samples for c, r in run.cases.items()}
     cases = run_cases(run)
-    for t in run.setup.textures:
-        row = {"texture": t, "group": groups[t]}
+    est = run.estimates
+
+    def rates(pick: Any) -> dict[str, float]:
+        row = {}
         for c in cases:
-            part = s[c].loc[s[c]["texture"] == t]
+            part = s[c].loc[pick(s[c])]
             row[f"{c}_texture"] = _pct(part["texture_correct"])
             if c != "naive":
                 row[f"{c}_illuminant"] = _pct(part["illuminant_correct"])
-        rows.append(row)
-    overall = {"texture": "Overall", "group": "all"}
-    for c in cases:
-        overall[f"{c}_texture"] = _pct(s[c]["texture_correct"])
-        if c != "naive":
-            overall[f"{c}_illuminant"] = _pct(s[c]["illuminant_correct"])
-    rows.append(overall)
+                row[f"{c}_axis"] = _pct(part["axis_correct"])
+                row[f"{c}_opposite"] = _pct(part["opposite"])
+        if est is not None:
+            e = est.loc[pick(est)]
+            row["axis_estimate_axis"] = _pct(e["axis_estimate_right"])
+            row["axis_identifiable"] = _pct(e["axis_identifiable"])
+            if "sense" in run.estimators:
+                row["sense_right"] = _pct(e["sense_right"])
+                row["sense_undecided"] = _pct(e["sense"].to_numpy() == 0)
+        return row
+
+    rows = [{"texture": t, "group": groups[t], **rates(lambda f, t=t: f["texture"] == t)} for t in run.setup.textures]
+    rows.append({"texture": "Overall", "group": "all", **rates(lambda f: np.ones(len(f), bool))})
     extra = [f"{c}_{what}" for c in cases if c in run.predictions for what in ("texture", "illuminant")]
-    return pd.DataFrame(rows, columns=TABLE_COLUMNS + extra)
+    return pd.DataFrame(rows, columns=TABLE_COLUMNS + extra + estimator_columns(run))
+
+
+def estimator_columns(run: ClassificationRun) -> list[str]:
+    """The columns of Tables 6.7 / 6.8 after the thesis' (issue 21): per tilt case ``{case}_axis``
+    (1-NN estimate right modulo 180°) and ``{case}_opposite`` (180° off), then the axis estimator's
+    ``axis_estimate_axis`` and ``axis_identifiable`` and the sense estimator's ``sense_right``,
+    ``sense_undecided`` (where configured)."""
+    cols = [f"{c}_{what}" for c in tilt_cases(run) for what in ("axis", "opposite")]
+    if run.estimates is not None:
+        cols += ["axis_estimate_axis", "axis_identifiable"]
+        if "sense" in run.estimators:
+            cols += ["sense_right", "sense_undecided"]
+    return cols
+
+
+def estimator_note(run: ClassificationRun) -> str:
+    """The tables' note on the columns of :func:`estimator_columns`."""
+    text = ("*_axis: 1-NN tilt estimate equal to the true bin modulo 180 deg; *_opposite: 180 deg from it")
+    if "axis" in run.estimators:
+        text += (f"; axis_estimate_axis: {run.estimators['axis']} ({registry.TILT_ESTIMATORS.get(run.estimators['axis']).description}) "
+                 "on each test sub-image, right when its nearest reference axis (reference tilts mod 180 deg) is "
+                 "the true tilt's; axis_identifiable: the estimator calls the axis identifiable")
+    if "sense" in run.estimators:
+        st = run.setup
+        src = f"CPS at {st.far} relit" if st.near is None else f"direct prediction from {st.near}'s CPS"
+        text += (f"; sense: {run.estimators['sense']} against the model's predictions ({src}) under the axis "
+                 "estimate and its opposite: sense_right = decided and within 90 deg of the true tilt, "
+                 "sense_undecided = not identifiable")
+    return text
+
+
+def detail_frame(run: ClassificationRun) -> pd.DataFrame:
+    """The ``*_detail`` table: every case's samples, one after another, with the estimators' columns
+    of each test sub-image (the same in every case)."""
+    parts = []
+    for c in run_cases(run):
+        f = run.cases[c].samples
+        if run.estimates is not None:
+            e = run.estimates
+            f = f.assign(**{k: e[k].to_numpy() for k in ("axis_estimate_deg", "axis_identifiable",
+                                                          "axis_estimate_right", "sense", "sense_right")})
+        parts.append(f)
+    return pd.concat(parts, ignore_index=True)
 
 
 def run_notes(run: ClassificationRun, cfg: RecognitionConfig) -> list[str]:
@@ -110,6 +160,7 @@ def run_notes(run: ClassificationRun, cfg: RecognitionConfig) -> list[str]:
                               f"{st.near} predicted to {st.far} by direct image prediction (ima{st.near}{st.far})")),
     ]
     notes += [run.case_notes[c] for c in run.predictions if c in run.cases and c in run.case_notes]
+    notes.append(estimator_note(run))
     for c, r in run.cases.items():
         notes.append(f"{c}: {r.n_references} references, {r.n_training} training sub-images; SFS selected "
                      f"{len(r.selected)} feature(s) {list(r.selected)} (training error "
@@ -154,10 +205,13 @@ def tilt_table(run: ClassificationRun) -> pd.DataFrame:
 def tilt_error_table(per_texture: pd.DataFrame) -> pd.DataFrame:
     """Table A.1 from per-texture errors (columns ``appendix_group``,
     ``mean_abs_error_deg``, ``rms_error_deg``): rows ``mean_abs_error_deg``
-    (the thesis' numbers) and ``rms_error_deg``; columns mean and sample std
-    over the textures of each group (NaN for an empty group)."""
+    (the thesis' numbers) and ``rms_error_deg``, then (issue 21) those of the
+    optional columns ``mean_axis_error_deg`` (the same estimate modulo 180°)
+    and ``estimator_axis_error_deg`` (the axis estimator's); columns mean and
+    sample std over the textures of each group (NaN for an empty group)."""
     rows = []
-    for measure in ("mean_abs_error_deg", "rms_error_deg"):
+    extra = [m for m in ("mean_axis_error_deg", "estimator_axis_error_deg") if m in per_texture]
+    for measure in ("mean_abs_error_deg", "rms_error_deg", *extra):
         row = {"measure": measure}
         for g in ("isotropic", "anisotropic", "overall"):
             v = per_texture[measure].to_numpy(float) if g == "overall" else \
