@@ -1,0 +1,381 @@
+"""Tilt study (project issue 21): what could have given the thesis its tilt rates.
+
+With the camera looking straight down, the image of a surface S lit from τ + 180° is the image of
+S turned by 180° lit from τ, turned back; GLCM contrast, homogeneity and energy do not change when
+an image is turned by 180°, so for surface populations that are unchanged (statistically) by a
+180° turn the thesis' features cannot tell τ from τ + 180°.  Here the best case's illuminant rate
+is about 45 % and the model's about 38 % (thesis 97.06 % and 70.15 %); the 1-NN estimate is right
+*modulo 180°* far more often.  Whatever gave the thesis its rates broke the symmetry; this script
+renders one rig per candidate and evaluates it (``pbrtex evaluate``: Tables 6.7, 6.8, A.1 with the
+tilt estimators of ``config["recognition"]["tilt_estimators"]``):
+
+``ideal``                      the rig as given;
+(a) the rig
+``lamp_power_0.1``, ``_0.3``   unequal lamps: ``[lamp_power]`` gain ``1 + ε cos(τ − 55°)`` (55°: both
+                               reference axes 10°/190° and 100°/280° get the same asymmetry ±ε cos 45°),
+                               with flat fields recorded (``[lamps]`` directional, ``flat_fields``), *not*
+                               corrected (``config["flatfield"] = "none"``);
+``..._flatfield``              the same render with the flat-field correction (``"common"``), which divides
+                               the gain out;
+(b) the protocol (the ``ideal`` render, ``config["recognition"]["reference_features"]``)
+``same_cell``                  each test sub-image against the reference images' same cell: the same
+                               physical patch (a fingerprint);
+``centre``, ``whole``          the reference from the centre cell / one window over the whole image;
+``disjoint``                   each test sub-image against the mean of the *other* cells (no shared patch);
+(c) the surfaces
+``relief``                     the isotropic textures replaced by the skewed reliefs T26–T29
+                               (``scenes/relief.toml``: grit, pits, flakes, sandpaper; cycling).
+
+Per-lamp distances are not a rig option (``[lamps]`` has one distance; at equal distances the lamp
+field turns with the light and keeps the symmetry) and per-lamp colours are divided out by
+``pbrtex evaluate``: both left out.
+
+Outputs in ``--out``: ``renders/<render>/`` (datasets; the two ``lamp_power`` evaluations of one
+spread share a render, the protocol variants share ``ideal``'s), ``<configuration>/`` (the
+``pbrtex evaluate`` results, with ``table_6_7_detail.csv``: every 1-NN and estimator answer),
+``tilt_study.csv`` and ``.md`` (one row per configuration, ``ideal`` first, then ``thesis``),
+``tilt_study.png`` and ``manifest.json``.  A rerun skips every configuration whose results are
+complete for the same rig and evaluation config (a render resumes where it stopped).
+
+Columns (percent, degrees): ``best_illuminant_B``, ``model_illuminant_B`` (Table 6.7 Overall),
+``model_illuminant_AB`` (Table 6.8); ``best_axis_B``, ``model_axis_B`` (the same 1-NN estimates
+right modulo 180°); ``opposite_share`` (best case at B: the share of 1-NN estimates 180° from the
+true bin) and ``model_opposite_B``; ``axis_estimate_axis_B`` (the axis estimator on each test
+sub-image, same tolerance); ``sense_right_B``, ``sense_undecided_B`` (the sense estimator against the
+relit CPS at B), ``sense_right_skewed`` (the same over T26–T29; NaN without them);
+``tilt_error_isotropic``, ``tilt_error_anisotropic`` (Table A.1), ``tilt_axis_error_isotropic``
+(appendix A's estimate modulo 180°), ``axis_error_isotropic`` (the axis estimator on appendix A's
+patches); ``best_texture_B``, ``model_texture_B`` for context.
+
+``--quick``: the default rig (96 px, 12 test tilts) with four textures (T1, T5 isotropic, T11
+directional, T15 rough) at 16 spp — about 10–15 minutes on 2 cores, most of it the four renders.
+The full run (``RIG`` default ``scenes/thesis.toml``: 408 px, 24 tilts at A and B, 64 spp) renders
+four rigs of the thesis' size: about 4 × the nine-texture thesis render (hours; docs/RESULTS.md).
+
+Usage::
+
+    python experiments/tilt_study.py --quick --out runs/tilt-quick
+    python experiments/tilt_study.py scenes/thesis.toml --out runs/tilt --workers 2
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import click
+import numpy as np
+import pandas as pd
+
+from pbrtex import io, renderjobs
+from pbrtex.rig import Rig, RigError, load_rig
+
+HERE = Path(__file__).resolve().parent
+SCENES = HERE.parent / "scenes"
+
+#: The skewed reliefs of ``scenes/relief.toml`` (docs/EFFECTS.md).
+RELIEF_TEXTURES = ("T26", "T27", "T28", "T29")
+#: Phase of the lamp-power law: halfway between the reference axes 10° and 100°.
+LAMP_PHASE_DEG = 55.0
+#: ``--quick``: the default rig with few textures, fewer samples.
+QUICK = {"name": "tilt_quick", "textures": ["T1", "T5", "T11", "T15"], "spp": 16}
+#: Textures of the full run: three of every group (as experiments/error_budget.py).
+FULL_TEXTURES = ("T1", "T5", "T8", "T11", "T12", "T14", "T15", "T18", "T20")
+#: The experiments evaluated (Tables 6.7, 6.8, A.1).
+EXPERIMENTS = "6.4.1,6.4.2,6.4.3,6.4.4,A.4.1"
+
+COLUMNS = ("best_illuminant_B", "model_illuminant_B", "model_illuminant_AB", "best_axis_B", "model_axis_B",
+           "opposite_share", "model_opposite_B", "axis_estimate_axis_B", "sense_right_B", "sense_undecided_B",
+           "sense_right_skewed", "tilt_error_isotropic", "tilt_error_anisotropic", "tilt_axis_error_isotropic",
+           "axis_error_isotropic", "best_texture_B", "model_texture_B")
+#: The thesis' values (X. Lladó, Tables 6.7, 6.8, A.1; NaN: not reported).
+THESIS = {"best_illuminant_B": 97.06, "model_illuminant_B": 70.15, "model_illuminant_AB": 66.80,
+          "tilt_error_isotropic": 5.96, "tilt_error_anisotropic": 59.61, "best_texture_B": 100.0,
+          "model_texture_B": 97.04}
+
+
+@dataclass(frozen=True)
+class Configuration:
+    """One row of the study: rig overrides (its render) and evaluation-config overrides."""
+
+    name: str
+    render: str
+    rig: dict[str, Any] = field(default_factory=dict)
+    evaluation: dict[str, Any] = field(default_factory=dict)
+    what: str = ""
+
+
+def _relief(textures: list[str]) -> list[str]:
+    from pbrtex import textures as tx
+
+    cat, out, k = tx.catalogue(), [], 0
+    for t in textures:
+        if cat[t].group == "isotropic":
+            out.append(RELIEF_TEXTURES[k % len(RELIEF_TEXTURES)])
+            k += 1
+        else:
+            out.append(t)
+    return list(dict.fromkeys(out))
+
+
+def configurations(textures: list[str]) -> list[Configuration]:
+    """Every configuration of the study, ``ideal`` first (module doc)."""
+    out = [Configuration("ideal", "ideal", what="the rig as given")]
+    for eps in (0.1, 0.3):
+        rig = {"lamp_power": {"spread": eps, "phase_deg": LAMP_PHASE_DEG},
+               "lamps": {"kind": "directional", "flat_fields": True}}
+        law = f"gain 1 + {eps:g} cos(tilt - {LAMP_PHASE_DEG:g} deg)"
+        out.append(Configuration(f"lamp_power_{eps:g}", f"lamp_power_{eps:g}", rig, {"flatfield": "none"},
+                                 f"(a) unequal lamps, {law}, not corrected"))
+        out.append(Configuration(f"lamp_power_{eps:g}_flatfield", f"lamp_power_{eps:g}", rig, {"flatfield": "common"},
+                                 f"(a) unequal lamps, {law}, flat-field corrected"))
+    for mode, what in (("same_cell", "each test sub-image against the references' same cell (same patch)"),
+                       ("centre", "references from the centre cell"),
+                       ("whole", "references from one window over the whole image"),
+                       ("disjoint", "each test sub-image against the mean of the other cells (no shared patch)")):
+        out.append(Configuration(mode, "ideal", {}, {"recognition": {"reference_features": mode}}, f"(b) {what}"))
+    out.append(Configuration("relief", "relief", {"textures": _relief(textures)}, {},
+                             "(c) isotropic textures replaced by the skewed reliefs T26-T29"))
+    return out
+
+
+NAMES = tuple(c.name for c in configurations(list(QUICK["textures"])))
+
+
+def _merge(a: dict[str, Any], b: dict[str, Any]) -> dict[str, Any]:
+    out = dict(a)
+    for k, v in b.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+# ----------------------------------------------------------------- measures
+def _overall(df: pd.DataFrame | None, column: str) -> float:
+    if df is None or column not in df:
+        return math.nan
+    sel = df.loc[df["texture"] == "Overall", column]
+    return float(sel.iloc[0]) if len(sel) == 1 else math.nan
+
+
+def _measure(df: pd.DataFrame | None, column: str, measure: str) -> float:
+    if df is None or column not in df:
+        return math.nan
+    sel = df.loc[df["measure"] == measure, column]
+    return float(sel.iloc[0]) if len(sel) == 1 else math.nan
+
+
+def opposite_share(detail: pd.DataFrame, case: str = "best") -> float:
+    """Percent of a case's 1-NN tilt estimates 180° from the reference tilt nearest to the true tilt,
+    from a ``table_6_7_detail`` frame (``predicted_tilt_deg``, ``true_bin_deg``)."""
+    d = detail.loc[detail["case"] == case]
+    diff = np.mod(d["predicted_tilt_deg"].to_numpy(float) - d["true_bin_deg"].to_numpy(float), 360.0)
+    return float(100.0 * np.mean(np.abs(diff - 180.0) < 1e-6)) if len(d) else math.nan
+
+
+def measures(results: Path) -> dict[str, float]:
+    """The study's columns from one ``pbrtex evaluate`` results folder (NaN where a table lacks them)."""
+    def table(name: str) -> pd.DataFrame | None:
+        p = results / f"{name}.csv"
+        return pd.read_csv(p) if p.is_file() else None
+
+    t7, t8, a1, det = table("table_6_7"), table("table_6_8"), table("table_A_1"), table("table_6_7_detail")
+    out = {"best_illuminant_B": _overall(t7, "best_illuminant"), "model_illuminant_B": _overall(t7, "model_illuminant"),
+           "model_illuminant_AB": _overall(t8, "model_illuminant"), "best_axis_B": _overall(t7, "best_axis"),
+           "model_axis_B": _overall(t7, "model_axis"),
+           "opposite_share": opposite_share(det) if det is not None else math.nan,
+           "model_opposite_B": opposite_share(det, "model") if det is not None else math.nan,
+           "axis_estimate_axis_B": _overall(t7, "axis_estimate_axis"), "sense_right_B": _overall(t7, "sense_right"),
+           "sense_undecided_B": _overall(t7, "sense_undecided"), "sense_right_skewed": math.nan,
+           "tilt_error_isotropic": _measure(a1, "isotropic_avg", "mean_abs_error_deg"),
+           "tilt_error_anisotropic": _measure(a1, "anisotropic_avg", "mean_abs_error_deg"),
+           "tilt_axis_error_isotropic": _measure(a1, "isotropic_avg", "mean_axis_error_deg"),
+           "axis_error_isotropic": _measure(a1, "isotropic_avg", "estimator_axis_error_deg"),
+           "best_texture_B": _overall(t7, "best_texture"), "model_texture_B": _overall(t7, "model_texture")}
+    if det is not None and "sense_right" in det:
+        sk = det.loc[(det["case"] == "model") & det["texture"].isin(RELIEF_TEXTURES), "sense_right"]
+        if len(sk):
+            out["sense_right_skewed"] = float(100.0 * sk.astype(bool).mean())
+    return out
+
+
+# ----------------------------------------------------------------- running
+def _fingerprint(rig: Rig, evaluation: dict[str, Any]) -> dict[str, Any]:
+    return json.loads(json.dumps({"rig": rig.to_dict(), "evaluation": evaluation}, sort_keys=True,
+                                 default=str))
+
+
+def _complete(results: Path, fingerprint: dict[str, Any]) -> bool:
+    mark = results / "tilt-configuration.json"
+    if not (mark.is_file() and (results / "manifest.json").is_file()):
+        return False
+    try:
+        return io.read_json(mark) == fingerprint
+    except io.PbrtexIOError:
+        return False
+
+
+def run_configuration(c: Configuration, rig: Rig, out: Path, evaluation: dict[str, Any], workers: int,
+                      log: Callable[[str], None]) -> tuple[Path, float]:
+    """Render (resuming) and evaluate one configuration, skipped when complete; its results folder, seconds."""
+    data, results = out / "renders" / c.render, out / c.name
+    fp = _fingerprint(rig, evaluation)
+    if _complete(results, fp):
+        log(f"{c.name}: complete, skipped ({results})")
+        return results, 0.0
+    t0 = time.perf_counter()
+    try:
+        renderjobs.render_dataset(rig, data, workers=workers, progress=False)
+    except (ValueError, io.PbrtexIOError) as exc:
+        raise click.ClickException(f"configuration {c.name}: {exc}") from exc
+    t1 = time.perf_counter()
+    results.mkdir(parents=True, exist_ok=True)
+    cfg = out / "renders" / f"{c.name}-evaluation.json"
+    io.write_json(cfg, evaluation)
+    cmd = [sys.executable, "-m", "pbrtex.cli", "evaluate", str(data), "--out", str(results), "--force", "--quiet",
+           "--no-verify", "--no-figures", "--experiments", EXPERIMENTS, "--config", str(cfg),
+           "--workers", str(workers)]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        last = (proc.stderr.strip().splitlines() or [f"exit status {proc.returncode}"])[-1]
+        raise click.ClickException(f"configuration {c.name}: pbrtex evaluate failed: {last}")
+    io.write_json(results / "tilt-configuration.json", fp)
+    t2 = time.perf_counter()
+    log(f"{c.name}: rendered in {t1 - t0:.0f} s, evaluated in {t2 - t1:.0f} s")
+    return results, t2 - t0
+
+
+# ----------------------------------------------------------------- outputs
+def study_frame(rows: dict[str, dict[str, float]]) -> pd.DataFrame:
+    """One row per configuration (in run order, ``ideal`` first), then ``thesis``."""
+    recs = [{"configuration": n, **v} for n, v in rows.items()]
+    recs.append({"configuration": "thesis", **{k: THESIS.get(k, math.nan) for k in COLUMNS}})
+    return pd.DataFrame(recs, columns=["configuration", *COLUMNS])
+
+
+def study_markdown(frame: pd.DataFrame, rig: Rig, confs: list[Configuration], notes: list[str]) -> str:
+    what = {c.name: c.what for c in confs}
+    lines = [f"# Tilt study — rig `{rig.name}`, textures {', '.join(rig.textures)}", "",
+             "Rates in % of the test sub-images (B: Table 6.7, AB: Table 6.8), tilt errors in degrees "
+             "(Table A.1, mean over the textures of a group); `thesis`: the thesis' published values "
+             "(blank: not reported).", "",
+             frame.to_markdown(index=False, floatfmt=".4g"), "", "Configurations:", ""]
+    lines += [f"- `{n}`: {what[n]}" for n in frame["configuration"] if n in what]
+    lines += ["", *[f"- {n}" for n in notes]]
+    return "\n".join(lines) + "\n"
+
+
+def study_figure(frame: pd.DataFrame) -> Any:
+    """Rates and tilt errors per configuration; the thesis' values as dashed lines."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    f = frame.set_index("configuration")
+    names = [n for n in f.index if n != "thesis"]
+    panels = (("illuminant rate (%)", ("best_illuminant_B", "model_illuminant_B", "model_illuminant_AB")),
+              ("modulo 180° and opposite (%)", ("best_axis_B", "model_axis_B", "opposite_share", "axis_estimate_axis_B")),
+              ("sense (%)", ("sense_right_B", "sense_undecided_B", "sense_right_skewed")),
+              ("appendix A error (°)", ("tilt_error_isotropic", "tilt_error_anisotropic", "tilt_axis_error_isotropic",
+                                        "axis_error_isotropic")))
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 0.32 * len(names) + 2.2), squeeze=False)
+    y = np.arange(len(names))
+    for ax, (title, cols) in zip(axes[0], panels):
+        h = 0.8 / len(cols)
+        for i, col in enumerate(cols):
+            v = np.nan_to_num(f.loc[names, col].to_numpy(float))
+            ax.barh(y + (i - (len(cols) - 1) / 2) * h, v, height=h, color=f"C{i}", label=col)
+            thesis = f.loc["thesis", col]
+            if np.isfinite(thesis):
+                ax.axvline(thesis, color=f"C{i}", ls="--", lw=1.0)
+        ax.set_yticks(y, names, fontsize=7)
+        ax.invert_yaxis()
+        ax.set_title(title, fontsize=9)
+        ax.tick_params(axis="x", labelsize=7)
+        ax.legend(fontsize=6, loc="lower right")
+    fig.suptitle("Tilt study: which asymmetry gives the thesis' tilt rates (dashed: thesis)", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+@click.command()
+@click.argument("rig_path", required=False, type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--out", "out", required=True, type=click.Path(file_okay=False, path_type=Path),
+              help="Folder for the renders, results and the study.")
+@click.option("--quick", is_flag=True, help="The default rig with four textures at 16 spp (minutes on 2 cores).")
+@click.option("--textures", default=None, help="Comma-separated texture ids (default: see the module doc).")
+@click.option("--configurations", default=None,
+              help=f"Comma-separated subset of {', '.join(NAMES)} (ideal is always run).")
+@click.option("--size", default=None, type=int, help="Image size in pixels, a multiple of 24 (default: the rig's).")
+@click.option("--workers", default=1, show_default=True, help="Local worker processes (render and evaluate).")
+def main(rig_path: Path | None, out: Path, quick: bool, textures: str | None, configurations: str | None,
+         size: int | None, workers: int) -> None:
+    """Render and evaluate every configuration of the tilt study and write tilt_study.csv/.md/.png to --out."""
+    if quick and rig_path is not None:
+        raise click.UsageError("--quick uses the default rig; give either RIG or --quick")
+    base: dict[str, Any] = dict(QUICK) if quick else {"textures": list(FULL_TEXTURES)}
+    if textures:
+        base["textures"] = [t.strip() for t in textures.split(",") if t.strip()]
+    if size is not None:
+        if size <= 0 or size % 24:
+            raise click.BadParameter(f"{size} is not a positive multiple of 24", param_hint="--size")
+        base["image_size"] = [size, size]
+    confs = configurations(list(base["textures"]))
+    if configurations:
+        want = [c.strip() for c in configurations.split(",") if c.strip()]
+        bad = [c for c in want if c not in NAMES]
+        if bad:
+            raise click.BadParameter(f"unknown configuration(s) {bad}; valid: {', '.join(NAMES)}",
+                                     param_hint="--configurations")
+        confs = [c for c in confs if c.name == "ideal" or c.name in want]
+    path = rig_path if rig_path is not None else SCENES / ("default.toml" if quick else "thesis.toml")
+    evaluation: dict[str, Any] = {"render_prediction": False}
+    try:
+        rigs = {c.name: load_rig(path, overrides={**base, **c.rig}) for c in confs}
+    except RigError as exc:
+        raise click.ClickException(str(exc)) from exc
+    out.mkdir(parents=True, exist_ok=True)
+
+    def log(msg: str) -> None:
+        click.echo(msg, err=True)
+
+    rows: dict[str, dict[str, float]] = {}
+    seconds: dict[str, float] = {}
+    for c in confs:
+        results, seconds[c.name] = run_configuration(c, rigs[c.name], out, _merge(evaluation, c.evaluation),
+                                                     workers, log)
+        rows[c.name] = measures(results)
+    frame = study_frame(rows)
+    ideal = rigs["ideal"]
+    notes = [f"`{c.name}`: rig overrides {json.dumps(c.rig)}, evaluation {json.dumps(_merge(evaluation, c.evaluation))}"
+             for c in confs]
+    notes.append(f"experiments {EXPERIMENTS}; tilt estimators: the recognition config's default "
+                 "(derivative_energy_axis, skew_sense)")
+    written = {}
+    csv, md, png = out / "tilt_study.csv", out / "tilt_study.md", out / "tilt_study.png"
+    with io.atomic_path(csv) as tmp:
+        frame.to_csv(tmp, index=False, float_format="%.6g")
+    with io.atomic_path(md) as tmp:
+        tmp.write_text(study_markdown(frame, ideal, confs, notes), encoding="utf-8")
+    fig = study_figure(frame)
+    with io.atomic_path(png) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    for p in (csv, md, png):
+        written[p.name] = io.sha256_file(p)
+    io.write_json(out / "manifest.json", {
+        "format": "pbrtex-tilt-study/1", "rig": str(path), "base_overrides": base, "evaluation": evaluation,
+        "configurations": {c.name: {"render": c.render, "rig_overrides": c.rig, "evaluation": c.evaluation,
+                                    "dataset": str(out / "renders" / c.render), "results": str(out / c.name),
+                                    "seconds": seconds[c.name]} for c in confs},
+        "seed": int(ideal.seed), "versions": io.versions(), "files": written})
+    click.echo(study_markdown(frame, ideal, confs, notes))
+
+
+if __name__ == "__main__":
+    main()
