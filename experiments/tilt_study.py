@@ -124,7 +124,7 @@ def _relief(textures: list[str]) -> list[str]:
     return list(dict.fromkeys(out))
 
 
-def configurations(textures: list[str]) -> list[Configuration]:
+def study_configurations(textures: list[str]) -> list[Configuration]:
     """Every configuration of the study, ``ideal`` first (module doc)."""
     out = [Configuration("ideal", "ideal", what="the rig as given")]
     for eps in (0.1, 0.3):
@@ -145,7 +145,7 @@ def configurations(textures: list[str]) -> list[Configuration]:
     return out
 
 
-NAMES = tuple(c.name for c in configurations(list(QUICK["textures"])))
+NAMES = tuple(c.name for c in study_configurations(list(QUICK["textures"])))
 
 
 def _merge(a: dict[str, Any], b: dict[str, Any]) -> dict[str, Any]:
@@ -326,7 +326,7 @@ def main(rig_path: Path | None, out: Path, quick: bool, textures: str | None, co
         if size <= 0 or size % 24:
             raise click.BadParameter(f"{size} is not a positive multiple of 24", param_hint="--size")
         base["image_size"] = [size, size]
-    confs = configurations(list(base["textures"]))
+    confs = study_configurations(list(base["textures"]))
     if configurations:
         want = [c.strip() for c in configurations.split(",") if c.strip()]
         bad = [c for c in want if c not in NAMES]

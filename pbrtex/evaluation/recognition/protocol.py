@@ -233,7 +233,7 @@ def _features(ctx: Context, cfg: RecognitionConfig, st: Setup, src: tuple, tilt:
 
 def _reference_vector(ctx: Context, cfg: RecognitionConfig, st: Setup, src: tuple, tilt: float) -> NDArray[np.float64]:
     mode = cfg.reference_features
-    X = _features(ctx, cfg, st, src, tilt, "cells" if mode == "mean" else mode)
+    X = _features(ctx, cfg, st, src, tilt, "cells" if mode in ("mean", *PER_CELL_REFERENCES) else mode)
     return X.mean(axis=0)
 
 
