@@ -266,6 +266,11 @@ def test_config_validation():
             ("recognition", {"reference_features": "max"}, "reference_features"),
             ("recognition", {"training_tilts_deg": [0, 360]}, "duplicate"),
             ("recognition", {"angles_deg": [30]}, "angles_deg"),
+            ("recognition", {"tilt_estimators": ["nope"]}, r"tilt_estimators.*unknown tilt estimator.*'nope'"),
+            ("recognition", {"tilt_estimators": ["skew_sense"]}, r"tilt_estimators.*needs an axis estimator"),
+            ("recognition", {"tilt_estimators": ["derivative_energy_axis", "lattice_contrast_axis"]},
+             r"tilt_estimators.*at most one estimator of kind 'axis'"),
+            ("recognition", {"tilt_estimators": "skew_sense"}, r"tilt_estimators.*list of strings"),
             ("appendix", {"patches": [1, 1]}, "patches"), ("appendix", {"x": 1}, r"unknown key.*'x'")):
         with pytest.raises(EvaluationError, match=rf"config\['{section}'\].*{match}"):
             R.recognition_config({section: bad})
@@ -299,11 +304,17 @@ def test_tables_columns_and_rows_exact(rec_results):
     for name in ("table_6_7", "table_6_8"):
         f = tables[name].frame
         assert list(f.columns) == ["texture", "group", "best_texture", "best_illuminant", "model_texture",
-                                   "model_illuminant", "naive_texture", "render_texture", "render_illuminant"]
+                                   "model_illuminant", "naive_texture", "render_texture", "render_illuminant",
+                                   # issue 21: after the thesis' columns, the tilt modulo 180° and the estimators
+                                   "best_axis", "best_opposite", "model_axis", "model_opposite", "render_axis",
+                                   "render_opposite", "axis_estimate_axis", "axis_identifiable", "sense_right",
+                                   "sense_undecided"]
         assert list(f["texture"]) == ["T1", "T2", "T3", "T4", "Overall"]
         assert list(f["group"]) == ["directional"] * 2 + ["isotropic"] * 2 + ["all"]
         vals = f.drop(columns=["texture", "group"]).to_numpy(float)
         assert np.all(np.isfinite(vals)) and np.all((vals >= 0) & (vals <= 100))
+    assert list(tables["table_A_1"].frame["measure"]) == ["mean_abs_error_deg", "rms_error_deg", "mean_axis_error_deg",
+                                                          "estimator_axis_error_deg"]
     assert list(tables["table_A_1"].frame.columns) == ["measure", "isotropic_avg", "isotropic_std",
                                                        "anisotropic_avg", "anisotropic_std", "overall_avg",
                                                        "overall_std"]
@@ -495,7 +506,7 @@ def test_missing_reference_image_names_class_and_tilt(tmp_path):
 
 def test_empty_sub_image_names_texture_distance_tilt(tmp_path):
     root = write_rec_dataset(tmp_path / "nan", nan_cell=("T3", "B", 60))
-    with pytest.raises(ValueError, match=r"captured image T3/B at tilt 60°, sub-image 0 .*mask is empty"):
+    with pytest.raises(ValueError, match=r"captured image T3/B at tilt 60°, sub-image 0 at \(row 12, col 12\) of 24x24 px: no valid pixel"):
         run(datasets.load(root), ["6.4.1"], config=CFG)
 
 
@@ -542,3 +553,101 @@ def test_feature_families_from_the_config(tmp_path_factory):
         "recognition": {"subimage_size": 24, "features": ["lbp"]}, "render_prediction": False}))["table_6_7"]
     sel = _sfs_selected(alone)
     assert sel and all(n.startswith("r") and "p" in n for case in sel for n in case)  # LBP bins: r1p8_u3, ...
+
+
+# ------------------------------------------------------------------ tilt estimators (issue 21)
+
+def test_tilt_columns_counted_from_the_detail(rec_results):
+    """``*_axis`` and ``*_opposite`` of Tables 6.7/6.8 are hand counts over the detail's 1-NN estimates:
+    right modulo 180° when the estimate and the true bin differ by 0° or 180°, opposite when by 180°."""
+    _, tables = rec_results
+    for name in ("table_6_7", "table_6_8"):
+        f = tables[name].frame.set_index("texture")
+        d = tables[f"{name}_detail"].frame
+        for case in ("best", "model", "render"):
+            for tex in ("T1", "T3", "Overall"):
+                part = d.loc[(d["case"] == case) & ((d["texture"] == tex) | (tex == "Overall"))]
+                off = [round(float(p) - float(b)) % 360 for p, b in zip(part["predicted_tilt_deg"], part["true_bin_deg"])]
+                assert f.loc[tex, f"{case}_opposite"] == pytest.approx(100 * off.count(180) / len(off)), (name, case, tex)
+                assert f.loc[tex, f"{case}_axis"] == pytest.approx(100 * (off.count(0) + off.count(180)) / len(off))
+                assert f.loc[tex, f"{case}_illuminant"] == pytest.approx(100 * off.count(0) / len(off))
+
+
+def test_axis_estimator_column(rec_results):
+    """The axis estimator on each test sub-image: counted right exactly when the reference axis (10° or
+    100°) nearest to its estimate is the one nearest to the true tilt (hand-worked bins of the 8 test
+    tilts); on the shadow-free isotropic bumps T3 (a Lambertian image of an isotropic relief: the
+    structure tensor's axis is the light's, pbrtex.tilt) far more often right than the 50 % of an
+    axis guessed between the two bins."""
+    _, tables = rec_results
+    d = tables["table_6_7_detail"].frame
+    m = d.loc[d["case"] == "model"]
+    axis_bin = {30: 10, 60: 100, 120: 100, 150: 10, 210: 10, 240: 100, 300: 100, 330: 10}
+    for r in m.itertuples():
+        a = float(r.axis_estimate_deg)
+        near = 10 if min(abs(a - 10), 180 - abs(a - 10)) <= min(abs(a - 100), 180 - abs(a - 100)) else 100
+        assert bool(r.axis_estimate_right) == (near == axis_bin[int(r.tilt_deg)]), (a, r.tilt_deg)
+    # the estimates are the same rows in every case (they do not depend on the references)
+    b = d.loc[d["case"] == "best"]
+    assert np.array_equal(b["axis_estimate_deg"].to_numpy(), m["axis_estimate_deg"].to_numpy())
+    f = tables["table_6_7"].frame.set_index("texture")
+    t3 = m.loc[m["texture"] == "T3"]
+    assert f.loc["T3", "axis_estimate_axis"] == pytest.approx(100 * t3["axis_estimate_right"].mean())
+    assert f.loc["T3", "axis_estimate_axis"] > above_chance(len(t3), 0.5)
+    # the sense columns: shares of the same sub-images (decided and right, undecided)
+    for tex in ("T1", "T3"):
+        part = m.loc[m["texture"] == tex]
+        assert f.loc[tex, "sense_undecided"] == pytest.approx(100 * (part["sense"] == 0).mean())
+        assert f.loc[tex, "sense_right"] == pytest.approx(100 * part["sense_right"].mean())
+        assert f.loc[tex, "sense_right"] + f.loc[tex, "sense_undecided"] <= 100 + 1e-9
+    # Table A.1: the appendix's estimate modulo 180° is never further off than the tilt itself
+    t = tables["table_A_1_tests_detail"].frame
+    assert (t["axis_error_deg"] <= t["abs_error_deg"] + 1e-9).all() and (t["axis_error_deg"] <= 90 + 1e-9).all()
+    assert t["axis_error_deg"].to_numpy() == pytest.approx(np.minimum(t["abs_error_deg"], 180 - t["abs_error_deg"]))
+
+
+def test_no_tilt_estimators_leaves_the_thesis_columns(rec_dataset, rec_results):
+    """``tilt_estimators = []``: no estimator columns, and the thesis' columns are the default run's."""
+    _, tables = rec_results
+    got = collect_tables(run(datasets.load(rec_dataset), ["6.4.1"],
+                             config={**CFG, "recognition": {**CFG["recognition"], "tilt_estimators": []}}))
+    f = got["table_6_7"].frame
+    assert "axis_estimate_axis" not in f and "sense_right" not in f and "best_axis" in f
+    want = tables["table_6_7"].frame
+    for c in ("best_texture", "best_illuminant", "model_texture", "model_illuminant", "naive_texture"):
+        pd.testing.assert_series_equal(f[c], want[c])
+
+
+def test_per_cell_references_on_cell_periodic_textures(tmp_path):
+    """On surfaces of period one sub-image (48 facets = 24 px at B, the cells' pitch) every cell of an
+    image is the same image, so the per-cell references (``same_cell``: the cell itself, ``disjoint``:
+    the mean of the others) are the mean reference: the same answers for every test sub-image."""
+    spec = {"bumps": (1.5, 0.4), "saw": [(0, 12, 0.2)], "tile": 48}
+    root = write_rec_dataset(tmp_path / "periodic", textures={
+        "P1": ("isotropic", {**spec, "albedo": 0.6, "seed": 3}), "P2": ("directional", {**spec, "albedo": 0.3, "seed": 4})},
+        distances=("B",))
+    ds = datasets.load(root)
+    det = {}
+    for mode in ("mean", "same_cell", "disjoint"):
+        cfg = {**CFG, "recognition": {**CFG["recognition"], "reference_features": mode, "tilt_estimators": []}}
+        det[mode] = collect_tables(run(ds, ["6.4.1"], config=cfg))["table_6_7_detail"].frame
+    for mode in ("same_cell", "disjoint"):
+        for c in ("predicted_texture", "predicted_tilt_deg"):
+            assert det[mode][c].equals(det["mean"][c]), (mode, c)
+
+
+def test_same_cell_references(rec_dataset):
+    """``same_cell`` answers each test sub-image from its own cell's references (other answers than the
+    mean's on textures whose cells differ), in the test's view only: the A→B prediction (2 × 2 cells
+    of another view) keeps the mean references, noted."""
+    ds = datasets.load(rec_dataset)
+    cfg = {**CFG, "recognition": {**CFG["recognition"], "reference_features": "same_cell", "tilt_estimators": []}}
+    got = collect_tables(run(ds, ["6.4.1", "6.4.3"], config=cfg))
+    base = collect_tables(run(ds, ["6.4.1"], config={**CFG, "recognition": {**CFG["recognition"],
+                                                                             "tilt_estimators": []}}))
+    a, b = got["table_6_7_detail"].frame, base["table_6_7_detail"].frame
+    best = (a["case"] == "best").to_numpy()
+    assert not a.loc[best, "predicted_tilt_deg"].equals(b.loc[best, "predicted_tilt_deg"])
+    notes = " ".join(got["table_6_8"].notes)
+    assert "model: reference_features=same_cell needs references on the test images' grid at B" in notes
+    assert "best: reference_features" not in notes
