@@ -5,7 +5,9 @@ the protocol, its sets and cases) and ``A.4.1``, ``A.4.2``
 (:mod:`~pbrtex.evaluation.recognition.appendix`); :mod:`pbrtex.evaluation` imports both.
 Their options are declared once in :mod:`~pbrtex.evaluation.recognition.config`; image
 sources, sub-image grids and features shared by both are in
-:mod:`~pbrtex.evaluation.recognition.images`; the results are the dataclasses of
+:mod:`~pbrtex.evaluation.recognition.images`; the tilt estimators of :mod:`pbrtex.tilt` beside the
+1-NN tilt in :mod:`~pbrtex.evaluation.recognition.estimates`, the per-cell references in
+:mod:`~pbrtex.evaluation.recognition.cells`; the results are the dataclasses of
 :mod:`~pbrtex.evaluation.recognition.runs`, which the tables and figures
 (:mod:`~pbrtex.evaluation.recognition.tables`, :mod:`~pbrtex.evaluation.recognition.figures`)
 read.  Every public name is importable from ``pbrtex.evaluation.recognition`` itself.
@@ -31,6 +33,7 @@ _WHERE = {
     "cell_features": "images", "recognition_families": "images", "default_subimage_size": "images", "glcm_distances": "images",
     "subimage_grid": "images",
     "classification_run": "protocol",
+    "run_estimates": "estimates", "axis_right": "estimates", "per_cell_nearest": "cells",
     "CASES": "tables", "TABLE_COLUMNS": "tables", "appendix_classification_table": "tables",
     "classification_table": "tables", "confusion": "tables", "tilt_error_table": "tables",
 }
@@ -72,4 +75,7 @@ __all__ = [
     "appendix_run",
     "tilt_error_table",
     "appendix_classification_table",
+    "run_estimates",
+    "axis_right",
+    "per_cell_nearest",
 ]

@@ -139,6 +139,7 @@ from ..context import Context
 from ..experiments import Experiment, Figure, Result, register
 from ..tables import Table
 from .config import PER_CELL_REFERENCES, THESIS_REFERENCE_TILTS_DEG, RecognitionConfig, recognition_config
+from .cells import CELL_REFERENCES, in_test_view, per_cell_nearest
 from .estimates import axis_estimates, run_estimates, sense_estimates
 from .figures import confusion_figure, confusion_panels, tilts_figure
 from .images import (available_tilts, cell_features, recognition_families, default_subimage_size, draw_seed, glcm_distances, image_shape,
@@ -310,7 +311,7 @@ def _case(ctx: Context, cfg: RecognitionConfig, st: Setup, case: str) -> CaseRes
             fallback.append(t)
         elif note == "partial":
             partial.append(t)
-        views &= _in_test_view(ref_src, far)
+        views &= in_test_view(ref_src, far)
         for tilt in refs:
             ref_X.append(_reference_vector(ctx, cfg, st, ref_src, tilt))
             if per_cell:
@@ -352,8 +353,8 @@ def _case(ctx: Context, cfg: RecognitionConfig, st: Setup, case: str) -> CaseRes
         cells = samples["cell"].to_numpy(int)
         if views and all(len(C) > cells.max() for C in cell_refs) and (
                 cfg.reference_features != "disjoint" or min(len(C) for C in cell_refs) > 1):
-            labels, tilts = _per_cell_nn(rec, cell_refs, ref_lab, np.radians(ref_t), test_X, cells,
-                                         _CELL_REFERENCE[cfg.reference_features])
+            labels, tilts = per_cell_nearest(rec, cell_refs, ref_lab, np.radians(ref_t), test_X, cells,
+                                         CELL_REFERENCES[cfg.reference_features])
         else:
             notes.append(f"{case}: reference_features={cfg.reference_features} needs references on the test "
                          f"images' grid at {far}; the mean of each reference image's grid is used")
@@ -379,37 +380,6 @@ def _case(ctx: Context, cfg: RecognitionConfig, st: Setup, case: str) -> CaseRes
     sel = tuple(st.names[i] for i in rec.selection.selected)
     return CaseResult(case=case, samples=out, selected=sel, training_error=rec.selection.error,
                       n_references=len(R), n_training=len(T), notes=notes)
-
-
-#: Per-cell references (``reference_features``): the cells ``(n_cells, F)`` of a reference image and a
-#: test's cell -> its reference vector ``(F,)``.
-_CELL_REFERENCE: dict[str, Callable[[NDArray[np.float64], int], NDArray[np.float64]]] = {
-    "same_cell": lambda C, k: C[k],
-    "disjoint": lambda C, k: np.delete(C, k, axis=0).mean(axis=0),
-}
-
-
-def _in_test_view(src: tuple, far: str) -> bool:
-    """Whether an image source shows the test images' view at ``far`` (its grid cells are theirs)."""
-    return (src[0] in ("captured", "relit") and src[2] == far) or (len(src) == 4 and src[2] == src[3] == far)
-
-
-def _per_cell_nn(rec: classify.Recognition, cell_refs: Sequence[NDArray[np.float64]], ref_lab: NDArray,
-                 ref_tilts: NDArray[np.float64], test_X: NDArray[np.float64], cells: NDArray[np.int64],
-                 pick: Callable[[NDArray[np.float64], int], NDArray[np.float64]]) -> tuple[NDArray, NDArray]:
-    """1-NN of each test sub-image against its cell's references, on the standardisation and the
-    features ``rec`` selected (with the mean references)."""
-    kept = np.setdiff1d(np.arange(test_X.shape[1]), rec.dropped)
-    pos = {int(i): j for j, i in enumerate(kept)}
-    cols = [pos[int(i)] for i in rec.selection.selected]
-    labels, tilts = np.empty(len(test_X), dtype=object), np.empty(len(test_X))
-    for k in np.unique(cells):
-        rows = cells == k
-        R = rec.standardiser.transform(np.stack([pick(C, int(k)) for C in cell_refs])[:, kept])[:, cols]
-        lab, tl, _ = classify.nearest_neighbour(R, ref_lab, ref_tilts,
-                                                rec.standardiser.transform(test_X[rows][:, kept])[:, cols])
-        labels[rows], tilts[rows] = lab, tl
-    return labels, tilts
 
 
 def _model_sources(ctx: Context, cfg: RecognitionConfig, st: Setup) -> dict[str, tuple]:
