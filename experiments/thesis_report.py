@@ -31,6 +31,28 @@ THESIS_6_8 = {"best_texture": 100.0, "best_illuminant": 97.06, "model_texture": 
 THESIS_A_1 = {"isotropic": (5.96, 1.85), "anisotropic": (59.61, 22.57), "overall": (23.84, 28.86)}
 THESIS_A_2 = {"Isotropic textures": (79.09, 5.85, 4.80), "All textures": (82.63, 24.06, 43.07)}
 
+#: The tilt claims' tags from the tilt study (project issue 21; ``experiments/tilt_study.py --quick``: the
+#: default rig at 96 px with T1, T5, T11, T15, 16 spp; docs/DESIGN.md §7), appended where a claim does not
+#: hold: which configuration of the study explains it, or "open" and why.
+TILT_STUDY = {
+    ("table_6_7", "best"): "open: no configuration of the quick study reaches it (ideal 28.8 %; references from "
+                           "the test's own cell, same_cell, 51.0 %; unequal lamps uncorrected, lamp_power_0.3, "
+                           "44.4 %; skewed reliefs 34.0 %); the 1-NN is right modulo 180° in 58–72 %",
+    ("table_6_7", "model"): "explained by same_cell: references and test sub-images from the same physical patch "
+                            "give 62.2 % (ideal 35.1 %, thesis 70.15 %); lamp_power_0.3 uncorrected 42.4 %",
+    ("table_6_8", "best"): "open: the best case is 6.4.1's (see table_6_7 best)",
+    ("table_6_8", "model"): "open: no configuration lifts it above 34.0 % (ideal 31.2 %); the per-cell "
+                            "references do not apply across distance (the A→B prediction is another view)",
+    "A.1": "open: no configuration brings the isotropic error near 6° (ideal 82.6°, lamp_power_0.3 68.7°, skewed "
+           "reliefs 74.0°); modulo 180° it is 37.8°, the axis estimator's on the same patches 11.8°: the axis is measurable, "
+           "the sense is not found",
+}
+
+
+def _tilt_tag(key: object, holds: bool) -> str:
+    """The tilt study's tag of a claim that does not hold (empty when it holds)."""
+    return "" if holds else f"; tilt study (issue 21): {TILT_STUDY[key]}"
+
 
 def _load(folders: list[Path]) -> dict[str, pd.DataFrame]:
     tables: dict[str, pd.DataFrame] = {}
@@ -162,7 +184,8 @@ def report(folders: list[Path]) -> str:
         for case in ("best", "model"):
             v = overall[f"{case}_illuminant"]
             claims.append(f"- {name}: tilt estimation well above chance ({case}): {_fmt(v)} % vs 25 % chance "
-                          f"(thesis {thesis[case + '_illuminant']} %) — {_verdict(v > 50)} (well above = over 50 %).")
+                          f"(thesis {thesis[case + '_illuminant']} %) — {_verdict(v > 50)} (well above = over 50 %)"
+                          f"{_tilt_tag((name, case), v > 50)}.")
     if "table_6_7" in t and "table_6_8" in t:
         n7 = _row(t["table_6_7"], texture="Overall")["naive_texture"]
         n8 = _row(t["table_6_8"], texture="Overall")["naive_texture"]
@@ -179,7 +202,7 @@ def report(folders: list[Path]) -> str:
         iso, ani = d["isotropic_avg"], d["anisotropic_avg"]
         claims.append(f"- Appendix A: tilt error small for isotropic, large for anisotropic textures: {_fmt(iso)}° vs "
                       f"{_fmt(ani)}° (thesis 5.96° vs 59.61°) — {_verdict(iso < 15 and ani > 2 * iso)} "
-                      "(small = under 15°, large = more than twice).")
+                      f"(small = under 15°, large = more than twice){_tilt_tag('A.1', iso < 15 and ani > 2 * iso)}.")
     if "table_A_2" in t:
         d = t["table_A_2"]
         out.append("### Table A.2 — texture classification (%) and tilt error (degrees)\n")
