@@ -44,8 +44,8 @@ TILT_STUDY = {
     ("table_6_8", "model"): "open: no configuration lifts it above 34.0 % (ideal 31.2 %); the per-cell "
                             "references do not apply across distance (the A→B prediction is another view)",
     "A.1": "open: no configuration brings the isotropic error near 6° (ideal 82.6°, lamp_power_0.3 68.7°, skewed "
-           "reliefs 74.0°); modulo 180° it is 37.8°, the axis estimator's on the same patches 11.8°: the axis is measurable, "
-           "the sense is not found",
+           "reliefs 74.0°); modulo 180° it is 37.8°, the axis estimator's on the same patches 11.8°: the axis "
+           "is measurable, the sense is not found",
 }
 
 

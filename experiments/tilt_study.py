@@ -48,9 +48,11 @@ relit CPS at B), ``sense_right_skewed`` (the same over T26–T29; NaN without th
 patches); ``best_texture_B``, ``model_texture_B`` for context.
 
 ``--quick``: the default rig (96 px, 12 test tilts) with four textures (T1, T5 isotropic, T11
-directional, T15 rough) at 16 spp — about 10–15 minutes on 2 cores, most of it the four renders.
-The full run (``RIG`` default ``scenes/thesis.toml``: 408 px, 24 tilts at A and B, 64 spp) renders
-four rigs of the thesis' size: about 4 × the nine-texture thesis render (hours; docs/RESULTS.md).
+directional, T15 rough) at 16 spp — 17 minutes on the shared 2 cores (renders 1.5–2 min each,
+evaluations about 1 min each).  The full run (``RIG`` default ``scenes/thesis.toml``: 408 px, nine
+textures) renders four rigs of nine thesis-size textures — about 4 × 9/25 of the 25-texture thesis
+render's hour (docs/RESULTS.md), 1.5 h — and evaluates ten configurations (recognition and appendix
+A only, no rendered predictions: 5–10 min each): about 3 hours on 2 quiet cores, not yet run.
 
 Usage::
 
