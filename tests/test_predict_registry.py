@@ -160,7 +160,7 @@ def test_recognition_columns_of_a_registered_method(tmp_path_factory, toy):
     t = ev.collect_tables(ev.run(ds, ["6.4.1", "6.4.3"], config=cfg))
     t7, t8 = t["table_6_7"].frame, t["table_6_8"].frame
     for f in (t7, t8):
-        assert list(f.columns)[-2:] == ["direct2_texture", "direct2_illuminant"]
+        assert list(f.columns)[7:9] == ["direct2_texture", "direct2_illuminant"]  # after the thesis' 7 (then issue 21's)
         assert f[["direct2_texture", "direct2_illuminant"]].apply(lambda c: c.between(0, 100)).all().all()
     # Table 6.8's model case is the direct prediction from A: the registered copy gives the same rates
     assert t8["direct2_texture"].tolist() == t8["model_texture"].tolist()
