@@ -286,7 +286,7 @@ def study_figure(frame: pd.DataFrame) -> Any:
               ("sense (%)", ("sense_right_B", "sense_undecided_B", "sense_right_skewed")),
               ("appendix A error (°)", ("tilt_error_isotropic", "tilt_error_anisotropic", "tilt_axis_error_isotropic",
                                         "axis_error_isotropic")))
-    fig, axes = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 0.32 * len(names) + 2.2), squeeze=False)
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 0.32 * len(names) + 2.8), squeeze=False)
     y = np.arange(len(names))
     for ax, (title, cols) in zip(axes[0], panels):
         h = 0.8 / len(cols)
@@ -300,7 +300,7 @@ def study_figure(frame: pd.DataFrame) -> Any:
         ax.invert_yaxis()
         ax.set_title(title, fontsize=9)
         ax.tick_params(axis="x", labelsize=7)
-        ax.legend(fontsize=6, loc="lower right")
+        ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=2, frameon=False)
     fig.suptitle("Tilt study: which asymmetry gives the thesis' tilt rates (dashed: thesis)", fontsize=10)
     fig.tight_layout()
     return fig
