@@ -109,7 +109,10 @@ def test_local_failure_terminates_the_pool(tmp_path):
     fn = functools.partial(block_after_the_failure, str(tmp_path))
     with pytest.raises(ValueError, match="job 0 is bad"):
         dict(LocalExecutor(2).map(fn, list(range(12))))
-    assert [p for p in mp.active_children() if p not in before] == []       # no worker process left
+    # no pool process left (only the pool's: a dask nanny of another test's cluster may be starting a
+    # worker process of its own meanwhile)
+    left = [p for p in mp.active_children() if p not in before and not p.name.startswith("Dask")]
+    assert left == []
     (tmp_path / "release").write_text("")
     assert len(markers(tmp_path, "late")) <= 2, sorted(markers(tmp_path, "late"))
     assert markers(tmp_path, "finished") == set()
