@@ -82,6 +82,7 @@ __all__ = [
     "glcm_family",
     "resolve_families",
     "families_key",
+    "family_input",
     "family_features",
     "family_features_cells",
 ]
@@ -633,6 +634,43 @@ DEFAULT_FAMILIES: tuple[str, ...] = ("glcm",)
 FAMILY_SEPARATOR = ":"
 
 
+def family_input(image: ArrayLike, valid: ArrayLike | None,
+                 name: str = "image") -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Check a feature family's input and combine its masks.
+
+    Parameters
+    ----------
+    image : array_like, shape (h, w)
+        Grey values (any float range; NaN or inf mark pixels that do not count).
+    valid : array_like of bool, shape (h, w), or None
+        Pixels that count (``None``: every finite pixel).
+    name : str
+        The argument's name in the error messages.
+
+    Returns
+    -------
+    img : ndarray of float64, shape (h, w)
+        ``image`` as float64.
+    ok : ndarray of bool, shape (h, w)
+        The finite pixels of ``image`` that ``valid`` marks (may be all False: the caller decides).
+
+    Raises
+    ------
+    ValueError
+        If ``image`` is not 2-D, or ``valid`` is not a bool array of ``image``'s shape.
+    """
+    img = np.asarray(image, dtype=np.float64)
+    if img.ndim != 2:
+        raise ValueError(f"{name}: expected a 2-D (h, w) grey array, got shape {img.shape}")
+    ok = np.isfinite(img)
+    if valid is not None:
+        vm = np.asarray(valid)
+        if vm.dtype != np.bool_ or vm.shape != img.shape:
+            raise ValueError(f"valid: expected a bool array of shape {img.shape}, got {vm.dtype} {vm.shape}")
+        ok &= vm
+    return img, ok
+
+
 @lru_cache(maxsize=64)
 def _glcm_names(distances: tuple[int, ...], angles_deg: tuple[float, ...], kinds: tuple[str, ...]) -> tuple[str, ...]:
     names = feature_names(distances, angles_deg)
@@ -691,17 +729,9 @@ def glcm_family(image: ArrayLike, valid: ArrayLike | None, *, levels: int = 256,
         → value, in block order; NaN for an offset with no valid pair, all NaN without a valid
         pixel.
     """
-    img = np.asarray(image, dtype=np.float64)
-    if img.ndim != 2:
-        raise ValueError(f"image: expected a 2-D (h, w) grey array, got shape {img.shape}")
+    img, ok = family_input(image, valid)
     d, a, k = _glcm_settings(levels, distances, angles_deg, kinds, img.shape)
     names = _glcm_names(d, a, k)
-    ok = np.isfinite(img)
-    if valid is not None:
-        vm = np.asarray(valid)
-        if vm.dtype != np.bool_ or vm.shape != img.shape:
-            raise ValueError(f"valid: expected a bool array of shape {img.shape}, got {vm.dtype} {vm.shape}")
-        ok &= vm
     lev = quantise(img, levels, ok)
     if not ok.any():
         return dict.fromkeys(names, float("nan"))
@@ -813,15 +843,10 @@ def families_key(families: Sequence[tuple[str, Mapping[str, Any]]]) -> tuple:
 
 
 def _grey_and_mask(grey: ArrayLike, valid: ArrayLike | None) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    g = np.asarray(grey, dtype=np.float64)
-    if g.ndim != 2 or g.size == 0:
-        raise ValueError(f"grey: expected a non-empty 2-D (h, w) array, got shape {g.shape}")
-    ok = np.isfinite(g)
-    if valid is not None:
-        vm = np.asarray(valid)
-        if vm.dtype != np.bool_ or vm.shape != g.shape:
-            raise ValueError(f"valid: expected a bool array of shape {g.shape}, got {vm.dtype} {vm.shape}")
-        ok &= vm
+    shape = np.shape(grey)
+    if len(shape) != 2 or 0 in shape:
+        raise ValueError(f"grey: expected a non-empty 2-D (h, w) array, got shape {shape}")
+    g, ok = family_input(grey, valid, "grey")
     if not ok.any():
         raise ValueError("grey: no valid pixel (all masked or non-finite)")
     lo, hi = float(g[ok].min()), float(g[ok].max())

@@ -45,6 +45,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .. import features
 from ..registry import register_features
 
 __all__ = ["sigma", "kernel", "gabor_features"]
@@ -132,15 +133,7 @@ def gabor_features(image: ArrayLike, valid: ArrayLike | None, *,
     from scipy.signal import fftconvolve  # here: plug-in discovery imports this module
 
     freqs, angles = _settings(frequencies, angles_deg, bandwidth, n_stds)
-    img = np.asarray(image, dtype=np.float64)
-    if img.ndim != 2:
-        raise ValueError(f"image: expected a 2-D (h, w) grey array, got shape {img.shape}")
-    ok = np.isfinite(img)
-    if valid is not None:
-        vm = np.asarray(valid)
-        if vm.dtype != np.bool_ or vm.shape != img.shape:
-            raise ValueError(f"valid: expected a bool array of shape {img.shape}, got {vm.dtype} {vm.shape}")
-        ok &= vm
+    img, ok = features.family_input(image, valid)
     x = np.where(ok, img, 0.0)
     out: dict[str, float] = {}
     for f in freqs:

@@ -143,15 +143,7 @@ def lbp_features(image: ArrayLike, valid: ArrayLike | None, *, radii: Sequence[f
     from skimage.feature import local_binary_pattern
 
     settings = _settings(radii, points, levels)
-    img = np.asarray(image, dtype=np.float64)
-    if img.ndim != 2:
-        raise ValueError(f"image: expected a 2-D (h, w) grey array, got shape {img.shape}")
-    ok = np.isfinite(img)
-    if valid is not None:
-        vm = np.asarray(valid)
-        if vm.dtype != np.bool_ or vm.shape != img.shape:
-            raise ValueError(f"valid: expected a bool array of shape {img.shape}, got {vm.dtype} {vm.shape}")
-        ok &= vm
+    img, ok = features.family_input(image, valid)
     x = features.quantise(img, levels, ok) if levels is not None else np.where(ok, img, 0.0)
     values: list[float] = []
     for r, p in settings:
