@@ -70,11 +70,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import math
-import subprocess
-import sys
-import time
 import tomllib
-from dataclasses import asdict
 from pathlib import Path
 from typing import Any, Callable
 
@@ -82,8 +78,10 @@ import click
 import numpy as np
 import pandas as pd
 
-from pbrtex import io, renderjobs
+from pbrtex import io
 from pbrtex.rig import Rig, RigError, load_rig
+from study_runs import check_size, parse_ids, pyplot, relief_textures, render_and_evaluate, results_frame, \
+    write_outputs
 
 HERE = Path(__file__).resolve().parent
 SCENES = HERE.parent / "scenes"
@@ -91,8 +89,6 @@ SCENES = HERE.parent / "scenes"
 CONFIGURATIONS = ("ideal", "sensor", "specular", "interreflection", "lights", "relief", "all")
 EFFECTS = CONFIGURATIONS[1:-1]
 
-#: The skewed reliefs that replace the isotropic textures in ``relief`` (docs/EFFECTS.md).
-RELIEF_TEXTURES = ("T26", "T27", "T28", "T29")
 #: Default textures of the full run: three of every group.
 FULL_TEXTURES = ("T1", "T5", "T8", "T11", "T12", "T14", "T15", "T18", "T20")
 #: The ``--quick`` rig: the default rig made smaller (two textures of every group).
@@ -131,20 +127,6 @@ def thesis_sensor() -> dict[str, Any]:
         return dict(tomllib.load(fh)["sensor"])
 
 
-def _relief(textures: tuple[str, ...]) -> list[str]:
-    from pbrtex import textures as tx
-
-    cat = tx.catalogue()
-    out, k = [], 0
-    for t in textures:
-        if cat[t].group == "isotropic":
-            out.append(RELIEF_TEXTURES[k % len(RELIEF_TEXTURES)])
-            k += 1
-        else:
-            out.append(t)
-    return list(dict.fromkeys(out))
-
-
 def effect_overrides(effect: str, rig: Rig) -> dict[str, Any]:
     """Rig overrides that switch one effect on (on top of ``rig``)."""
     if effect == "sensor":
@@ -157,7 +139,7 @@ def effect_overrides(effect: str, rig: Rig) -> dict[str, Any]:
         width = rig.image_size[1] * rig.footprint
         return {"lamps": {"kind": "point", "distance": LAMP_DISTANCE_VIEWS * width, "flat_fields": True}}
     if effect == "relief":
-        return {"textures": _relief(tuple(rig.textures))}
+        return {"textures": relief_textures(rig.textures)}
     raise ValueError(f"unknown effect {effect!r}; valid: {', '.join(EFFECTS)}")
 
 
@@ -233,56 +215,18 @@ def measures(results: Path) -> dict[str, float]:
 
 
 # ----------------------------------------------------------------- running
-def _fingerprint(rig: Rig, evaluation: dict[str, Any]) -> dict[str, Any]:
-    return json.loads(json.dumps({"rig": rig.to_dict(), "evaluation": evaluation}, sort_keys=True,
-                                 default=io._json_default))
-
-
-def _complete(results: Path, fingerprint: dict[str, Any]) -> bool:
-    mark = results / "budget-configuration.json"
-    if not (mark.is_file() and (results / "manifest.json").is_file()):
-        return False
-    try:
-        return io.read_json(mark) == fingerprint
-    except io.PbrtexIOError:
-        return False
-
-
 def run_configuration(name: str, rig: Rig, out: Path, evaluation: dict[str, Any], workers: int,
                       log: Callable[[str], None]) -> tuple[Path, float]:
     """Render and evaluate one configuration (skipped when complete); returns its results folder, seconds."""
-    data, results = out / "renders" / name, out / name
-    fp = _fingerprint(rig, evaluation)
-    if _complete(results, fp):
-        log(f"{name}: complete, skipped ({results})")
-        return results, 0.0
-    t0 = time.perf_counter()
-    try:
-        renderjobs.render_dataset(rig, data, workers=workers, progress=False)
-    except (ValueError, io.PbrtexIOError) as exc:   # RenderFolderError: a folder of another rig
-        raise click.ClickException(f"configuration {name}: {exc}") from exc
-    t1 = time.perf_counter()
-    results.mkdir(parents=True, exist_ok=True)
-    cfg = out / "renders" / f"{name}-evaluation.json"
-    io.write_json(cfg, evaluation)
-    cmd = [sys.executable, "-m", "pbrtex.cli", "evaluate", str(data), "--out", str(results), "--force",
-           "--quiet", "--no-verify", "--config", str(cfg)] + (["--workers", str(workers)] if workers != 1 else [])
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        last = (proc.stderr.strip().splitlines() or [f"exit status {proc.returncode}"])[-1]
-        raise click.ClickException(f"configuration {name}: pbrtex evaluate failed: {last}")
-    io.write_json(results / "budget-configuration.json", fp)
-    t2 = time.perf_counter()
-    log(f"{name}: rendered in {t1 - t0:.0f} s, evaluated in {t2 - t1:.0f} s")
-    return results, t2 - t0
+    return render_and_evaluate(name, rig, out, evaluation, workers, log, "budget-configuration.json",
+                               extra_args=["--workers", str(workers)] if workers != 1 else [],
+                               json_default=io._json_default)
 
 
 # ----------------------------------------------------------------- outputs
 def budget_frame(rows: dict[str, dict[str, float]]) -> pd.DataFrame:
     """The budget table: one row per configuration, then ``thesis``."""
-    recs = [{"configuration": name, **vals} for name, vals in rows.items()]
-    recs.append({"configuration": "thesis", **THESIS})
-    return pd.DataFrame(recs, columns=["configuration", *MEASURES])
+    return results_frame(rows, THESIS, MEASURES)
 
 
 def budget_markdown(frame: pd.DataFrame, rig: Rig, notes: list[str]) -> str:
@@ -300,11 +244,7 @@ def budget_markdown(frame: pd.DataFrame, rig: Rig, notes: list[str]) -> str:
 
 def budget_figure(frame: pd.DataFrame) -> Any:
     """Each measure's change from ``ideal`` per configuration, and the thesis' (hatched)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     f = frame.set_index("configuration")
     shown = [m for m in MEASURES if m != "claims_total" and np.isfinite(f.loc["ideal", m])]
     cols = 4
@@ -352,7 +292,7 @@ def main(rig_path: Path | None, out: Path, textures: str | None, quick: bool, co
         raise click.UsageError("--quick uses its own rig; give either RIG or --quick")
     names = list(CONFIGURATIONS)
     if configurations:
-        want = [c.strip() for c in configurations.split(",") if c.strip()]
+        want = parse_ids(configurations)
         bad = [c for c in want if c not in CONFIGURATIONS]
         if bad:
             raise click.BadParameter(f"unknown configuration(s) {bad}; valid: {', '.join(CONFIGURATIONS)}",
@@ -362,11 +302,10 @@ def main(rig_path: Path | None, out: Path, textures: str | None, quick: bool, co
     if not quick and not all_tilts:
         base["test_tilts_deg"] = [float(t) for t in range(0, 360, 30)]
     if size is not None:
-        if size <= 0 or size % 24:
-            raise click.BadParameter(f"{size} is not a positive multiple of 24", param_hint="--size")
+        check_size(size)
         base["image_size"] = [size, size]
     if textures:
-        base["textures"] = [t.strip() for t in textures.split(",") if t.strip()]
+        base["textures"] = parse_ids(textures)
     elif not quick:
         base["textures"] = list(FULL_TEXTURES)
     evaluation: dict[str, Any] = quick_evaluation(base["image_size"][0]) if quick else {}
@@ -399,19 +338,7 @@ def main(rig_path: Path | None, out: Path, textures: str | None, quick: bool, co
     notes.append(f"evaluation config: {json.dumps(evaluation)}")
     notes.append("claims_hold counts the thesis' claims of experiments/thesis_report.py that hold "
                  "(of claims_total).")
-    written: dict[str, str] = {}
-    csv = out / "budget.csv"
-    with io.atomic_path(csv) as tmp:
-        frame.to_csv(tmp, index=False, float_format="%.6g")
-    md = out / "budget.md"
-    with io.atomic_path(md) as tmp:
-        tmp.write_text(budget_markdown(frame, ideal, notes), encoding="utf-8")
-    fig = budget_figure(frame)
-    png = out / "budget.png"
-    with io.atomic_path(png) as tmp:
-        fig.savefig(tmp, format="png", dpi=110)
-    for p in (csv, md, png):
-        written[p.name] = io.sha256_file(p)
+    written = write_outputs(out, "budget", frame, budget_markdown(frame, ideal, notes), budget_figure(frame))
     io.write_json(out / "manifest.json", {
         "format": "pbrtex-error-budget/1", "rig": str(path), "base_overrides": base, "evaluation": evaluation,
         "configurations": {n: {"overrides": configuration_overrides(n, ideal), "rig": rigs[n].to_dict(),

@@ -64,9 +64,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -75,14 +72,14 @@ import click
 import numpy as np
 import pandas as pd
 
-from pbrtex import io, renderjobs
+from pbrtex import io
 from pbrtex.rig import Rig, RigError, load_rig
+from study_runs import RELIEF_TEXTURES, check_size, parse_ids, pyplot, relief_textures, render_and_evaluate, \
+    results_frame, write_outputs
 
 HERE = Path(__file__).resolve().parent
 SCENES = HERE.parent / "scenes"
 
-#: The skewed reliefs of ``scenes/relief.toml`` (docs/EFFECTS.md).
-RELIEF_TEXTURES = ("T26", "T27", "T28", "T29")
 #: Phase of the lamp-power law: halfway between the reference axes 10° and 100°.
 LAMP_PHASE_DEG = 55.0
 #: ``--quick``: the default rig with few textures, fewer samples.
@@ -113,19 +110,6 @@ class Configuration:
     what: str = ""
 
 
-def _relief(textures: list[str]) -> list[str]:
-    from pbrtex import textures as tx
-
-    cat, out, k = tx.catalogue(), [], 0
-    for t in textures:
-        if cat[t].group == "isotropic":
-            out.append(RELIEF_TEXTURES[k % len(RELIEF_TEXTURES)])
-            k += 1
-        else:
-            out.append(t)
-    return list(dict.fromkeys(out))
-
-
 def study_configurations(textures: list[str]) -> list[Configuration]:
     """Every configuration of the study, ``ideal`` first (module doc)."""
     out = [Configuration("ideal", "ideal", what="the rig as given")]
@@ -142,7 +126,7 @@ def study_configurations(textures: list[str]) -> list[Configuration]:
                        ("whole", "references from one window over the whole image"),
                        ("disjoint", "each test sub-image against the mean of the other cells (no shared patch)")):
         out.append(Configuration(mode, "ideal", {}, {"recognition": {"reference_features": mode}}, f"(b) {what}"))
-    out.append(Configuration("relief", "relief", {"textures": _relief(textures)}, {},
+    out.append(Configuration("relief", "relief", {"textures": relief_textures(textures)}, {},
                              "(c) isotropic textures replaced by the skewed reliefs T26-T29"))
     return out
 
@@ -207,57 +191,18 @@ def measures(results: Path) -> dict[str, float]:
 
 
 # ----------------------------------------------------------------- running
-def _fingerprint(rig: Rig, evaluation: dict[str, Any]) -> dict[str, Any]:
-    return json.loads(json.dumps({"rig": rig.to_dict(), "evaluation": evaluation}, sort_keys=True,
-                                 default=str))
-
-
-def _complete(results: Path, fingerprint: dict[str, Any]) -> bool:
-    mark = results / "tilt-configuration.json"
-    if not (mark.is_file() and (results / "manifest.json").is_file()):
-        return False
-    try:
-        return io.read_json(mark) == fingerprint
-    except io.PbrtexIOError:
-        return False
-
-
 def run_configuration(c: Configuration, rig: Rig, out: Path, evaluation: dict[str, Any], workers: int,
                       log: Callable[[str], None]) -> tuple[Path, float]:
     """Render (resuming) and evaluate one configuration, skipped when complete; its results folder, seconds."""
-    data, results = out / "renders" / c.render, out / c.name
-    fp = _fingerprint(rig, evaluation)
-    if _complete(results, fp):
-        log(f"{c.name}: complete, skipped ({results})")
-        return results, 0.0
-    t0 = time.perf_counter()
-    try:
-        renderjobs.render_dataset(rig, data, workers=workers, progress=False)
-    except (ValueError, io.PbrtexIOError) as exc:
-        raise click.ClickException(f"configuration {c.name}: {exc}") from exc
-    t1 = time.perf_counter()
-    results.mkdir(parents=True, exist_ok=True)
-    cfg = out / "renders" / f"{c.name}-evaluation.json"
-    io.write_json(cfg, evaluation)
-    cmd = [sys.executable, "-m", "pbrtex.cli", "evaluate", str(data), "--out", str(results), "--force", "--quiet",
-           "--no-verify", "--no-figures", "--experiments", EXPERIMENTS, "--config", str(cfg),
-           "--workers", str(workers)]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        last = (proc.stderr.strip().splitlines() or [f"exit status {proc.returncode}"])[-1]
-        raise click.ClickException(f"configuration {c.name}: pbrtex evaluate failed: {last}")
-    io.write_json(results / "tilt-configuration.json", fp)
-    t2 = time.perf_counter()
-    log(f"{c.name}: rendered in {t1 - t0:.0f} s, evaluated in {t2 - t1:.0f} s")
-    return results, t2 - t0
+    return render_and_evaluate(c.name, rig, out, evaluation, workers, log, "tilt-configuration.json",
+                               render=c.render, extra_args=["--no-figures", "--experiments", EXPERIMENTS,
+                                                            "--workers", str(workers)])
 
 
 # ----------------------------------------------------------------- outputs
 def study_frame(rows: dict[str, dict[str, float]]) -> pd.DataFrame:
     """One row per configuration (in run order, ``ideal`` first), then ``thesis``."""
-    recs = [{"configuration": n, **v} for n, v in rows.items()]
-    recs.append({"configuration": "thesis", **{k: THESIS.get(k, math.nan) for k in COLUMNS}})
-    return pd.DataFrame(recs, columns=["configuration", *COLUMNS])
+    return results_frame(rows, THESIS, COLUMNS)
 
 
 def study_markdown(frame: pd.DataFrame, rig: Rig, confs: list[Configuration], notes: list[str]) -> str:
@@ -274,11 +219,7 @@ def study_markdown(frame: pd.DataFrame, rig: Rig, confs: list[Configuration], no
 
 def study_figure(frame: pd.DataFrame) -> Any:
     """Rates and tilt errors per configuration; the thesis' values as dashed lines."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     f = frame.set_index("configuration")
     names = [n for n in f.index if n != "thesis"]
     panels = (("illuminant rate (%)", ("best_illuminant_B", "model_illuminant_B", "model_illuminant_AB")),
@@ -323,14 +264,13 @@ def main(rig_path: Path | None, out: Path, quick: bool, textures: str | None, co
         raise click.UsageError("--quick uses the default rig; give either RIG or --quick")
     base: dict[str, Any] = dict(QUICK) if quick else {"textures": list(FULL_TEXTURES)}
     if textures:
-        base["textures"] = [t.strip() for t in textures.split(",") if t.strip()]
+        base["textures"] = parse_ids(textures)
     if size is not None:
-        if size <= 0 or size % 24:
-            raise click.BadParameter(f"{size} is not a positive multiple of 24", param_hint="--size")
+        check_size(size)
         base["image_size"] = [size, size]
     confs = study_configurations(list(base["textures"]))
     if configurations:
-        want = [c.strip() for c in configurations.split(",") if c.strip()]
+        want = parse_ids(configurations)
         bad = [c for c in want if c not in NAMES]
         if bad:
             raise click.BadParameter(f"unknown configuration(s) {bad}; valid: {', '.join(NAMES)}",
@@ -359,17 +299,8 @@ def main(rig_path: Path | None, out: Path, quick: bool, textures: str | None, co
              for c in confs]
     notes.append(f"experiments {EXPERIMENTS}; tilt estimators: the recognition config's default "
                  "(derivative_energy_axis, skew_sense)")
-    written = {}
-    csv, md, png = out / "tilt_study.csv", out / "tilt_study.md", out / "tilt_study.png"
-    with io.atomic_path(csv) as tmp:
-        frame.to_csv(tmp, index=False, float_format="%.6g")
-    with io.atomic_path(md) as tmp:
-        tmp.write_text(study_markdown(frame, ideal, confs, notes), encoding="utf-8")
-    fig = study_figure(frame)
-    with io.atomic_path(png) as tmp:
-        fig.savefig(tmp, format="png", dpi=110)
-    for p in (csv, md, png):
-        written[p.name] = io.sha256_file(p)
+    written = write_outputs(out, "tilt_study", frame, study_markdown(frame, ideal, confs, notes),
+                            study_figure(frame))
     io.write_json(out / "manifest.json", {
         "format": "pbrtex-tilt-study/1", "rig": str(path), "base_overrides": base, "evaluation": evaluation,
         "configurations": {c.name: {"render": c.render, "rig_overrides": c.rig, "evaluation": c.evaluation,
