@@ -99,6 +99,14 @@ _TRUTH_CPS_MEASURES = ("angular_error_deg", "p_mse", "q_mse", "albedo_rel_error"
                        "b_rel_error", "valid_fraction", *SHADOW_DETECTION_MEASURES, *HIGHLIGHT_DETECTION_MEASURES)
 
 
+def _measure_summary(long: pd.DataFrame, key: str, measures: Any, order: list[tuple[Any, str]]) -> pd.DataFrame:
+    """``group_summary`` of a wide per-texture frame (columns ``texture``, ``group``, ``key`` and
+    ``measures``), one row per ``(key, measure)`` in ``order``."""
+    melted = long.melt(id_vars=["texture", "group", key], value_vars=list(measures),
+                       var_name="measure", value_name="value")
+    return group_summary(melted, "value", [key, "measure"], order=order)
+
+
 def _truth_cps_texture(ctx: Context, t: str, skipped: list[str]) -> list[dict[str, Any]]:
     """:func:`cps_truth_records` of every distance of ``t`` with a photometric set and truth."""
     out = []
@@ -117,11 +125,9 @@ def _run_truth_cps(ctx: Context) -> Result:
     skipped += failed
     recs = [r for v in vals for r in v]
     long = pd.DataFrame(recs, columns=["texture", "group", "distance", *_TRUTH_CPS_MEASURES])
-    melted = long.melt(id_vars=["texture", "group", "distance"], value_vars=list(_TRUTH_CPS_MEASURES),
-                       var_name="measure", value_name="value")
     labels = list(dict.fromkeys(long["distance"]))
     order = [(d, m) for d in sorted(labels) for m in _TRUTH_CPS_MEASURES]
-    frame = group_summary(melted, "value", ["distance", "measure"], order=order)
+    frame = _measure_summary(long, "distance", _TRUTH_CPS_MEASURES, order)
     cap = ("Photometric stereo against ground truth, per distance: mean angle between CPS and true normals "
            "(degrees), mean squared error of p and q, mean relative albedo error (CPS albedo / (E/π) vs the true "
            "footprint-mean albedo), fraction of pixels CPS reconstructed. Over CPS-valid pixels of the full view; "
@@ -210,12 +216,10 @@ def _run_truth_surface(ctx: Context) -> Result:
     cols = ["texture", "group", "comparison", "far", *_TRUTH_SURFACE_MEASURES, "n_pixels", *_TRUTH_SURFACE_OUTSIDE]
     long = pd.DataFrame(recs, columns=cols)
     measures = [*_TRUTH_SURFACE_MEASURES, *_TRUTH_SURFACE_OUTSIDE]
-    melted = long.melt(id_vars=["texture", "group", "comparison"], value_vars=measures,
-                       var_name="measure", value_name="value")
     comps = list(dict.fromkeys(long["comparison"]))
     # the outside-range rows after all the others
     order = [(c, m) for ms in (_TRUTH_SURFACE_MEASURES, _TRUTH_SURFACE_OUTSIDE) for c in comps for m in ms]
-    frame = group_summary(melted, "value", ["comparison", "measure"], order=order)
+    frame = _measure_summary(long, "comparison", measures, order)
     cap = ("Predicted far surface against the true far gradient (footprint means of p, q) on the registered region: "
            "surXY = surface prediction from X's CPS, imaXY = CPS of the direct predictions, renXY = CPS of the "
            "rendered predictions, 'CPS Y' = photometric "
