@@ -293,6 +293,22 @@ def make_exact_dataset(root: Path, *, size: int = 48,
     return root
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _private_cache_folder(tmp_path_factory):
+    """Every ``pbrtex evaluate`` of the suite (in-process or a subprocess) caches in a folder of its
+    own, never in the user's cache folder: ``$PBRTEX_CACHE_DIR`` (tests of the default folder
+    override or remove it themselves)."""
+    import os
+
+    old = os.environ.get("PBRTEX_CACHE_DIR")
+    os.environ["PBRTEX_CACHE_DIR"] = str(tmp_path_factory.mktemp("pbrtex-cache"))
+    yield
+    if old is None:
+        os.environ.pop("PBRTEX_CACHE_DIR", None)
+    else:
+        os.environ["PBRTEX_CACHE_DIR"] = old
+
+
 @pytest.fixture(scope="session")
 def exact_dataset(tmp_path_factory) -> Path:
     """Path of the exact A/B/C dataset with truth (read-only: do not modify)."""
