@@ -234,7 +234,7 @@ def horizon(height: ArrayLike, footprint: float, light: ArrayLike, *, reach: flo
     (True, False)
     """
     h = _check_height(height)
-    s = _surface_footprint(footprint)
+    s = _surface.check_footprint(footprint)
     if not (np.isfinite(step) and step > 0):
         raise ValueError(f"step: expected a positive number of pixels, got {step!r}")
     dc, dr, tan_e = _light_frame(light)
@@ -259,7 +259,7 @@ def cast_lit(height: ArrayLike, footprint: float, light: ArrayLike, *, samples: 
     ndarray, shape (H, W), values in [0, 1] (multiples of ``1/samples²``).
     """
     h = _check_height(height)
-    s = _surface_footprint(footprint)
+    s = _surface.check_footprint(footprint)
     n = int(samples)
     if n != samples or n < 1:
         raise ValueError(f"samples: expected an integer >= 1, got {samples!r}")
@@ -288,16 +288,6 @@ def _bilinear_many(h: NDArray[np.float64], r: NDArray[np.float64], c: NDArray[np
     out = np.empty(r.size)
     _bilinear_many_k(h, r, c, out)
     return out
-
-
-def _surface_footprint(footprint: Any) -> float:
-    try:
-        s = float(footprint)
-    except (TypeError, ValueError):
-        raise ValueError(f"footprint: expected a positive number of world units, got {footprint!r}") from None
-    if not (np.isfinite(s) and s > 0):
-        raise ValueError(f"footprint: expected a positive number of world units, got {footprint!r}")
-    return s
 
 
 # --------------------------------------------------------------------------- observations
@@ -550,7 +540,7 @@ def shadow_fit(images: ArrayLike | None, lights: ArrayLike, result: Any, footpri
     if np.asarray(result.lights).shape != S.shape:
         raise ValueError(f"lights: {S.shape[0]} lights but the CPS result was solved with "
                          f"{np.asarray(result.lights).shape[0]}")
-    s = _surface_footprint(footprint)
+    s = _surface.check_footprint(footprint)
     it_max = int(iterations)
     if it_max != iterations or it_max < 1:
         raise ValueError(f"iterations: expected an integer >= 1, got {iterations!r}")
@@ -669,7 +659,7 @@ def fit_height_scale(height: ArrayLike, footprint: float, lights: ArrayLike, sha
         Fraction of the observed pairs mismatched at each scale.
     """
     h = _check_height(height)
-    s = _surface_footprint(footprint)
+    s = _surface.check_footprint(footprint)
     S = unit_lights(lights, "lights", min_count=1)
     sh, li = np.asarray(shadowed, bool), np.asarray(lit, bool)
     sc = np.asarray(scales, np.float64).ravel()

@@ -140,6 +140,7 @@ __all__ = [
     "reflectance",
     "footprint_means",
     "check_method",
+    "check_footprint",
     "METHODS",
     "FILL_METHODS",
     "STENCILS",
@@ -201,7 +202,8 @@ class RecoveredSurface:
 # Input checks
 # --------------------------------------------------------------------------
 
-def _check_footprint(footprint: Any) -> float:
+def check_footprint(footprint: Any) -> float:
+    """A footprint (world units per pixel) as a positive finite float (ValueError naming it otherwise)."""
     try:
         s = float(footprint)
     except (TypeError, ValueError):
@@ -745,7 +747,7 @@ def integrate(p: ArrayLike, q: ArrayLike, footprint: float, valid: ArrayLike | N
         raise ValueError(f"options: unknown {sorted(unknown)} for method {method!r}; known: {list(_OPTIONS[method])}")
     if "fill" in options and options["fill"] not in FILL_METHODS:
         raise ValueError(f"fill: expected one of {sorted(FILL_METHODS)}, got {options['fill']!r}")
-    s = _check_footprint(footprint)
+    s = check_footprint(footprint)
     pp, qq = _check_image(p, "p"), _check_image(q, "q")
     if pp.ndim != 2 or qq.shape != pp.shape:
         raise ValueError(f"p, q: expected two arrays of one shape (H, W), got {pp.shape} and {qq.shape}")
@@ -795,7 +797,7 @@ def from_cps(result: Any, footprint: float, method: str = "poisson", *, fill: st
     n, _ = components(valid, periodic=bool(options.get("periodic", False)))
     for arr in (height, albedo, valid):
         arr.setflags(write=False)
-    return RecoveredSurface(height=height, albedo=albedo, valid=valid, footprint=_check_footprint(footprint),
+    return RecoveredSurface(height=height, albedo=albedo, valid=valid, footprint=check_footprint(footprint),
                             method=method, n_components=n)
 
 
@@ -871,7 +873,7 @@ def footprint_means(height: ArrayLike, oversampling: int, footprint: float, *, p
     m = int(oversampling)
     if m != oversampling or m < 1:
         raise ValueError(f"oversampling: expected an integer >= 1, got {oversampling!r}")
-    s = _check_footprint(footprint)
+    s = check_footprint(footprint)
     if h.ndim != 2:
         raise ValueError(f"height: expected shape (N, M), got {h.shape}")
     if periodic:
