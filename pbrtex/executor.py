@@ -188,13 +188,16 @@ class LocalExecutor(Executor):
 
 def _terminate(pool: Any) -> None:
     """Stop a ProcessPoolExecutor now: cancel its queue and kill its processes."""
-    procs = list(getattr(pool, "_processes", {}).values())  # no public API before Python 3.14
+    procs = dict(getattr(pool, "_processes", None) or {})  # no public API before Python 3.14
     pool.shutdown(wait=False, cancel_futures=True)
-    for p in procs:
+    # the pool's manager thread may still be handling the failure: read its table again after the
+    # shutdown so that no process it knows of is left running
+    procs.update(getattr(pool, "_processes", None) or {})
+    for p in procs.values():
         if p.is_alive():
             p.kill()
-    for p in procs:
-        p.join(timeout=10)
+    for p in procs.values():
+        p.join(timeout=30)
 
 
 class DaskExecutor(Executor):

@@ -111,8 +111,12 @@ def test_local_failure_terminates_the_pool(tmp_path):
         dict(LocalExecutor(2).map(fn, list(range(12))))
     # no pool process left (only the pool's: a dask nanny of another test's cluster may be starting a
     # worker process of its own meanwhile)
-    left = [p for p in mp.active_children() if p not in before and not p.name.startswith("Dask")]
-    assert left == []
+    def left() -> list:
+        return [p for p in mp.active_children() if p not in before and not p.name.startswith("Dask")]
+
+    # a killed process is gone once the OS has reaped it: poll (no timing is asserted)
+    wait_until(lambda: not left())
+    assert left() == []
     (tmp_path / "release").write_text("")
     assert len(markers(tmp_path, "late")) <= 2, sorted(markers(tmp_path, "late"))
     assert markers(tmp_path, "finished") == set()
