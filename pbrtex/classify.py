@@ -27,7 +27,7 @@ the lowest feature index among equally good candidates.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -37,6 +37,7 @@ from pbrtex.conventions import tilt_difference
 
 __all__ = [
     "Standardiser",
+    "STANDARDISATIONS",
     "nearest_reference",
     "nearest_neighbour",
     "nearest_reference_tilt",
@@ -107,16 +108,32 @@ class Standardiser:
     scale: NDArray[np.float64]
 
     @classmethod
-    def fit(cls, ref_X: ArrayLike) -> "Standardiser":
-        """Fit on reference vectors ``ref_X`` of shape ``(n_ref, n_features)``."""
+    def fit(cls, ref_X: ArrayLike, method: str = "zscore") -> "Standardiser":
+        """Fit on reference vectors ``ref_X`` of shape ``(n_ref, n_features)``.
+
+        ``method`` (a key of :data:`STANDARDISATIONS`): ``"zscore"`` (the default: reference mean and
+        population standard deviation), ``"minmax"`` (reference minimum and range: the references span
+        [0, 1] per feature) or ``"none"`` (mean 0, scale 1: the raw features, whose scales differ by
+        orders of magnitude — GLCM contrast against energy).  A zero scale becomes 1.
+        """
         X = _matrix(ref_X, "ref_X")
-        sd = X.std(axis=0)
-        return cls(mean=X.mean(axis=0), scale=np.where(sd > 0, sd, 1.0))
+        if method not in STANDARDISATIONS:
+            raise ValueError(f"method: unknown standardisation {method!r}; known: {', '.join(STANDARDISATIONS)}")
+        centre, scale = STANDARDISATIONS[method](X)
+        return cls(mean=centre, scale=np.where(scale > 0, scale, 1.0))
 
     def transform(self, X: ArrayLike) -> NDArray[np.float64]:
         """Standardise ``X`` of shape ``(n, n_features)`` with the reference statistics."""
         a = _matrix(X, "X", len(self.mean))
         return (a - self.mean) / self.scale
+
+
+#: Standardisations of :meth:`Standardiser.fit`: name -> (centre, scale) of the reference matrix.
+STANDARDISATIONS: dict[str, Any] = {
+    "zscore": lambda X: (X.mean(axis=0), X.std(axis=0)),
+    "minmax": lambda X: (X.min(axis=0), X.max(axis=0) - X.min(axis=0)),
+    "none": lambda X: (np.zeros(X.shape[1]), np.ones(X.shape[1])),
+}
 
 
 # ------------------------------------------------------------------------ 1-NN
@@ -333,10 +350,10 @@ class Recognition(NamedTuple):
 def recognise(ref_X: ArrayLike, ref_labels: ArrayLike, ref_tilts: ArrayLike | None,
               train_X: ArrayLike, train_labels: ArrayLike, test_X: ArrayLike, *,
               max_features: int | None = None, tol: float = 0.0,
-              drop_nonfinite: bool = False) -> Recognition:
+              drop_nonfinite: bool = False, standardise: str = "zscore") -> Recognition:
     """The thesis recognition chain (§6.4): standardise, select, classify.
 
-    Standardisation fitted on ``ref_X`` only; SFS on (references, training
+    Standardisation (``standardise``, :meth:`Standardiser.fit`) fitted on ``ref_X`` only; SFS on (references, training
     set); 1-NN of ``test_X`` against the references on the selected features.
     Shapes as in :func:`sequential_forward_selection` and
     :func:`nearest_neighbour`; every training class must have references.
@@ -364,7 +381,7 @@ def recognise(ref_X: ArrayLike, ref_labels: ArrayLike, ref_tilts: ArrayLike | No
                 keep = np.flatnonzero(ok)
                 dropped = tuple(int(i) for i in np.flatnonzero(~ok))
                 ref_X, train_X, test_X = (a[:, keep] for a in sets)
-    st = Standardiser.fit(ref_X)
+    st = Standardiser.fit(ref_X, standardise)
     R = st.transform(ref_X)
     sel = sequential_forward_selection(R, ref_labels, st.transform(train_X), train_labels,
                                        max_features=max_features, tol=tol)

@@ -24,6 +24,29 @@ def test_standardiser_fitted_on_references_only():
         st.transform(test[:, :3])
 
 
+def test_standardiser_minmax_and_none_hand_worked():
+    ref = np.array([[0.0, 10.0, 5.0], [2.0, 30.0, 5.0], [1.0, 20.0, 5.0]])
+    mm = C.Standardiser.fit(ref, "minmax")
+    # per column: min 0 / 10 / 5, range 2 / 20 / 0 -> 1
+    np.testing.assert_array_equal(mm.mean, [0.0, 10.0, 5.0])
+    np.testing.assert_array_equal(mm.scale, [2.0, 20.0, 1.0])
+    np.testing.assert_allclose(mm.transform([[1.0, 40.0, 6.0]]), [[0.5, 1.5, 1.0]])
+    raw = C.Standardiser.fit(ref, "none")
+    np.testing.assert_array_equal(raw.transform(ref), ref)
+    with pytest.raises(ValueError, match="unknown standardisation 'rank'"):
+        C.Standardiser.fit(ref, "rank")
+
+
+def test_recognise_fits_the_chosen_standardisation_on_the_references():
+    ref = np.array([[0.0, 0.0], [1.0, 100.0], [0.5, 20.0]])
+    y = np.array(["a", "b", "c"], dtype=object)
+    test = np.array([[0.1, 60.0]])
+    mm = C.recognise(ref, y, None, ref, y, test, standardise="minmax")
+    np.testing.assert_array_equal(mm.standardiser.scale, [1.0, 100.0])
+    raw = C.recognise(ref, y, None, ref, y, test, standardise="none")
+    np.testing.assert_array_equal(raw.standardiser.scale, [1.0, 1.0])
+
+
 # ---------------------------------------------------------------------- 1-NN
 
 def _clusters(rng, n_classes, n_per, n_features, spread=0.1, sep=10.0):

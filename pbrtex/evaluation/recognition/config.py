@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Mapping
 
-from ... import features, registry
+from ... import classify, features, registry
 from ... import tilt  # noqa: F401  (its import registers the estimators of registry.TILT_ESTIMATORS)
 from .. import options as op
 from ..experiments import EvaluationError
@@ -120,6 +120,9 @@ RECOGNITION_OPTIONS: dict[str, Option] = {
     "max_features": Option(None, op.optional(op.integer(1)),
                            "SFS limit (None: until the training error stops falling)"),
     "tol": Option(0.0, op.number(finite=False), "SFS least error decrease"),
+    "standardise": Option("zscore", op.choice(tuple(classify.STANDARDISATIONS)),
+                          "per-feature scaling fitted on the references before SFS and 1-NN "
+                          "(pbrtex.classify.STANDARDISATIONS: zscore, minmax, none)"),
     "features": Option(["glcm"], op.registered(registry.FEATURE_FAMILIES),
                        "feature families of the vectors (pbrtex.registry.FEATURE_FAMILIES; glcm: the thesis' "
                        "contrast, homogeneity, energy)"),
@@ -172,6 +175,7 @@ class RecognitionConfig:
     seed: int
     max_features: int | None
     tol: float
+    standardise: str
     features: tuple[str, ...]
     feature_options: dict[str, dict[str, Any]]
     tilt_estimators: tuple[str, ...]

@@ -343,7 +343,8 @@ def _case(ctx: Context, cfg: RecognitionConfig, st: Setup, case: str) -> CaseRes
         ref_lab = np.array([f"{a}|{tilt_key_deg(b)}" for a, b in zip(ref_y, rbin)], dtype=object)
         tr_lab = np.array([f"{a}|{tilt_key_deg(b)}" for a, b in zip(tr_y, tbin)], dtype=object)
     rec = classify.recognise(R, ref_lab, np.radians(ref_t), T, tr_lab, test_X,
-                             max_features=cfg.max_features, tol=cfg.tol, drop_nonfinite=True)
+                             max_features=cfg.max_features, tol=cfg.tol, drop_nonfinite=True,
+                             standardise=cfg.standardise)
     if rec.dropped:
         names = [st.names[i] for i in rec.dropped]
         notes = [*notes, f"{case}: {len(names)} feature(s) left out, without a valid pixel pair in some "
