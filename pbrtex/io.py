@@ -229,7 +229,24 @@ def versions() -> dict[str, str]:
             out[dist] = metadata.version(dist)
         except metadata.PackageNotFoundError:
             out[dist] = "absent"
+    out["pbrtex_git"] = source_commit()
     return out
+
+
+def source_commit() -> str:
+    """The git commit of the pbrtex source that runs (``"<sha>"``, ``"<sha>+dirty"`` when files of the
+    package differ from it, or ``"unknown"`` outside a git checkout), for manifests."""
+    import subprocess
+
+    root = Path(__file__).resolve().parent
+    try:
+        sha = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                             timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no", "--", "."],
+                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return f"{sha}+dirty" if dirty else (sha or "unknown")
 
 
 # --------------------------------------------------------------------------

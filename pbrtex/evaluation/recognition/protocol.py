@@ -145,7 +145,9 @@ from .figures import confusion_figure, confusion_panels, tilts_figure
 from .images import (available_tilts, cell_features, recognition_families, default_subimage_size, draw_seed, glcm_distances, image_shape,
                      load_image, subimage_grid, test_elevation)
 from .runs import CaseResult, ClassificationRun, Setup
-from .tables import (CASES, classification_table, confusion_long, detail_frame, run_cases, run_notes, tilt_cases,
+from .separability import separability_table
+from .tables import (CASES, classification_table, confusion_long, detail_frame, run_cases, run_notes,
+                     separability_frame, tilt_cases,
                      tilt_table)
 
 __all__ = ["CaseResult", "ClassificationRun", "classification_run"]
@@ -380,7 +382,22 @@ def _case(ctx: Context, cfg: RecognitionConfig, st: Setup, case: str) -> CaseRes
         out["opposite"] = np.abs(diff - 180.0) < 1e-6
     sel = tuple(st.names[i] for i in rec.selection.selected)
     return CaseResult(case=case, samples=out, selected=sel, training_error=rec.selection.error,
-                      n_references=len(R), n_training=len(T), notes=notes)
+                      n_references=len(R), n_training=len(T), notes=notes,
+                      separability=_separability(rec, R, np.array(ref_y, dtype=object), test_X,
+                                                 samples["texture"].to_numpy(object)))
+
+
+def _separability(rec: classify.Recognition, R: NDArray[np.float64], ref_textures: NDArray,
+                  test_X: NDArray[np.float64], test_textures: NDArray) -> pd.DataFrame:
+    """The case's separability (:mod:`.separability`) in its decision space: the standardised, selected
+    features against the mean references (per-cell modes decide against other references)."""
+    dropped = set(rec.dropped)
+    kept = [i for i in range(R.shape[1]) if i not in dropped]
+    pos = {k: j for j, k in enumerate(kept)}
+    cols = [pos[i] for i in rec.selection.selected]
+    Rs = rec.standardiser.transform(R[:, kept])[:, cols]
+    Ts = rec.standardiser.transform(test_X[:, kept])[:, cols]
+    return separability_table(Rs, ref_textures, Ts, test_textures)
 
 
 def _model_sources(ctx: Context, cfg: RecognitionConfig, st: Setup) -> dict[str, tuple]:
@@ -482,6 +499,14 @@ def _classification_result(ctx: Context, exp: Experiment, name: str, near: str |
                             notes=notes, key=("case", "texture", "tilt_deg", "cell")))
         tables.append(Table(f"{name}_confusion_detail", confusion_long(run, run_cases(run), "texture"),
                             caption="Texture confusion counts (rows: true texture).", key=("case", "kind", "true", "predicted")))
+        tables.append(Table(f"{name}_separability", separability_frame(run),
+                            caption="Per case and texture, in the space the 1-NN decides in (standardised, "
+                                    "selected features, mean references): margin = distance to the nearest "
+                                    "reference of another texture minus distance to the nearest of its own "
+                                    "(median over the test sub-images; margin_positive: % > 0); "
+                                    "nearest_texture: the texture of least Fisher ratio |mu_a - mu_b|^2 / "
+                                    "(s_a^2 + s_b^2) over the test vectors, fisher_nearest its value.",
+                            notes=notes, key=("case", "texture")))
         if draw:
             figures.append(Figure(f"{fig_stem}_confusion", confusion_figure(
                 f"Texture confusion ({'same distance B' if near is None else 'A predicted to B'})",

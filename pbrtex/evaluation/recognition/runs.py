@@ -69,6 +69,9 @@ class CaseResult:
     n_references: int
     n_training: int
     notes: list[str]
+    #: Per texture: 1-NN margin and Fisher ratio in the decision space
+    #: (:func:`pbrtex.evaluation.recognition.separability.separability_table`); None if not measured.
+    separability: pd.DataFrame | None = None
 
 
 @dataclass

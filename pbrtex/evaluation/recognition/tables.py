@@ -14,7 +14,7 @@ from .config import RecognitionConfig
 from .runs import ClassificationRun
 
 __all__ = ["TABLE_COLUMNS", "CASES", "run_cases", "tilt_cases", "confusion",
-           "classification_table", "estimator_columns", "estimator_note", "detail_frame", "run_notes", "confusion_long", "tilt_table", "tilt_error_table",
+           "classification_table", "estimator_columns", "estimator_note", "detail_frame", "run_notes", "confusion_long", "separability_frame", "tilt_table", "tilt_error_table",
            "appendix_classification_table"]
 
 #: Columns of ``table_6_7`` and ``table_6_8`` (percent).
@@ -185,6 +185,16 @@ def confusion_long(run: ClassificationRun, cases: Sequence[str], kind: str) -> p
             for j, b in enumerate(classes):
                 rows.append({"case": c, "kind": kind, "true": a, "predicted": b, "count": int(m[i, j])})
     return pd.DataFrame(rows, columns=["case", "kind", "true", "predicted", "count"])
+
+
+def separability_frame(run: ClassificationRun) -> pd.DataFrame:
+    """Every case's separability table (:class:`~.runs.CaseResult` ``separability``), a ``case`` column first."""
+    parts = [c.separability.assign(case=name) for name, c in ((n, run.cases[n]) for n in run_cases(run))
+             if c.separability is not None]
+    if not parts:
+        return pd.DataFrame(columns=["case"])
+    df = pd.concat(parts, ignore_index=True)
+    return df[["case", *[c for c in df.columns if c != "case"]]]
 
 
 def tilt_table(run: ClassificationRun) -> pd.DataFrame:

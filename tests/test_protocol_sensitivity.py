@@ -1,0 +1,104 @@
+"""experiments/protocol_sensitivity.py on the exact fixture dataset (recognition only, no renderer).
+
+Each row of the study must be what its own ``pbrtex evaluate`` run wrote (the Overall rows of
+table_6_7.csv / table_6_8.csv, read here directly); a choice whose options equal the defaults is the
+default's row without a run of its own; the named moves are exactly the rates that differ from the
+default's by more than 2 points; a rerun reuses every finished run.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+CHOICES = "levels_16,levels_256,standardise_none"
+
+
+def _run(dataset: Path, out: Path, base: Path) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, str(ROOT / "experiments" / "protocol_sensitivity.py"), str(dataset), "--out", str(out),
+           "--choices", CHOICES, "--base", str(base), "--workers", "1"]
+    return subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
+
+
+@pytest.fixture(scope="module")
+def study(exact_dataset, tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("protocol")
+    base = tmp / "base.json"
+    base.write_text(json.dumps({"predictions": ["ima"], "recognition": {"tilt_estimators": []}}))
+    out = tmp / "s"
+    proc = _run(exact_dataset, out, base)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return exact_dataset, out, base
+
+
+def _overall(results: Path, stem: str) -> pd.Series:
+    df = pd.read_csv(results / f"{stem}.csv")
+    return df.loc[df["texture"] == "Overall"].iloc[0]
+
+
+def test_rows_are_their_runs_overall_rates(study):
+    _, out, _ = study
+    frame = pd.read_csv(out / "protocol_sensitivity.csv").set_index("choice")
+    assert list(frame.index) == ["default", "levels_16", "levels_256", "standardise_none", "thesis"]
+    for choice in ("default", "levels_16", "standardise_none"):
+        for tab, stem in (("6.7", "table_6_7"), ("6.8", "table_6_8")):
+            row = _overall(out / choice, stem)
+            for case in ("best", "model", "naive"):
+                assert frame.loc[choice, f"{tab}_{case}_texture"] == pytest.approx(row[f"{case}_texture"], abs=1e-4)
+    # 256 levels are the default: its row is the default's, without a run of its own
+    assert not (out / "levels_256").exists()
+    rates = [c for c in frame.columns if c[:3] in ("6.7", "6.8")]
+    pd.testing.assert_series_equal(frame.loc["levels_256", rates], frame.loc["default", rates], check_names=False)
+    # the thesis' published rates (Tables 6.7 and 6.8)
+    assert frame.loc["thesis", "6.8_model_texture"] == pytest.approx(89.57)
+    assert frame.loc["thesis", "6.7_naive_texture"] == pytest.approx(87.73)
+
+
+def test_named_moves_are_the_rates_beyond_two_points(study):
+    _, out, _ = study
+    frame = pd.read_csv(out / "protocol_sensitivity.csv", keep_default_na=False).set_index("choice")
+    rates = [c for c in frame.columns if c[:3] in ("6.7", "6.8")]
+    for choice in ("levels_16", "standardise_none"):
+        d = {c: float(frame.loc[choice, c]) - float(frame.loc["default", c]) for c in rates}
+        want = sorted(c for c, v in d.items() if abs(v) > 2.0)
+        got = sorted(x for x in str(frame.loc[choice, "moves_over_2"]).split(", ") if x)
+        assert got == want, choice
+
+
+def test_rerun_reuses_the_finished_runs(study):
+    dataset, out, base = study
+    before = {p: p.stat().st_mtime_ns for p in out.glob("*/table_6_7.csv")}
+    proc = _run(dataset, out, base)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert {p: p.stat().st_mtime_ns for p in out.glob("*/table_6_7.csv")} == before
+    assert "levels_16: reused" in proc.stderr
+
+
+def test_unknown_choice_is_refused(exact_dataset, tmp_path):
+    cmd = [sys.executable, str(ROOT / "experiments" / "protocol_sensitivity.py"), str(exact_dataset),
+           "--out", str(tmp_path / "s"), "--choices", "levels_17"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert proc.returncode == 2 and "levels_17" in proc.stderr
+
+
+def test_results_report_carries_the_runs_numbers(study, tmp_path):
+    """experiments/results_report.py on the default run: its Table 6.8 row and the sensitivity table are
+    the runs' numbers (read from their CSVs here), and the commits are named."""
+    dataset, out, _ = study
+    md = tmp_path / "RESULTS.md"
+    cmd = [sys.executable, str(ROOT / "experiments" / "results_report.py"), "--dataset", str(dataset),
+           "--results", str(out / "default"), "--protocol", str(out), "--out", str(md)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    text = md.read_text(encoding="utf-8")
+    row = _overall(out / "default", "table_6_8")
+    assert f"| ours | {row['best_texture']:.4g} | {row['best_illuminant']:.4g} | {row['model_texture']:.4g}" in text
+    assert (out / "protocol_sensitivity.md").read_text(encoding="utf-8").strip() in text
+    assert "evaluated at" in text and "## Recognition across distance: diagnosis" in text
