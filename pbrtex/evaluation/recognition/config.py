@@ -96,7 +96,9 @@ def _angles(v: Any) -> tuple[float, ...]:
 RECOGNITION_OPTIONS: dict[str, Option] = {
     "levels": Option(256, op.integer(2, 65536), "grey levels of the GLCMs (thesis: 8-bit images)"),
     "grey": Option("luminance", op.choice(sorted(features.GREY_METHODS)), "pbrtex.features.GREY_METHODS key"),
-    "encoding": Option("srgb", op.choice(features.ENCODINGS), "transfer function of the levels (to_levels)"),
+    "encoding": Option("linear", op.choice(features.ENCODINGS),
+                       "transfer function of the levels (to_levels); linear: levels proportional to radiance "
+                       "(docs/DESIGN.md §7, Grey levels, for why not the camera's sRGB)"),
     "gamma": Option(2.2, op.number(0.0, lo_open=True), "exponent for encoding = 'gamma'"),
     "white": Option(None, op.optional(op.number(0.0, lo_open=True)),
                     "radiance of the top level; None: config white_radiance (E/pi)"),
