@@ -2,18 +2,22 @@
 
 Usage::
 
-    python experiments/thesis_report.py RESULTS [RESULTS ...] > report.md
+    python experiments/thesis_report.py RESULTS [RESULTS ...] [--explain STUDY ...] > report.md
 
 RESULTS are folders written by ``pbrtex evaluate`` (several may be given when
 the experiments were run in separate folders, e.g. prediction and recognition
 in parallel).  The script prints Markdown: our overall rows next to the
 thesis' (X. Lladó, ch. 6 and appendix A; the numbers below are copied from
 the thesis' chapter 6 and appendix A), then each of the thesis' qualitative
-claims marked **holds** / **does not hold** with the numbers that decide it.
+claims marked **holds** / **does not hold** with the numbers that decide it.  With ``--explain STUDY``
+(an ``experiments/error_budget.py`` or ``tilt_study.py`` folder; repeatable) it adds each claim's
+status: holds under ideal (the main run), explained by the first configuration of the studies under
+which it holds (with the values it takes there), or open.
 """
 
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
@@ -218,16 +222,89 @@ def report(folders: list[Path]) -> str:
     return "\n".join(out) + "\n"
 
 
+_NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
+
+
+def claim_lines(text: str) -> dict[str, tuple[str, bool]]:
+    """The claims of a :func:`report` text: key -> (line, holds).
+
+    The key is the claim's line with every number replaced by ``#`` and its verdict removed, so the
+    same claim has the same key in the report of another run (another configuration)."""
+    out = {}
+    for ln in text.splitlines():
+        if not ln.startswith("- ") or ("**holds**" not in ln and "**does not hold**" not in ln):
+            continue
+        body = ln.split(" — **")[0]
+        out[_NUMBER.sub("#", body)] = (ln, "**holds**" in ln)
+    return out
+
+
+def _values(line: str) -> str:
+    """The measured part of a claim line (after its first ': ', before the verdict)."""
+    body = line.split(" — **")[0]
+    return body.rsplit(": ", 1)[1] if ": " in body else body
+
+
+def claim_statuses(main: list[Path], configurations: dict[str, list[Path]]) -> list[tuple[str, str]]:
+    """Each claim of the main run with its status.
+
+    ``holds under ideal`` where it holds in ``main`` (the ideal run); else ``explained by <name>
+    (<values there>)`` for the first configuration (in the order given) whose report makes it hold;
+    else ``open``.  Returns (claim line of the main run, status) in the report's order.
+    """
+    base = claim_lines(report(main))
+    others = {name: claim_lines(report(folders)) for name, folders in configurations.items()}
+    out = []
+    for key, (line, holds) in base.items():
+        status = "holds under ideal" if holds else "open"
+        if not holds:
+            for name, claims in others.items():
+                if key in claims and claims[key][1]:
+                    status = f"explained by {name} ({_values(claims[key][0])})"
+                    break
+        out.append((line, status))
+    return out
+
+
+def study_configurations(study: Path) -> dict[str, list[Path]]:
+    """The configurations of a study folder (``experiments/error_budget.py``, ``tilt_study.py``): every
+    sub-folder with a results ``manifest.json`` and tables, named ``<study>/<sub-folder>``, except
+    ``ideal`` (the main run's own configuration)."""
+    out = {}
+    for sub in sorted(p for p in study.iterdir() if p.is_dir()):
+        if sub.name != "ideal" and (sub / "manifest.json").is_file() and any(sub.glob("table_*.csv")):
+            out[f"{study.name}/{sub.name}"] = [sub]
+    return out
+
+
+def statuses_markdown(rows: list[tuple[str, str]]) -> str:
+    held = sum(s == "holds under ideal" for _, s in rows)
+    expl = sum(s.startswith("explained") for _, s in rows)
+    lines = [f"### Claim statuses ({held} hold under ideal, {expl} explained by a configuration, "
+             f"{len(rows) - held - expl} open, of {len(rows)})", ""]
+    lines += [f"{line} Status: {status}." for line, status in rows]
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str]) -> int:
-    if not argv:
-        print(__doc__, file=sys.stderr)
-        return 2
-    folders = [Path(a) for a in argv]
-    missing = [str(f) for f in folders if not f.is_dir()]
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="thesis_report.py", description=__doc__.splitlines()[0])
+    ap.add_argument("results", nargs="+", type=Path, help="pbrtex evaluate folders of the main (ideal) run")
+    ap.add_argument("--explain", action="append", type=Path, default=[],
+                    help="a study folder (error_budget.py, tilt_study.py) whose configurations may explain a "
+                         "claim that does not hold; repeatable, tried in order")
+    args = ap.parse_args(argv)
+    missing = [str(f) for f in [*args.results, *args.explain] if not f.is_dir()]
     if missing:
         print(f"thesis_report: not a folder: {', '.join(missing)}", file=sys.stderr)
         return 2
-    sys.stdout.write(report(folders))
+    sys.stdout.write(report(args.results))
+    if args.explain:
+        confs: dict[str, list[Path]] = {}
+        for study in args.explain:
+            confs.update(study_configurations(study))
+        sys.stdout.write("\n" + statuses_markdown(claim_statuses(args.results, confs)))
     return 0
 
 
