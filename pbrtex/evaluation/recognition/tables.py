@@ -167,6 +167,14 @@ def run_notes(run: ClassificationRun, cfg: RecognitionConfig) -> list[str]:
                      f"{100 * r.training_error:.2f}%)")
         notes += r.notes
     notes += run.skipped
+    if {"best", "model"} <= set(run.cases):
+        b, m = (run.cases[c] for c in ("best", "model"))
+        rb, rm = (_pct(c.samples["texture_correct"]) for c in (b, m))
+        if rb < rm:
+            notes.append(f"best < model ({rb:.2f} vs {rm:.2f} %): the best case is not an upper bound of this "
+                         f"protocol (SFS and 1-NN on few sub-images): its SFS stops at {len(b.selected)} "
+                         f"feature(s) with training error {100 * b.training_error:.2f}%, the model's at "
+                         f"{len(m.selected)} ({100 * m.training_error:.2f}%)")
     return notes
 
 
