@@ -1,11 +1,13 @@
-"""Table of the texture catalogue (T1–T29) at the thesis scale.
+"""Table of the texture catalogue (T1–T32) at the thesis scale.
 
 For every texture: group, name, AASR of the sampled surface (spacing 0.005 =
 near footprint 0.01 / mesh oversampling 2), AASR of the near-pixel footprint
 means of (p, q) (what a perfect photometric stereo at camera A would see),
 RMS height, the skewness of the height distribution (third standardised
 moment over the samples: > 0 for grains standing on a base, < 0 for pits),
-and the fraction of the surface in shadow (cast or attached) at elevation
+the polar statistic (``slope skew``: the skewness of the slope ∂h/∂θ along the direction θ in
+0°, 15°, …, 165° where it is largest in magnitude, and that θ; it flips sign at θ + 180°; far from
+0 only on the polar reliefs T30–T32, which a 180° turn changes), and the fraction of the surface in shadow (cast or attached) at elevation
 55°, per photometric tilt 0/90/180/270 and their mean: ray-cast on the
 rendered mesh by pbrtex.render.probe_surface at 2 × 2 stratified points per
 mesh cell (pbrtex.render.truth_pattern positions).  Then the same per group.
@@ -51,6 +53,18 @@ def skewness(h: np.ndarray) -> float:
     return float(np.mean(d ** 3) / np.mean(d ** 2) ** 1.5)
 
 
+def slope_skew(h: np.ndarray, spacing: float, step_deg: float = 15.0) -> tuple[float, float]:
+    """``(skewness, θ in degrees)`` of the slope ∂h/∂θ (periodic central differences) along the
+    direction θ in [0°, 180°), in ``step_deg`` steps, where the skewness is largest in magnitude."""
+    p, q = gradient_from_height(h, spacing)
+    best = (0.0, 0.0)
+    for t in np.arange(0.0, 180.0, step_deg):
+        g = skewness(math.cos(math.radians(t)) * p + math.sin(math.radians(t)) * q)
+        if abs(g) > abs(best[0]):
+            best = (g, float(t))
+    return best
+
+
 def probe(s: tx.Surface, lights, per_axis: int) -> dict:
     return render.probe_surface(render.HeightTile.from_surface(s), render.cell_points(s.shape, s.spacing, per_axis), lights)
 
@@ -65,6 +79,7 @@ def measure(tid: str, size: int, seed: int) -> tuple[dict, tx.Surface]:
     e = math.radians(ELEVATION_DEG)
     lit = probe(s, [light_vector(math.radians(t), e) for t in PHOTOMETRIC_TILTS_DEG], 2)["lit"]
     shadow = 1.0 - lit.mean(axis=(1, 2, 3))
+    polar, polar_deg = slope_skew(s.height, spacing)
     spec = tx.catalogue()[tid]
     row = {
         "texture": tid,
@@ -76,6 +91,8 @@ def measure(tid: str, size: int, seed: int) -> tuple[dict, tx.Surface]:
         "rms h": float(s.height.std()),
         "max h": float(s.height.max()),
         "skew h": skewness(s.height),
+        "slope skew": polar,
+        "at deg": polar_deg,
         **{f"shadow t{t:03.0f}": float(v) for t, v in zip(PHOTOMETRIC_TILTS_DEG, shadow)},
         "shadowed": float(np.mean(shadow)),
         "mean albedo": float(s.albedo.mean()),

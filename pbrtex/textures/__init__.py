@@ -1,9 +1,10 @@
-"""Procedural surface catalogue (T1–T25 after the thesis, T26–T29 skewed reliefs): periodic, seeded maps.
+"""Procedural surface catalogue (T1–T25 after the thesis, T26–T29 skewed reliefs, T30–T32 polar reliefs):
+periodic, seeded maps.
 
 The catalogue itself is data (``pbrtex/data/textures.toml``, copied to
 ``scenes/textures.toml`` for reading); this package holds the generators it
 names (:mod:`~pbrtex.textures.heights`, :mod:`~pbrtex.textures.albedo`,
-:mod:`~pbrtex.textures.colours`) and the function that turns a catalogue entry
+:mod:`~pbrtex.textures.polar`, :mod:`~pbrtex.textures.colours`) and the function that turns a catalogue entry
 into a sampled :class:`Surface` (:mod:`~pbrtex.textures.catalogue`).
 
 Conventions (docs/DESIGN.md §1, :mod:`pbrtex.conventions`): a height map
@@ -43,6 +44,7 @@ from .colours import resolve_colour
 from .files import albedo_file, height_file, resample_map
 from .heights import (HEIGHT_GENERATORS, OBJECT_GENERATORS, HeightField, height_fbm, height_flakes, height_packing,
                       height_rods, height_ridges)
+from .polar import height_directional_pits, height_sawtooth, height_scales
 
 __all__ = [
     "GROUPS",
@@ -61,6 +63,9 @@ __all__ = [
     "height_packing",
     "height_rods",
     "height_flakes",
+    "height_sawtooth",
+    "height_scales",
+    "height_directional_pits",
     "albedo_plain",
     "albedo_speckled",
     "albedo_patterned",

@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 __all__ = ["HeightField", "HEIGHT_GENERATORS", "OBJECT_GENERATORS", "height_fbm", "height_ridges",
            "height_packing", "height_rods", "height_flakes", "bandlimited_noise", "gaussian_blur_periodic",
-           "world_xy"]
+           "world_xy", "ridge_phase", "stamp_ellipses", "object_count"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -146,6 +146,39 @@ _RIDGE_PROFILES: dict[str, Callable[[NDArray], NDArray]] = {
 }
 
 
+def ridge_phase(shape: tuple[int, int], spacing: float, rng: np.random.Generator, wavelength: float,
+                wave_deg: float, warp: float = 0.0, warp_wavelength: float = 0.5,
+                name: str = "ridges") -> NDArray[np.float64]:
+    """Phase of periodic parallel ridges, in cycles, at the samples of a tile.
+
+    The wave vector points along ``wave_deg`` (degrees, ccw from +x) with the period
+    ``wavelength`` (world units), snapped to the nearest tile harmonic so that the phase
+    changes by an integer across the tile (the ridges wrap); ``warp > 0`` adds a periodic
+    wobble of that amplitude (world units, band ``[warp_wavelength/2, 2·warp_wavelength]``,
+    drawn from ``rng``).  ``name`` prefixes the error messages.
+
+    Returns
+    -------
+    ndarray of float64, shape ``(N, M)``
+        The phase ``u`` (cycles); ``u mod 1`` is the position within a ridge period.
+    """
+    if wavelength <= 0:
+        raise ValueError(f"{name}: wavelength must be > 0, got {wavelength}")
+    n, m = shape
+    px, py = m * spacing, n * spacing
+    a = np.radians(wave_deg)
+    kx = int(round(np.cos(a) * px / wavelength))
+    ky = int(round(np.sin(a) * py / wavelength))
+    if kx == 0 and ky == 0:
+        raise ValueError(f"{name}: wavelength {wavelength} does not fit the tile {py}x{px}")
+    x, y = world_xy(shape, spacing)
+    u = kx * x / px + ky * y / py          # cycles; integer steps over the tile
+    if warp > 0:
+        w = bandlimited_noise(shape, spacing, rng, warp_wavelength / 2.0, warp_wavelength * 2.0, 0.0)
+        u = u + warp * w / wavelength
+    return u
+
+
 def height_ridges(shape, spacing, rng, *, wavelength: float, angle_deg: float = 90.0,
                   profile: str = "round", warp: float = 0.0, warp_wavelength: float = 0.5,
                   noise: float = 0.0, noise_wavelength: float = 0.05) -> HeightField:
@@ -168,20 +201,7 @@ def height_ridges(shape, spacing, rng, *, wavelength: float, angle_deg: float = 
     """
     if profile not in _RIDGE_PROFILES:
         raise ValueError(f"ridges: unknown profile {profile!r}; valid: {sorted(_RIDGE_PROFILES)}")
-    if wavelength <= 0:
-        raise ValueError(f"ridges: wavelength must be > 0, got {wavelength}")
-    n, m = shape
-    px, py = m * spacing, n * spacing
-    a = np.radians(angle_deg + 90.0)  # wave-vector direction
-    kx = int(round(np.cos(a) * px / wavelength))
-    ky = int(round(np.sin(a) * py / wavelength))
-    if kx == 0 and ky == 0:
-        raise ValueError(f"ridges: wavelength {wavelength} does not fit the tile {py}x{px}")
-    x, y = world_xy(shape, spacing)
-    u = kx * x / px + ky * y / py          # cycles; integer steps over the tile
-    if warp > 0:
-        w = bandlimited_noise(shape, spacing, rng, warp_wavelength / 2.0, warp_wavelength * 2.0, 0.0)
-        u = u + warp * w / wavelength
+    u = ridge_phase(shape, spacing, rng, wavelength, angle_deg + 90.0, warp, warp_wavelength, "ridges")
     t = np.mod(u, 1.0)
     h = _RIDGE_PROFILES[profile](t)
     if noise > 0:
@@ -229,8 +249,9 @@ class _Splatter:
         return HeightField(self.height.reshape(n, m), ids.reshape(n, m))
 
 
-def _count(coverage: float, tile_area: float, object_area: float, rng: np.random.Generator) -> int:
-    """Number of objects for a mean coverage (Poisson, at least 1)."""
+def object_count(coverage: float, tile_area: float, object_area: float, rng: np.random.Generator) -> int:
+    """Number of objects for a mean ``coverage`` (Poisson draw from ``rng``, at least 1): mean
+    ``coverage · tile_area / object_area`` (areas in world units²)."""
     mean = coverage * tile_area / object_area
     return max(1, int(rng.poisson(mean)))
 
@@ -278,7 +299,7 @@ def height_packing(shape, spacing, rng, *, semi_axes: list, coverage: float = 2.
     _profile_values(profile, np.zeros(1), exponent)  # validates the profile name
     n, m = shape
     py, px = n * spacing, m * spacing
-    k = _count(coverage, px * py, np.pi * a0 * b0, rng)
+    k = object_count(coverage, px * py, np.pi * a0 * b0, rng)
     scale = np.exp(size_jitter * rng.standard_normal(k) - 0.5 * size_jitter ** 2)
     a = a0 * scale
     b = b0 * scale
@@ -291,14 +312,14 @@ def height_packing(shape, spacing, rng, *, semi_axes: list, coverage: float = 2.
     def value(sl: slice, r2: NDArray, dx: NDArray, dy: NDArray, z0: NDArray, c: NDArray) -> NDArray:
         return z0[sl, None, None] + c[sl, None, None] * _profile_values(profile, np.minimum(r2, 1.0), exponent)
 
-    hf = _stamp_ellipses(shape, spacing, a, b, cx, cy, phi, value, z0, c)
+    hf = stamp_ellipses(shape, spacing, a, b, cx, cy, phi, value, z0, c)
     if sign < 0:
         return HeightField(-hf.height, hf.ids)
     return hf
 
 
-def _stamp_ellipses(shape: tuple[int, int], spacing: float, a: NDArray, b: NDArray, cx: NDArray, cy: NDArray,
-                    phi: NDArray, value: Callable[..., NDArray], *per_object: NDArray) -> HeightField:
+def stamp_ellipses(shape: tuple[int, int], spacing: float, a: NDArray, b: NDArray, cx: NDArray, cy: NDArray,
+                   phi: NDArray, value: Callable[..., NDArray], *per_object: NDArray) -> HeightField:
     """Max-combine elliptic objects on a floor at 0 (periodic), biggest first.
 
     Object ``i`` has semi-axes ``a[i] >= b[i]`` (world units), centre at the
@@ -372,7 +393,7 @@ def height_flakes(shape, spacing, rng, *, semi_axes: list, coverage: float = 1.0
     if thickness <= 0 or layer_depth < 0:
         raise ValueError(f"flakes: need thickness > 0 and layer_depth >= 0, got {thickness}, {layer_depth}")
     n, m = shape
-    k = _count(coverage, m * spacing * n * spacing, np.pi * a0 * b0, rng)
+    k = object_count(coverage, m * spacing * n * spacing, np.pi * a0 * b0, rng)
     scale = np.exp(size_jitter * rng.standard_normal(k) - 0.5 * size_jitter ** 2)
     a, b = a0 * scale, b0 * scale
     cx = rng.uniform(0.0, m, k)
@@ -386,7 +407,7 @@ def height_flakes(shape, spacing, rng, *, semi_axes: list, coverage: float = 1.0
     def value(sl: slice, r2: NDArray, dx: NDArray, dy: NDArray, top: NDArray, sx: NDArray, sy: NDArray) -> NDArray:
         return top[sl, None, None] + sx[sl, None, None] * dx + sy[sl, None, None] * dy
 
-    return _stamp_ellipses(shape, spacing, a, b, cx, cy, phi, value, top, sx, sy)
+    return stamp_ellipses(shape, spacing, a, b, cx, cy, phi, value, top, sx, sy)
 
 
 def height_rods(shape, spacing, rng, *, radius: float, length: float, coverage: float = 1.5,
@@ -415,7 +436,7 @@ def height_rods(shape, spacing, rng, *, radius: float, length: float, coverage: 
         raise ValueError(f"rods: radius and length must be > 0, got {radius}, {length}")
     n, m = shape
     py, px = n * spacing, m * spacing
-    k = _count(coverage, px * py, 2.0 * radius * length, rng)
+    k = object_count(coverage, px * py, 2.0 * radius * length, rng)
     ds = 1.5 * radius
     nseg = max(1, int(np.ceil(length / ds)))
     lengths = length * np.clip(1.0 + size_jitter * rng.standard_normal(k), 0.3, None)
@@ -471,6 +492,8 @@ HEIGHT_GENERATORS: dict[str, Callable[..., HeightField]] = {
     "flakes": height_flakes,
 }
 
-#: Height generators that report object ids (usable with the "objects" albedo).
-OBJECT_GENERATORS = frozenset({"packing", "rods", "flakes"})
+#: Height generators that report object ids (usable with the "objects" albedo).  A module that adds
+#: a generator to :data:`HEIGHT_GENERATORS` adds its name here when it reports ids
+#: (:mod:`pbrtex.textures.polar`).
+OBJECT_GENERATORS: set[str] = {"packing", "rods", "flakes"}
 
