@@ -17,8 +17,8 @@ PHOTOMETRIC = [light_vector(math.radians(t), ELEV) for t in (0, 90, 180, 270)]
 
 CAT = tx.catalogue()
 # one texture per generator (and the dimple variant of the packing, the sparse grains and pits
-# and the flakes of the skewed reliefs)
-REPRESENTATIVE = ["T1", "T4", "T7", "T11", "T14", "T15", "T20", "T21", "T26", "T27", "T28", "T29"]
+# and the flakes of the skewed reliefs, the polar reliefs' sawtooth, scales and pits)
+REPRESENTATIVE = ["T1", "T4", "T7", "T11", "T14", "T15", "T20", "T21", "T26", "T27", "T28", "T29", "T30", "T31", "T32"]
 #: the isotropic reliefs with skewed heights that cast shadows, and the sign of their skewness
 SKEWED = {"T26": 1, "T27": -1, "T28": 1, "T29": 1}
 
@@ -30,11 +30,12 @@ def surfaces_192() -> dict[str, tx.Surface]:
 
 # ----------------------------------------------------------------- catalogue
 
-def test_catalogue_has_the_thesis_25_then_the_skewed_reliefs():
-    assert list(CAT) == [f"T{i}" for i in range(1, 30)]
-    for i in range(1, 30):
+def test_catalogue_has_the_thesis_25_then_the_skewed_then_the_polar_reliefs():
+    assert list(CAT) == [f"T{i}" for i in range(1, 33)]
+    for i in range(1, 33):
         spec = CAT[f"T{i}"]
-        expected = "isotropic" if i <= 10 or i >= 26 else "directional" if i <= 14 else "rough"
+        expected = ("isotropic" if i <= 10 or 26 <= i <= 29 else "directional" if i <= 14 or i >= 30
+                    else "rough")
         assert spec.group == expected
         assert spec.name and spec.id == f"T{i}"
         assert spec.height["generator"] in tx.HEIGHT_GENERATORS
