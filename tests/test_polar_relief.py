@@ -24,6 +24,8 @@ SPACING = 0.005
 ELEV = math.radians(55.0)
 #: the polar reliefs: their polar direction (degrees) and the sign of the slope skewness along it
 POLAR = {"T30": (15.0, -1), "T31": (45.0, -1), "T32": (255.0, 1)}
+#: the least |skewness| of the slope along d on a 192² tile (T31's rounded edges spread its drops: about 0.8–1.2)
+POLAR_MIN_SKEW = {"T30": 1.0, "T31": 0.6, "T32": 1.0}
 CAT = tx.catalogue()
 
 
@@ -134,6 +136,27 @@ def test_one_scale_rises_with_unit_slope_along_its_direction():
         assert hf.height.max() == pytest.approx((0.5 + 2) * 0.08, abs=2 * SPACING)
 
 
+def test_rounded_scale_edges_leave_the_plates_planar():
+    """The periodic Gaussian blur of ``edge_blur`` leaves a plane unchanged (a symmetric kernel
+    averages a linear function to its centre value): more than 5σ inside one big scale the slope
+    is still (cos d, sin d); the blur keeps the mean height and lowers the steepest slope."""
+    kw = dict(semi_axes=[0.2, 0.15], coverage=1e-9, size_jitter=0.0, direction_deg=30.0, thickness=0.5)
+    sharp = tx.height_scales((128, 128), SPACING, np.random.default_rng(4), **kw)
+    soft = tx.height_scales((128, 128), SPACING, np.random.default_rng(4), edge_blur=0.01, **kw)
+    inner = sharp.ids == 0
+    for _ in range(11):                                        # erode by 11 samples (> 5σ = 10)
+        for ax in (0, 1):
+            for s in (-1, 1):
+                inner = inner & np.roll(inner, s, axis=ax)
+    assert inner.sum() > 1000
+    p, q = gradient_from_height(soft.height, SPACING)
+    np.testing.assert_allclose(p[inner], math.cos(math.radians(30.0)), atol=1e-4)
+    np.testing.assert_allclose(q[inner], math.sin(math.radians(30.0)), atol=1e-4)
+    assert soft.height.mean() == pytest.approx(sharp.height.mean(), rel=1e-9)
+    ps, qs = gradient_from_height(sharp.height, SPACING)
+    assert np.hypot(p, q).max() < 0.5 * np.hypot(ps, qs).max()
+
+
 def test_overlapping_scales_drop_at_their_leading_edges():
     """Walking along +d (here +x) across the boundary between two scales, the surface drops far more
     often than it climbs: the scale behind lies on the one ahead."""
@@ -180,14 +203,14 @@ def test_catalogue_checks_the_polar_generators_parameters(tmp_path):
 
 @pytest.mark.parametrize("tid", list(POLAR))
 def test_polar_reliefs_have_skewed_slopes_along_their_direction(tid):
-    """The skewness of ∂h/∂d has the designed sign and |skew| >= 1 on two seeds, while across d
-    it is small (|skew| < 0.7); turned by 180° the same heights have exactly the opposite skewness
+    """The skewness of ∂h/∂d has the designed sign and |skew| >= 0.6–1 (:data:`POLAR_MIN_SKEW`) on
+    two seeds, while across d it is small (|skew| < 0.7); turned by 180° the same heights have exactly the opposite skewness
     (central differences of the turned map are the turned differences, negated)."""
     d, sign = POLAR[tid]
     for seed in (0, 1):
         h = tx.make_surface(tid, (192, 192), SPACING, seed).height
         g = skewness(slope_along(h, d))
-        assert sign * g >= 1.0, (tid, seed, g)
+        assert sign * g >= POLAR_MIN_SKEW[tid], (tid, seed, g)
         assert abs(skewness(slope_along(h, d + 90.0))) < 0.7, tid
         turned = np.rot90(h, 2)
         assert skewness(slope_along(turned, d)) == pytest.approx(-g, rel=1e-6)
@@ -196,7 +219,7 @@ def test_polar_reliefs_have_skewed_slopes_along_their_direction(tid):
 def test_isotropic_textures_have_no_polar_statistic():
     """T1–T10 are isotropic: a 180° turn leaves the population unchanged, so E[skew ∂h/∂θ] = 0 in
     every direction.  Pooled over four 256² tiles the sample skewness stays below 0.4 (T5's few
-    large pebbles, about 20 per tile, are the noisiest: 0.17–0.31), far from the polar reliefs' >= 1."""
+    large pebbles, about 20 per tile, are the noisiest: 0.17–0.31), below the polar reliefs' >= 0.6."""
     for i in range(1, 11):
         tid = f"T{i}"
         hs = [tx.make_surface(tid, (256, 256), SPACING, seed).height for seed in range(4)]
@@ -220,7 +243,7 @@ def test_symmetric_pits_and_triangles_are_not_polar():
 
 # ----------------------------------------------------------------- shadows (ray cast on the mesh)
 
-def _shadowed(h: np.ndarray, tilts_deg, spacing: float = SPACING) -> np.ndarray:
+def _shadowed(h: np.ndarray, tilts_deg, elevation_deg: float = 55.0, spacing: float = SPACING) -> np.ndarray:
     """Shadowed fraction of the tile per light: ray cast from two points per mesh cell, at
     (0.25, 0.6) and (0.75, 0.4) of the cell (off its diagonals), a set that a 180° turn of the
     tile maps onto itself."""
@@ -231,29 +254,34 @@ def _shadowed(h: np.ndarray, tilts_deg, spacing: float = SPACING) -> np.ndarray:
     pts = np.concatenate([np.stack([(cols + fx) * spacing, -(rows + fy) * spacing], axis=-1)
                           for fx, fy in ((0.25, 0.6), (0.75, 0.4))], axis=0)
     tile = R.HeightTile(np.asarray(h, np.float32), np.full(h.shape + (3,), 0.5, np.float32), spacing)
-    lights = [light_vector(math.radians(t), ELEV) for t in tilts_deg]
+    lights = [light_vector(math.radians(t), math.radians(elevation_deg)) for t in tilts_deg]
     return 1.0 - R.probe_surface(tile, pts, lights)["lit"].mean(axis=(1, 2))
 
 
 @pytest.mark.render
 @pytest.mark.usefixtures("llvm")
-def test_shadows_of_the_polar_reliefs_at_elevation_55():
-    """Shadowed area (cast or attached) at elevation 55°: T30's lee slopes (about 36°) stay below
-    55°: no shadow; T32's exits shadow at most 3 % of the area under each photometric light (0 to
-    2 %, depending on how deep the few pits of a tile are scaled), more when lit from ahead (tilt d)
-    than from behind; T31's scale edges are steps: lit from behind the scales (tilt d + 180°) 2–10 %
-    of the area is in shadow, lit from ahead less than a quarter of that.  The heights turned by
-    180° under τ + 180° shadow what the heights shadow under τ (to the sampling of the points)."""
+def test_shadows_of_the_polar_reliefs():
+    """Shadowed area (cast or attached), ray cast on the mesh.  At the rig's elevation 55° T30's
+    lee slopes (about 36°) and T31's rounded scale edges cast none (< 0.1 % under each photometric
+    light); T32's exits at most 3 % (0 to 2 %, depending on how deep the few pits of a tile are
+    scaled), and only when lit from ahead (tilt d).  At elevation 30° the shadows are polar: T30's
+    lee slopes and T31's edges shadow more than 3 % of the area lit from behind (tilt d + 180°)
+    and less than 0.5 % lit from ahead; T32's exits the reverse.  And the symmetry itself: the
+    heights turned by 180° under τ + 180° shadow what the heights shadow under τ."""
     photometric = (0.0, 90.0, 180.0, 270.0)
     for seed in (0, 7):
-        h = tx.make_surface("T30", (160, 160), SPACING, seed).height
-        assert np.all(_shadowed(h, photometric) < 0.001), seed
+        surf = {tid: tx.make_surface(tid, (160, 160), SPACING, seed).height for tid in POLAR}
+        for tid in ("T30", "T31"):
+            assert np.all(_shadowed(surf[tid], photometric) < 0.001), (tid, seed)
         d = POLAR["T32"][0]
-        sh = _shadowed(tx.make_surface("T32", (160, 160), SPACING, seed).height, photometric + (d, d + 180.0))
+        sh = _shadowed(surf["T32"], photometric + (d, d + 180.0))
         assert np.all(sh[:4] < 0.03) and sh[4] >= sh[5], (seed, sh)
+        for tid, (d, sign) in POLAR.items():
+            ahead, behind = _shadowed(surf[tid], (d, d + 180.0), 30.0)
+            lit_side, dark_side = (ahead, behind) if sign < 0 else (behind, ahead)
+            assert dark_side > 0.03 and lit_side < 0.005, (tid, seed, ahead, behind)
+    h = surf["T31"]
     d = POLAR["T31"][0]
-    h = tx.make_surface("T31", (160, 160), SPACING, 7).height
-    front, back = _shadowed(h, (d, d + 180.0))
-    assert 0.02 < back < 0.10 and front < 0.25 * back, (front, back)
-    turned_front, turned_back = _shadowed(np.rot90(h, 2).copy(), (d + 180.0, d))
-    assert turned_front == pytest.approx(front, abs=1e-3) and turned_back == pytest.approx(back, abs=1e-3)
+    ahead, behind = _shadowed(h, (d, d + 180.0), 30.0)
+    turned_ahead, turned_behind = _shadowed(np.rot90(h, 2).copy(), (d + 180.0, d), 30.0)
+    assert turned_ahead == pytest.approx(ahead, abs=1e-3) and turned_behind == pytest.approx(behind, abs=1e-3)

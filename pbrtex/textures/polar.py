@@ -28,8 +28,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from .heights import (HEIGHT_GENERATORS, OBJECT_GENERATORS, HeightField, bandlimited_noise, object_count,
-                      ridge_phase, stamp_ellipses)
+from .heights import (HEIGHT_GENERATORS, OBJECT_GENERATORS, HeightField, bandlimited_noise,
+                      gaussian_blur_periodic, object_count, ridge_phase, stamp_ellipses)
 
 __all__ = ["height_sawtooth", "height_scales", "height_directional_pits"]
 
@@ -123,7 +123,8 @@ def _check_common(name: str, coverage: float, size_jitter: float, spread_deg: fl
 
 
 def height_scales(shape, spacing, rng, *, semi_axes: list, coverage: float = 3.0, size_jitter: float = 0.15,
-                  direction_deg: float = 0.0, spread_deg: float = 0.0, thickness: float = 0.3) -> HeightField:
+                  direction_deg: float = 0.0, spread_deg: float = 0.0, thickness: float = 0.3,
+                  edge_blur: float = 0.0) -> HeightField:
     """Overlapping scales or shingles: plates that rise along the polar direction, the one behind on top.
 
     Each scale is an elliptic plate, its minor axis along its polar direction (``direction_deg``
@@ -151,6 +152,10 @@ def height_scales(shape, spacing, rng, *, semi_axes: list, coverage: float = 3.0
     thickness : float
         Height of a plate's back edge above the floor, as a multiple of ``b`` (≥ 0): the step at
         the edges of the scales over bare floor.
+    edge_blur : float
+        Standard deviation of a periodic Gaussian blur of the heights, world units (≥ 0; 0: none):
+        rounds the edges, so that a drop is a steep slope a few samples wide (seen by a camera
+        looking down) instead of a wall one sample wide.
 
     Returns
     -------
@@ -159,8 +164,8 @@ def height_scales(shape, spacing, rng, *, semi_axes: list, coverage: float = 3.0
     """
     a0, b0 = _check_axes("scales", semi_axes)
     _check_common("scales", coverage, size_jitter, spread_deg)
-    if thickness < 0:
-        raise ValueError(f"scales: thickness must be >= 0, got {thickness}")
+    if thickness < 0 or edge_blur < 0:
+        raise ValueError(f"scales: thickness and edge_blur must be >= 0, got {thickness}, {edge_blur}")
     a, b, cx, cy, d = _placed(shape, spacing, rng, a0, b0, coverage, size_jitter, direction_deg, spread_deg)
     cd, sd = np.cos(d), np.sin(d)
 
@@ -168,7 +173,10 @@ def height_scales(shape, spacing, rng, *, semi_axes: list, coverage: float = 3.0
         bb = b[sl, None, None]
         return (thickness + 1.0) * bb + dx * cd[sl, None, None] + dy * sd[sl, None, None]
 
-    return stamp_ellipses(shape, spacing, a, b, cx, cy, d + np.pi / 2, value, b, cd, sd)
+    hf = stamp_ellipses(shape, spacing, a, b, cx, cy, d + np.pi / 2, value, b, cd, sd)
+    if edge_blur > 0:
+        return HeightField(gaussian_blur_periodic(hf.height, spacing, edge_blur), hf.ids)
+    return hf
 
 
 def height_directional_pits(shape, spacing, rng, *, semi_axes: list, coverage: float = 0.5,
