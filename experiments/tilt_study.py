@@ -24,7 +24,8 @@ tilt estimators of ``config["recognition"]["tilt_estimators"]``):
 ``disjoint``                   each test sub-image against the mean of the *other* cells (no shared patch);
 (c) the surfaces
 ``relief``                     the isotropic textures replaced by the skewed reliefs T26–T29
-                               (``scenes/relief.toml``: grit, pits, flakes, sandpaper; cycling).
+                               (``scenes/relief.toml``: grit, pits, flakes, sandpaper; cycling);
+``polar``                      the polar reliefs T30–T32 added to the textures (``scenes/polar.toml``).
 
 Per-lamp distances are not a rig option (``[lamps]`` has one distance; at equal distances the lamp
 field turns with the light and keeps the symmetry) and per-lamp colours are divided out by
@@ -42,7 +43,7 @@ Columns (percent, degrees): ``best_illuminant_B``, ``model_illuminant_B`` (Table
 right modulo 180°); ``opposite_share`` (best case at B: the share of 1-NN estimates 180° from the
 true bin) and ``model_opposite_B``; ``axis_estimate_axis_B`` (the axis estimator on each test
 sub-image, same tolerance); ``sense_right_B``, ``sense_undecided_B`` (the sense estimator against the
-relit CPS at B), ``sense_right_skewed`` (the same over T26–T29; NaN without them);
+relit CPS at B), ``sense_right_skewed`` (the same over T26–T32; NaN without them);
 ``tilt_error_isotropic``, ``tilt_error_anisotropic`` (Table A.1), ``tilt_axis_error_isotropic``
 (appendix A's estimate modulo 180°), ``axis_error_isotropic`` (the axis estimator on appendix A's
 patches); ``best_texture_B``, ``model_texture_B`` for context.
@@ -110,6 +111,10 @@ class Configuration:
     what: str = ""
 
 
+#: The polar reliefs (``scenes/polar.toml``): relief that a 180° turn changes.
+POLAR_TEXTURES = ("T30", "T31", "T32")
+
+
 def study_configurations(textures: list[str]) -> list[Configuration]:
     """Every configuration of the study, ``ideal`` first (module doc)."""
     out = [Configuration("ideal", "ideal", what="the rig as given")]
@@ -128,6 +133,8 @@ def study_configurations(textures: list[str]) -> list[Configuration]:
         out.append(Configuration(mode, "ideal", {}, {"recognition": {"reference_features": mode}}, f"(b) {what}"))
     out.append(Configuration("relief", "relief", {"textures": relief_textures(textures)}, {},
                              "(c) isotropic textures replaced by the skewed reliefs T26-T29"))
+    out.append(Configuration("polar", "polar", {"textures": list(dict.fromkeys([*textures, *POLAR_TEXTURES]))}, {},
+                             "(c) the polar reliefs T30-T32 added to the textures"))
     return out
 
 
@@ -184,7 +191,7 @@ def measures(results: Path) -> dict[str, float]:
            "axis_error_isotropic": _measure(a1, "isotropic_avg", "estimator_axis_error_deg"),
            "best_texture_B": _overall(t7, "best_texture"), "model_texture_B": _overall(t7, "model_texture")}
     if det is not None and "sense_right" in det:
-        sk = det.loc[(det["case"] == "model") & det["texture"].isin(RELIEF_TEXTURES), "sense_right"]
+        sk = det.loc[(det["case"] == "model") & det["texture"].isin(RELIEF_TEXTURES + POLAR_TEXTURES), "sense_right"]
         if len(sk):
             out["sense_right_skewed"] = float(100.0 * sk.astype(bool).mean())
     return out

@@ -5,7 +5,7 @@ Pipeline stages, one module each (pure functions on numpy arrays):
 
 =========================  ==================================================
 :mod:`pbrtex.conventions`  axes, angles, light vectors, gradient ↔ normal, AASR
-:mod:`pbrtex.textures`     procedural surface catalogue T1–T29 (height, albedo);
+:mod:`pbrtex.textures`     procedural surface catalogue T1–T32 (height, albedo);
                            its data, and the default rigs, in ``pbrtex/data``
 :mod:`pbrtex.rig`          the synthetic capture rig description (validated)
 :mod:`pbrtex.render`       Mitsuba 3 scenes, rendering (and the earlier ray-cast truth)
