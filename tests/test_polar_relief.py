@@ -285,3 +285,20 @@ def test_shadows_of_the_polar_reliefs():
     ahead, behind = _shadowed(h, (d, d + 180.0), 30.0)
     turned_ahead, turned_behind = _shadowed(np.rot90(h, 2).copy(), (d + 180.0, d), 30.0)
     assert turned_ahead == pytest.approx(ahead, abs=1e-3) and turned_behind == pytest.approx(behind, abs=1e-3)
+
+
+def test_polar_rig_is_the_default_rig_with_the_polar_textures():
+    """scenes/polar.toml (the packaged pbrtex/data/polar.toml) renders T30–T32 next to textures a
+    180° turn leaves unchanged; everything else is the default rig."""
+    from pathlib import Path
+
+    from pbrtex.rig import load_rig
+
+    a = load_rig()
+    b = load_rig(Path(__file__).resolve().parents[1] / "scenes" / "polar.toml")
+    assert set(POLAR) <= set(b.textures) and len(b.textures) > len(POLAR)
+    da, db = a.to_dict(), b.to_dict()
+    for d in (da, db):
+        d.pop("name")
+        d.pop("textures")
+    assert da == db
