@@ -3,7 +3,8 @@
 With the camera looking straight down, the image of a surface under light tilt τ + 180° is the
 image of the surface turned by 180° under τ, turned back.  On a surface population that a 180°
 turn leaves statistically unchanged — every isotropic relief, skewed or not, and ordinary ridges —
-nothing in the images tells τ from τ + 180°.  The generators here break that symmetry along one
+no image statistic that a 180° turn leaves unchanged (the GLCM features) tells τ from τ + 180°.
+The generators here break that symmetry along one
 *polar direction* ``d`` (``direction_deg``, ccw from +x): the slope along ``d`` has a skewed
 distribution (a gentle slope on most of the surface, a steep one on a little of it), so the
 skewness of ``∂h/∂d`` is far from 0 and changes sign when the heights are turned by 180°.
