@@ -70,7 +70,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .conventions import lamp_position, mitsuba_direction, unit_lights
+from .conventions import mitsuba_direction, unit_lights
 from .geometry import (FACET_MESHES, LAMP_KINDS, SPECULAR_MODELS, FacetMesh, HeightTile, Lamp, RenderSettings,
                        Specular, View, cell_points, facet_mesh_arrays, heightfield_arrays, lamp_field, mesh_region,
                        spot_falloff, truth_pattern)
@@ -360,8 +360,9 @@ def _emitter_dict(light: Sequence[float], settings: RenderSettings, colour: Sequ
 
     Directional: irradiance ``E`` across the beam travelling along ``−L``
     (:func:`pbrtex.conventions.mitsuba_direction`).  Point and spot: intensity
-    ``E·R²`` at :func:`pbrtex.conventions.lamp_position` ``(L, R, centre)``
-    (the spot aimed at the centre).  ``colour`` multiplies the strength per
+    ``E·R²`` at :meth:`pbrtex.geometry.Lamp.position` (``centre + R·L`` on the
+    nominal circle; the spot aimed at :meth:`~pbrtex.geometry.Lamp.aim_target`,
+    the centre).  ``colour`` multiplies the strength per
     channel (None: white).
     """
     unit_lights(light, "light", tol=None)
@@ -370,11 +371,12 @@ def _emitter_dict(light: Sequence[float], settings: RenderSettings, colour: Sequ
     if lamp is None or lamp.kind == "directional":
         return {"type": "directional", "irradiance": strength, "to_world": _light_transform(light)}
     c3 = (float(centre[0]), float(centre[1]), 0.0)
-    pos = lamp_position(light, float(lamp.distance), c3)
+    pos = lamp.position(light, c3)
     if lamp.kind == "point":
         return {"type": "point", "intensity": strength, "position": [float(v) for v in pos]}
     return {"type": "spot", "intensity": strength, "cutoff_angle": float(np.degrees(lamp.cutoff)),
-            "beam_width": float(np.degrees(lamp.beam_width)), "to_world": _spot_transform(pos, c3)}
+            "beam_width": float(np.degrees(lamp.beam_width)),
+            "to_world": _spot_transform(pos, lamp.aim_target(light, c3))}
 
 
 def _build_mesh(tile: HeightTile, region: tuple[int, int, int, int], specular: Specular | None = None) -> Any:
@@ -508,7 +510,8 @@ class LoadedScene:
     # ---------------------------------------------------------------- render
     def set_light(self, light: Sequence[float], colour: Sequence[float] | None = None) -> None:
         """Point the light along ``L`` (surface → light): a directional light's direction, or a
-        finite lamp's position :func:`pbrtex.conventions.lamp_position` (and a spot's aim).
+        finite lamp's position :meth:`pbrtex.geometry.Lamp.position` (and a spot's aim,
+        :meth:`~pbrtex.geometry.Lamp.aim_target`).
 
         ``colour`` (linear factors per channel) multiplies the light's
         strength; None is white (a scene never given a colour is not touched).
@@ -525,11 +528,11 @@ class LoadedScene:
             self.params[self._light_key] = _light_transform(light)
         else:
             c3 = (float(self.view.centre[0]), float(self.view.centre[1]), 0.0)
-            pos = lamp_position(light, float(self.settings.lamp.distance), c3)
+            pos = self.settings.lamp.position(light, c3)
             if self._kind == "point":
                 self.params[self._light_key] = type(self.params[self._light_key])(*[float(v) for v in pos])
             else:
-                self.params[self._light_key] = _spot_transform(pos, c3)
+                self.params[self._light_key] = _spot_transform(pos, self.settings.lamp.aim_target(light, c3))
         want = None if colour is None else tuple(float(c) for c in colour)
         if want != self._colour:
             base = _strength(self.settings)

@@ -12,10 +12,13 @@ from typing import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..conventions import lamp_position, lamp_vectors, pixel_centres
+from ..conventions import light_angles, lamp_position, lamp_vectors, pixel_centres
 from .view import View
 
 __all__ = ["SPECULAR_MODELS", "LAMP_KINDS", "Specular", "Lamp", "RenderSettings", "spot_falloff", "lamp_field"]
+
+#: Two tilts (radians) name the same lamp position of :class:`Lamp`'s per-position tables when closer than this.
+TILT_MATCH = 1e-7
 
 #: Specular models of :class:`Specular` (docs/DESIGN.md §2): ``"dichromatic"`` keeps the Lambertian body exactly and
 #: adds a GGX lobe with the dielectric Fresnel term; ``"roughplastic"`` is Mitsuba's coated dielectric.
@@ -94,12 +97,30 @@ class Lamp:
         ``R`` in world units (point and spot lamps, > 0).
     cutoff, beam_width : float or None
         Spot half-angles in radians, ``0 < beam_width < cutoff ≤ π/2``.
+    axis_offset : (float, float)
+        Where the lamps really are (the rig asymmetries of docs/EFFECTS.md; the defaults are the
+        nominal rig): the centre of the lamps' circle minus the view centre, world units on
+        ``z = 0`` (a sample off the rig's axis).  The lamp of light vector ``L`` sits at
+        ``centre + (dx, dy, 0) + R_τ·L`` (:meth:`position`) and a spot aims at the circle's centre
+        ``centre + (dx, dy, 0)`` unless :attr:`aims` turns it.
+    distances : tuple of (float, float)
+        ``(tilt τ in radians, R_τ)`` per lamp position: its distance from the circle's centre
+        (> 0; a position not listed is at ``distance``).  The lamp's intensity stays ``E·R²``
+        (the same lamp, nearer or farther).
+    aims : tuple of (float, float, float)
+        ``(tilt τ, α, ψ)`` radians per lamp position: the spot's axis turned by the angle
+        ``α ∈ [0, π/2)`` from the line to the circle's centre, towards the world azimuth ``ψ``
+        (in the plane of that line and the horizontal direction ``(cos ψ, sin ψ, 0)``);
+        a position not listed is aimed at the centre.
     """
 
     kind: str = "directional"
     distance: float | None = None
     cutoff: float | None = None
     beam_width: float | None = None
+    axis_offset: tuple[float, float] = (0.0, 0.0)
+    distances: tuple[tuple[float, float], ...] = ()
+    aims: tuple[tuple[float, float, float], ...] = ()
 
     def __post_init__(self) -> None:
         if self.kind not in LAMP_KINDS:
@@ -110,11 +131,71 @@ class Lamp:
             c, b = self.cutoff, self.beam_width
             if c is None or b is None or not (0 < b < c <= np.pi / 2):
                 raise ValueError(f"spot lamp: needs 0 < beam_width < cutoff <= 90 deg, got beam_width {b}, cutoff {c}")
+        off = tuple(float(v) for v in self.axis_offset)
+        if len(off) != 2 or not all(np.isfinite(off)):
+            raise ValueError(f"lamp axis_offset: expected two finite numbers (dx, dy), got {self.axis_offset!r}")
+        object.__setattr__(self, "axis_offset", off)
+        dists = tuple((float(t), float(r)) for t, r in self.distances)
+        aims = tuple((float(t), float(a), float(p)) for t, a, p in self.aims)
+        object.__setattr__(self, "distances", dists)
+        object.__setattr__(self, "aims", aims)
+        if (off != (0.0, 0.0) or dists or aims) and not self.finite:
+            raise ValueError("lamp axis_offset, distances and aims need a point or spot lamp")
+        if any(not (np.isfinite(r) and r > 0) for _, r in dists):
+            raise ValueError(f"lamp distances: each must be > 0, got {[r for _, r in dists]}")
+        if aims and self.kind != "spot":
+            raise ValueError("lamp aims: only a spot lamp is aimed")
+        if any(not (np.isfinite(a) and 0.0 <= a < np.pi / 2 and np.isfinite(p)) for _, a, p in aims):
+            raise ValueError(f"lamp aims: each angle must be in [0, 90) deg, got {[a for _, a, _ in aims]} rad")
 
     @property
     def finite(self) -> bool:
         """Whether the lamp is at a finite distance (point or spot)."""
         return self.kind != "directional"
+
+    @staticmethod
+    def _at(table: tuple[tuple[float, ...], ...], light: ArrayLike) -> tuple[float, ...] | None:
+        """The entry of a per-position table for the lamp of light vector ``light`` (None: not listed)."""
+        if not table:
+            return None
+        tilt = float(light_angles(np.asarray(light, np.float64))[0])
+        for row in table:
+            if abs((tilt - row[0] + np.pi) % (2 * np.pi) - np.pi) < TILT_MATCH:
+                return row[1:]
+        return None
+
+    def circle_centre(self, centre: ArrayLike = (0.0, 0.0, 0.0)) -> NDArray[np.float64]:
+        """``(3,)``: the centre of the lamps' circle, ``centre + (dx, dy, 0)``."""
+        c = np.array(centre, np.float64)
+        c[:2] += self.axis_offset
+        return c
+
+    def position(self, light: ArrayLike, centre: ArrayLike = (0.0, 0.0, 0.0)) -> NDArray[np.float64]:
+        """``(3,)`` world position of the lamp of the (nominal) light vector ``L``: ``centre + (dx, dy, 0)
+        + R_τ·L/|L|`` (:func:`pbrtex.conventions.lamp_position` from the circle's centre); the nominal
+        ``centre + R·L`` with the default :attr:`axis_offset` and :attr:`distances`."""
+        if not self.finite:
+            raise ValueError("lamp position: a directional light has none")
+        row = self._at(self.distances, light)
+        r = float(self.distance) if row is None else row[0]
+        return lamp_position(light, r, self.circle_centre(centre))
+
+    def aim_target(self, light: ArrayLike, centre: ArrayLike = (0.0, 0.0, 0.0)) -> NDArray[np.float64]:
+        """``(3,)``: a point on the spot's axis (what it is aimed at): the circle's centre, or with an
+        aim error ``(α, ψ)`` the point at the same distance along the axis turned by α toward ψ."""
+        c = self.circle_centre(centre)
+        row = self._at(self.aims, light)
+        if row is None or row[0] == 0.0:
+            return c
+        alpha, psi = row
+        pos = self.position(light, centre)
+        d = c - pos
+        r = float(np.linalg.norm(d))
+        n0 = d / r
+        u = np.array([np.cos(psi), np.sin(psi), 0.0])
+        w = u - (u @ n0) * n0   # n0 points down (z < 0), u is horizontal: never parallel
+        w /= np.linalg.norm(w)
+        return pos + r * (np.cos(alpha) * n0 + np.sin(alpha) * w)
 
 
 @dataclass(frozen=True)
@@ -207,7 +288,9 @@ def lamp_field(view: View, height: ArrayLike, light: Sequence[float], settings: 
     irradiance : ndarray, shape (H, W)
         Irradiance across the beam at ``P``: ``E·R²/|lamp − P|²``, times
         :func:`spot_falloff` for a spot.  Exact for the lamp as rendered
-        (a point source; Mitsuba's spot profile).
+        (a point source; Mitsuba's spot profile), where it really is
+        (:meth:`Lamp.position`, :meth:`Lamp.aim_target`: off the nominal
+        circle with the rig asymmetries of docs/EFFECTS.md).
 
     Raises
     ------
@@ -226,11 +309,11 @@ def lamp_field(view: View, height: ArrayLike, light: Sequence[float], settings: 
         k = (view.camera_distance - z) / view.camera_distance
         x0, y0 = cx + (x0 - cx) * k, cy + (y0 - cy) * k
     pts = np.stack([x0, y0, z], axis=-1)
-    pos = lamp_position(light, float(lamp.distance), (cx, cy, 0.0))
+    pos = lamp.position(light, (cx, cy, 0.0))
     vec, r = lamp_vectors(pts, pos)
     e = float(settings.irradiance) * (float(lamp.distance) / r) ** 2
     if lamp.kind == "spot":
-        axis = np.array([cx, cy, 0.0]) - pos
+        axis = lamp.aim_target(light, (cx, cy, 0.0)) - pos
         axis /= np.linalg.norm(axis)
         e = e * spot_falloff(-(vec @ axis), float(lamp.cutoff), float(lamp.beam_width))
     return vec, e
