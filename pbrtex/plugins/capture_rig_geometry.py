@@ -108,6 +108,8 @@ def _check_beam(lamp: Lamp, frame: RigFrame, table: str) -> None:
         return
     cut = math.degrees(float(lamp.cutoff))
     for tilt, light in zip(frame.tilts_deg, frame.lights):
+        if (lamp.aim_target(light) - lamp.position(light))[2] >= 0:
+            raise RigError(f"rig: [{table}]: the spot at tilt {tilt:g} is aimed above the horizon")
         ang = beam_corner_angle_deg(lamp, light, frame.half_view)
         if ang >= cut:
             raise RigError(f"rig: [{table}]: the spot at tilt {tilt:g} no longer lights the whole view at {frame.far} "
@@ -189,7 +191,8 @@ class LampDistance:
     def lamp(self, lamp: Lamp) -> Lamp:
         """``lamp`` with a distance per position of the rig."""
         r0 = float(lamp.distance)
-        return replace(lamp, distances=tuple((math.radians(t), self.distance(t, r0)) for t in self.frame.tilts_deg))
+        return replace(lamp, distances=tuple((math.radians(t), self.distance(t, r0)) for t in self.frame.tilts_deg
+                                             if self.distance(t, r0) != r0))
 
 
 def _distance_validate(t: Mapping[str, Any], rig: Any, ck: Any) -> LampDistance:
