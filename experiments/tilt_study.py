@@ -10,13 +10,31 @@ renders one rig per candidate and evaluates it (``pbrtex evaluate``: Tables 6.7,
 tilt estimators of ``config["recognition"]["tilt_estimators"]``):
 
 ``ideal``                      the rig as given;
-(a) the rig
-``lamp_power_0.1``, ``_0.3``   unequal lamps: ``[lamp_power]`` gain ``1 + ε cos(τ − 55°)`` (55°: both
-                               reference axes 10°/190° and 100°/280° get the same asymmetry ±ε cos 45°),
-                               with flat fields recorded (``[lamps]`` directional, ``flat_fields``), *not*
-                               corrected (``config["flatfield"] = "none"``);
-``..._flatfield``              the same render with the flat-field correction (``"common"``), which divides
-                               the gain out;
+(a) the rig — each an uncorrected asymmetry (``config["flatfield"] = "none"``) and its ``_flatfield`` twin (the
+same render with the flat-field correction, ``"common"``); the flat fields are recorded in every such render.
+Strengths are chosen so that the irradiance at the sample changes by about ±10 % and ±30 % with the lamp's
+position, as ``lamp_power``'s ε; the asymmetries point at τ0 = 55° (``LAMP_PHASE_DEG``: both reference axes
+10°/190° and 100°/280° get the same asymmetry ±cos 45°):
+``lamp_power_0.1``, ``_0.3``   unequal lamps: ``[lamp_power]`` gain ``1 + ε cos(τ − 55°)`` (directional lamps);
+``point_lamps``, ``spot_lamps`` the controls of the finite-lamp rows: point lamps at R (below) / spots at R
+                               (cutoff 40°, beam 5°) on the nominal circle, aimed at the sample (symmetric);
+``offset_0.06``, ``_0.18``     the sample off the axis of the point lamps' circle: ``[lamp_offset]`` the circle
+                               centred 0.06 R / 0.18 R from the sample toward 55° (irradiance on the sample
+                               ``≈ 1 − 3 cos(55°) f cos(τ − 55°)``: 0.90–1.11 / 0.73–1.33 of the nominal at
+                               B's centre over the test tilts; the light direction there up to 3.5° / 10.4° off);
+``distance_0.05``, ``_0.15``   per-position lamp distance: ``[lamp_distance]`` ``R_τ = R (1 + ε cos(τ − 55°))``,
+                               ±5 % / ±15 % of R (irradiance ``(R/R_τ)²``: 0.91–1.11 / 0.76–1.38);
+``aim_3``, ``aim_8``           spots aimed off the sample: ``[lamp_aim]`` every spot's axis turned 3° / 8° toward
+                               the azimuth 55°: the beam's linear falloff (1/35 per degree beyond 5°) moves
+                               across the field, whose min/mean at B ranges over 0.60–0.74 / 0.54–0.79 with the
+                               lamp's position (0.66–0.68 for ``spot_lamps``); the centre's irradiance is the
+                               same for every lamp (0.91 of E at 8°);
+``colour_0.1``, ``_0.3``       uncorrected lamp colour: ``[lamp_colour]`` factors
+                               ``1 + ε (1, 0, −1) cos(τ − 55°)`` (the lamp at 55° warmer, the opposite one
+                               cooler, channel mean 1; directional lamps), not recorded as ``light_colour``, so
+                               only a flat field divides it out;
+R, the finite lamps' distance, is 2.6 widths of the farthest view (``LAMP_DISTANCE_VIEWS``; 5 world units on the
+default rig, as ``experiments/capture_effects.py``'s ``lamps``, 21.2 on the thesis rig).
 (b) the protocol (the ``ideal`` render, ``config["recognition"]["reference_features"]``)
 ``same_cell``                  each test sub-image against the reference images' same cell: the same
                                physical patch (a fingerprint);
@@ -25,10 +43,6 @@ tilt estimators of ``config["recognition"]["tilt_estimators"]``):
 (c) the surfaces
 ``relief``                     the isotropic textures replaced by the skewed reliefs T26–T29
                                (``scenes/relief.toml``: grit, pits, flakes, sandpaper; cycling).
-
-Per-lamp distances are not a rig option (``[lamps]`` has one distance; at equal distances the lamp
-field turns with the light and keeps the symmetry) and per-lamp colours are divided out by
-``pbrtex evaluate``: both left out.
 
 Outputs in ``--out``: ``renders/<render>/`` (datasets; the two ``lamp_power`` evaluations of one
 spread share a render, the protocol variants share ``ideal``'s), ``<configuration>/`` (the
@@ -80,8 +94,16 @@ from study_runs import RELIEF_TEXTURES, check_size, parse_ids, pyplot, relief_te
 HERE = Path(__file__).resolve().parent
 SCENES = HERE.parent / "scenes"
 
-#: Phase of the lamp-power law: halfway between the reference axes 10° and 100°.
+#: Phase of the rig asymmetries' laws: halfway between the reference axes 10° and 100°.
 LAMP_PHASE_DEG = 55.0
+#: The finite lamps' distance R in widths of the rig's farthest view.
+LAMP_DISTANCE_VIEWS = 2.6
+#: Strengths of the rig asymmetries (module doc): lamp power ε, offset in units of R, distance spread ε,
+#: aim error in degrees, colour ε.
+STRENGTHS = {"lamp_power": (0.1, 0.3), "offset": (0.06, 0.18), "distance": (0.05, 0.15), "aim": (3, 8),
+             "colour": (0.1, 0.3)}
+#: The spots of ``spot_lamps`` and ``aim_*``: half-angles (degrees) of the cutoff and the full beam.
+SPOT_DEG = {"cutoff_deg": 40.0, "beam_width_deg": 5.0}
 #: ``--quick``: the default rig with few textures, fewer samples.
 QUICK = {"name": "tilt_quick", "textures": ["T1", "T5", "T11", "T15"], "spp": 16}
 #: Textures of the full run: three of every group (as experiments/error_budget.py).
@@ -110,17 +132,44 @@ class Configuration:
     what: str = ""
 
 
-def study_configurations(textures: list[str]) -> list[Configuration]:
-    """Every configuration of the study, ``ideal`` first (module doc)."""
+def lamp_distance(rig: Rig) -> float:
+    """R of the finite-lamp configurations: :data:`LAMP_DISTANCE_VIEWS` widths of the rig's farthest view."""
+    return LAMP_DISTANCE_VIEWS * float(rig.view_size(rig.labels[-1])[1])
+
+
+def _twins(name: str, rig: dict[str, Any], what: str) -> list[Configuration]:
+    """An asymmetry not corrected and its ``_flatfield`` twin (one render, flat fields recorded)."""
+    return [Configuration(name, name, rig, {"flatfield": "none"}, f"(a) {what}, not corrected"),
+            Configuration(f"{name}_flatfield", name, rig, {"flatfield": "common"}, f"(a) {what}, flat-field corrected")]
+
+
+def study_configurations(textures: list[str], distance: float = 5.0) -> list[Configuration]:
+    """Every configuration of the study, ``ideal`` first (module doc); ``distance``: the finite lamps' R."""
     out = [Configuration("ideal", "ideal", what="the rig as given")]
-    for eps in (0.1, 0.3):
-        rig = {"lamp_power": {"spread": eps, "phase_deg": LAMP_PHASE_DEG},
-               "lamps": {"kind": "directional", "flat_fields": True}}
-        law = f"gain 1 + {eps:g} cos(tilt - {LAMP_PHASE_DEG:g} deg)"
-        out.append(Configuration(f"lamp_power_{eps:g}", f"lamp_power_{eps:g}", rig, {"flatfield": "none"},
-                                 f"(a) unequal lamps, {law}, not corrected"))
-        out.append(Configuration(f"lamp_power_{eps:g}_flatfield", f"lamp_power_{eps:g}", rig, {"flatfield": "common"},
-                                 f"(a) unequal lamps, {law}, flat-field corrected"))
+    directional = {"kind": "directional", "flat_fields": True}
+    point = {"kind": "point", "distance": distance, "flat_fields": True}
+    spot = {"kind": "spot", "distance": distance, **SPOT_DEG, "flat_fields": True}
+    phase = LAMP_PHASE_DEG
+    a = math.radians(phase)
+    for eps in STRENGTHS["lamp_power"]:
+        out += _twins(f"lamp_power_{eps:g}", {"lamp_power": {"spread": eps, "phase_deg": phase}, "lamps": directional},
+                      f"unequal lamps, gain 1 + {eps:g} cos(tilt - {phase:g} deg)")
+    out += _twins("point_lamps", {"lamps": point}, f"point lamps at R = {distance:.3g} on the nominal circle")
+    out += _twins("spot_lamps", {"lamps": spot}, f"spots at R = {distance:.3g} (cutoff 40, beam 5 deg), aimed at "
+                                                 "the sample")
+    for f in STRENGTHS["offset"]:
+        d = f * distance
+        out += _twins(f"offset_{f:g}", {"lamps": point, "lamp_offset": {"dx": d * math.cos(a), "dy": d * math.sin(a)}},
+                      f"point lamps' circle centred {f:g} R ({d:.3g}) off the sample toward {phase:g} deg")
+    for eps in STRENGTHS["distance"]:
+        out += _twins(f"distance_{eps:g}", {"lamps": point, "lamp_distance": {"spread": eps, "phase_deg": phase}},
+                      f"point lamps at R (1 + {eps:g} cos(tilt - {phase:g} deg))")
+    for deg in STRENGTHS["aim"]:
+        out += _twins(f"aim_{deg:g}", {"lamps": spot, "lamp_aim": {"angle_deg": float(deg), "direction_deg": phase}},
+                      f"spots aimed {deg:g} deg off the sample toward {phase:g} deg")
+    for eps in STRENGTHS["colour"]:
+        out += _twins(f"colour_{eps:g}", {"lamp_colour": {"spread": eps, "phase_deg": phase}, "lamps": directional},
+                      f"uncorrected lamp colour 1 + {eps:g} (1, 0, -1) cos(tilt - {phase:g} deg)")
     for mode, what in (("same_cell", "each test sub-image against the references' same cell (same patch)"),
                        ("centre", "references from the centre cell"),
                        ("whole", "references from one window over the whole image"),
@@ -223,7 +272,8 @@ def study_figure(frame: pd.DataFrame) -> Any:
     f = frame.set_index("configuration")
     names = [n for n in f.index if n != "thesis"]
     panels = (("illuminant rate (%)", ("best_illuminant_B", "model_illuminant_B", "model_illuminant_AB")),
-              ("modulo 180° and opposite (%)", ("best_axis_B", "model_axis_B", "opposite_share", "axis_estimate_axis_B")),
+              ("modulo 180° and opposite (%)",
+               ("best_axis_B", "model_axis_B", "opposite_share", "axis_estimate_axis_B")),
               ("sense (%)", ("sense_right_B", "sense_undecided_B", "sense_right_skewed")),
               ("appendix A error (°)", ("tilt_error_isotropic", "tilt_error_anisotropic", "tilt_axis_error_isotropic",
                                         "axis_error_isotropic")))
@@ -268,7 +318,12 @@ def main(rig_path: Path | None, out: Path, quick: bool, textures: str | None, co
     if size is not None:
         check_size(size)
         base["image_size"] = [size, size]
-    confs = study_configurations(list(base["textures"]))
+    path = rig_path if rig_path is not None else SCENES / ("default.toml" if quick else "thesis.toml")
+    try:
+        distance = lamp_distance(load_rig(path, overrides=base))
+    except RigError as exc:
+        raise click.ClickException(str(exc)) from exc
+    confs = study_configurations(list(base["textures"]), distance)
     if configurations:
         want = parse_ids(configurations)
         bad = [c for c in want if c not in NAMES]
@@ -276,7 +331,6 @@ def main(rig_path: Path | None, out: Path, quick: bool, textures: str | None, co
             raise click.BadParameter(f"unknown configuration(s) {bad}; valid: {', '.join(NAMES)}",
                                      param_hint="--configurations")
         confs = [c for c in confs if c.name == "ideal" or c.name in want]
-    path = rig_path if rig_path is not None else SCENES / ("default.toml" if quick else "thesis.toml")
     evaluation: dict[str, Any] = {"render_prediction": False}
     try:
         rigs = {c.name: load_rig(path, overrides={**base, **c.rig}) for c in confs}

@@ -35,7 +35,8 @@ __all__ = ["LampColour"]
 
 @dataclass(frozen=True)
 class LampColour:
-    """Uncorrected lamp colour per position: ``1 + spread·w·cos(tilt − phase)``, or ``colours[tilt]`` (white if absent)."""
+    """Uncorrected lamp colour per position: ``1 + spread·w·cos(tilt − phase)``, or ``colours[tilt]``
+    (white if absent)."""
 
     spread: float = 0.0
     phase_deg: float = 0.0

@@ -24,10 +24,11 @@ so one module holds them and they combine:
 
 Truth (exact): each image's record carries ``lamp_position`` (where the lamp really was; without these
 effects ``[lamps]`` records the nominal one), and ``lamp_axis_offset`` / ``lamp_distance`` (R_τ) /
-``lamp_aim_deg`` ([α, ψ]) and, for a spot, ``lamp_aim_point`` (where its axis meets ``z = 0``); ``truth/light_*`` holds the true per-pixel direction and
-irradiance, and ``flat/*`` (``[lamps].flat_fields``) the white target under the true lamp, so the
-flat-field correction (``pbrtex evaluate`` ``flatfield = "common"``) divides the irradiance pattern out
-while the direction error stays.  The evaluation is not told otherwise: photometric stereo and the
+``lamp_aim_deg`` ([α, ψ]) and, for a spot, ``lamp_aim_point`` (where its axis meets ``z = 0``);
+``truth/light_*`` holds the true per-pixel direction and irradiance, and ``flat/*``
+(``[lamps].flat_fields``) the white target under the true lamp, so the flat-field correction
+(``pbrtex evaluate`` ``flatfield = "common"``) divides the irradiance pattern out while the direction
+error stays.  The evaluation is not told otherwise: photometric stereo and the
 relit predictions use the nominal light vectors.
 
 Needs ``[lamps]`` with ``kind = "point"`` or ``"spot"`` (``"spot"`` for ``[lamp_aim]``); that, and that
@@ -286,9 +287,9 @@ register_effect(
     name="lamp_aim",
     options={"angle_deg": 0.0, "direction_deg": 0.0, "angles_deg": {}},
     validate=_aim_validate,
-    describe=lambda s: "spots aimed off the centre (" + (f"angles per tilt {s.angles_deg}" if s.angles_deg else
-                                                         f"{s.angle_deg:g} deg") + f" toward azimuth {s.direction_deg:g} "
-    "deg; the image records' lamp_aim_deg)",
+    describe=lambda s: ("spots aimed off the centre (" + (f"angles per tilt {s.angles_deg}" if s.angles_deg else
+                                                          f"{s.angle_deg:g} deg")
+                        + f" toward azimuth {s.direction_deg:g} deg; the image records' lamp_aim_deg)"),
     summary=lambda s, rig, textures: {} if s is None else
     {"lamp_aim_deg": {f"{t:g}": [s.angle(t), s.direction_deg] for t, _ in rig.lights()}},
     config=lambda s: {"angle_deg": s.angle_deg, "direction_deg": s.direction_deg, "angles_deg": dict(s.angles_deg)},
