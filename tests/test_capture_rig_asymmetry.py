@@ -309,3 +309,46 @@ def test_offset_rig_records_the_true_lamp_and_its_flat_field_is_the_closed_form(
         assert (np.abs(img[..., c] - want) <= 2 * half + 2 * quad + 1e-6).all()
     nominal, _ = _closed_form(view, 2.0 * np.asarray(flat["light"]), E * 4.0, 8)
     assert np.abs(nominal - want).min() > 4 * (2 * half + 2 * quad).max()   # the offset lamp, not the nominal one
+
+
+# ----------------------------------------------------------------- the tilt study's configurations
+def _tilt_study():
+    import importlib.util
+    import sys
+
+    exp = Path(__file__).resolve().parents[1] / "experiments"
+    sys.path.insert(0, str(exp))          # tilt_study imports its sibling study_runs
+    try:
+        spec = importlib.util.spec_from_file_location("pbrtex_tilt_study_asym", exp / "tilt_study.py")
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = mod      # its dataclasses look their module up
+        spec.loader.exec_module(mod)
+    finally:
+        sys.path.remove(str(exp))
+    return mod
+
+
+def test_tilt_study_asymmetries_load_with_their_stated_strengths():
+    ts = _tilt_study()
+    base = load_rig(overrides=dict(ts.QUICK))
+    R0 = ts.lamp_distance(base)
+    assert R0 == pytest.approx(2.6 * 96 * 0.02)                # 2.6 widths of the default rig's C view
+    confs = {c.name: c for c in ts.study_configurations(list(ts.QUICK["textures"]), R0)}
+    for stem in ("lamp_power_0.1", "point_lamps", "spot_lamps", "offset_0.06", "offset_0.18", "distance_0.05",
+                 "distance_0.15", "aim_3", "aim_8", "colour_0.1", "colour_0.3"):
+        a, b = confs[stem], confs[f"{stem}_flatfield"]
+        assert a.render == b.render == stem and a.rig == b.rig
+        assert (a.evaluation, b.evaluation) == ({"flatfield": "none"}, {"flatfield": "common"})
+        rig = load_rig(overrides={**ts.QUICK, **a.rig})
+        st = rig.render_settings("T1")                          # every check of the tables passes
+        assert rig.effects()["flat_fields"] is True
+        if stem.startswith("offset_"):
+            f = float(stem.split("_")[1])
+            assert math.hypot(*st.lamp.axis_offset) == pytest.approx(f * R0, rel=1e-12)
+            assert math.degrees(math.atan2(st.lamp.axis_offset[1], st.lamp.axis_offset[0])) == pytest.approx(55.0)
+        if stem.startswith("distance_"):
+            eps = float(stem.split("_")[1])
+            d = rig.effects()["lamp_distance"]
+            assert max(d.values()) <= R0 * (1 + eps) + 1e-12 and min(d.values()) >= R0 * (1 - eps) - 1e-12
+        if stem.startswith("aim_"):
+            assert {tuple(v) for v in rig.effects()["lamp_aim_deg"].values()} == {(float(stem[4:]), 55.0)}
