@@ -46,7 +46,7 @@ from study_runs import complete, parse_ids, pyplot, write_outputs
 EXPERIMENTS = "6.4.1,6.4.2,6.4.3,6.4.4"
 #: Marker file of a complete run (its fingerprint: dataset manifest hash and evaluation config).
 MARKER = "protocol_sensitivity_run.json"
-#: The cases and tables of the rate columns.
+#: The order of the cases in the rate columns (a registered prediction method's case after them).
 CASES = ("best", "model", "render", "naive")
 TABLES = {"6.7": "table_6_7", "6.8": "table_6_8"}
 #: The thesis' overall rates (X. Lladó, Tables 6.7 and 6.8; NaN where not reported).
@@ -130,11 +130,9 @@ def rates(results: Path) -> dict[str, float]:
     for tab, stem in TABLES.items():
         df = pd.read_csv(results / f"{stem}.csv")
         row = df.loc[df["texture"] == "Overall"].iloc[0]
-        for case in CASES:
-            for what in ("texture", "illuminant"):
-                col = f"{case}_{what}"
-                if col in df.columns and not (case == "naive" and what == "illuminant"):
-                    out[f"{tab}_{col}"] = float(row[col])
+        for col in df.columns:   # the thesis' cases and every registered prediction method's (render, ...)
+            if col.endswith(("_texture", "_illuminant")) and col != "naive_illuminant":
+                out[f"{tab}_{col}"] = float(row[col])
     return out
 
 
