@@ -58,3 +58,22 @@ def test_bad_input_is_named():
 def test_one_class_has_no_margin():
     t = separability_table([[0.0]], ["a"], [[1.0], [2.0]], ["a", "a"])
     assert np.isnan(t.loc[0, "margin_median"]) and t.loc[0, "nearest_texture"] == ""
+
+
+def test_best_below_model_note():
+    import pandas as pd
+
+    from pbrtex.evaluation.recognition.runs import CaseResult
+    from pbrtex.evaluation.recognition.tables import best_below_model_note
+
+    def case(name, right, selected, err):
+        s = pd.DataFrame({"texture_correct": right})
+        return CaseResult(name, s, tuple(selected), err, 4, 8, [])
+
+    best = case("best", [True, False, False, True], ["a"], 0.25)        # 50 %
+    model = case("model", [True, True, True, False], ["a", "b"], 0.0)   # 75 %
+    note = best_below_model_note({"best": best, "model": model})
+    assert note.startswith("best < model (50.00 vs 75.00 %)")
+    assert "stops at 1 feature(s) with training error 25.00%, the model's at 2 (0.00%)" in note
+    assert best_below_model_note({"best": model, "model": best}) is None
+    assert best_below_model_note({"model": model}) is None

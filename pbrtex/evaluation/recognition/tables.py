@@ -14,7 +14,7 @@ from .config import RecognitionConfig
 from .runs import ClassificationRun
 
 __all__ = ["TABLE_COLUMNS", "CASES", "run_cases", "tilt_cases", "confusion",
-           "classification_table", "estimator_columns", "estimator_note", "detail_frame", "run_notes", "confusion_long", "separability_frame", "tilt_table", "tilt_error_table",
+           "classification_table", "estimator_columns", "estimator_note", "detail_frame", "run_notes", "confusion_long", "separability_frame", "best_below_model_note", "tilt_table", "tilt_error_table",
            "appendix_classification_table"]
 
 #: Columns of ``table_6_7`` and ``table_6_8`` (percent).
@@ -167,15 +167,22 @@ def run_notes(run: ClassificationRun, cfg: RecognitionConfig) -> list[str]:
                      f"{100 * r.training_error:.2f}%)")
         notes += r.notes
     notes += run.skipped
-    if {"best", "model"} <= set(run.cases):
-        b, m = (run.cases[c] for c in ("best", "model"))
-        rb, rm = (_pct(c.samples["texture_correct"]) for c in (b, m))
-        if rb < rm:
-            notes.append(f"best < model ({rb:.2f} vs {rm:.2f} %): the best case is not an upper bound of this "
-                         f"protocol (SFS and 1-NN on few sub-images): its SFS stops at {len(b.selected)} "
-                         f"feature(s) with training error {100 * b.training_error:.2f}%, the model's at "
-                         f"{len(m.selected)} ({100 * m.training_error:.2f}%)")
-    return notes
+    below = best_below_model_note(run.cases)
+    return notes + ([below] if below else [])
+
+
+def best_below_model_note(cases: Mapping[str, Any]) -> str | None:
+    """The note of a run whose best case recognises fewer test sub-images than its model case (None if
+    not, or without both cases): the two rates and both SFS outcomes."""
+    if not {"best", "model"} <= set(cases):
+        return None
+    b, m = cases["best"], cases["model"]
+    rb, rm = (_pct(c.samples["texture_correct"]) for c in (b, m))
+    if not rb < rm:
+        return None
+    return (f"best < model ({rb:.2f} vs {rm:.2f} %): the best case is not an upper bound of this protocol (SFS "
+            f"and 1-NN on few sub-images): its SFS stops at {len(b.selected)} feature(s) with training error "
+            f"{100 * b.training_error:.2f}%, the model's at {len(m.selected)} ({100 * m.training_error:.2f}%)")
 
 
 def confusion_long(run: ClassificationRun, cases: Sequence[str], kind: str) -> pd.DataFrame:
