@@ -39,6 +39,7 @@ see README "Running on a dask cluster").
 
 from __future__ import annotations
 
+import contextlib
 import os
 import uuid
 from abc import ABC, abstractmethod
@@ -76,6 +77,12 @@ class Executor(ABC):
     def slots(self) -> int:
         """How many jobs run at once (for splitting work)."""
         return 1
+
+    @contextlib.contextmanager
+    def session(self) -> Iterator["Executor"]:
+        """Several :meth:`map` calls that share their workers (a local pool is started once and
+        kept until the session ends; other backends have nothing to keep)."""
+        yield self
 
     def close(self) -> None:
         """Release the workers (a dask client disconnects; the cluster keeps running)."""
@@ -135,6 +142,19 @@ class LocalExecutor(Executor):
             raise ValueError(f"workers must be >= 1, got {workers}")
         self.workers = int(workers)
         self.max_restarts = int(max_restarts)
+        self._sessions = 0
+        self._pool: Any = None  # kept between the maps of a session
+
+    @contextlib.contextmanager
+    def session(self) -> Iterator["Executor"]:
+        self._sessions += 1
+        try:
+            yield self
+        finally:
+            self._sessions -= 1
+            if not self._sessions and self._pool is not None:
+                pool, self._pool = self._pool, None
+                pool.shutdown(wait=True)
 
     @property
     def slots(self) -> int:
@@ -154,8 +174,11 @@ class LocalExecutor(Executor):
         while todo:
             from .registry import loaded_plugins
 
-            pool = ProcessPoolExecutor(max_workers=min(self.workers, len(todo)), mp_context=mp.get_context("spawn"),
-                                       initializer=_start_worker, initargs=(tuple(loaded_plugins()),))
+            pool, self._pool = self._pool, None
+            if pool is None:
+                n = self.workers if self._sessions else min(self.workers, len(todo))
+                pool = ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn"),
+                                           initializer=_start_worker, initargs=(tuple(loaded_plugins()),))
             broken = False
             try:
                 pending = {pool.submit(fn, jobs[i]): i for i in todo}
@@ -182,6 +205,8 @@ class LocalExecutor(Executor):
                 restarts += 1
                 if restarts > self.max_restarts:
                     raise WorkerLost(f"local worker processes died {restarts} times; {len(todo)} job(s) unfinished")
+            elif self._sessions:
+                self._pool = pool  # the session's next map uses it
             else:
                 pool.shutdown(wait=True)
 

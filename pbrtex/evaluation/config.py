@@ -59,11 +59,28 @@ __all__ = ["DEFAULT_CONFIG", "make_config", "keyword_options", "FLATFIELD_MODES"
 #: Values of ``config["registration"]``.
 REGISTRATION_METHODS = ("correlate", "geometry")
 
+def _spp_check(v: Any, where: str) -> int | str:
+    """Samples per pixel: an int >= 1 or ``"auto"``."""
+    if isinstance(v, str) and v == "auto":
+        return v
+    if isinstance(v, str):
+        raise EvaluationError(f"{where}: expected an int >= 1 or 'auto', got {v!r}")
+    return op.integer(1)(v, where)
+
+
 #: Options of ``config["render_prediction"]`` (the rendered predictions, :mod:`pbrtex.evaluation.rendered`):
 #: default, check, meaning.
 RENDER_OPTIONS: dict[str, Option] = {
     "enabled": Option(True, op.boolean, "add the rendered predictions (skipped with a message without Mitsuba)"),
-    "spp": Option(16, op.integer(1), "samples per pixel (multijitter rounds to a grid)"),
+    "spp": Option(16, _spp_check, "samples per pixel (multijitter rounds to a grid), or \"auto\": chosen per "
+                  "(texture, near, far) from the Monte Carlo noise of a pilot (pbrtex.evaluation.rendered.auto_spp)"),
+    "noise_fraction": Option(0.1, op.number(0.0, lo_open=True),
+                             "spp = auto: MC noise RMS at most this fraction of the RMS image error it sits in"),
+    "pilot_spp": Option(4, op.integer(1), "spp = auto: samples per pixel of the two pilot renders"),
+    "max_spp": Option(256, op.integer(1), "spp = auto: at most this many samples per pixel"),
+    "jobs": Option("split", op.choice(("split", "texture")),
+                   "split: rendered predictions in executor jobs of their own per (texture, near, far) before the "
+                   "texture jobs; texture: inside the texture jobs (the earlier schedule; same results)"),
     "sampler": Option("multijitter", op.choice(("multijitter", "stratified", "independent")), "Mitsuba sampler"),
     "integrator": Option("direct", op.choice(("direct", "path")), "direct light + cast shadows, or path"),
     "max_depth": Option(2, op.integer(-1), "path length of the path integrator"),

@@ -34,7 +34,7 @@ Across runs (docs/DESIGN.md §15).  The rendered predictions (``ren_image``, rea
 keeping them in the run's memo: :meth:`~pbrtex.evaluation.context.Context.recall`), their CPS
 (``ren_cps``), the recovered surfaces (``recovered``) and the features of rendered references
 persist in the run's store, keyed by the near CPS, the rendering options that reach the image
-(all but ``enabled``, ``cache`` and ``reference_fill``), ``predict``'s ``min_coverage`` and
+(all but ``enabled``, ``cache``, ``jobs`` and ``reference_fill``), ``predict``'s ``min_coverage`` and
 ``psf``, the ratio, the white radiance, the Mitsuba variant resolved, the light and seed, the
 rendering code and the versions of Mitsuba and Dr.Jit (:func:`render_key`).
 
@@ -50,23 +50,28 @@ pairs of one far distance are computed in lockstep).
 from __future__ import annotations
 
 from collections import OrderedDict
+from dataclasses import dataclass
 
 import numpy as np
 
-from typing import Any
+from typing import Any, Callable, Iterable
 
 from .. import cache as _cache
 from .. import cps as _cps
 from .. import predict, render
 from ..conventions import finite_pixels
+from ..io import PbrtexIOError
 from ..renderjobs import stable_seed
 from . import methods, persist
 from .config import RENDER_DEFAULTS, RENDER_OPTIONS, render_options
 from .context import Context, register_persisted
+from .prediction import image_errors
 
 __all__ = ["RENDER_OPTIONS", "RENDER_DEFAULTS", "render_options", "unavailable", "log_unavailable", "decide",
            "near_view", "predictor", "seed", "rendered_image", "reference_image", "rendered_cps", "describe", "HOOKS",
-           "render_key", "RENDER_CODE", "RENDER_PACKAGES"]
+           "render_key", "RENDER_CODE", "RENDER_PACKAGES", "image_key", "Planned", "REQUESTS",
+           "register_requests", "stored", "plan", "run_planned", "mc_variance", "mc_noise_ms", "spp_for_noise",
+           "auto_spp", "NAME"]
 
 
 def unavailable(ctx: Context, textures: list[str] | None = None) -> str | None:
@@ -127,8 +132,16 @@ def predictor(ctx: Context, texture: str, near: str, far: str) -> predict.Render
     if key in lru:
         lru.move_to_end(key)
         return lru[key]
+    spp = opts["spp"] if opts["spp"] != "auto" else auto_spp(ctx, texture, near, far)
+    pr = _build(ctx, texture, near, far, spp)
     while len(lru) >= opts["cache"]:
         lru.popitem(last=False)
+    lru[key] = pr
+    return pr
+
+
+def _build(ctx: Context, texture: str, near: str, far: str, spp: int) -> predict.RenderedPredictor:
+    opts = render_options(ctx.config)
     popts = ctx.config["predict"]
     res = ctx.cps(texture, near)
     view = near_view(ctx, texture, near)
@@ -137,13 +150,11 @@ def predictor(ctx: Context, texture: str, near: str, far: str) -> predict.Render
 
     recovered = ctx.memo(("recovered", texture, near, opts["height_method"]),
                          lambda: _surface.from_cps(res, view.footprint, opts["height_method"]))
-    pr = predict.rendered_predictor(
+    return predict.rendered_predictor(
         res, ratio, view, recovered=recovered, detrend=opts["detrend"], mesh=opts["mesh"], subdivision=opts["subdivision"],
-        spp=opts["spp"], sampler=opts["sampler"], integrator=opts["integrator"], max_depth=opts["max_depth"],
+        spp=int(spp), sampler=opts["sampler"], integrator=opts["integrator"], max_depth=opts["max_depth"],
         irradiance=float(np.pi * ctx.white_radiance), min_coverage=float(popts.get("min_coverage", 0.5)),
         border=opts["border"], psf=popts.get("psf"), variant=opts["variant"])
-    lru[key] = pr
-    return pr
 
 
 def seed(ctx: Context, texture: str, near: str, far: str, light: np.ndarray) -> int:
@@ -153,10 +164,21 @@ def seed(ctx: Context, texture: str, near: str, far: str, light: np.ndarray) -> 
                        "rendered prediction")
 
 
+def image_key(texture: str, near: str, far: str, light: Any) -> tuple:
+    """The memo key of one rendered prediction (``("ren_image", texture, near, far, light)``)."""
+    return ("ren_image", texture, near, far, tuple(float(x) for x in np.asarray(light, np.float64)))
+
+
+def _never() -> Any:
+    raise AssertionError("memoised")
+
+
 def rendered_image(ctx: Context, texture: str, near: str, far: str, light: np.ndarray) -> np.ndarray:
     """The rendered prediction of ``near``'s CPS at ``far`` for one light (NaN: not predictable; read
     from the run's store if an earlier run rendered it)."""
-    key = ("ren_image", texture, near, far, tuple(float(x) for x in np.asarray(light, np.float64)))
+    key = image_key(texture, near, far, light)
+    if ctx.cached(key):  # shipped by a render job (runner.render_stages)
+        return ctx.memo(key, _never)
     return ctx.recall(key, lambda: predictor(ctx, texture, near, far).predict(light, seed(ctx, texture, near, far,
                                                                                         light)))
 
@@ -205,7 +227,7 @@ def render_key(ctx: Context, texture: str, near: str, far: str) -> str | None:
         parent = persist.cps_key(ctx, texture, near)
         if parent is None:
             return None
-        opts = {k: v for k, v in render_options(ctx.config).items() if k not in ("enabled", "cache", "reference_fill")}
+        opts = {k: v for k, v in render_options(ctx.config).items() if k not in ("enabled", "cache", "reference_fill", "jobs")}
         popts = ctx.config["predict"]
         return _cache.stage_key(
             "ren", inputs={}, config={"render_prediction": opts,
@@ -259,6 +281,180 @@ register_persisted("ren_cps", _cps_key)
 register_persisted("recovered", _recovered_key)
 
 
+# ----------------------------------------------------------------------------- render jobs
+
+@dataclass(frozen=True)
+class Planned:
+    """One render job (:func:`pbrtex.evaluation.runner.render_job`): the images of ``(texture, near,
+    far)`` for ``lights`` not stored yet, and with ``shape`` the rendered CPS."""
+
+    texture: str
+    near: str
+    far: str
+    lights: tuple[tuple[float, float, float], ...]
+    shape: bool
+
+
+#: ``provider(ctx, texture) -> [(method, near, far, lights, shape), ...]``: what a texture stage will ask
+#: the prediction methods for (:func:`register_requests`; the image errors' is registered below).
+REQUESTS: list[Callable[[Context, str], Iterable[tuple[str, str, str, Any, bool]]]] = []
+
+
+def register_requests(provider: Callable[[Context, str], Iterable[tuple[str, str, str, Any, bool]]]) -> None:
+    """Let the rendered predictions a texture stage asks for be rendered in render jobs of their own
+    (:func:`plan`).  A request left undeclared is rendered where it is asked, with the same bits."""
+    if provider not in REQUESTS:
+        REQUESTS.append(provider)
+
+
+def stored(ctx: Context, key: tuple) -> bool:
+    """Whether the run's store holds memo ``key`` (an entry file exists; read or checked nowhere else)."""
+    skey = ctx.stage_key(key)
+    return skey is not None and ctx.store.enabled and ctx.store.path(skey).exists()
+
+
+def plan(ctx: Context, textures: Iterable[str]) -> list[Planned]:
+    """The render jobs of a run: per texture (in order) and ``(near, far)`` (in the order first
+    requested, :data:`REQUESTS`), the lights asked for (first-asked order, no repeats) less those the
+    store holds; a pair with nothing left is no job (a cache hit).  Empty when the run does not
+    render (:func:`unavailable`).  A texture whose requests meet bad data is left to its texture job."""
+    if unavailable(ctx) is not None:
+        return []
+    out: list[Planned] = []
+    for t in textures:
+        try:
+            if unavailable(ctx, [t]) is not None:
+                continue
+            pairs: dict[tuple[str, str], tuple[dict[tuple, None], list[bool]]] = {}
+            for provider in REQUESTS:
+                for method, n, f, lights, shape in provider(ctx, t):
+                    if method != NAME:
+                        continue
+                    got = pairs.setdefault((n, f), ({}, [False]))
+                    for L in lights:
+                        got[0].setdefault(image_key(t, n, f, L)[-1], None)
+                    got[1][0] = got[1][0] or bool(shape)
+            for (n, f), (lights, shape) in pairs.items():
+                todo = tuple(L for L in lights if not stored(ctx, image_key(t, n, f, L)))
+                need_shape = shape[0] and not stored(ctx, ("ren_cps", t, n, f))
+                if todo or need_shape:
+                    out.append(Planned(t, n, f, todo, need_shape))  # type: ignore[arg-type]
+        except (ValueError, PbrtexIOError):
+            continue
+    return out
+
+
+def run_planned(ctx: Context, job: Planned) -> None:
+    """Render a planned job's images (each stored in the run's store as it is rendered) and its
+    rendered CPS into ``ctx``'s memo."""
+    for L in job.lights:
+        key = image_key(job.texture, job.near, job.far, L)
+        ctx.put(key, rendered_image(ctx, job.texture, job.near, job.far, np.asarray(L)))
+    if job.shape:
+        rendered_cps(ctx, job.texture, job.near, job.far)
+
+
+# ----------------------------------------------------------------------------- Monte Carlo noise
+
+def mc_variance(samples: np.ndarray) -> np.ndarray:
+    """Per-element unbiased variance of ``k >= 2`` independent estimates (along axis 0).
+
+    Parameters
+    ----------
+    samples : ndarray, shape (k, ...)
+        ``k`` independent Monte Carlo estimates of the same quantity (e.g. renders with
+        independent seeds).
+
+    Returns
+    -------
+    ndarray, shape (...)
+        ``Σ (x_i - x̄)² / (k - 1)``: the variance of one estimate (NaN where any estimate is NaN).
+    """
+    a = np.asarray(samples, np.float64)
+    if a.ndim < 1 or a.shape[0] < 2:
+        raise ValueError(f"samples: need at least 2 independent estimates along axis 0, got shape {a.shape}")
+    return a.var(axis=0, ddof=1)
+
+
+def mc_noise_ms(luv_renders: np.ndarray) -> float:
+    """Mean squared ΔE*uv of one render from its expectation, from ``k >= 2`` independent renders.
+
+    Parameters
+    ----------
+    luv_renders : ndarray, shape (k, H, W, 3)
+        The same image rendered with ``k`` independent seeds, in L*u*v*.
+
+    Returns
+    -------
+    float
+        The mean over the pixels finite in every render of ``Σ_c var_c`` (:func:`mc_variance`):
+        what the noise adds, in expectation, to a mean squared ΔE*uv image error (NaN: no pixel).
+    """
+    v = mc_variance(luv_renders)
+    if v.ndim < 1 or v.shape[-1] != 3:
+        raise ValueError(f"luv_renders: expected shape (k, H, W, 3), got {np.shape(luv_renders)}")
+    v = v.sum(axis=-1)
+    m = np.isfinite(v)
+    return float(v[m].mean()) if m.any() else float("nan")
+
+
+def spp_for_noise(noise_ms: float, pilot_spp: int, error_ms: float, fraction: float, max_spp: int) -> int:
+    """Samples per pixel whose Monte Carlo noise RMS is at most ``fraction`` of an image error's RMS.
+
+    With a noise mean square ``noise_ms`` (ΔE*uv², :func:`mc_noise_ms`) measured at ``pilot_spp``
+    and a variance ∝ 1/spp (independent samples; stratified samplers do better, so this is
+    conservative): the least ``s`` with ``noise_ms · pilot_spp / s <= fraction² · error_ms``, in
+    ``[1, max_spp]``; ``max_spp`` when the error is not positive or not finite.
+    """
+    if pilot_spp < 1 or max_spp < 1 or not fraction > 0:
+        raise ValueError(f"spp_for_noise: pilot_spp {pilot_spp}, max_spp {max_spp} must be >= 1 and fraction "
+                         f"{fraction} > 0")
+    if not (np.isfinite(error_ms) and error_ms > 0 and np.isfinite(noise_ms)):
+        return int(max_spp)
+    s = int(np.ceil(max(noise_ms, 0.0) * pilot_spp / (fraction ** 2 * error_ms) - 1e-9))
+    return int(min(max(s, 1), max_spp))
+
+
+def auto_spp(ctx: Context, texture: str, near: str, far: str) -> int:
+    """``spp = "auto"``: the samples per pixel of ``(texture, near, far)`` from a pilot (cached).
+
+    Two renders at ``pilot_spp`` with independent seeds for each of the first two far test lights give
+    the noise mean square (:func:`mc_noise_ms`) and the image error ``t{F} vs ren{N}{F}`` it sits in
+    (the pilots' mean against the registered test image, less the mean's own noise); then
+    :func:`spp_for_noise` with ``noise_fraction`` and ``max_spp``.  Without test images: ``max_spp``.
+    """
+    def compute() -> int:
+        from .. import metrics
+        from .prediction.registration import registration
+
+        o = render_options(ctx.config)
+        tests = ctx.images(texture, far, "test")[:2]
+        if not tests:
+            return int(o["max_spp"])
+        reg = registration(ctx, texture, near, far)
+        pr = _build(ctx, texture, near, far, o["pilot_spp"])
+        noise, err = [], []
+        for e, tilt in tests:
+            L = ctx.light(texture, far, e, tilt)
+            parts = [f"{float(x):.9f}" for x in L]
+            pil = np.stack([metrics.luv_image(pr.predict(L, stable_seed(o["seed"], texture, near, far, *parts, "pilot",
+                                                                        str(k))), ctx.white_radiance)
+                            for k in range(2)])
+            nms = mc_noise_ms(pil)
+            test = reg.crop(metrics.luv_image(ctx.image(texture, far, e, tilt), ctx.white_radiance))
+            d2 = ((test - pil.mean(axis=0)) ** 2).sum(axis=-1)
+            m = np.isfinite(d2)
+            if m.any() and np.isfinite(nms):
+                noise.append(nms)
+                err.append(float(d2[m].mean()) - nms / 2)
+        if not noise:
+            return int(o["max_spp"])
+        return spp_for_noise(float(np.mean(noise)), o["pilot_spp"], float(np.mean(err)), o["noise_fraction"],
+                             o["max_spp"])
+
+    return ctx.memo(("ren_spp", texture, near, far), compute)
+
+
 def describe(ctx: Context) -> str:
     """One line naming the rendered prediction's options (for table notes and captions)."""
     o = render_options(ctx.config)
@@ -288,10 +484,14 @@ def _shape(ctx: Context, texture: str, near: str, far: str) -> tuple[np.ndarray,
     return r.p, r.q, r.valid
 
 
+#: The registered prediction method these hooks compute.
+NAME = "ren"
+
 #: How the evaluation computes the registered prediction "ren" (:mod:`pbrtex.predict`) in a run: the
 #: scenes kept loaded, the options of ``config["render_prediction"]``, Mitsuba's availability.
-HOOKS = methods.register_hooks("ren", methods.ContextHooks(
+HOOKS = methods.register_hooks(NAME, methods.ContextHooks(
     image=rendered_image, shape=_shape, reference=reference_image, unavailable=unavailable, decide=decide,
     caption=_caption, batch=True, source="rendered", where="rendered", recognition_note=_recognition_note,
     recognition_caption=_recognition_caption, title="rendered model"))
 persist.register_source(HOOKS.source, _reference_source)
+register_requests(image_errors.render_requests)

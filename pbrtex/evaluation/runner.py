@@ -10,6 +10,7 @@ same for every executor (docs/DESIGN.md §14).
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable, Mapping
 
@@ -17,12 +18,13 @@ from .. import cache as _cache
 from ..datasets import Dataset
 from ..io import PbrtexIOError
 from . import persist  # noqa: F401  (registers the memo kinds that persist across runs)
+from . import rendered
 from .config import make_config
 from .context import Context, identity_progress
 from .experiments import EXPERIMENTS, EvaluationError, Result, resolve_ids
 from .tables import Table, merge_tables
 
-__all__ = ["TextureJob", "TextureOutput", "texture_job", "one_blas_thread", "texture_stages", "LazyJobs", "run",
+__all__ = ["TextureJob", "TextureOutput", "texture_job", "RenderJob", "RenderJobError", "render_job", "render_stages", "one_blas_thread", "texture_stages", "LazyJobs", "run",
            "collect_tables"]
 
 
@@ -92,6 +94,111 @@ def texture_job(job: TextureJob) -> TextureOutput:
                          store.stage_stats())
 
 
+@dataclass(frozen=True)
+class RenderJob:
+    """One job of rendered predictions (picklable; :func:`render_stages`): ``planned``
+    (:class:`pbrtex.evaluation.rendered.Planned`: texture, near, far, lights, shape) with the run's
+    ``dataset``, ``config``, ``textures``, ``experiments``, ``shared`` memo and ``store`` as in
+    :class:`TextureJob`."""
+
+    planned: Any
+    dataset: Any
+    config: dict[str, Any]
+    textures: tuple[str, ...]
+    experiments: tuple[str, ...]
+    shared: dict[Any, Any]
+    store: _cache.Cache = field(default_factory=_cache.NullCache)
+
+
+class RenderJobError(RuntimeError):
+    """A render job failed for a reason other than its data (whose errors the texture jobs report)."""
+
+
+def render_job(job: RenderJob) -> TextureOutput:
+    """Render a planned job's images in a fresh context and return its memo entries: the near CPS,
+    the rendered CPS, the chosen spp, and the images the store did not keep (the texture job reads
+    the others from the store).  Errors of the data are left to the texture jobs, which meet them
+    where they arise; any other error is raised as :class:`RenderJobError` naming the job."""
+    import time
+
+    from .. import datasets
+
+    t0 = time.perf_counter()
+    pl = job.planned
+    store = job.store.fork()
+    with one_blas_thread(), datasets.opened(job.dataset) as ds:
+        ctx = Context(dataset=ds, config=job.config, textures=list(job.textures), experiments=job.experiments,
+                      cache_images=True, store=store)
+        ctx.merge(job.shared)
+        try:
+            rendered.run_planned(ctx, pl)
+        except (ValueError, PbrtexIOError):
+            pass  # memoised where it arose; the texture job meets it again (or in its entries)
+        except Exception as exc:  # noqa: BLE001 - named and raised in the client
+            raise RenderJobError(f"rendered predictions of texture {pl.texture} ({pl.near} -> {pl.far}): "
+                                 f"{type(exc).__name__}: {exc}") from exc
+        entries = ctx.export(figures=True, exclude=job.shared)
+        for L in pl.lights:
+            key = rendered.image_key(pl.texture, pl.near, pl.far, L)
+            if key in entries and rendered.stored(ctx, key):
+                del entries[key]  # the texture job reads it from the store
+    return TextureOutput(pl.texture, entries, list(ctx.messages), time.perf_counter() - t0, dict(ctx.once),
+                         store.stage_stats())
+
+
+def render_stages(ctx: Context, executor: Any, shared: dict[Any, Any], store: _cache.Cache, carry: bool,
+                  figures: set[str]) -> dict[str, dict[Any, Any]]:
+    """Run the run's rendered predictions as jobs of their own (:func:`pbrtex.evaluation.rendered.plan`;
+    none with ``config["render_prediction"]["jobs"] = "texture"`` or when the store holds them all) and
+    return per texture the memo entries its texture jobs start from.
+
+    One job per (texture, near, far): the pair's scene is built once for all its lights (a
+    thesis-size build costs as much as about 20 of its renders).  Jobs are submitted longest first
+    (most lights) and merged in plan order, so the result does not depend on where they ran.  The
+    entries that the texture jobs would have returned (all but the images; :data:`FIGURE_KINDS`
+    only for figure textures) are merged into ``ctx`` too."""
+    if rendered.render_options(ctx.config)["jobs"] != "split":
+        return {}
+    planned = rendered.plan(ctx, ctx.textures)
+    if not planned:
+        return {}
+    from .. import datasets
+    from .context import FIGURE_KINDS
+
+    order = sorted(range(len(planned)), key=lambda i: -len(planned[i].lights))
+
+    def job(i: int) -> RenderJob:
+        pl = planned[i]
+        data = datasets.pack(ctx.dataset, [pl.texture]) if carry else ctx.dataset
+        return RenderJob(pl, data, ctx.config, tuple(ctx.textures), tuple(ctx.experiments), shared, store)
+
+    bar = iter(ctx.progress(range(len(order)), desc="rendered predictions", total=len(order)))
+    outs: dict[int, TextureOutput] = {}
+    for i, out in executor.map(render_job, LazyJobs(order, job), progress=lambda _n: next(bar, None)):
+        outs[order[i]] = out
+    for _ in bar:
+        pass
+    per_texture: dict[str, dict[Any, Any]] = {}
+    ctx.log(f"rendered predictions: {len(planned)} render job(s) of {len(ctx.textures)} texture(s)")
+    for i in range(len(planned)):
+        out = outs[i]
+        per_texture.setdefault(out.texture, {}).update(out.entries)
+        ctx.merge({k: v for k, v in out.entries.items() if not (isinstance(k, tuple) and k and (
+            k[0] == "ren_image" or (out.texture not in figures and k[0] in FIGURE_KINDS)))})
+        _replay(ctx, out)
+    return per_texture
+
+
+def _replay(ctx: Context, out: TextureOutput) -> None:
+    """A job's store counters and messages into the client's context (once-per-run notes once)."""
+    ctx.store.absorb(out.cache_stats)
+    for j, m in enumerate(out.messages):
+        if j in out.once:
+            ctx.note_once(out.once[j], m)
+        else:
+            ctx.log(m)
+
+
 def one_blas_thread() -> Any:
     """BLAS limited to one thread: jobs run side by side (the parallelism is theirs), a busy
     machine makes OpenBLAS's spinning threads 30× slower on these small products, and a dot
@@ -131,6 +238,14 @@ def texture_stages(ctx: Context, executor: Any, remote_cache: bool = False) -> N
         executor = SerialExecutor()
     carry = getattr(executor, "name", "") == "dask"
     store = ctx.store if (remote_cache or not carry) else _cache.NullCache()
+    session = getattr(executor, "session", None)
+    with session() if session is not None else contextlib.nullcontext():  # one local pool for both phases
+        _stages_on(ctx, executor, staged, pairs, shared, store, carry, figures)
+
+
+def _stages_on(ctx: Context, executor: Any, staged: list, pairs: list[tuple[str, str]], shared: dict[Any, Any],
+               store: _cache.Cache, carry: bool, figures: set[str]) -> None:
+    ren = render_stages(ctx, executor, shared, store, carry, figures)
 
     def job(pair: tuple[str, str]) -> TextureJob:
         from .. import datasets
@@ -138,8 +253,8 @@ def texture_stages(ctx: Context, executor: Any, remote_cache: bool = False) -> N
         g, t = pair
         data = datasets.pack(ctx.dataset, [t]) if carry else ctx.dataset
         stages = tuple((e.id, k) for e, k, name in staged if name == g)
-        return TextureJob(t, data, ctx.config, tuple(ctx.textures), tuple(ctx.experiments), stages, shared,
-                          t in figures, store)
+        return TextureJob(t, data, ctx.config, tuple(ctx.textures), tuple(ctx.experiments), stages,
+                          {**shared, **ren.get(t, {})}, t in figures, store)
 
     jobs = LazyJobs(pairs, job)
     bar = iter(ctx.progress(range(len(pairs)), desc="per-texture stages", total=len(pairs)))
@@ -150,12 +265,7 @@ def texture_stages(ctx: Context, executor: Any, remote_cache: bool = False) -> N
         pass
     for i in range(len(pairs)):
         ctx.merge(outs[i].entries)
-        ctx.store.absorb(outs[i].cache_stats)
-        for j, m in enumerate(outs[i].messages):
-            if j in outs[i].once:
-                ctx.note_once(outs[i].once[j], m)
-            else:
-                ctx.log(m)
+        _replay(ctx, outs[i])
 
 
 class LazyJobs:

@@ -27,7 +27,7 @@ from .common import error_row, figure_tilt, has_image, light_from_angles, lit_fr
 from .registration import registration, registration_table
 
 __all__ = ["IMAGE_COLUMNS", "table_6_1_rows", "table_6_4_rows", "full_view_errors", "prediction_errors",
-           "ideal_image", "ideal_caption", "image_errors", "image_error_keys", "prepare_image_errors",
+           "ideal_image", "ideal_caption", "image_errors", "image_error_keys", "prepare_image_errors", "render_requests",
            "EXP_6_3_1", "EXP_6_3_2", "EXP_6_3_4"]
 
 #: Columns of the per-image long tables (``table_6_1_detail``, ``table_6_4_detail``).
@@ -268,6 +268,24 @@ def image_error_keys(ctx: Context, texture: str, far: str | None = None) -> list
             k = ("full", texture, f) if n is None else ("pred", texture, n, f)
             if (far is None or f == far) and k not in out:
                 out.append(k)
+    return out
+
+
+def render_requests(ctx: Context, texture: str) -> list[tuple[str, str, str, list[np.ndarray], bool]]:
+    """What the image-error tables of ``texture`` will ask the batched prediction methods for
+    (:func:`pbrtex.evaluation.rendered.register_requests`): per prediction table ``(near, far)`` and
+    method, ``(method, near, far, lights, shape)`` with the far test lights in test order and, where the
+    method predicts a shape (:func:`_batch`), the far photometric lights after them."""
+    names = [m for m in methods.available(ctx, [texture]) if methods.batch(m)]
+    out: list[tuple[str, str, str, list[np.ndarray], bool]] = []
+    for k in image_error_keys(ctx, texture):
+        if k[0] != "pred":
+            continue
+        near, far = k[2], k[3]
+        tests = [ctx.light(texture, far, e, t) for e, t in ctx.images(texture, far, "test")]
+        for m in names:
+            shape = methods.entry(m).has_shape
+            out.append((m, near, far, tests + (list(ctx.photometric_lights(texture, far)) if shape else []), shape))
     return out
 
 
