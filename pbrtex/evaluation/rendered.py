@@ -38,13 +38,21 @@ persist in the run's store, keyed by the near CPS, the rendering options that re
 ``psf``, the ratio, the white radiance, the Mitsuba variant resolved, the light and seed, the
 rendering code and the versions of Mitsuba and Dr.Jit (:func:`render_key`).
 
-Texture jobs (docs/DESIGN.md §14).  The client decides whether the run renders
-(:func:`decide`, an ``Experiment.shared``) and every job follows it; each job
-(local process or dask worker) loads its own scenes and renders its texture's
-images, which, seeded per image, are the same bits wherever they are
-rendered.  The image errors of a (texture, near, far) render all its far test
-images and the rendered CPS in one pass (one scene load per pair, although the
-pairs of one far distance are computed in lockstep).
+Texture jobs and render jobs (docs/DESIGN.md §14).  The client decides whether the run renders
+(:func:`decide`, an ``Experiment.shared``) and every job follows it.  With ``jobs = "split"``
+(default) the client first plans render jobs (:func:`plan`): what the texture stages declared they
+will ask (:data:`REQUESTS`; the image errors' far test lights and the shape's photometric lights,
+:func:`pbrtex.evaluation.prediction.image_errors.render_requests`), one job per (texture, near, far)
+less the images the store holds (a cache hit is no job); they run on the executor before the
+texture jobs (:func:`pbrtex.evaluation.runner.render_stages`), and the texture jobs read their
+images from the store or, without one, from the entries the render jobs returned.  A request no
+stage declared (the recognition's rendered references) is rendered where it is asked, as with
+``jobs = "texture"``, where each texture job renders its own images.  Every image is seeded per
+image, so the bits are the same wherever it is rendered.
+
+Samples per pixel.  ``spp`` is a fixed count (16 by default) or ``"auto"``: per (texture, near, far)
+the count whose Monte Carlo noise RMS is at most ``noise_fraction`` of the RMS image error it sits
+in, from two pilot renders (:func:`auto_spp`, :func:`mc_noise_ms`, :func:`spp_for_noise`).
 """
 
 from __future__ import annotations
