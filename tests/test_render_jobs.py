@@ -174,8 +174,18 @@ def test_spp_for_noise_hand_worked():
     assert rendered.spp_for_noise(2.0, 4, 4.0, 0.1, 128) == 128          # capped
     assert rendered.spp_for_noise(2.0, 4, 4.0, 100.0, 256) == 1          # noise far below the error
     assert rendered.spp_for_noise(2.0, 4, 0.0, 0.1, 64) == 64            # no error to compare with
+    # with variance ∝ spp^-2: 2 * (4 / s)^2 <= 0.04  =>  s >= 4 sqrt(50) = 28.28
+    assert rendered.spp_for_noise(2.0, 4, 4.0, 0.1, 256, exponent=2.0) == 29
     with pytest.raises(ValueError, match="fraction"):
         rendered.spp_for_noise(2.0, 4, 4.0, 0.0, 64)
+
+
+def test_noise_exponent_hand_worked():
+    assert rendered.noise_exponent(1.6, 0.1, 4) == pytest.approx(2.0)     # 16x less noise at 4x the spp
+    assert rendered.noise_exponent(1.0, 0.25, 4) == pytest.approx(1.0)    # independent samples
+    assert rendered.noise_exponent(1.0, 1.0, 4) == 1.0                    # clipped: never below 1/spp
+    assert rendered.noise_exponent(1.0, 1e-9, 4) == 2.0                   # clipped: at most spp^-2
+    assert rendered.noise_exponent(0.0, 0.0, 4) == 1.0                    # nothing measured: conservative
 
 
 def test_auto_spp_limits(exact_dataset):

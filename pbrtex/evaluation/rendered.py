@@ -78,7 +78,7 @@ from .prediction import image_errors
 __all__ = ["RENDER_OPTIONS", "RENDER_DEFAULTS", "render_options", "unavailable", "log_unavailable", "decide",
            "near_view", "predictor", "seed", "rendered_image", "reference_image", "rendered_cps", "describe", "HOOKS",
            "render_key", "RENDER_CODE", "RENDER_PACKAGES", "image_key", "Planned", "REQUESTS",
-           "register_requests", "stored", "plan", "run_planned", "mc_variance", "mc_noise_ms", "spp_for_noise",
+           "register_requests", "stored", "plan", "run_planned", "mc_variance", "mc_noise_ms", "spp_for_noise", "noise_exponent",
            "auto_spp", "NAME"]
 
 
@@ -406,30 +406,44 @@ def mc_noise_ms(luv_renders: np.ndarray) -> float:
     return float(v[m].mean()) if m.any() else float("nan")
 
 
-def spp_for_noise(noise_ms: float, pilot_spp: int, error_ms: float, fraction: float, max_spp: int) -> int:
+def spp_for_noise(noise_ms: float, pilot_spp: int, error_ms: float, fraction: float, max_spp: int,
+                  exponent: float = 1.0) -> int:
     """Samples per pixel whose Monte Carlo noise RMS is at most ``fraction`` of an image error's RMS.
 
     With a noise mean square ``noise_ms`` (ΔE*uv², :func:`mc_noise_ms`) measured at ``pilot_spp``
-    and a variance ∝ 1/spp (independent samples; stratified samplers do better, so this is
-    conservative): the least ``s`` with ``noise_ms · pilot_spp / s <= fraction² · error_ms``, in
-    ``[1, max_spp]``; ``max_spp`` when the error is not positive or not finite.
+    and a noise variance ∝ spp^-``exponent`` (1: independent samples; stratified samplers reach
+    about 1.5 on the shadow edges here, see :func:`noise_exponent`): the least ``s`` with
+    ``noise_ms · (pilot_spp / s)^exponent <= fraction² · error_ms``, in ``[1, max_spp]``;
+    ``max_spp`` when the error is not positive or not finite.
     """
-    if pilot_spp < 1 or max_spp < 1 or not fraction > 0:
-        raise ValueError(f"spp_for_noise: pilot_spp {pilot_spp}, max_spp {max_spp} must be >= 1 and fraction "
-                         f"{fraction} > 0")
+    if pilot_spp < 1 or max_spp < 1 or not fraction > 0 or not exponent > 0:
+        raise ValueError(f"spp_for_noise: pilot_spp {pilot_spp}, max_spp {max_spp} must be >= 1, fraction "
+                         f"{fraction} and exponent {exponent} > 0")
     if not (np.isfinite(error_ms) and error_ms > 0 and np.isfinite(noise_ms)):
         return int(max_spp)
-    s = int(np.ceil(max(noise_ms, 0.0) * pilot_spp / (fraction ** 2 * error_ms) - 1e-9))
+    s = int(np.ceil(pilot_spp * (max(noise_ms, 0.0) / (fraction ** 2 * error_ms)) ** (1.0 / exponent) - 1e-9))
     return int(min(max(s, 1), max_spp))
 
 
-def auto_spp(ctx: Context, texture: str, near: str, far: str) -> int:
-    """``spp = "auto"``: the samples per pixel of ``(texture, near, far)`` from a pilot (cached).
+def noise_exponent(noise_low: float, noise_high: float, ratio: float) -> float:
+    """The exponent ``a`` of noise variance ∝ spp^-a from the noise mean squares at ``spp`` and
+    ``ratio × spp``: ``log(noise_low / noise_high) / log(ratio)``, clipped to [1, 2] (1: independent
+    samples, the conservative law; 2: what stratification gives a smooth integrand in 2-D); 1 when
+    either is not positive and finite."""
+    if not (np.isfinite(noise_low) and np.isfinite(noise_high) and noise_low > 0 and noise_high > 0 and ratio > 1):
+        return 1.0
+    return float(np.clip(np.log(noise_low / noise_high) / np.log(ratio), 1.0, 2.0))
 
-    Two renders at ``pilot_spp`` with independent seeds for each of the first two far test lights give
-    the noise mean square (:func:`mc_noise_ms`) and the image error ``t{F} vs ren{N}{F}`` it sits in
-    (the pilots' mean against the registered test image, less the mean's own noise); then
-    :func:`spp_for_noise` with ``noise_fraction`` and ``max_spp``.  Without test images: ``max_spp``.
+
+def auto_spp(ctx: Context, texture: str, near: str, far: str) -> int:
+    """``spp = "auto"``: the samples per pixel of ``(texture, near, far)`` from pilots (cached).
+
+    For each of the first two far test lights, two renders with independent seeds at ``pilot_spp``
+    and two at ``4 × pilot_spp`` give the noise mean squares (:func:`mc_noise_ms`), hence the decay
+    exponent (:func:`noise_exponent`), and the image error ``t{F} vs ren{N}{F}`` the noise sits in
+    (the mean of the finer pilots against the registered test image, less that mean's own noise);
+    then :func:`spp_for_noise` from the finer pilots with ``noise_fraction`` and ``max_spp``.
+    Without test images: ``max_spp``.
     """
     def compute() -> int:
         from .. import metrics
@@ -440,25 +454,29 @@ def auto_spp(ctx: Context, texture: str, near: str, far: str) -> int:
         if not tests:
             return int(o["max_spp"])
         reg = registration(ctx, texture, near, far)
-        pr = _build(ctx, texture, near, far, o["pilot_spp"])
-        noise, err = [], []
+        levels = (int(o["pilot_spp"]), 4 * int(o["pilot_spp"]))
+        scenes = [_build(ctx, texture, near, far, s) for s in levels]
+        noise: list[list[float]] = [[], []]
+        err = []
         for e, tilt in tests:
             L = ctx.light(texture, far, e, tilt)
             parts = [f"{float(x):.9f}" for x in L]
-            pil = np.stack([metrics.luv_image(pr.predict(L, stable_seed(o["seed"], texture, near, far, *parts, "pilot",
-                                                                        str(k))), ctx.white_radiance)
-                            for k in range(2)])
-            nms = mc_noise_ms(pil)
+            pil = [np.stack([metrics.luv_image(pr.predict(L, stable_seed(o["seed"], texture, near, far, *parts, "pilot",
+                                                                         str(s), str(k))), ctx.white_radiance)
+                             for k in range(2)]) for pr, s in zip(scenes, levels)]
+            nms = [mc_noise_ms(x) for x in pil]
             test = reg.crop(metrics.luv_image(ctx.image(texture, far, e, tilt), ctx.white_radiance))
-            d2 = ((test - pil.mean(axis=0)) ** 2).sum(axis=-1)
+            d2 = ((test - pil[1].mean(axis=0)) ** 2).sum(axis=-1)
             m = np.isfinite(d2)
-            if m.any() and np.isfinite(nms):
-                noise.append(nms)
-                err.append(float(d2[m].mean()) - nms / 2)
-        if not noise:
+            if m.any() and np.all(np.isfinite(nms)):
+                noise[0].append(nms[0])
+                noise[1].append(nms[1])
+                err.append(float(d2[m].mean()) - nms[1] / 2)
+        if not err:
             return int(o["max_spp"])
-        return spp_for_noise(float(np.mean(noise)), o["pilot_spp"], float(np.mean(err)), o["noise_fraction"],
-                             o["max_spp"])
+        lo, hi = float(np.mean(noise[0])), float(np.mean(noise[1]))
+        return spp_for_noise(hi, levels[1], float(np.mean(err)), o["noise_fraction"], o["max_spp"],
+                             noise_exponent(lo, hi, levels[1] / levels[0]))
 
     return ctx.memo(("ren_spp", texture, near, far), compute)
 
