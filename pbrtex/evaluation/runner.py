@@ -6,7 +6,7 @@ name, run on an executor (this process, local processes or a dask cluster,
 :mod:`pbrtex.executor`) and merged into the client's context in texture order; then each
 experiment's ``run``, which combines the textures (tables, classification).  Before the texture
 jobs, on the same executor (one local pool for both), the rendered predictions the texture stages
-declared run as :class:`RenderJob`\ s of their own, one per (texture, near, far)
+declared run as render jobs of their own (:class:`RenderJob`), one per (texture, near, far)
 (:func:`render_stages`, :mod:`.rendered`), so that they spread over every worker.  The results are
 the same for every executor and schedule (docs/DESIGN.md §14).
 """
