@@ -34,7 +34,7 @@ Across runs (docs/DESIGN.md §15).  The rendered predictions (``ren_image``, rea
 keeping them in the run's memo: :meth:`~pbrtex.evaluation.context.Context.recall`), their CPS
 (``ren_cps``), the recovered surfaces (``recovered``) and the features of rendered references
 persist in the run's store, keyed by the near CPS, the rendering options that reach the image
-(all but ``enabled``, ``cache``, ``jobs`` and ``reference_fill``), ``predict``'s ``min_coverage`` and
+(all but ``enabled``, ``cache``, ``jobs`` and ``reference_fill``; the options of ``spp = "auto"`` only with it), ``predict``'s ``min_coverage`` and
 ``psf``, the ratio, the white radiance, the Mitsuba variant resolved, the light and seed, the
 rendering code and the versions of Mitsuba and Dr.Jit (:func:`render_key`).
 
@@ -52,7 +52,8 @@ image, so the bits are the same wherever it is rendered.
 
 Samples per pixel.  ``spp`` is a fixed count (16 by default) or ``"auto"``: per (texture, near, far)
 the count whose Monte Carlo noise RMS is at most ``noise_fraction`` of the RMS image error it sits
-in, from two pilot renders (:func:`auto_spp`, :func:`mc_noise_ms`, :func:`spp_for_noise`).
+in, from pilot renders at two spp levels (:func:`auto_spp`, :func:`mc_noise_ms`,
+:func:`noise_exponent`, :func:`spp_for_noise`).
 """
 
 from __future__ import annotations
@@ -228,6 +229,11 @@ RENDER_CODE = ("pbrtex.render", "pbrtex.geometry", "pbrtex.predict", "pbrtex.sur
 RENDER_PACKAGES = ("numpy", "scipy", "mitsuba", "drjit")
 
 
+#: Rendering options that do not reach an image; those that reach it only with ``spp = "auto"``.
+_NOT_IN_IMAGE = ("enabled", "cache", "reference_fill", "jobs")
+_AUTO_SPP = ("noise_fraction", "pilot_spp", "max_spp")
+
+
 def render_key(ctx: Context, texture: str, near: str, far: str) -> str | None:
     """What every rendered prediction of ``(texture, near, far)`` depends on besides its light (a store
     key that is no entry's: module docstring), None when the near CPS does not persist."""
@@ -235,7 +241,9 @@ def render_key(ctx: Context, texture: str, near: str, far: str) -> str | None:
         parent = persist.cps_key(ctx, texture, near)
         if parent is None:
             return None
-        opts = {k: v for k, v in render_options(ctx.config).items() if k not in ("enabled", "cache", "reference_fill", "jobs")}
+        opts = {k: v for k, v in render_options(ctx.config).items() if k not in _NOT_IN_IMAGE}
+        if opts["spp"] != "auto":
+            opts = {k: v for k, v in opts.items() if k not in _AUTO_SPP}
         popts = ctx.config["predict"]
         return _cache.stage_key(
             "ren", inputs={}, config={"render_prediction": opts,
