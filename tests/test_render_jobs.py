@@ -88,12 +88,12 @@ def test_render_jobs_cover_what_the_image_errors_ask(old_schedule, monkeypatch):
     ex = CountingSerial()
     res = ev.run(ds, ["6.3.2"], config=_cfg("split"), executor=ex)
     n_tex = len(ds.textures)
-    tests_b = len(ds.images(ds.textures[0], "B", "test"))
+    # every far test light and every far photometric light (the shape's) once per texture
+    want_renders = sum(len({tuple(ds.light(t, "B", tilt, e)) for e, tilt in
+                            ds.images(t, "B", "test") + ds.images(t, "B", "photometric")}) for t in ds.textures)
     assert ex.jobs["render_job"] == n_tex                 # one (A, B) pair per texture
     assert where.count("texture") == 0
-    # each far test light once (the photometric lights of the shape are among the test lights or extra)
-    assert where.count("render") >= n_tex * tests_b
-    assert len(where) == where.count("render")
+    assert where.count("render") == want_renders == len(where)
     old = ev.run(ds, ["6.3.2"], config=_cfg("texture"), executor=SerialExecutor())
     assert _tables(res) == _tables(old)
 
