@@ -198,3 +198,27 @@ def test_auto_spp_limits(exact_dataset):
         ctx = ev.Context(dataset=ds, config=cfg, textures=list(ds.textures))
         got[frac] = rendered.auto_spp(ctx, t, "A", "B")
     assert got == {1e6: 1, 1e-6: 48}
+
+
+# ------------------------------------------------------------------ one local pool for both phases
+
+def worker_pid(_x: int) -> int:
+    import os
+    import time
+
+    time.sleep(0.05)
+    return os.getpid()
+
+
+def test_a_session_keeps_one_local_pool_for_several_maps():
+    """Within ``Executor.session`` the render jobs and the texture jobs share the workers: two maps on
+    2 workers see at most 2 processes (without the session each map starts its own)."""
+    import os
+
+    ex = LocalExecutor(2)
+    with ex.session():
+        first = set(dict(ex.map(worker_pid, list(range(6)))).values())
+        second = set(dict(ex.map(worker_pid, list(range(6)))).values())
+    assert os.getpid() not in first | second
+    assert len(first | second) <= 2
+    assert sorted(dict(ex.map(worker_pid, [0, 1])).keys()) == [0, 1]   # still usable after the session
