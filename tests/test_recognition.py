@@ -230,13 +230,13 @@ def test_cell_features_mask_and_errors():
     img = rng.uniform(0.1, 0.9, (40, 40, 3))
     names, F = R.cell_features(img, [(0, 0), (20, 20)], 20, fams, cfg, 1.0)
     assert F.shape == (2, 12) and names == R.features.feature_names([1, 4], [0, 90])
-    lev, ok = R.features.to_levels(img, 256, encoding="srgb")
+    lev, ok = R.features.to_levels(img, 256, encoding=cfg.encoding)
     np.testing.assert_allclose(F[1], R.features.cooccurrence_features(lev[20:, 20:], None, offs, 256))
     # NaN pixels take no part: same features as with the explicit mask
     bad = img.copy()
     bad[3:6, 3:9] = np.nan
     valid = np.isfinite(bad).all(-1)
-    lev2, _ = R.features.to_levels(bad, 256, encoding="srgb")
+    lev2, _ = R.features.to_levels(bad, 256, encoding=cfg.encoding)
     np.testing.assert_allclose(R.cell_features(bad, [(0, 0)], 20, fams, cfg, 1.0)[1][0],
                                R.features.cooccurrence_features(lev2[:20, :20], valid[:20, :20], offs, 256))
     bad[:20, :20] = np.nan
