@@ -36,20 +36,23 @@ THESIS_A_1 = {"isotropic": (5.96, 1.85), "anisotropic": (59.61, 22.57), "overall
 THESIS_A_2 = {"Isotropic textures": (79.09, 5.85, 4.80), "All textures": (82.63, 24.06, 43.07)}
 
 #: The tilt claims' tags from the tilt study (project issue 21; ``experiments/tilt_study.py --quick``: the
-#: default rig at 96 px with T1, T5, T11, T15, 16 spp; docs/DESIGN.md §7), appended where a claim does not
-#: hold: which configuration of the study explains it, or "open" and why.
+#: default rig at 96 px with T1, T5, T11, T15, 16 spp, linear grey levels, 31 configurations; docs/RESULTS.md,
+#: docs/DESIGN.md §7), appended where a claim does not hold: which configuration of the study explains it,
+#: or "open" and why.  ``--explain STUDY`` computes the same from a study folder.
 TILT_STUDY = {
-    ("table_6_7", "best"): "open: no configuration of the quick study reaches it (ideal 28.8 %; references from "
-                           "the test's own cell, same_cell, 51.0 %; unequal lamps uncorrected, lamp_power_0.3, "
-                           "44.4 %; skewed reliefs 34.0 %); the 1-NN is right modulo 180° in 58–72 %",
-    ("table_6_7", "model"): "explained by same_cell: references and test sub-images from the same physical patch "
-                            "give 62.2 % (ideal 35.1 %, thesis 70.15 %); lamp_power_0.3 uncorrected 42.4 %",
-    ("table_6_8", "best"): "open: the best case is 6.4.1's (see table_6_7 best)",
-    ("table_6_8", "model"): "open: no configuration lifts it above 34.0 % (ideal 31.2 %); the per-cell "
-                            "references do not apply across distance (the A→B prediction is another view)",
-    "A.1": "open: no configuration brings the isotropic error near 6° (ideal 82.6°, lamp_power_0.3 68.7°, skewed "
-           "reliefs 74.0°); modulo 180° it is 37.8°, the axis estimator's on the same patches 11.8°: the axis "
-           "is measurable, the sense is not found",
+    ("table_6_7", "best"): "explained in part by same_cell: references and test sub-images from the same physical "
+                           "patch give 69.8 % (ideal 35.8 %, thesis 97.06 %); uncorrected rig asymmetries give at "
+                           "most 52.4 % (lamp distances ±15 %, distance_0.15) and 51.7 % (lamp power ±30 %, "
+                           "lamp_power_0.3), flat-field corrected ones ≤ 44.4 %; none reaches 97 %",
+    ("table_6_7", "model"): "explained by same_cell: 58.3 % (ideal 38.2 %, thesis 70.15 %); uncorrected unequal "
+                            "lamps 46.5 % (lamp_power_0.1), the lamps' circle 0.18 R off the sample 45.5–49.3 %",
+    ("table_6_8", "best"): "the best case is 6.4.1's (see table_6_7 best)",
+    ("table_6_8", "model"): "open: no configuration lifts it above 39.2 % (lamp_power_0.3; ideal 32.3 %); the "
+                            "per-cell references do not apply across distance (the A→B prediction is another view)",
+    "A.1": "open: no configuration brings the isotropic error near 6° (ideal 59.8°, lamp_power_0.3 42.1°, "
+           "offset_0.18_flatfield 46.0°, skewed reliefs 51.6°); modulo 180° it is 28.7° (reliefs 18.2°), the axis "
+           "estimator's on the same patches 11.8°: the axis is measurable, the sense is found by the sense "
+           "estimator only on skewed and polar relief (96.5 % / 95.8 %)",
 }
 
 
@@ -245,12 +248,12 @@ def _values(line: str) -> str:
     return body.rsplit(": ", 1)[1] if ": " in body else body
 
 
-def claim_statuses(main: list[Path], configurations: dict[str, list[Path]]) -> list[tuple[str, str]]:
+def claim_statuses(main: list[Path], configurations: dict[str, list[Path]], most: int = 4) -> list[tuple[str, str]]:
     """Each claim of the main run with its status.
 
     ``holds under ideal`` where it holds in ``main`` (the ideal run); else ``explained by <name>
-    (<values there>)`` for the first configuration (in the order given) whose report makes it hold;
-    else ``open``.  Returns (claim line of the main run, status) in the report's order.
+    (<values there>)`` naming every configuration (in the order given, at most ``most``) whose report
+    makes it hold; else ``open``.  Returns (claim line of the main run, status) in the report's order.
     """
     base = claim_lines(report(main))
     others = {name: claim_lines(report(folders)) for name, folders in configurations.items()}
@@ -258,10 +261,10 @@ def claim_statuses(main: list[Path], configurations: dict[str, list[Path]]) -> l
     for key, (line, holds) in base.items():
         status = "holds under ideal" if holds else "open"
         if not holds:
-            for name, claims in others.items():
-                if key in claims and claims[key][1]:
-                    status = f"explained by {name} ({_values(claims[key][0])})"
-                    break
+            why = [f"{name} ({_values(claims[key][0])})" for name, claims in others.items()
+                   if key in claims and claims[key][1]]
+            if why:
+                status = "explained by " + "; ".join(why[:most]) + (f"; and {len(why) - most} more" if len(why) > most else "")
         out.append((line, status))
     return out
 
