@@ -31,7 +31,7 @@ import tomllib
 from importlib import resources
 from dataclasses import asdict, dataclass, field, fields, is_dataclass, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Iterable, Mapping
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Mapping
 
 import numpy as np
 from numpy.typing import NDArray
@@ -49,6 +49,8 @@ __all__ = [
     "RigChecker",
     "Rig",
     "wrap_deg",
+    "tilt_entry",
+    "cosine_law",
     "load_rig",
     "default_rig_path",
     "CAMERAS",
@@ -357,6 +359,17 @@ def wrap_deg(t: float) -> float:
     return 0.0 if w == 360.0 else w
 
 
+def tilt_entry(table: Mapping[str, Any], tilt_deg: float, default: Any) -> Any:
+    """The value of a per-tilt table (keys ``f"{wrap_deg(tilt):g}"``, :meth:`RigChecker.tilt_table`) at
+    ``tilt_deg``, ``default`` where the table has none."""
+    return table.get(f"{wrap_deg(tilt_deg):g}", default)
+
+
+def cosine_law(tilt_deg: float, spread: float, phase_deg: float) -> float:
+    """``1 + spread·cos(tilt − phase)`` (degrees in): the per-position law of the lamp effects."""
+    return 1.0 + spread * math.cos(math.radians(float(tilt_deg) - phase_deg))
+
+
 def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
@@ -429,6 +442,20 @@ class RigChecker:
         if unknown:
             raise self.fail(f"{key}.{unknown[0]}", f"unknown key; valid keys: {', '.join(sorted(known))}")
         return v
+
+    def law_or_table(self, section: str, t: Mapping[str, Any], rig: "Rig", table_key: str,
+                     value: Callable[[str, Any], Any], law_keys: tuple[str, ...] = ("phase_deg",),
+                     law_words: str = "and phase_deg") -> tuple[float, float, dict[str, Any]]:
+        """A lamp effect's per-position law: ``spread`` in [0, 1), ``phase_deg`` (:func:`cosine_law`), or
+        the per-tilt table ``table_key`` (each value checked by ``value(key, v)``), not both: (spread,
+        phase_deg, table)."""
+        spread = self.number(f"{section}.spread", t.get("spread", 0.0), lo=0.0, hi=1.0, hi_open=True)
+        phase = self.number(f"{section}.phase_deg", t.get("phase_deg", 0.0))
+        table = {k: value(f"{section}.{table_key}.{k}", x)
+                 for k, x in self.tilt_table(f"{section}.{table_key}", t.get(table_key, {}), rig).items()}
+        if table and (spread or any(k in t for k in law_keys)):
+            raise self.fail(f"{section}.{table_key}", f"give either {table_key} or spread ({law_words}), not both")
+        return spread, phase, table
 
     def tilt_table(self, key: str, v: Any, rig: "Rig") -> dict[str, Any]:
         """A table keyed by tilts in degrees, each a light of ``rig``: ``{f"{wrap_deg(tilt):g}": value}``."""

@@ -23,12 +23,11 @@ Rig table, one of
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 from pbrtex.registry import register_effect
-from pbrtex.rig import wrap_deg
+from pbrtex.rig import cosine_law, tilt_entry
 
 __all__ = ["LampColour"]
 
@@ -46,22 +45,17 @@ class LampColour:
     def colour(self, tilt_deg: float) -> tuple[float, float, float]:
         """Linear factors ``(r, g, b)`` (each > 0) of the lamp at ``tilt_deg``."""
         if self.colours:
-            return tuple(self.colours.get(f"{wrap_deg(tilt_deg):g}", (1.0, 1.0, 1.0)))  # type: ignore[return-value]
-        c = math.cos(math.radians(float(tilt_deg) - self.phase_deg))
-        return tuple(1.0 + self.spread * w * c for w in self.weights)  # type: ignore[return-value]
+            return tuple(tilt_entry(self.colours, tilt_deg, (1.0, 1.0, 1.0)))  # type: ignore[return-value]
+        return tuple(cosine_law(tilt_deg, self.spread * w, self.phase_deg) for w in self.weights)  # type: ignore[return-value]
 
 
 def _validate(t: Mapping[str, Any], rig: Any, ck: Any) -> LampColour:
-    spread = ck.number("lamp_colour.spread", t.get("spread", 0.0), lo=0.0, hi=1.0, hi_open=True)
-    phase = ck.number("lamp_colour.phase_deg", t.get("phase_deg", 0.0))
+    spread, phase, colours = ck.law_or_table("lamp_colour", t, rig, "colours", ck.rgb,
+                                             law_keys=("phase_deg", "weights"), law_words="with phase_deg, weights")
     w = t.get("weights", [1.0, 0.0, -1.0])
     if not isinstance(w, (list, tuple)) or len(w) != 3:
         raise ck.fail("lamp_colour.weights", f"expected three numbers [w_r, w_g, w_b], got {w!r}")
     weights = tuple(ck.number(f"lamp_colour.weights[{i}]", x, lo=-1.0, hi=1.0) for i, x in enumerate(w))
-    colours = {k: ck.rgb(f"lamp_colour.colours.{k}", c)
-               for k, c in ck.tilt_table("lamp_colour.colours", t.get("colours", {}), rig).items()}
-    if colours and (spread or "phase_deg" in t or "weights" in t):
-        raise ck.fail("lamp_colour.colours", "give either colours or spread (with phase_deg, weights), not both")
     return LampColour(spread, phase, weights, colours)  # type: ignore[arg-type]
 
 

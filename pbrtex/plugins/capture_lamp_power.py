@@ -19,12 +19,11 @@ Rig table, one of
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 from pbrtex.registry import register_effect
-from pbrtex.rig import wrap_deg
+from pbrtex.rig import cosine_law, tilt_entry
 
 __all__ = ["LampPower"]
 
@@ -40,17 +39,13 @@ class LampPower:
     def gain(self, tilt_deg: float) -> float:
         """The gain of the lamp at ``tilt_deg`` (> 0)."""
         if self.gains:
-            return float(self.gains.get(f"{wrap_deg(tilt_deg):g}", 1.0))
-        return 1.0 + self.spread * math.cos(math.radians(float(tilt_deg) - self.phase_deg))
+            return float(tilt_entry(self.gains, tilt_deg, 1.0))
+        return cosine_law(tilt_deg, self.spread, self.phase_deg)
 
 
 def _validate(t: Mapping[str, Any], rig: Any, ck: Any) -> LampPower:
-    spread = ck.number("lamp_power.spread", t.get("spread", 0.0), lo=0.0, hi=1.0, hi_open=True)
-    phase = ck.number("lamp_power.phase_deg", t.get("phase_deg", 0.0))
-    gains = {k: ck.number(f"lamp_power.gains.{k}", g, lo=0.0, lo_open=True)
-             for k, g in ck.tilt_table("lamp_power.gains", t.get("gains", {}), rig).items()}
-    if gains and (spread or "phase_deg" in t):
-        raise ck.fail("lamp_power.gains", "give either gains or spread (and phase_deg), not both")
+    spread, phase, gains = ck.law_or_table("lamp_power", t, rig, "gains",
+                                           lambda key, g: ck.number(key, g, lo=0.0, lo_open=True))
     return LampPower(spread, phase, gains)
 
 

@@ -27,7 +27,7 @@ from pbrtex.conventions import lamp_position
 from pbrtex.metrics import angular_error
 from pbrtex.geometry import LAMP_KINDS, Lamp, RenderSettings, lamp_field
 from pbrtex.registry import register_effect
-from pbrtex.rig import wrap_deg
+from pbrtex.rig import tilt_entry
 
 __all__ = ["LampModel", "FLAT_METHOD"]
 
@@ -73,7 +73,7 @@ class LampModel:
 
     def colour_at(self, tilt_deg: float) -> tuple[float, float, float] | None:
         """Colour of the lamp at a tilt (None: white)."""
-        return self.colours.get(f"{wrap_deg(tilt_deg):g}", self.colour)
+        return tilt_entry(self.colours, tilt_deg, self.colour)
 
 
 #: How a flat field is made (its manifest record's ``method``).

@@ -48,7 +48,7 @@ import numpy as np
 from pbrtex.geometry import Lamp, RenderSettings
 from pbrtex.metrics import angular_error
 from pbrtex.registry import register_effect
-from pbrtex.rig import RigError, wrap_deg
+from pbrtex.rig import RigError, cosine_law, tilt_entry
 
 __all__ = ["RigFrame", "LampOffset", "LampDistance", "LampAim", "beam_corner_angle_deg"]
 
@@ -186,8 +186,8 @@ class LampDistance:
     def distance(self, tilt_deg: float, nominal: float) -> float:
         """``R_τ`` of the lamp at ``tilt_deg`` given the nominal distance ``R`` (> 0)."""
         if self.distances:
-            return float(self.distances.get(f"{wrap_deg(tilt_deg):g}", nominal))
-        return nominal * (1.0 + self.spread * math.cos(math.radians(float(tilt_deg) - self.phase_deg)))
+            return float(tilt_entry(self.distances, tilt_deg, nominal))
+        return nominal * cosine_law(tilt_deg, self.spread, self.phase_deg)
 
     def lamp(self, lamp: Lamp) -> Lamp:
         """``lamp`` with a distance per position of the rig."""
@@ -197,12 +197,8 @@ class LampDistance:
 
 
 def _distance_validate(t: Mapping[str, Any], rig: Any, ck: Any) -> LampDistance:
-    spread = ck.number("lamp_distance.spread", t.get("spread", 0.0), lo=0.0, hi=1.0, hi_open=True)
-    phase = ck.number("lamp_distance.phase_deg", t.get("phase_deg", 0.0))
-    table = {k: ck.number(f"lamp_distance.distances.{k}", r, lo=0.0, lo_open=True)
-             for k, r in ck.tilt_table("lamp_distance.distances", t.get("distances", {}), rig).items()}
-    if table and (spread or "phase_deg" in t):
-        raise ck.fail("lamp_distance.distances", "give either distances or spread (and phase_deg), not both")
+    spread, phase, table = ck.law_or_table("lamp_distance", t, rig, "distances",
+                                           lambda key, r: ck.number(key, r, lo=0.0, lo_open=True))
     return LampDistance(spread, phase, table, RigFrame.of(rig))
 
 
@@ -250,7 +246,7 @@ class LampAim:
     def angle(self, tilt_deg: float) -> float:
         """The aim error α (degrees) of the spot at ``tilt_deg``."""
         if self.angles_deg:
-            return float(self.angles_deg.get(f"{wrap_deg(tilt_deg):g}", 0.0))
+            return float(tilt_entry(self.angles_deg, tilt_deg, 0.0))
         return self.angle_deg
 
     def lamp(self, lamp: Lamp) -> Lamp:
