@@ -28,8 +28,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,7 +38,7 @@ import pandas as pd
 
 from pbrtex import io
 from pbrtex.evaluation.recognition.config import RECOGNITION_DEFAULTS
-from study_runs import complete, parse_ids, pyplot, write_outputs
+from study_runs import complete, evaluate, merge, parse_ids, pyplot, write_outputs
 
 #: The recognition experiments (Tables 6.7 and 6.8).
 EXPERIMENTS = "6.4.1,6.4.2,6.4.3,6.4.4"
@@ -112,13 +110,6 @@ def choices() -> list[Choice]:
     return c
 
 
-def _merge(a: dict[str, Any], b: dict[str, Any]) -> dict[str, Any]:
-    out = dict(a)
-    for k, v in b.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
-
-
 def effective(base: dict[str, Any], c: Choice) -> dict[str, Any]:
     """The recognition options a choice runs with (defaults, then ``base``, then the choice's)."""
     return {**RECOGNITION_DEFAULTS, **base.get("recognition", {}), **c.recognition}
@@ -139,23 +130,15 @@ def rates(results: Path) -> dict[str, float]:
 def run_choice(c: Choice, data: Path, out: Path, base: dict[str, Any], workers: int, dataset_hash: str,
                cache: str | None) -> tuple[Path, float]:
     """Evaluate one choice (skipped when complete): its results folder and the seconds taken (0 if skipped)."""
-    evaluation = _merge(base, {"recognition": c.recognition})
+    evaluation = merge(base, {"recognition": c.recognition})
     fp = json.loads(json.dumps({"dataset": dataset_hash, "evaluation": evaluation}, sort_keys=True))
     results = out / c.name
     if complete(results, fp, MARKER):
         return results, 0.0
-    results.mkdir(parents=True, exist_ok=True)
-    cfg = out / "configs" / f"{c.name}.json"
-    cfg.parent.mkdir(parents=True, exist_ok=True)
-    io.write_json(cfg, evaluation)
-    cmd = [sys.executable, "-m", "pbrtex.cli", "evaluate", str(data), "--out", str(results), "--force",
-           "--quiet", "--no-verify", "--no-figures", "--experiments", EXPERIMENTS, "--config", str(cfg),
-           "--workers", str(workers), *(["--cache", cache] if cache else [])]
     t0 = time.perf_counter()
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        last = (proc.stderr.strip().splitlines() or [f"exit status {proc.returncode}"])[-1]
-        raise click.ClickException(f"choice {c.name}: pbrtex evaluate failed: {last}")
+    evaluate(data, results, evaluation, out / "configs" / f"{c.name}.json", f"choice {c.name}",
+             ["--no-figures", "--experiments", EXPERIMENTS, "--workers", str(workers),
+              *(["--cache", cache] if cache else [])])
     io.write_json(results / MARKER, fp)
     return results, time.perf_counter() - t0
 
@@ -230,15 +213,6 @@ def study_figure(frame: pd.DataFrame) -> Any:
     return fig
 
 
-def _commit() -> str:
-    try:
-        out = subprocess.run(["git", "-C", str(Path(__file__).resolve().parent), "describe", "--always", "--dirty"],
-                             capture_output=True, text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        out = "unknown"
-    return out
-
-
 @click.command()
 @click.argument("dataset", type=click.Path(exists=True, file_okay=False, path_type=Path))
 @click.option("--out", required=True, type=click.Path(file_okay=False, path_type=Path), help="Study folder.")
@@ -267,7 +241,7 @@ def main(dataset: Path, out: Path, only: str | None, base: Path | None, workers:
         raise click.BadParameter(f"{manifest}: not a pbrtex dataset (no manifest.json)", param_hint="DATASET")
     base_cfg = io.read_json(base) if base else {}
     out.mkdir(parents=True, exist_ok=True)
-    ds_hash, commit = io.sha256_file(manifest), _commit()
+    ds_hash, commit = io.sha256_file(manifest), io.source_commit()
     rows, times = {}, {}
     same = {c.name for c in confs if c.name != "default" and effective(base_cfg, c) == effective(base_cfg, confs[0])}
     for c in confs:

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
 from pathlib import Path
 from typing import Any
 
@@ -53,14 +52,6 @@ def _md(df: pd.DataFrame, floatfmt: str = ".4g") -> str:
     return df.to_markdown(index=False, floatfmt=floatfmt)
 
 
-def _commit_here() -> str:
-    try:
-        return subprocess.run(["git", "-C", str(HERE), "describe", "--always", "--dirty"], capture_output=True,
-                              text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
 def _short(sha: str) -> str:
     return sha if sha in ("unknown", "not recorded") else sha[:7] + ("+dirty" if sha.endswith("+dirty") else "")
 
@@ -85,7 +76,7 @@ def dataset_section(dataset: Path, results: Path, timings: dict[str, Any]) -> li
            "python experiments/results_report.py --dataset ... --results ... --protocol ... --out docs/RESULTS.md",
            "```", "",
            f"Rendered at pbrtex commit {_short(rc)}, evaluated at {_short(ec)}, this report written at "
-           f"{_commit_here()} (the manifests record config, seeds, versions and every file's SHA-256)."]
+           f"{_short(io.source_commit())} (the manifests record config, seeds, versions and every file's SHA-256)."]
     if timings:
         bits = [f"{k.removesuffix('_s')} {v / 60:.1f} min" for k, v in timings.items() if k.endswith("_s")]
         out.append(f"Wall times: {', '.join(bits)}" + (f" ({timings['note']})" if timings.get("note") else "") + ".")

@@ -129,19 +129,41 @@ def render_and_evaluate(name: str, rig: Rig, out: Path, evaluation: dict[str, An
     except (ValueError, io.PbrtexIOError) as exc:   # RenderFolderError: a folder of another rig
         raise click.ClickException(f"configuration {name}: {exc}") from exc
     t1 = time.perf_counter()
-    results.mkdir(parents=True, exist_ok=True)
-    cfg = out / "renders" / f"{name}-evaluation.json"
-    io.write_json(cfg, evaluation)
-    cmd = [sys.executable, "-m", "pbrtex.cli", "evaluate", str(data), "--out", str(results), "--force",
-           "--quiet", "--no-verify", "--config", str(cfg), *extra_args]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        last = (proc.stderr.strip().splitlines() or [f"exit status {proc.returncode}"])[-1]
-        raise click.ClickException(f"configuration {name}: pbrtex evaluate failed: {last}")
+    evaluate(data, results, evaluation, out / "renders" / f"{name}-evaluation.json", f"configuration {name}",
+             extra_args)
     io.write_json(results / marker, fp)
     t2 = time.perf_counter()
     log(f"{name}: rendered in {t1 - t0:.0f} s, evaluated in {t2 - t1:.0f} s")
     return results, t2 - t0
+
+
+def evaluate(data: Path, results: Path, evaluation: dict[str, Any], config_path: Path, what: str,
+             extra_args: Sequence[str] = ()) -> None:
+    """Run ``pbrtex evaluate DATA --out RESULTS --config CONFIG_PATH`` (``evaluation`` written there) in a
+    subprocess (``--force --quiet --no-verify`` and ``extra_args``).
+
+    Raises
+    ------
+    click.ClickException
+        When it fails, naming ``what`` and the last line of its error output.
+    """
+    results.mkdir(parents=True, exist_ok=True)
+    config_path.parent.mkdir(parents=True, exist_ok=True)
+    io.write_json(config_path, evaluation)
+    cmd = [sys.executable, "-m", "pbrtex.cli", "evaluate", str(data), "--out", str(results), "--force",
+           "--quiet", "--no-verify", "--config", str(config_path), *extra_args]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        last = (proc.stderr.strip().splitlines() or [f"exit status {proc.returncode}"])[-1]
+        raise click.ClickException(f"{what}: pbrtex evaluate failed: {last}")
+
+
+def merge(a: dict[str, Any], b: dict[str, Any]) -> dict[str, Any]:
+    """``a`` updated by ``b``, nested mappings merged key by key (neither is changed)."""
+    out = dict(a)
+    for k, v in b.items():
+        out[k] = merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
 
 
 def results_frame(rows: dict[str, dict[str, float]], thesis: Mapping[str, float],

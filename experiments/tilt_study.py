@@ -89,7 +89,7 @@ import pandas as pd
 
 from pbrtex import io
 from pbrtex.rig import Rig, RigError, load_rig
-from study_runs import RELIEF_TEXTURES, check_size, parse_ids, pyplot, relief_textures, render_and_evaluate, \
+from study_runs import RELIEF_TEXTURES, check_size, merge, parse_ids, pyplot, relief_textures, render_and_evaluate, \
     results_frame, write_outputs
 
 HERE = Path(__file__).resolve().parent
@@ -188,13 +188,6 @@ def study_configurations(textures: list[str], distance: float = 5.0) -> list[Con
 
 
 NAMES = tuple(c.name for c in study_configurations(list(QUICK["textures"])))
-
-
-def _merge(a: dict[str, Any], b: dict[str, Any]) -> dict[str, Any]:
-    out = dict(a)
-    for k, v in b.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
 
 
 # ----------------------------------------------------------------- measures
@@ -351,12 +344,12 @@ def main(rig_path: Path | None, out: Path, quick: bool, textures: str | None, co
     rows: dict[str, dict[str, float]] = {}
     seconds: dict[str, float] = {}
     for c in confs:
-        results, seconds[c.name] = run_configuration(c, rigs[c.name], out, _merge(evaluation, c.evaluation),
+        results, seconds[c.name] = run_configuration(c, rigs[c.name], out, merge(evaluation, c.evaluation),
                                                      workers, log)
         rows[c.name] = measures(results)
     frame = study_frame(rows)
     ideal = rigs["ideal"]
-    notes = [f"`{c.name}`: rig overrides {json.dumps(c.rig)}, evaluation {json.dumps(_merge(evaluation, c.evaluation))}"
+    notes = [f"`{c.name}`: rig overrides {json.dumps(c.rig)}, evaluation {json.dumps(merge(evaluation, c.evaluation))}"
              for c in confs]
     notes.append(f"experiments {EXPERIMENTS}; tilt estimators: the recognition config's default "
                  "(derivative_energy_axis, skew_sense)")
