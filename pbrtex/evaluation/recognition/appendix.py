@@ -58,6 +58,7 @@ from numpy.typing import NDArray
 from ... import classify, features
 from ...tilt import axis_error
 from ...conventions import elevation_key_deg, tilt_difference, tilt_key_deg
+from ...io import PbrtexIOError
 from .. import rendered as _ren
 from ..context import Context
 from ..experiments import Experiment, Figure, Result, register
@@ -65,11 +66,12 @@ from ..tables import Table
 from .config import RecognitionConfig, recognition_config
 from .figures import behaviour_figure, confusion_figure, error_figure
 from .estimates import patch_axes
-from .images import available_tilts, grey_levels, image_shape, load_image, subimage_grid, test_elevation
+from .images import (available_tilts, grey_levels, image_shape, load_image, prediction_requests, subimage_grid,
+                     test_elevation)
 from .runs import AppendixRun
 from .tables import appendix_classification_table, confusion, tilt_error_table
 
-__all__ = ["AppendixRun", "appendix_run"]
+__all__ = ["AppendixRun", "appendix_run", "model_requests"]
 
 
 def _anisotropic(ctx: Context, cfg: RecognitionConfig, textures: Sequence[str]) -> set[str]:
@@ -178,7 +180,12 @@ def _model_features(ctx: Context, cfg: RecognitionConfig, plan: _Plan, t: str, r
                                   where)
         return size_p, (np.asarray(mt), np.stack(mf))
 
-    return ctx.memo(("rec_appendix_model", t, repr(cfg), plan, bool(rendered)), compute)
+    return ctx.memo(_model_key(cfg, plan, t, rendered), compute)
+
+
+def _model_key(cfg: RecognitionConfig, plan: _Plan, t: str, rendered: bool) -> tuple:
+    """The memo key of :func:`_model_features`."""
+    return ("rec_appendix_model", t, repr(cfg), plan, bool(rendered))
 
 
 def _test_features(ctx: Context, cfg: RecognitionConfig, plan: _Plan, t: str
@@ -274,6 +281,29 @@ def _prepare(requires: frozenset[str], job: str) -> Callable[[Context, str], Non
         if _ren.log_unavailable(ctx, list(ts)):
             _model_features(ctx, cfg, plan, texture, rendered=True)
     return prepare
+
+
+def model_requests(ctx: Context, texture: str) -> list[tuple[str, str, str, list[NDArray[np.float64]], bool]]:
+    """What the ``cps`` stage of the run's appendix A experiments will ask the batched prediction
+    methods for (:func:`pbrtex.evaluation.rendered.register_requests`): where the rendered predictions
+    run, the rendered model ``("rendered", t, d, d)`` at the model tilts and the elevation of the test
+    images at ``d`` (:func:`~pbrtex.evaluation.recognition.images.prediction_requests`), unless the
+    memo holds it.  Bad data asks nothing (the stage meets it; nothing is raised here)."""
+    cfg = recognition_config(ctx.config)
+    asks: list[tuple[tuple, float, float]] = []
+    for eid in ctx.experiments:
+        if eid not in _REQUIRES or ctx.missing(texture, _REQUIRES[eid]):
+            continue
+        ts = ctx.textures_for(_REQUIRES[eid])
+        try:
+            plan = _plan(ctx, cfg, ts)
+            if _ren.unavailable(ctx, list(ts)) is not None or ctx.cached(_model_key(cfg, plan, texture, True)):
+                continue
+            _patches(ctx, cfg, texture, plan.distance)  # the model's first failure, before any image
+        except (ValueError, PbrtexIOError):
+            continue
+        asks += [(_model_source(plan, texture, True), plan.elevation_deg, tilt) for tilt in plan.model_tilts_deg]
+    return prediction_requests(asks)
 
 
 def _decide(ctx: Context) -> None:
@@ -398,3 +428,7 @@ EXP_A_4_1 = register(Experiment("A.4.1", "Appendix A: accuracy of the tilt angle
 EXP_A_4_2 = register(Experiment("A.4.2", "Appendix A: texture classification with tilt prediction",
                                 frozenset({"A"}), _run_a_4_2, "Table A.2",
                                 stages=_stages(frozenset({"A"})), shared=_decide))
+
+#: The ``requires`` of each appendix A experiment (their ``cps`` stage asks for the rendered model).
+_REQUIRES = {e.id: e.requires for e in (EXP_A_4_1, EXP_A_4_2)}
+_ren.register_requests(model_requests)

@@ -27,7 +27,7 @@ from ..context import Context
 from .config import RecognitionConfig
 
 __all__ = ["default_subimage_size", "glcm_distances", "subimage_grid", "recognition_families", "cell_features", "grey_levels", "draw_seed",
-           "test_elevation", "image_shape", "load_image", "available_tilts"]
+           "test_elevation", "image_shape", "source_light", "load_image", "prediction_requests", "available_tilts"]
 
 
 def default_subimage_size(shape: tuple[int, int], thesis_size: int = 133, per_side: int = 3) -> int:
@@ -196,6 +196,12 @@ def image_shape(ctx: Context, texture: str, d: str) -> tuple[int, int]:
     return ctx.memo(("rec_shape", texture, d), compute)
 
 
+def source_light(e: float, tilt: float) -> NDArray[np.float64]:
+    """The light, shape (3,) unit vector, of a source's image at elevation ``e`` and tilt ``tilt``
+    (degrees): what :func:`load_image` relights, predicts or renders with."""
+    return light_vector(np.radians(tilt), np.radians(e))
+
+
 def load_image(ctx: Context, src: tuple, e: float, tilt: float) -> tuple[NDArray[np.float64], NDArray[np.bool_] | None, str]:
     """An image of a source (module doc): ``("captured", t, d)``, ``("relit", t, d)``,
     ``("direct", t, near, far)`` or ``("rendered", t, near, far)``."""
@@ -208,7 +214,7 @@ def load_image(ctx: Context, src: tuple, e: float, tilt: float) -> tuple[NDArray
             raise ValueError(f"{where}: no such image (the dataset has tilts {sorted(have)} at "
                              f"elevation {e:g}°)")
         return ctx.image(t, d, e, tilt), None, where
-    L = light_vector(np.radians(tilt), np.radians(e))
+    L = source_light(e, tilt)
     if kind == "relit":
         d = src[2]
         res = ctx.cps(t, d)
@@ -223,6 +229,22 @@ def load_image(ctx: Context, src: tuple, e: float, tilt: float) -> tuple[NDArray
         return (methods.reference(ctx, name, t, near, far, L), None,
                 f"{methods.where(name)} image {t}/{methods.entry(name).stem}{near}{far} at tilt {tilt:g}°")
     raise ValueError(f"unknown image source {src!r}")
+
+
+def prediction_requests(asks: Iterable[tuple[tuple, float, float]]
+                        ) -> list[tuple[str, str, str, list[NDArray[np.float64]], bool]]:
+    """What :func:`load_image` will ask the batched prediction methods for, given the images a stage
+    will load, ``(source, e, tilt)`` (degrees) in the order it loads them: per ``(method, near, far)``
+    of a prediction's source (:func:`pbrtex.evaluation.methods.method_of_source`; batched methods,
+    :func:`pbrtex.evaluation.methods.batch`), in first-asked order, ``(method, near, far, lights,
+    False)`` with the lights of :func:`source_light` in asked order (the requests of
+    :func:`pbrtex.evaluation.rendered.register_requests`); other sources ask nothing."""
+    out: dict[tuple[str, str, str], list[NDArray[np.float64]]] = {}
+    for src, e, tilt in asks:
+        name = methods.method_of_source(src[0])
+        if name is not None and methods.batch(name):
+            out.setdefault((name, src[2], src[3]), []).append(source_light(e, tilt))
+    return [(m, n, f, lights, False) for (m, n, f), lights in out.items()]
 
 
 def available_tilts(ctx: Context, t: str, d: str, e: float) -> set[int]:

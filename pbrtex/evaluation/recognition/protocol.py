@@ -126,7 +126,7 @@ Tables
 
 from __future__ import annotations
 
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 import pandas as pd
@@ -134,7 +134,9 @@ from numpy.typing import NDArray
 
 from ... import classify, features
 from ...conventions import elevation_key_deg, tilt_difference, tilt_key_deg
+from ...io import PbrtexIOError
 from .. import methods
+from .. import rendered as _ren
 from ..context import Context
 from ..experiments import Experiment, Figure, Result, register
 from ..tables import Table
@@ -143,14 +145,14 @@ from .cells import CELL_REFERENCES, in_test_view, per_cell_nearest
 from .estimates import axis_estimates, run_estimates, sense_estimates
 from .figures import confusion_figure, confusion_panels, tilts_figure
 from .images import (available_tilts, cell_features, recognition_families, default_subimage_size, draw_seed, glcm_distances, image_shape,
-                     load_image, subimage_grid, test_elevation)
+                     load_image, prediction_requests, subimage_grid, test_elevation)
 from .runs import CaseResult, ClassificationRun, Setup
 from .separability import separability_table
 from .tables import (CASES, classification_table, confusion_long, detail_frame, run_cases, run_notes,
                      separability_frame, tilt_cases,
                      tilt_table)
 
-__all__ = ["CaseResult", "ClassificationRun", "classification_run"]
+__all__ = ["CaseResult", "ClassificationRun", "classification_run", "reference_requests"]
 
 _NEAR, _FAR = "A", "B"
 
@@ -230,14 +232,23 @@ def _features(ctx: Context, cfg: RecognitionConfig, st: Setup, src: tuple, tilt:
             raise ValueError(f"unknown sub-image selection {which!r}")
         return cell_features(img, cells, st.size, st.families, cfg, st.white, valid=valid, where=where)[1]
 
-    return ctx.memo(("rec_features", st.key, cfg.levels, cfg.grey, cfg.encoding, cfg.gamma, cfg.grid,
-                     cfg.seed, src, tilt_key_deg(tilt), which), compute)
+    return ctx.memo(_features_key(cfg, st, src, tilt, which), compute)
+
+
+def _features_key(cfg: RecognitionConfig, st: Setup, src: tuple, tilt: float, which: Any) -> tuple:
+    """The memo key of :func:`_features`."""
+    return ("rec_features", st.key, cfg.levels, cfg.grey, cfg.encoding, cfg.gamma, cfg.grid, cfg.seed, src,
+            tilt_key_deg(tilt), which)
+
+
+def _reference_which(cfg: RecognitionConfig) -> Any:
+    """The sub-image selection of a reference image's features (:func:`_features`)."""
+    mode = cfg.reference_features
+    return "cells" if mode in ("mean", *PER_CELL_REFERENCES) else mode
 
 
 def _reference_vector(ctx: Context, cfg: RecognitionConfig, st: Setup, src: tuple, tilt: float) -> NDArray[np.float64]:
-    mode = cfg.reference_features
-    X = _features(ctx, cfg, st, src, tilt, "cells" if mode in ("mean", *PER_CELL_REFERENCES) else mode)
-    return X.mean(axis=0)
+    return _features(ctx, cfg, st, src, tilt, _reference_which(cfg)).mean(axis=0)
 
 
 def _test_set(ctx: Context, cfg: RecognitionConfig, st: Setup) -> tuple[NDArray[np.float64], pd.DataFrame]:
@@ -556,14 +567,8 @@ def _prepare(requires: frozenset[str], near: str | None, cases: tuple[str, ...],
         if texture not in keep:
             return
         st = _setup(ctx, cfg, keep, _FAR, near)
-        extra = tuple(c for c, _ in methods.recognition_cases(ctx, keep)) if "model" in cases else ()
-        for case in cases + extra:
-            sc = _setup(ctx, cfg, keep, _FAR, None) if case == "best" else st
-            ref_src, refs, tr_src, trains, _ = _case_sources(ctx, cfg, sc, case, texture)
-            for tilt in refs:
-                _reference_vector(ctx, cfg, sc, ref_src, tilt)
-            for tilt in trains:
-                _features(ctx, cfg, sc, tr_src, tilt, ("draw", cfg.training_subimages, case))
+        for sc, src, tilt, which in _asked(ctx, cfg, keep, st, cases, texture):
+            _features(ctx, cfg, sc, src, tilt, which)
         if tests:
             for tilt in st.test_tilts[texture]:
                 _features(ctx, cfg, st, ("captured", texture, _FAR), tilt, "cells")
@@ -572,6 +577,47 @@ def _prepare(requires: frozenset[str], near: str | None, cases: tuple[str, ...],
         if "model" in cases and cfg.tilt_estimator("sense") is not None:
             sense_estimates(ctx, cfg, st, texture, _case_sources(ctx, cfg, st, "model", texture)[0])
     return prepare
+
+
+def _asked(ctx: Context, cfg: RecognitionConfig, keep: Sequence[str], st: Setup, cases: tuple[str, ...], texture: str
+           ) -> Iterator[tuple[Setup, tuple, float, Any]]:
+    """The feature vectors of class ``texture`` that ``cases`` (with ``"model"``: and every prediction
+    method's case) ask for, in the order :func:`_prepare` computes them: ``(setup, source, tilt,
+    which)`` of :func:`_features` (its references, then its training images)."""
+    extra = tuple(c for c, _ in methods.recognition_cases(ctx, keep)) if "model" in cases else ()
+    for case in cases + extra:
+        sc = _setup(ctx, cfg, keep, _FAR, None) if case == "best" else st
+        ref_src, refs, tr_src, trains, _ = _case_sources(ctx, cfg, sc, case, texture)
+        for tilt in refs:
+            yield sc, ref_src, tilt, _reference_which(cfg)
+        for tilt in trains:
+            yield sc, tr_src, tilt, ("draw", cfg.training_subimages, case)
+
+
+def reference_requests(ctx: Context, texture: str) -> list[tuple[str, str, str, list[NDArray[np.float64]], bool]]:
+    """What the ``cps`` stage of the run's recognition experiments will ask the batched prediction
+    methods for (:func:`pbrtex.evaluation.rendered.register_requests`): the references and training
+    images of each prediction method's case (e.g. ``render``: ``("rendered", t, near, far)`` at the
+    reference and training tilts, at the test elevation) whose features are neither in the memo nor
+    in the store, through :func:`~pbrtex.evaluation.recognition.images.prediction_requests`.  Bad data
+    asks nothing further (the stage meets it; nothing is raised here)."""
+    cfg = recognition_config(ctx.config)
+    asks: list[tuple[tuple, float, float]] = []
+    for eid in ctx.experiments:
+        if eid not in _CPS_STAGES or ctx.missing(texture, _CPS_STAGES[eid][0]):
+            continue
+        requires, near = _CPS_STAGES[eid]
+        try:
+            keep, _ = _qualifying(ctx, ctx.textures_for(requires), _FAR)
+            if texture not in keep:
+                continue
+            for sc, src, tilt, which in _asked(ctx, cfg, keep, _setup(ctx, cfg, keep, _FAR, near), ("model",), texture):
+                key = _features_key(cfg, sc, src, tilt, which)
+                if methods.method_of_source(src[0]) is not None and not (ctx.cached(key) or _ren.stored(ctx, key)):
+                    asks.append((src, sc.elevation_deg, tilt))
+        except (ValueError, PbrtexIOError):
+            continue
+    return prediction_requests(asks)
 
 
 def _stages(requires: frozenset[str], near: str | None) -> tuple[tuple[str, Callable[[Context, str], None]], ...]:
@@ -611,3 +657,8 @@ EXP_6_4_4 = register(Experiment("6.4.4", "Illuminant estimation, photometric set
                                 frozenset({"A", "B"}), _run_6_4_4, "Table 6.8 (illuminant)",
                                 stages=_stages(frozenset({"A", "B"}), _NEAR),
                                 shared=_shared(frozenset({"A", "B"}))))
+
+#: Per recognition experiment, its ``requires`` and near distance (the ``cps`` stage of :func:`_stages`).
+_CPS_STAGES = {e.id: (e.requires, n) for e, n in ((EXP_6_4_1, None), (EXP_6_4_2, None), (EXP_6_4_3, _NEAR),
+                                                  (EXP_6_4_4, _NEAR))}
+_ren.register_requests(reference_requests)
