@@ -42,11 +42,13 @@ Texture jobs and render jobs (docs/DESIGN.md §14).  The client decides whether 
 (:func:`decide`, an ``Experiment.shared``) and every job follows it.  With ``jobs = "split"``
 (default) the client first plans render jobs (:func:`plan`): what the texture stages declared they
 will ask (:data:`REQUESTS`; the image errors' far test lights and the shape's photometric lights,
-:func:`pbrtex.evaluation.prediction.image_errors.render_requests`), one job per (texture, near, far)
+:func:`pbrtex.evaluation.prediction.image_errors.render_requests`; the recognition's rendered references,
+:func:`pbrtex.evaluation.recognition.protocol.reference_requests` and
+:func:`pbrtex.evaluation.recognition.appendix.model_requests`), one job per (texture, near, far)
 less the images the store holds (a cache hit is no job); they run on the executor before the
 texture jobs (:func:`pbrtex.evaluation.runner.render_stages`), and the texture jobs read their
 images from the store or, without one, from the entries the render jobs returned.  A request no
-stage declared (the recognition's rendered references) is rendered where it is asked, as with
+stage declared is rendered where it is asked, as with
 ``jobs = "texture"``, where each texture job renders its own images.  Every image is seeded per
 image, so the bits are the same wherever it is rendered.
 
