@@ -1,5 +1,5 @@
-"""Plug-in registries: prediction methods, photometric-stereo methods, feature families and
-capture effects (docs/DESIGN.md §9).
+"""Plug-in registries: prediction methods, photometric-stereo methods, feature families,
+capture effects, tilt estimators and surface recoveries (docs/DESIGN.md §9).
 
 Every alternative a study may swap is an *entry*: a small frozen dataclass that names itself,
 carries the function that does the work and says what it needs.  The built-in entries are
@@ -64,6 +64,9 @@ __all__ = [
     "TILT_ESTIMATORS",
     "TILT_KINDS",
     "register_tilt",
+    "SurfaceMethod",
+    "SURFACE_METHODS",
+    "register_surface",
 ]
 
 #: The entry-point group whose modules :func:`load_plugins` imports.
@@ -688,3 +691,45 @@ def register_tilt(name: str, kind: str, fn: Callable[..., Any], *, description: 
     """Register a tilt estimator (:class:`TiltEstimator`) of ``kind`` ``"axis"`` or ``"sense"``;
     returns the entry."""
     return TILT_ESTIMATORS.register(TiltEstimator(name, kind, fn, description), replace=replace)
+
+
+# ---------------------------------------------------------------------------- surface recoveries
+
+@dataclass(frozen=True)
+class SurfaceMethod:
+    """A recovery of the near surface (heights and albedo) from a photometric-stereo result: what the
+    rendered prediction renders (``config["render_prediction"]["height_method"]``).
+
+    Attributes
+    ----------
+    name : str
+        Registered name (``poisson``, ``frankot_chellappa``: :mod:`pbrtex.surface`; ``shadowfit``:
+        :mod:`pbrtex.plugins.prediction_shadowfit`).
+    fn : callable
+        ``fn(result, footprint) ->`` :class:`pbrtex.surface.RecoveredSurface`: ``result`` a
+        :class:`pbrtex.cps.CPSResult` of ``(H, W)`` pixels, ``footprint`` the pixel size in world units
+        (> 0); heights in world units, albedo ``(H, W, 3)`` in image units.
+    description : str
+        One line for tables and listings.
+    code : tuple of str
+        Modules whose source reaches the result (the cache's code version, besides :attr:`fn`'s own).
+    """
+
+    name: str
+    fn: Callable[..., Any]
+    description: str = ""
+    code: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not callable(self.fn):
+            raise RegistryError(f"surface recovery {self.name!r}: fn is not callable")
+
+
+#: Surface recoveries (:mod:`pbrtex.surface` registers the integrators when it is imported).
+SURFACE_METHODS: Registry[SurfaceMethod] = Registry("surface recovery", SurfaceMethod)
+
+
+def register_surface(name: str, fn: Callable[..., Any], *, description: str = "", code: Iterable[str] = (),
+                     replace: bool = False) -> SurfaceMethod:
+    """Register a surface recovery (:class:`SurfaceMethod`); returns the entry."""
+    return SURFACE_METHODS.register(SurfaceMethod(name, fn, description, tuple(code)), replace=replace)

@@ -130,6 +130,8 @@ import scipy.sparse.linalg as spla
 from numpy.typing import ArrayLike, NDArray
 from scipy.sparse.csgraph import connected_components
 
+from .registry import register_surface
+
 __all__ = [
     "RecoveredSurface",
     "integrate",
@@ -799,6 +801,20 @@ def from_cps(result: Any, footprint: float, method: str = "poisson", *, fill: st
         arr.setflags(write=False)
     return RecoveredSurface(height=height, albedo=albedo, valid=valid, footprint=check_footprint(footprint),
                             method=method, n_components=n)
+
+
+def _integrated(method: str) -> Callable[[Any, float], RecoveredSurface]:
+    def recover(result: Any, footprint: float) -> RecoveredSurface:
+        return from_cps(result, footprint, method)
+    recover.__name__ = recover.__qualname__ = f"from_cps_{method}"
+    return recover
+
+
+# The integrators as surface recoveries of the rendered prediction (pbrtex.registry.SURFACE_METHODS),
+# exactly as a plug-in registers one.
+for _name, _text in (("poisson", "from_cps with the Poisson integration (cubic stencil, biharmonic fill)"),
+                     ("frankot_chellappa", "from_cps with the Frankot-Chellappa integration (biharmonic fill)")):
+    register_surface(_name, _integrated(_name), description=_text, code=("pbrtex.surface",))
 
 
 def reflectance(surface: RecoveredSurface, white_radiance: float) -> NDArray[np.float64]:

@@ -39,6 +39,7 @@ __all__ = [
     "text",
     "names",
     "registered",
+    "registered_one",
     "checked_by",
 ]
 
@@ -225,6 +226,15 @@ def registered(reg: Any) -> Check:
             raise _error(where, f"unknown {reg.kind}{'s' if len(bad) > 1 else ''} {', '.join(map(repr, bad))}; "
                                 f"registered: {', '.join(reg.names()) or 'none'}")
         return got
+    return check
+
+
+def registered_one(reg: Any) -> Check:
+    """One name registered in ``reg`` (a :class:`pbrtex.registry.Registry`)."""
+    def check(v: Any, where: str) -> str:
+        if not isinstance(v, str) or v not in reg:
+            raise _error(where, f"{v!r} is not a registered {reg.kind}; registered: {', '.join(reg.names()) or 'none'}")
+        return v
     return check
 
 

@@ -67,7 +67,7 @@ from typing import Any, Callable, Iterable
 
 from .. import cache as _cache
 from .. import cps as _cps
-from .. import predict, render
+from .. import predict, registry, render
 from ..conventions import finite_pixels
 from ..io import PbrtexIOError
 from ..renderjobs import stable_seed
@@ -155,10 +155,8 @@ def _build(ctx: Context, texture: str, near: str, far: str, spp: int) -> predict
     res = ctx.cps(texture, near)
     view = near_view(ctx, texture, near)
     ratio = ctx.ratio(texture, near, far) if near != far else 1.0
-    from .. import surface as _surface
-
-    recovered = ctx.memo(("recovered", texture, near, opts["height_method"]),
-                         lambda: _surface.from_cps(res, view.footprint, opts["height_method"]))
+    recover = registry.SURFACE_METHODS.get(opts["height_method"]).fn
+    recovered = ctx.memo(("recovered", texture, near, opts["height_method"]), lambda: recover(res, view.footprint))
     return predict.rendered_predictor(
         res, ratio, view, recovered=recovered, detrend=opts["detrend"], mesh=opts["mesh"], subdivision=opts["subdivision"],
         spp=int(spp), sampler=opts["sampler"], integrator=opts["integrator"], max_depth=opts["max_depth"],
@@ -248,7 +246,7 @@ def render_key(ctx: Context, texture: str, near: str, far: str) -> str | None:
         return _cache.stage_key(
             "ren", inputs={}, config={"render_prediction": opts,
                                       "predict": {k: popts.get(k) for k in ("min_coverage", "psf")}},
-            code=persist.code(*RENDER_CODE, packages=RENDER_PACKAGES),
+            code=persist.code(*_render_code(ctx), packages=RENDER_PACKAGES),
             extra={"ratio": ctx.ratio(texture, near, far) if near != far else 1.0, "white": ctx.white_radiance,
                    "variant": render.resolve_variant(opts["variant"])}, parents=[parent])
 
@@ -259,7 +257,7 @@ def _image_key(ctx: Context, key: tuple) -> str | None:
     _, t, n, f, light = key
     base = render_key(ctx, t, n, f)
     return None if base is None else _cache.stage_key(
-        "ren_image", inputs={}, config=None, code=persist.code(*RENDER_CODE, packages=RENDER_PACKAGES),
+        "ren_image", inputs={}, config=None, code=persist.code(*_render_code(ctx), packages=RENDER_PACKAGES),
         extra={"light": list(light), "seed": seed(ctx, t, n, f, np.asarray(light))}, parents=[base])
 
 
@@ -279,8 +277,21 @@ def _recovered_key(ctx: Context, key: tuple) -> str | None:
     parent = persist.cps_key(ctx, t, n)
     return None if parent is None else _cache.stage_key(
         "recovered", inputs={}, config={"height_method": method},
-        code=persist.code("pbrtex.surface", packages=("numpy", "scipy")),
+        code=persist.code(*_surface_code(method), packages=("numpy", "scipy")),
         extra={"footprint": ctx.dataset.footprint(t, n)}, parents=[parent])
+
+
+def _surface_code(method: str) -> tuple[str, ...]:
+    """The modules whose source reaches a surface recovery's result (its entry's ``code``, else the
+    module of its function)."""
+    e = registry.SURFACE_METHODS.get(method)
+    return e.code or (e.fn.__module__,)
+
+
+def _render_code(ctx: Context) -> tuple[str, ...]:
+    """:data:`RENDER_CODE` and the modules of the run's surface recovery not already in it."""
+    return RENDER_CODE + tuple(m for m in _surface_code(render_options(ctx.config)["height_method"])
+                               if m not in RENDER_CODE)
 
 
 def _reference_source(ctx: Context, src: tuple) -> tuple[list[str], Any, str] | None:
@@ -289,7 +300,7 @@ def _reference_source(ctx: Context, src: tuple) -> tuple[list[str], Any, str] | 
     return None if base is None else (
         [base], {"reference_fill": render_options(ctx.config)["reference_fill"], "predict": ctx.config["predict"],
                  "ratio": ctx.ratio(t, n, f) if n != f else 1.0},
-        persist.code(*RENDER_CODE, packages=RENDER_PACKAGES))
+        persist.code(*_render_code(ctx), packages=RENDER_PACKAGES))
 
 
 register_persisted("ren_image", _image_key)

@@ -10,7 +10,11 @@ image left out as dark or as a residual shadow where the pixel's shading does no
 facets keep the CPS gradient and sub-facet normals (what reproduces the near images), only the
 heights through which they pass — and so the cast shadows and the parallax — change.
 
-Rows ``tB vs shadowfitAB`` etc. in the evaluation's tables (the prediction registry).
+Rows ``tB vs shadowfitAB`` etc. in the evaluation's tables (the prediction registry).  The same
+surface is also the surface recovery ``shadowfit`` of the rendered prediction itself
+(``{"render_prediction": {"height_method": "shadowfit"}}``, :data:`pbrtex.registry.SURFACE_METHODS`):
+then ``ren``'s rows, its rendered recognition references and its cache entries are the
+shadow-consistent surface's, rendered in the run's render jobs.
 Measured: ``experiments/shadow_surface.py``.
 """
 
@@ -22,9 +26,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import predict, render, shadowfit
-from ..registry import register_prediction
+from ..registry import register_prediction, register_surface
 
-__all__ = ["predict_shadowfit", "near_view"]
+__all__ = ["predict_shadowfit", "near_view", "recover_shadowfit"]
 
 #: The last predictor built (result, ratio, near view, options) -> RenderedPredictor: the evaluation
 #: asks for every light of one (texture, near, far) in turn, and a fit plus a scene load take seconds.
@@ -86,7 +90,7 @@ def predict_shadowfit(result: Any, light: ArrayLike, ratio: float, view: Any, *,
     near = near_view(view, ratio, result.shape)
     key = (float(ratio), near, tuple(sorted((k, repr(v)) for k, v in options.items())))
     if _LAST.get("result") is not result or _LAST.get("key") != key:
-        surf = shadowfit.shadow_consistent_surface(None, result.lights, result, near.footprint)
+        surf = recover_shadowfit(result, near.footprint)
         _LAST.clear()
         _LAST.update(result=result, key=key,
                      predictor=predict.rendered_predictor(result, ratio, near, recovered=surf, **options))
@@ -98,3 +102,16 @@ register_prediction("shadowfit", predict_shadowfit,
                                 "shadows the CPS codes record (pbrtex.shadowfit)",
                     options=("psf", "min_coverage"), cps_shape=True, figures=False,
                     default=False)  # a second rendered prediction per texture: evaluated when named
+
+
+def recover_shadowfit(result: Any, footprint: float) -> Any:
+    """The surface recovery ``shadowfit`` (:data:`pbrtex.registry.SURFACE_METHODS`): the
+    :class:`pbrtex.surface.RecoveredSurface` of :func:`pbrtex.shadowfit.shadow_consistent_surface` from
+    the CPS codes' shadows (``result.lights``, the photometric lights), heights in world units."""
+    return shadowfit.shadow_consistent_surface(None, result.lights, result, footprint)
+
+
+register_surface("shadowfit", recover_shadowfit,
+                 description="the plain Poisson integration corrected so that the surface casts the shadows the "
+                             "CPS codes record (pbrtex.shadowfit)",
+                 code=("pbrtex.shadowfit", "pbrtex.surface", "pbrtex.plugins.prediction_shadowfit"))
