@@ -102,3 +102,24 @@ def test_results_report_carries_the_runs_numbers(study, tmp_path):
     assert f"| ours | {row['best_texture']:.4g} | {row['best_illuminant']:.4g} | {row['model_texture']:.4g}" in text
     assert (out / "protocol_sensitivity.md").read_text(encoding="utf-8").strip() in text
     assert "evaluated at" in text and "## Recognition across distance: diagnosis" in text
+
+
+def test_results_report_shows_a_variant_next_to_the_main_run(study, tmp_path):
+    """--variant LABEL=DIR: the variant's Overall Table 6.8 row (read from its CSV here) beside the main
+    run's, and the one option it changes named; a malformed --variant stops with exit 2."""
+    dataset, out, _ = study
+    md = tmp_path / "RESULTS.md"
+    cmd = [sys.executable, str(ROOT / "experiments" / "results_report.py"), "--dataset", str(dataset),
+           "--results", str(out / "default"), "--variant", f"levels16={out / 'levels_16'}", "--out", str(md)]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=env)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    text = md.read_text(encoding="utf-8")
+    sec = text[text.index("## Variants of the evaluation"):text.index("## Protocol sensitivity")]
+    assert "`recognition.levels` = `16`" in sec
+    for run, folder in (("main", out / "default"), ("levels16", out / "levels_16")):
+        row = _overall(folder, "table_6_8")
+        assert f"| {run} " in sec and f"{row['model_texture']:.2f}" in sec
+    bad = subprocess.run(cmd[:-4] + ["--variant", str(out / "levels_16"), "--out", str(md)], capture_output=True,
+                         text=True, cwd=ROOT, env=env)
+    assert bad.returncode == 2 and "expected LABEL=DIR" in bad.stderr
