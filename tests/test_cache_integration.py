@@ -130,13 +130,13 @@ def test_cold_and_warm_runs_write_the_uncached_tables(ds, uncached, cold, tmp_pa
     assert cold_tables == uncached
     assert misses(cold_store, "cps") == n_texture_distances(ds) and hits(cold_store, "cps") == 0
     kinds = {k.split(":")[0] for k in cold_store.stage_stats()}
-    assert {"cps", "surface", "pred_shape", "rec_features"} <= kinds
+    assert {"cps", "surface", "pred_shape", "rec_features", "rec_tilt_axis", "rec_tilt_sense"} <= kinds
     warm = Recorder(copy_of(cold, tmp_path))
     assert tables(ds, cache=warm) == uncached
     assert solves == []  # no photometric stereo at all: of the images, the predictions or the renders
     assert warm.miss_keys == [] and warm.stats()["writes"] == 0
     hit_kinds = {memo_keys[k][0] for k in warm.hit_keys}
-    assert {"cps", "surface", "pred_shape", "rec_features"} <= hit_kinds
+    assert {"cps", "surface", "pred_shape", "rec_features", "rec_tilt_axis", "rec_tilt_sense"} <= hit_kinds
     if "ren_image" in kinds:  # Mitsuba usable: the renders and their CPS come back too
         assert {"ren_image", "ren_cps"} <= hit_kinds
 
@@ -153,13 +153,16 @@ def test_a_cps_option_recomputes_cps_and_everything_after_it(ds, cold, tmp_path,
     got = tables(ds, cfg, cache=store)
     assert got == tables(ds, cfg)
     assert misses(store, "cps") == n_texture_distances(ds)
-    # the only entries of the earlier run read back are features of captured images (photometric stereo
-    # does not reach them); a hit of anything else is of an entry this run wrote (asked for twice)
+    # the only entries of the earlier run read back are features of captured images and the tilt axes
+    # estimated on them (photometric stereo does not reach them); a hit of anything else is of an entry
+    # this run wrote (asked for twice)
     reused = [memo_keys[k] for k in store.hit_keys if k in earlier]
-    assert reused and all(k[0] == "rec_features" and any(isinstance(x, tuple) and x[:1] == ("captured",) for x in k)
-                          for k in reused)
+    assert {k[0] for k in reused} == {"rec_features", "rec_tilt_axis"}
+    assert all(any(isinstance(x, tuple) and x[:1] == ("captured",) for x in k) for k in reused
+               if k[0] == "rec_features")
     redone = {memo_keys[k][0] for k in store.miss_keys}
-    assert {"cps", "surface", "pred_shape", "rec_features"} <= redone
+    assert {"cps", "surface", "pred_shape", "rec_features", "rec_tilt_sense"} <= redone  # sense: vs predictions
+    assert "rec_tilt_axis" not in redone
     assert set(AFTER_CPS) & {k.split(":")[0] for k in earlier} <= redone
 
 
@@ -177,6 +180,18 @@ def test_recognition_levels_reuse_cps_and_predictions(ds, uncached, cold, tmp_pa
         assert misses(store, kind) == 0, kind
     missed = {memo_keys[k][0] for k in store.miss_keys}
     assert missed == {"rec_features"} and hits(store, "rec_features") == 0
+    # the tilt estimates do not see the GLCM levels: all read back
+    assert hits(store, "rec_tilt_axis") > 0 and hits(store, "rec_tilt_sense") > 0
+
+
+def test_a_tilt_estimator_recomputes_the_estimates_only(ds, cold, tmp_path, memo_keys):
+    cfg = {"recognition": {"tilt_estimators": ["lattice_contrast_axis", "skew_sense"]}}
+    store = Recorder(copy_of(cold, tmp_path))
+    got = tables(ds, cfg, cache=store)
+    assert got == tables(ds, cfg)
+    missed = {memo_keys[k][0] for k in store.miss_keys}
+    assert missed == {"rec_tilt_axis", "rec_tilt_sense"}  # the sense estimate follows the axis it is given
+    assert hits(store, "rec_features") > 0 and misses(store, "rec_features") == 0
 
 
 def test_a_bad_entry_is_recomputed(ds, uncached, cold, tmp_path):

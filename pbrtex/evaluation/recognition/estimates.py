@@ -18,7 +18,20 @@ Sense (kind ``"sense"``, default ``skew_sense``)
 
 A sub-image on which an estimator raises ValueError (too few valid pixels) gets NaN (axis) or 0
 (sense) and counts as not right.  Pure functions of the run's images; the values are memoised
-per texture in the :class:`~pbrtex.evaluation.context.Context` (computed in the texture jobs).
+per texture in the :class:`~pbrtex.evaluation.context.Context` (computed in the texture jobs) and
+persist across runs in the run's store (memo kinds ``rec_tilt_axis`` and ``rec_tilt_sense``,
+:func:`~pbrtex.evaluation.context.register_persisted`; docs/DESIGN.md §15):
+
+``rec_tilt_axis``   key: the memo key (estimator, texture, far distance, sub-image size, grid,
+                    elevation, test tilts); code: this module, the recognition's ``images``, the
+                    estimator's module; parent: the inputs of (texture, far).
+``rec_tilt_sense``  key: the memo key (both estimators, the model case's image source, …); code:
+                    as above with both estimators' modules and the source's own code; parents:
+                    the inputs of (texture, far) and the source's parents
+                    (:data:`pbrtex.evaluation.persist.SOURCES`).
+
+Nothing of the features, the SFS, the standardisation or the classifier reaches them, so a study
+that varies only those reads every estimate back.
 """
 
 from __future__ import annotations
@@ -29,9 +42,11 @@ import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
+from ... import cache as _cache
 from ... import classify, registry
 from ...conventions import tilt_difference, tilt_key_deg
-from ..context import Context
+from .. import persist
+from ..context import Context, register_persisted
 from .config import RecognitionConfig
 from .images import load_image, subimage_grid
 from .runs import Setup
@@ -163,6 +178,39 @@ def run_estimates(ctx: Context, cfg: RecognitionConfig, st: Setup, model_sources
     out["sense_right"] = (sense != 0) & (tilt_difference(np.where(np.isfinite(implied), implied, 0.0), true)
                                          < np.pi / 2)
     return out[["texture", "tilt_deg", "cell", *ESTIMATE_COLUMNS, "sense_separation"]]
+
+
+# ----------------------------------------------------------------------------- persistence
+
+#: The modules every estimate's value passes through besides the estimators' own.
+_ESTIMATE_CODE = ("pbrtex.evaluation.recognition.estimates", "pbrtex.evaluation.recognition.images")
+
+
+def _axis_entry(ctx: Context, key: tuple) -> str | None:
+    _, name, texture, far = key[:4]
+    parent = persist.input_key(ctx, texture, far)
+    if parent is None:
+        return None
+    return _cache.stage_key("rec_tilt_axis", inputs={}, config=None,
+                            code=persist.code(*_ESTIMATE_CODE, _estimator(name), packages=("numpy", "scipy")),
+                            extra={"memo": list(key[1:])}, parents=[parent])
+
+
+def _sense_entry(ctx: Context, key: tuple) -> str | None:
+    _, name, axis_name, texture, source, far = key[:6]
+    parent = persist.input_key(ctx, texture, far)
+    found = persist.SOURCES[source[0]](ctx, source) if source[0] in persist.SOURCES else None
+    if parent is None or found is None:
+        return None  # a source whose dependencies this module cannot name (a plug-in's method)
+    parents, cfg, version = found
+    return _cache.stage_key("rec_tilt_sense", inputs={}, config=cfg,
+                            code=persist.code(*_ESTIMATE_CODE, _estimator(name), _estimator(axis_name),
+                                              packages=("numpy", "scipy")),
+                            extra={"memo": list(key[1:]), "source": version}, parents=[parent, *parents])
+
+
+register_persisted("rec_tilt_axis", _axis_entry)
+register_persisted("rec_tilt_sense", _sense_entry)
 
 
 def patch_axes(name: str | None, image: ArrayLike, valid: ArrayLike | None,
