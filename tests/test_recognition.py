@@ -221,7 +221,7 @@ def test_tilt_error_table_sample_std_reproduces_thesis_overall():
 
 
 def test_cell_features_mask_and_errors():
-    cfg = R.recognition_config({"recognition": {"angles_deg": [0, 90]}})
+    cfg = R.recognition_config({"recognition": {"angles_deg": [0, 90], "features": ["glcm"]}})
     offs = R.features.offsets([1, 4], [0, 90])
     fams = R.recognition_families(cfg, [1, 4])
     assert fams == (("glcm", {"levels": 256, "distances": [1, 4], "angles_deg": [0.0, 90.0],
@@ -343,7 +343,10 @@ def test_protocol_counts_and_notes(rec_results):
     assert r[["texture", "tilt_deg", "cell"]].reset_index(drop=True).equals(m[["texture", "tilt_deg", "cell"]]
                                                                             .reset_index(drop=True))
     notes = " ".join(tables["table_6_7"].notes)
-    assert "sub-images 24x24 px" in notes and "seed 0" in notes and "distances [1, 4, 7, 10, 13, 16, 19, 22]" in notes
+    assert "sub-images 24x24 px" in notes and "seed 0" in notes
+    # the default families, each with its options: GLCM's distances are the thesis' that fit in 24 px
+    assert "from the families glcm (" in notes and "; lbp (" in notes and "; gabor (" in notes
+    assert "'distances': [1, 4, 7, 10, 13, 16, 19, 22]" in notes
     # model: 4 references x 4 textures; training 3 sub-images x 8 tilts x 4 textures
     assert "model: 16 references, 96 training sub-images" in notes
     assert "render: 16 references, 96 training sub-images" in notes and "renBB" in notes

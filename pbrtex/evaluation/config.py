@@ -86,9 +86,10 @@ RENDER_OPTIONS: dict[str, Option] = {
     "max_depth": Option(2, op.integer(-1), "path length of the path integrator"),
     "mesh": Option("continuous", op.choice(render.FACET_MESHES), "pbrtex.render.facet_mesh_arrays mesh"),
     "subdivision": Option(2, op.integer(1, 8), "sub-facets per pixel and axis (pbrtex.predict.subfacet_shading)"),
-    "height_method": Option("poisson", op.registered_one(registry.SURFACE_METHODS),
-                            "the surface recovery rendered (pbrtex.registry.SURFACE_METHODS: poisson, "
-                            "frankot_chellappa — pbrtex.surface.integrate —, shadowfit — pbrtex.shadowfit)"),
+    "height_method": Option("shadowfit", op.registered_one(registry.SURFACE_METHODS),
+                            "the surface recovery rendered (pbrtex.registry.SURFACE_METHODS: shadowfit — "
+                            "pbrtex.shadowfit, Poisson heights corrected to cast the near images' shadows; the "
+                            "default, docs/DESIGN.md §7 —, poisson, frankot_chellappa — pbrtex.surface.integrate)"),
     "detrend": Option("quadratic", op.choice(tuple(_predict.DETRENDS)),
                       "polynomial trend removed from the heights (integration drift)"),
     "border": Option("shadow", op.choice(_predict.BORDERS),

@@ -125,9 +125,9 @@ RECOGNITION_OPTIONS: dict[str, Option] = {
     "standardise": Option("zscore", op.choice(tuple(classify.STANDARDISATIONS)),
                           "per-feature scaling fitted on the references before SFS and 1-NN "
                           "(pbrtex.classify.STANDARDISATIONS: zscore, minmax, none)"),
-    "features": Option(["glcm"], op.registered(registry.FEATURE_FAMILIES),
-                       "feature families of the vectors (pbrtex.registry.FEATURE_FAMILIES; glcm: the thesis' "
-                       "contrast, homogeneity, energy)"),
+    "features": Option(["glcm", "lbp", "gabor"], op.registered(registry.FEATURE_FAMILIES),
+                       "feature families of the vectors, concatenated (pbrtex.registry.FEATURE_FAMILIES; glcm: the "
+                       "thesis' contrast, homogeneity, energy; the default union: docs/DESIGN.md §7)"),
     "feature_options": Option({}, _family_options, "per family {option: value} over the family's defaults"),
     "tilt_estimators": Option(["derivative_energy_axis", "skew_sense"], _tilt_estimator_names,
                               "tilt estimators reported beside the 1-NN tilt (pbrtex.registry.TILT_ESTIMATORS: "
