@@ -229,10 +229,31 @@ def tilt_section(results: Path, tilt: Path | None) -> list[str]:
     return out
 
 
-def protocol_section(protocol: Path | None) -> list[str]:
+#: The options that name a run's feature families and rendered surface: (config section, key).
+_BASELINE_KEYS = (("recognition", "features"), ("render_prediction", "height_method"))
+
+
+def _baseline(config: dict[str, Any]) -> str:
+    """The families and the rendered surface a resolved config uses, as ``features …, surface …``."""
+    got = [config.get(sec, {}).get(key) if isinstance(config.get(sec), dict) else None for sec, key in _BASELINE_KEYS]
+    feats = "+".join(got[0]) if isinstance(got[0], list) else str(got[0])
+    return f"features {feats}, rendered surface {got[1]}"
+
+
+def protocol_section(protocol: Path | None, results: Path | None = None) -> list[str]:
+    """The study's table, with the baseline it varies around (its ``default`` row's config) named next to
+    the main run's when they differ."""
     if protocol is None or not (protocol / "protocol_sensitivity.md").is_file():
         return ["Not run with this report (`experiments/protocol_sensitivity.py`)."]
-    return [(protocol / "protocol_sensitivity.md").read_text(encoding="utf-8")]
+    out = []
+    row = protocol / "default" / "manifest.json"
+    if row.is_file() and results is not None:
+        study, main = (_baseline(io.read_json(f).get("config", {})) for f in (row, results / "manifest.json"))
+        out += [f"The study varies each choice around its `default` row: {study}"
+                + ("." if study == main else f" — not the main run's defaults ({main}), which the study chose "
+                   "(docs/DESIGN.md §7); to vary around the same baseline with today's defaults, give the study "
+                   "`--base` a config that sets those two options.") + "", ""]
+    return out + [(protocol / "protocol_sensitivity.md").read_text(encoding="utf-8")]
 
 
 def truth_cps_section(results: Path) -> list[str]:
@@ -259,7 +280,7 @@ def report(dataset: Path, results: Path, protocol: Path | None, tilt: Path | Non
     parts += ["## Recognition across distance: diagnosis", ""] + recognition_section(results)
     if variants:
         parts += ["## Variants of the evaluation", ""] + variants_section(results, variants)
-    parts += ["## Protocol sensitivity", ""] + protocol_section(protocol) + [""]
+    parts += ["## Protocol sensitivity", ""] + protocol_section(protocol, results) + [""]
     parts += ["## The light's tilt", ""] + tilt_section(results, tilt)
     parts += ["## Photometric stereo against ground truth", ""] + truth_cps_section(results)
     parts += ["## Where the thesis' errors come from (error budget)", ""]

@@ -102,6 +102,22 @@ def test_results_report_carries_the_runs_numbers(study, tmp_path):
     assert f"| ours | {row['best_texture']:.4g} | {row['best_illuminant']:.4g} | {row['model_texture']:.4g}" in text
     assert (out / "protocol_sensitivity.md").read_text(encoding="utf-8").strip() in text
     assert "evaluated at" in text and "## Recognition across distance: diagnosis" in text
+    # the baseline the study varies around, from its default run's resolved config
+    cfg = json.loads((out / "default" / "manifest.json").read_text(encoding="utf-8"))["config"]
+    said = (f"around its `default` row: features {'+'.join(cfg['recognition']['features'])}, rendered surface "
+            f"{cfg['render_prediction']['height_method']}.")
+    assert said in text
+    # a main run with other families: both named
+    other = tmp_path / "other"
+    other.mkdir()
+    man = json.loads((out / "default" / "manifest.json").read_text(encoding="utf-8"))
+    man["config"]["recognition"]["features"] = ["lbp"]
+    (other / "manifest.json").write_text(json.dumps(man), encoding="utf-8")
+    sys.path.insert(0, str(ROOT / "experiments"))
+    import results_report
+
+    lines = results_report.protocol_section(out, other)
+    assert said[:-1] + " — not the main run's defaults (features lbp, rendered surface" in lines[0]
 
 
 def test_results_report_shows_a_variant_next_to_the_main_run(study, tmp_path):
