@@ -179,7 +179,12 @@ def test_recognition_levels_reuse_cps_and_predictions(ds, uncached, cold, tmp_pa
     for kind in ("surface", "pred_shape", "ren_image", "ren_cps"):
         assert misses(store, kind) == 0, kind
     missed = {memo_keys[k][0] for k in store.miss_keys}
-    assert missed == {"rec_features"} and hits(store, "rec_features") == 0
+    assert missed == {"rec_features"}
+    # each family's features are an entry of their own: the levels reach GLCM's only, and the default
+    # families' others (LBP, Gabor) are read back
+    family = {k: memo_keys[k][4][0][0] for k in store.miss_keys + store.hit_keys if memo_keys[k][0] == "rec_features"}
+    assert {family[k] for k in store.miss_keys} == {"glcm"}
+    assert {family[k] for k in store.hit_keys if k in family} == {"lbp", "gabor"}
     # the tilt estimates do not see the GLCM levels: all read back
     assert hits(store, "rec_tilt_axis") > 0 and hits(store, "rec_tilt_sense") > 0
 

@@ -654,3 +654,32 @@ def test_same_cell_references(rec_dataset):
     notes = " ".join(got["table_6_8"].notes)
     assert "model: reference_features=same_cell needs references on the test images' grid at B" in notes
     assert "best: reference_features" not in notes
+
+
+def test_family_entries_join_to_the_all_families_vectors(rec_dataset):
+    """The features of an image are one memo entry per family (so an option of one family leaves the
+    others' entries alone); joined in the families' order they are what one call of ``cell_features``
+    over all the families gives, column for column under ``Setup.names``, for every sub-image
+    selection."""
+    from pbrtex.evaluation.context import Context
+    from pbrtex.evaluation.recognition import protocol as P
+
+    ds = datasets.load(rec_dataset)
+    cfg = R.recognition_config({"recognition": {"subimage_size": 24}})
+    ctx = Context(dataset=ds, config=make_config({"recognition": {"subimage_size": 24}}))
+    st = P._setup(ctx, cfg, ds.textures, "B", None)
+    assert [f for f, _ in st.families] == ["glcm", "lbp", "gabor"]  # the default families
+    t = ds.textures[0]
+    tilt = st.test_tilts[t][0]
+    img = ctx.image(t, "B", st.elevation_deg, tilt)
+    cells = R.subimage_grid(img.shape[:2], st.size)
+    names, want = R.cell_features(img, cells, st.size, st.families, cfg, st.white)
+    assert tuple(names) == tuple(st.names)
+    got = P._features(ctx, cfg, st, ("captured", t, "B"), tilt, "cells")
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(P._features(ctx, cfg, st, ("captured", t, "B"), tilt, "centre"),
+                                  want[[len(cells) // 2]])
+    whole = R.cell_features(img, None, st.size, st.families, cfg, st.white)[1]
+    np.testing.assert_array_equal(P._features(ctx, cfg, st, ("captured", t, "B"), tilt, "whole"), whole)
+    keys = [k for k in ctx._cache if isinstance(k, tuple) and k[:1] == ("rec_features",)]
+    assert len(keys) == 3 * 3 and {k[4][0][0] for k in keys} == {"glcm", "lbp", "gabor"}

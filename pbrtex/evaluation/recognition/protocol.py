@@ -210,18 +210,29 @@ def _setup(ctx: Context, cfg: RecognitionConfig, textures: Sequence[str], far: s
 def _features(ctx: Context, cfg: RecognitionConfig, st: Setup, src: tuple, tilt: float,
               which: Any) -> NDArray[np.float64]:
     """Feature vectors of an image: ``which`` = "cells" (all grid cells), "whole",
-    "centre", or ("draw", n, salt) (n cells drawn without replacement, seeded)."""
-    def compute() -> NDArray[np.float64]:
-        img, valid, where = load_image(ctx, src, st.elevation_deg, tilt)
+    "centre", or ("draw", n, salt) (n cells drawn without replacement, seeded).
+
+    Each family's columns are a memo entry of their own (:func:`_feature_keys`), so a change of
+    one family's options (the GLCM levels, say) leaves the others' read back; the image is loaded
+    only if some family's entry is missing.  The columns are the families' in ``st.families``
+    order, as :func:`~pbrtex.evaluation.recognition.images.cell_features` of all of them gives."""
+    loaded: list[tuple[NDArray[np.float64], NDArray[np.bool_] | None, str]] = []
+
+    def image() -> tuple[NDArray[np.float64], NDArray[np.bool_] | None, str]:
+        if not loaded:
+            loaded.append(load_image(ctx, src, st.elevation_deg, tilt))
+        return loaded[0]
+
+    def compute(family: tuple[str, Any]) -> NDArray[np.float64]:
+        img, valid, where = image()
         if which == "whole":
-            return cell_features(img, None, st.size, st.families, cfg, st.white, valid=valid, where=where)[1]
+            return cell_features(img, None, st.size, (family,), cfg, st.white, valid=valid, where=where)[1]
         try:
             cells = subimage_grid(img.shape[:2], st.size, cfg.grid)
         except ValueError as exc:
             raise ValueError(f"{where}: {exc}") from None
         if which == "centre":
-            h, w = img.shape[:2]
-            k = int(np.argmin([(r + st.size / 2 - h / 2) ** 2 + (c + st.size / 2 - w / 2) ** 2 for r, c in cells]))
+            k = len(cells) // 2
             cells = [cells[k]]
         elif isinstance(which, tuple) and which[0] == "draw":
             n = min(int(which[1]), len(cells))
@@ -230,15 +241,20 @@ def _features(ctx: Context, cfg: RecognitionConfig, st: Setup, src: tuple, tilt:
             cells = [cells[i] for i in pick]
         elif which != "cells":
             raise ValueError(f"unknown sub-image selection {which!r}")
-        return cell_features(img, cells, st.size, st.families, cfg, st.white, valid=valid, where=where)[1]
+        return cell_features(img, cells, st.size, (family,), cfg, st.white, valid=valid, where=where)[1]
 
-    return ctx.memo(_features_key(cfg, st, src, tilt, which), compute)
+    parts = [ctx.memo(key, lambda f=family: compute(f))
+             for family, key in zip(st.families, _feature_keys(cfg, st, src, tilt, which))]
+    return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
 
 
-def _features_key(cfg: RecognitionConfig, st: Setup, src: tuple, tilt: float, which: Any) -> tuple:
-    """The memo key of :func:`_features`."""
-    return ("rec_features", st.key, cfg.levels, cfg.grey, cfg.encoding, cfg.gamma, cfg.grid, cfg.seed, src,
-            tilt_key_deg(tilt), which)
+def _feature_keys(cfg: RecognitionConfig, st: Setup, src: tuple, tilt: float, which: Any) -> list[tuple]:
+    """The memo keys of :func:`_features`, one per family of ``st.families`` (in order): the family
+    and its options (the GLCM's hold the levels and the distances), the sub-image size, white,
+    elevation, grey conversion, grid, seed, source, tilt and selection."""
+    return [("rec_features", st.size, st.white, st.elevation_deg, features.families_key((family,)), cfg.grey,
+             cfg.encoding, cfg.gamma, cfg.grid, cfg.seed, src, tilt_key_deg(tilt), which)
+            for family in st.families]
 
 
 def _reference_which(cfg: RecognitionConfig) -> Any:
@@ -612,8 +628,9 @@ def reference_requests(ctx: Context, texture: str) -> list[tuple[str, str, str, 
             if texture not in keep:
                 continue
             for sc, src, tilt, which in _asked(ctx, cfg, keep, _setup(ctx, cfg, keep, _FAR, near), ("model",), texture):
-                key = _features_key(cfg, sc, src, tilt, which)
-                if methods.method_of_source(src[0]) is not None and not (ctx.cached(key) or _ren.stored(ctx, key)):
+                keys = _feature_keys(cfg, sc, src, tilt, which)
+                if methods.method_of_source(src[0]) is not None and not all(ctx.cached(k) or _ren.stored(ctx, k)
+                                                                           for k in keys):
                     asks.append((src, sc.elevation_deg, tilt))
         except (ValueError, PbrtexIOError):
             continue
