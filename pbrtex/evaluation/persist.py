@@ -23,9 +23,10 @@ kind (memo key)           key: inputs / config / code / extra / parents
 n, f)                     for a CPS shape); the ratio and the far photometric lights; the
                           method's module, ``evaluation.methods``, ``predict``, ``resample``,
                           ``relight``, ``cps``, ``renderjobs`` (seeds); parent: ``cps`` (t, n)
-``rec_features`` (…)      the memo key itself (sub-image size, GLCM offsets, white, elevation,
-                          families and their options, levels, grey, encoding, gamma, grid,
-                          seed, source, tilt, cells; nothing of SFS or the classification);
+``rec_features`` (…)      the memo key itself, one entry per feature family (sub-image size,
+                          white, elevation, the family and its options — GLCM's hold the
+                          levels and distances —, grey, encoding, gamma, grid, seed, source,
+                          tilt, cells; nothing of SFS or the classification);
                           the feature code (``features``, ``colourspace``, the recognition's
                           ``images``, ``protocol``, ``runs``, every registered family); per
                           source (:data:`SOURCES`): captured — the inputs of (t, d); relit —
@@ -35,7 +36,8 @@ n, f)                     for a CPS shape); the ratio and the far photometric li
 ========================  ==================================================================
 
 :mod:`.rendered` registers the rendered predictions (``ren_image``), their CPS (``ren_cps``) and
-the recovered surfaces (``recovered``).  A kind not registered lives for one run, as do
+the recovered surfaces (``recovered``); :mod:`.recognition.estimates` the tilt estimates
+(``rec_tilt_axis``, ``rec_tilt_sense``).  A kind not registered lives for one run, as do
 image-error rows, registrations, tables and classification results: cheap next to their inputs,
 or dependent on most of the config.
 
@@ -58,9 +60,10 @@ from .context import Context, register_persisted
 __all__ = ["code", "input_key", "cps_key", "cps_solver", "cps_code", "pred_key", "SOURCES", "register_source",
            "READ_CODE", "FEATURE_CODE"]
 
-#: The code every calibrated image passes through (reading, decoding, flat fields, the context).
-READ_CODE = ("pbrtex.datasets", "pbrtex.io", "pbrtex.conventions", "pbrtex.calibration", "pbrtex.evaluation.context",
-             "pbrtex.evaluation.persist")
+#: The code every calibrated image passes through (reading, decoding, flat fields, the context).  Not
+#: this module: its key functions decide what a key holds, not what a value is, so editing them (or
+#: this table) does not invalidate every entry.
+READ_CODE = ("pbrtex.datasets", "pbrtex.io", "pbrtex.conventions", "pbrtex.calibration", "pbrtex.evaluation.context")
 #: The recognition's feature code (the families' own modules are added from the registry).
 FEATURE_CODE = ("pbrtex.features", "pbrtex.colourspace", "pbrtex.evaluation.recognition.images",
                 "pbrtex.evaluation.recognition.protocol", "pbrtex.evaluation.recognition.runs")
