@@ -376,8 +376,9 @@ def _case(ctx: Context, cfg: RecognitionConfig, st: Setup, case: str) -> CaseRes
                              standardise=cfg.standardise)
     if rec.dropped:
         names = [st.names[i] for i in rec.dropped]
-        notes = [*notes, f"{case}: {len(names)} feature(s) left out, without a valid pixel pair in some "
-                         f"sub-image: {', '.join(names[:6])}{' …' if len(names) > 6 else ''}"]
+        notes = [*notes, f"{case}: {len(names)} feature(s) left out, undefined (NaN) in some sub-image "
+                         f"(a GLCM offset without a valid pixel pair, a Gabor filter larger than the "
+                         f"valid window): {', '.join(names[:6])}{' …' if len(names) > 6 else ''}"]
     labels, tilts = rec.labels, rec.tilts
     if per_cell:
         cells = samples["cell"].to_numpy(int)
