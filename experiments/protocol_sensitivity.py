@@ -22,6 +22,14 @@ Usage::
 
     python experiments/protocol_sensitivity.py runs/thesis --out runs/protocol --workers 2
     python experiments/protocol_sensitivity.py runs/thesis --out runs/protocol --choices default,levels_32
+    python experiments/protocol_sensitivity.py runs/thesis --out runs/protocol-glcm --base glcm_poisson.json \
+        --cache runs/cache --cache-max-gb 60
+
+The choices vary around pbrtex's defaults, or around ``--base``: the study in docs/RESULTS.md was
+run when the defaults were GLCM features and the plain Poisson surface (the defaults it then chose
+are the union of families and ``shadowfit``, docs/DESIGN.md §7); today the same baseline is
+``--base`` with ``{"recognition": {"features": ["glcm"]}, "render_prediction": {"height_method":
+"poisson"}}``.
 """
 
 from __future__ import annotations
@@ -128,7 +136,7 @@ def rates(results: Path) -> dict[str, float]:
 
 
 def run_choice(c: Choice, data: Path, out: Path, base: dict[str, Any], workers: int, dataset_hash: str,
-               cache: str | None) -> tuple[Path, float]:
+               cache: str | None, cache_max_gb: float | None = None) -> tuple[Path, float]:
     """Evaluate one choice (skipped when complete): its results folder and the seconds taken (0 if skipped)."""
     evaluation = merge(base, {"recognition": c.recognition})
     fp = json.loads(json.dumps({"dataset": dataset_hash, "evaluation": evaluation}, sort_keys=True))
@@ -138,7 +146,8 @@ def run_choice(c: Choice, data: Path, out: Path, base: dict[str, Any], workers: 
     t0 = time.perf_counter()
     evaluate(data, results, evaluation, out / "configs" / f"{c.name}.json", f"choice {c.name}",
              ["--no-figures", "--experiments", EXPERIMENTS, "--workers", str(workers),
-              *(["--cache", cache] if cache else [])])
+              *(["--cache", cache] if cache else []),
+              *(["--cache-max-gb", f"{cache_max_gb:g}"] if cache_max_gb is not None else [])])
     io.write_json(results / MARKER, fp)
     return results, time.perf_counter() - t0
 
@@ -221,9 +230,12 @@ def study_figure(frame: pd.DataFrame) -> Any:
               help="JSON evaluation config under every choice (default: pbrtex's defaults).")
 @click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True)
 @click.option("--cache", default=None, help="pbrtex evaluate --cache folder (default: the user cache).")
+@click.option("--cache-max-gb", type=click.FloatRange(min=0.0), default=None,
+              help="pbrtex evaluate --cache-max-gb (default: its default, 5 GB; a thesis-scale study needs more, "
+                   "or each choice prunes what the next one reads)")
 @click.option("--list", "list_", is_flag=True, help="List the choices and exit.")
 def main(dataset: Path, out: Path, only: str | None, base: Path | None, workers: int, cache: str | None,
-         list_: bool) -> None:
+         cache_max_gb: float | None, list_: bool) -> None:
     """Vary each recognition choice alone on DATASET; write protocol_sensitivity.csv/md/png to --out."""
     confs = choices()
     if list_:
@@ -249,7 +261,7 @@ def main(dataset: Path, out: Path, only: str | None, base: Path | None, workers:
             rows[c.name], times[c.name] = rows["default"], 0.0
             continue
         click.echo(f"{c.name}: ...", err=True)
-        results, secs = run_choice(c, dataset, out, base_cfg, workers, ds_hash, cache)
+        results, secs = run_choice(c, dataset, out, base_cfg, workers, ds_hash, cache, cache_max_gb)
         rows[c.name], times[c.name] = rates(results), secs
         click.echo(f"{c.name}: {'reused' if secs == 0 else f'{secs:.0f} s'}; "
                    f"6.8 model/render {rows[c.name].get('6.8_model_texture', math.nan):.2f} / "
