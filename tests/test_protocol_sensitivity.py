@@ -139,3 +139,31 @@ def test_results_report_shows_a_variant_next_to_the_main_run(study, tmp_path):
     bad = subprocess.run(cmd[:-4] + ["--variant", str(out / "levels_16"), "--out", str(md)], capture_output=True,
                          text=True, cwd=ROOT, env=env)
     assert bad.returncode == 2 and "expected LABEL=DIR" in bad.stderr
+
+
+def test_results_report_rough_ratio_and_a_variants_rendered_rows(tmp_path):
+    """The per-texture rough ratio tB vs renAB / tB vs imaAB (hand-made detail rows: mean over the
+    tilts, then the ratio) and Table 6.1's rendered rows of a variant beside the main run's."""
+    sys.path.insert(0, str(ROOT / "experiments"))
+    import results_report
+
+    main, var = tmp_path / "main", tmp_path / "var"
+    for folder, ren in ((main, 12.0), (var, 13.5)):
+        folder.mkdir()
+        (folder / "manifest.json").write_text(json.dumps({"config": {"x": 1 if folder == main else 2}}))
+        pd.DataFrame([{"approach": a, "isotropic_avg": 1.0, "directional_avg": 1.0, "rough_avg": v,
+                       "overall_avg": v / 2} for a, v in (("tB vs BB", 9.0), ("tB vs imaAB", 16.0),
+                                                          ("tB vs renAB", ren))]).to_csv(folder / "table_6_1.csv",
+                                                                                           index=False)
+    rows = [{"texture": "T15", "group": "rough", "comparison": c, "tilt_deg": t, "mse": v}
+            for c, vals in (("tB vs imaAB", (10.0, 14.0)), ("tB vs renAB", (6.0, 9.0))) for t, v in zip((0, 90), vals)]
+    rows += [{"texture": "T1", "group": "isotropic", "comparison": "tB vs renAB", "tilt_deg": 0, "mse": 1.0},
+             {"texture": "T1", "group": "isotropic", "comparison": "tB vs imaAB", "tilt_deg": 0, "mse": 2.0}]
+    pd.DataFrame(rows).to_csv(main / "table_6_1_detail.csv", index=False)
+    import re
+
+    text = re.sub(" +", " ", "\n".join(results_report.rendered_section(main)))
+    assert "| T15 | 12 | 7.5 | 0.625 |" in text and "T1 |" not in text  # (6 + 9) / 2 over (10 + 14) / 2
+    var_text = re.sub(" +", " ", "\n".join(results_report.variants_section(main, (("other", var),))))
+    assert "`x` = `2`" in var_text
+    assert "| main | tB vs renAB | 12 | 6 |" in var_text and "| other | tB vs renAB | 13.5 | 6.75 |" in var_text
