@@ -18,6 +18,10 @@ Usage::
 
     .venv/bin/python experiments/bench_evaluate.py DATASET [--baseline-rev REV]
         [--textures T1,T11] [--workers N] [--experiments IDS] [--config JSON] [--rounds 1] [--keep DIR]
+        [--figures] [--new-cache none|cold|warm] [--new-cache-config JSON]
+
+``--new-cache warm --new-cache-config '{"recognition": {"standardise": "minmax"}}'`` times a second
+evaluation that changes one recognition option, through a cache the untimed first run filled.
 
 ``--baseline-rev`` defaults to the merge base of ``HEAD`` and ``main`` (the code before this
 branch's changes).  ``--workers`` is passed to the new code only (default: its default).
@@ -43,6 +47,8 @@ import time
 from pathlib import Path
 
 import pandas as pd
+
+from study_runs import merge
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -72,10 +78,10 @@ def _env(tree: Path) -> dict[str, str]:
     return env
 
 
-def run_evaluate(tree: Path, dataset: Path, out: Path, extra: list[str]) -> tuple[float, float]:
+def run_evaluate(tree: Path, dataset: Path, out: Path, extra: list[str], figures: bool = False) -> tuple[float, float]:
     """Wall and CPU seconds (this child and its own children) of one evaluate run."""
     cmd = [sys.executable, "-m", "pbrtex.cli", "evaluate", str(dataset), "--out", str(out), "--force",
-           "--no-figures", "--quiet", *extra]
+           *([] if figures else ["--no-figures"]), "--quiet", *extra]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, cwd=tree, env=_env(tree), capture_output=True, text=True)
@@ -125,6 +131,15 @@ def main() -> None:
     ap.add_argument("--config", default=None, help="evaluation config (JSON text) of the new code only")
     ap.add_argument("--rounds", type=int, default=1)
     ap.add_argument("--keep", type=Path, default=None, help="keep both results folders here")
+    ap.add_argument("--figures", action="store_true", help="both runs write their figures (default: --no-figures)")
+    ap.add_argument("--new-cache", choices=("none", "cold", "warm"), default="none",
+                    help="the new code's cache across runs: none (--no-cache, the default), cold (an empty "
+                         "folder per round) or warm (a folder filled by one untimed run first, then "
+                         "--new-cache-config's change timed: a second evaluation); a baseline without a cache "
+                         "ignores it")
+    ap.add_argument("--new-cache-config", default=None,
+                    help="with --new-cache warm: the config (JSON text) of the timed runs, over --config "
+                         "(e.g. a recognition option changed)")
     args = ap.parse_args()
 
     rev = args.baseline_rev or git("merge-base", "HEAD", "main")
@@ -159,9 +174,25 @@ def main() -> None:
                 raise SystemExit(f"running in {tree} imports pbrtex from {where}")
         out = args.keep or tmp
         times: dict[str, list[tuple[float, float]]] = {"baseline": [], "new": []}
+        timed_extra = list(new_extra)
+        if args.new_cache == "warm":
+            store = tmp / "cache-warm"
+            new_extra += ["--cache", str(store), "--cache-max-gb", "1000"]
+            res = run_evaluate(REPO, args.dataset, tmp / "results-warm-up", new_extra, args.figures)
+            print(f"warm-up:  new      wall {res[0]:7.1f} s   cpu {res[1]:7.1f} s (untimed: fills the cache)", flush=True)
+            timed_extra = [x for x in new_extra if x != "--config" and not x.endswith("config.json")]
+            if args.new_cache_config is not None:
+                (tmp / "config2.json").write_text(json.dumps(merge(config or {}, json.loads(args.new_cache_config))))
+                timed_extra += ["--config", str(tmp / "config2.json")]
+            elif config is not None:
+                timed_extra += ["--config", str(tmp / "config.json")]
+        elif args.new_cache == "none":
+            timed_extra += ["--no-cache"]
         for k in range(args.rounds):
-            for name, tree, extra in (("baseline", base_tree, common), ("new", REPO, new_extra)):
-                res = run_evaluate(tree, args.dataset, out / f"results-{name}", extra)
+            for name, tree, extra in (("baseline", base_tree, common), ("new", REPO, timed_extra)):
+                if name == "new" and args.new_cache == "cold":
+                    extra = extra + ["--cache", str(tmp / f"cache-cold-{k}"), "--cache-max-gb", "1000"]
+                res = run_evaluate(tree, args.dataset, out / f"results-{name}", extra, args.figures)
                 times[name].append(res)
                 print(f"round {k + 1}: {name:8s} wall {res[0]:7.1f} s   cpu {res[1]:7.1f} s", flush=True)
         problems = compare_tables(out / "results-baseline", out / "results-new")
@@ -178,8 +209,10 @@ def main() -> None:
     print(f"\ndataset {args.dataset}; baseline {rev_id}, new {head}{dirty}; python {sys.version.split()[0]}, "
           f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}")
     print(f"baseline: wall {wb:.1f} s, cpu {cb:.1f} s")
-    print(f"new:      wall {wn:.1f} s, cpu {cn:.1f} s  (workers: {args.workers or 'default'}"
-          + (f"; config {json.dumps(config)}" if config is not None else "") + ")")
+    print(f"new:      wall {wn:.1f} s, cpu {cn:.1f} s  (workers: {args.workers or 'default'}; cache {args.new_cache}"
+          + (f"; config {json.dumps(config)}" if config is not None else "")
+          + (f"; timed runs' change {args.new_cache_config}" if args.new_cache == "warm" and args.new_cache_config
+             else "") + ")")
     print(f"speed-up: wall {wb / wn:.2f}x, cpu {cb / cn:.2f}x  (target: wall >= 3x)")
     if problems:
         print(f"\ntables differ ({len(problems)}):")
