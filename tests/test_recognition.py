@@ -677,9 +677,16 @@ def test_family_entries_join_to_the_all_families_vectors(rec_dataset):
     assert tuple(names) == tuple(st.names)
     got = P._features(ctx, cfg, st, ("captured", t, "B"), tilt, "cells")
     np.testing.assert_array_equal(got, want)
-    np.testing.assert_array_equal(P._features(ctx, cfg, st, ("captured", t, "B"), tilt, "centre"),
-                                  want[[len(cells) // 2]])
+    # "centre": the cell whose centre is nearest the image's, the first of equals — on the 3 x 3 grid the
+    # middle cell (36, 36); on a 2 x 2 grid of 40-px cells all four are equally near, so the first (8, 8)
+    assert cells[4] == (36, 36)
+    np.testing.assert_array_equal(P._features(ctx, cfg, st, ("captured", t, "B"), tilt, "centre"), want[[4]])
     whole = R.cell_features(img, None, st.size, st.families, cfg, st.white)[1]
     np.testing.assert_array_equal(P._features(ctx, cfg, st, ("captured", t, "B"), tilt, "whole"), whole)
     keys = [k for k in ctx._cache if isinstance(k, tuple) and k[:1] == ("rec_features",)]
     assert len(keys) == 3 * 3 and {k[4][0][0] for k in keys} == {"glcm", "lbp", "gabor"}
+    cfg40 = R.recognition_config({"recognition": {"subimage_size": 40}})
+    st40 = P._setup(ctx, cfg40, ds.textures, "B", None)
+    assert R.subimage_grid(img.shape[:2], 40) == [(8, 8), (8, 48), (48, 8), (48, 48)]
+    np.testing.assert_array_equal(P._features(ctx, cfg40, st40, ("captured", t, "B"), tilt, "centre"),
+                                  R.cell_features(img, [(8, 8)], 40, st40.families, cfg40, st40.white)[1])

@@ -232,7 +232,8 @@ def _features(ctx: Context, cfg: RecognitionConfig, st: Setup, src: tuple, tilt:
         except ValueError as exc:
             raise ValueError(f"{where}: {exc}") from None
         if which == "centre":
-            k = len(cells) // 2
+            h, w = img.shape[:2]
+            k = int(np.argmin([(r + st.size / 2 - h / 2) ** 2 + (c + st.size / 2 - w / 2) ** 2 for r, c in cells]))
             cells = [cells[k]]
         elif isinstance(which, tuple) and which[0] == "draw":
             n = min(int(which[1]), len(cells))
