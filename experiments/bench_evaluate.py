@@ -165,7 +165,7 @@ def main() -> None:
     try:
         if config is not None:
             (tmp / "config.json").write_text(json.dumps(config))
-            new_extra += ["--config", str(tmp / "config.json")]
+        config_args = ["--config", str(tmp / "config.json")] if config is not None else []
         base_tree = tmp / "baseline"
         export_tree(rev, base_tree)
         for tree in (base_tree, REPO):
@@ -174,20 +174,16 @@ def main() -> None:
                 raise SystemExit(f"running in {tree} imports pbrtex from {where}")
         out = args.keep or tmp
         times: dict[str, list[tuple[float, float]]] = {"baseline": [], "new": []}
-        timed_extra = list(new_extra)
+        timed_extra = new_extra + config_args + (["--no-cache"] if args.new_cache == "none" else [])
         if args.new_cache == "warm":
-            store = tmp / "cache-warm"
-            new_extra += ["--cache", str(store), "--cache-max-gb", "1000"]
-            res = run_evaluate(REPO, args.dataset, tmp / "results-warm-up", new_extra, args.figures)
+            cache_args = ["--cache", str(tmp / "cache-warm"), "--cache-max-gb", "1000"]
+            res = run_evaluate(REPO, args.dataset, tmp / "results-warm-up", new_extra + cache_args + config_args,
+                               args.figures)
             print(f"warm-up:  new      wall {res[0]:7.1f} s   cpu {res[1]:7.1f} s (untimed: fills the cache)", flush=True)
-            timed_extra = [x for x in new_extra if x != "--config" and not x.endswith("config.json")]
             if args.new_cache_config is not None:
                 (tmp / "config2.json").write_text(json.dumps(merge(config or {}, json.loads(args.new_cache_config))))
-                timed_extra += ["--config", str(tmp / "config2.json")]
-            elif config is not None:
-                timed_extra += ["--config", str(tmp / "config.json")]
-        elif args.new_cache == "none":
-            timed_extra += ["--no-cache"]
+                config_args = ["--config", str(tmp / "config2.json")]
+            timed_extra = new_extra + cache_args + config_args
         for k in range(args.rounds):
             for name, tree, extra in (("baseline", base_tree, common), ("new", REPO, timed_extra)):
                 if name == "new" and args.new_cache == "cold":
