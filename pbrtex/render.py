@@ -506,6 +506,11 @@ class LoadedScene:
                 raise RuntimeError(f"Mitsuba scene has no parameter {key!r}")
         self._colour: tuple[float, ...] | None = None
         self._direct: Any = None
+        #: Keep the camera hits of the last single-pass wavefront for the next render with the same seed
+        #: and spp (:meth:`_render_jit`; set it when the images share their camera samples: the hits of a
+        #: 400x400 image at 16 spp take about 0.5 GB).
+        self.keep_hits = False
+        self._hits: Any = None
 
     # ---------------------------------------------------------------- render
     def set_light(self, light: Sequence[float], colour: Sequence[float] | None = None) -> None:
@@ -632,44 +637,107 @@ class LoadedScene:
         result differs in the last bit.  Here the same wavefront is built as
         in Mitsuba's ``SamplingIntegrator::render`` (pixel-major sample index,
         the sensor's sampler seeded with ``seed``, box filter → the sample's
-        integer pixel), the integrator's ``sample`` gives each sample's
-        radiance, and ``dr.block_sum`` over the ``spp`` consecutive samples of
-        each pixel (one thread per pixel, fixed order) gives the pixel sums.
-        Same speed as ``mi.render`` (``experiments/bench_render.py``), bitwise
+        integer pixel), each sample's radiance is computed, and
+        ``dr.block_sum`` over the ``spp`` consecutive samples of each pixel
+        (one thread per pixel, fixed order) gives the pixel sums.  Bitwise
         reproducible for any thread count.
+
+        With the ``direct`` integrator the radiance is :meth:`_shade_direct`
+        of the wavefront's camera hits (:meth:`_camera`); with
+        :attr:`keep_hits` the hits of the last single-pass wavefront are kept,
+        and another light (or part) rendered with the same seed and spp reuses
+        them, so a set of images that share their camera samples (the rig's
+        ``camera_samples = "shared"``) traces the camera rays once.  Every other integrator gives each sample's
+        radiance with its own ``sample`` (as ``mi.render``).
         """
         import drjit as dr
         import mitsuba as mi
 
         scene = self.scene
         sensor = scene.sensors()[0]
+        own = integrator is None or integrator is scene.integrator()
         integrator = scene.integrator() if integrator is None else integrator
-        sampler = sensor.sampler()
         w, h = (int(v) for v in sensor.film().crop_size())
         rows = max(1, min(h, self.MAX_WAVEFRONT // (w * spp)))
         out = np.empty((h, w, 3), np.float32)
         for c, r0 in enumerate(range(0, h, rows)):
             r1 = min(h, r0 + rows)
-            n = (r1 - r0) * w * spp
-            sampler.set_sample_count(spp)
-            sampler.set_samples_per_wavefront(spp)
             # passes after the first get their own, fixed seed
-            sampler.seed((seed + c * 0x9E3779B9) & 0xFFFFFFFF, n)
-            idx = dr.arange(mi.UInt32, n) // spp
-            py = idx // w
-            px = idx - py * w
-            pos = mi.Vector2f(mi.Float(px), mi.Float(py + r0)) + sampler.next_2d()
-            ray, weight = sensor.sample_ray_differential(0.0, 0.0, pos * mi.Vector2f(1.0 / w, 1.0 / h),
-                                                          mi.Point2f(0.5, 0.5))
-            ray.scale_differential(1.0 / float(np.sqrt(spp)))
-            spec, _, _ = integrator.sample(scene, sampler, ray, None, True)
-            spec = weight * spec
+            pass_seed = (seed + c * 0x9E3779B9) & 0xFFFFFFFF
+            if own and self.settings.integrator == "direct":
+                hits = self._camera(pass_seed, spp, r0, r1, keep=self.keep_hits and rows >= h)
+                spec = self._shade_direct(hits)
+            else:
+                sampler, ray, weight = self._camera_rays(pass_seed, spp, r0, r1)
+                spec, _, _ = integrator.sample(scene, sampler, ray, None, True)
+                spec = weight * spec
             dr.eval(spec)                     # one kernel for the three channels
             sums = [dr.block_sum(ch, spp) for ch in (spec.x, spec.y, spec.z)]
             dr.eval(sums)
             block = np.stack([np.array(ch, np.float32) for ch in sums], axis=-1)
             out[r0:r1] = (block / np.float32(spp)).reshape(r1 - r0, w, 3)
         return out
+
+    def _camera_rays(self, seed: int, spp: int, r0: int, r1: int) -> tuple[Any, Any, Any]:
+        """The sensor's sampler seeded for rows ``r0:r1`` at ``spp``, and the wavefront's camera rays
+        (``ray``, ``weight``), pixel-major as in ``SamplingIntegrator::render``."""
+        import drjit as dr
+        import mitsuba as mi
+
+        sensor = self.scene.sensors()[0]
+        sampler = sensor.sampler()
+        w, h = (int(v) for v in sensor.film().crop_size())
+        n = (r1 - r0) * w * spp
+        sampler.set_sample_count(spp)
+        sampler.set_samples_per_wavefront(spp)
+        sampler.seed(seed, n)
+        idx = dr.arange(mi.UInt32, n) // spp
+        py = idx // w
+        px = idx - py * w
+        pos = mi.Vector2f(mi.Float(px), mi.Float(py + r0)) + sampler.next_2d()
+        ray, weight = sensor.sample_ray_differential(0.0, 0.0, pos * mi.Vector2f(1.0 / w, 1.0 / h),
+                                                      mi.Point2f(0.5, 0.5))
+        ray.scale_differential(1.0 / float(np.sqrt(spp)))
+        return sampler, ray, weight
+
+    def _camera(self, seed: int, spp: int, r0: int, r1: int, keep: bool) -> tuple[Any, Any, Any]:
+        """The camera hits ``(si, bsdf, weight)`` of a wavefront (:meth:`_camera_rays`), evaluated; with
+        ``keep`` the last one is kept and returned again for the same ``(seed, spp, r0, r1)``.
+
+        The hits hold only the geometry, which a loaded scene never changes (:meth:`set_light` and
+        the ``specular`` part change the emitter and the albedo, which :meth:`_shade_direct` reads).
+        """
+        import drjit as dr
+        import mitsuba as mi
+
+        key = (int(seed), int(spp), int(r0), int(r1))
+        if self._hits is not None and self._hits[0] == key:
+            return self._hits[1]
+        self._hits = None                     # free the old wavefront before tracing the new one
+        _, ray, weight = self._camera_rays(seed, spp, r0, r1)
+        si = self.scene.ray_intersect(ray, ray_flags=mi.RayFlags.All, coherent=True)
+        bsdf = si.bsdf(ray)
+        dr.eval(si, bsdf, weight)
+        hits = (si, bsdf, weight)
+        if keep:
+            self._hits = (key, hits)
+        return hits
+
+    def _shade_direct(self, hits: tuple[Any, Any, Any]) -> Any:
+        """Each camera sample's radiance from the scene's delta light: Mitsuba's ``direct``
+        integrator with ``emitter_samples = 1, bsdf_samples = 0`` term by term (the emitter sample
+        with its shadow ray, the BSDF value; no emitter is visible to the camera, a delta light
+        needs no sample and its MIS weight is 1), so bitwise its ``sample``
+        (``tests/test_render.py::test_shared_camera_hits_render_the_integrators_bits``)."""
+        import drjit as dr
+        import mitsuba as mi
+
+        si, bsdf, weight = hits
+        active = si.is_valid() & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Smooth)
+        ds, em = self.scene.sample_emitter_direction(si, mi.Point2f(0.5, 0.5), True, active)
+        active &= ds.pdf != 0.0
+        val = bsdf.eval(mi.BSDFContext(), si, si.to_local(ds.d), active)
+        return weight * dr.select(active, em * val, mi.Color3f(0.0))
 
     # ----------------------------------------------------------------- truth
     def truth(self, lights: Sequence[Sequence[float]], samples: int = 4, chunk: int = 1 << 20,

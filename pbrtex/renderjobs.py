@@ -249,7 +249,7 @@ class RenderJob:
             tl = math.radians(t)
             rel = image_relpath(self.texture, self.distance, el, tl)
             key = (rig.seed, self.texture, self.distance, int(round(e)), int(round(t)) % 360)
-            seed = stable_seed(*key, "mitsuba")
+            seed = stable_seed(*key, "mitsuba") if rig.camera_samples == "per_light" else self.camera_seed()
             prods, seeds = [], []
             for _, _, p in products:
                 prods.append((p.name, flat_relpath(self.texture, self.distance, el, tl) if p.folder == "flat"
@@ -259,6 +259,11 @@ class RenderJob:
             out.append(ImageSpec(t, tuple(roles), rel, seed, stable_seed(*key, "sensor", bits=128), tuple(prods),
                                  tuple(seeds)))
         return out
+
+    def camera_seed(self) -> int:
+        """The Mitsuba seed of every image of the job with ``camera_samples = "shared"`` (the same camera
+        samples under every light)."""
+        return stable_seed(self.rig.seed, self.texture, self.distance, int(round(self.elevation_deg)), "camera")
 
     def truth_files(self) -> list[tuple[str, str, float | None]]:
         """``(name, relpath, tilt_deg or None)`` of the job's ground-truth maps."""
@@ -391,6 +396,7 @@ class RenderJob:
         products = self.product_table()
         scene = render.load_scene(surface_tile(rig, self.texture), ej.view, ej.settings, margin=float(rig.margin),
                                   variant=self.variant)
+        scene.keep_hits = rig.camera_samples == "shared"
         cache: dict[str, Any] = {}
 
         def image_hooks(cap: ImageCapture) -> Callable[..., Any]:
@@ -717,9 +723,13 @@ def _remove_stale_temporaries(root: Path, textures: Iterable[str]) -> None:
 
 def _comparable(fp: Any) -> Any:
     """A fingerprint without the config's null values (a marker written when every capture effect was
-    recorded, ``"sensor": null`` for none, compares equal to one that leaves them out)."""
+    recorded, ``"sensor": null`` for none, compares equal to one that leaves them out) and without
+    ``camera_samples = "per_light"`` (what a marker from before that key rendered)."""
     if isinstance(fp, dict) and isinstance(fp.get("config"), dict):
-        return {**fp, "config": {k: v for k, v in fp["config"].items() if v is not None}}
+        cfg = {k: v for k, v in fp["config"].items() if v is not None}
+        if cfg.get("camera_samples") == "per_light":   # a marker of a pbrtex before the key rendered so
+            del cfg["camera_samples"]
+        return {**fp, "config": cfg}
     return fp
 
 

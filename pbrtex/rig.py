@@ -57,12 +57,16 @@ __all__ = [
     "INTEGRATORS",
     "VARIANTS",
     "SAMPLERS",
+    "CAMERA_SAMPLES",
 ]
 
 CAMERAS = ("perspective", "orthographic")
 INTEGRATORS = ("direct", "path")
 VARIANTS = (*render.VARIANTS, "auto")
 SAMPLERS = ("multijitter", "stratified", "independent")
+#: ``camera_samples``: the images of one (texture, distance) take the same camera samples (one Mitsuba
+#: seed per job; with the direct integrator the camera rays are traced once), or each its own.
+CAMERA_SAMPLES = ("shared", "per_light")
 ROLES = ("photometric", "test", "reference")
 
 
@@ -107,6 +111,7 @@ class Rig:
     reference_tilts_deg: tuple[float, ...]
     spp: int
     sampler: str
+    camera_samples: str
     mesh_oversampling: int
     integrator: str
     max_depth: int
@@ -330,6 +335,7 @@ DEFAULTS: dict[str, Any] = {
     "reference_tilts_deg": [10.0, 100.0, 190.0, 280.0],
     "spp": 32,
     "sampler": "multijitter",
+    "camera_samples": "shared",
     "mesh_oversampling": 2,
     "integrator": "direct",
     "max_depth": 2,
@@ -555,6 +561,7 @@ def _validate(raw: Mapping[str, Any], sources: Mapping[str, str], bases: Mapping
 
     spp = ck.integer("spp", d["spp"], lo=1)
     sampler = ck.choice("sampler", d["sampler"], SAMPLERS)
+    camera_samples = ck.choice("camera_samples", d["camera_samples"], CAMERA_SAMPLES)
     overs = ck.integer("mesh_oversampling", d["mesh_oversampling"], lo=2)
     integrator = ck.choice("integrator", d["integrator"], INTEGRATORS)
     max_depth = ck.integer("max_depth", d["max_depth"], lo=1)
@@ -567,7 +574,7 @@ def _validate(raw: Mapping[str, Any], sources: Mapping[str, str], bases: Mapping
     rig = Rig(name=name.strip(), textures=tuple(tex), image_size=size, footprint=footprint,
               distances=distances, camera=camera, fov_deg=fov, elevation_deg=elevation,
               photometric_tilts_deg=photometric, test_tilts_deg=test, reference_tilts_deg=reference,
-              spp=spp, sampler=sampler, mesh_oversampling=overs, integrator=integrator,
+              spp=spp, sampler=sampler, camera_samples=camera_samples, mesh_oversampling=overs, integrator=integrator,
               max_depth=max_depth, variant=variant, seed=seed, truth_samples=truth,
               irradiance=irradiance, margin=margin, catalogue=cat_path, texture_specs=specs,
               catalogue_sha256=cat_sha)

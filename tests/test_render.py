@@ -333,6 +333,54 @@ def test_render_matches_mitsuba_render(llvm):
     assert abs(float(np.mean(split - ours))) < 4 * np.std(split - ours) / np.sqrt(ours.size) + 1e-7
 
 
+@pytest.mark.parametrize("specular", [None, R.Specular(model="dichromatic", weight=1.0, roughness=0.3, ior=1.5)])
+def test_shared_camera_hits_render_the_integrators_bits(llvm, specular):
+    """The direct light computed from kept camera hits is bitwise what Mitsuba's own ``direct``
+    integrator (``integrator.sample``, the oracle) gives for the same camera samples, for every light
+    in any order and for the specular part; the kept hits are those of the last seed."""
+    import mitsuba as mi
+
+    tile = waves(n=128, slope=0.8, speckle=0.5)          # steep enough to cast shadows at 55 degrees
+    view = R.View((24, 32), 0.005, "perspective", 1.5)
+    scene = R.load_scene(tile, view, R.RenderSettings(spp=16, specular=specular), margin=0.05,
+                         variant="llvm_ad_rgb")
+    oracle = mi.load_dict({"type": "direct", "emitter_samples": 1, "bsdf_samples": 0})
+    scene.keep_hits = True
+    lights = [light_vector(t, ELEV) for t in (0.3, 2.0, 4.1)]
+    for seed in (5, 6):
+        for L in lights + lights[::-1]:
+            scene.set_light(L)
+            ours = scene.render(seed)
+            np.testing.assert_array_equal(ours, scene._render_jit(seed, scene.spp, integrator=oracle))
+            assert scene._hits is not None and scene._hits[0][0] == seed
+            if specular is not None:
+                part = scene.render(seed, part="specular")
+                restore = scene._zero_albedo()
+                try:
+                    ref = scene._render_jit(seed, scene.spp, integrator=oracle)
+                finally:
+                    restore()
+                np.testing.assert_array_equal(part, ref)
+                assert 0 < float(part.max()) and np.all(part <= ours + 1e-7)
+
+
+def test_shared_camera_hits_cast_shadows(llvm):
+    """In a valley of slope 2 (63 degrees) lit from +x at 55 degrees, the facets left of the bottom face
+    the light but the right slope shadows them: the render from kept hits is 0 there, as Mitsuba's."""
+    import mitsuba as mi
+
+    scene = R.load_scene(valley(2.0), R.View((8, 16), 0.01, "orthographic", 1.0), R.RenderSettings(spp=4),
+                         margin=1.0, variant="llvm_ad_rgb")          # the mesh holds the shadowing slope
+    scene.keep_hits = True
+    scene.set_light(light_vector(0.0, ELEV))
+    img = scene.render(3)
+    oracle = mi.load_dict({"type": "direct", "emitter_samples": 1, "bsdf_samples": 0})
+    np.testing.assert_array_equal(img, scene._render_jit(3, scene.spp, integrator=oracle))
+    assert float(lambert(-2.0, light_vector(0.0, ELEV)).min()) > 0.05      # lit without the shadow
+    assert np.all(img[:, :7] == 0)
+    assert np.all(img[:, 9:] == 0)                                          # the right slope faces away
+
+
 def test_light_update_equals_fresh_scene(variant):
     tile = waves(n=64)
     view = R.View((16, 16), 0.01, "orthographic", 1.0)

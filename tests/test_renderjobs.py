@@ -91,7 +91,7 @@ def test_stable_seed_is_the_same_in_another_process():
         assert int(out.stdout) == RJ.stable_seed(*parts)
 
 
-def test_jobs_cover_every_tilt_and_truth(rig, tmp_path):
+def test_jobs_cover_every_tilt_and_truth(rig, rig_path, tmp_path):
     jobs = RJ.make_jobs(rig, tmp_path, "llvm_ad_rgb")
     assert [(j.texture, j.distance) for j in jobs] == [("T1", "A"), ("T1", "B"), ("T15", "A"), ("T15", "B")]
     tilts = [i.tilt_deg for i in jobs[0].images()]
@@ -99,7 +99,13 @@ def test_jobs_cover_every_tilt_and_truth(rig, tmp_path):
     roles = {i.tilt_deg: i.roles for i in jobs[0].images()}
     assert roles[0.0] == ("photometric", "test") and roles[10.0] == ("reference",)
     assert len(jobs[0].truth_files()) == 6 + 6   # height gradient albedo normal rho_normal stderr + lit
-    assert len({i.seed for j in jobs for i in j.images()}) == 4 * 6   # every image its own seed
+    # camera_samples = "shared" (default): one camera seed per job, the same for its 6 images
+    assert [len({i.seed for i in j.images()}) for j in jobs] == [1] * 4
+    assert len({j.images()[0].seed for j in jobs}) == 4
+    per_light = RJ.make_jobs(load_rig(rig_path, {"camera_samples": "per_light"}), tmp_path, "llvm_ad_rgb")
+    assert len({i.seed for j in per_light for i in j.images()}) == 4 * 6   # every image its own seed
+    # the sensor noise is every image's own in both
+    assert len({i.sensor_seed for j in jobs for i in j.images()}) == 4 * 6
     # a tile covering the farthest view + margins: (12*1.5*0.01 + 0.12) / 0.005 rows
     assert RJ.tile_shape(rig) == (60, 72)
 
@@ -260,6 +266,23 @@ def test_other_seed_differs_and_is_refused_in_the_same_folder(rendered, rig_path
     a, b = hashes(rendered), hashes(out)
     common = set(a) & set(b)
     assert common and all(a[k] != b[k] for k in common if "/images/" in k)
+
+
+def test_camera_samples_change_the_images_not_the_truth(rendered, rig_path, tmp_path):
+    rig1 = load_rig(rig_path, {"camera_samples": "per_light", "textures": ["T1"]})
+    with pytest.raises(RJ.RenderFolderError, match="camera_samples"):
+        RJ.render_dataset(rig1, rendered, progress=False)
+    out = tmp_path / "p"
+    RJ.render_dataset(rig1, out, progress=False)
+    a, b = hashes(rendered), hashes(out)
+    common = set(a) & set(b)
+    assert common and all((a[k] != b[k]) == ("/images/" in k) for k in common)
+    # a marker from before the key (no camera_samples) is a per-light render: it resumes
+    marker = json.loads((out / RJ.MARKER).read_text())
+    del marker["config"]["camera_samples"]
+    (out / RJ.MARKER).write_text(json.dumps(marker))
+    _, res = RJ.render_dataset(rig1, out, progress=False)
+    assert sum(r.rendered + r.truth for r in res) == 0 and hashes(out) == b
 
 
 def test_textures_added_later_extend_the_manifest(rig, tmp_path):
