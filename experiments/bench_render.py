@@ -16,11 +16,20 @@
    the ratio job / bare is what pbrtex adds to Mitsuba's own work.  The
    full-rig time is EXTRAPOLATED from the measured jobs (25 textures x the
    rig's distances, CPU seconds over the cores).
+4. ``--survey LABEL``: the truth of every texture at one distance, to scale section 3's truth.
+5. ``--baseline-rev REV``: whole ``pbrtex render RIG --textures ... --workers 2`` runs of the
+   revision ``REV`` (its tree exported, as in ``experiments/bench_evaluate.py``) and of this
+   checkout, alternated ``--rounds`` times, each into an empty folder: wall and CPU seconds
+   (the process and its workers), the ratio, and the full rig EXTRAPOLATED by its number of
+   textures over ``--whole-textures``'s; the files that are byte-identical between the two
+   (the truth maps, unless the truth changed; not the images when this checkout shares the
+   camera samples, ``camera_samples``) are counted.
 
 Usage::
 
     .venv/bin/python experiments/bench_render.py [--rig scenes/thesis.toml] [--textures T15,T1]
         [--distances A,B,C] [--repeats 8] [--skip-jobs] [--skip-throughput] [--spp N] [--truth-samples N]
+        [--baseline-rev 8855029 --whole-textures T1,T5,T11,T15,T20 --rounds 1]
 """
 
 from __future__ import annotations
@@ -28,6 +37,8 @@ from __future__ import annotations
 import argparse
 import hashlib
 import os
+import resource
+import subprocess
 import sys
 import tempfile
 import time
@@ -42,6 +53,7 @@ from pbrtex import render as R  # noqa: E402
 from pbrtex import renderjobs as RJ  # noqa: E402
 from pbrtex import truth as T  # noqa: E402
 from pbrtex.rig import load_rig  # noqa: E402
+from bench_evaluate import _env, export_tree, git, imported_from  # noqa: E402
 
 
 def throughput(rig, texture: str, label: str, repeats: int) -> dict:
@@ -219,6 +231,65 @@ def truth_survey(rig, label: str) -> dict[str, float]:
     return out
 
 
+def run_render(tree: Path, rig_path: str, textures: str, out: Path, workers: int) -> tuple[float, float]:
+    """Wall and CPU seconds (the process and its workers) of one ``pbrtex render`` of ``tree``'s code."""
+    cmd = [sys.executable, "-m", "pbrtex.cli", "render", rig_path, "--out", str(out), "--textures", textures,
+           "--workers", str(workers), "--quiet"]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, cwd=tree, env=_env(tree), capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if proc.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)} (in {tree}) failed:\n{proc.stderr[-3000:]}")
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def tree_rig(tree: Path, rig_path: str) -> str:
+    """The rig file of ``tree``: the same path inside it for a rig of this repository (each revision reads
+    its own copy, with the keys it knows), else the file itself."""
+    p = Path(rig_path).resolve()
+    try:
+        return str(tree / p.relative_to(ROOT))
+    except ValueError:
+        return str(p)
+
+
+def side_by_side(rig, rig_path: str, rev: str, textures: list[str], rounds: int, workers: int) -> None:
+    """Section 5: whole renders of ``rev`` and of this checkout, alternated."""
+    import statistics
+
+    sha = git("rev-parse", rev)
+    with tempfile.TemporaryDirectory(prefix="pbrtex-bench-render-") as tmp:
+        base = Path(tmp) / "baseline"
+        export_tree(sha, base)
+        for tree in (base, ROOT):
+            where = imported_from(tree)
+            if not where.startswith(str(tree)):
+                raise SystemExit(f"{tree}: imported pbrtex from {where}")
+        times: dict[str, list[tuple[float, float]]] = {"baseline": [], "new": []}
+        outs = {}
+        for r in range(rounds):
+            for name, tree in (("baseline", base), ("new", ROOT)):
+                out = Path(tmp) / f"{name}-{r}"
+                times[name].append(run_render(tree, tree_rig(tree, rig_path), ",".join(textures), out, workers))
+                outs[name] = out
+                print(f"   round {r + 1}: {name} {times[name][-1][0]:.1f} s wall, {times[name][-1][1]:.1f} CPU-s",
+                      flush=True)
+        med = {k: (statistics.median(w for w, _ in v), statistics.median(c for _, c in v)) for k, v in times.items()}
+        a, b = (sorted(p.relative_to(outs[k]) for p in outs[k].rglob("*.exr")) for k in ("baseline", "new"))
+        same = [p for p in set(a) & set(b) if (outs["baseline"] / p).read_bytes() == (outs["new"] / p).read_bytes()]
+        kinds = {k: sum(1 for p in same if p.parts[2] == k) for k in ("images", "truth")}
+    scale = len(rig.textures) / len(textures)
+    print(f"   median of {rounds} round(s): baseline {rev} ({sha[:7]}) {med['baseline'][0]:.1f} s wall "
+          f"({med['baseline'][1]:.0f} CPU-s), this checkout {med['new'][0]:.1f} s wall ({med['new'][1]:.0f} CPU-s): "
+          f"{med['baseline'][0] / med['new'][0]:.2f}x faster (wall), {med['baseline'][1] / med['new'][1]:.2f}x (CPU)")
+    print(f"   EXTRAPOLATED full rig ({len(rig.textures)} textures, x {scale:.2f}): baseline "
+          f"{med['baseline'][0] * scale / 60:.1f} min, this checkout {med['new'][0] * scale / 60:.1f} min")
+    print(f"   files: baseline {len(a)}, this checkout {len(b)}; byte-identical: {len(same)} "
+          f"(images {kinds['images']}, truth {kinds['truth']})")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--rig", default=str(ROOT / "scenes" / "thesis.toml"))
@@ -232,6 +303,11 @@ def main() -> None:
                          "truth by it in the extrapolation")
     ap.add_argument("--spp", type=int, default=None, help="override the rig's spp")
     ap.add_argument("--truth-samples", type=int, default=None, help="override the rig's truth_samples")
+    ap.add_argument("--baseline-rev", default=None, metavar="REV",
+                    help="section 5: whole renders of REV against this checkout (e.g. 8855029)")
+    ap.add_argument("--whole-textures", default="T1,T5,T11,T15,T20", help="section 5's textures")
+    ap.add_argument("--rounds", type=int, default=1, help="section 5's alternated rounds")
+    ap.add_argument("--workers", type=int, default=2, help="section 5's render workers")
     args = ap.parse_args()
 
     rig = load_rig(args.rig, {"spp": args.spp, "truth_samples": args.truth_samples})
@@ -250,6 +326,8 @@ def main() -> None:
         print(f"2. bitwise deterministic for a fixed seed across repeats and thread counts: {tp['deterministic']} "
               f"{tp['digests']}")
     if args.skip_jobs:
+        if args.baseline_rev:
+            whole_renders(args, rig)
         return
     labels = args.distances.split(",") if args.distances else list(rig.labels)
     print(f"3. whole jobs ({len(rig.lights())} unique tilts + truth, truth_samples {rig.truth_samples}, one Dr.Jit "
@@ -289,6 +367,17 @@ def main() -> None:
         print(f"   manifest of the {len(textures)} texture(s) (hashes, truth errors; in the client after the jobs, "
               f"serial): {manifest_cpu:.1f} CPU-s -> {per_tex * len(rig.textures):.0f} s for the rig, to add to the "
               f"{total / ncpu / 60:.1f} min: {(total / ncpu + per_tex * len(rig.textures)) / 60:.1f} min")
+    if args.baseline_rev:
+        whole_renders(args, rig)
+    print(f"   (load average now {os.getloadavg()[0]:.2f}: other users' work slows wall times, CPU times less)")
+
+
+def whole_renders(args, rig) -> None:
+    textures = args.whole_textures.split(",")
+    print(f"5. whole renders of {len(textures)} textures ({', '.join(textures)}; {len(rig.labels)} distances, "
+          f"{len(rig.lights())} unique tilts, {args.workers} workers) against {args.baseline_rev}, in empty folders:",
+          flush=True)
+    side_by_side(rig, args.rig, args.baseline_rev, textures, args.rounds, args.workers)
     print(f"   (load average now {os.getloadavg()[0]:.2f}: other users' work slows wall times, CPU times less)")
 
 
