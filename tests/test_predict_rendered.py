@@ -341,6 +341,13 @@ def test_same_seed_same_image(variant):
     pr.predict(L2, seed=5)
     np.testing.assert_array_equal(pr.predict(L1, seed=5), a)
     assert not np.array_equal(pr.predict(L1, seed=6), a, equal_nan=True)
+    if variant == "llvm_ad_rgb":
+        # camera hits kept across lights (render_prediction.camera_samples = "shared"): the same bits
+        b = pr.predict(L2, seed=5)
+        pr.scene.keep_hits = True
+        for L, want in ((L1, a), (L2, b), (L1, a)):
+            np.testing.assert_array_equal(pr.predict(L, seed=5), want)
+        assert pr.scene._hits is not None
 
 
 # --------------------------------------------------------------------- pure functions

@@ -133,6 +133,21 @@ def test_config_of_the_render_jobs_and_spp():
         ev.make_config({"render_prediction": {"jobs": "dask"}})
     with pytest.raises(ev.EvaluationError, match="render_prediction.*noise_fraction"):
         ev.make_config({"render_prediction": {"noise_fraction": 0}})
+    with pytest.raises(ev.EvaluationError, match="render_prediction.*camera_samples"):
+        ev.make_config({"render_prediction": {"camera_samples": "each"}})
+
+
+@pytest.mark.parametrize("mode, seeds", [("shared", 1), ("per_light", 3)])
+def test_camera_samples_of_the_rendered_predictions(mode, seeds):
+    from types import SimpleNamespace
+
+    from pbrtex.evaluation import rendered
+
+    ctx = SimpleNamespace(config=ev.make_config({"render_prediction": {"camera_samples": mode}}))
+    lights = [np.array([np.cos(t), np.sin(t), 1.0]) / np.sqrt(2) for t in (0.1, 1.0, 2.0)]
+    got = {rendered.seed(ctx, "T1", "A", "B", L) for L in lights}
+    assert len(got) == seeds
+    assert rendered.seed(ctx, "T1", "A", "B", lights[0]) != rendered.seed(ctx, "T1", "A", "C", lights[0])
 
 
 # ------------------------------------------------------------------ the noise estimate

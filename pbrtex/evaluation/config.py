@@ -82,6 +82,10 @@ RENDER_OPTIONS: dict[str, Option] = {
                    "split: rendered predictions in executor jobs of their own per (texture, near, far) before the "
                    "texture jobs; texture: inside the texture jobs (the earlier schedule; same results)"),
     "sampler": Option("multijitter", op.choice(("multijitter", "stratified", "independent")), "Mitsuba sampler"),
+    "camera_samples": Option("shared", op.choice(("shared", "per_light")),
+                             "shared: every light's prediction of a (texture, near, far) takes the same camera "
+                             "samples (one seed; the direct integrator traces the camera rays once), as the rig's "
+                             "camera_samples; per_light: a seed per light (before this option)"),
     "integrator": Option("direct", op.choice(("direct", "path")), "direct light + cast shadows, or path"),
     "max_depth": Option(2, op.integer(-1), "path length of the path integrator"),
     "mesh": Option("continuous", op.choice(render.FACET_MESHES), "pbrtex.render.facet_mesh_arrays mesh"),
@@ -94,7 +98,7 @@ RENDER_OPTIONS: dict[str, Option] = {
                       "polynomial trend removed from the heights (integration drift)"),
     "border": Option("shadow", op.choice(_predict.BORDERS),
                      "shadow: also NaN where a shadow from outside the near view could fall"),
-    "seed": Option(0, op.integer(0), "master seed of the renders (stable_seed with texture, distances, light)"),
+    "seed": Option(0, op.integer(0), "master seed of the renders (stable_seed with texture, distances and, per_light, the light)"),
     "variant": Option("auto", op.choice(("auto",) + render.VARIANTS), "Mitsuba variant"),
     "cache": Option(1, op.integer(1, 16), "scenes kept loaded at once (each holds the mesh of one view)"),
     "reference_fill": Option("direct", op.choice(("direct", "none")),

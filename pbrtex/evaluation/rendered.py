@@ -159,17 +159,22 @@ def _build(ctx: Context, texture: str, near: str, far: str, spp: int) -> predict
     ratio = ctx.ratio(texture, near, far) if near != far else 1.0
     recover = registry.SURFACE_METHODS.get(opts["height_method"]).fn
     recovered = ctx.memo(("recovered", texture, near, opts["height_method"]), lambda: recover(res, view.footprint))
-    return predict.rendered_predictor(
+    pr = predict.rendered_predictor(
         res, ratio, view, recovered=recovered, detrend=opts["detrend"], mesh=opts["mesh"], subdivision=opts["subdivision"],
         spp=int(spp), sampler=opts["sampler"], integrator=opts["integrator"], max_depth=opts["max_depth"],
         irradiance=float(np.pi * ctx.white_radiance), min_coverage=float(popts.get("min_coverage", 0.5)),
         border=opts["border"], psf=popts.get("psf"), variant=opts["variant"])
+    pr.scene.keep_hits = opts["camera_samples"] == "shared"
+    return pr
 
 
 def seed(ctx: Context, texture: str, near: str, far: str, light: np.ndarray) -> int:
-    """Monte Carlo seed of one rendered prediction: stable in texture, distances and light."""
-    base = render_options(ctx.config)["seed"]
-    return stable_seed(base, texture, near, far, *[f"{float(x):.9f}" for x in np.asarray(light, np.float64)],
+    """Monte Carlo seed of one rendered prediction: stable in texture and distances, and in the light with
+    ``camera_samples = "per_light"`` (with ``"shared"`` every light's takes the same camera samples)."""
+    o = render_options(ctx.config)
+    if o["camera_samples"] == "shared":
+        return stable_seed(o["seed"], texture, near, far, "rendered prediction camera")
+    return stable_seed(o["seed"], texture, near, far, *[f"{float(x):.9f}" for x in np.asarray(light, np.float64)],
                        "rendered prediction")
 
 
