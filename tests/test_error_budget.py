@@ -149,3 +149,24 @@ def test_bad_options_fail_with_one_line(tmp_path):
         proc = subprocess.run([sys.executable, str(ROOT / "experiments" / "error_budget.py"), "--quick",
                                "--out", str(tmp_path / "x"), *args], capture_output=True, text=True, cwd=ROOT)
         assert proc.returncode == 2 and msg in proc.stderr
+
+
+def test_budget_compare_marks_an_effect_that_changes_direction(tmp_path):
+    """Hand-made budgets: sensor raises m1 in both (no mark), lowers m2 at 144 px and raises it at 408 px
+    (marked), and a change within 2 % of |ideal| is no direction (no mark)."""
+    cmp = _module("budget_compare")
+    a = pd.DataFrame({"configuration": ["ideal", "sensor", "thesis"], "m1": [1.0, 2.0, 9.0],
+                      "m2": [10.0, 8.0, 5.0], "m3": [100.0, 101.0, float("nan")]})
+    b = pd.DataFrame({"configuration": ["ideal", "sensor", "relief", "thesis"], "m1": [2.0, 3.0, 2.5, 9.0],
+                      "m2": [10.0, 12.0, 10.0, 5.0], "m3": [100.0, 99.5, 100.0, float("nan")]})
+    pa, pb = tmp_path / "a.csv", tmp_path / "b.csv"
+    a.to_csv(pa, index=False)
+    b.to_csv(pb, index=False)
+    text, flips = cmp.compare(cmp.read_budget(pa), cmp.read_budget(pb), ("144 px", "408 px"))
+    assert flips == ["m2/sensor"]
+    rows = {ln.split(" | ")[0].strip("| `"): ln for ln in text.splitlines() if ln.startswith("| `")}
+    assert "8 → 12 **⇄**" in rows["m2"] and "1 → 2 |" in rows["m1"] and "⇄" not in rows["m3"]
+    assert "relief" not in text.splitlines()[2]            # only the configurations of both
+    proc = subprocess.run([sys.executable, str(ROOT / "experiments" / "budget_compare.py"), str(pa),
+                           str(tmp_path / "missing.csv")], capture_output=True, text=True)
+    assert proc.returncode != 0 and "missing.csv" in proc.stderr
