@@ -225,7 +225,8 @@ def report(folders: list[Path]) -> str:
     return "\n".join(out) + "\n"
 
 
-_NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
+#: A measured number; digits inside a name (``table_6_7``, ``T15``) are not numbers.
+_NUMBER = re.compile(r"(?<![\w.])[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
 
 
 def claim_lines(text: str) -> dict[str, tuple[str, bool]]:

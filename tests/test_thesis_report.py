@@ -64,3 +64,18 @@ def test_cli_prints_the_statuses(tmp_path):
     bad = subprocess.run([sys.executable, str(ROOT / "experiments" / "thesis_report.py"), str(tmp_path / "nope")],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "nope" in bad.stderr
+
+
+def test_claims_of_tables_6_7_and_6_8_are_distinct():
+    """A claim's key drops its measured numbers, not the digits of a name: Table 6.7's and Table 6.8's
+    otherwise identical claims stay two claims (they collapsed into one before, 27 claims read as 23)."""
+    tr = _module()
+    text = ("- table_6_7: rough textures cause most model-based errors: rough share 25.93 % — **does not hold**.\n"
+            "- table_6_8: rough textures cause most model-based errors: rough share 80.06 % — **holds**.\n"
+            "- Same claim for A→C (ratio 2, overall): PS part 3.254 vs distance part 3.131 — **holds**.\n")
+    keys = tr.claim_lines(text)
+    assert len(keys) == 3
+    assert [h for _, h in keys.values()] == [False, True, True]
+    # the same claim of another run (other numbers) has the same key
+    other = tr.claim_lines(text.replace("25.93", "61.2").replace("3.254", "2.9e-01"))
+    assert list(other) == list(keys)
