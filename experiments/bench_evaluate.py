@@ -78,10 +78,9 @@ def _env(tree: Path) -> dict[str, str]:
     return env
 
 
-def run_evaluate(tree: Path, dataset: Path, out: Path, extra: list[str], figures: bool = False) -> tuple[float, float]:
-    """Wall and CPU seconds (this child and its own children) of one evaluate run."""
-    cmd = [sys.executable, "-m", "pbrtex.cli", "evaluate", str(dataset), "--out", str(out), "--force",
-           *([] if figures else ["--no-figures"]), "--quiet", *extra]
+def run_timed(cmd: list[str], tree: Path) -> tuple[float, float]:
+    """Wall and CPU seconds (the child and its own children) of ``cmd`` run with ``tree``'s code
+    (SystemExit with its error output when it fails)."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, cwd=tree, env=_env(tree), capture_output=True, text=True)
@@ -89,8 +88,14 @@ def run_evaluate(tree: Path, dataset: Path, out: Path, extra: list[str], figures
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)} (in {tree}) failed:\n{proc.stderr[-3000:]}")
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return wall, cpu
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def run_evaluate(tree: Path, dataset: Path, out: Path, extra: list[str], figures: bool = False) -> tuple[float, float]:
+    """Wall and CPU seconds (this child and its own children) of one evaluate run."""
+    cmd = [sys.executable, "-m", "pbrtex.cli", "evaluate", str(dataset), "--out", str(out), "--force",
+           *([] if figures else ["--no-figures"]), "--quiet", *extra]
+    return run_timed(cmd, tree)
 
 
 def compare_tables(base: Path, new: Path) -> list[str]:

@@ -37,8 +37,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import os
-import resource
-import subprocess
 import sys
 import tempfile
 import time
@@ -53,7 +51,7 @@ from pbrtex import render as R  # noqa: E402
 from pbrtex import renderjobs as RJ  # noqa: E402
 from pbrtex import truth as T  # noqa: E402
 from pbrtex.rig import load_rig  # noqa: E402
-from bench_evaluate import _env, export_tree, git, imported_from  # noqa: E402
+from bench_evaluate import export_tree, git, imported_from, run_timed  # noqa: E402
 
 
 def throughput(rig, texture: str, label: str, repeats: int) -> dict:
@@ -235,14 +233,7 @@ def run_render(tree: Path, rig_path: str, textures: str, out: Path, workers: int
     """Wall and CPU seconds (the process and its workers) of one ``pbrtex render`` of ``tree``'s code."""
     cmd = [sys.executable, "-m", "pbrtex.cli", "render", rig_path, "--out", str(out), "--textures", textures,
            "--workers", str(workers), "--quiet"]
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t0 = time.perf_counter()
-    proc = subprocess.run(cmd, cwd=tree, env=_env(tree), capture_output=True, text=True)
-    wall = time.perf_counter() - t0
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    if proc.returncode != 0:
-        raise SystemExit(f"{' '.join(cmd)} (in {tree}) failed:\n{proc.stderr[-3000:]}")
-    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return run_timed(cmd, tree)
 
 
 def tree_rig(tree: Path, rig_path: str) -> str:
