@@ -57,9 +57,12 @@ def _write_text(path: Path, text: str) -> None:
         tmp.write_text(text, encoding="utf-8")
 
 
-def _write_png(path: Path, figure: Any, dpi: int) -> None:
+def _write_png(path: Path, figure: Any, dpi: int, store: Any = None) -> None:
+    from .evaluation import figures
+
+    data = figures.png(figure, dpi, store)
     with io.atomic_path(path) as tmp:
-        figure.savefig(tmp, format="png", dpi=dpi)
+        tmp.write_bytes(data)
 
 
 def _list_experiments() -> str:
@@ -182,7 +185,7 @@ def evaluate(dataset: Path | None, out: Path | None, experiments: str | None, te
         names = []
         for f in res.figures:
             path = out / f"{f.name}.png"
-            _write_png(path, f.figure, dpi)
+            _write_png(path, f.figure, dpi, store)
             written[path.name] = io.sha256_file(path)
             names.append(f.name)
         figures_of[res.experiment_id] = names

@@ -130,15 +130,17 @@ def test_cold_and_warm_runs_write_the_uncached_tables(ds, uncached, cold, tmp_pa
     assert cold_tables == uncached
     assert misses(cold_store, "cps") == n_texture_distances(ds) and hits(cold_store, "cps") == 0
     kinds = {k.split(":")[0] for k in cold_store.stage_stats()}
-    assert {"cps", "surface", "pred_shape", "rec_features", "rec_tilt_axis", "rec_tilt_sense"} <= kinds
+    assert {"cps", "surface", "pred_shape", "rec_features", "rec_tilt_axis", "rec_tilt_sense", "image_errors"} <= kinds
     warm = Recorder(copy_of(cold, tmp_path))
     assert tables(ds, cache=warm) == uncached
     assert solves == []  # no photometric stereo at all: of the images, the predictions or the renders
     assert warm.miss_keys == [] and warm.stats()["writes"] == 0
     hit_kinds = {memo_keys[k][0] for k in warm.hit_keys}
-    assert {"cps", "surface", "pred_shape", "rec_features", "rec_tilt_axis", "rec_tilt_sense"} <= hit_kinds
-    if "ren_image" in kinds:  # Mitsuba usable: the renders and their CPS come back too
-        assert {"ren_image", "ren_cps"} <= hit_kinds
+    assert {"cps", "surface", "pred_shape", "rec_features", "rec_tilt_axis", "rec_tilt_sense", "full_errors",
+            "pred_errors"} <= hit_kinds
+    if "ren_image" in kinds:  # Mitsuba usable: the renders' CPS comes back; the renders themselves are not
+        assert "ren_cps" in hit_kinds  # even read, as the image errors and features made from them come back
+        assert "ren_image" not in hit_kinds
 
 
 def stored_keys(root: Path) -> set[str]:
@@ -161,7 +163,8 @@ def test_a_cps_option_recomputes_cps_and_everything_after_it(ds, cold, tmp_path,
     assert all(any(isinstance(x, tuple) and x[:1] == ("captured",) for x in k) for k in reused
                if k[0] == "rec_features")
     redone = {memo_keys[k][0] for k in store.miss_keys}
-    assert {"cps", "surface", "pred_shape", "rec_features", "rec_tilt_sense"} <= redone  # sense: vs predictions
+    assert {"cps", "surface", "pred_shape", "rec_features", "rec_tilt_sense", "full_errors",
+            "pred_errors"} <= redone  # sense: vs predictions
     assert "rec_tilt_axis" not in redone
     assert set(AFTER_CPS) & {k.split(":")[0] for k in earlier} <= redone
 
@@ -176,8 +179,9 @@ def test_recognition_levels_reuse_cps_and_predictions(ds, uncached, cold, tmp_pa
     assert solves == []
     assert got == uncached64
     assert misses(store, "cps") == 0 and hits(store, "cps") > 0
-    for kind in ("surface", "pred_shape", "ren_image", "ren_cps"):
+    for kind in ("surface", "pred_shape", "ren_image", "ren_cps", "image_errors"):
         assert misses(store, kind) == 0, kind
+    assert hits(store, "image_errors") > 0  # the image-error tables are read back, not recomputed
     missed = {memo_keys[k][0] for k in store.miss_keys}
     assert missed == {"rec_features"}
     # each family's features are an entry of their own: the levels reach GLCM's only, and the default
@@ -318,14 +322,30 @@ def test_keys_follow_what_reaches_them(ds, tmp_path):
     def keys(dataset, cfg=None):
         ctx = Context(dataset=dataset, config=ev.make_config({**BASE, **(cfg or {})}), store=C.Cache(tmp_path / "k"))
         return {k: ctx.stage_key(k) for k in (("cps", "T1", "A"), ("cps", "T1", "B"), ("surface", "T1", "A", "B"),
-                                              ("pred_shape", "ima", "T1", "A", "B"))}
+                                              ("pred_shape", "ima", "T1", "A", "B"), ("full_errors", "T1", "A"),
+                                              ("pred_errors", "T1", "A", "B"))}
 
     base = keys(ds)
     assert all(v is not None for v in base.values()) and len(set(base.values())) == len(base)
-    assert keys(ds, {"recognition": {"levels": 64}, "registration": "geometry"}) == base
+    assert keys(ds, {"recognition": {"levels": 64}}) == base
+    geo = keys(ds, {"registration": "geometry"})  # reaches the predictions' image errors only
+    assert {k for k in base if geo[k] != base[k]} == {("pred_errors", "T1", "A", "B")}
     dark = keys(ds, {"cps": {"dark": 0.3}})
     assert all(dark[k] != base[k] for k in base)
-    assert keys(ds, {"predict": {"min_coverage": 0.7}})[("cps", "T1", "A")] == base[("cps", "T1", "A")]
+    cov = keys(ds, {"predict": {"min_coverage": 0.7}})
+    assert cov[("cps", "T1", "A")] == base[("cps", "T1", "A")]
+    assert cov[("full_errors", "T1", "A")] == base[("full_errors", "T1", "A")]  # no prediction in the full view
+    assert cov[("pred_errors", "T1", "A", "B")] != base[("pred_errors", "T1", "A", "B")]
+    assert keys(ds, {"naive_tilt_deg": 30.0})[("full_errors", "T1", "A")] != base[("full_errors", "T1", "A")]
+    # a prediction method that says nothing of what it depends on keeps its tables out of the store
+    from pbrtex import registry
+    from pbrtex.predict import direct
+
+    registry.register_prediction("keyless", lambda res, light, k, view, *, seed: direct(res, light, k))
+    try:
+        assert keys(ds, {"predictions": ["ima", "keyless"]})[("pred_errors", "T1", "A", "B")] is None
+    finally:
+        registry.PREDICTIONS.unregister("keyless")
     # a different file at T1/B (its hash in the manifest) changes B's CPS only, not A's nor A's prediction
     man = io.read_json_object(ds.root / "manifest.json", "")
     rec = next(r for r in man["files"] if r["texture"] == "T1" and r["distance"] == "B" and r["kind"] == "image")
@@ -335,6 +355,8 @@ def test_keys_follow_what_reaches_them(ds, tmp_path):
     io.write_json(copy / "manifest.json", man)
     moved = keys(datasets.load(copy))
     assert moved[("cps", "T1", "B")] != base[("cps", "T1", "B")]
-    assert {k: v for k, v in moved.items() if k[0] != "cps" or k[2] != "B"} == \
-        {k: v for k, v in base.items() if k[0] != "cps" or k[2] != "B"}  # the folder moved: same keys
+    at_b = lambda k: k[0] in ("cps", "full_errors") and k[2] == "B" or k[0] == "pred_errors"  # noqa: E731
+    assert all(moved[k] != base[k] for k in base if at_b(k))
+    assert {k: v for k, v in moved.items() if not at_b(k)} == \
+        {k: v for k, v in base.items() if not at_b(k)}  # the folder moved: same keys
     assert Context(dataset=ds).stage_key(("cps", "T1", "A")) is None  # no store, no key

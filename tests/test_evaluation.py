@@ -333,10 +333,13 @@ def test_truth_tables(exact):
 def test_figures(exact):
     from matplotlib.figure import Figure
 
+    from pbrtex.evaluation.figures import LazyFigure
+
     _, results, _ = exact
     names = {f.name: f.figure for r in results.values() for f in r.figures}
     for n in ("fig_6_6_T1", "fig_6_7_T1", "fig_6_8_T1", "fig_6_13", "fig_tilt_C_T1", "fig_pdf_C_T1"):
-        assert isinstance(names.get(n), Figure), n
+        fig = names.get(n)
+        assert isinstance(fig.draw() if isinstance(fig, LazyFigure) else fig, Figure), n
     assert not any(n.endswith("_T2") for n in names)  # figure_textures = ["T1"]
 
 
@@ -859,3 +862,37 @@ def test_cli_prints_headline_numbers_not_every_table(exact_dataset, tmp_path):
     rv = CliRunner().invoke(main, ["evaluate", str(exact_dataset), "--out", str(tmp_path / "out"), "-e", "6.3.2",
                                    "--quiet", "--no-figures", "--no-verify", "--force", "--verbose", "--workers", "1"])
     assert "table_6_1_split" in rv.output
+
+
+def test_lazy_figure_png_is_read_back_from_the_cache(tmp_path):
+    """A figure's PNG is the figure's own savefig bytes; a second figure showing the same data (a copy of
+    the table) is read from the cache without being drawn; other data or another resolution is drawn."""
+    import io as _io
+
+    import pandas as pd
+
+    from pbrtex import cache as C
+    from pbrtex.evaluation import figures as F
+
+    calls = []
+
+    def counted(*a, **k):
+        calls.append(1)
+        return F.tilt_figure(*a, **k)
+
+    frame = pd.DataFrame({"tilt_deg": [0.0, 90.0, 180.0], "comparison": ["tB vs BB"] * 3, "mse": [1.0, 2.0, 1.5]})
+    buf = _io.BytesIO()
+    F.tilt_figure("T1", frame).savefig(buf, format="png", dpi=40)
+    store = C.Cache(tmp_path / "c")
+    first = F.png(F.lazy(counted, "T1", frame), 40, store)
+    assert first == buf.getvalue() and calls == [1]
+    assert F.png(F.lazy(counted, "T1", frame.copy()), 40, store) == first and calls == [1]
+    assert store.stage_stats()["figure"]["hits"] == 1
+    other = frame.assign(mse=[1.0, 2.0, 1.25])
+    assert F.png(F.lazy(counted, "T1", other), 40, store) != first and calls == [1, 1]
+    F.png(F.lazy(counted, "T1", frame), 41, store)
+    F.png(F.lazy(counted, "T2", frame), 40, store)
+    assert calls == [1, 1, 1, 1]
+    assert F.png(F.lazy(counted, "T1", frame), 40, None) == first and len(calls) == 5  # no store: drawn
+    lz = F.lazy(counted, "T1", frame)
+    assert lz.axes[0].get_title() == "T1"  # the drawn figure's attributes

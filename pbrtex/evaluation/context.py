@@ -218,6 +218,25 @@ class Context:
                 return v
         return self._compute_and_store(skey, compute)
 
+    def restore(self, key: tuple) -> bool:
+        """Memoise the stored value of a :data:`PERSISTED` kind's ``key`` if an earlier run stored it;
+        whether it did (a value computed by several memo keys at once: :meth:`store_value`)."""
+        skey = self.stage_key(key)
+        if skey is None:
+            return False
+        v = self.store.get(skey)
+        if v is _store.MISSING:
+            return False
+        self._cache[key] = v
+        return True
+
+    def store_value(self, key: tuple, value: Any) -> None:
+        """Store ``value`` as a :data:`PERSISTED` kind's ``key`` (nothing if it does not persist); the
+        caller decides that its computation logged nothing (see :meth:`memo`)."""
+        skey = self.stage_key(key)
+        if skey is not None:
+            self.store.put(skey, value)
+
     def _compute_and_store(self, skey: str | None, compute: Callable[[], Any]) -> Any:
         n0 = len(self.messages)
         v = compute()

@@ -30,10 +30,12 @@ class EvaluationError(ValueError):
 
 @dataclass
 class Figure:
-    """A figure produced by an experiment; saved by the caller (``<name>.png``)."""
+    """A figure produced by an experiment; saved by the caller (``<name>.png``): a
+    :class:`matplotlib.figure.Figure`, or a :class:`~pbrtex.evaluation.figures.LazyFigure` drawn when
+    first used (:func:`pbrtex.evaluation.figures.png` reads its PNG from a cache across runs)."""
 
     name: str
-    figure: Any  # matplotlib.figure.Figure
+    figure: Any  # matplotlib.figure.Figure or LazyFigure
 
 
 @dataclass

@@ -7,20 +7,101 @@
   comparison (Fig. 6.6, 6.7);
 * :func:`contact_sheet` — one image per texture, flagged pixels white
   (Fig. 6.13).
+
+:func:`lazy` defers a figure function's call (:class:`LazyFigure`): the figure is drawn when first
+used, and :func:`png` reads its PNG from a cache across runs (:mod:`pbrtex.cache`, stage
+``figure``) under a key of what it shows — the function's code, its arguments (arrays and tables by
+content) and the resolution —, so that a study that changes what a figure does not show draws it no
+more.
 """
 
 from __future__ import annotations
 
-from typing import Mapping, Sequence
+import io as _io
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 from numpy.typing import ArrayLike, NDArray
 
+from .. import cache as _cache
 from .. import colourspace
 
-__all__ = ["display_image", "pdf_figure", "tilt_figure", "contact_sheet"]
+__all__ = ["display_image", "pdf_figure", "tilt_figure", "contact_sheet", "LazyFigure", "lazy", "png"]
+
+#: The packages whose versions reach a figure's pixels.
+FIGURE_PACKAGES = ("numpy", "pandas", "matplotlib")
+_CODES: dict[Any, str] = {}
+
+
+def _plain(obj: Any) -> Any:
+    """``obj`` with pandas tables and series replaced by their content (columns, index, values), for
+    :func:`pbrtex.cache.stage_key`."""
+    if isinstance(obj, pd.DataFrame):
+        return {"__frame__": [str(c) for c in obj.columns], "index": _plain(obj.index),
+                "values": [obj[c].to_numpy() for c in obj.columns]}
+    if isinstance(obj, (pd.Series, pd.Index)):
+        return {"__series__": str(obj.name), "values": obj.to_numpy(),
+                **({"index": _plain(obj.index)} if isinstance(obj, pd.Series) else {})}
+    if isinstance(obj, Mapping):
+        return {k: _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    return obj
+
+
+class LazyFigure:
+    """``fn(*args, **kwargs)`` (a function returning a :class:`matplotlib.figure.Figure`), called when
+    first needed; every attribute of the figure (``savefig``, ``axes``, ...) is that of the drawn one."""
+
+    def __init__(self, fn: Callable[..., Figure], *args: Any, **kwargs: Any) -> None:
+        self.fn, self.args, self.kwargs = fn, args, kwargs
+        self._figure: Figure | None = None
+
+    def draw(self) -> Figure:
+        """The figure (drawn once)."""
+        if self._figure is None:
+            self._figure = self.fn(*self.args, **self.kwargs)
+        return self._figure
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("_") or name in ("fn", "args", "kwargs"):
+            raise AttributeError(name)
+        return getattr(self.draw(), name)
+
+    def key(self, dpi: int) -> str | None:
+        """The cache key of its PNG at ``dpi`` (None where an argument has no canonical encoding)."""
+        fn = self.fn
+        if fn not in _CODES:
+            _CODES[fn] = _cache.code_version(fn, __name__, "pbrtex.colourspace", packages=FIGURE_PACKAGES)
+        try:
+            return _cache.stage_key("figure", inputs={}, config={"dpi": int(dpi)}, code=_CODES[fn],
+                                    extra={"fn": f"{fn.__module__}.{fn.__qualname__}", "args": _plain(self.args),
+                                           "kwargs": _plain(self.kwargs)})
+        except _cache.CacheKeyError:
+            return None
+
+
+def lazy(fn: Callable[..., Figure], *args: Any, **kwargs: Any) -> LazyFigure:
+    """:class:`LazyFigure` of ``fn(*args, **kwargs)``."""
+    return LazyFigure(fn, *args, **kwargs)
+
+
+def png(figure: Figure | LazyFigure, dpi: int, store: _cache.Cache | None = None) -> bytes:
+    """The PNG of a figure at ``dpi``; a :class:`LazyFigure`'s read from ``store`` when an earlier run
+    stored it (then it is not drawn), else drawn and stored."""
+    key = figure.key(dpi) if isinstance(figure, LazyFigure) and store is not None and store.enabled else None
+    if key is not None:
+        data = store.get(key)
+        if isinstance(data, bytes):
+            return data
+    buf = _io.BytesIO()
+    (figure.draw() if isinstance(figure, LazyFigure) else figure).savefig(buf, format="png", dpi=dpi)
+    data = buf.getvalue()
+    if key is not None:
+        store.put(key, data)
+    return data
 
 
 def display_image(image: ArrayLike, white_radiance: float = 1.0) -> NDArray[np.float64]:

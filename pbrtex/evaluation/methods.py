@@ -75,6 +75,11 @@ class ContextHooks:
         for Table 6.7).
     title : str
         Panel title of its case in the confusion figures.
+    key : callable
+        ``key(ctx, texture, near, far) -> str or None``: a store key (:func:`pbrtex.cache.stage_key`) of
+        everything its images from ``near`` at ``far`` depend on besides the light, so that the tables
+        computed from them persist across runs (:func:`pbrtex.evaluation.persist.prediction_key`; None,
+        or no hook on a method that is not built in: they do not).
     """
 
     image: Callable[..., np.ndarray] | None = None
@@ -89,6 +94,7 @@ class ContextHooks:
     recognition_note: Callable[[str, str], str] | None = None
     recognition_caption: Callable[[Context, str | None], str] | None = None
     title: str | None = None
+    key: Callable[..., str | None] | None = None
 
 
 #: Method name -> its hooks (methods without hooks are evaluated through their entry alone).

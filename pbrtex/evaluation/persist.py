@@ -57,8 +57,8 @@ from .. import registry
 from . import methods
 from .context import Context, register_persisted
 
-__all__ = ["code", "input_key", "cps_key", "cps_solver", "cps_code", "pred_key", "SOURCES", "register_source",
-           "READ_CODE", "FEATURE_CODE"]
+__all__ = ["code", "input_key", "cps_key", "cps_solver", "cps_code", "pred_key", "prediction_key", "SOURCES",
+           "register_source", "READ_CODE", "FEATURE_CODE"]
 
 #: The code every calibrated image passes through (reading, decoding, flat fields, the context).  Not
 #: this module: its key functions decide what a key holds, not what a value is, so editing them (or
@@ -146,6 +146,25 @@ def pred_key(ctx: Context, name: str, t: str, n: str, f: str) -> tuple[str, dict
     parts = tuple(p for p in (e.predict, e.shape) if p is not None)
     return parent, {"predict": ctx.config["predict"]}, (
         "pbrtex.evaluation.methods", "pbrtex.predict", "pbrtex.resample", "pbrtex.relight", "pbrtex.renderjobs", *parts)
+
+
+def prediction_key(ctx: Context, name: str, t: str, n: str, f: str) -> str | None:
+    """A store key (no entry's) of everything method ``name``'s images from ``n`` at ``f`` depend on
+    besides the light: its :attr:`~pbrtex.evaluation.methods.ContextHooks.key`, else for a built-in
+    method :func:`pred_key` (with the module of its image hook, if any), else None (a plug-in's
+    method: what is computed from its images does not persist)."""
+    h = methods.HOOKS.get(name)
+    if h is not None and h.key is not None:
+        return h.key(ctx, t, n, f)
+    base = pred_key(ctx, name, t, n, f)
+    if base is None:
+        return None
+    parent, cfg, parts = base
+    if h is not None and h.image is not None:
+        parts = (*parts, h.image)
+    return ctx.input_key(("prediction", name, t, n, f), lambda: _cache.stage_key(
+        "prediction", inputs={}, config=cfg, code=code(*parts, packages=("numpy", "scipy")),
+        extra={"method": name, "ratio": _ratio(ctx, t, n, f)}, parents=[parent]))
 
 
 def _pred_shape(ctx: Context, key: tuple) -> str | None:

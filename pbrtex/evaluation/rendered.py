@@ -544,6 +544,6 @@ NAME = "ren"
 HOOKS = methods.register_hooks(NAME, methods.ContextHooks(
     image=rendered_image, shape=_shape, reference=reference_image, unavailable=unavailable, decide=decide,
     caption=_caption, batch=True, source="rendered", where="rendered", recognition_note=_recognition_note,
-    recognition_caption=_recognition_caption, title="rendered model"))
+    recognition_caption=_recognition_caption, title="rendered model", key=render_key))
 persist.register_source(HOOKS.source, _reference_source)
 register_requests(image_errors.render_requests)

@@ -16,11 +16,12 @@ from typing import Any, Callable, Iterable, Iterator
 import numpy as np
 import pandas as pd
 
+from ... import cache as _cache
 from ... import cps as _cps
 from ... import io, predict, relight
 from .. import figures as _fig
-from .. import methods
-from ..context import Context
+from .. import methods, persist
+from ..context import Context, register_persisted
 from ..experiments import EXPERIMENTS, Experiment, Figure, Result
 from ..tables import Table, group_summary
 from .common import error_row, figure_tilt, has_image, light_from_angles, lit_fraction, over_textures, pairs_for, to_luv
@@ -48,7 +49,7 @@ def _naive_image(ctx: Context, texture: str, d: str, elevation_deg: float) -> np
 
 def full_view_errors(ctx: Context, texture: str, d: str) -> list[dict[str, Any]]:
     """``t{d} vs {d}{d}`` and the naive ``t{d} vs t{d}(τ0)`` over the full view, per test image (cached)."""
-    return image_errors(ctx, ("full", texture, d))
+    return image_errors(ctx, ("full_errors", texture, d))
 
 
 def _full_view_rows(ctx: Context, texture: str, d: str, shared: "_Shared") -> Iterator[list[dict[str, Any]]]:
@@ -121,7 +122,7 @@ def prediction_errors(ctx: Context, texture: str, near: str, far: str) -> list[d
     ``t{F} vs ideal{F}``, ``ideal{F} vs {F}{F}`` and (with lit-fraction maps)
     ``t{F} vs ideal{F}×lit`` — the ideal model times the true lit fraction (cast shadows put back).
     """
-    return image_errors(ctx, ("pred", texture, near, far))
+    return image_errors(ctx, ("pred_errors", texture, near, far))
 
 
 def _prediction_rows(ctx: Context, texture: str, near: str, far: str,
@@ -221,23 +222,32 @@ class _Shared:
 
 
 def image_errors(ctx: Context, key: tuple) -> list[dict[str, Any]]:
-    """The memoised rows of ``key`` = ``("full", texture, far)`` or ``("pred", texture, near, far)``.
+    """The memoised rows of ``key`` = ``("full_errors", texture, far)`` or ``("pred_errors", texture, near, far)``.
 
-    Not cached yet: computed with every other image-error table of ``(texture, far)`` that the
-    run's experiments need (:func:`image_error_keys`), image by image, so that each far test
-    image, CPS rendering and ideal image is read and converted to L*u*v* once.  Each table is
-    computed by its own generator in lockstep, and fails (its error memoised) exactly where it
-    would alone.
+    Not cached yet: read from the run's store where an earlier run stored them (:func:`_errors_key`),
+    else computed with every other image-error table of ``(texture, far)`` that the run's experiments
+    need (:func:`image_error_keys`), image by image, so that each far test image, CPS rendering and
+    ideal image is read and converted to L*u*v* once.  Each table is computed by its own generator in
+    lockstep, and fails (its error memoised) exactly where it would alone.  Computed rows are stored
+    when nothing was logged while computing them (a stored table would lose the message).
     """
     if not ctx.cached(key):
         texture, far = key[1], key[-1]
-        keys = [k for k in image_error_keys(ctx, texture, far) if not ctx.cached(k)]
-        if key not in keys:
+        keys = [k for k in image_error_keys(ctx, texture, far) if not ctx.cached(k) and not ctx.restore(k)]
+        if key not in keys and not ctx.cached(key):
             keys.append(key)
+        for k in keys:  # registrations log their own notes: before the count of messages below
+            if k[0] == "pred_errors":
+                try:
+                    registration(ctx, texture, k[2], far)
+                except (ValueError, io.PbrtexIOError):
+                    pass  # memoised: the table's generator meets it
+        n0 = len(ctx.messages)
         shared = _Shared(ctx, texture, far)
-        gens = {k: (_full_view_rows(ctx, texture, far, shared) if k[0] == "full"
+        gens = {k: (_full_view_rows(ctx, texture, far, shared) if k[0] == "full_errors"
                     else _prediction_rows(ctx, texture, k[2], far, shared)) for k in keys}
         rows: dict[tuple, list[dict[str, Any]]] = {k: [] for k in keys}
+        done: list[tuple] = []
         while gens:
             shared.clear()
             for k, g in list(gens.items()):
@@ -246,10 +256,56 @@ def image_errors(ctx: Context, key: tuple) -> list[dict[str, Any]]:
                 except StopIteration:
                     del gens[k]
                     ctx.put(k, rows[k])
+                    done.append(k)
                 except (ValueError, io.PbrtexIOError) as exc:
                     del gens[k]
                     ctx.put(k, error=exc)
+        if len(ctx.messages) == n0:
+            for k in done:
+                ctx.store_value(k, rows[k])
     return ctx.memo(key, lambda: None)
+
+
+def _errors_key(ctx: Context, key: tuple) -> str | None:
+    """The store key of image-error rows ``key`` (:func:`image_errors`; None: they do not persist).
+
+    What the rows read: the images at ``far`` (and at ``near`` through the prediction), the CPS at
+    ``far`` and ``near``, the surface prediction the registration correlates, every prediction
+    method that runs (:func:`pbrtex.evaluation.persist.prediction_key`; a method without a key keeps
+    the table out of the store), the truth maps at ``far`` (their manifest SHA-256); the config parts
+    that select images, lights and comparisons; the code of the comparisons, the L*u*v* conversion and
+    the relighting."""
+    if key[0] == "full_errors":
+        _, t, f = key
+        n = None
+    else:
+        _, t, n, f = key
+    parents = [persist.input_key(ctx, t, f), persist.cps_key(ctx, t, f)]
+    extra: dict[str, Any] = {"memo": list(key), "white": ctx.white_radiance}
+    config: dict[str, Any] = {k: ctx.config.get(k) for k in ("elevation_deg", "naive_tilt_deg")}
+    parts: tuple[Any, ...] = (__name__, "pbrtex.evaluation.prediction.common", "pbrtex.metrics", "pbrtex.relight",
+                              "pbrtex.colourspace")
+    inputs: dict[str, str] = {}
+    if n is not None:
+        names = methods.available(ctx, [t])
+        parents += [persist.cps_key(ctx, t, n), ctx.stage_key(("surface", t, n, f))]
+        parents += [persist.prediction_key(ctx, m, t, n, f) for m in names]
+        config.update({k: ctx.config.get(k) for k in ("registration", "registration_window", "predict")})
+        extra["methods"] = names
+        parts += ("pbrtex.evaluation.prediction.registration", "pbrtex.register", "pbrtex.evaluation.methods")
+        for r in ctx.dataset.manifest.get("files", []):
+            if r.get("kind") == "truth" and r.get("texture") == t and r.get("distance") == f:
+                if not (isinstance(r.get("path"), str) and isinstance(r.get("sha256"), str)):
+                    return None
+                inputs[r["path"]] = r["sha256"]
+    if any(p is None for p in parents):
+        return None
+    return _cache.stage_key("image_errors", inputs=inputs, config=config,
+                            code=persist.code(*parts, packages=("numpy", "scipy")), extra=extra, parents=parents)
+
+
+register_persisted("full_errors", _errors_key)
+register_persisted("pred_errors", _errors_key)
 
 
 #: The image-error tables of each experiment: ``(near, far)``, ``near`` None for the full view.
@@ -265,7 +321,7 @@ def image_error_keys(ctx: Context, texture: str, far: str | None = None) -> list
         if eid not in _IMAGE_ERROR_TABLES or ctx.missing(texture, EXPERIMENTS[eid].requires):
             continue
         for n, f in _IMAGE_ERROR_TABLES[eid]:
-            k = ("full", texture, f) if n is None else ("pred", texture, n, f)
+            k = ("full_errors", texture, f) if n is None else ("pred_errors", texture, n, f)
             if (far is None or f == far) and k not in out:
                 out.append(k)
     return out
@@ -279,7 +335,7 @@ def render_requests(ctx: Context, texture: str) -> list[tuple[str, str, str, lis
     names = [m for m in methods.available(ctx, [texture]) if methods.batch(m)]
     out: list[tuple[str, str, str, list[np.ndarray], bool]] = []
     for k in image_error_keys(ctx, texture):
-        if k[0] != "pred":
+        if k[0] != "pred_errors":
             continue
         near, far = k[2], k[3]
         tests = [ctx.light(texture, far, e, t) for e, t in ctx.images(texture, far, "test")]
@@ -365,7 +421,7 @@ def _run_6_3_1(ctx: Context) -> Result:
     df = pd.DataFrame(rows, columns=IMAGE_COLUMNS)
     for t in ctx.figure_textures(ts):
         part = df.loc[df["texture"] == t]
-        res.figures.append(Figure(f"fig_6_6_{t}", _fig.tilt_figure(
+        res.figures.append(Figure(f"fig_6_6_{t}", _fig.lazy(_fig.tilt_figure,
             f"{t}: photometric stereo vs naive reference at B", part,
             order=["tB vs BB"] + ([naive] if naive else []))))
     return res
@@ -417,7 +473,7 @@ def _run_6_3_2(ctx: Context) -> Result:
     drawn = [f"tB vs {methods.entry(m).stem}AB" for m in _figure_methods(ctx)]
     for t in figs:
         part = df.loc[(df["texture"] == t) & ((df["region"] == "full") | df["comparison"].isin(drawn))]
-        res.figures.append(Figure(f"fig_6_7_{t}", _fig.tilt_figure(
+        res.figures.append(Figure(f"fig_6_7_{t}", _fig.lazy(_fig.tilt_figure,
             f"{t}: accuracy of image prediction A→B", part,
             order=["tB vs BB", *drawn] + ([naive] if naive else []))))
     if figs:
@@ -428,7 +484,7 @@ def _run_6_3_2(ctx: Context) -> Result:
             L = ctx.light(t, "B", e, tilt) if has_image(ctx, t, "B", e, tilt) else light_from_angles(e, tilt)
             sheet[t] = predict.direct(ctx.cps(t, "A"), L, ctx.ratio(t, "A", "B"), **ctx.config["predict"])
             tilt_label = f"tilt {tilt:g}°"
-        res.figures.append(Figure("fig_6_13", _fig.contact_sheet(
+        res.figures.append(Figure("fig_6_13", _fig.lazy(_fig.contact_sheet, 
             sheet, f"Predicted images imaAB ({tilt_label}); flagged pixels white", white_radiance=w)))
     return res
 
@@ -465,7 +521,7 @@ def _run_6_3_4(ctx: Context) -> Result:
     drawn = [f"tC vs {_label_6_4(m)}{n}C" for m in _figure_methods(ctx, "table_6_4") for n in ("A", "B")]
     for t in ctx.figure_textures(ts):
         part = df.loc[(df["texture"] == t) & ((df["region"] == "full") | df["comparison"].isin(drawn))]
-        res.figures.append(Figure(f"fig_tilt_C_{t}", _fig.tilt_figure(
+        res.figures.append(Figure(f"fig_tilt_C_{t}", _fig.lazy(_fig.tilt_figure,
             f"{t}: accuracy of image prediction A→C, B→C", part,
             order=["tC vs CC", *drawn])))
     return res

@@ -174,7 +174,7 @@ def _pdf_figures(ctx: Context, textures: list[str], near: str, far: str, specs: 
         n0 = (nears or {}).get(label0, near)
         image = predict.direct(ctx.cps(t, n0), L, ctx.ratio(t, n0, far), **ctx.config["predict"])
         img_title = f"ima{n0}{far}, tilt {tilt:g}°"
-        out.append(Figure(f"{stem}_{t}", _fig.pdf_figure(f"{t}: gradient PDFs at {far}", image, pdfs, rng,
+        out.append(Figure(f"{stem}_{t}", _fig.lazy(_fig.pdf_figure, f"{t}: gradient PDFs at {far}", image, pdfs, rng,
                                                          ctx.white_radiance, img_title)))
     return out
 
