@@ -204,14 +204,14 @@ def evaluate(dataset: Path | None, out: Path | None, experiments: str | None, te
                      **({"scheduler": scheduler} if scheduler else {})}
         results = ev.run(ds, ids, cfg, progress=progress, textures=sel, logger=logger, on_result=on_result,
                          executor=executor, cache=store, remote_cache=remote)
-    pruned = store.prune(int(cache_max_gb * 1e9)) if store.enabled else (0, 0)
-    summary = store.summary()
     tables = ev.collect_tables(results)
     for name, table in tables.items():
-        for suffix, text in ((".csv", tb.to_csv(table)), (".md", tb.to_markdown(table))):
+        for suffix, text in ((".csv", tb.to_csv(table)), (".md", tb.to_markdown(table, store=store))):
             path = out / f"{name}{suffix}"
             _write_text(path, text)
             written[path.name] = io.sha256_file(path)
+    pruned = store.prune(int(cache_max_gb * 1e9)) if store.enabled else (0, 0)
+    summary = store.summary()
 
     manifest = {
         "format": "pbrtex-results/1",

@@ -201,6 +201,18 @@ class Dataset:
     #: Where the files are read from when not under ``root`` (an unpacked :class:`DatasetPack`);
     #: messages still name ``root``.
     _read_root: Path | None = field(default=None, repr=False)
+    #: The records per (texture, distance), in record order (built on first use: :meth:`records`).
+    _index: dict[tuple[str, str], list[dict[str, Any]]] | None = field(default=None, repr=False, compare=False)
+
+    def records(self, texture: str, distance: str) -> list[dict[str, Any]]:
+        """The manifest records of ``texture`` at ``distance`` (every kind; do not modify them), in record
+        order (an index built once: a lookup does not scan the whole manifest)."""
+        if self._index is None:
+            index: dict[tuple[str, str], list[dict[str, Any]]] = {}
+            for r in self._records:
+                index.setdefault((r.get("texture"), r.get("distance")), []).append(r)
+            self._index = index
+        return self._index.get((texture, distance), [])
 
     # ------------------------------------------------------------- queries
     @property
@@ -241,9 +253,8 @@ class Dataset:
         self._check_texture(texture)
         out = {
             _tkey(r["elevation_deg"], r["tilt_deg"]): (float(r["elevation_deg"]), float(r["tilt_deg"]))
-            for r in self._records
-            if r["texture"] == texture and r["distance"] == distance and r["kind"] == "image"
-            and (role is None or role in r.get("roles", ()))
+            for r in self.records(texture, distance)
+            if r["kind"] == "image" and (role is None or role in r.get("roles", ()))
         }
         return [out[k] for k in sorted(out, key=lambda k: (k[1], k[0]))]
 
@@ -281,7 +292,7 @@ class Dataset:
         rec = self._image_record(texture, distance, tilt_deg, elevation_deg)
         if rec.get("saturated_pixels") is None:
             return None
-        for r in self._records:
+        for r in self.records(texture, distance):
             if (r["kind"] == "mask" and r.get("name") == "saturated" and r["texture"] == texture
                     and r["distance"] == distance and _tkey(r["elevation_deg"], r["tilt_deg"])
                     == _tkey(rec["elevation_deg"], rec["tilt_deg"])):
@@ -296,7 +307,7 @@ class Dataset:
     def region_mask(self, texture: str, distance: str) -> NDArray[np.bool_] | None:
         """The region ``(H, W)`` to evaluate at a texture and distance (True inside), or None for all pixels."""
         self._check_texture(texture)
-        for r in self._records:
+        for r in self.records(texture, distance):
             if r["kind"] == "mask" and r.get("name") == "region" and r["texture"] == texture \
                     and r["distance"] == distance:
                 return self._read_mask(r)
@@ -305,14 +316,14 @@ class Dataset:
     def has_flat_fields(self, texture: str, distance: str) -> bool:
         """Whether flat fields (records of kind ``flat``) are recorded for a texture and distance."""
         return any(r["kind"] == "flat" and r["texture"] == texture and r["distance"] == distance
-                   for r in self._records)
+                   for r in self.records(texture, distance))
 
     def flat_field(self, texture: str, distance: str, tilt_deg: float,
                    elevation_deg: float | None = None) -> NDArray[np.float32] | None:
         """The flat field ``(H, W, 3)`` of an image's light (linear), or None if the dataset has none for it."""
         rec = self._image_record(texture, distance, tilt_deg, elevation_deg)
         key = _tkey(rec["elevation_deg"], rec["tilt_deg"])
-        for r in self._records:
+        for r in self.records(texture, distance):
             if (r["kind"] == "flat" and r["texture"] == texture and r["distance"] == distance
                     and _tkey(r["elevation_deg"], r["tilt_deg"]) == key):
                 return self._read(r["path"], ("R", "G", "B"))
@@ -346,7 +357,7 @@ class Dataset:
     def has_truth_map(self, texture: str, distance: str, name: str) -> bool:
         """Whether a truth file ``name`` (e.g. ``rho_normal``, ``stderr``) is recorded for a texture and distance."""
         return any(r["kind"] == "truth" and r["texture"] == texture and r["distance"] == distance
-                   and r.get("name") == name for r in self._records)
+                   and r.get("name") == name for r in self.records(texture, distance))
 
     def truth_stderr(self, texture: str, distance: str) -> dict[str, NDArray[np.float32]] | None:
         """Per-pixel standard error of each truth map (``stderr.exr``), or None if the dataset has none.
@@ -356,7 +367,7 @@ class Dataset:
         ``lit_e055_t030`` per light, and ``sampled`` (1 where the geometric maps
         were sampled: perspective fold pixels).  0 = exact.
         """
-        rec = [r for r in self._records if r["kind"] == "truth" and r["texture"] == texture
+        rec = [r for r in self.records(texture, distance) if r["kind"] == "truth" and r["texture"] == texture
                and r["distance"] == distance and r.get("name") == STDERR]
         if not rec:
             return None
@@ -369,7 +380,7 @@ class Dataset:
         as ``[..., colour, xyz]`` (in image units, ``(E/π)·mean(ρ_c n̂)``), and
         for one light: ``lit``, ``specular``, ``indirect`` (H, W), ``light``
         (H, W, 4) as (x, y, z, irradiance)."""
-        cands = [r for r in self._records if r["kind"] == "truth" and r["texture"] == texture
+        cands = [r for r in self.records(texture, distance) if r["kind"] == "truth" and r["texture"] == texture
                  and r["distance"] == distance and r.get("name") == name]
         if name not in TRUTH_CHANNELS and not any(r.get("channels") for r in cands):
             # a capture effect's map (pbrtex.registry.CaptureEffect.truth_maps) records its channels
@@ -427,7 +438,7 @@ class Dataset:
     def _first(self, texture: str, distance: str) -> dict[str, Any]:
         """The first image record of a texture and distance (images carry the camera distance)."""
         self._check_texture(texture)
-        for r in self._records:
+        for r in self.records(texture, distance):
             if r["kind"] == "image" and r["texture"] == texture and r["distance"] == distance:
                 return r
         raise DatasetError(f"texture {texture!r} has no distance {distance!r}; has {self.distances(texture)}")
@@ -435,7 +446,7 @@ class Dataset:
     def _image_record(self, texture: str, distance: str, tilt_deg: float, elevation_deg: float | None) -> dict[str, Any]:
         self._first(texture, distance)
         t = tilt_key_deg(tilt_deg)
-        for r in self._records:
+        for r in self.records(texture, distance):
             if (r["kind"] == "image" and r["texture"] == texture and r["distance"] == distance
                     and tilt_key_deg(r["tilt_deg"]) == t
                     and (elevation_deg is None

@@ -263,8 +263,16 @@ def test_no_cache_writes_nothing_and_the_default_folder_is_the_users(ds, tmp_pat
     assert man["stages"]["cps"]["misses"] == n_texture_distances(ds)
     line = [x for x in r.output.splitlines() if x.startswith(f"cache {root}")]
     assert line and f"{len(pkl)} entries" in line[0]
-    for name in ("table_6_1.csv", "table_6_1_detail.csv"):
+    names = ("table_6_1.csv", "table_6_1_detail.csv", "table_6_1.md", "table_6_1_detail.md")
+    for name in names:
         assert (tmp_path / "none" / name).read_bytes() == (tmp_path / "default" / name).read_bytes()
+    # a second run reads the tables' Markdown back (and every intermediate): the same bytes
+    r = CliRunner().invoke(main, ["evaluate", *args, "--out", str(tmp_path / "again")])
+    assert r.exit_code == 0, r.output
+    again = io.read_json_object(tmp_path / "again" / "manifest.json", "")["cache"]["stages"]
+    assert again["markdown"]["hits"] > 0 and all(v.get("misses", 0) == 0 for v in again.values())
+    for name in names:
+        assert (tmp_path / "none" / name).read_bytes() == (tmp_path / "again" / name).read_bytes()
     r = CliRunner().invoke(main, ["evaluate", *args, "--out", str(tmp_path / "x"), "--no-cache", "--cache",
                                   str(tmp_path / "c")])
     assert r.exit_code == 2 and "not both" in r.output

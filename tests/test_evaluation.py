@@ -896,3 +896,30 @@ def test_lazy_figure_png_is_read_back_from_the_cache(tmp_path):
     assert F.png(F.lazy(counted, "T1", frame), 40, None) == first and len(calls) == 5  # no store: drawn
     lz = F.lazy(counted, "T1", frame)
     assert lz.axes[0].get_title() == "T1"  # the drawn figure's attributes
+
+
+def test_markdown_is_read_back_for_the_same_content_only(tmp_path):
+    """A table's Markdown through a store is the text formatted without one; a table of the same
+    name, caption, notes and values (a copy) is read back; a value changed below the printed digits,
+    an int column that was float, a note or another digit count is formatted anew."""
+    import pandas as pd
+
+    from pbrtex import cache as C
+    from pbrtex.evaluation import tables as tb
+
+    frame = pd.DataFrame({"texture": ["T1", "T2"], "mse": [0.123456, 2.5], "n": [3, 4]})
+    table = tb.Table("table_x", frame, caption="c", notes=["n1"])
+    store = C.Cache(tmp_path / "c")
+    plain = tb.to_markdown(table)
+    assert tb.to_markdown(table, store=store) == plain
+    assert tb.to_markdown(tb.Table("table_x", frame.copy(), caption="c", notes=["n1"]), store=store) == plain
+    assert store.stage_stats()["markdown"] == {**store.stage_stats()["markdown"], "hits": 1, "misses": 1}
+    tiny = frame.assign(mse=[0.1234561, 2.5])  # prints the same at 4 digits: a new entry all the same
+    assert tb.to_markdown(tb.Table("table_x", tiny, caption="c", notes=["n1"]), store=store) == plain
+    as_float = frame.assign(n=[3.0, 4.0])
+    assert tb.to_markdown(tb.Table("table_x", as_float, caption="c", notes=["n1"]), store=store) == \
+        tb.to_markdown(tb.Table("table_x", as_float, caption="c", notes=["n1"]))
+    tb.to_markdown(tb.Table("table_x", frame, caption="c", notes=["n2"]), store=store)
+    six = tb.to_markdown(table, digits=6, store=store)
+    assert six == tb.to_markdown(table, digits=6) and six != plain
+    assert store.stage_stats()["markdown"]["hits"] == 1 and store.stage_stats()["markdown"]["misses"] == 5

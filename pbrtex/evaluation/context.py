@@ -418,9 +418,7 @@ class Context:
 
     def has_truth(self, texture: str, distance: str) -> bool:
         """Whether normal, gradient and albedo truth maps exist at a distance."""
-        recs = self.dataset.manifest.get("files", [])
-        names = {r.get("name") for r in recs if r.get("kind") == "truth"
-                 and r.get("texture") == texture and r.get("distance") == distance}
+        names = {r.get("name") for r in self.dataset.records(texture, distance) if r.get("kind") == "truth"}
         return all(n in names for n in TRUTH_MAPS)
 
     def has_truth_map(self, texture: str, distance: str, name: str) -> bool:

@@ -27,28 +27,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from .. import cache as _cache
 from .. import colourspace
+from .tables import content
 
 __all__ = ["display_image", "pdf_figure", "tilt_figure", "contact_sheet", "LazyFigure", "lazy", "png"]
 
 #: The packages whose versions reach a figure's pixels.
 FIGURE_PACKAGES = ("numpy", "pandas", "matplotlib")
 _CODES: dict[Any, str] = {}
-
-
-def _plain(obj: Any) -> Any:
-    """``obj`` with pandas tables and series replaced by their content (columns, index, values), for
-    :func:`pbrtex.cache.stage_key`."""
-    if isinstance(obj, pd.DataFrame):
-        return {"__frame__": [str(c) for c in obj.columns], "index": _plain(obj.index),
-                "values": [obj[c].to_numpy() for c in obj.columns]}
-    if isinstance(obj, (pd.Series, pd.Index)):
-        return {"__series__": str(obj.name), "values": obj.to_numpy(),
-                **({"index": _plain(obj.index)} if isinstance(obj, pd.Series) else {})}
-    if isinstance(obj, Mapping):
-        return {k: _plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
-    return obj
 
 
 class LazyFigure:
@@ -77,8 +62,8 @@ class LazyFigure:
             _CODES[fn] = _cache.code_version(fn, __name__, "pbrtex.colourspace", packages=FIGURE_PACKAGES)
         try:
             return _cache.stage_key("figure", inputs={}, config={"dpi": int(dpi)}, code=_CODES[fn],
-                                    extra={"fn": f"{fn.__module__}.{fn.__qualname__}", "args": _plain(self.args),
-                                           "kwargs": _plain(self.kwargs)})
+                                    extra={"fn": f"{fn.__module__}.{fn.__qualname__}", "args": content(self.args),
+                                           "kwargs": content(self.kwargs)})
         except _cache.CacheKeyError:
             return None
 

@@ -37,9 +37,13 @@ n, f)                     for a CPS shape); the ratio and the far photometric li
 
 :mod:`.rendered` registers the rendered predictions (``ren_image``), their CPS (``ren_cps``) and
 the recovered surfaces (``recovered``); :mod:`.recognition.estimates` the tilt estimates
-(``rec_tilt_axis``, ``rec_tilt_sense``).  A kind not registered lives for one run, as do
-image-error rows, registrations, tables and classification results: cheap next to their inputs,
-or dependent on most of the config.
+(``rec_tilt_axis``, ``rec_tilt_sense``); :mod:`.prediction.image_errors` the image-error rows
+(``full_errors``, ``pred_errors``, stage ``image_errors``: parents the inputs and CPS at both
+distances, the surface prediction and every running method's :func:`prediction_key`; a method
+without one keeps its pair's rows out of the store).  The prediction figures' PNGs persist too
+(stage ``figure``, :func:`pbrtex.evaluation.figures.png`: keyed by what they show).  A kind not
+registered lives for one run, as do registrations, tables and classification results: cheap next
+to their inputs, or dependent on most of the config.
 
 Code versions (:func:`code`) are computed once per process.  Any edit of a named module
 invalidates its entries: safe rather than minimal.

@@ -1,6 +1,10 @@
 """Tables of the evaluation: the :class:`Table` container, the thesis' group
 summaries (isotropic / directional / rough / overall, mean and std) and text
 formatting (CSV, Markdown).  No disk access here: the CLI writes the strings.
+
+Formatting a large table as Markdown costs more than computing it (``tabulate`` infers every
+cell's type): :func:`to_markdown` with a cache across runs (:mod:`pbrtex.cache`, stage
+``markdown``) reads the text of a table whose content an earlier run formatted.
 """
 
 from __future__ import annotations
@@ -11,6 +15,7 @@ from typing import Iterable, Sequence
 import numpy as np
 import pandas as pd
 
+from .. import cache as _cache
 from .. import textures as _textures
 
 __all__ = [
@@ -21,6 +26,7 @@ __all__ = [
     "merge_tables",
     "to_csv",
     "to_markdown",
+    "content",
 ]
 
 #: Texture groups of the thesis, in table order.  A texture of another (or no)
@@ -145,13 +151,25 @@ def to_csv(table: Table) -> str:
     return table.frame.to_csv(index=False, float_format="%.10g")
 
 
-def to_markdown(table: Table, digits: int = 4) -> str:
+def to_markdown(table: Table, digits: int = 4, store: _cache.Cache | None = None) -> str:
     """Markdown text: a heading, the caption, the table and the notes.
 
     Floats are shown with ``digits`` significant digits (the thesis prints 4
     decimals, but PDF errors are ~1e-4 and synthetic errors can be far
-    smaller, so significant digits keep them readable).
+    smaller, so significant digits keep them readable).  With ``store``, the text is read from
+    it when an earlier run formatted a table of the same name, caption, notes and content
+    (:func:`content`: every column's values and dtype), else formatted and stored.
     """
+    key = None
+    if store is not None and store.enabled:
+        if "markdown" not in _CODES:
+            _CODES["markdown"] = _cache.code_version(__name__, packages=("numpy", "pandas", "tabulate"))
+        key = _cache.stage_key("markdown", inputs={}, config={"digits": int(digits)}, code=_CODES["markdown"],
+                               extra={"name": table.name, "caption": table.caption, "notes": list(table.notes),
+                                      "frame": content(table.frame)})
+        text = store.get(key)
+        if isinstance(text, str):
+            return text
     body = table.frame.to_markdown(index=False, floatfmt=f".{digits}g")
     out = [f"# {table.name}", ""]
     if table.caption:
@@ -159,4 +177,27 @@ def to_markdown(table: Table, digits: int = 4) -> str:
     out += [body, ""]
     if table.notes:
         out += ["Notes:", ""] + [f"- {n}" for n in table.notes] + [""]
-    return "\n".join(out)
+    text = "\n".join(out)
+    if key is not None:
+        store.put(key, text)
+    return text
+
+
+_CODES: dict[str, str] = {}
+
+
+def content(obj: object) -> object:
+    """``obj`` with pandas tables, series and indexes replaced by what they hold (column names,
+    every column's values as an array, with its dtype, and the index), inside mappings, lists and
+    tuples too: a value :func:`pbrtex.cache.stage_key` encodes."""
+    if isinstance(obj, pd.DataFrame):
+        return {"__frame__": [str(c) for c in obj.columns], "index": content(obj.index),
+                "values": [obj.iloc[:, i].to_numpy() for i in range(obj.shape[1])]}
+    if isinstance(obj, (pd.Series, pd.Index)):
+        return {"__series__": str(obj.name), "values": obj.to_numpy(),
+                **({"index": content(obj.index)} if isinstance(obj, pd.Series) else {})}
+    if isinstance(obj, dict):
+        return {k: content(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [content(v) for v in obj]
+    return obj

@@ -293,8 +293,8 @@ def _errors_key(ctx: Context, key: tuple) -> str | None:
         config.update({k: ctx.config.get(k) for k in ("registration", "registration_window", "predict")})
         extra["methods"] = names
         parts += ("pbrtex.evaluation.prediction.registration", "pbrtex.register", "pbrtex.evaluation.methods")
-        for r in ctx.dataset.manifest.get("files", []):
-            if r.get("kind") == "truth" and r.get("texture") == t and r.get("distance") == f:
+        for r in ctx.dataset.records(t, f):
+            if r.get("kind") == "truth":
                 if not (isinstance(r.get("path"), str) and isinstance(r.get("sha256"), str)):
                     return None
                 inputs[r["path"]] = r["sha256"]
