@@ -293,9 +293,8 @@ class Dataset:
         if rec.get("saturated_pixels") is None:
             return None
         for r in self.records(texture, distance):
-            if (r["kind"] == "mask" and r.get("name") == "saturated" and r["texture"] == texture
-                    and r["distance"] == distance and _tkey(r["elevation_deg"], r["tilt_deg"])
-                    == _tkey(rec["elevation_deg"], rec["tilt_deg"])):
+            if (r["kind"] == "mask" and r.get("name") == "saturated"
+                    and _tkey(r["elevation_deg"], r["tilt_deg"]) == _tkey(rec["elevation_deg"], rec["tilt_deg"])):
                 return self._read_mask(r)
         if rec["saturated_pixels"]:
             raise DatasetError(f"{self.root}: {rec['path']} has {rec['saturated_pixels']} saturated pixels but "
@@ -308,15 +307,13 @@ class Dataset:
         """The region ``(H, W)`` to evaluate at a texture and distance (True inside), or None for all pixels."""
         self._check_texture(texture)
         for r in self.records(texture, distance):
-            if r["kind"] == "mask" and r.get("name") == "region" and r["texture"] == texture \
-                    and r["distance"] == distance:
+            if r["kind"] == "mask" and r.get("name") == "region":
                 return self._read_mask(r)
         return None
 
     def has_flat_fields(self, texture: str, distance: str) -> bool:
         """Whether flat fields (records of kind ``flat``) are recorded for a texture and distance."""
-        return any(r["kind"] == "flat" and r["texture"] == texture and r["distance"] == distance
-                   for r in self.records(texture, distance))
+        return any(r["kind"] == "flat" for r in self.records(texture, distance))
 
     def flat_field(self, texture: str, distance: str, tilt_deg: float,
                    elevation_deg: float | None = None) -> NDArray[np.float32] | None:
@@ -324,8 +321,7 @@ class Dataset:
         rec = self._image_record(texture, distance, tilt_deg, elevation_deg)
         key = _tkey(rec["elevation_deg"], rec["tilt_deg"])
         for r in self.records(texture, distance):
-            if (r["kind"] == "flat" and r["texture"] == texture and r["distance"] == distance
-                    and _tkey(r["elevation_deg"], r["tilt_deg"]) == key):
+            if r["kind"] == "flat" and _tkey(r["elevation_deg"], r["tilt_deg"]) == key:
                 return self._read(r["path"], ("R", "G", "B"))
         return None
 
@@ -356,8 +352,7 @@ class Dataset:
 
     def has_truth_map(self, texture: str, distance: str, name: str) -> bool:
         """Whether a truth file ``name`` (e.g. ``rho_normal``, ``stderr``) is recorded for a texture and distance."""
-        return any(r["kind"] == "truth" and r["texture"] == texture and r["distance"] == distance
-                   and r.get("name") == name for r in self.records(texture, distance))
+        return any(r["kind"] == "truth" and r.get("name") == name for r in self.records(texture, distance))
 
     def truth_stderr(self, texture: str, distance: str) -> dict[str, NDArray[np.float32]] | None:
         """Per-pixel standard error of each truth map (``stderr.exr``), or None if the dataset has none.
@@ -367,8 +362,7 @@ class Dataset:
         ``lit_e055_t030`` per light, and ``sampled`` (1 where the geometric maps
         were sampled: perspective fold pixels).  0 = exact.
         """
-        rec = [r for r in self.records(texture, distance) if r["kind"] == "truth" and r["texture"] == texture
-               and r["distance"] == distance and r.get("name") == STDERR]
+        rec = [r for r in self.records(texture, distance) if r["kind"] == "truth" and r.get("name") == STDERR]
         if not rec:
             return None
         return self._read(rec[0]["path"], None)
@@ -380,8 +374,7 @@ class Dataset:
         as ``[..., colour, xyz]`` (in image units, ``(E/π)·mean(ρ_c n̂)``), and
         for one light: ``lit``, ``specular``, ``indirect`` (H, W), ``light``
         (H, W, 4) as (x, y, z, irradiance)."""
-        cands = [r for r in self.records(texture, distance) if r["kind"] == "truth" and r["texture"] == texture
-                 and r["distance"] == distance and r.get("name") == name]
+        cands = [r for r in self.records(texture, distance) if r["kind"] == "truth" and r.get("name") == name]
         if name not in TRUTH_CHANNELS and not any(r.get("channels") for r in cands):
             # a capture effect's map (pbrtex.registry.CaptureEffect.truth_maps) records its channels
             raise DatasetError(f"unknown truth map {name!r}; known: {sorted(TRUTH_CHANNELS)} and the recorded "
@@ -439,7 +432,7 @@ class Dataset:
         """The first image record of a texture and distance (images carry the camera distance)."""
         self._check_texture(texture)
         for r in self.records(texture, distance):
-            if r["kind"] == "image" and r["texture"] == texture and r["distance"] == distance:
+            if r["kind"] == "image":
                 return r
         raise DatasetError(f"texture {texture!r} has no distance {distance!r}; has {self.distances(texture)}")
 
@@ -447,8 +440,7 @@ class Dataset:
         self._first(texture, distance)
         t = tilt_key_deg(tilt_deg)
         for r in self.records(texture, distance):
-            if (r["kind"] == "image" and r["texture"] == texture and r["distance"] == distance
-                    and tilt_key_deg(r["tilt_deg"]) == t
+            if (r["kind"] == "image" and tilt_key_deg(r["tilt_deg"]) == t
                     and (elevation_deg is None
                          or elevation_key_deg(r["elevation_deg"]) == elevation_key_deg(elevation_deg))):
                 return r

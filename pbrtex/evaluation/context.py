@@ -192,11 +192,10 @@ class Context:
             v = self._cache[key]
         except KeyError:
             skey = self.stage_key(key)
-            if skey is not None:
-                v = self.store.get(skey)
-                if v is not _store.MISSING:
-                    self._cache[key] = v
-                    return v
+            v = self._stored(skey)
+            if v is not _store.MISSING:
+                self._cache[key] = v
+                return v
             try:
                 v = self._compute_and_store(skey, compute)
             except (ValueError, PbrtexIOError) as exc:
@@ -212,23 +211,21 @@ class Context:
         """The stored value of a :data:`PERSISTED` kind's ``key``, else ``compute()`` (stored): like
         :meth:`memo` but not kept in this run's memo (values too large to keep, asked for once)."""
         skey = self.stage_key(key)
-        if skey is not None:
-            v = self.store.get(skey)
-            if v is not _store.MISSING:
-                return v
-        return self._compute_and_store(skey, compute)
+        v = self._stored(skey)
+        return v if v is not _store.MISSING else self._compute_and_store(skey, compute)
 
     def restore(self, key: tuple) -> bool:
         """Memoise the stored value of a :data:`PERSISTED` kind's ``key`` if an earlier run stored it;
         whether it did (a value computed by several memo keys at once: :meth:`store_value`)."""
-        skey = self.stage_key(key)
-        if skey is None:
-            return False
-        v = self.store.get(skey)
+        v = self._stored(self.stage_key(key))
         if v is _store.MISSING:
             return False
         self._cache[key] = v
         return True
+
+    def _stored(self, skey: str | None) -> Any:
+        """The store's value of store key ``skey`` (MISSING: none, or ``skey`` None)."""
+        return _store.MISSING if skey is None else self.store.get(skey)
 
     def store_value(self, key: tuple, value: Any) -> None:
         """Store ``value`` as a :data:`PERSISTED` kind's ``key`` (nothing if it does not persist); the

@@ -27,13 +27,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from .. import cache as _cache
 from .. import colourspace
+from . import persist
 from .tables import content
 
 __all__ = ["display_image", "pdf_figure", "tilt_figure", "contact_sheet", "LazyFigure", "lazy", "png"]
 
 #: The packages whose versions reach a figure's pixels.
 FIGURE_PACKAGES = ("numpy", "pandas", "matplotlib")
-_CODES: dict[Any, str] = {}
 
 
 class LazyFigure:
@@ -58,10 +58,9 @@ class LazyFigure:
     def key(self, dpi: int) -> str | None:
         """The cache key of its PNG at ``dpi`` (None where an argument has no canonical encoding)."""
         fn = self.fn
-        if fn not in _CODES:
-            _CODES[fn] = _cache.code_version(fn, __name__, "pbrtex.colourspace", packages=FIGURE_PACKAGES)
         try:
-            return _cache.stage_key("figure", inputs={}, config={"dpi": int(dpi)}, code=_CODES[fn],
+            return _cache.stage_key("figure", inputs={}, config={"dpi": int(dpi)},
+                                    code=persist.code(fn, __name__, "pbrtex.colourspace", packages=FIGURE_PACKAGES),
                                     extra={"fn": f"{fn.__module__}.{fn.__qualname__}", "args": content(self.args),
                                            "kwargs": content(self.kwargs)})
         except _cache.CacheKeyError:
@@ -82,7 +81,7 @@ def png(figure: Figure | LazyFigure, dpi: int, store: _cache.Cache | None = None
         if isinstance(data, bytes):
             return data
     buf = _io.BytesIO()
-    (figure.draw() if isinstance(figure, LazyFigure) else figure).savefig(buf, format="png", dpi=dpi)
+    figure.savefig(buf, format="png", dpi=dpi)
     data = buf.getvalue()
     if key is not None:
         store.put(key, data)
