@@ -400,23 +400,83 @@ def cooccurrence_features(levels_image: ArrayLike, valid: ArrayLike | None, offs
     n_off = len(offs)
     diff = np.arange(-(levels - 1), levels, dtype=np.float64)
     w = np.stack([diff**2, 1.0 / (1.0 + np.abs(diff))])  # (2, 2·levels − 1)
-    dh = np.empty((n_off, 2 * levels - 1), dtype=np.float64)
-    energy = np.empty(n_off, dtype=np.float64)
-    nbins = levels * levels
-    for k, (dr, dc) in enumerate(offs):
-        a, b = _pairs(img, m, int(dr), int(dc))
-        n = a.size
-        if n == 0:
-            if empty == "raise":
-                raise _no_pair_error(int(dr), int(dc), img.shape)
-            dh[k] = np.nan
-            energy[k] = np.nan
-            continue
-        code = a * levels + b
-        dh[k] = np.bincount(a - b + (levels - 1), minlength=2 * levels - 1) / n
-        energy[k] = _sum_sq_counts(code, nbins) / (float(n) * n)
+    counts, sumsq, npairs = _pair_statistics(img, m, offs, levels)
+    empty_k = np.flatnonzero(npairs == 0)
+    if empty_k.size and empty == "raise":
+        dr, dc = (int(x) for x in offs[empty_k[0]])
+        raise _no_pair_error(dr, dc, img.shape)
+    n = np.where(npairs > 0, npairs, 1).astype(np.float64)
+    dh = counts / n[:, None]
+    energy = sumsq.astype(np.float64) / (n * n)
+    dh[empty_k] = np.nan
+    energy[empty_k] = np.nan
     ch = dh @ w.T  # (N, 2): contrast, homogeneity
     return np.concatenate([ch[:, 0], ch[:, 1], energy])
+
+
+def _pair_statistics(img: NDArray[np.intp], m: NDArray[np.bool_] | None, offs: NDArray[np.int64],
+                     levels: int) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
+    """Per offset, the integer statistics of the valid pairs (origin level ``a``, neighbour ``b``).
+
+    Returns ``counts`` (N, 2·levels − 1), the histogram of ``a − b + levels − 1``; ``sumsq`` (N,),
+    ``Σ n(i, j)²`` over the pair counts ``n(i, j)``; ``npairs`` (N,).  All are exact integers, so
+    the features made from them do not depend on how they were counted: a compiled single pass
+    (:func:`_pair_kernel`) where the ``levels²`` counts fit in memory, else numpy (a sort).
+    """
+    n_off = len(offs)
+    nbins = levels * levels
+    if nbins <= _MAX_BINCOUNT_BINS:
+        counts = np.zeros((n_off, 2 * levels - 1), np.int64)
+        sumsq = np.zeros(n_off, np.int64)
+        npairs = np.zeros(n_off, np.int64)
+        mask = np.ones((1, 1), np.bool_) if m is None else np.ascontiguousarray(m)
+        _pair_kernel()(np.ascontiguousarray(img, np.int64), mask, m is not None, np.ascontiguousarray(offs), levels,
+                       np.zeros(nbins, np.int64), counts, sumsq, npairs)
+        return counts, sumsq, npairs
+    counts = np.zeros((n_off, 2 * levels - 1), np.int64)
+    sumsq = np.zeros(n_off, np.int64)
+    npairs = np.zeros(n_off, np.int64)
+    for k, (dr, dc) in enumerate(offs):
+        a, b = _pairs(img, m, int(dr), int(dc))
+        npairs[k] = a.size
+        if a.size:
+            counts[k] = np.bincount(a - b + (levels - 1), minlength=2 * levels - 1)
+            sumsq[k] = int(_sum_sq_counts(a * levels + b, nbins))
+    return counts, sumsq, npairs
+
+
+@lru_cache(maxsize=1)
+def _pair_kernel() -> Callable[..., None]:
+    """The compiled pass of :func:`_pair_statistics` (numba, loaded on first use)."""
+    import numba
+
+    @numba.njit(cache=True, nogil=True)
+    def kernel(img, mask, masked, offs, levels, work, counts, sumsq, npairs):  # type: ignore[no-untyped-def]
+        h, w = img.shape
+        for k in range(offs.shape[0]):
+            dr, dc = offs[k, 0], offs[k, 1]
+            r0, r1 = max(0, -dr), min(h, h - dr)
+            c0, c1 = max(0, -dc), min(w, w - dc)
+            s = 0
+            n = 0
+            for r in range(r0, r1):
+                for c in range(c0, c1):
+                    if masked and not (mask[r, c] and mask[r + dr, c + dc]):
+                        continue
+                    a = img[r, c]
+                    b = img[r + dr, c + dc]
+                    counts[k, a - b + levels - 1] += 1
+                    code = a * levels + b
+                    s += 2 * work[code] + 1     # (x + 1)² − x²: Σ n² kept as the counts grow
+                    work[code] += 1
+                    n += 1
+            sumsq[k] = s
+            npairs[k] = n
+            for r in range(r0, r1):             # reset only the bins this offset touched
+                for c in range(c0, c1):
+                    work[img[r, c] * levels + img[r + dr, c + dc]] = 0
+
+    return kernel
 
 
 def directional_contrast(levels_image: ArrayLike, valid: ArrayLike | None, levels: int,

@@ -32,7 +32,7 @@ from conftest import make_exact_dataset
 IDS = ["6.3.2", "6.3.3", "6.4.1", "6.4.3"]
 BASE = {"figure_textures": []}
 #: The kinds computed from photometric stereo (everything "after CPS").
-AFTER_CPS = ("surface", "pred_shape", "ren_image", "ren_cps", "recovered")
+AFTER_CPS = ("surface", "pred_shape", "ren_image", "ren_cps", "recovered", "registration")
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -191,6 +191,27 @@ def test_recognition_levels_reuse_cps_and_predictions(ds, uncached, cold, tmp_pa
     assert {family[k] for k in store.hit_keys if k in family} == {"lbp", "gabor"}
     # the tilt estimates do not see the GLCM levels: all read back
     assert hits(store, "rec_tilt_axis") > 0 and hits(store, "rec_tilt_sense") > 0
+
+
+def test_appendix_features_and_registrations_follow_what_reaches_them(ds, tmp_path, memo_keys):
+    """Appendix A's per-texture features persist: an option of the classification only (the
+    standardisation) reads them back and gives the uncached tables; the appendix's co-occurrence
+    distance recomputes them and nothing before them (CPS, registrations)."""
+    ids = ["A.4.1", "A.4.2", "6.3.2"]
+    store = Recorder(tmp_path / "cache")
+    assert tables(ds, cache=store, ids=ids) == tables(ds, ids=ids)
+    cold_kinds = {memo_keys[k][0] for k in store.miss_keys}
+    assert {"rec_appendix_model", "rec_appendix_tests", "registration"} <= cold_kinds
+    n_cold = len(store.miss_keys)
+    cfg = {"recognition": {"standardise": "minmax"}}
+    warm = tables(ds, cfg, cache=store, ids=ids)
+    assert warm == tables(ds, cfg, ids=ids)
+    assert store.miss_keys[n_cold:] == []  # every entry read back, the registrations' too
+    assert {memo_keys[k][0] for k in store.hit_keys} >= {"rec_appendix_model", "rec_appendix_tests", "registration"}
+    n_warm = len(store.miss_keys)
+    cfg = {"appendix": {"d": 2}}
+    assert tables(ds, cfg, cache=store, ids=ids) == tables(ds, cfg, ids=ids)
+    assert {memo_keys[k][0] for k in store.miss_keys[n_warm:]} == {"rec_appendix_model", "rec_appendix_tests"}
 
 
 def test_a_tilt_estimator_recomputes_the_estimates_only(ds, cold, tmp_path, memo_keys):

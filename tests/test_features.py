@@ -190,10 +190,30 @@ def test_fast_features_equal_matrix_features():
 def test_energy_sort_path_matches_bincount(monkeypatch):
     rng = np.random.default_rng(4)
     img = rng.integers(0, 10, size=(20, 20))
-    offs = F.offsets([1, 2], [0, 90])
+    valid = rng.random(img.shape) > 0.25
+    offs = F.offsets([1, 2, 7], [0, 45, 90, 135])
     ref = F.cooccurrence_features(img, None, offs, 10)
+    ref_m = F.cooccurrence_features(img, valid, offs, 10)
     monkeypatch.setattr(F, "_MAX_BINCOUNT_BINS", 1)
-    np.testing.assert_allclose(F.cooccurrence_features(img, None, offs, 10), ref, rtol=1e-14)
+    # both paths count exact integers (pair counts, Σ n²) before the same float operations: equal bits
+    np.testing.assert_array_equal(F.cooccurrence_features(img, None, offs, 10), ref)
+    np.testing.assert_array_equal(F.cooccurrence_features(img, valid, offs, 10), ref_m)
+
+
+def test_compiled_features_equal_skimage_matrices_at_256_levels():
+    """The compiled single pass against scikit-image's matrices (an independent count), 256 levels."""
+    rng = np.random.default_rng(5)
+    img = rng.integers(0, 256, size=(61, 58))
+    img[:20, :20] = 7                      # repeated codes: Σ n² far from the number of pairs
+    offs = F.offsets([1, 4, 19], F.THESIS_ANGLES_DEG)
+    fast = F.cooccurrence_features(img, None, offs, 256)
+    i, j = np.ogrid[:256, :256]
+    for k, (dr, dc) in enumerate(offs):
+        P = _skimage_equivalent(img, int(dr), int(dc), 256)
+        n = len(offs)
+        assert np.isclose(fast[k], np.sum((i - j) ** 2 * P), rtol=1e-12)
+        assert np.isclose(fast[n + k], np.sum(P / (1.0 + np.abs(i - j))), rtol=1e-12)
+        assert np.isclose(fast[2 * n + k], np.sum(P ** 2), rtol=1e-12)
 
 
 def test_directional_contrast_upper_triangle_hand_worked():

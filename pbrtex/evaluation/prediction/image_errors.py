@@ -290,7 +290,7 @@ def _errors_key(ctx: Context, key: tuple) -> str | None:
         names = methods.available(ctx, [t])
         parents += [persist.cps_key(ctx, t, n), ctx.stage_key(("surface", t, n, f))]
         parents += [persist.prediction_key(ctx, m, t, n, f) for m in names]
-        config.update({k: ctx.config.get(k) for k in ("registration", "registration_window", "predict")})
+        config.update({k: ctx.config.get(k) for k in ("registration", "registration_window", "register", "predict")})
         extra["methods"] = names
         parts += ("pbrtex.evaluation.prediction.registration", "pbrtex.register", "pbrtex.evaluation.methods")
         for r in ctx.dataset.records(t, f):

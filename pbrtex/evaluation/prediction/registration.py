@@ -18,9 +18,10 @@ from typing import Any, Iterable
 import numpy as np
 import pandas as pd
 
+from ... import cache as _cache
 from ... import predict, register as _register, relight
-from .. import methods
-from ..context import Context
+from .. import methods, persist
+from ..context import Context, register_persisted
 from ..tables import Table
 
 __all__ = ["Registration", "registration", "expected_shift", "surface_prediction", "surface_image",
@@ -103,6 +104,24 @@ def registration(ctx: Context, texture: str, near: str, far: str) -> Registratio
         return reg
 
     return ctx.memo(("registration", texture, near, far), compute)
+
+
+def _registration_key(ctx: Context, key: tuple) -> str | None:
+    """Store key of a registration: the surface prediction it correlates and the far CPS (parents), the
+    options ``registration``, ``registration_window`` and ``register``, this module and
+    :mod:`pbrtex.register`.  A registration that logs a note (a shift far from the common axis) is not
+    stored (:meth:`Context.memo`), so the note is given every run."""
+    _, t, n, f = key
+    parents = [ctx.stage_key(("surface", t, n, f)), persist.cps_key(ctx, t, n), persist.cps_key(ctx, t, f)]
+    if any(p is None for p in parents):
+        return None
+    config = {k: ctx.config.get(k) for k in ("registration", "registration_window", "register")}
+    return _cache.stage_key("registration", inputs={}, config=config,
+                            code=persist.code(__name__, "pbrtex.register", packages=("numpy", "scipy")),
+                            extra={"memo": list(key), "ratio": ctx.ratio(t, n, f)}, parents=parents)
+
+
+register_persisted("registration", _registration_key)
 
 
 

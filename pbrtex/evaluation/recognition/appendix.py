@@ -55,12 +55,14 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from ... import classify, features
+from ... import cache as _cache
+from ... import classify, features, registry
 from ...tilt import axis_error
 from ...conventions import elevation_key_deg, tilt_difference, tilt_key_deg
 from ...io import PbrtexIOError
 from .. import rendered as _ren
-from ..context import Context
+from .. import persist
+from ..context import Context, register_persisted
 from ..experiments import Experiment, Figure, Result, register
 from ..tables import Table
 from .config import RecognitionConfig, recognition_config
@@ -183,9 +185,17 @@ def _model_features(ctx: Context, cfg: RecognitionConfig, plan: _Plan, t: str, r
     return ctx.memo(_model_key(cfg, plan, t, rendered), compute)
 
 
+def _feature_options(cfg: RecognitionConfig, *extra: Any) -> tuple:
+    """The recognition options a texture's appendix features depend on: the grey levels and their
+    encoding and every ``appendix`` option (SFS, standardisation and the GLCM protocol do not reach
+    them), then ``extra``."""
+    return (cfg.levels, cfg.grey, cfg.encoding, cfg.gamma, tuple(sorted((k, repr(v)) for k, v in cfg.appendix.items())),
+            *extra)
+
+
 def _model_key(cfg: RecognitionConfig, plan: _Plan, t: str, rendered: bool) -> tuple:
-    """The memo key of :func:`_model_features`."""
-    return ("rec_appendix_model", t, repr(cfg), plan, bool(rendered))
+    """The memo key of :func:`_model_features` (persisted, :func:`_entry_key`)."""
+    return ("rec_appendix_model", t, _feature_options(cfg), plan, _model_source(plan, t, rendered))
 
 
 def _test_features(ctx: Context, cfg: RecognitionConfig, plan: _Plan, t: str
@@ -212,7 +222,30 @@ def _test_features(ctx: Context, cfg: RecognitionConfig, plan: _Plan, t: str
                      for k, a in zip(others, axes)]
         return rows, F
 
-    return ctx.memo(("rec_appendix_tests", t, repr(cfg), plan), compute)
+    return ctx.memo(("rec_appendix_tests", t, _feature_options(cfg, cfg.tilt_estimator("axis")), plan,
+                     ("captured", t, plan.distance)), compute)
+
+
+def _entry_key(ctx: Context, key: tuple) -> str | None:
+    """Store key of a texture's appendix features (``rec_appendix_model``, ``rec_appendix_tests``): the
+    memo key (options, plan, source), the source's own dependencies (:data:`persist.SOURCES`: the input
+    files, the CPS, the rendered references' key), the texture's group (the rows name it), the feature
+    code, this module and the axis estimator of the test rows; None for a source no module names."""
+    kind, t, opts, plan, src = key
+    found = persist.SOURCES[src[0]](ctx, src) if src[0] in persist.SOURCES else None
+    if found is None:
+        return None
+    parents, cfg, version = found
+    axis = opts[-1] if kind == "rec_appendix_tests" and opts[-1] is not None else None
+    parts = (*persist.FEATURE_CODE, __name__, "pbrtex.evaluation.recognition.estimates",
+             *((registry.TILT_ESTIMATORS.get(axis).fn,) if axis is not None else ()))
+    return _cache.stage_key(kind, inputs={}, config=cfg, code=persist.code(*parts, packages=("numpy", "scipy")),
+                            extra={"memo": [t, list(opts), plan], "src": list(src), "source": version, "group": ctx.group(t)},
+                            parents=parents)
+
+
+register_persisted("rec_appendix_model", _entry_key)
+register_persisted("rec_appendix_tests", _entry_key)
 
 
 def _texture_features(ctx: Context, cfg: RecognitionConfig, plan: _Plan, t: str, rendered: bool = False
@@ -288,7 +321,7 @@ def model_requests(ctx: Context, texture: str) -> list[tuple[str, str, str, list
     methods for (:func:`pbrtex.evaluation.rendered.register_requests`): where the rendered predictions
     run, the rendered model ``("rendered", t, d, d)`` at the model tilts and the elevation of the test
     images at ``d`` (:func:`~pbrtex.evaluation.recognition.images.prediction_requests`), unless the
-    memo holds it.  Bad data asks nothing (the stage meets it; nothing is raised here)."""
+    memo or the store holds it.  Bad data asks nothing (the stage meets it; nothing is raised here)."""
     cfg = recognition_config(ctx.config)
     asks: list[tuple[tuple, float, float]] = []
     for eid in ctx.experiments:
@@ -297,7 +330,8 @@ def model_requests(ctx: Context, texture: str) -> list[tuple[str, str, str, list
         ts = ctx.textures_for(_REQUIRES[eid])
         try:
             plan = _plan(ctx, cfg, ts)
-            if _ren.unavailable(ctx, list(ts)) is not None or ctx.cached(_model_key(cfg, plan, texture, True)):
+            mkey = _model_key(cfg, plan, texture, True)
+            if _ren.unavailable(ctx, list(ts)) is not None or ctx.cached(mkey) or _ren.stored(ctx, mkey):
                 continue
             _patches(ctx, cfg, texture, plan.distance)  # the model's first failure, before any image
         except (ValueError, PbrtexIOError):

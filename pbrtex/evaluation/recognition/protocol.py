@@ -167,6 +167,13 @@ def _reference_tilts(ctx: Context, cfg: RecognitionConfig, textures: Sequence[st
 
 
 def _setup(ctx: Context, cfg: RecognitionConfig, textures: Sequence[str], far: str, near: str | None) -> Setup:
+    """The recognition set-up of ``textures`` (classes) at ``far``, once per run (memo kind ``rec_setup``):
+    every texture's stages and the render plan (:func:`reference_requests`) ask for the same one."""
+    return ctx.memo(("rec_setup", repr(cfg), tuple(textures), far, near),
+                    lambda: _make_setup(ctx, cfg, textures, far, near))
+
+
+def _make_setup(ctx: Context, cfg: RecognitionConfig, textures: Sequence[str], far: str, near: str | None) -> Setup:
     e = test_elevation(ctx, textures, far)
     shapes = {t: image_shape(ctx, t, far) for t in textures}
     if cfg.subimage_size is not None:
