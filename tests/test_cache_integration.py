@@ -214,6 +214,35 @@ def test_appendix_features_and_registrations_follow_what_reaches_them(ds, tmp_pa
     assert {memo_keys[k][0] for k in store.miss_keys[n_warm:]} == {"rec_appendix_model", "rec_appendix_tests"}
 
 
+def test_truth_records_follow_what_reaches_them(tmp_path, memo_keys):
+    """The records against the ground truth persist (``cps_truth``, ``truth_surface``): a second run reads
+    them back and writes the uncached tables; ``pdf_bins`` reaches the surface records only; a changed
+    truth map (its hash in the manifest) reaches the records of its distance only."""
+    root = make_exact_dataset(tmp_path / "ds", distances=("A", "B"), size=32)
+    ids = ["truth.cps", "truth.surface"]
+    data = datasets.load(root)
+    store = Recorder(tmp_path / "cache")
+    assert tables(data, cache=store, ids=ids) == tables(data, ids=ids)
+    assert {memo_keys[k][0] for k in store.miss_keys} >= {"cps_truth", "truth_surface"}
+    n0 = len(store.miss_keys)
+    assert tables(data, cache=store, ids=ids) == tables(data, ids=ids)
+    assert store.miss_keys[n0:] == []
+    assert {memo_keys[k][0] for k in store.hit_keys} >= {"cps_truth", "truth_surface"}
+    cfg = {"pdf_bins": 17}
+    assert tables(data, cfg, cache=store, ids=ids) == tables(data, cfg, ids=ids)
+    assert {memo_keys[k][0] for k in store.miss_keys[n0:]} == {"truth_surface"}
+    man = io.read_json_object(root / "manifest.json", "")
+    rec = next(r for r in man["files"] if r["texture"] == "T1" and r["distance"] == "B" and r["kind"] == "truth")
+    rec["sha256"] = "0" * 64
+    io.write_json(root / "manifest.json", man)
+    ctx_keys = lambda d: {k: Context(dataset=d, config=ev.make_config(BASE), store=store).stage_key(k)  # noqa: E731
+                          for k in (("cps_truth", "T1", "A"), ("cps_truth", "T1", "B"), ("truth_surface", "T1", "A", "B"))}
+    before, after = ctx_keys(data), ctx_keys(datasets.load(root))
+    assert before[("cps_truth", "T1", "A")] == after[("cps_truth", "T1", "A")]
+    assert before[("cps_truth", "T1", "B")] != after[("cps_truth", "T1", "B")]
+    assert before[("truth_surface", "T1", "A", "B")] != after[("truth_surface", "T1", "A", "B")]
+
+
 def test_a_tilt_estimator_recomputes_the_estimates_only(ds, cold, tmp_path, memo_keys):
     cfg = {"recognition": {"tilt_estimators": ["lattice_contrast_axis", "skew_sense"]}}
     store = Recorder(copy_of(cold, tmp_path))

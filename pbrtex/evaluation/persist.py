@@ -61,7 +61,8 @@ from .. import registry
 from . import methods
 from .context import Context, register_persisted
 
-__all__ = ["code", "input_key", "cps_key", "cps_solver", "cps_code", "pred_key", "prediction_key", "SOURCES",
+__all__ = ["truth_files", "code", "input_key", "cps_key", "cps_solver", "cps_code", "pred_key", "prediction_key",
+           "SOURCES",
            "register_source", "READ_CODE", "FEATURE_CODE"]
 
 #: The code every calibrated image passes through (reading, decoding, flat fields, the context).  Not
@@ -97,6 +98,18 @@ def input_key(ctx: Context, t: str, d: str) -> str | None:
                    "camera_distance": ctx.dataset.camera_distance(t, d)})
 
     return ctx.input_key(("data", t, d), make)
+
+
+def truth_files(ctx: Context, t: str, d: str) -> dict[str, str] | None:
+    """The truth maps of ``t`` at ``d``: path → manifest SHA-256 (the ``inputs`` of a key computed from
+    them); None when a record has no SHA-256 (nothing computed from them persists)."""
+    out: dict[str, str] = {}
+    for r in ctx.dataset.records(t, d):
+        if r.get("kind") == "truth":
+            if not (isinstance(r.get("path"), str) and isinstance(r.get("sha256"), str)):
+                return None
+            out[r["path"]] = r["sha256"]
+    return out
 
 
 def cps_solver(ctx: Context, n_lights: int) -> Callable[..., Any]:

@@ -293,11 +293,10 @@ def _errors_key(ctx: Context, key: tuple) -> str | None:
         config.update({k: ctx.config.get(k) for k in ("registration", "registration_window", "register", "predict")})
         extra["methods"] = names
         parts += ("pbrtex.evaluation.prediction.registration", "pbrtex.register", "pbrtex.evaluation.methods")
-        for r in ctx.dataset.records(t, f):
-            if r.get("kind") == "truth":
-                if not (isinstance(r.get("path"), str) and isinstance(r.get("sha256"), str)):
-                    return None
-                inputs[r["path"]] = r["sha256"]
+        truth = persist.truth_files(ctx, t, f)
+        if truth is None:
+            return None
+        inputs = truth
     if any(p is None for p in parents):
         return None
     return _cache.stage_key("image_errors", inputs=inputs, config=config,

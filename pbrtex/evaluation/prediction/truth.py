@@ -15,11 +15,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ... import cache as _cache
 from ... import metrics
 from ...conventions import normal_from_gradient
 from ...metrics import HIGHLIGHT_DETECTION_MEASURES, HIGHLIGHT_SHARE, SHADOW_DETECTION_MEASURES, highlight_detection, shadow_detection
-from .. import methods
-from ..context import Context
+from .. import methods, persist
+from ..context import Context, register_persisted
 from ..experiments import Experiment, Result
 from ..tables import Table, group_summary
 from .common import lit_fraction, over_textures
@@ -241,6 +242,37 @@ def _prepare_truth_cps(ctx: Context, texture: str) -> None:
 
 def _prepare_truth_surface(ctx: Context, texture: str) -> None:
     _truth_surface_texture(ctx, texture, [])
+
+
+def _truth_key(ctx: Context, key: tuple) -> str | None:
+    """Store key of a texture's truth records: ``cps_truth`` (t, d) — the CPS at ``d`` and the truth maps at
+    ``d``; ``truth_surface`` (t, n, f) — the registration, the CPS at both distances, every running
+    shape method's :func:`~pbrtex.evaluation.persist.prediction_key` (a method without one keeps the
+    records out of the store) and the truth maps at ``f``, with ``pdf_bins`` and ``pdf_range``.  Both:
+    the white radiance, the texture's group, this module and :mod:`pbrtex.metrics`."""
+    t, far = key[1], key[-1]
+    truth = persist.truth_files(ctx, t, far)
+    config: dict[str, Any] | None = None
+    extra: dict[str, Any] = {"memo": list(key), "white": ctx.white_radiance, "group": ctx.group(t)}
+    if key[0] == "cps_truth":
+        parents = [persist.cps_key(ctx, t, far)]
+    else:
+        n = key[2]
+        names = sorted(methods.available(ctx, [t], shapes=True))
+        parents = [ctx.stage_key(("registration", t, n, far)), persist.cps_key(ctx, t, n), persist.cps_key(ctx, t, far),
+                   *(persist.prediction_key(ctx, m, t, n, far) for m in names)]
+        config = {k: ctx.config.get(k) for k in ("pdf_bins", "pdf_range")}
+        extra["methods"] = names
+    if truth is None or any(p is None for p in parents):
+        return None
+    return _cache.stage_key("truth_records", inputs=truth, config=config,
+                            code=persist.code(__name__, "pbrtex.metrics", "pbrtex.evaluation.methods",
+                                              packages=("numpy", "scipy")),
+                            extra=extra, parents=parents)  # type: ignore[arg-type]
+
+
+register_persisted("cps_truth", _truth_key)
+register_persisted("truth_surface", _truth_key)
 
 
 EXP_TRUTH_CPS = Experiment("truth.cps", "Photometric stereo against ground truth", frozenset({"truth"}),

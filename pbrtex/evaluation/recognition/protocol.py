@@ -132,7 +132,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from ... import classify, features
+from ... import classify, features, registry
 from ...conventions import elevation_key_deg, tilt_difference, tilt_key_deg
 from ...io import PbrtexIOError
 from .. import methods
@@ -194,8 +194,7 @@ def _make_setup(ctx: Context, cfg: RecognitionConfig, textures: Sequence[str], f
         raise ValueError(f"distance {far}: {exc}") from None
     offs = features.offsets(dists, cfg.angles_deg)
     fams = recognition_families(cfg, dists)
-    # the names of a family depend on its options and the window size only (registry.FeatureFamily)
-    names = tuple(features.family_features(np.linspace(0.0, 1.0, size * size).reshape(size, size), None, fams)[0])
+    names = _feature_names(fams, size)
     ref = _reference_tilts(ctx, cfg, textures, far)
     naive = float(ctx.config["naive_tilt_deg"]) % 360.0
     excluded = {tilt_key_deg(t) for t in (*ref, *cfg.training_tilts_deg, naive)}
@@ -212,6 +211,20 @@ def _make_setup(ctx: Context, cfg: RecognitionConfig, textures: Sequence[str], f
     return Setup(textures=tuple(textures), far=far, near=near, elevation_deg=e, size=size, distances=dists,
                   offsets=offs, names=names, families=fams, reference_tilts_deg=ref, training_tilts_deg=cfg.training_tilts_deg,
                   naive_tilt_deg=naive, test_tilts=test_tilts, white=white)
+
+
+_NAMES: dict[tuple, tuple[str, ...]] = {}
+
+
+def _feature_names(fams: tuple[tuple[str, dict[str, Any]], ...], size: int) -> tuple[str, ...]:
+    """The feature names of resolved families on ``size``-px windows (once per process per families, options,
+    size and family functions): the names of a family depend on its options and the window size only
+    (registry.FeatureFamily), so a ramp image gives them."""
+    k = (features.families_key(fams), int(size), tuple(registry.FEATURE_FAMILIES.get(n).compute for n, _ in fams))
+    if k not in _NAMES:
+        ramp = np.linspace(0.0, 1.0, size * size).reshape(size, size)
+        _NAMES[k] = tuple(features.family_features(ramp, None, fams)[0])
+    return _NAMES[k]
 
 
 def _features(ctx: Context, cfg: RecognitionConfig, st: Setup, src: tuple, tilt: float,
