@@ -40,10 +40,14 @@ the recovered surfaces (``recovered``); :mod:`.recognition.estimates` the tilt e
 (``rec_tilt_axis``, ``rec_tilt_sense``); :mod:`.prediction.image_errors` the image-error rows
 (``full_errors``, ``pred_errors``, stage ``image_errors``: parents the inputs and CPS at both
 distances, the surface prediction and every running method's :func:`prediction_key`; a method
-without one keeps its pair's rows out of the store).  The prediction figures' PNGs persist too
+without one keeps its pair's rows out of the store); :mod:`.prediction.registration` the
+registrations (``registration``); :mod:`.prediction.truth` the records against the ground truth
+(``cps_truth``, ``truth_surface``, stage ``truth_records``; the truth maps' hashes by
+:func:`truth_files`); :mod:`.recognition.appendix` appendix A's per-texture features
+(``rec_appendix_model``, ``rec_appendix_tests``; sources as ``rec_features``).  The prediction figures' PNGs persist too
 (stage ``figure``, :func:`pbrtex.evaluation.figures.png`: keyed by what they show).  A kind not
-registered lives for one run, as do registrations, tables and classification results: cheap next
-to their inputs, or dependent on most of the config.
+registered lives for one run, as do tables and classification results: cheap next to their
+inputs, or dependent on most of the config.
 
 Code versions (:func:`code`) are computed once per process.  Any edit of a named module
 invalidates its entries: safe rather than minimal.
