@@ -57,12 +57,71 @@ def _write_text(path: Path, text: str) -> None:
         tmp.write_text(text, encoding="utf-8")
 
 
-def _write_png(path: Path, figure: Any, dpi: int, store: Any = None) -> None:
+def _write_png(path: Path, figure: Any, dpi: int, store: Any = None) -> tuple[str, str]:
+    """Write a figure's PNG (read from ``store`` or drawn); ``(file name, SHA-256)``."""
     from .evaluation import figures
 
     data = figures.png(figure, dpi, store)
     with io.atomic_path(path) as tmp:
         tmp.write_bytes(data)
+    return path.name, io.sha256_file(path)
+
+
+def _write_markdown(path: Path, table: Any, store: Any = None) -> tuple[str, str]:
+    """Write a table's Markdown (read from ``store`` or formatted); ``(file name, SHA-256)``."""
+    from .evaluation import tables as tb
+
+    _write_text(path, tb.to_markdown(table, store=store))
+    return path.name, io.sha256_file(path)
+
+
+def _stored_png(figure: Any, dpi: int, store: Any) -> bool:
+    """Whether ``store`` holds the PNG of a lazy figure (then writing it is a copy, not a drawing)."""
+    from .evaluation import figures
+
+    if not (isinstance(figure, figures.LazyFigure) and store is not None and store.enabled):
+        return False
+    key = figure.key(dpi)
+    return key is not None and store.path(key).exists()
+
+
+def _verify(ds: Any, textures: list[str] | None, store: Any) -> bool:
+    """``ds.verify(textures)`` (every recorded file exists and has its SHA-256), unless ``store`` holds a
+    verification of the same records with the same sizes, modification times and inodes (stage
+    ``verified``): then the files are taken as unchanged, as ``make`` and ``git`` take them, and True is
+    returned.  A successful verification is stored for the next run."""
+    from . import cache as _cache
+
+    key = None
+    if store.enabled:
+        stats = []
+        for r in ds.manifest.get("files", []):
+            if textures is not None and r.get("texture") not in textures:
+                continue
+            try:
+                st = (ds.root / r["path"]).stat()
+            except (OSError, KeyError, TypeError):
+                stats = None
+                break
+            stats.append([r["path"], r.get("sha256"), st.st_size, st.st_mtime_ns, st.st_ino])
+        if stats is not None:
+            key = _cache.stage_key("verified", inputs={}, config=None,
+                                   code=_cache.code_version("pbrtex.datasets", __name__, packages=()),
+                                   extra={"root": str(Path(ds.root).resolve()), "files": stats})
+            if store.get(key) is True:
+                return True
+    ds.verify(textures)
+    if key is not None:
+        store.put(key, True)
+    return False
+
+
+def _background_workers(workers: int | None) -> int:
+    """Processes that draw the figures and format the Markdown beside the client (0 with ``--workers 1``:
+    everything in this process)."""
+    from .executor import default_workers
+
+    return 0 if workers == 1 else default_workers()
 
 
 def _list_experiments() -> str:
@@ -128,7 +187,7 @@ def evaluate(dataset: Path | None, out: Path | None, experiments: str | None, te
     from . import cache as _cache
     from . import evaluation as ev
     from .evaluation import tables as tb
-    from .executor import make_executor
+    from .executor import Background, make_executor
 
     if list_only:
         click.echo(_list_experiments())
@@ -160,11 +219,6 @@ def evaluate(dataset: Path | None, out: Path | None, experiments: str | None, te
     if sel is not None:
         for t in sel:
             ds.group(t)  # DatasetError for an unknown texture
-    if not no_verify:
-        if not quiet:
-            click.echo(f"verifying {dataset} ...", err=True)
-        ds.verify(sel)
-
     messages: list[str] = []
 
     def progress(iterable, desc: str = "", total: int | None = None, **kw: Any):
@@ -181,12 +235,21 @@ def evaluate(dataset: Path | None, out: Path | None, experiments: str | None, te
     written: dict[str, str] = {}
     figures_of: dict[str, list[str]] = {}
 
+    # figures to draw and Markdown to format go to background processes (the client goes on with
+    # the next experiment); a figure the cache holds is copied here.  The files' hashes are filled in
+    # when the jobs are collected, in the order the files were asked for.
+    background = Background(_background_workers(workers))
+
     def on_result(res: ev.Result) -> None:
         names = []
         for f in res.figures:
             path = out / f"{f.name}.png"
-            _write_png(path, f.figure, dpi, store)
-            written[path.name] = io.sha256_file(path)
+            written[path.name] = ""
+            if background.workers and not _stored_png(f.figure, dpi, store):
+                background.submit(_write_png, path, f.figure, dpi, store)
+            else:
+                name, digest = _write_png(path, f.figure, dpi, store)
+                written[name] = digest
             names.append(f.name)
         figures_of[res.experiment_id] = names
         res.figures = []  # free the figures; only their names are kept
@@ -196,20 +259,30 @@ def evaluate(dataset: Path | None, out: Path | None, experiments: str | None, te
     if no_cache and cache_dir is not None:
         raise click.UsageError("give either --cache DIR or --no-cache, not both")
     store = _cache.open_cache(cache_dir, enabled=not no_cache)
+    if not no_verify:
+        if not quiet:
+            click.echo(f"verifying {dataset} ...", err=True)
+        if _verify(ds, sel, store):
+            logger("dataset: files unchanged since a run verified their SHA-256 (same sizes, modification times "
+                   "and inodes; the cache's stage 'verified'): not hashed again")
     remote = scheduler is not None and cache_dir is not None
     if scheduler is not None and store.enabled and not remote:
         logger("cache: the dask workers run without the cache (--cache DIR on a folder they share gives it them)")
-    with make_executor(workers, scheduler) as executor:
-        exec_info = {"backend": executor.name, "slots": executor.slots,
-                     **({"scheduler": scheduler} if scheduler else {})}
-        results = ev.run(ds, ids, cfg, progress=progress, textures=sel, logger=logger, on_result=on_result,
-                         executor=executor, cache=store, remote_cache=remote)
-    tables = ev.collect_tables(results)
-    for name, table in tables.items():
-        for suffix, text in ((".csv", tb.to_csv(table)), (".md", tb.to_markdown(table, store=store))):
-            path = out / f"{name}{suffix}"
-            _write_text(path, text)
+    with background:
+        with make_executor(workers, scheduler) as executor:
+            exec_info = {"backend": executor.name, "slots": executor.slots,
+                         **({"scheduler": scheduler} if scheduler else {})}
+            results = ev.run(ds, ids, cfg, progress=progress, textures=sel, logger=logger, on_result=on_result,
+                             executor=executor, cache=store, remote_cache=remote)
+        tables = ev.collect_tables(results)
+        for name, table in tables.items():
+            path = out / f"{name}.csv"
+            _write_text(path, tb.to_csv(table))
             written[path.name] = io.sha256_file(path)
+            written[f"{name}.md"] = ""
+            background.submit(_write_markdown, out / f"{name}.md", table, store)
+        for name, digest in background.results():
+            written[name] = digest
     pruned = store.prune(int(cache_max_gb * 1e9)) if store.enabled else (0, 0)
     summary = store.summary()
 

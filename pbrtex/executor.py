@@ -45,7 +45,7 @@ import uuid
 from abc import ABC, abstractmethod
 from typing import Any, Callable, Iterator, Sequence, TypeVar
 
-__all__ = ["Executor", "SerialExecutor", "LocalExecutor", "DaskExecutor", "WorkerLost", "make_executor",
+__all__ = ["Executor", "SerialExecutor", "LocalExecutor", "DaskExecutor", "Background", "WorkerLost", "make_executor",
            "default_workers"]
 
 J = TypeVar("J")
@@ -119,6 +119,55 @@ def _start_worker(plugins: Sequence[str] = ()) -> None:
         from .registry import load_plugins
 
         load_plugins(plugins)
+
+
+class Background:
+    """Jobs run in ``workers`` spawned local processes while the caller goes on (the CLI's PNG and
+    Markdown writing beside the client's own work); :meth:`results` waits for them all and returns
+    their results in submission order, re-raising the first job's error.  ``workers = 0``: each job
+    runs in this process when submitted.  The processes start on the first job, ignore Ctrl-C and
+    import the client's plug-ins (as :class:`LocalExecutor`'s); use as a context manager, which
+    cancels what has not started if the block raises."""
+
+    def __init__(self, workers: int) -> None:
+        if int(workers) < 0:
+            raise ValueError(f"workers must be >= 0, got {workers}")
+        self.workers = int(workers)
+        self._pool: Any = None
+        self._done: list[Any] = []   # futures, or (value,) of the jobs run in this process
+
+    def submit(self, fn: Callable[..., R], *args: Any) -> None:
+        """Run ``fn(*args)`` (picklable, as a local worker's job)."""
+        if self.workers == 0:
+            self._done.append((fn(*args),))
+            return
+        if self._pool is None:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
+
+            from .registry import loaded_plugins
+
+            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=mp.get_context("spawn"),
+                                             initializer=_start_worker, initargs=(tuple(loaded_plugins()),))
+        self._done.append(self._pool.submit(fn, *args))
+
+    def results(self) -> list[Any]:
+        """Every job's result, in submission order (waits; a job's error is raised here)."""
+        out = [d[0] if isinstance(d, tuple) else d.result() for d in self._done]
+        self._done = []
+        return out
+
+    def close(self, cancel: bool = False) -> None:
+        """Stop the processes (``cancel``: drop the jobs not started)."""
+        if self._pool is not None:
+            pool, self._pool = self._pool, None
+            pool.shutdown(wait=True, cancel_futures=cancel)
+
+    def __enter__(self) -> "Background":
+        return self
+
+    def __exit__(self, exc_type: Any, *exc: Any) -> None:
+        self.close(cancel=exc_type is not None)
 
 
 class LocalExecutor(Executor):

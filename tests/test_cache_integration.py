@@ -301,7 +301,9 @@ def test_no_cache_writes_nothing_and_the_default_folder_is_the_users(ds, tmp_pat
     args = [str(ds.root), "-e", "6.3.2", "--no-figures", "--workers", "1", "-q"]
     r = CliRunner().invoke(main, ["evaluate", *args, "--out", str(tmp_path / "none"), "--no-cache"])
     assert r.exit_code == 0, r.output
-    assert _files_under(tmp_path / "home") == [] and _files_under(tmp_path / "xdg") == []
+    # nothing of pbrtex's (Dr.Jit keeps its compiled kernels in ~/.drjit when the process first renders)
+    home = [p for p in _files_under(tmp_path / "home") if ".drjit" not in p.relative_to(tmp_path / "home").parts]
+    assert home == [] and _files_under(tmp_path / "xdg") == []
     assert io.read_json_object(tmp_path / "none" / "manifest.json", "")["cache"] == {"folder": None, "enabled": False}
     r = CliRunner().invoke(main, ["evaluate", *args, "--out", str(tmp_path / "default")])
     assert r.exit_code == 0, r.output
@@ -326,6 +328,58 @@ def test_no_cache_writes_nothing_and_the_default_folder_is_the_users(ds, tmp_pat
     r = CliRunner().invoke(main, ["evaluate", *args, "--out", str(tmp_path / "x"), "--no-cache", "--cache",
                                   str(tmp_path / "c")])
     assert r.exit_code == 2 and "not both" in r.output
+
+
+def test_verification_is_skipped_for_unchanged_files_only(ds, tmp_path, monkeypatch):
+    """A run that verified the dataset's hashes records it in the cache: the next run with the same
+    files (sizes, modification times, inodes) does not hash them again; a file rewritten with other
+    bytes of the same size is caught by the hash again."""
+    for k, v in _cli_env(tmp_path).items():
+        monkeypatch.setenv(k, v)
+    from pbrtex.cli import main
+
+    root = tmp_path / "ds"
+    shutil.copytree(ds.root, root)
+    hashed = []
+    orig = io.sha256_file
+    monkeypatch.setattr(io, "sha256_file", lambda p: hashed.append(Path(p)) or orig(p))
+    args = [str(root), "-e", "6.3.1", "--no-figures", "--workers", "1", "-q", "--cache", str(tmp_path / "c")]
+    n_files = sum("sha256" in r for r in io.read_json_object(root / "manifest.json", "")["files"])
+    for run, expect_hashed in (("one", True), ("two", False)):
+        hashed.clear()
+        r = CliRunner().invoke(main, ["evaluate", *args, "--out", str(tmp_path / run)])
+        assert r.exit_code == 0, r.output
+        inside = [p for p in hashed if root in p.parents and p.name != "manifest.json"]  # the results record its hash
+        assert (len(inside) == n_files) if expect_hashed else (inside == []), (run, len(inside))
+    msgs = io.read_json_object(tmp_path / "two" / "manifest.json", "")["messages"]
+    assert any("not hashed again" in m for m in msgs)
+    man = io.read_json_object(root / "manifest.json", "")
+    rec = next(r for r in man["files"] if r["kind"] == "image")
+    path = root / rec["path"]
+    data = bytearray(path.read_bytes())
+    data[-1] ^= 0xFF                           # same size, other bytes
+    path.write_bytes(bytes(data))
+    r = CliRunner().invoke(main, ["evaluate", *args, "--out", str(tmp_path / "three")])
+    assert r.exit_code != 0 and "SHA-256 does not match" in r.output and rec["path"] in r.output
+
+
+def test_figures_drawn_in_background_processes_are_the_same_bytes(ds, tmp_path):
+    """``--workers 2`` draws the figures (and formats the Markdown) in background processes, ``--workers 1``
+    in the client: the same files."""
+    env = _cli_env(tmp_path)
+    cmd = [sys.executable, "-m", "pbrtex.cli", "evaluate", str(ds.root), "-e", "6.3.1,6.4.1", "-q", "--no-cache",
+           "--out"]
+    for w in ("1", "2"):
+        p = subprocess.run([*cmd, str(tmp_path / f"w{w}"), "--workers", w], env=env, capture_output=True, text=True,
+                           timeout=600)
+        assert p.returncode == 0, p.stdout + p.stderr
+    names = sorted(f.name for f in (tmp_path / "w1").iterdir() if f.suffix in (".png", ".md"))
+    assert any(n.endswith(".png") for n in names) and any(n.endswith(".md") for n in names)
+    assert names == sorted(f.name for f in (tmp_path / "w2").iterdir() if f.suffix in (".png", ".md"))
+    for n in names:
+        assert (tmp_path / "w1" / n).read_bytes() == (tmp_path / "w2" / n).read_bytes(), n
+    m1, m2 = (io.read_json_object(tmp_path / f"w{w}" / "manifest.json", "")["files"] for w in ("1", "2"))
+    assert m1 == m2 and all(m1.values())  # every file's hash, in the same order
 
 
 def test_two_runs_sharing_a_folder_at_once(ds, tmp_path):
