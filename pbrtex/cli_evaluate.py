@@ -67,6 +67,15 @@ def _write_png(path: Path, figure: Any, dpi: int, store: Any = None) -> tuple[st
     return path.name, io.sha256_file(path)
 
 
+def _counted(write: Any, path: Path, obj: Any, *args: Any) -> tuple[str, str, dict[str, Any]]:
+    """``write(path, obj, *args, store)`` with a fork of the store (its last argument) whose counters are
+    returned with the file's name and hash, for the client to add up (:meth:`pbrtex.cache.Cache.absorb`)."""
+    *rest, store = args
+    fork = store.fork() if store is not None else None
+    name, digest = write(path, obj, *rest, fork)
+    return name, digest, fork.stage_stats() if fork is not None else {}
+
+
 def _write_markdown(path: Path, table: Any, store: Any = None) -> tuple[str, str]:
     """Write a table's Markdown (read from ``store`` or formatted); ``(file name, SHA-256)``."""
     from .evaluation import tables as tb
@@ -87,9 +96,11 @@ def _stored_png(figure: Any, dpi: int, store: Any) -> bool:
 
 def _verify(ds: Any, textures: list[str] | None, store: Any) -> bool:
     """``ds.verify(textures)`` (every recorded file exists and has its SHA-256), unless ``store`` holds a
-    verification of the same records with the same sizes, modification times and inodes (stage
-    ``verified``): then the files are taken as unchanged, as ``make`` and ``git`` take them, and True is
-    returned.  A successful verification is stored for the next run."""
+    verification of the same records with the same sizes, modification and status-change times and
+    inodes (stage ``verified``): then the files are taken as unchanged, as ``git`` takes them, and True
+    is returned (a write restoring the mtime still changes the ctime; a same-size write within one
+    timestamp tick of the verification is not seen).  A successful verification is stored for the next
+    run."""
     from . import cache as _cache
 
     key = None
@@ -103,7 +114,7 @@ def _verify(ds: Any, textures: list[str] | None, store: Any) -> bool:
             except (OSError, KeyError, TypeError):
                 stats = None
                 break
-            stats.append([r["path"], r.get("sha256"), st.st_size, st.st_mtime_ns, st.st_ino])
+            stats.append([r["path"], r.get("sha256"), st.st_size, st.st_mtime_ns, st.st_ctime_ns, st.st_ino])
         if stats is not None:
             key = _cache.stage_key("verified", inputs={}, config=None,
                                    code=_cache.code_version("pbrtex.datasets", __name__, packages=()),
@@ -117,11 +128,12 @@ def _verify(ds: Any, textures: list[str] | None, store: Any) -> bool:
 
 
 def _background_workers(workers: int | None) -> int:
-    """Processes that draw the figures and format the Markdown beside the client (0 with ``--workers 1``:
-    everything in this process)."""
+    """Processes that draw the figures and format the Markdown beside the client: ``--workers`` (its
+    default without it; the executor's own processes have ended by then), 0 with ``--workers 1``
+    (everything in this process)."""
     from .executor import default_workers
 
-    return 0 if workers == 1 else default_workers()
+    return 0 if workers == 1 else (workers or default_workers())
 
 
 def _list_experiments() -> str:
@@ -149,7 +161,9 @@ def _list_experiments() -> str:
               help="JSON file overriding evaluation parameters (pbrtex.evaluation.DEFAULT_CONFIG).")
 @click.option("--force", is_flag=True, help="Write into an existing, non-empty results folder.")
 @click.option("--no-verify", is_flag=True, help="Skip checking the dataset's file hashes (the cache then trusts the "
-              "manifest's hashes: a file changed without a new manifest is not seen).")
+              "manifest's hashes: a file changed without a new manifest is not seen).  Without it, files whose "
+              "sizes, modification and status-change times and inodes are those of a run that verified them "
+              "(recorded in the cache) are not hashed again.")
 @click.option("--no-figures", is_flag=True, help="Tables only.")
 @click.option("--dpi", default=110, show_default=True, help="Resolution of the PNG figures.")
 @click.option("--list", "list_only", is_flag=True, help="List the experiments and exit.")
@@ -246,7 +260,7 @@ def evaluate(dataset: Path | None, out: Path | None, experiments: str | None, te
             path = out / f"{f.name}.png"
             written[path.name] = ""
             if background.workers and not _stored_png(f.figure, dpi, store):
-                background.submit(_write_png, path, f.figure, dpi, store)
+                background.submit(_counted, _write_png, path, f.figure, dpi, store)
             else:
                 name, digest = _write_png(path, f.figure, dpi, store)
                 written[name] = digest
@@ -263,8 +277,8 @@ def evaluate(dataset: Path | None, out: Path | None, experiments: str | None, te
         if not quiet:
             click.echo(f"verifying {dataset} ...", err=True)
         if _verify(ds, sel, store):
-            logger("dataset: files unchanged since a run verified their SHA-256 (same sizes, modification times "
-                   "and inodes; the cache's stage 'verified'): not hashed again")
+            logger("dataset: files unchanged since a run verified their SHA-256 (same sizes, modification and "
+                   "status-change times and inodes; the cache's stage 'verified'): not hashed again")
     remote = scheduler is not None and cache_dir is not None
     if scheduler is not None and store.enabled and not remote:
         logger("cache: the dask workers run without the cache (--cache DIR on a folder they share gives it them)")
@@ -280,9 +294,10 @@ def evaluate(dataset: Path | None, out: Path | None, experiments: str | None, te
             _write_text(path, tb.to_csv(table))
             written[path.name] = io.sha256_file(path)
             written[f"{name}.md"] = ""
-            background.submit(_write_markdown, out / f"{name}.md", table, store)
-        for name, digest in background.results():
+            background.submit(_counted, _write_markdown, out / f"{name}.md", table, store)
+        for name, digest, stats in background.results():
             written[name] = digest
+            store.absorb(stats)
     pruned = store.prune(int(cache_max_gb * 1e9)) if store.enabled else (0, 0)
     summary = store.summary()
 

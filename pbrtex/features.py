@@ -472,8 +472,10 @@ def _pair_kernel() -> Callable[..., None]:
                     n += 1
             sumsq[k] = s
             npairs[k] = n
-            for r in range(r0, r1):             # reset only the bins this offset touched
-                for c in range(c0, c1):
+            for r in range(r0, r1):             # reset only the bins this offset touched (invalid
+                for c in range(c0, c1):         # pixels' values are never read: any value may sit there)
+                    if masked and not (mask[r, c] and mask[r + dr, c + dc]):
+                        continue
                     work[img[r, c] * levels + img[r + dr, c + dc]] = 0
 
     return kernel

@@ -356,23 +356,27 @@ def test_verification_is_skipped_for_unchanged_files_only(ds, tmp_path, monkeypa
     man = io.read_json_object(root / "manifest.json", "")
     rec = next(r for r in man["files"] if r["kind"] == "image")
     path = root / rec["path"]
+    st = path.stat()
     data = bytearray(path.read_bytes())
-    data[-1] ^= 0xFF                           # same size, other bytes
+    data[-1] ^= 0xFF                           # same size, other bytes, and the old modification time
     path.write_bytes(bytes(data))
+    os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns))
     r = CliRunner().invoke(main, ["evaluate", *args, "--out", str(tmp_path / "three")])
     assert r.exit_code != 0 and "SHA-256 does not match" in r.output and rec["path"] in r.output
 
 
 def test_figures_drawn_in_background_processes_are_the_same_bytes(ds, tmp_path):
     """``--workers 2`` draws the figures (and formats the Markdown) in background processes, ``--workers 1``
-    in the client: the same files."""
+    in the client: the same files and the same cache counters."""
     env = _cli_env(tmp_path)
-    cmd = [sys.executable, "-m", "pbrtex.cli", "evaluate", str(ds.root), "-e", "6.3.1,6.4.1", "-q", "--no-cache",
-           "--out"]
+    cmd = [sys.executable, "-m", "pbrtex.cli", "evaluate", str(ds.root), "-e", "6.3.1,6.4.1", "-q", "--out"]
     for w in ("1", "2"):
-        p = subprocess.run([*cmd, str(tmp_path / f"w{w}"), "--workers", w], env=env, capture_output=True, text=True,
-                           timeout=600)
+        p = subprocess.run([*cmd, str(tmp_path / f"w{w}"), "--workers", w, "--cache", str(tmp_path / f"c{w}")],
+                           env=env, capture_output=True, text=True, timeout=600)
         assert p.returncode == 0, p.stdout + p.stderr
+    # the background processes' cache counters reach the manifest: the same stages and counts
+    s1, s2 = (io.read_json_object(tmp_path / f"w{w}" / "manifest.json", "")["cache"]["stages"] for w in ("1", "2"))
+    assert s1 == s2 and s1["figure"]["writes"] > 0 and s1["markdown"]["writes"] > 0
     names = sorted(f.name for f in (tmp_path / "w1").iterdir() if f.suffix in (".png", ".md"))
     assert any(n.endswith(".png") for n in names) and any(n.endswith(".md") for n in names)
     assert names == sorted(f.name for f in (tmp_path / "w2").iterdir() if f.suffix in (".png", ".md"))

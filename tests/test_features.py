@@ -200,6 +200,18 @@ def test_energy_sort_path_matches_bincount(monkeypatch):
     np.testing.assert_array_equal(F.cooccurrence_features(img, valid, offs, 10), ref_m)
 
 
+def test_values_of_invalid_pixels_are_never_read():
+    """Any value may sit on an invalid pixel (out of range, huge): the features are those of the same
+    image with 0 there."""
+    rng = np.random.default_rng(6)
+    img = rng.integers(0, 16, size=(30, 31))
+    valid = rng.random(img.shape) > 0.3
+    offs = F.offsets([1, 3, 9], F.THESIS_ANGLES_DEG)
+    ref = F.cooccurrence_features(np.where(valid, img, 0), valid, offs, 16)
+    for junk in (16, -5, 10**12):
+        np.testing.assert_array_equal(F.cooccurrence_features(np.where(valid, img, junk), valid, offs, 16), ref)
+
+
 def test_compiled_features_equal_skimage_matrices_at_256_levels():
     """The compiled single pass against scikit-image's matrices (an independent count), 256 levels."""
     rng = np.random.default_rng(5)

@@ -110,7 +110,8 @@ def _registration_key(ctx: Context, key: tuple) -> str | None:
     """Store key of a registration: the surface prediction it correlates and the far CPS (parents), the
     options ``registration``, ``registration_window`` and ``register``, this module and
     :mod:`pbrtex.register`.  A registration that logs a note (a shift far from the common axis) is not
-    stored (:meth:`Context.memo`), so the note is given every run."""
+    stored (:meth:`Context.memo`): the note is given again whenever the registration is computed (a
+    later run that reads back everything computed from it gives none)."""
     _, t, n, f = key
     parents = [ctx.stage_key(("surface", t, n, f)), persist.cps_key(ctx, t, n), persist.cps_key(ctx, t, f)]
     if any(p is None for p in parents):

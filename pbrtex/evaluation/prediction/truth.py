@@ -258,7 +258,7 @@ def _truth_key(ctx: Context, key: tuple) -> str | None:
         parents = [persist.cps_key(ctx, t, far)]
     else:
         n = key[2]
-        names = sorted(methods.available(ctx, [t], shapes=True))
+        names = list(methods.available(ctx, [t], shapes=True))  # in the order the records follow
         parents = [ctx.stage_key(("registration", t, n, far)), persist.cps_key(ctx, t, n), persist.cps_key(ctx, t, far),
                    *(persist.prediction_key(ctx, m, t, n, far) for m in names)]
         config = {k: ctx.config.get(k) for k in ("pdf_bins", "pdf_range")}
@@ -266,8 +266,8 @@ def _truth_key(ctx: Context, key: tuple) -> str | None:
     if truth is None or any(p is None for p in parents):
         return None
     return _cache.stage_key("truth_records", inputs=truth, config=config,
-                            code=persist.code(__name__, "pbrtex.metrics", "pbrtex.evaluation.methods",
-                                              packages=("numpy", "scipy")),
+                            code=persist.code(__name__, "pbrtex.evaluation.prediction.common", "pbrtex.metrics",
+                                              "pbrtex.evaluation.methods", packages=("numpy", "scipy")),
                             extra=extra, parents=parents)  # type: ignore[arg-type]
 
 
