@@ -425,17 +425,14 @@ def _pair_statistics(img: NDArray[np.intp], m: NDArray[np.bool_] | None, offs: N
     """
     n_off = len(offs)
     nbins = levels * levels
+    counts = np.zeros((n_off, 2 * levels - 1), np.int64)
+    sumsq = np.zeros(n_off, np.int64)
+    npairs = np.zeros(n_off, np.int64)
     if nbins <= _MAX_BINCOUNT_BINS:
-        counts = np.zeros((n_off, 2 * levels - 1), np.int64)
-        sumsq = np.zeros(n_off, np.int64)
-        npairs = np.zeros(n_off, np.int64)
         mask = np.ones((1, 1), np.bool_) if m is None else np.ascontiguousarray(m)
         _pair_kernel()(np.ascontiguousarray(img, np.int64), mask, m is not None, np.ascontiguousarray(offs), levels,
                        np.zeros(nbins, np.int64), counts, sumsq, npairs)
         return counts, sumsq, npairs
-    counts = np.zeros((n_off, 2 * levels - 1), np.int64)
-    sumsq = np.zeros(n_off, np.int64)
-    npairs = np.zeros(n_off, np.int64)
     for k, (dr, dc) in enumerate(offs):
         a, b = _pairs(img, m, int(dr), int(dc))
         npairs[k] = a.size

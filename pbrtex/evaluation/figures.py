@@ -43,6 +43,7 @@ class LazyFigure:
     def __init__(self, fn: Callable[..., Figure], *args: Any, **kwargs: Any) -> None:
         self.fn, self.args, self.kwargs = fn, args, kwargs
         self._figure: Figure | None = None
+        self._keys: dict[int, str | None] = {}
 
     def draw(self) -> Figure:
         """The figure (drawn once)."""
@@ -56,15 +57,20 @@ class LazyFigure:
         return getattr(self.draw(), name)
 
     def key(self, dpi: int) -> str | None:
-        """The cache key of its PNG at ``dpi`` (None where an argument has no canonical encoding)."""
-        fn = self.fn
-        try:
-            return _cache.stage_key("figure", inputs={}, config={"dpi": int(dpi)},
-                                    code=persist.code(fn, __name__, "pbrtex.colourspace", packages=FIGURE_PACKAGES),
-                                    extra={"fn": f"{fn.__module__}.{fn.__qualname__}", "args": content(self.args),
-                                           "kwargs": content(self.kwargs)})
-        except _cache.CacheKeyError:
-            return None
+        """The cache key of its PNG at ``dpi`` (None where an argument has no canonical encoding; once per dpi:
+        the arguments are hashed by content)."""
+        if int(dpi) not in self._keys:
+            fn = self.fn
+            try:
+                key: str | None = _cache.stage_key(
+                    "figure", inputs={}, config={"dpi": int(dpi)},
+                    code=persist.code(fn, __name__, "pbrtex.colourspace", packages=FIGURE_PACKAGES),
+                    extra={"fn": f"{fn.__module__}.{fn.__qualname__}", "args": content(self.args),
+                           "kwargs": content(self.kwargs)})
+            except _cache.CacheKeyError:
+                key = None
+            self._keys[int(dpi)] = key
+        return self._keys[int(dpi)]
 
 
 def lazy(fn: Callable[..., Figure], *args: Any, **kwargs: Any) -> LazyFigure:

@@ -65,7 +65,7 @@ from .. import registry
 from . import methods
 from .context import Context, register_persisted
 
-__all__ = ["truth_files", "code", "input_key", "cps_key", "cps_solver", "cps_code", "pred_key", "prediction_key",
+__all__ = ["truth_files", "source_key", "code", "input_key", "cps_key", "cps_solver", "cps_code", "pred_key", "prediction_key",
            "SOURCES",
            "register_source", "READ_CODE", "FEATURE_CODE"]
 
@@ -216,6 +216,12 @@ def register_source(tag: str, key: Callable[[Context, tuple], tuple[list[str], A
     SOURCES[tag] = key
 
 
+def source_key(ctx: Context, src: tuple) -> tuple[list[str], Any, str] | None:
+    """``(parents, config, code version)`` of an image source (:data:`SOURCES`), None for a source no
+    module registered (a plug-in's method) or whose dependencies do not persist."""
+    return SOURCES[src[0]](ctx, src) if src and src[0] in SOURCES else None
+
+
 def _parents(*keys: str | None) -> list[str] | None:
     return None if any(k is None for k in keys) else list(keys)  # type: ignore[arg-type]
 
@@ -248,7 +254,7 @@ def _features(ctx: Context, key: tuple) -> str | None:
     if len(found_src) != 1:
         return None  # no source this module knows (a plug-in's method), or an ambiguous key
     src = found_src[0]
-    found = SOURCES[src[0]](ctx, src)
+    found = source_key(ctx, src)
     if found is None:
         return None
     parents, cfg, version = found

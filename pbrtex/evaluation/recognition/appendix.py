@@ -232,7 +232,7 @@ def _entry_key(ctx: Context, key: tuple) -> str | None:
     files, the CPS, the rendered references' key), the texture's group (the rows name it), the feature
     code, this module and the axis estimator of the test rows; None for a source no module names."""
     kind, t, opts, plan, src = key
-    found = persist.SOURCES[src[0]](ctx, src) if src[0] in persist.SOURCES else None
+    found = persist.source_key(ctx, src)
     if found is None:
         return None
     parents, cfg, version = found

@@ -199,7 +199,7 @@ def _axis_entry(ctx: Context, key: tuple) -> str | None:
 def _sense_entry(ctx: Context, key: tuple) -> str | None:
     _, name, axis_name, texture, source, far = key[:6]
     parent = persist.input_key(ctx, texture, far)
-    found = persist.SOURCES[source[0]](ctx, source) if source[0] in persist.SOURCES else None
+    found = persist.source_key(ctx, source)
     if parent is None or found is None:
         return None  # a source whose dependencies this module cannot name (a plug-in's method)
     parents, cfg, version = found
