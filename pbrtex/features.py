@@ -429,9 +429,12 @@ def _pair_statistics(img: NDArray[np.intp], m: NDArray[np.bool_] | None, offs: N
     sumsq = np.zeros(n_off, np.int64)
     npairs = np.zeros(n_off, np.int64)
     if nbins <= _MAX_BINCOUNT_BINS:
-        mask = np.ones((1, 1), np.bool_) if m is None else np.ascontiguousarray(m)
-        _pair_kernel()(np.ascontiguousarray(img, np.int64), mask, m is not None, np.ascontiguousarray(offs), levels,
-                       np.zeros(nbins, np.int64), counts, sumsq, npairs)
+        # invalid pixels set to level 0 (any value may sit there), so that every code is in range
+        lev = np.ascontiguousarray(img if m is None else np.where(m, img, 0), np.uint16)
+        mask = np.ones((1, 1), np.uint8) if m is None else np.ascontiguousarray(m, np.uint8)
+        work, shift = (np.zeros(nbins, np.int32), 16) if img.size < (1 << 16) else (np.zeros(nbins, np.int64), 32)
+        _pair_kernel()(lev, mask, m is not None, np.ascontiguousarray(offs), levels, work, shift, counts, sumsq,
+                       npairs)
         return counts, sumsq, npairs
     for k, (dr, dc) in enumerate(offs):
         a, b = _pairs(img, m, int(dr), int(dc))
@@ -444,13 +447,31 @@ def _pair_statistics(img: NDArray[np.intp], m: NDArray[np.bool_] | None, offs: N
 
 @lru_cache(maxsize=1)
 def _pair_kernel() -> Callable[..., None]:
-    """The compiled pass of :func:`_pair_statistics` (numba, loaded on first use)."""
+    """The compiled pass of :func:`_pair_statistics` (numba, loaded on first use).
+
+    One pass over the pairs of each offset, without branches: ``lev`` (uint16) holds a level at
+    every pixel (0 at the invalid ones) and a pair's weight is ``mask[origin] & mask[neighbour]``
+    (1 without a mask).  The ``levels²`` pair counts live in ``work`` tagged with the offset:
+    entry ``(k + 1)·2^shift + n`` is count ``n`` of offset ``k``, and an entry of an earlier offset
+    reads as 0, so nothing is reset between offsets (counts < ``2^shift``: the caller takes
+    ``shift`` 16 with int32 entries for windows under 2^16 pixels and 32 with int64 otherwise).
+    The difference histogram is kept in 4 interleaved copies (by column), summed per offset, so
+    that equal neighbouring differences do not wait on each other's stores.
+    """
     import numba
 
     @numba.njit(cache=True, nogil=True)
-    def kernel(img, mask, masked, offs, levels, work, counts, sumsq, npairs):  # type: ignore[no-untyped-def]
-        h, w = img.shape
+    def kernel(lev, mask, masked, offs, levels, work, shift, counts, sumsq, npairs):  # type: ignore[no-untyped-def]
+        h, w = lev.shape
+        nb = 2 * levels - 1
+        sub = np.zeros((4, nb), np.int64)
+        limit = (1 << (31 if shift == 16 else 62)) >> shift          # tags that fit in an entry
+        epoch = 0
         for k in range(offs.shape[0]):
+            if k + 1 - epoch >= limit:         # tags exhausted (only for very many offsets): start again
+                work[:] = 0
+                epoch = k
+            base = np.int64(k + 1 - epoch) << shift
             dr, dc = offs[k, 0], offs[k, 1]
             r0, r1 = max(0, -dr), min(h, h - dr)
             c0, c1 = max(0, -dc), min(w, w - dc)
@@ -458,22 +479,23 @@ def _pair_kernel() -> Callable[..., None]:
             n = 0
             for r in range(r0, r1):
                 for c in range(c0, c1):
-                    if masked and not (mask[r, c] and mask[r + dr, c + dc]):
-                        continue
-                    a = img[r, c]
-                    b = img[r + dr, c + dc]
-                    counts[k, a - b + levels - 1] += 1
+                    a = np.int64(lev[r, c])
+                    b = np.int64(lev[r + dr, c + dc])
+                    v = np.int64(mask[r, c] & mask[r + dr, c + dc]) if masked else np.int64(1)
+                    sub[c & 3, a - b + levels - 1] += v
                     code = a * levels + b
-                    s += 2 * work[code] + 1     # (x + 1)² − x²: Σ n² kept as the counts grow
-                    work[code] += 1
-                    n += 1
+                    x = max(np.int64(work[code]) - base, np.int64(0))
+                    s += v * (2 * x + 1)          # (x + 1)² − x²: Σ n² kept as the counts grow
+                    work[code] = base + x + v
+                    n += v
             sumsq[k] = s
             npairs[k] = n
-            for r in range(r0, r1):             # reset only the bins this offset touched (invalid
-                for c in range(c0, c1):         # pixels' values are never read: any value may sit there)
-                    if masked and not (mask[r, c] and mask[r + dr, c + dc]):
-                        continue
-                    work[img[r, c] * levels + img[r + dr, c + dc]] = 0
+            for j in range(nb):
+                counts[k, j] = sub[0, j] + sub[1, j] + sub[2, j] + sub[3, j]
+                sub[0, j] = 0
+                sub[1, j] = 0
+                sub[2, j] = 0
+                sub[3, j] = 0
 
     return kernel
 

@@ -200,6 +200,26 @@ def test_energy_sort_path_matches_bincount(monkeypatch):
     np.testing.assert_array_equal(F.cooccurrence_features(img, valid, offs, 10), ref_m)
 
 
+def test_compiled_pass_on_large_windows_and_many_offsets(monkeypatch):
+    """The compiled pass keeps its counts tagged by offset: int32 entries below 2^16 pixels, int64
+    above, and a restart when the tags run out.  Each case against the sort path (an independent
+    count, :func:`_sum_sq_counts`)."""
+    rng = np.random.default_rng(8)
+    big = rng.integers(0, 12, size=(300, 260))              # 78 000 pixels: the int64 entries
+    big[rng.random(big.shape) > 0.01] = 3                   # code (3, 3) counted about 76 000 > 2^16 times
+    valid = rng.random(big.shape) > 0.1
+    offs = F.offsets([1, 5], F.THESIS_ANGLES_DEG)
+    small = rng.integers(0, 5, size=(9, 8))
+    many = np.repeat(F.offsets([1], [0, 45, 90]), 11_000, axis=0)     # 33 000 offsets > 2^15 tags
+    fast = [F.cooccurrence_features(big, None, offs, 12), F.cooccurrence_features(big, valid, offs, 12),
+            F.cooccurrence_features(small, None, many, 5)]
+    monkeypatch.setattr(F, "_MAX_BINCOUNT_BINS", 1)
+    np.testing.assert_array_equal(fast[0], F.cooccurrence_features(big, None, offs, 12))
+    np.testing.assert_array_equal(fast[1], F.cooccurrence_features(big, valid, offs, 12))
+    np.testing.assert_array_equal(fast[2], F.cooccurrence_features(small, None, many[::11_000], 5).reshape(3, 3)
+                                  .repeat(11_000, axis=1).ravel())
+
+
 def test_values_of_invalid_pixels_are_never_read():
     """Any value may sit on an invalid pixel (out of range, huge): the features are those of the same
     image with 0 there."""
