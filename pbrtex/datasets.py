@@ -203,6 +203,8 @@ class Dataset:
     _read_root: Path | None = field(default=None, repr=False)
     #: The records per (texture, distance), in record order (built on first use: :meth:`records`).
     _index: dict[tuple[str, str], list[dict[str, Any]]] | None = field(default=None, repr=False, compare=False)
+    #: The distance labels per texture, nearest first (built on first use: :meth:`distances`).
+    _labels: dict[str, list[str]] | None = field(default=None, repr=False, compare=False)
 
     def records(self, texture: str, distance: str) -> list[dict[str, Any]]:
         """The manifest records of ``texture`` at ``distance`` (every kind; do not modify them), in record
@@ -228,9 +230,13 @@ class Dataset:
     def distances(self, texture: str) -> list[str]:
         """Distance labels present for a texture, nearest first."""
         self._check_texture(texture)
-        recs = [r for r in self._records if r["texture"] == texture and r["kind"] == "image"]
-        d = {r["distance"]: r.get("camera_distance", 0.0) for r in recs}
-        return sorted(d, key=lambda k: (d[k], k))
+        if self._labels is None:            # once: the evaluation asks about 10 000 times per run
+            by: dict[str, dict[str, Any]] = {}
+            for r in self._records:
+                if r["kind"] == "image":
+                    by.setdefault(r["texture"], {})[r["distance"]] = r.get("camera_distance", 0.0)
+            self._labels = {t: sorted(d, key=lambda k: (d[k], k)) for t, d in by.items()}
+        return list(self._labels.get(texture, []))
 
     def camera_distance(self, texture: str, distance: str) -> float:
         """Camera distance (world units, or relative) of a distance label."""

@@ -60,6 +60,7 @@ from ... import classify, features, registry
 from ...tilt import axis_error
 from ...conventions import elevation_key_deg, tilt_difference, tilt_key_deg
 from ...io import PbrtexIOError
+from .. import figures as _fig
 from .. import rendered as _ren
 from .. import persist
 from ..context import Context, register_persisted
@@ -410,7 +411,7 @@ def _run_a_4_1(ctx: Context) -> Result:
                          key=("texture", "tilt_deg", "patch"))]
         sel = ctx.figure_textures(ts)
         if sel and not suffix:
-            figs = [Figure("fig_A_5", error_figure(per_test, sel)), Figure("fig_A_2", behaviour_figure(ar, sel))]
+            figs = [Figure("fig_A_5", _fig.lazy(error_figure, per_test, sel)), Figure("fig_A_2", _fig.lazy(behaviour_figure, ar, sel))]
     return Result(tables=tables, figures=figs)
 
 
@@ -452,7 +453,7 @@ def _run_a_4_2(ctx: Context) -> Result:
                    Table(f"table_A_2{suffix}_detail", pd.concat(list(sets.values()), ignore_index=True),
                          caption="Per test patch: " + cap, notes=notes, key=("set", "texture", "tilt_deg", "patch"))]
         if panels and ctx.figure_textures(ts) and not suffix:
-            figs = [Figure("fig_A_2_confusion", confusion_figure("Texture confusion, appendix A", panels))]
+            figs = [Figure("fig_A_2_confusion", _fig.lazy(confusion_figure, "Texture confusion, appendix A", panels))]
     return Result(tables=tables, figures=figs)
 
 

@@ -136,6 +136,7 @@ from ... import classify, features, registry
 from ...conventions import elevation_key_deg, tilt_difference, tilt_key_deg
 from ...io import PbrtexIOError
 from .. import methods
+from .. import figures as _fig
 from .. import rendered as _ren
 from ..context import Context
 from ..experiments import Experiment, Figure, Result, register
@@ -557,7 +558,7 @@ def _classification_result(ctx: Context, exp: Experiment, name: str, near: str |
                                     "(s_a^2 + s_b^2) over the test vectors, fisher_nearest its value.",
                             notes=notes, key=("case", "texture")))
         if draw:
-            figures.append(Figure(f"{fig_stem}_confusion", confusion_figure(
+            figures.append(Figure(f"{fig_stem}_confusion", _fig.lazy(confusion_figure,
                 f"Texture confusion ({'same distance B' if near is None else 'A predicted to B'})",
                 confusion_panels(run, run_cases(run), "texture"))))
     else:
@@ -573,11 +574,11 @@ def _classification_result(ctx: Context, exp: Experiment, name: str, near: str |
                             caption="Illuminant confusion counts (rows: reference tilt nearest to the true tilt).",
                             key=("case", "kind", "true", "predicted")))
         if draw:
-            figures.append(Figure(f"{fig_stem}_tilt_confusion", confusion_figure(
+            figures.append(Figure(f"{fig_stem}_tilt_confusion", _fig.lazy(confusion_figure,
                 f"Illuminant tilt confusion ({'same distance B' if near is None else 'A predicted to B'})",
                 confusion_panels(run, tilt_cases(run), "tilt"), label="tilt bin")))
         if draw and near is None:
-            figures.append(Figure("fig_6_11", tilts_figure(run.setup)))
+            figures.append(Figure("fig_6_11", _fig.lazy(tilts_figure, run.setup)))
     return Result(tables=tables, figures=figures, skipped=list(run.skipped))
 
 
