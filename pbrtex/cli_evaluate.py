@@ -35,6 +35,7 @@ Only this process writes files.
 
 from __future__ import annotations
 
+import hashlib
 import sys
 from pathlib import Path
 from typing import Any
@@ -52,19 +53,19 @@ def _split(value: str | None) -> list[str] | None:
     return [v.strip() for v in value.split(",") if v.strip()]
 
 
-def _write_text(path: Path, text: str) -> None:
+def _write_data(path: Path, data: bytes) -> tuple[str, str]:
+    """Write ``data`` to ``path`` atomically; ``(file name, SHA-256)``, hashed from the bytes in hand
+    rather than read back."""
     with io.atomic_path(path) as tmp:
-        tmp.write_text(text, encoding="utf-8")
+        tmp.write_bytes(data)
+    return path.name, hashlib.sha256(data).hexdigest()
 
 
 def _write_png(path: Path, figure: Any, dpi: int, store: Any = None) -> tuple[str, str]:
     """Write a figure's PNG (read from ``store`` or drawn); ``(file name, SHA-256)``."""
     from .evaluation import figures
 
-    data = figures.png(figure, dpi, store)
-    with io.atomic_path(path) as tmp:
-        tmp.write_bytes(data)
-    return path.name, io.sha256_file(path)
+    return _write_data(path, figures.png(figure, dpi, store))
 
 
 def _counted(write: Any, path: Path, obj: Any, *args: Any) -> tuple[str, str, dict[str, Any]]:
@@ -80,8 +81,7 @@ def _write_markdown(path: Path, table: Any, store: Any = None) -> tuple[str, str
     """Write a table's Markdown (read from ``store`` or formatted); ``(file name, SHA-256)``."""
     from .evaluation import tables as tb
 
-    _write_text(path, tb.to_markdown(table, store=store))
-    return path.name, io.sha256_file(path)
+    return _write_data(path, tb.to_markdown(table, store=store).encode("utf-8"))
 
 
 def _stored_png(figure: Any, dpi: int, store: Any) -> bool:
@@ -290,9 +290,8 @@ def evaluate(dataset: Path | None, out: Path | None, experiments: str | None, te
                              executor=executor, cache=store, remote_cache=remote)
         tables = ev.collect_tables(results)
         for name, table in tables.items():
-            path = out / f"{name}.csv"
-            _write_text(path, tb.to_csv(table))
-            written[path.name] = io.sha256_file(path)
+            csv_name, digest = _write_data(out / f"{name}.csv", tb.to_csv(table).encode("utf-8"))
+            written[csv_name] = digest
             written[f"{name}.md"] = ""
             background.submit(_counted, _write_markdown, out / f"{name}.md", table, store)
         for name, digest, stats in background.results():
